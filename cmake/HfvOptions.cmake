@@ -1,0 +1,54 @@
+# Central build options of hfv: language standard, warnings, compile_commands, the test helper.
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  # Optimised, with assertions on (no -DNDEBUG): what deploy/test builds.
+  set(CMAKE_BUILD_TYPE RelWithAsserts CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_FLAGS_RELWITHASSERTS "-O2 -g1" CACHE STRING "Optimised build with assertions" FORCE)
+
+option(HFV_WERROR "Treat warnings of project code as errors" OFF)
+
+# Warnings for project code; generated code (idl/) does not get them.
+set(HFV_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wno-deprecated-declarations)
+if(HFV_WERROR)
+  list(APPEND HFV_WARNINGS -Werror)
+endif()
+
+# hfv_target_defaults(<target>): warnings and include root for a project target.
+function(hfv_target_defaults target)
+  target_compile_options(${target} PRIVATE ${HFV_WARNINGS})
+endfunction()
+
+# hfv_add_library(<name> SOURCES ... DEPS ...): a static library of common/ with public include root common/.
+function(hfv_add_library name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  add_library(${name} STATIC ${ARG_SOURCES})
+  target_include_directories(${name} PUBLIC ${PROJECT_SOURCE_DIR}/common)
+  target_link_libraries(${name} PUBLIC ${ARG_DEPS})
+  hfv_target_defaults(${name})
+endfunction()
+
+# hfv_add_test(<name> SOURCES ... DEPS ... [LABELS ...] [LOCK] [TIMEOUT s]): a GoogleTest executable run by ctest.
+# LOCK serialises tests that start processes (MISSION §10: one at a time, each on its own DDS domain).
+function(hfv_add_test name)
+  cmake_parse_arguments(ARG "LOCK" "TIMEOUT" "SOURCES;DEPS;LABELS;ARGS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
+  hfv_target_defaults(${name})
+  add_test(NAME ${name} COMMAND ${name} ${ARG_ARGS} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  if(NOT ARG_LABELS)
+    set(ARG_LABELS unit)
+  endif()
+  if(NOT ARG_TIMEOUT)
+    set(ARG_TIMEOUT 300)
+  endif()
+  set_tests_properties(${name} PROPERTIES LABELS "${ARG_LABELS}" TIMEOUT ${ARG_TIMEOUT})
+  if(ARG_LOCK)
+    set_tests_properties(${name} PROPERTIES RESOURCE_LOCK hfv_processes)
+  endif()
+endfunction()

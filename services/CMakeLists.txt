@@ -1,0 +1,1 @@
+# Service processes (hfv-<name>): one folder each, added by the service issues.
