@@ -1,0 +1,312 @@
+// Typed writer and reader helpers over Participant (MISSION §7-§8, STYLE 5-7).
+//
+// - Entities are created from named QoS profiles ("<clock mode>.<class>", configs/dds/hfv_profiles.xml).
+// - Reader callbacks only store: every sample goes into a bounded FIFO and a latest-value slot; the owner's
+//   step reads them. Fast CDR exceptions thrown while taking a malformed sample are caught and counted
+//   (fastddsgen 2.3's deserialisers only catch NotEnoughMemoryException).
+// - Matching is awaited on matched status with a timeout, never with a fixed sleep.
+// - Incompatible QoS, deadline misses, lost samples and liveliness changes are counted, never silent.
+//
+// `PST` is a fastddsgen PubSubType (e.g. hfv::msg::JointStatePubSubType); its `type` is the message class.
+#pragma once
+
+#include <fastcdr/exceptions/Exception.h>
+#include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/DataWriterListener.hpp>
+#include <fastdds/dds/subscriber/DataReader.hpp>
+#include <fastdds/dds/subscriber/DataReaderListener.hpp>
+#include <fastdds/dds/subscriber/SampleInfo.hpp>
+#include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <mutex>
+#include <optional>
+#include <string>
+
+#include "dds/participant.hpp"
+
+namespace hfv::dds {
+
+/// Event counters of one endpoint (read from any thread).
+struct EndpointCounters {
+  std::atomic<uint64_t> samples{0};           // written or received
+  std::atomic<uint64_t> bad_samples{0};       // reader: malformed CDR caught on take, or rejected by a validator
+  std::atomic<uint64_t> lost_samples{0};      // reader: on_sample_lost
+  std::atomic<uint64_t> dropped_samples{0};   // reader: FIFO overflow (oldest dropped)
+  std::atomic<uint64_t> deadline_misses{0};
+  std::atomic<uint64_t> incompatible_qos{0};
+  std::atomic<uint64_t> liveliness_changes{0};  // reader: writers lost liveliness; writer: liveliness lost
+  std::atomic<int> matched{0};
+};
+
+namespace detail {
+bool WaitMatched(std::mutex& m, std::condition_variable& cv, const std::atomic<int>& matched, int count,
+                 std::chrono::milliseconds timeout);
+void LogEvent(const std::string& topic, const std::string& what);
+}  // namespace detail
+
+template <class PST>
+class Writer : private eprosima::fastdds::dds::DataWriterListener {
+ public:
+  using Msg = typename PST::type;
+
+  /// Throws DdsError if the topic or writer cannot be created (e.g. unknown profile).
+  Writer(Participant& participant, const std::string& topic, const std::string& qos_profile)
+      : participant_(participant), topic_name_(topic) {
+    auto* t = participant.GetTopic(topic, eprosima::fastdds::dds::TypeSupport(new PST()));
+    writer_ = participant.publisher()->create_datawriter_with_profile(t, qos_profile, this);
+    if (writer_ == nullptr) {
+      throw DdsError("cannot create writer on '" + topic + "' with QoS profile '" + qos_profile + "'");
+    }
+  }
+  ~Writer() override {
+    if (writer_ != nullptr) participant_.publisher()->delete_datawriter(writer_);
+  }
+  Writer(const Writer&) = delete;
+  Writer& operator=(const Writer&) = delete;
+
+  /// Sets header().seq to this writer's next sequence number and publishes. Returns false on failure.
+  bool Write(Msg& msg) {
+    msg.header().seq(seq_++);
+    const bool ok = writer_->write(&msg);
+    if (ok) counters_.samples++;
+    return ok;
+  }
+
+  /// Publishes without touching the header (replay, tests).
+  bool WriteRaw(Msg& msg) { return writer_->write(&msg); }
+
+  /// Waits until at least `count` readers are matched. Returns false on timeout.
+  bool WaitForMatched(int count, std::chrono::milliseconds timeout) {
+    return detail::WaitMatched(mutex_, cv_, counters_.matched, count, timeout);
+  }
+
+  void AssertLiveliness() { writer_->assert_liveliness(); }
+  const EndpointCounters& counters() const { return counters_; }
+  eprosima::fastdds::dds::DataWriter* get() const { return writer_; }
+  const std::string& topic() const { return topic_name_; }
+
+ private:
+  void on_publication_matched(eprosima::fastdds::dds::DataWriter*,
+                              const eprosima::fastdds::dds::PublicationMatchedStatus& status) override {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      counters_.matched = status.current_count;
+    }
+    cv_.notify_all();
+  }
+  void on_offered_deadline_missed(eprosima::fastdds::dds::DataWriter*,
+                                  const eprosima::fastdds::dds::OfferedDeadlineMissedStatus&) override {
+    counters_.deadline_misses++;
+  }
+  void on_offered_incompatible_qos(eprosima::fastdds::dds::DataWriter*,
+                                   const eprosima::fastdds::dds::OfferedIncompatibleQosStatus& status) override {
+    counters_.incompatible_qos++;
+    detail::LogEvent(topic_name_, "writer: incompatible QoS offered (policy id " +
+                                      std::to_string(status.last_policy_id) + ")");
+  }
+  void on_liveliness_lost(eprosima::fastdds::dds::DataWriter*,
+                          const eprosima::fastdds::dds::LivelinessLostStatus&) override {
+    counters_.liveliness_changes++;
+  }
+
+  Participant& participant_;
+  std::string topic_name_;
+  eprosima::fastdds::dds::DataWriter* writer_ = nullptr;
+  uint64_t seq_ = 0;
+  EndpointCounters counters_;
+  std::mutex mutex_;
+  std::condition_variable cv_;
+};
+
+/// Meta data kept with a received sample.
+struct ReceiveInfo {
+  std::chrono::steady_clock::time_point received;  // local reception time
+  int64_t source_timestamp_ns = 0;                 // DDS source timestamp
+};
+
+template <class PST>
+class Reader : private eprosima::fastdds::dds::DataReaderListener {
+ public:
+  using Msg = typename PST::type;
+  /// Optional check run on each sample in the listener (e.g. finiteness); false: counted as bad and dropped.
+  using Validator = std::function<bool(const Msg&)>;
+
+  /// `fifo_capacity`: received samples kept for Pop() (oldest dropped and counted beyond it).
+  Reader(Participant& participant, const std::string& topic, const std::string& qos_profile,
+         size_t fifo_capacity = 64, Validator validator = nullptr)
+      : participant_(participant), topic_name_(topic), capacity_(fifo_capacity), validator_(std::move(validator)) {
+    auto* t = participant.GetTopic(topic, eprosima::fastdds::dds::TypeSupport(new PST()));
+    reader_ = participant.subscriber()->create_datareader_with_profile(t, qos_profile, this);
+    if (reader_ == nullptr) {
+      throw DdsError("cannot create reader on '" + topic + "' with QoS profile '" + qos_profile + "'");
+    }
+  }
+  ~Reader() override {
+    if (reader_ != nullptr) {
+      reader_->set_listener(nullptr);
+      participant_.subscriber()->delete_datareader(reader_);
+    }
+  }
+  Reader(const Reader&) = delete;
+  Reader& operator=(const Reader&) = delete;
+
+  /// The newest valid sample, if any.
+  bool Latest(Msg& out, ReceiveInfo* info = nullptr) const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!latest_) return false;
+    out = *latest_;
+    if (info != nullptr) *info = latest_info_;
+    return true;
+  }
+
+  /// Removes and returns the oldest queued sample.
+  bool Pop(Msg& out, ReceiveInfo* info = nullptr) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (fifo_.empty()) return false;
+    out = std::move(fifo_.front().first);
+    if (info != nullptr) *info = fifo_.front().second;
+    fifo_.pop_front();
+    return true;
+  }
+
+  /// Waits up to `timeout` for a queued sample and pops it.
+  bool PopWait(Msg& out, std::chrono::milliseconds timeout, ReceiveInfo* info = nullptr) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    if (!cv_.wait_for(lock, timeout, [&] { return !fifo_.empty() || interrupted_; })) return false;
+    if (fifo_.empty()) return false;
+    out = std::move(fifo_.front().first);
+    if (info != nullptr) *info = fifo_.front().second;
+    fifo_.pop_front();
+    return true;
+  }
+
+  /// Pops queued samples until one satisfies `pred` (older ones are discarded) or `timeout` passes.
+  template <class Pred>
+  bool PopUntil(Msg& out, Pred pred, std::chrono::milliseconds timeout) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    std::unique_lock<std::mutex> lock(mutex_);
+    for (;;) {
+      while (!fifo_.empty()) {
+        bool match = pred(fifo_.front().first);
+        if (match) {
+          out = std::move(fifo_.front().first);
+          fifo_.pop_front();
+          return true;
+        }
+        fifo_.pop_front();
+      }
+      if (interrupted_) return false;
+      if (cv_.wait_until(lock, deadline) == std::cv_status::timeout && fifo_.empty()) return false;
+    }
+  }
+
+  size_t Queued() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return fifo_.size();
+  }
+
+  /// Wakes every waiter (shutdown).
+  void Interrupt() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      interrupted_ = true;
+    }
+    cv_.notify_all();
+  }
+
+  bool WaitForMatched(int count, std::chrono::milliseconds timeout) {
+    return detail::WaitMatched(match_mutex_, match_cv_, counters_.matched, count, timeout);
+  }
+
+  const EndpointCounters& counters() const { return counters_; }
+  eprosima::fastdds::dds::DataReader* get() const { return reader_; }
+  const std::string& topic() const { return topic_name_; }
+
+ private:
+  void on_data_available(eprosima::fastdds::dds::DataReader* reader) override {
+    eprosima::fastdds::dds::SampleInfo info;
+    // Bounded: a listener call never spins forever, whatever the history holds.
+    for (int taken = 0; taken < 4096; ++taken) {
+      eprosima::fastrtps::types::ReturnCode_t rc;
+      try {
+        rc = reader->take_next_sample(&scratch_, &info);
+      } catch (const eprosima::fastcdr::exception::Exception&) {
+        counters_.bad_samples++;
+        continue;
+      }
+      if (rc != eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK) break;
+      if (!info.valid_data) continue;
+      if (validator_ && !validator_(scratch_)) {
+        counters_.bad_samples++;
+        continue;
+      }
+      counters_.samples++;
+      ReceiveInfo ri;
+      ri.received = std::chrono::steady_clock::now();
+      ri.source_timestamp_ns = info.source_timestamp.to_ns();
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        latest_ = scratch_;
+        latest_info_ = ri;
+        if (capacity_ > 0) {
+          if (fifo_.size() >= capacity_) {
+            fifo_.pop_front();
+            counters_.dropped_samples++;
+          }
+          fifo_.emplace_back(scratch_, ri);
+        }
+      }
+      cv_.notify_all();
+    }
+  }
+  void on_subscription_matched(eprosima::fastdds::dds::DataReader*,
+                               const eprosima::fastdds::dds::SubscriptionMatchedStatus& status) override {
+    {
+      std::lock_guard<std::mutex> lock(match_mutex_);
+      counters_.matched = status.current_count;
+    }
+    match_cv_.notify_all();
+  }
+  void on_requested_deadline_missed(eprosima::fastdds::dds::DataReader*,
+                                    const eprosima::fastdds::dds::RequestedDeadlineMissedStatus&) override {
+    counters_.deadline_misses++;
+  }
+  void on_requested_incompatible_qos(eprosima::fastdds::dds::DataReader*,
+                                     const eprosima::fastdds::dds::RequestedIncompatibleQosStatus& status) override {
+    counters_.incompatible_qos++;
+    detail::LogEvent(topic_name_, "reader: incompatible QoS requested (policy id " +
+                                      std::to_string(status.last_policy_id) + ")");
+  }
+  void on_sample_lost(eprosima::fastdds::dds::DataReader*,
+                      const eprosima::fastdds::dds::SampleLostStatus& status) override {
+    counters_.lost_samples = status.total_count;
+  }
+  void on_liveliness_changed(eprosima::fastdds::dds::DataReader*,
+                             const eprosima::fastdds::dds::LivelinessChangedStatus& status) override {
+    if (status.not_alive_count_change > 0) counters_.liveliness_changes++;
+  }
+
+  Participant& participant_;
+  std::string topic_name_;
+  size_t capacity_;
+  Validator validator_;
+  eprosima::fastdds::dds::DataReader* reader_ = nullptr;
+  Msg scratch_;  // listener thread only
+  mutable std::mutex mutex_;
+  std::condition_variable cv_;
+  std::optional<Msg> latest_;
+  ReceiveInfo latest_info_;
+  std::deque<std::pair<Msg, ReceiveInfo>> fifo_;
+  bool interrupted_ = false;
+  EndpointCounters counters_;
+  std::mutex match_mutex_;
+  std::condition_variable match_cv_;
+};
+
+}  // namespace hfv::dds

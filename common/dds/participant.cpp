@@ -1,0 +1,109 @@
+#include "dds/participant.hpp"
+
+#include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+
+#include <cstdlib>
+#include <fstream>
+#include <set>
+
+#include "dds/topics.hpp"
+
+namespace hfv::dds {
+
+namespace fdds = eprosima::fastdds::dds;
+using eprosima::fastrtps::types::ReturnCode_t;
+
+const char* QosClassName(QosClass c) {
+  switch (c) {
+    case QosClass::kSensor: return "sensor";
+    case QosClass::kCommand: return "command";
+    case QosClass::kState: return "state";
+    case QosClass::kStatus: return "status";
+  }
+  return "status";
+}
+
+std::string QosProfileName(const std::string& clock_mode, QosClass c) {
+  return clock_mode + "." + QosClassName(c);
+}
+
+std::string DefaultProfilesFile() {
+  if (const char* env = std::getenv("HFV_DDS_PROFILES"); env != nullptr && *env != '\0') return env;
+  return std::string(HFV_SOURCE_DIR) + "/configs/dds/hfv_profiles.xml";
+}
+
+void LoadProfiles(const std::string& file) {
+  static std::mutex mutex;
+  static std::set<std::string> loaded;
+  std::lock_guard<std::mutex> lock(mutex);
+  if (loaded.count(file) != 0) return;
+  if (!std::ifstream(file).good()) {
+    throw DdsError("DDS profiles file '" + file + "' cannot be read");
+  }
+  if (fdds::DomainParticipantFactory::get_instance()->load_XML_profiles_file(file) != ReturnCode_t::RETCODE_OK) {
+    throw DdsError("DDS profiles file '" + file + "' is not a valid Fast DDS XML profiles file");
+  }
+  loaded.insert(file);
+}
+
+Participant::Participant(const ParticipantOptions& options) : options_(options) {
+  if (options_.clock_mode != "lockstep" && options_.clock_mode != "realtime") {
+    throw DdsError("clock mode '" + options_.clock_mode + "': expected lockstep or realtime");
+  }
+  if (options_.domain_id < 0 || options_.domain_id > 232) {
+    throw DdsError("DDS domain id " + std::to_string(options_.domain_id) + ": expected 0..232");
+  }
+  if (options_.profiles_file.empty()) options_.profiles_file = DefaultProfilesFile();
+  LoadProfiles(options_.profiles_file);
+
+  auto* factory = fdds::DomainParticipantFactory::get_instance();
+  fdds::DomainParticipantQos qos;
+  if (factory->get_participant_qos_from_profile(options_.participant_profile, qos) != ReturnCode_t::RETCODE_OK) {
+    throw DdsError("participant profile '" + options_.participant_profile + "' not found in '" +
+                   options_.profiles_file + "'");
+  }
+  // Never build a participant from a default-constructed QoS: it ignores the XML and binds every interface.
+  if (qos.transport().use_builtin_transports) {
+    throw DdsError("participant profile '" + options_.participant_profile +
+                   "' enables Fast DDS's builtin transports; hfv requires the loopback-only profile (MISSION §8)");
+  }
+  qos.name(options_.name);
+  participant_ = factory->create_participant(options_.domain_id, qos);
+  if (participant_ == nullptr) {
+    throw DdsError("cannot create DDS participant on domain " + std::to_string(options_.domain_id));
+  }
+  publisher_ = participant_->create_publisher(fdds::PUBLISHER_QOS_DEFAULT);
+  subscriber_ = participant_->create_subscriber(fdds::SUBSCRIBER_QOS_DEFAULT);
+  if (publisher_ == nullptr || subscriber_ == nullptr) {
+    factory->delete_participant(participant_);
+    throw DdsError("cannot create publisher/subscriber");
+  }
+}
+
+Participant::~Participant() {
+  if (participant_ == nullptr) return;
+  participant_->delete_contained_entities();
+  fdds::DomainParticipantFactory::get_instance()->delete_participant(participant_);
+}
+
+fdds::Topic* Participant::GetTopic(const std::string& name, fdds::TypeSupport type) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto it = topics_.find(name);
+  if (it != topics_.end()) {
+    if (it->second->get_type_name() != type.get_type_name()) {
+      throw DdsError("topic '" + name + "' already exists with type " + it->second->get_type_name() + ", not " +
+                     type.get_type_name());
+    }
+    return it->second;
+  }
+  if (participant_->find_type(type.get_type_name()).empty() &&
+      type.register_type(participant_) != ReturnCode_t::RETCODE_OK) {
+    throw DdsError("cannot register type " + type.get_type_name());
+  }
+  fdds::Topic* topic = participant_->create_topic(name, type.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
+  if (topic == nullptr) throw DdsError("cannot create topic '" + name + "'");
+  topics_[name] = topic;
+  return topic;
+}
+
+}  // namespace hfv::dds

@@ -1,0 +1,72 @@
+// Fast DDS participant of an hfv process, made only from the loopback-only profile (MISSION §8).
+//
+// The profiles file (configs/dds/hfv_profiles.xml by default) is loaded explicitly before the participant is
+// created; if it cannot be loaded, or the named participant profile is missing, construction throws rather
+// than fall back to Fast DDS's built-in defaults (which bind every interface).
+#pragma once
+
+#include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/publisher/Publisher.hpp>
+#include <fastdds/dds/subscriber/Subscriber.hpp>
+#include <fastdds/dds/topic/Topic.hpp>
+#include <fastdds/dds/topic/TypeSupport.hpp>
+
+#include <map>
+#include <mutex>
+#include <stdexcept>
+#include <string>
+
+namespace hfv::dds {
+
+class DdsError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct ParticipantOptions {
+  int domain_id = 0;
+  /// Fast DDS XML profiles file; empty: DefaultProfilesFile().
+  std::string profiles_file;
+  std::string participant_profile = "hfv_participant";
+  /// Participant name seen in discovery (e.g. "hfv-sim").
+  std::string name = "hfv";
+  /// "lockstep" or "realtime": selects the QoS profile set.
+  std::string clock_mode = "lockstep";
+};
+
+/// $HFV_DDS_PROFILES if set, else configs/dds/hfv_profiles.xml of the source tree this was built from.
+std::string DefaultProfilesFile();
+
+/// Loads the profiles file into the participant factory (once per file per process). Throws DdsError.
+void LoadProfiles(const std::string& file);
+
+/// Owns a DomainParticipant, one Publisher and one Subscriber, and the topics created through it.
+/// Not copyable. Destroying it deletes every entity it contains (writers and readers must be gone first).
+class Participant {
+ public:
+  explicit Participant(const ParticipantOptions& options);
+  ~Participant();
+  Participant(const Participant&) = delete;
+  Participant& operator=(const Participant&) = delete;
+
+  eprosima::fastdds::dds::DomainParticipant* get() const { return participant_; }
+  eprosima::fastdds::dds::Publisher* publisher() const { return publisher_; }
+  eprosima::fastdds::dds::Subscriber* subscriber() const { return subscriber_; }
+  const ParticipantOptions& options() const { return options_; }
+
+  /// The topic `name` of the given type, created on first use (registers the type). Throws DdsError.
+  eprosima::fastdds::dds::Topic* GetTopic(const std::string& name, eprosima::fastdds::dds::TypeSupport type);
+
+  /// Profile name for a QoS class in this participant's clock mode.
+  std::string Profile(const char* qos_class) const { return options_.clock_mode + "." + qos_class; }
+
+ private:
+  ParticipantOptions options_;
+  eprosima::fastdds::dds::DomainParticipant* participant_ = nullptr;
+  eprosima::fastdds::dds::Publisher* publisher_ = nullptr;
+  eprosima::fastdds::dds::Subscriber* subscriber_ = nullptr;
+  std::mutex mutex_;
+  std::map<std::string, eprosima::fastdds::dds::Topic*> topics_;
+};
+
+}  // namespace hfv::dds

@@ -1,0 +1,330 @@
+// DDS layer integration test (label `integration`, run inside `unshare -n` by netns_run.sh):
+// 1. two processes exchange every wire type and the received sample equals the sent one;
+// 2. a participant made by our helper announces only loopback or shared-memory locators.
+#include <fastdds/dds/domain/DomainParticipantListener.hpp>
+#include <fastrtps/utils/IPLocator.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <hfv/msg/hfvPubSubTypes.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstring>
+#include <iostream>
+#include <memory>
+#include <random>
+#include <thread>
+#include <vector>
+
+#include "dds/endpoint.hpp"
+#include "dds/header.hpp"
+#include "dds/participant.hpp"
+
+namespace {
+
+using namespace std::chrono_literals;
+namespace msg = hfv::msg;
+using hfv::dds::Participant;
+using hfv::dds::ParticipantOptions;
+
+int g_domain = 11;
+std::string g_self;
+
+// ---- random content for every member of every wire type ----
+struct Rng {
+  std::mt19937_64 gen{12345};
+  void Fill(double& x) { x = std::uniform_real_distribution<double>(-1e3, 1e3)(gen); }
+  void Fill(int64_t& x) { x = static_cast<int64_t>(gen()); }
+  void Fill(uint64_t& x) { x = gen(); }
+  void Fill(int32_t& x) { x = static_cast<int32_t>(gen()); }
+  void Fill(uint32_t& x) { x = static_cast<uint32_t>(gen()); }
+  void Fill(bool& x) { x = (gen() & 1) != 0; }
+  void Fill(char& x) { x = static_cast<char>('a' + gen() % 26); }
+  void Fill(uint8_t& x) { x = static_cast<uint8_t>(gen()); }
+  template <class T, size_t N>
+  void Fill(std::array<T, N>& a) {
+    for (auto& x : a) Fill(x);
+  }
+  void Fill(msg::MsgHeader& h) {
+    Fill(h.stamp_ns());
+    Fill(h.tick());
+    Fill(h.seq());
+    h.frame_id().fill('\0');
+    for (size_t i = 0; i < 5; ++i) Fill(h.frame_id()[i]);
+  }
+  void Fill(msg::WrenchSample& w) {
+    Fill(w.force_n());
+    Fill(w.torque_nm());
+  }
+  void Fill(msg::SpotTarget& s) {
+    Fill(s.spot_id()); Fill(s.s_d_px()); Fill(s.depth_m()); Fill(s.normal_C()); Fill(s.position_C_m());
+    Fill(s.valid()); Fill(s.visible()); Fill(s.latched()); Fill(s.latched_tick());
+  }
+  void Fill(msg::Clock& m) { Fill(m.header()); Fill(m.mode()); Fill(m.sim_time_ns()); Fill(m.steps_per_tick()); Fill(m.physics_step_s()); }
+  void Fill(msg::JointState& m) { Fill(m.header()); Fill(m.position()); Fill(m.velocity()); Fill(m.effort()); }
+  void Fill(msg::JointCommand& m) { Fill(m.header()); Fill(m.position()); Fill(m.hold()); }
+  void Fill(msg::CartesianPose& m) { Fill(m.header()); Fill(m.position_m()); Fill(m.orientation_xyzw()); Fill(m.valid()); }
+  void Fill(msg::RawWrench& m) {
+    Fill(m.header()); Fill(m.first_sample_ns()); Fill(m.sample_period_s()); Fill(m.count()); Fill(m.samples());
+  }
+  void Fill(msg::FilteredWrench& m) {
+    Fill(m.header()); Fill(m.force_n()); Fill(m.torque_nm()); Fill(m.bias_force_n()); Fill(m.health_flags());
+    Fill(m.healthy()); Fill(m.in_contact()); Fill(m.samples());
+  }
+  void Fill(msg::CameraImage& m) {
+    Fill(m.header()); Fill(m.width()); Fill(m.height()); Fill(m.step()); Fill(m.encoding()); Fill(m.data());
+  }
+  void Fill(msg::Features& m) {
+    Fill(m.header()); Fill(m.s_px()); Fill(m.depth_m()); Fill(m.depth_source()); Fill(m.valid());
+    Fill(m.ordering_confident()); Fill(m.points_found()); Fill(m.residual_px()); Fill(m.quality()); Fill(m.from_oracle());
+  }
+  void Fill(msg::SpotTargets& m) { Fill(m.header()); Fill(m.count()); Fill(m.spots()); }
+  void Fill(msg::ControlStatus& m) {
+    Fill(m.header()); Fill(m.mode()); Fill(m.target_spot()); Fill(m.servo_error_px_rms()); Fill(m.image_error_px_rms());
+    Fill(m.force_error_n()); Fill(m.force_n()); Fill(m.position_error_m()); Fill(m.rotation_error_rad());
+    Fill(m.in_contact()); Fill(m.saturated()); Fill(m.converged()); Fill(m.holding()); Fill(m.hold_reason());
+  }
+  void Fill(msg::IkStatus& m) {
+    Fill(m.header()); Fill(m.converged()); Fill(m.residual_position_m()); Fill(m.residual_rotation_rad());
+    Fill(m.iterations()); Fill(m.limited()); Fill(m.holding()); Fill(m.hold_reason());
+  }
+  void Fill(msg::Directive& m) { Fill(m.header()); Fill(m.mode()); Fill(m.target_spot()); Fill(m.jaw_rad()); }
+  void Fill(msg::TaskState& m) {
+    Fill(m.header()); Fill(m.phase()); Fill(m.current_spot()); Fill(m.spot_count()); Fill(m.spots());
+    Fill(m.attempts()); Fill(m.done_count()); Fill(m.failed_count());
+  }
+  void Fill(msg::LandmarkColours& m) { Fill(m.header()); Fill(m.spot_count()); Fill(m.spots()); }
+  void Fill(msg::GroundTruth& m) {
+    Fill(m.header()); Fill(m.X_WT_position_m()); Fill(m.X_WT_orientation_xyzw()); Fill(m.ee_landmarks_C_m());
+    Fill(m.ee_landmarks_image_px()); Fill(m.penetration_m()); Fill(m.normal_force_n()); Fill(m.peak_normal_force_n());
+    Fill(m.min_normal_force_n());
+  }
+  void Fill(msg::Heartbeat& m) {
+    Fill(m.header()); m.service().fill('\0'); m.service()[0] = 's'; Fill(m.pid()); Fill(m.state());
+    Fill(m.hold_reason()); Fill(m.ticks()); Fill(m.bad_samples()); Fill(m.deadline_misses()); Fill(m.rejected_commands());
+  }
+};
+
+template <class PST>
+std::string Name() {
+  PST t;
+  std::string n = t.getName();
+  return n.substr(n.rfind(':') + 1);
+}
+
+template <class PST>
+const char* ProfileFor() {
+  return std::is_same_v<PST, msg::CameraImagePubSubType> ? "lockstep.sensor" : "lockstep.status";
+}
+
+// ---- the echo process ----
+struct EchoBase {
+  virtual ~EchoBase() = default;
+  virtual void Pump() = 0;
+};
+template <class PST>
+struct Echo : EchoBase {
+  Echo(Participant& p)
+      : reader(p, "test/in/" + Name<PST>(), ProfileFor<PST>(), 8), writer(p, "test/out/" + Name<PST>(), ProfileFor<PST>()) {}
+  void Pump() override {
+    typename PST::type m;
+    while (reader.Pop(m)) writer.WriteRaw(m);
+  }
+  hfv::dds::Reader<PST> reader;
+  hfv::dds::Writer<PST> writer;
+};
+
+template <class... PST>
+std::vector<std::unique_ptr<EchoBase>> MakeEchoes(Participant& p) {
+  std::vector<std::unique_ptr<EchoBase>> v;
+  (v.push_back(std::make_unique<Echo<PST>>(p)), ...);
+  return v;
+}
+
+#define HFV_ALL_TOPIC_TYPES                                                                                   \
+  msg::ClockPubSubType, msg::JointStatePubSubType, msg::JointCommandPubSubType, msg::CartesianPosePubSubType, \
+      msg::RawWrenchPubSubType, msg::FilteredWrenchPubSubType, msg::CameraImagePubSubType,                    \
+      msg::FeaturesPubSubType, msg::SpotTargetsPubSubType, msg::ControlStatusPubSubType,                      \
+      msg::IkStatusPubSubType, msg::DirectivePubSubType, msg::TaskStatePubSubType,                            \
+      msg::LandmarkColoursPubSubType, msg::GroundTruthPubSubType, msg::HeartbeatPubSubType
+
+std::atomic<bool> g_stop{false};
+
+int RunEcho() {
+  signal(SIGTERM, [](int) { g_stop = true; });
+  ParticipantOptions o;
+  o.domain_id = g_domain;
+  o.name = "hfv-test-echo";
+  Participant p(o);
+  auto echoes = MakeEchoes<HFV_ALL_TOPIC_TYPES>(p);
+  const auto until = std::chrono::steady_clock::now() + 120s;  // never outlive a broken parent for long
+  while (!g_stop && std::chrono::steady_clock::now() < until && getppid() != 1) {
+    for (auto& e : echoes) e->Pump();
+    std::this_thread::sleep_for(1ms);
+  }
+  return 0;
+}
+
+// ---- the test process ----
+class Child {
+ public:
+  explicit Child(std::vector<std::string> args) {
+    pid_ = fork();
+    if (pid_ == 0) {
+      setpgid(0, 0);
+      prctl(PR_SET_PDEATHSIG, SIGKILL);
+      std::vector<char*> argv;
+      argv.push_back(const_cast<char*>(g_self.c_str()));
+      for (auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+      argv.push_back(nullptr);
+      execv(g_self.c_str(), argv.data());
+      _exit(127);
+    }
+    setpgid(pid_, pid_);
+  }
+  ~Child() {
+    if (pid_ <= 0) return;
+    kill(-pid_, SIGTERM);
+    int status = 0;
+    for (int i = 0; i < 200; ++i) {
+      if (waitpid(pid_, &status, WNOHANG) == pid_) return;
+      std::this_thread::sleep_for(10ms);
+    }
+    kill(-pid_, SIGKILL);
+    waitpid(pid_, &status, 0);
+  }
+  pid_t pid() const { return pid_; }
+
+ private:
+  pid_t pid_ = -1;
+};
+
+template <class PST>
+void RoundTrip(Participant& p, Rng& rng) {
+  SCOPED_TRACE(Name<PST>());
+  hfv::dds::Writer<PST> writer(p, "test/in/" + Name<PST>(), ProfileFor<PST>());
+  hfv::dds::Reader<PST> reader(p, "test/out/" + Name<PST>(), ProfileFor<PST>(), 8);
+  ASSERT_TRUE(writer.WaitForMatched(1, 20s)) << "echo reader not matched";
+  ASSERT_TRUE(reader.WaitForMatched(1, 20s)) << "echo writer not matched";
+  auto sent = std::make_unique<typename PST::type>();
+  rng.Fill(*sent);
+  // A writer learns of the echo's reader before that reader may have learnt of the writer, and a VOLATILE
+  // reader ignores what was written before it matched: resend the same sample until the echo comes back.
+  auto got = std::make_unique<typename PST::type>();
+  bool echoed = false;
+  for (int attempt = 0; attempt < 100 && !echoed; ++attempt) {
+    ASSERT_TRUE(writer.WriteRaw(*sent));
+    echoed = reader.PopWait(*got, 200ms);
+  }
+  ASSERT_TRUE(echoed) << "no echo within 20 s";
+  EXPECT_TRUE(*got == *sent) << "received sample differs from the sent one";
+  EXPECT_EQ(reader.counters().bad_samples.load(), 0u);
+}
+
+template <class... PST>
+void RoundTripAll(Participant& p, Rng& rng) {
+  (RoundTrip<PST>(p, rng), ...);
+}
+
+TEST(DdsRoundTrip, EveryWireTypeCrossesProcessesUnchanged) {
+  Child echo({"--echo", "--domain", std::to_string(g_domain)});
+  ASSERT_GT(echo.pid(), 0);
+  ParticipantOptions o;
+  o.domain_id = g_domain;
+  o.name = "hfv-test-roundtrip";
+  Participant p(o);
+  Rng rng;
+  RoundTripAll<HFV_ALL_TOPIC_TYPES>(p, rng);
+}
+
+// Collects the locators that other participants announce in discovery.
+class Observer : public eprosima::fastdds::dds::DomainParticipantListener {
+ public:
+  void on_participant_discovery(eprosima::fastdds::dds::DomainParticipant*,
+                                eprosima::fastrtps::rtps::ParticipantDiscoveryInfo&& info) override {
+    if (info.status != eprosima::fastrtps::rtps::ParticipantDiscoveryInfo::DISCOVERED_PARTICIPANT) return;
+    if (info.info.m_participantName.to_string() != "hfv-locator-probe") return;
+    std::lock_guard<std::mutex> lock(mutex);
+    for (const auto& l : info.info.metatraffic_locators.unicast) unicast.push_back(l);
+    for (const auto& l : info.info.default_locators.unicast) unicast.push_back(l);
+    for (const auto& l : info.info.metatraffic_locators.multicast) multicast.push_back(l);
+    for (const auto& l : info.info.default_locators.multicast) multicast.push_back(l);
+    found = true;
+    cv.notify_all();
+  }
+  std::mutex mutex;
+  std::condition_variable cv;
+  bool found = false;
+  std::vector<eprosima::fastrtps::rtps::Locator_t> unicast, multicast;
+};
+
+TEST(DdsParticipant, AnnouncesOnlyLoopbackOrSharedMemoryLocators) {
+  using eprosima::fastrtps::rtps::IPLocator;
+  ParticipantOptions probe_options;
+  probe_options.domain_id = g_domain + 1;
+  probe_options.name = "hfv-locator-probe";
+  Participant probe(probe_options);
+
+  // The observer is made the same way, then given a listener.
+  ParticipantOptions obs_options = probe_options;
+  obs_options.name = "hfv-locator-observer";
+  Observer observer;
+  Participant obs(obs_options);
+  obs.get()->set_listener(&observer);
+  // The probe re-announces itself every leaseAnnouncement period (1 s); wait for one.
+  {
+    std::unique_lock<std::mutex> lock(observer.mutex);
+    ASSERT_TRUE(observer.cv.wait_for(lock, 20s, [&] { return observer.found; })) << "probe not discovered";
+  }
+  obs.get()->set_listener(nullptr);
+  std::lock_guard<std::mutex> lock(observer.mutex);
+  EXPECT_FALSE(observer.unicast.empty());
+  EXPECT_TRUE(observer.multicast.empty()) << "multicast locators announced: " << observer.multicast.size();
+  for (const auto& l : observer.unicast) {
+    std::ostringstream s;
+    s << l;
+    SCOPED_TRACE(s.str());
+    std::cout << "announced locator: " << s.str() << "\n";
+    if (l.kind == LOCATOR_KIND_SHM) continue;
+    ASSERT_EQ(l.kind, LOCATOR_KIND_UDPv4) << "unexpected locator kind";
+    EXPECT_EQ(IPLocator::toIPv4string(l), "127.0.0.1");
+  }
+  // And the participant's own QoS says the same: no builtin transports.
+  EXPECT_FALSE(probe.get()->get_qos().transport().use_builtin_transports);
+}
+
+TEST(DdsParticipant, MissingProfilesFileIsAClearError) {
+  ParticipantOptions o;
+  o.domain_id = g_domain + 2;
+  o.profiles_file = "/nonexistent/hfv_profiles.xml";
+  try {
+    Participant p(o);
+    FAIL() << "expected DdsError";
+  } catch (const hfv::dds::DdsError& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/hfv_profiles.xml"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  g_self = "/proc/self/exe";
+  char buf[4096];
+  ssize_t n = readlink("/proc/self/exe", buf, sizeof(buf) - 1);
+  if (n > 0) {
+    buf[n] = '\0';
+    g_self = buf;
+  }
+  bool echo = false;
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--echo") == 0) echo = true;
+    if (std::strcmp(argv[i], "--domain") == 0 && i + 1 < argc) g_domain = std::atoi(argv[++i]);
+  }
+  if (echo) return RunEcho();
+  ::testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}
