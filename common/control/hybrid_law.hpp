@@ -1,0 +1,153 @@
+// The external hybrid vision/force law of MISSION §3 (supervisor mode 1), eye-to-hand.
+//
+// Frames: R the RCM (PSM base), T the tool tip (z along the tool axis, out of the tip), C the camera (OpenCV
+// optical: z forward, x right, y down), S the force sensor frame at the tip (X_TS, identity by default). A twist
+// is (v, w) [m, rad per tick] of the frame's origin in the frame's axes (frames/frames.hpp).
+//
+// Per tick, with s, s_d the current and desired features (4 points, centred px), Z, Z_d their depths [m]:
+//   L      = interaction matrix (depth choice current / desired / mean; "desired" is (s_d, Z_d))
+//   d_S    = C_S (f_d - f_S)                     proportional force mode (the seed form)
+//          = (0, 0, z_i, 0, 0, 0)                integral force mode (z_i: HybridState::offset_m, see below)
+//   s*     = s_d - L Ad(X_CS) d_S                force coupling in sensor space (the same L as below)
+//   e      = s* - s
+//   xi_C   = -L^+ e                              tool twist at the camera origin, camera axes (eye-to-hand)
+//   xi_T   = Ad(X_TC) xi_C                       the same motion at the tip, tool axes
+//   step   = K_T xi_T (per tool axis, after the transform so that a rotation does not leak into translation)
+//          + Ad(X_TS) (0, 0, dz_i, 0, 0, 0)      integral mode only: this tick's increment of z_i, fed forward
+//   step   limited (StepLimits; the whole step is scaled), X_RT <- X_RT * exp(step); then IK.
+//
+// Why an integral force mode (the default). Along the tool axis, with penetration z, f = k z and a converged
+// IK, the proportional law gives z(n+1) = z(n) + K_z (C_z f_d - (1 + C_z k) z(n)): loop gain g = K_z (1 + C_z k),
+// stable for g < 2, no overshoot for g <= 1, and with a 33 ms tick and a filtered force a peak <= 1.2 f_d needs
+// g <= ~0.5. Its steady force (C_z k f_d + k delta) / (1 + C_z k) (delta: marker height error) reaches f_d +-5 %
+// only for C_z k of 20-40, i.e. a tiny K_z, over 200-2000 N/m. So in integral mode the force term is a state
+// z_i, the displacement of the force target beyond the visual target along the sensor z axis:
+//   kFree:     z_i = -approach_distance_m: the image law brings the tool to 3 mm short of the visual target.
+//   kApproach: entered when the servo error is below approach_start_servo_px; z_i grows by
+//              approach_speed_mps * tick_s per tick and the tool-axis step is capped at that, so the tool creeps
+//              at <= 2 mm/s through the visual target until it touches, whatever the height error.
+//   kContact:  entered when the filtered f_S,z exceeds contact_threshold (from kFree or kApproach); z_i is first
+//              re-anchored to the tool's current offset (no jump), then dz_i = integral_gain_m_per_n (f_d - f_S)_z
+//              per tick, |z_i| <= max_force_offset_m. Latched until HybridState::Reset().
+// Feeding dz_i forward makes the tool follow z_i exactly (a converged IK), while K_z only removes the tracking
+// error; the force loop is then a pure integrator of loop gain k_i k (0.04-0.4 over 200-2000 N/m): no overshoot
+// from the law itself, steady error zero whatever the height error.
+//
+// Orientation target (optional, per tick). The tool's tilt (rotation about tool x and y) is barely observable in
+// the image: at 0.1 m a 5 deg tilt of the 12 mm quartet moves its image by 0.1-0.3 px (MISSION §3), and in L it
+// is nearly collinear with lateral translation. When a desired tool-axis direction is given (e.g. the inward
+// skin normal), the tilt step is K_tilt times the rotation (about tool x, y) that aligns the tool z axis with it,
+// and the image law is solved in least squares for the remaining 4 tip-twist components (v_x, v_y, v_z, w_z)
+// given the full tilt correction: xi_free = -J_free^+ (e + J_tilt w_tilt), J = L Ad(X_CT) (so delta s = -J xi_T).
+// This keeps the translation consistent with the tilt actually commanded (overriding the tilt of a 6-component
+// solution would leave its tilt-compensating lateral motion in place) and keeps image noise out of the tilt. If
+// the target axis disagrees with the tilt implied by s_d, the residual stays visible in the servo error.
+//
+// Real-time safety: the constructor validates and may throw std::invalid_argument; Step() uses fixed-size Eigen
+// types, allocates nothing, never throws, and returns a status. On failure it outputs hold (zero step,
+// X_RT_next = X_RT) and leaves the state unchanged.
+#pragma once
+
+#include "camera/pinhole.hpp"
+#include "control/step_limits.hpp"
+#include "frames/frames.hpp"
+
+namespace hfv::control {
+
+enum class ForceMode {
+  kProportional,  // seed form: s* = s_d - L Ad(X_CS) C_S (f_d - f_S); C_S = 0 gives vision only
+  kIntegral,      // approach, contact detection, integral force action along the tool axis (default)
+};
+
+enum class ForcePhase { kFree, kApproach, kContact };
+
+const char* ToString(ForcePhase phase);
+
+/// Parameters of the hybrid law; plain struct (filled by the config library). Defaults: DefaultHybridParams().
+struct HybridParams {
+  frames::Vec6 gain_T = frames::Vec6::Zero();        // K_T per tool axis (vx vy vz wx wy wz) [per tick]
+  frames::Vec6 compliance_S = frames::Vec6::Zero();  // diag(C_S) [m/N x3, rad/(N m) x3], proportional mode
+  frames::Vec6 f_d_S = frames::Vec6::Zero();         // desired wrench of the tool on the skin, in S [N, N m]
+  frames::Pose X_TS = frames::Pose::Identity();      // sensor frame S in the tool frame T
+  ForceMode force_mode = ForceMode::kIntegral;
+  camera::DepthChoice depth_choice = camera::DepthChoice::kMean;
+  double pinv_damping = 0.0;                 // damping of the pseudo-inverses [px/m, px/rad]; 0 = plain
+  double tick_s = 0.0;                       // control period [s]
+  double approach_distance_m = 0.0;          // creep distance before the visual target [m]
+  double approach_speed_mps = 0.0;           // creep speed along the tool axis [m/s]
+  double approach_start_servo_px = 0.0;      // servo error RMS below which the creep starts [px]
+  double contact_threshold_ratio = 0.0;      // contact when f_S,z > max(ratio f_d,z, min threshold)
+  double contact_threshold_min_n = 0.0;      // [N]
+  double integral_gain_m_per_n = 0.0;        // k_i: z_i += k_i (f_d - f_S)_z per tick [m/N]
+  double max_force_offset_m = 0.0;           // bound on |z_i| [m]
+  double tilt_gain = 0.0;                    // K_tilt of the orientation target [per tick]
+  StepLimits limits;
+};
+
+/// Defaults (values and reasons in hybrid_law.cpp):
+///   K_T = 0.3 on every axis; C_S = diag(0, 0, 3e-4 m/N, 0, 0, 0); f_d = (0, 0, 0.5 N, 0, 0, 0);
+///   integral force mode, mean depth choice, plain pseudo-inverse; tick 0.033 s; approach 3 mm at 2 mm/s,
+///   starting below 1 px servo error; contact above 0.2 f_d (at least 0.05 N); k_i = 2e-4 m/N per tick;
+///   |z_i| <= 8 mm; K_tilt = 0.3; limits 1 mm, 0.02 rad per tick.
+HybridParams DefaultHybridParams();
+
+/// Throws std::invalid_argument naming the field, its value and the expected range.
+void ValidateHybridParams(const HybridParams& p);
+
+/// The law's state (integral force mode). Reset() at the start of each spot.
+struct HybridState {
+  ForcePhase phase = ForcePhase::kFree;
+  double offset_m = 0.0;  // z_i: force-target displacement beyond the visual target along S z [m]
+  bool contact = false;   // contact detected (latched)
+  void Reset() {
+    phase = ForcePhase::kFree;
+    offset_m = 0.0;
+    contact = false;
+  }
+};
+
+/// One tick's inputs. All features in centred px (camera::PinholeCamera::ProjectCentred), 4 points in the same
+/// order in s and s_d.
+struct HybridInput {
+  camera::Features s_px = camera::Features::Zero();    // current features
+  camera::Depths Z_m = camera::Depths::Ones();         // current depths (z in C) [m]
+  camera::Features s_d_px = camera::Features::Zero();  // desired features (tip on the spot)
+  camera::Depths Z_d_m = camera::Depths::Ones();       // desired depths [m]
+  frames::Vec6 f_S = frames::Vec6::Zero();  // filtered wrench of the tool on the skin, in S [N, N m] (f_z > 0 = push)
+  frames::Pose X_RT = frames::Pose::Identity();  // current tool pose in R
+  frames::Pose X_RC = frames::Pose::Identity();  // camera pose in R
+  bool use_axis_target = false;                  // apply the orientation target
+  frames::Vec3 axis_target_R = frames::Vec3::UnitZ();  // desired direction of the tool z axis in R (any length > 0)
+};
+
+/// One tick's outputs.
+struct HybridOutput {
+  camera::Features s_star_px = camera::Features::Zero();  // s*
+  double servo_error_rms_px = 0.0;  // sqrt(mean over the 4 points of |s*_i - s_i|^2) [px]
+  double image_error_rms_px = 0.0;  // sqrt(mean over the 4 points of |s_d,i - s_i|^2) [px]
+  double force_error_n = 0.0;       // (f_d - f_S)_z [N]
+  bool contact = false;             // integral mode: phase == kContact; proportional: f_S,z above the threshold
+  ForcePhase phase = ForcePhase::kFree;
+  double offset_m = 0.0;            // z_i after the tick (integral mode) or (C_S (f_d - f_S))_z (proportional)
+  double axis_error_rad = 0.0;      // angle between the tool z axis and the axis target (0 if none)
+  bool saturated = false;           // the step was scaled by the limits
+  double step_scale = 1.0;          // the scale applied (1 = none)
+  frames::Vec6 step_T = frames::Vec6::Zero();         // applied step (tip, tool axes) [m, rad]
+  frames::Pose X_RT_next = frames::Pose::Identity();  // new target pose of the tool in R
+};
+
+class HybridLaw {
+ public:
+  HybridLaw(const HybridParams& p, const camera::Intrinsics& intrinsics);  // validates; throws
+  const HybridParams& params() const { return p_; }
+  const camera::PinholeCamera& camera() const { return camera_; }
+
+  /// One tick: reads `in`, advances `state` (integral mode), writes `out`. Real-time safe.
+  LawStatus Step(const HybridInput& in, HybridState* state, HybridOutput* out) const;
+
+ private:
+  HybridParams p_;
+  camera::PinholeCamera camera_;
+};
+
+}  // namespace hfv::control
