@@ -1,0 +1,46 @@
+// The system config (hfv/config/system.proto): loading with its cross-field checks, and conversions of its
+// geometric fields to Eigen. Configure-time only (allocates, throws ConfigError).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include "config/config.hpp"
+#include "hfv/config/system.pb.h"
+
+namespace hfv::config {
+
+/// Cross-field checks of a System that the schema cannot express: joint limits ordered and holding the
+/// configured values, rotations orthonormal, f_d < f_warn < f_max, 4 landmark corners forming a quadrilateral
+/// without rotational or mirror symmetry, spots (at most 8) inside the skin and apart, marker height above the
+/// deepest expected penetration, loop-gain bounds of MISSION §3, clock and filter consistency.
+/// Precondition: the schema rules hold (ValidateAgainstSchema found nothing).
+void CheckSystem(const System& system, IssueList& issues);
+
+/// Loads and validates a system config file (schema rules, then CheckSystem). Throws ConfigError.
+System LoadSystemConfig(const std::string& path);
+
+/// Schema rules plus CheckSystem on a System built or modified in code (e.g. a test that changes the skin
+/// stiffness); throws ConfigError naming origin, without line numbers.
+void ValidateSystemOrThrow(const System& system, const std::string& origin);
+
+/// The pose as an isometry (quaternion normalised). Precondition: validated.
+Eigen::Isometry3d ToIsometry(const Pose& pose);
+
+/// X_WS_i for every spot in visiting order: origin at the spot centre on the skin (z = 0), z into the skin,
+/// x at tool_yaw_rad from x_W (see SpotLayout in system.proto).
+std::vector<Eigen::Isometry3d> SpotFrames(const SpotLayout& layout);
+
+/// The landmark corners in the plate frame P (z = 0 there), as 3-vectors [m].
+std::vector<Eigen::Vector3d> CornerPoints(const Landmarks& landmarks);
+
+/// Smallest, over the 23 non-identity orderings of the four corners, of the largest change of a pairwise
+/// distance [m]: 0 for a quadrilateral with any rotational or mirror symmetry (whose order is ambiguous).
+double QuadrilateralAsymmetry(const std::vector<Eigen::Vector3d>& corners);
+
+/// Smallest asymmetry accepted by CheckSystem [m]: 0.5 mm, 4 px at 0.1 m with f = 800 px.
+constexpr double kMinQuadrilateralAsymmetryM = 0.5e-3;
+
+}  // namespace hfv::config
