@@ -2,9 +2,17 @@
 # network namespace (MISSION §8, §10).
 set(HFV_NETNS ${CMAKE_CURRENT_SOURCE_DIR}/integration/netns_run.sh)
 
-add_executable(dds_roundtrip_test integration/dds_roundtrip_test.cpp)
-target_link_libraries(dds_roundtrip_test PRIVATE hfv_dds GTest::gtest)
-hfv_target_defaults(dds_roundtrip_test)
-add_test(NAME dds_roundtrip_test COMMAND ${HFV_NETNS} $<TARGET_FILE:dds_roundtrip_test> --domain 11
-         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-set_tests_properties(dds_roundtrip_test PROPERTIES LABELS integration TIMEOUT 180 RESOURCE_LOCK hfv_processes)
+# hfv_add_netns_test(<name> <domain id> SOURCES ... DEPS ...): a test binary run as
+# `netns_run.sh <binary> --domain <id>`, label integration, serialised with every other process test.
+function(hfv_add_netns_test name domain)
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest)
+  hfv_target_defaults(${name})
+  add_test(NAME ${name} COMMAND ${HFV_NETNS} $<TARGET_FILE:${name}> --domain ${domain}
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(${name} PROPERTIES LABELS integration TIMEOUT 180 RESOURCE_LOCK hfv_processes)
+endfunction()
+
+hfv_add_netns_test(dds_roundtrip_test 11 SOURCES integration/dds_roundtrip_test.cpp DEPS hfv_dds)
+hfv_add_netns_test(dds_malformed_test 12 SOURCES integration/dds_malformed_test.cpp DEPS hfv_dds)

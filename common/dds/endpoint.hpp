@@ -2,8 +2,11 @@
 //
 // - Entities are created from named QoS profiles ("<clock mode>.<class>", configs/dds/hfv_profiles.xml).
 // - Reader callbacks only store: every sample goes into a bounded FIFO and a latest-value slot; the owner's
-//   step reads them. Fast CDR exceptions thrown while taking a malformed sample are caught and counted
-//   (fastddsgen 2.3's deserialisers only catch NotEnoughMemoryException).
+//   step reads them.
+// - Malformed payloads: fastddsgen 2.3's deserialisers only catch NotEnoughMemoryException, and a change whose
+//   deserialiser throws stays at the head of the reader's history (every later take throws again). Types are
+//   therefore registered through detail::GuardedType, whose deserialiser catches every Fast CDR exception and
+//   reports failure, so Fast DDS drops that change; the failure is counted. take() is also guarded.
 // - Matching is awaited on matched status with a timeout, never with a fixed sleep.
 // - Incompatible QoS, deadline misses, lost samples and liveliness changes are counted, never silent.
 //
@@ -35,7 +38,7 @@ namespace hfv::dds {
 /// Event counters of one endpoint (read from any thread).
 struct EndpointCounters {
   std::atomic<uint64_t> samples{0};           // written or received
-  std::atomic<uint64_t> bad_samples{0};       // reader: malformed CDR caught on take, or rejected by a validator
+  std::atomic<uint64_t> bad_samples{0};       // reader: rejected by the validator (see Reader::BadSamples)
   std::atomic<uint64_t> lost_samples{0};      // reader: on_sample_lost
   std::atomic<uint64_t> dropped_samples{0};   // reader: FIFO overflow (oldest dropped)
   std::atomic<uint64_t> deadline_misses{0};
@@ -58,7 +61,7 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
   /// Throws DdsError if the topic or writer cannot be created (e.g. unknown profile).
   Writer(Participant& participant, const std::string& topic, const std::string& qos_profile)
       : participant_(participant), topic_name_(topic) {
-    auto* t = participant.GetTopic(topic, eprosima::fastdds::dds::TypeSupport(new PST()));
+    auto* t = participant.GetGuardedTopic<PST>(topic);
     writer_ = participant.publisher()->create_datawriter_with_profile(t, qos_profile, this);
     if (writer_ == nullptr) {
       throw DdsError("cannot create writer on '" + topic + "' with QoS profile '" + qos_profile + "'");
@@ -141,7 +144,8 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
   Reader(Participant& participant, const std::string& topic, const std::string& qos_profile,
          size_t fifo_capacity = 64, Validator validator = nullptr)
       : participant_(participant), topic_name_(topic), capacity_(fifo_capacity), validator_(std::move(validator)) {
-    auto* t = participant.GetTopic(topic, eprosima::fastdds::dds::TypeSupport(new PST()));
+    auto* t = participant.GetGuardedTopic<PST>(topic);
+    type_failures_ = &participant.DeserializeFailures(PST().getName());
     reader_ = participant.subscriber()->create_datareader_with_profile(t, qos_profile, this);
     if (reader_ == nullptr) {
       throw DdsError("cannot create reader on '" + topic + "' with QoS profile '" + qos_profile + "'");
@@ -225,6 +229,9 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
   }
 
   const EndpointCounters& counters() const { return counters_; }
+  /// Samples dropped as bad: rejected by the validator, plus the malformed payloads of this type that this
+  /// participant failed to deserialise (counted per type, across its readers).
+  uint64_t BadSamples() const { return counters_.bad_samples.load() + type_failures_->load(); }
   eprosima::fastdds::dds::DataReader* get() const { return reader_; }
   const std::string& topic() const { return topic_name_; }
 
@@ -296,6 +303,7 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
   std::string topic_name_;
   size_t capacity_;
   Validator validator_;
+  const std::atomic<uint64_t>* type_failures_ = nullptr;
   eprosima::fastdds::dds::DataReader* reader_ = nullptr;
   Msg scratch_;  // listener thread only
   mutable std::mutex mutex_;

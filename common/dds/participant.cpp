@@ -86,6 +86,13 @@ Participant::~Participant() {
   fdds::DomainParticipantFactory::get_instance()->delete_participant(participant_);
 }
 
+std::atomic<uint64_t>& Participant::DeserializeFailures(const std::string& type_name) {
+  std::lock_guard<std::mutex> lock(failures_mutex_);
+  auto& slot = failures_[type_name];
+  if (!slot) slot = std::make_unique<std::atomic<uint64_t>>(0);
+  return *slot;
+}
+
 fdds::Topic* Participant::GetTopic(const std::string& name, fdds::TypeSupport type) {
   std::lock_guard<std::mutex> lock(mutex_);
   auto it = topics_.find(name);

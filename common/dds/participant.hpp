@@ -11,7 +11,11 @@
 #include <fastdds/dds/topic/Topic.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
 
+#include <fastcdr/exceptions/Exception.h>
+
+#include <atomic>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <stdexcept>
 #include <string>
@@ -22,6 +26,30 @@ class DdsError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
 };
+
+namespace detail {
+/// The generated PubSubType with a deserialiser that never throws: a malformed payload (e.g. a boolean byte
+/// other than 0/1, which fastddsgen 2.3 code lets escape as BadParamException) is counted and reported as a
+/// failed deserialisation, so Fast DDS drops that change instead of keeping it at the head of the history.
+template <class PST>
+class GuardedType : public PST {
+ public:
+  explicit GuardedType(std::atomic<uint64_t>* failures) : failures_(failures) {}
+  bool deserialize(eprosima::fastrtps::rtps::SerializedPayload_t* payload, void* data) override {
+    bool ok = false;
+    try {
+      ok = PST::deserialize(payload, data);
+    } catch (const eprosima::fastcdr::exception::Exception&) {
+      ok = false;
+    }
+    if (!ok) (*failures_)++;
+    return ok;
+  }
+
+ private:
+  std::atomic<uint64_t>* failures_;
+};
+}  // namespace detail
 
 struct ParticipantOptions {
   int domain_id = 0;
@@ -57,6 +85,16 @@ class Participant {
   /// The topic `name` of the given type, created on first use (registers the type). Throws DdsError.
   eprosima::fastdds::dds::Topic* GetTopic(const std::string& name, eprosima::fastdds::dds::TypeSupport type);
 
+  /// The topic `name` of type PST, registering PST wrapped in detail::GuardedType (every hfv endpoint uses this).
+  template <class PST>
+  eprosima::fastdds::dds::Topic* GetGuardedTopic(const std::string& name) {
+    auto& failures = DeserializeFailures(PST().getName());
+    return GetTopic(name, eprosima::fastdds::dds::TypeSupport(new detail::GuardedType<PST>(&failures)));
+  }
+
+  /// Malformed payloads of the named type that this participant failed to deserialise.
+  std::atomic<uint64_t>& DeserializeFailures(const std::string& type_name);
+
   /// Profile name for a QoS class in this participant's clock mode.
   std::string Profile(const char* qos_class) const { return options_.clock_mode + "." + qos_class; }
 
@@ -67,6 +105,8 @@ class Participant {
   eprosima::fastdds::dds::Subscriber* subscriber_ = nullptr;
   std::mutex mutex_;
   std::map<std::string, eprosima::fastdds::dds::Topic*> topics_;
+  std::mutex failures_mutex_;
+  std::map<std::string, std::unique_ptr<std::atomic<uint64_t>>> failures_;
 };
 
 }  // namespace hfv::dds

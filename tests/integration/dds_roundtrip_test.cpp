@@ -222,7 +222,7 @@ void RoundTrip(Participant& p, Rng& rng) {
   }
   ASSERT_TRUE(echoed) << "no echo within 20 s";
   EXPECT_TRUE(*got == *sent) << "received sample differs from the sent one";
-  EXPECT_EQ(reader.counters().bad_samples.load(), 0u);
+  EXPECT_EQ(reader.BadSamples(), 0u);
 }
 
 template <class... PST>
