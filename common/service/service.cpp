@@ -1,0 +1,155 @@
+#include "service/service.hpp"
+
+#include <signal.h>
+
+#include <cstdlib>
+#include <iostream>
+#include <sstream>
+#include <stdexcept>
+#include <thread>
+
+#include "config/config.hpp"
+#include "config/system_config.hpp"
+
+namespace hfv::service {
+
+namespace {
+std::atomic<bool> g_stop{false};
+
+void OnSignal(int) { g_stop.store(true); }
+
+bool IsExtra(const std::vector<std::string>& extra_flags, const std::string& flag) {
+  for (const auto& f : extra_flags) {
+    if (f == flag) return true;
+  }
+  return false;
+}
+}  // namespace
+
+std::string Usage(const ServiceInfo& info, const std::vector<std::string>& extra_flags) {
+  std::ostringstream s;
+  s << info.name << ": " << info.summary << "\n\n"
+    << "usage: " << info.name << " --config FILE [--domain N] [--clock lockstep|realtime] [--profiles FILE]"
+    << " [--name NAME]";
+  for (const auto& f : extra_flags) s << " [" << f << " VALUE]";
+  s << "\n\n"
+    << "  --config FILE     system config (protobuf text, schema hfv.config.System), e.g. configs/default.pbtxt\n"
+    << "  --domain N        DDS domain id (default: the config's dds.domain_id)\n"
+    << "  --clock MODE      lockstep or realtime (default: the config's sim.clock_mode)\n"
+    << "  --profiles FILE   Fast DDS XML profiles (default: the config's dds.profiles_file; loopback only)\n"
+    << "  --name NAME       instance name in discovery and heartbeats (default: " << info.name << ")\n"
+    << "  --help            this text\n";
+  if (!info.description.empty()) s << "\n" << info.description << "\n";
+  s << "\nExit codes: 0 clean shutdown (SIGINT/SIGTERM), 1 bad config or failure, 2 bad command line.\n";
+  return s.str();
+}
+
+ParseResult ParseCommandLine(int argc, const char* const* argv, const ServiceInfo& info,
+                             const std::vector<std::string>& extra_flags) {
+  ParseResult r;
+  auto fail = [&](const std::string& m) {
+    r.outcome = ParseOutcome::kError;
+    r.message = m + " (see " + info.name + " --help)";
+    return r;
+  };
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--help" || a == "-h") {
+      r.outcome = ParseOutcome::kHelp;
+      r.message = Usage(info, extra_flags);
+      return r;
+    }
+    const bool known = a == "--config" || a == "--domain" || a == "--clock" || a == "--profiles" || a == "--name" ||
+                       IsExtra(extra_flags, a);
+    if (!known) return fail("unknown argument '" + a + "'");
+    if (i + 1 >= argc) return fail("missing value after " + a);
+    const std::string v = argv[++i];
+    if (a == "--config") {
+      r.options.config_path = v;
+    } else if (a == "--domain") {
+      char* end = nullptr;
+      const long d = std::strtol(v.c_str(), &end, 10);
+      if (end == v.c_str() || *end != '\0' || d < 0 || d > 232) return fail("--domain '" + v + "': expected 0..232");
+      r.options.domain_id = static_cast<int>(d);
+    } else if (a == "--clock") {
+      if (v != "lockstep" && v != "realtime") return fail("--clock '" + v + "': expected lockstep or realtime");
+      r.options.clock_mode = v;
+    } else if (a == "--profiles") {
+      r.options.profiles_file = v;
+    } else if (a == "--name") {
+      r.options.instance_name = v;
+    } else {
+      r.options.extra.push_back(a);
+      r.options.extra.push_back(v);
+    }
+  }
+  if (r.options.config_path.empty()) return fail("--config FILE is required");
+  if (r.options.instance_name.empty()) r.options.instance_name = info.name;
+  r.outcome = ParseOutcome::kRun;
+  return r;
+}
+
+Startup Resolve(const CommonOptions& options) {
+  Startup s;
+  s.options = options;
+  s.config = hfv::config::LoadSystemConfig(options.config_path);
+  s.domain_id = options.domain_id >= 0 ? options.domain_id : static_cast<int>(s.config.dds().domain_id());
+  if (!options.clock_mode.empty()) {
+    s.clock_mode = options.clock_mode;
+  } else {
+    s.clock_mode = s.config.sim().clock_mode() == hfv::config::REALTIME ? "realtime" : "lockstep";
+  }
+  std::string profiles = options.profiles_file.empty() ? s.config.dds().profiles_file() : options.profiles_file;
+  if (!profiles.empty() && profiles[0] != '/') {
+    // Relative paths in the config are relative to the repository root (HFV_SOURCE_DIR).
+    profiles = std::string(HFV_SOURCE_DIR) + "/" + profiles;
+  }
+  s.profiles_file = profiles;
+  return s;
+}
+
+void InstallStopHandlers() {
+  struct sigaction sa {};
+  sa.sa_handler = OnSignal;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+}
+
+bool StopRequested() { return g_stop.load(); }
+void RequestStop() { g_stop.store(true); }
+
+bool SleepUnlessStopped(std::chrono::milliseconds d) {
+  const auto until = std::chrono::steady_clock::now() + d;
+  while (std::chrono::steady_clock::now() < until) {
+    if (g_stop.load()) return true;
+    std::this_thread::sleep_for(std::min(d, std::chrono::milliseconds(5)));
+  }
+  return g_stop.load();
+}
+
+int Main(int argc, const char* const* argv, const ServiceInfo& info, const std::vector<std::string>& extra_flags,
+         const std::function<int(const Startup&)>& body) {
+  const ParseResult parsed = ParseCommandLine(argc, argv, info, extra_flags);
+  if (parsed.outcome == ParseOutcome::kHelp) {
+    std::cout << parsed.message;
+    return 0;
+  }
+  if (parsed.outcome == ParseOutcome::kError) {
+    std::cerr << info.name << ": " << parsed.message << "\n";
+    return 2;
+  }
+  try {
+    const Startup startup = Resolve(parsed.options);
+    InstallStopHandlers();
+    return body(startup);
+  } catch (const hfv::config::ConfigError& e) {
+    std::cerr << info.name << ": bad config:\n" << e.what() << "\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << info.name << ": " << e.what() << "\n";
+    return 1;
+  }
+}
+
+}  // namespace hfv::service

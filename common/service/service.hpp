@@ -1,0 +1,78 @@
+// What every hfv-<name> process shares: the command line, config loading with clear errors, SIGINT/SIGTERM,
+// the DDS participant options derived from config and flags, and the heartbeat.
+//
+//   hfv-<name> --config FILE [--domain N] [--clock lockstep|realtime] [--profiles FILE] [--name NAME] [--help]
+//
+// Exit codes: 0 clean shutdown (or --help), 1 bad config or failure at start, 2 bad command line.
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "hfv/config/system.pb.h"
+
+namespace hfv::service {
+
+/// Static description of a service, printed by --help.
+struct ServiceInfo {
+  std::string name;         ///< "hfv-sim"
+  std::string summary;      ///< one line: what it does
+  std::string description;  ///< what it reads and writes (topics, rates, QoS classes), safe output, statuses
+};
+
+/// Options common to every service; flags override the config's dds / sim sections.
+struct CommonOptions {
+  std::string config_path;
+  int domain_id = -1;        ///< -1: from config (dds.domain_id)
+  std::string clock_mode;    ///< "": from config (sim.clock_mode)
+  std::string profiles_file; ///< "": from config (dds.profiles_file), resolved against the repository root
+  std::string instance_name; ///< "": the service name
+  std::vector<std::string> extra;  ///< service-specific "--key value" pairs, in order (validated by the service)
+};
+
+enum class ParseOutcome { kRun, kHelp, kError };
+
+struct ParseResult {
+  ParseOutcome outcome = ParseOutcome::kError;
+  CommonOptions options;
+  std::string message;  ///< usage text (help) or the error
+};
+
+/// Parses argv. `extra_flags` are service-specific flags that take a value (e.g. "--seed"); they land in
+/// options.extra. Unknown flags, missing values and a missing --config are errors.
+ParseResult ParseCommandLine(int argc, const char* const* argv, const ServiceInfo& info,
+                             const std::vector<std::string>& extra_flags = {});
+
+/// Usage text for --help.
+std::string Usage(const ServiceInfo& info, const std::vector<std::string>& extra_flags = {});
+
+/// Everything resolved at start: the validated config and the effective DDS settings.
+struct Startup {
+  CommonOptions options;
+  hfv::config::System config;
+  int domain_id = 0;
+  std::string clock_mode;     ///< "lockstep" or "realtime"
+  std::string profiles_file;  ///< absolute or as given
+};
+
+/// Loads and validates the config and applies the flags. Throws hfv::config::ConfigError (bad config) or
+/// std::invalid_argument (bad flag value).
+Startup Resolve(const CommonOptions& options);
+
+/// SIGINT / SIGTERM set a process-wide stop flag (installed once; async-signal-safe).
+void InstallStopHandlers();
+bool StopRequested();
+/// Sets the stop flag from code (tests, fatal errors).
+void RequestStop();
+/// Sleeps up to `d`, returning early (true) when a stop was requested.
+bool SleepUnlessStopped(std::chrono::milliseconds d);
+
+/// Runs a service: parses the command line, resolves the config, installs the stop handlers and calls
+/// `body`; prints errors as "<name>: <reason>" on stderr and maps them to the exit codes above.
+int Main(int argc, const char* const* argv, const ServiceInfo& info, const std::vector<std::string>& extra_flags,
+         const std::function<int(const Startup&)>& body);
+
+}  // namespace hfv::service

@@ -1,0 +1,99 @@
+#include "service/service.hpp"
+
+#include <gtest/gtest.h>
+
+#include <signal.h>
+
+#include <cstdio>
+#include <fstream>
+
+#include "config/config.hpp"
+
+namespace hfv::service {
+namespace {
+
+const ServiceInfo kInfo{"hfv-test", "a test service", "reads nothing, writes nothing"};
+
+ParseResult Parse(std::vector<const char*> args, const std::vector<std::string>& extra = {}) {
+  args.insert(args.begin(), "hfv-test");
+  return ParseCommandLine(static_cast<int>(args.size()), args.data(), kInfo, extra);
+}
+
+TEST(ServiceCommandLine, ParsesCommonFlags) {
+  const auto r = Parse({"--config", "configs/default.pbtxt", "--domain", "7", "--clock", "realtime", "--seed", "3"},
+                       {"--seed"});
+  ASSERT_EQ(r.outcome, ParseOutcome::kRun) << r.message;
+  EXPECT_EQ(r.options.config_path, "configs/default.pbtxt");
+  EXPECT_EQ(r.options.domain_id, 7);
+  EXPECT_EQ(r.options.clock_mode, "realtime");
+  EXPECT_EQ(r.options.instance_name, "hfv-test");
+  ASSERT_EQ(r.options.extra.size(), 2u);
+  EXPECT_EQ(r.options.extra[1], "3");
+}
+
+TEST(ServiceCommandLine, HelpExplainsTheService) {
+  const auto r = Parse({"--help"});
+  ASSERT_EQ(r.outcome, ParseOutcome::kHelp);
+  EXPECT_NE(r.message.find("--config FILE"), std::string::npos);
+  EXPECT_NE(r.message.find("a test service"), std::string::npos);
+  EXPECT_NE(r.message.find("reads nothing"), std::string::npos);
+}
+
+TEST(ServiceCommandLine, ErrorsNameTheProblem) {
+  EXPECT_NE(Parse({}).message.find("--config FILE is required"), std::string::npos);
+  EXPECT_NE(Parse({"--config", "x", "--bogus", "1"}).message.find("unknown argument '--bogus'"), std::string::npos);
+  EXPECT_NE(Parse({"--config", "x", "--domain", "999"}).message.find("expected 0..232"), std::string::npos);
+  EXPECT_NE(Parse({"--config", "x", "--clock", "fast"}).message.find("lockstep or realtime"), std::string::npos);
+  EXPECT_NE(Parse({"--config"}).message.find("missing value"), std::string::npos);
+  EXPECT_EQ(Parse({"--config", "x", "--domain", "12abc"}).outcome, ParseOutcome::kError);
+}
+
+TEST(ServiceStartup, ResolvesTheShippedConfigAndFlagsOverride) {
+  CommonOptions o;
+  o.config_path = "configs/default.pbtxt";
+  Startup s = Resolve(o);
+  EXPECT_EQ(s.clock_mode, "lockstep");
+  EXPECT_EQ(s.domain_id, static_cast<int>(s.config.dds().domain_id()));
+  EXPECT_NE(s.profiles_file.find("configs/dds/hfv_profiles.xml"), std::string::npos);
+  o.domain_id = 42;
+  o.clock_mode = "realtime";
+  s = Resolve(o);
+  EXPECT_EQ(s.domain_id, 42);
+  EXPECT_EQ(s.clock_mode, "realtime");
+}
+
+TEST(ServiceMain, BadConfigExitsOneWithoutRunningTheBody) {
+  const std::string path = ::testing::TempDir() + "/hfv_bad_service_config.pbtxt";
+  std::ofstream(path) << "skin { stiffness_n_per_m: \"soft\" }\n";
+  const char* argv[] = {"hfv-test", "--config", path.c_str()};
+  bool ran = false;
+  testing::internal::CaptureStderr();
+  const int rc = Main(3, argv, kInfo, {}, [&](const Startup&) {
+    ran = true;
+    return 0;
+  });
+  const std::string err = testing::internal::GetCapturedStderr();
+  EXPECT_EQ(rc, 1);
+  EXPECT_FALSE(ran);
+  EXPECT_NE(err.find(path), std::string::npos) << err;
+  EXPECT_NE(err.find("stiffness_n_per_m"), std::string::npos) << err;
+  std::remove(path.c_str());
+}
+
+TEST(ServiceMain, BadCommandLineExitsTwo) {
+  const char* argv[] = {"hfv-test", "--nope"};
+  testing::internal::CaptureStderr();
+  EXPECT_EQ(Main(2, argv, kInfo, {}, [](const Startup&) { return 0; }), 2);
+  testing::internal::GetCapturedStderr();
+}
+
+TEST(ServiceSignals, SigtermSetsTheStopFlag) {
+  InstallStopHandlers();
+  EXPECT_FALSE(StopRequested());
+  raise(SIGTERM);
+  EXPECT_TRUE(StopRequested());
+  EXPECT_TRUE(SleepUnlessStopped(std::chrono::milliseconds(1000)));
+}
+
+}  // namespace
+}  // namespace hfv::service
