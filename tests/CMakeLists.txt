@@ -14,5 +14,6 @@ function(hfv_add_netns_test name domain)
   set_tests_properties(${name} PROPERTIES LABELS integration TIMEOUT 180 RESOURCE_LOCK hfv_processes)
 endfunction()
 
+# Domain ids: each test owns a block of 5 starting at the id given here.
 hfv_add_netns_test(dds_roundtrip_test 11 SOURCES integration/dds_roundtrip_test.cpp DEPS hfv_dds)
-hfv_add_netns_test(dds_malformed_test 12 SOURCES integration/dds_malformed_test.cpp DEPS hfv_dds)
+hfv_add_netns_test(dds_malformed_test 20 SOURCES integration/dds_malformed_test.cpp DEPS hfv_dds)

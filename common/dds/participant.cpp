@@ -68,7 +68,7 @@ Participant::Participant(const ParticipantOptions& options) : options_(options) 
                    "' enables Fast DDS's builtin transports; hfv requires the loopback-only profile (MISSION §8)");
   }
   qos.name(options_.name);
-  participant_ = factory->create_participant(options_.domain_id, qos);
+  participant_ = factory->create_participant(options_.domain_id, qos, options_.listener);
   if (participant_ == nullptr) {
     throw DdsError("cannot create DDS participant on domain " + std::to_string(options_.domain_id));
   }

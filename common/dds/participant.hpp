@@ -6,6 +6,7 @@
 #pragma once
 
 #include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/domain/DomainParticipantListener.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
@@ -60,6 +61,8 @@ struct ParticipantOptions {
   std::string name = "hfv";
   /// "lockstep" or "realtime": selects the QoS profile set.
   std::string clock_mode = "lockstep";
+  /// Optional participant listener, attached at creation so that no discovery event is missed.
+  eprosima::fastdds::dds::DomainParticipantListener* listener = nullptr;
 };
 
 /// $HFV_DDS_PROFILES if set, else configs/dds/hfv_profiles.xml of the source tree this was built from.

@@ -13,8 +13,9 @@
     <mode>.command  commands on the control path (directive, target pose, joint command)
     <mode>.state    latched state for late joiners (task state, landmark colours, spot targets)
     <mode>.status   per-tick status (control status, ik status, heartbeat, clock, ground truth)
-  lockstep: every consumer must see every tick, in order: RELIABLE, KEEP_LAST 64, no deadlines (a stalled
-            producer is caught by the sim's wall-clock tick timeout, MISSION §5).
+  lockstep: every consumer must see every tick, in order: RELIABLE, KEEP_LAST 64 (sensor: 8, since an image is
+            0.9 MB and the sim waits for each tick's consumers), no deadlines (a stalled producer is caught by
+            the sim's wall-clock tick timeout, MISSION §5).
   realtime: sensor BEST_EFFORT KEEP_LAST 1 with a deadline; commands RELIABLE KEEP_LAST 1 with a deadline and
             MANUAL_BY_TOPIC liveliness (MISSION §7: AUTOMATIC liveliness waits for the participant lease).
 -->
@@ -68,7 +69,7 @@
         <durability><kind>VOLATILE</kind></durability>
         <data_sharing><kind>AUTOMATIC</kind></data_sharing>
       </qos>
-      <topic><historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos></topic>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>8</depth></historyQos></topic>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_writer>
     <data_reader profile_name="lockstep.sensor">
@@ -77,7 +78,7 @@
         <durability><kind>VOLATILE</kind></durability>
         <data_sharing><kind>AUTOMATIC</kind></data_sharing>
       </qos>
-      <topic><historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos></topic>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>8</depth></historyQos></topic>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_reader>
     <data_writer profile_name="lockstep.command">

@@ -2,6 +2,7 @@
 // 1. two processes exchange every wire type and the received sample equals the sent one;
 // 2. a participant made by our helper announces only loopback or shared-memory locators.
 #include <fastdds/dds/domain/DomainParticipantListener.hpp>
+#include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastrtps/utils/IPLocator.h>
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -101,7 +102,7 @@ struct Rng {
   void Fill(msg::GroundTruth& m) {
     Fill(m.header()); Fill(m.X_WT_position_m()); Fill(m.X_WT_orientation_xyzw()); Fill(m.ee_landmarks_C_m());
     Fill(m.ee_landmarks_image_px()); Fill(m.penetration_m()); Fill(m.normal_force_n()); Fill(m.peak_normal_force_n());
-    Fill(m.min_normal_force_n());
+    Fill(m.min_normal_force_n()); Fill(m.sample_count()); Fill(m.normal_force_samples_n());
   }
   void Fill(msg::Heartbeat& m) {
     Fill(m.header()); m.service().fill('\0'); m.service()[0] = 's'; Fill(m.pid()); Fill(m.state());
@@ -262,25 +263,47 @@ class Observer : public eprosima::fastdds::dds::DomainParticipantListener {
   std::vector<eprosima::fastrtps::rtps::Locator_t> unicast, multicast;
 };
 
+// True when this process sees no network interface but `lo`: it runs in a private network namespace.
+bool InPrivateNetns() {
+  const std::string out = [] {
+    std::string r;
+    FILE* p = popen("ip -o link show | cut -d: -f2 | tr -d ' '", "r");
+    if (p == nullptr) return r;
+    char buf[256];
+    while (fgets(buf, sizeof(buf), p) != nullptr) r += buf;
+    pclose(p);
+    return r;
+  }();
+  return out == "lo\n";
+}
+
 TEST(DdsParticipant, AnnouncesOnlyLoopbackOrSharedMemoryLocators) {
   using eprosima::fastrtps::rtps::IPLocator;
+  // Give the namespace a second, non-loopback interface, so that a participant that binds every interface
+  // would announce 10.213.0.1 and fail. Only ever inside our own private namespace.
+  bool have_dummy = false;
+  if (InPrivateNetns()) {
+    have_dummy = std::system("ip link add hfvv0 type veth peer name hfvv1 && ip addr add 10.213.0.1/24 dev hfvv0 "
+                             "&& ip link set hfvv0 up && ip link set hfvv1 up") == 0;
+  }
+  std::cout << "non-loopback interface 10.213.0.1 present: " << (have_dummy ? "yes" : "no (not in a private namespace, or veth unsupported)")
+            << "\n";
+
+  Observer observer;
+  ParticipantOptions obs_options;
+  obs_options.domain_id = g_domain + 2;
+  obs_options.name = "hfv-locator-observer";
+  obs_options.listener = &observer;
+  Participant obs(obs_options);
+
   ParticipantOptions probe_options;
-  probe_options.domain_id = g_domain + 1;
+  probe_options.domain_id = g_domain + 2;
   probe_options.name = "hfv-locator-probe";
   Participant probe(probe_options);
-
-  // The observer is made the same way, then given a listener.
-  ParticipantOptions obs_options = probe_options;
-  obs_options.name = "hfv-locator-observer";
-  Observer observer;
-  Participant obs(obs_options);
-  obs.get()->set_listener(&observer);
-  // The probe re-announces itself every leaseAnnouncement period (1 s); wait for one.
   {
     std::unique_lock<std::mutex> lock(observer.mutex);
     ASSERT_TRUE(observer.cv.wait_for(lock, 20s, [&] { return observer.found; })) << "probe not discovered";
   }
-  obs.get()->set_listener(nullptr);
   std::lock_guard<std::mutex> lock(observer.mutex);
   EXPECT_FALSE(observer.unicast.empty());
   EXPECT_TRUE(observer.multicast.empty()) << "multicast locators announced: " << observer.multicast.size();
@@ -293,13 +316,57 @@ TEST(DdsParticipant, AnnouncesOnlyLoopbackOrSharedMemoryLocators) {
     ASSERT_EQ(l.kind, LOCATOR_KIND_UDPv4) << "unexpected locator kind";
     EXPECT_EQ(IPLocator::toIPv4string(l), "127.0.0.1");
   }
-  // And the participant's own QoS says the same: no builtin transports.
-  EXPECT_FALSE(probe.get()->get_qos().transport().use_builtin_transports);
+  // And the participant's own QoS says the same: no builtin transports, every UDP transport whitelisted to
+  // 127.0.0.1 only.
+  const auto& transport = probe.get()->get_qos().transport();
+  EXPECT_FALSE(transport.use_builtin_transports);
+  int udp = 0;
+  for (const auto& t : transport.user_transports) {
+    if (auto u = std::dynamic_pointer_cast<eprosima::fastdds::rtps::UDPv4TransportDescriptor>(t)) {
+      ++udp;
+      EXPECT_EQ(u->interfaceWhiteList, std::vector<std::string>{"127.0.0.1"});
+    }
+  }
+  EXPECT_EQ(udp, 1);
+  if (have_dummy) {
+    EXPECT_EQ(std::system("ip link del hfvv0"), 0);
+  }
+}
+
+// Every QoS class of both clock modes matches its own reader and delivers a sample.
+TEST(DdsProfiles, EveryQosProfileMatchesAndDelivers) {
+  ParticipantOptions o;
+  o.domain_id = g_domain + 3;
+  o.name = "hfv-profile-writer";
+  Participant pw(o);
+  o.name = "hfv-profile-reader";
+  Participant pr(o);
+  for (const char* mode : {"lockstep", "realtime"}) {
+    for (const char* cls : {"sensor", "command", "state", "status"}) {
+      const std::string profile = std::string(mode) + "." + cls;
+      SCOPED_TRACE(profile);
+      hfv::dds::Writer<msg::JointCommandPubSubType> w(pw, "test/profile/" + profile, profile);
+      hfv::dds::Reader<msg::JointCommandPubSubType> r(pr, "test/profile/" + profile, profile, 4);
+      ASSERT_TRUE(w.WaitForMatched(1, 20s));
+      ASSERT_TRUE(r.WaitForMatched(1, 20s));
+      msg::JointCommand sent, got;
+      sent.position()[0] = 0.25;
+      bool delivered = false;
+      for (int i = 0; i < 100 && !delivered; ++i) {
+        ASSERT_TRUE(w.Write(sent));
+        delivered = r.PopWait(got, 100ms);
+      }
+      EXPECT_TRUE(delivered);
+      EXPECT_EQ(got.position()[0], 0.25);
+      EXPECT_EQ(w.counters().incompatible_qos.load(), 0u);
+      EXPECT_EQ(r.counters().incompatible_qos.load(), 0u);
+    }
+  }
 }
 
 TEST(DdsParticipant, MissingProfilesFileIsAClearError) {
   ParticipantOptions o;
-  o.domain_id = g_domain + 2;
+  o.domain_id = g_domain + 4;
   o.profiles_file = "/nonexistent/hfv_profiles.xml";
   try {
     Participant p(o);
