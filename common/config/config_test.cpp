@@ -137,7 +137,7 @@ TEST_F(ConfigFileTest, ErrorInRepeatedElementNamesIndex) {
 TEST_F(ConfigFileTest, WrongTypeInsideListNamesElement) {
   int line = 0;
   const std::string path =
-      Write("list.pbtxt", Variant("k_t: [0.4, 0.4, 0.4,", "k_t: [0.4, 0.4, fast,", &line));
+      Write("list.pbtxt", Variant("k_t: [0.3, 0.3, 0.3,", "k_t: [0.3, 0.3, fast,", &line));
   const ConfigError e = ExpectError(path);
   ASSERT_EQ(e.Issues().size(), 1u) << e.what();
   EXPECT_EQ(e.Issues()[0].line, line) << e.what();
@@ -155,7 +155,7 @@ TEST_F(ConfigFileTest, MissingFieldNamesSectionLine) {
 }
 
 TEST_F(ConfigFileTest, WrongElementCount) {
-  const std::string path = Write("count.pbtxt", Variant("k_t: [0.4, 0.4, 0.4, 0.3, 0.3, 0.3]", "k_t: [0.4, 0.4, 0.4]"));
+  const std::string path = Write("count.pbtxt", Variant("k_t: [0.3, 0.3, 0.3, 0.3, 0.3, 0.3]", "k_t: [0.3, 0.3, 0.3]"));
   const std::string what = ExpectError(path).what();
   EXPECT_NE(what.find("controller.k_t: has 3 elements, expected exactly 6"), std::string::npos) << what;
 }

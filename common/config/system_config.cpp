@@ -174,11 +174,9 @@ void CheckController(const System& s, IssueList& issues) {
   const Controller& c = s.controller();
   const double k = s.skin().stiffness_n_per_m();
   const double c_z = c.compliance_c_s(2);
+  // INTEGRAL mode always acts along the sensor z axis (hfv::control::HybridLaw) and ignores C_S, so no entry of
+  // compliance_c_s is required there.
   if (c.force_mode() == INTEGRAL) {
-    if (c_z == 0) {
-      issues.Add("controller.compliance_c_s[2]", "= 0: INTEGRAL mode acts along the tool axis, whose compliance entry "
-                                                 "must be non-zero to select it");
-    }
     if (s.task().f_d_n() <= 0) {
       issues.Add("task.f_d_n", "= " + N(s.task().f_d_n()) + ": INTEGRAL force mode needs f_d > 0 (contact detection "
                                                               "is a fraction of f_d)");

@@ -1,0 +1,458 @@
+#include "model/model.hpp"
+
+#include <algorithm>
+#include <cctype>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <exception>
+#include <initializer_list>
+#include <stdexcept>
+#include <string>
+#include <utility>
+
+namespace hfv::model {
+namespace {
+
+using config::System;
+
+std::string Origin(const System& s) { return "profile '" + s.name() + "'"; }
+
+[[noreturn]] void Fail(const System& s, const std::string& path, const std::string& message) {
+  throw config::ConfigError(Origin(s), {config::Issue{0, 0, path, message}});
+}
+
+std::string Number(double v) { return config::FormatNumber(v); }
+
+std::string Short(double v) {
+  char buffer[32];
+  std::snprintf(buffer, sizeof buffer, "%.3g", v);
+  return buffer;
+}
+
+// One library field and the config field it comes from. indexed: the library field is a vector whose index
+// maps one to one onto the config's repeated field.
+struct FieldMap {
+  const char* library;
+  const char* config;
+  bool indexed;
+};
+
+// Finds which library field a library error message names (the first name in the message that follows ' ' or
+// '.' and is followed by ' ', '[' or '='; the longest at the same place), and rethrows it as a ConfigError on
+// the config field.
+[[noreturn]] void Translate(const System& s, const std::string& what, const char* library,
+                            std::initializer_list<FieldMap> map, const std::string& fallback_path) {
+  const FieldMap* best = nullptr;
+  size_t best_pos = std::string::npos, best_end = 0;
+  for (const FieldMap& m : map) {
+    const size_t len = std::strlen(m.library);
+    for (size_t pos = what.find(m.library); pos != std::string::npos; pos = what.find(m.library, pos + 1)) {
+      const bool starts = pos >= 1 && (what[pos - 1] == '.' || what[pos - 1] == ' ');
+      const size_t end = pos + len;
+      const bool ends = end < what.size() && (what[end] == ' ' || what[end] == '[' || what[end] == '=');
+      if (starts && ends &&
+          (best == nullptr || pos < best_pos || (pos == best_pos && len > std::strlen(best->library)))) {
+        best = &m;
+        best_pos = pos;
+        best_end = end;
+      }
+    }
+  }
+  std::string path = fallback_path;
+  if (best != nullptr) {
+    path = best->config;
+    if (best->indexed && best_end < what.size() && what[best_end] == '[') {
+      const size_t close = what.find(']', best_end);
+      if (close != std::string::npos) path += what.substr(best_end, close - best_end + 1);
+    }
+  }
+  Fail(s, path, std::string("rejected by ") + library + ": " + what);
+}
+
+// ----- kinematics -----
+
+kinematics::DhJoint ToDhJoint(const System& s, const config::DhJoint& j, const std::string& path) {
+  kinematics::DhJoint out;
+  out.name = j.name();
+  out.type = j.type() == config::PRISMATIC ? kinematics::JointType::kPrismatic : kinematics::JointType::kRevolute;
+  out.alpha_rad = j.alpha_rad();
+  out.a_m = j.a_m();
+  out.theta_rad = 0.0;
+  out.d_m = j.d_m();
+  out.offset = j.offset();
+  out.lower = j.lower();
+  out.upper = j.upper();
+  out.velocity_max = j.velocity_limit_per_s();
+  if (out.type == kinematics::JointType::kPrismatic && j.d_m() != 0.0) {
+    Fail(s, path + ".d_m",
+         "= " + Number(j.d_m()) +
+             ": a prismatic joint's fixed d is its offset (d = q + offset in hfv::kinematics), expected 0 (add it to "
+             "offset)");
+  }
+  return out;
+}
+
+// Builds the ChainModel (which validates) and maps its errors onto the config section.
+kinematics::ChainModel BuildChain(const System& s, kinematics::ChainParameters p, const std::string& section,
+                                  const std::string& tool_path) {
+  try {
+    return kinematics::ChainModel(std::move(p));
+  } catch (const std::invalid_argument& e) {
+    const std::string what = e.what();
+    std::string path = section;
+    const size_t joint = what.find(": joint ");
+    if (what.find("X_NT") != std::string::npos) {
+      path = tool_path;
+    } else if (what.find(": jaw") != std::string::npos) {
+      path = section + ".jaw";
+    } else if (joint != std::string::npos) {
+      const int number = std::atoi(what.c_str() + joint + 8);
+      path = section + ".joints[" + std::to_string(number - 1) + "]";
+      static const std::pair<const char*, const char*> kFields[] = {
+          {"alpha_rad", "alpha_rad"}, {"a_m", "a_m"},     {"d_m", "d_m"},     {"offset", "offset"},
+          {"lower", "lower"},         {"upper", "upper"}, {"velocity_max", "velocity_limit_per_s"},
+          {"name", "name"}};
+      for (const auto& [lib, cfg] : kFields) {
+        if (what.find(std::string(": ") + lib + " ") != std::string::npos) {
+          path += std::string(".") + cfg;
+          break;
+        }
+      }
+    }
+    Fail(s, path, std::string("rejected by hfv::kinematics: ") + what);
+  }
+}
+
+kinematics::JointVector ToJointVector(const google::protobuf::RepeatedField<double>& values) {
+  kinematics::JointVector q(values.size());
+  for (int i = 0; i < values.size(); ++i) q[i] = values[i];
+  return q;
+}
+
+}  // namespace
+
+kinematics::ChainParameters MakePsmParameters(const System& s) {
+  kinematics::ChainParameters p;
+  p.name = "psm";
+  for (int i = 0; i < s.psm().joints_size(); ++i) {
+    p.joints.push_back(ToDhJoint(s, s.psm().joints(i), "psm.joints[" + std::to_string(i) + "]"));
+  }
+  p.X_NT = config::ToIsometry(s.psm().x_6t());
+  p.jaw.present = true;
+  p.jaw.name = "jaw";
+  p.jaw.lower_rad = s.psm().jaw().lower_rad();
+  p.jaw.upper_rad = s.psm().jaw().upper_rad();
+  p.jaw.velocity_max_rad_s = s.psm().jaw().velocity_limit_rad_per_s();
+  BuildChain(s, p, "psm", "psm.x_6t");  // validates
+  return p;
+}
+
+kinematics::ChainParameters MakeEcmParameters(const System& s) {
+  kinematics::ChainParameters p;
+  p.name = "ecm";
+  for (int i = 0; i < s.ecm().joints_size(); ++i) {
+    p.joints.push_back(ToDhJoint(s, s.ecm().joints(i), "ecm.joints[" + std::to_string(i) + "]"));
+  }
+  p.X_NT = config::ToIsometry(s.ecm().x_kc());
+  BuildChain(s, p, "ecm", "ecm.x_kc");
+  return p;
+}
+
+kinematics::JointVector MakeEcmJointPositions(const System& s) { return ToJointVector(s.ecm().joint_positions()); }
+
+frames::Pose MakeX_WR(const System& s) { return config::ToIsometry(s.psm().x_wr()); }
+frames::Pose MakeX_WE(const System& s) { return config::ToIsometry(s.ecm().x_we()); }
+
+frames::Pose MakeX_WC(const System& s) {
+  const kinematics::ChainModel ecm = BuildChain(s, MakeEcmParameters(s), "ecm", "ecm.x_kc");
+  const kinematics::JointVector q = MakeEcmJointPositions(s);
+  kinematics::ChainData data(ecm);
+  const kinematics::KinematicsStatus st = kinematics::ForwardKinematics(ecm, q, data);
+  if (st != kinematics::KinematicsStatus::kOk) {
+    Fail(s, "ecm.joint_positions", std::string("forward kinematics failed: ") + kinematics::ToString(st));
+  }
+  return MakeX_WE(s) * data.X_BT;
+}
+
+camera::Intrinsics MakeIntrinsics(const System& s) {
+  const config::Camera& c = s.camera();
+  camera::Intrinsics k;
+  k.width_px = static_cast<int>(c.width_px());
+  k.height_px = static_cast<int>(c.height_px());
+  k.fx_px = c.fx_px();
+  k.fy_px = c.fy_px();
+  k.cx_px = c.cx_px();
+  k.cy_px = c.cy_px();
+  try {
+    camera::ValidateIntrinsics(k);
+  } catch (const std::invalid_argument& e) {
+    Translate(s, e.what(), "hfv::camera",
+              {{"width_px", "camera.width_px", false},
+               {"height_px", "camera.height_px", false},
+               {"fx_px", "camera.fx_px", false},
+               {"fy_px", "camera.fy_px", false},
+               {"cx_px", "camera.cx_px", false},
+               {"cy_px", "camera.cy_px", false}},
+              "camera");
+  }
+  return k;
+}
+
+double MakeTick_s(const System& s) { return s.sim().physics_step_s() * s.sim().steps_per_tick(); }
+
+namespace {
+
+// Where the step limits of both laws come from, for error messages.
+constexpr FieldMap kLimitFields[] = {
+    {"limits.max_translation_m", "controller.max_translation_step_m", false},
+    {"limits.max_rotation_rad", "controller.max_rotation_step_rad", false},
+};
+
+control::StepLimits MakeStepLimits(const System& s) {
+  control::StepLimits l;
+  l.max_translation_m = s.controller().max_translation_step_m();
+  l.max_rotation_rad = s.controller().max_rotation_step_rad();
+  return l;
+}
+
+frames::Vec6 ToVec6(const google::protobuf::RepeatedField<double>& v) {
+  frames::Vec6 out;
+  for (int i = 0; i < 6; ++i) out[i] = v[i];
+  return out;
+}
+
+}  // namespace
+
+control::HybridParams MakeHybridParams(const System& s) {
+  const config::Controller& c = s.controller();
+  control::HybridParams p;
+  p.gain_T = ToVec6(c.k_t());
+  p.compliance_S = ToVec6(c.compliance_c_s());
+  p.f_d_S = frames::Vec6::Zero();
+  p.f_d_S[2] = s.task().f_d_n();
+  p.X_TS = frames::Pose::Identity();
+  switch (c.force_mode()) {
+    case config::INTEGRAL:
+      p.force_mode = control::ForceMode::kIntegral;
+      break;
+    case config::PROPORTIONAL:
+      p.force_mode = control::ForceMode::kProportional;
+      break;
+    default:  // NONE: vision only, the proportional law without compliance
+      p.force_mode = control::ForceMode::kProportional;
+      p.compliance_S.setZero();
+      break;
+  }
+  switch (c.depth_choice()) {
+    case config::CURRENT:
+      p.depth_choice = camera::DepthChoice::kCurrent;
+      break;
+    case config::DESIRED:
+      p.depth_choice = camera::DepthChoice::kDesired;
+      break;
+    default:
+      p.depth_choice = camera::DepthChoice::kMean;
+      break;
+  }
+  p.pinv_damping = c.pseudo_inverse_damping();
+  p.tick_s = MakeTick_s(s);
+  p.approach_distance_m = c.approach_zone_m();
+  p.approach_speed_mps = c.approach_speed_m_per_s();
+  p.approach_start_servo_px = c.approach_start_servo_px();
+  p.contact_threshold_ratio = c.contact_threshold_fraction();
+  p.contact_threshold_min_n = c.contact_threshold_min_n();
+  p.integral_gain_m_per_n = c.integral_gain_m_per_n();
+  p.max_force_offset_m = c.max_force_offset_m();
+  p.tilt_gain = c.orientation_gain();
+  p.limits = MakeStepLimits(s);
+  try {
+    control::ValidateHybridParams(p);
+  } catch (const std::invalid_argument& e) {
+    Translate(s, e.what(), "hfv::control",
+              {{"gain_T", "controller.k_t", true},
+               {"compliance_S", "controller.compliance_c_s", true},
+               {"f_d_S", "task.f_d_n", false},
+               {"pinv_damping", "controller.pseudo_inverse_damping", false},
+               {"tick_s", "sim.steps_per_tick", false},
+               {"approach_distance_m", "controller.approach_zone_m", false},
+               {"approach_speed_mps", "controller.approach_speed_m_per_s", false},
+               {"approach_start_servo_px", "controller.approach_start_servo_px", false},
+               {"contact_threshold_ratio", "controller.contact_threshold_fraction", false},
+               {"contact_threshold_min_n", "controller.contact_threshold_min_n", false},
+               {"integral_gain_m_per_n", "controller.integral_gain_m_per_n", false},
+               {"max_force_offset_m", "controller.max_force_offset_m", false},
+               {"tilt_gain", "controller.orientation_gain", false},
+               kLimitFields[0], kLimitFields[1]},
+              "controller");
+  }
+  return p;
+}
+
+control::HomeParams MakeHomeParams(const System& s) {
+  control::HomeParams p;
+  p.gain_T = ToVec6(s.controller().home_gain_h());
+  p.limits = MakeStepLimits(s);
+  try {
+    control::ValidateHomeParams(p);
+  } catch (const std::invalid_argument& e) {
+    Translate(s, e.what(), "hfv::control",
+              {{"gain_T", "controller.home_gain_h", true}, kLimitFields[0], kLimitFields[1]}, "controller");
+  }
+  return p;
+}
+
+IkConfig MakeIkConfig(const System& s) {
+  const config::Ik& c = s.ik();
+  IkConfig out;
+  out.mode = c.mode() == config::SINGLE_STEP ? IkMode::kSingleStep : IkMode::kConverge;
+  out.alpha = ToJointVector(c.alpha());
+  ik::IkOptions& o = out.options;
+  o.max_iterations = static_cast<int>(c.max_iterations());
+  o.tolerance_position_m = c.position_tolerance_m();
+  o.tolerance_rotation_rad = c.orientation_tolerance_rad();
+  o.rotation_weight_m = c.rotation_weight_m();
+  o.singular_value_threshold = c.damping_sigma_threshold();
+  o.damping_max = c.damping();
+  o.max_step_revolute_rad = c.max_step_rad();
+  o.max_step_prismatic_m = c.max_step_m();
+  o.displacement_cap_tick_s = c.enforce_velocity_limits() ? MakeTick_s(s) : 0.0;
+  if (out.mode == IkMode::kConverge) {
+    // ik::Solve takes one scalar gain: the config's per-joint alpha must be uniform.
+    for (int i = 1; i < out.alpha.size(); ++i) {
+      if (out.alpha[i] != out.alpha[0]) {
+        Fail(s, "ik.alpha[" + std::to_string(i) + "]",
+             "= " + Number(out.alpha[i]) + ": in CONVERGE mode the solver takes one scalar gain, expected every "
+                                           "entry equal to ik.alpha[0] = " + Number(out.alpha[0]));
+      }
+    }
+    o.gain = out.alpha.size() > 0 ? out.alpha[0] : 1.0;
+  } else {
+    o.gain = 1.0;  // unused by StepOnce, which takes alpha
+  }
+  if (const char* field = o.FirstInvalidField()) {
+    static const std::pair<const char*, const char*> kFields[] = {
+        {"max_iterations", "ik.max_iterations"},
+        {"tolerance_position_m", "ik.position_tolerance_m"},
+        {"tolerance_rotation_rad", "ik.orientation_tolerance_rad"},
+        {"gain", "ik.alpha[0]"},
+        {"rotation_weight_m", "ik.rotation_weight_m"},
+        {"singular_value_threshold", "ik.damping_sigma_threshold"},
+        {"damping_max", "ik.damping"},
+        {"max_step_revolute_rad", "ik.max_step_rad"},
+        {"max_step_prismatic_m", "ik.max_step_m"},
+        {"displacement_cap_tick_s", "ik.enforce_velocity_limits"},
+    };
+    std::string path = "ik";
+    for (const auto& [lib, cfg] : kFields) {
+      if (std::strcmp(lib, field) == 0) path = cfg;
+    }
+    std::string what;
+    try {
+      o.Validate();
+    } catch (const std::invalid_argument& e) {
+      what = e.what();
+    }
+    Fail(s, path, "rejected by hfv::ik: " + what);
+  }
+  return out;
+}
+
+std::vector<frames::Pose> MakeSpotFrames(const System& s) { return config::SpotFrames(s.spots()); }
+
+std::array<frames::Vec3, 4> LandmarkGeometry::CornersInTool(double height_m) const {
+  std::array<frames::Vec3, 4> out;
+  for (size_t i = 0; i < 4; ++i) out[i] = corners_P[i] - frames::Vec3(0.0, 0.0, height_m);
+  return out;
+}
+
+std::array<frames::Vec3, 4> LandmarkGeometry::SkinCornersInWorld(const frames::Pose& X_WS) const {
+  std::array<frames::Vec3, 4> out;
+  for (size_t i = 0; i < 4; ++i) out[i] = X_WS * corners_P[i];
+  return out;
+}
+
+LandmarkGeometry MakeLandmarkGeometry(const System& s) {
+  const std::vector<Eigen::Vector3d> corners = config::CornerPoints(s.landmarks());
+  if (corners.size() != 4) {
+    Fail(s, "landmarks.corners", "has " + std::to_string(corners.size()) + " corners, expected 4");
+  }
+  LandmarkGeometry g;
+  for (size_t i = 0; i < 4; ++i) g.corners_P[i] = corners[i];
+  g.sphere_radius_m = s.landmarks().sphere_radius_m();
+  g.marker_height_m = s.landmarks().marker_height_m();
+  g.told_marker_height_m = s.landmarks().told_marker_height_m();
+  return g;
+}
+
+namespace {
+
+// Home joint values: the configured ones, or an IK solution of home.x_rt from a straight, half-inserted seed.
+kinematics::JointVector HomeJoints(const System& s, const kinematics::ChainModel& psm, const IkConfig& ik_config) {
+  if (s.home().has_joint_positions()) return ToJointVector(s.home().joint_positions().q());
+  kinematics::JointVector seed = kinematics::JointVector::Zero(psm.NumJoints());
+  kinematics::ClampToLimits(psm, seed);
+  for (int i = 0; i < psm.NumJoints(); ++i) {
+    if (psm.Joint(i).type == kinematics::JointType::kPrismatic) {
+      seed[i] = 0.5 * (s.psm().working_insertion_min_m() + psm.Joint(i).upper);
+    }
+  }
+  ik::IkOptions options = ik_config.options;
+  options.displacement_cap_tick_s = 0.0;  // a configure-time solve, not a tick
+  options.gain = 1.0;
+  options.max_iterations = std::max(options.max_iterations, 200);
+  ik::IkWorkspace ws(psm);
+  kinematics::JointVector q(psm.NumJoints());
+  const ik::IkStatus st = ik::Solve(psm, options, config::ToIsometry(s.home().x_rt()), seed, ws, q);
+  if (!st.converged) {
+    Fail(s, "home.x_rt",
+         std::string("out of reach of the PSM (IK ") + ik::ToString(st.reason) + ", residual " +
+             Short(st.residual_position_m) + " m, " + Short(st.residual_rotation_rad) + " rad)");
+  }
+  return q;
+}
+
+frames::Pose Fk(const kinematics::ChainModel& model, const kinematics::JointVector& q) {
+  kinematics::ChainData data(model);
+  kinematics::ForwardKinematics(model, q, data);
+  return data.X_BT;
+}
+
+}  // namespace
+
+Scene::Scene(const System& s)
+    : name(s.name()),
+      psm(BuildChain(s, MakePsmParameters(s), "psm", "psm.x_6t")),
+      ecm(BuildChain(s, MakeEcmParameters(s), "ecm", "ecm.x_kc")),
+      q_ecm(MakeEcmJointPositions(s)),
+      X_WR(MakeX_WR(s)),
+      X_WE(MakeX_WE(s)),
+      X_WC(MakeX_WC(s)),
+      X_RC(X_WR.inverse() * X_WC),
+      intrinsics(MakeIntrinsics(s)),
+      tick_s(MakeTick_s(s)),
+      hybrid(MakeHybridParams(s)),
+      sensor_to_camera_transform(s.controller().use_sensor_to_camera_transform()),
+      home(MakeHomeParams(s)),
+      ik(MakeIkConfig(s)),
+      q_home(HomeJoints(s, psm, ik)),
+      X_RT_home(Fk(psm, q_home)),
+      X_WS(MakeSpotFrames(s)),
+      landmarks(MakeLandmarkGeometry(s)) {
+  if (!kinematics::WithinLimits(psm, q_home)) {
+    Fail(s, s.home().has_joint_positions() ? "home.joint_positions.q" : "home.x_rt", "outside the PSM's joint limits");
+  }
+}
+
+frames::Pose Scene::X_RT_touchdown(size_t i) const { return X_WR.inverse() * X_WS.at(i); }
+
+Scene LoadScene(const std::string& path) {
+  const System s = config::LoadSystemConfig(path);
+  try {
+    return Scene(s);
+  } catch (const config::ConfigError& e) {
+    throw config::ConfigError(path, e.Issues());
+  }
+}
+
+}  // namespace hfv::model

@@ -1,0 +1,412 @@
+// The bridge from the config to the libraries, on the shipped configs (run from the repository root), and an
+// honest check of the default scene: the PSM table, the libraries' tested defaults, the reachability of every
+// spot and of home, and what the camera sees.
+#include "model/model.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <string>
+#include <unistd.h>
+
+#include "kinematics/dvrk_models.hpp"
+
+namespace hfv::model {
+namespace {
+
+using frames::Pose;
+using frames::Vec3;
+using kinematics::JointVector;
+
+constexpr const char* kDefault = "configs/default.pbtxt";
+constexpr const char* kParity = "configs/parity.pbtxt";
+constexpr double kPi = M_PI;
+
+void ExpectSameJoint(const kinematics::DhJoint& a, const kinematics::DhJoint& b, double tol) {
+  SCOPED_TRACE(a.name);
+  EXPECT_EQ(a.name, b.name);
+  EXPECT_EQ(a.type, b.type);
+  EXPECT_NEAR(a.alpha_rad, b.alpha_rad, tol);
+  EXPECT_NEAR(a.a_m, b.a_m, tol);
+  EXPECT_NEAR(a.theta_rad, b.theta_rad, tol);
+  EXPECT_NEAR(a.d_m, b.d_m, tol);
+  EXPECT_NEAR(a.offset, b.offset, tol);
+  EXPECT_NEAR(a.lower, b.lower, tol);
+  EXPECT_NEAR(a.upper, b.upper, tol);
+  EXPECT_NEAR(a.velocity_max, b.velocity_max, tol);
+}
+
+Pose Fk(const kinematics::ChainModel& model, const JointVector& q) {
+  kinematics::ChainData data(model);
+  EXPECT_EQ(kinematics::ForwardKinematics(model, q, data), kinematics::KinematicsStatus::kOk);
+  return data.X_BT;
+}
+
+JointVector Q(std::initializer_list<double> v) {
+  JointVector q(static_cast<int>(v.size()));
+  int i = 0;
+  for (double x : v) q[i++] = x;
+  return q;
+}
+
+// ----- the PSM table: MISSION §4 and the kinematics library's fixture --------------------------------------
+
+TEST(Model, PsmFromConfigReproducesMissionAndEqualsFactory) {
+  const config::System s = config::LoadSystemConfig(kDefault);
+  const kinematics::ChainParameters p = MakePsmParameters(s);
+  const kinematics::ChainParameters f = kinematics::PsmClassicLndParameters();
+  ASSERT_EQ(p.joints.size(), f.joints.size());
+  for (size_t i = 0; i < p.joints.size(); ++i) ExpectSameJoint(p.joints[i], f.joints[i], 0.0);  // exactly
+  EXPECT_LT((p.X_NT.matrix() - f.X_NT.matrix()).cwiseAbs().maxCoeff(), 1e-15);
+  EXPECT_EQ(p.jaw.present, f.jaw.present);
+  EXPECT_EQ(p.jaw.name, f.jaw.name);
+  EXPECT_EQ(p.jaw.lower_rad, f.jaw.lower_rad);
+  EXPECT_EQ(p.jaw.upper_rad, f.jaw.upper_rad);
+  EXPECT_EQ(p.jaw.velocity_max_rad_s, f.jaw.velocity_max_rad_s);
+
+  const kinematics::ChainModel psm(p);
+  const Pose A = Fk(psm, Q({0, 0, 0.12, 0, 0, 0}));
+  EXPECT_LT((A.translation() - Vec3(0, 0, -0.1237)).norm(), 1e-12);
+  frames::Mat3 R;
+  R << 0, 1, 0, 1, 0, 0, 0, 0, -1;
+  EXPECT_LT((A.linear() - R).norm(), 1e-12);
+  const Pose B = Fk(psm, Q({0.2, -0.1, 0.12, 0, 0, 0}));
+  EXPECT_LT((B.translation() - Vec3(0.02445, 0.01235, -0.12063)).norm(), 1e-5);
+  // The closed form of the first three joints (MISSION §4): wrist point r (s1 c2, -s2, -c1 c2) with
+  // r = q3 - 0.0156, the tip 0.0193 m further along the shaft.
+  const double q1 = 0.2, q2 = -0.1, r = 0.12 - 0.0156;
+  const Vec3 shaft(std::sin(q1) * std::cos(q2), -std::sin(q2), -std::cos(q1) * std::cos(q2));
+  EXPECT_LT((B.translation() - (r + 0.0193) * shaft).norm(), 1e-4);
+}
+
+TEST(Model, EcmCameraAndTickEqualTheLibraryDefaults) {
+  const config::System s = config::LoadSystemConfig(kDefault);
+  const kinematics::ChainParameters p = MakeEcmParameters(s);
+  const kinematics::ChainParameters f = kinematics::EcmClassicParameters(config::ToIsometry(s.ecm().x_kc()));
+  ASSERT_EQ(p.joints.size(), f.joints.size());
+  for (size_t i = 0; i < p.joints.size(); ++i) ExpectSameJoint(p.joints[i], f.joints[i], 1e-14);
+  EXPECT_FALSE(p.jaw.present);
+  EXPECT_LT((p.X_NT.matrix() - f.X_NT.matrix()).cwiseAbs().maxCoeff(), 1e-15);
+
+  const camera::Intrinsics k = MakeIntrinsics(s), d = camera::DefaultIntrinsics();
+  EXPECT_EQ(k.width_px, d.width_px);
+  EXPECT_EQ(k.height_px, d.height_px);
+  EXPECT_EQ(k.fx_px, d.fx_px);
+  EXPECT_EQ(k.fy_px, d.fy_px);
+  EXPECT_EQ(k.cx_px, d.cx_px);  // 319.5: the centre of a 640 px row with pixel centres at integers
+  EXPECT_EQ(k.cy_px, d.cy_px);
+  EXPECT_NEAR(MakeTick_s(s), kinematics::kDefaultTick_s, 1e-15);
+}
+
+// ----- the laws' and the IK's parameters equal the libraries' tested defaults --------------------------------
+
+// Field by field: the control library's closed-loop acceptance (control_test: image error < 0.1 px, force within
+// 2 % of f_d at 200, 500, 2000 N/m, with DefaultHybridParams and DefaultIntrinsics) then holds for the config.
+void ExpectSameHybrid(const control::HybridParams& a, const control::HybridParams& b) {
+  EXPECT_EQ(a.gain_T, b.gain_T);
+  EXPECT_EQ(a.compliance_S, b.compliance_S);
+  EXPECT_EQ(a.f_d_S, b.f_d_S);
+  EXPECT_EQ(a.X_TS.matrix(), b.X_TS.matrix());
+  EXPECT_EQ(a.force_mode, b.force_mode);
+  EXPECT_EQ(a.depth_choice, b.depth_choice);
+  EXPECT_EQ(a.pinv_damping, b.pinv_damping);
+  EXPECT_NEAR(a.tick_s, b.tick_s, 1e-15);  // 0.001 s x 33 vs 0.033 s: equal to rounding
+  EXPECT_EQ(a.approach_distance_m, b.approach_distance_m);
+  EXPECT_EQ(a.approach_speed_mps, b.approach_speed_mps);
+  EXPECT_EQ(a.approach_start_servo_px, b.approach_start_servo_px);
+  EXPECT_EQ(a.contact_threshold_ratio, b.contact_threshold_ratio);
+  EXPECT_EQ(a.contact_threshold_min_n, b.contact_threshold_min_n);
+  EXPECT_EQ(a.integral_gain_m_per_n, b.integral_gain_m_per_n);
+  EXPECT_EQ(a.max_force_offset_m, b.max_force_offset_m);
+  EXPECT_EQ(a.tilt_gain, b.tilt_gain);
+  EXPECT_EQ(a.limits.max_translation_m, b.limits.max_translation_m);
+  EXPECT_EQ(a.limits.max_rotation_rad, b.limits.max_rotation_rad);
+}
+
+TEST(Model, ControllerEqualsTheControlLibrarysTestedDefaults) {
+  const Scene scene = LoadScene(kDefault);
+  ExpectSameHybrid(scene.hybrid, control::DefaultHybridParams());
+  EXPECT_TRUE(scene.sensor_to_camera_transform);
+  const control::HybridLaw law(scene.hybrid, scene.intrinsics);  // constructs (validates)
+  ExpectSameHybrid(law.params(), control::DefaultHybridParams());
+
+  const control::HomeParams home = control::DefaultHomeParams();
+  EXPECT_EQ(scene.home.gain_T, home.gain_T);
+  EXPECT_EQ(scene.home.limits.max_translation_m, home.limits.max_translation_m);
+  EXPECT_EQ(scene.home.limits.max_rotation_rad, home.limits.max_rotation_rad);
+  EXPECT_NO_THROW(control::HomeLaw{scene.home});
+}
+
+TEST(Model, IkOptionsEqualTheIkLibrarysTestedDefaults) {
+  const Scene scene = LoadScene(kDefault);
+  const ik::IkOptions d;  // what ik_test's 1000-target acceptance runs with
+  const ik::IkOptions& o = scene.ik.options;
+  EXPECT_EQ(scene.ik.mode, IkMode::kConverge);
+  EXPECT_EQ(o.max_iterations, d.max_iterations);
+  EXPECT_EQ(o.tolerance_position_m, d.tolerance_position_m);
+  EXPECT_EQ(o.tolerance_rotation_rad, d.tolerance_rotation_rad);
+  EXPECT_EQ(o.gain, d.gain);
+  EXPECT_EQ(o.rotation_weight_m, d.rotation_weight_m);
+  EXPECT_EQ(o.singular_value_threshold, d.singular_value_threshold);
+  EXPECT_EQ(o.damping_max, d.damping_max);
+  EXPECT_EQ(o.max_step_revolute_rad, d.max_step_revolute_rad);
+  EXPECT_EQ(o.max_step_prismatic_m, d.max_step_prismatic_m);
+  EXPECT_EQ(o.stall_iterations, d.stall_iterations);
+  EXPECT_EQ(o.stall_improvement, d.stall_improvement);
+  // ik_test's displacement-cap case uses one default tick.
+  EXPECT_NEAR(o.displacement_cap_tick_s, kinematics::kDefaultTick_s, 1e-15);
+}
+
+// ----- the default scene ------------------------------------------------------------------------------------
+
+// IK of a target from a seed, to convergence (a configure-time solve: no per-tick displacement cap).
+struct Solved {
+  ik::IkStatus status;
+  JointVector q;
+  double position_m = 0.0, rotation_rad = 0.0;  // residuals recomputed from FK
+};
+Solved SolveFrom(const Scene& scene, const Pose& X_RT, const JointVector& seed) {
+  ik::IkOptions options = scene.ik.options;
+  options.displacement_cap_tick_s = 0.0;
+  ik::IkWorkspace ws(scene.psm);
+  Solved out;
+  out.q.resize(scene.psm.NumJoints());
+  out.status = ik::Solve(scene.psm, options, X_RT, seed, ws, out.q);
+  const frames::Vec6 e = frames::PoseErrorInBase(Fk(scene.psm, out.q), X_RT);
+  out.position_m = e.head<3>().norm();
+  out.rotation_rad = e.tail<3>().norm();
+  return out;
+}
+
+TEST(DefaultScene, EverySpotIsReachableFromHomeWithTheToolAlongTheNormal) {
+  const Scene scene = LoadScene(kDefault);
+  ASSERT_EQ(scene.X_WS.size(), 5u);
+  const double insertion_min = config::LoadSystemConfig(kDefault).psm().working_insertion_min_m();
+  for (size_t i = 0; i < scene.X_WS.size(); ++i) {
+    SCOPED_TRACE("spot " + std::to_string(i));
+    const Pose& X_WS = scene.X_WS[i];
+    // The touchdown pose: tip on the spot, tool z into the skin (down), tool x at the configured yaw.
+    EXPECT_LT((X_WS.linear().col(2) - Vec3(0, 0, -1)).norm(), 1e-12);
+    EXPECT_NEAR(X_WS.translation().z(), 0.0, 1e-15);
+    const Pose X_RT = scene.X_RT_touchdown(i);
+    const Solved r = SolveFrom(scene, X_RT, scene.q_home);
+    const JointVector& q = r.q;
+    std::printf("spot %zu at (%+.3f, %+.3f) m: q = (%+.5f, %+.5f, %.5f m, %+.5f, %+.5f, %+.5f), %d iterations, "
+                "residual %.1e m %.1e rad\n",
+                i, X_WS.translation().x(), X_WS.translation().y(), q[0], q[1], q[2], q[3], q[4], q[5],
+                r.status.iterations, r.position_m, r.rotation_rad);
+    EXPECT_TRUE(r.status.converged) << ik::ToString(r.status.reason);
+    EXPECT_LE(r.position_m, 1e-6);
+    EXPECT_LE(r.rotation_rad, 1e-5);
+    EXPECT_TRUE(kinematics::WithinLimits(scene.psm, q)) << q.transpose();
+    EXPECT_FALSE(r.status.joint_limit_active);
+    EXPECT_GE(q[2], std::max(0.03, insertion_min));
+    EXPECT_LE(q[2], scene.psm.Joint(2).upper - 0.05);
+    // Wrist (pitch, yaw) well inside +-1.396 rad, and the pitch of the outer arm inside its +-0.925 rad.
+    EXPECT_LT(std::abs(q[4]), 0.5 * scene.psm.Joint(4).upper);
+    EXPECT_LT(std::abs(q[5]), 0.5 * scene.psm.Joint(5).upper);
+    EXPECT_LT(std::abs(q[1]), 0.5 * scene.psm.Joint(1).upper);
+    EXPECT_LT(std::abs(q[3]), 0.5);  // the configured tool yaw needs (almost) no roll
+  }
+}
+
+TEST(DefaultScene, HomeIsReachableAndAboveTheSkin) {
+  const Scene scene = LoadScene(kDefault);
+  EXPECT_TRUE(kinematics::WithinLimits(scene.psm, scene.q_home));
+  // Home's pose reached by IK from a seed one tick of motion away (about 0.17 rad, 13 mm at the caps).
+  JointVector seed = scene.q_home;
+  seed[0] += 0.1;
+  seed[1] -= 0.1;
+  seed[2] += 0.01;
+  seed[4] += 0.1;
+  const Solved r = SolveFrom(scene, scene.X_RT_home, seed);
+  EXPECT_TRUE(r.status.converged);
+  EXPECT_LE(r.position_m, 1e-6);
+  EXPECT_LE(r.rotation_rad, 1e-5);
+  const Pose X_WT = scene.X_WR * scene.X_RT_home;
+  const double plate_z = (X_WT * Vec3(0, 0, -scene.landmarks.marker_height_m)).z();
+  std::printf("home: q = (%+.5f, %+.5f, %.5f m, %+.5f, %+.5f, %+.5f), tip at (%+.4f, %+.4f, %.4f) m in W, plate "
+              "at z = %.4f m\n",
+              scene.q_home[0], scene.q_home[1], scene.q_home[2], scene.q_home[3], scene.q_home[4], scene.q_home[5],
+              X_WT.translation().x(), X_WT.translation().y(), X_WT.translation().z(), plate_z);
+  EXPECT_GT(X_WT.translation().z(), 0.01);  // the tip is clear of the skin top (z = 0)
+  EXPECT_GE(scene.q_home[2], 0.03);
+  EXPECT_LT((X_WT.linear().col(2) - Vec3(0, 0, -1)).norm(), 1e-9);  // tool vertical, pointing down
+}
+
+struct PixelRange {
+  double u_min = 1e9, u_max = -1e9, v_min = 1e9, v_max = -1e9, z_min = 1e9, z_max = -1e9;
+  void Add(const camera::Vec2& uv, double z) {
+    u_min = std::min(u_min, uv.x());
+    u_max = std::max(u_max, uv.x());
+    v_min = std::min(v_min, uv.y());
+    v_max = std::max(v_max, uv.y());
+    z_min = std::min(z_min, z);
+    z_max = std::max(z_max, z);
+  }
+};
+
+TEST(DefaultScene, CameraSeesEveryQuartetInsideTheImageAtWorkingDistance) {
+  const Scene scene = LoadScene(kDefault);
+  const camera::PinholeCamera cam(scene.intrinsics);
+  const Pose X_CW = scene.X_WC.inverse();
+  const double margin_px = 20;  // > a landmark's ~6 px image radius plus blur
+  const LandmarkGeometry& lm = scene.landmarks;
+  std::printf("camera at (%+.4f, %+.4f, %.4f) m in W, optical axis (%+.3f, %+.3f, %+.3f)\n",
+              scene.X_WC.translation().x(), scene.X_WC.translation().y(), scene.X_WC.translation().z(),
+              scene.X_WC.linear()(0, 2), scene.X_WC.linear()(1, 2), scene.X_WC.linear()(2, 2));
+  auto add = [&](const Vec3& p_W, PixelRange* range, const std::string& what) {
+    const Vec3 p_C = X_CW * p_W;
+    camera::Vec2 uv;
+    ASSERT_EQ(cam.Project(p_C, &uv), camera::ProjectStatus::kOk) << what;
+    EXPECT_GE(p_C.z(), 0.05) << what;  // working distance 0.05-0.15 m (MISSION §4)
+    EXPECT_LE(p_C.z(), 0.15) << what;
+    EXPECT_GE(uv.x(), margin_px) << what;
+    EXPECT_LE(uv.x(), scene.intrinsics.width_px - 1 - margin_px) << what;
+    EXPECT_GE(uv.y(), margin_px) << what;
+    EXPECT_LE(uv.y(), scene.intrinsics.height_px - 1 - margin_px) << what;
+    range->Add(uv, p_C.z());
+  };
+  PixelRange all;
+  for (size_t i = 0; i < scene.X_WS.size(); ++i) {
+    const Pose& X_WS = scene.X_WS[i];
+    PixelRange skin, ee;
+    for (const Vec3& p : lm.SkinCornersInWorld(X_WS)) add(p, &skin, "skin quartet of spot " + std::to_string(i));
+    // End-effector quartet with the tip on the spot (X_WT = X_WS) and 3 mm above it (the approach start); the
+    // images s_d for a told marker height off by +-2 mm (MISSION §9) lie between these lifts.
+    for (double lift : {-0.002, 0.0, 0.002, 0.003}) {
+      const Pose X_WT = X_WS * Eigen::Translation3d(0, 0, -lift);
+      for (const Vec3& p_T : lm.CornersInTool(lm.marker_height_m)) {
+        add(X_WT * p_T, &ee, "end-effector quartet at spot " + std::to_string(i) + ", lift " + std::to_string(lift));
+      }
+    }
+    // The plate seen at an angle, not edge-on: camera ray to the plate centre vs the plate normal (-z_T, up).
+    const Vec3 plate_W = X_WS * Vec3(0, 0, -lm.marker_height_m);
+    const Vec3 ray = (plate_W - scene.X_WC.translation()).normalized();
+    const Vec3 normal = -X_WS.linear().col(2);
+    const double angle_deg = std::acos(std::abs(ray.dot(normal))) * 180.0 / kPi;
+    EXPECT_LT(angle_deg, 60.0) << "spot " << i;
+    std::printf("spot %zu: skin quartet u [%.1f, %.1f] v [%.1f, %.1f] px, depth [%.4f, %.4f] m; end effector "
+                "(lift -2..+3 mm) u [%.1f, %.1f] v [%.1f, %.1f] px, depth [%.4f, %.4f] m; ray-to-plate-normal "
+                "%.1f deg\n",
+                i, skin.u_min, skin.u_max, skin.v_min, skin.v_max, skin.z_min, skin.z_max, ee.u_min, ee.u_max, ee.v_min,
+                ee.v_max, ee.z_min, ee.z_max, angle_deg);
+    for (const PixelRange* r : {&skin, &ee}) {
+      all.Add({r->u_min, r->v_min}, r->z_min);
+      all.Add({r->u_max, r->v_max}, r->z_max);
+    }
+  }
+  // The end-effector quartet at home.
+  PixelRange home;
+  const Pose X_WT_home = scene.X_WR * scene.X_RT_home;
+  for (const Vec3& p_T : lm.CornersInTool(lm.marker_height_m)) add(X_WT_home * p_T, &home, "end-effector quartet at home");
+  std::printf("home: end effector u [%.1f, %.1f] v [%.1f, %.1f] px, depth [%.4f, %.4f] m\n", home.u_min, home.u_max,
+              home.v_min, home.v_max, home.z_min, home.z_max);
+  std::printf("all spots: u [%.1f, %.1f] v [%.1f, %.1f] px, depth [%.4f, %.4f] m\n", all.u_min, all.u_max, all.v_min,
+              all.v_max, all.z_min, all.z_max);
+}
+
+// ----- the parity profile and errors ------------------------------------------------------------------------
+
+TEST(Model, ParityLoadsIntoAScene) {
+  const Scene scene = LoadScene(kParity);
+  EXPECT_EQ(scene.name, "parity");
+  EXPECT_EQ(scene.ik.mode, IkMode::kSingleStep);
+  ASSERT_EQ(scene.ik.alpha.size(), 6);
+  EXPECT_DOUBLE_EQ(scene.ik.alpha[3], 0.063 * 1.2);
+  EXPECT_EQ(scene.ik.alpha[5], 0.0);
+  EXPECT_EQ(scene.hybrid.force_mode, control::ForceMode::kProportional);
+  EXPECT_EQ(scene.hybrid.depth_choice, camera::DepthChoice::kCurrent);
+  EXPECT_EQ(scene.hybrid.f_d_S[2], 0.0);
+  EXPECT_EQ(scene.hybrid.compliance_S[0], 0.5);
+  EXPECT_FALSE(scene.sensor_to_camera_transform);
+  // Same scene as the default.
+  const Scene d = LoadScene(kDefault);
+  EXPECT_EQ(scene.X_WC.matrix(), d.X_WC.matrix());
+  EXPECT_EQ(scene.q_home, d.q_home);
+  EXPECT_EQ(scene.X_WS.size(), d.X_WS.size());
+}
+
+// Runs f expecting a ConfigError; returns its single issue's path and the whole message.
+template <class F>
+std::pair<std::string, std::string> ErrorOf(F&& f) {
+  try {
+    f();
+  } catch (const config::ConfigError& e) {
+    EXPECT_EQ(e.Issues().size(), 1u);
+    std::printf("%s\n", e.what());
+    return {e.Issues().empty() ? "" : e.Issues()[0].field_path, e.what()};
+  }
+  ADD_FAILURE() << "no ConfigError";
+  return {"", ""};
+}
+
+TEST(Model, RejectedValuesNameTheConfigField) {
+  const config::System base = config::LoadSystemConfig(kDefault);
+  {  // the control library requires approach distance <= the force offset bound
+    config::System s = base;
+    s.mutable_controller()->set_approach_zone_m(0.01);
+    const auto [path, what] = ErrorOf([&] { Scene{s}; });
+    EXPECT_EQ(path, "controller.max_force_offset_m") << what;
+    EXPECT_NE(what.find("profile 'default': controller.max_force_offset_m: rejected by hfv::control"), std::string::npos)
+        << what;
+  }
+  {  // CONVERGE takes one scalar gain
+    config::System s = base;
+    s.mutable_ik()->set_alpha(3, 0.5);
+    const auto [path, what] = ErrorOf([&] { MakeIkConfig(s); });
+    EXPECT_EQ(path, "ik.alpha[3]") << what;
+  }
+  {  // a prismatic joint's fixed d lives in its offset
+    config::System s = base;
+    s.mutable_psm()->mutable_joints(2)->set_d_m(0.01);
+    const auto [path, what] = ErrorOf([&] { MakePsmParameters(s); });
+    EXPECT_EQ(path, "psm.joints[2].d_m") << what;
+  }
+  {  // an index of a vector field maps onto the config's repeated field
+    config::System s = base;
+    s.mutable_controller()->set_k_t(4, 2.5);  // outside the schema too; the bridge names it all the same
+    const auto [path, what] = ErrorOf([&] { MakeHybridParams(s); });
+    EXPECT_EQ(path, "controller.k_t[4]") << what;
+  }
+  {  // a pose out of reach
+    config::System s = base;
+    s.mutable_home()->mutable_x_rt()->mutable_position()->set_z_m(-0.5);  // 0.5 m below the RCM: out of reach
+    s.mutable_home()->mutable_x_rt()->mutable_rpy()->set_roll_rad(kPi);
+    const auto [path, what] = ErrorOf([&] { Scene{s}; });
+    EXPECT_EQ(path, "home.x_rt") << what;
+  }
+  {  // LoadScene names the file
+    config::System s = base;
+    s.mutable_controller()->set_approach_zone_m(0.01);
+    const std::string file = ::testing::TempDir() + "model_test_bad_" + std::to_string(::getpid()) + ".pbtxt";
+    std::ofstream(file) << config::ToText(s);
+    const auto [path, what] = ErrorOf([&] { LoadScene(file); });
+    EXPECT_EQ(what.rfind(file + ": controller.max_force_offset_m: ", 0), 0u) << what;
+    std::remove(file.c_str());
+  }
+}
+
+TEST(Model, HomeAsAPoseSolvesToTheSameJoints) {
+  config::System s = config::LoadSystemConfig(kDefault);
+  const Scene d(s);
+  double position[3], quaternion[4];
+  frames::ToPositionQuaternion(d.X_RT_home, position, quaternion);
+  config::Pose* x_rt = s.mutable_home()->mutable_x_rt();
+  x_rt->mutable_position()->set_x_m(position[0]);
+  x_rt->mutable_position()->set_y_m(position[1]);
+  x_rt->mutable_position()->set_z_m(position[2]);
+  x_rt->mutable_quaternion()->set_x(quaternion[0]);
+  x_rt->mutable_quaternion()->set_y(quaternion[1]);
+  x_rt->mutable_quaternion()->set_z(quaternion[2]);
+  x_rt->mutable_quaternion()->set_w(quaternion[3]);
+  EXPECT_NO_THROW(config::ValidateSystemOrThrow(s, "test"));
+  const Scene p(s);
+  EXPECT_LT((p.q_home - d.q_home).cwiseAbs().maxCoeff(), 1e-5) << p.q_home.transpose();
+}
+
+}  // namespace
+}  // namespace hfv::model
