@@ -1,1 +1,2 @@
 # Service processes (hfv-<name>): one folder each, added by the service issues.
+add_subdirectory(sim)

@@ -1,0 +1,18 @@
+# hfv-sim's physics core: the Bullet (float64) world with the PSM multibody, servos, command guard and skin.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(BULLET64 REQUIRED IMPORTED_TARGET bullet-float64)
+find_package(benchmark REQUIRED)
+
+add_library(hfv_sim_world STATIC command_guard.cpp skin.cpp world.cpp)
+target_include_directories(hfv_sim_world PUBLIC ${PROJECT_SOURCE_DIR}/services)
+target_link_libraries(hfv_sim_world PUBLIC hfv_kinematics hfv_frames Eigen3::Eigen PRIVATE PkgConfig::BULLET64)
+hfv_target_defaults(hfv_sim_world)
+
+hfv_add_test(sim_command_guard_test SOURCES command_guard_test.cpp DEPS hfv_sim_world)
+hfv_add_test(sim_world_test SOURCES world_test.cpp DEPS hfv_sim_world hfv_kinematics TIMEOUT 120)
+
+add_executable(sim_world_bench sim_world_bench.cpp)
+target_link_libraries(sim_world_bench PRIVATE hfv_sim_world hfv_kinematics benchmark::benchmark)
+hfv_target_defaults(sim_world_bench)
+add_test(NAME sim_world_bench COMMAND sim_world_bench --benchmark_min_time=0.2)
+set_tests_properties(sim_world_bench PROPERTIES LABELS bench)
