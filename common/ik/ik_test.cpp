@@ -13,6 +13,7 @@
 #include <string>
 
 #include "kinematics/dvrk_models.hpp"
+#include "kinematics/sampling.hpp"
 
 // Heap-allocation counter for the real-time test: glibc's malloc is interposed by this definition for the
 // whole test process (operator new and Eigen's aligned_malloc both end in malloc).
@@ -37,13 +38,7 @@ using kinematics::JointType;
 using kinematics::JointVector;
 
 JointVector RandomWithinLimits(const ChainModel& model, std::mt19937& rng, double min_insertion_m) {
-  JointVector q(model.NumJoints());
-  for (int i = 0; i < model.NumJoints(); ++i) {
-    double lo = model.LowerLimits()[i];
-    if (model.Joint(i).type == JointType::kPrismatic) lo = std::max(lo, min_insertion_m);
-    q[i] = std::uniform_real_distribution<double>(lo, model.UpperLimits()[i])(rng);
-  }
-  return q;
+  return kinematics::SampleWithinLimits(model, rng, min_insertion_m);
 }
 
 // One tick of motion at the velocity caps with random signs, clamped into the limits.

@@ -7,6 +7,7 @@
 
 #include "kinematics/dh_chain.hpp"
 #include "kinematics/dvrk_models.hpp"
+#include "kinematics/sampling.hpp"
 
 namespace hfv::kinematics {
 namespace {
@@ -31,15 +32,8 @@ Vec3 ShaftDirection(double q1, double q2) {
   return Vec3(std::sin(q1) * std::cos(q2), -std::sin(q2), -std::cos(q1) * std::cos(q2));
 }
 
-// Uniform within limits, insertion >= min_insertion_m (MISSION §4: keep away from the q3 = 0.0156 m singularity).
 JointVector RandomWithinLimits(const ChainModel& model, std::mt19937& rng, double min_insertion_m) {
-  JointVector q(model.NumJoints());
-  for (int i = 0; i < model.NumJoints(); ++i) {
-    double lo = model.LowerLimits()[i];
-    if (model.Joint(i).type == JointType::kPrismatic) lo = std::max(lo, min_insertion_m);
-    q[i] = std::uniform_real_distribution<double>(lo, model.UpperLimits()[i])(rng);
-  }
-  return q;
+  return kinematics::SampleWithinLimits(model, rng, min_insertion_m);
 }
 
 class PsmTest : public ::testing::Test {

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "kinematics/dvrk_models.hpp"
+#include "kinematics/sampling.hpp"
 
 namespace hfv::sim {
 namespace {
@@ -69,11 +70,7 @@ TEST(SimWorld, BulletLinkFramesEqualChainKinematics) {
   std::mt19937 rng(20240603);
   double max_pos_err = 0.0, max_rot_err = 0.0;
   for (int sample = 0; sample < 200; ++sample) {
-    JointVector q(6);
-    for (int i = 0; i < 6; ++i) {
-      const double lo = i == kInsertion ? 0.03 : Psm().LowerLimits()[i];
-      q[i] = std::uniform_real_distribution<double>(lo, Psm().UpperLimits()[i])(rng);
-    }
+    const JointVector q = kinematics::SampleWithinLimits(Psm(), rng, 0.03);
     ASSERT_TRUE(world.ResetJointState(q));
     if (sample % 2 == 1) world.Step();  // also after a physics step (the arm barely moves in 1 ms)
     const JointVector q_now = world.LastStep().joints.position;
