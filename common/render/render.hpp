@@ -1,0 +1,217 @@
+// The endoscope image renderer of hfv-sim: draws the simulated scene (skin, instrument shaft and wrist, landmark
+// spheres) from geometry handed to it, with image blur and sensor noise. It does not depend on Bullet.
+//
+// Frames and units:
+// - Every position and direction is in the camera frame C (OpenCV optical convention: z forward, x right, y down)
+//   in metres. Pixels follow camera/pinhole.hpp: absolute (u, v), the top-left pixel's centre is (0, 0).
+// - Colours are 8-bit linear RGB. The output image is CV_8UC3 in R, G, B channel order (not OpenCV's usual BGR).
+//
+// What is drawn, in this order:
+// 1. The skin: a finite rectangle of a plane with Lambert shading; outside it, a flat background colour. Its image
+//    only depends on the skin (in C), the intrinsics and the light, so it is computed once and reused until the
+//    skin in C changes (i.e. when the camera or the skin moves), then recomputed (a few ms, see render_bench).
+// 2. Capped cylinders (shaft, wrist): ray-cast at each pixel centre (hard, aliased edges) inside the cylinder's
+//    projected outline only (a convex hull, row by row), nearest cylinder wins, and a cylinder pixel is hidden
+//    where the skin plane (inside its rectangle) is nearer: the part of the tool below the skin is not seen.
+//    A cylinder that reaches the camera's plane is drawn only where it is more than ~(radius + 1 mm) in front.
+// 3. Spheres (landmarks), far to near (painter's order by distance from the camera centre): each is the exact
+//    perspective image of the sphere, an ellipse (camera::ProjectSphere), filled with a coverage-based
+//    anti-aliased edge (a 1 px linear ramp of the signed distance to the ellipse, so that the coverage-weighted
+//    centroid is the ellipse centre and the summed coverage its area), Lambert shaded at the ray's hit point.
+//    A sphere pixel is hidden where a cylinder's surface is nearer than the sphere's, so a sphere behind the
+//    shaft disappears and one in front of it does not. Spheres are never clipped by the skin plane: the caller
+//    places a skin landmark on the surface (centre = surface point + radius * normal).
+// 4. Optical blur (separable Gaussian, radius ceil(2.5 sigma), edge pixels replicated) and additive Gaussian
+//    sensor noise, then saturation to [0, 255]. The blur is computed only around what was drawn this frame;
+//    elsewhere the pre-blurred background is used, which gives the same pixels as blurring the whole frame.
+// Ray casting, coverage and shading run in single precision (vectorised; depth resolution ~1e-8 m at 0.1 m); a
+// sphere's ellipse comes from camera::ProjectSphere in double precision and its pixels are evaluated relative to
+// the ellipse centre.
+//
+// Noise model, stated honestly: the noise is not drawn afresh for every pixel of every frame (0.9 million Gaussian
+// draws per frame). At construction two tables of 2 x (width * height * 3) rounded Gaussian values are drawn from
+// the seed (int8, 1.8 MB each at 640x480); frame n adds table A from offset a_n plus table B from offset b_n, with
+// (a_n, b_n) a hash of (seed, n). Within a frame the noise is i.i.d. across pixels and channels with the requested
+// standard deviation (each table's variance after rounding is exactly half the requested one); two frames share a
+// component only when an offset repeats (probability 1 / (w h 3) per frame pair), but every frame's field is a sum
+// of two shifted copies of fixed fields, not fresh noise.
+// The same (seed, frame index, scene) always gives the same image, independently of the frames rendered before.
+//
+// Real-time safety: the constructor validates the parameters and throws std::invalid_argument naming the field,
+// its value and what was expected; it allocates every buffer. Render() never throws and allocates nothing, except
+// that it sizes the caller's cv::Mat on the first call if that Mat is not already height x width CV_8UC3
+// (pass a preallocated Mat to avoid even that). A Renderer is not thread-safe: use one per thread.
+#pragma once
+
+#include <opencv2/core.hpp>
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "camera/pinhole.hpp"
+#include "frames/frames.hpp"
+
+namespace hfv::render {
+
+struct Rgb8 {
+  std::uint8_t r = 0;
+  std::uint8_t g = 0;
+  std::uint8_t b = 0;
+};
+inline bool operator==(const Rgb8& a, const Rgb8& b) { return a.r == b.r && a.g == b.g && a.b == b.b; }
+inline bool operator!=(const Rgb8& a, const Rgb8& b) { return !(a == b); }
+
+/// The skin: the rectangle of the plane through centre_C_m with normal normal_C, with sides along axis_u_C and
+/// normal_C x axis_u_C of half-lengths half_size_u_m, half_size_v_m. normal_C and axis_u_C need not be unit (they
+/// are normalised; axis_u_C is orthogonalised against the normal) but must not be zero or parallel.
+struct SkinPlane {
+  bool enabled = true;
+  frames::Vec3 centre_C_m = frames::Vec3(0.0, 0.0, 0.1);
+  frames::Vec3 normal_C = frames::Vec3(0.0, 0.0, -1.0);  // the side facing the camera
+  frames::Vec3 axis_u_C = frames::Vec3(1.0, 0.0, 0.0);
+  double half_size_u_m = 0.1;
+  double half_size_v_m = 0.1;
+  Rgb8 colour{205, 150, 135};
+};
+bool operator==(const SkinPlane& a, const SkinPlane& b);
+
+/// A solid cylinder with flat caps from end_a_C_m to end_b_C_m [m], radius_m > 0. The camera must be outside it.
+struct Cylinder {
+  frames::Vec3 end_a_C_m = frames::Vec3::Zero();
+  frames::Vec3 end_b_C_m = frames::Vec3::Zero();
+  double radius_m = 0.0;
+  Rgb8 colour{150, 150, 155};
+};
+
+/// A landmark sphere, centre [m] in C, radius_m > 0 (landmarks: <= 1 mm, MISSION §4). The caller picks the colour
+/// (pending, target red, done green, end-effector colour). A sphere not entirely in front of the camera (centre z
+/// <= radius) is not drawn.
+struct Sphere {
+  frames::Vec3 centre_C_m = frames::Vec3::Zero();
+  double radius_m = 0.0;
+  Rgb8 colour{255, 255, 255};
+};
+
+constexpr int kMaxCylinders = 8;
+constexpr int kMaxSpheres = 64;
+
+/// One frame's scene, fixed capacity (no allocation). Only the first num_cylinders / num_spheres entries are used.
+struct Scene {
+  SkinPlane skin;
+  std::array<Cylinder, kMaxCylinders> cylinders{};
+  int num_cylinders = 0;
+  std::array<Sphere, kMaxSpheres> spheres{};
+  int num_spheres = 0;
+};
+
+/// Point light without fall-off; shade = ambient + diffuse * max(0, n . l) multiplies a surface's colour.
+struct Lighting {
+  frames::Vec3 light_C_m = frames::Vec3::Zero();  // at the camera centre by default (an endoscope's light guide)
+  double ambient = 0.4;                           // [0, 1]
+  double diffuse = 0.6;                           // [0, 1], ambient + diffuse <= 1 (no colour saturates)
+};
+
+/// Image degradation (MISSION §4 defaults). 0 switches either effect off.
+struct ImageNoise {
+  double noise_sigma_grey = 2.5;  // standard deviation of the additive Gaussian noise [grey levels]: 0 or [0.5, 20]
+  double blur_sigma_px = 0.7;     // standard deviation of the Gaussian blur [px]: 0 or [0.2, 3]
+  std::uint64_t seed = 1;         // seeds the noise tables and the per-frame offsets
+};
+
+struct RendererParams {
+  camera::Intrinsics intrinsics = camera::DefaultIntrinsics();
+  Lighting lighting;
+  ImageNoise noise;
+  Rgb8 background{25, 20, 20};  // where no skin is seen
+};
+
+/// Throws std::invalid_argument naming the field, its value and what was expected.
+void ValidateRendererParams(const RendererParams& p);
+
+/// What a frame drew. Primitives with non-finite or invalid values are skipped and counted, never thrown on.
+struct RenderStats {
+  int spheres_drawn = 0;     // at least one pixel inside the image
+  int spheres_culled = 0;    // behind the camera, or entirely outside the image
+  int spheres_invalid = 0;   // non-finite or radius <= 0
+  int cylinders_drawn = 0;
+  int cylinders_culled = 0;
+  int cylinders_invalid = 0;  // non-finite, radius <= 0 or zero length
+  bool skin_invalid = false;  // non-finite or degenerate skin: the background colour is drawn instead
+  bool background_recomputed = false;
+  bool ok() const { return spheres_invalid == 0 && cylinders_invalid == 0 && !skin_invalid; }
+};
+
+namespace detail {
+struct Span {  // pixels x0..x1 of one row (inclusive); empty when x1 < x0
+  int x0, x1;
+};
+}  // namespace detail
+
+class Renderer {
+ public:
+  /// Validates `params` (ValidateRendererParams) and allocates all buffers and noise tables.
+  explicit Renderer(const RendererParams& params);
+
+  /// Renders `scene` as frame `frame_index` (selects the noise) into *image_rgb8 (height x width CV_8UC3, RGB).
+  /// Real-time safe (see the file comment).
+  RenderStats Render(const Scene& scene, std::uint64_t frame_index, cv::Mat* image_rgb8);
+
+  const RendererParams& params() const { return params_; }
+  const camera::PinholeCamera& camera() const { return camera_; }
+  /// Radius of the blur kernel [px] (0 when the blur is off).
+  int blur_radius_px() const { return blur_radius_; }
+
+ private:
+  using Span = detail::Span;
+  struct Region {  // rows row0..row1, spans in span_buffer_[offset + (y - row0)]
+    int row0 = 0, row1 = -1;
+    int offset = 0;
+  };
+
+  void ComputeBackground(const SkinPlane& skin, bool skin_valid);
+  bool PrepareSkin(const SkinPlane& skin);
+  void BlurRegion(const Region& region, cv::Mat* out);
+  void RestoreRegion(const Region& region);
+  void AddNoise(std::uint64_t frame_index, cv::Mat* out) const;
+
+  RendererParams params_;
+  camera::PinholeCamera camera_;
+  int width_ = 0;
+  int height_ = 0;
+
+  // Background cache: the skin it was computed for.
+  bool have_background_ = false;
+  bool cached_skin_valid_ = false;
+  SkinPlane cached_skin_;
+  cv::Mat background_;       // unblurred skin image (RGB8)
+  cv::Mat background_blur_;  // blurred skin image (== background_ when the blur is off)
+  cv::Mat work_;             // background_ plus this frame's primitives (unblurred); restored after each frame
+
+  // Skin plane of the current frame (normalised), for clipping cylinders.
+  bool skin_active_ = false;
+  frames::Vec3 skin_point_ = frames::Vec3::Zero();
+  frames::Vec3 skin_normal_ = frames::Vec3::Zero();
+  frames::Vec3 skin_u_ = frames::Vec3::Zero();
+  frames::Vec3 skin_v_ = frames::Vec3::Zero();
+
+  // Per-frame workspace.
+  std::vector<Span> span_buffer_;  // (kMaxCylinders + kMaxSpheres + 1) * height spans
+  std::vector<Span> out_spans_;    // height: blur output spans of one region
+  std::vector<Span> h_spans_;      // height: horizontal-pass spans of one region
+  std::array<Region, kMaxCylinders + kMaxSpheres + 1> regions_{};
+  int num_regions_ = 0;
+  std::array<int, kMaxSpheres> order_{};
+  std::array<double, kMaxSpheres> distance_{};
+  cv::Mat hblur_;                   // CV_32FC3 horizontal pass
+  std::vector<float> row_scratch_;  // one padded row (float RGB)
+  std::vector<float> kernel_;       // 2 R + 1 normalised Gaussian taps
+  std::vector<float> row_buffer_;   // 11 rows of width floats: per-row ray-casting results
+  int blur_radius_ = 0;
+
+  // Noise tables (int8), each 2 x frame bytes long.
+  std::vector<std::int8_t> noise_a_;
+  std::vector<std::int8_t> noise_b_;
+};
+
+}  // namespace hfv::render
