@@ -265,6 +265,57 @@ TEST(Config, ValidateModifiedInCode) {
   }
 }
 
+// Runs the validation expecting an issue at `field` whose message contains `text`; prints the message.
+void ExpectIssue(const System& s, const std::string& field, const std::string& text) {
+  try {
+    ValidateSystemOrThrow(s, "test");
+    ADD_FAILURE() << "no error, expected one at " << field;
+  } catch (const ConfigError& e) {
+    std::printf("%s\n", e.what());
+    bool found = false;
+    for (const auto& issue : e.Issues()) found = found || issue.field_path == field;
+    EXPECT_TRUE(found) << e.what();
+    EXPECT_NE(std::string(e.what()).find(text), std::string::npos) << e.what();
+  }
+}
+
+// MISSION §3: the bar covers 200-2000 N/m, so a loop gain stable at the configured 500 N/m but unstable at
+// 2000 N/m is rejected, naming the field.
+TEST(Config, LoopGainCheckedOverTheBarsStiffnessRange) {
+  System s = LoadSystemConfig(kDefault);
+  ASSERT_DOUBLE_EQ(s.skin().stiffness_n_per_m(), 500);
+  s.mutable_controller()->set_integral_gain_m_per_n(0.002);  // g = 1 at 500 N/m (stable), 4 at 2000 N/m
+  ExpectIssue(s, "controller.integral_gain_m_per_n", "at skin k = 2000 N/m is unstable");
+  // The proportional law with a converged IK: K_z (1 + C_z k) = 0.3 (1 + 1.5) = 0.75 at 500, 2.1 at 2000 N/m.
+  s = LoadSystemConfig(kDefault);
+  ASSERT_EQ(s.ik().mode(), CONVERGE);
+  s.mutable_controller()->set_force_mode(PROPORTIONAL);
+  s.mutable_controller()->set_k_t(2, 0.3);
+  s.mutable_controller()->set_compliance_c_s(2, 3e-3);
+  ExpectIssue(s, "controller.k_t[2]", "k = 2000 N/m is unstable");
+  s.mutable_controller()->set_compliance_c_s(2, 3e-4);  // 0.48 at 2000 N/m: accepted
+  EXPECT_NO_THROW(ValidateSystemOrThrow(s, "test"));
+}
+
+// The marker height must clear f_d / k at the bar's softest skin (200 N/m) too, not only at the configured k.
+TEST(Config, MarkerHeightCheckedAtTheSoftestSkin) {
+  System s = LoadSystemConfig(kDefault);
+  s.mutable_task()->set_f_d_n(0.7);  // 0.7 / 500 + 2 + 0.8 = 4.2 mm < 6 mm, but 0.7 / 200 + 2.8 = 6.3 mm > 6 mm
+  ExpectIssue(s, "landmarks.marker_height_m", "at k = 200 N/m");
+}
+
+// max_force_offset_m: below marker height - sphere radius (the plate stays above the skin if contact is never
+// seen), and at least approach_zone_m (the control library's requirement).
+TEST(Config, MaxForceOffsetBounds) {
+  System s = LoadSystemConfig(kDefault);
+  EXPECT_DOUBLE_EQ(s.controller().max_force_offset_m(), 0.0048);
+  s.mutable_controller()->set_max_force_offset_m(0.0055);  // 6 - 0.8 = 5.2 mm
+  ExpectIssue(s, "controller.max_force_offset_m", "landmarks.sphere_radius_m = 0.0052 m");
+  s.mutable_controller()->set_max_force_offset_m(0.0025);  // below the 3 mm approach zone
+  ExpectIssue(s, "controller.max_force_offset_m", "controller.approach_zone_m = 0.003 m");
+  EXPECT_DOUBLE_EQ(LoadSystemConfig(kParity).controller().max_force_offset_m(), 0.0048);
+}
+
 TEST(Config, QuadrilateralAsymmetry) {
   using V = Eigen::Vector3d;
   EXPECT_LT(QuadrilateralAsymmetry({V(0, 0, 0), V(1, 0, 0), V(1.5, 1, 0), V(0.5, 1, 0)}), 1e-12);  // parallelogram

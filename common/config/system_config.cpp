@@ -20,6 +20,11 @@ std::string N(double v) {
 }
 std::string At(const std::string& path, int i) { return path + "[" + std::to_string(i) + "]"; }
 
+// MISSION §3: the bar covers skin stiffness 200-2000 N/m; stiffness-dependent checks hold over that range as
+// well as at the configured value.
+constexpr double kBarStiffnessMinNPerM = 200.0;
+constexpr double kBarStiffnessMaxNPerM = 2000.0;
+
 bool IsPrismatic(const DhJoint& j) { return j.type() == PRISMATIC; }
 
 void CheckPose(const Pose& pose, const std::string& path, IssueList& issues) {
@@ -115,11 +120,23 @@ void CheckLandmarks(const System& s, IssueList& issues) {
                                         "corner distance by >= " + N(kMinQuadrilateralAsymmetryM) + " m");
   }
   // MISSION §4: the plate sits higher than the deepest expected penetration plus a 2 mm height error plus the
-  // sphere radius, so the landmarks never touch the skin.
-  const double needed = s.task().f_d_n() / s.skin().stiffness_n_per_m() + 0.002 + r;
+  // sphere radius, so the landmarks never touch the skin. The deepest penetration is f_d / k at the configured k
+  // and at the softest skin of the bar's range (MISSION §3: 200-2000 N/m).
+  const double k_low = std::min(s.skin().stiffness_n_per_m(), kBarStiffnessMinNPerM);
+  const double needed = s.task().f_d_n() / k_low + 0.002 + r;
   if (lm.marker_height_m() <= needed) {
     issues.Add("landmarks.marker_height_m", "= " + N(lm.marker_height_m()) + ": expected > f_d / k + 2 mm + radius = " +
-                                                N(needed) + " m");
+                                                N(needed) + " m at k = " + N(k_low) +
+                                                " N/m (the configured stiffness or the bar's 200 N/m, the softer)");
+  }
+  // If contact is never detected the integral law's creep stops max_force_offset_m past the visual target: the
+  // landmark spheres must still be above the skin then.
+  const double offset = s.controller().max_force_offset_m();
+  if (!(offset < lm.marker_height_m() - r)) {
+    issues.Add("controller.max_force_offset_m", "= " + N(offset) + ": expected < landmarks.marker_height_m - " +
+                                                    "landmarks.sphere_radius_m = " + N(lm.marker_height_m() - r) +
+                                                    " m, or the landmark plate could end under the skin if contact " +
+                                                    "is never detected");
   }
 }
 
@@ -181,20 +198,35 @@ void CheckController(const System& s, IssueList& issues) {
       issues.Add("task.f_d_n", "= " + N(s.task().f_d_n()) + ": INTEGRAL force mode needs f_d > 0 (contact detection "
                                                               "is a fraction of f_d)");
     }
-    const double g = c.integral_gain_m_per_n() * k;
-    if (g >= 2) {
-      issues.Add("controller.integral_gain_m_per_n", "= " + N(c.integral_gain_m_per_n()) + ": loop gain " +
-                                                         "integral_gain * k = " + N(g) + " at skin k = " + N(k) +
-                                                         " N/m is unstable, expected < 2 (<= 0.5 for no overshoot)");
+    // The loop gain grows with k: check the configured skin and the stiffest of the bar's range.
+    for (const double kk : {k, kBarStiffnessMaxNPerM}) {
+      const double g = c.integral_gain_m_per_n() * kk;
+      if (g >= 2) {
+        issues.Add("controller.integral_gain_m_per_n", "= " + N(c.integral_gain_m_per_n()) + ": loop gain " +
+                                                           "integral_gain * k = " + N(g) + " at skin k = " + N(kk) +
+                                                           " N/m is unstable, expected < 2 (<= 0.5 for no overshoot)" +
+                                                           (kk == k ? "" : "; the bar's range is 200-2000 N/m"));
+        break;
+      }
     }
+  }
+  // The library requires the offset bound to cover the approach zone (the creep must pass the visual target).
+  if (c.max_force_offset_m() < c.approach_zone_m()) {
+    issues.Add("controller.max_force_offset_m", "= " + N(c.max_force_offset_m()) + ": expected >= " +
+                                                    "controller.approach_zone_m = " + N(c.approach_zone_m()) + " m");
   }
   if (c.force_mode() == PROPORTIONAL && s.ik().mode() == CONVERGE) {
     // MISSION §3: with a converged IK, z(n+1) = z(n) + K_z (C_z f_d - (1 + C_z k) z(n)), g = K_z (1 + C_z k).
-    const double g = c.k_t(2) * (1 + c_z * k);
-    if (g >= 2) {
-      issues.Add("controller.k_t[2]", "= " + N(c.k_t(2)) + ": tool-axis loop gain K_z (1 + C_z k) = " + N(g) +
-                                          " with C_z = " + N(c_z) + " m/N, k = " + N(k) +
-                                          " N/m is unstable, expected < 2 (<= 0.5 for peak <= 1.2 f_d)");
+    // Checked at the configured k and at the stiffest of the bar's range.
+    for (const double kk : {k, kBarStiffnessMaxNPerM}) {
+      const double g = c.k_t(2) * (1 + c_z * kk);
+      if (g >= 2) {
+        issues.Add("controller.k_t[2]", "= " + N(c.k_t(2)) + ": tool-axis loop gain K_z (1 + C_z k) = " + N(g) +
+                                            " with C_z = " + N(c_z) + " m/N, k = " + N(kk) +
+                                            " N/m is unstable, expected < 2 (<= 0.5 for peak <= 1.2 f_d)" +
+                                            (kk == k ? "" : "; the bar's range is 200-2000 N/m"));
+        break;
+      }
     }
   }
 }

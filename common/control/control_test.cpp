@@ -214,6 +214,10 @@ HybridParams VisionOnlyParams() {
 
 TEST(HybridLaw, DefaultsAreValidAndBadParamsNameTheField) {
   EXPECT_NO_THROW(HybridLaw(DefaultHybridParams(), camera::DefaultIntrinsics()));
+  // The offset bound: below the 6 mm marker height minus the 0.8 mm sphere radius (the plate stays above the skin
+  // if contact is never seen), above the 2 mm height error + 0.5 N / 200 N/m the bar needs.
+  EXPECT_LT(DefaultHybridParams().max_force_offset_m, 6e-3 - 0.8e-3);
+  EXPECT_GT(DefaultHybridParams().max_force_offset_m, 2e-3 + 0.5 / 200.0);
   HybridParams p = DefaultHybridParams();
   p.integral_gain_m_per_n = -1.0;
   try {
@@ -289,6 +293,120 @@ TEST(HybridLaw, PureRotationAboutTipKeepsTipPosition) {
   // And exactly: a pure-rotation step keeps the tip where it is.
   const Pose moved = in.X_RT * frames::ExpSE3(rot);
   EXPECT_LT((moved.translation() - in.X_RT.translation()).norm(), 1e-15);
+}
+
+// Orientation target with K_tilt != K_T: the free components (v_x, v_y, v_z, w_z) are solved against the tilt
+// step actually applied, so the step's feature change, projected on the range of J_free, is exactly the image
+// law's target K e for the free part. (Solving them against the full tilt, as before, leaves an error
+// (K - K_tilt) P J_tilt w_tilt there.) J is taken by finite differences of the projection, independently of L.
+TEST(HybridLaw, OrientationTargetFreePartMatchesImageLawForAnyTiltGain) {
+  HybridParams p = VisionOnlyParams();
+  p.depth_choice = camera::DepthChoice::kCurrent;  // L at the current pose: the finite-difference J matches it
+  const double k = 0.3;
+  p.gain_T = Vec6::Constant(k);
+  p.tilt_gain = 0.1;
+  const HybridLaw law(p, camera::DefaultIntrinsics());
+  const Scene sc;
+  Vec6 off;
+  off << 3e-4, -2e-4, -5e-4, 2 * kDeg, -1.5 * kDeg, 1 * kDeg;
+  const Pose X_WT = sc.X_WT_spot * frames::ExpSE3(off);
+  HybridInput in;
+  sc.Features(law.camera(), X_WT, sc.height_m, &in.s_px, &in.Z_m);
+  sc.Features(law.camera(), sc.X_WT_spot, sc.height_m, &in.s_d_px, &in.Z_d_m);
+  in.X_RT = sc.X_WR.inverse() * X_WT;
+  in.X_RC = sc.X_WR.inverse() * sc.X_WC;
+  in.use_axis_target = true;
+  in.axis_target_R = sc.X_WR.linear().transpose() * Vec3(0, 0, -1);
+  HybridState st;
+  HybridOutput out;
+  ASSERT_EQ(law.Step(in, &st, &out), LawStatus::kOk);
+  ASSERT_FALSE(out.saturated);
+  // delta s = -J xi_T (tip twist, tool axes), by central differences.
+  Eigen::Matrix<double, 8, 6> J;
+  const double eps = 1e-7;
+  for (int i = 0; i < 6; ++i) {
+    Vec6 d = Vec6::Zero();
+    d(i) = eps;
+    camera::Features sp, sm;
+    camera::Depths Zp, Zm;
+    sc.Features(law.camera(), X_WT * frames::ExpSE3(d), sc.height_m, &sp, &Zp);
+    sc.Features(law.camera(), X_WT * frames::ExpSE3(-d), sc.height_m, &sm, &Zm);
+    J.col(i) = -(sp - sm) / (2 * eps);
+  }
+  Eigen::Matrix<double, 8, 4> Jf;
+  Jf << J.col(0), J.col(1), J.col(2), J.col(5);
+  Eigen::Matrix<double, 8, 2> Jt;
+  Jt << J.col(3), J.col(4);
+  const Eigen::Matrix<double, 8, 8> P = Jf * (Jf.transpose() * Jf).inverse() * Jf.transpose();
+  const camera::Features e = in.s_d_px - in.s_px;
+  const camera::Features target = k * P * e;
+  const camera::Features predicted = -J * out.step_T;
+  const double residual = (P * predicted - target).norm();
+  // What the former solve (free part against the full tilt, then K) would leave: (K - K_tilt) P J_tilt w_tilt.
+  const Eigen::Vector2d w_tilt = out.step_T.segment<2>(3) / p.tilt_gain;
+  const double former = ((k - p.tilt_gain) * P * Jt * w_tilt).norm();
+  std::printf("[orientation target] K_T %.2f, K_tilt %.2f, tilt %.3f deg (step %.4f deg): |P ds - K P e| = %.2e px "
+              "(|K P e| = %.3f px); the former solve would leave %.3f px\n",
+              k, p.tilt_gain, out.axis_error_rad / kDeg, out.step_T.segment<2>(3).norm() / kDeg, residual,
+              target.norm(), former);
+  EXPECT_NEAR(out.step_T.segment<2>(3).norm(), p.tilt_gain * out.axis_error_rad, 1e-3 * out.axis_error_rad);
+  EXPECT_GT(former, 0.05);  // the case has teeth: the former form is off by this much
+  EXPECT_LT(residual, 1e-3 * target.norm() + 1e-4);
+}
+
+// The sensor-to-camera transform W = Ad(X_CS) on the force displacement, and the parity profile's "no W".
+TEST(HybridLaw, SensorToCameraTransformSwitch) {
+  HybridParams p = DefaultHybridParams();
+  p.force_mode = ForceMode::kProportional;
+  p.depth_choice = camera::DepthChoice::kDesired;  // L at s_d: s* is then the first-order displaced image
+  p.compliance_S << 2e-4, 0.0, 3e-4, 0.0, 0.0, 0.0;
+  HybridParams p_off = p;
+  p_off.use_sensor_to_camera_transform = false;
+  EXPECT_TRUE(p.use_sensor_to_camera_transform);  // the default applies W
+  const HybridLaw on(p, camera::DefaultIntrinsics());
+  const HybridLaw off(p_off, camera::DefaultIntrinsics());
+  const Scene sc;
+  HybridInput in;
+  sc.Features(on.camera(), sc.X_WT_spot, sc.height_m, &in.s_px, &in.Z_m);
+  in.s_d_px = in.s_px;
+  in.Z_d_m = in.Z_m;
+  in.X_RT = sc.X_WR.inverse() * sc.X_WT_spot;
+  in.X_RC = sc.X_WR.inverse() * sc.X_WC;
+  in.f_S.setZero();  // no contact: d_S = C_S f_d
+  const Vec6 d_S = p.compliance_S.cwiseProduct(p.f_d_S);
+  HybridState st_on, st_off;
+  HybridOutput o_on, o_off;
+  ASSERT_EQ(on.Step(in, &st_on, &o_on), LawStatus::kOk);
+  ASSERT_EQ(off.Step(in, &st_off, &o_off), LawStatus::kOk);
+  // W on: s* is the image of the landmarks with the tool displaced by d_S in S (= T), to first order.
+  camera::Features s_disp;
+  camera::Depths Z_disp;
+  sc.Features(on.camera(), sc.X_WT_spot * frames::ExpSE3(d_S), sc.height_m, &s_disp, &Z_disp);
+  // W off: s* = s_d - L d_S, the sensor-frame displacement used directly as the camera twist.
+  camera::Mat86 L;
+  ASSERT_EQ(on.camera().Interaction(camera::DepthChoice::kDesired, in.s_px, in.Z_m, in.s_d_px, in.Z_d_m, &L),
+            camera::InteractionStatus::kOk);
+  const camera::Features s_star_seed = in.s_d_px - L * d_S;
+  const double shift = (s_disp - in.s_d_px).norm();
+  std::printf("[W switch] |d_S| %.3e m: displaced image moves %.4f px; W on: |s* - displaced| %.2e px; W off: "
+              "|s* - displaced| %.4f px, |s*_off - (s_d - L d_S)| %.2e px\n",
+              d_S.norm(), shift, (o_on.s_star_px - s_disp).norm(), (o_off.s_star_px - s_disp).norm(),
+              (o_off.s_star_px - s_star_seed).norm());
+  EXPECT_LT((o_on.s_star_px - s_disp).norm(), 0.02 * shift);
+  EXPECT_LT((o_off.s_star_px - s_star_seed).norm(), 1e-9 * shift);
+  EXPECT_GT((o_off.s_star_px - o_on.s_star_px).norm(), 0.2 * shift);
+  EXPECT_GT((o_off.step_T - o_on.step_T).norm(), 0.0);
+  // W on is the law as before: the same as with the flag left at its default.
+  HybridParams p_default = DefaultHybridParams();
+  p_default.force_mode = p.force_mode;
+  p_default.depth_choice = p.depth_choice;
+  p_default.compliance_S = p.compliance_S;
+  const HybridLaw dflt(p_default, camera::DefaultIntrinsics());
+  HybridState st_d;
+  HybridOutput o_d;
+  ASSERT_EQ(dflt.Step(in, &st_d, &o_d), LawStatus::kOk);
+  EXPECT_EQ(o_d.s_star_px, o_on.s_star_px);
+  EXPECT_EQ(o_d.step_T, o_on.step_T);
 }
 
 // (b) The pure-math closed loop with the default gains (integral force mode, orientation target).
@@ -387,6 +505,36 @@ TEST(HybridLaw, ProportionalLoopGainBound) {
     rc.interpolate = true;
     RunClosedLoop(law, rc);
   }
+}
+
+// The proportional law at g = K_z (1 + C_z k) = 1.5, k = 2000 N/m: 1 < g < 2, so the analysis predicts a stable
+// but oscillatory loop (the error is multiplied by 1 - g = -0.5 per tick): the peak exceeds 1.2 x the steady
+// force C_z k f_d / (1 + C_z k), and it still converges onto it.
+TEST(HybridLaw, ProportionalLoopGainOscillatoryButStable) {
+  const double k = 2000.0;
+  const double C_z = 0.01;  // C_z k = 20
+  const double g = 1.5;
+  HybridParams p = DefaultHybridParams();
+  p.force_mode = ForceMode::kProportional;
+  p.compliance_S(2) = C_z;
+  p.gain_T(2) = g / (1.0 + C_z * k);
+  const HybridLaw law(p, camera::DefaultIntrinsics());
+  RunConfig rc;
+  rc.k_n_per_m = k;
+  rc.ticks = 600;
+  rc.interpolate = false;  // the model of the analysis
+  rc.f_ref_n = C_z * k * 0.5 / (1.0 + C_z * k);
+  rc.name = "proportional g=1.5 k=2000";
+  const RunResult r = RunClosedLoop(law, rc);
+  std::printf("[loop gain] g=%.2f k=%.0f: steady force (analysis) %.4f N, final %.4f N, peak %.4f N = %.3f x "
+              "steady, late sign changes %d, late amplitude %.4f N, contact losses %d\n",
+              g, k, rc.f_ref_n, r.final_force_n, r.peak_force_n, r.peak_force_n / rc.f_ref_n, r.late_sign_changes,
+              r.late_amplitude_n, r.contact_losses);
+  EXPECT_EQ(r.bad_status, 0);
+  EXPECT_GT(r.peak_force_n, 1.2 * rc.f_ref_n);         // oscillatory
+  EXPECT_NEAR(r.final_force_n, rc.f_ref_n, 0.01);      // converged
+  EXPECT_EQ(r.late_sign_changes, 0);                    // no sustained oscillation
+  EXPECT_LT(r.late_amplitude_n, 0.05 * 0.5);
 }
 
 // Sensor noise of 0.03 N (MISSION §3's 1-D model) on the raw force: the default law still holds f_d.

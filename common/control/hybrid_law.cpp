@@ -58,10 +58,18 @@ HybridParams DefaultHybridParams() {
   // k_i = 2e-4 m/N per tick: integrator loop gain k_i k = 0.04-0.4 over 200-2000 N/m, settling in 1-5 s without
   // overshoot even with a 10-20 Hz force filter (MISSION §3).
   p.integral_gain_m_per_n = 2e-4;
-  // 8 mm: covers a 2 mm height error plus f_d / k_min = 2.5 mm of penetration, with margin, yet stops the creep
-  // before the 6 mm landmark plate could reach the skin if no contact is ever seen.
-  p.max_force_offset_m = 8e-3;
+  // 4.8 mm, between two bounds:
+  // - below marker height - sphere radius = 6 - 0.8 = 5.2 mm: if contact is never detected the creep stops here,
+  //   and with the visual target on the surface the landmark spheres stay 0.4 mm above the skin instead of
+  //   ending under it (8 mm did not; the configuration library checks max_force_offset_m < marker_height_m -
+  //   sphere_radius_m);
+  // - above the largest offset the bar needs: a +2 mm height error (visual target 2 mm above the skin) plus
+  //   f_d / k_min = 0.5 N / 200 N/m = 2.5 mm of penetration = 4.5 mm (at 4 mm the force at 200 N/m would stop at
+  //   0.4 N: HybridLaw.HeightErrorHybridHoldsVisionOnlyMisses);
+  // and >= approach_distance_m (3 mm, ValidateHybridParams) so that the creep can pass the visual target.
+  p.max_force_offset_m = 4.8e-3;
   p.tilt_gain = 0.3;  // same rate as the image law
+  p.use_sensor_to_camera_transform = true;  // W = Ad(X_CS) on the force displacement (MISSION §3)
   p.limits = DefaultStepLimits();
   return p;
 }
@@ -167,9 +175,11 @@ LawStatus HybridLaw::Step(const HybridInput& in, HybridState* state, HybridOutpu
   }
   // Feature change of a sensor-frame displacement d_S: -L Ad(X_CS) d_S. Only its column 2 is needed in integral
   // mode, the whole matrix in proportional mode.
-  const camera::Mat86 LW = L * frames::Adjoint(X_CS);
+  // Without W (seed parity, use_sensor_to_camera_transform = false) the sensor-frame displacement is used
+  // directly as the camera twist, as the seed did: -L d_S.
+  const camera::Mat86 LW = p_.use_sensor_to_camera_transform ? camera::Mat86(L * frames::Adjoint(X_CS)) : L;
 
-  // Image-law solver: tip twist (unit gain, tool axes) that removes the image error e.
+  // Image-law solver (tip twist, tool axes, that removes the image error e): its Jacobians.
   const bool use_axis = in.use_axis_target;
   Vec3 w_tilt = Vec3::Zero();
   double axis_error = 0.0;
@@ -191,21 +201,27 @@ LawStatus HybridLaw::Step(const HybridInput& in, HybridState* state, HybridOutpu
     *out = o;
     return LawStatus::kIllConditioned;
   }
-  auto solve = [&](const camera::Features& e) -> Vec6 {
-    Vec6 xi_T;
+  // solve(e) returns the gained step K xi_T (before the force feed-forward and the limits); solve(e, true) the
+  // unit-gain twist (K = 1, full tilt), i.e. the whole remaining motion.
+  // With the orientation target the tilt step actually applied is K_tilt w_tilt; the free components remove the
+  // image error at their own gains and compensate, in least squares, the feature change of that applied tilt:
+  //   step_free = K_free (-J_free^+ e) - J_free^+ J_tilt (K_tilt w_tilt),
+  // so that the predicted feature change of the step, projected on the range of J_free, is K_free's image-law
+  // target whatever K_tilt (equal to the former K (-J_free^+ (e + J_tilt w_tilt)) when K_tilt = K).
+  auto solve = [&](const camera::Features& e, bool unit = false) -> Vec6 {
+    const Vec6 gain = unit ? Vec6(Vec6::Ones()) : p_.gain_T;
+    Vec6 step_T;
     if (use_axis) {
-      const Eigen::Vector4d xi_free = -Jf_pinv * (e + J_tilt * w_tilt.head<2>());
-      xi_T << xi_free(0), xi_free(1), xi_free(2), w_tilt(0), w_tilt(1), xi_free(3);
+      const Eigen::Vector2d tilt_applied = (unit ? 1.0 : p_.tilt_gain) * w_tilt.head<2>();
+      Eigen::Vector4d gain_free;
+      gain_free << gain(0), gain(1), gain(2), gain(5);
+      const Eigen::Vector4d step_free = gain_free.cwiseProduct(-Jf_pinv * e) - Jf_pinv * (J_tilt * tilt_applied);
+      step_T << step_free(0), step_free(1), step_free(2), tilt_applied(0), tilt_applied(1), step_free(3);
     } else {
-      xi_T = Ad_TC * (-L_pinv * e);  // xi_C = -L^+ e at the camera origin; xi_T = Ad(X_TC) xi_C
+      step_T = gain.cwiseProduct(Ad_TC * (-L_pinv * e));  // xi_C = -L^+ e at the camera origin; xi_T = Ad(X_TC) xi_C
     }
-    return xi_T;
+    return step_T;
   };
-  Vec6 gain = p_.gain_T;
-  if (use_axis) {
-    gain(3) = p_.tilt_gain;
-    gain(4) = p_.tilt_gain;
-  }
 
   const double f_z = in.f_S(2);
   const double f_d_z = p_.f_d_S(2);
@@ -219,7 +235,7 @@ LawStatus HybridLaw::Step(const HybridInput& in, HybridState* state, HybridOutpu
   if (p_.force_mode == ForceMode::kProportional) {
     const Vec6 d_S = p_.compliance_S.cwiseProduct(p_.f_d_S - in.f_S);
     s_star = in.s_d_px - LW * d_S;
-    step = gain.cwiseProduct(solve(s_star - in.s_px));
+    step = solve(s_star - in.s_px);
     next.contact = f_z > threshold;
     next.phase = next.contact ? ForcePhase::kContact : ForcePhase::kFree;
     next.offset_m = d_S(2);
@@ -234,7 +250,7 @@ LawStatus HybridLaw::Step(const HybridInput& in, HybridState* state, HybridOutpu
     if (touching && state->phase != ForcePhase::kContact) {
       // Contact: re-anchor the offset at the tool's current position (offset minus the remaining displacement
       // along S z), so that the integrator starts from where the tool is.
-      const double remaining = (Ad_ST * xi_track)(2);
+      const double remaining = (Ad_ST * solve(s_star_at(offset_track) - in.s_px, true))(2);
       offset_track = std::clamp(offset_track - remaining, -p_.max_force_offset_m, p_.max_force_offset_m);
       xi_track = solve(s_star_at(offset_track) - in.s_px);
       next.phase = ForcePhase::kContact;
@@ -252,7 +268,7 @@ LawStatus HybridLaw::Step(const HybridInput& in, HybridState* state, HybridOutpu
     next.offset_m = offset_new;
     Vec6 d_ff = Vec6::Zero();
     d_ff(2) = dz;
-    step = gain.cwiseProduct(xi_track) + Ad_TS * d_ff;
+    step = xi_track + Ad_TS * d_ff;
     if (next.phase == ForcePhase::kApproach) {
       // Creep: at most approach_speed along the tool axis, into the skin.
       const double along = (Ad_ST * step)(2);

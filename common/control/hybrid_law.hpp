@@ -8,7 +8,8 @@
 //   L      = interaction matrix (depth choice current / desired / mean; "desired" is (s_d, Z_d))
 //   d_S    = C_S (f_d - f_S)                     proportional force mode (the seed form)
 //          = (0, 0, z_i, 0, 0, 0)                integral force mode (z_i: HybridState::offset_m, see below)
-//   s*     = s_d - L Ad(X_CS) d_S                force coupling in sensor space (the same L as below)
+//   s*     = s_d - L Ad(X_CS) d_S                force coupling in sensor space (the same L as below);
+//                                                s_d - L d_S without W (use_sensor_to_camera_transform = false)
 //   e      = s* - s
 //   xi_C   = -L^+ e                              tool twist at the camera origin, camera axes (eye-to-hand)
 //   xi_T   = Ad(X_TC) xi_C                       the same motion at the tip, tool axes
@@ -38,8 +39,9 @@
 // is nearly collinear with lateral translation. When a desired tool-axis direction is given (e.g. the inward
 // skin normal), the tilt step is K_tilt times the rotation (about tool x, y) that aligns the tool z axis with it,
 // and the image law is solved in least squares for the remaining 4 tip-twist components (v_x, v_y, v_z, w_z)
-// given the full tilt correction: xi_free = -J_free^+ (e + J_tilt w_tilt), J = L Ad(X_CT) (so delta s = -J xi_T).
-// This keeps the translation consistent with the tilt actually commanded (overriding the tilt of a 6-component
+// given the tilt step actually applied: step_free = K_free (-J_free^+ e) - J_free^+ J_tilt (K_tilt w_tilt),
+// J = L Ad(X_CT) (so delta s = -J xi_T); the step's feature change projected on the range of J_free is then
+// K_free's image-law target for any K_tilt. This keeps the translation consistent with the tilt actually commanded (overriding the tilt of a 6-component
 // solution would leave its tilt-compensating lateral motion in place) and keeps image noise out of the tilt. If
 // the target axis disagrees with the tilt implied by s_d, the residual stays visible in the servo error.
 //
@@ -81,6 +83,9 @@ struct HybridParams {
   double integral_gain_m_per_n = 0.0;        // k_i: z_i += k_i (f_d - f_S)_z per tick [m/N]
   double max_force_offset_m = 0.0;           // bound on |z_i| [m]
   double tilt_gain = 0.0;                    // K_tilt of the orientation target [per tick]
+  // W = Ad(X_CS) applied to the force displacement (s* = s_d - L Ad(X_CS) d_S). false only for seed parity
+  // ("no W"): the sensor-frame displacement is then used directly as the camera twist, s* = s_d - L d_S.
+  bool use_sensor_to_camera_transform = true;
   StepLimits limits;
 };
 
@@ -88,7 +93,8 @@ struct HybridParams {
 ///   K_T = 0.3 on every axis; C_S = diag(0, 0, 3e-4 m/N, 0, 0, 0); f_d = (0, 0, 0.5 N, 0, 0, 0);
 ///   integral force mode, mean depth choice, plain pseudo-inverse; tick 0.033 s; approach 3 mm at 2 mm/s,
 ///   starting below 1 px servo error; contact above 0.2 f_d (at least 0.05 N); k_i = 2e-4 m/N per tick;
-///   |z_i| <= 8 mm; K_tilt = 0.3; limits 1 mm, 0.02 rad per tick.
+///   |z_i| <= 4.8 mm (below the 6 mm marker height minus the 0.8 mm sphere radius); K_tilt = 0.3; W applied;
+///   limits 1 mm, 0.02 rad per tick.
 HybridParams DefaultHybridParams();
 
 /// Throws std::invalid_argument naming the field, its value and the expected range.

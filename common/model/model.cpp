@@ -265,6 +265,7 @@ control::HybridParams MakeHybridParams(const System& s) {
   p.integral_gain_m_per_n = c.integral_gain_m_per_n();
   p.max_force_offset_m = c.max_force_offset_m();
   p.tilt_gain = c.orientation_gain();
+  p.use_sensor_to_camera_transform = c.use_sensor_to_camera_transform();  // false: the parity profile's "no W"
   p.limits = MakeStepLimits(s);
   try {
     control::ValidateHybridParams(p);

@@ -66,8 +66,8 @@ double MakeTick_s(const config::System& system);
 /// HybridParams from the controller section (field map in system.proto's Controller comments), task.f_d_n as
 /// f_d_S = (0, 0, f_d, 0, 0, 0), tick from MakeTick_s, X_TS = identity (the sensor frame is the tip frame,
 /// MISSION §3). force_mode NONE (vision only) becomes the library's proportional mode with C_S = 0.
-/// Validated by control::ValidateHybridParams. Note: controller.use_sensor_to_camera_transform has no
-/// counterpart here (HybridLaw always applies W); Scene::sensor_to_camera_transform carries it.
+/// Validated by control::ValidateHybridParams. controller.use_sensor_to_camera_transform becomes
+/// HybridParams::use_sensor_to_camera_transform (false: the seed's "no W", parity profile only).
 control::HybridParams MakeHybridParams(const config::System& system);
 
 /// HomeParams: controller.home_gain_h and the same step limits as the hybrid law. Validated.
@@ -131,7 +131,7 @@ struct Scene {
   camera::Intrinsics intrinsics;
   double tick_s = 0.0;
   control::HybridParams hybrid;
-  bool sensor_to_camera_transform = true;  ///< controller.use_sensor_to_camera_transform (see MakeHybridParams)
+  bool sensor_to_camera_transform = true;  ///< controller.use_sensor_to_camera_transform (also in hybrid)
   control::HomeParams home;
   IkConfig ik;
   kinematics::JointVector q_home;  ///< home joint values (home.joint_positions, or IK of home.x_rt)

@@ -323,8 +323,11 @@ TEST(Model, ParityLoadsIntoAScene) {
   EXPECT_EQ(scene.hybrid.f_d_S[2], 0.0);
   EXPECT_EQ(scene.hybrid.compliance_S[0], 0.5);
   EXPECT_FALSE(scene.sensor_to_camera_transform);
+  EXPECT_FALSE(scene.hybrid.use_sensor_to_camera_transform);  // the parity profile's "no W" reaches the law
   // Same scene as the default.
   const Scene d = LoadScene(kDefault);
+  EXPECT_TRUE(d.hybrid.use_sensor_to_camera_transform);
+  EXPECT_TRUE(control::HybridLaw(scene.hybrid, scene.intrinsics).params().use_sensor_to_camera_transform == false);
   EXPECT_EQ(scene.X_WC.matrix(), d.X_WC.matrix());
   EXPECT_EQ(scene.q_home, d.q_home);
   EXPECT_EQ(scene.X_WS.size(), d.X_WS.size());
@@ -385,7 +388,12 @@ TEST(Model, RejectedValuesNameTheConfigField) {
     const std::string file = ::testing::TempDir() + "model_test_bad_" + std::to_string(::getpid()) + ".pbtxt";
     std::ofstream(file) << config::ToText(s);
     const auto [path, what] = ErrorOf([&] { LoadScene(file); });
-    EXPECT_EQ(what.rfind(file + ": controller.max_force_offset_m: ", 0), 0u) << what;
+    // Caught by the config library's cross-field check, with the file's line.
+    EXPECT_EQ(path, "controller.max_force_offset_m") << what;
+    EXPECT_EQ(what.rfind(file + ":", 0), 0u) << what;
+    EXPECT_NE(what.find("controller.max_force_offset_m = 0.0048: expected >= controller.approach_zone_m"),
+              std::string::npos)
+        << what;
     std::remove(file.c_str());
   }
 }
