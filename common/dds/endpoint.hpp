@@ -6,14 +6,13 @@
 // - Malformed payloads: fastddsgen 2.3's deserialisers only catch NotEnoughMemoryException, and a change whose
 //   deserialiser throws stays at the head of the reader's history (every later take throws again). Types are
 //   therefore registered through detail::GuardedType, whose deserialiser catches every Fast CDR exception and
-//   reports failure, so Fast DDS drops that change; the failure is counted. take() is also guarded.
+//   reports failure, so Fast DDS drops that change; the failure is counted.
 // - Matching is awaited on matched status with a timeout, never with a fixed sleep.
 // - Incompatible QoS, deadline misses, lost samples and liveliness changes are counted, never silent.
 //
 // `PST` is a fastddsgen PubSubType (e.g. hfv::msg::JointStatePubSubType); its `type` is the message class.
 #pragma once
 
-#include <fastcdr/exceptions/Exception.h>
 #include <fastdds/dds/publisher/DataWriter.hpp>
 #include <fastdds/dds/publisher/DataWriterListener.hpp>
 #include <fastdds/dds/subscriber/DataReader.hpp>
@@ -240,14 +239,8 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
     eprosima::fastdds::dds::SampleInfo info;
     // Bounded: a listener call never spins forever, whatever the history holds.
     for (int taken = 0; taken < 4096; ++taken) {
-      eprosima::fastrtps::types::ReturnCode_t rc;
-      try {
-        rc = reader->take_next_sample(&scratch_, &info);
-      } catch (const eprosima::fastcdr::exception::Exception&) {
-        counters_.bad_samples++;
-        continue;
-      }
-      if (rc != eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK) break;
+      // Never throws: the type is a detail::GuardedType, whose failed deserialisations Fast DDS drops.
+      if (reader->take_next_sample(&scratch_, &info) != eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK) break;
       if (!info.valid_data) continue;
       if (validator_ && !validator_(scratch_)) {
         counters_.bad_samples++;

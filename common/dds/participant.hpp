@@ -21,6 +21,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "dds/topics.hpp"
+
 namespace hfv::dds {
 
 class DdsError : public std::runtime_error {
@@ -99,7 +101,7 @@ class Participant {
   std::atomic<uint64_t>& DeserializeFailures(const std::string& type_name);
 
   /// Profile name for a QoS class in this participant's clock mode.
-  std::string Profile(const char* qos_class) const { return options_.clock_mode + "." + qos_class; }
+  std::string Profile(QosClass qos_class) const { return QosProfileName(options_.clock_mode, qos_class); }
 
  private:
   ParticipantOptions options_;

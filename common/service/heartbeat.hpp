@@ -16,7 +16,7 @@ namespace hfv::service {
 class HeartbeatPublisher {
  public:
   HeartbeatPublisher(hfv::dds::Participant& participant, const std::string& service)
-      : writer_(participant, hfv::dds::topics::kHeartbeat, participant.Profile("status")) {
+      : writer_(participant, hfv::dds::topics::kHeartbeat, participant.Profile(hfv::dds::QosClass::kStatus)) {
     hfv::dds::SetFixedString(msg_.service(), service);
     msg_.pid(static_cast<int32_t>(getpid()));
   }
