@@ -164,8 +164,9 @@ kinematics::JointVector MakeEcmJointPositions(const System& s) { return ToJointV
 frames::Pose MakeX_WR(const System& s) { return config::ToIsometry(s.psm().x_wr()); }
 frames::Pose MakeX_WE(const System& s) { return config::ToIsometry(s.ecm().x_we()); }
 
-frames::Pose MakeX_WC(const System& s) {
-  const kinematics::ChainModel ecm = BuildChain(s, MakeEcmParameters(s), "ecm", "ecm.x_kc");
+namespace {
+// X_WC = X_WE * FK_ecm(q_ecm), the mount being the ECM chain's tool frame.
+frames::Pose CameraPose(const System& s, const kinematics::ChainModel& ecm) {
   const kinematics::JointVector q = MakeEcmJointPositions(s);
   kinematics::ChainData data(ecm);
   const kinematics::KinematicsStatus st = kinematics::ForwardKinematics(ecm, q, data);
@@ -173,6 +174,11 @@ frames::Pose MakeX_WC(const System& s) {
     Fail(s, "ecm.joint_positions", std::string("forward kinematics failed: ") + kinematics::ToString(st));
   }
   return MakeX_WE(s) * data.X_BT;
+}
+}  // namespace
+
+frames::Pose MakeX_WC(const System& s) {
+  return CameraPose(s, BuildChain(s, MakeEcmParameters(s), "ecm", "ecm.x_kc"));
 }
 
 camera::Intrinsics MakeIntrinsics(const System& s) {
@@ -428,12 +434,11 @@ Scene::Scene(const System& s)
       q_ecm(MakeEcmJointPositions(s)),
       X_WR(MakeX_WR(s)),
       X_WE(MakeX_WE(s)),
-      X_WC(MakeX_WC(s)),
+      X_WC(CameraPose(s, ecm)),
       X_RC(X_WR.inverse() * X_WC),
       intrinsics(MakeIntrinsics(s)),
       tick_s(MakeTick_s(s)),
       hybrid(MakeHybridParams(s)),
-      sensor_to_camera_transform(s.controller().use_sensor_to_camera_transform()),
       home(MakeHomeParams(s)),
       ik(MakeIkConfig(s)),
       q_home(HomeJoints(s, psm, ik)),

@@ -131,7 +131,6 @@ struct Scene {
   camera::Intrinsics intrinsics;
   double tick_s = 0.0;
   control::HybridParams hybrid;
-  bool sensor_to_camera_transform = true;  ///< controller.use_sensor_to_camera_transform (also in hybrid)
   control::HomeParams home;
   IkConfig ik;
   kinematics::JointVector q_home;  ///< home joint values (home.joint_positions, or IK of home.x_rt)

@@ -129,7 +129,7 @@ void ExpectSameHybrid(const control::HybridParams& a, const control::HybridParam
 TEST(Model, ControllerEqualsTheControlLibrarysTestedDefaults) {
   const Scene scene = LoadScene(kDefault);
   ExpectSameHybrid(scene.hybrid, control::DefaultHybridParams());
-  EXPECT_TRUE(scene.sensor_to_camera_transform);
+  EXPECT_TRUE(scene.hybrid.use_sensor_to_camera_transform);
   const control::HybridLaw law(scene.hybrid, scene.intrinsics);  // constructs (validates)
   ExpectSameHybrid(law.params(), control::DefaultHybridParams());
 
@@ -322,7 +322,6 @@ TEST(Model, ParityLoadsIntoAScene) {
   EXPECT_EQ(scene.hybrid.depth_choice, camera::DepthChoice::kCurrent);
   EXPECT_EQ(scene.hybrid.f_d_S[2], 0.0);
   EXPECT_EQ(scene.hybrid.compliance_S[0], 0.5);
-  EXPECT_FALSE(scene.sensor_to_camera_transform);
   EXPECT_FALSE(scene.hybrid.use_sensor_to_camera_transform);  // the parity profile's "no W" reaches the law
   // Same scene as the default.
   const Scene d = LoadScene(kDefault);

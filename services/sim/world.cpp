@@ -294,13 +294,13 @@ void World::ApplyServo() {
   if (sp_k_ < sp_n_) {
     ++sp_k_;
     const double s = static_cast<double>(sp_k_) / static_cast<double>(sp_n_);
-    sp_ = sp_start_ + (sp_end_ - sp_start_) * s;
+    // The last step lands exactly on the end point, with no rounding of the interpolation.
+    sp_ = sp_k_ == sp_n_ ? sp_end_ : JointVector(sp_start_ + (sp_end_ - sp_start_) * s);
     sp_rate_ = (sp_end_ - sp_start_) / (static_cast<double>(sp_n_) * dt);
   } else {
     sp_ = sp_end_;
     sp_rate_.setZero();
   }
-  if (sp_k_ == sp_n_) sp_ = sp_end_;  // exact end point, no rounding of the interpolation
   Bullet& b = *bullet_;
   for (int i = 0; i < n_; ++i) {
     const JointServo& servo = p.servos[static_cast<size_t>(i)];
