@@ -471,21 +471,34 @@ TEST(HybridLaw, HeightErrorHybridHoldsVisionOnlyMisses) {
   }
 }
 
+// The proportional (seed-form) law with compliance C_z [m/N] and the tool-axis gain that gives the loop gain
+// g = K_z (1 + C_z k) at stiffness k [N/m].
+HybridParams ProportionalParams(double C_z, double g, double k) {
+  HybridParams p = DefaultHybridParams();
+  p.force_mode = ForceMode::kProportional;
+  p.compliance_S(2) = C_z;
+  p.gain_T(2) = g / (1.0 + C_z * k);
+  return p;
+}
+
+// A 600-tick run in the model of the analysis (the pose is set each tick, the force follows it), with the
+// proportional law's steady force C_z k f_d / (1 + C_z k) as the reference.
+RunConfig ProportionalRun(double k, double C_z) {
+  RunConfig rc;
+  rc.k_n_per_m = k;
+  rc.ticks = 600;
+  rc.interpolate = false;
+  rc.f_ref_n = C_z * k * 0.5 / (1.0 + C_z * k);
+  return rc;
+}
+
 // (c) The proportional (seed-form) law on both sides of the loop-gain bound g = K_z (1 + C_z k).
 TEST(HybridLaw, ProportionalLoopGainBound) {
   const double k = 500.0;
   const double C_z = 0.01;  // C_z k = 5
   for (double g : {0.5, 2.5}) {
-    HybridParams p = DefaultHybridParams();
-    p.force_mode = ForceMode::kProportional;
-    p.compliance_S(2) = C_z;
-    p.gain_T(2) = g / (1.0 + C_z * k);
-    const HybridLaw law(p, camera::DefaultIntrinsics());
-    RunConfig rc;
-    rc.k_n_per_m = k;
-    rc.ticks = 600;
-    rc.interpolate = false;  // the model of the analysis: the pose is set each tick, the force follows it
-    rc.f_ref_n = C_z * k * 0.5 / (1.0 + C_z * k);  // the proportional law's steady force
+    const HybridLaw law(ProportionalParams(C_z, g, k), camera::DefaultIntrinsics());
+    RunConfig rc = ProportionalRun(k, C_z);
     const std::string name = "proportional g=" + std::to_string(g).substr(0, 3);
     rc.name = name.c_str();
     const RunResult r = RunClosedLoop(law, rc);
@@ -514,16 +527,8 @@ TEST(HybridLaw, ProportionalLoopGainOscillatoryButStable) {
   const double k = 2000.0;
   const double C_z = 0.01;  // C_z k = 20
   const double g = 1.5;
-  HybridParams p = DefaultHybridParams();
-  p.force_mode = ForceMode::kProportional;
-  p.compliance_S(2) = C_z;
-  p.gain_T(2) = g / (1.0 + C_z * k);
-  const HybridLaw law(p, camera::DefaultIntrinsics());
-  RunConfig rc;
-  rc.k_n_per_m = k;
-  rc.ticks = 600;
-  rc.interpolate = false;  // the model of the analysis
-  rc.f_ref_n = C_z * k * 0.5 / (1.0 + C_z * k);
+  const HybridLaw law(ProportionalParams(C_z, g, k), camera::DefaultIntrinsics());
+  RunConfig rc = ProportionalRun(k, C_z);
   rc.name = "proportional g=1.5 k=2000";
   const RunResult r = RunClosedLoop(law, rc);
   std::printf("[loop gain] g=%.2f k=%.0f: steady force (analysis) %.4f N, final %.4f N, peak %.4f N = %.3f x "

@@ -362,24 +362,30 @@ TEST_F(PsmIk, HotPathDoesNotAllocate) {
   EXPECT_EQ(c.iterations, 1);
 }
 
+// Of `count` targets made by the chain's own FK at random configurations, how many Solve reaches from a seed one
+// tick of motion away (default options); every solution must be within the limits.
+int ConvergedFromOneTickAway(const ChainModel& model, unsigned seed, int count) {
+  ChainData data(model);
+  IkWorkspace ws(model);
+  IkOptions options;
+  std::mt19937 rng(seed);
+  int converged = 0;
+  for (int k = 0; k < count; ++k) {
+    const JointVector q_target = RandomWithinLimits(model, rng, 0.03);
+    kinematics::ForwardKinematics(model, q_target, data);
+    const JointVector q_seed = OneTickAway(model, q_target, rng);
+    JointVector q_out(model.NumJoints());
+    const IkStatus status = Solve(model, options, data.X_BT, q_seed, ws, q_out);
+    EXPECT_TRUE(kinematics::WithinLimits(model, q_out));
+    converged += status.converged ? 1 : 0;
+  }
+  return converged;
+}
+
 // A 4-joint chain (the ECM, camera as tool): a 6-D target made by its own FK is reached by least squares.
 TEST(OtherChains, EcmReachesItsOwnPoses) {
   const ChainModel ecm(kinematics::EcmClassicParameters());
-  ChainData data(ecm);
-  IkWorkspace ws(ecm);
-  IkOptions options;
-  std::mt19937 rng(31);
-  int converged = 0;
-  for (int k = 0; k < 200; ++k) {
-    const JointVector q_target = RandomWithinLimits(ecm, rng, 0.03);
-    kinematics::ForwardKinematics(ecm, q_target, data);
-    const JointVector q_seed = OneTickAway(ecm, q_target, rng);
-    JointVector q_out(4);
-    const IkStatus status = Solve(ecm, options, data.X_BT, q_seed, ws, q_out);
-    EXPECT_TRUE(kinematics::WithinLimits(ecm, q_out));
-    converged += status.converged ? 1 : 0;
-  }
-  EXPECT_GE(converged, 199);
+  EXPECT_GE(ConvergedFromOneTickAway(ecm, 31, 200), 199);
 }
 
 // A redundant 7-joint chain (the PSM with an extra roll at the tip) exercises the wide (J J^T) branch.
@@ -396,21 +402,7 @@ TEST(OtherChains, RedundantChainConverges) {
   p.name = "psm_plus_one";
   p.joints.push_back(extra);
   const ChainModel model(p);
-  ChainData data(model);
-  IkWorkspace ws(model);
-  IkOptions options;
-  std::mt19937 rng(41);
-  int converged = 0;
-  for (int k = 0; k < 200; ++k) {
-    const JointVector q_target = RandomWithinLimits(model, rng, 0.03);
-    kinematics::ForwardKinematics(model, q_target, data);
-    const JointVector q_seed = OneTickAway(model, q_target, rng);
-    JointVector q_out(7);
-    const IkStatus status = Solve(model, options, data.X_BT, q_seed, ws, q_out);
-    EXPECT_TRUE(kinematics::WithinLimits(model, q_out));
-    converged += status.converged ? 1 : 0;
-  }
-  EXPECT_GE(converged, 198);
+  EXPECT_GE(ConvergedFromOneTickAway(model, 41, 200), 198);
 }
 
 }  // namespace
