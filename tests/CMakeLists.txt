@@ -2,18 +2,26 @@
 # network namespace (MISSION §8, §10).
 set(HFV_NETNS ${CMAKE_CURRENT_SOURCE_DIR}/integration/netns_run.sh)
 
-# hfv_add_netns_test(<name> <domain id> SOURCES ... DEPS ...): a test binary run as
-# `netns_run.sh <binary> --domain <id>`, label integration, serialised with every other process test.
+# hfv_add_netns_test(<name> <domain id> SOURCES ... DEPS ... [ARGS ...] [TIMEOUT s]): a test binary run as
+# `netns_run.sh <binary> --domain <id> ARGS...` from the repository root, label integration, serialised with
+# every other process test. ARGS may use generator expressions, e.g. `--sim $<TARGET_FILE:hfv-sim>`.
 function(hfv_add_netns_test name domain)
-  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  cmake_parse_arguments(ARG "" "TIMEOUT" "SOURCES;DEPS;ARGS" ${ARGN})
+  if(NOT ARG_TIMEOUT)
+    set(ARG_TIMEOUT 180)
+  endif()
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/integration)
   hfv_target_defaults(${name})
-  add_test(NAME ${name} COMMAND ${HFV_NETNS} $<TARGET_FILE:${name}> --domain ${domain}
+  add_test(NAME ${name} COMMAND ${HFV_NETNS} $<TARGET_FILE:${name}> --domain ${domain} ${ARG_ARGS}
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-  set_tests_properties(${name} PROPERTIES LABELS integration TIMEOUT 180 RESOURCE_LOCK hfv_processes)
+  set_tests_properties(${name} PROPERTIES LABELS integration TIMEOUT ${ARG_TIMEOUT} RESOURCE_LOCK hfv_processes)
 endfunction()
 
 # Domain ids: each test owns a block of 5 starting at the id given here.
 hfv_add_netns_test(dds_roundtrip_test 11 SOURCES integration/dds_roundtrip_test.cpp DEPS hfv_dds)
 hfv_add_netns_test(dds_malformed_test 20 SOURCES integration/dds_malformed_test.cpp DEPS hfv_dds)
+hfv_add_netns_test(sim_process_test 50 SOURCES integration/sim_process_test.cpp DEPS hfv_dds hfv_service
+                   ARGS --sim $<TARGET_FILE:hfv-sim>)
+add_dependencies(sim_process_test hfv-sim)

@@ -17,6 +17,7 @@
 #include <fastdds/dds/publisher/DataWriterListener.hpp>
 #include <fastdds/dds/subscriber/DataReader.hpp>
 #include <fastdds/dds/subscriber/DataReaderListener.hpp>
+#include <fastdds/dds/core/LoanableSequence.hpp>
 #include <fastdds/dds/subscriber/SampleInfo.hpp>
 #include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
 
@@ -83,6 +84,31 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
   /// Publishes without touching the header (replay, tests).
   bool WriteRaw(Msg& msg) { return writer_->write(&msg); }
 
+  /// Zero-copy publication of a large plain type (e.g. CameraImage): borrows a sample from the writer's pool
+  /// (in shared memory when data-sharing is on), lets `fill(Msg&)` build it in place, sets header().seq and
+  /// publishes it. When the writer cannot lend (type not plain, data-sharing off, pool exhausted), `fill`
+  /// runs on `fallback` instead and that is written (one serialisation copy). Returns false if the write
+  /// failed. LoanedWrites() counts the samples that went the zero-copy way.
+  template <class Fill>
+  bool WriteLoaned(Fill&& fill, Msg& fallback) {
+    void* sample = nullptr;
+    if (writer_->loan_sample(sample) == eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK && sample != nullptr) {
+      Msg& msg = *static_cast<Msg*>(sample);
+      fill(msg);
+      msg.header().seq(seq_++);
+      if (writer_->write(sample)) {
+        counters_.samples++;
+        loaned_writes_++;
+        return true;
+      }
+      writer_->discard_loan(sample);
+      return false;
+    }
+    fill(fallback);
+    return Write(fallback);
+  }
+  uint64_t LoanedWrites() const { return loaned_writes_; }
+
   /// Waits until at least `count` readers are matched. Returns false on timeout.
   bool WaitForMatched(int count, std::chrono::milliseconds timeout) {
     return detail::WaitMatched(mutex_, cv_, counters_.matched, count, timeout);
@@ -121,6 +147,7 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
   std::string topic_name_;
   eprosima::fastdds::dds::DataWriter* writer_ = nullptr;
   uint64_t seq_ = 0;
+  uint64_t loaned_writes_ = 0;
   EndpointCounters counters_;
   std::mutex mutex_;
   std::condition_variable cv_;
@@ -305,6 +332,96 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
   ReceiveInfo latest_info_;
   std::deque<std::pair<Msg, ReceiveInfo>> fifo_;
   bool interrupted_ = false;
+  EndpointCounters counters_;
+  std::mutex match_mutex_;
+  std::condition_variable match_cv_;
+};
+
+/// A reader for large plain types (CameraImage) that never copies a sample: the listener takes samples as
+/// loans (with data-sharing, straight from the writer's shared-memory pool), validates them, hands each to
+/// `handler(const Msg&, const ReceiveInfo&)` on the listener thread, and returns the loan. The handler must
+/// not keep a reference to the sample after it returns, and should be short (it holds the listener thread).
+/// Counters and bad-sample accounting as for Reader.
+template <class PST>
+class LoanReader : private eprosima::fastdds::dds::DataReaderListener {
+ public:
+  using Msg = typename PST::type;
+  using Handler = std::function<void(const Msg&, const ReceiveInfo&)>;
+  using Validator = std::function<bool(const Msg&)>;
+
+  LoanReader(Participant& participant, const std::string& topic, const std::string& qos_profile, Handler handler,
+             Validator validator = nullptr)
+      : participant_(participant), topic_name_(topic), handler_(std::move(handler)), validator_(std::move(validator)) {
+    auto* t = participant.GetGuardedTopic<PST>(topic);
+    type_failures_ = &participant.DeserializeFailures(PST().getName());
+    reader_ = participant.subscriber()->create_datareader_with_profile(t, qos_profile, this);
+    if (reader_ == nullptr) {
+      throw DdsError("cannot create reader on '" + topic + "' with QoS profile '" + qos_profile + "'");
+    }
+  }
+  ~LoanReader() override {
+    if (reader_ != nullptr) {
+      reader_->set_listener(nullptr);
+      participant_.subscriber()->delete_datareader(reader_);
+    }
+  }
+  LoanReader(const LoanReader&) = delete;
+  LoanReader& operator=(const LoanReader&) = delete;
+
+  bool WaitForMatched(int count, std::chrono::milliseconds timeout) {
+    return detail::WaitMatched(match_mutex_, match_cv_, counters_.matched, count, timeout);
+  }
+  const EndpointCounters& counters() const { return counters_; }
+  uint64_t BadSamples() const { return counters_.bad_samples.load() + type_failures_->load(); }
+  eprosima::fastdds::dds::DataReader* get() const { return reader_; }
+
+ private:
+  using DataSeq = eprosima::fastdds::dds::LoanableSequence<Msg>;
+
+  void on_data_available(eprosima::fastdds::dds::DataReader* reader) override {
+    for (int round = 0; round < 64; ++round) {
+      DataSeq data;
+      eprosima::fastdds::dds::SampleInfoSeq infos;
+      if (reader->take(data, infos) != eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK) break;
+      for (eprosima::fastdds::dds::LoanableCollection::size_type i = 0; i < infos.length(); ++i) {
+        if (!infos[i].valid_data) continue;
+        const Msg& msg = data[i];
+        if (validator_ && !validator_(msg)) {
+          counters_.bad_samples++;
+          continue;
+        }
+        counters_.samples++;
+        ReceiveInfo ri;
+        ri.received = std::chrono::steady_clock::now();
+        ri.source_timestamp_ns = infos[i].source_timestamp.to_ns();
+        handler_(msg, ri);
+      }
+      reader->return_loan(data, infos);
+    }
+  }
+  void on_subscription_matched(eprosima::fastdds::dds::DataReader*,
+                               const eprosima::fastdds::dds::SubscriptionMatchedStatus& status) override {
+    {
+      std::lock_guard<std::mutex> lock(match_mutex_);
+      counters_.matched = status.current_count;
+    }
+    match_cv_.notify_all();
+  }
+  void on_requested_deadline_missed(eprosima::fastdds::dds::DataReader*,
+                                    const eprosima::fastdds::dds::RequestedDeadlineMissedStatus&) override {
+    counters_.deadline_misses++;
+  }
+  void on_sample_lost(eprosima::fastdds::dds::DataReader*,
+                      const eprosima::fastdds::dds::SampleLostStatus& status) override {
+    counters_.lost_samples = status.total_count;
+  }
+
+  Participant& participant_;
+  std::string topic_name_;
+  Handler handler_;
+  Validator validator_;
+  const std::atomic<uint64_t>* type_failures_ = nullptr;
+  eprosima::fastdds::dds::DataReader* reader_ = nullptr;
   EndpointCounters counters_;
   std::mutex match_mutex_;
   std::condition_variable match_cv_;

@@ -23,6 +23,7 @@ inline constexpr const char* kMeasuredCp = "PSM1/measured_cp";           // Cart
 inline constexpr const char* kRawWrench = "PSM1/raw_cf";                 // RawWrench, sensor
 inline constexpr const char* kImage = "ECM/image_raw";                   // CameraImage, sensor
 inline constexpr const char* kGroundTruth = "hfv/ground_truth";          // GroundTruth, status
+inline constexpr const char* kSimStatus = "hfv/sim_status";              // SimStatus, status
 // camera ->
 inline constexpr const char* kFeatures = "hfv/features";                 // Features, sensor
 inline constexpr const char* kSpotTargets = "hfv/spot_targets";          // SpotTargets, state

@@ -8,6 +8,16 @@ target_include_directories(hfv_sim_world PUBLIC ${PROJECT_SOURCE_DIR}/services)
 target_link_libraries(hfv_sim_world PUBLIC hfv_kinematics hfv_frames Eigen3::Eigen PRIVATE PkgConfig::BULLET64)
 hfv_target_defaults(hfv_sim_world)
 
+# The endoscope view (scene composition and landmark truth) and the process (DDS, clocks) around the world.
+add_library(hfv_sim_node STATIC scene_view.cpp sim_node.cpp)
+target_include_directories(hfv_sim_node PUBLIC ${PROJECT_SOURCE_DIR}/services)
+target_link_libraries(hfv_sim_node PUBLIC hfv_sim_world hfv_render hfv_model hfv_camera hfv_service hfv_dds hfv_msgs)
+hfv_target_defaults(hfv_sim_node)
+
+add_executable(hfv-sim main.cpp)
+target_link_libraries(hfv-sim PRIVATE hfv_sim_node)
+hfv_target_defaults(hfv-sim)
+
 hfv_add_test(sim_command_guard_test SOURCES command_guard_test.cpp DEPS hfv_sim_world)
 hfv_add_test(sim_world_test SOURCES world_test.cpp DEPS hfv_sim_world hfv_kinematics TIMEOUT 120)
 

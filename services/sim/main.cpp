@@ -1,0 +1,58 @@
+// hfv-sim: the Bullet dVRK world (PSM, skin, endoscope camera, contact wrench) and the clock.
+#include <cstdlib>
+#include <sstream>
+#include <string>
+
+#include "service/service.hpp"
+#include "sim/sim_node.hpp"
+
+namespace {
+
+const hfv::service::ServiceInfo kInfo{
+    "hfv-sim",
+    "the simulated world: Bullet PSM multibody, compliant skin, endoscope camera, contact wrench; owns the clock",
+    "Reads:  PSM1/servo_jp (JointCommand, command QoS): joint targets for the end of the tick\n"
+    "        hfv/landmark_colours (LandmarkColours, state QoS): colour of each skin quartet\n"
+    "Writes: hfv/clock (Clock), PSM1/measured_js (JointState), PSM1/measured_cp (CartesianPose X_RT),\n"
+    "        PSM1/raw_cf (RawWrench: the tick's true 1 kHz contact wrench in S), ECM/image_raw (CameraImage,\n"
+    "        RGB8, zero-copy loans), hfv/ground_truth (GroundTruth), hfv/sim_status (SimStatus), hfv/heartbeat.\n"
+    "lockstep: publishes state(n), waits for the joint command of tick n, applies it over the tick's physics\n"
+    "        steps; no command within sim.lockstep_wall_timeout_s: advances without one (watchdog hold).\n"
+    "realtime: physics and joint state at 1 kHz, image at camera.rate_hz, the newest command wins.\n"
+    "Safe output: no usable command for sim.watchdog_s -> holds the pose latched when the hold began;\n"
+    "non-finite or out-of-limit commands are rejected (or clamped, by config) and counted in hfv/sim_status.\n"
+    "Extra flags:\n"
+    "  --await LIST      lockstep: comma-separated service names whose heartbeat must be up before tick 0\n"
+    "  --max-ticks N     stop after N ticks (default: run until SIGINT/SIGTERM)\n"
+    "  --images on|off   publish camera images (default on)\n"};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return hfv::service::Main(
+      argc, argv, kInfo, {"--await", "--max-ticks", "--images"}, [](const hfv::service::Startup& startup) {
+        hfv::sim::SimRunOptions options;
+        for (size_t i = 0; i + 1 < startup.options.extra.size(); i += 2) {
+          const std::string& key = startup.options.extra[i];
+          const std::string& value = startup.options.extra[i + 1];
+          if (key == "--await") {
+            std::stringstream ss(value);
+            std::string name;
+            while (std::getline(ss, name, ',')) {
+              if (!name.empty()) options.await_services.push_back(name);
+            }
+          } else if (key == "--max-ticks") {
+            char* end = nullptr;
+            const long long n = std::strtoll(value.c_str(), &end, 10);
+            if (end == value.c_str() || *end != '\0' || n < 0) {
+              throw std::invalid_argument("--max-ticks '" + value + "': expected a number >= 0");
+            }
+            options.max_ticks = n;
+          } else if (key == "--images") {
+            if (value != "on" && value != "off") throw std::invalid_argument("--images '" + value + "': expected on or off");
+            options.publish_images = value == "on";
+          }
+        }
+        return hfv::sim::RunSim(startup, options);
+      });
+}

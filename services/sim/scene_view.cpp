@@ -1,0 +1,109 @@
+#include "sim/scene_view.hpp"
+
+#include <hfv/msg/hfv.h>
+
+#include <stdexcept>
+#include <string>
+
+#include "hfv/config/system.pb.h"
+#include "model/model.hpp"
+
+namespace hfv::sim {
+namespace {
+
+render::Rgb8 ToRgb8(const config::Rgb& c) {
+  return render::Rgb8{static_cast<std::uint8_t>(c.r()), static_cast<std::uint8_t>(c.g()),
+                      static_cast<std::uint8_t>(c.b())};
+}
+
+}  // namespace
+
+SceneViewParameters MakeSceneViewParameters(const config::System& system, const model::Scene& scene) {
+  SceneViewParameters p;
+  p.intrinsics = scene.intrinsics;
+  p.X_WC = scene.X_WC;
+  p.X_WR = scene.X_WR;
+  p.skin_centre_x_m = system.skin().centre().x_m();
+  p.skin_centre_y_m = system.skin().centre().y_m();
+  p.skin_size_x_m = system.skin().size_x_m();
+  p.skin_size_y_m = system.skin().size_y_m();
+  p.shaft_radius_m = 0.5 * system.psm().shaft_diameter_m();
+  p.sphere_radius_m = scene.landmarks.sphere_radius_m;
+  p.ee_corners_T = scene.landmarks.CornersInTool(scene.landmarks.marker_height_m);
+  for (const frames::Pose& X_WS : scene.X_WS) p.skin_quartets_W.push_back(scene.landmarks.SkinCornersInWorld(X_WS));
+  const auto& colours = system.landmarks().colours();
+  p.colour_end_effector = ToRgb8(colours.end_effector());
+  p.colour_pending = ToRgb8(colours.idle());
+  p.colour_target = ToRgb8(colours.target());
+  p.colour_done = ToRgb8(colours.done());
+  return p;
+}
+
+SceneView::SceneView(SceneViewParameters parameters) : p_(std::move(parameters)), camera_(p_.intrinsics) {
+  if (!(p_.sphere_radius_m > 0.0)) {
+    throw std::invalid_argument("SceneView: sphere_radius_m = " + std::to_string(p_.sphere_radius_m) +
+                                ", expected > 0");
+  }
+  if (!(p_.shaft_radius_m > 0.0)) {
+    throw std::invalid_argument("SceneView: shaft_radius_m = " + std::to_string(p_.shaft_radius_m) +
+                                ", expected > 0");
+  }
+  if (4 * (p_.skin_quartets_W.size() + 1) > static_cast<size_t>(render::kMaxSpheres)) {
+    throw std::invalid_argument("SceneView: " + std::to_string(p_.skin_quartets_W.size()) +
+                                " skin quartets, expected at most " + std::to_string(render::kMaxSpheres / 4 - 1));
+  }
+  X_CW_ = p_.X_WC.inverse();
+  const frames::Vec3 centre_W(p_.skin_centre_x_m, p_.skin_centre_y_m, 0.0);
+  skin_C_.centre_C_m = X_CW_ * centre_W;
+  skin_C_.normal_C = X_CW_.linear() * frames::Vec3::UnitZ();
+  skin_C_.axis_u_C = X_CW_.linear() * frames::Vec3::UnitX();
+  skin_C_.half_size_u_m = 0.5 * p_.skin_size_x_m;
+  skin_C_.half_size_v_m = 0.5 * p_.skin_size_y_m;
+}
+
+void SceneView::Compose(const std::array<frames::Pose, kinematics::kMaxJoints>& X_WL, const frames::Pose& X_WT,
+                        const std::uint32_t* spot_status, int spot_status_n, render::Scene* out) const {
+  out->skin = skin_C_;
+  // Instrument: RCM -> wrist pitch axis (L5) -> wrist yaw axis (L6) -> tip.
+  const frames::Vec3 rcm_C = X_CW_ * p_.X_WR.translation();
+  const frames::Vec3 wrist_C = X_CW_ * X_WL[4].translation();
+  const frames::Vec3 yaw_C = X_CW_ * X_WL[5].translation();
+  const frames::Vec3 tip_C = X_CW_ * X_WT.translation();
+  out->num_cylinders = 0;
+  out->cylinders[out->num_cylinders++] = render::Cylinder{rcm_C, wrist_C, p_.shaft_radius_m, p_.colour_instrument};
+  out->cylinders[out->num_cylinders++] = render::Cylinder{wrist_C, yaw_C, p_.shaft_radius_m, p_.colour_instrument};
+  out->cylinders[out->num_cylinders++] =
+      render::Cylinder{yaw_C, tip_C, p_.shaft_radius_m / 3.0, p_.colour_instrument};
+
+  out->num_spheres = 0;
+  for (const frames::Vec3& c_T : p_.ee_corners_T) {
+    out->spheres[out->num_spheres++] = render::Sphere{X_CW_ * (X_WT * c_T), p_.sphere_radius_m, p_.colour_end_effector};
+  }
+  for (size_t i = 0; i < p_.skin_quartets_W.size(); ++i) {
+    const std::uint32_t status = static_cast<int>(i) < spot_status_n ? spot_status[i] : hfv::msg::SPOT_PENDING;
+    const render::Rgb8 colour = status == hfv::msg::SPOT_TARGET ? p_.colour_target
+                                : status == hfv::msg::SPOT_DONE ? p_.colour_done
+                                                                : p_.colour_pending;
+    for (const frames::Vec3& c_W : p_.skin_quartets_W[i]) {
+      out->spheres[out->num_spheres++] = render::Sphere{X_CW_ * c_W, p_.sphere_radius_m, colour};
+    }
+  }
+}
+
+EeLandmarkTruth SceneView::EeLandmarks(const frames::Pose& X_WT) const {
+  EeLandmarkTruth t;
+  t.all_in_front = true;
+  for (size_t i = 0; i < 4; ++i) {
+    t.centres_C_m[i] = X_CW_ * (X_WT * p_.ee_corners_T[i]);
+    camera::SphereImage image;
+    if (camera::ProjectSphere(camera_, t.centres_C_m[i], p_.sphere_radius_m, &image) == camera::SphereStatus::kOk) {
+      t.image_px[i] = image.centre_centred_px;
+    } else {
+      t.image_px[i] = camera::Vec2::Zero();
+      t.all_in_front = false;
+    }
+  }
+  return t;
+}
+
+}  // namespace hfv::sim

@@ -1,0 +1,92 @@
+// What the endoscope sees of the sim's world, as a render::Scene, and the true image of the end-effector
+// landmarks (for the ground-truth topic and the oracle mode). Pure geometry: no Bullet, no DDS.
+//
+// Frames (MISSION §6): W world (z up, skin top at z = 0), C camera (OpenCV optical), T tool tip, L_i the
+// modified-DH link frames of the PSM, P the landmark plate (T moved by the true marker height along -z_T).
+//
+// What is drawn:
+// - the skin's top face (the rectangle of the plane z_W = 0 given by the skin section), facing the camera;
+// - the instrument: the shaft from the RCM point to the wrist pitch axis (origin of L_5), the wrist from L_5 to
+//   the wrist yaw axis (origin of L_6), the jaw from L_6 to the tip, as capped cylinders (the shaft's diameter
+//   from psm.shaft_diameter_m; the wrist has the shaft's, the jaw a third of it). Only what lies inside the
+//   patient is drawn: the shaft stops at the RCM (the body wall). The landmark plate itself is not drawn.
+// - the four end-effector landmarks: spheres centred at X_WT * CornersInTool(marker_height_m) (true height);
+// - the skin quartets: spheres centred ON the skin surface at X_WS_i * corners_P (the geometry the camera uses
+//   for s_d: with the tip on spot i and the tool along the spot frame, the end-effector centres are the skin
+//   centres lifted by the marker height), coloured by the spot's status (pending, target, done; a failed spot
+//   is drawn pending: it is not stitched).
+//
+// Real-time safety: the constructor allocates and throws std::invalid_argument; Compose and the truth
+// functions allocate nothing and never throw.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "camera/pinhole.hpp"
+#include "frames/frames.hpp"
+#include "kinematics/dh_chain.hpp"
+#include "render/render.hpp"
+
+namespace hfv::config {
+class System;
+}
+namespace hfv::model {
+struct Scene;
+}
+
+namespace hfv::sim {
+
+struct SceneViewParameters {
+  camera::Intrinsics intrinsics;
+  frames::Pose X_WC = frames::Pose::Identity();
+  frames::Pose X_WR = frames::Pose::Identity();  ///< RCM point = origin of R: where the drawn shaft starts
+  double skin_centre_x_m = 0.0, skin_centre_y_m = 0.0;
+  double skin_size_x_m = 0.1, skin_size_y_m = 0.1;
+  double shaft_radius_m = 0.004;
+  double sphere_radius_m = 0.0008;
+  std::array<frames::Vec3, 4> ee_corners_T;      ///< end-effector landmark centres in T (true height)
+  std::vector<std::array<frames::Vec3, 4>> skin_quartets_W;  ///< per spot, sphere centres in W
+  render::Rgb8 colour_end_effector{30, 80, 255};
+  render::Rgb8 colour_pending{255, 210, 0};
+  render::Rgb8 colour_target{255, 0, 0};
+  render::Rgb8 colour_done{0, 200, 0};
+  render::Rgb8 colour_instrument{150, 150, 155};
+};
+
+/// From a validated config and its Scene.
+SceneViewParameters MakeSceneViewParameters(const config::System& system, const model::Scene& scene);
+
+/// True image of the end-effector quartet.
+struct EeLandmarkTruth {
+  std::array<frames::Vec3, 4> centres_C_m;  ///< sphere centres in C
+  std::array<camera::Vec2, 4> image_px;     ///< analytic ellipse centres, relative to the principal point
+  bool all_in_front = false;                ///< every sphere entirely in front of the camera
+};
+
+class SceneView {
+ public:
+  /// Throws std::invalid_argument naming the field for a bad parameter (radius, quartet count > 64 spheres).
+  explicit SceneView(SceneViewParameters parameters);
+
+  /// The frame's scene: skin, instrument from the link frames X_WL[0..5] and the tip X_WT, the end-effector
+  /// quartet and the skin quartets coloured by spot_status (SPOT_* values of idl/hfv.idl; entries beyond
+  /// spot_status_n count as pending). Real-time safe.
+  void Compose(const std::array<frames::Pose, kinematics::kMaxJoints>& X_WL, const frames::Pose& X_WT,
+               const std::uint32_t* spot_status, int spot_status_n, render::Scene* out) const;
+
+  /// The end-effector landmarks' true centres in C and their analytic image. Real-time safe.
+  EeLandmarkTruth EeLandmarks(const frames::Pose& X_WT) const;
+
+  const SceneViewParameters& parameters() const { return p_; }
+  const camera::PinholeCamera& camera() const { return camera_; }
+
+ private:
+  SceneViewParameters p_;
+  camera::PinholeCamera camera_;
+  frames::Pose X_CW_;
+  render::SkinPlane skin_C_;
+};
+
+}  // namespace hfv::sim

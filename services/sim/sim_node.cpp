@@ -1,0 +1,521 @@
+#include "sim/sim_node.hpp"
+
+#include <hfv/msg/hfvPubSubTypes.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <memory>
+#include <opencv2/core.hpp>
+#include <stdexcept>
+#include <thread>
+
+#include "config/config.hpp"
+#include "dds/endpoint.hpp"
+#include "dds/header.hpp"
+#include "dds/participant.hpp"
+#include "dds/topics.hpp"
+#include "model/model.hpp"
+#include "render/render.hpp"
+#include "service/heartbeat.hpp"
+#include "sim/scene_view.hpp"
+#include "sim/world.hpp"
+
+namespace hfv::sim {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+namespace msg = hfv::msg;
+namespace topics = hfv::dds::topics;
+using hfv::dds::QosClass;
+
+int64_t SteadyNowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
+}
+
+config::ConfigError ConfigFieldError(const service::Startup& startup, const std::string& field,
+                                     const std::string& message) {
+  config::Issue issue;
+  issue.field_path = field;
+  issue.message = message;
+  return config::ConfigError(startup.options.config_path, {issue});
+}
+
+WorldParameters MakeWorldParameters(const service::Startup& startup, const model::Scene& scene) {
+  const config::System& s = startup.config;
+  WorldParameters p = DefaultPsmWorldParameters(scene.psm, scene.X_WR);
+  p.step_s = s.sim().physics_step_s();
+  p.steps_per_tick = static_cast<int>(s.sim().steps_per_tick());
+  p.watchdog_s = s.sim().watchdog_s();
+  p.limit_policy = s.sim().invalid_command_policy() == config::CLAMP ? LimitPolicy::kClamp : LimitPolicy::kReject;
+  for (int i = 0; i < s.psm().joints_size() && i < static_cast<int>(p.servos.size()); ++i) {
+    p.servos[i].effort_limit = s.psm().joints(i).effort_limit();
+  }
+  if (s.skin().contact_model() != config::EXPLICIT_SPRING) {
+    throw ConfigFieldError(startup, "skin.contact_model",
+                           "only EXPLICIT_SPRING is implemented by hfv-sim (Bullet's own contact is linear only "
+                           "below 0.8 of the tip radius, MISSION §4)");
+  }
+  p.skin.stiffness_n_per_m = s.skin().stiffness_n_per_m();
+  p.skin.damping_n_s_per_m = s.skin().damping_n_s_per_m();
+  p.skin.friction_coefficient = s.skin().friction_coefficient();
+  p.skin.center_x_m = s.skin().centre().x_m();
+  p.skin.center_y_m = s.skin().centre().y_m();
+  p.skin.size_x_m = s.skin().size_x_m();
+  p.skin.size_y_m = s.skin().size_y_m();
+  p.skin.thickness_m = s.skin().thickness_m();
+  p.q_initial = scene.q_home;
+  return p;
+}
+
+render::RendererParams MakeRendererParams(const config::System& s, const model::Scene& scene) {
+  render::RendererParams r;
+  r.intrinsics = scene.intrinsics;
+  r.noise.noise_sigma_grey = s.camera().noise_sigma_grey();
+  r.noise.blur_sigma_px = s.camera().blur_sigma_px();
+  r.noise.seed = s.sim().random_seed();
+  return r;
+}
+
+void CopyPose(const frames::Pose& X, std::array<double, 3>& p, std::array<double, 4>& q) {
+  frames::ToPositionQuaternion(X, p.data(), q.data());
+}
+
+class SimNode {
+ public:
+  SimNode(const service::Startup& startup, const SimRunOptions& options)
+      : startup_(startup),
+        options_(options),
+        lockstep_(startup.clock_mode == "lockstep"),
+        scene_(startup.config),
+        world_(scene_.psm, MakeWorldParameters(startup, scene_)),
+        view_(MakeSceneViewParameters(startup.config, scene_)),
+        renderer_(MakeRendererParams(startup.config, scene_)),
+        participant_(MakeParticipantOptions(startup)),
+        heartbeat_(participant_, "sim"),
+        clock_writer_(participant_, topics::kClock, participant_.Profile(QosClass::kStatus)),
+        js_writer_(participant_, topics::kMeasuredJs, participant_.Profile(QosClass::kSensor)),
+        cp_writer_(participant_, topics::kMeasuredCp, participant_.Profile(QosClass::kSensor)),
+        wrench_writer_(participant_, topics::kRawWrench, participant_.Profile(QosClass::kSensor)),
+        image_writer_(participant_, topics::kImage, participant_.Profile(QosClass::kSensor)),
+        truth_writer_(participant_, topics::kGroundTruth, participant_.Profile(QosClass::kStatus)),
+        status_writer_(participant_, topics::kSimStatus, participant_.Profile(QosClass::kStatus)),
+        command_reader_(participant_, topics::kServoJp, participant_.Profile(QosClass::kCommand), 256),
+        colours_reader_(participant_, topics::kLandmarkColours, participant_.Profile(QosClass::kState), 0),
+        heartbeat_reader_(participant_, topics::kHeartbeat, participant_.Profile(QosClass::kStatus), 1024) {
+    const auto& cam = startup.config.camera();
+    if (cam.width_px() > msg::kImageMaxWidth || cam.height_px() > msg::kImageMaxHeight) {
+      throw ConfigFieldError(startup, "camera.width_px", "the image type holds at most " +
+                                                    std::to_string(msg::kImageMaxWidth) + " x " +
+                                                    std::to_string(msg::kImageMaxHeight) + " px");
+    }
+    if (startup.config.spots().line().count() > msg::kMaxSpots) {
+      throw ConfigFieldError(startup, "spots", "at most " + std::to_string(msg::kMaxSpots) + " spots fit the wire types");
+    }
+    steps_per_tick_ = world_.Parameters().steps_per_tick;
+    step_s_ = world_.Parameters().step_s;
+    tick_s_ = step_s_ * steps_per_tick_;
+    const auto& jaw = startup.config.psm().jaw();
+    jaw_q_ = jaw.position_rad();
+    jaw_target_ = jaw_q_;
+    jaw_lower_ = jaw.lower_rad();
+    jaw_upper_ = jaw.upper_rad();
+    jaw_speed_ = jaw.velocity_limit_rad_per_s();
+    spot_status_.fill(msg::SPOT_PENDING);
+    spot_count_ = static_cast<int>(scene_.X_WS.size());
+    fallback_image_ = std::make_unique<msg::CameraImage>();
+  }
+
+  int Run() {
+    if (lockstep_) {
+      if (!AwaitStartGate()) return service::StopRequested() ? 0 : 1;
+      RunLockstep();
+    } else {
+      RunRealtime();
+    }
+    std::fprintf(stderr, "hfv-sim: stopped after %llu ticks (%.3f s of sim time), %llu loaned image writes\n",
+                 static_cast<unsigned long long>(tick_), world_.Time_s(),
+                 static_cast<unsigned long long>(image_writer_.LoanedWrites()));
+    return 0;
+  }
+
+ private:
+  static dds::ParticipantOptions MakeParticipantOptions(const service::Startup& s) {
+    dds::ParticipantOptions o;
+    o.domain_id = s.domain_id;
+    o.profiles_file = s.profiles_file;
+    o.clock_mode = s.clock_mode;
+    o.name = s.options.instance_name.empty() ? "hfv-sim" : s.options.instance_name;
+    return o;
+  }
+
+  int64_t StampNs() const {
+    return lockstep_ ? static_cast<int64_t>(std::llround(world_.Time_s() * 1e9)) : SteadyNowNs();
+  }
+
+  // ----- start gate (lockstep) -----
+  bool AwaitStartGate() {
+    const auto deadline = Clock::now() + std::chrono::duration<double>(options_.await_timeout_s);
+    std::map<std::string, uint32_t> state;
+    auto last_report = Clock::now() - std::chrono::seconds(10);
+    for (;;) {
+      msg::Heartbeat hb;
+      while (heartbeat_reader_.Pop(hb)) {
+        state[std::string(hb.service().data(), std::find(hb.service().begin(), hb.service().end(), '\0'))] =
+            hb.state();
+      }
+      std::string missing;
+      for (const std::string& name : options_.await_services) {
+        auto it = state.find(name);
+        if (it == state.end() || it->second == msg::SERVICE_STARTING) missing += (missing.empty() ? "" : ", ") + name;
+      }
+      // Endpoints of the awaited services that the sim itself must have matched before tick 0.
+      auto want = [&](const std::string& name) {
+        return std::find(options_.await_services.begin(), options_.await_services.end(), name) !=
+               options_.await_services.end();
+      };
+      if (want("ik") && command_reader_.counters().matched.load() < 1) missing += " (ik's joint command writer)";
+      if (want("camera") && image_writer_.counters().matched.load() < 1) missing += " (camera's image reader)";
+      if (want("force") && wrench_writer_.counters().matched.load() < 1) missing += " (force's wrench reader)";
+      if (missing.empty()) return true;
+      if (service::StopRequested()) return false;
+      if (Clock::now() > deadline) {
+        std::fprintf(stderr, "hfv-sim: lockstep start: gave up after %.0f s waiting for: %s\n",
+                     options_.await_timeout_s, missing.c_str());
+        return false;
+      }
+      if (Clock::now() - last_report > std::chrono::seconds(5)) {
+        std::fprintf(stderr, "hfv-sim: lockstep start: waiting for %s\n", missing.c_str());
+        last_report = Clock::now();
+      }
+      heartbeat_.Publish(0, StampNs(), msg::SERVICE_STARTING, msg::HOLD_STARTUP, 0, 0, 0, 0);
+      service::SleepUnlessStopped(std::chrono::milliseconds(50));
+    }
+  }
+
+  // ----- lockstep -----
+  void RunLockstep() {
+    const auto wall_timeout = std::chrono::duration<double>(startup_.config.sim().lockstep_wall_timeout_s());
+    const auto tick_period = std::chrono::duration<double>(tick_s_);
+    wall_start_ = Clock::now();
+    for (;;) {
+      if (service::StopRequested()) return;
+      UpdateColours();
+      PublishTick(options_.publish_images);
+      if (options_.max_ticks >= 0 && static_cast<int64_t>(tick_) >= options_.max_ticks) return;
+      // Wait for command(n): the full wall timeout normally, one tick period while already timed out.
+      const auto until = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                            timed_out_ ? tick_period : wall_timeout);
+      msg::JointCommand cmd;
+      bool got = false;
+      while (!got && !service::StopRequested()) {
+        const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(until - Clock::now());
+        if (left.count() <= 0) break;
+        if (!command_reader_.PopWait(cmd, std::min(left, std::chrono::milliseconds(100)))) continue;
+        if (cmd.header().tick() == tick_) {
+          got = true;
+        } else {
+          commands_stale_++;
+        }
+      }
+      if (service::StopRequested()) return;
+      if (got) {
+        timed_out_ = false;
+        ApplyCommand(cmd);
+      } else {
+        if (!timed_out_) {
+          std::fprintf(stderr,
+                       "hfv-sim: tick %llu: no joint command within %.1f s of wall time: advancing without "
+                       "commands (the watchdog holds the arm)\n",
+                       static_cast<unsigned long long>(tick_), wall_timeout.count());
+        }
+        timed_out_ = true;
+        lockstep_timeouts_++;
+        requested_hold_ = false;
+        world_.TickWithoutCommand();
+        AdvanceJaw(tick_s_);
+      }
+      ++tick_;
+    }
+  }
+
+  void ApplyCommand(const msg::JointCommand& cmd) {
+    requested_hold_ = cmd.hold();
+    if (cmd.hold()) {
+      world_.TickWithoutCommand();
+    } else {
+      kinematics::JointVector q(6);
+      for (int i = 0; i < 6; ++i) q[i] = cmd.position()[i];
+      world_.Tick(q);
+      const double jaw = cmd.position()[6];
+      if (std::isfinite(jaw)) jaw_target_ = std::clamp(jaw, jaw_lower_, jaw_upper_);
+    }
+    AdvanceJaw(tick_s_);
+  }
+
+  void AdvanceJaw(double dt) {
+    const double max_move = jaw_speed_ * dt;
+    jaw_q_ += std::clamp(jaw_target_ - jaw_q_, -max_move, max_move);
+  }
+
+  void UpdateColours() {
+    msg::LandmarkColours c;
+    if (!colours_reader_.Latest(c)) return;
+    const int n = static_cast<int>(std::min<uint32_t>(c.spot_count(), msg::kMaxSpots));
+    for (int i = 0; i < n; ++i) spot_status_[i] = c.spots()[i];
+  }
+
+  // ----- realtime -----
+  void RunRealtime() {
+    const auto step = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(step_s_));
+    const auto frame = std::chrono::duration_cast<Clock::duration>(
+        std::chrono::duration<double>(1.0 / startup_.config.camera().rate_hz()));
+    const auto slip_after = std::chrono::milliseconds(50);
+    wall_start_ = Clock::now();
+    auto next_step = wall_start_;
+    auto next_frame = wall_start_;
+    int step_in_tick = 0;
+    PublishTick(options_.publish_images);
+    next_frame += frame;
+    while (!service::StopRequested()) {
+      std::this_thread::sleep_until(next_step);
+      const auto now = Clock::now();
+      if (now - next_step > slip_after) {  // stalled: restart the schedule from now, do not burst
+        realtime_slips_++;
+        next_step = now;
+        next_frame = now;
+      }
+      next_step += step;
+      msg::JointCommand cmd;
+      bool have = false;
+      while (command_reader_.Pop(cmd)) have = true;  // the newest command wins
+      if (have) {
+        requested_hold_ = cmd.hold();
+        if (!cmd.hold()) {
+          kinematics::JointVector q(6);
+          for (int i = 0; i < 6; ++i) q[i] = cmd.position()[i];
+          world_.SetJointTarget(q, steps_per_tick_);
+          if (std::isfinite(cmd.position()[6])) jaw_target_ = std::clamp(cmd.position()[6], jaw_lower_, jaw_upper_);
+        }
+      }
+      world_.Step();
+      AdvanceJaw(step_s_);
+      const StepRecord& s = world_.LastStep();
+      if (rt_samples_ < static_cast<int>(msg::kMaxWrenchSamples)) {
+        rt_wrench_[rt_samples_] = s.wrench_S;
+        rt_normal_[rt_samples_] = s.contact.normal_force_n;
+        ++rt_samples_;
+      }
+      PublishJointState(s.joints);
+      if (++step_in_tick >= steps_per_tick_) {
+        step_in_tick = 0;
+        ++tick_;
+        UpdateColours();
+        const bool image_due = options_.publish_images && Clock::now() >= next_frame;
+        if (image_due) next_frame += frame;
+        PublishTick(image_due);
+        if (options_.max_ticks >= 0 && static_cast<int64_t>(tick_) >= options_.max_ticks) return;
+      }
+    }
+  }
+
+  // ----- publication -----
+  void PublishJointState(const JointState& j) {
+    dds::Stamp(js_, tick_, StampNs(), "");
+    for (int i = 0; i < 6; ++i) {
+      js_.position()[i] = j.position[i];
+      js_.velocity()[i] = j.velocity[i];
+      js_.effort()[i] = j.effort[i];
+    }
+    js_.position()[6] = jaw_q_;
+    js_.velocity()[6] = 0.0;
+    js_.effort()[6] = 0.0;
+    js_writer_.Write(js_);
+  }
+
+  void PublishTick(bool image) {
+    const int64_t stamp = StampNs();
+    const StepRecord& last = world_.LastStep();
+    const TickRecord& t = world_.LastTick();
+
+    clock_.mode(lockstep_ ? msg::CLOCK_MODE_LOCKSTEP : msg::CLOCK_MODE_REALTIME);
+    clock_.sim_time_ns(static_cast<int64_t>(std::llround(world_.Time_s() * 1e9)));
+    clock_.steps_per_tick(static_cast<uint32_t>(steps_per_tick_));
+    clock_.physics_step_s(step_s_);
+    dds::Stamp(clock_, tick_, stamp, "");
+    clock_writer_.Write(clock_);
+
+    if (lockstep_) PublishJointState(last.joints);
+
+    dds::Stamp(cp_, tick_, stamp, "R");
+    CopyPose(last.X_RT, cp_.position_m(), cp_.orientation_xyzw());
+    cp_.valid(true);
+    cp_writer_.Write(cp_);
+
+    // Raw wrench: the samples of the steps since the previous tick (none before the first step).
+    dds::Stamp(wrench_, tick_, stamp, "S");
+    wrench_.sample_period_s(step_s_);
+    uint32_t count = 0;
+    const double* normals = nullptr;
+    if (lockstep_) {
+      if (tick_ > 0) {
+        count = std::min<uint32_t>(static_cast<uint32_t>(t.samples_n), msg::kMaxWrenchSamples);
+        for (uint32_t k = 0; k < count; ++k) SetSample(wrench_.samples()[k], t.wrench_S[k]);
+        normals = t.normal_force_n.data();
+      }
+    } else {
+      count = static_cast<uint32_t>(rt_samples_);
+      for (uint32_t k = 0; k < count; ++k) SetSample(wrench_.samples()[k], rt_wrench_[k]);
+      normals = rt_normal_.data();
+    }
+    wrench_.count(count);
+    wrench_.first_sample_ns(static_cast<int64_t>(std::llround((world_.Time_s() - (count - 1.0) * step_s_) * 1e9)));
+    wrench_writer_.Write(wrench_);
+
+    PublishTruth(stamp, count, normals);
+    if (!lockstep_) rt_samples_ = 0;
+    if (image) PublishImage(stamp);
+    PublishStatus(stamp);
+  }
+
+  static void SetSample(msg::WrenchSample& out, const Wrench& w) {
+    for (int i = 0; i < 3; ++i) {
+      out.force_n()[i] = w[i];
+      out.torque_nm()[i] = w[3 + i];
+    }
+  }
+
+  void PublishTruth(int64_t stamp, uint32_t count, const double* normals) {
+    const StepRecord& last = world_.LastStep();
+    dds::Stamp(truth_, tick_, stamp, "W");
+    CopyPose(last.X_WT, truth_.X_WT_position_m(), truth_.X_WT_orientation_xyzw());
+    const EeLandmarkTruth ee = view_.EeLandmarks(last.X_WT);
+    for (int i = 0; i < 4; ++i) {
+      for (int k = 0; k < 3; ++k) truth_.ee_landmarks_C_m()[3 * i + k] = ee.centres_C_m[i][k];
+      truth_.ee_landmarks_image_px()[2 * i] = ee.image_px[i].x();
+      truth_.ee_landmarks_image_px()[2 * i + 1] = ee.image_px[i].y();
+    }
+    truth_.penetration_m(last.contact.penetration_m);
+    truth_.normal_force_n(last.contact.normal_force_n);
+    double lo = last.contact.normal_force_n, hi = lo;
+    for (uint32_t k = 0; k < count; ++k) {
+      truth_.normal_force_samples_n()[k] = normals[k];
+      lo = std::min(lo, normals[k]);
+      hi = std::max(hi, normals[k]);
+    }
+    truth_.sample_count(count);
+    truth_.min_normal_force_n(lo);
+    truth_.peak_normal_force_n(hi);
+    truth_writer_.Write(truth_);
+  }
+
+  void PublishImage(int64_t stamp) {
+    const StepRecord& last = world_.LastStep();
+    const TickRecord& t = world_.LastTick();
+    std::array<frames::Pose, kinematics::kMaxJoints> X_WL = t.X_WL;
+    if (!lockstep_ || tick_ == 0) {
+      for (int i = 0; i < world_.Model().NumJoints(); ++i) X_WL[i] = world_.BulletLinkFrame_W(i);
+    }
+    view_.Compose(X_WL, last.X_WT, spot_status_.data(), spot_count_, &render_scene_);
+    const int w = static_cast<int>(startup_.config.camera().width_px());
+    const int h = static_cast<int>(startup_.config.camera().height_px());
+    const uint64_t frame_index = tick_;
+    image_writer_.WriteLoaned(
+        [&](msg::CameraImage& img) {
+          dds::Stamp(img, tick_, stamp, "C");
+          img.width(static_cast<uint32_t>(w));
+          img.height(static_cast<uint32_t>(h));
+          img.step(static_cast<uint32_t>(3 * w));
+          img.encoding(msg::ENCODING_RGB8);
+          cv::Mat view(h, w, CV_8UC3, img.data().data(), static_cast<size_t>(3 * w));
+          renderer_.Render(render_scene_, frame_index, &view);
+        },
+        *fallback_image_);
+  }
+
+  void PublishStatus(int64_t stamp) {
+    const CommandGuardStatus& g = world_.GuardStatus();
+    dds::Stamp(status_, tick_, stamp, "");
+    status_.mode(lockstep_ ? msg::CLOCK_MODE_LOCKSTEP : msg::CLOCK_MODE_REALTIME);
+    status_.holding(g.holding);
+    uint32_t cause = msg::SIM_HOLD_NONE;
+    if (g.holding) {
+      cause = timed_out_ ? msg::SIM_HOLD_LOCKSTEP_TIMEOUT
+              : requested_hold_ ? msg::SIM_HOLD_REQUESTED
+                                : msg::SIM_HOLD_WATCHDOG;
+    }
+    status_.hold_cause(cause);
+    status_.hold_started_ns(std::isfinite(g.hold_started_s) ? std::llround(g.hold_started_s * 1e9) : -1);
+    for (int i = 0; i < 7; ++i) status_.hold_q()[i] = (i < g.hold_q.size()) ? g.hold_q[i] : 0.0;
+    status_.commands_accepted(g.accepted_n);
+    status_.commands_clamped(g.clamped_n);
+    status_.commands_rejected_non_finite(g.rejected_non_finite_n);
+    status_.commands_rejected_out_of_limits(g.rejected_out_of_limits_n);
+    status_.commands_rejected_wrong_size(g.rejected_wrong_size_n);
+    status_.commands_stale(commands_stale_);
+    status_.holds(g.holds_n);
+    status_.lockstep_timeouts(lockstep_timeouts_);
+    status_.realtime_slips(realtime_slips_);
+    const double wall = std::chrono::duration<double>(Clock::now() - wall_start_).count();
+    status_.real_time_factor(wall > 0.0 ? world_.Time_s() / wall : 0.0);
+    status_writer_.Write(status_);
+    const uint64_t rejected = g.rejected_non_finite_n + g.rejected_out_of_limits_n + g.rejected_wrong_size_n;
+    heartbeat_.Publish(tick_, stamp, g.holding ? msg::SERVICE_HOLD : msg::SERVICE_ACTIVE,
+                       g.holding ? msg::HOLD_STALE_INPUT : msg::HOLD_NONE, tick_,
+                       command_reader_.BadSamples() + colours_reader_.BadSamples(),
+                       command_reader_.counters().deadline_misses.load(), rejected);
+  }
+
+  const service::Startup& startup_;
+  SimRunOptions options_;
+  bool lockstep_;
+  model::Scene scene_;
+  World world_;
+  SceneView view_;
+  render::Renderer renderer_;
+  dds::Participant participant_;
+  service::HeartbeatPublisher heartbeat_;
+  dds::Writer<msg::ClockPubSubType> clock_writer_;
+  dds::Writer<msg::JointStatePubSubType> js_writer_;
+  dds::Writer<msg::CartesianPosePubSubType> cp_writer_;
+  dds::Writer<msg::RawWrenchPubSubType> wrench_writer_;
+  dds::Writer<msg::CameraImagePubSubType> image_writer_;
+  dds::Writer<msg::GroundTruthPubSubType> truth_writer_;
+  dds::Writer<msg::SimStatusPubSubType> status_writer_;
+  dds::Reader<msg::JointCommandPubSubType> command_reader_;
+  dds::Reader<msg::LandmarkColoursPubSubType> colours_reader_;
+  dds::Reader<msg::HeartbeatPubSubType> heartbeat_reader_;
+
+  int steps_per_tick_ = 33;
+  double step_s_ = 1e-3, tick_s_ = 0.033;
+  uint64_t tick_ = 0;
+  bool timed_out_ = false;
+  bool requested_hold_ = false;
+  uint64_t commands_stale_ = 0, lockstep_timeouts_ = 0, realtime_slips_ = 0;
+  Clock::time_point wall_start_ = Clock::now();
+  double jaw_q_ = 0.0, jaw_target_ = 0.0, jaw_lower_ = 0.0, jaw_upper_ = 0.0, jaw_speed_ = 1.0;
+  std::array<uint32_t, msg::kMaxSpots> spot_status_{};
+  int spot_count_ = 0;
+  render::Scene render_scene_;
+  std::array<Wrench, msg::kMaxWrenchSamples> rt_wrench_{};
+  std::array<double, msg::kMaxWrenchSamples> rt_normal_{};
+  int rt_samples_ = 0;
+  msg::Clock clock_;
+  msg::JointState js_;
+  msg::CartesianPose cp_;
+  msg::RawWrench wrench_;
+  msg::GroundTruth truth_;
+  msg::SimStatus status_;
+  std::unique_ptr<msg::CameraImage> fallback_image_;
+};
+
+}  // namespace
+
+int RunSim(const service::Startup& startup, const SimRunOptions& options) {
+  SimNode node(startup, options);
+  return node.Run();
+}
+
+}  // namespace hfv::sim

@@ -1,0 +1,96 @@
+// A service process started by an integration test: its own process group, ended (SIGTERM, then SIGKILL)
+// when the object goes away, so that a failing test never leaves it behind. Only processes started here are
+// ever signalled, by their process group id.
+#pragma once
+
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace hfv::testing {
+
+class ChildProcess {
+ public:
+  ChildProcess() = default;
+  explicit ChildProcess(const std::vector<std::string>& argv, const std::string& stderr_file = "") {
+    Start(argv, stderr_file);
+  }
+  ~ChildProcess() { Kill(); }
+  ChildProcess(const ChildProcess&) = delete;
+  ChildProcess& operator=(const ChildProcess&) = delete;
+
+  /// fork + execv of argv[0]; stdout and stderr go to `stderr_file` when given (appended), else inherited.
+  void Start(const std::vector<std::string>& argv, const std::string& stderr_file = "") {
+    Kill();
+    pid_ = fork();
+    if (pid_ == 0) {
+      setpgid(0, 0);
+      if (!stderr_file.empty()) {
+        if (FILE* f = std::fopen(stderr_file.c_str(), "a")) {
+          dup2(fileno(f), 1);
+          dup2(fileno(f), 2);
+        }
+      }
+      std::vector<char*> args;
+      for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+      args.push_back(nullptr);
+      execv(args[0], args.data());
+      _exit(127);
+    }
+    if (pid_ > 0) setpgid(pid_, pid_);
+    exited_ = false;
+  }
+
+  pid_t pid() const { return pid_; }
+  bool running() const { return pid_ > 0 && !exited_; }
+
+  /// Sends `sig` to the child's process group.
+  void Signal(int sig) const {
+    if (running()) kill(-pid_, sig);
+  }
+
+  /// Waits up to `timeout` for the child to exit. Returns its exit code, 128 + signal if it was killed, or -1
+  /// on timeout (the child keeps running).
+  int Wait(std::chrono::milliseconds timeout) {
+    if (pid_ <= 0) return -1;
+    if (exited_) return code_;
+    const auto until = std::chrono::steady_clock::now() + timeout;
+    for (;;) {
+      int status = 0;
+      if (waitpid(pid_, &status, WNOHANG) == pid_) {
+        exited_ = true;
+        code_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+        return code_;
+      }
+      if (std::chrono::steady_clock::now() >= until) return -1;
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+  }
+
+  /// SIGTERM, up to 3 s of grace, then SIGKILL; reaps the child. Returns the exit code (see Wait).
+  int Kill() {
+    if (pid_ <= 0) return -1;
+    if (!exited_) {
+      kill(-pid_, SIGTERM);
+      if (Wait(std::chrono::milliseconds(3000)) < 0) {
+        kill(-pid_, SIGKILL);
+        Wait(std::chrono::milliseconds(5000));
+      }
+    }
+    const int code = code_;
+    pid_ = -1;
+    return code;
+  }
+
+ private:
+  pid_t pid_ = -1;
+  bool exited_ = false;
+  int code_ = -1;
+};
+
+}  // namespace hfv::testing
