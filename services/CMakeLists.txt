@@ -1,2 +1,4 @@
 # Service processes (hfv-<name>): one folder each, added by the service issues.
 add_subdirectory(sim)
+add_subdirectory(ik)
+add_subdirectory(controller)

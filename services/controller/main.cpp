@@ -1,0 +1,396 @@
+// hfv-controller: the hybrid force-vision law (mode 1, servo), the home-pose law (mode 0), the retract move and
+// the hold, with per-tick step limits, from the camera frame to the RCM frame (MISSION §3).
+//
+// Per tick n (lockstep: every input of tick n; realtime: each new feature set with the newest other inputs):
+//   X_RT   = FK(measured joints)                             current tool pose in R
+//   SERVO  HybridLaw: s, Z from hfv/features; s_d, Z_d of the directive's spot from hfv/spot_targets; f_S from
+//          PSM1/body/measured_cf; orientation target: the spot frame's z (into the skin) from the scene;
+//          X_RC from the scene (the configured camera <-> RCM transform).
+//   HOME   HomeLaw toward the home pose.     RETRACT  HomeLaw toward the pose latched at its start lifted by
+//          task.retract_height_m along -z_T (out of the skin).   HOLD  the pose latched when the hold began.
+// Writes PSM1/servo_cp (CartesianPose X_RT target; valid = false while holding) and hfv/control_status.
+// Safe output (MISSION §7): features invalid, spot target invalid, force unhealthy, a non-finite input, a bad
+// law status or (realtime) an input older than 3 ticks -> hold, with the reason in the status.
+#include <hfv/msg/hfvPubSubTypes.h>
+
+#include <cmath>
+#include <cstdio>
+
+#include "control/home_law.hpp"
+#include "control/hybrid_law.hpp"
+#include "dds/endpoint.hpp"
+#include "dds/header.hpp"
+#include "dds/participant.hpp"
+#include "dds/topics.hpp"
+#include "kinematics/dh_chain.hpp"
+#include "model/model.hpp"
+#include "service/heartbeat.hpp"
+#include "service/ready.hpp"
+#include "service/service.hpp"
+#include "service/tick_input.hpp"
+
+namespace {
+
+namespace msg = hfv::msg;
+namespace topics = hfv::dds::topics;
+using hfv::dds::QosClass;
+using hfv::frames::Pose;
+using hfv::frames::Vec3;
+using hfv::service::TickWait;
+using SteadyClock = std::chrono::steady_clock;
+using namespace std::chrono_literals;
+
+const hfv::service::ServiceInfo kInfo{
+    "hfv-controller",
+    "hybrid force-vision law (servo), home law, retract and hold: tool target pose in the RCM frame",
+    "Reads:  hfv/features (Features), hfv/spot_targets (SpotTargets), PSM1/body/measured_cf (FilteredWrench),\n"
+    "        PSM1/measured_js (JointState), hfv/directive (Directive: mode HOME/SERVO/RETRACT/HOLD, spot)\n"
+    "Writes: PSM1/servo_cp (CartesianPose X_RT target, command QoS; valid=false while holding),\n"
+    "        hfv/control_status (ControlStatus: servo/image error px RMS, force error, contact, saturation,\n"
+    "        converged, hold reason), hfv/heartbeat.\n"
+    "Law: MISSION §3 (s* = s_d - L Ad(X_CS) d_S, xi_T = Ad(X_TC)(-L^+ e), step = K_T xi_T, limited), gains,\n"
+    "compliance, force mode and depth choice from the config's controller section.\n"
+    "Safe output: invalid features or spot target, unhealthy force, stale or non-finite input -> hold.\n"};
+
+int64_t SteadyNowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(SteadyClock::now().time_since_epoch()).count();
+}
+
+template <class A>
+bool Finite(const A& a) {
+  for (double v : a) {
+    if (!std::isfinite(v)) return false;
+  }
+  return true;
+}
+
+class ControllerNode {
+ public:
+  explicit ControllerNode(const hfv::service::Startup& startup)
+      : startup_(startup),
+        lockstep_(startup.clock_mode == "lockstep"),
+        scene_(startup.config),
+        hybrid_(scene_.hybrid, scene_.intrinsics),
+        home_(scene_.home),
+        chain_(scene_.psm),
+        participant_(Options(startup)),
+        heartbeat_(participant_, "controller"),
+        target_writer_(participant_, topics::kServoCp, participant_.Profile(QosClass::kCommand)),
+        status_writer_(participant_, topics::kControlStatus, participant_.Profile(QosClass::kStatus)),
+        features_reader_(participant_, topics::kFeatures, participant_.Profile(QosClass::kSensor), 256),
+        spots_reader_(participant_, topics::kSpotTargets, participant_.Profile(QosClass::kState), 256),
+        wrench_reader_(participant_, topics::kMeasuredCf, participant_.Profile(QosClass::kSensor), 256),
+        js_reader_(participant_, topics::kMeasuredJs, participant_.Profile(QosClass::kSensor), lockstep_ ? 256 : 4),
+        directive_reader_(participant_, topics::kDirective, participant_.Profile(QosClass::kCommand), 256),
+        features_in_(features_reader_),
+        spots_in_(spots_reader_),
+        wrench_in_(wrench_reader_),
+        js_in_(js_reader_),
+        directive_in_(directive_reader_) {
+    const auto& task = startup.config.task();
+    servo_threshold_px_ = task.servo_error_threshold_px();
+    retract_height_m_ = task.retract_height_m();
+    home_tol_m_ = startup.config.home().position_tolerance_m();
+    home_tol_rad_ = startup.config.home().orientation_tolerance_rad();
+    f_d_ = task.f_d_n();
+    X_hold_ = scene_.X_RT_home;
+  }
+
+  int Run() {
+    const std::vector<hfv::service::ReadyCheck> checks = {
+        {"a hfv/features writer", [&] { return features_reader_.counters().matched >= 1; }},
+        {"a hfv/spot_targets writer", [&] { return spots_reader_.counters().matched >= 1; }},
+        {"a PSM1/body/measured_cf writer", [&] { return wrench_reader_.counters().matched >= 1; }},
+        {"a PSM1/measured_js writer", [&] { return js_reader_.counters().matched >= 1; }},
+        {"a hfv/directive writer", [&] { return directive_reader_.counters().matched >= 1; }},
+        {"a PSM1/servo_cp reader", [&] { return target_writer_.counters().matched >= 1; }},
+    };
+    if (lockstep_ && !hfv::service::AwaitEndpoints("hfv-controller", heartbeat_, checks, 120s)) {
+      return hfv::service::StopRequested() ? 0 : 1;
+    }
+    if (lockstep_) {
+      RunLockstep();
+    } else {
+      RunRealtime();
+    }
+    std::fprintf(stderr, "hfv-controller: stopped after %llu ticks (%llu holds, %llu abandoned ticks)\n",
+                 static_cast<unsigned long long>(ticks_), static_cast<unsigned long long>(holds_),
+                 static_cast<unsigned long long>(abandoned_));
+    return 0;
+  }
+
+ private:
+  struct Inputs {
+    msg::JointState js;
+    msg::Features features;
+    msg::SpotTargets spots;
+    msg::FilteredWrench wrench;
+    msg::Directive directive;
+    bool have_features = false, have_spots = false, have_wrench = false, have_directive = false;
+    uint32_t stale_reason = msg::HOLD_NONE;
+  };
+
+  static hfv::dds::ParticipantOptions Options(const hfv::service::Startup& s) {
+    hfv::dds::ParticipantOptions o;
+    o.domain_id = s.domain_id;
+    o.profiles_file = s.profiles_file;
+    o.clock_mode = s.clock_mode;
+    o.name = s.options.instance_name.empty() ? "hfv-controller" : s.options.instance_name;
+    return o;
+  }
+
+  template <class In, class Msg>
+  TickWait Await(In& in, uint64_t n, std::chrono::milliseconds timeout, Msg& out) {
+    const TickWait w = in.WaitFor(n, timeout, out);
+    if (w == TickWait::kAhead || w == TickWait::kTimeout) abandoned_++;
+    return w;
+  }
+
+  void RunLockstep() {
+    const auto timeout = std::chrono::milliseconds(
+        static_cast<int64_t>(1000.0 * startup_.config.sim().lockstep_wall_timeout_s()));
+    while (!hfv::service::StopRequested()) {
+      uint64_t n = 0;
+      if (!js_in_.PeekTick(100ms, &n)) {
+        Heartbeat(last_tick_);
+        continue;
+      }
+      Inputs in;
+      if (js_in_.WaitFor(n, 0ms, in.js) != TickWait::kReady) continue;
+      if (Await(features_in_, n, timeout, in.features) != TickWait::kReady) continue;
+      if (Await(spots_in_, n, timeout, in.spots) != TickWait::kReady) continue;
+      if (Await(wrench_in_, n, timeout, in.wrench) != TickWait::kReady) continue;
+      if (Await(directive_in_, n, timeout, in.directive) != TickWait::kReady) continue;
+      in.have_features = in.have_spots = in.have_wrench = in.have_directive = true;
+      Process(n, static_cast<int64_t>(in.js.header().stamp_ns()), in);
+    }
+  }
+
+  void RunRealtime() {
+    const int64_t stale_ns = static_cast<int64_t>(3.0 * scene_.tick_s * 1e9);
+    while (!hfv::service::StopRequested()) {
+      Inputs in;
+      if (!features_reader_.PopWait(in.features, 100ms)) {
+        Heartbeat(last_tick_);
+        continue;
+      }
+      in.have_features = true;
+      const int64_t now = SteadyNowNs();
+      auto fresh = [&](const auto& m) { return now - static_cast<int64_t>(m.header().stamp_ns()) <= stale_ns; };
+      const bool js_ok = js_reader_.Latest(in.js) && fresh(in.js);
+      in.have_spots = spots_reader_.Latest(in.spots);
+      in.have_wrench = wrench_reader_.Latest(in.wrench) && fresh(in.wrench);
+      in.have_directive = directive_reader_.Latest(in.directive);
+      if (!js_ok || !in.have_wrench || !fresh(in.features)) in.stale_reason = msg::HOLD_STALE_INPUT;
+      if (!js_ok) {
+        Publish(in.features.header().tick(), now, Hold(msg::HOLD_STALE_INPUT), in);
+        continue;
+      }
+      Process(in.features.header().tick(), now, in);
+    }
+  }
+
+  struct Outcome {
+    Pose X_RT_target = Pose::Identity();
+    bool holding = false;
+    uint32_t hold_reason = msg::HOLD_NONE;
+    uint32_t mode = msg::MODE_HOLD;
+    long spot = -1;
+    double servo_error = 0.0, image_error = 0.0, force_error = 0.0, force = 0.0;
+    double position_error = 0.0, rotation_error = 0.0;
+    bool contact = false, saturated = false, converged = false;
+  };
+
+  Outcome Hold(uint32_t reason) {
+    Outcome o;
+    o.holding = true;
+    o.hold_reason = reason;
+    o.X_RT_target = X_hold_;
+    o.mode = msg::MODE_HOLD;
+    return o;
+  }
+
+  void Process(uint64_t n, int64_t stamp, const Inputs& in) {
+    ticks_++;
+    last_tick_ = n;
+    // Current tool pose from the measured joints.
+    const int nj = scene_.psm.NumJoints();
+    hfv::kinematics::JointVector q(nj);
+    for (int i = 0; i < nj; ++i) q[i] = in.js.position()[i];
+    if (hfv::kinematics::ForwardKinematics(scene_.psm, q, chain_) != hfv::kinematics::KinematicsStatus::kOk) {
+      Publish(n, stamp, HoldFrom(msg::HOLD_INVALID_INPUT, std::nullopt), in);
+      return;
+    }
+    const Pose X_RT = chain_.X_BT;
+    if (!in.have_directive) {
+      Publish(n, stamp, HoldFrom(msg::HOLD_STARTUP, X_RT), in);
+      return;
+    }
+    const uint32_t mode = in.directive.mode();
+    const long spot = in.directive.target_spot();
+    if (mode != mode_ || spot != spot_) {  // a new directive: reset what belongs to the old one
+      if (mode == msg::MODE_SERVO) state_.Reset();
+      if (mode == msg::MODE_RETRACT) X_retract_goal_ = X_RT * Pose(Eigen::Translation3d(0.0, 0.0, -retract_height_m_));
+      mode_ = mode;
+      spot_ = spot;
+    }
+    Outcome o;
+    if (mode == msg::MODE_HOME || mode == msg::MODE_RETRACT) {
+      const Pose& goal = mode == msg::MODE_HOME ? scene_.X_RT_home : X_retract_goal_;
+      hfv::control::HomeOutput h;
+      if (home_.Step(X_RT, goal, &h) != hfv::control::LawStatus::kOk) {
+        o = HoldFrom(msg::HOLD_INVALID_INPUT, X_RT);
+      } else {
+        o.X_RT_target = h.X_RT_next;
+        o.position_error = h.position_error_m;
+        o.rotation_error = h.rotation_error_rad;
+        o.saturated = h.saturated;
+        const double tol = mode == msg::MODE_HOME ? home_tol_m_ : 5.0 * home_tol_m_;
+        o.converged = h.position_error_m <= tol && h.rotation_error_rad <= home_tol_rad_;
+      }
+    } else if (mode == msg::MODE_SERVO) {
+      o = Servo(X_RT, spot, in);
+    } else {
+      o = HoldFrom(msg::HOLD_DIRECTIVE, X_RT);
+    }
+    if (in.stale_reason != msg::HOLD_NONE && !o.holding) o = HoldFrom(in.stale_reason, X_RT);
+    o.mode = o.holding ? msg::MODE_HOLD : mode;
+    o.spot = spot;
+    if (in.have_wrench) o.force = in.wrench.force_n()[2];
+    if (!o.holding) holding_ = false;
+    Publish(n, stamp, o, in);
+  }
+
+  Outcome HoldFrom(uint32_t reason, std::optional<Pose> X_RT) {
+    if (!holding_) {  // latch once, when the hold begins
+      if (X_RT) X_hold_ = *X_RT;
+      holding_ = true;
+      holds_++;
+    }
+    return Hold(reason);
+  }
+
+  Outcome Servo(const Pose& X_RT, long spot, const Inputs& in) {
+    if (!in.have_features || !in.features.valid() || !Finite(in.features.s_px()) || !Finite(in.features.depth_m())) {
+      return HoldFrom(msg::HOLD_FEATURES_INVALID, X_RT);
+    }
+    const msg::SpotTarget* target = nullptr;
+    if (in.have_spots) {
+      for (uint32_t i = 0; i < std::min<uint32_t>(in.spots.count(), msg::kMaxSpots); ++i) {
+        if (static_cast<long>(in.spots.spots()[i].spot_id()) == spot) target = &in.spots.spots()[i];
+      }
+    }
+    if (target == nullptr || !target->valid() || !Finite(target->s_d_px()) || !Finite(target->depth_m()) ||
+        spot < 0 || static_cast<size_t>(spot) >= scene_.X_WS.size()) {
+      return HoldFrom(msg::HOLD_FEATURES_INVALID, X_RT);
+    }
+    if (!in.have_wrench || !in.wrench.healthy() || !Finite(in.wrench.force_n()) || !Finite(in.wrench.torque_nm())) {
+      return HoldFrom(msg::HOLD_FORCE_UNHEALTHY, X_RT);
+    }
+    hfv::control::HybridInput h;
+    for (int i = 0; i < 8; ++i) {
+      h.s_px[i] = in.features.s_px()[i];
+      h.s_d_px[i] = target->s_d_px()[i];
+    }
+    for (int i = 0; i < 4; ++i) {
+      h.Z_m[i] = in.features.depth_m()[i];
+      h.Z_d_m[i] = target->depth_m()[i];
+    }
+    for (int i = 0; i < 3; ++i) {
+      h.f_S[i] = in.wrench.force_n()[i];
+      h.f_S[3 + i] = in.wrench.torque_nm()[i];
+    }
+    h.X_RT = X_RT;
+    h.X_RC = scene_.X_RC;
+    h.use_axis_target = true;
+    h.axis_target_R = (scene_.X_WR.inverse() * scene_.X_WS[static_cast<size_t>(spot)]).linear().col(2);
+    hfv::control::HybridOutput out;
+    if (hybrid_.Step(h, &state_, &out) != hfv::control::LawStatus::kOk) {
+      return HoldFrom(msg::HOLD_INVALID_INPUT, X_RT);
+    }
+    Outcome o;
+    o.X_RT_target = out.X_RT_next;
+    o.servo_error = out.servo_error_rms_px;
+    o.image_error = out.image_error_rms_px;
+    o.force_error = out.force_error_n;
+    o.contact = out.contact;
+    o.saturated = out.saturated;
+    o.rotation_error = out.axis_error_rad;
+    o.converged = out.contact && out.servo_error_rms_px <= servo_threshold_px_;
+    return o;
+  }
+
+  void Publish(uint64_t n, int64_t stamp, const Outcome& o, const Inputs& in) {
+    msg::CartesianPose target;
+    hfv::dds::Stamp(target, n, stamp, "R");
+    hfv::frames::ToPositionQuaternion(o.X_RT_target, target.position_m().data(), target.orientation_xyzw().data());
+    target.valid(!o.holding);
+    target_writer_.Write(target);
+
+    msg::ControlStatus s;
+    hfv::dds::Stamp(s, n, stamp, "");
+    s.mode(o.mode);
+    s.target_spot(static_cast<int32_t>(o.spot));
+    s.servo_error_px_rms(o.servo_error);
+    s.image_error_px_rms(o.image_error);
+    s.force_error_n(o.force_error);
+    s.force_n(in.have_wrench ? in.wrench.force_n()[2] : 0.0);
+    s.position_error_m(o.position_error);
+    s.rotation_error_rad(o.rotation_error);
+    s.in_contact(o.contact);
+    s.saturated(o.saturated);
+    s.converged(o.converged);
+    s.holding(o.holding);
+    s.hold_reason(o.hold_reason);
+    status_writer_.Write(s);
+    Heartbeat(n);
+  }
+
+  void Heartbeat(uint64_t tick) {
+    heartbeat_.Publish(tick, lockstep_ ? 0 : SteadyNowNs(), holding_ ? msg::SERVICE_HOLD : msg::SERVICE_ACTIVE,
+                       msg::HOLD_NONE, ticks_,
+                       features_reader_.BadSamples() + spots_reader_.BadSamples() + wrench_reader_.BadSamples() +
+                           js_reader_.BadSamples() + directive_reader_.BadSamples(),
+                       features_reader_.counters().deadline_misses.load() +
+                           wrench_reader_.counters().deadline_misses.load(),
+                       0);
+  }
+
+  const hfv::service::Startup& startup_;
+  bool lockstep_;
+  hfv::model::Scene scene_;
+  hfv::control::HybridLaw hybrid_;
+  hfv::control::HomeLaw home_;
+  hfv::control::HybridState state_;
+  hfv::kinematics::ChainData chain_;
+  hfv::dds::Participant participant_;
+  hfv::service::HeartbeatPublisher heartbeat_;
+  hfv::dds::Writer<msg::CartesianPosePubSubType> target_writer_;
+  hfv::dds::Writer<msg::ControlStatusPubSubType> status_writer_;
+  hfv::dds::Reader<msg::FeaturesPubSubType> features_reader_;
+  hfv::dds::Reader<msg::SpotTargetsPubSubType> spots_reader_;
+  hfv::dds::Reader<msg::FilteredWrenchPubSubType> wrench_reader_;
+  hfv::dds::Reader<msg::JointStatePubSubType> js_reader_;
+  hfv::dds::Reader<msg::DirectivePubSubType> directive_reader_;
+  hfv::service::TickInput<msg::FeaturesPubSubType> features_in_;
+  hfv::service::TickInput<msg::SpotTargetsPubSubType> spots_in_;
+  hfv::service::TickInput<msg::FilteredWrenchPubSubType> wrench_in_;
+  hfv::service::TickInput<msg::JointStatePubSubType> js_in_;
+  hfv::service::TickInput<msg::DirectivePubSubType> directive_in_;
+  double servo_threshold_px_ = 0.3, retract_height_m_ = 0.02, home_tol_m_ = 1e-4, home_tol_rad_ = 1e-3, f_d_ = 0.5;
+  uint32_t mode_ = 0xffffffffu;
+  long spot_ = -2;
+  Pose X_hold_ = Pose::Identity();
+  Pose X_retract_goal_ = Pose::Identity();
+  bool holding_ = true;  // a (re)started controller holds until its first consistent inputs
+  uint64_t ticks_ = 0, holds_ = 0, abandoned_ = 0, last_tick_ = 0;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return hfv::service::Main(argc, argv, kInfo, {}, [](const hfv::service::Startup& startup) {
+    ControllerNode node(startup);
+    return node.Run();
+  });
+}

@@ -1,0 +1,258 @@
+// hfv-ik: joint targets from tool targets. Solves each tick's target (PSM1/servo_cp, X_RT in R) from the
+// measured joints (PSM1/measured_js) with common/ik: to convergence (ik.mode CONVERGE) or with the seed's one
+// scaled step (SINGLE_STEP, parity profile); joint limits and the per-tick velocity caps are enforced inside
+// the solver. Publishes PSM1/servo_jp (JointCommand) and PSM1/ik_status (IkStatus) with the tick of its inputs.
+//
+// Safe output (MISSION §7): an invalid or non-finite target, an unreachable or non-converged solve, or stale
+// inputs -> hold: the joint command is the joint vector latched when the hold began (the sim keeps servoing to
+// it), and the status says why. A (re)started hfv-ik begins in hold (HOLD_STARTUP) until its first solve.
+//
+// lockstep: for each tick n of PSM1/measured_js, waits for the target and the directive (for the jaw) of tick
+//   n; if another input has already moved past n, the tick is abandoned (counted).
+// realtime: solves each new target with the newest joint state; joint state or directive older than
+//   3 ticks of wall time -> hold (HOLD_STALE_INPUT).
+#include <hfv/msg/hfvPubSubTypes.h>
+
+#include <cmath>
+#include <cstdio>
+
+#include "dds/endpoint.hpp"
+#include "dds/header.hpp"
+#include "dds/participant.hpp"
+#include "dds/topics.hpp"
+#include "ik/ik.hpp"
+#include "kinematics/dh_chain.hpp"
+#include "model/model.hpp"
+#include "service/heartbeat.hpp"
+#include "service/ready.hpp"
+#include "service/service.hpp"
+#include "service/tick_input.hpp"
+
+namespace {
+
+namespace msg = hfv::msg;
+namespace topics = hfv::dds::topics;
+using hfv::dds::QosClass;
+using hfv::service::TickWait;
+using SteadyClock = std::chrono::steady_clock;
+using namespace std::chrono_literals;
+
+const hfv::service::ServiceInfo kInfo{
+    "hfv-ik", "inverse kinematics of the PSM: tool target pose -> joint command, limits and velocity caps",
+    "Reads:  PSM1/servo_cp (CartesianPose, command QoS): target X_RT in R, valid=false asks for a hold\n"
+    "        PSM1/measured_js (JointState, sensor QoS): the seed of each solve\n"
+    "        hfv/directive (Directive, command QoS): the jaw opening to command\n"
+    "Writes: PSM1/servo_jp (JointCommand, command QoS), PSM1/ik_status (IkStatus, status QoS), hfv/heartbeat.\n"
+    "Solver: ik.mode CONVERGE (scaled Newton + damped least squares to tolerance) or SINGLE_STEP (seed parity).\n"
+    "Safe output: invalid/unreachable/not converged/stale -> the joints latched when the hold began.\n"};
+
+int64_t SteadyNowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(SteadyClock::now().time_since_epoch()).count();
+}
+
+bool AllFinite(const double* v, int n) {
+  for (int i = 0; i < n; ++i) {
+    if (!std::isfinite(v[i])) return false;
+  }
+  return true;
+}
+
+class IkNode {
+ public:
+  explicit IkNode(const hfv::service::Startup& startup)
+      : startup_(startup),
+        lockstep_(startup.clock_mode == "lockstep"),
+        scene_(startup.config),
+        workspace_(scene_.psm),
+        participant_(Options(startup)),
+        heartbeat_(participant_, "ik"),
+        command_writer_(participant_, topics::kServoJp, participant_.Profile(QosClass::kCommand)),
+        status_writer_(participant_, topics::kIkStatus, participant_.Profile(QosClass::kStatus)),
+        target_reader_(participant_, topics::kServoCp, participant_.Profile(QosClass::kCommand), 256),
+        js_reader_(participant_, topics::kMeasuredJs, participant_.Profile(QosClass::kSensor), lockstep_ ? 256 : 4),
+        directive_reader_(participant_, topics::kDirective, participant_.Profile(QosClass::kCommand), 256),
+        target_in_(target_reader_),
+        js_in_(js_reader_),
+        directive_in_(directive_reader_) {
+    q_hold_ = scene_.q_home;
+    jaw_ = startup.config.psm().jaw().position_rad();
+    q_out_.resize(scene_.psm.NumJoints());
+  }
+
+  int Run() {
+    const std::vector<hfv::service::ReadyCheck> checks = {
+        {"a PSM1/servo_cp writer", [&] { return target_reader_.counters().matched >= 1; }},
+        {"a PSM1/measured_js writer", [&] { return js_reader_.counters().matched >= 1; }},
+        {"a PSM1/servo_jp reader", [&] { return command_writer_.counters().matched >= 1; }},
+        {"a hfv/directive writer", [&] { return directive_reader_.counters().matched >= 1; }},
+    };
+    if (lockstep_ && !hfv::service::AwaitEndpoints("hfv-ik", heartbeat_, checks, 120s)) {
+      return hfv::service::StopRequested() ? 0 : 1;
+    }
+    if (lockstep_) {
+      RunLockstep();
+    } else {
+      RunRealtime();
+    }
+    std::fprintf(stderr, "hfv-ik: stopped after %llu ticks (%llu holds, %llu abandoned ticks)\n",
+                 static_cast<unsigned long long>(ticks_), static_cast<unsigned long long>(holds_),
+                 static_cast<unsigned long long>(abandoned_));
+    return 0;
+  }
+
+ private:
+  static hfv::dds::ParticipantOptions Options(const hfv::service::Startup& s) {
+    hfv::dds::ParticipantOptions o;
+    o.domain_id = s.domain_id;
+    o.profiles_file = s.profiles_file;
+    o.clock_mode = s.clock_mode;
+    o.name = s.options.instance_name.empty() ? "hfv-ik" : s.options.instance_name;
+    return o;
+  }
+
+  void RunLockstep() {
+    const auto timeout = std::chrono::milliseconds(
+        static_cast<int64_t>(1000.0 * startup_.config.sim().lockstep_wall_timeout_s()));
+    while (!hfv::service::StopRequested()) {
+      uint64_t n = 0;
+      if (!js_in_.PeekTick(100ms, &n)) {
+        Heartbeat(last_tick_);
+        continue;
+      }
+      msg::JointState js;
+      msg::CartesianPose target;
+      msg::Directive directive;
+      if (js_in_.WaitFor(n, 0ms, js) != TickWait::kReady) continue;
+      const TickWait t = target_in_.WaitFor(n, timeout, target);
+      if (t == TickWait::kStopped) return;
+      if (t != TickWait::kReady) {
+        abandoned_++;
+        continue;
+      }
+      const TickWait d = directive_in_.WaitFor(n, timeout, directive);
+      if (d == TickWait::kStopped) return;
+      if (d != TickWait::kReady) {
+        abandoned_++;
+        continue;
+      }
+      Process(n, static_cast<int64_t>(js.header().stamp_ns()), js, target, &directive, msg::HOLD_NONE);
+    }
+  }
+
+  void RunRealtime() {
+    const int64_t stale_ns = static_cast<int64_t>(3.0 * scene_.tick_s * 1e9);
+    while (!hfv::service::StopRequested()) {
+      msg::CartesianPose target;
+      if (!target_reader_.PopWait(target, 100ms)) {
+        Heartbeat(last_tick_);
+        continue;
+      }
+      msg::JointState js;
+      hfv::dds::ReceiveInfo js_info;
+      uint32_t reason = msg::HOLD_NONE;
+      if (!js_reader_.Latest(js, &js_info) ||
+          SteadyNowNs() - static_cast<int64_t>(js.header().stamp_ns()) > stale_ns) {
+        reason = msg::HOLD_STALE_INPUT;
+      }
+      msg::Directive directive;
+      const bool have_directive = directive_reader_.Latest(directive);
+      Process(target.header().tick(), SteadyNowNs(), js, target, have_directive ? &directive : nullptr, reason);
+    }
+  }
+
+  void Process(uint64_t tick, int64_t stamp, const msg::JointState& js, const msg::CartesianPose& target,
+               const msg::Directive* directive, uint32_t reason) {
+    ticks_++;
+    last_tick_ = tick;
+    if (directive != nullptr && std::isfinite(directive->jaw_rad())) jaw_ = directive->jaw_rad();
+    const int n = scene_.psm.NumJoints();
+    hfv::kinematics::JointVector q_seed(n);
+    for (int i = 0; i < n; ++i) q_seed[i] = js.position()[i];
+    hfv::ik::IkStatus st;
+    if (reason == msg::HOLD_NONE && !AllFinite(js.position().data(), n)) reason = msg::HOLD_INVALID_INPUT;
+    if (reason == msg::HOLD_NONE && !target.valid()) reason = msg::HOLD_DIRECTIVE;
+    if (reason == msg::HOLD_NONE &&
+        (!AllFinite(target.position_m().data(), 3) || !AllFinite(target.orientation_xyzw().data(), 4))) {
+      reason = msg::HOLD_INVALID_INPUT;
+    }
+    if (reason == msg::HOLD_NONE) {
+      const hfv::frames::Pose X_RT = hfv::frames::FromPositionQuaternion(target.position_m().data(),
+                                                                         target.orientation_xyzw().data());
+      if (scene_.ik.mode == hfv::model::IkMode::kSingleStep) {
+        st = hfv::ik::StepOnce(scene_.psm, scene_.ik.options, X_RT, q_seed, scene_.ik.alpha, workspace_, q_out_);
+        // The seed's one step never converges in a tick by design: its output is the command.
+        if (st.reason == hfv::ik::IkReason::kInvalidInput) reason = msg::HOLD_INVALID_INPUT;
+      } else {
+        st = hfv::ik::Solve(scene_.psm, scene_.ik.options, X_RT, q_seed, workspace_, q_out_);
+        if (st.reason == hfv::ik::IkReason::kInvalidInput) {
+          reason = msg::HOLD_INVALID_INPUT;
+        } else if (st.reason == hfv::ik::IkReason::kUnreachable) {
+          reason = msg::HOLD_UNREACHABLE;
+        } else if (!st.converged && !st.displacement_capped) {
+          reason = msg::HOLD_NOT_CONVERGED;
+        }
+      }
+    }
+    const bool hold = reason != msg::HOLD_NONE;
+    if (hold && !holding_) {
+      // Latch once, when the hold begins: the measured joints if they are usable, else the last command.
+      if (AllFinite(js.position().data(), n)) q_hold_ = q_seed;
+      holds_++;
+    }
+    holding_ = hold;
+    if (!hold) q_hold_ = q_out_;
+    msg::JointCommand cmd;
+    hfv::dds::Stamp(cmd, tick, stamp, "");
+    for (int i = 0; i < n; ++i) cmd.position()[i] = hold ? q_hold_[i] : q_out_[i];
+    cmd.position()[6] = jaw_;
+    cmd.hold(false);  // the held joints are commanded explicitly, so the sim's servo keeps them
+    command_writer_.Write(cmd);
+
+    msg::IkStatus s;
+    hfv::dds::Stamp(s, tick, stamp, "");
+    s.converged(st.converged);
+    s.residual_position_m(st.residual_position_m);
+    s.residual_rotation_rad(st.residual_rotation_rad);
+    s.iterations(static_cast<uint32_t>(st.iterations));
+    s.limited(st.limited);
+    s.holding(hold);
+    s.hold_reason(reason);
+    status_writer_.Write(s);
+    Heartbeat(tick);
+  }
+
+  void Heartbeat(uint64_t tick) {
+    heartbeat_.Publish(tick, lockstep_ ? 0 : SteadyNowNs(), holding_ ? msg::SERVICE_HOLD : msg::SERVICE_ACTIVE,
+                       holding_ ? msg::HOLD_NOT_CONVERGED : msg::HOLD_NONE, ticks_,
+                       target_reader_.BadSamples() + js_reader_.BadSamples() + directive_reader_.BadSamples(),
+                       target_reader_.counters().deadline_misses.load(), 0);
+  }
+
+  const hfv::service::Startup& startup_;
+  bool lockstep_;
+  hfv::model::Scene scene_;
+  hfv::ik::IkWorkspace workspace_;
+  hfv::dds::Participant participant_;
+  hfv::service::HeartbeatPublisher heartbeat_;
+  hfv::dds::Writer<msg::JointCommandPubSubType> command_writer_;
+  hfv::dds::Writer<msg::IkStatusPubSubType> status_writer_;
+  hfv::dds::Reader<msg::CartesianPosePubSubType> target_reader_;
+  hfv::dds::Reader<msg::JointStatePubSubType> js_reader_;
+  hfv::dds::Reader<msg::DirectivePubSubType> directive_reader_;
+  hfv::service::TickInput<msg::CartesianPosePubSubType> target_in_;
+  hfv::service::TickInput<msg::JointStatePubSubType> js_in_;
+  hfv::service::TickInput<msg::DirectivePubSubType> directive_in_;
+  hfv::kinematics::JointVector q_hold_, q_out_;
+  double jaw_ = 0.0;
+  bool holding_ = true;  // a (re)started ik holds until its first solve
+  uint64_t ticks_ = 0, holds_ = 0, abandoned_ = 0, last_tick_ = 0;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return hfv::service::Main(argc, argv, kInfo, {}, [](const hfv::service::Startup& startup) {
+    IkNode node(startup);
+    return node.Run();
+  });
+}
