@@ -28,6 +28,7 @@ inline constexpr const char* kFeatures = "hfv/features";                 // Feat
 inline constexpr const char* kSpotTargets = "hfv/spot_targets";          // SpotTargets, state
 // force ->
 inline constexpr const char* kMeasuredCf = "PSM1/body/measured_cf";      // FilteredWrench, sensor
+inline constexpr const char* kForceTare = "hfv/force_tare";              // ForceTare (-> force), state
 // controller ->
 inline constexpr const char* kServoCp = "PSM1/servo_cp";                 // CartesianPose (target X_RT), command
 inline constexpr const char* kControlStatus = "hfv/control_status";      // ControlStatus, status

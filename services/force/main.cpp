@@ -1,0 +1,10 @@
+// hfv-force: see force_service.hpp.
+#include "force_service.hpp"
+
+int main(int argc, char** argv) {
+  return hfv::service::Main(argc, argv, hfv::force_service::Info(), hfv::force_service::ExtraFlags(),
+                            [](const hfv::service::Startup& startup) {
+                              hfv::force_service::ForceService service(startup);
+                              return service.Run();
+                            });
+}
