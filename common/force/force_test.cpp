@@ -593,6 +593,18 @@ TEST(ForceChain, ParametersFromTheDefaultConfig) {
   }
 }
 
+// The report-parity profile (f_d = 0) builds too: the contact threshold falls back to contact_threshold_min_n.
+TEST(ForceChain, ParametersFromTheParityConfig) {
+  const auto s = hfv::config::LoadSystemConfig("configs/parity.pbtxt");
+  const auto p = hfv::force::MakeForceChainParams(s);
+  EXPECT_DOUBLE_EQ(p.conditioner.contact_threshold_n,
+                   std::max(s.controller().contact_threshold_fraction() * s.task().f_d_n(),
+                            s.controller().contact_threshold_min_n()));
+  EXPECT_GT(p.conditioner.contact_threshold_n, 0.0);
+  ForceChain chain(p);
+  EXPECT_EQ(chain.conditioner().tare_window_samples(), 200);
+}
+
 // The per-sample path allocates nothing (operator new is counted above).
 TEST(ForceChain, HotPathDoesNotAllocate) {
   const auto s = hfv::config::LoadSystemConfig("configs/default.pbtxt");
