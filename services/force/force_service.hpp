@@ -31,6 +31,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "dds/endpoint.hpp"
 #include "dds/participant.hpp"
