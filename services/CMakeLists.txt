@@ -2,3 +2,4 @@
 add_subdirectory(sim)
 add_subdirectory(ik)
 add_subdirectory(controller)
+add_subdirectory(force)

@@ -25,3 +25,7 @@ hfv_add_netns_test(dds_malformed_test 20 SOURCES integration/dds_malformed_test.
 hfv_add_netns_test(sim_process_test 50 SOURCES integration/sim_process_test.cpp DEPS hfv_dds hfv_service
                    ARGS --sim $<TARGET_FILE:hfv-sim>)
 add_dependencies(sim_process_test hfv-sim)
+# hfv-force as a process: lockstep ticks vs the library, realtime staleness, bad config, SIGTERM (domains 40..44).
+hfv_add_netns_test(force_service_test 40 SOURCES integration/force_service_test.cpp DEPS hfv_force hfv_dds
+                   ARGS --force-bin $<TARGET_FILE:hfv-force>)
+add_dependencies(force_service_test hfv-force)
