@@ -11,7 +11,9 @@
   QoS classes, one set per clock mode (deadlines and leases are wall-clock):
     <mode>.sensor   streams sampled at a rate (joint state, image, wrench, features)
     <mode>.command  commands on the control path (directive, target pose, joint command)
-    <mode>.state    latched state for late joiners (task state, landmark colours, spot targets)
+    <mode>.state    latched state for late joiners (task state, landmark colours, spot targets): the writer keeps
+                    the last sample (KEEP_LAST 1); readers keep 16, so that changes arriving together are not
+                    overwritten before the listener takes them
     <mode>.status   per-tick status (control status, ik status, heartbeat, clock, ground truth)
   lockstep: every consumer must see every tick, in order: RELIABLE, KEEP_LAST 64 (sensor: 8, since an image is
             0.9 MB and the sim waits for each tick's consumers), no deadlines (a stalled producer is caught by
@@ -107,7 +109,7 @@
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>TRANSIENT_LOCAL</kind></durability>
       </qos>
-      <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos></topic>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>16</depth></historyQos></topic>
     </data_reader>
     <data_writer profile_name="lockstep.status">
       <qos>
@@ -179,7 +181,7 @@
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>TRANSIENT_LOCAL</kind></durability>
       </qos>
-      <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos></topic>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>16</depth></historyQos></topic>
     </data_reader>
     <data_writer profile_name="realtime.status">
       <qos>
