@@ -1,0 +1,485 @@
+#include "supervisor/task_machine.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace hfv::supervisor {
+
+namespace {
+inline constexpr uint32_t kHoldInvalidInput = 3;
+double Seconds(int64_t ns) { return static_cast<double>(ns) * 1e-9; }
+}  // namespace
+
+const char* PhaseName(Phase p) {
+  switch (p) {
+    case Phase::kInit: return "INIT";
+    case Phase::kHome: return "HOME";
+    case Phase::kSelect: return "SELECT";
+    case Phase::kServo: return "SERVO";
+    case Phase::kContactDwell: return "CONTACT_DWELL";
+    case Phase::kStitch: return "STITCH";
+    case Phase::kRetract: return "RETRACT";
+    case Phase::kDone: return "DONE";
+    case Phase::kHold: return "HOLD";
+    case Phase::kFault: return "FAULT";
+  }
+  return "?";
+}
+
+Params ParamsFromConfig(const hfv::config::System& system) {
+  Params p;
+  const auto& task = system.task();
+  int layout_count = 0;
+  if (system.spots().has_line()) layout_count = static_cast<int>(system.spots().line().count());
+  if (system.spots().has_list()) layout_count = system.spots().list().centres_size();
+  p.spot_count = layout_count;
+  if (task.spots_to_visit() > 0) p.spot_count = std::min(layout_count, static_cast<int>(task.spots_to_visit()));
+  if (p.spot_count < 1 || p.spot_count > kMaxSpots) {
+    throw std::invalid_argument("spots / task.spots_to_visit: " + std::to_string(p.spot_count) +
+                                " spots to visit, expected 1.." + std::to_string(kMaxSpots));
+  }
+  p.f_d_n = task.f_d_n();
+  p.f_max_n = task.f_max_n();
+  if (!(p.f_d_n > 0) || !(p.f_max_n > p.f_d_n * (1 + p.sample_band_fraction))) {
+    throw std::invalid_argument("task.f_d_n = " + std::to_string(p.f_d_n) + ", task.f_max_n = " +
+                                std::to_string(p.f_max_n) + ": expected 0 < f_d and f_max above the dwell band");
+  }
+  p.dwell_s = task.dwell_s();
+  p.servo_timeout_s = task.servo_timeout_s();
+  p.home_timeout_s = task.home_timeout_s();
+  p.max_retries = task.max_retries();
+  p.servo_error_threshold_px = task.servo_error_threshold_px();
+  p.force_guard_lookahead_s = task.force_guard_lookahead_s();
+  const auto& jaw = system.psm().jaw();
+  p.jaw_rest_rad = jaw.position_rad();
+  p.jaw_closed_rad = jaw.lower_rad();
+  p.jaw_open_rad = std::min(jaw.upper_rad(), jaw.position_rad() + 0.5);
+  p.resume_check_timeout_s = p.dwell_s + 2.0;
+  p.config_name = system.name();
+  return p;
+}
+
+TaskMachine::TaskMachine(Params params, Progress restored) : params_(std::move(params)), progress_(restored) {
+  jaw_rad_ = params_.jaw_rest_rad;
+  events_.reserve(8);
+}
+
+Phase TaskMachine::phase() const {
+  switch (stage_) {
+    case Stage::kInit: return Phase::kInit;
+    case Stage::kStartupHold: return resumed_run_ ? Phase::kHold : Phase::kInit;
+    case Stage::kHome: return Phase::kHome;
+    case Stage::kSelect: return Phase::kSelect;
+    case Stage::kServo: return Phase::kServo;
+    case Stage::kDwell: return Phase::kContactDwell;
+    case Stage::kStitchClose:
+    case Stage::kStitchOpen: return Phase::kStitch;
+    case Stage::kRetract: return Phase::kRetract;
+    case Stage::kDone: return Phase::kDone;
+    case Stage::kHold:
+    case Stage::kVerifyHold:
+    case Stage::kVerifyDwell: return Phase::kHold;
+    case Stage::kFault: return Phase::kFault;
+  }
+  return Phase::kFault;
+}
+
+journal::Record& TaskMachine::Emit(int64_t t) {
+  events_.emplace_back();
+  events_.back().set_sim_time_ns(t);
+  return events_.back();
+}
+
+void TaskMachine::Enter(Stage s, int64_t t) {
+  if (s == Stage::kHold || s == Stage::kStartupHold || s == Stage::kVerifyHold) {
+    hold_since_ns_ = t;
+    ok_since_ns_ = -1;
+    prev_force_valid_ = false;
+  }
+  if (s == Stage::kDwell || s == Stage::kVerifyDwell) window_.Reset();
+  stage_ = s;
+  stage_start_ns_ = t;
+  stage_active_s_ = 0;
+}
+
+void TaskMachine::EnterFault(const std::string& reason, int64_t t) {
+  if (stage_ == Stage::kFault) return;
+  fault_reason_ = reason;
+  auto& r = Emit(t);
+  r.mutable_fault()->set_reason(reason);
+  Apply(progress_, r);
+  attempt_active_ = false;
+  Enter(Stage::kFault, t);
+}
+
+void TaskMachine::Fault(const std::string& reason, int64_t sim_time_ns) {
+  events_.clear();
+  EnterFault(reason, sim_time_ns);
+}
+
+void TaskMachine::Abort(journal::AbortReason reason, double force_n, int64_t t) {
+  auto& a = Emit(t);
+  auto* ab = a.mutable_spot_aborted();
+  ab->set_spot(static_cast<uint32_t>(spot_));
+  ab->set_reason(reason);
+  ab->set_force_n(force_n);
+  ab->set_attempt(progress_.spots[spot_].attempts);
+  Apply(progress_, a);
+  if (progress_.spots[spot_].aborts > params_.max_retries) {
+    auto& f = Emit(t);
+    f.mutable_spot_failed()->set_spot(static_cast<uint32_t>(spot_));
+    f.mutable_spot_failed()->set_reason(journal::RETRIES_EXHAUSTED);
+    *f.mutable_spot_failed()->mutable_metrics() = metrics_;
+    Apply(progress_, f);
+  }
+  attempt_active_ = false;
+  Enter(Stage::kRetract, t);
+}
+
+bool TaskMachine::InputsOk(const StepInput& in, uint32_t* reason) const {
+  const StatusSample& s = in.status;
+  if (!s.present) {
+    *reason = kHoldStaleInput;
+    return false;
+  }
+  if (!std::isfinite(s.force_n) || !std::isfinite(s.servo_error_px)) {
+    *reason = kHoldInvalidInput;
+    return false;
+  }
+  if (!in.inputs_healthy) {
+    *reason = in.unhealthy_reason;
+    return false;
+  }
+  if (s.holding && s.hold_reason != kHoldDirective) {
+    *reason = s.hold_reason == kHoldNone ? kHoldStartup : s.hold_reason;
+    return false;
+  }
+  *reason = kHoldNone;
+  return true;
+}
+
+bool TaskMachine::Answers(const StatusSample& s, Mode mode) const {
+  return s.present && !s.holding && s.mode == mode && (mode != Mode::kServo || s.target_spot == spot_);
+}
+
+bool TaskMachine::ForceGuard(const StatusSample& s, int64_t t) {
+  const double f = s.force_n;
+  if (!std::isfinite(f)) return false;
+  metrics_.set_peak_force_n(std::max(metrics_.peak_force_n(), f));
+  journal::AbortReason reason = journal::ABORT_REASON_UNSPECIFIED;
+  if (f > params_.f_max_n) {
+    reason = journal::FORCE_LIMIT;
+  } else if (prev_force_valid_ && t > prev_force_ns_) {
+    const double rate = (f - prev_force_n_) / Seconds(t - prev_force_ns_);
+    if (rate > 0 && f + rate * params_.force_guard_lookahead_s > params_.f_max_n) reason = journal::FORCE_PREDICTED;
+  }
+  prev_force_valid_ = true;
+  prev_force_n_ = f;
+  prev_force_ns_ = t;
+  if (reason == journal::ABORT_REASON_UNSPECIFIED) return false;
+  Abort(reason, f, t);
+  return true;
+}
+
+bool TaskMachine::DwellSample(const StatusSample& s, int64_t t) {
+  const double f = s.force_n;
+  const bool ok = s.in_contact && std::abs(f - params_.f_d_n) <= params_.sample_band_fraction * params_.f_d_n &&
+                  s.servo_error_px <= params_.servo_error_threshold_px;
+  if (!ok) {
+    window_.Reset();
+    return false;
+  }
+  if (window_.n == 0) {
+    window_.first_ns = t;
+    window_.sum = 0;
+    window_.min = f;
+    window_.max = f;
+  }
+  window_.n++;
+  window_.sum += f;
+  window_.min = std::min(window_.min, f);
+  window_.max = std::max(window_.max, f);
+  window_.last_error_px = s.servo_error_px;
+  const double length_s = Seconds(t - window_.first_ns);
+  if (length_s + 1e-9 < params_.dwell_s) return false;
+  const double mean = window_.sum / window_.n;
+  if (std::abs(mean - params_.f_d_n) > params_.force_band_fraction * params_.f_d_n) {
+    window_.Reset();
+    return false;
+  }
+  metrics_.set_dwell_mean_force_n(mean);
+  metrics_.set_dwell_min_force_n(window_.min);
+  metrics_.set_dwell_max_force_n(window_.max);
+  metrics_.set_dwell_s(length_s);
+  metrics_.set_servo_error_px(window_.last_error_px);
+  return true;
+}
+
+void TaskMachine::Step(const StepInput& in, StepOutput* out) {
+  events_.clear();
+  const int64_t t = in.sim_time_ns;
+  const double dt = have_last_ ? std::max(0.0, Seconds(t - last_ns_)) : 0.0;
+  last_ns_ = t;
+  have_last_ = true;
+  const StatusSample& s = in.status;
+  uint32_t reason = kHoldNone;
+  const bool ok = InputsOk(in, &reason);
+
+  // The force guard acts in every stage of an attempt, holds included.
+  const bool aborted = attempt_active_ && s.present && ForceGuard(s, t);
+
+  if (!aborted && !ok) {
+    Stage resume = stage_;
+    switch (stage_) {
+      case Stage::kServo:
+      case Stage::kDwell: resume = Stage::kServo; break;
+      case Stage::kStitchClose:
+      case Stage::kStitchOpen:
+      case Stage::kVerifyDwell: resume = Stage::kVerifyHold; break;
+      case Stage::kHome:
+      case Stage::kSelect:
+      case Stage::kRetract: break;
+      default: resume = Stage::kFault; break;  // not a motion stage: handled below
+    }
+    if (resume != Stage::kFault) {
+      resume_stage_ = resume;
+      hold_reason_ = reason;
+      Enter(Stage::kHold, t);
+    }
+  }
+
+  if (!aborted) {
+    switch (stage_) {
+      case Stage::kInit: {
+        if (progress_.started) {
+          resumed_run_ = true;
+          auto& r = Emit(t);
+          auto* res = r.mutable_resumed();
+          res->set_records_replayed(static_cast<uint32_t>(progress_.records));
+          res->set_unconfirmed_stitch_spot(progress_.unconfirmed_stitch);
+          res->set_next_spot(progress_.NextPendingSpot());
+          Apply(progress_, r);
+          if (progress_.run_done) {
+            Enter(Stage::kDone, t);
+            break;
+          }
+          if (progress_.unconfirmed_stitch >= 0) {
+            spot_ = progress_.unconfirmed_stitch;
+            attempt_active_ = true;
+            metrics_.Clear();
+            metrics_.set_attempts(progress_.spots[spot_].attempts);
+            hold_reason_ = kHoldStartup;
+            Enter(Stage::kVerifyHold, t);
+            break;
+          }
+          spot_ = progress_.last_spot;
+          resume_stage_ = progress_.near_skin && spot_ >= 0 ? Stage::kRetract : Stage::kHome;
+        } else {
+          auto& r = Emit(t);
+          auto* rs = r.mutable_run_started();
+          rs->set_spot_count(static_cast<uint32_t>(params_.spot_count));
+          rs->set_f_d_n(params_.f_d_n);
+          rs->set_f_max_n(params_.f_max_n);
+          rs->set_config_name(params_.config_name);
+          Apply(progress_, r);
+          resume_stage_ = Stage::kHome;
+        }
+        hold_reason_ = kHoldStartup;
+        Enter(Stage::kStartupHold, t);
+        break;
+      }
+      case Stage::kStartupHold:
+      case Stage::kHold:
+        if (ok) {
+          if (ok_since_ns_ < 0) ok_since_ns_ = t;
+          if (Seconds(t - ok_since_ns_) + 1e-9 >= params_.resume_hold_s) {
+            hold_reason_ = kHoldNone;
+            Enter(resume_stage_, t);
+            break;
+          }
+        } else {
+          ok_since_ns_ = -1;
+          hold_reason_ = reason;
+        }
+        if (Seconds(t - hold_since_ns_) > params_.hold_fault_s) {
+          EnterFault("held longer than " + std::to_string(params_.hold_fault_s) + " s (hold reason " +
+                         std::to_string(hold_reason_) + ")",
+                     t);
+        }
+        break;
+      case Stage::kHome:
+        stage_active_s_ += dt;
+        if (Answers(s, Mode::kHome) && s.converged) {
+          auto& r = Emit(t);
+          r.mutable_home_reached();
+          Apply(progress_, r);
+          Enter(Stage::kSelect, t);
+        } else if (stage_active_s_ > params_.home_timeout_s) {
+          EnterFault("home not reached within task.home_timeout_s = " + std::to_string(params_.home_timeout_s) + " s",
+                     t);
+        }
+        break;
+      case Stage::kSelect: {
+        const int next = progress_.NextPendingSpot();
+        if (next < 0) {
+          auto& r = Emit(t);
+          r.mutable_run_done()->set_done(static_cast<uint32_t>(progress_.DoneCount()));
+          r.mutable_run_done()->set_failed(static_cast<uint32_t>(progress_.FailedCount()));
+          Apply(progress_, r);
+          spot_ = -1;
+          Enter(Stage::kDone, t);
+          break;
+        }
+        spot_ = next;
+        auto& r = Emit(t);
+        r.mutable_spot_selected()->set_spot(static_cast<uint32_t>(next));
+        r.mutable_spot_selected()->set_attempt(progress_.spots[next].attempts + 1);
+        Apply(progress_, r);
+        metrics_.Clear();
+        metrics_.set_attempts(progress_.spots[next].attempts);
+        attempt_active_ = true;
+        attempt_active_s_ = 0;
+        prev_force_valid_ = false;
+        Enter(Stage::kServo, t);
+        break;
+      }
+      case Stage::kServo:
+        attempt_active_s_ += dt;
+        if (Answers(s, Mode::kServo) && s.in_contact) {
+          if (!metrics_.has_time_to_contact_s()) metrics_.set_time_to_contact_s(attempt_active_s_);
+          Enter(Stage::kDwell, t);
+        } else if (attempt_active_s_ > params_.servo_timeout_s) {
+          Abort(journal::SERVO_TIMEOUT, s.force_n, t);
+        }
+        break;
+      case Stage::kDwell:
+        attempt_active_s_ += dt;
+        if (Answers(s, Mode::kServo) && DwellSample(s, t)) {
+          auto& r = Emit(t);
+          r.mutable_stitching()->set_spot(static_cast<uint32_t>(spot_));
+          Apply(progress_, r);
+          Enter(Stage::kStitchClose, t);
+        } else if (attempt_active_s_ > params_.servo_timeout_s) {
+          Abort(journal::SERVO_TIMEOUT, s.force_n, t);
+        }
+        break;
+      case Stage::kStitchClose:
+        attempt_active_s_ += dt;
+        if (Seconds(t - stage_start_ns_) + 1e-9 >= params_.jaw_phase_s) Enter(Stage::kStitchOpen, t);
+        break;
+      case Stage::kStitchOpen:
+        attempt_active_s_ += dt;
+        if (Seconds(t - stage_start_ns_) + 1e-9 >= params_.jaw_phase_s) {
+          metrics_.set_time_to_done_s(attempt_active_s_);
+          auto& r = Emit(t);
+          r.mutable_stitched()->set_spot(static_cast<uint32_t>(spot_));
+          *r.mutable_stitched()->mutable_metrics() = metrics_;
+          Apply(progress_, r);
+          attempt_active_ = false;
+          Enter(Stage::kRetract, t);
+        }
+        break;
+      case Stage::kVerifyHold:
+        if (!ok) {
+          ok_since_ns_ = -1;
+          hold_reason_ = reason;
+        } else if (!s.in_contact) {
+          Abort(journal::RESUME_CHECK_FAILED, s.force_n, t);
+          break;
+        } else {
+          if (ok_since_ns_ < 0) ok_since_ns_ = t;
+          if (Seconds(t - ok_since_ns_) + 1e-9 >= params_.resume_hold_s) {
+            hold_reason_ = kHoldNone;
+            Enter(Stage::kVerifyDwell, t);
+            break;
+          }
+        }
+        if (Seconds(t - hold_since_ns_) > params_.hold_fault_s) {
+          EnterFault("resume check: held longer than " + std::to_string(params_.hold_fault_s) + " s", t);
+        }
+        break;
+      case Stage::kVerifyDwell:
+        if (s.present && !s.in_contact) {
+          Abort(journal::RESUME_CHECK_FAILED, s.force_n, t);
+        } else if (Answers(s, Mode::kServo) && DwellSample(s, t)) {
+          metrics_.set_confirmed_on_resume(true);
+          auto& r = Emit(t);
+          r.mutable_stitched()->set_spot(static_cast<uint32_t>(spot_));
+          *r.mutable_stitched()->mutable_metrics() = metrics_;
+          Apply(progress_, r);
+          attempt_active_ = false;
+          Enter(Stage::kRetract, t);
+        } else if (Seconds(t - stage_start_ns_) > params_.resume_check_timeout_s) {
+          Abort(journal::RESUME_CHECK_FAILED, s.force_n, t);
+        }
+        break;
+      case Stage::kRetract:
+        stage_active_s_ += dt;
+        if (Answers(s, Mode::kRetract) && s.converged) {
+          auto& r = Emit(t);
+          r.mutable_retracted()->set_spot(static_cast<uint32_t>(std::max(spot_, 0)));
+          Apply(progress_, r);
+          Enter(Stage::kHome, t);
+        } else if (stage_active_s_ > params_.home_timeout_s) {
+          EnterFault("retract not done within task.home_timeout_s = " + std::to_string(params_.home_timeout_s) + " s",
+                     t);
+        }
+        break;
+      case Stage::kDone:
+      case Stage::kFault:
+        break;
+    }
+  }
+  Fill(out);
+}
+
+void TaskMachine::Fill(StepOutput* out) {
+  switch (stage_) {
+    case Stage::kHome:
+    case Stage::kSelect: out->mode = Mode::kHome; break;
+    case Stage::kServo:
+    case Stage::kDwell:
+    case Stage::kStitchClose:
+    case Stage::kStitchOpen:
+    case Stage::kVerifyDwell: out->mode = Mode::kServo; break;
+    case Stage::kRetract: out->mode = Mode::kRetract; break;
+    default: out->mode = Mode::kHold; break;
+  }
+  const bool spotless = stage_ == Stage::kHome || stage_ == Stage::kSelect || stage_ == Stage::kDone ||
+                        stage_ == Stage::kInit;
+  out->target_spot = spotless ? -1 : spot_;
+  // The jaw moves only in STITCH; a hold keeps the last jaw command.
+  if (stage_ == Stage::kStitchClose) {
+    jaw_rad_ = params_.jaw_closed_rad;
+  } else if (stage_ == Stage::kStitchOpen) {
+    jaw_rad_ = params_.jaw_open_rad;
+  } else if (out->mode != Mode::kHold) {
+    jaw_rad_ = params_.jaw_rest_rad;
+  }
+  out->jaw_rad = jaw_rad_;
+  out->phase = phase();
+  out->current_spot = out->target_spot;
+  out->spot_count = params_.spot_count;
+  for (int i = 0; i < kMaxSpots; ++i) {
+    SpotColour c = SpotColour::kPending;
+    if (i < params_.spot_count) {
+      const auto st = progress_.spots[i].state;
+      if (st == journal::SPOT_STATE_DONE) {
+        c = SpotColour::kDone;
+      } else if (st == journal::SPOT_STATE_FAILED) {
+        c = SpotColour::kFailed;
+      } else if (i == spot_ && attempt_active_) {
+        c = SpotColour::kTarget;
+      }
+    }
+    out->colours[i] = c;
+    out->attempts[i] = i < params_.spot_count ? progress_.spots[i].attempts : 0;
+  }
+  out->done_count = progress_.DoneCount();
+  out->failed_count = progress_.FailedCount();
+  const bool holding = stage_ == Stage::kHold || stage_ == Stage::kStartupHold || stage_ == Stage::kVerifyHold;
+  out->hold_reason = holding ? hold_reason_ : kHoldNone;
+}
+
+}  // namespace hfv::supervisor
