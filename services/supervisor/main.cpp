@@ -1,0 +1,56 @@
+// hfv-supervisor: parses the command line, loads the config, opens the journal, runs until SIGINT/SIGTERM.
+#include <cstdlib>
+#include <iostream>
+
+#include "service/service.hpp"
+#include "supervisor.hpp"
+
+namespace {
+
+const hfv::service::ServiceInfo kInfo{
+    "hfv-supervisor",
+    "sequences the suturing task (home, servo, contact dwell, stitch, retract per spot), journals its progress "
+    "and resumes from it",
+    "Service flags:\n"
+    "  --journal DIR            journal directory (default out/journal, relative to the working directory;\n"
+    "                           created if missing): journal.hfvj (append-only, CRC-framed, fsync'd records)\n"
+    "                           and snapshot.pb. Use a new directory for a new run; an existing one resumes.\n"
+    "  --startup-timeout-s S    lockstep: wall time to wait for the endpoints to match (default 60)\n"
+    "\n"
+    "States: INIT -> HOME -> SELECT -> SERVO -> CONTACT_DWELL -> STITCH -> RETRACT -> HOME ... -> DONE,\n"
+    "        HOLD (inputs missing or unhealthy, controller holding, start-up, resume check), FAULT.\n"
+    "  A spot is aborted (retract, then retry up to task.max_retries, else failed) when the force exceeds\n"
+    "  task.f_max_n or is predicted to within task.force_guard_lookahead_s, or after task.servo_timeout_s.\n"
+    "  A restart holds, then resumes at the next unfinished spot; a spot whose stitch was started but not\n"
+    "  confirmed is re-checked (contact, force, servo error) and confirmed without a second jaw cycle, or retried.\n"
+    "\n"
+    "Reads:  hfv/clock (status QoS), hfv/control_status (status), PSM1/body/measured_cf (sensor, realtime only)\n"
+    "Writes: hfv/directive (command, every tick), hfv/landmark_colours (state, every tick),\n"
+    "        hfv/task_state and PSM1/operating_state (state, on change, latched), hfv/heartbeat (status)\n"
+    "Lockstep: directive(n) and colours(n) for clock tick n from control status(n-1); tick 0 and the first tick\n"
+    "  after a start use the initial state. Heartbeat SERVICE_STARTING until clock, control status and directive\n"
+    "  have matched, SERVICE_ACTIVE after. Realtime: at the control rate on the latest fresh inputs.\n"
+    "Safe output: directive MODE_HOLD."};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return hfv::service::Main(argc, argv, kInfo, {"--journal", "--startup-timeout-s"},
+                            [](const hfv::service::Startup& startup) {
+                              hfv::supervisor_service::Options options;
+                              const auto& extra = startup.options.extra;
+                              for (size_t i = 0; i + 1 < extra.size(); i += 2) {
+                                if (extra[i] == "--journal") options.journal_dir = extra[i + 1];
+                                if (extra[i] == "--startup-timeout-s") {
+                                  char* end = nullptr;
+                                  options.startup_timeout_s = std::strtod(extra[i + 1].c_str(), &end);
+                                  if (end == extra[i + 1].c_str() || *end != '\0' || !(options.startup_timeout_s > 0)) {
+                                    throw std::invalid_argument("--startup-timeout-s '" + extra[i + 1] +
+                                                                "': expected a positive number of seconds");
+                                  }
+                                }
+                              }
+                              hfv::supervisor_service::Supervisor supervisor(startup, options);
+                              return supervisor.Run();
+                            });
+}

@@ -1,0 +1,306 @@
+#include "supervisor.hpp"
+
+#include <cmath>
+#include <iomanip>
+#include <iostream>
+#include <sstream>
+#include <thread>
+
+#include "dds/header.hpp"
+#include "dds/topics.hpp"
+
+namespace hfv::supervisor_service {
+
+namespace msg = hfv::msg;
+namespace sup = hfv::supervisor;
+using hfv::dds::QosClass;
+using namespace std::chrono_literals;
+
+// The library mirrors the wire constants; they must agree.
+static_assert(static_cast<uint32_t>(sup::Mode::kHome) == msg::MODE_HOME);
+static_assert(static_cast<uint32_t>(sup::Mode::kServo) == msg::MODE_SERVO);
+static_assert(static_cast<uint32_t>(sup::Mode::kHold) == msg::MODE_HOLD);
+static_assert(static_cast<uint32_t>(sup::Mode::kRetract) == msg::MODE_RETRACT);
+static_assert(static_cast<uint32_t>(sup::Phase::kInit) == msg::PHASE_INIT);
+static_assert(static_cast<uint32_t>(sup::Phase::kHome) == msg::PHASE_HOME);
+static_assert(static_cast<uint32_t>(sup::Phase::kSelect) == msg::PHASE_SELECT);
+static_assert(static_cast<uint32_t>(sup::Phase::kServo) == msg::PHASE_SERVO);
+static_assert(static_cast<uint32_t>(sup::Phase::kContactDwell) == msg::PHASE_CONTACT_DWELL);
+static_assert(static_cast<uint32_t>(sup::Phase::kStitch) == msg::PHASE_STITCH);
+static_assert(static_cast<uint32_t>(sup::Phase::kRetract) == msg::PHASE_RETRACT);
+static_assert(static_cast<uint32_t>(sup::Phase::kDone) == msg::PHASE_DONE);
+static_assert(static_cast<uint32_t>(sup::Phase::kHold) == msg::PHASE_HOLD);
+static_assert(static_cast<uint32_t>(sup::Phase::kFault) == msg::PHASE_FAULT);
+static_assert(static_cast<uint32_t>(sup::SpotColour::kPending) == msg::SPOT_PENDING);
+static_assert(static_cast<uint32_t>(sup::SpotColour::kTarget) == msg::SPOT_TARGET);
+static_assert(static_cast<uint32_t>(sup::SpotColour::kDone) == msg::SPOT_DONE);
+static_assert(static_cast<uint32_t>(sup::SpotColour::kFailed) == msg::SPOT_FAILED);
+static_assert(sup::kHoldDirective == msg::HOLD_DIRECTIVE && sup::kHoldStaleInput == msg::HOLD_STALE_INPUT &&
+              sup::kHoldStartup == msg::HOLD_STARTUP && sup::kHoldNone == msg::HOLD_NONE);
+static_assert(sup::kMaxSpots == msg::kMaxSpots);
+
+namespace {
+
+bool FiniteStatus(const msg::ControlStatus& s) {
+  return std::isfinite(s.servo_error_px_rms()) && std::isfinite(s.force_n()) && std::isfinite(s.force_error_n());
+}
+
+int64_t MonotonicNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+void Log(const std::string& line) { std::cout << "hfv-supervisor: " << line << std::endl; }
+
+}  // namespace
+
+Supervisor::Supervisor(const hfv::service::Startup& startup, Options options)
+    : startup_(startup), options_(std::move(options)), service_state_(msg::SERVICE_STARTING) {
+  try {
+    params_ = sup::ParamsFromConfig(startup.config);
+  } catch (const std::invalid_argument& e) {
+    throw std::runtime_error("bad config '" + startup.options.config_path + "': " + e.what());
+  }
+  // The journal first: a corrupt one stops the process before it publishes anything.
+  sequencer_ = std::make_unique<sup::Sequencer>(params_, options_.journal_dir);
+  const auto& report = sequencer_->open_report();
+  std::ostringstream s;
+  s << "journal " << sequencer_->journal_path() << ": " << report.records_replayed << " records replayed";
+  if (report.torn_tail) s << "; torn tail cut off (" << report.torn_reason << ")";
+  const auto& progress = sequencer_->machine().progress();
+  if (progress.started) {
+    s << "; resuming: " << progress.DoneCount() << " done, " << progress.FailedCount() << " failed, next spot "
+      << progress.NextPendingSpot();
+    if (progress.unconfirmed_stitch >= 0) s << ", stitch of spot " << progress.unconfirmed_stitch << " unconfirmed";
+  } else {
+    s << "; new run of " << params_.spot_count << " spots";
+  }
+  Log(s.str());
+
+  hfv::dds::ParticipantOptions po;
+  po.domain_id = startup.domain_id;
+  po.profiles_file = startup.profiles_file;
+  po.name = startup.options.instance_name;
+  po.clock_mode = startup.clock_mode;
+  participant_ = std::make_unique<hfv::dds::Participant>(po);
+  auto& p = *participant_;
+  namespace t = hfv::dds::topics;
+  clock_ = std::make_unique<hfv::dds::Reader<msg::ClockPubSubType>>(p, t::kClock, p.Profile(QosClass::kStatus), 256);
+  status_ = std::make_unique<hfv::dds::Reader<msg::ControlStatusPubSubType>>(
+      p, t::kControlStatus, p.Profile(QosClass::kStatus), 256, FiniteStatus);
+  wrench_ = std::make_unique<hfv::dds::Reader<msg::FilteredWrenchPubSubType>>(p, t::kMeasuredCf,
+                                                                              p.Profile(QosClass::kSensor), 0);
+  directive_ = std::make_unique<hfv::dds::Writer<msg::DirectivePubSubType>>(p, t::kDirective,
+                                                                             p.Profile(QosClass::kCommand));
+  colours_ = std::make_unique<hfv::dds::Writer<msg::LandmarkColoursPubSubType>>(p, t::kLandmarkColours,
+                                                                                 p.Profile(QosClass::kState));
+  task_state_ = std::make_unique<hfv::dds::Writer<msg::TaskStatePubSubType>>(p, t::kTaskState,
+                                                                              p.Profile(QosClass::kState));
+  operating_state_ = std::make_unique<hfv::dds::Writer<msg::TaskStatePubSubType>>(p, t::kOperatingState,
+                                                                                   p.Profile(QosClass::kState));
+  heartbeat_ = std::make_unique<hfv::service::HeartbeatPublisher>(p, "supervisor");
+}
+
+Supervisor::~Supervisor() {
+  // Writers and readers before the participant.
+  heartbeat_.reset();
+  operating_state_.reset();
+  task_state_.reset();
+  colours_.reset();
+  directive_.reset();
+  wrench_.reset();
+  status_.reset();
+  clock_.reset();
+  participant_.reset();
+}
+
+sup::StatusSample Supervisor::ToSample(const msg::ControlStatus& s) {
+  sup::StatusSample x;
+  x.present = true;
+  x.mode = static_cast<sup::Mode>(s.mode());
+  x.target_spot = s.target_spot();
+  x.servo_error_px = s.servo_error_px_rms();
+  x.force_n = s.force_n();
+  x.in_contact = s.in_contact();
+  x.converged = s.converged();
+  x.holding = s.holding();
+  x.hold_reason = s.hold_reason();
+  return x;
+}
+
+void Supervisor::PublishHeartbeat(uint64_t tick, int64_t stamp_ns, bool force) {
+  const auto now = std::chrono::steady_clock::now();
+  if (!force && now - last_heartbeat_ < 250ms) return;
+  last_heartbeat_ = now;
+  heartbeat_->Publish(tick, stamp_ns, service_state_, out_.hold_reason, ticks_,
+                      status_->BadSamples() + clock_->BadSamples(), status_timeouts_, 0);
+}
+
+bool Supervisor::AwaitMatches() {
+  const auto start = std::chrono::steady_clock::now();
+  auto last_print = start;
+  for (;;) {
+    std::string missing;
+    if (clock_->counters().matched.load() < 1) missing += " hfv/clock writer (hfv-sim);";
+    if (status_->counters().matched.load() < 1) missing += " hfv/control_status writer (hfv-controller);";
+    if (directive_->counters().matched.load() < 1) missing += " hfv/directive reader (hfv-controller);";
+    if (missing.empty()) return true;
+    const auto now = std::chrono::steady_clock::now();
+    if (now - start > std::chrono::duration<double>(options_.startup_timeout_s)) {
+      std::cerr << "hfv-supervisor: start-up timed out after " << options_.startup_timeout_s
+                << " s waiting for:" << missing << "\n";
+      return false;
+    }
+    if (now - last_print > 5s || last_print == start) {
+      Log("STARTING, waiting for:" + missing);
+      last_print = now;
+    }
+    PublishHeartbeat(0, MonotonicNs(), false);
+    if (hfv::service::SleepUnlessStopped(20ms)) return false;
+  }
+}
+
+void Supervisor::StepAndPublish(uint64_t tick, int64_t stamp_ns, const sup::StepInput& in) {
+  sequencer_->Step(in, &out_);
+  ++ticks_;
+  for (const auto& r : sequencer_->LastRecords()) {
+    std::ostringstream s;
+    s << "t=" << std::fixed << std::setprecision(3) << r.sim_time_ns() * 1e-9 << " s tick " << tick << " journal #"
+      << r.seq() << " " << r.ShortDebugString();
+    Log(s.str());
+  }
+  hfv::dds::Stamp(directive_msg_, tick, stamp_ns);
+  directive_msg_.mode(static_cast<uint32_t>(out_.mode));
+  directive_msg_.target_spot(out_.target_spot);
+  directive_msg_.jaw_rad(out_.jaw_rad);
+  directive_->Write(directive_msg_);
+
+  hfv::dds::Stamp(colours_msg_, tick, stamp_ns);
+  colours_msg_.spot_count(static_cast<uint32_t>(out_.spot_count));
+  for (int i = 0; i < sup::kMaxSpots; ++i) colours_msg_.spots()[i] = static_cast<uint32_t>(out_.colours[i]);
+  colours_->Write(colours_msg_);
+
+  msg::TaskState next = task_msg_;
+  next.phase(static_cast<uint32_t>(out_.phase));
+  next.current_spot(out_.current_spot);
+  next.spot_count(static_cast<uint32_t>(out_.spot_count));
+  for (int i = 0; i < sup::kMaxSpots; ++i) {
+    next.spots()[i] = static_cast<uint32_t>(out_.colours[i]);
+    next.attempts()[i] = out_.attempts[i];
+  }
+  next.done_count(static_cast<uint32_t>(out_.done_count));
+  next.failed_count(static_cast<uint32_t>(out_.failed_count));
+  const bool changed = !task_published_ || next.phase() != task_msg_.phase() ||
+                       next.current_spot() != task_msg_.current_spot() || next.spots() != task_msg_.spots() ||
+                       next.attempts() != task_msg_.attempts() || next.done_count() != task_msg_.done_count() ||
+                       next.failed_count() != task_msg_.failed_count();
+  if (changed) {
+    task_msg_ = next;
+    hfv::dds::Stamp(task_msg_, tick, stamp_ns);
+    task_state_->Write(task_msg_);
+    operating_state_->Write(task_msg_);
+    task_published_ = true;
+  }
+  if (out_.phase != last_phase_) {
+    std::ostringstream s;
+    s << "t=" << std::fixed << std::setprecision(3) << in.sim_time_ns * 1e-9 << " s tick " << tick << " phase "
+      << sup::PhaseName(last_phase_) << " -> " << sup::PhaseName(out_.phase) << " (spot " << out_.current_spot
+      << ", " << out_.done_count << " done, " << out_.failed_count << " failed)";
+    if (out_.phase == sup::Phase::kFault) s << ": " << sequencer_->machine().fault_reason();
+    Log(s.str());
+    last_phase_ = out_.phase;
+  }
+  const uint32_t state = out_.phase == sup::Phase::kFault  ? msg::SERVICE_FAULT
+                         : out_.phase == sup::Phase::kHold ? msg::SERVICE_HOLD
+                                                           : msg::SERVICE_ACTIVE;
+  const bool state_changed = state != service_state_;
+  service_state_ = state;
+  PublishHeartbeat(tick, stamp_ns, state_changed);
+}
+
+int Supervisor::RunLockstep() {
+  if (!AwaitMatches()) return hfv::service::StopRequested() ? 0 : 1;
+  service_state_ = msg::SERVICE_ACTIVE;
+  Log("ACTIVE (lockstep): every endpoint matched");
+  PublishHeartbeat(0, MonotonicNs(), true);
+  const auto wall_timeout =
+      std::chrono::milliseconds(static_cast<int64_t>(startup_.config.sim().lockstep_wall_timeout_s() * 1000));
+  bool first = true;
+  while (!hfv::service::StopRequested()) {
+    msg::Clock clock;
+    if (!clock_->PopWait(clock, 100ms)) {
+      PublishHeartbeat(ticks_, MonotonicNs(), false);
+      continue;
+    }
+    const uint64_t n = clock.header().tick();
+    sup::StepInput in;
+    in.sim_time_ns = clock.sim_time_ns();
+    // Tick 0, and the first tick after a (re)start, use the initial state: status(n-1) may predate our reader.
+    if (!first && n > 0) {
+      msg::ControlStatus st;
+      const bool got = status_->PopUntil(st, [&](const msg::ControlStatus& m) { return m.header().tick() >= n - 1; },
+                                         wall_timeout);
+      if (got && st.header().tick() == n - 1) {
+        in.status = ToSample(st);
+      } else {
+        ++status_timeouts_;
+        if (!got) Log("no control status for tick " + std::to_string(n - 1) + " within the wall timeout: HOLD");
+      }
+    }
+    first = false;
+    StepAndPublish(n, clock.sim_time_ns(), in);
+  }
+  return 0;
+}
+
+int Supervisor::RunRealtime() {
+  service_state_ = msg::SERVICE_ACTIVE;
+  Log("ACTIVE (realtime)");
+  const double period_s = startup_.config.sim().steps_per_tick() * startup_.config.sim().physics_step_s();
+  const auto period = std::chrono::nanoseconds(static_cast<int64_t>(period_s * 1e9));
+  const auto stale_after = 3 * period;
+  auto next = std::chrono::steady_clock::now();
+  while (!hfv::service::StopRequested()) {
+    next += period;
+    std::this_thread::sleep_until(next);
+    const auto now = std::chrono::steady_clock::now();
+    if (now - next > 5 * period) next = now;  // after a stall, slip rather than burst
+    sup::StepInput in;
+    in.sim_time_ns = MonotonicNs();
+    msg::ControlStatus st;
+    hfv::dds::ReceiveInfo info;
+    if (status_->Latest(st, &info) && now - info.received <= stale_after) {
+      in.status = ToSample(st);
+    } else {
+      ++status_timeouts_;
+    }
+    msg::FilteredWrench w;
+    hfv::dds::ReceiveInfo winfo;
+    if (wrench_->Latest(w, &winfo)) {
+      if (now - winfo.received > stale_after) {
+        in.inputs_healthy = false;
+        in.unhealthy_reason = msg::HOLD_STALE_INPUT;
+      } else if (!w.healthy()) {
+        in.inputs_healthy = false;
+        in.unhealthy_reason = msg::HOLD_FORCE_UNHEALTHY;
+      }
+    }
+    msg::Clock clock;
+    const uint64_t tick = clock_->Latest(clock) ? clock.header().tick() : ticks_;
+    StepAndPublish(tick, in.sim_time_ns, in);
+  }
+  return 0;
+}
+
+int Supervisor::Run() {
+  const int rc = startup_.clock_mode == "realtime" ? RunRealtime() : RunLockstep();
+  service_state_ = msg::SERVICE_STOPPING;
+  PublishHeartbeat(ticks_, MonotonicNs(), true);
+  clock_->Interrupt();
+  status_->Interrupt();
+  Log("stopped after " + std::to_string(ticks_) + " ticks, " + std::to_string(sequencer_->records_written()) +
+      " journal records written");
+  return rc;
+}
+
+}  // namespace hfv::supervisor_service

@@ -1,0 +1,82 @@
+// hfv-supervisor: sequences the suturing task over DDS, persisting its progress (MISSION §2, §3, §5, §7).
+//
+// Reads
+//   hfv/clock               Clock           status   lockstep: one per tick n, the step trigger
+//   hfv/control_status      ControlStatus   status   lockstep: status(n-1) is awaited before directive(n)
+//                                                    (sim.lockstep_wall_timeout_s, then HOLD); realtime: latest,
+//                                                    fresh within 3 control periods
+//   PSM1/body/measured_cf   FilteredWrench  sensor   realtime only: latest, fresh and healthy, else HOLD
+//                                                    (in lockstep the controller's status carries force health)
+// Writes
+//   hfv/directive           Directive       command  every tick: mode (HOME/SERVO/HOLD/RETRACT), target spot, jaw
+//   hfv/landmark_colours    LandmarkColours state    every tick: pending / target / done / failed per spot
+//   hfv/task_state          TaskState       state    on change (TRANSIENT_LOCAL: late joiners get the last one)
+//   PSM1/operating_state    TaskState       state    the same, under its CRTK name
+//   hfv/heartbeat           Heartbeat       status   "supervisor", every 250 ms wall and on a state change
+// Journal: <journal dir>/journal.hfvj + snapshot.pb (common/journal, common/supervisor/sequencer.hpp).
+// Safe output: directive mode HOLD with the current target and the last jaw value.
+#pragma once
+
+#include <hfv/msg/hfvPubSubTypes.h>
+
+#include <memory>
+#include <string>
+
+#include "dds/endpoint.hpp"
+#include "dds/participant.hpp"
+#include "service/heartbeat.hpp"
+#include "service/service.hpp"
+#include "supervisor/sequencer.hpp"
+
+namespace hfv::supervisor_service {
+
+struct Options {
+  std::string journal_dir = "out/journal";
+  double startup_timeout_s = 60.0;  ///< lockstep: wait this long (wall) for the endpoints to match
+};
+
+class Supervisor {
+ public:
+  /// Configure: parameters from the config, the journal (opened and replayed: a corrupt one throws here,
+  /// before anything is published), the participant and endpoints. Throws on failure.
+  Supervisor(const hfv::service::Startup& startup, Options options);
+  ~Supervisor();
+
+  /// Runs until SIGINT/SIGTERM. Returns the process exit code.
+  int Run();
+
+ private:
+  bool AwaitMatches();
+  int RunLockstep();
+  int RunRealtime();
+  void StepAndPublish(uint64_t tick, int64_t stamp_ns, const hfv::supervisor::StepInput& in);
+  void PublishHeartbeat(uint64_t tick, int64_t stamp_ns, bool force);
+  static hfv::supervisor::StatusSample ToSample(const hfv::msg::ControlStatus& s);
+
+  hfv::service::Startup startup_;
+  Options options_;
+  hfv::supervisor::Params params_;
+  std::unique_ptr<hfv::supervisor::Sequencer> sequencer_;
+  std::unique_ptr<hfv::dds::Participant> participant_;
+  std::unique_ptr<hfv::dds::Reader<hfv::msg::ClockPubSubType>> clock_;
+  std::unique_ptr<hfv::dds::Reader<hfv::msg::ControlStatusPubSubType>> status_;
+  std::unique_ptr<hfv::dds::Reader<hfv::msg::FilteredWrenchPubSubType>> wrench_;
+  std::unique_ptr<hfv::dds::Writer<hfv::msg::DirectivePubSubType>> directive_;
+  std::unique_ptr<hfv::dds::Writer<hfv::msg::LandmarkColoursPubSubType>> colours_;
+  std::unique_ptr<hfv::dds::Writer<hfv::msg::TaskStatePubSubType>> task_state_;
+  std::unique_ptr<hfv::dds::Writer<hfv::msg::TaskStatePubSubType>> operating_state_;
+  std::unique_ptr<hfv::service::HeartbeatPublisher> heartbeat_;
+
+  hfv::supervisor::StepOutput out_;
+  hfv::msg::Directive directive_msg_;
+  hfv::msg::LandmarkColours colours_msg_;
+  hfv::msg::TaskState task_msg_;
+  bool task_published_ = false;
+  uint32_t service_state_;
+  uint64_t ticks_ = 0;
+  uint64_t status_timeouts_ = 0;
+  std::chrono::steady_clock::time_point last_heartbeat_{};
+  hfv::supervisor::Phase last_phase_ = hfv::supervisor::Phase::kInit;
+};
+
+}  // namespace hfv::supervisor_service
