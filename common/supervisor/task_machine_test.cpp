@@ -274,9 +274,7 @@ TEST(TaskMachine, ForceAboveFmaxAbortsRetriesThenFails) {
       contact_ticks = 0;
     }
   };
-  double max_force_after_abort = 0;
   ASSERT_TRUE(rig.RunToEnd());
-  (void)max_force_after_abort;
   const auto& o = rig.out();
   EXPECT_EQ(o.phase, Phase::kDone);
   EXPECT_EQ(o.done_count, 4);
