@@ -29,3 +29,6 @@ add_dependencies(sim_process_test hfv-sim)
 hfv_add_netns_test(force_service_test 40 SOURCES integration/force_service_test.cpp DEPS hfv_force hfv_dds
                    ARGS --force-bin $<TARGET_FILE:hfv-force>)
 add_dependencies(force_service_test hfv-force)
+hfv_add_netns_test(supervisor_process_test 60 SOURCES integration/supervisor_process_test.cpp
+  DEPS hfv_dds hfv_config hfv_journal ARGS --supervisor $<TARGET_FILE:hfv-supervisor>)
+add_dependencies(supervisor_process_test hfv-supervisor)
