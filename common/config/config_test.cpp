@@ -219,6 +219,7 @@ TEST(Config, ShippedDefaultLoads) {
   EXPECT_EQ(SpotFrames(s.spots()).size(), 5u);
   EXPECT_EQ(s.controller().force_mode(), INTEGRAL);
   EXPECT_EQ(s.features().source(), IMAGE);
+  EXPECT_EQ(s.features().depth_source(), DEPTH_PNP);
   EXPECT_EQ(s.dds().profiles_file(), "configs/dds/hfv_profiles.xml");
 }
 
@@ -232,7 +233,7 @@ TEST(Config, ShippedParityLoads) {
   EXPECT_DOUBLE_EQ(s.ik().alpha(5), 0);  // q6 frozen
   EXPECT_DOUBLE_EQ(s.ik().alpha(3), 0.063 * 1.2);
   EXPECT_EQ(s.features().source(), ORACLE);
-  EXPECT_EQ(s.features().depth_source(), TRUTH);
+  EXPECT_EQ(s.features().depth_source(), DEPTH_TRUTH);
   EXPECT_EQ(s.controller().force_mode(), PROPORTIONAL);
   EXPECT_FALSE(s.controller().use_sensor_to_camera_transform());
   EXPECT_DOUBLE_EQ(s.controller().k_t(5), 0.9 * 5.5e-1);
