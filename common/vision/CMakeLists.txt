@@ -1,0 +1,20 @@
+# Feature extraction of hfv-camera: landmark blobs, quartet ordering and PnP, features and desired features.
+# OpenCV (core, imgproc, calib3d) and the camera/model libraries; no DDS.
+find_package(OpenCV REQUIRED COMPONENTS core imgproc calib3d)
+hfv_add_library(hfv_vision SOURCES blobs.cpp quartet.cpp extractor.cpp config.cpp
+                DEPS hfv_camera hfv_frames hfv_model ${OpenCV_LIBS})
+target_include_directories(hfv_vision SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+# The screening loop over every other pixel relies on auto-vectorisation (see render/CMakeLists.txt).
+target_compile_options(hfv_vision PRIVATE -O3 -fno-math-errno -fno-trapping-math)
+
+# Test support: the default scene put together for hfv_render (tests, bench, the hfv-camera process test).
+hfv_add_library(hfv_vision_testing SOURCES testing/scene_render.cpp DEPS hfv_vision hfv_render hfv_model)
+
+hfv_add_test(vision_test SOURCES vision_test.cpp DEPS hfv_vision hfv_vision_testing TIMEOUT 600)
+
+find_package(benchmark REQUIRED)
+add_executable(vision_bench vision_bench.cpp)
+target_link_libraries(vision_bench PRIVATE hfv_vision hfv_vision_testing benchmark::benchmark)
+hfv_target_defaults(vision_bench)
+add_test(NAME vision_bench COMMAND vision_bench --benchmark_min_time=0.2 WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(vision_bench PROPERTIES LABELS bench)

@@ -1,0 +1,40 @@
+#include "vision/config.hpp"
+
+#include <stdexcept>
+#include <string>
+
+namespace hfv::vision {
+
+ExtractorParams MakeExtractorParams(const config::System& system, const model::Scene& scene) {
+  ExtractorParams p;
+  p.intrinsics = scene.intrinsics;
+  const auto& colours = system.landmarks().colours();
+  auto rgb = [](const config::Rgb& c) { return Rgb{int(c.r()), int(c.g()), int(c.b())}; };
+  p.blobs.colours = {rgb(colours.end_effector()), rgb(colours.idle()), rgb(colours.target()), rgb(colours.done())};
+  p.blobs.blur_sigma_px = system.camera().blur_sigma_px();
+  for (int i = 0; i < 4; ++i) {
+    p.corners_m[i] = Eigen::Vector2d(scene.landmarks.corners_P[i].x(), scene.landmarks.corners_P[i].y());
+  }
+  p.sphere_radius_m = scene.landmarks.sphere_radius_m;
+  p.skin_landmark_height_m = scene.landmarks.sphere_radius_m;
+  p.told_marker_height_m = scene.landmarks.told_marker_height_m;
+  const frames::Pose X_CW = scene.X_WC.inverse();
+  for (const frames::Pose& X_WS : scene.X_WS) p.X_CS.push_back(X_CW * X_WS);
+  switch (system.features().depth_source()) {
+    case config::DEPTH_TRUTH: p.depth = DepthMode::kTruth; break;
+    case config::DEPTH_DESIRED: p.depth = DepthMode::kDesired; break;
+    default: p.depth = DepthMode::kPnp; break;
+  }
+  p.oracle = system.features().source() == config::ORACLE;
+  try {
+    ValidateExtractorParams(p);
+  } catch (const std::invalid_argument& e) {
+    config::Issue issue;
+    issue.field_path = "landmarks";
+    issue.message = std::string(": ") + e.what();
+    throw config::ConfigError("profile '" + system.name() + "'", {issue});
+  }
+  return p;
+}
+
+}  // namespace hfv::vision

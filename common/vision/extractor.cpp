@@ -1,0 +1,272 @@
+#include "vision/extractor.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+
+namespace hfv::vision {
+
+namespace {
+
+[[noreturn]] void Reject(const std::string& field, double value, const std::string& expected) {
+  std::ostringstream s;
+  s << "extractor params: " << field << " = " << value << ", expected " << expected;
+  throw std::invalid_argument(s.str());
+}
+
+constexpr size_t kMaxSpots = 8;  // idl kMaxSpots
+
+}  // namespace
+
+const char* DepthModeName(DepthMode m) {
+  switch (m) {
+    case DepthMode::kPnp: return "pnp";
+    case DepthMode::kTruth: return "truth";
+    case DepthMode::kDesired: return "desired";
+  }
+  return "?";
+}
+
+void ValidateExtractorParams(const ExtractorParams& p) {
+  camera::ValidateIntrinsics(p.intrinsics);
+  ValidateBlobParams(p.blobs);
+  ValidateQuartetParams(p.quartet);
+  if (!(p.sphere_radius_m > 0.0 && p.sphere_radius_m <= 0.002)) {
+    Reject("sphere_radius_m", p.sphere_radius_m, "in (0, 0.002] m");
+  }
+  if (!(p.told_marker_height_m > 0.0 && p.told_marker_height_m < 0.1)) {
+    Reject("told_marker_height_m", p.told_marker_height_m, "in (0, 0.1) m");
+  }
+  if (!(p.skin_landmark_height_m >= 0.0 && p.skin_landmark_height_m < 0.01)) {
+    Reject("skin_landmark_height_m", p.skin_landmark_height_m, "in [0, 0.01) m");
+  }
+  if (p.X_CS.size() > kMaxSpots) Reject("X_CS.size()", double(p.X_CS.size()), "<= 8 spots");
+  for (size_t i = 0; i < p.X_CS.size(); ++i) {
+    if (!frames::IsValidPose(p.X_CS[i])) Reject("X_CS[" + std::to_string(i) + "]", 0, "a valid pose");
+  }
+  for (const auto& c : p.corners_m) {
+    if (!c.allFinite()) Reject("corners_m", 0, "finite corners");
+  }
+  if (!(p.spot_gate_px >= 0.0)) Reject("spot_gate_px", p.spot_gate_px, ">= 0");
+}
+
+FeatureExtractor::FeatureExtractor(const ExtractorParams& params)
+    : params_(params), camera_(params.intrinsics), detector_(params.blobs, params.intrinsics) {
+  ValidateExtractorParams(params_);
+  blobs_.reserve(params_.blobs.max_blobs);
+  const size_t n = params_.X_CS.size();
+  predicted_centres_.resize(n);
+  geometric_.resize(n);
+  spot_members_.resize(n);
+  spot_member_count_.assign(n, 0);
+  result_.spots.resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    // The quartet's image centre: the mean of its four sphere images.
+    std::array<Eigen::Vector2d, 4> c;
+    frames::Pose X_CQ = params_.X_CS[i];
+    X_CQ.translation() -= params_.skin_landmark_height_m * X_CQ.linear().col(2);
+    if (!QuartetImage(camera_, X_CQ, params_.corners_m, params_.sphere_radius_m, &c)) {
+      Reject("X_CS[" + std::to_string(i) + "]", 0, "a spot quartet in front of the camera");
+    }
+    predicted_centres_[i] = 0.25 * (c[0] + c[1] + c[2] + c[3]);
+    geometric_[i].spot_id = static_cast<int>(i);
+    if (!SpotFromPose(X_CQ, &geometric_[i])) {
+      Reject("X_CS[" + std::to_string(i) + "]", 0, "a lifted quartet in front of the camera");
+    }
+    geometric_[i].valid = true;
+    result_.spots[i].spot_id = static_cast<int>(i);
+  }
+  gate_px_ = params_.spot_gate_px;
+  if (gate_px_ <= 0.0) {
+    // Half the smallest distance between predicted spot centres; without neighbours, the quartet's size.
+    double d_min = 1e9;
+    for (size_t i = 0; i < n; ++i) {
+      for (size_t j = i + 1; j < n; ++j) d_min = std::min(d_min, (predicted_centres_[i] - predicted_centres_[j]).norm());
+    }
+    gate_px_ = d_min < 1e9 ? 0.5 * d_min : 200.0;
+  }
+}
+
+void FeatureExtractor::Reset() {
+  for (size_t i = 0; i < result_.spots.size(); ++i) {
+    result_.spots[i] = SpotResult{};
+    result_.spots[i].spot_id = static_cast<int>(i);
+  }
+  result_.target_spot = -1;
+}
+
+bool FeatureExtractor::SpotFromPose(const frames::Pose& X_CQ, SpotResult* out) const {
+  // The plate with the tip on the spot: sphere centres told_marker_height above the surface, i.e.
+  // (told height - skin landmark height) above the skin spheres' plane, along -z_Q.
+  const frames::Vec3 z = X_CQ.linear().col(2);
+  const double lift = params_.told_marker_height_m - params_.skin_landmark_height_m;
+  for (int i = 0; i < 4; ++i) {
+    const frames::Vec3 q = X_CQ * frames::Vec3(params_.corners_m[i].x(), params_.corners_m[i].y(), 0.0) - lift * z;
+    camera::SphereImage img;
+    if (camera::ProjectSphere(camera_, q, params_.sphere_radius_m, &img) != camera::SphereStatus::kOk) return false;
+    out->s_d_px.segment<2>(2 * i) = img.centre_centred_px;
+    out->depth_m(i) = q.z();
+  }
+  out->normal_C = -z;
+  out->position_C_m = X_CQ.translation() + params_.skin_landmark_height_m * z;
+  return true;
+}
+
+const FrameResult& FeatureExtractor::Process(const cv::Mat& rgb, std::uint64_t tick, const TruthInput* truth) {
+  if (params_.oracle) {
+    result_.detect = DetectStats{};
+    for (size_t i = 0; i < geometric_.size(); ++i) {
+      result_.spots[i] = geometric_[i];
+      result_.spots[i].visible = true;
+      result_.spots[i].latched_tick = tick;
+    }
+    FeatureResult& f = result_.features;
+    f = FeatureResult{};
+    f.from_oracle = true;
+    f.depth_mode = DepthMode::kTruth;
+    if (truth != nullptr) {
+      bool finite = true;
+      for (int i = 0; i < 4; ++i) {
+        f.s_px.segment<2>(2 * i) = truth->ee_image_centred_px[i];
+        f.depth_m(i) = truth->ee_C_m[i].z();
+        finite = finite && truth->ee_image_centred_px[i].allFinite() && truth->ee_C_m[i].allFinite() &&
+                 truth->ee_C_m[i].z() > camera::kMinDepth_m;
+      }
+      f.points_found = finite ? 4 : 0;
+      f.valid = finite;
+      f.ordering_confident = finite;
+      f.quality = finite ? 1.0 : 0.0;
+    }
+    return result_;
+  }
+  result_.detect = detector_.Detect(rgb, &blobs_);
+  ProcessSpots(tick);
+  ProcessEndEffector(tick, truth);
+  return result_;
+}
+
+void FeatureExtractor::ProcessSpots(std::uint64_t tick) {
+  const size_t n = params_.X_CS.size();
+  std::fill(spot_member_count_.begin(), spot_member_count_.end(), 0);
+  std::array<bool, kMaxSpots> spoiled{};
+  for (int b = 0; b < static_cast<int>(blobs_.size()); ++b) {
+    const Blob& blob = blobs_[b];
+    if (!IsSkinClass(blob.cls)) continue;
+    int nearest = -1;
+    double d_best = gate_px_;
+    for (size_t i = 0; i < n; ++i) {
+      const double d = (blob.centre_px - predicted_centres_[i]).norm();
+      if (d < d_best) {
+        d_best = d;
+        nearest = static_cast<int>(i);
+      }
+    }
+    if (nearest < 0) continue;
+    if (!blob.complete) {
+      spoiled[nearest] = true;
+      continue;
+    }
+    int& count = spot_member_count_[nearest];
+    if (count < 8) spot_members_[nearest][count] = b;
+    ++count;
+  }
+  for (size_t i = 0; i < n; ++i) {
+    SpotResult& out = result_.spots[i];
+    out.visible = false;
+    bool fitted = false;
+    const int count = spot_member_count_[i];
+    if (count == 4 && !spoiled[i]) {
+      const LandmarkClass cls = blobs_[spot_members_[i][0]].cls;
+      bool same = true;
+      std::array<Eigen::Vector2d, 4> pts;
+      for (int k = 0; k < 4; ++k) {
+        same = same && blobs_[spot_members_[i][k]].cls == cls;
+        pts[k] = blobs_[spot_members_[i][k]].centre_px;
+      }
+      if (same) {
+        frames::Pose X_CQ_expected = params_.X_CS[i];
+        const frames::Vec3 expected = X_CQ_expected.linear().col(2);
+        const QuartetFit fit =
+            FitQuartet(camera_, pts, params_.corners_m, params_.sphere_radius_m, &expected, params_.quartet);
+        SpotResult candidate = out;
+        if (fit.confident && SpotFromPose(fit.X_CQ, &candidate)) {
+          candidate.valid = true;
+          candidate.visible = true;
+          candidate.latched = false;
+          candidate.latched_tick = tick;
+          candidate.colour = cls;
+          candidate.residual_px = fit.residual_px;
+          out = candidate;
+          fitted = true;
+        }
+        // The colour is the spot's state even when the fit fails.
+        out.colour = cls;
+      }
+    }
+    if (!fitted && out.valid) out.latched = true;
+  }
+  // Target: the spot whose quartet was last seen in the target colour (only one at a time).
+  result_.target_spot = -1;
+  for (size_t i = 0; i < n; ++i) {
+    if (result_.spots[i].colour == LandmarkClass::kTarget && result_.spots[i].valid) {
+      result_.target_spot = static_cast<int>(i);
+      break;
+    }
+  }
+}
+
+void FeatureExtractor::ProcessEndEffector(std::uint64_t tick, const TruthInput* truth) {
+  (void)tick;
+  FeatureResult& f = result_.features;
+  f = FeatureResult{};
+  std::array<Eigen::Vector2d, 4> pts;
+  int found = 0, rejected = 0;
+  for (const Blob& b : blobs_) {
+    if (b.cls != LandmarkClass::kEndEffector) continue;
+    if (!b.complete) {
+      ++rejected;
+      continue;
+    }
+    if (found < 4) pts[found] = b.centre_px;
+    ++found;
+  }
+  f.points_found = found;
+  f.points_rejected = rejected;
+  if (found != 4) return;
+  const QuartetFit fit = FitQuartet(camera_, pts, params_.corners_m, params_.sphere_radius_m, nullptr, params_.quartet);
+  if (!fit.ok) return;
+  f.ordering_confident = fit.confident;
+  f.residual_px = fit.residual_px;
+  f.pose_ok = true;
+  f.X_CP = fit.X_CQ;
+  const camera::Intrinsics& k = params_.intrinsics;
+  for (int i = 0; i < 4; ++i) {
+    const Eigen::Vector2d& p = pts[fit.order[i]];
+    f.s_px.segment<2>(2 * i) = Eigen::Vector2d(p.x() - k.cx_px, p.y() - k.cy_px);
+    f.depth_m(i) = (fit.X_CQ * frames::Vec3(params_.corners_m[i].x(), params_.corners_m[i].y(), 0.0)).z();
+  }
+  f.depth_mode = DepthMode::kPnp;
+  ApplyDepth(truth);
+  f.valid = rejected == 0 && fit.confident && fit.residual_px <= params_.quartet.max_residual_px &&
+            f.s_px.allFinite() && (f.depth_m.array() > camera::kMinDepth_m).all();
+  f.quality = f.valid ? std::clamp(1.0 - fit.residual_px / params_.quartet.max_residual_px, 0.0, 1.0) : 0.0;
+}
+
+void FeatureExtractor::ApplyDepth(const TruthInput* truth) {
+  FeatureResult& f = result_.features;
+  if (params_.depth == DepthMode::kTruth && truth != nullptr) {
+    camera::Depths z;
+    for (int i = 0; i < 4; ++i) z(i) = truth->ee_C_m[i].z();
+    if (z.allFinite()) {
+      f.depth_m = z;
+      f.depth_mode = DepthMode::kTruth;
+    }
+  } else if (params_.depth == DepthMode::kDesired && result_.target_spot >= 0) {
+    f.depth_m = result_.spots[result_.target_spot].depth_m;
+    f.depth_mode = DepthMode::kDesired;
+  }
+}
+
+}  // namespace hfv::vision

@@ -1,0 +1,147 @@
+// hfv-camera's feature extraction, without DDS: from one RGB frame (and, for the truth depth or the oracle, the
+// same tick's ground truth) to the end-effector features s, their depths and validity, and every spot's desired
+// features s_d with their latch state.
+//
+// Frames and units: camera C (OpenCV optical), metres. Features are centred pixels (relative to the principal
+// point), point i being landmark corner i of the config (landmarks.corners), as in idl/hfv.idl.
+//
+// End effector: the blobs of the end-effector colour. Valid only when exactly four complete blobs are found (a
+// partly hidden or cut one is rejected by the blob detector, see vision/blobs.hpp), the quartet's assignment is
+// confident and its PnP residual is at most quartet.max_residual_px (vision/quartet.hpp). A partial or ambiguous
+// set is published with valid = false, never as valid.
+// Depth per point (DepthMode): kPnp, the z of each landmark at the IPPE pose of the plate (default); kTruth, the
+// z of the ground truth's landmark centres of the same tick; kDesired, the depths Z* of the target spot's s_d
+// (the spot whose quartet was last seen in the target colour). When the chosen depth is not available (no truth
+// of that tick, no target yet) the PnP depth is used and Features::depth_mode says so.
+//
+// Skin quartets: blobs of the idle, target and done colours, grouped by the nearest predicted spot centre (the
+// spot frames seen from the fixed camera, X_CS_i), four of one colour per spot. Each is located by IPPE with the
+// scene's skin normal as the prior that resolves the planar two-pose ambiguity (vision/quartet.hpp), lifted along
+// its normal by told_marker_height_m (the sphere centres rest skin_landmark_height_m above the skin, the
+// end-effector ones marker height above the tip) and projected as analytic ellipse centres: s_d. While the
+// quartet is seen and fits, s_d is recomputed each frame (visible, latched = false, latched_tick = this tick);
+// when it is covered or fails, the last good value is kept (visible = false, latched = true, latched_tick = the
+// frame it came from); a spot never seen is valid = false.
+//
+// Oracle (the seed's way, parity and tests): s and depths are the ground truth's (ellipse centres and landmark
+// centres of the same tick), from_oracle = true, and every s_d is computed from the configured scene geometry
+// (the tip on the spot, the plate at the told height) instead of the image.
+//
+// Real-time: Process() does not throw; it allocates only inside OpenCV's solvePnP (small matrices). Not
+// thread-safe.
+#pragma once
+
+#include <opencv2/core.hpp>
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "camera/pinhole.hpp"
+#include "frames/frames.hpp"
+#include "vision/blobs.hpp"
+#include "vision/quartet.hpp"
+
+namespace hfv::vision {
+
+enum class DepthMode { kPnp, kTruth, kDesired };
+const char* DepthModeName(DepthMode m);
+
+struct ExtractorParams {
+  camera::Intrinsics intrinsics;
+  BlobParams blobs;
+  QuartetParams quartet;
+  std::array<Eigen::Vector2d, 4> corners_m{};  ///< landmark corners (x, y) in P and in each S_i [m]
+  double sphere_radius_m = 0.0008;
+  double told_marker_height_m = 0.006;   ///< plate height above the tip used for s_d [m]
+  double skin_landmark_height_m = 0.0008;  ///< skin sphere centres above the skin surface (resting spheres) [m]
+  std::vector<frames::Pose> X_CS;        ///< spot frames in C, in spot order (z into the skin); at most 8
+  DepthMode depth = DepthMode::kPnp;
+  bool oracle = false;
+  double spot_gate_px = 0.0;  ///< max distance of a skin blob from its spot's predicted centre; 0: from the layout
+};
+
+/// Throws std::invalid_argument naming the field (also via ValidateBlobParams / ValidateQuartetParams).
+void ValidateExtractorParams(const ExtractorParams& p);
+
+/// Ground truth of one tick (idl GroundTruth), for the truth depth and the oracle.
+struct TruthInput {
+  std::array<frames::Vec3, 4> ee_C_m{};                   ///< landmark centres in C [m]
+  std::array<Eigen::Vector2d, 4> ee_image_centred_px{};  ///< their analytic ellipse centres, centred px
+};
+
+struct FeatureResult {
+  camera::Features s_px = camera::Features::Zero();  ///< centred px, corner order
+  camera::Depths depth_m = camera::Depths::Zero();
+  DepthMode depth_mode = DepthMode::kPnp;  ///< the depth actually used
+  bool valid = false;
+  bool ordering_confident = false;
+  int points_found = 0;   ///< complete end-effector blobs
+  int points_rejected = 0;  ///< end-effector blobs rejected as incomplete
+  double residual_px = 0.0;
+  double quality = 0.0;  ///< 0..1: 1 - residual / max_residual when valid, else 0
+  bool from_oracle = false;
+  bool pose_ok = false;
+  frames::Pose X_CP = frames::Pose::Identity();  ///< plate pose from PnP (pose_ok)
+};
+
+struct SpotResult {
+  int spot_id = 0;
+  camera::Features s_d_px = camera::Features::Zero();
+  camera::Depths depth_m = camera::Depths::Zero();
+  frames::Vec3 normal_C = frames::Vec3::Zero();      ///< skin normal, out of the skin (towards the camera side)
+  frames::Vec3 position_C_m = frames::Vec3::Zero();  ///< spot centre on the skin surface
+  bool valid = false;
+  bool visible = false;
+  bool latched = false;
+  std::uint64_t latched_tick = 0;
+  LandmarkClass colour = LandmarkClass::kNone;  ///< colour the quartet was last seen in
+  double residual_px = 0.0;                     ///< of the fit the value comes from
+};
+
+struct FrameResult {
+  FeatureResult features;
+  std::vector<SpotResult> spots;  ///< one per configured spot
+  int target_spot = -1;           ///< spot last seen in the target colour, -1 if none
+  DetectStats detect;
+};
+
+class FeatureExtractor {
+ public:
+  /// Validates `params` and allocates every buffer.
+  explicit FeatureExtractor(const ExtractorParams& params);
+
+  /// Processes the frame of `tick`. `truth` may be nullptr (then kTruth falls back to PnP and the oracle yields
+  /// invalid features). The image is not read in oracle mode.
+  const FrameResult& Process(const cv::Mat& rgb, std::uint64_t tick, const TruthInput* truth);
+
+  /// Forgets every latched s_d.
+  void Reset();
+
+  const FrameResult& last() const { return result_; }
+  const ExtractorParams& params() const { return params_; }
+  const camera::PinholeCamera& camera() const { return camera_; }
+  /// Predicted image centre (absolute px) of spot i's quartet, from the layout.
+  const Eigen::Vector2d& predicted_spot_centre_px(size_t i) const { return predicted_centres_[i]; }
+  /// s_d of spot i from the configured geometry alone (what the oracle publishes).
+  const SpotResult& geometric_spot(size_t i) const { return geometric_[i]; }
+
+ private:
+  void ProcessEndEffector(std::uint64_t tick, const TruthInput* truth);
+  void ProcessSpots(std::uint64_t tick);
+  bool SpotFromPose(const frames::Pose& X_CQ, SpotResult* out) const;
+  void ApplyDepth(const TruthInput* truth);
+
+  ExtractorParams params_;
+  camera::PinholeCamera camera_;
+  BlobDetector detector_;
+  std::vector<Blob> blobs_;
+  std::vector<Eigen::Vector2d> predicted_centres_;
+  std::vector<SpotResult> geometric_;
+  std::vector<std::array<int, 8>> spot_members_;  // blob indices per spot this frame
+  std::vector<int> spot_member_count_;
+  double gate_px_ = 0.0;
+  FrameResult result_;
+};
+
+}  // namespace hfv::vision

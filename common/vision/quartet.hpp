@@ -1,0 +1,71 @@
+// Ordering and 3D location of one landmark quartet from the image centres of its four spheres.
+//
+// The four landmarks sit at the corners of a known irregular planar quadrilateral (config landmarks.corners: no
+// rotational or mirror symmetry), in a quartet frame Q whose z = 0 plane holds the sphere centres:
+// - the end-effector plate: Q = P (corners_P, z_P = z_T, out of the tip, away from the camera);
+// - a skin quartet: Q = S_i moved by the sphere radius out of the skin (the spheres rest on it), z_Q = z_S into
+//   the skin, away from the camera.
+// In both cases the quartet is seen from the side its +z points away from: (R_CQ e_z) . t_CQ > 0 ("facing").
+//
+// Rule (stable under in-plane rotation and perspective, since it uses only projective geometry and the known
+// shape):
+// 1. For each of the 24 assignments of image points to model corners, the exact homography of the 4
+//    correspondences (normalised image coordinates) is scored by how far its first two columns are from a scaled
+//    rotation (h1 . h2 = 0, |h1| = |h2|): a wrong assignment needs a non-rigid plane.
+// 2. The best `candidates` assignments are solved with cv::solvePnPGeneric(SOLVEPNP_IPPE), which returns the two
+//    poses of the planar ambiguity. A pose must face the camera; with an expected normal (skin quartets: from the
+//    scene) the pose nearest it is taken (within max_normal_error_rad), otherwise the facing pose with the lower
+//    reprojection error. The measured points are then corrected by the offset between each sphere's ellipse
+//    centre and its projected centre (camera::ProjectSphere) and the pose re-solved once, so that the pose
+//    describes sphere centres, not ellipse centres.
+// 3. Residual: RMS distance [px] between the measured centres and the analytic ellipse centres of the spheres at
+//    the fitted pose. Confident only when the best residual is at most max_residual_px and the second-best
+//    assignment's residual is at least max(min_ambiguity_ratio * best, min_second_residual_px).
+//
+// Not real-time safe in the strict sense: solvePnPGeneric allocates small OpenCV matrices (a few per call). Never
+// throws for finite input; returns ok = false on failure.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <array>
+
+#include "camera/pinhole.hpp"
+#include "frames/frames.hpp"
+
+namespace hfv::vision {
+
+struct QuartetParams {
+  double max_residual_px = 1.0;         ///< best assignment's RMS residual must be at most this
+  double min_ambiguity_ratio = 4.0;     ///< second best / best residual must be at least this ...
+  double min_second_residual_px = 2.0;  ///< ... and the second best at least this
+  int candidates = 3;                   ///< assignments solved with IPPE after the homography ranking, 2..24
+  double max_normal_error_rad = 0.6;    ///< with an expected normal: largest accepted deviation
+};
+
+/// Throws std::invalid_argument naming the field.
+void ValidateQuartetParams(const QuartetParams& p);
+
+struct QuartetFit {
+  bool ok = false;         ///< a facing pose was found
+  bool confident = false;  ///< ok, residual small and the assignment unambiguous
+  std::array<int, 4> order{{0, 1, 2, 3}};  ///< order[i]: index of the input point that is model corner i
+  frames::Pose X_CQ = frames::Pose::Identity();
+  double residual_px = 0.0;         ///< RMS residual of the chosen assignment and pose
+  double second_residual_px = 0.0;  ///< best residual of any other assignment (1e9 if none)
+  double other_pose_residual_px = 0.0;  ///< residual of the other IPPE pose of the chosen assignment (1e9: none)
+  frames::Vec3 other_pose_normal_C = frames::Vec3::Zero();  ///< its z axis in C
+};
+
+/// `points_px`: the four measured ellipse centres, absolute px, any order. `corners_m`: the model corners (x, y)
+/// in Q [m]. `radius_m`: sphere radius. `expected_normal_C`: z_Q expected in C (unit), or nullptr.
+QuartetFit FitQuartet(const camera::PinholeCamera& camera, const std::array<Eigen::Vector2d, 4>& points_px,
+                      const std::array<Eigen::Vector2d, 4>& corners_m, double radius_m,
+                      const frames::Vec3* expected_normal_C, const QuartetParams& params);
+
+/// Analytic ellipse centres (absolute px) of the four spheres of a quartet at pose X_CQ. False if one fails.
+bool QuartetImage(const camera::PinholeCamera& camera, const frames::Pose& X_CQ,
+                  const std::array<Eigen::Vector2d, 4>& corners_m, double radius_m,
+                  std::array<Eigen::Vector2d, 4>* centres_px);
+
+}  // namespace hfv::vision

@@ -1,0 +1,571 @@
+// hfv_vision on images rendered by hfv_render from the default scene (configs/default.pbtxt): blob centroids
+// against the analytic ellipse centres, ordering under roll and perspective, rejection of hidden landmarks, s_d
+// of every spot against the scene geometry, PnP depths, the planar two-pose ambiguity, latching, and the
+// issue's 500 random tool poses. Bounds were set a little above the measured values, which are printed.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <random>
+#include <vector>
+
+#include "config/system_config.hpp"
+#include "model/model.hpp"
+#include "vision/blobs.hpp"
+#include "vision/config.hpp"
+#include "vision/extractor.hpp"
+#include "vision/quartet.hpp"
+#include "vision/testing/scene_render.hpp"
+
+namespace hfv::vision {
+namespace {
+
+using frames::Pose;
+using frames::Vec3;
+using testing::SceneDraw;
+using testing::SceneRenderer;
+
+constexpr const char* kDefault = "configs/default.pbtxt";
+
+struct Fixture {
+  config::System system = config::LoadSystemConfig(kDefault);
+  model::Scene scene{system};
+  ExtractorParams params = MakeExtractorParams(system, scene);
+};
+
+const Fixture& F() {
+  static const Fixture f;
+  return f;
+}
+
+// The nearest blob of class `cls` to `truth` within 3 px, or nullptr.
+const Blob* Nearest(const std::vector<Blob>& blobs, LandmarkClass cls, const Eigen::Vector2d& truth) {
+  const Blob* best = nullptr;
+  double d = 3.0;
+  for (const Blob& b : blobs) {
+    if (b.cls != cls) continue;
+    const double e = (b.centre_px - truth).norm();
+    if (e < d) {
+      d = e;
+      best = &b;
+    }
+  }
+  return best;
+}
+
+// Tool poses of the default scene: home and touchdown on every spot, plus 5 mm above each.
+std::vector<std::pair<std::string, Pose>> SceneToolPoses(SceneRenderer& sr) {
+  std::vector<std::pair<std::string, Pose>> v;
+  v.push_back({"home", sr.X_CT_home()});
+  for (size_t i = 0; i < F().scene.X_WS.size(); ++i) {
+    v.push_back({"touchdown " + std::to_string(i), sr.X_CT_touchdown(i)});
+    Pose above = sr.X_CT_touchdown(i);
+    above.translation() -= 0.005 * above.linear().col(2);
+    v.push_back({"5 mm above " + std::to_string(i), above});
+  }
+  return v;
+}
+
+struct CentroidStats {
+  int n = 0, hidden = 0;
+  double max = 0.0, sum2 = 0.0, sum = 0.0;
+  void Add(double e) {
+    ++n;
+    max = std::max(max, e);
+    sum += e;
+    sum2 += e * e;
+  }
+  double Rms() const { return n ? std::sqrt(sum2 / n) : 0.0; }
+  double Mean() const { return n ? sum / n : 0.0; }
+};
+
+// Centroid error of every fully visible landmark (EE and skin) over the scene's tool poses.
+CentroidStats SceneCentroids(double noise, double blur, int frames, const char* label) {
+  SceneRenderer sr(F().system, F().scene, noise, blur, 5);
+  ExtractorParams p = F().params;
+  p.blobs.blur_sigma_px = blur;
+  BlobDetector det(p.blobs, p.intrinsics);
+  std::vector<Blob> blobs;
+  cv::Mat img;
+  CentroidStats st;
+  for (const auto& [name, X_CT] : SceneToolPoses(sr)) {
+    SceneDraw draw;
+    draw.X_CT = X_CT;
+    const render::Scene rs = sr.Build(draw);
+    for (int f = 0; f < frames; ++f) {
+      sr.Render(draw, f, &img);
+      det.Detect(img, &blobs);
+      for (int k = 0; k < rs.num_spheres; ++k) {
+        camera::SphereImage truth;
+        EXPECT_EQ(camera::ProjectSphere(sr.camera(), rs.spheres[k].centre_C_m, rs.spheres[k].radius_m, &truth),
+                  camera::SphereStatus::kOk);
+        const bool ee = k >= sr.EeSphereIndex(draw, 0);
+        const LandmarkClass cls = ee ? LandmarkClass::kEndEffector : LandmarkClass::kIdle;
+        if (f == 0 && sr.VisibleFraction(rs, k) < 1.0) {
+          ++st.hidden;
+          continue;
+        }
+        if (f > 0 && sr.VisibleFraction(rs, k) < 1.0) continue;
+        const Blob* b = Nearest(blobs, cls, truth.centre_px);
+        EXPECT_NE(b, nullptr) << label << " " << name << ": fully visible landmark " << k << " not detected";
+        if (b == nullptr) continue;
+        EXPECT_TRUE(b->complete) << label << " " << name << " landmark " << k << " asymmetry " << b->asymmetry;
+        st.Add((b->centre_px - truth.centre_px).norm());
+      }
+    }
+  }
+  std::printf("[%s] %d fully visible landmark images (%d hidden or partly hidden skipped): centroid error mean "
+              "%.4f px, RMS %.4f px, max %.4f px\n", label, st.n, st.hidden, st.Mean(), st.Rms(), st.max);
+  return st;
+}
+
+TEST(Blobs, CentroidsMatchAnalyticEllipseCentresNoiseOff) {
+  const CentroidStats st = SceneCentroids(0.0, 0.0, 1, "noise off");
+  EXPECT_GT(st.n, 100);
+  EXPECT_LT(st.max, 0.05);
+}
+
+TEST(Blobs, CentroidsWithBlurOnly) {
+  const CentroidStats st = SceneCentroids(0.0, 0.7, 1, "blur 0.7");
+  EXPECT_LT(st.max, 0.05);
+}
+
+TEST(Blobs, CentroidsWithDefaultNoise) {
+  const CentroidStats st = SceneCentroids(2.5, 0.7, 4, "noise 2.5, blur 0.7");
+  EXPECT_LT(st.Mean(), 0.2);
+  EXPECT_LT(st.max, 0.5);
+}
+
+TEST(Blobs, ClassResponsesRejectSkinShaftAndOtherColours) {
+  const BlobDetector det(F().params.blobs, F().params.intrinsics);
+  const Rgb skin{205, 150, 135}, grey{150, 150, 155};
+  for (int c = 1; c <= kNumClasses; ++c) {
+    const auto cls = static_cast<LandmarkClass>(c);
+    const Rgb& col = F().params.blobs.colours[c - 1];
+    for (const double shade : {0.4, 0.7, 1.0}) {
+      EXPECT_EQ(det.Weight(cls, int(col.r * shade), int(col.g * shade), int(col.b * shade)), 1.0)
+          << LandmarkClassName(cls) << " at shade " << shade;
+      EXPECT_NEAR(det.Weight(cls, int(skin.r * shade), int(skin.g * shade), int(skin.b * shade)), 0.0, 0.02);
+      EXPECT_NEAR(det.Weight(cls, int(grey.r * shade), int(grey.g * shade), int(grey.b * shade)), 0.0, 0.02);
+      EXPECT_LE(det.Response(cls, int(skin.r * shade), int(skin.g * shade), int(skin.b * shade)), 0.0);
+      EXPECT_LE(det.Response(cls, int(grey.r * shade), int(grey.g * shade), int(grey.b * shade)), 0.0);
+      for (int o = 1; o <= kNumClasses; ++o) {
+        if (o == c) continue;
+        const Rgb& oc = F().params.blobs.colours[o - 1];
+        EXPECT_EQ(det.Weight(cls, int(oc.r * shade), int(oc.g * shade), int(oc.b * shade)), 0.0);
+      }
+    }
+  }
+  BlobParams bad = F().params.blobs;
+  bad.colours[1] = Rgb{210, 150, 130};  // idle = skin-like
+  EXPECT_THROW(ValidateBlobParams(bad), std::invalid_argument);
+}
+
+// ---- features ----
+
+struct FeatureError {
+  double max_px = 0.0;
+  bool order_ok = true;
+};
+
+FeatureError Compare(const FeatureResult& f, const std::array<Eigen::Vector2d, 4>& truth_abs) {
+  FeatureError e;
+  const auto& k = F().params.intrinsics;
+  for (int i = 0; i < 4; ++i) {
+    const Eigen::Vector2d t(truth_abs[i].x() - k.cx_px, truth_abs[i].y() - k.cy_px);
+    const double d = (f.s_px.segment<2>(2 * i) - t).norm();
+    e.max_px = std::max(e.max_px, d);
+    if (d > 2.0) e.order_ok = false;
+  }
+  return e;
+}
+
+TEST(Features, ValidAtHomeWithPnpDepths) {
+  SceneRenderer sr(F().system, F().scene, 2.5, 0.7, 9);
+  FeatureExtractor ex(F().params);
+  cv::Mat img;
+  SceneDraw draw;
+  draw.X_CT = sr.X_CT_home();
+  const auto truth = sr.EeImage(draw.X_CT);
+  const auto centres = sr.EeCentres(draw.X_CT);
+  double max_s = 0.0, max_depth_rel = 0.0, max_res = 0.0;
+  for (int f = 0; f < 20; ++f) {
+    sr.Render(draw, f, &img);
+    const FrameResult& r = ex.Process(img, f, nullptr);
+    ASSERT_TRUE(r.features.valid) << "frame " << f << " found " << r.features.points_found << " residual "
+                                  << r.features.residual_px;
+    const FeatureError e = Compare(r.features, truth);
+    EXPECT_TRUE(e.order_ok);
+    max_s = std::max(max_s, e.max_px);
+    max_res = std::max(max_res, r.features.residual_px);
+    EXPECT_EQ(r.features.depth_mode, DepthMode::kPnp);
+    for (int i = 0; i < 4; ++i) {
+      max_depth_rel = std::max(max_depth_rel, std::abs(r.features.depth_m(i) / centres[i].z() - 1.0));
+    }
+  }
+  std::printf("home, noise on, 20 frames: feature error max %.4f px, PnP residual max %.4f px, PnP depth error max "
+              "%.3f %%\n", max_s, max_res, 100 * max_depth_rel);
+  EXPECT_LT(max_s, 0.5);
+  EXPECT_LT(max_depth_rel, 0.02);
+}
+
+// Rolls the tool about its axis over the full circle, at home and above each spot, with extra tilt for
+// perspective: the ordering is always right.
+TEST(Features, OrderingStableUnderRollAndPerspective) {
+  SceneRenderer sr(F().system, F().scene, 2.5, 0.7, 13);
+  FeatureExtractor ex(F().params);
+  cv::Mat img;
+  int frames = 0, valid = 0;
+  double max_s = 0.0, min_ratio = 1e9;
+  std::vector<Pose> bases = {sr.X_CT_home()};
+  for (size_t i = 0; i < F().scene.X_WS.size(); ++i) {
+    Pose above = sr.X_CT_touchdown(i);
+    above.translation() -= 0.02 * above.linear().col(2);
+    bases.push_back(above);
+  }
+  for (const Pose& base : bases) {
+    for (const double tilt_deg : {0.0, 20.0}) {
+      for (int step = 0; step < 24; ++step) {
+        const double roll = 2 * M_PI * step / 24;
+        Pose X = base;
+        X.linear() = base.linear() * Eigen::AngleAxisd(tilt_deg * M_PI / 180, Vec3::UnitX()).toRotationMatrix() *
+                     Eigen::AngleAxisd(roll, Vec3::UnitZ()).toRotationMatrix();
+        SceneDraw draw;
+        draw.X_CT = X;
+        draw.draw_shaft = false;  // ordering alone; occlusion is tested below
+        sr.Render(draw, frames, &img);
+        const FrameResult& r = ex.Process(img, frames, nullptr);
+        ++frames;
+        if (!r.features.valid) continue;
+        ++valid;
+        const FeatureError e = Compare(r.features, sr.EeImage(X));
+        EXPECT_TRUE(e.order_ok) << "roll " << roll << " tilt " << tilt_deg;
+        max_s = std::max(max_s, e.max_px);
+      }
+    }
+  }
+  // The assignment margin, on one frame per base: second best / best residual.
+  for (const Pose& base : bases) {
+    SceneDraw draw;
+    draw.X_CT = base;
+    draw.draw_shaft = false;
+    sr.Render(draw, 0, &img);
+    const FrameResult& r = ex.Process(img, 0, nullptr);
+    ASSERT_TRUE(r.features.pose_ok);
+    std::array<Eigen::Vector2d, 4> pts;
+    const auto& k = F().params.intrinsics;
+    for (int i = 0; i < 4; ++i) pts[i] = r.features.s_px.segment<2>(2 * i) + Eigen::Vector2d(k.cx_px, k.cy_px);
+    const QuartetFit fit = FitQuartet(ex.camera(), pts, F().params.corners_m, F().params.sphere_radius_m, nullptr,
+                                      F().params.quartet);
+    min_ratio = std::min(min_ratio, fit.second_residual_px / std::max(fit.residual_px, 1e-3));
+  }
+  std::printf("roll over 360 deg x tilt {0, 20} deg x %zu bases: %d / %d frames valid, ordering always right, "
+              "feature error max %.4f px; second-best / best assignment residual >= %.0f\n", bases.size(), valid,
+              frames, max_s, min_ratio);
+  EXPECT_EQ(valid, frames);
+  EXPECT_LT(max_s, 0.5);
+}
+
+TEST(Features, HiddenOrOutOfImageLandmarkMakesFeaturesInvalid) {
+  SceneRenderer sr(F().system, F().scene, 2.5, 0.7, 17);
+  FeatureExtractor ex(F().params);
+  cv::Mat img;
+  // A pure shaft occluder in front of landmark 0 (between it and the camera).
+  SceneDraw draw;
+  draw.X_CT = sr.X_CT_home();
+  render::Scene rs = sr.Build(draw);
+  const auto centres = sr.EeCentres(draw.X_CT);
+  for (const double cover : {1.0, 0.5}) {
+    render::Scene s = rs;
+    const Vec3 c = centres[0] * 0.9;  // 10 % of the way to the camera
+    const Vec3 side(cover * 0.0012 + (1 - cover) * 0.0, 0.0, 0.0);
+    s.cylinders[s.num_cylinders++] =
+        render::Cylinder{c + side + Vec3(0, -0.01, 0), c + side + Vec3(0, 0.01, 0), 0.001, {150, 150, 155}};
+    render::Renderer renderer([&] {
+      render::RendererParams p;
+      p.intrinsics = F().params.intrinsics;
+      return p;
+    }());
+    renderer.Render(s, 1, &img);
+    const FrameResult& r = ex.Process(img, 1, nullptr);
+    std::printf("landmark 0 behind a 2 mm rod (offset %.1f mm): points found %d, rejected %d, valid %d\n",
+                side.x() * 1e3, r.features.points_found, r.features.points_rejected, r.features.valid);
+    EXPECT_FALSE(r.features.valid);
+  }
+  // Out of the image: the tool moved so that a landmark leaves the image on the left.
+  for (const double shift : {0.020, 0.03, 0.035}) {
+    SceneDraw d2;
+    d2.X_CT = sr.X_CT_home();
+    d2.X_CT.translation().x() -= shift;
+    sr.Render(d2, 2, &img);
+    const auto truth = sr.EeImage(d2.X_CT);
+    bool all_inside = true;
+    for (const auto& t : truth) all_inside = all_inside && t.x() > 8.0;
+    const FrameResult& r = ex.Process(img, 2, nullptr);
+    std::printf("tool shifted %.0f mm left: all landmarks inside %d, found %d, valid %d\n", shift * 1e3, all_inside,
+                r.features.points_found, r.features.valid);
+    if (!all_inside) {
+      EXPECT_FALSE(r.features.valid);
+    }
+  }
+  // Touchdown: the shaft and the plate hide part of the scene; the EE quartet itself is seen.
+  SceneDraw td;
+  td.X_CT = sr.X_CT_touchdown(2);
+  sr.Render(td, 3, &img);
+  const FrameResult& r = ex.Process(img, 3, nullptr);
+  EXPECT_TRUE(r.features.valid);
+  EXPECT_LT(Compare(r.features, sr.EeImage(td.X_CT)).max_px, 0.5);
+}
+
+// s_d of every spot from the image (tool at home: every quartet seen) against the scene geometry.
+TEST(SpotTargets, DesiredFeaturesMatchSceneGeometry) {
+  SceneRenderer sr(F().system, F().scene, 2.5, 0.7, 21);
+  FeatureExtractor ex(F().params);
+  cv::Mat img;
+  SceneDraw draw;
+  draw.X_CT = sr.X_CT_home();
+  const size_t n = F().scene.X_WS.size();
+  std::vector<double> max_err(n, 0.0), max_depth(n, 0.0), max_normal_deg(n, 0.0);
+  double max_geometric = 0.0;
+  const int frames = 20;
+  for (int f = 0; f < frames; ++f) {
+    sr.Render(draw, f, &img);
+    const FrameResult& r = ex.Process(img, 100 + f, nullptr);
+    for (size_t i = 0; i < n; ++i) {
+      const SpotResult& s = r.spots[i];
+      ASSERT_TRUE(s.valid && s.visible && !s.latched) << "spot " << i << " frame " << f;
+      EXPECT_EQ(s.latched_tick, 100u + f);
+      std::array<double, 4> z;
+      const auto truth = sr.SpotTargetImage(i, &z);
+      const auto& k = F().params.intrinsics;
+      for (int c = 0; c < 4; ++c) {
+        const Eigen::Vector2d t(truth[c].x() - k.cx_px, truth[c].y() - k.cy_px);
+        max_err[i] = std::max(max_err[i], (s.s_d_px.segment<2>(2 * c) - t).norm());
+        max_depth[i] = std::max(max_depth[i], std::abs(s.depth_m(c) - z[c]));
+        max_geometric = std::max(max_geometric, (ex.geometric_spot(i).s_d_px.segment<2>(2 * c) - t).norm());
+      }
+      const Vec3 n_true = -(sr.X_CW() * F().scene.X_WS[i]).linear().col(2);
+      max_normal_deg[i] = std::max(max_normal_deg[i], std::acos(std::min(1.0, s.normal_C.dot(n_true))) * 180 / M_PI);
+    }
+  }
+  double worst = 0.0;
+  for (size_t i = 0; i < n; ++i) {
+    std::printf("spot %zu over %d noisy frames: s_d error max %.3f px, depth error max %.3f mm, normal error max "
+                "%.2f deg\n", i, frames, max_err[i], 1e3 * max_depth[i], max_normal_deg[i]);
+    worst = std::max(worst, max_err[i]);
+    EXPECT_LT(max_normal_deg[i], 6.0);
+    EXPECT_LT(max_depth[i], 1e-3);
+  }
+  EXPECT_LT(max_geometric, 1e-9);  // the oracle's s_d is the truth itself
+  EXPECT_LT(worst, 3.0);
+}
+
+// The planar two-pose ambiguity: the chosen normal is the true one, the other IPPE pose is clearly off.
+TEST(SpotTargets, TwoPoseAmbiguityResolvedBySkinSide) {
+  SceneRenderer sr(F().system, F().scene, 2.5, 0.7, 23);
+  FeatureExtractor ex(F().params);
+  BlobDetector det(F().params.blobs, F().params.intrinsics);
+  cv::Mat img;
+  SceneDraw draw;
+  draw.X_CT = sr.X_CT_home();
+  sr.Render(draw, 0, &img);
+  std::vector<Blob> blobs;
+  det.Detect(img, &blobs);
+  for (size_t i = 0; i < F().scene.X_WS.size(); ++i) {
+    std::array<Eigen::Vector2d, 4> pts;
+    int n = 0;
+    for (const Blob& b : blobs) {
+      if (IsSkinClass(b.cls) && (b.centre_px - ex.predicted_spot_centre_px(i)).norm() < 60 && n < 4) {
+        pts[n++] = b.centre_px;
+      }
+    }
+    ASSERT_EQ(n, 4);
+    const Pose X_CS = sr.X_CW() * F().scene.X_WS[i];
+    const Vec3 z_true = X_CS.linear().col(2);
+    // With the scene prior, and with the facing rule alone (lowest residual among facing poses).
+    const QuartetFit with = FitQuartet(ex.camera(), pts, F().params.corners_m, F().params.sphere_radius_m, &z_true,
+                                       F().params.quartet);
+    ASSERT_TRUE(with.confident);
+    const double chosen = std::acos(std::min(1.0, with.X_CQ.linear().col(2).dot(z_true))) * 180 / M_PI;
+    const double other = std::acos(std::min(1.0, with.other_pose_normal_C.dot(z_true))) * 180 / M_PI;
+    std::printf("spot %zu: chosen normal %.2f deg from the truth (residual %.3f px), the other IPPE pose %.1f deg "
+                "(residual %.3f px)\n", i, chosen, with.residual_px, other, with.other_pose_residual_px);
+    EXPECT_LT(chosen, 6.0);
+    EXPECT_GT(other, 15.0);
+  }
+}
+
+TEST(SpotTargets, CoveredQuartetKeepsItsLatchedValue) {
+  SceneRenderer sr(F().system, F().scene, 2.5, 0.7, 29);
+  FeatureExtractor ex(F().params);
+  cv::Mat img;
+  SceneDraw draw;
+  draw.spot_colours.assign(F().scene.X_WS.size(), LandmarkClass::kIdle);
+  draw.spot_colours[2] = LandmarkClass::kTarget;
+  draw.X_CT = sr.X_CT_home();
+  sr.Render(draw, 0, &img);
+  const FrameResult first = ex.Process(img, 40, nullptr);
+  ASSERT_TRUE(first.spots[2].valid && first.spots[2].visible);
+  EXPECT_EQ(first.target_spot, 2);
+  draw.X_CT = sr.X_CT_touchdown(2);
+  sr.Render(draw, 1, &img);
+  const FrameResult& r = ex.Process(img, 41, nullptr);
+  EXPECT_TRUE(r.spots[2].valid);
+  EXPECT_FALSE(r.spots[2].visible);
+  EXPECT_TRUE(r.spots[2].latched);
+  EXPECT_EQ(r.spots[2].latched_tick, 40u);
+  EXPECT_EQ(r.spots[2].s_d_px, first.spots[2].s_d_px);
+  EXPECT_EQ(r.target_spot, 2);
+  // A spot never seen is not valid.
+  FeatureExtractor fresh(F().params);
+  sr.Render(draw, 2, &img);
+  EXPECT_FALSE(fresh.Process(img, 42, nullptr).spots[2].valid);
+}
+
+TEST(Features, DepthModes) {
+  SceneRenderer sr(F().system, F().scene, 2.5, 0.7, 31);
+  SceneDraw draw;
+  draw.spot_colours.assign(F().scene.X_WS.size(), LandmarkClass::kIdle);
+  draw.spot_colours[1] = LandmarkClass::kTarget;
+  draw.X_CT = sr.X_CT_home();
+  cv::Mat img;
+  sr.Render(draw, 0, &img);
+  TruthInput truth;
+  const auto c = sr.EeCentres(draw.X_CT);
+  const auto im = sr.EeImage(draw.X_CT);
+  for (int i = 0; i < 4; ++i) {
+    truth.ee_C_m[i] = c[i];
+    truth.ee_image_centred_px[i] = im[i] - Eigen::Vector2d(319.5, 239.5);
+  }
+  ExtractorParams p = F().params;
+  p.depth = DepthMode::kTruth;
+  FeatureExtractor t(p);
+  const FrameResult& rt = t.Process(img, 0, &truth);
+  EXPECT_EQ(rt.features.depth_mode, DepthMode::kTruth);
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(rt.features.depth_m(i), c[i].z());
+  EXPECT_EQ(t.Process(img, 0, nullptr).features.depth_mode, DepthMode::kPnp);  // no truth: says so
+  p.depth = DepthMode::kDesired;
+  FeatureExtractor d(p);
+  const FrameResult& rd = d.Process(img, 0, nullptr);
+  EXPECT_EQ(rd.features.depth_mode, DepthMode::kDesired);
+  EXPECT_EQ(rd.features.depth_m, rd.spots[1].depth_m);
+  p.oracle = true;
+  FeatureExtractor o(p);
+  const FrameResult& ro = o.Process(cv::Mat(), 0, &truth);
+  EXPECT_TRUE(ro.features.valid && ro.features.from_oracle);
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(ro.features.s_px.segment<2>(2 * i), truth.ee_image_centred_px[i]);
+  EXPECT_FALSE(o.Process(cv::Mat(), 1, nullptr).features.valid);
+}
+
+// The test: 500 random tool poses (depth 0.05-0.15 m, anywhere in the image, roll 0-360 deg, tilt up to
+// 30 deg, shaft occlusion occurring) over a skin behind, default noise.
+TEST(Features, RandomToolPoses) {
+  SceneRenderer sr(F().system, F().scene, 2.5, 0.7, 37);
+  ExtractorParams p = F().params;
+  p.X_CS.clear();  // no skin quartets: the tool alone over a skin plane behind it
+  FeatureExtractor ex(p);
+  BlobDetector det(p.blobs, p.intrinsics);
+  std::vector<Blob> blobs;
+  std::mt19937_64 rng(2024);
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  const auto& k = p.intrinsics;
+  CentroidStats visible_err, partial_err;
+  int poses = 0, valid = 0, wrong = 0, missed = 0, partial_rejected = 0, partial_kept = 0, occluded_poses = 0;
+  int invalid_with_missing = 0, quartets_missing = 0;
+  double max_depth_rel = 0.0;
+  cv::Mat img;
+  while (poses < 500) {
+    const double z = 0.05 + 0.10 * U(rng);
+    const double u = 40 + (k.width_px - 80) * U(rng), v = 40 + (k.height_px - 80) * U(rng);
+    const double roll = 2 * M_PI * U(rng), tilt = 30.0 * M_PI / 180 * std::sqrt(U(rng)), az = 2 * M_PI * U(rng);
+    Pose X_CT = Pose::Identity();
+    // Tool axis z_T about +z_C (pointing away from the camera), tilted by `tilt` towards azimuth `az`.
+    const Vec3 axis(std::cos(az), std::sin(az), 0.0);
+    X_CT.linear() = Eigen::AngleAxisd(tilt, axis).toRotationMatrix() * Eigen::AngleAxisd(roll, Vec3::UnitZ());
+    // Place the plate centre at pixel (u, v), depth z.
+    const Vec3 plate_C((u - k.cx_px) * z / k.fx_px, (v - k.cy_px) * z / k.fy_px, z);
+    X_CT.translation() = plate_C + X_CT.linear() * Vec3(0, 0, F().scene.landmarks.marker_height_m);
+    SceneDraw draw;
+    draw.X_CT = X_CT;
+    draw.spot_colours.assign(F().scene.X_WS.size(), LandmarkClass::kNone);
+    render::Scene rs = sr.Build(draw);
+    rs.skin.centre_C_m = Vec3(0, 0, 0.2);
+    rs.skin.normal_C = Vec3(0, 0, -1);
+    rs.skin.axis_u_C = Vec3(1, 0, 0);
+    rs.skin.half_size_u_m = rs.skin.half_size_v_m = 0.5;
+    render::Renderer renderer([&] {
+      render::RendererParams rp;
+      rp.intrinsics = k;
+      rp.noise.seed = 100 + poses;
+      return rp;
+    }());
+    renderer.Render(rs, poses, &img);
+    ++poses;
+    det.Detect(img, &blobs);
+    const auto truth = sr.EeImage(X_CT);
+    bool all_visible = true;
+    for (int i = 0; i < 4; ++i) {
+      const double vis = sr.VisibleFraction(rs, sr.EeSphereIndex(draw, i));
+      const Blob* b = Nearest(blobs, LandmarkClass::kEndEffector, truth[i]);
+      if (vis >= 1.0) {
+        if (b == nullptr || !b->complete) {
+          ++missed;
+          std::printf("  missed: pose %d landmark %d (%s, asym %.4f, area %.1f)\n", poses, i,
+                      b ? "rejected" : "not found", b ? b->asymmetry : 0.0, b ? b->area_px2 : 0.0);
+        } else {
+          visible_err.Add((b->centre_px - truth[i]).norm());
+        }
+      } else {
+        all_visible = false;
+        if (vis > 0.0) {
+          if (b != nullptr && b->complete) {
+            ++partial_kept;
+            partial_err.Add((b->centre_px - truth[i]).norm());
+          } else {
+            ++partial_rejected;
+          }
+        }
+      }
+    }
+    if (!all_visible) ++occluded_poses;
+    const FrameResult& r = ex.Process(img, poses, nullptr);
+    if (!all_visible) {
+      ++quartets_missing;
+      if (!r.features.valid) ++invalid_with_missing;
+    }
+    if (r.features.valid) {
+      ++valid;
+      const FeatureError e = Compare(r.features, truth);
+      if (!e.order_ok) ++wrong;
+      const auto c = sr.EeCentres(X_CT);
+      for (int i = 0; i < 4; ++i) max_depth_rel = std::max(max_depth_rel, std::abs(r.features.depth_m(i) / c[i].z() - 1));
+    }
+  }
+  std::printf("random poses: %d, %d with a landmark hidden or partly hidden; fully visible landmarks: %d detected, "
+              "%d missed, error mean %.4f px max %.4f px; partly hidden: %d rejected, %d kept (error max %.4f px); "
+              "features valid %d, wrongly ordered %d, quartets with a landmark missing %d (invalid %d); PnP depth error "
+              "max %.2f %%\n", poses, occluded_poses, visible_err.n, missed, visible_err.Mean(), visible_err.max,
+              partial_rejected, partial_kept, partial_err.max, valid, wrong, quartets_missing, invalid_with_missing,
+              100 * max_depth_rel);
+  EXPECT_GT(occluded_poses, 10);  // occlusion did occur
+  EXPECT_EQ(missed, 0);
+  EXPECT_LE(visible_err.Mean(), 0.2);
+  EXPECT_LE(visible_err.max, 0.5);
+  EXPECT_LE(partial_err.max, 0.5);
+  EXPECT_EQ(wrong, 0);
+  EXPECT_EQ(invalid_with_missing, quartets_missing);
+  EXPECT_LE(max_depth_rel, 0.02);
+}
+
+TEST(Extractor, BadParametersAreRejected) {
+  ExtractorParams p = F().params;
+  p.sphere_radius_m = -1;
+  EXPECT_THROW(FeatureExtractor{p}, std::invalid_argument);
+  p = F().params;
+  p.quartet.candidates = 1;
+  EXPECT_THROW(FeatureExtractor{p}, std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace hfv::vision
