@@ -196,7 +196,7 @@ TEST_F(ConfigFileTest, SymmetricQuadrilateralRejected) {
   };
   replace("corners { x_m: -0.0050  y_m: -0.0030 }", "corners { x_m: 0.006  y_m: -0.005 }");
   replace("corners { x_m: -0.0025  y_m: 0.0055 }", "corners { x_m: 0.006  y_m: 0.005 }");
-  replace("corners { x_m: 0.0055   y_m: 0.0050 }", "corners { x_m: -0.006  y_m: 0.005 }");  // a rectangle
+  replace("corners { x_m: 0.0055   y_m: 0.0080 }", "corners { x_m: -0.006  y_m: 0.005 }");  // a rectangle
   const std::string path = Write("symmetric.pbtxt", text);
   const std::string what = ExpectError(path).what();
   EXPECT_NE(what.find("landmarks.corners = asymmetry 0 m: the quadrilateral is (nearly) symmetric"), std::string::npos)
@@ -219,6 +219,7 @@ TEST(Config, ShippedDefaultLoads) {
   EXPECT_EQ(SpotFrames(s.spots()).size(), 5u);
   EXPECT_EQ(s.controller().force_mode(), INTEGRAL);
   EXPECT_EQ(s.features().source(), IMAGE);
+  EXPECT_EQ(s.features().depth_source(), DEPTH_PNP);
   EXPECT_EQ(s.dds().profiles_file(), "configs/dds/hfv_profiles.xml");
 }
 
@@ -232,7 +233,7 @@ TEST(Config, ShippedParityLoads) {
   EXPECT_DOUBLE_EQ(s.ik().alpha(5), 0);  // q6 frozen
   EXPECT_DOUBLE_EQ(s.ik().alpha(3), 0.063 * 1.2);
   EXPECT_EQ(s.features().source(), ORACLE);
-  EXPECT_EQ(s.features().depth_source(), TRUTH);
+  EXPECT_EQ(s.features().depth_source(), DEPTH_TRUTH);
   EXPECT_EQ(s.controller().force_mode(), PROPORTIONAL);
   EXPECT_FALSE(s.controller().use_sensor_to_camera_transform());
   EXPECT_DOUBLE_EQ(s.controller().k_t(5), 0.9 * 5.5e-1);

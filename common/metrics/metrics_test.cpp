@@ -79,6 +79,25 @@ TEST(Metrics, FiguresOfAGoodSpot) {
   EXPECT_TRUE(r.all_met_bar());
 }
 
+TEST(Metrics, TheForceFiguresUseTheJudgedDwellWindow) {
+  // The first 30 of the 61 dwell ticks are 0.1 N off, the last 31 exact: over a 1 s window only the exact
+  // part counts (30 ticks = 0.99 s, the 31st would make 1.023 s > 1 s).
+  Builder b = OneSpot(0.0, 0.05);
+  int dwell_tick = 0;
+  for (auto& t : b.samples) {
+    if (t.phase != kDwell) continue;
+    if (dwell_tick++ < 30) {
+      for (double& f : t.normal_force_n) f = 0.6;
+    }
+  }
+  RunInfo info = Info();
+  EXPECT_NEAR(ComputeSummary(info, b.samples).spots(0).mean_force_error_n(), 0.1 * 30.0 / 61.0, 1e-12);
+  info.dwell_window_s = 1.0;
+  const auto s = ComputeSummary(info, b.samples).spots(0);
+  EXPECT_NEAR(s.mean_force_error_n(), 0.0, 1e-12);
+  EXPECT_NEAR(s.dwell_s(), 30 * 0.033, 1e-9);
+}
+
 TEST(Metrics, EachBoundFailsWhenCrossed) {
   {  // mean error 0.03 > 0.025
     Builder b = OneSpot(0.03, 0.05);

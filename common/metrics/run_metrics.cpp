@@ -110,6 +110,15 @@ report::SpotSummary SpotFigures(const RunInfo& info, const std::vector<TickSampl
     const double c = std::clamp(samples[touchdown].tool_z_W.normalized().dot(-frames::Vec3::UnitZ()), -1.0, 1.0);
     s.set_axis_angle_deg(std::acos(c) * kRadToDeg);
   }
+  if (dwell_begin != none && info.dwell_window_s > 0.0) {
+    // Only the judged window: the last dwell_window_s of the run (whole ticks).
+    while (dwell_begin < dwell_end &&
+           samples[dwell_end].sim_time_s - samples[dwell_begin].sim_time_s + samples[dwell_begin].step_s *
+                   static_cast<double>(samples[dwell_begin].normal_force_n.size()) >
+               info.dwell_window_s + 1e-9) {
+      ++dwell_begin;
+    }
+  }
   if (dwell_begin != none) {
     double sum = 0.0;
     size_t count = 0;

@@ -6,9 +6,10 @@
 // state names spot i as current):
 // - first contact: the first 1 kHz sample of spot i's SERVO/CONTACT_DWELL ticks with f >= 0.1 f_d;
 //   time_to_contact_s from the first SERVO tick of the spot to it; touchdown = the tick of first contact.
-// - dwell: the last contiguous run of CONTACT_DWELL ticks of spot i; mean_force_error_n = mean |f - f_d| over
-//   its 1 kHz samples; servo_error_px and placement (tip to spot centre, in the skin plane x-y of W) at its
-//   last tick.
+// - dwell: the last task.dwell_s seconds of the last contiguous run of CONTACT_DWELL ticks of spot i (the window
+//   the supervisor judged before stitching; the whole run if it is shorter or dwell_window_s is 0);
+//   mean_force_error_n = mean |f - f_d| over its 1 kHz samples; servo_error_px and placement (tip to spot
+//   centre, in the skin plane x-y of W) at its last tick.
 // - peak_force_n: max f over spot i's SERVO, CONTACT_DWELL, STITCH and RETRACT ticks.
 // - bounces: after first contact, while SERVO or CONTACT_DWELL, runs of more than 5 consecutive samples (5 ms)
 //   with f < 0.1 f_d.
@@ -60,6 +61,7 @@ struct RunInfo {
   double f_d_n = 0.5;
   double f_max_n = 3.0;
   std::vector<frames::Vec3> spot_centres_W;  ///< in visiting order
+  double dwell_window_s = 0.0;               ///< task.dwell_s: the dwell judged; 0: the whole dwell run
   Bounds bounds;
 };
 

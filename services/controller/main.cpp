@@ -257,17 +257,32 @@ class ControllerNode {
     o.mode = o.holding ? msg::MODE_HOLD : mode;
     o.spot = spot;
     if (in.have_wrench) o.force = in.wrench.force_n()[2];
-    if (!o.holding) holding_ = false;
+    if (!o.holding && holding_) {
+      std::fprintf(stderr, "hfv-controller: tick %llu: hold ends\n", static_cast<unsigned long long>(n));
+      holding_ = false;
+      hold_reason_ = msg::HOLD_NONE;
+    }
     Publish(n, stamp, o, in);
   }
 
   Outcome HoldFrom(uint32_t reason, std::optional<Pose> X_RT) {
+    if (!holding_ || reason != hold_reason_) {
+      std::fprintf(stderr, "hfv-controller: tick %llu: hold (%s)\n", static_cast<unsigned long long>(last_tick_),
+                   HoldReasonName(reason));
+    }
     if (!holding_) {  // latch once, when the hold begins
       if (X_RT) X_hold_ = *X_RT;
       holding_ = true;
       holds_++;
     }
+    hold_reason_ = reason;
     return Hold(reason);
+  }
+
+  static const char* HoldReasonName(uint32_t r) {
+    static const char* names[] = {"none", "directive", "stale input", "invalid input", "force unhealthy",
+                                  "features invalid", "force limit", "unreachable", "not converged", "startup"};
+    return r < 10 ? names[r] : "?";
   }
 
   Outcome Servo(const Pose& X_RT, long spot, const Inputs& in) {
@@ -282,6 +297,10 @@ class ControllerNode {
     }
     if (target == nullptr || !target->valid() || !Finite(target->s_d_px()) || !Finite(target->depth_m()) ||
         spot < 0 || static_cast<size_t>(spot) >= scene_.X_WS.size()) {
+      if (!holding_) {
+        std::fprintf(stderr, "hfv-controller: spot %ld: %s\n", spot,
+                     target == nullptr ? "no desired features for it" : "its desired features are not valid");
+      }
       return HoldFrom(msg::HOLD_FEATURES_INVALID, X_RT);
     }
     if (!in.have_wrench || !in.wrench.healthy() || !Finite(in.wrench.force_n()) || !Finite(in.wrench.torque_nm())) {
@@ -383,6 +402,7 @@ class ControllerNode {
   Pose X_hold_ = Pose::Identity();
   Pose X_retract_goal_ = Pose::Identity();
   bool holding_ = true;  // a (re)started controller holds until its first consistent inputs
+  uint32_t hold_reason_ = msg::HOLD_STARTUP;
   uint64_t ticks_ = 0, holds_ = 0, abandoned_ = 0, last_tick_ = 0;
 };
 

@@ -165,6 +165,7 @@ class Evaluator {
     hfv::metrics::RunInfo info;
     info.f_d_n = startup_.config.task().f_d_n();
     info.f_max_n = startup_.config.task().f_max_n();
+    info.dwell_window_s = startup_.config.task().dwell_s();
     for (const auto& X_WS : scene_.X_WS) info.spot_centres_W.push_back(X_WS.translation());
     std::vector<hfv::metrics::TickSample> samples;
     const msg::TaskState* task = nullptr;

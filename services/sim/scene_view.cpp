@@ -30,7 +30,12 @@ SceneViewParameters MakeSceneViewParameters(const config::System& system, const 
   p.shaft_radius_m = 0.5 * system.psm().shaft_diameter_m();
   p.sphere_radius_m = scene.landmarks.sphere_radius_m;
   p.ee_corners_T = scene.landmarks.CornersInTool(scene.landmarks.marker_height_m);
-  for (const frames::Pose& X_WS : scene.X_WS) p.skin_quartets_W.push_back(scene.landmarks.SkinCornersInWorld(X_WS));
+  // Skin landmarks rest on the skin: their centres are one radius above the surface points of the quartet.
+  for (const frames::Pose& X_WS : scene.X_WS) {
+    std::array<frames::Vec3, 4> q = scene.landmarks.SkinCornersInWorld(X_WS);
+    for (frames::Vec3& c : q) c.z() += scene.landmarks.sphere_radius_m;
+    p.skin_quartets_W.push_back(q);
+  }
   const auto& colours = system.landmarks().colours();
   p.colour_end_effector = ToRgb8(colours.end_effector());
   p.colour_pending = ToRgb8(colours.idle());

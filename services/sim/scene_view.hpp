@@ -11,10 +11,10 @@
 //   from psm.shaft_diameter_m; the wrist has the shaft's, the jaw a third of it). Only what lies inside the
 //   patient is drawn: the shaft stops at the RCM (the body wall). The landmark plate itself is not drawn.
 // - the four end-effector landmarks: spheres centred at X_WT * CornersInTool(marker_height_m) (true height);
-// - the skin quartets: spheres centred ON the skin surface at X_WS_i * corners_P (the geometry the camera uses
-//   for s_d: with the tip on spot i and the tool along the spot frame, the end-effector centres are the skin
-//   centres lifted by the marker height), coloured by the spot's status (pending, target, done; a failed spot
-//   is drawn pending: it is not stitched).
+// - the skin quartets: spheres resting on the skin, centred one radius above the surface points
+//   X_WS_i * corners_P (with the tip on spot i and the tool along the spot frame, the end-effector centres are
+//   those surface points lifted by the marker height: hfv-camera removes the radius before lifting), coloured
+//   by the spot's status (pending, target, done; a failed spot is drawn pending: it is not stitched).
 //
 // Real-time safety: the constructor allocates and throws std::invalid_argument; Compose and the truth
 // functions allocate nothing and never throw.

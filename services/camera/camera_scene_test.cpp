@@ -1,0 +1,156 @@
+// hfv-camera's extractor on the frames hfv-sim renders (services/sim/scene_view + common/render), with the
+// default noise: at home and at touchdown on every spot of the default scene, the end-effector features are
+// valid and within 0.5 px of the analytic truth, and each spot's s_d is within 0.6 px of the truth image of the
+// end-effector quartet with the tip on that spot (same told and true marker height).
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "ik/ik.hpp"
+#include "kinematics/dh_chain.hpp"
+#include "model/model.hpp"
+#include "render/render.hpp"
+#include "sim/scene_view.hpp"
+#include "vision/config.hpp"
+#include "vision/extractor.hpp"
+
+namespace {
+
+using hfv::frames::Pose;
+
+struct Fixture {
+  Fixture()
+      : system(hfv::config::LoadSystemConfig("configs/default.pbtxt")),
+        scene(system),
+        view(hfv::sim::MakeSceneViewParameters(system, scene)),
+        renderer(RendererParams()),
+        extractor(hfv::vision::MakeExtractorParams(system, scene)),
+        chain(scene.psm) {}
+
+  hfv::render::RendererParams RendererParams() const {
+    hfv::render::RendererParams p;
+    p.intrinsics = scene.intrinsics;
+    p.noise.noise_sigma_grey = system.camera().noise_sigma_grey();
+    p.noise.blur_sigma_px = system.camera().blur_sigma_px();
+    p.noise.seed = system.sim().random_seed();  // the sim's own noise
+    return p;
+  }
+
+  // Renders the arm at joint values q (spot statuses all pending) and runs the extractor.
+  const hfv::vision::FrameResult& See(const hfv::kinematics::JointVector& q, uint64_t frame,
+                                      hfv::sim::EeLandmarkTruth* truth, const std::uint32_t* status) {
+    EXPECT_EQ(hfv::kinematics::ForwardKinematics(scene.psm, q, chain), hfv::kinematics::KinematicsStatus::kOk);
+    std::array<Pose, hfv::kinematics::kMaxJoints> X_WL;
+    for (int i = 0; i < scene.psm.NumJoints(); ++i) X_WL[i] = scene.X_WR * chain.X_BL[i];
+    const Pose X_WT = scene.X_WR * chain.X_BT;
+    hfv::render::Scene rs;
+    view.Compose(X_WL, X_WT, status, 8, &rs);
+    renderer.Render(rs, frame, &image);
+    *truth = view.EeLandmarks(X_WT);
+    return extractor.Process(image, frame, nullptr);
+  }
+
+  hfv::config::System system;
+  hfv::model::Scene scene;
+  hfv::sim::SceneView view;
+  hfv::render::Renderer renderer;
+  hfv::vision::FeatureExtractor extractor;
+  hfv::kinematics::ChainData chain;
+  cv::Mat image;
+};
+
+double MaxError(const hfv::camera::Features& s, const hfv::sim::EeLandmarkTruth& t) {
+  double e = 0.0;
+  for (int i = 0; i < 4; ++i) e = std::max(e, (s.segment<2>(2 * i) - t.image_px[i]).norm());
+  return e;
+}
+
+// SPOT_* values of idl/hfv.idl: the quartets in their colours with spot `target` the target, those before it
+// done, those after it pending.
+std::array<std::uint32_t, 8> Statuses(int target) {
+  std::array<std::uint32_t, 8> s{};
+  for (int i = 0; i < 8; ++i) s[i] = i < target ? 2u : i == target ? 1u : 0u;
+  return s;
+}
+
+class CameraOnSimFramesAt : public ::testing::TestWithParam<int> {};
+
+TEST_P(CameraOnSimFramesAt, HomeFeaturesAndEverySpotsDesiredFeatures) {
+  Fixture f;
+  hfv::sim::EeLandmarkTruth truth;
+  const auto status = Statuses(GetParam());
+  const auto& home = f.See(f.scene.q_home, 1, &truth, status.data());
+  if (std::getenv("HFV_SAVE_FRAMES") != nullptr) {
+    cv::Mat bgr;
+    cv::cvtColor(f.image, bgr, cv::COLOR_RGB2BGR);
+    cv::imwrite("/tmp/hfv_home.png", bgr);
+  }
+  ASSERT_TRUE(home.features.valid) << "points found " << home.features.points_found << ", rejected "
+                                   << home.features.points_rejected << ", residual " << home.features.residual_px;
+  const double e_home = MaxError(home.features.s_px, truth);
+  std::printf("[home] feature error max %.3f px, residual %.3f px, depth %.4f m (truth %.4f)\n", e_home,
+              home.features.residual_px, home.features.depth_m[0], truth.centres_C_m[0].z());
+  EXPECT_LT(e_home, 0.5);
+  ASSERT_EQ(home.spots.size(), f.scene.X_WS.size());
+  for (size_t i = 0; i < f.scene.X_WS.size(); ++i) {
+    const auto& sp = home.spots[i];
+    ASSERT_TRUE(sp.valid) << "spot " << i << ": visible " << sp.visible << ", residual " << sp.residual_px;
+    // Truth: the end-effector quartet's image with the tip on the spot (tool frame = spot frame).
+    const hfv::sim::EeLandmarkTruth at = f.view.EeLandmarks(f.scene.X_WS[i]);
+    const double e = MaxError(sp.s_d_px, at);
+    std::printf("[s_d] spot %zu: max error %.3f px\n", i, e);
+    // One noisy frame's PnP of the flat-looking skin quartet: measured 0.08-0.54 px (0.07 mm at 0.11 m).
+    EXPECT_LT(e, 0.6) << "spot " << i;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(TargetSpot, CameraOnSimFramesAt, ::testing::Values(-1, 0, 1, 2, 3, 4, 5));
+
+// 30 consecutive frames at home, as the sim renders them (its noise seed, frame index = tick): every frame's
+// features are valid and every spot's s_d is valid (seen, or latched from an earlier frame).
+TEST(CameraOnSimFrames, EveryFrameAtHomeIsUsable) {
+  Fixture f;
+  const auto status = Statuses(0);
+  int seen[8] = {0};
+  for (uint64_t frame = 0; frame < 30; ++frame) {
+    hfv::sim::EeLandmarkTruth truth;
+    const auto& r = f.See(f.scene.q_home, frame, &truth, status.data());
+    EXPECT_TRUE(r.features.valid) << "frame " << frame;
+    for (size_t i = 0; i < r.spots.size(); ++i) {
+      EXPECT_TRUE(r.spots[i].valid) << "frame " << frame << " spot " << i;
+      if (r.spots[i].visible) seen[i]++;
+    }
+  }
+  std::printf("[frames] spot quartets fitted in 30 frames: %d %d %d %d %d\n", seen[0], seen[1], seen[2], seen[3],
+              seen[4]);
+}
+
+TEST(CameraOnSimFrames, FeaturesAtTouchdownOnEverySpot) {
+  Fixture f;
+  hfv::ik::IkWorkspace ws(f.scene.psm);
+  for (size_t i = 0; i < f.scene.X_WS.size(); ++i) {
+    hfv::kinematics::JointVector q(6);
+    hfv::ik::IkOptions options = f.scene.ik.options;
+    options.displacement_cap_tick_s = 0.0;  // a far target in one solve
+    const auto st = hfv::ik::Solve(f.scene.psm, options, f.scene.X_RT_touchdown(i), f.scene.q_home, ws, q);
+    ASSERT_TRUE(st.converged) << "spot " << i;
+    hfv::sim::EeLandmarkTruth truth;
+    const auto status = Statuses(static_cast<int>(i));
+    const auto& r = f.See(q, 10 + i, &truth, status.data());
+    if (std::getenv("HFV_SAVE_FRAMES") != nullptr) {
+      cv::Mat bgr;
+      cv::cvtColor(f.image, bgr, cv::COLOR_RGB2BGR);
+      cv::imwrite("/tmp/hfv_touchdown_" + std::to_string(i) + ".png", bgr);
+    }
+    ASSERT_TRUE(r.features.valid) << "spot " << i << ": points found " << r.features.points_found << ", rejected "
+                                  << r.features.points_rejected;
+    const double e = MaxError(r.features.s_px, truth);
+    std::printf("[touchdown] spot %zu: feature error max %.3f px\n", i, e);
+    EXPECT_LT(e, 0.5) << "spot " << i;
+  }
+}
+
+}  // namespace

@@ -1,0 +1,195 @@
+// hfv-camera: features from the endoscope image (common/vision): the end-effector landmark blobs with sub-pixel
+// centroids, their order, depths (PnP on the known quartet by default; truth or desired by config), and each
+// spot's desired features s_d from its skin quartet (PnP, lifted by the told marker height, latched while the
+// tool covers it). Every image of tick n gives hfv/features(n) and hfv/spot_targets(n).
+//
+// Images arrive as zero-copy loans (dds::LoanReader) and are processed on the reader's listener thread, in
+// order, one at a time; nothing is copied out of the sample. Depth `truth` and the oracle mode also need the
+// tick's hfv/ground_truth, waited for (up to the lockstep wall timeout) before the image is processed.
+// Safe output: a frame whose four landmarks are not all found, not confidently ordered or fit badly gives
+// features with valid = false (never a partial or mis-ordered set marked valid).
+#include <hfv/msg/hfvPubSubTypes.h>
+
+#include <atomic>
+#include <cstdio>
+
+#include "dds/endpoint.hpp"
+#include "dds/header.hpp"
+#include "dds/participant.hpp"
+#include "dds/topics.hpp"
+#include "model/model.hpp"
+#include "service/heartbeat.hpp"
+#include "service/ready.hpp"
+#include "service/service.hpp"
+#include "vision/config.hpp"
+#include "vision/extractor.hpp"
+
+namespace {
+
+namespace msg = hfv::msg;
+namespace topics = hfv::dds::topics;
+using hfv::dds::QosClass;
+using namespace std::chrono_literals;
+
+const hfv::service::ServiceInfo kInfo{
+    "hfv-camera", "feature extraction from the endoscope image: landmark blobs, ordering, depth, desired features",
+    "Reads:  ECM/image_raw (CameraImage RGB8, sensor QoS, zero-copy loans)\n"
+    "        hfv/ground_truth (GroundTruth, status QoS): only for features.depth_source DEPTH_TRUTH or ORACLE\n"
+    "Writes: hfv/features (Features, sensor QoS): s (4 points, px from the principal point), depths, validity\n"
+    "        hfv/spot_targets (SpotTargets, state QoS): per spot s_d, depths, skin normal, latched/visible\n"
+    "        hfv/heartbeat\n"
+    "Modes:  features.source IMAGE (blobs in the image) or ORACLE (projected ground truth, seed parity);\n"
+    "        features.depth_source DEPTH_PNP (default), DEPTH_TRUTH (seed parity) or DEPTH_DESIRED.\n"
+    "Each output carries the tick of the image it comes from.\n"};
+
+uint32_t WireDepth(hfv::vision::DepthMode m) {
+  switch (m) {
+    case hfv::vision::DepthMode::kTruth: return msg::DEPTH_TRUTH;
+    case hfv::vision::DepthMode::kDesired: return msg::DEPTH_DESIRED;
+    case hfv::vision::DepthMode::kPnp: break;
+  }
+  return msg::DEPTH_PNP;
+}
+
+class CameraNode {
+ public:
+  explicit CameraNode(const hfv::service::Startup& startup)
+      : startup_(startup),
+        scene_(startup.config),
+        params_(hfv::vision::MakeExtractorParams(startup.config, scene_)),
+        extractor_(params_),
+        needs_truth_(params_.oracle || params_.depth == hfv::vision::DepthMode::kTruth),
+        wall_timeout_(static_cast<int64_t>(1000.0 * startup.config.sim().lockstep_wall_timeout_s())),
+        participant_(Options(startup)),
+        heartbeat_(participant_, "camera"),
+        features_writer_(participant_, topics::kFeatures, participant_.Profile(QosClass::kSensor)),
+        spots_writer_(participant_, topics::kSpotTargets, participant_.Profile(QosClass::kState)),
+        truth_reader_(participant_, topics::kGroundTruth, participant_.Profile(QosClass::kStatus), 256),
+        image_reader_(participant_, topics::kImage, participant_.Profile(QosClass::kSensor),
+                      [this](const msg::CameraImage& m, const hfv::dds::ReceiveInfo&) { OnImage(m); }) {}
+
+  int Run() {
+    std::vector<hfv::service::ReadyCheck> checks = {
+        {"an ECM/image_raw writer", [&] { return image_reader_.counters().matched >= 1; }},
+        {"a hfv/features reader", [&] { return features_writer_.counters().matched >= 1; }},
+        {"a hfv/spot_targets reader", [&] { return spots_writer_.counters().matched >= 1; }},
+    };
+    if (needs_truth_) checks.push_back({"a hfv/ground_truth writer", [&] { return truth_reader_.counters().matched >= 1; }});
+    if (startup_.clock_mode == "lockstep" && !hfv::service::AwaitEndpoints("hfv-camera", heartbeat_, checks, 120s)) {
+      return hfv::service::StopRequested() ? 0 : 1;
+    }
+    ready_ = true;
+    while (!hfv::service::SleepUnlessStopped(100ms)) PublishHeartbeat();
+    std::fprintf(stderr, "hfv-camera: stopped after %llu frames (%llu valid)\n",
+                 static_cast<unsigned long long>(frames_.load()), static_cast<unsigned long long>(valid_.load()));
+    return 0;
+  }
+
+ private:
+  static hfv::dds::ParticipantOptions Options(const hfv::service::Startup& s) {
+    hfv::dds::ParticipantOptions o;
+    o.domain_id = s.domain_id;
+    o.profiles_file = s.profiles_file;
+    o.clock_mode = s.clock_mode;
+    o.name = s.options.instance_name.empty() ? "hfv-camera" : s.options.instance_name;
+    return o;
+  }
+
+  void PublishHeartbeat() {
+    heartbeat_.Publish(last_tick_.load(), 0, ready_ ? msg::SERVICE_ACTIVE : msg::SERVICE_STARTING, msg::HOLD_NONE,
+                       frames_.load(), image_reader_.BadSamples() + truth_reader_.BadSamples() + bad_images_.load(),
+                       image_reader_.counters().deadline_misses.load(), 0);
+  }
+
+  // Listener thread of the image reader.
+  void OnImage(const msg::CameraImage& m) {
+    const uint64_t tick = m.header().tick();
+    const int w = static_cast<int>(m.width()), h = static_cast<int>(m.height());
+    if (m.encoding() != msg::ENCODING_RGB8 || w != params_.intrinsics.width_px || h != params_.intrinsics.height_px ||
+        m.step() < static_cast<uint32_t>(3 * w) || static_cast<size_t>(m.step()) * h > m.data().size()) {
+      bad_images_++;
+      return;
+    }
+    hfv::vision::TruthInput truth;
+    const hfv::vision::TruthInput* truth_ptr = nullptr;
+    if (needs_truth_) {
+      msg::GroundTruth gt;
+      if (truth_reader_.PopUntil(gt, [&](const msg::GroundTruth& g) { return g.header().tick() >= tick; },
+                                 wall_timeout_) &&
+          gt.header().tick() == tick) {
+        for (int i = 0; i < 4; ++i) {
+          truth.ee_C_m[i] = hfv::frames::Vec3(gt.ee_landmarks_C_m()[3 * i], gt.ee_landmarks_C_m()[3 * i + 1],
+                                              gt.ee_landmarks_C_m()[3 * i + 2]);
+          truth.ee_image_centred_px[i] =
+              Eigen::Vector2d(gt.ee_landmarks_image_px()[2 * i], gt.ee_landmarks_image_px()[2 * i + 1]);
+        }
+        truth_ptr = &truth;
+      }
+    }
+    const cv::Mat image(h, w, CV_8UC3, const_cast<uint8_t*>(m.data().data()), m.step());
+    const hfv::vision::FrameResult& r = extractor_.Process(image, tick, truth_ptr);
+    const int64_t stamp = m.header().stamp_ns();
+
+    msg::Features f;
+    hfv::dds::Stamp(f, tick, stamp, "C");
+    for (int i = 0; i < 8; ++i) f.s_px()[i] = r.features.s_px[i];
+    for (int i = 0; i < 4; ++i) f.depth_m()[i] = r.features.depth_m[i];
+    f.depth_source(WireDepth(r.features.depth_mode));
+    f.valid(r.features.valid);
+    f.ordering_confident(r.features.ordering_confident);
+    f.points_found(static_cast<uint32_t>(r.features.points_found));
+    f.residual_px(r.features.residual_px);
+    f.quality(r.features.quality);
+    f.from_oracle(r.features.from_oracle);
+    features_writer_.Write(f);
+
+    msg::SpotTargets st;
+    hfv::dds::Stamp(st, tick, stamp, "C");
+    const size_t n = std::min<size_t>(r.spots.size(), msg::kMaxSpots);
+    st.count(static_cast<uint32_t>(n));
+    for (size_t i = 0; i < n; ++i) {
+      const hfv::vision::SpotResult& s = r.spots[i];
+      msg::SpotTarget& o = st.spots()[i];
+      o.spot_id(static_cast<uint32_t>(s.spot_id));
+      for (int k = 0; k < 8; ++k) o.s_d_px()[k] = s.s_d_px[k];
+      for (int k = 0; k < 4; ++k) o.depth_m()[k] = s.depth_m[k];
+      for (int k = 0; k < 3; ++k) {
+        o.normal_C()[k] = s.normal_C[k];
+        o.position_C_m()[k] = s.position_C_m[k];
+      }
+      o.valid(s.valid);
+      o.visible(s.visible);
+      o.latched(s.latched);
+      o.latched_tick(s.latched_tick);
+    }
+    spots_writer_.Write(st);
+    frames_++;
+    if (r.features.valid) valid_++;
+    last_tick_ = tick;
+    if (startup_.clock_mode == "lockstep") PublishHeartbeat();
+  }
+
+  const hfv::service::Startup& startup_;
+  hfv::model::Scene scene_;
+  hfv::vision::ExtractorParams params_;
+  hfv::vision::FeatureExtractor extractor_;
+  bool needs_truth_;
+  std::chrono::milliseconds wall_timeout_;
+  hfv::dds::Participant participant_;
+  hfv::service::HeartbeatPublisher heartbeat_;
+  hfv::dds::Writer<msg::FeaturesPubSubType> features_writer_;
+  hfv::dds::Writer<msg::SpotTargetsPubSubType> spots_writer_;
+  hfv::dds::Reader<msg::GroundTruthPubSubType> truth_reader_;
+  std::atomic<bool> ready_{false};
+  std::atomic<uint64_t> frames_{0}, valid_{0}, bad_images_{0}, last_tick_{0};
+  hfv::dds::LoanReader<msg::CameraImagePubSubType> image_reader_;  // last: its listener uses the members above
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return hfv::service::Main(argc, argv, kInfo, {}, [](const hfv::service::Startup& startup) {
+    CameraNode node(startup);
+    return node.Run();
+  });
+}
