@@ -61,6 +61,7 @@ void ValidateBlobParams(const BlobParams& p) {
   if (!(p.dead_zone >= 0.0 && p.dead_zone < 0.5)) Reject("dead_zone", p.dead_zone, "in [0, 0.5)");
   if (!(p.rival_margin >= 0.0)) Reject("rival_margin", p.rival_margin, ">= 0 grey levels^2");
   if (!(p.max_asymmetry > 0.0)) Reject("max_asymmetry", p.max_asymmetry, "> 0");
+  if (!(p.max_shape_error_px > 0.0)) Reject("max_shape_error_px", p.max_shape_error_px, "> 0 px");
   if (p.max_blobs < 1 || p.max_blobs > 1024) Reject("max_blobs", p.max_blobs, "1..1024");
   if (p.distractors.empty() || p.distractors.size() > 4) {
     Reject("distractors.size()", double(p.distractors.size()), "1..4");
@@ -367,9 +368,29 @@ void BlobDetector::MeasureBlob(const cv::Mat& rgb, int cls, const cv::Rect& core
   out->asymmetry = sigma2 > 0.0 ? std::sqrt(mu30 * mu30 + 3 * mu21 * mu21 + 3 * mu12 * mu12 + mu03 * mu03) /
                                       (sigma2 * std::sqrt(sigma2))
                                 : 1e9;
+  // Shape check against the image a whole sphere would have at this centroid: the ellipse of a small sphere seen
+  // at angle theta off the optical axis is stretched by 1 / cos(theta) along the radial direction e_r, so its
+  // second moments are proportional to S = I + tan^2(theta) e_r e_r^T whatever the depth. Whitened by S^-1/2,
+  // a whole sphere's moments are isotropic; a sphere cut by a chord loses extent across the cut first
+  // (anisotropy ~ 2 * centroid shift / radius, to first order in the cut area), so
+  //     shape_error = anisotropy * radius / 2   [px]
+  // estimates the centroid shift the cut caused and is compared with max_shape_error_px.
+  const double u = (out->centre_px.x() - intrinsics_.cx_px) / intrinsics_.fx_px;
+  const double v = (out->centre_px.y() - intrinsics_.cy_px) / intrinsics_.fy_px;
+  const double t2 = u * u + v * v;  // tan^2(theta)
+  Eigen::Matrix2d W = Eigen::Matrix2d::Identity();
+  if (t2 > 1e-12) {
+    const Eigen::Vector2d e_r = Eigen::Vector2d(u, v) / std::sqrt(t2);
+    W += (1.0 / std::sqrt(1.0 + t2) - 1.0) * e_r * e_r.transpose();  // S^-1/2
+  }
+  const Eigen::Matrix2d M = W * out->cov_px2 * W;
+  const double tr = M(0, 0) + M(1, 1);
+  const double diff = std::sqrt((M(0, 0) - M(1, 1)) * (M(0, 0) - M(1, 1)) + 4.0 * M(0, 1) * M(0, 1));
+  out->anisotropy = tr > 0.0 ? diff / tr : 1.0;
+  out->shape_error_px = 0.5 * out->anisotropy * std::sqrt(s00 / M_PI);
   out->complete = !out->touches_border && !out->overflows && s00 >= params_.min_area_px2 &&
-                  s00 <= params_.max_area_px2 && out->asymmetry <= params_.max_asymmetry &&
-                  out->centre_px.allFinite();
+                  s00 <= params_.max_area_px2 && out->shape_error_px <= params_.max_shape_error_px &&
+                  out->asymmetry <= params_.max_asymmetry && out->centre_px.allFinite();
 }
 
 }  // namespace hfv::vision

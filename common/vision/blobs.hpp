@@ -40,8 +40,11 @@
 // 2. 8-connected components of equal class on the screen (a preallocated stack; no OpenCV allocation).
 // 3. Per component: a full-resolution window (its box plus a margin for blur and the rim), weights w, moments up
 //    to order 3. Rejected (Blob::complete = false) when the weight reaches the image border or the window's edge
-//    (cut by the border, or larger than its core suggests), when the third-order moments show it is not centrally
-//    symmetric (a sphere cut by the shaft or by a nearer sphere), or when its area is implausible.
+//    (cut by the border, or larger than its core suggests), when its second moments, whitened by the shape a whole
+//    sphere has at that centroid (stretched by 1 / cos(theta) radially), are anisotropic enough to imply a centroid
+//    shift above max_shape_error_px (a sphere cut by the shaft or by a nearer sphere), or when its area is
+//    implausible. Measured on vision_test's 1000 random poses: whole blobs <= 0.22 px, cut blobs more than
+//    0.5 px off >= 0.34 px.
 //
 // Real-time: Detect() allocates nothing once constructed (fixed-capacity buffers sized from the intrinsics) and
 // never throws; the constructor validates and throws std::invalid_argument naming the field.
@@ -95,7 +98,9 @@ struct BlobParams {
   double blur_sigma_px = 0.7;  ///< the image's blur (widens the window and the rim)
   double min_area_px2 = 10.0;  ///< plausible blob areas (sum of weights)
   double max_area_px2 = 3000.0;
-  double max_asymmetry = 0.2;   ///< normalised third-moment norm above which a blob is not a whole ellipse
+  double max_asymmetry = 10.0;  ///< normalised third-moment norm above which a blob is not a whole ellipse (off by
+                                ///< default: too noise-sensitive to tell a small cut, see max_shape_error_px)
+  double max_shape_error_px = 0.28;  ///< Blob::shape_error_px above which a blob is cut, not a whole sphere
   int max_blobs = 64;
 };
 
@@ -109,6 +114,8 @@ struct Blob {
   double area_px2 = 0.0;                                ///< sum of weights
   Eigen::Matrix2d cov_px2 = Eigen::Matrix2d::Zero();    ///< weighted second central moments
   double asymmetry = 0.0;  ///< |third central moments| / (area sigma^3): 0 for a centrally symmetric blob
+  double anisotropy = 0.0;  ///< (l1 - l2) / (l1 + l2) of the second moments whitened by a whole sphere's shape
+  double shape_error_px = 0.0;  ///< anisotropy * radius / 2: the centroid shift a chord cut would cause [px]
   bool touches_border = false;  ///< weight on the image border
   bool overflows = false;       ///< weight on the window's edge (merged or larger than its core)
   bool complete = false;        ///< a whole sphere image: usable as a feature

@@ -58,6 +58,7 @@ FeatureExtractor::FeatureExtractor(const ExtractorParams& params)
   blobs_.reserve(params_.blobs.max_blobs);
   const size_t n = params_.X_CS.size();
   predicted_centres_.resize(n);
+  predicted_spheres_.resize(n);
   geometric_.resize(n);
   spot_members_.resize(n);
   spot_member_count_.assign(n, 0);
@@ -71,6 +72,7 @@ FeatureExtractor::FeatureExtractor(const ExtractorParams& params)
       Reject("X_CS[" + std::to_string(i) + "]", 0, "a spot quartet in front of the camera");
     }
     predicted_centres_[i] = 0.25 * (c[0] + c[1] + c[2] + c[3]);
+    predicted_spheres_[i] = c;
     geometric_[i].spot_id = static_cast<int>(i);
     if (!SpotFromPose(X_CQ, &geometric_[i])) {
       Reject("X_CS[" + std::to_string(i) + "]", 0, "a lifted quartet in front of the camera");
@@ -80,10 +82,18 @@ FeatureExtractor::FeatureExtractor(const ExtractorParams& params)
   }
   gate_px_ = params_.spot_gate_px;
   if (gate_px_ <= 0.0) {
-    // Half the smallest distance between predicted spot centres; without neighbours, the quartet's size.
+    // Half the smallest image distance between two predicted skin spheres (of any spots): a blob within it of
+    // a predicted sphere belongs to that sphere's spot. Quartets 12 mm across, 15 mm apart, interleave in the
+    // image, so the nearest spot centre would misgroup (the neighbours' nearest spheres are 4 mm apart).
     double d_min = 1e9;
     for (size_t i = 0; i < n; ++i) {
-      for (size_t j = i + 1; j < n; ++j) d_min = std::min(d_min, (predicted_centres_[i] - predicted_centres_[j]).norm());
+      for (size_t j = i; j < n; ++j) {
+        for (int a = 0; a < 4; ++a) {
+          for (int b = (i == j ? a + 1 : 0); b < 4; ++b) {
+            d_min = std::min(d_min, (predicted_spheres_[i][a] - predicted_spheres_[j][b]).norm());
+          }
+        }
+      }
     }
     gate_px_ = d_min < 1e9 ? 0.5 * d_min : 200.0;
   }
@@ -157,10 +167,12 @@ void FeatureExtractor::ProcessSpots(std::uint64_t tick) {
     int nearest = -1;
     double d_best = gate_px_;
     for (size_t i = 0; i < n; ++i) {
-      const double d = (blob.centre_px - predicted_centres_[i]).norm();
-      if (d < d_best) {
-        d_best = d;
-        nearest = static_cast<int>(i);
+      for (int c = 0; c < 4; ++c) {
+        const double d = (blob.centre_px - predicted_spheres_[i][c]).norm();
+        if (d < d_best) {
+          d_best = d;
+          nearest = static_cast<int>(i);
+        }
       }
     }
     if (nearest < 0) continue;

@@ -14,8 +14,10 @@
 // (the spot whose quartet was last seen in the target colour). When the chosen depth is not available (no truth
 // of that tick, no target yet) the PnP depth is used and Features::depth_mode says so.
 //
-// Skin quartets: blobs of the idle, target and done colours, grouped by the nearest predicted spot centre (the
-// spot frames seen from the fixed camera, X_CS_i), four of one colour per spot. Each is located by IPPE with the
+// Skin quartets: blobs of the idle, target and done colours, grouped by the nearest predicted skin sphere image
+// (the spot frames seen from the fixed camera, X_CS_i; within half the smallest distance between two predicted
+// spheres, spot_gate_px), four of one colour per spot; the order within a quartet still comes from the image.
+// Each is located by IPPE with the
 // scene's skin normal as the prior that resolves the planar two-pose ambiguity (vision/quartet.hpp), lifted along
 // its normal by told_marker_height_m (the sphere centres rest skin_landmark_height_m above the skin, the
 // end-effector ones marker height above the tip) and projected as analytic ellipse centres: s_d. While the
@@ -58,7 +60,7 @@ struct ExtractorParams {
   std::vector<frames::Pose> X_CS;        ///< spot frames in C, in spot order (z into the skin); at most 8
   DepthMode depth = DepthMode::kPnp;
   bool oracle = false;
-  double spot_gate_px = 0.0;  ///< max distance of a skin blob from its spot's predicted centre; 0: from the layout
+  double spot_gate_px = 0.0;  ///< max distance [px] of a skin blob from a predicted skin sphere; 0: from the layout
 };
 
 /// Throws std::invalid_argument naming the field (also via ValidateBlobParams / ValidateQuartetParams).
@@ -137,6 +139,7 @@ class FeatureExtractor {
   BlobDetector detector_;
   std::vector<Blob> blobs_;
   std::vector<Eigen::Vector2d> predicted_centres_;
+  std::vector<std::array<Eigen::Vector2d, 4>> predicted_spheres_;  // ellipse centres of each spot's skin spheres
   std::vector<SpotResult> geometric_;
   std::vector<std::array<int, 8>> spot_members_;  // blob indices per spot this frame
   std::vector<int> spot_member_count_;

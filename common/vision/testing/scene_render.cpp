@@ -25,6 +25,7 @@ SceneRenderer::SceneRenderer(const config::System& system, const model::Scene& s
   const auto& c = system.landmarks().colours();
   auto rgb = [](const config::Rgb& x) { return Rgb{int(x.r()), int(x.g()), int(x.b())}; };
   colours_ = {rgb(c.end_effector()), rgb(c.idle()), rgb(c.target()), rgb(c.done())};
+  shaft_radius_m_ = 0.5 * system.psm().shaft_diameter_m();
   const frames::Vec3 centre_W(system.skin().centre().x_m(), system.skin().centre().y_m(), 0.0);
   skin_.centre_C_m = X_CW_ * centre_W;
   skin_.normal_C = X_CW_.linear() * frames::Vec3::UnitZ();
@@ -97,11 +98,14 @@ render::Scene SceneRenderer::Build(const SceneDraw& draw) const {
       s.spheres[s.num_spheres++] = render::Sphere{p, r, Colour(LandmarkClass::kEndEffector)};
     }
     if (draw.draw_shaft) {
+      // As hfv-sim's SceneView draws the instrument (straight wrist): the shaft radius from the config, the
+      // wrist (pitch axis to yaw axis) as thick as the shaft, the jaw (yaw axis to tip) a third of it.
       const render::Rgb8 grey{150, 150, 155};
+      const double r_shaft = shaft_radius_m_;
       auto along = [&](double h) { return draw.X_CT * frames::Vec3(0.0, 0.0, -h); };
-      s.cylinders[s.num_cylinders++] = render::Cylinder{along(0.0), along(0.0102), 0.0025, grey};
-      s.cylinders[s.num_cylinders++] = render::Cylinder{along(0.0102), along(0.0193), 0.003, grey};
-      s.cylinders[s.num_cylinders++] = render::Cylinder{along(0.0193), along(0.15), 0.004, grey};
+      s.cylinders[s.num_cylinders++] = render::Cylinder{along(0.0), along(0.0102), r_shaft / 3.0, grey};
+      s.cylinders[s.num_cylinders++] = render::Cylinder{along(0.0102), along(0.0193), r_shaft, grey};
+      s.cylinders[s.num_cylinders++] = render::Cylinder{along(0.0193), along(0.15), r_shaft, grey};
     }
   }
   return s;

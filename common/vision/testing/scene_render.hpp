@@ -5,8 +5,9 @@
 // What is drawn (camera frame C): the skin rectangle (z = 0 in W, config skin centre and size); each spot's
 // quartet, spheres resting on the skin (centre = X_WS * corner + radius * z_W) in the colour of its state; the
 // end-effector spheres at X_CT * CornersInTool(marker_height_m) (the true height); the instrument as three
-// capped cylinders along -z_T: the jaw (radius 2.5 mm, to 10.2 mm above the tip), the wrist (3 mm, to 19.3 mm)
-// and the 8 mm shaft (to 0.15 m).
+// capped cylinders along -z_T with hfv-sim's radii (services/sim/scene_view.cpp): the jaw (a third of the shaft
+// radius, to the wrist yaw axis 10.2 mm above the tip), the wrist (shaft radius, to the pitch axis 19.3 mm above)
+// and the shaft (psm.shaft_diameter_m / 2, to 0.15 m above the tip, about the RCM distance at touchdown).
 #pragma once
 
 #include <array>
@@ -60,6 +61,7 @@ class SceneRenderer {
   camera::PinholeCamera camera_;
   frames::Pose X_CW_;
   std::array<Rgb, kNumClasses> colours_{};
+  double shaft_radius_m_ = 0.004;
   render::SkinPlane skin_;
   render::Renderer renderer_;
   render::Renderer clean_;
