@@ -93,8 +93,8 @@ struct BlobParams {
   double high_level = 0.75;    ///< t1 / (min_shade M): weight 1 above, in (0, 1]
   double dead_zone = 0.08;     ///< coverage weights are shrunk towards 0 by this (see the colour rule)
   double rival_margin = 150.0;  ///< squared residual [grey^2] by which a rival mixture must fit better (~24 sigma^2)
-  int subsample = 2;           ///< screen grid step [px], 1..4 (the smallest blob must cover a few samples)
-  int min_core_samples = 2;    ///< screen samples a component needs
+  int subsample = 4;           ///< screen grid step [px], 1..4 (the smallest blob must cover a few samples)
+  int min_core_samples = 1;    ///< screen samples a component needs
   double blur_sigma_px = 0.7;  ///< the image's blur (widens the window and the rim)
   double min_area_px2 = 10.0;  ///< plausible blob areas (sum of weights)
   double max_area_px2 = 3000.0;

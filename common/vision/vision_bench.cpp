@@ -1,4 +1,4 @@
-// Extraction time per 640x480 frame of the default scene (tool at home, every quartet in view, default noise),
+// Extraction time per 640x480 frame of the default scene (tool at touchdown on spot 1, default noise),
 // against a baseline measured in the same run on the same image: one cv::threshold + cv::findContours (+ moments)
 // pass on a single channel, the plainest blob finder. Prints the ratio. Label `bench` (not in the default run).
 #include <benchmark/benchmark.h>
@@ -26,7 +26,7 @@ struct Setup {
   Setup() {
     vision::testing::SceneRenderer sr(system, scene, 2.5, 0.7, 3);
     vision::testing::SceneDraw draw;
-    draw.X_CT = sr.X_CT_home();
+    draw.X_CT = sr.X_CT_touchdown(1);  // every end-effector landmark seen (at home the wrist hides part of one)
     sr.Render(draw, 0, &image);
   }
 };
@@ -96,7 +96,7 @@ int main(int argc, char** argv) {
   benchmark::RunSpecifiedBenchmarks(&reporter);
   if (g_baseline_ns > 0) {
     std::printf("\nper 640x480 frame: baseline threshold+findContours %.1f us; blob detection %.1f us (%.2fx the "
-                "baseline); full extraction (blobs, 6 quartets, PnP, s_d) %.1f us (%.2fx the baseline); target <= "
+                "baseline); full extraction (blobs, quartets, PnP, s_d) %.1f us (%.2fx the baseline); target <= "
                 "1000 us\n", g_baseline_ns / 1e3, g_detect_ns / 1e3, g_detect_ns / g_baseline_ns, g_extract_ns / 1e3,
                 g_extract_ns / g_baseline_ns);
   }
