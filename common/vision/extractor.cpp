@@ -82,14 +82,16 @@ FeatureExtractor::FeatureExtractor(const ExtractorParams& params)
   }
   gate_px_ = params_.spot_gate_px;
   if (gate_px_ <= 0.0) {
-    // A skin blob belongs to the spot with the nearest predicted sphere image (not the nearest quartet centre:
-    // an irregular quartet reaches further from its centre than half the spacing). Gate: half the smallest
-    // distance between predicted spheres of different spots; without neighbours, the quartet's size.
+    // Half the smallest image distance between two predicted skin spheres (of any spots): a blob within it of
+    // a predicted sphere belongs to that sphere's spot. Quartets 12 mm across, 15 mm apart, interleave in the
+    // image, so the nearest spot centre would misgroup (the neighbours' nearest spheres are 4 mm apart).
     double d_min = 1e9;
     for (size_t i = 0; i < n; ++i) {
-      for (size_t j = i + 1; j < n; ++j) {
-        for (const Eigen::Vector2d& a : predicted_spheres_[i]) {
-          for (const Eigen::Vector2d& b : predicted_spheres_[j]) d_min = std::min(d_min, (a - b).norm());
+      for (size_t j = i; j < n; ++j) {
+        for (int a = 0; a < 4; ++a) {
+          for (int b = (i == j ? a + 1 : 0); b < 4; ++b) {
+            d_min = std::min(d_min, (predicted_spheres_[i][a] - predicted_spheres_[j][b]).norm());
+          }
         }
       }
     }
@@ -165,8 +167,8 @@ void FeatureExtractor::ProcessSpots(std::uint64_t tick) {
     int nearest = -1;
     double d_best = gate_px_;
     for (size_t i = 0; i < n; ++i) {
-      for (const Eigen::Vector2d& sphere : predicted_spheres_[i]) {
-        const double d = (blob.centre_px - sphere).norm();
+      for (int c = 0; c < 4; ++c) {
+        const double d = (blob.centre_px - predicted_spheres_[i][c]).norm();
         if (d < d_best) {
           d_best = d;
           nearest = static_cast<int>(i);
