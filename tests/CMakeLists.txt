@@ -32,3 +32,8 @@ add_dependencies(force_service_test hfv-force)
 hfv_add_netns_test(supervisor_process_test 60 SOURCES integration/supervisor_process_test.cpp
   DEPS hfv_dds hfv_config hfv_journal ARGS --supervisor $<TARGET_FILE:hfv-supervisor>)
 add_dependencies(supervisor_process_test hfv-supervisor)
+# The closed loop end to end: the six services as separate binaries, figures recomputed from the test's own
+# recording (domains 80..84).
+hfv_add_netns_test(e2e_test 80 SOURCES integration/e2e_test.cpp DEPS hfv_dds hfv_service hfv_metrics hfv_model
+                   ARGS --bin ${PROJECT_BINARY_DIR}/services TIMEOUT 1200)
+add_dependencies(e2e_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config)

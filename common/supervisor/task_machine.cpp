@@ -193,18 +193,21 @@ bool TaskMachine::DwellSample(const StatusSample& s, int64_t t) {
   if (window_.n == 0) {
     window_.first_ns = t;
     window_.sum = 0;
+    window_.abs_error_sum = 0;
     window_.min = f;
     window_.max = f;
   }
   window_.n++;
   window_.sum += f;
+  window_.abs_error_sum += std::abs(f - params_.f_d_n);
   window_.min = std::min(window_.min, f);
   window_.max = std::max(window_.max, f);
   window_.last_error_px = s.servo_error_px;
   const double length_s = Seconds(t - window_.first_ns);
   if (length_s + 1e-9 < params_.dwell_s) return false;
   const double mean = window_.sum / window_.n;
-  if (std::abs(mean - params_.f_d_n) > params_.force_band_fraction * params_.f_d_n) {
+  const double mean_abs_error = window_.abs_error_sum / window_.n;
+  if (mean_abs_error > params_.force_band_fraction * params_.f_d_n) {
     window_.Reset();
     return false;
   }

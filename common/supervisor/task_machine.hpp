@@ -11,7 +11,7 @@
 //
 // Spot attempt: SERVO until the status says in contact (time to contact), then CONTACT_DWELL: samples with
 // force within f_d (1 +- sample_band) and servo error under its threshold accumulate a window; a sample outside
-// restarts it; a window of dwell_s whose mean force is within f_d (1 +- force_band) passes. STITCH: jaw closed
+// restarts it; a window of dwell_s whose mean |f - f_d| is within force_band f_d passes. STITCH: jaw closed
 // for jaw_phase_s, then open for jaw_phase_s ("stitching i" at its start, "stitched i" with the metrics at its
 // end; the spot turns green then). An abort (force above f_max, or predicted above it within
 // force_guard_lookahead_s from the force rate; servo + dwell longer than servo_timeout_s, hold time excluded)
@@ -57,8 +57,13 @@ struct Params {
   int spot_count = 5;
   double f_d_n = 0.5;
   double f_max_n = 3.0;
-  double force_band_fraction = 0.05;         ///< dwell mean force within f_d (1 +- this) (MISSION §9)
-  double sample_band_fraction = 0.25;        ///< every dwell sample within f_d (1 +- this) (filtered-force noise)
+  /// The dwell passes when the mean |f - f_d| of the filtered force over the window is within this fraction of
+  /// f_d: MISSION §9's figure on the sensor's view, with margin (the bar, 5 %, is judged on the true force).
+  double force_band_fraction = 0.04;
+  /// Every dwell sample within f_d (1 +- this): 10 % = 5 sigma of the filtered force noise (~0.01 N at 15 Hz),
+  /// so a window starts only once the force has settled (0.25 let windows start on the rise, whose mean
+  /// absolute error then exceeded the bar).
+  double sample_band_fraction = 0.10;
   double dwell_s = 2.0;
   double servo_timeout_s = 60.0;             ///< SERVO + CONTACT_DWELL per attempt, hold time excluded
   double home_timeout_s = 20.0;              ///< HOME, and RETRACT, each
@@ -148,7 +153,7 @@ class TaskMachine {
   struct Window {
     int n = 0;
     int64_t first_ns = 0;
-    double sum = 0, min = 0, max = 0, last_error_px = 0;
+    double sum = 0, abs_error_sum = 0, min = 0, max = 0, last_error_px = 0;
     void Reset() { n = 0; }
   };
 
