@@ -1,0 +1,857 @@
+#include "mcap/mcap.hpp"
+
+#include <algorithm>
+#include <cerrno>
+#include <cstring>
+#include <memory>
+#include <sstream>
+
+namespace hfv::mcap {
+
+namespace {
+
+// ----- little-endian encoding -----
+
+class Encoder {
+ public:
+  explicit Encoder(std::vector<uint8_t>& out) : out_(out) {}
+  void U8(uint8_t v) { out_.push_back(v); }
+  void U16(uint16_t v) { Le(v, 2); }
+  void U32(uint32_t v) { Le(v, 4); }
+  void U64(uint64_t v) { Le(v, 8); }
+  void Bytes(const void* data, size_t n) {
+    const auto* p = static_cast<const uint8_t*>(data);
+    out_.insert(out_.end(), p, p + n);
+  }
+  void String(const std::string& s) {
+    U32(static_cast<uint32_t>(s.size()));
+    Bytes(s.data(), s.size());
+  }
+  void StringMap(const std::map<std::string, std::string>& m) {
+    std::vector<uint8_t> body;
+    Encoder e(body);
+    for (const auto& [k, v] : m) {
+      e.String(k);
+      e.String(v);
+    }
+    U32(static_cast<uint32_t>(body.size()));
+    Bytes(body.data(), body.size());
+  }
+  void U16U64Map(const std::map<uint16_t, uint64_t>& m) {
+    U32(static_cast<uint32_t>(m.size() * 10));
+    for (const auto& [k, v] : m) {
+      U16(k);
+      U64(v);
+    }
+  }
+
+ private:
+  void Le(uint64_t v, int n) {
+    for (int i = 0; i < n; ++i) out_.push_back(static_cast<uint8_t>(v >> (8 * i)));
+  }
+  std::vector<uint8_t>& out_;
+};
+
+const char* OpcodeName(uint8_t op) {
+  switch (static_cast<Opcode>(op)) {
+    case Opcode::kHeader: return "Header";
+    case Opcode::kFooter: return "Footer";
+    case Opcode::kSchema: return "Schema";
+    case Opcode::kChannel: return "Channel";
+    case Opcode::kMessage: return "Message";
+    case Opcode::kChunk: return "Chunk";
+    case Opcode::kMessageIndex: return "Message Index";
+    case Opcode::kChunkIndex: return "Chunk Index";
+    case Opcode::kAttachment: return "Attachment";
+    case Opcode::kAttachmentIndex: return "Attachment Index";
+    case Opcode::kStatistics: return "Statistics";
+    case Opcode::kMetadata: return "Metadata";
+    case Opcode::kMetadataIndex: return "Metadata Index";
+    case Opcode::kSummaryOffset: return "Summary Offset";
+    case Opcode::kDataEnd: return "Data End";
+  }
+  return "unknown";
+}
+
+std::string Hex(uint32_t v) {
+  char buf[16];
+  std::snprintf(buf, sizeof buf, "0x%08x", v);
+  return buf;
+}
+
+// ----- bounds-checked decoding of one record's content -----
+
+class Decoder {
+ public:
+  Decoder(const uint8_t* data, size_t size, std::string where) : p_(data), size_(size), where_(std::move(where)) {}
+  uint8_t U8(const char* field) { return static_cast<uint8_t>(Le(1, field)); }
+  uint16_t U16(const char* field) { return static_cast<uint16_t>(Le(2, field)); }
+  uint32_t U32(const char* field) { return static_cast<uint32_t>(Le(4, field)); }
+  uint64_t U64(const char* field) { return Le(8, field); }
+  std::string String(const char* field) {
+    const uint32_t n = U32(field);
+    Need(n, field);
+    std::string s(reinterpret_cast<const char*>(p_ + pos_), n);
+    pos_ += n;
+    return s;
+  }
+  std::map<std::string, std::string> StringMap(const char* field) {
+    const uint32_t n = U32(field);
+    Need(n, field);
+    Decoder sub(p_ + pos_, n, where_ + " " + field);
+    pos_ += n;
+    std::map<std::string, std::string> m;
+    while (sub.Remaining() > 0) {
+      std::string k = sub.String("key");
+      m[k] = sub.String("value");
+    }
+    return m;
+  }
+  std::map<uint16_t, uint64_t> U16U64Map(const char* field) {
+    const uint32_t n = U32(field);
+    Need(n, field);
+    if (n % 10 != 0) Fail(std::string(field) + ": byte length " + std::to_string(n) + " is not a multiple of 10");
+    std::map<uint16_t, uint64_t> m;
+    for (uint32_t i = 0; i < n / 10; ++i) {
+      const uint16_t k = U16(field);
+      m[k] = U64(field);
+    }
+    return m;
+  }
+  const uint8_t* Take(size_t n, const char* field) {
+    Need(n, field);
+    const uint8_t* at = p_ + pos_;
+    pos_ += n;
+    return at;
+  }
+  size_t Remaining() const { return size_ - pos_; }
+  size_t Position() const { return pos_; }
+  [[noreturn]] void Fail(const std::string& what) const { throw McapError(where_ + ": " + what); }
+
+ private:
+  void Need(size_t n, const char* field) const {
+    if (n > size_ - pos_) {
+      Fail(std::string("field '") + field + "' needs " + std::to_string(n) + " bytes, " +
+           std::to_string(size_ - pos_) + " left in the record");
+    }
+  }
+  uint64_t Le(int n, const char* field) {
+    Need(static_cast<size_t>(n), field);
+    uint64_t v = 0;
+    for (int i = 0; i < n; ++i) v |= static_cast<uint64_t>(p_[pos_ + i]) << (8 * i);
+    pos_ += static_cast<size_t>(n);
+    return v;
+  }
+  const uint8_t* p_;
+  size_t size_;
+  size_t pos_ = 0;
+  std::string where_;
+};
+
+std::vector<uint8_t> EncodeSchema(const Schema& s) {
+  std::vector<uint8_t> c;
+  Encoder e(c);
+  e.U16(s.id);
+  e.String(s.name);
+  e.String(s.encoding);
+  e.String(s.data);  // uint32 length-prefixed bytes: the same layout as a string
+  return c;
+}
+
+std::vector<uint8_t> EncodeChannel(const Channel& ch) {
+  std::vector<uint8_t> c;
+  Encoder e(c);
+  e.U16(ch.id);
+  e.U16(ch.schema_id);
+  e.String(ch.topic);
+  e.String(ch.message_encoding);
+  e.StringMap(ch.metadata);
+  return c;
+}
+
+Schema DecodeSchema(Decoder& d) {
+  Schema s;
+  s.id = d.U16("id");
+  s.name = d.String("name");
+  s.encoding = d.String("encoding");
+  s.data = d.String("data");
+  return s;
+}
+
+Channel DecodeChannel(Decoder& d) {
+  Channel c;
+  c.id = d.U16("id");
+  c.schema_id = d.U16("schema_id");
+  c.topic = d.String("topic");
+  c.message_encoding = d.String("message_encoding");
+  c.metadata = d.StringMap("metadata");
+  return c;
+}
+
+bool SameSchema(const Schema& a, const Schema& b) {
+  return a.id == b.id && a.name == b.name && a.encoding == b.encoding && a.data == b.data;
+}
+bool SameChannel(const Channel& a, const Channel& b) {
+  return a.id == b.id && a.schema_id == b.schema_id && a.topic == b.topic &&
+         a.message_encoding == b.message_encoding && a.metadata == b.metadata;
+}
+
+}  // namespace
+
+// ===================================== Writer =====================================
+
+Writer::Writer(const std::string& path, const WriterOptions& options) : options_(options), path_(path) {
+  file_ = std::fopen(path.c_str(), "wb");
+  if (file_ == nullptr) throw McapError("cannot create '" + path + "': " + std::strerror(errno));
+  Put(kMagic, sizeof kMagic);
+  std::vector<uint8_t> c;
+  Encoder e(c);
+  e.String(options_.profile);
+  e.String(options_.library);
+  PutRecord(Opcode::kHeader, c);
+  if (std::fflush(file_) != 0) throw McapError("cannot write '" + path_ + "': " + std::strerror(errno));
+}
+
+Writer::~Writer() {
+  try {
+    Close();
+  } catch (const std::exception&) {
+    // Close() reports errors to callers that call it; a destructor cannot.
+  }
+}
+
+void Writer::Put(const void* data, size_t n) {
+  if (file_ == nullptr) throw McapError("'" + path_ + "' is closed");
+  if (n > 0 && std::fwrite(data, 1, n, file_) != n) {
+    throw McapError("cannot write '" + path_ + "': " + std::strerror(errno));
+  }
+  if (!data_ended_) data_crc_.Update(data, n);
+  offset_ += n;
+}
+
+void Writer::PutRecord(Opcode op, const std::vector<uint8_t>& content) {
+  uint8_t prefix[9];
+  prefix[0] = static_cast<uint8_t>(op);
+  const uint64_t len = content.size();
+  for (int i = 0; i < 8; ++i) prefix[1 + i] = static_cast<uint8_t>(len >> (8 * i));
+  Put(prefix, sizeof prefix);
+  Put(content.data(), content.size());
+}
+
+uint16_t Writer::AddSchema(const std::string& name, const std::string& encoding, const std::string& data) {
+  if (schemas_.size() >= 0xFFFE) throw McapError("too many schemas");
+  Schema s{static_cast<uint16_t>(schemas_.size() + 1), name, encoding, data};
+  PutRecord(Opcode::kSchema, EncodeSchema(s));
+  schemas_.push_back(s);
+  return s.id;
+}
+
+uint16_t Writer::AddChannel(uint16_t schema_id, const std::string& topic, const std::string& message_encoding,
+                            const std::map<std::string, std::string>& metadata) {
+  if (schema_id > schemas_.size()) {
+    throw McapError("channel '" + topic + "': schema id " + std::to_string(schema_id) + " was never added");
+  }
+  if (channels_.size() >= 0xFFFF) throw McapError("too many channels");
+  Channel ch{static_cast<uint16_t>(channels_.size()), schema_id, topic, message_encoding, metadata};
+  PutRecord(Opcode::kChannel, EncodeChannel(ch));
+  channels_.push_back(ch);
+  stats_.channel_message_counts[ch.id] = 0;
+  return ch.id;
+}
+
+void Writer::AddMetadata(const Metadata& metadata) {
+  std::vector<uint8_t> c;
+  Encoder e(c);
+  e.String(metadata.name);
+  e.StringMap(metadata.entries);
+  const uint64_t at = offset_;
+  PutRecord(Opcode::kMetadata, c);
+  metadata_index_.emplace_back(at, offset_ - at);
+  metadata_names_.push_back(metadata.name);
+  stats_.metadata_count++;
+}
+
+void Writer::WriteMessage(uint16_t channel_id, uint32_t sequence, uint64_t log_time, uint64_t publish_time,
+                          const uint8_t* data, size_t size) {
+  if (channel_id >= channels_.size()) {
+    throw McapError("message on channel " + std::to_string(channel_id) + ", which was never added");
+  }
+  if (chunk_records_.empty()) {
+    chunk_opened_ = std::chrono::steady_clock::now();
+    chunk_start_time_ = log_time;
+    chunk_end_time_ = log_time;
+  }
+  const uint64_t at = chunk_records_.size();
+  Encoder e(chunk_records_);
+  e.U8(static_cast<uint8_t>(Opcode::kMessage));
+  e.U64(2 + 4 + 8 + 8 + size);
+  e.U16(channel_id);
+  e.U32(sequence);
+  e.U64(log_time);
+  e.U64(publish_time);
+  e.Bytes(data, size);
+  chunk_message_index_[channel_id].emplace_back(log_time, at);
+  chunk_start_time_ = std::min(chunk_start_time_, log_time);
+  chunk_end_time_ = std::max(chunk_end_time_, log_time);
+  if (stats_.message_count == 0) {
+    stats_.message_start_time = log_time;
+    stats_.message_end_time = log_time;
+  }
+  stats_.message_start_time = std::min(stats_.message_start_time, log_time);
+  stats_.message_end_time = std::max(stats_.message_end_time, log_time);
+  stats_.message_count++;
+  stats_.channel_message_counts[channel_id]++;
+  if (chunk_records_.size() >= options_.chunk_size_bytes) FlushChunk();
+}
+
+std::chrono::steady_clock::duration Writer::OpenChunkAge() const {
+  if (chunk_records_.empty()) return std::chrono::steady_clock::duration::zero();
+  return std::chrono::steady_clock::now() - chunk_opened_;
+}
+
+void Writer::FlushChunk() {
+  if (file_ == nullptr || chunk_records_.empty()) return;
+  ChunkIndex index;
+  index.message_start_time = chunk_start_time_;
+  index.message_end_time = chunk_end_time_;
+  index.chunk_start_offset = offset_;
+  index.compression = "";
+  index.compressed_size = chunk_records_.size();
+  index.uncompressed_size = chunk_records_.size();
+
+  std::vector<uint8_t> c;
+  c.reserve(chunk_records_.size() + 64);
+  Encoder e(c);
+  e.U64(chunk_start_time_);
+  e.U64(chunk_end_time_);
+  e.U64(chunk_records_.size());
+  e.U32(ComputeCrc32(chunk_records_.data(), chunk_records_.size()));
+  e.String("");
+  e.U64(chunk_records_.size());
+  e.Bytes(chunk_records_.data(), chunk_records_.size());
+  PutRecord(Opcode::kChunk, c);
+  index.chunk_length = offset_ - index.chunk_start_offset;
+
+  const uint64_t indexes_start = offset_;
+  for (auto& [channel_id, entries] : chunk_message_index_) {
+    std::stable_sort(entries.begin(), entries.end(),
+                     [](const auto& a, const auto& b) { return a.first < b.first; });
+    std::vector<uint8_t> m;
+    Encoder me(m);
+    me.U16(channel_id);
+    me.U32(static_cast<uint32_t>(entries.size() * 16));
+    for (const auto& [log_time, at] : entries) {
+      me.U64(log_time);
+      me.U64(at);
+    }
+    index.message_index_offsets[channel_id] = offset_;
+    PutRecord(Opcode::kMessageIndex, m);
+  }
+  index.message_index_length = offset_ - indexes_start;
+  chunk_indexes_.push_back(index);
+  stats_.chunk_count++;
+  chunk_records_.clear();
+  chunk_message_index_.clear();
+  if (std::fflush(file_) != 0) throw McapError("cannot write '" + path_ + "': " + std::strerror(errno));
+}
+
+void Writer::Close() {
+  if (file_ == nullptr) return;
+  FlushChunk();
+  {
+    std::vector<uint8_t> c;
+    Encoder e(c);
+    e.U32(data_crc_.Value());
+    data_ended_ = true;  // the Data End record itself is not in the data section's CRC
+    PutRecord(Opcode::kDataEnd, c);
+  }
+  // Summary: records grouped by opcode, each group remembered for its Summary Offset record.
+  const uint64_t summary_start = offset_;
+  Crc32 summary_crc;
+  std::vector<std::tuple<Opcode, uint64_t, uint64_t>> groups;
+  std::vector<uint8_t> summary;
+  auto group = [&](Opcode op, const std::vector<std::vector<uint8_t>>& records) {
+    if (records.empty()) return;
+    const uint64_t start = summary_start + summary.size();
+    for (const auto& content : records) {
+      Encoder e(summary);
+      e.U8(static_cast<uint8_t>(op));
+      e.U64(content.size());
+      e.Bytes(content.data(), content.size());
+    }
+    groups.emplace_back(op, start, summary_start + summary.size() - start);
+  };
+  std::vector<std::vector<uint8_t>> records;
+  for (const Schema& s : schemas_) records.push_back(EncodeSchema(s));
+  group(Opcode::kSchema, records);
+  records.clear();
+  for (const Channel& ch : channels_) records.push_back(EncodeChannel(ch));
+  group(Opcode::kChannel, records);
+  records.clear();
+  {
+    stats_.schema_count = static_cast<uint16_t>(schemas_.size());
+    stats_.channel_count = static_cast<uint32_t>(channels_.size());
+    std::vector<uint8_t> c;
+    Encoder e(c);
+    e.U64(stats_.message_count);
+    e.U16(stats_.schema_count);
+    e.U32(stats_.channel_count);
+    e.U32(stats_.attachment_count);
+    e.U32(stats_.metadata_count);
+    e.U32(stats_.chunk_count);
+    e.U64(stats_.message_start_time);
+    e.U64(stats_.message_end_time);
+    e.U16U64Map(stats_.channel_message_counts);
+    records.push_back(c);
+    group(Opcode::kStatistics, records);
+    records.clear();
+  }
+  for (const ChunkIndex& ci : chunk_indexes_) {
+    std::vector<uint8_t> c;
+    Encoder e(c);
+    e.U64(ci.message_start_time);
+    e.U64(ci.message_end_time);
+    e.U64(ci.chunk_start_offset);
+    e.U64(ci.chunk_length);
+    e.U16U64Map(ci.message_index_offsets);
+    e.U64(ci.message_index_length);
+    e.String(ci.compression);
+    e.U64(ci.compressed_size);
+    e.U64(ci.uncompressed_size);
+    records.push_back(c);
+  }
+  group(Opcode::kChunkIndex, records);
+  records.clear();
+  for (size_t i = 0; i < metadata_index_.size(); ++i) {
+    std::vector<uint8_t> c;
+    Encoder e(c);
+    e.U64(metadata_index_[i].first);
+    e.U64(metadata_index_[i].second);
+    e.String(metadata_names_[i]);
+    records.push_back(c);
+  }
+  group(Opcode::kMetadataIndex, records);
+  Put(summary.data(), summary.size());
+  summary_crc.Update(summary.data(), summary.size());
+
+  const uint64_t summary_offset_start = offset_;
+  std::vector<uint8_t> offsets;
+  for (const auto& [op, start, length] : groups) {
+    std::vector<uint8_t> c;
+    Encoder e(c);
+    e.U8(static_cast<uint8_t>(op));
+    e.U64(start);
+    e.U64(length);
+    Encoder oe(offsets);
+    oe.U8(static_cast<uint8_t>(Opcode::kSummaryOffset));
+    oe.U64(c.size());
+    oe.Bytes(c.data(), c.size());
+  }
+  Put(offsets.data(), offsets.size());
+  summary_crc.Update(offsets.data(), offsets.size());
+
+  std::vector<uint8_t> footer;
+  Encoder fe(footer);
+  fe.U8(static_cast<uint8_t>(Opcode::kFooter));
+  fe.U64(8 + 8 + 4);
+  fe.U64(summary_start);
+  fe.U64(summary_offset_start);
+  summary_crc.Update(footer.data(), footer.size());
+  fe.U32(summary_crc.Value());
+  Put(footer.data(), footer.size());
+  Put(kMagic, sizeof kMagic);
+  std::FILE* f = file_;
+  file_ = nullptr;
+  if (std::fclose(f) != 0) throw McapError("cannot close '" + path_ + "': " + std::strerror(errno));
+}
+
+// ===================================== Reader =====================================
+
+namespace {
+
+struct FileCloser {
+  void operator()(std::FILE* f) const { std::fclose(f); }
+};
+
+/// One record read from the file: opcode, offset and content.
+struct RawRecord {
+  uint8_t opcode = 0;
+  uint64_t offset = 0;
+  uint64_t length = 0;  // content length
+  std::vector<uint8_t> content;
+};
+
+class Truncated : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct ChunkSeen {
+  uint64_t offset = 0, length = 0;
+  std::map<uint16_t, std::vector<std::pair<uint64_t, uint64_t>>> index;  // from its messages
+  std::map<uint16_t, uint64_t> index_record_offsets;                      // Message Index records after it
+  uint64_t index_records_length = 0;
+};
+
+}  // namespace
+
+ReadSummary ReadFile(const std::string& path, const ReadOptions& options,
+                     const std::function<void(const Message&)>& on_message) {
+  std::unique_ptr<std::FILE, FileCloser> file(std::fopen(path.c_str(), "rb"));
+  if (!file) throw McapError("cannot open '" + path + "': " + std::strerror(errno));
+  ReadSummary out;
+  uint64_t offset = 0;
+  Crc32 data_crc, summary_crc;
+  bool in_summary = false;  // after Data End
+  uint64_t data_end_at = 0;
+
+  auto read_exact = [&](void* dst, size_t n) -> size_t {
+    const size_t got = std::fread(dst, 1, n, file.get());
+    data_crc.Update(dst, got);
+    if (in_summary) summary_crc.Update(dst, got);
+    offset += got;
+    return got;
+  };
+  auto where = [&](const RawRecord& r) {
+    return "'" + path + "': " + OpcodeName(r.opcode) + " record at offset " + std::to_string(r.offset);
+  };
+
+  std::vector<ChunkSeen> chunks;
+  bool after_chunk = false;  // Message Index records may follow only a chunk (and each other)
+  std::map<uint16_t, Schema> summary_schemas;
+  std::map<uint16_t, Channel> summary_channels;
+  bool saw_data_end = false, saw_header = false;
+
+  auto deliver = [&](const Message& m) {
+    if (out.channels.count(m.channel_id) == 0) {
+      throw McapError("'" + path + "': message on channel " + std::to_string(m.channel_id) +
+                      " before its Channel record");
+    }
+    out.messages++;
+    out.messages_per_channel[m.channel_id]++;
+    if (on_message) on_message(m);
+  };
+  auto decode_message = [&](Decoder& d, Message& m) {
+    m.channel_id = d.U16("channel_id");
+    m.sequence = d.U32("sequence");
+    m.log_time = d.U64("log_time");
+    m.publish_time = d.U64("publish_time");
+    const size_t n = d.Remaining();
+    const uint8_t* p = d.Take(n, "data");
+    m.data.assign(p, p + n);
+  };
+  auto add_schema = [&](const Schema& s, const std::string& at) {
+    auto it = out.schemas.find(s.id);
+    if (it != out.schemas.end() && !SameSchema(it->second, s)) {
+      throw McapError(at + ": schema " + std::to_string(s.id) + " differs from an earlier record of the same id");
+    }
+    out.schemas[s.id] = s;
+  };
+  auto add_channel = [&](const Channel& c, const std::string& at) {
+    auto it = out.channels.find(c.id);
+    if (it != out.channels.end() && !SameChannel(it->second, c)) {
+      throw McapError(at + ": channel " + std::to_string(c.id) + " differs from an earlier record of the same id");
+    }
+    if (c.schema_id != 0 && out.schemas.count(c.schema_id) == 0) {
+      throw McapError(at + ": channel '" + c.topic + "' refers to schema " + std::to_string(c.schema_id) +
+                      ", which no earlier record defines");
+    }
+    out.channels[c.id] = c;
+  };
+
+  try {
+    uint8_t magic[8];
+    if (read_exact(magic, 8) != 8) throw Truncated("shorter than the 8-byte magic");
+    if (std::memcmp(magic, kMagic, 8) != 0) throw McapError("'" + path + "' is not an MCAP file (bad magic)");
+
+    for (;;) {
+      RawRecord r;
+      r.offset = offset;
+      const Crc32 data_crc_before = data_crc;  // CRC of every byte before this record
+      const Crc32 summary_crc_before = summary_crc;
+      uint8_t prefix[9];
+      const size_t got = read_exact(prefix, 9);
+      if (got == 0) throw Truncated("ends at offset " + std::to_string(offset) + " without a Footer");
+      if (got < 9) throw Truncated("ends inside the opcode/length of a record at offset " + std::to_string(r.offset));
+      r.opcode = prefix[0];
+      for (int i = 0; i < 8; ++i) r.length |= static_cast<uint64_t>(prefix[1 + i]) << (8 * i);
+      // Guard against absurd lengths before allocating (a corrupted length field).
+      if (r.length > (uint64_t{1} << 34)) {
+        throw McapError(where(r) + ": record length " + std::to_string(r.length) + " is implausible");
+      }
+      r.content.resize(r.length);
+      const size_t body = read_exact(r.content.data(), r.content.size());
+      if (body < r.length) {
+        throw Truncated(std::string(OpcodeName(r.opcode)) + " record at offset " + std::to_string(r.offset) +
+                        " needs " + std::to_string(r.length) + " bytes, only " + std::to_string(body) + " remain");
+      }
+      Decoder d(r.content.data(), r.content.size(), where(r));
+      const Opcode op = static_cast<Opcode>(r.opcode);
+      if (op != Opcode::kMessageIndex) after_chunk = false;
+      if (!saw_header && op != Opcode::kHeader) d.Fail("the first record must be a Header");
+
+      switch (op) {
+        case Opcode::kHeader:
+          if (saw_header) d.Fail("a second Header record");
+          saw_header = true;
+          out.profile = d.String("profile");
+          out.library = d.String("library");
+          break;
+        case Opcode::kSchema: {
+          const Schema s = DecodeSchema(d);
+          if (s.id == 0) break;  // invalid by the spec; ignored
+          if (in_summary) {
+            summary_schemas[s.id] = s;  // compared with the data section's once the summary CRC checked out
+          } else {
+            add_schema(s, where(r));
+          }
+          break;
+        }
+        case Opcode::kChannel: {
+          const Channel c = DecodeChannel(d);
+          if (in_summary) {
+            summary_channels[c.id] = c;
+          } else {
+            add_channel(c, where(r));
+          }
+          break;
+        }
+        case Opcode::kMessage: {
+          if (in_summary) d.Fail("Message records are not allowed in the summary");
+          Message m;
+          decode_message(d, m);
+          deliver(m);
+          break;
+        }
+        case Opcode::kChunk: {
+          if (in_summary) d.Fail("Chunk records are not allowed in the summary");
+          d.U64("message_start_time");
+          d.U64("message_end_time");
+          const uint64_t uncompressed_size = d.U64("uncompressed_size");
+          const uint32_t crc = d.U32("uncompressed_crc");
+          const std::string compression = d.String("compression");
+          const uint64_t records_length = d.U64("records length");
+          const uint8_t* records = d.Take(records_length, "records");
+          if (!compression.empty()) d.Fail("compression '" + compression + "' is not supported (only none)");
+          if (records_length != uncompressed_size) {
+            d.Fail("records are " + std::to_string(records_length) + " bytes, uncompressed_size says " +
+                   std::to_string(uncompressed_size));
+          }
+          if (options.validate_crcs && crc != 0) {
+            const uint32_t actual = ComputeCrc32(records, records_length);
+            if (actual != crc) {
+              d.Fail("CRC mismatch: the CRC-32 of the chunk's records is " + Hex(actual) + ", the chunk says " +
+                     Hex(crc) + " (the chunk is corrupted)");
+            }
+          }
+          ChunkSeen seen;
+          seen.offset = r.offset;
+          seen.length = 9 + r.length;
+          // Validate the whole chunk before delivering any of its messages.
+          std::vector<Message> msgs;
+          Decoder inner(records, records_length, where(r) + " (inside)");
+          while (inner.Remaining() > 0) {
+            const uint64_t at = inner.Position();
+            const uint8_t iop = inner.U8("opcode");
+            const uint64_t ilen = inner.U64("length");
+            const uint8_t* ip = inner.Take(ilen, "record content");
+            Decoder id(ip, ilen, where(r) + ": inner " + OpcodeName(iop) + " record at chunk offset " +
+                                     std::to_string(at));
+            switch (static_cast<Opcode>(iop)) {
+              case Opcode::kSchema: {
+                const Schema s = DecodeSchema(id);
+                if (s.id != 0) add_schema(s, where(r));
+                break;
+              }
+              case Opcode::kChannel: add_channel(DecodeChannel(id), where(r)); break;
+              case Opcode::kMessage: {
+                Message m;
+                decode_message(id, m);
+                seen.index[m.channel_id].emplace_back(m.log_time, at);
+                msgs.push_back(std::move(m));
+                break;
+              }
+              default: id.Fail("this record type is not allowed inside a chunk");
+            }
+          }
+          for (const Message& m : msgs) deliver(m);
+          chunks.push_back(std::move(seen));
+          out.chunks++;
+          after_chunk = true;
+          break;
+        }
+        case Opcode::kMessageIndex: {
+          if (!after_chunk || chunks.empty()) d.Fail("a Message Index record must follow a Chunk");
+          ChunkSeen& c = chunks.back();
+          const uint16_t channel_id = d.U16("channel_id");
+          const uint32_t n = d.U32("records length");
+          if (n % 16 != 0 || n != d.Remaining()) d.Fail("records length " + std::to_string(n) + " is inconsistent");
+          std::vector<std::pair<uint64_t, uint64_t>> entries;
+          for (uint32_t i = 0; i < n / 16; ++i) {
+            const uint64_t t = d.U64("log_time");
+            entries.emplace_back(t, d.U64("offset"));
+          }
+          auto expected = c.index[channel_id];
+          std::sort(expected.begin(), expected.end());
+          std::sort(entries.begin(), entries.end());
+          if (entries != expected) {
+            d.Fail("the index of channel " + std::to_string(channel_id) + " does not match the " +
+                   std::to_string(expected.size()) + " messages of the chunk before it");
+          }
+          c.index_record_offsets[channel_id] = r.offset;
+          c.index_records_length += 9 + r.length;
+          break;
+        }
+        case Opcode::kMetadata: {
+          Metadata m;
+          m.name = d.String("name");
+          m.entries = d.StringMap("metadata");
+          out.metadata.push_back(std::move(m));
+          break;
+        }
+        case Opcode::kDataEnd: {
+          const uint32_t crc = d.U32("data_section_crc");
+          if (saw_data_end) d.Fail("a second Data End record");
+          // The data-section CRC covers every byte from the file start up to this record.
+          if (options.validate_crcs && crc != 0 && data_crc_before.Value() != crc) {
+            d.Fail("data section CRC mismatch: computed " + Hex(data_crc_before.Value()) + ", Data End says " +
+                   Hex(crc));
+          }
+          saw_data_end = true;
+          data_end_at = r.offset;
+          in_summary = true;
+          break;
+        }
+        case Opcode::kStatistics: {
+          if (out.has_statistics) d.Fail("a second Statistics record");
+          Statistics& s = out.statistics;
+          s.message_count = d.U64("message_count");
+          s.schema_count = d.U16("schema_count");
+          s.channel_count = d.U32("channel_count");
+          s.attachment_count = d.U32("attachment_count");
+          s.metadata_count = d.U32("metadata_count");
+          s.chunk_count = d.U32("chunk_count");
+          s.message_start_time = d.U64("message_start_time");
+          s.message_end_time = d.U64("message_end_time");
+          s.channel_message_counts = d.U16U64Map("channel_message_counts");
+          out.has_statistics = true;
+          break;
+        }
+        case Opcode::kChunkIndex: {
+          ChunkIndex ci;
+          ci.message_start_time = d.U64("message_start_time");
+          ci.message_end_time = d.U64("message_end_time");
+          ci.chunk_start_offset = d.U64("chunk_start_offset");
+          ci.chunk_length = d.U64("chunk_length");
+          ci.message_index_offsets = d.U16U64Map("message_index_offsets");
+          ci.message_index_length = d.U64("message_index_length");
+          ci.compression = d.String("compression");
+          ci.compressed_size = d.U64("compressed_size");
+          ci.uncompressed_size = d.U64("uncompressed_size");
+          out.chunk_indexes.push_back(std::move(ci));
+          break;
+        }
+        case Opcode::kFooter: {
+          const uint64_t footer_at = r.offset;
+          const uint64_t summary_start = d.U64("summary_start");
+          const uint64_t summary_offset_start = d.U64("summary_offset_start");
+          const uint32_t summary_crc_field = d.U32("summary_crc");
+          if (!saw_data_end) d.Fail("Footer without a Data End record before it");
+          uint8_t tail[8];
+          if (read_exact(tail, 8) != 8) throw Truncated("ends inside the trailing magic");
+          if (std::memcmp(tail, kMagic, 8) != 0) d.Fail("the trailing magic is wrong");
+          uint8_t extra;
+          if (std::fread(&extra, 1, 1, file.get()) != 0) d.Fail("bytes after the trailing magic");
+          const uint64_t data_end_next = data_end_at + 9 + 4;
+          if (summary_start != 0 && summary_start != data_end_next) {
+            d.Fail("summary_start " + std::to_string(summary_start) + " is not the record after Data End (" +
+                   std::to_string(data_end_next) + ")");
+          }
+          if (summary_offset_start > footer_at) d.Fail("summary_offset_start points past the Footer");
+          if (options.validate_crcs && summary_crc_field != 0 && summary_start != 0) {
+            // From the summary start up to and including summary_offset_start: the Footer's opcode, length and
+            // first two fields on top of what came before the Footer.
+            Crc32 crc = summary_crc_before;
+            crc.Update(prefix, 9);
+            crc.Update(r.content.data(), 16);
+            if (crc.Value() != summary_crc_field) {
+              d.Fail("summary CRC mismatch: computed " + Hex(crc.Value()) + ", the Footer says " +
+                     Hex(summary_crc_field));
+            }
+          }
+          out.complete = true;
+          break;
+        }
+        default:
+          break;  // Attachments, their indexes, Metadata Index, Summary Offset and unknown records: skipped
+      }
+      if (out.complete) break;
+    }
+  } catch (const Truncated& t) {
+    const std::string msg = "'" + path + "' is truncated: " + t.what();
+    if (!options.allow_truncated) throw McapError(msg);
+    out.truncation = msg;
+    return out;
+  }
+
+  // A complete file: the summary must agree with what the data section holds.
+  auto fail = [&](const std::string& what) { throw McapError("'" + path + "': summary disagrees with the data: " + what); };
+  for (const auto& [id, s] : summary_schemas) {
+    const auto it = out.schemas.find(id);
+    if (it == out.schemas.end() || !SameSchema(it->second, s)) fail("schema " + std::to_string(id) + " differs");
+  }
+  for (const auto& [id, c] : summary_channels) {
+    const auto it = out.channels.find(id);
+    if (it == out.channels.end() || !SameChannel(it->second, c)) fail("channel " + std::to_string(id) + " differs");
+  }
+  if (out.has_statistics && summary_channels.size() != out.channels.size()) {
+    fail("the summary holds " + std::to_string(summary_channels.size()) + " of " + std::to_string(out.channels.size()) +
+         " channels");
+  }
+  if (out.has_statistics) {
+    const Statistics& s = out.statistics;
+    if (s.message_count != out.messages) {
+      fail("Statistics counts " + std::to_string(s.message_count) + " messages, the file holds " +
+           std::to_string(out.messages));
+    }
+    if (s.chunk_count != out.chunks) fail("Statistics counts " + std::to_string(s.chunk_count) + " chunks");
+    if (s.channel_count != out.channels.size()) fail("channel_count");
+    if (s.schema_count != out.schemas.size()) fail("schema_count");
+    if (s.metadata_count != out.metadata.size()) fail("metadata_count");
+    for (const auto& [id, n] : s.channel_message_counts) {
+      const auto it = out.messages_per_channel.find(id);
+      const uint64_t have = it == out.messages_per_channel.end() ? 0 : it->second;
+      if (have != n) {
+        fail("channel " + std::to_string(id) + ": Statistics says " + std::to_string(n) + " messages, the file holds " +
+             std::to_string(have));
+      }
+    }
+  }
+  if (!out.chunk_indexes.empty() || out.has_statistics) {
+    if (out.chunk_indexes.size() != chunks.size()) {
+      fail(std::to_string(out.chunk_indexes.size()) + " chunk indexes for " + std::to_string(chunks.size()) +
+           " chunks");
+    }
+    for (size_t i = 0; i < chunks.size(); ++i) {
+      const ChunkIndex& ci = out.chunk_indexes[i];
+      if (ci.chunk_start_offset != chunks[i].offset || ci.chunk_length != chunks[i].length) {
+        fail("chunk index " + std::to_string(i) + " points at offset " + std::to_string(ci.chunk_start_offset) +
+             ", the chunk is at " + std::to_string(chunks[i].offset));
+      }
+      if (ci.message_index_offsets != chunks[i].index_record_offsets ||
+          ci.message_index_length != chunks[i].index_records_length) {
+        fail("chunk index " + std::to_string(i) + ": message index offsets do not match the records after the chunk");
+      }
+    }
+  }
+  return out;
+}
+
+std::vector<Message> ReadAllMessages(const std::string& path, const ReadOptions& options, ReadSummary* summary) {
+  std::vector<Message> messages;
+  ReadSummary s = ReadFile(path, options, [&](const Message& m) { messages.push_back(m); });
+  if (summary != nullptr) *summary = std::move(s);
+  return messages;
+}
+
+}  // namespace hfv::mcap
