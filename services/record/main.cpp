@@ -1,0 +1,33 @@
+// hfv-record: records hfv topics into an MCAP file (see recorder.hpp).
+#include "record/recorder.hpp"
+#include "service/service.hpp"
+
+namespace {
+
+const hfv::service::ServiceInfo kInfo{
+    "hfv-record",
+    "records hfv topics into an MCAP file (omgidl schemas, CDR messages, chunked with CRCs)",
+    "Reads:  every hfv topic (or --topics), QoS class of each in the run's clock mode; camera images only\n"
+    "        with --images on or at --snapshot-ticks.\n"
+    "Writes: the MCAP file (--out), hfv/heartbeat (\"record\").\n"
+    "Stops on SIGINT/SIGTERM or after --duration; prints messages and sequence gaps per topic.\n"
+    "Extra flags:\n"
+    "  --out FILE.mcap          output file (required; truncated)\n"
+    "  --topics a,b,...         topics to record (default: all hfv topics)\n"
+    "  --images on|off          the full camera stream (default off: 27.6 MB per simulated second)\n"
+    "  --snapshot-ticks 0,100   keep the first image at or after each of these ticks\n"
+    "  --duration S             stop after S seconds of wall time\n"
+    "  --chunk-kb N             chunk size (default 1024 KiB)\n"
+    "  --chunk-ms N             write the open chunk at least this often (default 500 ms)\n"};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return hfv::service::Main(argc, argv, kInfo,
+                            {"--out", "--topics", "--images", "--snapshot-ticks", "--duration", "--chunk-kb",
+                             "--chunk-ms"},
+                            [](const hfv::service::Startup& startup) {
+                              return hfv::record::RunRecord(startup,
+                                                            hfv::record::ParseRecordOptions(startup.options.extra));
+                            });
+}

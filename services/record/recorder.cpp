@@ -1,0 +1,228 @@
+#include "record/recorder.hpp"
+
+#include <algorithm>
+#include <cinttypes>
+#include <cstdio>
+#include <map>
+#include <mutex>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+
+#include "dds/participant.hpp"
+#include "mcap/mcap.hpp"
+#include "mcap/omgidl.hpp"
+#include "record/wire.hpp"
+#include "service/heartbeat.hpp"
+
+namespace hfv::record {
+
+namespace {
+
+namespace msg = hfv::msg;
+
+constexpr int kDepth = 1024;      // history of a non-image tap
+constexpr int kImageDepth = 4;
+
+std::vector<std::string> SplitList(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    if (!item.empty()) out.push_back(item);
+  }
+  return out;
+}
+
+double ParseNumber(const std::string& flag, const std::string& value, double min) {
+  char* end = nullptr;
+  const double v = std::strtod(value.c_str(), &end);
+  if (end == value.c_str() || *end != '\0' || !(v >= min)) {
+    throw std::invalid_argument(flag + " '" + value + "': expected a number >= " + std::to_string(min));
+  }
+  return v;
+}
+
+struct ChannelState {
+  const TopicSpec* spec = nullptr;
+  uint16_t channel_id = 0;
+  uint64_t written = 0;
+  uint64_t seq_gaps = 0;                  // samples missing between consecutive seqs of one writer
+  std::map<uint64_t, uint64_t> last_seq;  // writer -> last seq
+  bool filtered = false;                  // snapshots only: gaps are by design, not counted
+};
+
+}  // namespace
+
+RecordOptions ParseRecordOptions(const std::vector<std::string>& extra) {
+  RecordOptions o;
+  for (size_t i = 0; i + 1 < extra.size(); i += 2) {
+    const std::string& k = extra[i];
+    const std::string& v = extra[i + 1];
+    if (k == "--out") {
+      o.out_path = v;
+    } else if (k == "--topics") {
+      o.topics = SplitList(v);
+      for (const auto& t : o.topics) {
+        if (FindTopic(t) == nullptr) throw std::invalid_argument("--topics: '" + t + "' is not an hfv topic");
+      }
+    } else if (k == "--images") {
+      if (v != "on" && v != "off") throw std::invalid_argument("--images '" + v + "': expected on or off");
+      o.images = v == "on";
+    } else if (k == "--snapshot-ticks") {
+      for (const auto& t : SplitList(v)) o.snapshot_ticks.push_back(static_cast<uint64_t>(ParseNumber(k, t, 0)));
+      std::sort(o.snapshot_ticks.begin(), o.snapshot_ticks.end());
+    } else if (k == "--duration") {
+      o.duration_s = ParseNumber(k, v, 0);
+    } else if (k == "--chunk-kb") {
+      o.chunk_bytes = static_cast<size_t>(ParseNumber(k, v, 1) * 1024);
+    } else if (k == "--chunk-ms") {
+      o.chunk_ms = static_cast<int>(ParseNumber(k, v, 1));
+    }
+  }
+  if (o.out_path.empty()) throw std::invalid_argument("--out FILE.mcap is required");
+  return o;
+}
+
+int RunRecord(const service::Startup& startup, const RecordOptions& options) {
+  dds::ParticipantOptions po;
+  po.domain_id = startup.domain_id;
+  po.profiles_file = startup.profiles_file;
+  po.clock_mode = startup.clock_mode;
+  po.name = startup.options.instance_name.empty() ? "hfv-record" : startup.options.instance_name;
+
+  // Topics to record.
+  std::vector<const TopicSpec*> specs;
+  for (const auto& s : AllTopics()) {
+    const bool chosen = options.topics.empty() ||
+                        std::find(options.topics.begin(), options.topics.end(), s.topic) != options.topics.end();
+    if (!chosen) continue;
+    if (s.topic == dds::topics::kImage && !options.images && options.snapshot_ticks.empty()) continue;
+    specs.push_back(&s);
+  }
+
+  mcap::WriterOptions wo;
+  wo.profile = "x-hfv";
+  wo.library = "hfv-record 0.1";
+  wo.chunk_size_bytes = options.chunk_bytes;
+  mcap::Writer writer(options.out_path, wo);
+  const mcap::IdlModel idl(WireIdl());
+
+  std::string topic_list;
+  for (const auto* s : specs) topic_list += (topic_list.empty() ? "" : ",") + s->topic;
+  std::string snapshot_list;
+  for (uint64_t t : options.snapshot_ticks) snapshot_list += (snapshot_list.empty() ? "" : ",") + std::to_string(t);
+  writer.AddMetadata({"hfv.recording",
+                      {{"clock_mode", startup.clock_mode},
+                       {"domain_id", std::to_string(startup.domain_id)},
+                       {"config", startup.options.config_path},
+                       {"topics", topic_list},
+                       {"images", options.images ? "on" : (snapshot_list.empty() ? "off" : "snapshots")},
+                       {"snapshot_ticks", snapshot_list},
+                       {"log_time", "CLOCK_MONOTONIC at reception [ns]"},
+                       {"publish_time", startup.clock_mode == "lockstep" ? "header.stamp_ns: sim time [ns]"
+                                                                         : "header.stamp_ns: CLOCK_MONOTONIC [ns]"},
+                       {"start_wall_ns", std::to_string(WallNowNs())}}});
+
+  std::map<std::string, uint16_t> schema_ids;
+  std::vector<ChannelState> channels(specs.size());
+  for (size_t i = 0; i < specs.size(); ++i) {
+    const TopicSpec& s = *specs[i];
+    auto it = schema_ids.find(s.type_name);
+    if (it == schema_ids.end()) {
+      it = schema_ids.emplace(s.type_name, writer.AddSchema(s.type_name, "omgidl", idl.SchemaFor(s.type_name))).first;
+    }
+    channels[i].spec = &s;
+    channels[i].channel_id = writer.AddChannel(
+        it->second, s.topic, "cdr", {{"qos_class", dds::QosClassName(s.qos)}, {"clock_mode", startup.clock_mode}});
+  }
+
+  // Listener threads push; this thread writes.
+  std::mutex queue_mutex;
+  std::vector<RawSample> queue, batch;
+  auto push = [&](RawSample&& s) {
+    std::lock_guard<std::mutex> lock(queue_mutex);
+    queue.push_back(std::move(s));
+  };
+
+  dds::Participant participant(po);
+  std::vector<std::unique_ptr<Tap>> taps;
+  size_t next_snapshot = 0;  // image listener only
+  for (size_t i = 0; i < specs.size(); ++i) {
+    const bool image = specs[i]->topic == dds::topics::kImage;
+    TickFilter filter;
+    if (image && !options.images) {
+      filter = [&options, &next_snapshot](uint64_t tick) {
+        if (next_snapshot >= options.snapshot_ticks.size() || tick < options.snapshot_ticks[next_snapshot]) return false;
+        while (next_snapshot < options.snapshot_ticks.size() && options.snapshot_ticks[next_snapshot] <= tick) {
+          ++next_snapshot;
+        }
+        return true;
+      };
+    }
+    channels[i].filtered = static_cast<bool>(filter);
+    taps.push_back(MakeTap(participant, *specs[i], i, image ? kImageDepth : kDepth, push, filter));
+  }
+  service::HeartbeatPublisher heartbeat(participant, "record");
+
+  std::fprintf(stderr, "hfv-record: recording %zu topics (%s clock, domain %d) into %s\n", specs.size(),
+               startup.clock_mode.c_str(), startup.domain_id, options.out_path.c_str());
+  const auto start = std::chrono::steady_clock::now();
+  auto last_heartbeat = start - std::chrono::seconds(2);
+  uint64_t written = 0;
+  auto drain = [&] {
+    {
+      std::lock_guard<std::mutex> lock(queue_mutex);
+      batch.swap(queue);
+    }
+    for (RawSample& s : batch) {
+      ChannelState& c = channels[s.tap_id];
+      auto [it, fresh] = c.last_seq.emplace(s.writer, s.seq);
+      if (!fresh && !c.filtered) {
+        if (s.seq > it->second + 1) c.seq_gaps += s.seq - it->second - 1;
+        it->second = s.seq;
+      }
+      writer.WriteMessage(c.channel_id, static_cast<uint32_t>(s.seq), static_cast<uint64_t>(s.received_steady_ns),
+                          static_cast<uint64_t>(std::max<int64_t>(0, s.stamp_ns)), s.cdr.data(), s.cdr.size());
+      c.written++;
+      ++written;
+    }
+    batch.clear();
+  };
+  while (!service::StopRequested()) {
+    service::SleepUnlessStopped(std::chrono::milliseconds(5));
+    drain();
+    if (writer.OpenChunkAge() >= std::chrono::milliseconds(options.chunk_ms)) writer.FlushChunk();
+    const auto now = std::chrono::steady_clock::now();
+    if (now - last_heartbeat >= std::chrono::seconds(1)) {
+      heartbeat.Publish(0, SteadyNowNs(), msg::SERVICE_ACTIVE, 0, written, 0, 0, 0);
+      last_heartbeat = now;
+    }
+    if (options.duration_s >= 0 && now - start >= std::chrono::duration<double>(options.duration_s)) break;
+  }
+  taps.clear();  // no more samples
+  drain();
+
+  mcap::Metadata end{"hfv.recording.end", {}};
+  end.entries["stop_wall_ns"] = std::to_string(WallNowNs());
+  for (const auto& c : channels) {
+    end.entries[c.spec->topic + ".messages"] = std::to_string(c.written);
+    if (!c.filtered) end.entries[c.spec->topic + ".seq_gaps"] = std::to_string(c.seq_gaps);
+  }
+  writer.AddMetadata(end);
+  writer.Close();
+
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::printf("hfv-record: wrote %s: %" PRIu64 " messages in %u chunks, %" PRIu64 " bytes, %.2f s\n",
+              options.out_path.c_str(), writer.statistics().message_count, writer.statistics().chunk_count,
+              writer.BytesWritten(), secs);
+  std::printf("%-24s %-28s %10s %9s\n", "topic", "type", "messages", "seq_gaps");
+  for (const auto& c : channels) {
+    std::printf("%-24s %-28s %10" PRIu64 " %9s\n", c.spec->topic.c_str(), c.spec->type_name.c_str(), c.written,
+                c.filtered ? "-" : std::to_string(c.seq_gaps).c_str());
+  }
+  std::fflush(stdout);
+  return 0;
+}
+
+}  // namespace hfv::record

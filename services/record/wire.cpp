@@ -1,0 +1,253 @@
+#include "record/wire.hpp"
+
+#include <fastdds/dds/subscriber/DataReader.hpp>
+#include <fastdds/dds/subscriber/DataReaderListener.hpp>
+#include <fastdds/dds/subscriber/SampleInfo.hpp>
+#include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
+#include <fastdds/rtps/common/SerializedPayload.h>
+#include <hfv/msg/hfvPubSubTypes.h>
+
+#include <atomic>
+#include <cstring>
+#include <ctime>
+
+#include "dds/endpoint.hpp"
+
+namespace hfv::record {
+
+namespace fdds = eprosima::fastdds::dds;
+namespace msg = hfv::msg;
+namespace topics = hfv::dds::topics;
+using dds::QosClass;
+using eprosima::fastrtps::types::ReturnCode_t;
+
+int64_t SteadyNowNs() {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
+}
+
+int64_t WallNowNs() {
+  timespec ts{};
+  clock_gettime(CLOCK_REALTIME, &ts);
+  return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
+}
+
+const std::vector<TopicSpec>& AllTopics() {
+  static const std::vector<TopicSpec> all = {
+      {topics::kClock, "hfv::msg::Clock", QosClass::kStatus},
+      {topics::kMeasuredJs, "hfv::msg::JointState", QosClass::kSensor},
+      {topics::kMeasuredCp, "hfv::msg::CartesianPose", QosClass::kSensor},
+      {topics::kRawWrench, "hfv::msg::RawWrench", QosClass::kSensor},
+      {topics::kImage, "hfv::msg::CameraImage", QosClass::kSensor},
+      {topics::kGroundTruth, "hfv::msg::GroundTruth", QosClass::kStatus},
+      {topics::kSimStatus, "hfv::msg::SimStatus", QosClass::kStatus},
+      {topics::kFeatures, "hfv::msg::Features", QosClass::kSensor},
+      {topics::kSpotTargets, "hfv::msg::SpotTargets", QosClass::kState},
+      {topics::kMeasuredCf, "hfv::msg::FilteredWrench", QosClass::kSensor},
+      {topics::kForceTare, "hfv::msg::ForceTare", QosClass::kState},
+      {topics::kServoCp, "hfv::msg::CartesianPose", QosClass::kCommand},
+      {topics::kControlStatus, "hfv::msg::ControlStatus", QosClass::kStatus},
+      {topics::kServoJp, "hfv::msg::JointCommand", QosClass::kCommand},
+      {topics::kIkStatus, "hfv::msg::IkStatus", QosClass::kStatus},
+      {topics::kDirective, "hfv::msg::Directive", QosClass::kCommand},
+      {topics::kTaskState, "hfv::msg::TaskState", QosClass::kState},
+      {topics::kOperatingState, "hfv::msg::TaskState", QosClass::kState},
+      {topics::kLandmarkColours, "hfv::msg::LandmarkColours", QosClass::kState},
+      {topics::kHeartbeat, "hfv::msg::Heartbeat", QosClass::kStatus},
+  };
+  return all;
+}
+
+const TopicSpec* FindTopic(const std::string& topic) {
+  for (const auto& s : AllTopics()) {
+    if (s.topic == topic) return &s;
+  }
+  return nullptr;
+}
+
+namespace {
+
+template <class PST>
+struct Tag {
+  using type = PST;
+};
+
+/// Calls f(Tag<PST>{}) for the PubSubType of `type_name`; false if it is not a wire type.
+template <class F>
+bool WithType(const std::string& type_name, F&& f) {
+#define HFV_WIRE_TYPE(T)                    \
+  if (type_name == "hfv::msg::" #T) {       \
+    f(Tag<msg::T##PubSubType>{});           \
+    return true;                            \
+  }
+  HFV_WIRE_TYPE(Clock)
+  HFV_WIRE_TYPE(JointState)
+  HFV_WIRE_TYPE(JointCommand)
+  HFV_WIRE_TYPE(CartesianPose)
+  HFV_WIRE_TYPE(RawWrench)
+  HFV_WIRE_TYPE(FilteredWrench)
+  HFV_WIRE_TYPE(CameraImage)
+  HFV_WIRE_TYPE(Features)
+  HFV_WIRE_TYPE(SpotTargets)
+  HFV_WIRE_TYPE(ControlStatus)
+  HFV_WIRE_TYPE(IkStatus)
+  HFV_WIRE_TYPE(Directive)
+  HFV_WIRE_TYPE(TaskState)
+  HFV_WIRE_TYPE(LandmarkColours)
+  HFV_WIRE_TYPE(GroundTruth)
+  HFV_WIRE_TYPE(SimStatus)
+  HFV_WIRE_TYPE(Heartbeat)
+  HFV_WIRE_TYPE(ForceTare)
+#undef HFV_WIRE_TYPE
+  return false;
+}
+
+uint64_t HashHandle(const fdds::InstanceHandle_t& h) {
+  uint64_t v = 1469598103934665603ull;
+  for (size_t i = 0; i < 16; ++i) v = (v ^ static_cast<uint8_t>(h.value[i])) * 1099511628211ull;
+  return v;
+}
+
+template <class PST>
+class TapImpl final : public Tap, private fdds::DataReaderListener {
+ public:
+  using Msg = typename PST::type;
+
+  TapImpl(dds::Participant& participant, const TopicSpec& spec, size_t tap_id, int depth, SampleHandler handler,
+          TickFilter filter)
+      : participant_(participant),
+        spec_(spec),
+        tap_id_(tap_id),
+        handler_(std::move(handler)),
+        filter_(std::move(filter)),
+        scratch_(std::make_unique<Msg>()) {
+    auto* topic = participant.GetGuardedTopic<PST>(spec.topic);
+    const std::string profile = participant.Profile(spec.qos);
+    fdds::DataReaderQos qos;
+    if (participant.subscriber()->get_datareader_qos_from_profile(profile, qos) != ReturnCode_t::RETCODE_OK) {
+      throw dds::DdsError("QoS profile '" + profile + "' not found");
+    }
+    if (qos.history().kind == fdds::KEEP_LAST_HISTORY_QOS && qos.history().depth < depth) {
+      qos.history().depth = depth;
+      qos.resource_limits().max_samples = depth;
+      qos.resource_limits().max_samples_per_instance = depth;
+      qos.resource_limits().allocated_samples = std::min(depth, 16);
+    }
+    reader_ = participant.subscriber()->create_datareader(topic, qos, this);
+    if (reader_ == nullptr) throw dds::DdsError("cannot create a reader on '" + spec.topic + "'");
+  }
+  ~TapImpl() override {
+    reader_->set_listener(nullptr);
+    participant_.subscriber()->delete_datareader(reader_);
+  }
+
+  uint64_t Received() const override { return received_.load(); }
+  uint64_t Lost() const override { return lost_.load(); }
+  uint64_t DeadlineMisses() const override { return deadline_misses_.load(); }
+  int MatchedWriters() const override { return matched_.load(); }
+  const TopicSpec& spec() const override { return spec_; }
+
+ private:
+  void on_data_available(fdds::DataReader* reader) override {
+    fdds::SampleInfo info;
+    for (int n = 0; n < 4096; ++n) {
+      if (reader->take_next_sample(scratch_.get(), &info) != ReturnCode_t::RETCODE_OK) break;
+      if (!info.valid_data) continue;
+      const int64_t steady = SteadyNowNs();
+      const int64_t wall = WallNowNs();
+      received_++;
+      const auto& h = scratch_->header();
+      if (filter_ && !filter_(h.tick())) continue;
+      RawSample s;
+      s.tap_id = tap_id_;
+      s.stamp_ns = h.stamp_ns();
+      s.tick = h.tick();
+      s.seq = h.seq();
+      s.received_steady_ns = steady;
+      s.received_wall_ns = wall;
+      s.source_timestamp_ns = info.source_timestamp.to_ns();
+      s.writer = HashHandle(info.publication_handle);
+      eprosima::fastrtps::rtps::SerializedPayload_t payload(type_.getSerializedSizeProvider(scratch_.get())());
+      if (!type_.serialize(scratch_.get(), &payload)) continue;
+      s.cdr.assign(payload.data, payload.data + payload.length);
+      handler_(std::move(s));
+    }
+  }
+  void on_subscription_matched(fdds::DataReader*, const fdds::SubscriptionMatchedStatus& st) override {
+    matched_ = st.current_count;
+  }
+  void on_sample_lost(fdds::DataReader*, const fdds::SampleLostStatus& st) override { lost_ = st.total_count; }
+  void on_requested_deadline_missed(fdds::DataReader*, const fdds::RequestedDeadlineMissedStatus&) override {
+    deadline_misses_++;
+  }
+
+  dds::Participant& participant_;
+  TopicSpec spec_;
+  size_t tap_id_;
+  SampleHandler handler_;
+  TickFilter filter_;
+  PST type_;
+  std::unique_ptr<Msg> scratch_;  // listener thread only (0.9 MB for an image)
+  fdds::DataReader* reader_ = nullptr;
+  std::atomic<uint64_t> received_{0}, lost_{0}, deadline_misses_{0};
+  std::atomic<int> matched_{0};
+};
+
+template <class PST>
+class RawWriterImpl final : public RawWriter {
+ public:
+  using Msg = typename PST::type;
+  RawWriterImpl(dds::Participant& participant, const TopicSpec& spec)
+      : spec_(spec), writer_(participant, spec.topic, participant.Profile(spec.qos)), msg_(std::make_unique<Msg>()) {}
+
+  bool Write(const uint8_t* cdr, size_t size) override {
+    eprosima::fastrtps::rtps::SerializedPayload_t payload(static_cast<uint32_t>(size));
+    std::memcpy(payload.data, cdr, size);
+    payload.length = static_cast<uint32_t>(size);
+    bool ok = false;
+    try {
+      ok = type_.deserialize(&payload, msg_.get());
+    } catch (const std::exception&) {
+      ok = false;
+    }
+    return ok && writer_.WriteRaw(*msg_);
+  }
+  int MatchedReaders() const override { return writer_.counters().matched.load(); }
+  const TopicSpec& spec() const override { return spec_; }
+
+ private:
+  TopicSpec spec_;
+  PST type_;
+  dds::Writer<PST> writer_;
+  std::unique_ptr<Msg> msg_;
+};
+
+}  // namespace
+
+bool IsWireType(const std::string& type_name) {
+  return WithType(type_name, [](auto) {});
+}
+
+std::unique_ptr<Tap> MakeTap(dds::Participant& participant, const TopicSpec& spec, size_t tap_id, int depth,
+                             SampleHandler handler, TickFilter filter) {
+  std::unique_ptr<Tap> tap;
+  const bool known = WithType(spec.type_name, [&](auto tag) {
+    using PST = typename decltype(tag)::type;
+    tap = std::make_unique<TapImpl<PST>>(participant, spec, tap_id, depth, std::move(handler), std::move(filter));
+  });
+  if (!known) throw dds::DdsError("topic '" + spec.topic + "': '" + spec.type_name + "' is not an hfv wire type");
+  return tap;
+}
+
+std::unique_ptr<RawWriter> MakeRawWriter(dds::Participant& participant, const TopicSpec& spec) {
+  std::unique_ptr<RawWriter> w;
+  const bool known = WithType(spec.type_name, [&](auto tag) {
+    using PST = typename decltype(tag)::type;
+    w = std::make_unique<RawWriterImpl<PST>>(participant, spec);
+  });
+  if (!known) throw dds::DdsError("topic '" + spec.topic + "': '" + spec.type_name + "' is not an hfv wire type");
+  return w;
+}
+
+}  // namespace hfv::record
