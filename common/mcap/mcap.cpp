@@ -496,7 +496,7 @@ struct ChunkSeen {
 }  // namespace
 
 ReadSummary ReadFile(const std::string& path, const ReadOptions& options,
-                     const std::function<void(const Message&)>& on_message) {
+                     const std::function<void(const Message&, const Channel&)>& on_message) {
   std::unique_ptr<std::FILE, FileCloser> file(std::fopen(path.c_str(), "rb"));
   if (!file) throw McapError("cannot open '" + path + "': " + std::strerror(errno));
   ReadSummary out;
@@ -523,13 +523,14 @@ ReadSummary ReadFile(const std::string& path, const ReadOptions& options,
   bool saw_data_end = false, saw_header = false;
 
   auto deliver = [&](const Message& m) {
-    if (out.channels.count(m.channel_id) == 0) {
+    const auto channel = out.channels.find(m.channel_id);
+    if (channel == out.channels.end()) {
       throw McapError("'" + path + "': message on channel " + std::to_string(m.channel_id) +
                       " before its Channel record");
     }
     out.messages++;
     out.messages_per_channel[m.channel_id]++;
-    if (on_message) on_message(m);
+    if (on_message) on_message(m, channel->second);
   };
   auto decode_message = [&](Decoder& d, Message& m) {
     m.channel_id = d.U16("channel_id");
@@ -849,7 +850,7 @@ ReadSummary ReadFile(const std::string& path, const ReadOptions& options,
 
 std::vector<Message> ReadAllMessages(const std::string& path, const ReadOptions& options, ReadSummary* summary) {
   std::vector<Message> messages;
-  ReadSummary s = ReadFile(path, options, [&](const Message& m) { messages.push_back(m); });
+  ReadSummary s = ReadFile(path, options, [&](const Message& m, const Channel&) { messages.push_back(m); });
   if (summary != nullptr) *summary = std::move(s);
   return messages;
 }

@@ -191,10 +191,10 @@ struct ReadSummary {
 };
 
 /// Reads a whole file from the start, record by record, calling `on_message` for every message in file order
-/// (also those inside chunks). A complete file's summary is cross-checked against what was read (statistics,
+/// (also those inside chunks) with its channel. A complete file's summary is cross-checked against what was read (statistics,
 /// chunk indexes, message indexes, channel and schema copies): any disagreement throws McapError.
 ReadSummary ReadFile(const std::string& path, const ReadOptions& options,
-                     const std::function<void(const Message&)>& on_message);
+                     const std::function<void(const Message&, const Channel&)>& on_message);
 
 /// Convenience: every message of the file in memory.
 std::vector<Message> ReadAllMessages(const std::string& path, const ReadOptions& options = {},

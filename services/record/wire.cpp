@@ -134,6 +134,7 @@ class TapImpl final : public Tap, private fdds::DataReaderListener {
       qos.resource_limits().max_samples_per_instance = depth;
       qos.resource_limits().allocated_samples = std::min(depth, 16);
     }
+    own_prefix_ = participant.get()->guid().guidPrefix;
     reader_ = participant.subscriber()->create_datareader(topic, qos, this);
     if (reader_ == nullptr) throw dds::DdsError("cannot create a reader on '" + spec.topic + "'");
   }
@@ -154,6 +155,11 @@ class TapImpl final : public Tap, private fdds::DataReaderListener {
     for (int n = 0; n < 4096; ++n) {
       if (reader->take_next_sample(scratch_.get(), &info) != ReturnCode_t::RETCODE_OK) break;
       if (!info.valid_data) continue;
+      // The tool's own samples (e.g. hfv-record's heartbeat, stamped on its own clock) are not part of the run.
+      // The publication handle holds the writer's GUID: its first 12 bytes are the writer's participant.
+      bool own = true;
+      for (size_t i = 0; i < 12 && own; ++i) own = info.publication_handle.value[i] == own_prefix_.value[i];
+      if (own) continue;
       const int64_t steady = SteadyNowNs();
       const int64_t wall = WallNowNs();
       received_++;
@@ -168,6 +174,7 @@ class TapImpl final : public Tap, private fdds::DataReaderListener {
       s.received_wall_ns = wall;
       s.source_timestamp_ns = info.source_timestamp.to_ns();
       s.writer = HashHandle(info.publication_handle);
+      for (size_t i = 0; i < 12; ++i) s.writer_participant[i] = info.publication_handle.value[i];
       eprosima::fastrtps::rtps::SerializedPayload_t payload(type_.getSerializedSizeProvider(scratch_.get())());
       if (!type_.serialize(scratch_.get(), &payload)) continue;
       s.cdr.assign(payload.data, payload.data + payload.length);
@@ -189,6 +196,7 @@ class TapImpl final : public Tap, private fdds::DataReaderListener {
   TickFilter filter_;
   PST type_;
   std::unique_ptr<Msg> scratch_;  // listener thread only (0.9 MB for an image)
+  eprosima::fastrtps::rtps::GuidPrefix_t own_prefix_;
   fdds::DataReader* reader_ = nullptr;
   std::atomic<uint64_t> received_{0}, lost_{0}, deadline_misses_{0};
   std::atomic<int> matched_{0};

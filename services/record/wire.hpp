@@ -4,13 +4,15 @@
 // - A Tap is a DDS reader of one topic whose listener takes each sample, serialises it again with the type's
 //   PubSubType (the exact bytes Fast DDS puts on the wire, 4-byte encapsulation header included, since every
 //   hfv type is fixed-size) and hands it to a handler on the listener thread. The handler must be short (it
-//   holds the listener thread) and may be called from several threads at once (one per tap).
+//   holds the listener thread) and may be called from several threads at once (one per tap). A tap skips
+//   samples written by its own participant (a tool's own heartbeat is not part of the run).
 // - A RawWriter publishes such a payload back (deserialised into the type, then written unchanged: the
 //   header, seq included, is the recorded one).
 // Readers and writers come from the topic's named QoS profile of the participant's clock mode; a Tap widens
 // the history (KEEP_LAST `depth`) so that a burst is not overwritten before the listener takes it.
 #pragma once
 
+#include <array>
 #include <chrono>
 #include <cstdint>
 #include <functional>
@@ -50,6 +52,7 @@ struct RawSample {
   int64_t received_wall_ns = 0;   ///< CLOCK_REALTIME at reception (the DDS source timestamps' clock)
   int64_t source_timestamp_ns = 0;///< DDS source timestamp (writer's CLOCK_REALTIME)
   uint64_t writer = 0;            ///< a hash of the publication handle (tells writers of one topic apart)
+  std::array<uint8_t, 12> writer_participant{};  ///< the writer's GUID prefix (its participant)
 };
 
 using SampleHandler = std::function<void(RawSample&&)>;

@@ -1,0 +1,145 @@
+#include "replay/replayer.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cinttypes>
+#include <cstdio>
+#include <map>
+#include <memory>
+#include <thread>
+
+#include "dds/participant.hpp"
+#include "mcap/mcap.hpp"
+#include "record/wire.hpp"
+#include "service/service.hpp"
+
+namespace hfv::replay {
+
+namespace {
+
+struct Output {
+  std::unique_ptr<record::RawWriter> writer;
+  uint64_t published = 0, failed = 0;
+};
+
+std::string RecordedClockMode(const mcap::ReadSummary& s) {
+  for (const auto& m : s.metadata) {
+    if (m.name != "hfv.recording") continue;
+    auto it = m.entries.find("clock_mode");
+    if (it != m.entries.end()) return it->second;
+  }
+  return "";
+}
+
+}  // namespace
+
+int RunReplay(const ReplayOptions& options) {
+  mcap::ReadOptions ro;
+  ro.allow_truncated = true;
+  // Pass 1: channels, metadata and whether the file is complete (no message is kept).
+  const mcap::ReadSummary summary = mcap::ReadFile(options.in_path, ro, nullptr);
+  if (!summary.complete) std::fprintf(stderr, "hfv-replay: warning: %s\n", summary.truncation.c_str());
+
+  std::string clock_mode = options.clock_mode;
+  if (clock_mode.empty()) clock_mode = RecordedClockMode(summary);
+  if (clock_mode.empty()) clock_mode = "lockstep";
+
+  dds::ParticipantOptions po;
+  po.domain_id = options.domain_id;
+  po.profiles_file = options.profiles_file;
+  po.clock_mode = clock_mode;
+  po.name = "hfv-replay";
+  dds::Participant participant(po);
+
+  std::map<uint16_t, Output> outputs;
+  for (const auto& [id, channel] : summary.channels) {
+    if (!options.topics.empty() &&
+        std::find(options.topics.begin(), options.topics.end(), channel.topic) == options.topics.end()) {
+      continue;
+    }
+    const auto schema = summary.schemas.find(channel.schema_id);
+    const record::TopicSpec* spec = record::FindTopic(channel.topic);
+    if (schema == summary.schemas.end() || spec == nullptr || schema->second.name != spec->type_name ||
+        channel.message_encoding != "cdr") {
+      std::fprintf(stderr, "hfv-replay: skipping channel '%s' (not an hfv topic with its wire type)\n",
+                   channel.topic.c_str());
+      continue;
+    }
+    if (summary.messages_per_channel.count(id) == 0) continue;  // nothing to publish
+    outputs[id].writer = record::MakeRawWriter(participant, *spec);
+  }
+  for (const auto& t : options.topics) {
+    bool found = false;
+    for (const auto& [id, o] : outputs) found = found || o.writer->spec().topic == t;
+    if (!found) std::fprintf(stderr, "hfv-replay: warning: --topics '%s' has no messages in the recording\n", t.c_str());
+  }
+
+  const auto match_deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(options.wait_match_s);
+  while (std::chrono::steady_clock::now() < match_deadline && !service::StopRequested()) {
+    bool all = true;
+    for (const auto& [id, o] : outputs) all = all && o.writer->MatchedReaders() > 0;
+    if (all) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+
+  std::fprintf(stderr, "hfv-replay: publishing %zu topics from %s (%s clock, domain %d, %s)\n", outputs.size(),
+               options.in_path.c_str(), clock_mode.c_str(), options.domain_id,
+               options.as_fast_as_possible ? "as fast as possible"
+                                           : ("rate " + std::to_string(options.rate)).c_str());
+  using Clock = std::chrono::steady_clock;
+  bool started = false;
+  uint64_t base_publish = 0, previous_publish = 0, rebased = 0;
+  Clock::time_point base_wall;
+  const auto t_start = Clock::now();
+  struct Stop {};
+  try {
+    mcap::ReadFile(options.in_path, ro, [&](const mcap::Message& m, const mcap::Channel&) {
+      if (service::StopRequested()) throw Stop{};
+      auto it = outputs.find(m.channel_id);
+      if (it == outputs.end()) return;
+      if (!options.as_fast_as_possible) {
+        if (!started) {
+          started = true;
+          base_publish = m.publish_time;
+          base_wall = Clock::now();
+        } else if (m.publish_time > previous_publish + 10'000'000'000ull ||
+                   m.publish_time + 10'000'000'000ull < previous_publish) {
+          ++rebased;  // a jump of more than 10 s: continue from here instead of waiting for it
+          base_publish = m.publish_time;
+          base_wall = Clock::now();
+        }
+        previous_publish = m.publish_time;
+        if (m.publish_time > base_publish) {
+          const auto due = base_wall + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(
+                                           static_cast<double>(m.publish_time - base_publish) * 1e-9 / options.rate));
+          std::this_thread::sleep_until(due);
+        }
+      }
+      if (it->second.writer->Write(m.data.data(), m.data.size())) {
+        it->second.published++;
+      } else {
+        it->second.failed++;
+      }
+    });
+  } catch (const Stop&) {
+    std::fprintf(stderr, "hfv-replay: stopped\n");
+  }
+  // Let reliable writers deliver what they hold before the participant goes away.
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const double secs = std::chrono::duration<double>(Clock::now() - t_start).count();
+  uint64_t total = 0, failed = 0;
+  for (const auto& [id, o] : outputs) {
+    total += o.published;
+    failed += o.failed;
+  }
+  std::printf("hfv-replay: published %" PRIu64 " messages (%" PRIu64 " failed) in %.2f s%s\n", total, failed, secs,
+              rebased ? (", " + std::to_string(rebased) + " re-based jumps").c_str() : "");
+  std::printf("%-24s %10s %7s\n", "topic", "published", "failed");
+  for (const auto& [id, o] : outputs) {
+    std::printf("%-24s %10" PRIu64 " %7" PRIu64 "\n", o.writer->spec().topic.c_str(), o.published, o.failed);
+  }
+  std::fflush(stdout);
+  return failed == 0 ? 0 : 1;
+}
+
+}  // namespace hfv::replay
