@@ -29,3 +29,9 @@ add_dependencies(sim_process_test hfv-sim)
 hfv_add_netns_test(force_service_test 40 SOURCES integration/force_service_test.cpp DEPS hfv_force hfv_dds
                    ARGS --force-bin $<TARGET_FILE:hfv-force>)
 add_dependencies(force_service_test hfv-force)
+# hfv-record / hfv-replay / hfv-monitor against the real hfv-sim, and the recording read by the official MCAP
+# TypeScript library (tests/mcap_js, packages from deploy/setup) (domains 70..74).
+hfv_add_netns_test(record_replay_test 70 SOURCES integration/record_replay_test.cpp DEPS hfv_dds hfv_mcap
+                   ARGS --sim $<TARGET_FILE:hfv-sim> --record $<TARGET_FILE:hfv-record>
+                        --replay $<TARGET_FILE:hfv-replay> --monitor $<TARGET_FILE:hfv-monitor>)
+add_dependencies(record_replay_test hfv-sim hfv-record hfv-replay hfv-monitor)

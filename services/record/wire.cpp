@@ -1,5 +1,7 @@
 #include "record/wire.hpp"
 
+#include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
 #include <fastdds/dds/subscriber/DataReader.hpp>
 #include <fastdds/dds/subscriber/DataReaderListener.hpp>
 #include <fastdds/dds/subscriber/SampleInfo.hpp>
@@ -206,8 +208,24 @@ template <class PST>
 class RawWriterImpl final : public RawWriter {
  public:
   using Msg = typename PST::type;
-  RawWriterImpl(dds::Participant& participant, const TopicSpec& spec)
-      : spec_(spec), writer_(participant, spec.topic, participant.Profile(spec.qos)), msg_(std::make_unique<Msg>()) {}
+  RawWriterImpl(dds::Participant& participant, const TopicSpec& spec, int depth)
+      : participant_(participant), spec_(spec), msg_(std::make_unique<Msg>()) {
+    auto* topic = participant.GetGuardedTopic<PST>(spec.topic);
+    const std::string profile = participant.Profile(spec.qos);
+    fdds::DataWriterQos qos;
+    if (participant.publisher()->get_datawriter_qos_from_profile(profile, qos) != ReturnCode_t::RETCODE_OK) {
+      throw dds::DdsError("QoS profile '" + profile + "' not found");
+    }
+    if (qos.history().kind == fdds::KEEP_LAST_HISTORY_QOS && qos.history().depth < depth) {
+      qos.history().depth = depth;
+      qos.resource_limits().max_samples = depth;
+      qos.resource_limits().max_samples_per_instance = depth;
+      qos.resource_limits().allocated_samples = std::min(depth, 16);
+    }
+    writer_ = participant.publisher()->create_datawriter(topic, qos, nullptr);
+    if (writer_ == nullptr) throw dds::DdsError("cannot create a writer on '" + spec.topic + "'");
+  }
+  ~RawWriterImpl() override { participant_.publisher()->delete_datawriter(writer_); }
 
   bool Write(const uint8_t* cdr, size_t size) override {
     eprosima::fastrtps::rtps::SerializedPayload_t payload(static_cast<uint32_t>(size));
@@ -219,15 +237,20 @@ class RawWriterImpl final : public RawWriter {
     } catch (const std::exception&) {
       ok = false;
     }
-    return ok && writer_.WriteRaw(*msg_);
+    return ok && writer_->write(msg_.get());
   }
-  int MatchedReaders() const override { return writer_.counters().matched.load(); }
+  int MatchedReaders() const override {
+    fdds::PublicationMatchedStatus st;
+    writer_->get_publication_matched_status(st);
+    return st.current_count;
+  }
   const TopicSpec& spec() const override { return spec_; }
 
  private:
+  dds::Participant& participant_;
   TopicSpec spec_;
   PST type_;
-  dds::Writer<PST> writer_;
+  fdds::DataWriter* writer_ = nullptr;
   std::unique_ptr<Msg> msg_;
 };
 
@@ -248,11 +271,11 @@ std::unique_ptr<Tap> MakeTap(dds::Participant& participant, const TopicSpec& spe
   return tap;
 }
 
-std::unique_ptr<RawWriter> MakeRawWriter(dds::Participant& participant, const TopicSpec& spec) {
+std::unique_ptr<RawWriter> MakeRawWriter(dds::Participant& participant, const TopicSpec& spec, int depth) {
   std::unique_ptr<RawWriter> w;
   const bool known = WithType(spec.type_name, [&](auto tag) {
     using PST = typename decltype(tag)::type;
-    w = std::make_unique<RawWriterImpl<PST>>(participant, spec);
+    w = std::make_unique<RawWriterImpl<PST>>(participant, spec, depth);
   });
   if (!known) throw dds::DdsError("topic '" + spec.topic + "': '" + spec.type_name + "' is not an hfv wire type");
   return w;

@@ -7,7 +7,7 @@
 //   holds the listener thread) and may be called from several threads at once (one per tap). A tap skips
 //   samples written by its own participant (a tool's own heartbeat is not part of the run).
 // - A RawWriter publishes such a payload back (deserialised into the type, then written unchanged: the
-//   header, seq included, is the recorded one).
+//   header, seq included, is the recorded one), with a widened history as well.
 // Readers and writers come from the topic's named QoS profile of the participant's clock mode; a Tap widens
 // the history (KEEP_LAST `depth`) so that a burst is not overwritten before the listener takes it.
 #pragma once
@@ -82,7 +82,9 @@ class RawWriter {
   virtual const TopicSpec& spec() const = 0;
 };
 
-std::unique_ptr<RawWriter> MakeRawWriter(dds::Participant& participant, const TopicSpec& spec);
+/// `depth`: history (KEEP_LAST) of at least this many samples, so that a paced or fast replay does not
+/// overwrite samples a reliable reader has not acknowledged yet.
+std::unique_ptr<RawWriter> MakeRawWriter(dds::Participant& participant, const TopicSpec& spec, int depth);
 
 /// Nanoseconds of CLOCK_MONOTONIC / CLOCK_REALTIME now.
 int64_t SteadyNowNs();

@@ -66,7 +66,8 @@ int RunReplay(const ReplayOptions& options) {
       continue;
     }
     if (summary.messages_per_channel.count(id) == 0) continue;  // nothing to publish
-    outputs[id].writer = record::MakeRawWriter(participant, *spec);
+    // Images keep their profile's history: a writer's pool is depth x 0.9 MB in shared memory.
+    outputs[id].writer = record::MakeRawWriter(participant, *spec, spec->topic == dds::topics::kImage ? 1 : 1024);
   }
   for (const auto& t : options.topics) {
     bool found = false;

@@ -1,0 +1,409 @@
+// hfv-record, hfv-replay and hfv-monitor against the real hfv-sim over real DDS (MISSION §10; netns, domains
+// 70..74):
+// - record: a realtime sim run of 60 ticks is recorded with two snapshot images; the file (read strictly by
+//   common/mcap) holds every tick 0..60 of the per-tick topics that a test reader also saw, with byte-identical
+//   CDR payloads, the 1 kHz joint states the test reader saw (within best-effort loss), the snapshot frames,
+//   and the counts hfv-record printed and stored;
+// - the official MCAP TypeScript library reads the same file (tests/mcap_js/check_mcap.mjs: CRCs, indexes,
+//   schemas, every payload decoded) and counts what common/mcap counts;
+// - replay: hfv-replay publishes the recording (reliable lockstep QoS) to a test reader, which receives every
+//   recorded message of the chosen topics, in order, byte-identical, no faster than the requested pace;
+// - monitor: `echo --once`, `list`, `hz` and `status` against a live sim name what the sim publishes, with
+//   its pid.
+// Usage: record_replay_test --domain N --sim PATH --record PATH --replay PATH --monitor PATH (ctest passes them).
+#include <gtest/gtest.h>
+#include <hfv/msg/hfvPubSubTypes.h>
+
+#include <fastdds/rtps/common/SerializedPayload.h>
+
+#include <cinttypes>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "child_process.hpp"
+#include "dds/endpoint.hpp"
+#include "dds/participant.hpp"
+#include "dds/topics.hpp"
+#include "mcap/mcap.hpp"
+
+namespace {
+
+namespace msg = hfv::msg;
+namespace topics = hfv::dds::topics;
+using hfv::dds::QosClass;
+using hfv::testing::ChildProcess;
+using namespace std::chrono_literals;
+
+int g_domain = 70;
+std::string g_sim, g_record, g_replay, g_monitor;
+
+std::string Temp(const std::string& name) { return "/tmp/hfv_record_test_" + std::to_string(getpid()) + "_" + name; }
+
+std::string ReadText(const std::string& path) {
+  std::ifstream f(path);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+template <class PST>
+std::vector<uint8_t> Serialize(typename PST::type& m) {
+  PST type;
+  eprosima::fastrtps::rtps::SerializedPayload_t payload(type.getSerializedSizeProvider(&m)());
+  type.serialize(&m, &payload);
+  return std::vector<uint8_t>(payload.data, payload.data + payload.length);
+}
+
+template <class PST>
+std::vector<typename PST::type> Drain(hfv::dds::Reader<PST>& r) {
+  std::vector<typename PST::type> out;
+  typename PST::type m;
+  while (r.Pop(m)) out.push_back(m);
+  return out;
+}
+
+hfv::dds::ParticipantOptions Options(const std::string& clock, int domain) {
+  hfv::dds::ParticipantOptions o;
+  o.domain_id = domain;
+  o.clock_mode = clock;
+  o.name = "record_replay_test";
+  return o;
+}
+
+/// What the test itself sees of a run (or a replay).
+struct Rig {
+  Rig(const std::string& clock, int domain)
+      : participant(Options(clock, domain)),
+        clock_r(participant, topics::kClock, participant.Profile(QosClass::kStatus), 1 << 14),
+        wrench(participant, topics::kRawWrench, participant.Profile(QosClass::kSensor), 1 << 14),
+        truth(participant, topics::kGroundTruth, participant.Profile(QosClass::kStatus), 1 << 14),
+        js(participant, topics::kMeasuredJs, participant.Profile(QosClass::kSensor), 1 << 16),
+        heartbeat(participant, topics::kHeartbeat, participant.Profile(QosClass::kStatus), 1 << 12) {}
+  hfv::dds::Participant participant;
+  hfv::dds::Reader<msg::ClockPubSubType> clock_r;
+  hfv::dds::Reader<msg::RawWrenchPubSubType> wrench;
+  hfv::dds::Reader<msg::GroundTruthPubSubType> truth;
+  hfv::dds::Reader<msg::JointStatePubSubType> js;
+  hfv::dds::Reader<msg::HeartbeatPubSubType> heartbeat;
+};
+
+struct Recording {
+  std::map<std::string, std::vector<hfv::mcap::Message>> by_topic;
+  hfv::mcap::ReadSummary summary;
+};
+
+Recording Load(const std::string& path) {
+  Recording r;
+  hfv::mcap::ReadFile(path, {}, [&](const hfv::mcap::Message& m, const hfv::mcap::Channel& c) {
+    r.by_topic[c.topic].push_back(m);
+  });
+  r.summary = hfv::mcap::ReadFile(path, {}, nullptr);
+  return r;
+}
+
+/// "topic type messages gaps" rows of hfv-record's stdout: topic -> (messages, gaps or "-").
+std::map<std::string, std::pair<uint64_t, std::string>> PrintedCounts(const std::string& out) {
+  std::map<std::string, std::pair<uint64_t, std::string>> counts;
+  std::istringstream in(out);
+  std::string line;
+  while (std::getline(in, line)) {
+    std::istringstream ls(line);
+    std::string topic, type, gaps;
+    uint64_t n = 0;
+    if (ls >> topic >> type >> n >> gaps && type.rfind("hfv::msg::", 0) == 0) counts[topic] = {n, gaps};
+  }
+  return counts;
+}
+
+uint64_t SeqOf(const hfv::mcap::Message& m) {
+  uint64_t t = 0;
+  for (int i = 0; i < 8; ++i) t |= static_cast<uint64_t>(m.data[4 + 16 + i]) << (8 * i);
+  return t;
+}
+
+uint64_t TickOf(const hfv::mcap::Message& m) {
+  // header.tick: after the 4-byte encapsulation and the 8-byte stamp (plain CDR, little endian)
+  uint64_t t = 0;
+  for (int i = 0; i < 8; ++i) t |= static_cast<uint64_t>(m.data[4 + 8 + i]) << (8 * i);
+  return t;
+}
+
+class RecordReplay : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    file_ = Temp("run.mcap");
+    record_out_ = Temp("record.out");
+    std::remove(file_.c_str());
+    std::remove(record_out_.c_str());
+    rig_ = std::make_unique<Rig>("realtime", g_domain);
+    {
+      ChildProcess record({g_record, "--config", "configs/default.pbtxt", "--domain", std::to_string(g_domain),
+                           "--clock", "realtime", "--out", file_, "--snapshot-ticks", "0,30", "--chunk-ms", "200"},
+                          record_out_);
+      // Ready once its heartbeat (published after every tap exists) is seen.
+      msg::Heartbeat hb;
+      ASSERT_TRUE(rig_->heartbeat.PopUntil(
+          hb, [](const msg::Heartbeat& m) { return std::string(m.service().data()) == "record"; }, 20000ms))
+          << ReadText(record_out_);
+      ChildProcess sim({g_sim, "--config", "configs/default.pbtxt", "--domain", std::to_string(g_domain), "--clock",
+                        "realtime", "--max-ticks", "60"});
+      sim_exit_ = sim.Wait(30000ms);
+      std::this_thread::sleep_for(500ms);
+      record.Signal(SIGINT);
+      record_exit_ = record.Wait(15000ms);
+    }
+    std::this_thread::sleep_for(100ms);
+    seen_clock_ = Drain(rig_->clock_r);
+    seen_wrench_ = Drain(rig_->wrench);
+    seen_truth_ = Drain(rig_->truth);
+    seen_js_ = Drain(rig_->js);
+    rig_.reset();
+  }
+  static void TearDownTestSuite() {
+    std::remove(file_.c_str());
+    std::remove(record_out_.c_str());
+  }
+
+  static std::string file_, record_out_;
+  static int sim_exit_, record_exit_;
+  static std::unique_ptr<Rig> rig_;
+  static std::vector<msg::Clock> seen_clock_;
+  static std::vector<msg::RawWrench> seen_wrench_;
+  static std::vector<msg::GroundTruth> seen_truth_;
+  static std::vector<msg::JointState> seen_js_;
+};
+std::string RecordReplay::file_, RecordReplay::record_out_;
+int RecordReplay::sim_exit_ = -1, RecordReplay::record_exit_ = -1;
+std::unique_ptr<Rig> RecordReplay::rig_;
+std::vector<msg::Clock> RecordReplay::seen_clock_;
+std::vector<msg::RawWrench> RecordReplay::seen_wrench_;
+std::vector<msg::GroundTruth> RecordReplay::seen_truth_;
+std::vector<msg::JointState> RecordReplay::seen_js_;
+
+/// The recording's messages of a per-tick topic are ticks first..60 without a gap, and every tick the test
+/// reader saw from `first` on is there with the same bytes.
+template <class PST>
+void ExpectSameTicks(const Recording& rec, const std::string& topic, std::vector<typename PST::type> seen) {
+  SCOPED_TRACE(topic);
+  const auto& msgs = rec.by_topic.at(topic);
+  ASSERT_FALSE(msgs.empty());
+  const uint64_t first = TickOf(msgs.front());
+  // Realtime: the sim publishes from its first tick, before discovery has matched anyone (about 0.1 s).
+  EXPECT_LE(first, 15u) << "the recorder missed more than the discovery time of the run";
+  for (size_t i = 0; i < msgs.size(); ++i) EXPECT_EQ(TickOf(msgs[i]), first + i) << "gap in the recording";
+  EXPECT_EQ(TickOf(msgs.back()), 60u);
+  std::map<uint64_t, std::vector<uint8_t>> seen_by_tick;
+  for (auto& m : seen) seen_by_tick[m.header().tick()] = Serialize<PST>(m);
+  size_t compared = 0;
+  for (const auto& m : msgs) {
+    auto it = seen_by_tick.find(TickOf(m));
+    if (it == seen_by_tick.end()) continue;
+    EXPECT_EQ(m.data, it->second) << "tick " << TickOf(m) << ": recorded payload differs from the sample";
+    ++compared;
+  }
+  for (const auto& [tick, bytes] : seen_by_tick) {
+    if (tick < first) continue;
+    EXPECT_TRUE(std::any_of(msgs.begin(), msgs.end(), [&](const auto& m) { return TickOf(m) == tick; }))
+        << "the test reader saw tick " << tick << ", the recording does not have it";
+  }
+  if (!seen.empty()) {
+    EXPECT_GE(compared, msgs.size() - 2);
+  }
+}
+
+TEST_F(RecordReplay, RecordingHoldsWhatTheTestReaderSaw) {
+  ASSERT_EQ(sim_exit_, 0);
+  ASSERT_EQ(record_exit_, 0) << ReadText(record_out_);
+  const Recording rec = Load(file_);
+  EXPECT_TRUE(rec.summary.complete);
+  ExpectSameTicks<msg::ClockPubSubType>(rec, topics::kClock, seen_clock_);
+  ExpectSameTicks<msg::RawWrenchPubSubType>(rec, topics::kRawWrench, seen_wrench_);
+  ExpectSameTicks<msg::GroundTruthPubSubType>(rec, topics::kGroundTruth, seen_truth_);
+  ExpectSameTicks<msg::CartesianPosePubSubType>(rec, topics::kMeasuredCp, {});
+  ExpectSameTicks<msg::SimStatusPubSubType>(rec, topics::kSimStatus, {});
+  // 1 kHz best-effort joint states (realtime sensor QoS): losses are possible on a loaded machine and are not
+  // asserted away; what is asserted is that most arrived, in order, and that hfv-record counted every gap.
+  const auto& js = rec.by_topic.at(topics::kMeasuredJs);
+  uint64_t gaps = 0;
+  for (size_t i = 1; i < js.size(); ++i) {
+    ASSERT_GT(SeqOf(js[i]), SeqOf(js[i - 1]));
+    gaps += SeqOf(js[i]) - SeqOf(js[i - 1]) - 1;
+  }
+  std::printf("[record] joint states: recorded %zu (%" PRIu64 " sequence gaps), test reader %zu (best effort, 1 kHz)\n",
+              js.size(), gaps, seen_js_.size());
+  EXPECT_GT(js.size(), 1400u);
+  // Images: only the two snapshots, at or after ticks 0 and 30.
+  const auto& images = rec.by_topic.at(topics::kImage);
+  ASSERT_EQ(images.size(), 2u);
+  EXPECT_LE(TickOf(images[0]), 15u);
+  EXPECT_GE(TickOf(images[1]), 30u);
+  EXPECT_LE(TickOf(images[1]), 32u);
+  EXPECT_EQ(images[0].data.size(), 4u + 8 + 8 + 8 + 16 + 16 + 921600);  // header, 4 x ulong, the pixel array
+  // The recorder's own heartbeat is not part of the run; the sim's is.
+  EXPECT_GE(rec.by_topic.at(topics::kHeartbeat).size(), 55u);
+  // hfv-record's printed table and its end metadata agree with the file.
+  const auto printed = PrintedCounts(ReadText(record_out_));
+  EXPECT_EQ(printed.size(), 20u) << ReadText(record_out_);
+  std::map<std::string, std::string> end;
+  for (const auto& m : rec.summary.metadata) {
+    if (m.name == "hfv.recording.end") end = m.entries;
+  }
+  EXPECT_EQ(printed.at(topics::kMeasuredJs).second, std::to_string(gaps));
+  EXPECT_EQ(end.at(std::string(topics::kMeasuredJs) + ".seq_gaps"), std::to_string(gaps));
+  EXPECT_EQ(printed.at(topics::kImage).second, "-");  // snapshots: gaps by design
+  for (const auto& [topic, n] : printed) {
+    const size_t in_file = rec.by_topic.count(topic) ? rec.by_topic.at(topic).size() : 0;
+    EXPECT_EQ(n.first, in_file) << topic;
+    EXPECT_EQ(end.at(topic + ".messages"), std::to_string(in_file)) << topic;
+  }
+  std::printf("[record] %" PRIu64 " messages in %" PRIu64 " chunks\n", rec.summary.messages, rec.summary.chunks);
+  EXPECT_GE(rec.summary.chunks, 3u);  // --chunk-ms 200 over ~2.5 s
+}
+
+TEST_F(RecordReplay, TheOfficialMcapLibraryReadsTheRecording) {
+  ASSERT_EQ(record_exit_, 0);
+  const Recording rec = Load(file_);
+  const std::string expected = Temp("expected.json");
+  {
+    std::ofstream f(expected);
+    f << "{";
+    bool first = true;
+    for (const auto& [id, c] : rec.summary.channels) {
+      const auto it = rec.summary.messages_per_channel.find(id);
+      f << (first ? "" : ",") << "\"" << c.topic << "\":" << (it == rec.summary.messages_per_channel.end() ? 0 : it->second);
+      first = false;
+    }
+    f << "}";
+  }
+  const std::string log = Temp("js.log");
+  const std::string cmd = "tests/mcap_js/check.sh " + file_ + " " + expected + " > " + log + " 2>&1";
+  const int rc = std::system(cmd.c_str());
+  const std::string out = ReadText(log);
+  std::printf("%s", out.c_str());
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find(" 0 failed"), std::string::npos);
+  EXPECT_NE(out.find("ok    data section CRC"), std::string::npos);
+  std::remove(expected.c_str());
+  std::remove(log.c_str());
+}
+
+TEST_F(RecordReplay, ReplayPublishesEveryRecordedMessageByteIdentical) {
+  ASSERT_EQ(record_exit_, 0);
+  const Recording rec = Load(file_);
+  const int domain = g_domain + 1;
+  Rig rig("lockstep", domain);  // reliable QoS: nothing may be lost
+  const std::string out = Temp("replay.out");
+  const double rate = 4.0;
+  const auto t0 = std::chrono::steady_clock::now();
+  ChildProcess replay({g_replay, "--in", file_, "--domain", std::to_string(domain), "--clock", "lockstep", "--rate",
+                       "4", "--wait-match", "10", "--topics",
+                       std::string(topics::kClock) + "," + topics::kRawWrench + "," + topics::kGroundTruth + "," +
+                           topics::kMeasuredJs},
+                      out);
+  ASSERT_EQ(replay.Wait(60000ms), 0) << ReadText(out);
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::this_thread::sleep_for(200ms);
+  auto check = [&](const std::string& topic, auto seen, auto serialize) {
+    SCOPED_TRACE(topic);
+    const auto& msgs = rec.by_topic.at(topic);
+    ASSERT_EQ(seen.size(), msgs.size());
+    for (size_t i = 0; i < msgs.size(); ++i) EXPECT_EQ(serialize(seen[i]), msgs[i].data) << i;
+  };
+  check(topics::kClock, Drain(rig.clock_r), [](auto& m) { return Serialize<msg::ClockPubSubType>(m); });
+  check(topics::kRawWrench, Drain(rig.wrench), [](auto& m) { return Serialize<msg::RawWrenchPubSubType>(m); });
+  check(topics::kGroundTruth, Drain(rig.truth), [](auto& m) { return Serialize<msg::GroundTruthPubSubType>(m); });
+  check(topics::kMeasuredJs, Drain(rig.js), [](auto& m) { return Serialize<msg::JointStatePubSubType>(m); });
+  // Paced: the recorded span of publish times at 4x, not faster.
+  const auto& clock = rec.by_topic.at(topics::kClock);
+  const double span = static_cast<double>(clock.back().publish_time - clock.front().publish_time) * 1e-9;
+  std::printf("[replay] recorded span %.3f s, replay at %.0fx took %.3f s (incl. discovery)\n", span, rate, wall);
+  EXPECT_GE(wall, 0.9 * span / rate);
+  std::remove(out.c_str());
+}
+
+TEST(Monitor, EchoListHzAndStatusAgainstALiveSim) {
+  const int domain = g_domain + 2;
+  const std::string d = std::to_string(domain);
+  ChildProcess sim({g_sim, "--config", "configs/default.pbtxt", "--domain", d, "--clock", "realtime", "--max-ticks",
+                    "900"});
+  const std::string pid = std::to_string(sim.pid());
+  auto run = [&](const std::vector<std::string>& args, const std::string& name) {
+    const std::string out = Temp(name);
+    std::remove(out.c_str());
+    std::vector<std::string> argv = {g_monitor, "--domain", d};
+    argv.insert(argv.end(), args.begin(), args.end());
+    ChildProcess mon(argv, out);
+    EXPECT_EQ(mon.Wait(30000ms), 0) << name << ": " << ReadText(out);
+    const std::string text = ReadText(out);
+    std::remove(out.c_str());
+    return text;
+  };
+  const std::string echo = run({"echo", "hfv/clock", "--once", "--duration", "20"}, "echo");
+  EXPECT_NE(echo.find("--- hfv/clock (hfv::msg::Clock)"), std::string::npos) << echo;
+  EXPECT_NE(echo.find("header.tick: "), std::string::npos) << echo;
+  EXPECT_NE(echo.find("mode: 1\n"), std::string::npos) << echo;  // CLOCK_MODE_REALTIME
+  EXPECT_NE(echo.find("steps_per_tick: 33\n"), std::string::npos) << echo;
+  EXPECT_EQ(echo.find("--- hfv/clock", echo.find("--- hfv/clock") + 1), std::string::npos) << "--once printed more";
+
+  const std::string csv = run({"echo", "PSM1/measured_js", "--csv", "--count", "3", "--duration", "20"}, "csv");
+  std::istringstream lines(csv);
+  std::string header, row;
+  std::getline(lines, header);
+  EXPECT_EQ(header.rfind("recv_steady_ns,header.stamp_ns,header.tick,header.seq,header.frame_id,position[0]", 0), 0u)
+      << header;
+  int rows = 0;
+  while (std::getline(lines, row)) rows += std::count(row.begin(), row.end(), ',') ==
+                                               std::count(header.begin(), header.end(), ',');
+  EXPECT_EQ(rows, 3);
+
+  const std::string list = run({"list", "--duration", "2.5"}, "list");
+  EXPECT_NE(list.find("hfv-sim(pid " + pid + ")"), std::string::npos) << list;
+  std::istringstream ll(list);
+  std::string line;
+  bool clock_line = false, servo_line = false;
+  while (std::getline(ll, line)) {
+    if (line.find("hfv/clock ") != std::string::npos) {
+      clock_line = line.find("hfv::msg::Clock") != std::string::npos &&
+                   line.find("writers: hfv-sim(pid " + pid + ")") != std::string::npos;
+    }
+    if (line.find("PSM1/servo_jp ") != std::string::npos) {
+      servo_line = line.find("readers: hfv-sim(pid " + pid + ")") != std::string::npos;
+    }
+  }
+  EXPECT_TRUE(clock_line) << list;
+  EXPECT_TRUE(servo_line) << list;
+
+  const std::string hz = run({"hz", "hfv/clock", "--duration", "2"}, "hz");
+  EXPECT_NE(hz.find("final hfv/clock: rate "), std::string::npos) << hz;
+  std::printf("%s", hz.substr(hz.find("final")).c_str());
+
+  const std::string status = run({"status", "--count", "4", "--period-ms", "700", "--plain"}, "status");
+  EXPECT_NE(status.find("sim: tick "), std::string::npos) << status;
+  EXPECT_NE(status.find("  sim          "), std::string::npos) << status;
+  EXPECT_NE(status.find("pid " + pid), std::string::npos) << status;
+  sim.Signal(SIGTERM);
+  EXPECT_EQ(sim.Wait(10000ms), 0);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  ::testing::InitGoogleTest(&argc, argv);
+  for (int i = 1; i + 1 < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--domain") g_domain = std::atoi(argv[i + 1]);
+    if (a == "--sim") g_sim = argv[i + 1];
+    if (a == "--record") g_record = argv[i + 1];
+    if (a == "--replay") g_replay = argv[i + 1];
+    if (a == "--monitor") g_monitor = argv[i + 1];
+  }
+  if (g_sim.empty() || g_record.empty() || g_replay.empty() || g_monitor.empty()) {
+    std::fprintf(stderr, "usage: record_replay_test --domain N --sim PATH --record PATH --replay PATH --monitor PATH\n");
+    return 2;
+  }
+  return RUN_ALL_TESTS();
+}
