@@ -35,6 +35,26 @@ double ResponseOf(const Rgb& c, double k, double r, double g, double b) {
 
 }  // namespace
 
+double ClassOpponentGain(const BlobParams& p, int cls) {
+  const Rgb& c = p.colours[cls];
+  const double k_max = p.opponent_gain;
+  // Only the skin classes: their spheres rest on the skin, so the skin is what their rims mix with. The
+  // end-effector plate is seen over the shaft, the skin and the background alike and keeps opponent_gain (a lower
+  // k let the shaft's rim pass into its weight: 2 whole blobs of vision_test's 500 random poses were rejected).
+  if (!(p.skin_level > 0.0) || p.distractors.empty() || !IsSkinClass(static_cast<LandmarkClass>(cls + 1))) {
+    return k_max;
+  }
+  // f_skin(k) = M s_skin - k d_skin: the largest k in [1, opponent_gain] with f_skin >= -skin_level M min_shade.
+  const Rgb& d = p.distractors[0];
+  const double m = std::max({c.r, c.g, c.b});
+  const double f1 = ResponseOf(c, 1.0, d.r, d.g, d.b);
+  const double f0 = ResponseOf(c, 0.0, d.r, d.g, d.b);
+  const double d_skin = f0 - f1;  // the opponent term at k = 1
+  if (!(d_skin > 0.0)) return k_max;
+  const double k = (f0 + p.skin_level * m * p.min_shade) / d_skin;
+  return std::clamp(k, 1.0, k_max);
+}
+
 const char* LandmarkClassName(LandmarkClass c) {
   switch (c) {
     case LandmarkClass::kEndEffector: return "end_effector";
@@ -48,6 +68,7 @@ const char* LandmarkClassName(LandmarkClass c) {
 void ValidateBlobParams(const BlobParams& p) {
   if (!(p.min_shade > 0.0 && p.min_shade <= 1.0)) Reject("min_shade", p.min_shade, "in (0, 1]");
   if (!(p.opponent_gain >= 1.0 && p.opponent_gain <= 10.0)) Reject("opponent_gain", p.opponent_gain, "in [1, 10]");
+  if (!(p.skin_level >= 0.0 && p.skin_level <= 10.0)) Reject("skin_level", p.skin_level, "in [0, 10]");
   if (!(p.high_level > 0.0 && p.high_level <= 1.0)) Reject("high_level", p.high_level, "in (0, 1]");
   if (!(p.low_level > 0.0 && p.low_level < p.high_level * p.min_shade)) {
     Reject("low_level", p.low_level, "in (0, high_level * min_shade)");
@@ -78,7 +99,7 @@ void ValidateBlobParams(const BlobParams& p) {
     if (2 * mn >= m) Reject(name + " min channel", mn, "< half the max channel (a saturated colour)");
     const double t0 = p.low_level * m;
     auto check = [&](const Rgb& d, const std::string& what) {
-      const double f = ResponseOf(c, p.opponent_gain, d.r, d.g, d.b);
+      const double f = ResponseOf(c, ClassOpponentGain(p, i), d.r, d.g, d.b);
       if (f > 0.5 * t0) {
         Reject(name + " response to " + what + " (" + std::to_string(d.r) + "," + std::to_string(d.g) + "," +
                    std::to_string(d.b) + ")",
@@ -109,6 +130,7 @@ BlobDetector::BlobDetector(const BlobParams& params, const camera::Intrinsics& i
       cm.lo[ch] = hi ? 0.0f : 1.0f;
       cm.lo_pad[ch] = hi ? -kLarge : 0.0f;
     }
+    cm.k = static_cast<float>(ClassOpponentGain(params_, i));
     cm.t0 = static_cast<float>(params_.low_level * cm.m);
     cm.t1 = static_cast<float>(params_.high_level * params_.min_shade * cm.m);
     cm.inv_span = 1.0f / (cm.t1 - cm.t0);
@@ -168,7 +190,7 @@ inline float BlobDetector::ResponseF(const ClassModel& cm, float r, float g, flo
                             b * cm.inv_hi[2] + cm.hi_pad[2]});
   const float d = std::max({(r - s * cm.c[0]) * cm.lo[0] + cm.lo_pad[0], (g - s * cm.c[1]) * cm.lo[1] + cm.lo_pad[1],
                             (b - s * cm.c[2]) * cm.lo[2] + cm.lo_pad[2]});
-  return cm.m * s - static_cast<float>(params_.opponent_gain) * d;
+  return cm.m * s - cm.k * d;
 }
 
 double BlobDetector::Response(LandmarkClass cls, int r, int g, int b) const {

@@ -11,7 +11,7 @@
 // at the camera grazes the sphere).
 // - Classification: its "high" channels are those with C_ch >= M / 2, the others "low". For a pixel p the shade
 //   estimate is s = min over high channels of p_ch / C_ch and the class response is
-//       f(p) = M s - k max over low channels (p_ch - s C_ch),
+//       f(p) = M s - k max over low channels (p_ch - s C_ch),   (k per class, BlobParams::skin_level)
 //   positively homogeneous (a darker pixel of the same chromaticity scales f, never changes its sign): the class
 //   colour gives M s, the skin, the grey shaft, the dark background and the other classes give f <= 0 (checked
 //   for the configured colours at construction, against the distractor colours passed in). The screen and the
@@ -88,7 +88,13 @@ struct BlobParams {
   /// instrument, background (at most 4).
   std::vector<Rgb> distractors{Rgb{205, 150, 135}, Rgb{150, 150, 155}, Rgb{25, 20, 20}};
   double min_shade = 0.4;      ///< darkest shade of a lit landmark (the sim's ambient term), (0, 1]
-  double opponent_gain = 2.0;  ///< k of the class response, >= 1
+  double opponent_gain = 2.0;  ///< largest k of the class response, >= 1 (see skin_level)
+  /// Per skin class (idle, target, done; the end-effector class keeps opponent_gain), k is lowered (not below 1) until the skin's response (distractors[0], full shade) is no more
+  /// negative than -skin_level M min_shade, the response of the landmark's own darkest rim. The rim's weight
+  /// band then sits at a similar coverage for every colour: with k = 2 the green spots' skin response was -260
+  /// (yellow, red: about -90), so their rim weight only rose over coverage 0.82-0.94, a nearly binary and
+  /// biased mask (s_d of a green quartet erred by 0.9 px, of a yellow one 0.3 px). 0: k = opponent_gain.
+  double skin_level = 1.0;
   double low_level = 0.1;      ///< t0 / M: weight 0 below, in (0, high_level * min_shade)
   double high_level = 0.75;    ///< t1 / (min_shade M): weight 1 above, in (0, 1]
   double dead_zone = 0.08;     ///< coverage weights are shrunk towards 0 by this (see the colour rule)
@@ -107,6 +113,9 @@ struct BlobParams {
 /// Throws std::invalid_argument naming the field, its value and what was expected (also when a class colour does
 /// not reject a distractor or another class).
 void ValidateBlobParams(const BlobParams& p);
+
+/// The opponent gain k of class index `cls` (0..3): see BlobParams::skin_level.
+double ClassOpponentGain(const BlobParams& p, int cls);
 
 struct Blob {
   LandmarkClass cls = LandmarkClass::kNone;
@@ -161,6 +170,7 @@ class BlobDetector {
     float lo[3];      // 1 for low channels, 0 otherwise
     float lo_pad[3];  // 0 for low channels, -large otherwise
     float m;          // max channel
+    float k;          // opponent gain (ClassOpponentGain)
     float t0, t1, inv_span;
     std::array<Mixture, 4 + kNumClasses - 1> mix;
     int num_mix;

@@ -50,6 +50,10 @@ void ValidateExtractorParams(const ExtractorParams& p) {
     if (!c.allFinite()) Reject("corners_m", 0, "finite corners");
   }
   if (!(p.spot_gate_px >= 0.0)) Reject("spot_gate_px", p.spot_gate_px, ">= 0");
+  if (p.sd_average_frames < 1 || p.sd_average_frames > 100000) {
+    Reject("sd_average_frames", p.sd_average_frames, "1..100000 frames");
+  }
+  if (!(p.sd_reset_px > 0.0)) Reject("sd_reset_px", p.sd_reset_px, "> 0 px");
 }
 
 FeatureExtractor::FeatureExtractor(const ExtractorParams& params)
@@ -62,6 +66,7 @@ FeatureExtractor::FeatureExtractor(const ExtractorParams& params)
   geometric_.resize(n);
   spot_members_.resize(n);
   spot_member_count_.assign(n, 0);
+  means_.assign(n, SpotMean{});
   result_.spots.resize(n);
   for (size_t i = 0; i < n; ++i) {
     // The quartet's image centre: the mean of its four sphere images.
@@ -104,6 +109,7 @@ void FeatureExtractor::Reset() {
     result_.spots[i] = SpotResult{};
     result_.spots[i].spot_id = static_cast<int>(i);
   }
+  std::fill(means_.begin(), means_.end(), SpotMean{});
   result_.target_spot = -1;
 }
 
@@ -204,6 +210,27 @@ void FeatureExtractor::ProcessSpots(std::uint64_t tick) {
             FitQuartet(camera_, pts, params_.corners_m, params_.sphere_radius_m, &expected, params_.quartet);
         SpotResult candidate = out;
         if (fit.confident && SpotFromPose(fit.X_CQ, &candidate)) {
+          // Running mean with the earlier fits, unless this one disagrees (bumped): then it restarts the mean.
+          SpotMean& m = means_[i];
+          double disagreement = 0.0;
+          for (int c = 0; c < 4; ++c) {
+            disagreement = std::max(disagreement, (candidate.s_d_px - m.s_d_px).segment<2>(2 * c).norm());
+          }
+          if (m.n > 0 && disagreement > params_.sd_reset_px) {
+            m.n = 0;
+            ++candidate.restarts;
+          }
+          m.n = std::min(m.n + 1, params_.sd_average_frames);
+          const double a = 1.0 / m.n;
+          m.s_d_px += a * (candidate.s_d_px - m.s_d_px);
+          m.depth_m += a * (candidate.depth_m - m.depth_m);
+          m.normal_C += a * (candidate.normal_C - m.normal_C);
+          m.position_C_m += a * (candidate.position_C_m - m.position_C_m);
+          candidate.s_d_px = m.s_d_px;
+          candidate.depth_m = m.depth_m;
+          candidate.normal_C = m.normal_C.normalized();
+          candidate.position_C_m = m.position_C_m;
+          candidate.frames_averaged = m.n;
           candidate.valid = true;
           candidate.visible = true;
           candidate.latched = false;

@@ -24,6 +24,12 @@
 // quartet is seen and fits, s_d is recomputed each frame (visible, latched = false, latched_tick = this tick);
 // when it is covered or fails, the last good value is kept (visible = false, latched = true, latched_tick = the
 // frame it came from); a spot never seen is valid = false.
+// Averaging: the skin does not move, so while a quartet is seen its s_d (and depths, normal, position) is the
+// running mean of its single-frame fits (at most sd_average_frames of them, then an exponential mean with that
+// horizon), which averages the detection noise out of the PnP (a single frame's s_d errs by up to ~1 px, the lift
+// amplifying the normal's noise). A fit whose s_d differs from the mean by more than sd_reset_px at any point (the
+// skin or the quartet was bumped, or the layout changed) restarts the mean from that fit. Latched, the mean is
+// kept. SpotResult::frames_averaged says how many fits the value holds.
 //
 // Oracle (the seed's way, parity and tests): s and depths are the ground truth's (ellipse centres and landmark
 // centres of the same tick), from_oracle = true, and every s_d is computed from the configured scene geometry
@@ -61,6 +67,8 @@ struct ExtractorParams {
   DepthMode depth = DepthMode::kPnp;
   bool oracle = false;
   double spot_gate_px = 0.0;  ///< max distance [px] of a skin blob from a predicted skin sphere; 0: from the layout
+  int sd_average_frames = 30;  ///< horizon of the running mean of each spot's s_d [frames], 1: single frame
+  double sd_reset_px = 2.0;    ///< a fit this far [px] from the mean (any point) restarts it
 };
 
 /// Throws std::invalid_argument naming the field (also via ValidateBlobParams / ValidateQuartetParams).
@@ -98,7 +106,9 @@ struct SpotResult {
   bool latched = false;
   std::uint64_t latched_tick = 0;
   LandmarkClass colour = LandmarkClass::kNone;  ///< colour the quartet was last seen in
-  double residual_px = 0.0;                     ///< of the fit the value comes from
+  double residual_px = 0.0;                     ///< of the latest fit the value comes from
+  int frames_averaged = 0;                      ///< single-frame fits in the mean, <= sd_average_frames (0: none)
+  int restarts = 0;                             ///< times the mean was restarted by a disagreeing fit
 };
 
 struct FrameResult {
@@ -143,6 +153,14 @@ class FeatureExtractor {
   std::vector<SpotResult> geometric_;
   std::vector<std::array<int, 8>> spot_members_;  // blob indices per spot this frame
   std::vector<int> spot_member_count_;
+  struct SpotMean {
+    camera::Features s_d_px = camera::Features::Zero();
+    camera::Depths depth_m = camera::Depths::Zero();
+    frames::Vec3 normal_C = frames::Vec3::Zero();
+    frames::Vec3 position_C_m = frames::Vec3::Zero();
+    int n = 0;
+  };
+  std::vector<SpotMean> means_;
   double gate_px_ = 0.0;
   FrameResult result_;
 };

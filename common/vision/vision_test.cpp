@@ -155,6 +155,62 @@ TEST(Blobs, CentroidsWithDefaultNoise) {
   EXPECT_LT(st.max, 0.5);
 }
 
+// The skin quartets in each spot colour (idle yellow, target red, done green) at home, the tool not drawn (every
+// skin sphere seen): centroid error per colour against the analytic ellipse centres, split into each sphere's
+// bias (its mean error over the frames) and the frame-to-frame spread. s_d is a PnP of these centroids lifted
+// 5 mm, so a colour's bias shows in s_d however many frames are averaged.
+struct ColourStats {
+  CentroidStats all;
+  double max_bias = 0.0, mean_bias = 0.0;
+};
+ColourStats SkinCentroidsInColour(LandmarkClass cls, double noise, int frames) {
+  SceneRenderer sr(F().system, F().scene, noise, 0.7, 41);
+  BlobDetector det(F().params.blobs, F().params.intrinsics);
+  std::vector<Blob> blobs;
+  cv::Mat img;
+  SceneDraw draw;
+  draw.draw_tool = false;
+  draw.spot_colours.assign(F().scene.X_WS.size(), cls);
+  const render::Scene rs = sr.Build(draw);
+  std::vector<Eigen::Vector2d> bias(rs.num_spheres, Eigen::Vector2d::Zero());
+  ColourStats out;
+  for (int f = 0; f < frames; ++f) {
+    sr.Render(draw, f, &img);
+    det.Detect(img, &blobs);
+    for (int k = 0; k < rs.num_spheres; ++k) {
+      camera::SphereImage truth;
+      camera::ProjectSphere(sr.camera(), rs.spheres[k].centre_C_m, rs.spheres[k].radius_m, &truth);
+      const Blob* b = Nearest(blobs, cls, truth.centre_px);
+      EXPECT_NE(b, nullptr) << LandmarkClassName(cls) << " sphere " << k << " frame " << f;
+      if (b == nullptr) continue;
+      EXPECT_TRUE(b->complete) << LandmarkClassName(cls) << " sphere " << k << " frame " << f;
+      out.all.Add((b->centre_px - truth.centre_px).norm());
+      bias[k] += (b->centre_px - truth.centre_px) / frames;
+    }
+  }
+  for (const auto& b : bias) {
+    out.max_bias = std::max(out.max_bias, b.norm());
+    out.mean_bias += b.norm() / bias.size();
+  }
+  std::printf("[skin %-6s noise %.1f] %d centroids: error mean %.4f px, max %.4f px; per-sphere bias mean %.4f px, "
+              "max %.4f px\n", LandmarkClassName(cls), noise, out.all.n, out.all.Mean(), out.all.max, out.mean_bias,
+              out.max_bias);
+  return out;
+}
+
+TEST(Blobs, SkinCentroidsInEverySpotColour) {
+  for (const LandmarkClass cls : {LandmarkClass::kIdle, LandmarkClass::kTarget, LandmarkClass::kDone}) {
+    const ColourStats clean = SkinCentroidsInColour(cls, 0.0, 1);
+    const ColourStats noisy = SkinCentroidsInColour(cls, 2.5, 20);
+    // Measured (every colour): noise off max 0.10 px; noise on mean 0.056 px, max 0.12 px, per-sphere bias max
+    // 0.092 px. Green (done) had a bias up to 0.155 px before its opponent gain followed the skin (skin_level).
+    EXPECT_LT(clean.all.max, 0.12) << LandmarkClassName(cls);
+    EXPECT_LT(noisy.all.Mean(), 0.07) << LandmarkClassName(cls);
+    EXPECT_LT(noisy.all.max, 0.15) << LandmarkClassName(cls);
+    EXPECT_LT(noisy.max_bias, 0.11) << LandmarkClassName(cls);
+  }
+}
+
 TEST(Blobs, ClassResponsesRejectSkinShaftAndOtherColours) {
   const BlobDetector det(F().params.blobs, F().params.intrinsics);
   const Rgb skin{205, 150, 135}, grey{150, 150, 155};
@@ -276,31 +332,25 @@ TEST(Features, OrderingStableUnderRollAndPerspective) {
         const FeatureError e = Compare(r.features, sr.EeImage(X));
         EXPECT_TRUE(e.order_ok) << "roll " << roll << " tilt " << tilt_deg;
         max_s = std::max(max_s, e.max_px);
+        // The assignment margin of this frame: second best / best residual (the quartet fitted again from the
+        // published, ordered features).
+        std::array<Eigen::Vector2d, 4> pts;
+        const auto& k = F().params.intrinsics;
+        for (int i = 0; i < 4; ++i) pts[i] = r.features.s_px.segment<2>(2 * i) + Eigen::Vector2d(k.cx_px, k.cy_px);
+        const QuartetFit fit = FitQuartet(ex.camera(), pts, F().params.corners_m, F().params.sphere_radius_m,
+                                          nullptr, F().params.quartet);
+        min_ratio = std::min(min_ratio, fit.second_residual_px / std::max(fit.residual_px, 1e-3));
       }
     }
   }
-  // The assignment margin, on one frame per base: second best / best residual.
-  for (const Pose& base : bases) {
-    SceneDraw draw;
-    draw.X_CT = base;
-    draw.draw_shaft = false;
-    sr.Render(draw, 0, &img);
-    const FrameResult& r = ex.Process(img, 0, nullptr);
-    ASSERT_TRUE(r.features.pose_ok);
-    std::array<Eigen::Vector2d, 4> pts;
-    const auto& k = F().params.intrinsics;
-    for (int i = 0; i < 4; ++i) pts[i] = r.features.s_px.segment<2>(2 * i) + Eigen::Vector2d(k.cx_px, k.cy_px);
-    const QuartetFit fit = FitQuartet(ex.camera(), pts, F().params.corners_m, F().params.sphere_radius_m, nullptr,
-                                      F().params.quartet);
-    min_ratio = std::min(min_ratio, fit.second_residual_px / std::max(fit.residual_px, 1e-3));
-  }
   std::printf("roll over 360 deg x tilt {0, 20} deg x %zu bases: %d / %d frames with every landmark inside the "
               "image valid (%d more frames with one at the border, %d of them valid and right), feature error max %.4f "
-              "px; second-best / best assignment residual >= %.0f\n", bases.size(), valid, frames, outside,
+              "px; second-best / best assignment residual >= %.0f over the valid frames\n", bases.size(), valid, frames, outside,
               outside_valid, max_s, min_ratio);
   EXPECT_GT(frames, 200);
   EXPECT_EQ(valid, frames);
   EXPECT_LT(max_s, 0.5);
+  EXPECT_GE(min_ratio, F().params.quartet.min_ambiguity_ratio);
 }
 
 TEST(Features, HiddenOrOutOfImageLandmarkMakesFeaturesInvalid) {
@@ -385,47 +435,121 @@ TEST(Features, SceneToolPosesValidExactlyWhenEveryLandmarkIsVisible) {
   std::printf("%d of %d scene tool poses have every end-effector landmark fully visible\n", all_visible, n);
 }
 
-// s_d of every spot from the image (tool at home: every quartet seen) against the scene geometry.
+// s_d of every spot from the image (tool at home: every quartet seen) against the scene geometry: each frame's
+// single fit (an extractor with sd_average_frames = 1) and the running mean of the default extractor over the
+// same frames. The skin does not move, so the mean converges to the fit of the noise-free centroids.
 TEST(SpotTargets, DesiredFeaturesMatchSceneGeometry) {
   SceneRenderer sr(F().system, F().scene, 2.5, 0.7, 21);
   FeatureExtractor ex(F().params);
+  ExtractorParams p1 = F().params;
+  p1.sd_average_frames = 1;
+  FeatureExtractor single(p1);
   cv::Mat img;
   SceneDraw draw;
   draw.X_CT = sr.X_CT_home();
   const size_t n = F().scene.X_WS.size();
-  std::vector<double> max_err(n, 0.0), max_depth(n, 0.0), max_normal_deg(n, 0.0);
-  double max_geometric = 0.0;
-  const int frames = 20;
+  std::vector<double> max_err(n, 0.0), mean_err(n, 0.0), max_depth(n, 0.0), max_normal_deg(n, 0.0);
+  double max_geometric = 0.0, max_jump = 0.0;
+  const int frames = F().params.sd_average_frames;
+  const auto& k = F().params.intrinsics;
+  auto error = [&](size_t i, const camera::Features& s_d) {
+    const auto truth = sr.SpotTargetImage(i);
+    double e = 0.0;
+    for (int c = 0; c < 4; ++c) {
+      e = std::max(e, (s_d.segment<2>(2 * c) - Eigen::Vector2d(truth[c].x() - k.cx_px, truth[c].y() - k.cy_px)).norm());
+    }
+    return e;
+  };
   for (int f = 0; f < frames; ++f) {
     sr.Render(draw, f, &img);
+    const FrameResult& r1 = single.Process(img, 100 + f, nullptr);
     const FrameResult& r = ex.Process(img, 100 + f, nullptr);
     for (size_t i = 0; i < n; ++i) {
-      const SpotResult& s = r.spots[i];
+      const SpotResult& s = r1.spots[i];
       ASSERT_TRUE(s.valid && s.visible && !s.latched) << "spot " << i << " frame " << f;
+      ASSERT_TRUE(r.spots[i].valid && r.spots[i].visible && !r.spots[i].latched) << "spot " << i << " frame " << f;
       EXPECT_EQ(s.latched_tick, 100u + f);
+      EXPECT_EQ(r.spots[i].frames_averaged, f + 1);
+      EXPECT_EQ(r.spots[i].restarts, 0) << "spot " << i << " frame " << f;  // noise alone never restarts the mean
       std::array<double, 4> z;
       const auto truth = sr.SpotTargetImage(i, &z);
-      const auto& k = F().params.intrinsics;
       for (int c = 0; c < 4; ++c) {
         const Eigen::Vector2d t(truth[c].x() - k.cx_px, truth[c].y() - k.cy_px);
-        max_err[i] = std::max(max_err[i], (s.s_d_px.segment<2>(2 * c) - t).norm());
         max_depth[i] = std::max(max_depth[i], std::abs(s.depth_m(c) - z[c]));
         max_geometric = std::max(max_geometric, (ex.geometric_spot(i).s_d_px.segment<2>(2 * c) - t).norm());
+        max_jump = std::max(max_jump, (s.s_d_px - r.spots[i].s_d_px).segment<2>(2 * c).norm());
       }
+      max_err[i] = std::max(max_err[i], error(i, s.s_d_px));
+      mean_err[i] += error(i, s.s_d_px) / frames;
       const Vec3 n_true = -(sr.X_CW() * F().scene.X_WS[i]).linear().col(2);
       max_normal_deg[i] = std::max(max_normal_deg[i], std::acos(std::min(1.0, s.normal_C.dot(n_true))) * 180 / M_PI);
     }
   }
-  double worst = 0.0;
+  double worst = 0.0, worst_mean = 0.0;
   for (size_t i = 0; i < n; ++i) {
-    std::printf("spot %zu over %d noisy frames: s_d error max %.3f px, depth error max %.3f mm, normal error max "
-                "%.2f deg\n", i, frames, max_err[i], 1e3 * max_depth[i], max_normal_deg[i]);
+    const double averaged = error(i, ex.last().spots[i].s_d_px);
+    std::printf("spot %zu over %d noisy frames: single-frame s_d error max %.3f px (mean %.3f px), depth error max "
+                "%.3f mm, normal error max %.2f deg; the %d-frame mean's s_d error %.3f px\n", i, frames, max_err[i],
+                mean_err[i], 1e3 * max_depth[i], max_normal_deg[i], ex.last().spots[i].frames_averaged, averaged);
     worst = std::max(worst, max_err[i]);
+    worst_mean = std::max(worst_mean, averaged);
     EXPECT_LT(max_normal_deg[i], 6.0);
     EXPECT_LT(max_depth[i], 1e-3);
+    EXPECT_LT(averaged, mean_err[i]) << "spot " << i << ": the mean must beat a typical single frame";
   }
+  std::printf("largest distance of a single fit from the running mean %.3f px (restart threshold %.1f px)\n",
+              max_jump, F().params.sd_reset_px);
   EXPECT_LT(max_geometric, 1e-9);  // the oracle's s_d is the truth itself
-  EXPECT_LT(worst, 3.0);
+  // Measured: single frames up to 0.54 px, the 30-frame mean up to 0.34 px (the rest is the centroids' fixed
+  // bias, see Blobs.SkinCentroidsInEverySpotColour, amplified by the lift of the PnP's normal).
+  EXPECT_LT(worst, 0.6);
+  EXPECT_LT(worst_mean, 0.4);
+  EXPECT_LT(max_jump, 0.6 * F().params.sd_reset_px);  // noise stays well clear of the restart threshold
+}
+
+// A bumped quartet: spot 2's skin moved 0.6 mm along x_W after 10 frames. The first frame of the new place
+// restarts the mean (it disagrees by more than sd_reset_px), and the mean then converges on the new place.
+TEST(SpotTargets, BumpedQuartetRestartsTheMean) {
+  model::Scene bumped = F().scene;
+  bumped.X_WS[2].translation().x() += 0.0006;
+  SceneRenderer sr(F().system, F().scene, 2.5, 0.7, 43);
+  SceneRenderer sb(F().system, bumped, 2.5, 0.7, 44);
+  FeatureExtractor ex(F().params);
+  cv::Mat img;
+  SceneDraw draw;
+  draw.X_CT = sr.X_CT_home();
+  draw.draw_tool = false;
+  const auto& k = F().params.intrinsics;
+  auto error = [&](const SceneRenderer& r, const camera::Features& s_d) {
+    const auto truth = r.SpotTargetImage(2);
+    double e = 0.0;
+    for (int c = 0; c < 4; ++c) {
+      e = std::max(e, (s_d.segment<2>(2 * c) - Eigen::Vector2d(truth[c].x() - k.cx_px, truth[c].y() - k.cy_px)).norm());
+    }
+    return e;
+  };
+  for (int f = 0; f < 10; ++f) {
+    sr.Render(draw, f, &img);
+    ex.Process(img, f, nullptr);
+  }
+  const SpotResult before = ex.last().spots[2];
+  ASSERT_TRUE(before.visible);
+  EXPECT_EQ(before.frames_averaged, 10);
+  double first_err = 0.0;
+  for (int f = 10; f < 40; ++f) {
+    sb.Render(draw, f, &img);
+    const SpotResult& s = ex.Process(img, f, nullptr).spots[2];
+    ASSERT_TRUE(s.visible) << "frame " << f;
+    EXPECT_EQ(s.restarts, 1) << "frame " << f;
+    EXPECT_EQ(s.frames_averaged, f - 9) << "frame " << f;
+    if (f == 10) first_err = error(sb, s.s_d_px);
+  }
+  const double old_err = error(sb, before.s_d_px), final_err = error(sb, ex.last().spots[2].s_d_px);
+  std::printf("bumped 0.6 mm: the old mean is %.2f px off the new place; first frame after the bump %.3f px, after "
+              "30 frames %.3f px\n", old_err, first_err, final_err);
+  EXPECT_GT(old_err, 2.0 * F().params.sd_reset_px);
+  EXPECT_LT(first_err, 0.6);   // a single frame's bound (DesiredFeaturesMatchSceneGeometry)
+  EXPECT_LT(final_err, 0.35);  // measured 0.29 px
 }
 
 // The planar two-pose ambiguity: the chosen normal is the true one, the other IPPE pose is clearly off.
@@ -439,13 +563,22 @@ TEST(SpotTargets, TwoPoseAmbiguityResolvedBySkinSide) {
   sr.Render(draw, 0, &img);
   std::vector<Blob> blobs;
   det.Detect(img, &blobs);
+  const render::Scene rs = sr.Build(draw);
   for (size_t i = 0; i < F().scene.X_WS.size(); ++i) {
+    // The blobs of spot i's own spheres (by ground truth: neighbouring quartets interleave in the image, so a
+    // radius around the spot centre would take a neighbour's sphere), in the order of the corners.
     std::array<Eigen::Vector2d, 4> pts;
     int n = 0;
-    for (const Blob& b : blobs) {
-      if (IsSkinClass(b.cls) && (b.centre_px - ex.predicted_spot_centre_px(i)).norm() < 60 && n < 4) {
-        pts[n++] = b.centre_px;
-      }
+    for (int c = 0; c < 4; ++c) {
+      const render::Sphere& sphere = rs.spheres[4 * i + c];
+      camera::SphereImage truth;
+      ASSERT_EQ(camera::ProjectSphere(sr.camera(), sphere.centre_C_m, sphere.radius_m, &truth),
+                camera::SphereStatus::kOk);
+      const Blob* b = Nearest(blobs, LandmarkClass::kIdle, truth.centre_px);
+      ASSERT_NE(b, nullptr) << "spot " << i << " sphere " << c;
+      ASSERT_TRUE(b->complete) << "spot " << i << " sphere " << c;
+      pts[3 - c] = b->centre_px;  // reversed: the fit must find the order itself
+      ++n;
     }
     ASSERT_EQ(n, 4);
     const Pose X_CS = sr.X_CW() * F().scene.X_WS[i];
@@ -453,7 +586,9 @@ TEST(SpotTargets, TwoPoseAmbiguityResolvedBySkinSide) {
     // With the scene prior, and with the facing rule alone (lowest residual among facing poses).
     const QuartetFit with = FitQuartet(ex.camera(), pts, F().params.corners_m, F().params.sphere_radius_m, &z_true,
                                        F().params.quartet);
-    ASSERT_TRUE(with.confident);
+    EXPECT_TRUE(with.confident) << "spot " << i << ": residual " << with.residual_px << " px, second-best assignment "
+                                << with.second_residual_px << " px";
+    EXPECT_EQ(with.order, (std::array<int, 4>{{3, 2, 1, 0}})) << "spot " << i;
     const double chosen = std::acos(std::min(1.0, with.X_CQ.linear().col(2).dot(z_true))) * 180 / M_PI;
     const double other = std::acos(std::min(1.0, with.other_pose_normal_C.dot(z_true))) * 180 / M_PI;
     std::printf("spot %zu: chosen normal %.2f deg from the truth (residual %.3f px), the other IPPE pose %.1f deg "
@@ -463,6 +598,11 @@ TEST(SpotTargets, TwoPoseAmbiguityResolvedBySkinSide) {
   }
 }
 
+// Latching: spot 2 (the target) is seen at home, then the tool is at touchdown on it with a rod (8 mm radius,
+// lying 9 mm above the skin across the quartet, like a drape or the other instrument) over the quartet, which by
+// ground truth hides at least one of its spheres completely: the spot keeps the value of the last frame it was
+// seen in, says it is latched, and is still the target. With the new landmark corners the tool alone at touchdown
+// no longer covers the skin quartet (by design: it must not hide its own plate either), hence the explicit rod.
 TEST(SpotTargets, CoveredQuartetKeepsItsLatchedValue) {
   SceneRenderer sr(F().system, F().scene, 2.5, 0.7, 29);
   FeatureExtractor ex(F().params);
@@ -475,8 +615,33 @@ TEST(SpotTargets, CoveredQuartetKeepsItsLatchedValue) {
   const FrameResult first = ex.Process(img, 40, nullptr);
   ASSERT_TRUE(first.spots[2].valid && first.spots[2].visible);
   EXPECT_EQ(first.target_spot, 2);
+  // Touchdown on spot 2 with the rod over its quartet.
   draw.X_CT = sr.X_CT_touchdown(2);
-  sr.Render(draw, 1, &img);
+  render::Scene rs = sr.Build(draw);
+  const Pose X_CS = sr.X_CW() * F().scene.X_WS[2];
+  const Vec3 up_C = -X_CS.linear().col(2);                        // out of the skin
+  const Vec3 across_C = sr.X_CW().linear() * Vec3::UnitY();      // y_W, across the row of spots
+  const Vec3 mid_C = X_CS * Vec3(0.0, 0.00125, 0.0) + 0.009 * up_C;  // over the quartet's middle (x_W = y_P)
+  rs.cylinders[rs.num_cylinders++] =
+      render::Cylinder{mid_C - 0.016 * across_C, mid_C + 0.016 * across_C, 0.008, {150, 150, 155}};
+  double vis[4];
+  double min_vis = 1.0;
+  for (int c = 0; c < 4; ++c) {
+    vis[c] = sr.VisibleFraction(rs, 4 * 2 + c);
+    min_vis = std::min(min_vis, vis[c]);
+  }
+  std::printf("spot 2 under the rod: sphere visibility %.2f %.2f %.2f %.2f (ground truth)\n", vis[0], vis[1], vis[2],
+              vis[3]);
+  ASSERT_EQ(min_vis, 0.0) << "the rod must hide a sphere of the quartet completely";
+  render::Renderer renderer([&] {
+    render::RendererParams p;
+    p.intrinsics = F().params.intrinsics;
+    p.noise.noise_sigma_grey = 2.5;
+    p.noise.blur_sigma_px = 0.7;
+    p.noise.seed = 29;
+    return p;
+  }());
+  renderer.Render(rs, 1, &img);
   const FrameResult& r = ex.Process(img, 41, nullptr);
   EXPECT_TRUE(r.spots[2].valid);
   EXPECT_FALSE(r.spots[2].visible);
@@ -484,10 +649,16 @@ TEST(SpotTargets, CoveredQuartetKeepsItsLatchedValue) {
   EXPECT_EQ(r.spots[2].latched_tick, 40u);
   EXPECT_EQ(r.spots[2].s_d_px, first.spots[2].s_d_px);
   EXPECT_EQ(r.target_spot, 2);
+  // The other spots are still seen (the rod hides only spot 2).
+  for (size_t i : {0u, 4u}) EXPECT_TRUE(r.spots[i].visible) << "spot " << i;
   // A spot never seen is not valid.
   FeatureExtractor fresh(F().params);
-  sr.Render(draw, 2, &img);
   EXPECT_FALSE(fresh.Process(img, 42, nullptr).spots[2].valid);
+  // Without the rod the quartet is seen at touchdown (the tool does not cover it): visible again, not latched.
+  sr.Render(draw, 3, &img);
+  const FrameResult& again = ex.Process(img, 43, nullptr);
+  EXPECT_TRUE(again.spots[2].visible && !again.spots[2].latched);
+  EXPECT_EQ(again.spots[2].latched_tick, 43u);
 }
 
 TEST(Features, DepthModes) {

@@ -1,7 +1,8 @@
 // hfv-camera's extractor on the frames hfv-sim renders (services/sim/scene_view + common/render), with the
 // default noise: at home and at touchdown on every spot of the default scene, the end-effector features are
-// valid and within 0.5 px of the analytic truth, and each spot's s_d is within 0.6 px of the truth image of the
-// end-effector quartet with the tip on that spot (same told and true marker height).
+// valid and within 0.5 px of the analytic truth, and each spot's s_d (the running mean over 30 frames at home) is
+// close to the truth image of the end-effector quartet with the tip on that spot (same told and true marker
+// height); the bounds are set a little above the measured values, which are printed.
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -28,7 +29,15 @@ struct Fixture {
         view(hfv::sim::MakeSceneViewParameters(system, scene)),
         renderer(RendererParams()),
         extractor(hfv::vision::MakeExtractorParams(system, scene)),
+        single(SingleFrameParams()),
         chain(scene.psm) {}
+
+  // The same extractor without the running mean of s_d: each frame's own fit.
+  hfv::vision::ExtractorParams SingleFrameParams() const {
+    hfv::vision::ExtractorParams p = hfv::vision::MakeExtractorParams(system, scene);
+    p.sd_average_frames = 1;
+    return p;
+  }
 
   hfv::render::RendererParams RendererParams() const {
     hfv::render::RendererParams p;
@@ -50,6 +59,7 @@ struct Fixture {
     view.Compose(X_WL, X_WT, status, 8, &rs);
     renderer.Render(rs, frame, &image);
     *truth = view.EeLandmarks(X_WT);
+    single.Process(image, frame, nullptr);
     return extractor.Process(image, frame, nullptr);
   }
 
@@ -58,6 +68,7 @@ struct Fixture {
   hfv::sim::SceneView view;
   hfv::render::Renderer renderer;
   hfv::vision::FeatureExtractor extractor;
+  hfv::vision::FeatureExtractor single;  // sd_average_frames = 1
   hfv::kinematics::ChainData chain;
   cv::Mat image;
 };
@@ -78,32 +89,55 @@ std::array<std::uint32_t, 8> Statuses(int target) {
 
 class CameraOnSimFramesAt : public ::testing::TestWithParam<int> {};
 
+const char* StatusName(std::uint32_t s) { return s == 2u ? "done" : s == 1u ? "target" : "idle"; }
+
+// At home (every quartet seen) for kFrames consecutive frames, as the sim renders them (its noise seed, frame
+// index = tick): the features of every frame, each spot's s_d from the first frame alone and the running mean
+// of s_d after kFrames frames, against the end-effector quartet's truth image with the tip on that spot.
 TEST_P(CameraOnSimFramesAt, HomeFeaturesAndEverySpotsDesiredFeatures) {
+  constexpr int kFrames = 30;
   Fixture f;
   hfv::sim::EeLandmarkTruth truth;
   const auto status = Statuses(GetParam());
-  const auto& home = f.See(f.scene.q_home, 1, &truth, status.data());
-  if (std::getenv("HFV_SAVE_FRAMES") != nullptr) {
-    cv::Mat bgr;
-    cv::cvtColor(f.image, bgr, cv::COLOR_RGB2BGR);
-    cv::imwrite("/tmp/hfv_home.png", bgr);
+  const size_t n = f.scene.X_WS.size();
+  std::vector<double> first_err(n, 0.0), single_max(n, 0.0);
+  double e_home_max = 0.0;
+  for (int frame = 1; frame <= kFrames; ++frame) {
+    const auto& home = f.See(f.scene.q_home, frame, &truth, status.data());
+    if (frame == 1 && std::getenv("HFV_SAVE_FRAMES") != nullptr) {
+      cv::Mat bgr;
+      cv::cvtColor(f.image, bgr, cv::COLOR_RGB2BGR);
+      cv::imwrite("/tmp/hfv_home.png", bgr);
+    }
+    ASSERT_TRUE(home.features.valid) << "frame " << frame << ": points found " << home.features.points_found
+                                     << ", rejected " << home.features.points_rejected << ", residual "
+                                     << home.features.residual_px;
+    e_home_max = std::max(e_home_max, MaxError(home.features.s_px, truth));
+    ASSERT_EQ(home.spots.size(), n);
+    for (size_t i = 0; i < n; ++i) {
+      const auto& sp = f.single.last().spots[i];
+      ASSERT_TRUE(sp.valid && sp.visible) << "spot " << i << " frame " << frame << ": residual " << sp.residual_px;
+      ASSERT_TRUE(home.spots[i].visible) << "spot " << i << " frame " << frame;
+      // Truth: the end-effector quartet's image with the tip on the spot (tool frame = spot frame).
+      const double e = MaxError(sp.s_d_px, f.view.EeLandmarks(f.scene.X_WS[i]));
+      if (frame == 1) first_err[i] = e;
+      single_max[i] = std::max(single_max[i], e);
+    }
   }
-  ASSERT_TRUE(home.features.valid) << "points found " << home.features.points_found << ", rejected "
-                                   << home.features.points_rejected << ", residual " << home.features.residual_px;
-  const double e_home = MaxError(home.features.s_px, truth);
-  std::printf("[home] feature error max %.3f px, residual %.3f px, depth %.4f m (truth %.4f)\n", e_home,
-              home.features.residual_px, home.features.depth_m[0], truth.centres_C_m[0].z());
-  EXPECT_LT(e_home, 0.5);
-  ASSERT_EQ(home.spots.size(), f.scene.X_WS.size());
-  for (size_t i = 0; i < f.scene.X_WS.size(); ++i) {
-    const auto& sp = home.spots[i];
-    ASSERT_TRUE(sp.valid) << "spot " << i << ": visible " << sp.visible << ", residual " << sp.residual_px;
-    // Truth: the end-effector quartet's image with the tip on the spot (tool frame = spot frame).
-    const hfv::sim::EeLandmarkTruth at = f.view.EeLandmarks(f.scene.X_WS[i]);
-    const double e = MaxError(sp.s_d_px, at);
-    std::printf("[s_d] spot %zu: max error %.3f px\n", i, e);
-    // One noisy frame's PnP of the flat-looking skin quartet: measured 0.08-0.54 px (0.07 mm at 0.11 m).
-    EXPECT_LT(e, 0.6) << "spot " << i;
+  std::printf("[home] %d frames: feature error max %.3f px\n", kFrames, e_home_max);
+  EXPECT_LT(e_home_max, 0.5);
+  for (size_t i = 0; i < n; ++i) {
+    const auto& sp = f.extractor.last().spots[i];
+    EXPECT_EQ(sp.frames_averaged, kFrames) << "spot " << i;
+    EXPECT_EQ(sp.restarts, 0) << "spot " << i;
+    const double e = MaxError(sp.s_d_px, f.view.EeLandmarks(f.scene.X_WS[i]));
+    std::printf("[s_d] spot %zu (%s): first frame %.3f px, single frames max %.3f px, %d-frame mean %.3f px\n", i,
+                StatusName(status[i]), first_err[i], single_max[i], sp.frames_averaged, e);
+    // Measured over the 7 colourings: single frames up to 0.59 px, the 30-frame mean up to 0.48 px (spot 2, red;
+    // what remains is the centroids' fixed bias, which averaging cannot remove). Before the per-colour opponent
+    // gain (vision/blobs.hpp, skin_level) a green quartet's s_d erred by up to 1.06 px, 0.90 px averaged.
+    EXPECT_LT(single_max[i], 0.7) << "spot " << i;
+    EXPECT_LT(e, 0.55) << "spot " << i;
   }
 }
 
