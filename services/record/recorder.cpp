@@ -189,6 +189,32 @@ int RunRecord(const service::Startup& startup, const RecordOptions& options) {
     }
     batch.clear();
   };
+  // Lockstep: the sim waits for the services it is told to await (deploy/up adds "record") before tick 0, so
+  // report STARTING until the streams of the six services have matched writers here; nothing of tick 0 is lost.
+  if (startup.clock_mode == "lockstep") {
+    const std::vector<std::string> needed = {dds::topics::kClock,        dds::topics::kGroundTruth,
+                                             dds::topics::kMeasuredJs,   dds::topics::kFeatures,
+                                             dds::topics::kMeasuredCf,   dds::topics::kServoJp,
+                                             dds::topics::kControlStatus, dds::topics::kTaskState};
+    auto missing = [&] {
+      std::string m;
+      for (size_t i = 0; i < specs.size(); ++i) {
+        if (std::find(needed.begin(), needed.end(), specs[i]->topic) == needed.end()) continue;
+        if (taps[i]->MatchedWriters() < 1) m += (m.empty() ? "" : ", ") + specs[i]->topic;
+      }
+      return m;
+    };
+    const auto wait_start = std::chrono::steady_clock::now();
+    std::string m = missing();
+    while (!m.empty() && !service::StopRequested() &&
+           std::chrono::steady_clock::now() - wait_start < std::chrono::seconds(120)) {
+      heartbeat.Publish(0, SteadyNowNs(), msg::SERVICE_STARTING, msg::HOLD_STARTUP, 0, 0, 0, 0);
+      service::SleepUnlessStopped(std::chrono::milliseconds(100));
+      drain();
+      m = missing();
+    }
+    if (!m.empty()) std::fprintf(stderr, "hfv-record: starting without writers on: %s\n", m.c_str());
+  }
   while (!service::StopRequested()) {
     service::SleepUnlessStopped(std::chrono::milliseconds(5));
     drain();
