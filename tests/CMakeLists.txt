@@ -43,3 +43,11 @@ hfv_add_netns_test(record_replay_test 70 SOURCES integration/record_replay_test.
                    ARGS --sim $<TARGET_FILE:hfv-sim> --record $<TARGET_FILE:hfv-record>
                         --replay $<TARGET_FILE:hfv-replay> --monitor $<TARGET_FILE:hfv-monitor>)
 add_dependencies(record_replay_test hfv-sim hfv-record hfv-replay hfv-monitor)
+
+# Benchmarks over real DDS between processes (label bench: numbers only, not in the default run).
+add_executable(image_transport_bench bench/image_transport_bench.cpp)
+target_link_libraries(image_transport_bench PRIVATE hfv_dds)
+hfv_target_defaults(image_transport_bench)
+add_test(NAME image_transport_bench COMMAND ${HFV_NETNS} $<TARGET_FILE:image_transport_bench> --domain 90
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(image_transport_bench PROPERTIES LABELS bench TIMEOUT 120 RESOURCE_LOCK hfv_processes)
