@@ -41,9 +41,9 @@ Params ParamsFromConfig(const hfv::config::System& system) {
   }
   p.f_d_n = task.f_d_n();
   p.f_max_n = task.f_max_n();
-  if (!(p.f_d_n > 0) || !(p.f_max_n > p.f_d_n * (1 + p.sample_band_fraction))) {
+  if (!(p.f_d_n >= 0) || !(p.f_max_n > p.f_d_n * (1 + p.sample_band_fraction))) {
     throw std::invalid_argument("task.f_d_n = " + std::to_string(p.f_d_n) + ", task.f_max_n = " +
-                                std::to_string(p.f_max_n) + ": expected 0 < f_d and f_max above the dwell band");
+                                std::to_string(p.f_max_n) + ": expected 0 <= f_d and f_max above the dwell band");
   }
   p.dwell_s = task.dwell_s();
   p.servo_timeout_s = task.servo_timeout_s();
@@ -184,7 +184,10 @@ bool TaskMachine::ForceGuard(const StatusSample& s, int64_t t) {
 
 bool TaskMachine::DwellSample(const StatusSample& s, int64_t t) {
   const double f = s.force_n;
-  const bool ok = s.in_contact && std::abs(f - params_.f_d_n) <= params_.sample_band_fraction * params_.f_d_n &&
+  // f_d = 0 (the seed's parity profile): the seed's mode-1 exit, image converged, with no force criterion.
+  const bool force_task = params_.f_d_n > 0;
+  const bool ok = (!force_task || (s.in_contact && std::abs(f - params_.f_d_n) <=
+                                                       params_.sample_band_fraction * params_.f_d_n)) &&
                   s.servo_error_px <= params_.servo_error_threshold_px;
   if (!ok) {
     window_.Reset();
@@ -207,7 +210,7 @@ bool TaskMachine::DwellSample(const StatusSample& s, int64_t t) {
   if (length_s + 1e-9 < params_.dwell_s) return false;
   const double mean = window_.sum / window_.n;
   const double mean_abs_error = window_.abs_error_sum / window_.n;
-  if (mean_abs_error > params_.force_band_fraction * params_.f_d_n) {
+  if (force_task && mean_abs_error > params_.force_band_fraction * params_.f_d_n) {
     window_.Reset();
     return false;
   }
@@ -349,7 +352,9 @@ void TaskMachine::Step(const StepInput& in, StepOutput* out) {
       }
       case Stage::kServo:
         attempt_active_s_ += dt;
-        if (Answers(s, Mode::kServo) && s.in_contact) {
+        // With f_d = 0 (parity) there is no contact to wait for: the dwell starts once the image converged.
+        if (Answers(s, Mode::kServo) &&
+            (params_.f_d_n > 0 ? s.in_contact : s.servo_error_px <= params_.servo_error_threshold_px)) {
           if (!metrics_.has_time_to_contact_s()) metrics_.set_time_to_contact_s(attempt_active_s_);
           Enter(Stage::kDwell, t);
         } else if (attempt_active_s_ > params_.servo_timeout_s) {

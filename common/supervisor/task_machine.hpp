@@ -9,6 +9,8 @@
 // decided in Events(); the caller must make them durable before it publishes the output (Sequencer does):
 // the "stitching i" record reaches the disk before the jaw-close directive leaves the process.
 //
+// With f_d = 0 (the parity profile: the seed had no desired force) SERVO ends once the image converged and the dwell
+// judges only the servo error, the seed's mode-1 exit.
 // Spot attempt: SERVO until the status says in contact (time to contact), then CONTACT_DWELL: samples with
 // force within f_d (1 +- sample_band) and servo error under its threshold accumulate a window; a sample outside
 // restarts it; a window of dwell_s whose mean |f - f_d| is within force_band f_d passes. STITCH: jaw closed
