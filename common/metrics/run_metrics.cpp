@@ -30,7 +30,7 @@ report::SpotSummary SpotFigures(const RunInfo& info, const std::vector<TickSampl
   report::SpotSummary s;
   s.set_spot(static_cast<std::uint32_t>(spot));
   const double f_d = info.f_d_n;
-  const double bounce_f = info.bounds.bounce_force_fraction * f_d;
+  const double bounce_f = std::max(info.bounds.bounce_force_fraction * f_d, info.bounds.min_contact_force_n);
   const size_t n = samples.size();
   const size_t none = std::numeric_limits<size_t>::max();
   size_t first_named = none, first_servo = none, touchdown = none, done_at = none;

@@ -4,7 +4,7 @@
 //
 // Definitions (f: the sim's true normal force, 1 kHz; f_d: the desired force; spot i's ticks: those whose task
 // state names spot i as current):
-// - first contact: the first 1 kHz sample of spot i's SERVO/CONTACT_DWELL ticks with f >= 0.1 f_d;
+// - first contact: the first 1 kHz sample of spot i's SERVO/CONTACT_DWELL ticks with f >= max(0.1 f_d, 0.05 N);
 //   time_to_contact_s from the first SERVO tick of the spot to it; touchdown = the tick of first contact.
 // - dwell: the last task.dwell_s seconds of the last contiguous run of CONTACT_DWELL ticks of spot i (the window
 //   the supervisor judged before stitching; the whole run if it is shorter or dwell_window_s is 0);
@@ -51,6 +51,7 @@ struct Bounds {
   double mean_force_error_fraction = 0.05;
   double peak_force_fraction = 1.2;
   double bounce_force_fraction = 0.1;
+  double min_contact_force_n = 0.05;  ///< contact / bounce force never below this (f_d = 0 in the parity profile)
   int bounce_samples = 5;  ///< more than this many consecutive samples below the bounce force
   double servo_error_px = 0.5;
   double placement_mm = 0.5;

@@ -166,7 +166,10 @@ class Evaluator {
     info.f_d_n = startup_.config.task().f_d_n();
     info.f_max_n = startup_.config.task().f_max_n();
     info.dwell_window_s = startup_.config.task().dwell_s();
-    for (const auto& X_WS : scene_.X_WS) info.spot_centres_W.push_back(X_WS.translation());
+    const uint32_t visit = startup_.config.task().spots_to_visit();
+    for (size_t i = 0; i < scene_.X_WS.size() && (visit == 0 || i < visit); ++i) {
+      info.spot_centres_W.push_back(scene_.X_WS[i].translation());
+    }
     std::vector<hfv::metrics::TickSample> samples;
     const msg::TaskState* task = nullptr;
     auto task_it = tasks_.begin();
