@@ -16,6 +16,7 @@ constexpr std::uint32_t kPhaseServo = 3;
 constexpr std::uint32_t kPhaseDwell = 4;
 constexpr std::uint32_t kPhaseStitch = 5;
 constexpr std::uint32_t kPhaseRetract = 6;
+constexpr std::uint32_t kPhaseHold = 8;
 constexpr std::uint32_t kSpotDone = 2;
 
 constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
@@ -38,6 +39,7 @@ report::SpotSummary SpotFigures(const RunInfo& info, const std::vector<TickSampl
   double peak = 0.0;
   std::uint32_t ik_failures = 0, holds = 0, bounces = 0, attempts = 0;
   bool prev_hold = false, prev_servo = false;
+  std::uint32_t prev_phase = 0;
   int below = 0;
   bool contact_seen = false;
   // The last contiguous dwell.
@@ -56,12 +58,14 @@ report::SpotSummary SpotFigures(const RunInfo& info, const std::vector<TickSampl
     if (!mine) {
       prev_hold = false;
       prev_servo = false;
+      prev_phase = t.phase;
       continue;
     }
     if (first_named == none) first_named = k;
     const bool servo = t.phase == kPhaseServo;
-    if (servo && !prev_servo) attempts++;
+    if (servo && !prev_servo && prev_phase != kPhaseHold) attempts++;  // back from a hold: the same attempt
     prev_servo = servo;
+    prev_phase = t.phase;
     if (servo && first_servo == none) first_servo = k;
     if (t.ik_failure) ik_failures++;
     if (t.controller_holding && !prev_hold) holds++;

@@ -121,7 +121,10 @@ class Evaluator {
     return o;
   }
 
-  double LastSimTime() const { return truth_.empty() ? 0.0 : truth_.rbegin()->second.header().stamp_ns() * 1e-9; }
+  // Sim time of a tick: the sim advances exactly steps_per_tick physics steps per tick in both clock modes
+  // (header stamps are sim time only in lockstep; in realtime they are CLOCK_MONOTONIC).
+  double SimTime(uint64_t tick) const { return static_cast<double>(tick) * scene_.tick_s; }
+  double LastSimTime() const { return truth_.empty() ? 0.0 : SimTime(truth_.rbegin()->first); }
 
   void Drain() {
     msg::GroundTruth t;
@@ -143,7 +146,7 @@ class Evaluator {
   }
 
   void ReportProgress(const msg::TaskState& s) {
-    const double t = s.header().stamp_ns() * 1e-9;
+    const double t = SimTime(s.header().tick());
     for (uint32_t i = 0; i < std::min<uint32_t>(s.spot_count(), msg::kMaxSpots); ++i) {
       if (s.spots()[i] != last_status_[i]) {
         static const char* names[] = {"pending", "target", "done", "failed"};
@@ -178,7 +181,7 @@ class Evaluator {
       while (task_it != tasks_.end() && task_it->first <= tick) task = &(task_it++)->second;
       hfv::metrics::TickSample s;
       s.tick = tick;
-      s.sim_time_s = gt.header().stamp_ns() * 1e-9;
+      s.sim_time_s = SimTime(tick);
       s.step_s = startup_.config.sim().physics_step_s();
       if (task != nullptr) {
         s.phase = task->phase();
