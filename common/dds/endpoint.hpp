@@ -159,8 +159,55 @@ struct ReceiveInfo {
   int64_t source_timestamp_ns = 0;                 // DDS source timestamp
 };
 
+namespace detail {
+/// What every hfv reader's listener does besides taking data: matching (with a wait), deadline misses, lost
+/// samples, incompatible QoS and liveliness changes, all counted (and the QoS mismatch logged).
+class ReaderEvents : public eprosima::fastdds::dds::DataReaderListener {
+ public:
+  explicit ReaderEvents(std::string topic) : topic_name_(std::move(topic)) {}
+  bool WaitForMatched(int count, std::chrono::milliseconds timeout) {
+    return WaitMatched(match_mutex_, match_cv_, counters_.matched, count, timeout);
+  }
+  const EndpointCounters& counters() const { return counters_; }
+  const std::string& topic() const { return topic_name_; }
+
+ protected:
+  void on_subscription_matched(eprosima::fastdds::dds::DataReader*,
+                               const eprosima::fastdds::dds::SubscriptionMatchedStatus& status) override {
+    {
+      std::lock_guard<std::mutex> lock(match_mutex_);
+      counters_.matched = status.current_count;
+    }
+    match_cv_.notify_all();
+  }
+  void on_requested_deadline_missed(eprosima::fastdds::dds::DataReader*,
+                                    const eprosima::fastdds::dds::RequestedDeadlineMissedStatus&) override {
+    counters_.deadline_misses++;
+  }
+  void on_requested_incompatible_qos(eprosima::fastdds::dds::DataReader*,
+                                     const eprosima::fastdds::dds::RequestedIncompatibleQosStatus& status) override {
+    counters_.incompatible_qos++;
+    LogEvent(topic_name_, "reader: incompatible QoS requested (policy id " + std::to_string(status.last_policy_id) +
+                              ")");
+  }
+  void on_sample_lost(eprosima::fastdds::dds::DataReader*,
+                      const eprosima::fastdds::dds::SampleLostStatus& status) override {
+    counters_.lost_samples = status.total_count;
+  }
+  void on_liveliness_changed(eprosima::fastdds::dds::DataReader*,
+                             const eprosima::fastdds::dds::LivelinessChangedStatus& status) override {
+    if (status.not_alive_count_change > 0) counters_.liveliness_changes++;
+  }
+
+  std::string topic_name_;
+  EndpointCounters counters_;
+  std::mutex match_mutex_;
+  std::condition_variable match_cv_;
+};
+}  // namespace detail
+
 template <class PST>
-class Reader : private eprosima::fastdds::dds::DataReaderListener {
+class Reader : public detail::ReaderEvents {
  public:
   using Msg = typename PST::type;
   /// Optional check run on each sample in the listener (e.g. finiteness); false: counted as bad and dropped.
@@ -169,7 +216,7 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
   /// `fifo_capacity`: received samples kept for Pop() (oldest dropped and counted beyond it).
   Reader(Participant& participant, const std::string& topic, const std::string& qos_profile,
          size_t fifo_capacity = 64, Validator validator = nullptr)
-      : participant_(participant), topic_name_(topic), capacity_(fifo_capacity), validator_(std::move(validator)) {
+      : ReaderEvents(topic), participant_(participant), capacity_(fifo_capacity), validator_(std::move(validator)) {
     auto* t = participant.GetGuardedTopic<PST>(topic);
     type_failures_ = &participant.DeserializeFailures(PST().getName());
     reader_ = participant.subscriber()->create_datareader_with_profile(t, qos_profile, this);
@@ -250,16 +297,11 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
     cv_.notify_all();
   }
 
-  bool WaitForMatched(int count, std::chrono::milliseconds timeout) {
-    return detail::WaitMatched(match_mutex_, match_cv_, counters_.matched, count, timeout);
-  }
 
-  const EndpointCounters& counters() const { return counters_; }
   /// Samples dropped as bad: rejected by the validator, plus the malformed payloads of this type that this
   /// participant failed to deserialise (counted per type, across its readers).
   uint64_t BadSamples() const { return counters_.bad_samples.load() + type_failures_->load(); }
   eprosima::fastdds::dds::DataReader* get() const { return reader_; }
-  const std::string& topic() const { return topic_name_; }
 
  private:
   void on_data_available(eprosima::fastdds::dds::DataReader* reader) override {
@@ -292,35 +334,8 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
       cv_.notify_all();
     }
   }
-  void on_subscription_matched(eprosima::fastdds::dds::DataReader*,
-                               const eprosima::fastdds::dds::SubscriptionMatchedStatus& status) override {
-    {
-      std::lock_guard<std::mutex> lock(match_mutex_);
-      counters_.matched = status.current_count;
-    }
-    match_cv_.notify_all();
-  }
-  void on_requested_deadline_missed(eprosima::fastdds::dds::DataReader*,
-                                    const eprosima::fastdds::dds::RequestedDeadlineMissedStatus&) override {
-    counters_.deadline_misses++;
-  }
-  void on_requested_incompatible_qos(eprosima::fastdds::dds::DataReader*,
-                                     const eprosima::fastdds::dds::RequestedIncompatibleQosStatus& status) override {
-    counters_.incompatible_qos++;
-    detail::LogEvent(topic_name_, "reader: incompatible QoS requested (policy id " +
-                                      std::to_string(status.last_policy_id) + ")");
-  }
-  void on_sample_lost(eprosima::fastdds::dds::DataReader*,
-                      const eprosima::fastdds::dds::SampleLostStatus& status) override {
-    counters_.lost_samples = status.total_count;
-  }
-  void on_liveliness_changed(eprosima::fastdds::dds::DataReader*,
-                             const eprosima::fastdds::dds::LivelinessChangedStatus& status) override {
-    if (status.not_alive_count_change > 0) counters_.liveliness_changes++;
-  }
 
   Participant& participant_;
-  std::string topic_name_;
   size_t capacity_;
   Validator validator_;
   const std::atomic<uint64_t>* type_failures_ = nullptr;
@@ -332,9 +347,6 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
   ReceiveInfo latest_info_;
   std::deque<std::pair<Msg, ReceiveInfo>> fifo_;
   bool interrupted_ = false;
-  EndpointCounters counters_;
-  std::mutex match_mutex_;
-  std::condition_variable match_cv_;
 };
 
 /// A reader for large plain types (CameraImage) that never copies a sample: the listener takes samples as
@@ -343,7 +355,7 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
 /// not keep a reference to the sample after it returns, and should be short (it holds the listener thread).
 /// Counters and bad-sample accounting as for Reader.
 template <class PST>
-class LoanReader : private eprosima::fastdds::dds::DataReaderListener {
+class LoanReader : public detail::ReaderEvents {
  public:
   using Msg = typename PST::type;
   using Handler = std::function<void(const Msg&, const ReceiveInfo&)>;
@@ -351,7 +363,7 @@ class LoanReader : private eprosima::fastdds::dds::DataReaderListener {
 
   LoanReader(Participant& participant, const std::string& topic, const std::string& qos_profile, Handler handler,
              Validator validator = nullptr)
-      : participant_(participant), topic_name_(topic), handler_(std::move(handler)), validator_(std::move(validator)) {
+      : ReaderEvents(topic), participant_(participant), handler_(std::move(handler)), validator_(std::move(validator)) {
     auto* t = participant.GetGuardedTopic<PST>(topic);
     type_failures_ = &participant.DeserializeFailures(PST().getName());
     reader_ = participant.subscriber()->create_datareader_with_profile(t, qos_profile, this);
@@ -368,10 +380,6 @@ class LoanReader : private eprosima::fastdds::dds::DataReaderListener {
   LoanReader(const LoanReader&) = delete;
   LoanReader& operator=(const LoanReader&) = delete;
 
-  bool WaitForMatched(int count, std::chrono::milliseconds timeout) {
-    return detail::WaitMatched(match_mutex_, match_cv_, counters_.matched, count, timeout);
-  }
-  const EndpointCounters& counters() const { return counters_; }
   uint64_t BadSamples() const { return counters_.bad_samples.load() + type_failures_->load(); }
   eprosima::fastdds::dds::DataReader* get() const { return reader_; }
 
@@ -399,32 +407,12 @@ class LoanReader : private eprosima::fastdds::dds::DataReaderListener {
       reader->return_loan(data, infos);
     }
   }
-  void on_subscription_matched(eprosima::fastdds::dds::DataReader*,
-                               const eprosima::fastdds::dds::SubscriptionMatchedStatus& status) override {
-    {
-      std::lock_guard<std::mutex> lock(match_mutex_);
-      counters_.matched = status.current_count;
-    }
-    match_cv_.notify_all();
-  }
-  void on_requested_deadline_missed(eprosima::fastdds::dds::DataReader*,
-                                    const eprosima::fastdds::dds::RequestedDeadlineMissedStatus&) override {
-    counters_.deadline_misses++;
-  }
-  void on_sample_lost(eprosima::fastdds::dds::DataReader*,
-                      const eprosima::fastdds::dds::SampleLostStatus& status) override {
-    counters_.lost_samples = status.total_count;
-  }
 
   Participant& participant_;
-  std::string topic_name_;
   Handler handler_;
   Validator validator_;
   const std::atomic<uint64_t>* type_failures_ = nullptr;
   eprosima::fastdds::dds::DataReader* reader_ = nullptr;
-  EndpointCounters counters_;
-  std::mutex match_mutex_;
-  std::condition_variable match_cv_;
 };
 
 }  // namespace hfv::dds

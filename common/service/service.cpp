@@ -108,6 +108,15 @@ Startup Resolve(const CommonOptions& options) {
   return s;
 }
 
+dds::ParticipantOptions ParticipantOptionsFor(const Startup& startup, const std::string& default_name) {
+  dds::ParticipantOptions o;
+  o.domain_id = startup.domain_id;
+  o.profiles_file = startup.profiles_file;
+  o.clock_mode = startup.clock_mode;
+  o.name = startup.options.instance_name.empty() ? default_name : startup.options.instance_name;
+  return o;
+}
+
 void InstallStopHandlers() {
   struct sigaction sa {};
   sa.sa_handler = OnSignal;

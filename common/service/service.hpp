@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "dds/participant.hpp"
 #include "hfv/config/system.pb.h"
 
 namespace hfv::service {
@@ -61,6 +62,10 @@ struct Startup {
 /// Loads and validates the config and applies the flags. Throws hfv::config::ConfigError (bad config) or
 /// std::invalid_argument (bad flag value).
 Startup Resolve(const CommonOptions& options);
+
+/// The participant options of a service: domain, profiles file and clock mode as resolved, and its name in
+/// discovery (--name, else `default_name`, e.g. "hfv-sim").
+dds::ParticipantOptions ParticipantOptionsFor(const Startup& startup, const std::string& default_name);
 
 /// SIGINT / SIGTERM set a process-wide stop flag (installed once; async-signal-safe).
 void InstallStopHandlers();

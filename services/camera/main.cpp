@@ -60,7 +60,7 @@ class CameraNode {
         extractor_(params_),
         needs_truth_(params_.oracle || params_.depth == hfv::vision::DepthMode::kTruth),
         wall_timeout_(static_cast<int64_t>(1000.0 * startup.config.sim().lockstep_wall_timeout_s())),
-        participant_(Options(startup)),
+        participant_(hfv::service::ParticipantOptionsFor(startup, "hfv-camera")),
         heartbeat_(participant_, "camera"),
         features_writer_(participant_, topics::kFeatures, participant_.Profile(QosClass::kSensor)),
         spots_writer_(participant_, topics::kSpotTargets, participant_.Profile(QosClass::kState)),
@@ -86,15 +86,6 @@ class CameraNode {
   }
 
  private:
-  static hfv::dds::ParticipantOptions Options(const hfv::service::Startup& s) {
-    hfv::dds::ParticipantOptions o;
-    o.domain_id = s.domain_id;
-    o.profiles_file = s.profiles_file;
-    o.clock_mode = s.clock_mode;
-    o.name = s.options.instance_name.empty() ? "hfv-camera" : s.options.instance_name;
-    return o;
-  }
-
   void PublishHeartbeat() {
     heartbeat_.Publish(last_tick_.load(), 0, ready_ ? msg::SERVICE_ACTIVE : msg::SERVICE_STARTING, msg::HOLD_NONE,
                        frames_.load(), image_reader_.BadSamples() + truth_reader_.BadSamples() + bad_images_.load(),

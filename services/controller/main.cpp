@@ -73,7 +73,7 @@ class ControllerNode {
         hybrid_(scene_.hybrid, scene_.intrinsics),
         home_(scene_.home),
         chain_(scene_.psm),
-        participant_(Options(startup)),
+        participant_(hfv::service::ParticipantOptionsFor(startup, "hfv-controller")),
         heartbeat_(participant_, "controller"),
         target_writer_(participant_, topics::kServoCp, participant_.Profile(QosClass::kCommand)),
         status_writer_(participant_, topics::kControlStatus, participant_.Profile(QosClass::kStatus)),
@@ -129,15 +129,6 @@ class ControllerNode {
     bool have_features = false, have_spots = false, have_wrench = false, have_directive = false;
     uint32_t stale_reason = msg::HOLD_NONE;
   };
-
-  static hfv::dds::ParticipantOptions Options(const hfv::service::Startup& s) {
-    hfv::dds::ParticipantOptions o;
-    o.domain_id = s.domain_id;
-    o.profiles_file = s.profiles_file;
-    o.clock_mode = s.clock_mode;
-    o.name = s.options.instance_name.empty() ? "hfv-controller" : s.options.instance_name;
-    return o;
-  }
 
   template <class In, class Msg>
   TickWait Await(In& in, uint64_t n, std::chrono::milliseconds timeout, Msg& out) {

@@ -54,7 +54,7 @@ class Evaluator {
         out_dir_(std::move(out_dir)),
         max_sim_time_s_(max_sim_time_s),
         scenario_(std::move(scenario)),
-        participant_(Options(startup)),
+        participant_(hfv::service::ParticipantOptionsFor(startup, "hfv-evaluate")),
         heartbeat_(participant_, "evaluate"),
         truth_reader_(participant_, topics::kGroundTruth, participant_.Profile(QosClass::kStatus), 1 << 15),
         task_reader_(participant_, topics::kTaskState, participant_.Profile(QosClass::kState), 4096),
@@ -112,15 +112,6 @@ class Evaluator {
   }
 
  private:
-  static hfv::dds::ParticipantOptions Options(const hfv::service::Startup& s) {
-    hfv::dds::ParticipantOptions o;
-    o.domain_id = s.domain_id;
-    o.profiles_file = s.profiles_file;
-    o.clock_mode = s.clock_mode;
-    o.name = s.options.instance_name.empty() ? "hfv-evaluate" : s.options.instance_name;
-    return o;
-  }
-
   // Sim time of a tick: the sim advances exactly steps_per_tick physics steps per tick in both clock modes
   // (header stamps are sim time only in lockstep; in realtime they are CLOCK_MONOTONIC).
   double SimTime(uint64_t tick) const { return static_cast<double>(tick) * scene_.tick_s; }

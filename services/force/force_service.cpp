@@ -90,12 +90,7 @@ ForceService::ForceService(const hfv::service::Startup& startup)
       chain_(params_),
       state_(msg::SERVICE_STARTING),
       hold_reason_(msg::HOLD_STARTUP) {
-  hfv::dds::ParticipantOptions o;
-  o.domain_id = startup.domain_id;
-  o.profiles_file = startup.profiles_file;
-  o.name = startup.options.instance_name;
-  o.clock_mode = startup.clock_mode;
-  participant_ = std::make_unique<hfv::dds::Participant>(o);
+  participant_ = std::make_unique<hfv::dds::Participant>(hfv::service::ParticipantOptionsFor(startup, "hfv-force"));
   auto& p = *participant_;
   raw_reader_ = std::make_unique<hfv::dds::Reader<msg::RawWrenchPubSubType>>(
       p, hfv::dds::topics::kRawWrench, p.Profile(hfv::dds::QosClass::kSensor), 64, ValidRaw);

@@ -64,7 +64,7 @@ class IkNode {
         lockstep_(startup.clock_mode == "lockstep"),
         scene_(startup.config),
         workspace_(scene_.psm),
-        participant_(Options(startup)),
+        participant_(hfv::service::ParticipantOptionsFor(startup, "hfv-ik")),
         heartbeat_(participant_, "ik"),
         command_writer_(participant_, topics::kServoJp, participant_.Profile(QosClass::kCommand)),
         status_writer_(participant_, topics::kIkStatus, participant_.Profile(QosClass::kStatus)),
@@ -101,15 +101,6 @@ class IkNode {
   }
 
  private:
-  static hfv::dds::ParticipantOptions Options(const hfv::service::Startup& s) {
-    hfv::dds::ParticipantOptions o;
-    o.domain_id = s.domain_id;
-    o.profiles_file = s.profiles_file;
-    o.clock_mode = s.clock_mode;
-    o.name = s.options.instance_name.empty() ? "hfv-ik" : s.options.instance_name;
-    return o;
-  }
-
   void RunLockstep() {
     const auto timeout = std::chrono::milliseconds(
         static_cast<int64_t>(1000.0 * startup_.config.sim().lockstep_wall_timeout_s()));

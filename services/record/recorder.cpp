@@ -85,11 +85,7 @@ RecordOptions ParseRecordOptions(const std::vector<std::string>& extra) {
 }
 
 int RunRecord(const service::Startup& startup, const RecordOptions& options) {
-  dds::ParticipantOptions po;
-  po.domain_id = startup.domain_id;
-  po.profiles_file = startup.profiles_file;
-  po.clock_mode = startup.clock_mode;
-  po.name = startup.options.instance_name.empty() ? "hfv-record" : startup.options.instance_name;
+  const dds::ParticipantOptions po = service::ParticipantOptionsFor(startup, "hfv-record");
 
   // Topics to record.
   std::vector<const TopicSpec*> specs;

@@ -93,7 +93,7 @@ class SimNode {
         world_(scene_.psm, MakeWorldParameters(startup, scene_)),
         view_(MakeSceneViewParameters(startup.config, scene_)),
         renderer_(MakeRendererParams(startup.config, scene_)),
-        participant_(MakeParticipantOptions(startup)),
+        participant_(service::ParticipantOptionsFor(startup, "hfv-sim")),
         heartbeat_(participant_, "sim"),
         clock_writer_(participant_, topics::kClock, participant_.Profile(QosClass::kStatus)),
         js_writer_(participant_, topics::kMeasuredJs, participant_.Profile(QosClass::kSensor)),
@@ -142,15 +142,6 @@ class SimNode {
   }
 
  private:
-  static dds::ParticipantOptions MakeParticipantOptions(const service::Startup& s) {
-    dds::ParticipantOptions o;
-    o.domain_id = s.domain_id;
-    o.profiles_file = s.profiles_file;
-    o.clock_mode = s.clock_mode;
-    o.name = s.options.instance_name.empty() ? "hfv-sim" : s.options.instance_name;
-    return o;
-  }
-
   int64_t StampNs() const {
     return lockstep_ ? static_cast<int64_t>(std::llround(world_.Time_s() * 1e9)) : SteadyNowNs();
   }

@@ -77,12 +77,7 @@ Supervisor::Supervisor(const hfv::service::Startup& startup, Options options)
   }
   Log(s.str());
 
-  hfv::dds::ParticipantOptions po;
-  po.domain_id = startup.domain_id;
-  po.profiles_file = startup.profiles_file;
-  po.name = startup.options.instance_name;
-  po.clock_mode = startup.clock_mode;
-  participant_ = std::make_unique<hfv::dds::Participant>(po);
+  participant_ = std::make_unique<hfv::dds::Participant>(hfv::service::ParticipantOptionsFor(startup, "hfv-supervisor"));
   auto& p = *participant_;
   namespace t = hfv::dds::topics;
   clock_ = std::make_unique<hfv::dds::Reader<msg::ClockPubSubType>>(p, t::kClock, p.Profile(QosClass::kStatus), 256);

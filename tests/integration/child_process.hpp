@@ -8,11 +8,21 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <fstream>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
 namespace hfv::testing {
+
+/// The whole content of a file ("" if it cannot be read): logs of the processes a test started.
+inline std::string ReadFile(const std::string& path) {
+  std::ifstream f(path);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
 
 class ChildProcess {
  public:

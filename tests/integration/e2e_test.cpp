@@ -36,17 +36,11 @@ namespace msg = hfv::msg;
 namespace topics = hfv::dds::topics;
 using hfv::dds::QosClass;
 using hfv::testing::ChildProcess;
+using hfv::testing::ReadFile;
 using namespace std::chrono_literals;
 
 int g_domain = 80;
 std::string g_bin;
-
-std::string Slurp(const std::string& path) {
-  std::ifstream f(path);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
 
 struct Recording {
   std::map<uint64_t, msg::GroundTruth> truth;
@@ -72,7 +66,7 @@ Recording RunScenario(const std::string& name, const std::string& overlay, doubl
     ChildProcess merge({g_bin + "/config_tool/hfv-config", "merge", "--base", "configs/default.pbtxt", "--overlay",
                         overlay_path, "--out", config},
                        dir + "/merge.log");
-    EXPECT_EQ(merge.Wait(20000ms), 0) << Slurp(dir + "/merge.log");
+    EXPECT_EQ(merge.Wait(20000ms), 0) << ReadFile(dir + "/merge.log");
   }
   const hfv::config::System system = hfv::config::LoadSystemConfig(config);
 

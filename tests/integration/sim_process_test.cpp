@@ -35,17 +35,11 @@ namespace msg = hfv::msg;
 namespace topics = hfv::dds::topics;
 using hfv::dds::QosClass;
 using hfv::testing::ChildProcess;
+using hfv::testing::ReadFile;
 using namespace std::chrono_literals;
 
 int g_domain = 50;
 std::string g_sim;
-
-std::string ReadFile(const std::string& path) {
-  std::ifstream f(path);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
 
 /// configs/default.pbtxt with `from` replaced by `to` (each must occur), written to a temporary file.
 std::string ConfigWith(const std::vector<std::pair<std::string, std::string>>& edits, const std::string& name) {
