@@ -51,6 +51,7 @@ struct Recording {
   bool done = false;
   uint64_t done_tick = 0;
   std::string log_dir;
+  double wall_s = 0.0;  ///< from the first recorded tick to the end of the run
 };
 
 /// Runs one scenario: `overlay` (text format, may be empty) over configs/default.pbtxt; returns what was recorded
@@ -99,6 +100,7 @@ Recording RunScenario(const std::string& name, const std::string& overlay, doubl
   procs.push_back(std::make_unique<ChildProcess>(sup, dir + "/supervisor.log"));
 
   const auto start = std::chrono::steady_clock::now();
+  auto first_tick_wall = start;
   bool ready = false;
   double sim_s = 0.0;
   while (std::chrono::steady_clock::now() - start < 600s) {
@@ -131,6 +133,7 @@ Recording RunScenario(const std::string& name, const std::string& overlay, doubl
         rec.done_tick = t.header().tick();
       }
     }
+    if (rec.truth.empty()) first_tick_wall = std::chrono::steady_clock::now();
     if (rec.done && !rec.truth.empty() && rec.truth.rbegin()->first >= rec.done_tick) break;
     if (sim_s > max_sim_s) break;
     bool crashed = false;
@@ -141,6 +144,7 @@ Recording RunScenario(const std::string& name, const std::string& overlay, doubl
     }
     std::this_thread::sleep_for(20ms);
   }
+  rec.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - first_tick_wall).count();
   for (auto& proc : procs) EXPECT_EQ(proc->Kill(), 0) << name << ": a service did not stop cleanly (logs in " << dir << ")";
   return rec;
 }
@@ -187,7 +191,9 @@ hfv::report::RunSummary Judge(const std::string& name, const Recording& rec) {
   info.dwell_window_s = system.task().dwell_s();
   const uint32_t visit = system.task().spots_to_visit() == 0 ? scene.X_WS.size() : system.task().spots_to_visit();
   for (uint32_t i = 0; i < visit; ++i) info.spot_centres_W.push_back(scene.X_WS[i].translation());
-  const hfv::report::RunSummary r = hfv::metrics::ComputeSummary(info, Samples(rec, system));
+  hfv::report::RunSummary r = hfv::metrics::ComputeSummary(info, Samples(rec, system));
+  r.set_wall_time_s(rec.wall_s);
+  r.set_real_time_factor(rec.wall_s > 0.0 ? r.sim_time_s() / rec.wall_s : 0.0);
   std::printf("[%s] %llu ticks, %llu features (%llu valid)\n%s", name.c_str(),
               static_cast<unsigned long long>(rec.truth.size()), static_cast<unsigned long long>(rec.features),
               static_cast<unsigned long long>(rec.features_valid), hfv::metrics::FormatTable(r).c_str());
