@@ -1,5 +1,6 @@
 #include "supervisor.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <iomanip>
 #include <iostream>
@@ -225,12 +226,24 @@ int Supervisor::RunLockstep() {
   PublishHeartbeat(0, MonotonicNs(), true);
   const auto wall_timeout =
       std::chrono::milliseconds(static_cast<int64_t>(startup_.config.sim().lockstep_wall_timeout_s() * 1000));
+  // One tick period of wall time: how long the sim itself waits per tick once it has timed out.
+  const auto tick_period = std::chrono::milliseconds(std::max<int64_t>(
+      1, std::llround(startup_.config.sim().steps_per_tick() * startup_.config.sim().physics_step_s() * 1000)));
   bool first = true;
+  // After a missing status the sim advances at wall pace (one tick per tick period, MISSION §5). Waiting the full
+  // wall timeout for every tick would leave the supervisor further behind the clock with each tick, and a
+  // restarted controller waiting for a directive of the current tick would never get one: so, once behind, run
+  // on the newest clock tick and wait one tick period, like the sim, until a status of the right tick arrives.
+  bool behind = false;
   while (!hfv::service::StopRequested()) {
     msg::Clock clock;
     if (!clock_->PopWait(clock, 100ms)) {
       PublishHeartbeat(ticks_, MonotonicNs(), false);
       continue;
+    }
+    if (behind) {
+      msg::Clock newer;
+      while (clock_->Pop(newer)) clock = newer;
     }
     const uint64_t n = clock.header().tick();
     sup::StepInput in;
@@ -239,12 +252,17 @@ int Supervisor::RunLockstep() {
     if (!first && n > 0) {
       msg::ControlStatus st;
       const bool got = status_->PopUntil(st, [&](const msg::ControlStatus& m) { return m.header().tick() >= n - 1; },
-                                         wall_timeout);
+                                         behind ? tick_period : wall_timeout);
       if (got && st.header().tick() == n - 1) {
         in.status = ToSample(st);
+        if (behind) Log("control status of tick " + std::to_string(n - 1) + " arrived: back in step");
+        behind = false;
       } else {
         ++status_timeouts_;
-        if (!got) Log("no control status for tick " + std::to_string(n - 1) + " within the wall timeout: HOLD");
+        if (!got && !behind) {
+          Log("no control status for tick " + std::to_string(n - 1) + " within the wall timeout: HOLD");
+        }
+        behind = true;
       }
     }
     first = false;
