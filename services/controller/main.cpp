@@ -140,9 +140,13 @@ class ControllerNode {
   }
 
   template <class In, class Msg>
-  TickWait Await(In& in, uint64_t n, std::chrono::milliseconds timeout, Msg& out) {
+  TickWait Await(In& in, uint64_t n, std::chrono::milliseconds timeout, Msg& out, const char* what) {
     const TickWait w = in.WaitFor(n, timeout, out);
     if (w == TickWait::kAhead || w == TickWait::kTimeout) abandoned_++;
+    if (w == TickWait::kTimeout) {
+      std::fprintf(stderr, "hfv-controller: tick %llu abandoned: no %s of that tick within the wall timeout\n",
+                   static_cast<unsigned long long>(n), what);
+    }
     return w;
   }
 
@@ -157,10 +161,10 @@ class ControllerNode {
       }
       Inputs in;
       if (js_in_.WaitFor(n, 0ms, in.js) != TickWait::kReady) continue;
-      if (Await(features_in_, n, timeout, in.features) != TickWait::kReady) continue;
-      if (Await(spots_in_, n, timeout, in.spots) != TickWait::kReady) continue;
-      if (Await(wrench_in_, n, timeout, in.wrench) != TickWait::kReady) continue;
-      if (Await(directive_in_, n, timeout, in.directive) != TickWait::kReady) continue;
+      if (Await(features_in_, n, timeout, in.features, "hfv/features") != TickWait::kReady) continue;
+      if (Await(spots_in_, n, timeout, in.spots, "hfv/spot_targets") != TickWait::kReady) continue;
+      if (Await(wrench_in_, n, timeout, in.wrench, "PSM1/body/measured_cf") != TickWait::kReady) continue;
+      if (Await(directive_in_, n, timeout, in.directive, "hfv/directive") != TickWait::kReady) continue;
       in.have_features = in.have_spots = in.have_wrench = in.have_directive = true;
       Process(n, static_cast<int64_t>(in.js.header().stamp_ns()), in);
     }
@@ -270,7 +274,7 @@ class ControllerNode {
       std::fprintf(stderr, "hfv-controller: tick %llu: hold (%s)\n", static_cast<unsigned long long>(last_tick_),
                    HoldReasonName(reason));
     }
-    if (!holding_) {  // latch once, when the hold begins
+    if (!holding_ || ticks_ == 1) {  // latch once, when the hold begins (holding_ starts true: also tick 1)
       if (X_RT) X_hold_ = *X_RT;
       holding_ = true;
       holds_++;

@@ -5,7 +5,8 @@
 //
 // Safe output (MISSION §7): an invalid or non-finite target, an unreachable or non-converged solve, or stale
 // inputs -> hold: the joint command is the joint vector latched when the hold began (the sim keeps servoing to
-// it), and the status says why. A (re)started hfv-ik begins in hold (HOLD_STARTUP) until its first solve.
+// it), and the status says why. An hfv-ik that joins a running loop (its first tick > 0: a restart) holds the
+// measured joints for its first 0.5 s of ticks (HOLD_STARTUP) before it commands any solve.
 //
 // lockstep: for each tick n of PSM1/measured_js, waits for the target and the directive (for the jaw) of tick
 //   n; if another input has already moved past n, the tick is abandoned (counted).
@@ -164,12 +165,19 @@ class IkNode {
                const msg::Directive* directive, uint32_t reason) {
     ticks_++;
     last_tick_ = tick;
+    if (ticks_ == 1 && tick > 0) {  // joined a running loop: re-enter through a hold (MISSION §7)
+      startup_hold_ticks_ = static_cast<uint64_t>(std::ceil(kRejoinHoldS / scene_.tick_s));
+      std::fprintf(stderr, "hfv-ik: tick %llu: joined a running loop, holding the measured joints for %llu ticks\n",
+                   static_cast<unsigned long long>(tick), static_cast<unsigned long long>(startup_hold_ticks_));
+    }
     if (directive != nullptr && std::isfinite(directive->jaw_rad())) jaw_ = directive->jaw_rad();
     const int n = scene_.psm.NumJoints();
     hfv::kinematics::JointVector q_seed(n);
     for (int i = 0; i < n; ++i) q_seed[i] = js.position()[i];
     hfv::ik::IkStatus st;
     if (reason == msg::HOLD_NONE && !AllFinite(js.position().data(), n)) reason = msg::HOLD_INVALID_INPUT;
+    if (reason == msg::HOLD_NONE && startup_hold_ticks_ > 0) reason = msg::HOLD_STARTUP;
+    if (startup_hold_ticks_ > 0) startup_hold_ticks_--;
     if (reason == msg::HOLD_NONE && !target.valid()) reason = msg::HOLD_DIRECTIVE;
     if (reason == msg::HOLD_NONE &&
         (!AllFinite(target.position_m().data(), 3) || !AllFinite(target.orientation_xyzw().data(), 4))) {
@@ -194,7 +202,8 @@ class IkNode {
       }
     }
     const bool hold = reason != msg::HOLD_NONE;
-    if (hold && !holding_) {
+    // holding_ starts true (nothing solved yet), so the first tick latches too: never the home pose of the config.
+    if (hold && (!holding_ || ticks_ == 1)) {
       // Latch once, when the hold begins: the measured joints if they are usable, else the last command.
       if (AllFinite(js.position().data(), n)) q_hold_ = q_seed;
       holds_++;
@@ -244,7 +253,9 @@ class IkNode {
   hfv::service::TickInput<msg::DirectivePubSubType> directive_in_;
   hfv::kinematics::JointVector q_hold_, q_out_;
   double jaw_ = 0.0;
+  static constexpr double kRejoinHoldS = 0.5;  // sim time a restarted ik holds before its first solve
   bool holding_ = true;  // a (re)started ik holds until its first solve
+  uint64_t startup_hold_ticks_ = 0;
   uint64_t ticks_ = 0, holds_ = 0, abandoned_ = 0, last_tick_ = 0;
 };
 
