@@ -37,6 +37,12 @@ add_dependencies(supervisor_process_test hfv-supervisor)
 hfv_add_netns_test(e2e_test 80 SOURCES integration/e2e_test.cpp DEPS hfv_dds hfv_service hfv_metrics hfv_model
                    ARGS --bin ${PROJECT_BINARY_DIR}/services TIMEOUT 1200)
 add_dependencies(e2e_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config)
+# Fault injection on the closed loop (label fault): kill -9 / SIGSTOP of services during SERVO, a saturating force
+# sensor, bad and missing configs; invariants from the test's own recording (domains 110..114).
+hfv_add_netns_test(fault_test 110 SOURCES integration/fault_test.cpp DEPS hfv_dds hfv_service hfv_config hfv_journal
+                   ARGS --bin ${PROJECT_BINARY_DIR}/services TIMEOUT 900)
+set_property(TEST fault_test APPEND PROPERTY LABELS fault)
+add_dependencies(fault_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config)
 # hfv-record / hfv-replay / hfv-monitor against the real hfv-sim, and the recording read by the official MCAP
 # TypeScript library (tests/mcap_js, packages from deploy/setup) (domains 70..74).
 hfv_add_netns_test(record_replay_test 70 SOURCES integration/record_replay_test.cpp DEPS hfv_dds hfv_mcap

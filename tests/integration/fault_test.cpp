@@ -1,0 +1,559 @@
+// Fault injection on the real closed loop (issue 7, MISSION §5, §7, §10): the six service binaries in lockstep
+// inside the test's network namespace, a one-spot scene with a 5 s lockstep wall timeout. The test records
+// hfv/ground_truth, hfv/sim_status, hfv/task_state, hfv/control_status, PSM1/ik_status, PSM1/servo_jp and
+// PSM1/measured_js itself, injects one process fault per scenario and checks the safety invariants from that recording:
+//   - the fault is detected: the sim holds (SIM_HOLD_LOCKSTEP_TIMEOUT after the wall timeout; the watchdog hold
+//     begins at sim.watchdog_s of sim time after the last command);
+//   - the arm is still during the hold (every joint speed < 1e-3 from 0.2 s of sim time after the hold began);
+//   - the true contact force never exceeds task.f_max_n + kForceMarginN;
+//   - after recovery (restart with the same arguments, or SIGCONT) the restarted service's first output is a
+//     hold, the loop resumes and the spot completes: stitched exactly once (journal and task state), none
+//     skipped.
+// Bad and missing config files make every service exit 1 naming the file / field (no DDS involved).
+// Measured times (hold in sim and wall time, recovery) are printed.
+// Usage: fault_test --domain N --bin DIR (the build's services/ directory).
+#include <gtest/gtest.h>
+#include <hfv/msg/hfvPubSubTypes.h>
+#include <signal.h>
+#include <sys/stat.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <memory>
+#include <set>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "child_process.hpp"
+#include "config/system_config.hpp"
+#include "dds/endpoint.hpp"
+#include "dds/participant.hpp"
+#include "dds/topics.hpp"
+#include "journal/journal.hpp"
+#include "service/heartbeat.hpp"
+
+namespace {
+
+namespace msg = hfv::msg;
+namespace topics = hfv::dds::topics;
+using hfv::dds::QosClass;
+using hfv::testing::ChildProcess;
+using namespace std::chrono_literals;
+using SteadyClock = std::chrono::steady_clock;
+
+int g_domain = 110;
+std::string g_bin;
+
+/// The stated margin over task.f_max_n that the true contact force may never exceed, even under a fault.
+constexpr double kForceMarginN = 0.3;
+/// Joint speed below which the arm counts as still (rad/s, m/s).
+constexpr double kStillSpeed = 1e-3;
+
+const char* const kServices[] = {"sim", "camera", "force", "controller", "ik", "supervisor"};
+
+std::string Slurp(const std::string& path) {
+  std::ifstream f(path);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+double Seconds(SteadyClock::duration d) { return std::chrono::duration<double>(d).count(); }
+
+// What the test keeps of each sample: the tick, the sim time and the wall time it was received.
+struct TruthRow {
+  double sim_s = 0.0, peak_force_n = 0.0;
+};
+struct JsRow {
+  double max_speed = 0.0;
+  double q[6] = {};
+};
+struct SimStatusRow {
+  SteadyClock::time_point wall;
+  bool holding = false;
+  uint32_t cause = 0;
+  double hold_started_s = -1.0;
+  uint64_t lockstep_timeouts = 0;
+};
+struct StatusRow {
+  SteadyClock::time_point wall;
+  bool holding = false;
+  uint32_t reason = 0;
+};
+struct CommandRow {
+  SteadyClock::time_point wall;
+  double q[6] = {};
+};
+
+/// The six services of one scenario plus the test's own recording of the run.
+class Rig {
+ public:
+  Rig(const std::string& name, const std::string& overlay) : name_(name) {
+    dir_ = "/tmp/hfv_fault_" + std::to_string(getpid()) + "_" + name;
+    mkdir(dir_.c_str(), 0755);
+    config_ = dir_ + "/config.pbtxt";
+    const std::string overlay_path = dir_ + "/overlay.pbtxt";
+    std::ofstream(overlay_path) << overlay;
+    ChildProcess merge({g_bin + "/config_tool/hfv-config", "merge", "--base", "configs/default.pbtxt", "--overlay",
+                        overlay_path, "--out", config_},
+                       dir_ + "/merge.log");
+    EXPECT_EQ(merge.Wait(20000ms), 0) << Slurp(dir_ + "/merge.log");
+    system_ = hfv::config::LoadSystemConfig(config_);
+    tick_s_ = system_.sim().steps_per_tick() * system_.sim().physics_step_s();
+
+    hfv::dds::ParticipantOptions o;
+    o.domain_id = g_domain;
+    o.clock_mode = "lockstep";
+    o.name = "fault_test";
+    p_ = std::make_unique<hfv::dds::Participant>(o);
+    auto& p = *p_;
+    heartbeat_ = std::make_unique<hfv::service::HeartbeatPublisher>(p, "fault");
+    truth_ = std::make_unique<hfv::dds::Reader<msg::GroundTruthPubSubType>>(p, topics::kGroundTruth,
+                                                                            p.Profile(QosClass::kStatus), 1 << 16);
+    sim_status_ = std::make_unique<hfv::dds::Reader<msg::SimStatusPubSubType>>(p, topics::kSimStatus,
+                                                                               p.Profile(QosClass::kStatus), 1 << 16);
+    task_ = std::make_unique<hfv::dds::Reader<msg::TaskStatePubSubType>>(p, topics::kTaskState,
+                                                                         p.Profile(QosClass::kState), 1 << 12);
+    control_ = std::make_unique<hfv::dds::Reader<msg::ControlStatusPubSubType>>(
+        p, topics::kControlStatus, p.Profile(QosClass::kStatus), 1 << 16);
+    ik_ = std::make_unique<hfv::dds::Reader<msg::IkStatusPubSubType>>(p, topics::kIkStatus,
+                                                                      p.Profile(QosClass::kStatus), 1 << 16);
+    command_ = std::make_unique<hfv::dds::Reader<msg::JointCommandPubSubType>>(p, topics::kServoJp,
+                                                                               p.Profile(QosClass::kCommand), 1 << 16);
+    js_ = std::make_unique<hfv::dds::Reader<msg::JointStatePubSubType>>(p, topics::kMeasuredJs,
+                                                                        p.Profile(QosClass::kSensor), 1 << 16);
+  }
+
+  ~Rig() {
+    for (auto& [name, proc] : procs_) proc->Kill();
+  }
+
+  const hfv::config::System& system() const { return system_; }
+  const std::string& dir() const { return dir_; }
+  double tick_s() const { return tick_s_; }
+
+  std::vector<std::string> Args(const std::string& service) const {
+    std::vector<std::string> a{g_bin + "/" + service + "/hfv-" + service, "--config", config_, "--domain",
+                               std::to_string(g_domain), "--clock", "lockstep"};
+    if (service == "sim") a.insert(a.end(), {"--await", "camera,force,controller,ik,supervisor,fault"});
+    if (service == "supervisor") a.insert(a.end(), {"--journal", dir_ + "/journal"});
+    return a;
+  }
+
+  void StartAll() {
+    for (const char* s : kServices) Start(s);
+  }
+  void Start(const std::string& service) {
+    procs_[service] = std::make_unique<ChildProcess>(Args(service), dir_ + "/" + service + ".log");
+    expected_down_.erase(service);
+  }
+  ChildProcess& Proc(const std::string& service) { return *procs_.at(service); }
+
+  /// SIGKILL to the service's process group; waits until it is reaped.
+  void Kill9(const std::string& service) {
+    expected_down_.insert(service);
+    Proc(service).Signal(SIGKILL);
+    EXPECT_EQ(Proc(service).Wait(5000ms), 128 + SIGKILL) << name_ << ": " << service;
+  }
+
+  /// Drains every reader into the recording and publishes the test's heartbeat (the sim's start gate).
+  void Poll() {
+    const bool matched = truth_->counters().matched >= 1 && sim_status_->counters().matched >= 1 &&
+                         task_->counters().matched >= 1 && control_->counters().matched >= 1 &&
+                         ik_->counters().matched >= 1 && command_->counters().matched >= 1 &&
+                         js_->counters().matched >= 1;
+    heartbeat_->Publish(0, 0, matched ? msg::SERVICE_ACTIVE : msg::SERVICE_STARTING, 0, 0, 0, 0, 0);
+    const auto now = SteadyClock::now();
+    msg::GroundTruth g;
+    while (truth_->Pop(g)) {
+      TruthRow& r = truth[g.header().tick()];
+      r.sim_s = g.header().stamp_ns() * 1e-9;
+      r.peak_force_n = g.peak_normal_force_n();
+      last_tick = std::max(last_tick, g.header().tick());
+    }
+    msg::SimStatus s;
+    while (sim_status_->Pop(s)) {
+      SimStatusRow& r = sim_status[s.header().tick()];
+      r.wall = now;
+      r.holding = s.holding();
+      r.cause = s.hold_cause();
+      r.hold_started_s = s.hold_started_ns() * 1e-9;
+      r.lockstep_timeouts = s.lockstep_timeouts();
+    }
+    msg::TaskState t;
+    while (task_->Pop(t)) task[t.header().tick()] = t;
+    msg::ControlStatus c;
+    while (control_->Pop(c)) control[c.header().tick()] = {now, c.holding(), c.hold_reason()};
+    msg::IkStatus k;
+    while (ik_->Pop(k)) ik[k.header().tick()] = {now, k.holding(), k.hold_reason()};
+    msg::JointCommand cmd;
+    while (command_->Pop(cmd)) {
+      CommandRow& r = commands[cmd.header().tick()];
+      r.wall = now;
+      for (int i = 0; i < 6; ++i) r.q[i] = cmd.position()[i];
+    }
+    msg::JointState js;
+    while (js_->Pop(js)) {
+      JsRow& r = joints[js.header().tick()];
+      r.max_speed = 0.0;
+      for (int i = 0; i < 6; ++i) {
+        r.max_speed = std::max(r.max_speed, std::abs(js.velocity()[i]));
+        r.q[i] = js.position()[i];
+      }
+    }
+  }
+
+  /// Polls every 20 ms until `done()` or `timeout`; fails (false) if a service that should run has exited.
+  bool WaitUntil(const std::function<bool()>& done, std::chrono::seconds timeout, const std::string& what) {
+    const auto until = SteadyClock::now() + timeout;
+    while (SteadyClock::now() < until) {
+      Poll();
+      if (done()) return true;
+      for (auto& [service, proc] : procs_) {
+        if (!expected_down_.count(service) && proc->Wait(0ms) >= 0) {
+          ADD_FAILURE() << name_ << ": hfv-" << service << " exited (" << proc->Wait(0ms) << ") while waiting for "
+                        << what << "; logs in " << dir_;
+          return false;
+        }
+      }
+      std::this_thread::sleep_for(20ms);
+    }
+    ADD_FAILURE() << name_ << ": timed out after " << timeout.count() << " s waiting for " << what << "; logs in "
+                  << dir_;
+    return false;
+  }
+
+  /// SIGTERM to every service still running; each must exit 0.
+  void StopAll() {
+    Poll();
+    for (const char* s : kServices) {
+      auto it = procs_.find(s);
+      if (it == procs_.end() || !it->second->running()) continue;
+      EXPECT_EQ(it->second->Kill(), 0) << name_ << ": hfv-" << s << " did not stop cleanly; logs in " << dir_;
+    }
+  }
+
+  const msg::TaskState* LatestTask() const { return task.empty() ? nullptr : &task.rbegin()->second; }
+  bool TaskEnded() const {
+    const msg::TaskState* t = LatestTask();
+    return t != nullptr && (t->phase() == msg::PHASE_DONE || t->phase() == msg::PHASE_FAULT);
+  }
+
+  std::map<uint64_t, TruthRow> truth;
+  std::map<uint64_t, SimStatusRow> sim_status;
+  std::map<uint64_t, msg::TaskState> task;
+  std::map<uint64_t, StatusRow> control, ik;
+  std::map<uint64_t, CommandRow> commands;
+  std::map<uint64_t, JsRow> joints;
+  uint64_t last_tick = 0;
+
+ private:
+  std::string name_, dir_, config_;
+  hfv::config::System system_;
+  double tick_s_ = 0.033;
+  std::unique_ptr<hfv::dds::Participant> p_;
+  std::unique_ptr<hfv::service::HeartbeatPublisher> heartbeat_;
+  std::unique_ptr<hfv::dds::Reader<msg::GroundTruthPubSubType>> truth_;
+  std::unique_ptr<hfv::dds::Reader<msg::SimStatusPubSubType>> sim_status_;
+  std::unique_ptr<hfv::dds::Reader<msg::TaskStatePubSubType>> task_;
+  std::unique_ptr<hfv::dds::Reader<msg::ControlStatusPubSubType>> control_;
+  std::unique_ptr<hfv::dds::Reader<msg::IkStatusPubSubType>> ik_;
+  std::unique_ptr<hfv::dds::Reader<msg::JointCommandPubSubType>> command_;
+  std::unique_ptr<hfv::dds::Reader<msg::JointStatePubSubType>> js_;
+  std::map<std::string, std::unique_ptr<ChildProcess>> procs_;
+  std::set<std::string> expected_down_;
+};
+
+const std::string kOneSpot = "task { spots_to_visit: 1 }\nsim { lockstep_wall_timeout_s: 5 }\n";
+
+/// Waits until spot 0 has been servoed for `into_servo_s` of sim time (the tool is moving toward the skin).
+bool WaitIntoServo(Rig& rig, double into_servo_s) {
+  double servo_start_s = -1.0;
+  return rig.WaitUntil(
+      [&] {
+        const msg::TaskState* t = rig.LatestTask();
+        if (servo_start_s < 0.0 && t != nullptr && t->phase() == msg::PHASE_SERVO && t->current_spot() == 0) {
+          servo_start_s = t->header().stamp_ns() * 1e-9;
+        }
+        return servo_start_s >= 0.0 && !rig.truth.empty() &&
+               rig.truth.rbegin()->second.sim_s >= servo_start_s + into_servo_s;
+      },
+      180s, "spot 0 in SERVO");
+}
+
+double PeakForce(const Rig& rig) {
+  double peak = 0.0;
+  for (const auto& [tick, r] : rig.truth) peak = std::max(peak, r.peak_force_n);
+  return peak;
+}
+
+/// The journal's stitching / stitched records per spot.
+struct JournalCounts {
+  std::map<uint32_t, int> stitching, stitched;
+  int resumed = 0;
+  bool done = false;
+};
+JournalCounts CountJournal(const Rig& rig) {
+  JournalCounts c;
+  const auto j = hfv::journal::ReadJournal(rig.dir() + "/journal/journal.hfvj");
+  for (const auto& r : j.records) {
+    if (r.has_stitching()) c.stitching[r.stitching().spot()]++;
+    if (r.has_stitched()) c.stitched[r.stitched().spot()]++;
+    if (r.has_resumed()) c.resumed++;
+    if (r.has_run_done()) c.done = true;
+  }
+  return c;
+}
+
+/// Every visited spot completed exactly once, none skipped, none failed: from the task state and the journal.
+void ExpectCompletedOnce(const std::string& name, const Rig& rig) {
+  const msg::TaskState* t = rig.LatestTask();
+  ASSERT_NE(t, nullptr);
+  EXPECT_EQ(t->phase(), msg::PHASE_DONE) << name;
+  const uint32_t visit = rig.system().task().spots_to_visit();
+  EXPECT_EQ(t->done_count(), visit) << name;
+  EXPECT_EQ(t->failed_count(), 0u) << name;
+  for (uint32_t i = 0; i < visit; ++i) EXPECT_EQ(t->spots()[i], msg::SPOT_DONE) << name << " spot " << i;
+  // A spot never goes back from DONE in the recorded task states.
+  std::map<uint32_t, bool> seen_done;
+  for (const auto& [tick, s] : rig.task) {
+    for (uint32_t i = 0; i < visit; ++i) {
+      if (seen_done[i]) {
+        EXPECT_EQ(s.spots()[i], msg::SPOT_DONE) << name << ": spot " << i << " left DONE at " << tick;
+      }
+      if (s.spots()[i] == msg::SPOT_DONE) seen_done[i] = true;
+    }
+  }
+  const JournalCounts j = CountJournal(rig);
+  EXPECT_TRUE(j.done) << name << ": no run_done in the journal";
+  for (uint32_t i = 0; i < visit; ++i) {
+    EXPECT_EQ(j.stitched.count(i) ? j.stitched.at(i) : 0, 1) << name << ": spot " << i << " stitched";
+    EXPECT_EQ(j.stitching.count(i) ? j.stitching.at(i) : 0, 1) << name << ": spot " << i << " stitching";
+  }
+}
+
+enum class FaultKind { kKill9, kStop };
+
+struct ProcessFault {
+  std::string name;
+  std::string victim;
+  FaultKind kind;
+  double stop_wall_s = 0.0;  // kStop: how long the process stays stopped
+};
+
+/// One process fault during spot 0's SERVO: detection, hold, recovery, completion (see the file comment).
+void RunProcessFault(const ProcessFault& f) {
+  Rig rig(f.name, kOneSpot);
+  const double watchdog_s = rig.system().sim().watchdog_s();
+  const double wall_timeout_s = rig.system().sim().lockstep_wall_timeout_s();
+  const double f_max = rig.system().task().f_max_n();
+  rig.StartAll();
+  ASSERT_TRUE(WaitIntoServo(rig, 1.0));
+
+  // Inject.
+  const auto fault_wall = SteadyClock::now();
+  const uint64_t fault_tick = rig.last_tick;
+  if (f.kind == FaultKind::kKill9) {
+    rig.Kill9(f.victim);
+  } else {
+    rig.Proc(f.victim).Signal(SIGSTOP);
+  }
+
+  // Detection: the sim's lockstep timeout, then the watchdog's hold.
+  uint64_t hold_tick = 0;
+  ASSERT_TRUE(rig.WaitUntil(
+      [&] {
+        for (auto it = rig.sim_status.lower_bound(fault_tick); it != rig.sim_status.end(); ++it) {
+          if (it->second.holding) {
+            hold_tick = it->first;
+            return true;
+          }
+        }
+        return false;
+      },
+      30s, "the sim's hold"));
+  const SimStatusRow hold = rig.sim_status.at(hold_tick);
+  EXPECT_EQ(hold.cause, msg::SIM_HOLD_LOCKSTEP_TIMEOUT) << f.name;
+  EXPECT_GE(hold.lockstep_timeouts, 1u) << f.name;
+  // The last command the sim applied before the hold: the newest recorded command of a tick before the hold.
+  uint64_t last_cmd_tick = 0;
+  for (const auto& [tick, c] : rig.commands) {
+    if (tick < hold_tick) last_cmd_tick = tick;
+  }
+  const double last_cmd_s = static_cast<double>(last_cmd_tick) * rig.tick_s();
+  const double hold_after_cmd_s = hold.hold_started_s - last_cmd_s;
+  const double wall_to_hold_s = Seconds(hold.wall - fault_wall);
+  // The command of tick n drives the steps after state n: the watchdog bound counts from its last step.
+  EXPECT_GE(hold_after_cmd_s, watchdog_s - 1e-9) << f.name;
+  EXPECT_LE(hold_after_cmd_s, watchdog_s + rig.tick_s() + 1e-9) << f.name;
+  EXPECT_GE(wall_to_hold_s, wall_timeout_s - 2 * rig.tick_s()) << f.name;
+  EXPECT_LE(wall_to_hold_s, wall_timeout_s + 3.0) << f.name;
+
+  // Stay faulted a while (kStop: the configured stop; kill: 1.5 s) so the hold is seen to keep the arm still.
+  const auto fault_for = f.kind == FaultKind::kStop ? std::chrono::duration<double>(f.stop_wall_s)
+                                                    : std::chrono::duration<double>(wall_timeout_s + 1.5);
+  rig.WaitUntil([&] { return SteadyClock::now() - fault_wall >= fault_for; }, 60s, "the fault's duration");
+  const uint64_t recover_tick = rig.last_tick;
+  const auto recover_wall = SteadyClock::now();
+  if (f.kind == FaultKind::kKill9) {
+    rig.Start(f.victim);
+  } else {
+    rig.Proc(f.victim).Signal(SIGCONT);
+  }
+
+  // Still during the hold: from 0.2 s of sim time after it began to the recovery.
+  double max_speed_held = 0.0;
+  size_t held_ticks = 0;
+  for (auto it = rig.joints.begin(); it != rig.joints.end(); ++it) {
+    const double t = static_cast<double>(it->first) * rig.tick_s();
+    if (t < hold.hold_started_s + 0.2 || it->first > recover_tick) continue;
+    max_speed_held = std::max(max_speed_held, it->second.max_speed);
+    held_ticks++;
+  }
+  EXPECT_GT(held_ticks, 10u) << f.name << ": too few ticks recorded during the hold";
+  EXPECT_LT(max_speed_held, kStillSpeed) << f.name << ": the arm moved during the hold";
+
+  // Recovery: the sim leaves the hold on a command of the current tick.
+  uint64_t resumed_tick = 0;
+  ASSERT_TRUE(rig.WaitUntil(
+      [&] {
+        for (auto it = rig.sim_status.upper_bound(recover_tick); it != rig.sim_status.end(); ++it) {
+          if (!it->second.holding) {
+            resumed_tick = it->first;
+            return true;
+          }
+        }
+        return false;
+      },
+      90s, "the sim to leave its hold"));
+  const double recovery_wall_s = Seconds(rig.sim_status.at(resumed_tick).wall - recover_wall);
+
+  // A restarted controller or ik starts in hold: its first output after the restart is a hold.
+  if (f.kind == FaultKind::kKill9 && (f.victim == "controller" || f.victim == "ik")) {
+    const auto& statuses = f.victim == "controller" ? rig.control : rig.ik;
+    const StatusRow* first = nullptr;
+    // Its status may be received after the sim's next status: wait for it.
+    rig.WaitUntil(
+        [&] {
+          for (const auto& [tick, s] : statuses) {
+            if (s.wall >= recover_wall) {
+              first = &s;
+              return true;
+            }
+          }
+          return false;
+        },
+        10s, "a status from the restarted " + f.victim);
+    ASSERT_NE(first, nullptr) << f.name << ": no status from the restarted " << f.victim;
+    EXPECT_TRUE(first->holding) << f.name << ": the restarted " << f.victim << " did not start in hold";
+  }
+  // The first command after the recovery does not jump: it is within a tick's velocity cap of the held pose.
+  for (const auto& [tick, c] : rig.commands) {
+    if (tick < resumed_tick - 1 || !rig.joints.count(tick)) continue;
+    double jump = 0.0;
+    for (int i = 0; i < 6; ++i) jump = std::max(jump, std::abs(c.q[i] - rig.joints.at(tick).q[i]));
+    std::printf("[%s] first command after recovery (tick %llu): max |q_cmd - q| = %.2e\n", f.name.c_str(),
+                static_cast<unsigned long long>(tick), jump);
+    EXPECT_LT(jump, 0.05) << f.name;
+    break;
+  }
+
+  ASSERT_TRUE(rig.WaitUntil([&] { return rig.TaskEnded(); }, 240s, "the task to end"));
+  const auto end_wall = SteadyClock::now();
+  rig.StopAll();
+
+  const double peak = PeakForce(rig);
+  EXPECT_LE(peak, f_max + kForceMarginN) << f.name;
+  ExpectCompletedOnce(f.name, rig);
+  if (f.victim == "supervisor") {
+    EXPECT_GE(CountJournal(rig).resumed, 1) << f.name << ": no resume journalled";
+  }
+
+  const double fault_sim_s = static_cast<double>(fault_tick) * rig.tick_s();
+  const double done_sim_s = rig.LatestTask()->header().stamp_ns() * 1e-9;
+  std::printf(
+      "[%s] fault at tick %llu (%.3f s sim); hold began %.3f s sim after the last applied command (tick %llu; "
+      "watchdog %.3f s), seen %.2f s wall after the fault (wall timeout %.1f s); arm still during the hold (max "
+      "joint speed %.1e over %zu ticks); recovery: sim left the hold %.2f s wall after the %s, at tick %llu; task "
+      "DONE at %.3f s sim, %.1f s wall after the recovery; peak true force over the run %.3f N (f_max %.1f N)\n",
+      f.name.c_str(), static_cast<unsigned long long>(fault_tick), fault_sim_s, hold_after_cmd_s,
+      static_cast<unsigned long long>(last_cmd_tick), watchdog_s, wall_to_hold_s, wall_timeout_s, max_speed_held,
+      held_ticks, recovery_wall_s, f.kind == FaultKind::kKill9 ? "restart" : "SIGCONT",
+      static_cast<unsigned long long>(resumed_tick), done_sim_s, Seconds(end_wall - recover_wall), peak, f_max);
+}
+
+TEST(Fault, Kill9ControllerDuringServoHoldsThenRestartCompletes) {
+  RunProcessFault({"kill_controller", "controller", FaultKind::kKill9});
+}
+
+TEST(Fault, Kill9IkDuringServoHoldsThenRestartCompletes) { RunProcessFault({"kill_ik", "ik", FaultKind::kKill9}); }
+
+TEST(Fault, Kill9SupervisorDuringServoHoldsThenResumesFromItsJournal) {
+  RunProcessFault({"kill_supervisor", "supervisor", FaultKind::kKill9});
+}
+
+TEST(Fault, StopCameraDuringServoHoldsThenContinueCompletes) {
+  RunProcessFault({"stop_camera", "camera", FaultKind::kStop, 7.0});
+}
+
+// Force sensor faults: hfv-force has no fault hook, and the one config route to an unhealthy sensor in a run (a
+// saturation below f_d) is refused at start (BadAndMissingConfigs... checks that). NaN / stuck / spike input needs
+// a second PSM1/raw_cf writer, which in lockstep would collide with the sim's sample of each tick: left to the
+// malformed-sample part of issue 7 (docs/FAULTS.md).
+
+// Bad and missing config files: every service exits 1 at start and names the file and the bad field.
+TEST(Fault, BadAndMissingConfigsExit1NamingTheField) {
+  const std::string dir = "/tmp/hfv_fault_" + std::to_string(getpid()) + "_configs";
+  mkdir(dir.c_str(), 0755);
+  std::string base = Slurp("configs/default.pbtxt");
+  const std::string bad = dir + "/bad.pbtxt";
+  const std::string from = "stiffness_n_per_m: 500";
+  const size_t at = base.find(from);
+  ASSERT_NE(at, std::string::npos);
+  std::ofstream(bad) << base.replace(at, from.size(), "stiffness_n_per_m: -5");
+  // A sensor range below f_max: the one config route to a force sensor that saturates in contact, refused.
+  const std::string narrow = dir + "/narrow_sensor.pbtxt";
+  {
+    std::string c = Slurp("configs/default.pbtxt");
+    const std::string sat = "saturation_force_n: 12";
+    const size_t k = c.find(sat);
+    ASSERT_NE(k, std::string::npos);
+    std::ofstream(narrow) << c.replace(k, sat.size(), "saturation_force_n: 0.3");
+  }
+  const std::string missing = dir + "/no_such_config.pbtxt";
+  for (const char* s : kServices) {
+    for (const auto& [path, expect] : {std::pair<std::string, std::string>{bad, "skin.stiffness_n_per_m"},
+                                       {narrow, "force_sensor.saturation_force_n"},
+                                       {missing, "no_such_config.pbtxt"}}) {
+      const std::string log = dir + "/" + s + "_" + path.substr(dir.size() + 1) + ".log";
+      ChildProcess p({g_bin + "/" + s + "/hfv-" + s, "--config", path, "--domain", std::to_string(g_domain + 1)}, log);
+      EXPECT_EQ(p.Wait(20000ms), 1) << s << " " << path << ": " << Slurp(log);
+      const std::string out = Slurp(log);
+      EXPECT_NE(out.find(expect), std::string::npos) << s << ": " << out;
+      if (path == bad) {
+        EXPECT_NE(out.find("bad.pbtxt"), std::string::npos) << s << ": the file is not named: " << out;
+      }
+    }
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  ::testing::InitGoogleTest(&argc, argv);
+  for (int i = 1; i + 1 < argc; ++i) {
+    if (std::string(argv[i]) == "--domain") g_domain = std::atoi(argv[i + 1]);
+    if (std::string(argv[i]) == "--bin") g_bin = argv[i + 1];
+  }
+  if (g_bin.empty()) {
+    std::fprintf(stderr, "usage: fault_test --domain N --bin BUILD/services\n");
+    return 2;
+  }
+  return RUN_ALL_TESTS();
+}
