@@ -51,3 +51,15 @@ hfv_target_defaults(image_transport_bench)
 add_test(NAME image_transport_bench COMMAND ${HFV_NETNS} $<TARGET_FILE:image_transport_bench> --domain 90
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(image_transport_bench PROPERTIES LABELS bench TIMEOUT 120 RESOURCE_LOCK hfv_processes)
+# hfv-report on a real two-spot run: every plot holds the recorded samples; headless Chromium renders the page and
+# its screenshot lands in report_test_output/ (domains 100..104).
+find_program(HFV_CHROMIUM chromium)
+if(NOT HFV_CHROMIUM)
+  set(HFV_CHROMIUM /usr/bin/chromium)  # the test then fails saying deploy/setup installs it
+endif()
+hfv_add_netns_test(report_test 100 SOURCES integration/report_test.cpp
+  DEPS hfv_mcap hfv_report  # hfv_report for its OpenCV (the test decodes the recording itself, with common/mcap)
+  ARGS --bin ${PROJECT_BINARY_DIR}/services --out-dir ${CMAKE_CURRENT_BINARY_DIR}/report_test_output
+       --chromium ${HFV_CHROMIUM} TIMEOUT 600)
+add_dependencies(report_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-record
+                 hfv-evaluate hfv-config hfv-report)

@@ -1,0 +1,329 @@
+// hfv-report on a real run (issue 6; netns, domains 100..104): the six services, hfv-record and hfv-evaluate
+// run the two-spot scene in lockstep into a run folder, as deploy/demo does; then hfv-report builds the page.
+// - Every plot's data holds as many samples as the recording has for its topic (in the plot's scope), counted
+//   here from the MCAP file with common/mcap and decoded with the file's own omgidl schemas (the report decodes
+//   with the generated types): the CSV rows and the records gnuplot itself read (its `stats`) both match; the
+//   per-spot feature plots split the feature stream without losing or duplicating a sample; the true force
+//   values in the CSV are the recorded ones; one PNG per recorded camera frame, decodable, of the frame's size.
+// - Headless Chromium (Debian's) renders report.html: exit 0, no console message but the page's own check,
+//   which reports every figure loaded; the screenshot lands in --out-dir and is not blank.
+// Usage: report_test --domain N --bin BUILD/services --out-dir DIR [--chromium PATH] (ctest passes them).
+#include <gtest/gtest.h>
+#include <stdlib.h>
+#include <sys/stat.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "child_process.hpp"
+#include "mcap/mcap.hpp"
+#include "mcap/omgidl.hpp"
+
+namespace {
+
+using hfv::testing::ChildProcess;
+using namespace std::chrono_literals;
+
+int g_domain = 100;
+std::string g_bin, g_out_dir, g_chromium = "/usr/bin/chromium";
+std::string g_run;  // the run folder
+
+std::string Slurp(const std::string& path) {
+  std::ifstream f(path);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+bool Exists(const std::string& p) {
+  struct stat st {};
+  return stat(p.c_str(), &st) == 0;
+}
+
+/// Data rows of a report CSV ('#' lines are its header).
+std::vector<std::vector<double>> CsvRows(const std::string& path) {
+  std::vector<std::vector<double>> rows;
+  std::ifstream f(path);
+  std::string line;
+  while (std::getline(f, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::vector<double> row;
+    std::stringstream ls(line);
+    std::string cell;
+    while (std::getline(ls, cell, ',')) row.push_back(std::strtod(cell.c_str(), nullptr));
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+std::vector<int64_t> Counts(const std::string& path) {
+  std::vector<int64_t> v;
+  std::ifstream f(path);
+  int64_t n = 0;
+  while (f >> n) v.push_back(n);
+  return v;
+}
+
+/// One recorded message, decoded with its channel's schema.
+struct Decoded {
+  std::map<std::string, double> fields;
+  double Get(const std::string& path) const {
+    auto it = fields.find(path);
+    return it == fields.end() ? NAN : it->second;
+  }
+};
+
+/// The recording as this test reads it: per topic, every message decoded from its omgidl schema.
+std::map<std::string, std::vector<Decoded>> LoadRecording(const std::string& path) {
+  const hfv::mcap::ReadSummary summary = hfv::mcap::ReadFile(path, {}, nullptr);
+  std::map<uint16_t, std::unique_ptr<hfv::mcap::IdlModel>> models;
+  for (const auto& [id, s] : summary.schemas) models[id] = std::make_unique<hfv::mcap::IdlModel>(s.data);
+  std::map<std::string, std::vector<Decoded>> out;
+  hfv::mcap::ReadFile(path, {}, [&](const hfv::mcap::Message& m, const hfv::mcap::Channel& c) {
+    Decoded d;
+    const auto& schema = summary.schemas.at(c.schema_id);
+    for (const auto& f : hfv::mcap::DecodeCdr(*models.at(c.schema_id), schema.name, m.data.data(), m.data.size())) {
+      if (!f.is_string) d.fields[f.path] = f.number;
+    }
+    out[c.topic].push_back(std::move(d));
+  });
+  return out;
+}
+
+class Report : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    g_run = "/tmp/hfv_report_test_" + std::to_string(getpid());
+    mkdir(g_run.c_str(), 0755);
+    mkdir((g_run + "/logs").c_str(), 0755);
+    const std::string config = g_run + "/config.pbtxt", logs = g_run + "/logs/";
+    {
+      ChildProcess merge({g_bin + "/config_tool/hfv-config", "merge", "--base", "configs/default.pbtxt", "--overlay",
+                          "configs/scenarios/two_spots.pbtxt", "--out", config},
+                         logs + "merge.log");
+      ASSERT_EQ(merge.Wait(20000ms), 0) << Slurp(logs + "merge.log");
+    }
+    auto args = [&](const std::string& service) {
+      return std::vector<std::string>{g_bin + "/" + service + "/hfv-" + service, "--config", config, "--domain",
+                                      std::to_string(g_domain), "--clock", "lockstep"};
+    };
+    const auto start = std::chrono::steady_clock::now();
+    std::vector<std::unique_ptr<ChildProcess>> procs;
+    auto sim = args("sim");
+    sim.insert(sim.end(), {"--await", "camera,force,controller,ik,supervisor,record,evaluate"});
+    procs.push_back(std::make_unique<ChildProcess>(sim, logs + "sim.log"));
+    for (const char* s : {"camera", "force", "controller", "ik"}) {
+      procs.push_back(std::make_unique<ChildProcess>(args(s), logs + s + ".log"));
+    }
+    auto sup = args("supervisor");
+    sup.insert(sup.end(), {"--journal", g_run + "/journal"});
+    procs.push_back(std::make_unique<ChildProcess>(sup, logs + "supervisor.log"));
+    auto rec = args("record");
+    rec.insert(rec.end(), {"--out", g_run + "/run.mcap", "--snapshot-ticks", "0,300,900,1500"});
+    ChildProcess record(rec, logs + "record.log");
+    auto eval = args("evaluate");
+    eval.insert(eval.end(), {"--out", g_run, "--scenario", "two_spots", "--max-sim-time", "120"});
+    ChildProcess evaluate(eval, logs + "evaluate.log");
+    const int eval_rc = evaluate.Wait(400000ms);
+    ASSERT_TRUE(eval_rc == 0 || eval_rc == 3) << "hfv-evaluate: " << eval_rc << "\n" << Slurp(logs + "evaluate.log");
+    // hfv-record closes the file (summary, footer) on SIGTERM.
+    EXPECT_EQ(record.Kill(), 0) << Slurp(logs + "record.log");
+    for (auto& p : procs) p->Kill();
+    const auto ran = std::chrono::steady_clock::now();
+    ChildProcess report({g_bin + "/report/hfv-report", g_run}, logs + "report.log");
+    ASSERT_EQ(report.Wait(180000ms), 0) << Slurp(logs + "report.log");
+    const auto reported = std::chrono::steady_clock::now();
+    std::printf("run (two spots, lockstep): %.1f s wall; hfv-report: %.2f s; run folder %s\n",
+                std::chrono::duration<double>(ran - start).count(),
+                std::chrono::duration<double>(reported - ran).count(), g_run.c_str());
+  }
+};
+
+TEST_F(Report, PlotsHoldEveryRecordedSample) {
+  ASSERT_TRUE(Exists(g_run + "/report.html"));
+  const auto rec = LoadRecording(g_run + "/run.mcap");
+  const std::string data = g_run + "/report/data/";
+  auto count = [&](const char* topic) { return rec.count(topic) ? rec.at(topic).size() : size_t{0}; };
+
+  // Spot segments from the task state, as report.hpp defines them.
+  std::vector<std::pair<uint64_t, int>> starts;
+  std::vector<int> spots;
+  {
+    std::vector<std::pair<uint64_t, int>> task;
+    for (const auto& m : rec.at("hfv/task_state")) {
+      task.push_back({static_cast<uint64_t>(m.Get("header.tick")), static_cast<int>(m.Get("current_spot"))});
+    }
+    std::stable_sort(task.begin(), task.end(), [](auto& a, auto& b) { return a.first < b.first; });
+    int cur = -1;
+    for (const auto& [tick, spot] : task) {
+      if (spot >= 0 && spot != cur) {
+        cur = spot;
+        starts.push_back({tick, spot});
+        if (std::find(spots.begin(), spots.end(), spot) == spots.end()) spots.push_back(spot);
+      }
+    }
+  }
+  ASSERT_EQ(spots.size(), 2u) << "the two-spot scene names two spots";
+  auto spot_of = [&](uint64_t tick) {
+    int s = starts.front().second;
+    for (const auto& [from, sp] : starts) {
+      if (from > tick) break;
+      s = sp;
+    }
+    return s;
+  };
+
+  size_t feature_rows = 0;
+  for (int spot : spots) {
+    size_t nf = 0, nt = 0;
+    for (const auto& m : rec.at("hfv/features")) nf += spot_of(static_cast<uint64_t>(m.Get("header.tick"))) == spot;
+    for (const auto& m : rec.at("hfv/spot_targets")) nt += spot_of(static_cast<uint64_t>(m.Get("header.tick"))) == spot;
+    const std::string name = "features_spot" + std::to_string(spot);
+    EXPECT_GT(nf, 30u) << name;
+    EXPECT_EQ(CsvRows(data + name + ".csv").size(), nf) << name;
+    EXPECT_EQ(CsvRows(data + "targets_spot" + std::to_string(spot) + ".csv").size(), nt) << name;
+    EXPECT_EQ(Counts(data + name + ".count"), (std::vector<int64_t>{int64_t(nf), int64_t(nt)})) << name;
+    feature_rows += CsvRows(data + name + ".csv").size();
+    std::printf("spot %d: %zu feature samples, %zu target samples\n", spot, nf, nt);
+  }
+  EXPECT_EQ(feature_rows, count("hfv/features")) << "every feature sample in exactly one spot plot";
+
+  const struct {
+    const char* plot;
+    std::vector<std::pair<const char*, const char*>> series;  // csv, topic
+  } plots[] = {
+      {"force", {{"force_truth", "hfv/ground_truth"}, {"force_filtered", "PSM1/body/measured_cf"}}},
+      {"servo_error", {{"servo_error", "hfv/control_status"}}},
+      {"joints", {{"joints", "PSM1/measured_js"}}},
+  };
+  for (const auto& p : plots) {
+    std::vector<int64_t> expected;
+    for (const auto& [csv, topic] : p.series) {
+      EXPECT_GT(count(topic), 100u) << topic;
+      EXPECT_EQ(CsvRows(data + csv + ".csv").size(), count(topic)) << csv;
+      expected.push_back(static_cast<int64_t>(count(topic)));
+      std::printf("%s: %s %zu samples\n", p.plot, topic, count(topic));
+    }
+    EXPECT_EQ(Counts(data + std::string(p.plot) + ".count"), expected) << p.plot << ": records gnuplot read";
+  }
+
+  // The plotted true force is the recorded one, sample for sample.
+  const auto truth_rows = CsvRows(data + "force_truth.csv");
+  const auto& truth = rec.at("hfv/ground_truth");
+  ASSERT_EQ(truth_rows.size(), truth.size());
+  double peak = 0.0;
+  for (size_t i = 0; i < truth.size(); ++i) {
+    ASSERT_EQ(truth_rows[i][0], truth[i].Get("header.tick")) << "row " << i;
+    ASSERT_NEAR(truth_rows[i][2], truth[i].Get("normal_force_n"), 1e-9 + 1e-8 * std::fabs(truth_rows[i][2])) << "row " << i;
+    peak = std::max(peak, truth[i].Get("peak_normal_force_n"));
+  }
+  EXPECT_GT(peak, 0.1) << "the run touched the skin";
+
+  // Figures exist, are referenced by the page, and one PNG per recorded camera frame.
+  const std::string html = Slurp(g_run + "/report.html");
+  std::vector<std::string> figures = {"force.png", "servo_error.png", "joints.png"};
+  for (int spot : spots) figures.push_back("features_spot" + std::to_string(spot) + ".svg");
+  const auto& images = rec.at("ECM/image_raw");
+  EXPECT_GE(images.size(), 2u) << "snapshot frames at ticks 0 and 300 at least";
+  for (const auto& im : images) {
+    const std::string file = "snapshot_tick" + std::to_string(static_cast<uint64_t>(im.Get("header.tick"))) + ".png";
+    figures.push_back(file);
+    const cv::Mat png = cv::imread(g_run + "/report/" + file);
+    ASSERT_FALSE(png.empty()) << file;
+    EXPECT_EQ(png.cols, static_cast<int>(im.Get("width"))) << file;
+    EXPECT_EQ(png.rows, static_cast<int>(im.Get("height"))) << file;
+  }
+  for (const auto& f : figures) {
+    struct stat st {};
+    EXPECT_TRUE(stat((g_run + "/report/" + f).c_str(), &st) == 0 && st.st_size > 1000) << f;
+    EXPECT_NE(html.find("src='report/" + f + "'"), std::string::npos) << f << " not on the page";
+  }
+  EXPECT_NE(html.find("<table class='summary'>"), std::string::npos) << "summary table";
+}
+
+TEST_F(Report, RendersInHeadlessChromium) {
+  ASSERT_TRUE(Exists(g_chromium)) << g_chromium << " missing: deploy/setup installs Debian's chromium";
+  mkdir(g_out_dir.c_str(), 0755);
+  const std::string shot = g_out_dir + "/report.png", log = g_run + "/logs/chromium.log";
+  std::remove(shot.c_str());
+  char profile[] = "/tmp/hfv_report_chromium_XXXXXX";
+  ASSERT_NE(mkdtemp(profile), nullptr);
+  const auto start = std::chrono::steady_clock::now();
+  ChildProcess chromium({g_chromium, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+                         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                         std::string("--user-data-dir=") + profile, "--screenshot=" + shot, "--window-size=1280,2000",
+                         "--enable-logging=stderr", "--v=0", "file://" + g_run + "/report.html"},
+                        log);
+  const int rc = chromium.Wait(150000ms);
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  chromium.Kill();
+  std::filesystem::remove_all(profile);  // the fresh profile is only for this run
+  ASSERT_EQ(rc, 0) << "chromium (-1: timed out)\n" << Slurp(log);
+  std::printf("chromium: %.1f s\n", wall_s);
+
+  // Console: only the page's own check, and it found every figure.
+  const size_t images = [&] {
+    const std::string html = Slurp(g_run + "/report.html");
+    size_t n = 0;
+    for (size_t p = html.find("<img "); p != std::string::npos; p = html.find("<img ", p + 1)) ++n;
+    return n;
+  }();
+  ASSERT_GT(images, 5u);
+  const std::string expected = "hfv-report render-check: figures loaded " + std::to_string(images) + " of " +
+                               std::to_string(images);
+  std::istringstream in(Slurp(log));
+  std::string line;
+  bool checked = false;
+  while (std::getline(in, line)) {
+    // Chromium's own pages (chrome://) log too; only the report's messages count.
+    if (line.find(":CONSOLE") == std::string::npos || line.find("source: file://") == std::string::npos) continue;
+    if (line.find(expected) != std::string::npos) {
+      checked = true;
+    } else {
+      ADD_FAILURE() << "console: " << line;
+    }
+  }
+  EXPECT_TRUE(checked) << "no '" << expected << "' on the console:\n" << Slurp(log);
+
+  const cv::Mat png = cv::imread(shot);
+  ASSERT_FALSE(png.empty()) << shot << " missing";
+  EXPECT_EQ(png.cols, 1280);
+  EXPECT_EQ(png.rows, 2000);
+  cv::Mat grey;
+  cv::cvtColor(png, grey, cv::COLOR_BGR2GRAY);
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(grey, mean, stddev);
+  const double non_white = 1.0 - cv::countNonZero(grey > 245) / static_cast<double>(grey.total());
+  std::printf("screenshot %s: grey mean %.1f, stddev %.1f, %.1f %% not white\n", shot.c_str(), mean[0], stddev[0],
+              100.0 * non_white);
+  EXPECT_GT(stddev[0], 15.0) << "blank screenshot";
+  EXPECT_GT(non_white, 0.03) << "blank screenshot";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  ::testing::InitGoogleTest(&argc, argv);
+  for (int i = 1; i + 1 < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--domain") g_domain = std::atoi(argv[++i]);
+    else if (a == "--bin") g_bin = argv[++i];
+    else if (a == "--out-dir") g_out_dir = argv[++i];
+    else if (a == "--chromium") g_chromium = argv[++i];
+  }
+  if (g_bin.empty() || g_out_dir.empty()) {
+    std::fprintf(stderr, "usage: report_test --domain N --bin BUILD/services --out-dir DIR [--chromium PATH]\n");
+    return 2;
+  }
+  return RUN_ALL_TESTS();
+}
