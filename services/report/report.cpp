@@ -285,6 +285,10 @@ class SpotSegments {
   std::vector<int> order_;
 };
 
+/// The figure of a plot without samples (gnuplot refuses a plot whose points are all undefined).
+constexpr const char* kEmptyPlot =
+    "set label 'no samples' at graph 0.5, graph 0.5 center\nplot [0:1][0:1] -1 notitle\n";
+
 /// A stretch of one task phase, in seconds from the report's time origin.
 struct PhaseSpan {
   double from_s = 0.0, to_s = 0.0;
@@ -517,7 +521,7 @@ class Builder {
     }
     if (have_sd) parts.push_back("$final using 1:2:3 with points pt 2 ps 2.5 lw 2 lc variable title 's_d (last)'");
     if (parts.empty()) {
-      o << "set label 'no samples' at graph 0.5, graph 0.5 center\nplot [0:1][0:1] 1/0 notitle\n";
+      o << kEmptyPlot;
     } else {
       o << "plot ";
       for (size_t i = 0; i < parts.size(); ++i) o << (i ? ", \\\n     " : "") << parts[i];
@@ -559,10 +563,15 @@ class Builder {
     if (have_config_) {
       parts.push_back(std::to_string(config_.task().f_d_n()) + " with lines dt 2 lc rgb 'black' title 'f_d'");
     }
-    if (parts.empty()) parts.push_back("[0:1] 1/0 notitle");
-    o << "plot ";
-    for (size_t i = 0; i < parts.size(); ++i) o << (i ? ", \\\n     " : "") << parts[i];
-    o << "\n";
+    if (nt == 0 && nw == 0) {
+      o << kEmptyPlot;
+      parts.clear();
+    }
+    if (!parts.empty()) {
+      o << "plot ";
+      for (size_t i = 0; i < parts.size(); ++i) o << (i ? ", \\\n     " : "") << parts[i];
+      o << "\n";
+    }
     RunGnuplot(p, o.str());
   }
 
@@ -588,7 +597,7 @@ class Builder {
         << "     'data/servo_error.csv' using 2:($4 > 0 ? $4 : 1/0) with lines lw 1 lc rgb '#909090' title 'image error', \\\n"
         << "     0.5 with lines dt 2 lc rgb 'black' title 'bar: 0.5 px'\n";
     } else {
-      o << "unset logscale y\nplot [0:1][0:1] 1/0 notitle\n";
+      o << "unset logscale y\n" << kEmptyPlot;
     }
     RunGnuplot(p, o.str());
   }
@@ -626,7 +635,7 @@ class Builder {
       o << "set title '" << name << "' noenhanced\nset ylabel '" << unit << "'\n";
       if (j >= 5) o << "set xlabel 'time [s]'\n";
       if (n == 0) {
-        o << "plot [0:1][0:1] 1/0 notitle\n";
+        o << kEmptyPlot;
         continue;
       }
       o << "plot 'data/joints.csv' using 2:" << (3 + j) << " with lines lw 1.2 lc rgb '#1f3fa0'";
