@@ -16,6 +16,8 @@ const hfv::service::ServiceInfo kInfo{
     "  --topics a,b,...         topics to record (default: all hfv topics)\n"
     "  --images on|off          the full camera stream (default off: 27.6 MB per simulated second)\n"
     "  --snapshot-ticks 0,100   keep the first image at or after each of these ticks\n"
+    "  --snapshot-events touchdown,done   and the first image after the phase turns CONTACT_DWELL (touchdown)\n"
+    "                           or a spot is marked done (needs hfv/task_state among the topics)\n"
     "  --duration S             stop after S seconds of wall time\n"
     "  --chunk-kb N             chunk size (default 1024 KiB)\n"
     "  --chunk-ms N             write the open chunk at least this often (default 500 ms)\n"};
@@ -24,7 +26,7 @@ const hfv::service::ServiceInfo kInfo{
 
 int main(int argc, char** argv) {
   return hfv::service::Main(argc, argv, kInfo,
-                            {"--out", "--topics", "--images", "--snapshot-ticks", "--duration", "--chunk-kb",
+                            {"--out", "--topics", "--images", "--snapshot-ticks", "--snapshot-events", "--duration", "--chunk-kb",
                              "--chunk-ms"},
                             [](const hfv::service::Startup& startup) {
                               return hfv::record::RunRecord(startup,

@@ -1,6 +1,10 @@
 #include "record/recorder.hpp"
 
+#include <fastdds/rtps/common/SerializedPayload.h>
+#include <hfv/msg/hfvPubSubTypes.h>
+
 #include <algorithm>
+#include <atomic>
 #include <cinttypes>
 #include <cstdio>
 #include <map>
@@ -72,6 +76,16 @@ RecordOptions ParseRecordOptions(const std::vector<std::string>& extra) {
     } else if (k == "--snapshot-ticks") {
       for (const auto& t : SplitList(v)) o.snapshot_ticks.push_back(static_cast<uint64_t>(ParseNumber(k, t, 0)));
       std::sort(o.snapshot_ticks.begin(), o.snapshot_ticks.end());
+    } else if (k == "--snapshot-events") {
+      for (const auto& e : SplitList(v)) {
+        if (e == "touchdown") {
+          o.snapshot_touchdown = true;
+        } else if (e == "done") {
+          o.snapshot_done = true;
+        } else {
+          throw std::invalid_argument("--snapshot-events: '" + e + "': expected touchdown and/or done");
+        }
+      }
     } else if (k == "--duration") {
       o.duration_s = ParseNumber(k, v, 0);
     } else if (k == "--chunk-kb") {
@@ -97,7 +111,10 @@ int RunRecord(const service::Startup& startup, const RecordOptions& options) {
     const bool chosen = options.topics.empty() ||
                         std::find(options.topics.begin(), options.topics.end(), s.topic) != options.topics.end();
     if (!chosen) continue;
-    if (s.topic == dds::topics::kImage && !options.images && options.snapshot_ticks.empty()) continue;
+    if (s.topic == dds::topics::kImage && !options.images && options.snapshot_ticks.empty() &&
+        !options.snapshot_touchdown && !options.snapshot_done) {
+      continue;
+    }
     specs.push_back(&s);
   }
 
@@ -110,15 +127,19 @@ int RunRecord(const service::Startup& startup, const RecordOptions& options) {
 
   std::string topic_list;
   for (const auto* s : specs) topic_list += (topic_list.empty() ? "" : ",") + s->topic;
-  std::string snapshot_list;
+  std::string snapshot_list, event_list;
   for (uint64_t t : options.snapshot_ticks) snapshot_list += (snapshot_list.empty() ? "" : ",") + std::to_string(t);
+  if (options.snapshot_touchdown) event_list = "touchdown";
+  if (options.snapshot_done) event_list += event_list.empty() ? "done" : ",done";
   writer.AddMetadata({"hfv.recording",
                       {{"clock_mode", startup.clock_mode},
                        {"domain_id", std::to_string(startup.domain_id)},
                        {"config", startup.options.config_path},
                        {"topics", topic_list},
-                       {"images", options.images ? "on" : (snapshot_list.empty() ? "off" : "snapshots")},
+                       {"images", options.images ? "on"
+                                                 : (snapshot_list.empty() && event_list.empty() ? "off" : "snapshots")},
                        {"snapshot_ticks", snapshot_list},
+                       {"snapshot_events", event_list},
                        {"log_time", "CLOCK_MONOTONIC at reception [ns]"},
                        {"publish_time", startup.clock_mode == "lockstep" ? "header.stamp_ns: sim time [ns]"
                                                                          : "header.stamp_ns: CLOCK_MONOTONIC [ns]"},
@@ -148,12 +169,40 @@ int RunRecord(const service::Startup& startup, const RecordOptions& options) {
   dds::Participant participant(po);
   std::vector<std::unique_ptr<Tap>> taps;
   size_t next_snapshot = 0;  // image listener only
+  // Snapshot events: the task-state listener arms, the image listener takes the next frame. In lockstep the
+  // task state of tick n is published before the sim renders tick n + 1, so that frame shows the event.
+  std::atomic<bool> snapshot_armed{false};
+  std::mutex task_mutex;
+  bool have_task = false;
+  msg::TaskState last_task;
+  auto watch_task = [&](const RawSample& s) {
+    msg::TaskStatePubSubType type;
+    eprosima::fastrtps::rtps::SerializedPayload_t payload(static_cast<uint32_t>(s.cdr.size()));
+    std::copy(s.cdr.begin(), s.cdr.end(), payload.data);
+    payload.length = static_cast<uint32_t>(s.cdr.size());
+    msg::TaskState t;
+    if (!type.deserialize(&payload, &t)) return;
+    std::lock_guard<std::mutex> lock(task_mutex);
+    bool event = false;
+    if (options.snapshot_touchdown && t.phase() == msg::PHASE_CONTACT_DWELL &&
+        (!have_task || last_task.phase() != msg::PHASE_CONTACT_DWELL)) {
+      event = true;
+    }
+    for (size_t k = 0; options.snapshot_done && k < t.spots().size(); ++k) {
+      if (t.spots()[k] == msg::SPOT_DONE && (!have_task || last_task.spots()[k] != msg::SPOT_DONE)) event = true;
+    }
+    if (event) snapshot_armed = true;
+    last_task = t;
+    have_task = true;
+  };
+  const bool events = options.snapshot_touchdown || options.snapshot_done;
   for (size_t i = 0; i < specs.size(); ++i) {
     const bool image = specs[i]->topic == dds::topics::kImage;
     TickFilter filter;
     if (image && !options.images) {
-      filter = [&options, &next_snapshot](uint64_t tick) {
-        if (next_snapshot >= options.snapshot_ticks.size() || tick < options.snapshot_ticks[next_snapshot]) return false;
+      filter = [&options, &next_snapshot, &snapshot_armed](uint64_t tick) {
+        const bool armed = snapshot_armed.exchange(false);
+        if (next_snapshot >= options.snapshot_ticks.size() || tick < options.snapshot_ticks[next_snapshot]) return armed;
         while (next_snapshot < options.snapshot_ticks.size() && options.snapshot_ticks[next_snapshot] <= tick) {
           ++next_snapshot;
         }
@@ -161,7 +210,14 @@ int RunRecord(const service::Startup& startup, const RecordOptions& options) {
       };
     }
     channels[i].filtered = static_cast<bool>(filter);
-    taps.push_back(MakeTap(participant, *specs[i], i, image ? kImageDepth : kDepth, push, filter));
+    SampleHandler handler = push;
+    if (events && !options.images && specs[i]->topic == dds::topics::kTaskState) {
+      handler = [&push, &watch_task](RawSample&& s) {
+        watch_task(s);
+        push(std::move(s));
+      };
+    }
+    taps.push_back(MakeTap(participant, *specs[i], i, image ? kImageDepth : kDepth, handler, filter));
   }
   service::HeartbeatPublisher heartbeat(participant, "record");
 

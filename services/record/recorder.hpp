@@ -2,7 +2,9 @@
 //
 // Reads:  every topic of common/dds/topics.hpp (or --topics), each with its QoS class in the run's clock mode,
 //         history widened to `kDepth` samples so a burst waits for the listener instead of being overwritten.
-//         ECM/image_raw only with --images on, or the first frame at or after each --snapshot-ticks tick.
+//         ECM/image_raw only with --images on, or the first frame at or after each --snapshot-ticks tick, or
+//         (--snapshot-events) the first frame after the task state (hfv/task_state) shows an event: touchdown
+//         (the phase turns CONTACT_DWELL: the tool is on its spot) or done (a spot turns SPOT_DONE).
 // Writes: the MCAP file; hfv/heartbeat ("record", once a second; ticks = messages written).
 // File:   one omgidl schema per wire type (idl/hfv.idl cut to what the type needs), one channel per topic
 //         (message encoding "cdr": the exact CDR payload with its encapsulation header), log_time =
@@ -30,6 +32,8 @@ struct RecordOptions {
   std::vector<std::string> topics;      ///< empty: every hfv topic
   bool images = false;                  ///< the full image stream
   std::vector<uint64_t> snapshot_ticks; ///< images: keep the first frame at or after each of these ticks
+  bool snapshot_touchdown = false;      ///< images: keep the first frame after the phase turns CONTACT_DWELL
+  bool snapshot_done = false;           ///< images: keep the first frame after a spot is marked done
   double duration_s = -1.0;             ///< < 0: until SIGINT/SIGTERM
   size_t chunk_bytes = 1 << 20;
   int chunk_ms = 500;

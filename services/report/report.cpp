@@ -663,6 +663,24 @@ class Builder {
     return t;
   }
 
+  /// What a snapshot shows: start, touchdown on a spot (CONTACT_DWELL), a spot just marked done, or the phase.
+  std::string SnapshotLabel(uint64_t tick, bool first) const {
+    if (first) return "start";
+    const TaskRow* prev = nullptr;
+    const TaskRow* t = nullptr;
+    for (const auto& r : rec_.task) {
+      if (r.tick > tick) break;
+      prev = t;
+      t = &r;
+    }
+    if (t == nullptr) return "before the task";
+    if (t->phase == 4) return "touchdown, spot " + std::to_string(t->current_spot);
+    for (size_t k = 0; prev != nullptr && k < t->spots.size(); ++k) {
+      if (t->spots[k] == 2 && prev->spots[k] != 2) return "spot " + std::to_string(k) + " done";
+    }
+    return PhaseName(t->phase);
+  }
+
   std::string SummaryTable() const {
     std::ostringstream o;
     const auto& s = summary_;
@@ -737,12 +755,14 @@ class Builder {
       o << "<h2>" << Html(p.title) << "</h2>\n<figure class='wide'><img src='report/" << p.figure << "' alt='" << Html(p.title)
         << "'></figure>\n";
     }
-    o << "<h2>Camera snapshots</h2>\n<div class='figs'>\n";
+    o << "<h2>Camera snapshots</h2>\n<p>The frames hfv-record kept (ECM/image_raw at its snapshot ticks and events): "
+         "red landmarks mark the target spot, green the spots done.</p>\n<div class='figs'>\n";
     for (size_t i = 0; i < rec_.snapshots.size(); ++i) {
       const Snapshot& s = rec_.snapshots[i];
       const TaskRow* t = TaskAt(s.tick);
       o << "<figure><img src='report/" << snapshot_files_[i] << "' width='" << s.bgr.cols / 2 << "' alt='tick "
-        << s.tick << "'><figcaption>tick " << s.tick << ", " << Fmt("%.2f", T(s.stamp_ns)) << " s";
+        << s.tick << "'><figcaption><b>" << Html(SnapshotLabel(s.tick, i == 0)) << "</b>: tick " << s.tick << ", "
+        << Fmt("%.2f", T(s.stamp_ns)) << " s";
       if (t != nullptr) {
         o << ", " << PhaseName(t->phase) << ", current spot " << t->current_spot << "; spots:";
         for (uint32_t k = 0; k < std::min<uint32_t>(t->spot_count, 8); ++k) o << " " << k << " " << SpotStatusName(t->spots[k]);

@@ -4,7 +4,8 @@
 //   here from the MCAP file with common/mcap and decoded with the file's own omgidl schemas (the report decodes
 //   with the generated types): the CSV rows and the records gnuplot itself read (its `stats`) both match; the
 //   per-spot feature plots split the feature stream without losing or duplicating a sample; the true force
-//   values in the CSV are the recorded ones; one PNG per recorded camera frame, decodable, of the frame's size.
+//   values in the CSV are the recorded ones; one PNG per recorded camera frame, decodable, of the frame's size;
+//   hfv-record's snapshot events kept a frame of each spot's touchdown and one with it done.
 // - Headless Chromium (Debian's) renders report.html: exit 0, no console message but the page's own check,
 //   which reports every figure loaded; the screenshot lands in --out-dir and is not blank.
 // Usage: report_test --domain N --bin BUILD/services --out-dir DIR [--chromium PATH] (ctest passes them).
@@ -129,7 +130,8 @@ class Report : public ::testing::Test {
     sup.insert(sup.end(), {"--journal", g_run + "/journal"});
     procs.push_back(std::make_unique<ChildProcess>(sup, logs + "supervisor.log"));
     auto rec = args("record");
-    rec.insert(rec.end(), {"--out", g_run + "/run.mcap", "--snapshot-ticks", "0,300,900,1500"});
+    rec.insert(rec.end(), {"--out", g_run + "/run.mcap", "--snapshot-ticks", "0,300,900,1500", "--snapshot-events",
+                           "touchdown,done"});
     ChildProcess record(rec, logs + "record.log");
     auto eval = args("evaluate");
     eval.insert(eval.end(), {"--out", g_run, "--scenario", "two_spots", "--max-sim-time", "120"});
@@ -234,7 +236,23 @@ TEST_F(Report, PlotsHoldEveryRecordedSample) {
   std::vector<std::string> figures = {"force.png", "servo_error.png", "joints.png"};
   for (int spot : spots) figures.push_back("features_spot" + std::to_string(spot) + ".svg");
   const auto& images = rec.at("ECM/image_raw");
-  EXPECT_GE(images.size(), 2u) << "snapshot frames at ticks 0 and 300 at least";
+  EXPECT_GE(images.size(), 2u + 2 * spots.size()) << "frames at ticks 0 and 300, at touchdown and done per spot";
+  // The event frames: per spot one during its dwell (touchdown) and one with the spot marked done.
+  for (int spot : spots) {
+    bool touchdown = false, done = false;
+    for (const auto& im : images) {
+      const auto tick = static_cast<uint64_t>(im.Get("header.tick"));
+      const Decoded* task = nullptr;
+      for (const auto& t : rec.at("hfv/task_state")) {
+        if (static_cast<uint64_t>(t.Get("header.tick")) <= tick) task = &t;
+      }
+      if (task == nullptr) continue;
+      touchdown = touchdown || (task->Get("phase") == 4 && task->Get("current_spot") == spot);  // PHASE_CONTACT_DWELL
+      done = done || task->Get("spots[" + std::to_string(spot) + "]") == 2;                       // SPOT_DONE
+    }
+    EXPECT_TRUE(touchdown) << "no frame of spot " << spot << "'s touchdown";
+    EXPECT_TRUE(done) << "no frame with spot " << spot << " done";
+  }
   for (const auto& im : images) {
     const std::string file = "snapshot_tick" + std::to_string(static_cast<uint64_t>(im.Get("header.tick"))) + ".png";
     figures.push_back(file);
