@@ -729,17 +729,20 @@ class Builder {
          "table{border-collapse:collapse;font-size:0.85em}td,th{border:1px solid #bbb;padding:2px 6px;text-align:right}\n"
          "th{background:#eee}tr.ok td:first-child{background:#c3ecc3}tr.bad td:first-child{background:#f6c3c3}\n"
          "td.bad{color:#b00000;font-weight:bold}.figs{display:flex;flex-wrap:wrap;gap:12px}\n"
-         "figure{margin:0;max-width:560px}figure.wide{max-width:100%}figcaption{font-size:0.8em;color:#444}img{max-width:100%}\n"
+         "figure{margin:0;max-width:560px}figure.wide{max-width:100%}figure.snap{max-width:330px}figcaption{font-size:0.8em;color:#444}img{max-width:100%}\n"
          ".warn{color:#b00000}#render-check.ok{color:#207020}#render-check.bad{color:#b00000;font-weight:bold}\n"
          "</style></head><body>\n";
     o << "<h1>hfv run report</h1>\n<p>Run folder <code>" << Html(options_.run_dir) << "</code>. Recording: "
       << (rec_.complete ? "complete" : "<span class='warn'>truncated</span>") << ", " << rec_.truth.size()
       << " ticks of ground truth, " << Fmt("%.2f", t_end_s_) << " s. Time axes: seconds from the first tick.</p>\n";
     for (const auto& w : result_->warnings) o << "<p class='warn'>" << Html(w) << "</p>\n";
-    o << "<h2>Summary (MISSION §9, from ground truth)</h2>\n";
+    o << "<p>Contents: <a href='#summary'>summary</a> · <a href='#features'>features per spot</a> · "
+         "<a href='#force'>force</a> · <a href='#servo_error'>servo error</a> · <a href='#joints'>joints</a> · "
+         "<a href='#snapshots'>snapshots</a> · <a href='#data'>data</a></p>\n";
+    o << "<h2 id='summary'>Summary (MISSION §9, from ground truth)</h2>\n";
     o << (have_summary_ ? SummaryTable() : "<p class='warn'>no summary.json</p>\n");
 
-    o << "<h2>Features per spot (image plane)</h2>\n<p>The four end-effector landmark features s (hfv/features, "
+    o << "<h2 id='features'>Features per spot (image plane)</h2>\n<p>The four end-effector landmark features s (hfv/features, "
          "valid samples) from the spot's selection until the next spot (dotted grey: home and retract), and the spot's desired features s_d "
          "(hfv/spot_targets: dots for every estimate, crosses for the last one). Pixels from the principal point, "
          "v down.</p>\n<div class='figs'>\n";
@@ -752,15 +755,15 @@ class Builder {
     o << "</div>\n";
     for (const auto& p : plots_) {
       if (p.name.rfind("features_spot", 0) == 0) continue;
-      o << "<h2>" << Html(p.title) << "</h2>\n<figure class='wide'><img src='report/" << p.figure << "' alt='" << Html(p.title)
+      o << "<h2 id='" << p.name << "'>" << Html(p.title) << "</h2>\n<figure class='wide'><img src='report/" << p.figure << "' alt='" << Html(p.title)
         << "'></figure>\n";
     }
-    o << "<h2>Camera snapshots</h2>\n<p>The frames hfv-record kept (ECM/image_raw at its snapshot ticks and events): "
+    o << "<h2 id='snapshots'>Camera snapshots</h2>\n<p>The frames hfv-record kept (ECM/image_raw at its snapshot ticks and events): "
          "red landmarks mark the target spot, green the spots done.</p>\n<div class='figs'>\n";
     for (size_t i = 0; i < rec_.snapshots.size(); ++i) {
       const Snapshot& s = rec_.snapshots[i];
       const TaskRow* t = TaskAt(s.tick);
-      o << "<figure><img src='report/" << snapshot_files_[i] << "' width='" << s.bgr.cols / 2 << "' alt='tick "
+      o << "<figure class='snap'><img src='report/" << snapshot_files_[i] << "' width='" << s.bgr.cols / 2 << "' alt='tick "
         << s.tick << "'><figcaption><b>" << Html(SnapshotLabel(s.tick, i == 0)) << "</b>: tick " << s.tick << ", "
         << Fmt("%.2f", T(s.stamp_ns)) << " s";
       if (t != nullptr) {
@@ -770,7 +773,7 @@ class Builder {
       o << "</figcaption></figure>\n";
     }
     if (rec_.snapshots.empty()) o << "<p class='warn'>the recording holds no camera frames</p>\n";
-    o << "</div>\n<h2>Data behind the plots</h2>\n<table><tr><th>figure</th><th>topic</th><th>CSV</th>"
+    o << "</div>\n<h2 id='data'>Data behind the plots</h2>\n<table><tr><th>figure</th><th>topic</th><th>CSV</th>"
          "<th>rows</th><th>read by gnuplot</th></tr>\n";
     for (const auto& p : plots_) {
       for (const auto& s : p.series) {
