@@ -3,8 +3,8 @@
   Fast DDS 2.9 profiles of hfv (MISSION §5, §7, §8). Loaded explicitly by common/dds before any participant
   is made; a participant is created from `hfv_participant`, entities from the named QoS classes below.
 
-  Participant (hfv_participant): loopback only. Builtin transports off; user transport: UDPv4 whitelisted to
-  127.0.0.1 (the SHM transport is defined below but not used: see the participant). Discovery is unicast to 127.0.0.1 (no multicast locator is announced or
+  Participant (hfv_participant): loopback only. Builtin transports off; user transports: UDPv4 whitelisted to
+  127.0.0.1 plus shared memory. Discovery is unicast to 127.0.0.1 (no multicast locator is announced or
   listened on), with initial peers covering 32 participant ids on this host. Participant lease shortened to
   3 s (announced every 1 s) so that a dead process is noticed quickly (the default is 20 s).
 
@@ -44,10 +44,8 @@
     <participant profile_name="hfv_participant" is_default_profile="true">
       <rtps>
         <userTransports>
-          <!-- UDP on loopback only. The SHM transport is left out: after a kill -9 its ports keep the dead
-               process's interprocess mutexes, and a restarted reader stopped receiving (or a writer aborted on
-               "owner died"), docs/FAULTS.md. Large samples still go zero-copy by data-sharing (sensor class). -->
           <transport_id>hfv_udp_loopback</transport_id>
+          <transport_id>hfv_shm</transport_id>
         </userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
         <builtin>
