@@ -3,10 +3,10 @@
   Fast DDS 2.9 profiles of hfv (MISSION §5, §7, §8). Loaded explicitly by common/dds before any participant
   is made; a participant is created from `hfv_participant`, entities from the named QoS classes below.
 
-  Participant (hfv_participant): loopback only. Builtin transports off; user transports: UDPv4 whitelisted to
-  127.0.0.1 plus shared memory. Discovery is unicast to 127.0.0.1 (no multicast locator is announced or
-  listened on), with initial peers covering 32 participant ids on this host. Participant lease shortened to
-  3 s (announced every 1 s) so that a dead process is noticed quickly (the default is 20 s).
+  Participant (hfv_participant): loopback only. Builtin transports off; one user transport: UDPv4 whitelisted
+  to 127.0.0.1. No shared memory (neither the SHM transport nor data-sharing): see the participant. Discovery
+  is unicast to 127.0.0.1 (no multicast locator is announced or listened on), with initial peers covering 32
+  participant ids on this host. Participant lease shortened to 3 s (announced every 1 s) so that a dead process is noticed quickly (the default is 20 s).
 
   QoS classes, one set per clock mode (deadlines and leases are wall-clock):
     <mode>.sensor   streams sampled at a rate (joint state, image, wrench, features)
@@ -29,23 +29,24 @@
         <type>UDPv4</type>
         <!-- initial peers on 127.0.0.1 are tried for participant ids 0..31 (default 4: too few for 6 services + tools) -->
         <maxInitialPeersRange>32</maxInitialPeersRange>
+        <!-- a 921 600-byte image is 15 datagrams of 64 KB: socket buffers for a few images, so that a burst is not
+             dropped by the kernel and repaired by NACKs (capped by net.core.rmem_max / wmem_max) -->
+        <sendBufferSize>4194304</sendBufferSize>
+        <receiveBufferSize>4194304</receiveBufferSize>
         <interfaceWhiteList>
           <address>127.0.0.1</address>
         </interfaceWhiteList>
-      </transport_descriptor>
-      <transport_descriptor>
-        <transport_id>hfv_shm</transport_id>
-        <type>SHM</type>
-        <!-- room for a few 921 600-byte images per port -->
-        <segment_size>8388608</segment_size>
       </transport_descriptor>
     </transport_descriptors>
 
     <participant profile_name="hfv_participant" is_default_profile="true">
       <rtps>
         <userTransports>
+          <!-- UDP on loopback only: no SHM transport, and data-sharing is OFF in every QoS class below. Fast DDS
+               2.9.1 locks its shared-memory mutexes with a timeout and throws when it expires ("owner died"), so a
+               peer that is SIGSTOPped or killed while it holds one aborts the processes that talk to it
+               (docs/FAULTS.md). -->
           <transport_id>hfv_udp_loopback</transport_id>
-          <transport_id>hfv_shm</transport_id>
         </userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
         <builtin>
@@ -69,7 +70,7 @@
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
-        <data_sharing><kind>AUTOMATIC</kind></data_sharing>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>8</depth></historyQos></topic>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
@@ -78,7 +79,7 @@
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
-        <data_sharing><kind>AUTOMATIC</kind></data_sharing>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>8</depth></historyQos></topic>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
@@ -87,6 +88,7 @@
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos></topic>
     </data_writer>
@@ -94,6 +96,7 @@
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos></topic>
     </data_reader>
@@ -101,6 +104,7 @@
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>TRANSIENT_LOCAL</kind></durability>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos></topic>
     </data_writer>
@@ -108,6 +112,7 @@
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>TRANSIENT_LOCAL</kind></durability>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>16</depth></historyQos></topic>
     </data_reader>
@@ -115,6 +120,7 @@
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos></topic>
     </data_writer>
@@ -122,6 +128,7 @@
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos></topic>
     </data_reader>
@@ -134,7 +141,7 @@
         <durability><kind>VOLATILE</kind></durability>
         <deadline><period><sec>0</sec><nanosec>100000000</nanosec></period></deadline>
         <liveliness><kind>MANUAL_BY_TOPIC</kind><lease_duration><sec>0</sec><nanosec>300000000</nanosec></lease_duration></liveliness>
-        <data_sharing><kind>AUTOMATIC</kind></data_sharing>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos></topic>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
@@ -145,7 +152,7 @@
         <durability><kind>VOLATILE</kind></durability>
         <deadline><period><sec>0</sec><nanosec>100000000</nanosec></period></deadline>
         <liveliness><kind>MANUAL_BY_TOPIC</kind><lease_duration><sec>0</sec><nanosec>300000000</nanosec></lease_duration></liveliness>
-        <data_sharing><kind>AUTOMATIC</kind></data_sharing>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos></topic>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
@@ -157,6 +164,7 @@
         <durability><kind>VOLATILE</kind></durability>
         <deadline><period><sec>0</sec><nanosec>100000000</nanosec></period></deadline>
         <liveliness><kind>MANUAL_BY_TOPIC</kind><lease_duration><sec>0</sec><nanosec>300000000</nanosec></lease_duration></liveliness>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos></topic>
     </data_writer>
@@ -166,6 +174,7 @@
         <durability><kind>VOLATILE</kind></durability>
         <deadline><period><sec>0</sec><nanosec>100000000</nanosec></period></deadline>
         <liveliness><kind>MANUAL_BY_TOPIC</kind><lease_duration><sec>0</sec><nanosec>300000000</nanosec></lease_duration></liveliness>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos></topic>
     </data_reader>
@@ -173,6 +182,7 @@
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>TRANSIENT_LOCAL</kind></durability>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos></topic>
     </data_writer>
@@ -180,6 +190,7 @@
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>TRANSIENT_LOCAL</kind></durability>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>16</depth></historyQos></topic>
     </data_reader>
@@ -187,6 +198,7 @@
       <qos>
         <reliability><kind>BEST_EFFORT</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>4</depth></historyQos></topic>
     </data_writer>
@@ -194,6 +206,7 @@
       <qos>
         <reliability><kind>BEST_EFFORT</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>4</depth></historyQos></topic>
     </data_reader>

@@ -488,10 +488,7 @@ void RunProcessFault(const ProcessFault& f) {
       static_cast<unsigned long long>(resumed_tick), done_sim_s, Seconds(end_wall - recover_wall), peak, f_max);
 }
 
-// Disabled (not in CI): in 2 of 5 runs the restarted controller abandons 8 ticks (a newer input each time) and
-// then receives nothing more; the arm stays held (safe), but the loop never resumes. Open bug, docs/FAULTS.md.
-// Run it with --gtest_also_run_disabled_tests.
-TEST(Fault, DISABLED_Kill9ControllerDuringServoHoldsThenRestartCompletes) {
+TEST(Fault, Kill9ControllerDuringServoHoldsThenRestartCompletes) {
   RunProcessFault({"kill_controller", "controller", FaultKind::kKill9});
 }
 
