@@ -102,6 +102,27 @@ ForceChainParams MakeForceChainParams(const hfv::config::System& s) {
   } catch (const std::invalid_argument& e) {
     Translate(s, e.what(), kConditionerFields);
   }
+  for (int i = 0; i < fs.inject_fault_size(); ++i) {
+    const auto& f = fs.inject_fault(i);
+    SensorFaultWindow w;
+    switch (f.kind()) {
+      case hfv::config::SENSOR_NAN: w.kind = SensorFaultKind::kNaN; break;
+      case hfv::config::SENSOR_STUCK: w.kind = SensorFaultKind::kStuck; break;
+      case hfv::config::SENSOR_SPIKE: w.kind = SensorFaultKind::kSpike; break;
+      default: w.kind = SensorFaultKind::kSaturate; break;
+    }
+    w.start_ns = std::llround(f.start_s() * 1e9);
+    w.end_ns = w.start_ns + std::llround(f.duration_s() * 1e9);
+    w.spike_n = f.spike_n();
+    w.saturation_n = fs.saturation_force_n();
+    if (w.kind == SensorFaultKind::kSpike && !(std::abs(w.spike_n) > 0.0)) {
+      throw hfv::config::ConfigError(
+          "profile '" + s.name() + "'",
+          {hfv::config::Issue{0, 0, "force_sensor.inject_fault[" + std::to_string(i) + "].spike_n",
+                              "a SENSOR_SPIKE fault needs a non-zero spike_n"}});
+    }
+    p.faults.push_back(w);
+  }
   return p;
 }
 

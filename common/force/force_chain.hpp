@@ -1,6 +1,7 @@
 // The whole force chain of hfv-force, sensor model then conditioner, and its parameters from the system config.
 //
 //   true wrench (PSM1/raw_cf, physics rate) -> SensorModel (bias, noise, quantisation, saturation, rate)
+//     -> SensorFaultInjector (force_sensor.inject_fault; nothing in a normal run)
 //     -> Conditioner (tare, low-pass, health, contact) -> PSM1/body/measured_cf
 //
 // MakeForceChainParams is configure-time only (allocates, throws); ForceChain's per-sample functions are
@@ -9,7 +10,10 @@
 
 #include <cstdint>
 
+#include <vector>
+
 #include "force/conditioner.hpp"
+#include "force/sensor_fault.hpp"
 #include "force/sensor_model.hpp"
 #include "hfv/config/system.pb.h"
 
@@ -18,6 +22,7 @@ namespace hfv::force {
 struct ForceChainParams {
   SensorModelParams sensor;
   ConditionerParams conditioner;
+  std::vector<SensorFaultWindow> faults;
 };
 
 /// The seed of the sensor noise: sim.random_seed mixed (SplitMix64) with a stream constant of the force sensor,
@@ -32,20 +37,23 @@ uint64_t ForceNoiseSeed(uint64_t random_seed);
 ///           unless noise_sigma_force_n > quantisation_force_n (only then must a healthy sensor's readings
 ///           vary); spike_margin_n = 6 sqrt(2) noise_sigma_force_n + 2 quantisation_force_n (the difference of
 ///           two noisy readings stays within it); contact_threshold_n =
-///           max(controller.contact_threshold_fraction * task.f_d_n, controller.contact_threshold_min_n).
+///           max(controller.contact_threshold_fraction * task.f_d_n, controller.contact_threshold_min_n);
+///   faults: force_sensor.inject_fault (saturation at force_sensor.saturation_force_n).
 /// Throws hfv::config::ConfigError naming the config field when a library rejects a value.
 ForceChainParams MakeForceChainParams(const hfv::config::System& system);
 
 class ForceChain {
  public:
   /// Throws std::invalid_argument naming the library field.
-  explicit ForceChain(const ForceChainParams& params) : sensor_(params.sensor), conditioner_(params.conditioner) {}
+  explicit ForceChain(const ForceChainParams& params)
+      : sensor_(params.sensor), faults_(params.faults), conditioner_(params.conditioner) {}
 
   /// One true sample at t_ns through the sensor model and, when the sensor sampled, the conditioner.
   /// Returns whether a reading was taken. Real-time safe.
   bool PushTrue(const Wrench& true_S, int64_t t_ns) {
     Wrench reading;
     if (!sensor_.Step(true_S, t_ns, &reading)) return false;
+    faults_.Apply(&reading, t_ns);
     conditioner_.Push(reading, t_ns);
     return true;
   }
@@ -53,11 +61,13 @@ class ForceChain {
   void RequestTare() { conditioner_.RequestTare(); }
 
   SensorModel& sensor() { return sensor_; }
+  const SensorFaultInjector& faults() const { return faults_; }
   Conditioner& conditioner() { return conditioner_; }
   const Conditioner& conditioner() const { return conditioner_; }
 
  private:
   SensorModel sensor_;
+  SensorFaultInjector faults_;
   Conditioner conditioner_;
 };
 

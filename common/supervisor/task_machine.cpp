@@ -51,6 +51,7 @@ Params ParamsFromConfig(const hfv::config::System& system) {
   p.max_retries = task.max_retries();
   p.servo_error_threshold_px = task.servo_error_threshold_px();
   p.force_guard_lookahead_s = task.force_guard_lookahead_s();
+  p.hold_fault_s = task.hold_fault_s();
   const auto& jaw = system.psm().jaw();
   p.jaw_rest_rad = jaw.position_rad();
   p.jaw_closed_rad = jaw.lower_rad();
@@ -139,16 +140,17 @@ void TaskMachine::Abort(journal::AbortReason reason, double force_n, int64_t t) 
 
 bool TaskMachine::InputsOk(const StepInput& in, uint32_t* reason) const {
   const StatusSample& s = in.status;
+  // The caller's reason first: it names the root cause (e.g. a service missing) that a stale status follows from.
+  if (!in.inputs_healthy) {
+    *reason = in.unhealthy_reason;
+    return false;
+  }
   if (!s.present) {
     *reason = kHoldStaleInput;
     return false;
   }
   if (!std::isfinite(s.force_n) || !std::isfinite(s.servo_error_px)) {
     *reason = kHoldInvalidInput;
-    return false;
-  }
-  if (!in.inputs_healthy) {
-    *reason = in.unhealthy_reason;
     return false;
   }
   if (s.holding && s.hold_reason != kHoldDirective) {

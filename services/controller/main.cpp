@@ -25,6 +25,7 @@
 #include "kinematics/dh_chain.hpp"
 #include "model/model.hpp"
 #include "service/heartbeat.hpp"
+#include "service/heartbeat_monitor.hpp"
 #include "service/ready.hpp"
 #include "service/service.hpp"
 #include "service/tick_input.hpp"
@@ -263,7 +264,7 @@ class ControllerNode {
   Outcome HoldFrom(uint32_t reason, std::optional<Pose> X_RT) {
     if (!holding_ || reason != hold_reason_) {
       std::fprintf(stderr, "hfv-controller: tick %llu: hold (%s)\n", static_cast<unsigned long long>(last_tick_),
-                   HoldReasonName(reason));
+                   hfv::service::HoldReasonName(reason));
     }
     if (!holding_ || ticks_ == 1) {  // latch once, when the hold begins (holding_ starts true: also tick 1)
       if (X_RT) X_hold_ = *X_RT;
@@ -272,12 +273,6 @@ class ControllerNode {
     }
     hold_reason_ = reason;
     return Hold(reason);
-  }
-
-  static const char* HoldReasonName(uint32_t r) {
-    static const char* names[] = {"none", "directive", "stale input", "invalid input", "force unhealthy",
-                                  "features invalid", "force limit", "unreachable", "not converged", "startup"};
-    return r < 10 ? names[r] : "?";
   }
 
   Outcome Servo(const Pose& X_RT, long spot, const Inputs& in) {

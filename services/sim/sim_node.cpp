@@ -103,7 +103,7 @@ class SimNode {
         truth_writer_(participant_, topics::kGroundTruth, participant_.Profile(QosClass::kStatus)),
         status_writer_(participant_, topics::kSimStatus, participant_.Profile(QosClass::kStatus)),
         command_reader_(participant_, topics::kServoJp, participant_.Profile(QosClass::kCommand), 256),
-        colours_reader_(participant_, topics::kLandmarkColours, participant_.Profile(QosClass::kState), 0),
+        colours_reader_(participant_, topics::kLandmarkColours, participant_.Profile(QosClass::kState), 64),
         heartbeat_reader_(participant_, topics::kHeartbeat, participant_.Profile(QosClass::kStatus), 1024) {
     const auto& cam = startup.config.camera();
     if (cam.width_px() > msg::kImageMaxWidth || cam.height_px() > msg::kImageMaxHeight) {
@@ -135,9 +135,12 @@ class SimNode {
     } else {
       RunRealtime();
     }
-    std::fprintf(stderr, "hfv-sim: stopped after %llu ticks (%.3f s of sim time), %llu loaned image writes\n",
+    std::fprintf(stderr,
+                 "hfv-sim: stopped after %llu ticks (%.3f s of sim time), %llu loaned image writes, %llu ticks "
+                 "without the previous tick's landmark colours\n",
                  static_cast<unsigned long long>(tick_), world_.Time_s(),
-                 static_cast<unsigned long long>(image_writer_.LoanedWrites()));
+                 static_cast<unsigned long long>(image_writer_.LoanedWrites()),
+                 static_cast<unsigned long long>(colours_late_));
     return 0;
   }
 
@@ -170,6 +173,9 @@ class SimNode {
       if (want("ik") && command_reader_.counters().matched.load() < 1) missing += " (ik's joint command writer)";
       if (want("camera") && image_writer_.counters().matched.load() < 1) missing += " (camera's image reader)";
       if (want("force") && wrench_writer_.counters().matched.load() < 1) missing += " (force's wrench reader)";
+      if (want("supervisor") && colours_reader_.counters().matched.load() < 1) {
+        missing += " (supervisor's landmark colours writer)";
+      }
       if (missing.empty()) return true;
       if (service::StopRequested()) return false;
       if (Clock::now() > deadline) {
@@ -193,12 +199,13 @@ class SimNode {
     wall_start_ = Clock::now();
     for (;;) {
       if (service::StopRequested()) return;
-      UpdateColours();
-      PublishTick(options_.publish_images);
-      if (options_.max_ticks >= 0 && static_cast<int64_t>(tick_) >= options_.max_ticks) return;
-      // Wait for command(n): the full wall timeout normally, one tick period while already timed out.
+      // The tick's wall budget, for the colours of tick n-1 and command(n) together: the full wall timeout
+      // normally, one tick period while already timed out.
       const auto until = Clock::now() + std::chrono::duration_cast<Clock::duration>(
                                             timed_out_ ? tick_period : wall_timeout);
+      AwaitColours(until);
+      PublishTick(options_.publish_images);
+      if (options_.max_ticks >= 0 && static_cast<int64_t>(tick_) >= options_.max_ticks) return;
       msg::JointCommand cmd;
       bool got = false;
       while (!got && !service::StopRequested()) {
@@ -251,11 +258,36 @@ class SimNode {
     jaw_q_ += std::clamp(jaw_target_ - jaw_q_, -max_move, max_move);
   }
 
-  void UpdateColours() {
-    msg::LandmarkColours c;
-    if (!colours_reader_.Latest(c)) return;
+  void ApplyColours(const msg::LandmarkColours& c) {
     const int n = static_cast<int>(std::min<uint32_t>(c.spot_count(), msg::kMaxSpots));
     for (int i = 0; i < n; ++i) spot_status_[i] = c.spots()[i];
+    colours_tick_ = static_cast<int64_t>(c.header().tick());
+  }
+
+  // Realtime: the newest colours.
+  void UpdateColours() {
+    msg::LandmarkColours c;
+    while (colours_reader_.Pop(c)) ApplyColours(c);
+  }
+
+  // Lockstep: the image of tick n shows the colours the supervisor decided at tick n-1 (it publishes them with
+  // directive(n-1), so they exist before command(n-1) does), whatever their delivery delay: two runs render the
+  // same images. Without a supervisor (no colours writer matched), or while timed out, the sim does not wait.
+  void AwaitColours(Clock::time_point until) {
+    msg::LandmarkColours c;
+    const int64_t want = static_cast<int64_t>(tick_) - 1;
+    if (want >= 0 && colours_tick_ < want && !timed_out_ && colours_reader_.counters().matched.load() >= 1) {
+      const auto timeout = std::max(std::chrono::milliseconds(0),
+                                    std::chrono::duration_cast<std::chrono::milliseconds>(until - Clock::now()));
+      if (colours_reader_.PopUntil(c, [&](const msg::LandmarkColours& m) {
+            return static_cast<int64_t>(m.header().tick()) >= want;
+          }, timeout)) {
+        ApplyColours(c);
+      } else {
+        colours_late_++;
+      }
+    }
+    while (colours_reader_.Pop(c)) ApplyColours(c);
   }
 
   // ----- realtime -----
@@ -477,6 +509,8 @@ class SimNode {
   dds::Writer<msg::SimStatusPubSubType> status_writer_;
   dds::Reader<msg::JointCommandPubSubType> command_reader_;
   dds::Reader<msg::LandmarkColoursPubSubType> colours_reader_;
+  int64_t colours_tick_ = -1;   // tick of the colours applied last
+  uint64_t colours_late_ = 0;   // lockstep: colours of tick n-1 not there within the wall timeout
   dds::Reader<msg::HeartbeatPubSubType> heartbeat_reader_;
 
   int steps_per_tick_ = 33;

@@ -86,6 +86,8 @@ Supervisor::Supervisor(const hfv::service::Startup& startup, Options options)
       p, t::kControlStatus, p.Profile(QosClass::kStatus), 256, FiniteStatus);
   wrench_ = std::make_unique<hfv::dds::Reader<msg::FilteredWrenchPubSubType>>(p, t::kMeasuredCf,
                                                                               p.Profile(QosClass::kSensor), 0);
+  heartbeats_ = std::make_unique<hfv::dds::Reader<msg::HeartbeatPubSubType>>(p, t::kHeartbeat,
+                                                                             p.Profile(QosClass::kStatus), 4096);
   directive_ = std::make_unique<hfv::dds::Writer<msg::DirectivePubSubType>>(p, t::kDirective,
                                                                              p.Profile(QosClass::kCommand));
   colours_ = std::make_unique<hfv::dds::Writer<msg::LandmarkColoursPubSubType>>(p, t::kLandmarkColours,
@@ -104,6 +106,7 @@ Supervisor::~Supervisor() {
   task_state_.reset();
   colours_.reset();
   directive_.reset();
+  heartbeats_.reset();
   wrench_.reset();
   status_.reset();
   clock_.reset();
@@ -130,6 +133,38 @@ void Supervisor::PublishHeartbeat(uint64_t tick, int64_t stamp_ns, bool force) {
   last_heartbeat_ = now;
   heartbeat_->Publish(tick, stamp_ns, service_state_, out_.hold_reason, ticks_,
                       status_->BadSamples() + clock_->BadSamples(), status_timeouts_, 0);
+}
+
+void Supervisor::CheckServices(sup::StepInput* in) {
+  if (PollServices() && in->inputs_healthy) {
+    in->inputs_healthy = false;
+    in->unhealthy_reason = msg::HOLD_SERVICE_MISSING;
+  }
+}
+
+bool Supervisor::PollServices() {
+  const auto now = std::chrono::steady_clock::now();
+  if (!services_) {
+    static const std::vector<std::string> kCritical{"sim", "camera", "force", "controller", "ik"};
+    services_ = std::make_unique<hfv::service::HeartbeatMonitor>(
+        kCritical, std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                       std::chrono::duration<double>(startup_.config.task().heartbeat_timeout_s())),
+        now);
+  }
+  msg::Heartbeat hb;
+  hfv::dds::ReceiveInfo info;
+  while (heartbeats_->Pop(hb, &info)) {
+    const std::string name(hb.service().data(), std::find(hb.service().begin(), hb.service().end(), '\0'));
+    services_->Seen(name, hb.pid(), hb.state(), info.received);
+  }
+  std::string why;
+  const std::string missing = services_->Missing(now, &why);
+  if (missing != missing_service_) {
+    Log(missing.empty() ? "hfv-" + missing_service_ + " is back (heartbeat)"
+                        : "hfv-" + missing + ": " + why + ": HOLD");
+    missing_service_ = missing;
+  }
+  return !missing.empty();
 }
 
 bool Supervisor::AwaitMatches() {
@@ -203,6 +238,7 @@ void Supervisor::StepAndPublish(uint64_t tick, int64_t stamp_ns, const sup::Step
       << sup::PhaseName(last_phase_) << " -> " << sup::PhaseName(out_.phase) << " (spot " << out_.current_spot
       << ", " << out_.done_count << " done, " << out_.failed_count << " failed)";
     if (out_.phase == sup::Phase::kFault) s << ": " << sequencer_->machine().fault_reason();
+    if (out_.phase == sup::Phase::kHold) s << ": " << hfv::service::HoldReasonName(out_.hold_reason);
     Log(s.str());
     last_phase_ = out_.phase;
   }
@@ -246,8 +282,18 @@ int Supervisor::RunLockstep() {
     // Tick 0, and the first tick after a (re)start, use the initial state: status(n-1) may predate our reader.
     if (!first && n > 0) {
       msg::ControlStatus st;
-      const bool got = status_->PopUntil(st, [&](const msg::ControlStatus& m) { return m.header().tick() >= n - 1; },
-                                         behind ? tick_period : wall_timeout);
+      // Wait in slices, and stop waiting once a critical service is missing: its status may never come (a dead
+      // controller, or a controller waiting for a dead camera or force), so hold now rather than after the timeout.
+      const auto deadline = std::chrono::steady_clock::now() + (behind ? tick_period : wall_timeout);
+      bool got = false;
+      while (!got && !hfv::service::StopRequested()) {
+        const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline -
+                                                                                std::chrono::steady_clock::now());
+        if (left.count() <= 0) break;
+        got = status_->PopUntil(st, [&](const msg::ControlStatus& m) { return m.header().tick() >= n - 1; },
+                                std::min(left, std::chrono::milliseconds(100)));
+        if (!got && PollServices()) break;
+      }
       if (got && st.header().tick() == n - 1) {
         in.status = ToSample(st);
         if (behind) Log("control status of tick " + std::to_string(n - 1) + " arrived: back in step");
@@ -255,12 +301,15 @@ int Supervisor::RunLockstep() {
       } else {
         ++status_timeouts_;
         if (!got && !behind) {
-          Log("no control status for tick " + std::to_string(n - 1) + " within the wall timeout: HOLD");
+          Log("no control status for tick " + std::to_string(n - 1) +
+              (missing_service_.empty() ? " within the wall timeout" : " (hfv-" + missing_service_ + " missing)") +
+              ": HOLD");
         }
         behind = true;
       }
     }
     first = false;
+    CheckServices(&in);
     StepAndPublish(n, clock.sim_time_ns(), in);
   }
   return 0;
@@ -300,6 +349,7 @@ int Supervisor::RunRealtime() {
     }
     msg::Clock clock;
     const uint64_t tick = clock_->Latest(clock) ? clock.header().tick() : ticks_;
+    CheckServices(&in);
     StepAndPublish(tick, in.sim_time_ns, in);
   }
   return 0;

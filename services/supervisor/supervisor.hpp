@@ -7,6 +7,10 @@
 //                                                    fresh within 3 control periods
 //   PSM1/body/measured_cf   FilteredWrench  sensor   realtime only: latest, fresh and healthy, else HOLD
 //                                                    (in lockstep the controller's status carries force health)
+//   hfv/heartbeat           Heartbeat       status   every service's; one of sim, camera, force, controller, ik
+//                                                    older than task.heartbeat_timeout_s (wall), or in FAULT:
+//                                                    HOLD (HOLD_SERVICE_MISSING); a hold longer than
+//                                                    task.hold_fault_s: FAULT
 // Writes
 //   hfv/directive           Directive       command  every tick: mode (HOME/SERVO/HOLD/RETRACT), target spot, jaw
 //   hfv/landmark_colours    LandmarkColours state    every tick: pending / target / done / failed per spot
@@ -25,6 +29,7 @@
 #include "dds/endpoint.hpp"
 #include "dds/participant.hpp"
 #include "service/heartbeat.hpp"
+#include "service/heartbeat_monitor.hpp"
 #include "service/service.hpp"
 #include "supervisor/sequencer.hpp"
 
@@ -51,6 +56,10 @@ class Supervisor {
   int RunRealtime();
   void StepAndPublish(uint64_t tick, int64_t stamp_ns, const hfv::supervisor::StepInput& in);
   void PublishHeartbeat(uint64_t tick, int64_t stamp_ns, bool force);
+  /// Reads the heartbeats received so far; a missing critical service makes `in` unhealthy (HOLD).
+  void CheckServices(hfv::supervisor::StepInput* in);
+  /// Reads the heartbeats received so far and logs changes; true while a critical service is missing.
+  bool PollServices();
   static hfv::supervisor::StatusSample ToSample(const hfv::msg::ControlStatus& s);
 
   hfv::service::Startup startup_;
@@ -61,6 +70,9 @@ class Supervisor {
   std::unique_ptr<hfv::dds::Reader<hfv::msg::ClockPubSubType>> clock_;
   std::unique_ptr<hfv::dds::Reader<hfv::msg::ControlStatusPubSubType>> status_;
   std::unique_ptr<hfv::dds::Reader<hfv::msg::FilteredWrenchPubSubType>> wrench_;
+  std::unique_ptr<hfv::dds::Reader<hfv::msg::HeartbeatPubSubType>> heartbeats_;
+  std::unique_ptr<hfv::service::HeartbeatMonitor> services_;  // made when the supervisor turns ACTIVE
+  std::string missing_service_;                              // the one holding the task now, "" if none
   std::unique_ptr<hfv::dds::Writer<hfv::msg::DirectivePubSubType>> directive_;
   std::unique_ptr<hfv::dds::Writer<hfv::msg::LandmarkColoursPubSubType>> colours_;
   std::unique_ptr<hfv::dds::Writer<hfv::msg::TaskStatePubSubType>> task_state_;

@@ -90,6 +90,10 @@ struct CommandRow {
   SteadyClock::time_point wall;
   double q[6] = {};
 };
+struct SupervisorBeat {
+  SteadyClock::time_point wall;
+  uint32_t state = 0, hold_reason = 0;
+};
 
 /// The six services of one scenario plus the test's own recording of the run.
 class Rig {
@@ -128,6 +132,10 @@ class Rig {
                                                                                p.Profile(QosClass::kCommand), 1 << 16);
     js_ = std::make_unique<hfv::dds::Reader<msg::JointStatePubSubType>>(p, topics::kMeasuredJs,
                                                                         p.Profile(QosClass::kSensor), 1 << 16);
+    beats_ = std::make_unique<hfv::dds::Reader<msg::HeartbeatPubSubType>>(p, topics::kHeartbeat,
+                                                                          p.Profile(QosClass::kStatus), 1 << 16);
+    wrench_ = std::make_unique<hfv::dds::Reader<msg::FilteredWrenchPubSubType>>(p, topics::kMeasuredCf,
+                                                                               p.Profile(QosClass::kSensor), 1 << 16);
   }
 
   ~Rig() {
@@ -198,6 +206,12 @@ class Rig {
       r.wall = now;
       for (int i = 0; i < 6; ++i) r.q[i] = cmd.position()[i];
     }
+    msg::FilteredWrench w;
+    while (wrench_->Pop(w)) force_health[w.header().tick()] = w.health_flags();
+    msg::Heartbeat hb;
+    while (beats_->Pop(hb)) {
+      if (std::string(hb.service().data()) == "supervisor") supervisor.push_back({now, hb.state(), hb.hold_reason()});
+    }
     msg::JointState js;
     while (js_->Pop(js)) {
       JsRow& r = joints[js.header().tick()];
@@ -251,6 +265,8 @@ class Rig {
   std::map<uint64_t, StatusRow> control, ik;
   std::map<uint64_t, CommandRow> commands;
   std::map<uint64_t, JsRow> joints;
+  std::vector<SupervisorBeat> supervisor;  // hfv-supervisor's heartbeats, in arrival order
+  std::map<uint64_t, uint32_t> force_health;  // PSM1/body/measured_cf health flags per tick
   uint64_t last_tick = 0;
 
  private:
@@ -266,6 +282,8 @@ class Rig {
   std::unique_ptr<hfv::dds::Reader<msg::IkStatusPubSubType>> ik_;
   std::unique_ptr<hfv::dds::Reader<msg::JointCommandPubSubType>> command_;
   std::unique_ptr<hfv::dds::Reader<msg::JointStatePubSubType>> js_;
+  std::unique_ptr<hfv::dds::Reader<msg::HeartbeatPubSubType>> beats_;
+  std::unique_ptr<hfv::dds::Reader<msg::FilteredWrenchPubSubType>> wrench_;
   std::map<std::string, std::unique_ptr<ChildProcess>> procs_;
   std::set<std::string> expected_down_;
 };
@@ -395,6 +413,28 @@ void RunProcessFault(const ProcessFault& f) {
   EXPECT_GE(wall_to_hold_s, wall_timeout_s - 2 * rig.tick_s()) << f.name;
   EXPECT_LE(wall_to_hold_s, wall_timeout_s + 3.0) << f.name;
 
+  // The supervisor holds the task, naming a missing service: the victim's heartbeat stopped (heartbeat timeout,
+  // then the supervisor's next step, which the stalled loop gives once the sim's wall timeout has passed).
+  double supervisor_hold_wall_s = -1.0;
+  if (f.victim != "supervisor") {
+    const double hb_timeout_s = rig.system().task().heartbeat_timeout_s();
+    EXPECT_TRUE(rig.WaitUntil(
+        [&] {
+          for (const auto& b : rig.supervisor) {
+            if (b.wall >= fault_wall && b.state == msg::SERVICE_HOLD &&
+                b.hold_reason == msg::HOLD_SERVICE_MISSING) {
+              supervisor_hold_wall_s = Seconds(b.wall - fault_wall);
+              return true;
+            }
+          }
+          return false;
+        },
+        30s, "the supervisor's HOLD (service missing)"))
+        << f.name;
+    EXPECT_GE(supervisor_hold_wall_s, hb_timeout_s - 0.3) << f.name;
+    EXPECT_LE(supervisor_hold_wall_s, wall_timeout_s + 3.0) << f.name;
+  }
+
   // Stay faulted a while (kStop: the configured stop; kill: 1.5 s) so the hold is seen to keep the arm still.
   const auto fault_for = f.kind == FaultKind::kStop ? std::chrono::duration<double>(f.stop_wall_s)
                                                     : std::chrono::duration<double>(wall_timeout_s + 1.5);
@@ -481,11 +521,13 @@ void RunProcessFault(const ProcessFault& f) {
       "[%s] fault at tick %llu (%.3f s sim); hold began %.3f s sim after the last applied command (tick %llu; "
       "watchdog %.3f s), seen %.2f s wall after the fault (wall timeout %.1f s); arm still during the hold (max "
       "joint speed %.1e over %zu ticks); recovery: sim left the hold %.2f s wall after the %s, at tick %llu; task "
-      "DONE at %.3f s sim, %.1f s wall after the recovery; peak true force over the run %.3f N (f_max %.1f N)\n",
+      "DONE at %.3f s sim, %.1f s wall after the recovery; peak true force over the run %.3f N (f_max %.1f N); "
+      "supervisor HOLD (service missing) %.2f s wall after the fault\n",
       f.name.c_str(), static_cast<unsigned long long>(fault_tick), fault_sim_s, hold_after_cmd_s,
       static_cast<unsigned long long>(last_cmd_tick), watchdog_s, wall_to_hold_s, wall_timeout_s, max_speed_held,
       held_ticks, recovery_wall_s, f.kind == FaultKind::kKill9 ? "restart" : "SIGCONT",
-      static_cast<unsigned long long>(resumed_tick), done_sim_s, Seconds(end_wall - recover_wall), peak, f_max);
+      static_cast<unsigned long long>(resumed_tick), done_sim_s, Seconds(end_wall - recover_wall), peak, f_max,
+      supervisor_hold_wall_s);
 }
 
 TEST(Fault, Kill9ControllerDuringServoHoldsThenRestartCompletes) {
@@ -498,14 +540,125 @@ TEST(Fault, Kill9SupervisorDuringServoHoldsThenResumesFromItsJournal) {
   RunProcessFault({"kill_supervisor", "supervisor", FaultKind::kKill9});
 }
 
+TEST(Fault, Kill9CameraDuringServoHoldsThenRestartCompletes) {
+  RunProcessFault({"kill_camera", "camera", FaultKind::kKill9});
+}
+
+TEST(Fault, Kill9ForceDuringServoHoldsThenRestartCompletes) {
+  RunProcessFault({"kill_force", "force", FaultKind::kKill9});
+}
+
 TEST(Fault, StopCameraDuringServoHoldsThenContinueCompletes) {
   RunProcessFault({"stop_camera", "camera", FaultKind::kStop, 7.0});
 }
 
-// Force sensor faults: hfv-force has no fault hook, and the one config route to an unhealthy sensor in a run (a
-// saturation below f_d) is refused at start (BadAndMissingConfigs... checks that). NaN / stuck / spike input needs
-// a second PSM1/raw_cf writer, which in lockstep would collide with the sim's sample of each tick: left to the
-// malformed-sample part of issue 7 (docs/FAULTS.md).
+// SIGSTOP for 0.5 s, then SIGCONT, of each of the six services in turn, 0.6 s of sim time apart, from spot 0's
+// SERVO on (so later stops fall in contact). In lockstep a 0.5 s pause is shorter than the wall timeout (5 s)
+// and the heartbeat timeout (1 s): the whole loop waits for the stopped process and goes on; nothing may time
+// out, hold or abort, and the spot completes once.
+TEST(Fault, HalfSecondStopOfEachServiceIsRiddenOut) {
+  Rig rig("stop_each_0_5s", kOneSpot);
+  rig.StartAll();
+  ASSERT_TRUE(WaitIntoServo(rig, 0.3));
+  std::vector<std::pair<std::string, uint64_t>> stops;
+  for (const char* s : kServices) {
+    if (rig.TaskEnded()) break;
+    stops.emplace_back(s, rig.last_tick);
+    rig.Proc(s).Signal(SIGSTOP);
+    const auto stopped = SteadyClock::now();
+    rig.WaitUntil([&] { return SteadyClock::now() - stopped >= 500ms; }, 5s, "0.5 s");
+    rig.Proc(s).Signal(SIGCONT);
+    const uint64_t from = rig.last_tick;
+    ASSERT_TRUE(rig.WaitUntil(
+        [&] { return rig.TaskEnded() || rig.last_tick * rig.tick_s() >= from * rig.tick_s() + 0.6; }, 30s,
+        std::string("the loop to go on after hfv-") + s + "'s stop"));
+  }
+  ASSERT_TRUE(rig.WaitUntil([&] { return rig.TaskEnded(); }, 240s, "the task to end"));
+  rig.StopAll();
+  EXPECT_EQ(stops.size(), 6u) << "the task ended before every service was stopped once";
+
+  uint64_t sim_holds = 0, timeouts = 0;
+  for (const auto& [tick, s] : rig.sim_status) {
+    sim_holds += s.holding ? 1 : 0;
+    timeouts = std::max(timeouts, s.lockstep_timeouts);
+  }
+  EXPECT_EQ(timeouts, 0u) << "a 0.5 s stop ran into the lockstep wall timeout";
+  EXPECT_EQ(sim_holds, 0u) << "the sim held";
+  size_t supervisor_holds = 0;
+  for (const auto& b : rig.supervisor) supervisor_holds += b.hold_reason == msg::HOLD_SERVICE_MISSING ? 1 : 0;
+  EXPECT_EQ(supervisor_holds, 0u) << "the supervisor saw a service missing";
+  for (const auto& [tick, t] : rig.task) {
+    EXPECT_NE(t.phase(), msg::PHASE_HOLD) << "task HOLD at tick " << tick;
+    EXPECT_NE(t.phase(), msg::PHASE_FAULT) << "task FAULT at tick " << tick;
+  }
+  const double peak = PeakForce(rig);
+  EXPECT_LE(peak, rig.system().task().f_max_n() + kForceMarginN);
+  ExpectCompletedOnce("stop_each_0_5s", rig);
+  std::string where;
+  for (const auto& [s, tick] : stops) where += " " + s + "@" + std::to_string(tick);
+  std::printf("[stop_each_0_5s] stopped 0.5 s each at ticks:%s; lockstep timeouts %llu, sim holds %llu; task DONE at "
+              "%.3f s sim; peak true force %.3f N\n",
+              where.c_str(), static_cast<unsigned long long>(timeouts), static_cast<unsigned long long>(sim_holds),
+              rig.LatestTask()->header().stamp_ns() * 1e-9, peak);
+}
+
+// Force sensor faults injected into hfv-force's readings (force_sensor.inject_fault, sim time): NaN, stuck,
+// spikes and saturation, one window each during spot 0 (approach and contact). Each must be flagged in the
+// filtered wrench's health, make the controller hold (HOLD_FORCE_UNHEALTHY) within the window, and the spot must
+// still complete once (a saturation reads as a force beyond f_max: the supervisor may abort and retry the spot).
+TEST(Fault, ForceSensorNanStuckSpikeSaturationHoldThenRecover) {
+  struct Window {
+    const char* kind;
+    double start_s, duration_s;
+    uint32_t flag;
+  };
+  const Window windows[] = {{"SENSOR_NAN", 1.5, 0.2, msg::kForceHealthNaN},
+                            {"SENSOR_STUCK", 2.5, 0.2, msg::kForceHealthStuck},
+                            {"SENSOR_SPIKE", 4.6, 0.1, msg::kForceHealthSpike},
+                            {"SENSOR_SATURATE", 5.5, 0.1, msg::kForceHealthSaturated}};
+  std::string overlay = kOneSpot + "force_sensor {\n";
+  for (const auto& w : windows) {
+    overlay += "  inject_fault { kind: " + std::string(w.kind) + " start_s: " + std::to_string(w.start_s) +
+               " duration_s: " + std::to_string(w.duration_s) +
+               (std::string(w.kind) == "SENSOR_SPIKE" ? " spike_n: 2" : "") + " }\n";
+  }
+  overlay += "}\n";
+  Rig rig("force_faults", overlay);
+  rig.StartAll();
+  ASSERT_TRUE(rig.WaitUntil([&] { return rig.TaskEnded(); }, 240s, "the task to end"));
+  rig.StopAll();
+  for (const auto& w : windows) {
+    const auto first = static_cast<uint64_t>(std::ceil(w.start_s / rig.tick_s() - 1e-9));
+    const auto last = static_cast<uint64_t>(std::floor((w.start_s + w.duration_s) / rig.tick_s())) + 1;
+    bool flagged = false, held = false;
+    uint64_t flagged_at = 0, held_at = 0;
+    for (uint64_t t = first; t <= last; ++t) {
+      auto h = rig.force_health.find(t);
+      if (!flagged && h != rig.force_health.end() && (h->second & w.flag) != 0) {
+        flagged = true;
+        flagged_at = t;
+      }
+      auto c = rig.control.find(t);
+      if (!held && c != rig.control.end() && c->second.holding && c->second.reason == msg::HOLD_FORCE_UNHEALTHY) {
+        held = true;
+        held_at = t;
+      }
+    }
+    EXPECT_TRUE(flagged) << w.kind << ": health flag " << w.flag << " not set in ticks " << first << ".." << last;
+    EXPECT_TRUE(held) << w.kind << ": the controller did not hold (force unhealthy) in ticks " << first << ".."
+                      << last;
+    std::printf("[force_faults] %s at %.2f s for %.2f s (ticks %llu..%llu): flagged at tick %llu, controller "
+                "held at tick %llu\n",
+                w.kind, w.start_s, w.duration_s, static_cast<unsigned long long>(first),
+                static_cast<unsigned long long>(last), static_cast<unsigned long long>(flagged_at),
+                static_cast<unsigned long long>(held_at));
+  }
+  const double peak = PeakForce(rig);
+  EXPECT_LE(peak, rig.system().task().f_max_n() + kForceMarginN);
+  ExpectCompletedOnce("force_faults", rig);
+  std::printf("[force_faults] task DONE at %.3f s sim, spot 0 attempts %u; peak true force %.3f N\n",
+              rig.LatestTask()->header().stamp_ns() * 1e-9, rig.LatestTask()->attempts()[0], peak);
+}
 
 // Bad and missing config files: every service exits 1 at start and names the file and the bad field.
 TEST(Fault, BadAndMissingConfigsExit1NamingTheField) {
