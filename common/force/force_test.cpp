@@ -624,4 +624,53 @@ TEST(ForceChain, HotPathDoesNotAllocate) {
   EXPECT_TRUE(flags & health::kNaN);
 }
 
+// Injected sensor faults (force_sensor.inject_fault): each kind changes exactly the readings of its window, and
+// the conditioner flags it.
+TEST(SensorFaultInjector, EachKindChangesOnlyItsWindowAndIsFlagged) {
+  using hfv::force::SensorFaultKind;
+  using hfv::force::SensorFaultWindow;
+  const struct {
+    SensorFaultKind kind;
+    uint32_t flag;
+  } cases[] = {{SensorFaultKind::kNaN, health::kNaN},
+               {SensorFaultKind::kStuck, health::kStuck},
+               {SensorFaultKind::kSpike, health::kSpike},
+               {SensorFaultKind::kSaturate, health::kSaturated}};
+  const auto s = hfv::config::LoadSystemConfig("configs/default.pbtxt");
+  for (const auto& c : cases) {
+    auto p = hfv::force::MakeForceChainParams(s);
+    SensorFaultWindow w;
+    w.kind = c.kind;
+    w.start_ns = 500 * kMs;
+    w.end_ns = 600 * kMs;
+    w.spike_n = 2.0;
+    w.saturation_n = s.force_sensor().saturation_force_n();
+    p.faults = {w};
+    ForceChain chain(p);
+    uint32_t before = 0, during = 0, after = 0;
+    for (int ms = 0; ms < 1000; ++ms) {
+      chain.PushTrue(Fz(0.0), ms * kMs);
+      if (ms % 33 == 32) {
+        const uint32_t f = chain.Report(ms * kMs).health_flags;
+        // The window [500, 600) ms and one report period after it (stuck / spike look back at the last readings).
+        (ms < 500 ? before : ms < 640 ? during : after) |= f;
+      }
+    }
+    EXPECT_EQ(before & c.flag, 0u) << static_cast<int>(c.kind);
+    EXPECT_NE(during & c.flag, 0u) << static_cast<int>(c.kind);
+    EXPECT_EQ(after, 0u) << static_cast<int>(c.kind) << ": still unhealthy after the window";
+    EXPECT_EQ(chain.faults().faulted_readings(), 100u) << static_cast<int>(c.kind);
+  }
+}
+
+TEST(SensorFaultInjector, RejectsAnEmptyWindowAndAZeroSpike) {
+  using hfv::force::SensorFaultKind;
+  hfv::force::SensorFaultWindow w;
+  w.start_ns = w.end_ns = 10;
+  EXPECT_THROW(hfv::force::SensorFaultInjector({w}), std::invalid_argument);
+  w.end_ns = 20;
+  w.kind = SensorFaultKind::kSpike;
+  EXPECT_THROW(hfv::force::SensorFaultInjector({w}), std::invalid_argument);
+}
+
 }  // namespace
