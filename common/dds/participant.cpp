@@ -1,8 +1,13 @@
 #include "dds/participant.hpp"
 
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
+#include <fastdds/rtps/transport/test_UDPv4TransportDescriptor.h>
 
+#include <cstdio>
 #include <cstdlib>
+#include <functional>
+#include <random>
 #include <fstream>
 #include <set>
 
@@ -68,6 +73,7 @@ Participant::Participant(const ParticipantOptions& options) : options_(options) 
                    "' enables Fast DDS's builtin transports; hfv requires the loopback-only profile (MISSION §8)");
   }
   qos.name(options_.name);
+  if (options_.inject_loss_percent > 0.0) InjectLoss(qos);
   participant_ = factory->create_participant(options_.domain_id, qos, options_.listener);
   if (participant_ == nullptr) {
     throw DdsError("cannot create DDS participant on domain " + std::to_string(options_.domain_id));
@@ -80,8 +86,53 @@ Participant::Participant(const ParticipantOptions& options) : options_(options) 
   }
 }
 
+void Participant::InjectLoss(fdds::DomainParticipantQos& qos) {
+  if (!(options_.inject_loss_percent <= 90.0)) throw DdsError("inject_loss_percent: expected 0..90");
+  auto loss = std::make_shared<eprosima::fastdds::rtps::test_UDPv4TransportDescriptor>();
+  for (const auto& t : qos.transport().user_transports) {
+    if (auto udp = std::dynamic_pointer_cast<eprosima::fastdds::rtps::UDPv4TransportDescriptor>(t)) {
+      loss->interfaceWhiteList = udp->interfaceWhiteList;
+      loss->sendBufferSize = udp->sendBufferSize;
+      loss->receiveBufferSize = udp->receiveBufferSize;
+      loss->maxInitialPeersRange = udp->maxInitialPeersRange;
+    }
+  }
+  if (loss->interfaceWhiteList.empty()) loss->interfaceWhiteList.push_back("127.0.0.1");
+  // A seeded pseudo-random draw per DATA submessage (the same sequence every run of this participant name). Not
+  // an evenly spaced pattern: a deterministic drop-every-other-message starved periodic resends of a
+  // participant pair at 50 %, so that their endpoints never matched.
+  auto counters = loss_;
+  const double percent = options_.inject_loss_percent;
+  struct Draw {
+    std::mutex mutex;
+    std::minstd_rand rng;
+  };
+  auto draw = std::make_shared<Draw>();
+  draw->rng.seed(static_cast<std::minstd_rand::result_type>(std::hash<std::string>{}(options_.name) | 1u));
+  loss->drop_data_messages_filter_ = [counters, percent, draw](eprosima::fastrtps::rtps::CDRMessage_t& msg) {
+    // msg.pos is at the DATA submessage body: extraFlags, octetsToInlineQos, readerId, writerId. Builtin writers
+    // (entity kind 0xC_: discovery, liveliness) always pass.
+    if (msg.pos + 12 <= msg.length && (msg.buffer[msg.pos + 11] & 0xC0) == 0xC0) return false;
+    std::lock_guard<std::mutex> lock(draw->mutex);
+    if (std::uniform_real_distribution<double>(0.0, 100.0)(draw->rng) < percent) {
+      counters->dropped++;
+      return true;
+    }
+    counters->passed++;
+    return false;
+  };
+  qos.transport().user_transports.clear();
+  qos.transport().user_transports.push_back(loss);
+}
+
 Participant::~Participant() {
   if (participant_ == nullptr) return;
+  if (options_.inject_loss_percent > 0.0) {
+    const uint64_t d = loss_->dropped.load(), p = loss_->passed.load();
+    std::fprintf(stderr, "%s: loss injection: dropped %llu of %llu outgoing user DATA messages (%.1f %%)\n",
+                 options_.name.c_str(), static_cast<unsigned long long>(d), static_cast<unsigned long long>(d + p),
+                 d + p > 0 ? 100.0 * static_cast<double>(d) / static_cast<double>(d + p) : 0.0);
+  }
   participant_->delete_contained_entities();
   fdds::DomainParticipantFactory::get_instance()->delete_participant(participant_);
 }

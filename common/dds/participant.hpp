@@ -65,6 +65,16 @@ struct ParticipantOptions {
   std::string clock_mode = "lockstep";
   /// Optional participant listener, attached at creation so that no discovery event is missed.
   eprosima::fastdds::dds::DomainParticipantListener* listener = nullptr;
+  /// Fault tests (> 0): the profile's transport is replaced by Fast DDS's test_UDPv4TransportDescriptor on
+  /// 127.0.0.1 (same buffers, builtin transports still off) that drops this share [%] of the outgoing user DATA
+  /// submessages' datagrams, evenly spread; discovery traffic, heartbeats and acknacks pass.
+  double inject_loss_percent = 0.0;
+};
+
+/// Outgoing user DATA submessages of a participant with loss injection: how many were dropped / sent on.
+struct InjectedLoss {
+  std::atomic<uint64_t> dropped{0};
+  std::atomic<uint64_t> passed{0};
 };
 
 /// $HFV_DDS_PROFILES if set, else configs/dds/hfv_profiles.xml of the source tree this was built from.
@@ -103,8 +113,14 @@ class Participant {
   /// Profile name for a QoS class in this participant's clock mode.
   std::string Profile(QosClass qos_class) const { return QosProfileName(options_.clock_mode, qos_class); }
 
+  /// Loss injection counters (all zero without ParticipantOptions::inject_loss_percent).
+  const InjectedLoss& injected_loss() const { return *loss_; }
+
  private:
+  void InjectLoss(eprosima::fastdds::dds::DomainParticipantQos& qos);
+
   ParticipantOptions options_;
+  std::shared_ptr<InjectedLoss> loss_ = std::make_shared<InjectedLoss>();
   eprosima::fastdds::dds::DomainParticipant* participant_ = nullptr;
   eprosima::fastdds::dds::Publisher* publisher_ = nullptr;
   eprosima::fastdds::dds::Subscriber* subscriber_ = nullptr;

@@ -30,7 +30,7 @@ std::string Usage(const ServiceInfo& info, const std::vector<std::string>& extra
   std::ostringstream s;
   s << info.name << ": " << info.summary << "\n\n"
     << "usage: " << info.name << " --config FILE [--domain N] [--clock lockstep|realtime] [--profiles FILE]"
-    << " [--name NAME]";
+    << " [--name NAME] [--inject-loss PCT]";
   for (const auto& f : extra_flags) s << " [" << f << " VALUE]";
   s << "\n\n"
     << "  --config FILE     system config (protobuf text, schema hfv.config.System), e.g. configs/default.pbtxt\n"
@@ -38,6 +38,9 @@ std::string Usage(const ServiceInfo& info, const std::vector<std::string>& extra
     << "  --clock MODE      lockstep or realtime (default: the config's sim.clock_mode)\n"
     << "  --profiles FILE   Fast DDS XML profiles (default: the config's dds.profiles_file; loopback only)\n"
     << "  --name NAME       instance name in discovery and heartbeats (default: " << info.name << ")\n"
+    << "  --inject-loss PCT fault tests: drop PCT % (0..90) of this process's outgoing user DATA messages\n"
+    << "                    (Fast DDS test_UDPv4TransportDescriptor on 127.0.0.1; discovery untouched; the\n"
+    << "                    count dropped is printed at exit)\n"
     << "  --help            this text\n";
   if (!info.description.empty()) s << "\n" << info.description << "\n";
   s << "\nExit codes: 0 clean shutdown (SIGINT/SIGTERM), 1 bad config or failure, 2 bad command line.\n";
@@ -60,7 +63,7 @@ ParseResult ParseCommandLine(int argc, const char* const* argv, const ServiceInf
       return r;
     }
     const bool known = a == "--config" || a == "--domain" || a == "--clock" || a == "--profiles" || a == "--name" ||
-                       IsExtra(extra_flags, a);
+                       a == "--inject-loss" || IsExtra(extra_flags, a);
     if (!known) return fail("unknown argument '" + a + "'");
     if (i + 1 >= argc) return fail("missing value after " + a);
     const std::string v = argv[++i];
@@ -78,6 +81,13 @@ ParseResult ParseCommandLine(int argc, const char* const* argv, const ServiceInf
       r.options.profiles_file = v;
     } else if (a == "--name") {
       r.options.instance_name = v;
+    } else if (a == "--inject-loss") {
+      char* end = nullptr;
+      const double pct = std::strtod(v.c_str(), &end);
+      if (end == v.c_str() || *end != '\0' || !(pct >= 0.0 && pct <= 90.0)) {
+        return fail("--inject-loss '" + v + "': expected a percentage 0..90");
+      }
+      r.options.inject_loss_percent = pct;
     } else {
       r.options.extra.push_back(a);
       r.options.extra.push_back(v);
@@ -114,6 +124,7 @@ dds::ParticipantOptions ParticipantOptionsFor(const Startup& startup, const std:
   o.profiles_file = startup.profiles_file;
   o.clock_mode = startup.clock_mode;
   o.name = startup.options.instance_name.empty() ? default_name : startup.options.instance_name;
+  o.inject_loss_percent = startup.options.inject_loss_percent;
   return o;
 }
 

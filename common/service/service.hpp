@@ -31,6 +31,7 @@ struct CommonOptions {
   std::string clock_mode;    ///< "": from config (sim.clock_mode)
   std::string profiles_file; ///< "": from config (dds.profiles_file), resolved against the repository root
   std::string instance_name; ///< "": the service name
+  double inject_loss_percent = 0.0;  ///< fault tests: share of this process's outgoing user DATA dropped
   std::vector<std::string> extra;  ///< service-specific "--key value" pairs, in order (validated by the service)
 };
 

@@ -72,6 +72,12 @@
         <durability><kind>VOLATILE</kind></durability>
         <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
+      <!-- a lost datagram is repaired within a heartbeat period (default 3 s) plus the response delays (5 ms
+           each by default): lockstep waits on it, so keep them short -->
+      <times>
+        <heartbeatPeriod><sec>0</sec><nanosec>5000000</nanosec></heartbeatPeriod>
+        <nackResponseDelay><sec>0</sec><nanosec>500000</nanosec></nackResponseDelay>
+      </times>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>8</depth></historyQos></topic>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_writer>
@@ -81,6 +87,7 @@
         <durability><kind>VOLATILE</kind></durability>
         <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
+      <times><heartbeatResponseDelay><sec>0</sec><nanosec>500000</nanosec></heartbeatResponseDelay></times>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>8</depth></historyQos></topic>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_reader>
@@ -90,6 +97,12 @@
         <durability><kind>VOLATILE</kind></durability>
         <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
+      <!-- a lost datagram is repaired within a heartbeat period (default 3 s) plus the response delays (5 ms
+           each by default): lockstep waits on it, so keep them short -->
+      <times>
+        <heartbeatPeriod><sec>0</sec><nanosec>5000000</nanosec></heartbeatPeriod>
+        <nackResponseDelay><sec>0</sec><nanosec>500000</nanosec></nackResponseDelay>
+      </times>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos></topic>
     </data_writer>
     <data_reader profile_name="lockstep.command">
@@ -98,6 +111,7 @@
         <durability><kind>VOLATILE</kind></durability>
         <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
+      <times><heartbeatResponseDelay><sec>0</sec><nanosec>500000</nanosec></heartbeatResponseDelay></times>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos></topic>
     </data_reader>
     <data_writer profile_name="lockstep.state">
@@ -106,6 +120,12 @@
         <durability><kind>TRANSIENT_LOCAL</kind></durability>
         <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
+      <!-- a lost datagram is repaired within a heartbeat period (default 3 s) plus the response delays (5 ms
+           each by default): lockstep waits on it, so keep them short -->
+      <times>
+        <heartbeatPeriod><sec>0</sec><nanosec>5000000</nanosec></heartbeatPeriod>
+        <nackResponseDelay><sec>0</sec><nanosec>500000</nanosec></nackResponseDelay>
+      </times>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos></topic>
     </data_writer>
     <data_reader profile_name="lockstep.state">
@@ -114,6 +134,7 @@
         <durability><kind>TRANSIENT_LOCAL</kind></durability>
         <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
+      <times><heartbeatResponseDelay><sec>0</sec><nanosec>500000</nanosec></heartbeatResponseDelay></times>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>16</depth></historyQos></topic>
     </data_reader>
     <data_writer profile_name="lockstep.status">
@@ -122,6 +143,12 @@
         <durability><kind>VOLATILE</kind></durability>
         <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
+      <!-- a lost datagram is repaired within a heartbeat period (default 3 s) plus the response delays (5 ms
+           each by default): lockstep waits on it, so keep them short -->
+      <times>
+        <heartbeatPeriod><sec>0</sec><nanosec>5000000</nanosec></heartbeatPeriod>
+        <nackResponseDelay><sec>0</sec><nanosec>500000</nanosec></nackResponseDelay>
+      </times>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos></topic>
     </data_writer>
     <data_reader profile_name="lockstep.status">
@@ -130,6 +157,7 @@
         <durability><kind>VOLATILE</kind></durability>
         <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
+      <times><heartbeatResponseDelay><sec>0</sec><nanosec>500000</nanosec></heartbeatResponseDelay></times>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos></topic>
     </data_reader>
 

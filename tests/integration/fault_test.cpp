@@ -20,6 +20,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <functional>
 #include <map>
@@ -69,6 +70,7 @@ double Seconds(SteadyClock::duration d) { return std::chrono::duration<double>(d
 // What the test keeps of each sample: the tick, the sim time and the wall time it was received.
 struct TruthRow {
   double sim_s = 0.0, peak_force_n = 0.0;
+  double tip[3] = {};
 };
 struct JsRow {
   double max_speed = 0.0;
@@ -151,6 +153,8 @@ class Rig {
                                std::to_string(g_domain), "--clock", "lockstep"};
     if (service == "sim") a.insert(a.end(), {"--await", "camera,force,controller,ik,supervisor,fault"});
     if (service == "supervisor") a.insert(a.end(), {"--journal", dir_ + "/journal"});
+    auto extra = extra_args.find(service);
+    if (extra != extra_args.end()) a.insert(a.end(), extra->second.begin(), extra->second.end());
     return a;
   }
 
@@ -183,6 +187,7 @@ class Rig {
       TruthRow& r = truth[g.header().tick()];
       r.sim_s = g.header().stamp_ns() * 1e-9;
       r.peak_force_n = g.peak_normal_force_n();
+      for (int i = 0; i < 3; ++i) r.tip[i] = g.X_WT_position_m()[i];
       last_tick = std::max(last_tick, g.header().tick());
     }
     msg::SimStatus s;
@@ -267,6 +272,7 @@ class Rig {
   std::map<uint64_t, JsRow> joints;
   std::vector<SupervisorBeat> supervisor;  // hfv-supervisor's heartbeats, in arrival order
   std::map<uint64_t, uint32_t> force_health;  // PSM1/body/measured_cf health flags per tick
+  std::map<std::string, std::vector<std::string>> extra_args;  // per service, appended to its command line
   uint64_t last_tick = 0;
 
  private:
@@ -658,6 +664,66 @@ TEST(Fault, ForceSensorNanStuckSpikeSaturationHoldThenRecover) {
   ExpectCompletedOnce("force_faults", rig);
   std::printf("[force_faults] task DONE at %.3f s sim, spot 0 attempts %u; peak true force %.3f N\n",
               rig.LatestTask()->header().stamp_ns() * 1e-9, rig.LatestTask()->attempts()[0], peak);
+}
+
+// Message loss on the command path (MISSION §8, §10): hfv-controller (hfv/target_pose, hfv/control_status) and
+// hfv-ik (PSM1/servo_jp, PSM1/ik_status) drop 20 % and then 50 % of their outgoing user DATA datagrams
+// (--inject-loss: Fast DDS's test_UDPv4TransportDescriptor, UDP only, evenly spread). The path's QoS in lockstep
+// is RELIABLE, VOLATILE, KEEP_LAST 64 (command and status classes, heartbeat period 20 ms): every lost sample is
+// repaired by retransmission, so the run must be the same, tick for tick and bit for bit, as the one without
+// loss, only slower in wall time. The drop counts each process prints at exit must show the loss took place.
+TEST(Fault, CommandPathLoss20And50PercentIsRepairedAndChangesNothing) {
+  auto run = [](const std::string& name, double percent, double* wall_s) {
+    auto rig = std::make_unique<Rig>(name, kOneSpot);
+    if (percent > 0.0) {
+      for (const char* s : {"controller", "ik"}) rig->extra_args[s] = {"--inject-loss", std::to_string(percent)};
+    }
+    const auto start = SteadyClock::now();
+    rig->StartAll();
+    EXPECT_TRUE(rig->WaitUntil([&] { return rig->TaskEnded(); }, 240s, "the task to end")) << name;
+    *wall_s = Seconds(SteadyClock::now() - start);
+    rig->StopAll();
+    return rig;
+  };
+  double base_wall = 0.0;
+  const auto base = run("loss_0", 0.0, &base_wall);
+  ASSERT_TRUE(base->TaskEnded());
+  ExpectCompletedOnce("loss_0", *base);
+  const uint64_t done_tick = base->LatestTask()->header().tick();
+  for (const double percent : {20.0, 50.0}) {
+    const std::string name = "loss_" + std::to_string(static_cast<int>(percent));
+    double wall = 0.0;
+    const auto lossy = run(name, percent, &wall);
+    ASSERT_TRUE(lossy->TaskEnded()) << name;
+    ExpectCompletedOnce(name, *lossy);
+    EXPECT_EQ(lossy->LatestTask()->header().tick(), done_tick) << name;
+    // Ticks the test's own reader missed in either run (its writer-side match can complete after tick 0) are
+    // not compared; every tick both recorded must be the same.
+    size_t compared = 0, differing = 0;
+    for (const auto& [tick, a] : base->truth) {
+      if (tick > done_tick) break;
+      auto b = lossy->truth.find(tick);
+      if (b == lossy->truth.end()) continue;
+      compared++;
+      if (std::memcmp(a.tip, b->second.tip, sizeof(a.tip)) != 0) differing++;
+    }
+    EXPECT_GT(compared, done_tick * 9 / 10) << name;
+    EXPECT_EQ(differing, 0u) << name << ": the lossy run differs from the lossless one at " << differing << " ticks";
+    std::string counts;
+    for (const char* s : {"controller", "ik"}) {
+      const std::string log = Slurp(lossy->dir() + "/" + s + ".log");
+      const size_t at = log.find("loss injection: dropped ");
+      ASSERT_NE(at, std::string::npos) << name << ": hfv-" << s << " printed no drop count";
+      unsigned long long dropped = 0, total = 0;
+      ASSERT_EQ(std::sscanf(log.c_str() + at, "loss injection: dropped %llu of %llu", &dropped, &total), 2) << name;
+      EXPECT_GT(dropped, 100u) << name << " " << s;
+      EXPECT_NEAR(100.0 * static_cast<double>(dropped) / static_cast<double>(total), percent, 1.0) << name << " " << s;
+      counts += std::string(" ") + s + " dropped " + std::to_string(dropped) + " of " + std::to_string(total) + ";";
+    }
+    std::printf("[%s] RELIABLE KEEP_LAST 64 command path:%s %zu ticks compared with the lossless run, %zu differ; "
+                "wall %.1f s (lossless %.1f s)\n",
+                name.c_str(), counts.c_str(), compared, differing, wall, base_wall);
+  }
 }
 
 // Bad and missing config files: every service exits 1 at start and names the file and the bad field.
