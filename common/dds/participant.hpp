@@ -12,8 +12,6 @@
 #include <fastdds/dds/topic/Topic.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
 
-#include <fastcdr/exceptions/Exception.h>
-
 #include <atomic>
 #include <map>
 #include <memory>
@@ -21,6 +19,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "dds/decode.hpp"
 #include "dds/topics.hpp"
 
 namespace hfv::dds {
@@ -38,13 +37,9 @@ template <class PST>
 class GuardedType : public PST {
  public:
   explicit GuardedType(std::atomic<uint64_t>* failures) : failures_(failures) {}
+  /// What take_next_sample() runs on each received payload (and the wire fuzz target on its input).
   bool deserialize(eprosima::fastrtps::rtps::SerializedPayload_t* payload, void* data) override {
-    bool ok = false;
-    try {
-      ok = PST::deserialize(payload, data);
-    } catch (const eprosima::fastcdr::exception::Exception&) {
-      ok = false;
-    }
+    const bool ok = Deserialize<PST>(*this, *payload, *static_cast<typename PST::type*>(data));
     if (!ok) (*failures_)++;
     return ok;
   }

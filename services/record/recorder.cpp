@@ -1,6 +1,5 @@
 #include "record/recorder.hpp"
 
-#include <fastdds/rtps/common/SerializedPayload.h>
 #include <hfv/msg/hfvPubSubTypes.h>
 
 #include <algorithm>
@@ -13,6 +12,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "dds/decode.hpp"
 #include "dds/participant.hpp"
 #include "mcap/mcap.hpp"
 #include "mcap/omgidl.hpp"
@@ -172,12 +172,8 @@ int RunRecord(const service::Startup& startup, const RecordOptions& options) {
   bool have_task = false;
   msg::TaskState last_task;
   auto watch_task = [&](const RawSample& s) {
-    msg::TaskStatePubSubType type;
-    eprosima::fastrtps::rtps::SerializedPayload_t payload(static_cast<uint32_t>(s.cdr.size()));
-    std::copy(s.cdr.begin(), s.cdr.end(), payload.data);
-    payload.length = static_cast<uint32_t>(s.cdr.size());
     msg::TaskState t;
-    if (!type.deserialize(&payload, &t)) return;
+    if (!dds::DeserializeBytes<msg::TaskStatePubSubType>(s.cdr.data(), s.cdr.size(), t)) return;
     std::lock_guard<std::mutex> lock(task_mutex);
     bool event = false;
     if (options.snapshot_touchdown && t.phase() == msg::PHASE_CONTACT_DWELL &&

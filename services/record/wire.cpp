@@ -13,6 +13,7 @@
 #include <cstring>
 #include <ctime>
 
+#include "dds/decode.hpp"
 #include "dds/endpoint.hpp"
 
 namespace hfv::record {
@@ -228,16 +229,7 @@ class RawWriterImpl final : public RawWriter {
   ~RawWriterImpl() override { participant_.publisher()->delete_datawriter(writer_); }
 
   bool Write(const uint8_t* cdr, size_t size) override {
-    eprosima::fastrtps::rtps::SerializedPayload_t payload(static_cast<uint32_t>(size));
-    std::memcpy(payload.data, cdr, size);
-    payload.length = static_cast<uint32_t>(size);
-    bool ok = false;
-    try {
-      ok = type_.deserialize(&payload, msg_.get());
-    } catch (const std::exception&) {
-      ok = false;
-    }
-    return ok && writer_->write(msg_.get());
+    return dds::DeserializeBytes(type_, cdr, size, *msg_) && writer_->write(msg_.get());
   }
   int MatchedReaders() const override {
     fdds::PublicationMatchedStatus st;

@@ -1,6 +1,5 @@
 #include "report/report.hpp"
 
-#include <fastdds/rtps/common/SerializedPayload.h>
 #include <google/protobuf/util/json_util.h>
 #include <hfv/msg/hfvPubSubTypes.h>
 #include <sys/stat.h>
@@ -19,6 +18,7 @@
 #include <sstream>
 
 #include "config/system_config.hpp"
+#include "dds/decode.hpp"
 #include "dds/topics.hpp"
 #include "hfv/report/summary.pb.h"
 #include "mcap/mcap.hpp"
@@ -36,15 +36,7 @@ namespace {
 /// Deserialises a recorded CDR payload (encapsulation header included) with the generated type.
 template <class PST>
 bool Decode(const mcap::Message& m, typename PST::type* out) {
-  PST type;
-  eprosima::fastrtps::rtps::SerializedPayload_t payload(static_cast<uint32_t>(m.data.size()));
-  std::memcpy(payload.data, m.data.data(), m.data.size());
-  payload.length = static_cast<uint32_t>(m.data.size());
-  try {
-    return type.deserialize(&payload, out);
-  } catch (const std::exception&) {  // fastcdr's exceptions (e.g. BadParamException) derive from std::exception
-    return false;
-  }
+  return hfv::dds::DeserializeBytes<PST>(m.data.data(), m.data.size(), *out);
 }
 
 template <class T>
