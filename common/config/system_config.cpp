@@ -413,10 +413,18 @@ void CheckSystem(const System& s, IssueList& issues) {
   }
 }
 
-System LoadSystemConfig(const std::string& path) {
-  return LoadTextProto<System>(path, [](const google::protobuf::Message& m, IssueList& issues) {
-    CheckSystem(static_cast<const System&>(m), issues);
-  });
+namespace {
+void CheckSystemMessage(const google::protobuf::Message& m, IssueList& issues) {
+  CheckSystem(static_cast<const System&>(m), issues);
+}
+}  // namespace
+
+System LoadSystemConfig(const std::string& path) { return LoadTextProto<System>(path, CheckSystemMessage); }
+
+System ParseSystemConfig(const std::string& text, const std::string& file_name) {
+  System system;
+  ParseTextProto(text, file_name, &system, CheckSystemMessage);
+  return system;
 }
 
 void ValidateSystemOrThrow(const System& system, const std::string& origin) {

@@ -22,6 +22,9 @@ void CheckSystem(const System& system, IssueList& issues);
 /// Loads and validates a system config file (schema rules, then CheckSystem). Throws ConfigError.
 System LoadSystemConfig(const std::string& path);
 
+/// LoadSystemConfig on text already in memory; `file_name` names it in the issues. Throws ConfigError.
+System ParseSystemConfig(const std::string& text, const std::string& file_name);
+
 /// Schema rules plus CheckSystem on a System built or modified in code (e.g. a test that changes the skin
 /// stiffness); throws ConfigError naming origin, without line numbers.
 void ValidateSystemOrThrow(const System& system, const std::string& origin);

@@ -90,9 +90,13 @@ int64_t WallNowNs() {
 }  // namespace
 
 ReadResult ReadJournal(const std::string& path) {
-  ReadResult r;
   std::string data;
-  if (!ReadFile(path, data)) return r;
+  if (!ReadFile(path, data)) return ReadResult{};
+  return ParseJournal(data, path);
+}
+
+ReadResult ParseJournal(const std::string& data, const std::string& path) {
+  ReadResult r;
   r.file_bytes = data.size();
   const auto corrupt = [&](size_t offset, const std::string& why) {
     return JournalError("journal '" + path + "' is corrupt at byte " + std::to_string(offset) + ": " + why +
@@ -250,6 +254,10 @@ void WriteSnapshot(const std::string& path, const Snapshot& snapshot) {
 std::optional<Snapshot> ReadSnapshot(const std::string& path) {
   std::string data;
   if (!ReadFile(path, data)) return std::nullopt;
+  return ParseSnapshot(data, path);
+}
+
+Snapshot ParseSnapshot(const std::string& data, const std::string& path) {
   const auto bad = [&](const std::string& why) { return JournalError("snapshot '" + path + "' is damaged: " + why); };
   if (data.size() < sizeof(kSnapshotMagic) + 8) throw bad("too short (" + std::to_string(data.size()) + " bytes)");
   if (std::memcmp(data.data(), kSnapshotMagic, sizeof(kSnapshotMagic)) != 0) throw bad("bad magic");

@@ -55,6 +55,9 @@ struct ReadResult {
 /// and on I/O errors.
 ReadResult ReadJournal(const std::string& path);
 
+/// ReadJournal on the bytes of a journal file already in memory; `path` names it in errors.
+ReadResult ParseJournal(const std::string& data, const std::string& path);
+
 /// Appends records to a journal. Opening cuts a torn tail off (after copying its bytes to
 /// "<path>.torn-<offset>" for inspection) so that new records never follow garbage.
 class JournalWriter {
@@ -93,6 +96,9 @@ void WriteSnapshot(const std::string& path, const Snapshot& snapshot);
 /// The snapshot at `path`, or nothing if there is none. "<path>.tmp" is ignored. Throws JournalError if the
 /// file exists but is damaged (the rename makes a half-written snapshot impossible, so damage is corruption).
 std::optional<Snapshot> ReadSnapshot(const std::string& path);
+
+/// ReadSnapshot on the bytes of a snapshot file already in memory; `path` names it in errors. Throws JournalError.
+Snapshot ParseSnapshot(const std::string& data, const std::string& path);
 
 /// fsync of a directory, so that a create or rename inside it is durable. Throws JournalError.
 void SyncDirectory(const std::string& dir);

@@ -499,6 +499,11 @@ ReadSummary ReadFile(const std::string& path, const ReadOptions& options,
                      const std::function<void(const Message&, const Channel&)>& on_message) {
   std::unique_ptr<std::FILE, FileCloser> file(std::fopen(path.c_str(), "rb"));
   if (!file) throw McapError("cannot open '" + path + "': " + std::strerror(errno));
+  return ReadStream(file.get(), path, options, on_message);
+}
+
+ReadSummary ReadStream(std::FILE* file, const std::string& name, const ReadOptions& options,
+                       const std::function<void(const Message&, const Channel&)>& on_message) {
   ReadSummary out;
   uint64_t offset = 0;
   Crc32 data_crc, summary_crc;
@@ -506,14 +511,14 @@ ReadSummary ReadFile(const std::string& path, const ReadOptions& options,
   uint64_t data_end_at = 0;
 
   auto read_exact = [&](void* dst, size_t n) -> size_t {
-    const size_t got = std::fread(dst, 1, n, file.get());
+    const size_t got = std::fread(dst, 1, n, file);
     data_crc.Update(dst, got);
     if (in_summary) summary_crc.Update(dst, got);
     offset += got;
     return got;
   };
   auto where = [&](const RawRecord& r) {
-    return "'" + path + "': " + OpcodeName(r.opcode) + " record at offset " + std::to_string(r.offset);
+    return "'" + name + "': " + OpcodeName(r.opcode) + " record at offset " + std::to_string(r.offset);
   };
 
   std::vector<ChunkSeen> chunks;
@@ -525,7 +530,7 @@ ReadSummary ReadFile(const std::string& path, const ReadOptions& options,
   auto deliver = [&](const Message& m) {
     const auto channel = out.channels.find(m.channel_id);
     if (channel == out.channels.end()) {
-      throw McapError("'" + path + "': message on channel " + std::to_string(m.channel_id) +
+      throw McapError("'" + name + "': message on channel " + std::to_string(m.channel_id) +
                       " before its Channel record");
     }
     out.messages++;
@@ -563,7 +568,7 @@ ReadSummary ReadFile(const std::string& path, const ReadOptions& options,
   try {
     uint8_t magic[8];
     if (read_exact(magic, 8) != 8) throw Truncated("shorter than the 8-byte magic");
-    if (std::memcmp(magic, kMagic, 8) != 0) throw McapError("'" + path + "' is not an MCAP file (bad magic)");
+    if (std::memcmp(magic, kMagic, 8) != 0) throw McapError("'" + name + "' is not an MCAP file (bad magic)");
 
     for (;;) {
       RawRecord r;
@@ -762,7 +767,7 @@ ReadSummary ReadFile(const std::string& path, const ReadOptions& options,
           if (read_exact(tail, 8) != 8) throw Truncated("ends inside the trailing magic");
           if (std::memcmp(tail, kMagic, 8) != 0) d.Fail("the trailing magic is wrong");
           uint8_t extra;
-          if (std::fread(&extra, 1, 1, file.get()) != 0) d.Fail("bytes after the trailing magic");
+          if (std::fread(&extra, 1, 1, file) != 0) d.Fail("bytes after the trailing magic");
           const uint64_t data_end_next = data_end_at + 9 + 4;
           if (summary_start != 0 && summary_start != data_end_next) {
             d.Fail("summary_start " + std::to_string(summary_start) + " is not the record after Data End (" +
@@ -789,14 +794,14 @@ ReadSummary ReadFile(const std::string& path, const ReadOptions& options,
       if (out.complete) break;
     }
   } catch (const Truncated& t) {
-    const std::string msg = "'" + path + "' is truncated: " + t.what();
+    const std::string msg = "'" + name + "' is truncated: " + t.what();
     if (!options.allow_truncated) throw McapError(msg);
     out.truncation = msg;
     return out;
   }
 
   // A complete file: the summary must agree with what the data section holds.
-  auto fail = [&](const std::string& what) { throw McapError("'" + path + "': summary disagrees with the data: " + what); };
+  auto fail = [&](const std::string& what) { throw McapError("'" + name + "': summary disagrees with the data: " + what); };
   for (const auto& [id, s] : summary_schemas) {
     const auto it = out.schemas.find(id);
     if (it == out.schemas.end() || !SameSchema(it->second, s)) fail("schema " + std::to_string(id) + " differs");

@@ -196,6 +196,11 @@ struct ReadSummary {
 ReadSummary ReadFile(const std::string& path, const ReadOptions& options,
                      const std::function<void(const Message&, const Channel&)>& on_message);
 
+/// ReadFile on an open stream positioned at the file start (e.g. fmemopen over bytes in memory); `name` names
+/// it in errors. The stream stays open.
+ReadSummary ReadStream(std::FILE* file, const std::string& name, const ReadOptions& options,
+                       const std::function<void(const Message&, const Channel&)>& on_message);
+
 /// Convenience: every message of the file in memory.
 std::vector<Message> ReadAllMessages(const std::string& path, const ReadOptions& options = {},
                                      ReadSummary* summary = nullptr);
