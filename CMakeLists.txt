@@ -8,12 +8,21 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(fastcdr REQUIRED)
 find_package(fastrtps REQUIRED)
 find_package(Protobuf REQUIRED)
-find_package(GTest REQUIRED)
 find_package(Threads REQUIRED)
 
+if(HFV_FUZZ)
+  # Only the fuzz targets and the libraries under them (common/CMakeLists.txt picks those).
+  add_subdirectory(idl)
+  add_subdirectory(common)
+  add_subdirectory(tests/fuzz)
+  return()
+endif()
+
+find_package(GTest REQUIRED)
 enable_testing()
 
 add_subdirectory(idl)
 add_subdirectory(common)
 add_subdirectory(services)
 add_subdirectory(tests)
+add_subdirectory(tests/fuzz)

@@ -13,6 +13,20 @@ set(CMAKE_CXX_FLAGS_RELWITHASSERTS "-O2 -g1" CACHE STRING "Optimised build with 
 
 option(HFV_WERROR "Treat warnings of project code as errors" OFF)
 
+# Fuzz build (deploy/fuzz, docs/FUZZING.md): clang-14 only, its own build directory; builds the fuzz targets
+# and the libraries they need, everything (generated code too) instrumented for libFuzzer, ASan and UBSan.
+option(HFV_FUZZ "Build only the libFuzzer targets of tests/fuzz (clang)" OFF)
+if(HFV_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "HFV_FUZZ needs clang (e.g. -DCMAKE_CXX_COMPILER=clang++-14), not ${CMAKE_CXX_COMPILER_ID}")
+  endif()
+  # -O1: quicker to build (part of the CI time) and what libFuzzer's documentation suggests.
+  set(CMAKE_CXX_FLAGS_RELWITHASSERTS "-O1 -g1" CACHE STRING "Optimised build with assertions" FORCE)
+  set(HFV_SANITIZERS -fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  add_compile_options(-fsanitize=fuzzer-no-link ${HFV_SANITIZERS})
+  add_link_options(${HFV_SANITIZERS})
+endif()
+
 # Warnings for project code; generated code (idl/) does not get them.
 set(HFV_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wno-deprecated-declarations)
 if(HFV_WERROR)
@@ -36,6 +50,9 @@ endfunction()
 # hfv_add_test(<name> SOURCES ... DEPS ... [LABELS ...] [LOCK] [TIMEOUT s]): a GoogleTest executable run by ctest.
 # LOCK serialises tests that start processes (MISSION §10: one at a time, each on its own DDS domain).
 function(hfv_add_test name)
+  if(HFV_FUZZ)
+    return()  # the fuzz build has no unit tests
+  endif()
   cmake_parse_arguments(ARG "LOCK" "TIMEOUT" "SOURCES;DEPS;LABELS;ARGS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)

@@ -1,4 +1,13 @@
 # Libraries shared by the services. None depends on Fast DDS or on generated types except dds/ and service/.
+if(HFV_FUZZ)
+  # The fuzz build (HFV_FUZZ): only what the targets of tests/fuzz link.
+  add_subdirectory(frames)
+  add_subdirectory(config)
+  add_subdirectory(journal)
+  add_subdirectory(mcap)
+  add_subdirectory(dds)
+  return()
+endif()
 add_subdirectory(frames)
 add_subdirectory(kinematics)
 add_subdirectory(ik)

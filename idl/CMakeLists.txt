@@ -21,5 +21,5 @@ endforeach()
 add_library(hfv_msgs STATIC ${HFV_IDL_SOURCES})
 # Generated code: no project warnings, no -Werror (MISSION §10).
 target_compile_options(hfv_msgs PRIVATE -w)
-target_include_directories(hfv_msgs PUBLIC ${CMAKE_CURRENT_BINARY_DIR}/gen)
+target_include_directories(hfv_msgs SYSTEM PUBLIC ${CMAKE_CURRENT_BINARY_DIR}/gen)
 target_link_libraries(hfv_msgs PUBLIC fastrtps fastcdr)

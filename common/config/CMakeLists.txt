@@ -26,7 +26,7 @@ endforeach()
 # Generated code: no project warnings (MISSION §10).
 add_library(hfv_config_proto STATIC ${HFV_CONFIG_PROTO_SOURCES})
 target_compile_options(hfv_config_proto PRIVATE -w)
-target_include_directories(hfv_config_proto PUBLIC ${HFV_CONFIG_GEN})
+target_include_directories(hfv_config_proto SYSTEM PUBLIC ${HFV_CONFIG_GEN})
 target_link_libraries(hfv_config_proto PUBLIC protobuf::libprotobuf)
 
 hfv_add_library(hfv_config

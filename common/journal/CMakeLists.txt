@@ -15,7 +15,7 @@ add_custom_command(
 # Generated code: no project warnings (MISSION §10).
 add_library(hfv_journal_proto STATIC ${HFV_JOURNAL_PROTO_OUTS})
 target_compile_options(hfv_journal_proto PRIVATE -w)
-target_include_directories(hfv_journal_proto PUBLIC ${HFV_JOURNAL_GEN})
+target_include_directories(hfv_journal_proto SYSTEM PUBLIC ${HFV_JOURNAL_GEN})
 target_link_libraries(hfv_journal_proto PUBLIC protobuf::libprotobuf)
 
 hfv_add_library(hfv_journal SOURCES crc32.cpp journal.cpp DEPS hfv_journal_proto)
