@@ -585,8 +585,17 @@ ReadSummary ReadStream(std::FILE* file, const std::string& name, const ReadOptio
       if (r.length > (uint64_t{1} << 34)) {
         throw McapError(where(r) + ": record length " + std::to_string(r.length) + " is implausible");
       }
-      r.content.resize(r.length);
-      const size_t body = read_exact(r.content.data(), r.content.size());
+      // Read the content in pieces of at most 1 MiB, so that a corrupted length (or a file cut short) never
+      // allocates more than the file holds: one 12 GB allocation for a length field hit by a bit flip
+      // aborted the reader (found by the mcap fuzz target).
+      uint64_t body = 0;
+      while (body < r.length) {
+        const size_t piece = static_cast<size_t>(std::min<uint64_t>(r.length - body, uint64_t{1} << 20));
+        r.content.resize(static_cast<size_t>(body) + piece);
+        const size_t read = read_exact(r.content.data() + body, piece);
+        body += read;
+        if (read < piece) break;
+      }
       if (body < r.length) {
         throw Truncated(std::string(OpcodeName(r.opcode)) + " record at offset " + std::to_string(r.offset) +
                         " needs " + std::to_string(r.length) + " bytes, only " + std::to_string(body) + " remain");

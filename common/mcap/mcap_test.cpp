@@ -2,6 +2,7 @@
 // (files cut anywhere) yield exactly the messages of their complete chunks, schemas cut from idl/hfv.idl
 // re-parse to the same types.
 #include <gtest/gtest.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -301,6 +302,32 @@ TEST(Mcap, NotAnMcapFile) {
   const std::string path = TempPath("notmcap");
   Dump(path, {'h', 'e', 'l', 'l', 'o', ' ', 'w', 'o', 'r', 'l', 'd'});
   EXPECT_NE(ErrorOf(path).find("not an MCAP file"), std::string::npos);
+  std::remove(path.c_str());
+}
+
+TEST(Mcap, CorruptedRecordLengthIsTruncationWithoutAllocatingIt) {
+  // A record whose length field says 12 GB in a file of a few dozen bytes (found by the mcap fuzz target:
+  // the reader allocated the whole length before reading). It must read as truncated, using no more memory
+  // than the file needs.
+  const std::string path = TempPath("biglength");
+  std::vector<uint8_t> bytes(mcap::kMagic, mcap::kMagic + 8);
+  const uint64_t length = 12'000'000'000ull;
+  bytes.push_back(static_cast<uint8_t>(mcap::Opcode::kHeader));
+  for (int i = 0; i < 8; ++i) bytes.push_back(static_cast<uint8_t>(length >> (8 * i)));
+  bytes.resize(bytes.size() + 40, 'x');
+  Dump(path, bytes);
+  rusage before{};
+  getrusage(RUSAGE_SELF, &before);
+  EXPECT_NE(ErrorOf(path).find("needs 12000000000 bytes, only 40 remain"), std::string::npos) << ErrorOf(path);
+  mcap::ReadOptions lenient;
+  lenient.allow_truncated = true;
+  mcap::ReadSummary s;
+  EXPECT_TRUE(mcap::ReadAllMessages(path, lenient, &s).empty());
+  EXPECT_FALSE(s.complete);
+  rusage after{};
+  getrusage(RUSAGE_SELF, &after);
+  EXPECT_LT(after.ru_maxrss - before.ru_maxrss, 64 * 1024) << "peak RSS grew by " << after.ru_maxrss - before.ru_maxrss
+                                                           << " kB";
   std::remove(path.c_str());
 }
 
