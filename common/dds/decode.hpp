@@ -21,8 +21,8 @@ namespace hfv::dds {
 
 /// Deserialises `payload` into `out` with the generated type `type` (a fastddsgen PubSubType). Never throws a
 /// Fast CDR exception: false for a malformed payload (too short, bad encapsulation, a boolean other than 0/1),
-/// after which `out` holds a partly overwritten value and must not be used. Allocates nothing for hfv's types
-/// (all plain), so it is real-time safe.
+/// after which `out` holds a partly overwritten value and must not be used. A well-formed payload of one of
+/// hfv's (plain) types allocates nothing; a malformed one costs the Fast CDR exception it throws.
 template <class PST>
 bool Deserialize(PST& type, eprosima::fastrtps::rtps::SerializedPayload_t& payload, typename PST::type& out) {
   try {
