@@ -69,3 +69,21 @@ hfv_add_netns_test(report_test 100 SOURCES integration/report_test.cpp
        --chromium ${HFV_CHROMIUM} TIMEOUT 600)
 add_dependencies(report_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-record
                  hfv-evaluate hfv-config hfv-report)
+# Every topic on its QoS class, hfv endpoints vs raw Fast DDS with the same payload, plus the image with
+# data-sharing (issue 8; domain 120). deploy/bench runs it with more samples and keeps its JSON.
+add_executable(transport_bench bench/transport_bench.cpp)
+target_link_libraries(transport_bench PRIVATE hfv_dds)
+hfv_target_defaults(transport_bench)
+add_test(NAME transport_bench COMMAND ${HFV_NETNS} $<TARGET_FILE:transport_bench> --domain 120
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(transport_bench PROPERTIES LABELS bench TIMEOUT 300 RESOURCE_LOCK hfv_processes)
+# What deploy/bench runs beside the closed loop: stream rates and deadline misses (not a test by itself).
+add_executable(loop_probe bench/loop_probe.cpp)
+target_link_libraries(loop_probe PRIVATE hfv_dds hfv_service)
+hfv_target_defaults(loop_probe)
+# deploy/bench --quick in the default run: every benchmark still runs and results.json is written; no timing is
+# asserted (domains 125..127).
+add_test(NAME bench_smoke COMMAND ${PROJECT_SOURCE_DIR}/deploy/bench --quick --no-build --domain-base 125
+                                  --out ${CMAKE_CURRENT_BINARY_DIR}/bench_smoke WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(bench_smoke PROPERTIES LABELS integration TIMEOUT 300 RESOURCE_LOCK hfv_processes
+                     ENVIRONMENT HFV_BUILD_DIR=${PROJECT_BINARY_DIR})

@@ -3,6 +3,7 @@
 #include <hfv/msg/hfvPubSubTypes.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -83,6 +84,38 @@ void CopyPose(const frames::Pose& X, std::array<double, 3>& p, std::array<double
   frames::ToPositionQuaternion(X, p.data(), q.data());
 }
 
+// Realtime latency from an image's stamp to the step that applies the joint command computed from it (the
+// command's header carries the image's tick): 10 us bins up to 100 ms, beyond that only counted and the maximum.
+class LatencyHistogram {
+ public:
+  void Add(int64_t ns) {
+    const int64_t bin = std::max<int64_t>(0, ns) / kBinNs;
+    bins_[static_cast<size_t>(std::min<int64_t>(bin, kBins - 1))]++;
+    n_++;
+    max_ns_ = std::max(max_ns_, ns);
+  }
+  uint64_t Count() const { return n_; }
+  /// Upper edge of the bin holding quantile q (0..1) [us]; the maximum for the overflow bin.
+  double QuantileUs(double q) const {
+    if (n_ == 0) return 0.0;
+    const uint64_t rank = static_cast<uint64_t>(std::ceil(q * static_cast<double>(n_)));
+    uint64_t seen = 0;
+    for (int i = 0; i < kBins; ++i) {
+      seen += bins_[static_cast<size_t>(i)];
+      if (seen >= std::max<uint64_t>(rank, 1)) return i == kBins - 1 ? MaxUs() : (i + 1) * kBinNs * 1e-3;
+    }
+    return MaxUs();
+  }
+  double MaxUs() const { return max_ns_ * 1e-3; }
+
+ private:
+  static constexpr int64_t kBinNs = 10000;
+  static constexpr int kBins = 10001;
+  std::array<uint64_t, kBins> bins_{};
+  uint64_t n_ = 0;
+  int64_t max_ns_ = 0;
+};
+
 class SimNode {
  public:
   SimNode(const service::Startup& startup, const SimRunOptions& options)
@@ -134,6 +167,7 @@ class SimNode {
       RunLockstep();
     } else {
       RunRealtime();
+      PrintRealtimeRates();
     }
     std::fprintf(stderr,
                  "hfv-sim: stopped after %llu ticks (%.3f s of sim time), %llu loaned image writes, %llu ticks "
@@ -315,6 +349,13 @@ class SimNode {
       bool have = false;
       while (command_reader_.Pop(cmd)) have = true;  // the newest command wins
       if (have) {
+        rt_commands_++;
+        const ImageStamp& from = image_stamps_[cmd.header().tick() % image_stamps_.size()];
+        if (from.tick == cmd.header().tick() && from.stamp_ns >= 0) {
+          image_to_command_.Add(SteadyNowNs() - from.stamp_ns);
+        } else {
+          rt_commands_without_image_++;
+        }
         requested_hold_ = cmd.hold();
         if (!cmd.hold()) {
           kinematics::JointVector q(6);
@@ -324,6 +365,7 @@ class SimNode {
         }
       }
       world_.Step();
+      rt_steps_++;
       AdvanceJaw(step_s_);
       const StepRecord& s = world_.LastStep();
       if (rt_samples_ < static_cast<int>(msg::kMaxWrenchSamples)) {
@@ -342,6 +384,21 @@ class SimNode {
         if (options_.max_ticks >= 0 && static_cast<int64_t>(tick_) >= options_.max_ticks) return;
       }
     }
+  }
+
+  // Achieved rates and the image -> command latency of a realtime run (read by deploy/bench from the log).
+  void PrintRealtimeRates() const {
+    const double wall = std::chrono::duration<double>(Clock::now() - wall_start_).count();
+    auto hz = [&](uint64_t n) { return wall > 0.0 ? static_cast<double>(n) / wall : 0.0; };
+    std::fprintf(stderr,
+                 "hfv-sim: realtime rates over %.3f s: physics %.2f Hz (%llu steps), images %.3f Hz, commands "
+                 "applied %.3f Hz (%llu without a known image), slips %llu\n",
+                 wall, hz(rt_steps_), static_cast<unsigned long long>(rt_steps_), hz(images_), hz(rt_commands_),
+                 static_cast<unsigned long long>(rt_commands_without_image_),
+                 static_cast<unsigned long long>(realtime_slips_));
+    std::fprintf(stderr, "hfv-sim: realtime image->command latency: n %llu p50_us %.0f p99_us %.0f max_us %.0f\n",
+                 static_cast<unsigned long long>(image_to_command_.Count()), image_to_command_.QuantileUs(0.5),
+                 image_to_command_.QuantileUs(0.99), image_to_command_.MaxUs());
   }
 
   // ----- publication -----
@@ -445,6 +502,8 @@ class SimNode {
     const int w = static_cast<int>(startup_.config.camera().width_px());
     const int h = static_cast<int>(startup_.config.camera().height_px());
     const uint64_t frame_index = tick_;
+    image_stamps_[tick_ % image_stamps_.size()] = ImageStamp{tick_, stamp};
+    images_++;
     image_writer_.WriteLoaned(
         [&](msg::CameraImage& img) {
           dds::Stamp(img, tick_, stamp, "C");
@@ -527,6 +586,13 @@ class SimNode {
   std::array<Wrench, msg::kMaxWrenchSamples> rt_wrench_{};
   std::array<double, msg::kMaxWrenchSamples> rt_normal_{};
   int rt_samples_ = 0;
+  struct ImageStamp {
+    uint64_t tick = 0;
+    int64_t stamp_ns = -1;
+  };
+  std::array<ImageStamp, 64> image_stamps_{};  // the stamps of the last images, by tick
+  uint64_t images_ = 0, rt_steps_ = 0, rt_commands_ = 0, rt_commands_without_image_ = 0;
+  LatencyHistogram image_to_command_;
   msg::Clock clock_;
   msg::JointState js_;
   msg::CartesianPose cp_;

@@ -1,0 +1,89 @@
+#!/usr/bin/env bash
+# One closed-loop run for deploy/bench (issue 8): the six services and hfv-evaluate as plain processes (no
+# supervisord, no recorder), plus tests/bench/loop_probe in realtime; when hfv-evaluate ends the run, samples
+# /proc of every service (VmHWM, VmRSS, utime + stime) while they are still alive, then stops each by its PID.
+# Run it inside tests/integration/netns_run.sh. Writes into OUT: summary.json (hfv-evaluate), procs.json,
+# probe.json (realtime), logs/<service>.log, evaluate.txt.
+# Usage: closed_loop.sh --bin BUILD_DIR --config FILE --clock lockstep|realtime --domain N --out DIR
+#                       [--max-sim-time S]
+# HFV_BENCH_PERF=1 runs each service under `perf record -g` (OUT/perf.<service>.data) for profiling; procs.json
+# then describes the perf processes, not the services.
+set -euo pipefail
+BIN="" CONFIG="" CLOCK="lockstep" DOMAIN="" OUT="" MAX_SIM="600"
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --bin) BIN="$2"; shift 2 ;;
+    --config) CONFIG="$2"; shift 2 ;;
+    --clock) CLOCK="$2"; shift 2 ;;
+    --domain) DOMAIN="$2"; shift 2 ;;
+    --out) OUT="$2"; shift 2 ;;
+    --max-sim-time) MAX_SIM="$2"; shift 2 ;;
+    *) echo "closed_loop.sh: unknown option $1" >&2; exit 2 ;;
+  esac
+done
+mkdir -p "$OUT/logs"
+SERVICES="sim camera force controller ik supervisor"
+common=(--config "$CONFIG" --domain "$DOMAIN" --clock "$CLOCK")
+declare -A PID
+started=()
+cleanup() {
+  for p in "${started[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
+  for p in "${started[@]}"; do wait "$p" 2>/dev/null || true; done
+}
+trap cleanup EXIT
+
+if [ "$CLOCK" = "realtime" ]; then
+  "$BIN/tests/loop_probe" --domain "$DOMAIN" --clock "$CLOCK" > "$OUT/probe.json" 2> "$OUT/logs/probe.log" &
+  PROBE=$!
+  started+=("$PROBE")
+fi
+for s in $SERVICES; do
+  args=("${common[@]}")
+  case "$s" in
+    sim) args+=(--await camera,force,controller,ik,supervisor,evaluate) ;;
+    supervisor) args+=(--journal "$OUT/journal") ;;
+  esac
+  wrap=()
+  [ -n "${HFV_BENCH_PERF:-}" ] && wrap=(perf record -F 1999 -g -o "$OUT/perf.$s.data" --)
+  "${wrap[@]}" "$BIN/services/$s/hfv-$s" "${args[@]}" > "$OUT/logs/$s.log" 2>&1 &
+  PID[$s]=$!
+  started+=("$!")
+done
+set +e
+"$BIN/services/evaluate/hfv-evaluate" "${common[@]}" --out "$OUT" --max-sim-time "$MAX_SIM" > "$OUT/evaluate.txt" 2>&1
+rc=$?
+set -e
+
+# /proc while the services are alive: peak and current RSS (kB), CPU seconds (utime + stime, clock ticks).
+hz=$(getconf CLK_TCK)
+{
+  echo "{\"clk_tck\": $hz, \"evaluate_exit\": $rc, \"services\": {"
+  first=1
+  for s in $SERVICES; do
+    p=${PID[$s]}
+    if [ -r "/proc/$p/status" ]; then
+      hwm=$(awk '/^VmHWM:/ {print $2}' "/proc/$p/status")
+      rss=$(awk '/^VmRSS:/ {print $2}' "/proc/$p/status")
+      # fields after the command name (which may hold spaces): utime is field 14, stime 15, threads 20
+      read -r ut st th < <(sed 's/.*) //' "/proc/$p/stat" | awk '{print $12, $13, $18}')
+      alive=true
+    else
+      hwm=0 rss=0 ut=0 st=0 th=0 alive=false
+    fi
+    [ $first -eq 1 ] || echo ","
+    first=0
+    printf '  "%s": {"pid": %s, "alive": %s, "vm_hwm_kb": %s, "vm_rss_kb": %s, "utime_ticks": %s, "stime_ticks": %s, "threads": %s}' \
+      "$s" "$p" "$alive" "$hwm" "$rss" "$ut" "$st" "$th"
+  done
+  echo
+  echo "}}"
+} > "$OUT/procs.json"
+
+for s in $SERVICES; do kill -TERM "${PID[$s]}" 2>/dev/null || true; done
+for s in $SERVICES; do wait "${PID[$s]}" 2>/dev/null || true; done
+if [ -n "${PROBE:-}" ]; then
+  kill -TERM "$PROBE" 2>/dev/null || true
+  wait "$PROBE" 2>/dev/null || true
+fi
+started=()
+exit "$rc"

@@ -1,0 +1,127 @@
+// Closed-loop probe for deploy/bench (issue 8; numbers only): beside a running system, counts what arrives on the
+// small streams of the loop and the deadline misses every service reports in its heartbeat, until SIGINT/SIGTERM,
+// then prints one JSON object on stdout. The camera image is not subscribed (a 921 600-byte stream would load the
+// loop it measures): hfv-sim logs its own image and physics rates.
+//   rates (first to last reception): PSM1/measured_js (one per physics step in realtime), wrench samples (the
+//   sum of PSM1/raw_cf counts), PSM1/body/measured_cf, hfv/features, PSM1/servo_jp;
+//   deadline misses: the probe's own readers (realtime QoS) and each service's heartbeat total (last value).
+// Usage: loop_probe --domain N --clock lockstep|realtime
+#include <hfv/msg/hfvPubSubTypes.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <map>
+#include <mutex>
+#include <string>
+
+#include "dds/endpoint.hpp"
+#include "dds/participant.hpp"
+#include "dds/topics.hpp"
+#include "service/service.hpp"
+
+namespace {
+
+namespace msg = hfv::msg;
+namespace topics = hfv::dds::topics;
+using hfv::dds::QosClass;
+
+int64_t NowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+// Reception times of one stream, updated from its reader's validator (which runs on every received sample).
+struct Arrivals {
+  std::atomic<uint64_t> n{0}, units{0};
+  std::atomic<int64_t> first_ns{0}, last_ns{0};
+  void Note(uint64_t count_units) {
+    const int64_t now = NowNs();
+    int64_t zero = 0;
+    first_ns.compare_exchange_strong(zero, now);
+    last_ns = now;
+    n++;
+    units += count_units;
+  }
+  double Hz(bool by_units) const {
+    const double span = (last_ns.load() - first_ns.load()) * 1e-9;
+    const uint64_t k = by_units ? units.load() : n.load();
+    return span > 0.0 && k > 1 ? static_cast<double>(k - 1) / span : 0.0;
+  }
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int domain = 0;
+  std::string clock = "realtime";
+  for (int i = 1; i + 1 < argc; i += 2) {
+    const std::string a = argv[i];
+    if (a == "--domain") domain = std::atoi(argv[i + 1]);
+    if (a == "--clock") clock = argv[i + 1];
+  }
+  hfv::service::InstallStopHandlers();
+  hfv::dds::ParticipantOptions po;
+  po.domain_id = domain;
+  po.clock_mode = clock;
+  po.name = "loop_probe";
+  hfv::dds::Participant p(po);
+  Arrivals js, raw, cf, features, commands;
+  std::mutex hb_mutex;
+  std::map<std::string, uint64_t> hb_misses;
+  const std::string sensor = p.Profile(QosClass::kSensor), command = p.Profile(QosClass::kCommand);
+  hfv::dds::Reader<msg::JointStatePubSubType> js_r(p, topics::kMeasuredJs, sensor, 0, [&](const msg::JointState&) {
+    js.Note(1);
+    return true;
+  });
+  hfv::dds::Reader<msg::RawWrenchPubSubType> raw_r(p, topics::kRawWrench, sensor, 0, [&](const msg::RawWrench& m) {
+    raw.Note(m.count());
+    return true;
+  });
+  hfv::dds::Reader<msg::FilteredWrenchPubSubType> cf_r(p, topics::kMeasuredCf, sensor, 0,
+                                                       [&](const msg::FilteredWrench&) {
+                                                         cf.Note(1);
+                                                         return true;
+                                                       });
+  hfv::dds::Reader<msg::FeaturesPubSubType> f_r(p, topics::kFeatures, sensor, 0, [&](const msg::Features&) {
+    features.Note(1);
+    return true;
+  });
+  hfv::dds::Reader<msg::JointCommandPubSubType> c_r(p, topics::kServoJp, command, 0, [&](const msg::JointCommand&) {
+    commands.Note(1);
+    return true;
+  });
+  hfv::dds::Reader<msg::HeartbeatPubSubType> hb_r(
+      p, topics::kHeartbeat, p.Profile(QosClass::kStatus), 0, [&](const msg::Heartbeat& h) {
+        const std::string name(h.service().data(), std::find(h.service().begin(), h.service().end(), '\0'));
+        std::lock_guard<std::mutex> lock(hb_mutex);
+        hb_misses[name] = std::max(hb_misses[name], static_cast<uint64_t>(h.deadline_misses()));
+        return true;
+      });
+  while (!hfv::service::StopRequested()) hfv::service::SleepUnlessStopped(std::chrono::milliseconds(100));
+
+  std::printf("{\"clock\": \"%s\", \"rates_hz\": {\"joint_state\": %.3f, \"wrench_samples\": %.3f, "
+              "\"raw_wrench_msgs\": %.3f, \"filtered_wrench\": %.3f, \"features\": %.3f, \"commands\": %.3f},\n",
+              clock.c_str(), js.Hz(false), raw.Hz(true), raw.Hz(false), cf.Hz(false), features.Hz(false),
+              commands.Hz(false));
+  std::printf(" \"received\": {\"joint_state\": %llu, \"wrench_samples\": %llu, \"features\": %llu, \"commands\": %llu},\n",
+              static_cast<unsigned long long>(js.n.load()), static_cast<unsigned long long>(raw.units.load()),
+              static_cast<unsigned long long>(features.n.load()), static_cast<unsigned long long>(commands.n.load()));
+  std::printf(" \"probe_deadline_misses\": {\"joint_state\": %llu, \"raw_wrench\": %llu, \"filtered_wrench\": %llu, "
+              "\"features\": %llu, \"commands\": %llu},\n",
+              static_cast<unsigned long long>(js_r.counters().deadline_misses.load()),
+              static_cast<unsigned long long>(raw_r.counters().deadline_misses.load()),
+              static_cast<unsigned long long>(cf_r.counters().deadline_misses.load()),
+              static_cast<unsigned long long>(f_r.counters().deadline_misses.load()),
+              static_cast<unsigned long long>(c_r.counters().deadline_misses.load()));
+  std::printf(" \"service_deadline_misses\": {");
+  std::lock_guard<std::mutex> lock(hb_mutex);
+  bool first = true;
+  for (const auto& [name, n] : hb_misses) {
+    std::printf("%s\"%s\": %llu", first ? "" : ", ", name.c_str(), static_cast<unsigned long long>(n));
+    first = false;
+  }
+  std::printf("}}\n");
+  return 0;
+}

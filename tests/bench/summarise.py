@@ -1,0 +1,224 @@
+#!/usr/bin/env python3
+"""Collects one deploy/bench run folder into results.json and results.md and prints the summary table.
+
+Inputs in the folder (each optional; what is missing is left out): components/<bench>.json (Google Benchmark
+JSON), transport.json (tests/bench/transport_bench), loop_lockstep/ and loop_realtime/ (tests/bench/closed_loop.sh:
+summary.json, procs.json, probe.json, logs/sim.log), machine.json. Targets are MISSION §9 / issue 8; every ratio is
+figure / target, or figure / the baseline measured in the same run where there is one. Nothing is asserted.
+Usage: summarise.py RUN_DIR
+"""
+import json
+import os
+import re
+import sys
+
+MIB = 1024.0
+
+# (benchmark binary, benchmark name, row label, target in us or None, baseline benchmark name or None)
+COMPONENTS = [
+    ("control_bench", "BM_FkJacobian", "FK + Jacobian", None, None),
+    ("control_bench", "BM_IkSolve", "IK solve (to convergence, seed one tick away)", 50.0, None),
+    ("control_bench", "BM_InteractionPseudoInverse", "interaction matrix 8x6 + pseudo-inverse", None, None),
+    ("control_bench", "BM_HybridLawStep", "hybrid law step", None, None),
+    ("render_bench", "BM_Render/noise_on_static_camera", "render a 640x480 frame (noise + blur on)", 1000.0, None),
+    ("vision_bench", "BM_ExtractFrame", "extract features from a frame", 1000.0, "BM_BaselineThresholdContours"),
+    ("vision_bench", "BM_BaselineThresholdContours", "threshold + contours + moments (baseline)", None, None),
+    ("force_bench", "BM_ForceChainPerSample", "force chain per 1 kHz sample", None, None),
+    ("force_bench", "BM_ForceChainPerTick", "force chain per tick (33 samples + report)", None, None),
+    ("sim_world_bench", "BM_StepWithContact", "physics step with contact (Bullet)", None, None),
+]
+SERVICES = ["sim", "camera", "force", "controller", "ik", "supervisor"]
+
+
+def load(path):
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, ValueError):
+        return None
+
+
+def us(b):
+    scale = {"ns": 1e-3, "us": 1.0, "ms": 1e3, "s": 1e6}[b.get("time_unit", "ns")]
+    return b["real_time"] * scale, b["cpu_time"] * scale
+
+
+def components(run):
+    rows = []
+    found = {}
+    for binary in sorted({c[0] for c in COMPONENTS}):
+        data = load(os.path.join(run, "components", binary + ".json"))
+        if not data:
+            continue
+        for b in data.get("benchmarks", []):
+            if b.get("run_type", "iteration") == "iteration":
+                found[(binary, b["name"])] = b
+    for binary, name, label, target, baseline in COMPONENTS:
+        b = found.get((binary, name))
+        if b is None:
+            continue
+        real, cpu = us(b)
+        row = {"name": name, "label": label, "binary": binary, "real_us": round(real, 3), "cpu_us": round(cpu, 3),
+               "target_us": target, "ratio_to_target": round(real / target, 3) if target else None}
+        if baseline and (binary, baseline) in found:
+            base_real, _ = us(found[(binary, baseline)])
+            row["baseline"] = baseline
+            row["ratio_to_baseline"] = round(real / base_real, 2) if base_real > 0 else None
+        rows.append(row)
+    return rows
+
+
+def loop(run, clock):
+    d = os.path.join(run, "loop_" + clock)
+    summary = load(os.path.join(d, "summary.json"))
+    procs = load(os.path.join(d, "procs.json"))
+    if summary is None and procs is None:
+        return None
+    out = {"clock": clock}
+    wall = None
+    if summary:
+        spots = summary.get("spots", [])
+        wall = summary.get("wall_time_s")
+        out.update({
+            "sim_time_s": summary.get("sim_time_s"), "wall_time_s": wall,
+            "real_time_factor": summary.get("real_time_factor"),
+            "spots": summary.get("spots_total", len(spots)), "spots_sutured": summary.get("spots_sutured", 0),
+            "spots_met_bar": summary.get("spots_meeting_bar", 0), "ticks": summary.get("ticks"),
+            "all_met_bar": summary.get("all_met_bar", False)})
+    if procs:
+        tck = procs.get("clk_tck", 100)
+        per = {}
+        for s in SERVICES:
+            p = procs.get("services", {}).get(s)
+            if not p:
+                continue
+            cpu_s = (p["utime_ticks"] + p["stime_ticks"]) / tck
+            per[s] = {"cpu_s": round(cpu_s, 2), "cpu_pct_of_wall": round(100.0 * cpu_s / wall, 1) if wall else None,
+                      "peak_rss_mib": round(p["vm_hwm_kb"] / MIB, 1), "rss_mib": round(p["vm_rss_kb"] / MIB, 1),
+                      "threads": p["threads"], "alive_at_end": p["alive"]}
+        out["processes"] = per
+        out["total_cpu_s"] = round(sum(v["cpu_s"] for v in per.values()), 2)
+    if clock == "realtime":
+        probe = load(os.path.join(d, "probe.json"))
+        if probe:
+            out["probe"] = probe
+        try:
+            log = open(os.path.join(d, "logs", "sim.log")).read()
+        except OSError:
+            log = ""
+        m = re.search(r"realtime rates over ([\d.]+) s: physics ([\d.]+) Hz \((\d+) steps\), images ([\d.]+) Hz, "
+                      r"commands applied ([\d.]+) Hz \((\d+) without a known image\), slips (\d+)", log)
+        if m:
+            out["sim_rates"] = {"window_s": float(m.group(1)), "physics_hz": float(m.group(2)),
+                                "images_hz": float(m.group(4)), "commands_applied_hz": float(m.group(5)),
+                                "commands_without_image": int(m.group(6)), "slips": int(m.group(7))}
+        m = re.search(r"image->command latency: n (\d+) p50_us (\d+) p99_us (\d+) max_us (\d+)", log)
+        if m:
+            out["image_to_command_us"] = {"n": int(m.group(1)), "p50": float(m.group(2)), "p99": float(m.group(3)),
+                                          "max": float(m.group(4))}
+    return out
+
+
+def fmt(x, spec="{:.3g}"):
+    return "-" if x is None else spec.format(x)
+
+
+def table(run, res):
+    """Rows of (figure, value, target, ratio) for the summary and the markdown table."""
+    rows = []
+    for c in res.get("components", []):
+        ratio = c.get("ratio_to_target")
+        note = ""
+        if c.get("ratio_to_baseline") is not None:
+            note = " (x{:.2f} of {})".format(c["ratio_to_baseline"], c["baseline"])
+        rows.append((c["label"], "{:.2f} us".format(c["real_us"]),
+                     "<= {:.0f} us".format(c["target_us"]) if c["target_us"] else "-",
+                     (fmt(ratio, "{:.2f}") + " of target" if ratio is not None else "-") + note))
+    for t in res.get("transport", []):
+        if t.get("data_sharing"):
+            rows.append(("transport {} {} {} raw".format(t["clock"], t["topic"], t["qos"]),
+                         "p50 {:.0f} / p99 {:.0f} / max {:.0f} us".format(t["raw"]["p50_us"], t["raw"]["p99_us"],
+                                                                          t["raw"]["max_us"]), "-", "-"))
+            continue
+        h, r = t["hfv"], t["raw"]
+        rows.append(("transport {} {} ({}, {} B)".format(t["clock"], t["topic"], t["qos"], t["payload_bytes"]),
+                     "p50 {:.0f} / p99 {:.0f} / max {:.0f} us; {:.0f} msg/s".format(h["p50_us"], h["p99_us"],
+                                                                                     h["max_us"], t["msgs_per_s"]),
+                     "-", "p50 x{} p99 x{} of raw".format(fmt(h["p50_us"] / r["p50_us"] if r["p50_us"] else None,
+                                                                "{:.2f}"),
+                                                            fmt(h["p99_us"] / r["p99_us"] if r["p99_us"] else None,
+                                                                "{:.2f}"))))
+    ls = res.get("lockstep")
+    if ls:
+        rtf = ls.get("real_time_factor")
+        rows.append(("lockstep real-time factor ({} / {} spots met the bar)".format(ls.get("spots_met_bar"),
+                                                                                     ls.get("spots")),
+                     fmt(rtf, "x{:.2f}"), ">= x10", fmt(rtf / 10.0 if rtf else None, "{:.2f}") + " of target"))
+        for s, p in ls.get("processes", {}).items():
+            rows.append(("lockstep hfv-{} CPU, peak RSS".format(s),
+                         "{:.2f} s ({}% of wall), {:.1f} MiB".format(p["cpu_s"], p["cpu_pct_of_wall"],
+                                                                    p["peak_rss_mib"]),
+                         "RSS <= 64 MiB", "{:.2f} of target".format(p["peak_rss_mib"] / 64.0)))
+    rt = res.get("realtime")
+    if rt:
+        sr = rt.get("sim_rates", {})
+        pr = rt.get("probe", {}).get("rates_hz", {})
+        for label, value, target, goal in [
+                ("realtime physics rate (sim steps)", sr.get("physics_hz"), "1000 Hz +-1 %", 1000.0),
+                ("realtime wrench sample rate (PSM1/raw_cf samples)", pr.get("wrench_samples"), "1000 Hz +-1 %", 1000.0),
+                ("realtime image rate (sim)", sr.get("images_hz"), "30 Hz", 30.0),
+                ("realtime features rate", pr.get("features"), "30 Hz", 30.0),
+                ("realtime filtered wrench rate", pr.get("filtered_wrench"), "-", None),
+                ("realtime commands applied (sim)", sr.get("commands_applied_hz"), "30 Hz", 30.0)]:
+            rows.append((label, fmt(value, "{:.2f} Hz"), target, fmt(value / goal if value and goal else None,
+                                                                     "{:.3f} of target")))
+        lat = rt.get("image_to_command_us")
+        if lat:
+            rows.append(("realtime image -> command applied (n {})".format(lat["n"]),
+                         "p50 {:.0f} / p99 {:.0f} / max {:.0f} us".format(lat["p50"], lat["p99"], lat["max"]),
+                         "p99 <= 5000 us", "{:.2f} of target".format(lat["p99"] / 5000.0)))
+        misses = rt.get("probe", {}).get("service_deadline_misses", {})
+        probe_misses = rt.get("probe", {}).get("probe_deadline_misses", {})
+        total = sum(misses.values()) + sum(probe_misses.values())
+        rows.append(("realtime deadline misses over the run (services {}; probe {})".format(
+            json.dumps(misses), json.dumps(probe_misses)), str(total), "0", "-"))
+        rows.append(("realtime spots met the bar", "{} / {}".format(rt.get("spots_met_bar"), rt.get("spots")),
+                     "all", "-"))
+        for s, p in rt.get("processes", {}).items():
+            rows.append(("realtime hfv-{} CPU, peak RSS".format(s),
+                         "{:.2f} s ({}% of wall), {:.1f} MiB".format(p["cpu_s"], p["cpu_pct_of_wall"],
+                                                                    p["peak_rss_mib"]),
+                         "RSS <= 64 MiB", "{:.2f} of target".format(p["peak_rss_mib"] / 64.0)))
+    return rows
+
+
+def main():
+    run = sys.argv[1]
+    res = {"run": os.path.basename(os.path.normpath(run))}
+    machine = load(os.path.join(run, "machine.json"))
+    if machine:
+        res["machine"] = machine
+    res["components"] = components(run)
+    transport = load(os.path.join(run, "transport.json"))
+    if transport is not None:
+        res["transport"] = transport
+    for clock in ("lockstep", "realtime"):
+        lp = loop(run, clock)
+        if lp:
+            res[clock] = lp
+    with open(os.path.join(run, "results.json"), "w") as f:
+        json.dump(res, f, indent=1)
+    rows = table(run, res)
+    with open(os.path.join(run, "results.md"), "w") as f:
+        f.write("| figure | measured | target | ratio |\n|---|---|---|---|\n")
+        for r in rows:
+            f.write("| " + " | ".join(r) + " |\n")
+    w0 = max(len(r[0]) for r in rows) if rows else 10
+    w1 = max(len(r[1]) for r in rows) if rows else 10
+    for r in rows:
+        print("{:<{}}  {:<{}}  {:<16}  {}".format(r[0], w0, r[1], w1, r[2], r[3]))
+    print("results: " + os.path.join(run, "results.json") + " (table: results.md)")
+
+
+if __name__ == "__main__":
+    main()
