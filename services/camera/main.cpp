@@ -64,7 +64,10 @@ class CameraNode {
         heartbeat_(participant_, "camera"),
         features_writer_(participant_, topics::kFeatures, participant_.Profile(QosClass::kSensor)),
         spots_writer_(participant_, topics::kSpotTargets, participant_.Profile(QosClass::kState)),
-        truth_reader_(participant_, topics::kGroundTruth, participant_.Profile(QosClass::kStatus), 256),
+        // Ground truth only when it is used (truth depth, oracle): otherwise its per-tick sample is not even sent.
+        truth_reader_(needs_truth_ ? std::make_unique<hfv::dds::Reader<msg::GroundTruthPubSubType>>(
+                                         participant_, topics::kGroundTruth, participant_.Profile(QosClass::kStatus), 256)
+                                   : nullptr),
         image_reader_(participant_, topics::kImage, participant_.Profile(QosClass::kSensor),
                       [this](const msg::CameraImage& m, const hfv::dds::ReceiveInfo&) { OnImage(m); }) {}
 
@@ -74,7 +77,7 @@ class CameraNode {
         {"a hfv/features reader", [&] { return features_writer_.counters().matched >= 1; }},
         {"a hfv/spot_targets reader", [&] { return spots_writer_.counters().matched >= 1; }},
     };
-    if (needs_truth_) checks.push_back({"a hfv/ground_truth writer", [&] { return truth_reader_.counters().matched >= 1; }});
+    if (needs_truth_) checks.push_back({"a hfv/ground_truth writer", [&] { return truth_reader_->counters().matched >= 1; }});
     if (startup_.clock_mode == "lockstep" && !hfv::service::AwaitEndpoints("hfv-camera", heartbeat_, checks, 120s)) {
       return hfv::service::StopRequested() ? 0 : 1;
     }
@@ -88,7 +91,8 @@ class CameraNode {
  private:
   void PublishHeartbeat() {
     heartbeat_.Publish(last_tick_.load(), 0, ready_ ? msg::SERVICE_ACTIVE : msg::SERVICE_STARTING, msg::HOLD_NONE,
-                       frames_.load(), image_reader_.BadSamples() + truth_reader_.BadSamples() + bad_images_.load(),
+                       frames_.load(), image_reader_.BadSamples() + (truth_reader_ ? truth_reader_->BadSamples() : 0) +
+                           bad_images_.load(),
                        image_reader_.counters().deadline_misses.load(), 0);
   }
 
@@ -105,7 +109,7 @@ class CameraNode {
     const hfv::vision::TruthInput* truth_ptr = nullptr;
     if (needs_truth_) {
       msg::GroundTruth gt;
-      if (truth_reader_.PopUntil(gt, [&](const msg::GroundTruth& g) { return g.header().tick() >= tick; },
+      if (truth_reader_->PopUntil(gt, [&](const msg::GroundTruth& g) { return g.header().tick() >= tick; },
                                  wall_timeout_) &&
           gt.header().tick() == tick) {
         for (int i = 0; i < 4; ++i) {
@@ -170,7 +174,7 @@ class CameraNode {
   hfv::service::HeartbeatPublisher heartbeat_;
   hfv::dds::Writer<msg::FeaturesPubSubType> features_writer_;
   hfv::dds::Writer<msg::SpotTargetsPubSubType> spots_writer_;
-  hfv::dds::Reader<msg::GroundTruthPubSubType> truth_reader_;
+  std::unique_ptr<hfv::dds::Reader<msg::GroundTruthPubSubType>> truth_reader_;  // truth depth / oracle only
   std::atomic<bool> ready_{false};
   std::atomic<uint64_t> frames_{0}, valid_{0}, bad_images_{0}, last_tick_{0};
   hfv::dds::LoanReader<msg::CameraImagePubSubType> image_reader_;  // last: its listener uses the members above

@@ -137,7 +137,8 @@ class SimNode {
         status_writer_(participant_, topics::kSimStatus, participant_.Profile(QosClass::kStatus)),
         command_reader_(participant_, topics::kServoJp, participant_.Profile(QosClass::kCommand), 256),
         colours_reader_(participant_, topics::kLandmarkColours, participant_.Profile(QosClass::kState), 64),
-        heartbeat_reader_(participant_, topics::kHeartbeat, participant_.Profile(QosClass::kStatus), 1024) {
+        heartbeat_reader_(std::make_unique<dds::Reader<msg::HeartbeatPubSubType>>(
+            participant_, topics::kHeartbeat, participant_.Profile(QosClass::kStatus), 1024)) {
     const auto& cam = startup.config.camera();
     if (cam.width_px() > msg::kImageMaxWidth || cam.height_px() > msg::kImageMaxHeight) {
       throw ConfigFieldError(startup, "camera.width_px", "the image type holds at most " +
@@ -164,8 +165,12 @@ class SimNode {
   int Run() {
     if (lockstep_) {
       if (!AwaitStartGate()) return service::StopRequested() ? 0 : 1;
+      // The heartbeats are read only by the start gate: without the reader, no service sends its per-tick
+      // heartbeat to the sim any more (7 samples a tick that woke the sim's receive thread; issue 8).
+      heartbeat_reader_.reset();
       RunLockstep();
     } else {
+      heartbeat_reader_.reset();
       RunRealtime();
       PrintRealtimeRates();
     }
@@ -190,7 +195,7 @@ class SimNode {
     auto last_report = Clock::now() - std::chrono::seconds(10);
     for (;;) {
       msg::Heartbeat hb;
-      while (heartbeat_reader_.Pop(hb)) {
+      while (heartbeat_reader_->Pop(hb)) {
         state[std::string(hb.service().data(), std::find(hb.service().begin(), hb.service().end(), '\0'))] =
             hb.state();
       }
@@ -570,7 +575,7 @@ class SimNode {
   dds::Reader<msg::LandmarkColoursPubSubType> colours_reader_;
   int64_t colours_tick_ = -1;   // tick of the colours applied last
   uint64_t colours_late_ = 0;   // lockstep: colours of tick n-1 not there within the wall timeout
-  dds::Reader<msg::HeartbeatPubSubType> heartbeat_reader_;
+  std::unique_ptr<dds::Reader<msg::HeartbeatPubSubType>> heartbeat_reader_;  // lockstep start gate only
 
   int steps_per_tick_ = 33;
   double step_s_ = 1e-3, tick_s_ = 0.033;

@@ -66,14 +66,20 @@ hz=$(getconf CLK_TCK)
       rss=$(awk '/^VmRSS:/ {print $2}' "/proc/$p/status")
       # fields after the command name (which may hold spaces): utime is field 14, stime 15, threads 20
       read -r ut st th < <(sed 's/.*) //' "/proc/$p/stat" | awk '{print $12, $13, $18}')
+      # context switches of every thread (/proc/PID/status counts the main thread only)
+      vcs=0 ncs=0
+      for t in /proc/$p/task/*/status; do
+        read -r v n < <(awk '/^voluntary_ctxt_switches:/ {v=$2} /^nonvoluntary_ctxt_switches:/ {n=$2} END {print v, n}' "$t")
+        vcs=$((vcs + v)) ncs=$((ncs + n))
+      done
       alive=true
     else
-      hwm=0 rss=0 ut=0 st=0 th=0 alive=false
+      hwm=0 rss=0 ut=0 st=0 th=0 vcs=0 ncs=0 alive=false
     fi
     [ $first -eq 1 ] || echo ","
     first=0
-    printf '  "%s": {"pid": %s, "alive": %s, "vm_hwm_kb": %s, "vm_rss_kb": %s, "utime_ticks": %s, "stime_ticks": %s, "threads": %s}' \
-      "$s" "$p" "$alive" "$hwm" "$rss" "$ut" "$st" "$th"
+    printf '  "%s": {"pid": %s, "alive": %s, "vm_hwm_kb": %s, "vm_rss_kb": %s, "utime_ticks": %s, "stime_ticks": %s, "threads": %s, "voluntary_ctxt_switches": %s, "nonvoluntary_ctxt_switches": %s}' \
+      "$s" "$p" "$alive" "$hwm" "$rss" "$ut" "$st" "$th" "$vcs" "$ncs"
   done
   echo
   echo "}}"

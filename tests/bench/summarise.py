@@ -95,7 +95,11 @@ def loop(run, clock):
             cpu_s = (p["utime_ticks"] + p["stime_ticks"]) / tck
             per[s] = {"cpu_s": round(cpu_s, 2), "cpu_pct_of_wall": round(100.0 * cpu_s / wall, 1) if wall else None,
                       "peak_rss_mib": round(p["vm_hwm_kb"] / MIB, 1), "rss_mib": round(p["vm_rss_kb"] / MIB, 1),
-                      "threads": p["threads"], "alive_at_end": p["alive"]}
+                      "threads": p["threads"], "alive_at_end": p["alive"],
+                      "context_switches": p.get("voluntary_ctxt_switches", 0) + p.get("nonvoluntary_ctxt_switches", 0)}
+            if summary and summary.get("ticks"):
+                per[s]["context_switches_per_tick"] = round(per[s]["context_switches"] / float(summary["ticks"]), 1)
+                per[s]["cpu_us_per_tick"] = round(1e6 * cpu_s / float(summary["ticks"]), 0)
         out["processes"] = per
         out["total_cpu_s"] = round(sum(v["cpu_s"] for v in per.values()), 2)
     if clock == "realtime":
@@ -156,8 +160,9 @@ def table(run, res):
                      fmt(rtf, "x{:.2f}"), ">= x10", fmt(rtf / 10.0 if rtf else None, "{:.2f}") + " of target"))
         for s, p in ls.get("processes", {}).items():
             rows.append(("lockstep hfv-{} CPU, peak RSS".format(s),
-                         "{:.2f} s ({}% of wall), {:.1f} MiB".format(p["cpu_s"], p["cpu_pct_of_wall"],
-                                                                    p["peak_rss_mib"]),
+                         "{:.2f} s ({}% of wall, {} us/tick, {} switches/tick), {:.1f} MiB".format(
+                             p["cpu_s"], p["cpu_pct_of_wall"], fmt(p.get("cpu_us_per_tick"), "{:.0f}"),
+                             fmt(p.get("context_switches_per_tick"), "{:.1f}"), p["peak_rss_mib"]),
                          "RSS <= 64 MiB", "{:.2f} of target".format(p["peak_rss_mib"] / 64.0)))
     rt = res.get("realtime")
     if rt:
