@@ -424,6 +424,10 @@ class SimNode {
     const int64_t stamp = StampNs();
     const StepRecord& last = world_.LastStep();
     const TickRecord& t = world_.LastTick();
+    // The image first: rendering it, sending it and extracting its features is the longest branch of the loop
+    // (camera -> controller -> ik), so the camera starts while the small samples below are still being written
+    // (force and supervisor, which they feed, finish well within the camera's time). Issue 8.
+    if (image) PublishImage(stamp);
 
     clock_.mode(lockstep_ ? msg::CLOCK_MODE_LOCKSTEP : msg::CLOCK_MODE_REALTIME);
     clock_.sim_time_ns(static_cast<int64_t>(std::llround(world_.Time_s() * 1e9)));
@@ -461,7 +465,6 @@ class SimNode {
 
     PublishTruth(stamp, count, normals);
     if (!lockstep_) rt_samples_ = 0;
-    if (image) PublishImage(stamp);
     PublishStatus(stamp);
   }
 

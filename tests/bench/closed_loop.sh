@@ -5,11 +5,12 @@
 # Run it inside tests/integration/netns_run.sh. Writes into OUT: summary.json (hfv-evaluate), procs.json,
 # probe.json (realtime), logs/<service>.log, evaluate.txt.
 # Usage: closed_loop.sh --bin BUILD_DIR --config FILE --clock lockstep|realtime --domain N --out DIR
-#                       [--max-sim-time S]
+#                       [--max-sim-time S] [--stages]
+#   --stages  (lockstep) also run loop_probe --stages: the median time of each stage of a tick (stages.json)
 # HFV_BENCH_PERF=1 runs each service under `perf record -g` (OUT/perf.<service>.data) for profiling; procs.json
 # then describes the perf processes, not the services.
 set -euo pipefail
-BIN="" CONFIG="" CLOCK="lockstep" DOMAIN="" OUT="" MAX_SIM="600"
+BIN="" CONFIG="" CLOCK="lockstep" DOMAIN="" OUT="" MAX_SIM="600" STAGES=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --bin) BIN="$2"; shift 2 ;;
@@ -18,6 +19,7 @@ while [ $# -gt 0 ]; do
     --domain) DOMAIN="$2"; shift 2 ;;
     --out) OUT="$2"; shift 2 ;;
     --max-sim-time) MAX_SIM="$2"; shift 2 ;;
+    --stages) STAGES=1; shift ;;
     *) echo "closed_loop.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -37,6 +39,11 @@ if [ "$CLOCK" = "realtime" ]; then
   PROBE=$!
   started+=("$PROBE")
 fi
+if [ -n "$STAGES" ]; then
+  "$BIN/tests/loop_probe" --domain "$DOMAIN" --clock "$CLOCK" --stages > "$OUT/stages.json" 2> "$OUT/logs/probe.log" &
+  PROBE=$!
+  started+=("$PROBE")
+fi
 for s in $SERVICES; do
   args=("${common[@]}")
   case "$s" in
@@ -49,6 +56,8 @@ for s in $SERVICES; do
   PID[$s]=$!
   started+=("$!")
 done
+udp_in() { awk '/^Udp:/ {if (h) {print $2; exit} h=1}' /proc/net/snmp; }
+udp_before=$(udp_in)
 set +e
 "$BIN/services/evaluate/hfv-evaluate" "${common[@]}" --out "$OUT" --max-sim-time "$MAX_SIM" > "$OUT/evaluate.txt" 2>&1
 rc=$?
@@ -57,7 +66,8 @@ set -e
 # /proc while the services are alive: peak and current RSS (kB), CPU seconds (utime + stime, clock ticks).
 hz=$(getconf CLK_TCK)
 {
-  echo "{\"clk_tck\": $hz, \"evaluate_exit\": $rc, \"services\": {"
+  # UDP datagrams received in this network namespace during the run (every DDS sample, fragment and ack)
+  echo "{\"clk_tck\": $hz, \"evaluate_exit\": $rc, \"udp_in_datagrams\": $(( $(udp_in) - udp_before )), \"services\": {"
   first=1
   for s in $SERVICES; do
     p=${PID[$s]}

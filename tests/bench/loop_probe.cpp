@@ -5,7 +5,11 @@
 //   rates (first to last reception): PSM1/measured_js (one per physics step in realtime), wrench samples (the
 //   sum of PSM1/raw_cf counts), PSM1/body/measured_cf, hfv/features, PSM1/servo_jp;
 //   deadline misses: the probe's own readers (realtime QoS) and each service's heartbeat total (last value).
-// Usage: loop_probe --domain N --clock lockstep|realtime
+//   --stages (lockstep): the DDS source timestamps (each writer's clock at write) of every tick's joint state
+//   (sim), features (camera), target pose (controller), joint command (ik), filtered wrench (force) and directive
+//   (supervisor), matched by tick: the median time of each stage of the loop. The probe's own readers add to
+//   the load, so deploy/bench runs it as a separate pass.
+// Usage: loop_probe --domain N --clock lockstep|realtime [--stages]
 #include <hfv/msg/hfvPubSubTypes.h>
 
 #include <algorithm>
@@ -15,6 +19,8 @@
 #include <map>
 #include <mutex>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "dds/endpoint.hpp"
 #include "dds/participant.hpp"
@@ -51,6 +57,78 @@ struct Arrivals {
   }
 };
 
+// Source timestamps by tick of one stream (lockstep --stages).
+template <class PST>
+class StageStamps {
+ public:
+  StageStamps(hfv::dds::Participant& p, const char* topic, const std::string& profile)
+      : reader_(p, topic, profile, 1 << 16) {}
+  void Drain() {
+    typename PST::type m;
+    hfv::dds::ReceiveInfo info;
+    while (reader_.Pop(m, &info)) stamps_[m.header().tick()] = info.source_timestamp_ns;
+  }
+  const std::map<uint64_t, int64_t>& stamps() const { return stamps_; }
+
+ private:
+  hfv::dds::Reader<PST> reader_;
+  std::map<uint64_t, int64_t> stamps_;
+};
+
+double MedianUs(std::vector<int64_t> v) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2] * 1e-3;
+}
+
+// Median over ticks n of to(n + shift) - from(n) [us], and the number of ticks it was taken over.
+std::pair<double, size_t> Stage(const std::map<uint64_t, int64_t>& from, const std::map<uint64_t, int64_t>& to,
+                                uint64_t shift = 0) {
+  std::vector<int64_t> d;
+  for (const auto& [tick, t0] : from) {
+    auto it = to.find(tick + shift);
+    if (it != to.end()) d.push_back(it->second - t0);
+  }
+  return {MedianUs(d), d.size()};
+}
+
+int RunStages(hfv::dds::Participant& p) {
+  const std::string sensor = p.Profile(QosClass::kSensor), command = p.Profile(QosClass::kCommand);
+  StageStamps<msg::JointStatePubSubType> js(p, topics::kMeasuredJs, sensor);
+  StageStamps<msg::FeaturesPubSubType> features(p, topics::kFeatures, sensor);
+  StageStamps<msg::CartesianPosePubSubType> target(p, topics::kServoCp, command);
+  StageStamps<msg::JointCommandPubSubType> cmd(p, topics::kServoJp, command);
+  StageStamps<msg::FilteredWrenchPubSubType> cf(p, topics::kMeasuredCf, sensor);
+  StageStamps<msg::DirectivePubSubType> directive(p, topics::kDirective, command);
+  auto drain = [&] {
+    js.Drain();
+    features.Drain();
+    target.Drain();
+    cmd.Drain();
+    cf.Drain();
+    directive.Drain();
+  };
+  while (!hfv::service::StopRequested()) {
+    hfv::service::SleepUnlessStopped(std::chrono::milliseconds(50));
+    drain();
+  }
+  drain();
+  const auto tick = Stage(js.stamps(), js.stamps(), 1);
+  const auto camera = Stage(js.stamps(), features.stamps());
+  const auto controller = Stage(features.stamps(), target.stamps());
+  const auto ik = Stage(target.stamps(), cmd.stamps());
+  const auto sim = Stage(cmd.stamps(), js.stamps(), 1);
+  const auto force = Stage(js.stamps(), cf.stamps());
+  const auto supervisor = Stage(js.stamps(), directive.stamps());
+  std::printf("{\"clock\": \"lockstep\", \"ticks\": %zu, \"stage_median_us\": {\"tick\": %.1f, "
+              "\"sim_js_to_camera_features\": %.1f, \"camera_features_to_controller_target\": %.1f, "
+              "\"controller_target_to_ik_command\": %.1f, \"ik_command_to_sim_next_js\": %.1f, "
+              "\"sim_js_to_force_wrench\": %.1f, \"sim_js_to_supervisor_directive\": %.1f}}\n",
+              tick.second, tick.first, camera.first, controller.first, ik.first, sim.first, force.first,
+              supervisor.first);
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -61,12 +139,15 @@ int main(int argc, char** argv) {
     if (a == "--domain") domain = std::atoi(argv[i + 1]);
     if (a == "--clock") clock = argv[i + 1];
   }
+  bool stages = false;
+  for (int i = 1; i < argc; ++i) stages = stages || std::string(argv[i]) == "--stages";
   hfv::service::InstallStopHandlers();
   hfv::dds::ParticipantOptions po;
   po.domain_id = domain;
   po.clock_mode = clock;
   po.name = "loop_probe";
   hfv::dds::Participant p(po);
+  if (stages) return RunStages(p);
   Arrivals js, raw, cf, features, commands;
   std::mutex hb_mutex;
   std::map<std::string, uint64_t> hb_misses;

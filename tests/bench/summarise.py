@@ -101,6 +101,8 @@ def loop(run, clock):
                 per[s]["context_switches_per_tick"] = round(per[s]["context_switches"] / float(summary["ticks"]), 1)
                 per[s]["cpu_us_per_tick"] = round(1e6 * cpu_s / float(summary["ticks"]), 0)
         out["processes"] = per
+        if summary and summary.get("ticks") and "udp_in_datagrams" in procs:
+            out["udp_datagrams_per_tick"] = round(procs["udp_in_datagrams"] / float(summary["ticks"]), 1)
         out["total_cpu_s"] = round(sum(v["cpu_s"] for v in per.values()), 2)
     if clock == "realtime":
         probe = load(os.path.join(d, "probe.json"))
@@ -158,6 +160,9 @@ def table(run, res):
         rows.append(("lockstep real-time factor ({} / {} spots met the bar)".format(ls.get("spots_met_bar"),
                                                                                      ls.get("spots")),
                      fmt(rtf, "x{:.2f}"), ">= x10", fmt(rtf / 10.0 if rtf else None, "{:.2f}") + " of target"))
+        if ls.get("udp_datagrams_per_tick") is not None:
+            rows.append(("lockstep UDP datagrams per tick (all processes)", str(ls["udp_datagrams_per_tick"]), "-",
+                         "-"))
         for s, p in ls.get("processes", {}).items():
             rows.append(("lockstep hfv-{} CPU, peak RSS".format(s),
                          "{:.2f} s ({}% of wall, {} us/tick, {} switches/tick), {:.1f} MiB".format(
