@@ -182,14 +182,22 @@ BlobDetector::BlobDetector(const BlobParams& params, const camera::Intrinsics& i
   grid_h_ = (intrinsics_.height_px + s - 1) / s;
   labels_.assign(static_cast<size_t>(grid_w_) * grid_h_, 0);
   stack_.reserve(labels_.size());
+  screen_r_.assign(static_cast<size_t>(grid_w_), 0.0f);
+  screen_g_ = screen_b_ = screen_best_ = screen_label_ = screen_r_;
   margin_px_ = s + static_cast<int>(std::ceil(3.0 * params_.blur_sigma_px)) + 2;
 }
 
 inline float BlobDetector::ResponseF(const ClassModel& cm, float r, float g, float b) const {
-  const float s = std::min({r * cm.inv_hi[0] + cm.hi_pad[0], g * cm.inv_hi[1] + cm.hi_pad[1],
-                            b * cm.inv_hi[2] + cm.hi_pad[2]});
-  const float d = std::max({(r - s * cm.c[0]) * cm.lo[0] + cm.lo_pad[0], (g - s * cm.c[1]) * cm.lo[1] + cm.lo_pad[1],
-                            (b - s * cm.c[2]) * cm.lo[2] + cm.lo_pad[2]});
+  // std::min / std::max of the three written out on values (the same first extremum), so that Detect's screen
+  // vectorises: the initializer-list forms kept it scalar.
+  const float h0 = r * cm.inv_hi[0] + cm.hi_pad[0], h1 = g * cm.inv_hi[1] + cm.hi_pad[1],
+              h2 = b * cm.inv_hi[2] + cm.hi_pad[2];
+  const float h01 = h1 < h0 ? h1 : h0;
+  const float s = h2 < h01 ? h2 : h01;
+  const float l0 = (r - s * cm.c[0]) * cm.lo[0] + cm.lo_pad[0], l1 = (g - s * cm.c[1]) * cm.lo[1] + cm.lo_pad[1],
+              l2 = (b - s * cm.c[2]) * cm.lo[2] + cm.lo_pad[2];
+  const float l01 = l0 < l1 ? l1 : l0;
+  const float d = l01 < l2 ? l2 : l01;
   return cm.m * s - cm.k * d;
 }
 
@@ -255,25 +263,40 @@ DetectStats BlobDetector::Detect(const cv::Mat& rgb, std::vector<Blob>* blobs) {
     return stats;
   }
   const int s = params_.subsample;
-  // 1. Screen: label every grid sample whose best class response is above that class's t1.
+  // 1. Screen: label every grid sample whose best class response is above that class's t1. Per row, the
+  // samples' channels go into float rows, then each class runs over the whole row: per sample the same float
+  // operations in the same order as ResponseF and the same first-maximum rule as a per-sample loop over the
+  // classes (so the same labels), in a form GCC vectorises (the per-sample loop stayed scalar; issue 8).
+  float* const r_row = screen_r_.data();
+  float* const g_row = screen_g_.data();
+  float* const b_row = screen_b_.data();
+  float* const best_row = screen_best_.data();
+  float* const label_row = screen_label_.data();  // class + 1, or 0
   for (int gy = 0; gy < grid_h_; ++gy) {
     const std::uint8_t* row = rgb.ptr<std::uint8_t>(gy * s);
-    std::uint8_t* out = &labels_[static_cast<size_t>(gy) * grid_w_];
     for (int gx = 0; gx < grid_w_; ++gx) {
       const std::uint8_t* px = row + 3 * gx * s;
-      const float r = px[0], g = px[1], b = px[2];
-      std::uint8_t label = 0;
-      float best = 0.0f;
-      for (int c = 0; c < kNumClasses; ++c) {
-        const ClassModel& cm = classes_[c];
-        const float f = ResponseF(cm, r, g, b) - cm.t1;
-        if (f > best) {
-          best = f;
-          label = static_cast<std::uint8_t>(c + 1);
-        }
-      }
-      out[gx] = label;
+      r_row[gx] = px[0];
+      g_row[gx] = px[1];
+      b_row[gx] = px[2];
+      best_row[gx] = 0.0f;
+      label_row[gx] = 0.0f;
     }
+    for (int c = 0; c < kNumClasses; ++c) {
+      const ClassModel cm = classes_[c];  // a local copy: the compiler then knows the rows do not alias it
+      const float label = static_cast<float>(c + 1);
+      for (int gx = 0; gx < grid_w_; ++gx) {
+        const float f = ResponseF(cm, r_row[gx], g_row[gx], b_row[gx]) - cm.t1;
+        const float best = best_row[gx], old = label_row[gx];
+        // take = f > best; label_row = take ? label : old, as arithmetic on a 0/1 factor (exact for these small
+        // integers) because GCC 12 does not vectorise two selects on one condition.
+        const float take = f > best ? 1.0f : 0.0f;
+        best_row[gx] = f > best ? f : best;
+        label_row[gx] = old + take * (label - old);
+      }
+    }
+    std::uint8_t* out = &labels_[static_cast<size_t>(gy) * grid_w_];
+    for (int gx = 0; gx < grid_w_; ++gx) out[gx] = static_cast<std::uint8_t>(label_row[gx]);
   }
   // 2. 8-connected components of one class; 3. measure each.
   for (int gy = 0; gy < grid_h_; ++gy) {

@@ -188,6 +188,8 @@ class BlobDetector {
   int margin_px_ = 0;
   std::vector<std::uint8_t> labels_;  // grid: class (1..4) or 0; 0x80 marks visited
   std::vector<int> stack_;
+  // One grid row of the screen (Detect step 1): channels, best response so far, label (class + 1, or 0).
+  std::vector<float> screen_r_, screen_g_, screen_b_, screen_best_, screen_label_;
 };
 
 }  // namespace hfv::vision

@@ -148,8 +148,9 @@ def table(run, res):
             continue
         h, r = t["hfv"], t["raw"]
         rows.append(("transport {} {} ({}, {} B)".format(t["clock"], t["topic"], t["qos"], t["payload_bytes"]),
-                     "p50 {:.0f} / p99 {:.0f} / max {:.0f} us; {:.0f} msg/s".format(h["p50_us"], h["p99_us"],
-                                                                                     h["max_us"], t["msgs_per_s"]),
+                     "p50 {:.0f} / p99 {:.0f} / max {:.0f} us; burst {:.0f} msg/s ({}/{} received)".format(
+                         h["p50_us"], h["p99_us"], h["max_us"], t["msgs_per_s"], t["burst_received"],
+                         t["burst_sent"]),
                      "-", "p50 x{} p99 x{} of raw".format(fmt(h["p50_us"] / r["p50_us"] if r["p50_us"] else None,
                                                                 "{:.2f}"),
                                                             fmt(h["p99_us"] / r["p99_us"] if r["p99_us"] else None,
@@ -190,8 +191,9 @@ def table(run, res):
         misses = rt.get("probe", {}).get("service_deadline_misses", {})
         probe_misses = rt.get("probe", {}).get("probe_deadline_misses", {})
         total = sum(misses.values()) + sum(probe_misses.values())
-        rows.append(("realtime deadline misses over the run (services {}; probe {})".format(
-            json.dumps(misses), json.dumps(probe_misses)), str(total), "0", "-"))
+        rows.append(("realtime deadline misses over the run", "{} (services: {}; probe readers: {})".format(
+            total, ", ".join("{} {}".format(k, v) for k, v in sorted(misses.items())),
+            ", ".join("{} {}".format(k, v) for k, v in sorted(probe_misses.items()))), "0", "-"))
         rows.append(("realtime spots met the bar", "{} / {}".format(rt.get("spots_met_bar"), rt.get("spots")),
                      "all", "-"))
         for s, p in rt.get("processes", {}).items():
@@ -223,8 +225,8 @@ def main():
         f.write("| figure | measured | target | ratio |\n|---|---|---|---|\n")
         for r in rows:
             f.write("| " + " | ".join(r) + " |\n")
-    w0 = max(len(r[0]) for r in rows) if rows else 10
-    w1 = max(len(r[1]) for r in rows) if rows else 10
+    w0 = min(60, max(len(r[0]) for r in rows)) if rows else 10
+    w1 = min(70, max(len(r[1]) for r in rows)) if rows else 10
     for r in rows:
         print("{:<{}}  {:<{}}  {:<16}  {}".format(r[0], w0, r[1], w1, r[2], r[3]))
     print("results: " + os.path.join(run, "results.json") + " (table: results.md)")
