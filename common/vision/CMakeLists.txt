@@ -4,7 +4,8 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc calib3d)
 hfv_add_library(hfv_vision SOURCES blobs.cpp quartet.cpp extractor.cpp config.cpp
                 DEPS hfv_camera hfv_frames hfv_model ${OpenCV_LIBS})
 target_include_directories(hfv_vision SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
-# The screening loop (every 4th pixel of every 4th row) relies on auto-vectorisation (see render/CMakeLists.txt).
+# The screening loop (every 4th pixel of every 4th row) relies on auto-vectorisation (see render/CMakeLists.txt and
+# BlobDetector::Detect; check with -fopt-info-vec).
 target_compile_options(hfv_vision PRIVATE -O3 -fno-math-errno -fno-trapping-math)
 
 # Test support: the default scene put together for hfv_render (tests, bench, the hfv-camera process test).
