@@ -15,8 +15,9 @@
 //              a loaned sample, taken as a loan; the echoer's pong is a fresh loan with the ping's header (no pixel
 //              copy), so the row is the cost of the zero-copy path the default profile gives up.
 // Latency = round trip / 2 of one sample in flight (p50, p99, max over --samples). Throughput: the pinger writes
-// --burst samples back to back on the hfv path, the echoer counts what it receives; rate = received / (last -
-// first reception), with the count received (a KEEP_LAST history may overwrite samples in a burst).
+// --burst samples back to back on the hfv path, the echoer counts what its listener takes; rate = received /
+// (last - first reception time), with the count received (a KEEP_LAST history or best effort may lose samples in
+// a burst).
 // Usage: transport_bench --domain N [--clock lockstep|realtime|both] [--samples K] [--burst M] [--json FILE]
 //        [--topics a,b] (run inside tests/integration/netns_run.sh: the participant is loopback-only anyway).
 #include <fastdds/dds/core/LoanableSequence.hpp>
@@ -207,6 +208,7 @@ class HfvEcho : public EchoRow {
     counting_ = true;
     received_ = 0;
     first_ns_ = last_ns_ = 0;
+    samples_at_start_ = reader_.counters().samples.load();
   }
   void Counted(uint64_t* received, int64_t* span_ns) override {
     // Until nothing has arrived for 500 ms (the burst and any repairs are over).
@@ -217,7 +219,9 @@ class HfvEcho : public EchoRow {
       if (received_ == 0 && NowNs() - count_start_ns_ > 3000000000LL) break;
     }
     std::lock_guard<std::mutex> lock(m_);
-    *received = received_;
+    // Every sample the listener took (the FIFO may have dropped some before the thread popped them); the span
+    // from the reception times of the first and last popped.
+    *received = reader_.counters().samples.load() - samples_at_start_;
     *span_ns = last_ns_ - first_ns_;
   }
   void MarkCountStart() { count_start_ns_ = NowNs(); }
@@ -225,13 +229,15 @@ class HfvEcho : public EchoRow {
  private:
   void Loop() {
     auto m = std::make_unique<Msg>();
+    hfv::dds::ReceiveInfo info;
     while (!stop_) {
-      if (!reader_.PopWait(*m, 50ms)) continue;
+      if (!reader_.PopWait(*m, 50ms, &info)) continue;
       std::unique_lock<std::mutex> lock(m_);
       if (counting_) {
-        const int64_t now = NowNs();
-        if (received_ == 0) first_ns_ = now;
-        last_ns_ = now;
+        const int64_t rx =
+            std::chrono::duration_cast<std::chrono::nanoseconds>(info.received.time_since_epoch()).count();
+        if (received_ == 0) first_ns_ = rx;
+        last_ns_ = std::max(last_ns_, rx);
         received_++;
         continue;
       }
@@ -245,7 +251,7 @@ class HfvEcho : public EchoRow {
   std::atomic<bool> stop_{false};
   std::mutex m_;
   bool counting_ = false;
-  uint64_t received_ = 0;
+  uint64_t received_ = 0, samples_at_start_ = 0;
   int64_t first_ns_ = 0, last_ns_ = 0;
   std::atomic<int64_t> count_start_ns_{0};
   std::thread thread_;
