@@ -3,6 +3,7 @@
 #include <hfv/msg/hfvPubSubTypes.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -83,6 +84,38 @@ void CopyPose(const frames::Pose& X, std::array<double, 3>& p, std::array<double
   frames::ToPositionQuaternion(X, p.data(), q.data());
 }
 
+// Realtime latency from an image's stamp to the step that applies the joint command computed from it (the
+// command's header carries the image's tick): 10 us bins up to 100 ms, beyond that only counted and the maximum.
+class LatencyHistogram {
+ public:
+  void Add(int64_t ns) {
+    const int64_t bin = std::max<int64_t>(0, ns) / kBinNs;
+    bins_[static_cast<size_t>(std::min<int64_t>(bin, kBins - 1))]++;
+    n_++;
+    max_ns_ = std::max(max_ns_, ns);
+  }
+  uint64_t Count() const { return n_; }
+  /// Upper edge of the bin holding quantile q (0..1) [us]; the maximum for the overflow bin.
+  double QuantileUs(double q) const {
+    if (n_ == 0) return 0.0;
+    const uint64_t rank = static_cast<uint64_t>(std::ceil(q * static_cast<double>(n_)));
+    uint64_t seen = 0;
+    for (int i = 0; i < kBins; ++i) {
+      seen += bins_[static_cast<size_t>(i)];
+      if (seen >= std::max<uint64_t>(rank, 1)) return i == kBins - 1 ? MaxUs() : (i + 1) * kBinNs * 1e-3;
+    }
+    return MaxUs();
+  }
+  double MaxUs() const { return max_ns_ * 1e-3; }
+
+ private:
+  static constexpr int64_t kBinNs = 10000;
+  static constexpr int kBins = 10001;
+  std::array<uint64_t, kBins> bins_{};
+  uint64_t n_ = 0;
+  int64_t max_ns_ = 0;
+};
+
 class SimNode {
  public:
   SimNode(const service::Startup& startup, const SimRunOptions& options)
@@ -104,7 +137,8 @@ class SimNode {
         status_writer_(participant_, topics::kSimStatus, participant_.Profile(QosClass::kStatus)),
         command_reader_(participant_, topics::kServoJp, participant_.Profile(QosClass::kCommand), 256),
         colours_reader_(participant_, topics::kLandmarkColours, participant_.Profile(QosClass::kState), 64),
-        heartbeat_reader_(participant_, topics::kHeartbeat, participant_.Profile(QosClass::kStatus), 1024) {
+        heartbeat_reader_(std::make_unique<dds::Reader<msg::HeartbeatPubSubType>>(
+            participant_, topics::kHeartbeat, participant_.Profile(QosClass::kStatus), 1024)) {
     const auto& cam = startup.config.camera();
     if (cam.width_px() > msg::kImageMaxWidth || cam.height_px() > msg::kImageMaxHeight) {
       throw ConfigFieldError(startup, "camera.width_px", "the image type holds at most " +
@@ -131,9 +165,14 @@ class SimNode {
   int Run() {
     if (lockstep_) {
       if (!AwaitStartGate()) return service::StopRequested() ? 0 : 1;
+      // The heartbeats are read only by the start gate: without the reader, no service sends its per-tick
+      // heartbeat to the sim any more (7 samples a tick that woke the sim's receive thread; issue 8).
+      heartbeat_reader_.reset();
       RunLockstep();
     } else {
+      heartbeat_reader_.reset();
       RunRealtime();
+      PrintRealtimeRates();
     }
     std::fprintf(stderr,
                  "hfv-sim: stopped after %llu ticks (%.3f s of sim time), %llu loaned image writes, %llu ticks "
@@ -156,7 +195,7 @@ class SimNode {
     auto last_report = Clock::now() - std::chrono::seconds(10);
     for (;;) {
       msg::Heartbeat hb;
-      while (heartbeat_reader_.Pop(hb)) {
+      while (heartbeat_reader_->Pop(hb)) {
         state[std::string(hb.service().data(), std::find(hb.service().begin(), hb.service().end(), '\0'))] =
             hb.state();
       }
@@ -315,6 +354,13 @@ class SimNode {
       bool have = false;
       while (command_reader_.Pop(cmd)) have = true;  // the newest command wins
       if (have) {
+        rt_commands_++;
+        const ImageStamp& from = image_stamps_[cmd.header().tick() % image_stamps_.size()];
+        if (from.tick == cmd.header().tick() && from.stamp_ns >= 0) {
+          image_to_command_.Add(SteadyNowNs() - from.stamp_ns);
+        } else {
+          rt_commands_without_image_++;
+        }
         requested_hold_ = cmd.hold();
         if (!cmd.hold()) {
           kinematics::JointVector q(6);
@@ -324,6 +370,7 @@ class SimNode {
         }
       }
       world_.Step();
+      rt_steps_++;
       AdvanceJaw(step_s_);
       const StepRecord& s = world_.LastStep();
       if (rt_samples_ < static_cast<int>(msg::kMaxWrenchSamples)) {
@@ -344,6 +391,21 @@ class SimNode {
     }
   }
 
+  // Achieved rates and the image -> command latency of a realtime run (read by deploy/bench from the log).
+  void PrintRealtimeRates() const {
+    const double wall = std::chrono::duration<double>(Clock::now() - wall_start_).count();
+    auto hz = [&](uint64_t n) { return wall > 0.0 ? static_cast<double>(n) / wall : 0.0; };
+    std::fprintf(stderr,
+                 "hfv-sim: realtime rates over %.3f s: physics %.2f Hz (%llu steps), images %.3f Hz, commands "
+                 "applied %.3f Hz (%llu without a known image), slips %llu\n",
+                 wall, hz(rt_steps_), static_cast<unsigned long long>(rt_steps_), hz(images_), hz(rt_commands_),
+                 static_cast<unsigned long long>(rt_commands_without_image_),
+                 static_cast<unsigned long long>(realtime_slips_));
+    std::fprintf(stderr, "hfv-sim: realtime image->command latency: n %llu p50_us %.0f p99_us %.0f max_us %.0f\n",
+                 static_cast<unsigned long long>(image_to_command_.Count()), image_to_command_.QuantileUs(0.5),
+                 image_to_command_.QuantileUs(0.99), image_to_command_.MaxUs());
+  }
+
   // ----- publication -----
   void PublishJointState(const JointState& j) {
     dds::Stamp(js_, tick_, StampNs(), "");
@@ -362,6 +424,10 @@ class SimNode {
     const int64_t stamp = StampNs();
     const StepRecord& last = world_.LastStep();
     const TickRecord& t = world_.LastTick();
+    // The image first: rendering it, sending it and extracting its features is the longest branch of the loop
+    // (camera -> controller -> ik), so the camera starts while the small samples below are still being written
+    // (force and supervisor, which they feed, finish well within the camera's time). Issue 8.
+    if (image) PublishImage(stamp);
 
     clock_.mode(lockstep_ ? msg::CLOCK_MODE_LOCKSTEP : msg::CLOCK_MODE_REALTIME);
     clock_.sim_time_ns(static_cast<int64_t>(std::llround(world_.Time_s() * 1e9)));
@@ -399,7 +465,6 @@ class SimNode {
 
     PublishTruth(stamp, count, normals);
     if (!lockstep_) rt_samples_ = 0;
-    if (image) PublishImage(stamp);
     PublishStatus(stamp);
   }
 
@@ -445,6 +510,8 @@ class SimNode {
     const int w = static_cast<int>(startup_.config.camera().width_px());
     const int h = static_cast<int>(startup_.config.camera().height_px());
     const uint64_t frame_index = tick_;
+    image_stamps_[tick_ % image_stamps_.size()] = ImageStamp{tick_, stamp};
+    images_++;
     image_writer_.WriteLoaned(
         [&](msg::CameraImage& img) {
           dds::Stamp(img, tick_, stamp, "C");
@@ -511,7 +578,7 @@ class SimNode {
   dds::Reader<msg::LandmarkColoursPubSubType> colours_reader_;
   int64_t colours_tick_ = -1;   // tick of the colours applied last
   uint64_t colours_late_ = 0;   // lockstep: colours of tick n-1 not there within the wall timeout
-  dds::Reader<msg::HeartbeatPubSubType> heartbeat_reader_;
+  std::unique_ptr<dds::Reader<msg::HeartbeatPubSubType>> heartbeat_reader_;  // lockstep start gate only
 
   int steps_per_tick_ = 33;
   double step_s_ = 1e-3, tick_s_ = 0.033;
@@ -527,6 +594,13 @@ class SimNode {
   std::array<Wrench, msg::kMaxWrenchSamples> rt_wrench_{};
   std::array<double, msg::kMaxWrenchSamples> rt_normal_{};
   int rt_samples_ = 0;
+  struct ImageStamp {
+    uint64_t tick = 0;
+    int64_t stamp_ns = -1;
+  };
+  std::array<ImageStamp, 64> image_stamps_{};  // the stamps of the last images, by tick
+  uint64_t images_ = 0, rt_steps_ = 0, rt_commands_ = 0, rt_commands_without_image_ = 0;
+  LatencyHistogram image_to_command_;
   msg::Clock clock_;
   msg::JointState js_;
   msg::CartesianPose cp_;
