@@ -105,10 +105,10 @@ void Participant::InjectLoss(fdds::DomainParticipantQos& qos) {
   const double percent = options_.inject_loss_percent;
   struct Draw {
     std::mutex mutex;
-    std::minstd_rand rng;
+    std::mt19937 rng;
   };
   auto draw = std::make_shared<Draw>();
-  draw->rng.seed(static_cast<std::minstd_rand::result_type>(std::hash<std::string>{}(options_.name) | 1u));
+  draw->rng.seed(static_cast<std::mt19937::result_type>(std::hash<std::string>{}(options_.name)));
   loss->drop_data_messages_filter_ = [counters, percent, draw](eprosima::fastrtps::rtps::CDRMessage_t& msg) {
     // msg.pos is at the DATA submessage body: extraFlags, octetsToInlineQos, readerId, writerId. Builtin writers
     // (entity kind 0xC_: discovery, liveliness) always pass.
@@ -123,6 +123,13 @@ void Participant::InjectLoss(fdds::DomainParticipantQos& qos) {
   };
   qos.transport().user_transports.clear();
   qos.transport().user_transports.push_back(loss);
+}
+
+bool Participant::Flush(std::chrono::milliseconds max_wait) {
+  const int64_t ns = max_wait.count() * 1000000;
+  const eprosima::fastrtps::Duration_t d(static_cast<int32_t>(ns / 1000000000),
+                                         static_cast<uint32_t>(ns % 1000000000));
+  return publisher_->wait_for_acknowledgments(d) == ReturnCode_t::RETCODE_OK;
 }
 
 Participant::~Participant() {

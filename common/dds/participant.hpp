@@ -13,6 +13,7 @@
 #include <fastdds/dds/topic/TypeSupport.hpp>
 
 #include <atomic>
+#include <chrono>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -107,6 +108,10 @@ class Participant {
 
   /// Profile name for a QoS class in this participant's clock mode.
   std::string Profile(QosClass qos_class) const { return QosProfileName(options_.clock_mode, qos_class); }
+
+  /// Waits up to `max_wait` until every reliable writer's samples are acknowledged by its matched readers (a
+  /// process about to exit calls it so that its last samples arrive). False if it timed out.
+  bool Flush(std::chrono::milliseconds max_wait);
 
   /// Loss injection counters (all zero without ParticipantOptions::inject_loss_percent).
   const InjectedLoss& injected_loss() const { return *loss_; }

@@ -174,6 +174,10 @@ class SimNode {
       RunRealtime();
       PrintRealtimeRates();
     }
+    // Over UDP the last ticks' samples may still be unacknowledged: let them arrive before the writers go.
+    if (!participant_.Flush(std::chrono::milliseconds(1000))) {
+      std::fprintf(stderr, "hfv-sim: some readers did not acknowledge the last samples within 1 s\n");
+    }
     std::fprintf(stderr,
                  "hfv-sim: stopped after %llu ticks (%.3f s of sim time), %llu loaned image writes, %llu ticks "
                  "without the previous tick's landmark colours\n",

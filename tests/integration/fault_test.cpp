@@ -717,7 +717,10 @@ TEST(Fault, CommandPathLoss20And50PercentIsRepairedAndChangesNothing) {
       unsigned long long dropped = 0, total = 0;
       ASSERT_EQ(std::sscanf(log.c_str() + at, "loss injection: dropped %llu of %llu", &dropped, &total), 2) << name;
       EXPECT_GT(dropped, 100u) << name << " " << s;
-      EXPECT_NEAR(100.0 * static_cast<double>(dropped) / static_cast<double>(total), percent, 1.0) << name << " " << s;
+      // Independent draws: the share dropped is binomial; allow 4 standard deviations.
+      const double p = percent / 100.0, n = static_cast<double>(total);
+      EXPECT_NEAR(100.0 * static_cast<double>(dropped) / n, percent, 400.0 * std::sqrt(p * (1.0 - p) / n))
+          << name << " " << s;
       counts += std::string(" ") + s + " dropped " + std::to_string(dropped) + " of " + std::to_string(total) + ";";
     }
     std::printf("[%s] RELIABLE KEEP_LAST 64 command path:%s %zu ticks compared with the lossless run, %zu differ; "
