@@ -748,10 +748,20 @@ TEST(Fault, BadAndMissingConfigsExit1NamingTheField) {
     ASSERT_NE(k, std::string::npos);
     std::ofstream(narrow) << c.replace(k, sat.size(), "saturation_force_n: 0.3");
   }
+  // A gain out of its range (H above 1 per tick would overshoot the home pose every tick).
+  const std::string gain = dir + "/gain_out_of_range.pbtxt";
+  {
+    std::string c = Slurp("configs/default.pbtxt");
+    const std::string h = "home_gain_h: [0.1, 0.1, 0.1,";
+    const size_t k = c.find(h);
+    ASSERT_NE(k, std::string::npos);
+    std::ofstream(gain) << c.replace(k, h.size(), "home_gain_h: [1.5, 0.1, 0.1,");
+  }
   const std::string missing = dir + "/no_such_config.pbtxt";
   for (const char* s : kServices) {
     for (const auto& [path, expect] : {std::pair<std::string, std::string>{bad, "skin.stiffness_n_per_m"},
                                        {narrow, "force_sensor.saturation_force_n"},
+                                       {gain, "controller.home_gain_h[0]"},
                                        {missing, "no_such_config.pbtxt"}}) {
       const std::string log = dir + "/" + s + "_" + path.substr(dir.size() + 1) + ".log";
       ChildProcess p({g_bin + "/" + s + "/hfv-" + s, "--config", path, "--domain", std::to_string(g_domain + 1)}, log);
