@@ -38,6 +38,7 @@
 #include "dds/topics.hpp"
 #include "journal/journal.hpp"
 #include "service/heartbeat.hpp"
+#include "truncated_type.hpp"
 
 namespace {
 
@@ -215,7 +216,9 @@ class Rig {
     while (wrench_->Pop(w)) force_health[w.header().tick()] = w.health_flags();
     msg::Heartbeat hb;
     while (beats_->Pop(hb)) {
-      if (std::string(hb.service().data()) == "supervisor") supervisor.push_back({now, hb.state(), hb.hold_reason()});
+      const std::string service(hb.service().data());
+      if (service == "supervisor") supervisor.push_back({now, hb.state(), hb.hold_reason()});
+      bad_samples[service] = std::max(bad_samples[service], hb.bad_samples());
     }
     msg::JointState js;
     while (js_->Pop(js)) {
@@ -273,6 +276,7 @@ class Rig {
   std::vector<SupervisorBeat> supervisor;  // hfv-supervisor's heartbeats, in arrival order
   std::map<uint64_t, uint32_t> force_health;  // PSM1/body/measured_cf health flags per tick
   std::map<std::string, std::vector<std::string>> extra_args;  // per service, appended to its command line
+  std::map<std::string, uint64_t> bad_samples;  // per service: the largest bad-sample count its heartbeat reported
   uint64_t last_tick = 0;
 
  private:
@@ -727,6 +731,88 @@ TEST(Fault, CommandPathLoss20And50PercentIsRepairedAndChangesNothing) {
                 "wall %.1f s (lossless %.1f s)\n",
                 name.c_str(), counts.c_str(), compared, differing, wall, base_wall);
   }
+}
+
+/// A writer of truncated (undecodable) samples on `topic`, with the real readers' QoS.
+struct GarbageWriter {
+  std::string topic;
+  eprosima::fastdds::dds::DataWriter* writer = nullptr;
+};
+template <class PST>
+GarbageWriter MakeGarbageWriter(hfv::dds::Participant& p, const char* topic, QosClass qos) {
+  auto* t = p.GetTopic(topic, eprosima::fastdds::dds::TypeSupport(new hfv::testing::TruncatedSampleType<PST>()));
+  return {topic, p.publisher()->create_datawriter_with_profile(t, p.Profile(qos))};
+}
+
+// Malformed samples on every topic the services subscribe to, during spot 0's SERVO: a second participant of the
+// test sends truncated CDR (undecodable) on each. Every service must count them (its heartbeat's bad_samples),
+// drop them and go on: nothing crashes, holds or times out, and the spot completes once.
+TEST(Fault, MalformedSamplesOnEverySubscribedTopicAreCountedAndDropped) {
+  Rig rig("malformed", kOneSpot);
+  rig.StartAll();
+  ASSERT_TRUE(WaitIntoServo(rig, 0.5));
+  hfv::dds::ParticipantOptions o;
+  o.domain_id = g_domain;
+  o.clock_mode = "lockstep";
+  o.name = "fault_test_garbage";
+  hfv::dds::Participant p(o);
+  std::vector<GarbageWriter> writers = {
+      MakeGarbageWriter<msg::ClockPubSubType>(p, topics::kClock, QosClass::kStatus),
+      MakeGarbageWriter<msg::JointStatePubSubType>(p, topics::kMeasuredJs, QosClass::kSensor),
+      MakeGarbageWriter<msg::RawWrenchPubSubType>(p, topics::kRawWrench, QosClass::kSensor),
+      MakeGarbageWriter<msg::CameraImagePubSubType>(p, topics::kImage, QosClass::kSensor),
+      MakeGarbageWriter<msg::FeaturesPubSubType>(p, topics::kFeatures, QosClass::kSensor),
+      MakeGarbageWriter<msg::SpotTargetsPubSubType>(p, topics::kSpotTargets, QosClass::kState),
+      MakeGarbageWriter<msg::FilteredWrenchPubSubType>(p, topics::kMeasuredCf, QosClass::kSensor),
+      MakeGarbageWriter<msg::ForceTarePubSubType>(p, topics::kForceTare, QosClass::kState),
+      MakeGarbageWriter<msg::CartesianPosePubSubType>(p, topics::kServoCp, QosClass::kCommand),
+      MakeGarbageWriter<msg::JointCommandPubSubType>(p, topics::kServoJp, QosClass::kCommand),
+      MakeGarbageWriter<msg::DirectivePubSubType>(p, topics::kDirective, QosClass::kCommand),
+      MakeGarbageWriter<msg::LandmarkColoursPubSubType>(p, topics::kLandmarkColours, QosClass::kState),
+      MakeGarbageWriter<msg::ControlStatusPubSubType>(p, topics::kControlStatus, QosClass::kStatus),
+      MakeGarbageWriter<msg::HeartbeatPubSubType>(p, topics::kHeartbeat, QosClass::kStatus),
+  };
+  for (auto& w : writers) ASSERT_NE(w.writer, nullptr) << w.topic;
+  // Each topic has at least one reader among the services.
+  const auto match_until = SteadyClock::now() + 20s;
+  for (auto& w : writers) {
+    eprosima::fastdds::dds::PublicationMatchedStatus st;
+    while (SteadyClock::now() < match_until) {
+      w.writer->get_publication_matched_status(st);
+      if (st.current_count >= 1) break;
+      rig.Poll();
+      std::this_thread::sleep_for(20ms);
+    }
+    EXPECT_GE(st.current_count, 1) << w.topic << ": no reader matched the garbage writer";
+  }
+  const uint64_t from_tick = rig.last_tick;
+  char dummy[8] = {};
+  for (int round = 0; round < 5; ++round) {
+    for (auto& w : writers) EXPECT_TRUE(w.writer->write(dummy)) << w.topic;
+    rig.Poll();
+    std::this_thread::sleep_for(50ms);
+  }
+  ASSERT_TRUE(rig.WaitUntil([&] { return rig.TaskEnded(); }, 240s, "the task to end"));
+  rig.StopAll();
+  for (auto& w : writers) p.publisher()->delete_datawriter(w.writer);
+
+  std::string counts;
+  for (const char* s : kServices) {
+    EXPECT_GT(rig.bad_samples[s], 0u) << "hfv-" << s << " counted no malformed sample";
+    counts += std::string(" ") + s + " " + std::to_string(rig.bad_samples[s]) + ";";
+  }
+  uint64_t timeouts = 0;
+  for (const auto& [tick, s] : rig.sim_status) {
+    if (tick >= from_tick) timeouts = std::max(timeouts, s.lockstep_timeouts);
+  }
+  EXPECT_EQ(timeouts, 0u) << "a malformed sample stalled the loop";
+  const double peak = PeakForce(rig);
+  EXPECT_LE(peak, rig.system().task().f_max_n() + kForceMarginN);
+  ExpectCompletedOnce("malformed", rig);
+  std::printf("[malformed] 5 truncated samples on each of %zu topics from tick %llu; bad samples counted per "
+              "service:%s lockstep timeouts %llu; task DONE at %.3f s sim, peak true force %.3f N\n",
+              writers.size(), static_cast<unsigned long long>(from_tick), counts.c_str(),
+              static_cast<unsigned long long>(timeouts), rig.LatestTask()->header().stamp_ns() * 1e-9, peak);
 }
 
 // Bad and missing config files: every service exits 1 at start and names the file and the bad field.
