@@ -8,7 +8,10 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdio>
+#include <cstdlib>
 #include <fstream>
+#include <initializer_list>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -102,5 +105,32 @@ class ChildProcess {
   bool exited_ = false;
   int code_ = -1;
 };
+
+/// One "--name VALUE" flag of a process test's command line.
+struct TestFlag {
+  const char* name;
+  std::string* value;
+  bool required = true;
+};
+
+/// Reads the test's own flags (after ::testing::InitGoogleTest took gtest's), plus `--domain N` into *domain.
+/// False, with `usage` printed, if a required flag is missing: main() then returns 2.
+inline bool ReadTestFlags(int argc, char** argv, int* domain, std::initializer_list<TestFlag> flags,
+                          const char* usage) {
+  for (int i = 1; i + 1 < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--domain") *domain = std::atoi(argv[i + 1]);
+    for (const TestFlag& f : flags) {
+      if (a == f.name) *f.value = argv[i + 1];
+    }
+  }
+  for (const TestFlag& f : flags) {
+    if (f.required && f.value->empty()) {
+      std::fprintf(stderr, "usage: %s\n", usage);
+      return false;
+    }
+  }
+  return true;
+}
 
 }  // namespace hfv::testing

@@ -865,12 +865,8 @@ TEST(Fault, BadAndMissingConfigsExit1NamingTheField) {
 
 int main(int argc, char** argv) {
   ::testing::InitGoogleTest(&argc, argv);
-  for (int i = 1; i + 1 < argc; ++i) {
-    if (std::string(argv[i]) == "--domain") g_domain = std::atoi(argv[i + 1]);
-    if (std::string(argv[i]) == "--bin") g_bin = argv[i + 1];
-  }
-  if (g_bin.empty()) {
-    std::fprintf(stderr, "usage: fault_test --domain N --bin BUILD/services\n");
+  if (!hfv::testing::ReadTestFlags(argc, argv, &g_domain, {{"--bin", &g_bin}},
+                                   "fault_test --domain N --bin BUILD/services")) {
     return 2;
   }
   return RUN_ALL_TESTS();

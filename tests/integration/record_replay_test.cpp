@@ -399,16 +399,10 @@ TEST(Monitor, EchoListHzAndStatusAgainstALiveSim) {
 
 int main(int argc, char** argv) {
   ::testing::InitGoogleTest(&argc, argv);
-  for (int i = 1; i + 1 < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--domain") g_domain = std::atoi(argv[i + 1]);
-    if (a == "--sim") g_sim = argv[i + 1];
-    if (a == "--record") g_record = argv[i + 1];
-    if (a == "--replay") g_replay = argv[i + 1];
-    if (a == "--monitor") g_monitor = argv[i + 1];
-  }
-  if (g_sim.empty() || g_record.empty() || g_replay.empty() || g_monitor.empty()) {
-    std::fprintf(stderr, "usage: record_replay_test --domain N --sim PATH --record PATH --replay PATH --monitor PATH\n");
+  if (!hfv::testing::ReadTestFlags(
+          argc, argv, &g_domain,
+          {{"--sim", &g_sim}, {"--record", &g_record}, {"--replay", &g_replay}, {"--monitor", &g_monitor}},
+          "record_replay_test --domain N --sim PATH --record PATH --replay PATH --monitor PATH")) {
     return 2;
   }
   return RUN_ALL_TESTS();

@@ -332,15 +332,9 @@ TEST_F(Report, RendersInHeadlessChromium) {
 
 int main(int argc, char** argv) {
   ::testing::InitGoogleTest(&argc, argv);
-  for (int i = 1; i + 1 < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--domain") g_domain = std::atoi(argv[++i]);
-    else if (a == "--bin") g_bin = argv[++i];
-    else if (a == "--out-dir") g_out_dir = argv[++i];
-    else if (a == "--chromium") g_chromium = argv[++i];
-  }
-  if (g_bin.empty() || g_out_dir.empty()) {
-    std::fprintf(stderr, "usage: report_test --domain N --bin BUILD/services --out-dir DIR [--chromium PATH]\n");
+  if (!hfv::testing::ReadTestFlags(argc, argv, &g_domain,
+                                   {{"--bin", &g_bin}, {"--out-dir", &g_out_dir}, {"--chromium", &g_chromium, false}},
+                                   "report_test --domain N --bin BUILD/services --out-dir DIR [--chromium PATH]")) {
     return 2;
   }
   return RUN_ALL_TESTS();

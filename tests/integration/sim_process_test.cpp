@@ -365,12 +365,8 @@ TEST(SimProcess, BadConfigExitsOneNamingTheFieldAndSigtermExitsZero) {
 
 int main(int argc, char** argv) {
   ::testing::InitGoogleTest(&argc, argv);
-  for (int i = 1; i + 1 < argc; ++i) {
-    if (std::string(argv[i]) == "--domain") g_domain = std::atoi(argv[i + 1]);
-    if (std::string(argv[i]) == "--sim") g_sim = argv[i + 1];
-  }
-  if (g_sim.empty()) {
-    std::fprintf(stderr, "usage: sim_process_test --domain N --sim PATH\n");
+  if (!hfv::testing::ReadTestFlags(argc, argv, &g_domain, {{"--sim", &g_sim}},
+                                   "sim_process_test --domain N --sim PATH")) {
     return 2;
   }
   return RUN_ALL_TESTS();
