@@ -43,6 +43,24 @@ hfv_add_netns_test(fault_test 110 SOURCES integration/fault_test.cpp DEPS hfv_dd
                    ARGS --bin ${PROJECT_BINARY_DIR}/services TIMEOUT 900)
 set_property(TEST fault_test APPEND PROPERTY LABELS fault)
 add_dependencies(fault_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config)
+# Two rigs side by side on one domain, each in its own DDS partition (label multirig; domains 170..174).
+hfv_add_netns_test(rigs_test 170 SOURCES integration/rigs_test.cpp DEPS hfv_dds hfv_service hfv_config hfv_journal
+                   ARGS --bin ${PROJECT_BINARY_DIR}/services TIMEOUT 600)
+set_property(TEST rigs_test APPEND PROPERTY LABELS multirig)
+add_dependencies(rigs_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config)
+# The default scenario over three hosts (network namespaces on a bridge, configs/deploy/three_hosts.manifest),
+# with the controller host's link cut and healed during SERVO (label multihost; domain 175).
+add_executable(multihost_test integration/multihost_test.cpp)
+target_link_libraries(multihost_test PRIVATE hfv_dds hfv_service hfv_config hfv_journal GTest::gtest)
+target_include_directories(multihost_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/integration)
+hfv_target_defaults(multihost_test)
+add_test(NAME multihost_test
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/integration/multihost_run.sh $<TARGET_FILE:multihost_test> --domain 175
+                 --bin ${PROJECT_BINARY_DIR}/services --manifest ${PROJECT_SOURCE_DIR}/configs/deploy/three_hosts.manifest
+                 --observer sup --cut ctrl
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(multihost_test PROPERTIES LABELS "integration;multihost" TIMEOUT 900 RESOURCE_LOCK hfv_processes)
+add_dependencies(multihost_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config)
 # hfv-record / hfv-replay / hfv-monitor against the real hfv-sim, and the recording read by the official MCAP
 # TypeScript library (tests/mcap_js, packages from deploy/setup) (domains 70..74).
 hfv_add_netns_test(record_replay_test 70 SOURCES integration/record_replay_test.cpp DEPS hfv_dds hfv_mcap

@@ -1,8 +1,10 @@
 #include "dds/participant.hpp"
 
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/rtps/attributes/ServerAttributes.h>
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastdds/rtps/transport/test_UDPv4TransportDescriptor.h>
+#include <fastrtps/utils/IPLocator.h>
 
 #include <cstdio>
 #include <cstdlib>
@@ -32,6 +34,32 @@ std::string QosProfileName(const std::string& clock_mode, QosClass c) {
   return clock_mode + "." + QosClassName(c);
 }
 
+std::string RigPartition(const std::string& rig) { return rig.empty() ? std::string() : "hfv.rig." + rig; }
+
+bool IsValidRigId(const std::string& rig) {
+  for (const char c : rig) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_';
+    if (!ok) return false;
+  }
+  return true;
+}
+
+bool IsIpv4Address(const std::string& s) {
+  int parts = 0;
+  size_t i = 0;
+  while (i <= s.size()) {
+    size_t j = i;
+    int value = 0;
+    while (j < s.size() && s[j] >= '0' && s[j] <= '9' && j - i < 3) value = value * 10 + (s[j++] - '0');
+    if (j == i || value > 255) return false;
+    ++parts;
+    if (j == s.size()) return parts == 4;
+    if (s[j] != '.') return false;
+    i = j + 1;
+  }
+  return false;
+}
+
 std::string DefaultProfilesFile() {
   if (const char* env = std::getenv("HFV_DDS_PROFILES"); env != nullptr && *env != '\0') return env;
   return std::string(HFV_SOURCE_DIR) + "/configs/dds/hfv_profiles.xml";
@@ -58,6 +86,9 @@ Participant::Participant(const ParticipantOptions& options) : options_(options) 
   if (options_.domain_id < 0 || options_.domain_id > 232) {
     throw DdsError("DDS domain id " + std::to_string(options_.domain_id) + ": expected 0..232");
   }
+  if (!IsValidRigId(options_.rig)) {
+    throw DdsError("rig id '" + options_.rig + "': expected letters, digits and '_' only");
+  }
   if (options_.profiles_file.empty()) options_.profiles_file = DefaultProfilesFile();
   LoadProfiles(options_.profiles_file);
 
@@ -73,16 +104,68 @@ Participant::Participant(const ParticipantOptions& options) : options_(options) 
                    "' enables Fast DDS's builtin transports; hfv requires the loopback-only profile (MISSION §8)");
   }
   qos.name(options_.name);
+  if (!options_.host_address.empty()) PlaceOnHost(qos);
   if (options_.inject_loss_percent > 0.0) InjectLoss(qos);
   participant_ = factory->create_participant(options_.domain_id, qos, options_.listener);
   if (participant_ == nullptr) {
     throw DdsError("cannot create DDS participant on domain " + std::to_string(options_.domain_id));
   }
-  publisher_ = participant_->create_publisher(fdds::PUBLISHER_QOS_DEFAULT);
-  subscriber_ = participant_->create_subscriber(fdds::SUBSCRIBER_QOS_DEFAULT);
+  fdds::PublisherQos pub_qos = fdds::PUBLISHER_QOS_DEFAULT;
+  fdds::SubscriberQos sub_qos = fdds::SUBSCRIBER_QOS_DEFAULT;
+  if (!options_.rig.empty()) {
+    pub_qos.partition().push_back(RigPartition(options_.rig).c_str());
+    sub_qos.partition().push_back(RigPartition(options_.rig).c_str());
+  }
+  publisher_ = participant_->create_publisher(pub_qos);
+  subscriber_ = participant_->create_subscriber(sub_qos);
   if (publisher_ == nullptr || subscriber_ == nullptr) {
     factory->delete_participant(participant_);
     throw DdsError("cannot create publisher/subscriber");
+  }
+}
+
+void Participant::PlaceOnHost(fdds::DomainParticipantQos& qos) const {
+  namespace rtps = eprosima::fastrtps::rtps;
+  auto locator = [](const std::string& address, uint32_t port) {
+    if (!IsIpv4Address(address)) throw DdsError("'" + address + "': expected an IPv4 address");
+    rtps::Locator_t l;
+    l.kind = LOCATOR_KIND_UDPv4;
+    rtps::IPLocator::setIPv4(l, address);
+    l.port = port;
+    return l;
+  };
+  // The XML's descriptor objects are shared with the profile: replace them by copies on this host's address.
+  bool placed = false;
+  for (auto& t : qos.transport().user_transports) {
+    if (auto udp = std::dynamic_pointer_cast<eprosima::fastdds::rtps::UDPv4TransportDescriptor>(t)) {
+      auto copy = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>(*udp);
+      copy->interfaceWhiteList = {options_.host_address};
+      t = copy;
+      placed = true;
+    }
+  }
+  if (!placed) throw DdsError("participant profile '" + options_.participant_profile + "' has no UDPv4 transport");
+  auto& builtin = qos.wire_protocol().builtin;
+  builtin.metatrafficUnicastLocatorList.clear();
+  builtin.metatrafficUnicastLocatorList.push_back(locator(options_.host_address, 0));
+  builtin.initialPeersList.clear();
+  if (!options_.discovery_server.empty()) {
+    const auto colon = options_.discovery_server.rfind(':');
+    char* end = nullptr;
+    const long port = colon == std::string::npos ? -1 : std::strtol(options_.discovery_server.c_str() + colon + 1, &end, 10);
+    if (colon == std::string::npos || end == nullptr || *end != '\0' || port <= 0 || port > 65535) {
+      throw DdsError("discovery server '" + options_.discovery_server + "': expected IP:PORT");
+    }
+    rtps::RemoteServerAttributes server;
+    server.ReadguidPrefix(rtps::DEFAULT_ROS2_SERVER_GUIDPREFIX);  // the server started with `-i 0`
+    server.metatrafficUnicastLocatorList.push_back(
+        locator(options_.discovery_server.substr(0, colon), static_cast<uint32_t>(port)));
+    builtin.discovery_config.discoveryProtocol = rtps::DiscoveryProtocol_t::CLIENT;
+    builtin.discovery_config.m_DiscoveryServers.clear();
+    builtin.discovery_config.m_DiscoveryServers.push_back(server);
+  } else {
+    if (options_.peers.empty()) throw DdsError("host address set without peers or a discovery server");
+    for (const auto& peer : options_.peers) builtin.initialPeersList.push_back(locator(peer, 0));
   }
 }
 

@@ -19,6 +19,7 @@
 #include <mutex>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "dds/decode.hpp"
 #include "dds/topics.hpp"
@@ -57,6 +58,18 @@ struct ParticipantOptions {
   std::string participant_profile = "hfv_participant";
   /// Participant name seen in discovery (e.g. "hfv-sim").
   std::string name = "hfv";
+  /// Rig id ([A-Za-z0-9_]+, or empty): every endpoint of the participant is in DDS partition RigPartition(rig),
+  /// so that several rigs share a domain without crosstalk. Empty: the default partition (no rig).
+  std::string rig;
+  /// Multi-host deployments (issue 9; docs/DEPLOYMENT.md). Empty: loopback only, the profile as it is (MISSION
+  /// §8). Set: this host's IPv4 address; the profile's UDP transport is whitelisted to it instead of 127.0.0.1,
+  /// and metatraffic is announced on it. Discovery then goes to `discovery_server` if set, else to `peers`.
+  std::string host_address;
+  /// With host_address: unicast initial peers, IPv4 addresses of the other hosts (and this one).
+  std::vector<std::string> peers;
+  /// With host_address: "IP:PORT" of a Fast DDS Discovery Server (`fast-discovery-server -i 0`); the participant
+  /// is its CLIENT (no initial peers, no multicast).
+  std::string discovery_server;
   /// "lockstep" or "realtime": selects the QoS profile set.
   std::string clock_mode = "lockstep";
   /// Optional participant listener, attached at creation so that no discovery event is missed.
@@ -72,6 +85,15 @@ struct InjectedLoss {
   std::atomic<uint64_t> dropped{0};
   std::atomic<uint64_t> passed{0};
 };
+
+/// The DDS partition of a rig: "hfv.rig.<rig>"; "" (the default partition) for no rig.
+std::string RigPartition(const std::string& rig);
+
+/// True if `rig` is a valid rig id: empty, or letters, digits and '_' only.
+bool IsValidRigId(const std::string& rig);
+
+/// True if `s` is a dotted IPv4 address (four numbers 0..255).
+bool IsIpv4Address(const std::string& s);
 
 /// $HFV_DDS_PROFILES if set, else configs/dds/hfv_profiles.xml of the source tree this was built from.
 std::string DefaultProfilesFile();
@@ -118,6 +140,7 @@ class Participant {
 
  private:
   void InjectLoss(eprosima::fastdds::dds::DomainParticipantQos& qos);
+  void PlaceOnHost(eprosima::fastdds::dds::DomainParticipantQos& qos) const;
 
   ParticipantOptions options_;
   std::shared_ptr<InjectedLoss> loss_ = std::make_shared<InjectedLoss>();

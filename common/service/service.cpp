@@ -30,7 +30,8 @@ std::string Usage(const ServiceInfo& info, const std::vector<std::string>& extra
   std::ostringstream s;
   s << info.name << ": " << info.summary << "\n\n"
     << "usage: " << info.name << " --config FILE [--domain N] [--clock lockstep|realtime] [--profiles FILE]"
-    << " [--name NAME] [--inject-loss PCT]";
+    << " [--name NAME] [--rig ID]\n       [--host-address IP (--peers IP,... | --discovery-server IP:PORT)]"
+    << " [--inject-loss PCT]";
   for (const auto& f : extra_flags) s << " [" << f << " VALUE]";
   s << "\n\n"
     << "  --config FILE     system config (protobuf text, schema hfv.config.System), e.g. configs/default.pbtxt\n"
@@ -38,6 +39,11 @@ std::string Usage(const ServiceInfo& info, const std::vector<std::string>& extra
     << "  --clock MODE      lockstep or realtime (default: the config's sim.clock_mode)\n"
     << "  --profiles FILE   Fast DDS XML profiles (default: the config's dds.profiles_file; loopback only)\n"
     << "  --name NAME       instance name in discovery and heartbeats (default: " << info.name << ")\n"
+    << "  --rig ID          rig id (letters, digits, '_'; default: the config's dds.rig_id): every topic is in\n"
+    << "                    DDS partition hfv.rig.ID, so rigs on one domain do not see each other\n"
+    << "  --host-address IP multi-host deployments only (docs/DEPLOYMENT.md): use this host's IPv4 interface\n"
+    << "                    instead of loopback; discovery through --peers (unicast initial peers) or\n"
+    << "                    --discovery-server (a Fast DDS Discovery Server, `fast-discovery-server -i 0`)\n"
     << "  --inject-loss PCT fault tests: drop PCT % (0..90) of this process's outgoing user DATA messages\n"
     << "                    (Fast DDS test_UDPv4TransportDescriptor on 127.0.0.1; discovery untouched; the\n"
     << "                    count dropped is printed at exit)\n"
@@ -63,7 +69,8 @@ ParseResult ParseCommandLine(int argc, const char* const* argv, const ServiceInf
       return r;
     }
     const bool known = a == "--config" || a == "--domain" || a == "--clock" || a == "--profiles" || a == "--name" ||
-                       a == "--inject-loss" || IsExtra(extra_flags, a);
+                       a == "--rig" || a == "--inject-loss" ||
+                       a == "--host-address" || a == "--peers" || a == "--discovery-server" || IsExtra(extra_flags, a);
     if (!known) return fail("unknown argument '" + a + "'");
     if (i + 1 >= argc) return fail("missing value after " + a);
     const std::string v = argv[++i];
@@ -81,6 +88,26 @@ ParseResult ParseCommandLine(int argc, const char* const* argv, const ServiceInf
       r.options.profiles_file = v;
     } else if (a == "--name") {
       r.options.instance_name = v;
+    } else if (a == "--rig") {
+      if (v.empty() || !dds::IsValidRigId(v)) return fail("--rig '" + v + "': expected letters, digits and '_' only");
+      r.options.rig_id = v;
+    } else if (a == "--host-address") {
+      if (!dds::IsIpv4Address(v)) return fail("--host-address '" + v + "': expected an IPv4 address");
+      r.options.host_address = v;
+    } else if (a == "--peers") {
+      std::stringstream list(v);
+      std::string peer;
+      while (std::getline(list, peer, ',')) {
+        if (!dds::IsIpv4Address(peer)) return fail("--peers: '" + peer + "' is not an IPv4 address");
+        r.options.peers.push_back(peer);
+      }
+    } else if (a == "--discovery-server") {
+      const auto colon = v.rfind(':');
+      if (colon == std::string::npos || !dds::IsIpv4Address(v.substr(0, colon)) ||
+          std::strtol(v.c_str() + colon + 1, nullptr, 10) <= 0) {
+        return fail("--discovery-server '" + v + "': expected IP:PORT");
+      }
+      r.options.discovery_server = v;
     } else if (a == "--inject-loss") {
       char* end = nullptr;
       const double pct = std::strtod(v.c_str(), &end);
@@ -94,6 +121,11 @@ ParseResult ParseCommandLine(int argc, const char* const* argv, const ServiceInf
     }
   }
   if (r.options.config_path.empty()) return fail("--config FILE is required");
+  const bool discovery = !r.options.peers.empty() || !r.options.discovery_server.empty();
+  if (r.options.host_address.empty() == discovery) {
+    return fail(discovery ? "--peers / --discovery-server need --host-address"
+                          : "--host-address needs --peers or --discovery-server");
+  }
   if (r.options.instance_name.empty()) r.options.instance_name = info.name;
   r.outcome = ParseOutcome::kRun;
   return r;
@@ -115,6 +147,7 @@ Startup Resolve(const CommonOptions& options) {
     profiles = std::string(HFV_SOURCE_DIR) + "/" + profiles;
   }
   s.profiles_file = profiles;
+  s.rig_id = options.rig_id.empty() ? s.config.dds().rig_id() : options.rig_id;
   return s;
 }
 
@@ -125,6 +158,10 @@ dds::ParticipantOptions ParticipantOptionsFor(const Startup& startup, const std:
   o.clock_mode = startup.clock_mode;
   o.name = startup.options.instance_name.empty() ? default_name : startup.options.instance_name;
   o.inject_loss_percent = startup.options.inject_loss_percent;
+  o.rig = startup.rig_id;
+  o.host_address = startup.options.host_address;
+  o.peers = startup.options.peers;
+  o.discovery_server = startup.options.discovery_server;
   return o;
 }
 

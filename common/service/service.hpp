@@ -1,7 +1,8 @@
 // What every hfv-<name> process shares: the command line, config loading with clear errors, SIGINT/SIGTERM,
 // the DDS participant options derived from config and flags, and the heartbeat.
 //
-//   hfv-<name> --config FILE [--domain N] [--clock lockstep|realtime] [--profiles FILE] [--name NAME] [--help]
+//   hfv-<name> --config FILE [--domain N] [--clock lockstep|realtime] [--profiles FILE] [--name NAME] [--rig ID]
+//            [--host-address IP (--peers IP,... | --discovery-server IP:PORT)] [--help]
 //
 // Exit codes: 0 clean shutdown (or --help), 1 bad config or failure at start, 2 bad command line.
 #pragma once
@@ -31,6 +32,10 @@ struct CommonOptions {
   std::string clock_mode;    ///< "": from config (sim.clock_mode)
   std::string profiles_file; ///< "": from config (dds.profiles_file), resolved against the repository root
   std::string instance_name; ///< "": the service name
+  std::string rig_id;        ///< "": from config (dds.rig_id); the rig's DDS partition
+  std::string host_address;        ///< multi-host: this host's IPv4 address ("": loopback only)
+  std::vector<std::string> peers;  ///< multi-host: initial peers (IPv4 addresses)
+  std::string discovery_server;    ///< multi-host: "IP:PORT" of a Fast DDS Discovery Server
   double inject_loss_percent = 0.0;  ///< fault tests: share of this process's outgoing user DATA dropped
   std::vector<std::string> extra;  ///< service-specific "--key value" pairs, in order (validated by the service)
 };
@@ -58,6 +63,7 @@ struct Startup {
   int domain_id = 0;
   std::string clock_mode;     ///< "lockstep" or "realtime"
   std::string profiles_file;  ///< absolute or as given
+  std::string rig_id;         ///< "" (no rig) or the rig id: --rig, else dds.rig_id
 };
 
 /// Loads and validates the config and applies the flags. Throws hfv::config::ConfigError (bad config) or

@@ -48,6 +48,36 @@ TEST(ServiceCommandLine, ErrorsNameTheProblem) {
   EXPECT_EQ(Parse({"--config", "x", "--domain", "12abc"}).outcome, ParseOutcome::kError);
 }
 
+TEST(ServiceCommandLine, RigAndHostFlags) {
+  auto r = Parse({"--config", "x", "--rig", "bench_2", "--host-address", "10.203.0.2", "--discovery-server",
+                  "10.203.0.3:11811"});
+  ASSERT_EQ(r.outcome, ParseOutcome::kRun) << r.message;
+  EXPECT_EQ(r.options.rig_id, "bench_2");
+  EXPECT_EQ(r.options.host_address, "10.203.0.2");
+  EXPECT_EQ(r.options.discovery_server, "10.203.0.3:11811");
+  r = Parse({"--config", "x", "--host-address", "10.0.0.1", "--peers", "10.0.0.1,10.0.0.2"});
+  ASSERT_EQ(r.outcome, ParseOutcome::kRun) << r.message;
+  EXPECT_EQ(r.options.peers, (std::vector<std::string>{"10.0.0.1", "10.0.0.2"}));
+  // A rig id is a partition name part: no separators, no wildcards.
+  EXPECT_NE(Parse({"--config", "x", "--rig", "a*"}).message.find("letters, digits"), std::string::npos);
+  EXPECT_NE(Parse({"--config", "x", "--rig", "a.b"}).message.find("letters, digits"), std::string::npos);
+  EXPECT_NE(Parse({"--config", "x", "--host-address", "10.0.0.256", "--peers", "10.0.0.1"}).message.find("IPv4"),
+            std::string::npos);
+  EXPECT_NE(Parse({"--config", "x", "--host-address", "10.0.0.1"}).message.find("needs --peers"), std::string::npos);
+  EXPECT_NE(Parse({"--config", "x", "--peers", "10.0.0.1"}).message.find("need --host-address"), std::string::npos);
+  EXPECT_NE(Parse({"--config", "x", "--host-address", "10.0.0.1", "--discovery-server", "10.0.0.3"})
+                .message.find("IP:PORT"),
+            std::string::npos);
+}
+
+TEST(ServiceCommandLine, Ipv4AddressesAreCheckedStrictly) {
+  EXPECT_TRUE(dds::IsIpv4Address("127.0.0.1"));
+  EXPECT_TRUE(dds::IsIpv4Address("10.203.0.255"));
+  for (const char* bad : {"", "1.2.3", "1.2.3.4.5", "1.2.3.256", "1..2.3", "a.b.c.d", "1.2.3.4 ", "1234.1.1.1"}) {
+    EXPECT_FALSE(dds::IsIpv4Address(bad)) << bad;
+  }
+}
+
 TEST(ServiceStartup, ResolvesTheShippedConfigAndFlagsOverride) {
   CommonOptions o;
   o.config_path = "configs/default.pbtxt";
@@ -57,7 +87,10 @@ TEST(ServiceStartup, ResolvesTheShippedConfigAndFlagsOverride) {
   EXPECT_NE(s.profiles_file.find("configs/dds/hfv_profiles.xml"), std::string::npos);
   o.domain_id = 42;
   o.clock_mode = "realtime";
+  o.rig_id = "r2";
   s = Resolve(o);
+  EXPECT_EQ(s.rig_id, "r2");
+  EXPECT_EQ(ParticipantOptionsFor(s, "hfv-test").rig, "r2");
   EXPECT_EQ(s.domain_id, 42);
   EXPECT_EQ(s.clock_mode, "realtime");
 }

@@ -45,7 +45,8 @@ class UsageError : public std::invalid_argument {
 };
 
 const char* kUsage =
-    "usage: hfv-monitor [--domain N] [--clock lockstep|realtime] [--profiles FILE] COMMAND ...\n"
+    "usage: hfv-monitor [--domain N] [--clock lockstep|realtime] [--profiles FILE] [--rig ID]\n"
+    "                   [--host-address IP (--peers IP,... | --discovery-server IP:PORT)] COMMAND ...\n"
     "  list   [--duration S]                                 topics, types, writers, readers, processes\n"
     "  echo   TOPIC [--once] [--csv] [--count N] [--duration S]  decoded samples\n"
     "  hz     TOPIC [--count N] [--duration S]               rate, min/max period, jitter\n"
@@ -56,6 +57,9 @@ struct Args {
   int domain = 0;
   std::string clock = "realtime";
   std::string profiles;
+  std::string rig;  ///< watch this rig's partition ("": the default partition)
+  std::string host_address, discovery_server;  ///< multi-host placement (see hfv::dds::ParticipantOptions)
+  std::vector<std::string> peers;
   std::string command;
   std::string topic;
   bool once = false, csv = false, plain = false;
@@ -89,6 +93,20 @@ Args Parse(const std::vector<std::string>& a) {
       if (r.clock != "lockstep" && r.clock != "realtime") throw UsageError("--clock: lockstep or realtime");
     } else if (k == "--profiles") {
       r.profiles = value();
+    } else if (k == "--rig") {
+      r.rig = value();
+      if (r.rig.empty() || !dds::IsValidRigId(r.rig)) throw UsageError("--rig: letters, digits and '_' only");
+    } else if (k == "--host-address") {
+      r.host_address = value();
+      if (!dds::IsIpv4Address(r.host_address)) throw UsageError("--host-address: an IPv4 address");
+    } else if (k == "--peers") {
+      std::stringstream list(value());
+      for (std::string p; std::getline(list, p, ',');) {
+        if (!dds::IsIpv4Address(p)) throw UsageError("--peers: '" + p + "' is not an IPv4 address");
+        r.peers.push_back(p);
+      }
+    } else if (k == "--discovery-server") {
+      r.discovery_server = value();
     } else if (k == "--once") {
       r.once = true;
     } else if (k == "--csv") {
@@ -171,6 +189,10 @@ dds::ParticipantOptions Options(const Args& a, fdds::DomainParticipantListener* 
   o.domain_id = a.domain;
   o.clock_mode = a.clock;
   o.profiles_file = a.profiles;
+  o.rig = a.rig;
+  o.host_address = a.host_address;
+  o.peers = a.peers;
+  o.discovery_server = a.discovery_server;
   o.name = "hfv-monitor";
   o.listener = listener;
   return o;

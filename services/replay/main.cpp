@@ -14,9 +14,10 @@ namespace {
 const char* kUsage =
     "hfv-replay: publishes an hfv-record MCAP file back onto DDS\n"
     "usage: hfv-replay --in FILE.mcap [--domain N] [--clock lockstep|realtime] [--profiles FILE]\n"
-    "                  [--rate X | --as-fast-as-possible] [--topics a,b,...] [--wait-match S]\n"
+    "                  [--rig ID] [--rate X | --as-fast-as-possible] [--topics a,b,...] [--wait-match S]\n"
     "  --domain N             DDS domain (default 0)\n"
     "  --clock MODE           QoS profile set (default: the recording's clock mode)\n"
+    "  --rig ID               publish into this rig's DDS partition (default: none)\n"
     "  --rate X               X times the recorded pace (publish-time deltas; default 1)\n"
     "  --as-fast-as-possible  no pacing\n"
     "  --topics a,b           only these topics\n"
@@ -58,6 +59,9 @@ int main(int argc, char** argv) {
         o.clock_mode = v;
       } else if (a == "--profiles") {
         o.profiles_file = v;
+      } else if (a == "--rig") {
+        if (v.empty() || !hfv::dds::IsValidRigId(v)) throw std::invalid_argument("--rig '" + v + "': letters, digits, '_'");
+        o.rig = v;
       } else if (a == "--rate") {
         o.rate = Number(a, v, 1e-6);
       } else if (a == "--topics") {

@@ -47,6 +47,7 @@ int RunReplay(const ReplayOptions& options) {
   dds::ParticipantOptions po;
   po.domain_id = options.domain_id;
   po.profiles_file = options.profiles_file;
+  po.rig = options.rig;
   po.clock_mode = clock_mode;
   po.name = "hfv-replay";
   dds::Participant participant(po);

@@ -26,6 +26,7 @@ struct ReplayOptions {
   int domain_id = 0;
   std::string clock_mode;     ///< "": the recording's
   std::string profiles_file;  ///< "": the default profiles
+  std::string rig;            ///< "": no rig (the default partition)
   double rate = 1.0;
   bool as_fast_as_possible = false;
   std::vector<std::string> topics;  ///< empty: every recorded hfv topic

@@ -1,9 +1,10 @@
 // A service process started by an integration test: its own process group, ended (SIGTERM, then SIGKILL)
 // when the object goes away, so that a failing test never leaves it behind. Only processes started here are
-// ever signalled, by their process group id.
+// ever signalled, by their process group id; and each is SIGKILLed by the kernel if the test process dies first.
 #pragma once
 
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -43,12 +44,17 @@ class ChildProcess {
     pid_ = fork();
     if (pid_ == 0) {
       setpgid(0, 0);
+      // Killed with the test: a test ended by a signal or a timeout (no destructors run) leaves nothing behind.
+      prctl(PR_SET_PDEATHSIG, SIGKILL);
       if (!stderr_file.empty()) {
         if (FILE* f = std::fopen(stderr_file.c_str(), "a")) {
           dup2(fileno(f), 1);
           dup2(fileno(f), 2);
         }
       }
+      // The test's own descriptors (its DDS sockets) stay with the test: a daemon started from here (supervisord)
+      // would otherwise keep them open after the test ends.
+      for (int fd = 3, max = static_cast<int>(sysconf(_SC_OPEN_MAX)); fd < max && fd < 65536; ++fd) close(fd);
       std::vector<char*> args;
       for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
       args.push_back(nullptr);
