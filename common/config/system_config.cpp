@@ -389,6 +389,15 @@ void CheckSystem(const System& s, IssueList& issues) {
     issues.Add("sim.watchdog_s", "= " + N(sim.watchdog_s()) + ": expected longer than one tick (" + N(tick_s) +
                                      " s), or the arm holds between commands");
   }
+  if (!(sim.force_guard_n() > t.f_d_n() && sim.force_guard_n() < t.f_max_n())) {
+    issues.Add("sim.force_guard_n", "= " + N(sim.force_guard_n()) + ": expected between task.f_d_n = " + N(t.f_d_n()) +
+                                        " N (or contact itself is refused) and task.f_max_n = " + N(t.f_max_n()) +
+                                        " N (the guard acts before f_max)");
+  }
+  if (sim.force_guard_horizon_s() < tick_s - 1e-12) {
+    issues.Add("sim.force_guard_horizon_s", "= " + N(sim.force_guard_horizon_s()) + ": expected at least one tick (" +
+                                                N(tick_s) + " s), or one tick's command can pass the guard level");
+  }
   if (fs.rate_hz() * sim.physics_step_s() > 1 + 1e-9) {
     issues.Add("force_sensor.rate_hz", "= " + N(fs.rate_hz()) + ": faster than the physics (" +
                                            N(1 / sim.physics_step_s()) + " Hz); expected <= 1 / sim.physics_step_s");

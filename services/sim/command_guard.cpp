@@ -16,6 +16,7 @@ const char* ToString(CommandVerdict verdict) {
     case CommandVerdict::kRejectedWrongSize: return "rejected: wrong size";
     case CommandVerdict::kRejectedNonFinite: return "rejected: not finite";
     case CommandVerdict::kRejectedOutOfLimits: return "rejected: out of limits";
+    case CommandVerdict::kForceLimited: return "force-limited: motion into the skin cut back";
   }
   return "unknown";
 }
@@ -105,6 +106,53 @@ bool CommandGuard::Update(double now_s, const kinematics::JointRef& q_measured) 
 void CommandGuard::Restart(double now_s) {
   status_.holding = false;
   status_.last_command_s = now_s;
+}
+
+ForceGuard::ForceGuard(ForceGuardParameters parameters) : parameters_(parameters) {
+  const auto& p = parameters_;
+  auto fail = [](const std::string& field, double v, const char* expected) {
+    std::ostringstream os;
+    os << "ForceGuardParameters." << field << " = " << v << ", expected " << expected;
+    throw std::invalid_argument(os.str());
+  };
+  if (!std::isfinite(p.guard_n)) fail("guard_n", p.guard_n, "finite (<= 0: off)");
+  if (!std::isfinite(p.horizon_s) || p.horizon_s <= 0.0) fail("horizon_s", p.horizon_s, "finite and > 0");
+  if (!std::isfinite(p.stiffness_n_per_m) || p.stiffness_n_per_m <= 0.0) {
+    fail("stiffness_n_per_m", p.stiffness_n_per_m, "finite and > 0");
+  }
+  if (!std::isfinite(p.depth_tolerance_m) || p.depth_tolerance_m < 0.0) {
+    fail("depth_tolerance_m", p.depth_tolerance_m, "finite and >= 0");
+  }
+}
+
+double ForceGuard::PredictedForce(double f_now_n, double depth_now_m, double approach_speed_m_s) const {
+  const double k = parameters_.stiffness_n_per_m;
+  const double v = std::max(0.0, approach_speed_m_s);
+  const double ahead = std::max(0.0, depth_now_m + v * parameters_.horizon_s);
+  return std::max(0.0, f_now_n) + k * (ahead - std::max(0.0, depth_now_m));
+}
+
+double ForceGuard::AllowedDepth(double f_now_n, double depth_now_m, double approach_speed_now_m_s,
+                                double command_s) const {
+  const auto& p = parameters_;
+  if (!Enabled()) return std::numeric_limits<double>::infinity();
+  // Not finite inputs: allow nothing deeper than now (a NaN depth gives NaN, which the caller treats as "no
+  // deeper": every comparison with it fails).
+  if (!std::isfinite(f_now_n) || !std::isfinite(approach_speed_now_m_s)) return depth_now_m;
+  // The arm is already coming in fast enough to pass the guard level on its own: no deeper than now.
+  if (PredictedForce(f_now_n, depth_now_m, approach_speed_now_m_s) > p.guard_n) return depth_now_m;
+  const double budget_m = (p.guard_n - std::max(0.0, f_now_n)) / p.stiffness_n_per_m - std::min(0.0, depth_now_m);
+  const double t = std::max(command_s, 1e-9);
+  return depth_now_m + std::max(0.0, budget_m) * t / p.horizon_s;
+}
+
+void ForceGuard::Count(bool limited, double excess_m, double now_s) {
+  ++status_.checked_n;
+  if (!limited) return;
+  ++status_.limited_n;
+  if (std::isnan(status_.first_limited_s)) status_.first_limited_s = now_s;
+  status_.last_limited_s = now_s;
+  status_.max_excess_m = std::max(status_.max_excess_m, excess_m);
 }
 
 }  // namespace hfv::sim

@@ -10,6 +10,9 @@
 //
 // Real-time safety: the constructor validates and throws std::invalid_argument; Submit and Update allocate
 // nothing and never throw.
+//
+// ForceGuard (below) is the other half of the command path's safety: the depth rule that keeps a command from
+// pushing the tip further into the skin once the predicted force would pass a guard level below f_max.
 #pragma once
 
 #include <cstdint>
@@ -40,9 +43,14 @@ enum class CommandVerdict {
   kRejectedWrongSize,     ///< q.size() != N
   kRejectedNonFinite,     ///< a NaN or an infinity
   kRejectedOutOfLimits,   ///< out of limits (LimitPolicy::kReject)
+  /// Set by the owner of a ForceGuard (World), never by CommandGuard: the command would have pushed the tip
+  /// further into the skin than the force guard allows; its motion into the skin was cut back and the rest used.
+  kForceLimited,
 };
 const char* ToString(CommandVerdict verdict);
-inline bool IsUsable(CommandVerdict v) { return v == CommandVerdict::kAccepted || v == CommandVerdict::kClamped; }
+inline bool IsUsable(CommandVerdict v) {
+  return v == CommandVerdict::kAccepted || v == CommandVerdict::kClamped || v == CommandVerdict::kForceLimited;
+}
 
 struct CommandGuardStatus {
   bool holding = false;
@@ -86,6 +94,66 @@ class CommandGuard {
  private:
   CommandGuardParameters parameters_;
   CommandGuardStatus status_;
+};
+
+/// The force guard's rule (issue 7, MISSION §7: "the guard acts before f_max, predictively, from force and
+/// approach speed"), as pure arithmetic along the skin normal, with no kinematics in it: the owner (World)
+/// measures and turns the allowed depth into joint values.
+///
+/// Depth d [m] is the tip's position below the skin top along the skin's inward normal (> 0 in the skin);
+/// the approach speed v = dd/dt. With the skin's stiffness k, the force predicted `horizon_s` ahead is
+///   f_pred(v) = f_now + k (max(0, d_now + v h) - max(0, d_now))     (v >= 0; f_now out of contact is 0)
+/// i.e. "force + k * approach speed * horizon", the gap to the skin taken off when out of contact. A command
+/// that ends `command_s` from now at depth d_cmd approaches at v_cmd = (d_cmd - d_now) / command_s. The guard
+/// allows the largest d_cmd whose f_pred(v_cmd) <= guard_n:
+///   budget  b = (guard_n - f_now) / k - min(0, d_now)     (depth left before the guard level)
+///   d_allow = d_now + max(0, b) * command_s / horizon_s
+/// and d_allow = d_now (no deeper than now) when the measured approach speed alone already predicts more than
+/// guard_n. With horizon_s >= command_s the allowed depth never passes the static depth of the guard level
+/// (f_now + k (d_allow - d_now) <= guard_n). Commands that go no deeper than d_allow (retreats, moves along the
+/// skin) are not touched.
+struct ForceGuardParameters {
+  /// Guard level [N], > 0 (the config keeps it between f_d and f_max). 0 or less: the guard is off.
+  double guard_n = 0.0;
+  double horizon_s = 0.1;             ///< > 0: the prediction's look-ahead [s]
+  double stiffness_n_per_m = 500.0;   ///< > 0: the skin's k [N/m]
+  /// A command up to this much deeper than d_allow counts as within it [m], >= 0 (rounding of FK).
+  double depth_tolerance_m = 1e-7;
+};
+
+struct ForceGuardStatus {
+  std::uint64_t checked_n = 0;   ///< usable commands the rule was applied to
+  std::uint64_t limited_n = 0;   ///< of those, commands that went deeper than allowed and were cut back
+  double last_limited_s = std::numeric_limits<double>::quiet_NaN();  ///< sim time of the last one; NaN if none
+  double first_limited_s = std::numeric_limits<double>::quiet_NaN();
+  double max_excess_m = 0.0;     ///< the deepest cut: d_cmd - d_allow [m]
+};
+
+class ForceGuard {
+ public:
+  /// Throws std::invalid_argument naming the field (guard_n finite; horizon_s, stiffness_n_per_m finite and > 0;
+  /// depth_tolerance_m finite and >= 0).
+  explicit ForceGuard(ForceGuardParameters parameters);
+
+  bool Enabled() const { return parameters_.guard_n > 0.0; }
+
+  /// Predicted force [N] horizon_s ahead from the force now, the depth now and an approach speed (see above).
+  /// Real-time safe.
+  double PredictedForce(double f_now_n, double depth_now_m, double approach_speed_m_s) const;
+
+  /// The deepest allowed end depth of a command lasting command_s (> 0), from the measured force, depth and
+  /// approach speed (see above). +infinity when the guard is off. Real-time safe.
+  double AllowedDepth(double f_now_n, double depth_now_m, double approach_speed_now_m_s, double command_s) const;
+
+  /// Counts one checked command; `limited` when its depth was cut back by `excess_m` at sim time now_s.
+  void Count(bool limited, double excess_m, double now_s);
+
+  const ForceGuardStatus& Status() const { return status_; }
+  const ForceGuardParameters& Parameters() const { return parameters_; }
+
+ private:
+  ForceGuardParameters parameters_;
+  ForceGuardStatus status_;
 };
 
 }  // namespace hfv::sim

@@ -109,5 +109,75 @@ TEST(CommandGuard, HoldPoseIsClampedIntoLimitsAndFiniteValuesOnly) {
   EXPECT_EQ(g.Status().hold_q, Q(1.0, -0.5));
 }
 
+// The force guard's depth rule alone: f_pred = f + k (max(0, d + v h) - max(0, d)) against the guard level.
+ForceGuardParameters Guard(double guard_n) {
+  ForceGuardParameters p;
+  p.guard_n = guard_n;
+  p.horizon_s = 0.1;
+  p.stiffness_n_per_m = 500.0;
+  return p;
+}
+
+TEST(ForceGuard, RejectsBadParametersNamingTheField) {
+  auto p = Guard(2.5);
+  p.horizon_s = 0.0;
+  try {
+    ForceGuard g(p);
+    FAIL() << "expected a throw";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("horizon_s"), std::string::npos) << e.what();
+  }
+  p = Guard(2.5);
+  p.stiffness_n_per_m = -1.0;
+  EXPECT_THROW(ForceGuard{p}, std::invalid_argument);
+  p = Guard(std::nan(""));
+  EXPECT_THROW(ForceGuard{p}, std::invalid_argument);
+}
+
+TEST(ForceGuard, PredictionAndAllowedDepth) {
+  const ForceGuard g(Guard(2.5));
+  // In contact: force + k v h.
+  EXPECT_DOUBLE_EQ(g.PredictedForce(1.0, 0.002, 0.01), 1.0 + 500.0 * 0.01 * 0.1);
+  // Out of contact: only what lies beyond the gap counts (3 mm above, 1 mm in after 0.1 s at 40 mm/s).
+  EXPECT_NEAR(g.PredictedForce(0.0, -0.003, 0.04), 500.0 * 0.001, 1e-12);
+  EXPECT_DOUBLE_EQ(g.PredictedForce(0.0, -0.003, 0.02), 0.0);
+  // Moving away predicts no increase.
+  EXPECT_DOUBLE_EQ(g.PredictedForce(1.0, 0.002, -0.05), 1.0);
+
+  const double tick = 0.033;
+  // In contact at 1 N (2 mm): 3 mm of budget to 2.5 N, of which one tick may take tick / h.
+  EXPECT_NEAR(g.AllowedDepth(1.0, 0.002, 0.0, tick), 0.002 + (1.5 / 500.0) * tick / 0.1, 1e-15);
+  // Far above the skin: the gap adds to the budget.
+  EXPECT_NEAR(g.AllowedDepth(0.0, -0.01, 0.0, tick), -0.01 + (2.5 / 500.0 + 0.01) * tick / 0.1, 1e-15);
+  // At or above the guard level: nothing deeper than now.
+  EXPECT_DOUBLE_EQ(g.AllowedDepth(2.5, 0.005, 0.0, tick), 0.005);
+  EXPECT_DOUBLE_EQ(g.AllowedDepth(2.8, 0.0056, 0.0, tick), 0.0056);
+  // Below it but coming in fast enough to pass it within the horizon: nothing deeper than now.
+  EXPECT_DOUBLE_EQ(g.AllowedDepth(2.0, 0.004, 0.011, tick), 0.004);
+  // Horizon >= the command's length: the allowed end depth never passes the guard level's static depth.
+  for (double f : {0.0, 0.5, 1.5, 2.4}) {
+    const double d = f / 500.0;
+    EXPECT_LE(f + 500.0 * (g.AllowedDepth(f, d, 0.0, tick) - d), 2.5 + 1e-12) << f;
+    EXPECT_LE(f + 500.0 * (g.AllowedDepth(f, d, 0.0, 0.1) - d), 2.5 + 1e-12) << f;
+  }
+  // Not finite: no deeper than now. Off: anything.
+  EXPECT_DOUBLE_EQ(g.AllowedDepth(std::nan(""), 0.001, 0.0, tick), 0.001);
+  const ForceGuard off(Guard(0.0));
+  EXPECT_FALSE(off.Enabled());
+  EXPECT_TRUE(std::isinf(off.AllowedDepth(10.0, 0.02, 1.0, tick)));
+}
+
+TEST(ForceGuard, CountsCutsWithTheirTimes) {
+  ForceGuard g(Guard(2.5));
+  g.Count(false, 0.0, 0.1);
+  g.Count(true, 0.002, 0.2);
+  g.Count(true, 0.001, 0.3);
+  EXPECT_EQ(g.Status().checked_n, 3u);
+  EXPECT_EQ(g.Status().limited_n, 2u);
+  EXPECT_DOUBLE_EQ(g.Status().first_limited_s, 0.2);
+  EXPECT_DOUBLE_EQ(g.Status().last_limited_s, 0.3);
+  EXPECT_DOUBLE_EQ(g.Status().max_excess_m, 0.002);
+}
+
 }  // namespace
 }  // namespace hfv::sim

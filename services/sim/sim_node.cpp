@@ -51,6 +51,8 @@ WorldParameters MakeWorldParameters(const service::Startup& startup, const model
   p.steps_per_tick = static_cast<int>(s.sim().steps_per_tick());
   p.watchdog_s = s.sim().watchdog_s();
   p.limit_policy = s.sim().invalid_command_policy() == config::CLAMP ? LimitPolicy::kClamp : LimitPolicy::kReject;
+  p.force_guard_n = s.sim().force_guard_n();
+  p.force_guard_horizon_s = s.sim().force_guard_horizon_s();
   for (int i = 0; i < s.psm().joints_size() && i < static_cast<int>(p.servos.size()); ++i) {
     p.servos[i].effort_limit = s.psm().joints(i).effort_limit();
   }
@@ -180,10 +182,12 @@ class SimNode {
     }
     std::fprintf(stderr,
                  "hfv-sim: stopped after %llu ticks (%.3f s of sim time), %llu loaned image writes, %llu ticks "
-                 "without the previous tick's landmark colours\n",
+                 "without the previous tick's landmark colours, %llu of %llu commands force-limited\n",
                  static_cast<unsigned long long>(tick_), world_.Time_s(),
                  static_cast<unsigned long long>(image_writer_.LoanedWrites()),
-                 static_cast<unsigned long long>(colours_late_));
+                 static_cast<unsigned long long>(colours_late_),
+                 static_cast<unsigned long long>(world_.ForceGuardState().limited_n),
+                 static_cast<unsigned long long>(world_.ForceGuardState().checked_n));
     return 0;
   }
 
@@ -548,6 +552,19 @@ class SimNode {
     status_.commands_rejected_non_finite(g.rejected_non_finite_n);
     status_.commands_rejected_out_of_limits(g.rejected_out_of_limits_n);
     status_.commands_rejected_wrong_size(g.rejected_wrong_size_n);
+    const ForceGuardStatus& fg = world_.ForceGuardState();
+    status_.commands_force_limited(fg.limited_n);
+    if (fg.limited_n > force_limited_logged_) {
+      // The first cut and then every 30th (about once a second while it keeps pushing).
+      if (force_limited_logged_ == 0 || fg.limited_n >= force_limited_logged_ + 30) {
+        std::fprintf(stderr,
+                     "hfv-sim: tick %llu: force guard cut back a command pushing into the skin (%llu so far; true "
+                     "force %.3f N, guard %.3f N)\n",
+                     static_cast<unsigned long long>(tick_), static_cast<unsigned long long>(fg.limited_n),
+                     world_.LastStep().contact.normal_force_n, world_.Parameters().force_guard_n);
+        force_limited_logged_ = fg.limited_n;
+      }
+    }
     status_.commands_stale(commands_stale_);
     status_.holds(g.holds_n);
     status_.lockstep_timeouts(lockstep_timeouts_);
@@ -590,6 +607,7 @@ class SimNode {
   bool timed_out_ = false;
   bool requested_hold_ = false;
   uint64_t commands_stale_ = 0, lockstep_timeouts_ = 0, realtime_slips_ = 0;
+  uint64_t force_limited_logged_ = 0;  // force-guard cuts at the last log line
   Clock::time_point wall_start_ = Clock::now();
   double jaw_q_ = 0.0, jaw_target_ = 0.0, jaw_lower_ = 0.0, jaw_upper_ = 0.0, jaw_speed_ = 1.0;
   std::array<uint32_t, msg::kMaxSpots> spot_status_{};

@@ -81,6 +81,10 @@ void Validate(const kinematics::ChainModel& model, const WorldParameters& p) {
   if (p.q_initial.size() != n) Fail("q_initial.size()", Str(p.q_initial.size()), Str(n));
   if (!kinematics::WithinLimits(model, p.q_initial)) Fail("q_initial", Str(p.q_initial.transpose()), "finite and within the joint limits");
   if (p.solver_iterations < 1) Fail("solver_iterations", Str(p.solver_iterations), ">= 1");
+  if (!std::isfinite(p.force_guard_n)) Fail("force_guard_n", Str(p.force_guard_n), "finite (<= 0: off)");
+  if (!std::isfinite(p.force_guard_horizon_s) || p.force_guard_horizon_s <= 0.0) {
+    Fail("force_guard_horizon_s", Str(p.force_guard_horizon_s), "finite and > 0");
+  }
   try {
     p.skin.Validate();
   } catch (const std::invalid_argument& e) {
@@ -95,6 +99,14 @@ CommandGuardParameters GuardParameters(const kinematics::ChainModel& model, cons
   g.watchdog_s = p.watchdog_s;
   g.limit_policy = p.limit_policy;
   return g;
+}
+
+ForceGuardParameters MakeForceGuardParameters(const WorldParameters& p) {
+  ForceGuardParameters f;
+  f.guard_n = p.force_guard_n;
+  f.horizon_s = p.force_guard_horizon_s;
+  f.stiffness_n_per_m = p.skin.stiffness_n_per_m;
+  return f;
 }
 
 }  // namespace
@@ -163,7 +175,9 @@ World::World(const kinematics::ChainModel& model, WorldParameters parameters)
       n_(model.NumJoints()),
       bullet_(std::make_unique<Bullet>()),
       guard_(GuardParameters(model_, parameters_), 0.0),
-      kin_(model_) {
+      force_guard_(MakeForceGuardParameters(parameters_)),
+      kin_(model_),
+      guard_kin_(model_) {
   const auto& p = parameters_;
   Bullet& b = *bullet_;
   b.world.setGravity(ToBt(p.gravity_W_m_s2));
@@ -261,13 +275,67 @@ World::World(const kinematics::ChainModel& model, WorldParameters parameters)
   ReadState();
   tick_.joints = last_.joints;
   tick_.guard = guard_.Status();
+  tick_.force_guard = force_guard_.Status();
 }
 
 World::~World() = default;
 
+double World::TipDepth(const kinematics::JointRef& q) {
+  kinematics::ForwardKinematics(model_, q, guard_kin_);
+  return -(parameters_.X_WR * guard_kin_.X_BT.translation()).z();
+}
+
+bool World::LimitDepth(JointVector& q, int steps) {
+  const auto& p = parameters_;
+  const double f_now = last_.contact.normal_force_n;
+  const Vec3 tip_now = last_.X_WT.translation();
+  const double d_now = -tip_now.z();
+  const double v_now = -last_.v_tip_W_m_s.z();
+  const double command_s = static_cast<double>(std::max(1, steps)) * p.step_s;
+  const double d_allow = force_guard_.AllowedDepth(f_now, d_now, v_now, command_s);
+  const double tol = force_guard_.Parameters().depth_tolerance_m;
+  double d_cmd = TipDepth(q);
+  auto over_skin = [&](const Vec3& x) {
+    return std::abs(x.x() - p.skin.center_x_m) <= 0.5 * p.skin.size_x_m &&
+           std::abs(x.y() - p.skin.center_y_m) <= 0.5 * p.skin.size_y_m;
+  };
+  const Vec3 tip_cmd = p.X_WR * guard_kin_.X_BT.translation();
+  // Nothing to guard: the command goes no deeper than allowed, or neither end of the move is over the skin.
+  if (!(d_cmd > d_allow + tol) || (!over_skin(tip_now) && !over_skin(tip_cmd))) {
+    force_guard_.Count(false, 0.0, last_.time_s);
+    return false;
+  }
+  const double excess = d_cmd - d_allow;
+  // Remove the motion into the skin: Gauss-Newton on the tip's depth, the least-squares joint change along the
+  // depth gradient g = -n_R^T J_v (n_R the skin normal in R), clamped into the joint limits.
+  const Vec3 n_R = p.X_WR.linear().transpose() * Vec3::UnitZ();
+  bool ok = false;
+  for (int iter = 0; iter < 6; ++iter) {
+    kinematics::ComputeJacobian(model_, q, guard_kin_);
+    const JointVector g = -(n_R.transpose() * guard_kin_.J_T.topRows<3>()).transpose();
+    const double gg = g.squaredNorm();
+    if (!(gg > 1e-12)) break;
+    q -= g * ((d_cmd - d_allow) / gg);
+    kinematics::ClampToLimits(model_, q);
+    d_cmd = TipDepth(q);
+    if (d_cmd <= d_allow + tol) {
+      ok = true;
+      break;
+    }
+  }
+  if (!ok || !q.allFinite()) {
+    // Fall back on the measured joints: the tip stays where it is (depth d_now <= d_allow).
+    q = last_.joints.position;
+    kinematics::ClampToLimits(model_, q);
+  }
+  force_guard_.Count(true, excess, last_.time_s);
+  return true;
+}
+
 CommandVerdict World::SetJointTarget(const kinematics::JointRef& q_target, int steps) {
-  const CommandVerdict v = guard_.Submit(q_target, last_.time_s, command_scratch_);
+  CommandVerdict v = guard_.Submit(q_target, last_.time_s, command_scratch_);
   if (!IsUsable(v)) return v;
+  if (force_guard_.Enabled() && LimitDepth(command_scratch_, steps)) v = CommandVerdict::kForceLimited;
   sp_start_ = sp_;
   sp_end_ = command_scratch_;  // finite and within the limits (the guard clamps)
   sp_k_ = 0;
@@ -406,6 +474,7 @@ const TickRecord& World::TickWithoutCommand() {
   tick_.verdict = CommandVerdict::kAccepted;
   tick_.command_given = false;
   tick_.guard = guard_.Status();
+  tick_.force_guard = force_guard_.Status();
   return tick_;
 }
 

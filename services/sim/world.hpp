@@ -86,6 +86,11 @@ struct WorldParameters {
   SkinParameters skin;
   double watchdog_s = 0.1;          ///< command watchdog, sim time (MISSION §7)
   LimitPolicy limit_policy = LimitPolicy::kReject;
+  /// Force guard (ForceGuard in command_guard.hpp) on every usable command, with the skin's stiffness: the guard
+  /// level [N] (<= 0: off, the default of this library; hfv-sim takes it from sim.force_guard_n) and the
+  /// prediction's horizon [s] (> 0; >= one tick so that a tick's command cannot pass the guard level).
+  double force_guard_n = 0.0;
+  double force_guard_horizon_s = 0.1;
   kinematics::JointVector q_initial;  ///< initial configuration, size N, within the limits
   int solver_iterations = 50;         ///< Bullet constraint-solver iterations per step, >= 1
 };
@@ -140,6 +145,7 @@ struct TickRecord {
   CommandVerdict verdict = CommandVerdict::kAccepted;  ///< of the tick's command (kAccepted if none was given)
   bool command_given = false;
   CommandGuardStatus guard;          ///< at the end of the tick
+  ForceGuardStatus force_guard;      ///< at the end of the tick
 };
 
 class World {
@@ -152,8 +158,13 @@ class World {
 
   /// The per-tick command: checks q_target through the command guard (non-finite / wrong size rejected,
   /// out of limits rejected or clamped, counted; a usable command feeds the watchdog and ends a hold), then
-  /// moves the servo setpoint linearly from where it is to the target over the next `steps` physics steps
-  /// (steps < 1 counts as 1). A rejected command changes nothing. Real-time safe.
+  /// through the force guard when it is on: from the true contact force, the tip's depth and approach speed
+  /// along the skin normal (world +z) measured now, a command whose tip would end deeper than
+  /// ForceGuard::AllowedDepth (over `steps` steps) has its motion into the skin removed (joint values moved,
+  /// least squares, along the depth gradient until its tip ends at the allowed depth; the measured joints if
+  /// that fails) and returns kForceLimited; the rest of the motion is kept, and a retreat is never touched.
+  /// Then it moves the servo setpoint linearly from where it is to the target over the next `steps` physics
+  /// steps (steps < 1 counts as 1). A rejected command changes nothing. Real-time safe.
   CommandVerdict SetJointTarget(const kinematics::JointRef& q_target, int steps);
 
   /// One physics step of step_s. Real-time safe.
@@ -181,6 +192,7 @@ class World {
   const StepRecord& LastStep() const { return last_; }
   const TickRecord& LastTick() const { return tick_; }
   const CommandGuardStatus& GuardStatus() const { return guard_.Status(); }
+  const ForceGuardStatus& ForceGuardState() const { return force_guard_.Status(); }
   double Time_s() const { return last_.time_s; }
   /// Link frame L_i (0-based joint index i) in W, read from Bullet's multibody (localFrameToWorld /
   /// localPosToWorld of the link, minus its COM offset), after the last step.
@@ -195,13 +207,17 @@ class World {
   struct Bullet;
   void ReadState();        // fills last_ from Bullet and computes the contact
   void ApplyServo();       // interpolation, watchdog, motor targets
+  double TipDepth(const kinematics::JointRef& q);  // depth below the skin top of the tip at q (FK) [m]
+  bool LimitDepth(kinematics::JointVector& q, int steps);  // the force guard on a usable command; true: cut
 
   kinematics::ChainModel model_;
   WorldParameters parameters_;
   int n_ = 0;
   std::unique_ptr<Bullet> bullet_;
   CommandGuard guard_;
+  ForceGuard force_guard_;
   kinematics::ChainData kin_;
+  kinematics::ChainData guard_kin_;  // the force guard's FK / Jacobian of commanded joints
   // Setpoint interpolation: q_sp = start + (end - start) * k / n for step k of n.
   kinematics::JointVector sp_start_, sp_end_, sp_, sp_rate_;
   int sp_k_ = 0, sp_n_ = 1;

@@ -426,5 +426,117 @@ TEST(SimWorld, BadCommandsNeverReachTheMotors) {
   }
 }
 
+// (7) The force guard in the command path (issue 7): a command stream that drives the tool straight into the skin
+// to twice f_max (3 N) is cut back so that the true force (every 1 kHz step) never passes the guard level plus
+// kGuardMarginN, over skin stiffness 200-2000 N/m and approach speeds 2-200 mm/s; retreat commands are accepted
+// untouched and take the force back to zero; the same stream without the guard does pass f_max (so the stream
+// is a real test of the guard).
+constexpr double kGuardN = 2.5;
+constexpr double kFMaxN = 3.0;
+/// The stated margin over the guard level. The guard slows the approach geometrically (each tick may close
+/// tick / horizon of the depth left before the level), so the skin's damping force (c v) and the servo's lag
+/// behind its setpoint are both small when the level is reached; measured worst 0.0002 N.
+constexpr double kGuardMarginN = 0.05;
+
+struct PressResult {
+  double peak_n = 0.0;            // the largest true normal force of any step
+  double peak_pressing_end_n = 0.0;  // the force at the end of the pushing phase
+  double end_n = 0.0;             // after the retreat
+  uint64_t limited = 0;           // commands cut back
+  int retreat_limited = 0;        // retreat commands that were cut back (must be 0)
+  int retreat_rejected = 0;       // retreat commands not usable (must be 0)
+  double yaw_err_pressing = 0.0;  // |yaw - commanded yaw| at the end of the pushing phase
+};
+
+PressResult Press(double k, double speed_m_s, bool guard_on) {
+  WorldParameters p = DefaultPsmWorldParameters(Psm(), RcmAboveSkin());
+  p.skin.stiffness_n_per_m = k;
+  p.q_initial = Home(0.1);  // tip 6.3 mm above the skin; contact from q3 = 0.1063 m
+  p.force_guard_n = guard_on ? kGuardN : 0.0;
+  p.force_guard_horizon_s = 0.1;
+  World world(Psm(), p);
+  const double contact_q3 = 0.1063;
+  const double deepest_q3 = contact_q3 + 2.0 * kFMaxN / k;  // would press with 2 f_max
+  const double tick_s = 0.033;
+  PressResult r;
+  double q3 = 0.1, yaw = 0.0;
+  // Push: ramp in at speed_m_s to the deepest point, keep commanding it (and a slow yaw swing) for 1.5 s more.
+  const int push_ticks = static_cast<int>(std::ceil((deepest_q3 - 0.1) / (speed_m_s * tick_s))) + 45;
+  for (int tick = 0; tick < push_ticks; ++tick) {
+    q3 = std::min(deepest_q3, q3 + speed_m_s * tick_s);
+    yaw = 0.02 * std::sin(0.5 * tick * tick_s);
+    JointVector q = Home(q3);
+    q[kYaw] = yaw;
+    const TickRecord& t = world.Tick(q);
+    r.peak_n = std::max(r.peak_n, t.normal_force_max_n);
+  }
+  r.peak_pressing_end_n = world.LastStep().contact.normal_force_n;
+  r.yaw_err_pressing = std::abs(world.LastStep().joints.position[kYaw] - yaw);
+  r.limited = world.ForceGuardState().limited_n;
+  // Retreat at 5 mm/s from where the tool is to 5 mm above the first contact.
+  q3 = world.LastStep().joints.position[kInsertion];
+  while (q3 > contact_q3 - 0.005) {
+    q3 -= 0.005 * tick_s;
+    JointVector q = Home(q3);
+    q[kYaw] = yaw;
+    const TickRecord& t = world.Tick(q);
+    if (t.verdict == CommandVerdict::kForceLimited) r.retreat_limited++;
+    if (!IsUsable(t.verdict)) r.retreat_rejected++;
+    r.peak_n = std::max(r.peak_n, t.normal_force_max_n);
+  }
+  for (int tick = 0; tick < 10; ++tick) world.Tick(Home(q3));
+  r.end_n = world.LastStep().contact.normal_force_n;
+  return r;
+}
+
+TEST(SimWorld, ForceGuardKeepsTheTrueForceBelowTheGuardLevelAndLetsRetreatsThrough) {
+  double worst = 0.0;
+  for (double k : {200.0, 500.0, 2000.0}) {
+    for (double speed : {0.002, 0.01, 0.05, 0.2}) {
+      const PressResult on = Press(k, speed, true);
+      std::printf("[force guard] k %6.0f N/m, approach %4.1f mm/s, pushed to 2 f_max: peak true force %.4f N (guard "
+                  "%.2f N + margin %.2f N), at the end of the push %.4f N, %llu commands cut back, yaw error while "
+                  "cut %.1e rad; retreat: %d cut, %d rejected, force after it %.3f N\n",
+                  k, 1e3 * speed, on.peak_n, kGuardN, kGuardMarginN, on.peak_pressing_end_n,
+                  static_cast<unsigned long long>(on.limited), on.yaw_err_pressing, on.retreat_limited,
+                  on.retreat_rejected, on.end_n);
+      worst = std::max(worst, on.peak_n - kGuardN);
+      EXPECT_LE(on.peak_n, kGuardN + kGuardMarginN) << "k " << k << " speed " << speed;
+      EXPECT_GT(on.peak_pressing_end_n, 0.9 * kGuardN) << "the guard held the tool short of its level";
+      EXPECT_GT(on.limited, 0u);
+      EXPECT_LT(on.yaw_err_pressing, 2e-3) << "the motion along the skin was lost with the cut";
+      EXPECT_EQ(on.retreat_limited, 0);
+      EXPECT_EQ(on.retreat_rejected, 0);
+      EXPECT_EQ(on.end_n, 0.0);
+    }
+  }
+  // Without the guard the same stream passes f_max.
+  const PressResult off = Press(500.0, 0.01, false);
+  std::printf("[force guard] worst peak above the guard level %.4f N; without the guard (k 500, 10 mm/s): peak %.3f "
+              "N, %llu cut\n",
+              worst, off.peak_n, static_cast<unsigned long long>(off.limited));
+  EXPECT_GT(off.peak_n, kFMaxN);
+  EXPECT_EQ(off.limited, 0u);
+}
+
+// The guard must not touch an ordinary contact: pressing to f_d = 0.5 N at 2 mm/s and holding there.
+TEST(SimWorld, ForceGuardLeavesAnOrdinaryContactAlone) {
+  WorldParameters p = DefaultPsmWorldParameters(Psm(), RcmAboveSkin());
+  p.q_initial = Home(0.1);
+  p.force_guard_n = kGuardN;
+  World world(Psm(), p);
+  double q3 = 0.1, peak = 0.0;
+  for (int tick = 0; tick < 200; ++tick) {
+    q3 = std::min(0.1063 + 0.5 / 500.0, q3 + 0.002 * 0.033);
+    const TickRecord& t = world.Tick(Home(q3));
+    ASSERT_EQ(t.verdict, CommandVerdict::kAccepted) << tick;
+    peak = std::max(peak, t.normal_force_max_n);
+  }
+  EXPECT_EQ(world.ForceGuardState().limited_n, 0u);
+  EXPECT_EQ(world.ForceGuardState().checked_n, 200u);
+  EXPECT_NEAR(world.LastStep().contact.normal_force_n, 0.5, 0.05);
+  std::printf("[force guard] ordinary contact to 0.5 N at 2 mm/s: 0 of 200 commands cut, peak %.3f N\n", peak);
+}
+
 }  // namespace
 }  // namespace hfv::sim

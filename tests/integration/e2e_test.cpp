@@ -12,6 +12,7 @@
 #include <hfv/msg/hfvPubSubTypes.h>
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -48,6 +49,8 @@ struct Recording {
   std::map<uint64_t, msg::IkStatus> ik;
   std::map<uint64_t, msg::TaskState> task;
   uint64_t features = 0, features_from_oracle = 0, features_not_pnp = 0, features_valid = 0;
+  uint64_t force_limited = 0;  ///< commands the sim's force guard cut back (the last hfv/sim_status's count)
+  uint64_t sim_statuses = 0;
   bool done = false;
   uint64_t done_tick = 0;
   std::string log_dir;
@@ -83,6 +86,7 @@ Recording RunScenario(const std::string& name, const std::string& overlay, doubl
   hfv::dds::Reader<msg::IkStatusPubSubType> ik(p, topics::kIkStatus, p.Profile(QosClass::kStatus), 1 << 16);
   hfv::dds::Reader<msg::TaskStatePubSubType> task(p, topics::kTaskState, p.Profile(QosClass::kState), 1 << 12);
   hfv::dds::Reader<msg::FeaturesPubSubType> features(p, topics::kFeatures, p.Profile(QosClass::kSensor), 1 << 16);
+  hfv::dds::Reader<msg::SimStatusPubSubType> sim_status(p, topics::kSimStatus, p.Profile(QosClass::kStatus), 1 << 16);
 
   auto args = [&](const std::string& service) {
     return std::vector<std::string>{g_bin + "/" + service + "/hfv-" + service, "--config", config, "--domain",
@@ -124,6 +128,11 @@ Recording RunScenario(const std::string& name, const std::string& overlay, doubl
       if (f.from_oracle()) rec.features_from_oracle++;
       if (f.depth_source() != msg::DEPTH_PNP) rec.features_not_pnp++;
       if (f.valid()) rec.features_valid++;
+    }
+    msg::SimStatus ss;
+    while (sim_status.Pop(ss)) {
+      rec.sim_statuses++;
+      rec.force_limited = std::max<uint64_t>(rec.force_limited, ss.commands_force_limited());
     }
     msg::TaskState t;
     while (task.Pop(t)) {
@@ -199,6 +208,11 @@ hfv::report::RunSummary Judge(const std::string& name, const Recording& rec) {
               static_cast<unsigned long long>(rec.features_valid), hfv::metrics::FormatTable(r).c_str());
   EXPECT_EQ(rec.features_from_oracle, 0u) << name << ": features came from the oracle";
   EXPECT_EQ(rec.features_not_pnp, 0u) << name << ": depths did not come from PnP";
+  // The sim's force guard (sim.force_guard_n) never acts in these scenes: nothing comes near it.
+  EXPECT_GT(rec.sim_statuses, 0u) << name;
+  EXPECT_EQ(rec.force_limited, 0u) << name << ": the force guard cut back commands in a normal run";
+  std::printf("[%s] force guard: %llu commands cut back\n", name.c_str(),
+              static_cast<unsigned long long>(rec.force_limited));
   EXPECT_GT(rec.features, 0u);
   return r;
 }
