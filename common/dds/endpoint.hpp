@@ -27,6 +27,7 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -354,6 +355,12 @@ class Reader : public detail::ReaderEvents {
 /// `handler(const Msg&, const ReceiveInfo&)` on the listener thread, and returns the loan. The handler must
 /// not keep a reference to the sample after it returns, and should be short (it holds the listener thread).
 /// Counters and bad-sample accounting as for Reader.
+///
+/// Trusted writers only. For a plain type Fast DDS 2.9 lends the received payload buffer itself as the sample
+/// (SampleLoanManager::get_loan: no deserialisation, so nothing checks the payload's length): a truncated
+/// payload arrives as a sample whose bytes past the truncation are whatever the reader's payload pool held
+/// before, typically an earlier valid sample, so the validator passes it (dds_malformed_test shows it). Use
+/// TakeReader where the writer is not trusted.
 template <class PST>
 class LoanReader : public detail::ReaderEvents {
  public:
@@ -411,6 +418,73 @@ class LoanReader : public detail::ReaderEvents {
   Participant& participant_;
   Handler handler_;
   Validator validator_;
+  const std::atomic<uint64_t>* type_failures_ = nullptr;
+  eprosima::fastdds::dds::DataReader* reader_ = nullptr;
+};
+
+/// The same interface as LoanReader, but each sample is taken with take_next_sample into one buffer the reader
+/// owns (allocated once), so the type's deserialiser runs on every payload: a malformed or truncated one is
+/// caught by detail::GuardedType, counted (BadSamples) and dropped by Fast DDS, never handed on. Costs one
+/// deserialisation copy per sample (for a plain type of fixed-size arrays, a memcpy of the payload). The
+/// handler runs on the listener thread with a reference into that buffer, valid until it returns.
+template <class PST>
+class TakeReader : public detail::ReaderEvents {
+ public:
+  using Msg = typename PST::type;
+  using Handler = std::function<void(const Msg&, const ReceiveInfo&)>;
+  using Validator = std::function<bool(const Msg&)>;
+
+  TakeReader(Participant& participant, const std::string& topic, const std::string& qos_profile, Handler handler,
+             Validator validator = nullptr)
+      : ReaderEvents(topic),
+        participant_(participant),
+        handler_(std::move(handler)),
+        validator_(std::move(validator)),
+        buffer_(std::make_unique<Msg>()) {
+    auto* t = participant.GetGuardedTopic<PST>(topic);
+    type_failures_ = &participant.DeserializeFailures(PST().getName());
+    reader_ = participant.subscriber()->create_datareader_with_profile(t, qos_profile, this);
+    if (reader_ == nullptr) {
+      throw DdsError("cannot create reader on '" + topic + "' with QoS profile '" + qos_profile + "'");
+    }
+  }
+  ~TakeReader() override {
+    if (reader_ != nullptr) {
+      reader_->set_listener(nullptr);
+      participant_.subscriber()->delete_datareader(reader_);
+    }
+  }
+  TakeReader(const TakeReader&) = delete;
+  TakeReader& operator=(const TakeReader&) = delete;
+
+  uint64_t BadSamples() const { return counters_.bad_samples.load() + type_failures_->load(); }
+  eprosima::fastdds::dds::DataReader* get() const { return reader_; }
+
+ private:
+  void on_data_available(eprosima::fastdds::dds::DataReader* reader) override {
+    eprosima::fastdds::dds::SampleInfo info;
+    for (int taken = 0; taken < 4096; ++taken) {
+      // Never throws: the type is a detail::GuardedType, whose failed deserialisations Fast DDS drops.
+      if (reader->take_next_sample(buffer_.get(), &info) != eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK) {
+        break;
+      }
+      if (!info.valid_data) continue;
+      if (validator_ && !validator_(*buffer_)) {
+        counters_.bad_samples++;
+        continue;
+      }
+      counters_.samples++;
+      ReceiveInfo ri;
+      ri.received = std::chrono::steady_clock::now();
+      ri.source_timestamp_ns = info.source_timestamp.to_ns();
+      handler_(*buffer_, ri);
+    }
+  }
+
+  Participant& participant_;
+  Handler handler_;
+  Validator validator_;
+  std::unique_ptr<Msg> buffer_;  // listener thread only
   const std::atomic<uint64_t>* type_failures_ = nullptr;
   eprosima::fastdds::dds::DataReader* reader_ = nullptr;
 };

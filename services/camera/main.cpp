@@ -3,8 +3,10 @@
 // spot's desired features s_d from its skin quartet (PnP, lifted by the told marker height, latched while the
 // tool covers it). Every image of tick n gives hfv/features(n) and hfv/spot_targets(n).
 //
-// Images arrive as zero-copy loans (dds::LoanReader) and are processed on the reader's listener thread, in
-// order, one at a time; nothing is copied out of the sample. Depth `truth` and the oracle mode also need the
+// Images are taken into one buffer of the reader's (dds::TakeReader: one deserialisation copy, which checks the
+// payload's length, so a truncated or malformed image is counted and dropped; a zero-copy loan of a plain type is
+// not deserialised at all, docs/FAULTS.md) and processed on the reader's listener thread, in order, one at a
+// time. Depth `truth` and the oracle mode also need the
 // tick's hfv/ground_truth, waited for (up to the lockstep wall timeout) before the image is processed.
 // Safe output: a frame whose four landmarks are not all found, not confidently ordered or fit badly gives
 // features with valid = false (never a partial or mis-ordered set marked valid).
@@ -33,7 +35,7 @@ using namespace std::chrono_literals;
 
 const hfv::service::ServiceInfo kInfo{
     "hfv-camera", "feature extraction from the endoscope image: landmark blobs, ordering, depth, desired features",
-    "Reads:  ECM/image_raw (CameraImage RGB8, sensor QoS, zero-copy loans)\n"
+    "Reads:  ECM/image_raw (CameraImage RGB8, sensor QoS, taken into one buffer: malformed images counted)\n"
     "        hfv/ground_truth (GroundTruth, status QoS): only for features.depth_source DEPTH_TRUTH or ORACLE\n"
     "Writes: hfv/features (Features, sensor QoS): s (4 points, px from the principal point), depths, validity\n"
     "        hfv/spot_targets (SpotTargets, state QoS): per spot s_d, depths, skin normal, latched/visible\n"
@@ -177,7 +179,7 @@ class CameraNode {
   std::unique_ptr<hfv::dds::Reader<msg::GroundTruthPubSubType>> truth_reader_;  // truth depth / oracle only
   std::atomic<bool> ready_{false};
   std::atomic<uint64_t> frames_{0}, valid_{0}, bad_images_{0}, last_tick_{0};
-  hfv::dds::LoanReader<msg::CameraImagePubSubType> image_reader_;  // last: its listener uses the members above
+  hfv::dds::TakeReader<msg::CameraImagePubSubType> image_reader_;  // last: its listener uses the members above
 };
 
 }  // namespace
