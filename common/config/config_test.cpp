@@ -317,6 +317,31 @@ TEST(Config, MaxForceOffsetBounds) {
   EXPECT_DOUBLE_EQ(LoadSystemConfig(kParity).controller().max_force_offset_m(), 0.0048);
 }
 
+// The sim's force guard acts between f_d and f_max, with a horizon of at least one tick; occlusion windows
+// (fault injection) name each landmark once and only landmarks 0..3.
+TEST(Config, ForceGuardAndOcclusionBounds) {
+  System s = LoadSystemConfig(kDefault);
+  EXPECT_DOUBLE_EQ(s.sim().force_guard_n(), 2.5);
+  EXPECT_EQ(s.sim().inject_occlusion_size(), 0);
+  s.mutable_sim()->set_force_guard_n(3.2);  // above f_max = 3 N
+  ExpectIssue(s, "sim.force_guard_n", "task.f_max_n = 3 N");
+  s.mutable_sim()->set_force_guard_n(0.4);  // below f_d = 0.5 N: contact itself would be refused
+  ExpectIssue(s, "sim.force_guard_n", "task.f_d_n = 0.5 N");
+  s = LoadSystemConfig(kDefault);
+  s.mutable_sim()->set_force_guard_horizon_s(0.02);  // shorter than the 33 ms tick
+  ExpectIssue(s, "sim.force_guard_horizon_s", "at least one tick (0.033 s)");
+  s = LoadSystemConfig(kDefault);
+  auto* o = s.mutable_sim()->add_inject_occlusion();
+  o->set_start_s(1.0);
+  o->set_duration_s(0.5);
+  o->add_landmark(2);
+  EXPECT_NO_THROW(ValidateSystemOrThrow(s, "test"));
+  o->add_landmark(2);
+  ExpectIssue(s, "sim.inject_occlusion[0].landmark[1]", "listed twice");
+  o->set_landmark(1, 4);
+  ExpectIssue(s, "sim.inject_occlusion[0].landmark[1]", "");
+}
+
 TEST(Config, QuadrilateralAsymmetry) {
   using V = Eigen::Vector3d;
   EXPECT_LT(QuadrilateralAsymmetry({V(0, 0, 0), V(1, 0, 0), V(1.5, 1, 0), V(0.5, 1, 0)}), 1e-12);  // parallelogram

@@ -398,6 +398,16 @@ void CheckSystem(const System& s, IssueList& issues) {
     issues.Add("sim.force_guard_horizon_s", "= " + N(sim.force_guard_horizon_s()) + ": expected at least one tick (" +
                                                 N(tick_s) + " s), or one tick's command can pass the guard level");
   }
+  for (int i = 0; i < sim.inject_occlusion_size(); ++i) {
+    const auto& lm = sim.inject_occlusion(i).landmark();
+    std::set<uint32_t> seen;
+    for (int k = 0; k < lm.size(); ++k) {
+      if (!seen.insert(lm[k]).second) {
+        issues.Add(At(At("sim.inject_occlusion", i) + ".landmark", k),
+                   "= " + std::to_string(lm[k]) + ": listed twice");
+      }
+    }
+  }
   if (fs.rate_hz() * sim.physics_step_s() > 1 + 1e-9) {
     issues.Add("force_sensor.rate_hz", "= " + N(fs.rate_hz()) + ": faster than the physics (" +
                                            N(1 / sim.physics_step_s()) + " Hz); expected <= 1 / sim.physics_step_s");

@@ -67,7 +67,8 @@ SceneView::SceneView(SceneViewParameters parameters) : p_(std::move(parameters))
 }
 
 void SceneView::Compose(const std::array<frames::Pose, kinematics::kMaxJoints>& X_WL, const frames::Pose& X_WT,
-                        const std::uint32_t* spot_status, int spot_status_n, render::Scene* out) const {
+                        const std::uint32_t* spot_status, int spot_status_n, render::Scene* out,
+                        std::uint32_t ee_hidden_mask) const {
   out->skin = skin_C_;
   // Instrument: RCM -> wrist pitch axis (L5) -> wrist yaw axis (L6) -> tip.
   const frames::Vec3 rcm_C = X_CW_ * p_.X_WR.translation();
@@ -81,8 +82,10 @@ void SceneView::Compose(const std::array<frames::Pose, kinematics::kMaxJoints>& 
       render::Cylinder{yaw_C, tip_C, p_.shaft_radius_m / 3.0, p_.colour_instrument};
 
   out->num_spheres = 0;
-  for (const frames::Vec3& c_T : p_.ee_corners_T) {
-    out->spheres[out->num_spheres++] = render::Sphere{X_CW_ * (X_WT * c_T), p_.sphere_radius_m, p_.colour_end_effector};
+  for (size_t i = 0; i < p_.ee_corners_T.size(); ++i) {
+    if ((ee_hidden_mask >> i) & 1u) continue;
+    out->spheres[out->num_spheres++] =
+        render::Sphere{X_CW_ * (X_WT * p_.ee_corners_T[i]), p_.sphere_radius_m, p_.colour_end_effector};
   }
   for (size_t i = 0; i < p_.skin_quartets_W.size(); ++i) {
     const std::uint32_t status = static_cast<int>(i) < spot_status_n ? spot_status[i] : hfv::msg::SPOT_PENDING;

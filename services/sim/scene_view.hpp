@@ -10,7 +10,8 @@
 //   the wrist yaw axis (origin of L_6), the jaw from L_6 to the tip, as capped cylinders (the shaft's diameter
 //   from psm.shaft_diameter_m; the wrist has the shaft's, the jaw a third of it). Only what lies inside the
 //   patient is drawn: the shaft stops at the RCM (the body wall). The landmark plate itself is not drawn.
-// - the four end-effector landmarks: spheres centred at X_WT * CornersInTool(marker_height_m) (true height);
+// - the four end-effector landmarks: spheres centred at X_WT * CornersInTool(marker_height_m) (true height),
+//   except those an injected occlusion hides;
 // - the skin quartets: spheres resting on the skin, centred one radius above the surface points
 //   X_WS_i * corners_P (with the tip on spot i and the tool along the spot frame, the end-effector centres are
 //   those surface points lifted by the marker height: hfv-camera removes the radius before lifting), coloured
@@ -72,9 +73,11 @@ class SceneView {
 
   /// The frame's scene: skin, instrument from the link frames X_WL[0..5] and the tip X_WT, the end-effector
   /// quartet and the skin quartets coloured by spot_status (SPOT_* values of idl/hfv.idl; entries beyond
-  /// spot_status_n count as pending). Real-time safe.
+  /// spot_status_n count as pending). End-effector landmark i is left out when bit i of ee_hidden_mask is set
+  /// (an injected occlusion, sim.inject_occlusion). Real-time safe.
   void Compose(const std::array<frames::Pose, kinematics::kMaxJoints>& X_WL, const frames::Pose& X_WT,
-               const std::uint32_t* spot_status, int spot_status_n, render::Scene* out) const;
+               const std::uint32_t* spot_status, int spot_status_n, render::Scene* out,
+               std::uint32_t ee_hidden_mask = 0) const;
 
   /// The end-effector landmarks' true centres in C and their analytic image. Real-time safe.
   EeLandmarkTruth EeLandmarks(const frames::Pose& X_WT) const;

@@ -12,6 +12,7 @@
 #include <opencv2/core.hpp>
 #include <stdexcept>
 #include <thread>
+#include <vector>
 
 #include "config/config.hpp"
 #include "dds/endpoint.hpp"
@@ -162,6 +163,13 @@ class SimNode {
     spot_status_.fill(msg::SPOT_PENDING);
     spot_count_ = static_cast<int>(scene_.X_WS.size());
     fallback_image_ = std::make_unique<msg::CameraImage>();
+    for (const config::Occlusion& o : startup.config.sim().inject_occlusion()) {
+      OcclusionWindow w;
+      w.start_s = o.start_s();
+      w.end_s = o.start_s() + o.duration_s();
+      for (uint32_t i : o.landmark()) w.mask |= 1u << i;
+      occlusions_.push_back(w);
+    }
   }
 
   int Run() {
@@ -514,7 +522,19 @@ class SimNode {
     if (!lockstep_ || tick_ == 0) {
       for (int i = 0; i < world_.Model().NumJoints(); ++i) X_WL[i] = world_.BulletLinkFrame_W(i);
     }
-    view_.Compose(X_WL, last.X_WT, spot_status_.data(), spot_count_, &render_scene_);
+    // Injected occlusions (sim.inject_occlusion): the end-effector landmarks hidden at this image's sim time.
+    const double t_s = world_.Time_s();
+    uint32_t hidden = 0;
+    for (const OcclusionWindow& w : occlusions_) {
+      if (t_s >= w.start_s - 1e-9 && t_s < w.end_s - 1e-9) hidden |= w.mask;
+    }
+    if (hidden != occluded_mask_) {
+      std::fprintf(stderr, "hfv-sim: tick %llu (%.3f s): end-effector landmarks hidden by an injected occlusion: "
+                           "mask 0x%x (was 0x%x)\n",
+                   static_cast<unsigned long long>(tick_), t_s, hidden, occluded_mask_);
+      occluded_mask_ = hidden;
+    }
+    view_.Compose(X_WL, last.X_WT, spot_status_.data(), spot_count_, &render_scene_, hidden);
     const int w = static_cast<int>(startup_.config.camera().width_px());
     const int h = static_cast<int>(startup_.config.camera().height_px());
     const uint64_t frame_index = tick_;
@@ -608,6 +628,12 @@ class SimNode {
   bool requested_hold_ = false;
   uint64_t commands_stale_ = 0, lockstep_timeouts_ = 0, realtime_slips_ = 0;
   uint64_t force_limited_logged_ = 0;  // force-guard cuts at the last log line
+  struct OcclusionWindow {
+    double start_s = 0.0, end_s = 0.0;  // sim time, [start, end)
+    uint32_t mask = 0;                  // bit i: end-effector landmark i hidden
+  };
+  std::vector<OcclusionWindow> occlusions_;  // sim.inject_occlusion
+  uint32_t occluded_mask_ = 0;               // the landmarks hidden in the last image
   Clock::time_point wall_start_ = Clock::now();
   double jaw_q_ = 0.0, jaw_target_ = 0.0, jaw_lower_ = 0.0, jaw_upper_ = 0.0, jaw_speed_ = 1.0;
   std::array<uint32_t, msg::kMaxSpots> spot_status_{};

@@ -56,6 +56,9 @@ std::string g_bin;
 constexpr double kForceMarginN = 0.3;
 /// Joint speed below which the arm counts as still (rad/s, m/s).
 constexpr double kStillSpeed = 1e-3;
+/// Occlusion windows (sim time, one-spot scene): one landmark while spot 0 is approached, all four in contact.
+constexpr double kOcclusionOneStartS = 2.0;
+constexpr double kOcclusionAllStartS = 5.0;
 
 const char* const kServices[] = {"sim", "camera", "force", "controller", "ik", "supervisor"};
 
@@ -70,7 +73,7 @@ double Seconds(SteadyClock::duration d) { return std::chrono::duration<double>(d
 
 // What the test keeps of each sample: the tick, the sim time and the wall time it was received.
 struct TruthRow {
-  double sim_s = 0.0, peak_force_n = 0.0;
+  double sim_s = 0.0, peak_force_n = 0.0, min_force_n = 0.0;
   double tip[3] = {};
 };
 struct JsRow {
@@ -83,6 +86,7 @@ struct SimStatusRow {
   uint32_t cause = 0;
   double hold_started_s = -1.0;
   uint64_t lockstep_timeouts = 0;
+  uint64_t force_limited = 0;  // commands the sim's force guard cut back, so far
 };
 struct StatusRow {
   SteadyClock::time_point wall;
@@ -92,6 +96,10 @@ struct StatusRow {
 struct CommandRow {
   SteadyClock::time_point wall;
   double q[6] = {};
+};
+struct FeaturesRow {
+  bool valid = false;
+  uint32_t points_found = 0;
 };
 struct SupervisorBeat {
   SteadyClock::time_point wall;
@@ -139,6 +147,8 @@ class Rig {
                                                                           p.Profile(QosClass::kStatus), 1 << 16);
     wrench_ = std::make_unique<hfv::dds::Reader<msg::FilteredWrenchPubSubType>>(p, topics::kMeasuredCf,
                                                                                p.Profile(QosClass::kSensor), 1 << 16);
+    features_ = std::make_unique<hfv::dds::Reader<msg::FeaturesPubSubType>>(p, topics::kFeatures,
+                                                                           p.Profile(QosClass::kSensor), 1 << 16);
   }
 
   ~Rig() {
@@ -180,7 +190,7 @@ class Rig {
     const bool matched = truth_->counters().matched >= 1 && sim_status_->counters().matched >= 1 &&
                          task_->counters().matched >= 1 && control_->counters().matched >= 1 &&
                          ik_->counters().matched >= 1 && command_->counters().matched >= 1 &&
-                         js_->counters().matched >= 1;
+                         js_->counters().matched >= 1 && features_->counters().matched >= 1;
     heartbeat_->Publish(0, 0, matched ? msg::SERVICE_ACTIVE : msg::SERVICE_STARTING, 0, 0, 0, 0, 0);
     const auto now = SteadyClock::now();
     msg::GroundTruth g;
@@ -188,6 +198,7 @@ class Rig {
       TruthRow& r = truth[g.header().tick()];
       r.sim_s = g.header().stamp_ns() * 1e-9;
       r.peak_force_n = g.peak_normal_force_n();
+      r.min_force_n = g.min_normal_force_n();
       for (int i = 0; i < 3; ++i) r.tip[i] = g.X_WT_position_m()[i];
       last_tick = std::max(last_tick, g.header().tick());
     }
@@ -199,6 +210,7 @@ class Rig {
       r.cause = s.hold_cause();
       r.hold_started_s = s.hold_started_ns() * 1e-9;
       r.lockstep_timeouts = s.lockstep_timeouts();
+      r.force_limited = s.commands_force_limited();
     }
     msg::TaskState t;
     while (task_->Pop(t)) task[t.header().tick()] = t;
@@ -214,6 +226,8 @@ class Rig {
     }
     msg::FilteredWrench w;
     while (wrench_->Pop(w)) force_health[w.header().tick()] = w.health_flags();
+    msg::Features f;
+    while (features_->Pop(f)) features[f.header().tick()] = {f.valid(), f.points_found()};
     msg::Heartbeat hb;
     while (beats_->Pop(hb)) {
       const std::string service(hb.service().data());
@@ -275,6 +289,7 @@ class Rig {
   std::map<uint64_t, JsRow> joints;
   std::vector<SupervisorBeat> supervisor;  // hfv-supervisor's heartbeats, in arrival order
   std::map<uint64_t, uint32_t> force_health;  // PSM1/body/measured_cf health flags per tick
+  std::map<uint64_t, FeaturesRow> features;   // hfv/features per tick
   std::map<std::string, std::vector<std::string>> extra_args;  // per service, appended to its command line
   std::map<std::string, uint64_t> bad_samples;  // per service: the largest bad-sample count its heartbeat reported
   uint64_t last_tick = 0;
@@ -294,6 +309,7 @@ class Rig {
   std::unique_ptr<hfv::dds::Reader<msg::JointStatePubSubType>> js_;
   std::unique_ptr<hfv::dds::Reader<msg::HeartbeatPubSubType>> beats_;
   std::unique_ptr<hfv::dds::Reader<msg::FilteredWrenchPubSubType>> wrench_;
+  std::unique_ptr<hfv::dds::Reader<msg::FeaturesPubSubType>> features_;
   std::map<std::string, std::unique_ptr<ChildProcess>> procs_;
   std::set<std::string> expected_down_;
 };
@@ -320,6 +336,9 @@ double PeakForce(const Rig& rig) {
   for (const auto& [tick, r] : rig.truth) peak = std::max(peak, r.peak_force_n);
   return peak;
 }
+
+/// Commands the sim's force guard cut back over the run (its count in the last recorded hfv/sim_status).
+uint64_t ForceLimited(const Rig& rig) { return rig.sim_status.empty() ? 0 : rig.sim_status.rbegin()->second.force_limited; }
 
 /// The journal's stitching / stitched records per spot.
 struct JournalCounts {
@@ -670,6 +689,161 @@ TEST(Fault, ForceSensorNanStuckSpikeSaturationHoldThenRecover) {
               rig.LatestTask()->header().stamp_ns() * 1e-9, rig.LatestTask()->attempts()[0], peak);
 }
 
+// Camera occlusion (issue 7): hfv-sim leaves end-effector landmarks out of its rendered image in configured
+// windows of sim time (sim.inject_occlusion): first one landmark for 0.5 s while spot 0 is approached (SERVO, out
+// of contact), then all four for 1.5 s while the tool is on the skin (CONTACT_DWELL, in contact). From the recording,
+// for every image inside a window: hfv-camera flags the features invalid and finds only the visible landmarks;
+// hfv-controller holds (HOLD_FEATURES_INVALID) on the first occluded tick, the tick of the image (bound: 0 ticks);
+// the supervisor holds the task (PHASE_HOLD) by the next tick (it reads control status n-1); the arm is still
+// from 0.2 s into the hold; the true force stays within kForceMarginN of its value at the start of the window
+// (held in place) and never above f_max + kForceMarginN; after the window the features are valid again at once,
+// and the spot completes once (none stitched twice).
+struct OcclusionWindow {
+  const char* name;
+  double start_s, duration_s;
+  std::vector<int> landmarks;
+};
+
+TEST(Fault, CameraOcclusionOfOneAndOfAllLandmarksHoldsThenRecovers) {
+  const OcclusionWindow windows[] = {{"one landmark (2), approaching", kOcclusionOneStartS, 0.5, {2}},
+                                     {"all four, in contact", kOcclusionAllStartS, 1.5, {0, 1, 2, 3}}};
+  std::string overlay = "task { spots_to_visit: 1 }\nsim {\n  lockstep_wall_timeout_s: 5\n";
+  for (const auto& w : windows) {
+    overlay += "  inject_occlusion { start_s: " + std::to_string(w.start_s) + " duration_s: " +
+               std::to_string(w.duration_s) + " landmark: [";
+    for (size_t i = 0; i < w.landmarks.size(); ++i) overlay += (i ? ", " : "") + std::to_string(w.landmarks[i]);
+    overlay += "] }\n";
+  }
+  overlay += "}\n";
+  Rig rig("occlusion", overlay);
+  rig.StartAll();
+  ASSERT_TRUE(rig.WaitUntil([&] { return rig.TaskEnded(); }, 240s, "the task to end"));
+  rig.StopAll();
+  const double tick_s = rig.tick_s();
+  const double f_max = rig.system().task().f_max_n();
+  std::printf("[occlusion] recorded %zu features (ticks %llu..%llu), %zu truths, %zu control statuses\n",
+              rig.features.size(), rig.features.empty() ? 0ull : static_cast<unsigned long long>(rig.features.begin()->first),
+              rig.features.empty() ? 0ull : static_cast<unsigned long long>(rig.features.rbegin()->first),
+              rig.truth.size(), rig.control.size());
+
+  // The phase of the task at each tick (the latest task state at or before it).
+  auto phase_at = [&](uint64_t tick) -> uint32_t {
+    auto it = rig.task.upper_bound(tick);
+    if (it == rig.task.begin()) return msg::PHASE_INIT;
+    return std::prev(it)->second.phase();
+  };
+  for (const auto& w : windows) {
+    // Image n (state n, sim time n * tick) is occluded when start <= n * tick < start + duration.
+    const auto first = static_cast<uint64_t>(std::ceil(w.start_s / tick_s - 1e-9));
+    const auto last = static_cast<uint64_t>(std::ceil((w.start_s + w.duration_s) / tick_s - 1e-9)) - 1;
+    ASSERT_LT(first, last) << w.name;
+    const uint32_t phase_before = phase_at(first - 1);
+    EXPECT_TRUE(phase_before == msg::PHASE_SERVO || phase_before == msg::PHASE_CONTACT_DWELL)
+        << w.name << ": the window does not fall into spot 0's servo (phase " << phase_before << ")";
+    // Camera: every occluded frame invalid, with only the visible landmarks found.
+    size_t frames = 0, invalid = 0;
+    uint32_t max_found = 0;
+    for (uint64_t t = first; t <= last; ++t) {
+      auto f = rig.features.find(t);
+      if (f == rig.features.end()) continue;
+      frames++;
+      if (!f->second.valid) invalid++;
+      max_found = std::max(max_found, f->second.points_found);
+    }
+    EXPECT_GT(frames, (last - first) * 9 / 10) << w.name << ": frames of the window missing from the recording";
+    EXPECT_EQ(invalid, frames) << w.name << ": an occluded frame was marked valid";
+    EXPECT_LE(max_found, 4u - w.landmarks.size()) << w.name << ": more landmarks found than are visible";
+    // Valid again on the first frame after the window.
+    ASSERT_TRUE(rig.features.count(last + 1)) << w.name;
+    EXPECT_TRUE(rig.features.at(last + 1).valid) << w.name << ": features not valid right after the window";
+    // Controller: holds on the first occluded tick, for invalid features, through the window.
+    ASSERT_TRUE(rig.control.count(first)) << w.name;
+    EXPECT_TRUE(rig.control.at(first).holding) << w.name;
+    EXPECT_EQ(rig.control.at(first).reason, msg::HOLD_FEATURES_INVALID) << w.name;
+    EXPECT_FALSE(rig.control.count(first - 1) && rig.control.at(first - 1).holding)
+        << w.name << ": the controller was already holding before the window";
+    size_t held = 0;
+    for (uint64_t t = first; t <= last; ++t) {
+      auto c = rig.control.find(t);
+      if (c != rig.control.end() && c->second.holding) held++;
+    }
+    EXPECT_EQ(held, last - first + 1) << w.name << ": the controller did not hold through the window";
+    // Supervisor: the task holds by the next tick.
+    uint64_t task_hold_tick = 0;
+    for (uint64_t t = first; t <= last + 1; ++t) {
+      if (phase_at(t) == msg::PHASE_HOLD) {
+        task_hold_tick = t;
+        break;
+      }
+    }
+    EXPECT_NE(task_hold_tick, 0u) << w.name << ": the task never held";
+    EXPECT_LE(task_hold_tick, first + 1) << w.name;
+    // The arm is still from 0.2 s into the hold to the end of the window; the force stays where it was.
+    double max_speed = 0.0;
+    const double f_start = rig.truth.count(first) ? rig.truth.at(first).peak_force_n : 0.0;
+    double f_lo = f_start, f_hi = f_start;
+    for (uint64_t t = first; t <= last; ++t) {
+      if (static_cast<double>(t - first) * tick_s >= 0.2 && rig.joints.count(t)) {
+        max_speed = std::max(max_speed, rig.joints.at(t).max_speed);
+      }
+      if (rig.truth.count(t)) {
+        f_lo = std::min(f_lo, rig.truth.at(t).min_force_n);
+        f_hi = std::max(f_hi, rig.truth.at(t).peak_force_n);
+      }
+    }
+    EXPECT_LT(max_speed, kStillSpeed) << w.name << ": the arm moved during the hold";
+    EXPECT_LE(f_hi, f_start + kForceMarginN) << w.name;
+    EXPECT_GE(f_lo, f_start - kForceMarginN) << w.name;
+    // How often the task entered its hold while the window lasted: the supervisor resumes after 0.5 s of "healthy"
+    // control statuses (TaskMachine resume_hold_s), and a controller told to hold reports HOLD_DIRECTIVE whatever
+    // its features are, so a longer occlusion cycles HOLD -> SERVO (the controller holds again at once) -> HOLD.
+    int task_holds = 0;
+    for (uint64_t t = first; t <= last + 1; ++t) {
+      if (phase_at(t) == msg::PHASE_HOLD && phase_at(t - 1) != msg::PHASE_HOLD) task_holds++;
+    }
+    // When the task went on after the window.
+    uint64_t resumed_tick = 0;
+    for (uint64_t t = last + 1; t <= rig.last_tick; ++t) {
+      if (phase_at(t) != msg::PHASE_HOLD) {
+        resumed_tick = t;
+        break;
+      }
+    }
+    EXPECT_GT(resumed_tick, last) << w.name << ": the task did not go on after the window";
+    std::printf("[occlusion] %s: images of ticks %llu..%llu (%.3f-%.3f s), phase before %u; camera: %zu of %zu "
+                "frames invalid, at most %u landmarks found; controller held from tick %llu (reason %u); task HOLD "
+                "at tick %llu (%d hold entries in the window), resumed (phase %u) at tick %llu (%.2f s after the "
+                "window); max joint speed in the hold %.1e; true force %.3f N at the start, %.3f-%.3f N in the "
+                "window\n",
+                w.name, static_cast<unsigned long long>(first), static_cast<unsigned long long>(last),
+                first * tick_s, last * tick_s, phase_before, invalid, frames, max_found,
+                static_cast<unsigned long long>(first), rig.control.at(first).reason,
+                static_cast<unsigned long long>(task_hold_tick), task_holds, phase_at(resumed_tick),
+                static_cast<unsigned long long>(resumed_tick), (resumed_tick - last - 1) * tick_s, max_speed,
+                f_start, f_lo, f_hi);
+  }
+  // The second window is in contact (the in-contact hold is the case that matters for the force).
+  {
+    const auto first = static_cast<uint64_t>(std::ceil(windows[1].start_s / tick_s - 1e-9));
+    ASSERT_TRUE(rig.truth.count(first));
+    EXPECT_GT(rig.truth.at(first).peak_force_n, 0.1 * rig.system().task().f_d_n())
+        << "the all-landmarks window is not in contact";
+  }
+  const double peak = PeakForce(rig);
+  EXPECT_LE(peak, f_max + kForceMarginN);
+  ExpectCompletedOnce("occlusion", rig);
+  std::string timeline;
+  uint32_t prev = 999;
+  for (const auto& [tick, t] : rig.task) {
+    if (t.phase() != prev) timeline += " " + std::to_string(t.phase()) + "@" + std::to_string(tick);
+    prev = t.phase();
+  }
+  std::printf("[occlusion] task DONE at %.3f s sim, spot 0 attempts %u, peak true force %.3f N, %llu commands "
+              "force-limited; phases (phase@tick):%s\n",
+              rig.LatestTask()->header().stamp_ns() * 1e-9, rig.LatestTask()->attempts()[0], peak,
+              static_cast<unsigned long long>(ForceLimited(rig)), timeline.c_str());
+}
+
 // Message loss on the command path (MISSION §8, §10): hfv-controller (hfv/target_pose, hfv/control_status) and
 // hfv-ik (PSM1/servo_jp, PSM1/ik_status) drop 20 % and then 50 % of their outgoing user DATA datagrams
 // (--inject-loss: Fast DDS's test_UDPv4TransportDescriptor, UDP only, evenly spread). The path's QoS in lockstep
@@ -693,6 +867,8 @@ TEST(Fault, CommandPathLoss20And50PercentIsRepairedAndChangesNothing) {
   const auto base = run("loss_0", 0.0, &base_wall);
   ASSERT_TRUE(base->TaskEnded());
   ExpectCompletedOnce("loss_0", *base);
+  // A normal run: the sim's force guard never acts.
+  EXPECT_EQ(ForceLimited(*base), 0u) << "the force guard cut back commands in a normal run";
   const uint64_t done_tick = base->LatestTask()->header().tick();
   for (const double percent : {20.0, 50.0}) {
     const std::string name = "loss_" + std::to_string(static_cast<int>(percent));
@@ -801,6 +977,9 @@ TEST(Fault, MalformedSamplesOnEverySubscribedTopicAreCountedAndDropped) {
     EXPECT_GT(rig.bad_samples[s], 0u) << "hfv-" << s << " counted no malformed sample";
     counts += std::string(" ") + s + " " + std::to_string(rig.bad_samples[s]) + ";";
   }
+  // hfv-camera reads one topic from the services' side (the image; ground truth only for truth depth or the
+  // oracle): every one of the 5 truncated images is counted (its image reader deserialises each sample).
+  EXPECT_EQ(rig.bad_samples["camera"], 5u) << "hfv-camera did not count every truncated image";
   uint64_t timeouts = 0;
   for (const auto& [tick, s] : rig.sim_status) {
     if (tick >= from_tick) timeouts = std::max(timeouts, s.lockstep_timeouts);
