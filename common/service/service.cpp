@@ -39,8 +39,8 @@ std::string Usage(const ServiceInfo& info, const std::vector<std::string>& extra
     << "  --clock MODE      lockstep or realtime (default: the config's sim.clock_mode)\n"
     << "  --profiles FILE   Fast DDS XML profiles (default: the config's dds.profiles_file; loopback only)\n"
     << "  --name NAME       instance name in discovery and heartbeats (default: " << info.name << ")\n"
-    << "  --rig ID          rig id (letters, digits, '_'; default: the config's dds.rig_id): every topic is in\n"
-    << "                    DDS partition hfv.rig.ID, so rigs on one domain do not see each other\n"
+    << "  --rig ID          rig id (letters, digits, '_'; default: none): every topic is in DDS partition\n"
+    << "                    hfv.rig.ID, so rigs on one domain do not see each other (all must be given it)\n"
     << "  --host-address IP multi-host deployments only (docs/DEPLOYMENT.md): use this host's IPv4 interface\n"
     << "                    instead of loopback; discovery through --peers (unicast initial peers) or\n"
     << "                    --discovery-server (a Fast DDS Discovery Server, `fast-discovery-server -i 0`)\n"
@@ -147,7 +147,9 @@ Startup Resolve(const CommonOptions& options) {
     profiles = std::string(HFV_SOURCE_DIR) + "/" + profiles;
   }
   s.profiles_file = profiles;
-  s.rig_id = options.rig_id.empty() ? s.config.dds().rig_id() : options.rig_id;
+  // The partition comes from --rig only: the shipped configs name their rig (dds.rig_id "rig0"), and a tool
+  // started without a config (hfv-monitor, a test's observer) must see a system started without --rig.
+  s.rig_id = options.rig_id;
   return s;
 }
 

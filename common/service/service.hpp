@@ -32,7 +32,7 @@ struct CommonOptions {
   std::string clock_mode;    ///< "": from config (sim.clock_mode)
   std::string profiles_file; ///< "": from config (dds.profiles_file), resolved against the repository root
   std::string instance_name; ///< "": the service name
-  std::string rig_id;        ///< "": from config (dds.rig_id); the rig's DDS partition
+  std::string rig_id;        ///< "": no rig (the default partition); else the rig's DDS partition
   std::string host_address;        ///< multi-host: this host's IPv4 address ("": loopback only)
   std::vector<std::string> peers;  ///< multi-host: initial peers (IPv4 addresses)
   std::string discovery_server;    ///< multi-host: "IP:PORT" of a Fast DDS Discovery Server
@@ -63,7 +63,7 @@ struct Startup {
   int domain_id = 0;
   std::string clock_mode;     ///< "lockstep" or "realtime"
   std::string profiles_file;  ///< absolute or as given
-  std::string rig_id;         ///< "" (no rig) or the rig id: --rig, else dds.rig_id
+  std::string rig_id;         ///< "" (no rig) or the rig id given by --rig
 };
 
 /// Loads and validates the config and applies the flags. Throws hfv::config::ConfigError (bad config) or

@@ -83,6 +83,9 @@ TEST(ServiceStartup, ResolvesTheShippedConfigAndFlagsOverride) {
   o.config_path = "configs/default.pbtxt";
   Startup s = Resolve(o);
   EXPECT_EQ(s.clock_mode, "lockstep");
+  // The shipped config names its rig (dds.rig_id "rig0") but is in no partition unless --rig says so.
+  EXPECT_FALSE(s.config.dds().rig_id().empty());
+  EXPECT_EQ(ParticipantOptionsFor(s, "hfv-test").rig, "");
   EXPECT_EQ(s.domain_id, static_cast<int>(s.config.dds().domain_id()));
   EXPECT_NE(s.profiles_file.find("configs/dds/hfv_profiles.xml"), std::string::npos);
   o.domain_id = 42;

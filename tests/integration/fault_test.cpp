@@ -32,6 +32,7 @@
 #include <vector>
 
 #include "child_process.hpp"
+#include "loop_harness.hpp"
 #include "config/system_config.hpp"
 #include "dds/endpoint.hpp"
 #include "dds/participant.hpp"
@@ -47,7 +48,8 @@ namespace topics = hfv::dds::topics;
 using hfv::dds::QosClass;
 using hfv::testing::ChildProcess;
 using namespace std::chrono_literals;
-using SteadyClock = std::chrono::steady_clock;
+using hfv::testing::Seconds;
+using hfv::testing::SteadyClock;
 
 int g_domain = 110;
 std::string g_bin;
@@ -62,256 +64,29 @@ constexpr double kOcclusionAllStartS = 5.0;
 
 const char* const kServices[] = {"sim", "camera", "force", "controller", "ik", "supervisor"};
 
-std::string Slurp(const std::string& path) {
-  std::ifstream f(path);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
+std::string Slurp(const std::string& path) { return hfv::testing::ReadFile(path); }
 
-double Seconds(SteadyClock::duration d) { return std::chrono::duration<double>(d).count(); }
 
-// What the test keeps of each sample: the tick, the sim time and the wall time it was received.
-struct TruthRow {
-  double sim_s = 0.0, peak_force_n = 0.0, min_force_n = 0.0;
-  double tip[3] = {};
-};
-struct JsRow {
-  double max_speed = 0.0;
-  double q[6] = {};
-};
-struct SimStatusRow {
-  SteadyClock::time_point wall;
-  bool holding = false;
-  uint32_t cause = 0;
-  double hold_started_s = -1.0;
-  uint64_t lockstep_timeouts = 0;
-  uint64_t force_limited = 0;  // commands the sim's force guard cut back, so far
-};
-struct StatusRow {
-  SteadyClock::time_point wall;
-  bool holding = false;
-  uint32_t reason = 0;
-};
-struct CommandRow {
-  SteadyClock::time_point wall;
-  double q[6] = {};
-};
-struct FeaturesRow {
-  bool valid = false;
-  uint32_t points_found = 0;
-};
-struct SupervisorBeat {
-  SteadyClock::time_point wall;
-  uint32_t state = 0, hold_reason = 0;
-};
+using hfv::testing::CommandRow;
+using hfv::testing::JsRow;
+using hfv::testing::SimStatusRow;
+using hfv::testing::StatusRow;
 
-/// The six services of one scenario plus the test's own recording of the run.
-class Rig {
+/// The six services of one scenario plus the test's own recording of the run (tests/integration/loop_harness.hpp).
+class Rig : public hfv::testing::Loop {
  public:
-  Rig(const std::string& name, const std::string& overlay) : name_(name) {
-    dir_ = "/tmp/hfv_fault_" + std::to_string(getpid()) + "_" + name;
-    mkdir(dir_.c_str(), 0755);
-    config_ = dir_ + "/config.pbtxt";
-    const std::string overlay_path = dir_ + "/overlay.pbtxt";
-    std::ofstream(overlay_path) << overlay;
-    ChildProcess merge({g_bin + "/config_tool/hfv-config", "merge", "--base", "configs/default.pbtxt", "--overlay",
-                        overlay_path, "--out", config_},
-                       dir_ + "/merge.log");
-    EXPECT_EQ(merge.Wait(20000ms), 0) << Slurp(dir_ + "/merge.log");
-    system_ = hfv::config::LoadSystemConfig(config_);
-    tick_s_ = system_.sim().steps_per_tick() * system_.sim().physics_step_s();
-
-    hfv::dds::ParticipantOptions o;
-    o.domain_id = g_domain;
-    o.clock_mode = "lockstep";
-    o.name = "fault_test";
-    p_ = std::make_unique<hfv::dds::Participant>(o);
-    auto& p = *p_;
-    heartbeat_ = std::make_unique<hfv::service::HeartbeatPublisher>(p, "fault");
-    truth_ = std::make_unique<hfv::dds::Reader<msg::GroundTruthPubSubType>>(p, topics::kGroundTruth,
-                                                                            p.Profile(QosClass::kStatus), 1 << 16);
-    sim_status_ = std::make_unique<hfv::dds::Reader<msg::SimStatusPubSubType>>(p, topics::kSimStatus,
-                                                                               p.Profile(QosClass::kStatus), 1 << 16);
-    task_ = std::make_unique<hfv::dds::Reader<msg::TaskStatePubSubType>>(p, topics::kTaskState,
-                                                                         p.Profile(QosClass::kState), 1 << 12);
-    control_ = std::make_unique<hfv::dds::Reader<msg::ControlStatusPubSubType>>(
-        p, topics::kControlStatus, p.Profile(QosClass::kStatus), 1 << 16);
-    ik_ = std::make_unique<hfv::dds::Reader<msg::IkStatusPubSubType>>(p, topics::kIkStatus,
-                                                                      p.Profile(QosClass::kStatus), 1 << 16);
-    command_ = std::make_unique<hfv::dds::Reader<msg::JointCommandPubSubType>>(p, topics::kServoJp,
-                                                                               p.Profile(QosClass::kCommand), 1 << 16);
-    js_ = std::make_unique<hfv::dds::Reader<msg::JointStatePubSubType>>(p, topics::kMeasuredJs,
-                                                                        p.Profile(QosClass::kSensor), 1 << 16);
-    beats_ = std::make_unique<hfv::dds::Reader<msg::HeartbeatPubSubType>>(p, topics::kHeartbeat,
-                                                                          p.Profile(QosClass::kStatus), 1 << 16);
-    wrench_ = std::make_unique<hfv::dds::Reader<msg::FilteredWrenchPubSubType>>(p, topics::kMeasuredCf,
-                                                                               p.Profile(QosClass::kSensor), 1 << 16);
-    features_ = std::make_unique<hfv::dds::Reader<msg::FeaturesPubSubType>>(p, topics::kFeatures,
-                                                                           p.Profile(QosClass::kSensor), 1 << 16);
-  }
-
-  ~Rig() {
-    for (auto& [name, proc] : procs_) proc->Kill();
-  }
-
-  const hfv::config::System& system() const { return system_; }
-  const std::string& dir() const { return dir_; }
-  double tick_s() const { return tick_s_; }
-
-  std::vector<std::string> Args(const std::string& service) const {
-    std::vector<std::string> a{g_bin + "/" + service + "/hfv-" + service, "--config", config_, "--domain",
-                               std::to_string(g_domain), "--clock", "lockstep"};
-    if (service == "sim") a.insert(a.end(), {"--await", "camera,force,controller,ik,supervisor,fault"});
-    if (service == "supervisor") a.insert(a.end(), {"--journal", dir_ + "/journal"});
-    auto extra = extra_args.find(service);
-    if (extra != extra_args.end()) a.insert(a.end(), extra->second.begin(), extra->second.end());
-    return a;
-  }
-
-  void StartAll() {
-    for (const char* s : kServices) Start(s);
-  }
-  void Start(const std::string& service) {
-    procs_[service] = std::make_unique<ChildProcess>(Args(service), dir_ + "/" + service + ".log");
-    expected_down_.erase(service);
-  }
-  ChildProcess& Proc(const std::string& service) { return *procs_.at(service); }
-
-  /// SIGKILL to the service's process group; waits until it is reaped.
-  void Kill9(const std::string& service) {
-    expected_down_.insert(service);
-    Proc(service).Signal(SIGKILL);
-    EXPECT_EQ(Proc(service).Wait(5000ms), 128 + SIGKILL) << name_ << ": " << service;
-  }
-
-  /// Drains every reader into the recording and publishes the test's heartbeat (the sim's start gate).
-  void Poll() {
-    const bool matched = truth_->counters().matched >= 1 && sim_status_->counters().matched >= 1 &&
-                         task_->counters().matched >= 1 && control_->counters().matched >= 1 &&
-                         ik_->counters().matched >= 1 && command_->counters().matched >= 1 &&
-                         js_->counters().matched >= 1 && features_->counters().matched >= 1;
-    heartbeat_->Publish(0, 0, matched ? msg::SERVICE_ACTIVE : msg::SERVICE_STARTING, 0, 0, 0, 0, 0);
-    const auto now = SteadyClock::now();
-    msg::GroundTruth g;
-    while (truth_->Pop(g)) {
-      TruthRow& r = truth[g.header().tick()];
-      r.sim_s = g.header().stamp_ns() * 1e-9;
-      r.peak_force_n = g.peak_normal_force_n();
-      r.min_force_n = g.min_normal_force_n();
-      for (int i = 0; i < 3; ++i) r.tip[i] = g.X_WT_position_m()[i];
-      last_tick = std::max(last_tick, g.header().tick());
-    }
-    msg::SimStatus s;
-    while (sim_status_->Pop(s)) {
-      SimStatusRow& r = sim_status[s.header().tick()];
-      r.wall = now;
-      r.holding = s.holding();
-      r.cause = s.hold_cause();
-      r.hold_started_s = s.hold_started_ns() * 1e-9;
-      r.lockstep_timeouts = s.lockstep_timeouts();
-      r.force_limited = s.commands_force_limited();
-    }
-    msg::TaskState t;
-    while (task_->Pop(t)) task[t.header().tick()] = t;
-    msg::ControlStatus c;
-    while (control_->Pop(c)) control[c.header().tick()] = {now, c.holding(), c.hold_reason()};
-    msg::IkStatus k;
-    while (ik_->Pop(k)) ik[k.header().tick()] = {now, k.holding(), k.hold_reason()};
-    msg::JointCommand cmd;
-    while (command_->Pop(cmd)) {
-      CommandRow& r = commands[cmd.header().tick()];
-      r.wall = now;
-      for (int i = 0; i < 6; ++i) r.q[i] = cmd.position()[i];
-    }
-    msg::FilteredWrench w;
-    while (wrench_->Pop(w)) force_health[w.header().tick()] = w.health_flags();
-    msg::Features f;
-    while (features_->Pop(f)) features[f.header().tick()] = {f.valid(), f.points_found()};
-    msg::Heartbeat hb;
-    while (beats_->Pop(hb)) {
-      const std::string service(hb.service().data());
-      if (service == "supervisor") supervisor.push_back({now, hb.state(), hb.hold_reason()});
-      bad_samples[service] = std::max(bad_samples[service], hb.bad_samples());
-    }
-    msg::JointState js;
-    while (js_->Pop(js)) {
-      JsRow& r = joints[js.header().tick()];
-      r.max_speed = 0.0;
-      for (int i = 0; i < 6; ++i) {
-        r.max_speed = std::max(r.max_speed, std::abs(js.velocity()[i]));
-        r.q[i] = js.position()[i];
-      }
-    }
-  }
-
-  /// Polls every 20 ms until `done()` or `timeout`; fails (false) if a service that should run has exited.
-  bool WaitUntil(const std::function<bool()>& done, std::chrono::seconds timeout, const std::string& what) {
-    const auto until = SteadyClock::now() + timeout;
-    while (SteadyClock::now() < until) {
-      Poll();
-      if (done()) return true;
-      for (auto& [service, proc] : procs_) {
-        if (!expected_down_.count(service) && proc->Wait(0ms) >= 0) {
-          ADD_FAILURE() << name_ << ": hfv-" << service << " exited (" << proc->Wait(0ms) << ") while waiting for "
-                        << what << "; logs in " << dir_;
-          return false;
-        }
-      }
-      std::this_thread::sleep_for(20ms);
-    }
-    ADD_FAILURE() << name_ << ": timed out after " << timeout.count() << " s waiting for " << what << "; logs in "
-                  << dir_;
-    return false;
-  }
-
-  /// SIGTERM to every service still running; each must exit 0.
-  void StopAll() {
-    Poll();
-    for (const char* s : kServices) {
-      auto it = procs_.find(s);
-      if (it == procs_.end() || !it->second->running()) continue;
-      EXPECT_EQ(it->second->Kill(), 0) << name_ << ": hfv-" << s << " did not stop cleanly; logs in " << dir_;
-    }
-  }
-
-  const msg::TaskState* LatestTask() const { return task.empty() ? nullptr : &task.rbegin()->second; }
-  bool TaskEnded() const {
-    const msg::TaskState* t = LatestTask();
-    return t != nullptr && (t->phase() == msg::PHASE_DONE || t->phase() == msg::PHASE_FAULT);
-  }
-
-  std::map<uint64_t, TruthRow> truth;
-  std::map<uint64_t, SimStatusRow> sim_status;
-  std::map<uint64_t, msg::TaskState> task;
-  std::map<uint64_t, StatusRow> control, ik;
-  std::map<uint64_t, CommandRow> commands;
-  std::map<uint64_t, JsRow> joints;
-  std::vector<SupervisorBeat> supervisor;  // hfv-supervisor's heartbeats, in arrival order
-  std::map<uint64_t, uint32_t> force_health;  // PSM1/body/measured_cf health flags per tick
-  std::map<uint64_t, FeaturesRow> features;   // hfv/features per tick
-  std::map<std::string, std::vector<std::string>> extra_args;  // per service, appended to its command line
-  std::map<std::string, uint64_t> bad_samples;  // per service: the largest bad-sample count its heartbeat reported
-  uint64_t last_tick = 0;
+  Rig(const std::string& name, const std::string& overlay) : Loop(Options(name, overlay)) {}
 
  private:
-  std::string name_, dir_, config_;
-  hfv::config::System system_;
-  double tick_s_ = 0.033;
-  std::unique_ptr<hfv::dds::Participant> p_;
-  std::unique_ptr<hfv::service::HeartbeatPublisher> heartbeat_;
-  std::unique_ptr<hfv::dds::Reader<msg::GroundTruthPubSubType>> truth_;
-  std::unique_ptr<hfv::dds::Reader<msg::SimStatusPubSubType>> sim_status_;
-  std::unique_ptr<hfv::dds::Reader<msg::TaskStatePubSubType>> task_;
-  std::unique_ptr<hfv::dds::Reader<msg::ControlStatusPubSubType>> control_;
-  std::unique_ptr<hfv::dds::Reader<msg::IkStatusPubSubType>> ik_;
-  std::unique_ptr<hfv::dds::Reader<msg::JointCommandPubSubType>> command_;
-  std::unique_ptr<hfv::dds::Reader<msg::JointStatePubSubType>> js_;
-  std::unique_ptr<hfv::dds::Reader<msg::HeartbeatPubSubType>> beats_;
-  std::unique_ptr<hfv::dds::Reader<msg::FilteredWrenchPubSubType>> wrench_;
-  std::unique_ptr<hfv::dds::Reader<msg::FeaturesPubSubType>> features_;
-  std::map<std::string, std::unique_ptr<ChildProcess>> procs_;
-  std::set<std::string> expected_down_;
+  static hfv::testing::LoopOptions Options(const std::string& name, const std::string& overlay) {
+    hfv::testing::LoopOptions o;
+    o.test = "fault";
+    o.name = name;
+    o.overlay = overlay;
+    o.bin = g_bin;
+    o.domain = g_domain;
+    return o;
+  }
 };
 
 const std::string kOneSpot = "task { spots_to_visit: 1 }\nsim { lockstep_wall_timeout_s: 5 }\n";
@@ -331,58 +106,11 @@ bool WaitIntoServo(Rig& rig, double into_servo_s) {
       180s, "spot 0 in SERVO");
 }
 
-double PeakForce(const Rig& rig) {
-  double peak = 0.0;
-  for (const auto& [tick, r] : rig.truth) peak = std::max(peak, r.peak_force_n);
-  return peak;
-}
-
-/// Commands the sim's force guard cut back over the run (its count in the last recorded hfv/sim_status).
-uint64_t ForceLimited(const Rig& rig) { return rig.sim_status.empty() ? 0 : rig.sim_status.rbegin()->second.force_limited; }
-
-/// The journal's stitching / stitched records per spot.
-struct JournalCounts {
-  std::map<uint32_t, int> stitching, stitched;
-  int resumed = 0;
-  bool done = false;
-};
-JournalCounts CountJournal(const Rig& rig) {
-  JournalCounts c;
-  const auto j = hfv::journal::ReadJournal(rig.dir() + "/journal/journal.hfvj");
-  for (const auto& r : j.records) {
-    if (r.has_stitching()) c.stitching[r.stitching().spot()]++;
-    if (r.has_stitched()) c.stitched[r.stitched().spot()]++;
-    if (r.has_resumed()) c.resumed++;
-    if (r.has_run_done()) c.done = true;
-  }
-  return c;
-}
-
-/// Every visited spot completed exactly once, none skipped, none failed: from the task state and the journal.
+double PeakForce(const Rig& rig) { return rig.PeakForce(); }
+uint64_t ForceLimited(const Rig& rig) { return rig.ForceLimited(); }
+hfv::testing::JournalCounts CountJournal(const Rig& rig) { return hfv::testing::CountJournal(rig.dir() + "/journal"); }
 void ExpectCompletedOnce(const std::string& name, const Rig& rig) {
-  const msg::TaskState* t = rig.LatestTask();
-  ASSERT_NE(t, nullptr);
-  EXPECT_EQ(t->phase(), msg::PHASE_DONE) << name;
-  const uint32_t visit = rig.system().task().spots_to_visit();
-  EXPECT_EQ(t->done_count(), visit) << name;
-  EXPECT_EQ(t->failed_count(), 0u) << name;
-  for (uint32_t i = 0; i < visit; ++i) EXPECT_EQ(t->spots()[i], msg::SPOT_DONE) << name << " spot " << i;
-  // A spot never goes back from DONE in the recorded task states.
-  std::map<uint32_t, bool> seen_done;
-  for (const auto& [tick, s] : rig.task) {
-    for (uint32_t i = 0; i < visit; ++i) {
-      if (seen_done[i]) {
-        EXPECT_EQ(s.spots()[i], msg::SPOT_DONE) << name << ": spot " << i << " left DONE at " << tick;
-      }
-      if (s.spots()[i] == msg::SPOT_DONE) seen_done[i] = true;
-    }
-  }
-  const JournalCounts j = CountJournal(rig);
-  EXPECT_TRUE(j.done) << name << ": no run_done in the journal";
-  for (uint32_t i = 0; i < visit; ++i) {
-    EXPECT_EQ(j.stitched.count(i) ? j.stitched.at(i) : 0, 1) << name << ": spot " << i << " stitched";
-    EXPECT_EQ(j.stitching.count(i) ? j.stitching.at(i) : 0, 1) << name << ": spot " << i << " stitching";
-  }
+  hfv::testing::ExpectCompletedOnce(name, rig, rig.dir() + "/journal");
 }
 
 enum class FaultKind { kKill9, kStop };
@@ -507,12 +235,14 @@ void RunProcessFault(const ProcessFault& f) {
   if (f.kind == FaultKind::kKill9 && (f.victim == "controller" || f.victim == "ik")) {
     const auto& statuses = f.victim == "controller" ? rig.control : rig.ik;
     const StatusRow* first = nullptr;
+    uint64_t first_tick = 0;
     // Its status may be received after the sim's next status: wait for it.
     rig.WaitUntil(
         [&] {
           for (const auto& [tick, s] : statuses) {
             if (s.wall >= recover_wall) {
               first = &s;
+              first_tick = tick;
               return true;
             }
           }
@@ -520,7 +250,9 @@ void RunProcessFault(const ProcessFault& f) {
         },
         10s, "a status from the restarted " + f.victim);
     ASSERT_NE(first, nullptr) << f.name << ": no status from the restarted " << f.victim;
-    EXPECT_TRUE(first->holding) << f.name << ": the restarted " << f.victim << " did not start in hold";
+    EXPECT_TRUE(first->holding) << f.name << ": the restarted " << f.victim << " did not start in hold (its first "
+                                << "status after the restart: tick " << first_tick << ", reason " << first->reason
+                                << "; the restart was at tick " << recover_tick << ")";
   }
   // The first command after the recovery does not jump: it is within a tick's velocity cap of the held pose.
   for (const auto& [tick, c] : rig.commands) {

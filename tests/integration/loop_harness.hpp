@@ -62,7 +62,7 @@ struct LoopOptions {
 };
 
 struct TruthRow {
-  double sim_s = 0.0, peak_force_n = 0.0;
+  double sim_s = 0.0, peak_force_n = 0.0, min_force_n = 0.0;
   double tip[3] = {};
 };
 struct JsRow {
@@ -75,6 +75,7 @@ struct SimStatusRow {
   uint32_t cause = 0;
   double hold_started_s = -1.0;
   uint64_t lockstep_timeouts = 0;
+  uint64_t force_limited = 0;  // commands the sim's force guard cut back, so far
 };
 struct StatusRow {
   SteadyClock::time_point wall;
@@ -84,6 +85,10 @@ struct StatusRow {
 struct CommandRow {
   SteadyClock::time_point wall;
   double q[6] = {};
+};
+struct FeaturesRow {
+  bool valid = false;
+  uint32_t points_found = 0;
 };
 struct SupervisorBeat {
   SteadyClock::time_point wall;
@@ -141,6 +146,8 @@ class Loop {
                                                                     p.Profile(QosClass::kStatus), 1 << 16);
     wrench_ = std::make_unique<dds::Reader<msg::FilteredWrenchPubSubType>>(p, topics::kMeasuredCf,
                                                                           p.Profile(QosClass::kSensor), 1 << 16);
+    features_ = std::make_unique<dds::Reader<msg::FeaturesPubSubType>>(p, topics::kFeatures,
+                                                                      p.Profile(QosClass::kSensor), 1 << 16);
   }
 
   ~Loop() {
@@ -186,7 +193,7 @@ class Loop {
     const bool matched = truth_->counters().matched >= 1 && sim_status_->counters().matched >= 1 &&
                          task_->counters().matched >= 1 && control_->counters().matched >= 1 &&
                          ik_->counters().matched >= 1 && command_->counters().matched >= 1 &&
-                         js_->counters().matched >= 1;
+                         js_->counters().matched >= 1 && features_->counters().matched >= 1;
     heartbeat_->Publish(0, 0, matched ? msg::SERVICE_ACTIVE : msg::SERVICE_STARTING, 0, 0, 0, 0, 0);
     const auto now = SteadyClock::now();
     msg::GroundTruth g;
@@ -194,6 +201,7 @@ class Loop {
       TruthRow& r = truth[g.header().tick()];
       r.sim_s = g.header().stamp_ns() * 1e-9;
       r.peak_force_n = g.peak_normal_force_n();
+      r.min_force_n = g.min_normal_force_n();
       for (int i = 0; i < 3; ++i) r.tip[i] = g.X_WT_position_m()[i];
       last_tick = std::max(last_tick, g.header().tick());
     }
@@ -205,6 +213,7 @@ class Loop {
       r.cause = s.hold_cause();
       r.hold_started_s = s.hold_started_ns() * 1e-9;
       r.lockstep_timeouts = s.lockstep_timeouts();
+      r.force_limited = s.commands_force_limited();
     }
     msg::TaskState t;
     while (task_->Pop(t)) task[t.header().tick()] = t;
@@ -220,6 +229,8 @@ class Loop {
     }
     msg::FilteredWrench w;
     while (wrench_->Pop(w)) force_health[w.header().tick()] = w.health_flags();
+    msg::Features f;
+    while (features_->Pop(f)) features[f.header().tick()] = {f.valid(), f.points_found()};
     msg::Heartbeat hb;
     while (beats_->Pop(hb)) {
       const std::string service(hb.service().data());
@@ -281,6 +292,8 @@ class Loop {
     for (const auto& [tick, r] : truth) peak = std::max(peak, r.peak_force_n);
     return peak;
   }
+  /// Commands the sim's force guard cut back over the run (its count in the last recorded hfv/sim_status).
+  uint64_t ForceLimited() const { return sim_status.empty() ? 0 : sim_status.rbegin()->second.force_limited; }
 
   std::map<uint64_t, TruthRow> truth;
   std::map<uint64_t, SimStatusRow> sim_status;
@@ -290,6 +303,7 @@ class Loop {
   std::map<uint64_t, JsRow> joints;
   std::vector<SupervisorBeat> supervisor;        // hfv-supervisor's heartbeats, in arrival order
   std::map<uint64_t, uint32_t> force_health;     // PSM1/body/measured_cf health flags per tick
+  std::map<uint64_t, FeaturesRow> features;      // hfv/features per tick
   std::map<std::string, std::vector<std::string>> extra_args;  // per service, appended to its command line
   std::map<std::string, uint64_t> bad_samples;   // per service: the largest bad-sample count its heartbeat reported
   uint64_t last_tick = 0;
@@ -310,6 +324,7 @@ class Loop {
   std::unique_ptr<dds::Reader<msg::JointStatePubSubType>> js_;
   std::unique_ptr<dds::Reader<msg::HeartbeatPubSubType>> beats_;
   std::unique_ptr<dds::Reader<msg::FilteredWrenchPubSubType>> wrench_;
+  std::unique_ptr<dds::Reader<msg::FeaturesPubSubType>> features_;
   std::map<std::string, std::unique_ptr<ChildProcess>> procs_;
   std::set<std::string> expected_down_;
 };

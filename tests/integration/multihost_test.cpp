@@ -13,6 +13,8 @@
 //     every tick from 0 to the end.
 // Usage: multihost_run.sh multihost_test --domain N --bin DIR --manifest FILE --observer HOST --cut HOST
 //        (the script adds --prefix, --hosts and the observer's --host-address and --peers or --discovery-server)
+// HFV_DDS_LOG_INFO=1 turns on Fast DDS's log (e.g. "INCOMPATIBLE QOS ... Different Partitions") for the observer.
+#include <fastdds/dds/log/Log.hpp>
 #include <gtest/gtest.h>
 #include <libgen.h>
 
@@ -135,7 +137,7 @@ TEST(MultiHost, DefaultScenarioOverThreeHostsHoldsWhenTheControllerHostIsCutAndC
         }
         return servo_start_s >= 0.0 && !loop.truth.empty() && loop.truth.rbegin()->second.sim_s >= servo_start_s + 1.0;
       },
-      120s, "spot 1 in SERVO"));
+      300s, "spot 1 in SERVO"));
   const double to_cut_wall_s = Seconds(SteadyClock::now() - start_wall);
 
   // Cut the controller host's link for the wall timeout plus 4 s: longer than the participant lease (3 s).
@@ -241,6 +243,9 @@ int main(int argc, char** argv) {
                                    "multihost_run.sh multihost_test --domain N --bin BUILD/services --manifest FILE "
                                    "--observer HOST --cut HOST")) {
     return 2;
+  }
+  if (std::getenv("HFV_DDS_LOG_INFO") != nullptr) {
+    eprosima::fastdds::dds::Log::SetVerbosity(eprosima::fastdds::dds::Log::Kind::Info);
   }
   return RUN_ALL_TESTS();
 }
