@@ -48,6 +48,10 @@ hfv_add_netns_test(rigs_test 170 SOURCES integration/rigs_test.cpp DEPS hfv_dds 
                    ARGS --bin ${PROJECT_BINARY_DIR}/services TIMEOUT 600)
 set_property(TEST rigs_test APPEND PROPERTY LABELS multirig)
 add_dependencies(rigs_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config)
+# deploy/campaign, small: 2 episodes on 2 rigs at once (label campaign; domain 178).
+add_test(NAME campaign_smoke COMMAND ${HFV_NETNS} ${CMAKE_CURRENT_SOURCE_DIR}/integration/campaign_smoke.sh
+         ${PROJECT_BINARY_DIR} 178 WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(campaign_smoke PROPERTIES LABELS "integration;campaign" TIMEOUT 600 RESOURCE_LOCK hfv_processes)
 # The default scenario over three hosts (network namespaces on a bridge, configs/deploy/three_hosts.manifest),
 # with the controller host's link cut and healed during SERVO (label multihost; domain 175).
 add_executable(multihost_test integration/multihost_test.cpp)

@@ -350,6 +350,63 @@ class Reader : public detail::ReaderEvents {
   bool interrupted_ = false;
 };
 
+namespace detail {
+/// What LoanReader and TakeReader share: the reader on a guarded topic, a validator, a handler called on the
+/// listener thread for each valid sample, the counters. Subclasses take samples in on_data_available() and
+/// pass each to Deliver().
+template <class PST>
+class HandlerReader : public ReaderEvents {
+ public:
+  using Msg = typename PST::type;
+  using Handler = std::function<void(const Msg&, const ReceiveInfo&)>;
+  using Validator = std::function<bool(const Msg&)>;
+
+  HandlerReader(Participant& participant, const std::string& topic, const std::string& qos_profile, Handler handler,
+                Validator validator)
+      : ReaderEvents(topic), participant_(participant), handler_(std::move(handler)), validator_(std::move(validator)) {
+    auto* t = participant.GetGuardedTopic<PST>(topic);
+    type_failures_ = &participant.DeserializeFailures(PST().getName());
+    reader_ = participant.subscriber()->create_datareader_with_profile(t, qos_profile, this);
+    if (reader_ == nullptr) {
+      throw DdsError("cannot create reader on '" + topic + "' with QoS profile '" + qos_profile + "'");
+    }
+  }
+  ~HandlerReader() override {
+    if (reader_ != nullptr) {
+      reader_->set_listener(nullptr);
+      participant_.subscriber()->delete_datareader(reader_);
+    }
+  }
+  HandlerReader(const HandlerReader&) = delete;
+  HandlerReader& operator=(const HandlerReader&) = delete;
+
+  uint64_t BadSamples() const { return counters_.bad_samples.load() + type_failures_->load(); }
+  eprosima::fastdds::dds::DataReader* get() const { return reader_; }
+
+ protected:
+  /// Validates one taken sample and hands it on (or counts it as bad).
+  void Deliver(const Msg& msg, const eprosima::fastdds::dds::SampleInfo& info) {
+    if (!info.valid_data) return;
+    if (validator_ && !validator_(msg)) {
+      counters_.bad_samples++;
+      return;
+    }
+    counters_.samples++;
+    ReceiveInfo ri;
+    ri.received = std::chrono::steady_clock::now();
+    ri.source_timestamp_ns = info.source_timestamp.to_ns();
+    handler_(msg, ri);
+  }
+
+ private:
+  Participant& participant_;
+  Handler handler_;
+  Validator validator_;
+  const std::atomic<uint64_t>* type_failures_ = nullptr;
+  eprosima::fastdds::dds::DataReader* reader_ = nullptr;
+};
+}  // namespace detail
+
 /// A reader for large plain types (CameraImage) that never copies a sample: the listener takes samples as
 /// loans (with data-sharing, straight from the writer's shared-memory pool), validates them, hands each to
 /// `handler(const Msg&, const ReceiveInfo&)` on the listener thread, and returns the loan. The handler must
@@ -362,64 +419,29 @@ class Reader : public detail::ReaderEvents {
 /// before, typically an earlier valid sample, so the validator passes it (dds_malformed_test shows it). Use
 /// TakeReader where the writer is not trusted.
 template <class PST>
-class LoanReader : public detail::ReaderEvents {
+class LoanReader : public detail::HandlerReader<PST> {
  public:
-  using Msg = typename PST::type;
-  using Handler = std::function<void(const Msg&, const ReceiveInfo&)>;
-  using Validator = std::function<bool(const Msg&)>;
+  using Base = detail::HandlerReader<PST>;
+  using typename Base::Handler;
+  using typename Base::Msg;
+  using typename Base::Validator;
 
   LoanReader(Participant& participant, const std::string& topic, const std::string& qos_profile, Handler handler,
              Validator validator = nullptr)
-      : ReaderEvents(topic), participant_(participant), handler_(std::move(handler)), validator_(std::move(validator)) {
-    auto* t = participant.GetGuardedTopic<PST>(topic);
-    type_failures_ = &participant.DeserializeFailures(PST().getName());
-    reader_ = participant.subscriber()->create_datareader_with_profile(t, qos_profile, this);
-    if (reader_ == nullptr) {
-      throw DdsError("cannot create reader on '" + topic + "' with QoS profile '" + qos_profile + "'");
-    }
-  }
-  ~LoanReader() override {
-    if (reader_ != nullptr) {
-      reader_->set_listener(nullptr);
-      participant_.subscriber()->delete_datareader(reader_);
-    }
-  }
-  LoanReader(const LoanReader&) = delete;
-  LoanReader& operator=(const LoanReader&) = delete;
-
-  uint64_t BadSamples() const { return counters_.bad_samples.load() + type_failures_->load(); }
-  eprosima::fastdds::dds::DataReader* get() const { return reader_; }
+      : Base(participant, topic, qos_profile, std::move(handler), std::move(validator)) {}
 
  private:
-  using DataSeq = eprosima::fastdds::dds::LoanableSequence<Msg>;
-
   void on_data_available(eprosima::fastdds::dds::DataReader* reader) override {
     for (int round = 0; round < 64; ++round) {
-      DataSeq data;
+      eprosima::fastdds::dds::LoanableSequence<Msg> data;
       eprosima::fastdds::dds::SampleInfoSeq infos;
       if (reader->take(data, infos) != eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK) break;
       for (eprosima::fastdds::dds::LoanableCollection::size_type i = 0; i < infos.length(); ++i) {
-        if (!infos[i].valid_data) continue;
-        const Msg& msg = data[i];
-        if (validator_ && !validator_(msg)) {
-          counters_.bad_samples++;
-          continue;
-        }
-        counters_.samples++;
-        ReceiveInfo ri;
-        ri.received = std::chrono::steady_clock::now();
-        ri.source_timestamp_ns = infos[i].source_timestamp.to_ns();
-        handler_(msg, ri);
+        this->Deliver(data[i], infos[i]);
       }
       reader->return_loan(data, infos);
     }
   }
-
-  Participant& participant_;
-  Handler handler_;
-  Validator validator_;
-  const std::atomic<uint64_t>* type_failures_ = nullptr;
-  eprosima::fastdds::dds::DataReader* reader_ = nullptr;
 };
 
 /// The same interface as LoanReader, but each sample is taken with take_next_sample into one buffer the reader
@@ -428,37 +450,17 @@ class LoanReader : public detail::ReaderEvents {
 /// deserialisation copy per sample (for a plain type of fixed-size arrays, a memcpy of the payload). The
 /// handler runs on the listener thread with a reference into that buffer, valid until it returns.
 template <class PST>
-class TakeReader : public detail::ReaderEvents {
+class TakeReader : public detail::HandlerReader<PST> {
  public:
-  using Msg = typename PST::type;
-  using Handler = std::function<void(const Msg&, const ReceiveInfo&)>;
-  using Validator = std::function<bool(const Msg&)>;
+  using Base = detail::HandlerReader<PST>;
+  using typename Base::Handler;
+  using typename Base::Msg;
+  using typename Base::Validator;
 
   TakeReader(Participant& participant, const std::string& topic, const std::string& qos_profile, Handler handler,
              Validator validator = nullptr)
-      : ReaderEvents(topic),
-        participant_(participant),
-        handler_(std::move(handler)),
-        validator_(std::move(validator)),
-        buffer_(std::make_unique<Msg>()) {
-    auto* t = participant.GetGuardedTopic<PST>(topic);
-    type_failures_ = &participant.DeserializeFailures(PST().getName());
-    reader_ = participant.subscriber()->create_datareader_with_profile(t, qos_profile, this);
-    if (reader_ == nullptr) {
-      throw DdsError("cannot create reader on '" + topic + "' with QoS profile '" + qos_profile + "'");
-    }
-  }
-  ~TakeReader() override {
-    if (reader_ != nullptr) {
-      reader_->set_listener(nullptr);
-      participant_.subscriber()->delete_datareader(reader_);
-    }
-  }
-  TakeReader(const TakeReader&) = delete;
-  TakeReader& operator=(const TakeReader&) = delete;
-
-  uint64_t BadSamples() const { return counters_.bad_samples.load() + type_failures_->load(); }
-  eprosima::fastdds::dds::DataReader* get() const { return reader_; }
+      : Base(participant, topic, qos_profile, std::move(handler), std::move(validator)),
+        buffer_(std::make_unique<Msg>()) {}
 
  private:
   void on_data_available(eprosima::fastdds::dds::DataReader* reader) override {
@@ -468,25 +470,11 @@ class TakeReader : public detail::ReaderEvents {
       if (reader->take_next_sample(buffer_.get(), &info) != eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK) {
         break;
       }
-      if (!info.valid_data) continue;
-      if (validator_ && !validator_(*buffer_)) {
-        counters_.bad_samples++;
-        continue;
-      }
-      counters_.samples++;
-      ReceiveInfo ri;
-      ri.received = std::chrono::steady_clock::now();
-      ri.source_timestamp_ns = info.source_timestamp.to_ns();
-      handler_(*buffer_, ri);
+      this->Deliver(*buffer_, info);
     }
   }
 
-  Participant& participant_;
-  Handler handler_;
-  Validator validator_;
   std::unique_ptr<Msg> buffer_;  // listener thread only
-  const std::atomic<uint64_t>* type_failures_ = nullptr;
-  eprosima::fastdds::dds::DataReader* reader_ = nullptr;
 };
 
 }  // namespace hfv::dds
