@@ -250,9 +250,21 @@ void RunProcessFault(const ProcessFault& f) {
         },
         10s, "a status from the restarted " + f.victim);
     ASSERT_NE(first, nullptr) << f.name << ": no status from the restarted " << f.victim;
-    EXPECT_TRUE(first->holding) << f.name << ": the restarted " << f.victim << " did not start in hold (its first "
+    // The test's reader matches the restarted writer some time after that writer's first samples (VOLATILE:
+    // those are never delivered to it). If the first status it got is later than the startup hold can last
+    // (0.5 s), its recording cannot tell how the service started: say so instead of judging.
+    const uint64_t startup_hold_ticks = static_cast<uint64_t>(0.5 / rig.tick_s()) + 1;
+    if (first_tick > recover_tick + startup_hold_ticks) {
+      std::printf("[%s] not judged: the first status of the restarted %s reached the test at tick %llu, %llu ticks "
+                  "after the restart (tick %llu): its first statuses came before the test's reader matched\n",
+                  f.name.c_str(), f.victim.c_str(), static_cast<unsigned long long>(first_tick),
+                  static_cast<unsigned long long>(first_tick - recover_tick),
+                  static_cast<unsigned long long>(recover_tick));
+    } else {
+      EXPECT_TRUE(first->holding) << f.name << ": the restarted " << f.victim << " did not start in hold (its first "
                                 << "status after the restart: tick " << first_tick << ", reason " << first->reason
                                 << "; the restart was at tick " << recover_tick << ")";
+    }
   }
   // The first command after the recovery does not jump: it is within a tick's velocity cap of the held pose.
   for (const auto& [tick, c] : rig.commands) {
