@@ -306,6 +306,7 @@ void CheckSystem(const System& s, IssueList& issues) {
   CheckPose(s.psm().x_6t(), "psm.x_6t", issues);
   CheckPose(s.ecm().x_we(), "ecm.x_we", issues);
   CheckPose(s.ecm().x_kc(), "ecm.x_kc", issues);
+  CheckPose(s.ecm().told_camera_error(), "ecm.told_camera_error", issues);
   if (s.home().has_x_rt()) CheckPose(s.home().x_rt(), "home.x_rt", issues);
 
   // Joint tables and held values.
@@ -345,6 +346,10 @@ void CheckSystem(const System& s, IssueList& issues) {
   }
   if (cam.cy_px() >= cam.height_px()) {
     issues.Add("camera.cy_px", "= " + N(cam.cy_px()) + ": expected inside the image height " + std::to_string(cam.height_px()) + " px");
+  }
+  if (cam.noise_sigma_grey() > 0.0 && cam.noise_sigma_grey() < 0.5) {
+    issues.Add("camera.noise_sigma_grey", "= " + N(cam.noise_sigma_grey()) +
+                                              ": expected 0 (no noise) or at least 0.5 grey levels (the renderer's range)");
   }
   if (!(cam.near_clip_m() < cam.far_clip_m())) {
     issues.Add("camera.far_clip_m", "= " + N(cam.far_clip_m()) + ": must be beyond near_clip_m = " + N(cam.near_clip_m()));

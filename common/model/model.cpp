@@ -394,6 +394,55 @@ LandmarkGeometry MakeLandmarkGeometry(const System& s) {
 
 namespace {
 
+// The camera must see, for every spot the task visits, the skin quartet and the end-effector quartet with the
+// tip on the spot (true and told plate height) and 3 mm above it: a landmark whose image touches the border is
+// rejected by the detector, and the task could never converge there (the image paths of an IBVS approach run
+// between the home quartet and these, inside the image). Fails naming `spots` with the nearest landmark.
+constexpr double kViewMarginPx = 3.0;  // between a landmark's image ellipse and the border
+
+void CheckSpotsInView(const System& s, const std::vector<frames::Pose>& X_WS, const frames::Pose& X_WC,
+                      const camera::Intrinsics& k, const LandmarkGeometry& lm) {
+  const camera::PinholeCamera cam(k);
+  const frames::Pose X_CW = X_WC.inverse();
+  const size_t visited = s.task().spots_to_visit() == 0 ? X_WS.size()
+                                                         : std::min<size_t>(s.task().spots_to_visit(), X_WS.size());
+  for (size_t i = 0; i < visited; ++i) {
+    std::vector<std::pair<frames::Vec3, const char*>> points;
+    for (const frames::Vec3& p : lm.SkinCornersInWorld(X_WS[i])) points.emplace_back(p, "skin");
+    for (double height : {lm.marker_height_m, lm.told_marker_height_m}) {
+      for (double lift : {0.0, 0.003}) {
+        const frames::Pose X_WT = X_WS[i] * Eigen::Translation3d(0, 0, -lift);
+        for (const frames::Vec3& p_T : lm.CornersInTool(height)) points.emplace_back(X_WT * p_T, "end-effector");
+      }
+    }
+    for (const auto& [p_W, what] : points) {
+      camera::SphereImage img;
+      const bool projected = camera::ProjectSphere(cam, X_CW * p_W, lm.sphere_radius_m, &img) == camera::SphereStatus::kOk;
+      double margin = -1.0;
+      if (projected) {
+        // Half extents of the ellipse (p - c)^T E (p - c) <= 1 along u and v: sqrt of the diagonal of E^-1.
+        const Eigen::Matrix2d inv = img.shape_px.inverse();
+        const double hu = std::sqrt(std::max(inv(0, 0), 0.0)), hv = std::sqrt(std::max(inv(1, 1), 0.0));
+        margin = std::min({img.centre_px.x() - hu + 0.5, k.width_px - 0.5 - (img.centre_px.x() + hu),
+                           img.centre_px.y() - hv + 0.5, k.height_px - 0.5 - (img.centre_px.y() + hv)});
+      }
+      if (!(margin >= kViewMarginPx)) {
+        char buffer[400];
+        std::snprintf(buffer, sizeof buffer,
+                      "spot %zu: a landmark of the %s quartet at touchdown %s (image centre (%.1f, %.1f) px); the "
+                      "camera cannot follow the tool there: move the spots (spots) or the camera (ecm.joint_positions)",
+                      i, what,
+                      !projected    ? "does not project into the camera"
+                      : margin < 0.0 ? ("reaches " + Short(-margin) + " px beyond the image border").c_str()
+                                     : ("comes within " + Short(margin) + " px of the image border, under " +
+                                        Short(kViewMarginPx) + " px").c_str(),
+                      img.centre_px.x(), img.centre_px.y());
+        Fail(s, "spots", buffer);
+      }
+    }
+  }
+}
+
 // Home joint values: the configured ones, or an IK solution of home.x_rt from a straight, half-inserted seed.
 kinematics::JointVector HomeJoints(const System& s, const kinematics::ChainModel& psm, const IkConfig& ik_config) {
   if (s.home().has_joint_positions()) return ToJointVector(s.home().joint_positions().q());
@@ -436,6 +485,7 @@ Scene::Scene(const System& s)
       X_WE(MakeX_WE(s)),
       X_WC(CameraPose(s, ecm)),
       X_RC(X_WR.inverse() * X_WC),
+      X_RC_told(X_RC * config::ToIsometry(s.ecm().told_camera_error())),
       intrinsics(MakeIntrinsics(s)),
       tick_s(MakeTick_s(s)),
       hybrid(MakeHybridParams(s)),
@@ -448,6 +498,7 @@ Scene::Scene(const System& s)
   if (!kinematics::WithinLimits(psm, q_home)) {
     Fail(s, s.home().has_joint_positions() ? "home.joint_positions.q" : "home.x_rt", "outside the PSM's joint limits");
   }
+  CheckSpotsInView(s, X_WS, X_WC, intrinsics, landmarks);
 }
 
 frames::Pose Scene::X_RT_touchdown(size_t i) const { return X_WR.inverse() * X_WS.at(i); }

@@ -127,7 +127,8 @@ struct Scene {
   frames::Pose X_WR;              ///< RCM (PSM base) in the world
   frames::Pose X_WE;              ///< ECM base in the world
   frames::Pose X_WC;              ///< camera in the world
-  frames::Pose X_RC;              ///< camera in the RCM frame (what the hybrid law takes)
+  frames::Pose X_RC;              ///< camera in the RCM frame (true: what the sim renders from)
+  frames::Pose X_RC_told;         ///< the camera pose in R hfv-controller is told: X_RC * ecm.told_camera_error
   camera::Intrinsics intrinsics;
   double tick_s = 0.0;
   control::HybridParams hybrid;

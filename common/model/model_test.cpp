@@ -381,6 +381,26 @@ TEST(Model, RejectedValuesNameTheConfigField) {
     const auto [path, what] = ErrorOf([&] { Scene{s}; });
     EXPECT_EQ(path, "home.x_rt") << what;
   }
+  {  // a spot where the camera would lose the tool (campaign seed 1, episode 3: spot 0's end-effector quartet at
+     // touchdown reaches the left border of the image)
+    config::System s = base;
+    auto* line = s.mutable_spots()->mutable_line();
+    line->mutable_centre()->set_x_m(-0.0047);
+    line->mutable_centre()->set_y_m(-0.0021);
+    line->set_direction_rad(-0.1886);
+    s.mutable_ecm()->set_joint_positions(0, 0.0299);
+    s.mutable_ecm()->set_joint_positions(1, -0.3188);
+    s.mutable_task()->set_spots_to_visit(2);
+    const auto [path, what] = ErrorOf([&] { Scene{s}; });
+    EXPECT_EQ(path, "spots") << what;
+    EXPECT_NE(what.find("spot 0: a landmark of the end-effector quartet at touchdown reaches 2.08 px beyond the image border"), std::string::npos)
+        << what;
+    // Spots 2..4 of that layout are in view: visiting only them is accepted.
+    s.mutable_task()->set_spots_to_visit(0);
+    line->set_direction_rad(-0.1886 + kPi);  // reversed order: the former spot 0 is visited last
+    s.mutable_task()->set_spots_to_visit(3);
+    EXPECT_NO_THROW(Scene{s});
+  }
   {  // LoadScene names the file
     config::System s = base;
     s.mutable_controller()->set_approach_zone_m(0.01);
@@ -395,6 +415,21 @@ TEST(Model, RejectedValuesNameTheConfigField) {
         << what;
     std::remove(file.c_str());
   }
+}
+
+TEST(Model, ToldCameraErrorMovesOnlyTheControllersCameraPose) {
+  config::System s = config::LoadSystemConfig(kDefault);
+  const Scene exact(s);
+  EXPECT_TRUE(exact.X_RC_told.isApprox(exact.X_RC, 1e-15));
+  auto* err = s.mutable_ecm()->mutable_told_camera_error();
+  err->mutable_position()->set_x_m(0.002);
+  err->mutable_rpy()->set_yaw_rad(0.01);
+  const Scene told(s);
+  EXPECT_TRUE(told.X_RC.isApprox(exact.X_RC, 1e-15));  // the true camera (what the sim renders) is unchanged
+  EXPECT_TRUE(told.X_WC.isApprox(exact.X_WC, 1e-15));
+  const Pose X_CCp = told.X_RC.inverse() * told.X_RC_told;
+  EXPECT_NEAR((X_CCp.translation() - Vec3(0.002, 0, 0)).norm(), 0.0, 1e-12);
+  EXPECT_NEAR(Eigen::AngleAxisd(X_CCp.linear()).angle(), 0.01, 1e-12);
 }
 
 TEST(Model, HomeAsAPoseSolvesToTheSameJoints) {

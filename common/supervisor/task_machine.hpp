@@ -25,7 +25,8 @@
 // if it passes, "stitched i" is written without a second jaw cycle, else the attempt is aborted
 // (RESUME_CHECK_FAILED) and the spot retried. Otherwise the tool retracts if it may be at the skin, goes home,
 // and continues at the lowest pending spot: never a spot stitched twice, never one skipped. A hold inside
-// STITCH ends in the same re-check.
+// STITCH ends in the same re-check. A hold inside SERVO or CONTACT_DWELL ends the attempt (HOLD_INTERRUPTED,
+// counted as an abort): retract, home, and a new approach, never a continued one.
 //
 // Real-time safety: Step allocates only when it emits records (a few per spot), never in a steady phase.
 #pragma once

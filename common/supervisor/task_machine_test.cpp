@@ -377,7 +377,7 @@ TEST(TaskMachine, ServoTimeoutAbortsAfterServoTimeoutSeconds) {
   EXPECT_EQ(rig.jaw_closes_[2], 0);
 }
 
-TEST(TaskMachine, MissingStatusHoldsAndHoldTimeDoesNotCountTowardsTheServoTimeout) {
+TEST(TaskMachine, AHoldInServoEndsTheAttemptAndTheSpotIsApproachedAgainFromHome) {
   Params p = TestParams();
   p.servo_timeout_s = 3.0;
   Rig rig(p);
@@ -390,9 +390,47 @@ TEST(TaskMachine, MissingStatusHoldsAndHoldTimeDoesNotCountTowardsTheServoTimeou
   for (int i = 0; i < 150; ++i) rig.Tick();  // 5 s > servo_timeout_s, in HOLD
   EXPECT_EQ(rig.out().phase, Phase::kHold);
   rig.drop_status_ = false;
+  // Held 5 s, longer than servo_timeout_s: the hold time did not count, so the abort is the hold's, not a timeout.
+  ASSERT_TRUE(rig.RunUntil([](const StepOutput& o) { return o.phase != Phase::kHold; }));
+  EXPECT_EQ(rig.out().phase, Phase::kRetract);
+  ASSERT_TRUE(rig.RunUntil([](const StepOutput& o) { return o.phase == Phase::kServo; }));
+  EXPECT_EQ(rig.out().target_spot, 1);
+  EXPECT_EQ(rig.out().attempts[1], 2u);
   ASSERT_TRUE(rig.RunToEnd());
   EXPECT_EQ(rig.out().done_count, 5);
-  EXPECT_TRUE(rig.Of(rig.Records(), journal::Record::kSpotAborted).empty());
+  const auto aborts = rig.Of(rig.Records(), journal::Record::kSpotAborted);
+  ASSERT_EQ(aborts.size(), 1u);
+  EXPECT_EQ(aborts[0].spot_aborted().spot(), 1u);
+  EXPECT_EQ(aborts[0].spot_aborted().reason(), journal::HOLD_INTERRUPTED);
+  // Between the abort and the new selection of spot 1 the tool retracted and reached home.
+  bool retracted = false, home = false, reselected = false;
+  for (const auto& r : rig.Records()) {
+    if (r.sim_time_ns() < aborts[0].sim_time_ns()) continue;
+    retracted = retracted || r.has_retracted();
+    home = home || (retracted && r.has_home_reached());
+    reselected = reselected || (home && r.has_spot_selected() && r.spot_selected().spot() == 1);
+  }
+  EXPECT_TRUE(reselected);
+}
+
+TEST(TaskMachine, AHoldThatKeepsReturningFailsTheSpotAfterMaxRetriesAndTheRunGoesOn) {
+  // Features lost at the same point of every approach: each approach is held, aborted and redone; after
+  // max_retries + 1 aborts the spot fails and the next spots are done.
+  Rig rig(TestParams());
+  int holds = 0;
+  for (int i = 0; i < 4000 && rig.out().phase != Phase::kDone; ++i) {
+    const bool approaching = rig.out().phase == Phase::kServo && rig.out().target_spot == 2;
+    rig.controller.own_hold_reason = approaching ? 5u : kHoldNone;  // HOLD_FEATURES_INVALID
+    if (approaching) ++holds;
+    rig.Tick();
+  }
+  EXPECT_EQ(rig.out().phase, Phase::kDone);
+  EXPECT_EQ(rig.out().done_count, 4);
+  EXPECT_EQ(rig.out().colours[2], SpotColour::kFailed);
+  const auto aborts = rig.Of(rig.Records(), journal::Record::kSpotAborted);
+  ASSERT_EQ(aborts.size(), 2u);
+  for (const auto& a : aborts) EXPECT_EQ(a.spot_aborted().reason(), journal::HOLD_INTERRUPTED);
+  EXPECT_GT(holds, 0);
 }
 
 TEST(TaskMachine, ControllerHoldingForItsOwnReasonHoldsTheTask) {
@@ -411,6 +449,9 @@ TEST(TaskMachine, ControllerHoldingForItsOwnReasonHoldsTheTask) {
   ASSERT_TRUE(rig.RunToEnd());
   EXPECT_EQ(rig.out().done_count, 5);
   for (int i = 0; i < 5; ++i) EXPECT_EQ(rig.jaw_closes_[i], 1);
+  const auto aborts = rig.Of(rig.Records(), journal::Record::kSpotAborted);
+  ASSERT_EQ(aborts.size(), 1u);
+  EXPECT_EQ(aborts[0].spot_aborted().reason(), journal::HOLD_INTERRUPTED);
 }
 
 TEST(TaskMachine, AHoldDuringStitchIsConfirmedByTheResumeCheckWithoutASecondJawCycle) {

@@ -26,6 +26,7 @@ ExtractorParams MakeExtractorParams(const config::System& system, const model::S
     default: p.depth = DepthMode::kPnp; break;
   }
   p.oracle = system.features().source() == config::ORACLE;
+  p.track_max_frames = static_cast<int>(system.features().track_max_frames());
   try {
     ValidateExtractorParams(p);
   } catch (const std::invalid_argument& e) {

@@ -54,6 +54,12 @@ void ValidateExtractorParams(const ExtractorParams& p) {
     Reject("sd_average_frames", p.sd_average_frames, "1..100000 frames");
   }
   if (!(p.sd_reset_px > 0.0)) Reject("sd_reset_px", p.sd_reset_px, "> 0 px");
+  if (p.track_max_frames < 0 || p.track_max_frames > 100000) {
+    Reject("track_max_frames", p.track_max_frames, "0..100000 frames");
+  }
+  if (!(p.track_gate_px > 0.0)) Reject("track_gate_px", p.track_gate_px, "> 0 px");
+  if (!(p.track_max_step_m > 0.0)) Reject("track_max_step_m", p.track_max_step_m, "> 0 m");
+  if (!(p.track_max_step_rad > 0.0)) Reject("track_max_step_rad", p.track_max_step_rad, "> 0 rad");
 }
 
 FeatureExtractor::FeatureExtractor(const ExtractorParams& params)
@@ -111,6 +117,8 @@ void FeatureExtractor::Reset() {
   }
   std::fill(means_.begin(), means_.end(), SpotMean{});
   result_.target_spot = -1;
+  have_prior_ = false;
+  tracked_frames_ = 0;
 }
 
 bool FeatureExtractor::SpotFromPose(const frames::Pose& X_CQ, SpotResult* out) const {
@@ -273,6 +281,13 @@ void FeatureExtractor::ProcessEndEffector(std::uint64_t tick, const TruthInput* 
   }
   f.points_found = found;
   f.points_rejected = rejected;
+  const bool had_prior = have_prior_;
+  have_prior_ = false;
+  if (found == 3 && had_prior && TrackEndEffector(pts, found)) {
+    ApplyDepth(truth);
+    return;
+  }
+  tracked_frames_ = 0;
   if (found != 4) return;
   const QuartetFit fit = FitQuartet(camera_, pts, params_.corners_m, params_.sphere_radius_m, nullptr, params_.quartet);
   if (!fit.ok) return;
@@ -291,6 +306,63 @@ void FeatureExtractor::ProcessEndEffector(std::uint64_t tick, const TruthInput* 
   f.valid = rejected == 0 && fit.confident && fit.residual_px <= params_.quartet.max_residual_px &&
             f.s_px.allFinite() && (f.depth_m.array() > camera::kMinDepth_m).all();
   f.quality = f.valid ? std::clamp(1.0 - fit.residual_px / params_.quartet.max_residual_px, 0.0, 1.0) : 0.0;
+  if (f.valid) {
+    have_prior_ = true;
+    X_CP_prior_ = fit.X_CQ;
+  }
+}
+
+bool FeatureExtractor::TrackEndEffector(const std::array<Eigen::Vector2d, 4>& pts, int found) {
+  if (params_.track_max_frames <= 0 || tracked_frames_ >= params_.track_max_frames || found != 3) return false;
+  std::array<Eigen::Vector2d, 4> predicted;
+  if (!QuartetImage(camera_, X_CP_prior_, params_.corners_m, params_.sphere_radius_m, &predicted)) return false;
+  // One to one: each blob to its nearest predicted sphere, within the gate, no sphere taken twice.
+  std::array<int, 3> corner_of{};
+  std::array<bool, 4> taken{};
+  for (int k = 0; k < 3; ++k) {
+    int best = -1;
+    double d_best = params_.track_gate_px;
+    for (int c = 0; c < 4; ++c) {
+      const double d = (pts[k] - predicted[c]).norm();
+      if (d <= d_best) {
+        d_best = d;
+        best = c;
+      }
+    }
+    if (best < 0 || taken[best]) return false;
+    taken[best] = true;
+    corner_of[k] = best;
+  }
+  const QuartetTrack track =
+      TrackQuartet(camera_, X_CP_prior_, {pts[0], pts[1], pts[2]}, corner_of, params_.corners_m, params_.sphere_radius_m);
+  if (!track.ok || !(track.residual_px <= params_.quartet.max_residual_px) || track.step_m > params_.track_max_step_m ||
+      track.step_rad > params_.track_max_step_rad) {
+    return false;
+  }
+  std::array<Eigen::Vector2d, 4> image;
+  if (!QuartetImage(camera_, track.X_CQ, params_.corners_m, params_.sphere_radius_m, &image)) return false;
+  FeatureResult f = result_.features;  // points_found and points_rejected as counted
+  const camera::Intrinsics& k = params_.intrinsics;
+  std::array<Eigen::Vector2d, 4> by_corner = image;  // the lost sphere: its image at the tracked pose
+  for (int j = 0; j < 3; ++j) by_corner[corner_of[j]] = pts[j];
+  for (int i = 0; i < 4; ++i) {
+    f.s_px.segment<2>(2 * i) = Eigen::Vector2d(by_corner[i].x() - k.cx_px, by_corner[i].y() - k.cy_px);
+    f.depth_m(i) = (track.X_CQ * frames::Vec3(params_.corners_m[i].x(), params_.corners_m[i].y(), 0.0)).z();
+  }
+  f.depth_mode = DepthMode::kPnp;
+  f.pose_ok = true;
+  f.X_CP = track.X_CQ;
+  f.residual_px = track.residual_px;
+  f.ordering_confident = true;
+  f.valid = f.s_px.allFinite() && (f.depth_m.array() > camera::kMinDepth_m).all();
+  if (!f.valid) return false;
+  f.tracked = true;
+  f.tracked_frames = ++tracked_frames_;
+  f.quality = 0.5 * std::clamp(1.0 - track.residual_px / params_.quartet.max_residual_px, 0.0, 1.0);
+  result_.features = f;
+  have_prior_ = true;
+  X_CP_prior_ = track.X_CQ;
+  return true;
 }
 
 void FeatureExtractor::ApplyDepth(const TruthInput* truth) {

@@ -9,6 +9,14 @@
 // partly hidden or cut one is rejected by the blob detector, see vision/blobs.hpp), the quartet's assignment is
 // confident and its PnP residual is at most quartet.max_residual_px (vision/quartet.hpp). A partial or ambiguous
 // set is published with valid = false, never as valid.
+// Tracking through one lost sphere: when exactly three complete end-effector blobs are found and the previous
+// frame's features were valid, the three are matched to the previous pose's sphere images (each within
+// track_gate_px, one to one), the pose is continued from the previous one with those three (TrackQuartet), and the
+// fourth feature is that pose's image of the lost sphere. Valid only if the fit's residual is at most
+// quartet.max_residual_px and the pose moved at most track_max_step_m / track_max_step_rad since the previous
+// frame, for at most track_max_frames frames in a row (0: no tracking); then points_found = 3, tracked = true and
+// the quality is halved. A sphere cut by the shaft's silhouette, or one the blob detector rejects as cut though
+// it is whole (it lies over the shaft's rim), then no longer stops the approach.
 // Depth per point (DepthMode): kPnp, the z of each landmark at the IPPE pose of the plate (default); kTruth, the
 // z of the ground truth's landmark centres of the same tick; kDesired, the depths Z* of the target spot's s_d
 // (the spot whose quartet was last seen in the target colour). When the chosen depth is not available (no truth
@@ -69,6 +77,10 @@ struct ExtractorParams {
   double spot_gate_px = 0.0;  ///< max distance [px] of a skin blob from a predicted skin sphere; 0: from the layout
   int sd_average_frames = 30;  ///< horizon of the running mean of each spot's s_d [frames], 1: single frame
   double sd_reset_px = 2.0;    ///< a fit this far [px] from the mean (any point) restarts it
+  int track_max_frames = 150;        ///< frames in a row tracked with one end-effector sphere lost (0: off)
+  double track_gate_px = 6.0;        ///< a blob's distance from the previous pose's sphere image [px]
+  double track_max_step_m = 0.002;   ///< plate translation between two frames [m]
+  double track_max_step_rad = 0.05;  ///< plate rotation between two frames [rad]
 };
 
 /// Throws std::invalid_argument naming the field (also via ValidateBlobParams / ValidateQuartetParams).
@@ -91,6 +103,8 @@ struct FeatureResult {
   double residual_px = 0.0;
   double quality = 0.0;  ///< 0..1: 1 - residual / max_residual when valid, else 0
   bool from_oracle = false;
+  bool tracked = false;    ///< valid from three blobs and the previous pose (see the header)
+  int tracked_frames = 0;  ///< frames in a row tracked, this one included
   bool pose_ok = false;
   frames::Pose X_CP = frames::Pose::Identity();  ///< plate pose from PnP (pose_ok)
 };
@@ -161,6 +175,11 @@ class FeatureExtractor {
     int n = 0;
   };
   std::vector<SpotMean> means_;
+  bool TrackEndEffector(const std::array<Eigen::Vector2d, 4>& pts, int found);
+  // The previous frame's plate pose, when its features were valid (the prior of TrackEndEffector).
+  bool have_prior_ = false;
+  frames::Pose X_CP_prior_ = frames::Pose::Identity();
+  int tracked_frames_ = 0;
   double gate_px_ = 0.0;
   FrameResult result_;
 };

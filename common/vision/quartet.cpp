@@ -175,6 +175,71 @@ bool QuartetImage(const camera::PinholeCamera& camera, const frames::Pose& X_CQ,
   return true;
 }
 
+QuartetTrack TrackQuartet(const camera::PinholeCamera& camera, const frames::Pose& prior,
+                          const std::array<Vec2, 3>& points_px, const std::array<int, 3>& corner_of,
+                          const std::array<Vec2, 4>& corners_m, double radius_m, double prior_scale_m,
+                          double prior_scale_rad) {
+  QuartetTrack out;
+  for (int k = 0; k < 3; ++k) {
+    if (!points_px[k].allFinite() || corner_of[k] < 0 || corner_of[k] > 3) return out;
+  }
+  using Vec6 = Eigen::Matrix<double, 6, 1>;
+  using Vec12 = Eigen::Matrix<double, 12, 1>;
+  // X(d) = (R(d_w) R_prior, t_prior + d_v): d in camera axes.
+  auto pose_of = [&](const Vec6& d) {
+    frames::Pose X = frames::Pose::Identity();
+    const frames::Vec3 w = d.tail<3>();
+    const double angle = w.norm();
+    const Eigen::Matrix3d R = angle > 0 ? Eigen::AngleAxisd(angle, w / angle).toRotationMatrix()
+                                        : Eigen::Matrix3d::Identity();
+    X.linear() = R * prior.linear();
+    X.translation() = prior.translation() + d.head<3>();
+    return X;
+  };
+  // Residuals: 6 image rows [px], then 6 prior rows (d / scale, in px).
+  auto residual = [&](const Vec6& d, Vec12* r) {
+    const frames::Pose X = pose_of(d);
+    for (int k = 0; k < 3; ++k) {
+      const Vec2& c = corners_m[corner_of[k]];
+      camera::SphereImage img;
+      if (camera::ProjectSphere(camera, X * frames::Vec3(c.x(), c.y(), 0.0), radius_m, &img) !=
+          camera::SphereStatus::kOk) {
+        return false;
+      }
+      r->segment<2>(2 * k) = img.centre_px - points_px[k];
+    }
+    r->segment<3>(6) = d.head<3>() / prior_scale_m;
+    r->segment<3>(9) = d.tail<3>() / prior_scale_rad;
+    return true;
+  };
+  Vec6 d = Vec6::Zero();
+  Vec12 r;
+  if (!residual(d, &r)) return out;
+  for (int it = 0; it < 10; ++it) {
+    Eigen::Matrix<double, 12, 6> J;
+    for (int j = 0; j < 6; ++j) {
+      const double h = j < 3 ? 1e-7 : 1e-6;
+      Vec6 dp = d, dm = d;
+      dp(j) += h;
+      dm(j) -= h;
+      Vec12 rp, rm;
+      if (!residual(dp, &rp) || !residual(dm, &rm)) return out;
+      J.col(j) = (rp - rm) / (2 * h);
+    }
+    const Vec6 step = (J.transpose() * J).ldlt().solve(-J.transpose() * r);
+    if (!step.allFinite()) return out;
+    d += step;
+    if (!residual(d, &r)) return out;
+    if (step.head<3>().norm() < 1e-9 && step.tail<3>().norm() < 1e-8) break;
+  }
+  out.X_CQ = pose_of(d);
+  out.residual_px = std::sqrt(r.head<6>().squaredNorm() / 3.0);
+  out.step_m = d.head<3>().norm();
+  out.step_rad = d.tail<3>().norm();
+  out.ok = Facing(out.X_CQ);
+  return out;
+}
+
 QuartetFit FitQuartet(const camera::PinholeCamera& camera, const std::array<Vec2, 4>& points_px,
                       const std::array<Vec2, 4>& corners_m, double radius_m, const frames::Vec3* expected_normal_C,
                       const QuartetParams& params) {

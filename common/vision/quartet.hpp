@@ -63,6 +63,23 @@ QuartetFit FitQuartet(const camera::PinholeCamera& camera, const std::array<Eige
                       const std::array<Eigen::Vector2d, 4>& corners_m, double radius_m,
                       const frames::Vec3* expected_normal_C, const QuartetParams& params);
 
+/// One sphere of a tracked quartet hidden or rejected: the pose that puts three known spheres onto their measured
+/// ellipse centres, continued from the previous frame's pose (`prior`). Gauss-Newton on the 6 pose parameters
+/// (a numeric Jacobian of the analytic ellipse centres), with a weak pull towards the prior of 1 px per
+/// `prior_scale_m` [m] and per `prior_scale_rad` [rad]: three points fix a pose only up to the near-degenerate
+/// depth of a small plate, and the prior keeps that direction where it was.
+struct QuartetTrack {
+  bool ok = false;          ///< converged, facing the camera
+  frames::Pose X_CQ = frames::Pose::Identity();
+  double residual_px = 0.0;  ///< RMS distance of the three measured centres from the fitted ones
+  double step_m = 0.0;       ///< translation from the prior [m]
+  double step_rad = 0.0;     ///< rotation from the prior [rad]
+};
+QuartetTrack TrackQuartet(const camera::PinholeCamera& camera, const frames::Pose& prior,
+                          const std::array<Eigen::Vector2d, 3>& points_px, const std::array<int, 3>& corner_of,
+                          const std::array<Eigen::Vector2d, 4>& corners_m, double radius_m,
+                          double prior_scale_m = 0.005, double prior_scale_rad = 0.1);
+
 /// Analytic ellipse centres (absolute px) of the four spheres of a quartet at pose X_CQ. False if one fails.
 bool QuartetImage(const camera::PinholeCamera& camera, const frames::Pose& X_CQ,
                   const std::array<Eigen::Vector2d, 4>& corners_m, double radius_m,

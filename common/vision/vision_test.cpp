@@ -397,6 +397,101 @@ TEST(Features, HiddenOrOutOfImageLandmarkMakesFeaturesInvalid) {
   }
 }
 
+// An approach from home towards spot 0 (60 frames, the tool's path interpolated), with a 2 mm rod held in front
+// of landmark 0 from frame 20 to frame 39 (it hides the sphere whole). With tracking the features stay valid
+// through the rod: three blobs, the fourth feature predicted from the continued pose, within 1 px of its true
+// image; the three seen ones as accurate as without the rod. With track_max_frames = 8 they turn invalid after
+// 8 tracked frames and come back once all four are seen; with a second sphere lost, or without a valid previous
+// frame, they are invalid.
+TEST(Features, OneLostSphereIsTrackedFromThePreviousPoseForAtMostTrackMaxFrames) {
+  SceneRenderer sr(F().system, F().scene, 2.5, 0.7, 23);
+  const Pose A = sr.X_CT_home();
+  const Pose B = sr.X_CT_touchdown(0) * Eigen::Translation3d(0, 0, -0.003);  // 3 mm above the spot
+  const Eigen::Quaterniond qa(A.linear()), qb(B.linear());
+  render::Renderer renderer([&] {
+    render::RendererParams p;
+    p.intrinsics = F().params.intrinsics;
+    return p;
+  }());
+  auto pose_at = [&](int n) {
+    const double a = n / 59.0;
+    Pose X = Pose::Identity();
+    X.linear() = qa.slerp(a, qb).toRotationMatrix();
+    X.translation() = (1 - a) * A.translation() + a * B.translation();
+    return X;
+  };
+  // Renders frame n, with rods in front of the landmarks in `hidden`.
+  auto render_frame = [&](int n, std::initializer_list<int> hidden, cv::Mat* img) {
+    SceneDraw draw;
+    draw.X_CT = pose_at(n);
+    render::Scene rs = sr.Build(draw);
+    const auto centres = sr.EeCentres(draw.X_CT);
+    for (int k : hidden) {
+      const Vec3 c = centres[k] * 0.9;  // 10 % of the way to the camera
+      rs.cylinders[rs.num_cylinders++] =
+          render::Cylinder{c + Vec3(0, -0.01, 0), c + Vec3(0, 0.01, 0), 0.001, {150, 150, 155}};
+    }
+    renderer.Render(rs, n, img);
+  };
+  cv::Mat img;
+  for (const int max_frames : {150, 8}) {
+    ExtractorParams p = F().params;
+    p.track_max_frames = max_frames;
+    FeatureExtractor ex(p);
+    int tracked = 0, invalid_in_window = 0;
+    double worst_lost = 0.0, worst_seen = 0.0;
+    for (int n = 0; n < 60; ++n) {
+      const bool rod = n >= 20 && n < 40;
+      if (rod) {
+        render_frame(n, {0}, &img);
+      } else {
+        render_frame(n, {}, &img);
+      }
+      const FrameResult& r = ex.Process(img, n, nullptr);
+      const auto truth = sr.EeImage(pose_at(n));
+      if (!rod) {
+        EXPECT_TRUE(r.features.valid) << "frame " << n;
+        EXPECT_FALSE(r.features.tracked) << "frame " << n;
+        continue;
+      }
+      EXPECT_EQ(r.features.points_found, 3) << "frame " << n;
+      if (!r.features.valid) {
+        ++invalid_in_window;
+        continue;
+      }
+      ++tracked;
+      EXPECT_TRUE(r.features.tracked);
+      EXPECT_EQ(r.features.tracked_frames, n - 19);
+      const auto& k = p.intrinsics;
+      for (int i = 0; i < 4; ++i) {
+        const double d = (r.features.s_px.segment<2>(2 * i) - Eigen::Vector2d(truth[i].x() - k.cx_px, truth[i].y() - k.cy_px)).norm();
+        (i == 0 ? worst_lost : worst_seen) = std::max(i == 0 ? worst_lost : worst_seen, d);
+      }
+    }
+    std::printf("track_max_frames %d: %d of 20 frames behind the rod tracked, %d invalid; lost sphere's feature off by "
+                "at most %.3f px, the seen ones %.3f px\n",
+                max_frames, tracked, invalid_in_window, worst_lost, worst_seen);
+    EXPECT_EQ(tracked, std::min(20, max_frames));
+    EXPECT_EQ(invalid_in_window, 20 - std::min(20, max_frames));
+    EXPECT_LT(worst_lost, 1.0);
+    EXPECT_LT(worst_seen, 0.5);
+  }
+  {  // two spheres lost after a valid frame: invalid
+    FeatureExtractor ex(F().params);
+    render_frame(19, {}, &img);
+    ASSERT_TRUE(ex.Process(img, 19, nullptr).features.valid);
+    render_frame(20, {0, 2}, &img);
+    const FrameResult& r = ex.Process(img, 20, nullptr);
+    EXPECT_EQ(r.features.points_found, 2);
+    EXPECT_FALSE(r.features.valid);
+  }
+  {  // one lost without a valid previous frame: invalid
+    FeatureExtractor ex(F().params);
+    render_frame(20, {0}, &img);
+    EXPECT_FALSE(ex.Process(img, 20, nullptr).features.valid);
+  }
+}
+
 // The scene's own poses with the instrument drawn as hfv-sim draws it: home and touchdown on every spot. Valid
 // exactly when every end-effector landmark is fully visible by ground truth; when valid, within 0.5 px. The
 // visibility of each landmark is printed: with the sim's radii (wrist = shaft radius 4 mm) the wrist hides part
@@ -848,6 +943,12 @@ TEST(Extractor, BadParametersAreRejected) {
   EXPECT_THROW(FeatureExtractor{p}, std::invalid_argument);
   p = F().params;
   p.quartet.candidates = 1;
+  EXPECT_THROW(FeatureExtractor{p}, std::invalid_argument);
+  p = F().params;
+  p.track_max_frames = -1;
+  EXPECT_THROW(FeatureExtractor{p}, std::invalid_argument);
+  p = F().params;
+  p.track_gate_px = 0;
   EXPECT_THROW(FeatureExtractor{p}, std::invalid_argument);
 }
 

@@ -85,8 +85,9 @@ class CameraNode {
     }
     ready_ = true;
     while (!hfv::service::SleepUnlessStopped(100ms)) PublishHeartbeat();
-    std::fprintf(stderr, "hfv-camera: stopped after %llu frames (%llu valid)\n",
-                 static_cast<unsigned long long>(frames_.load()), static_cast<unsigned long long>(valid_.load()));
+    std::fprintf(stderr, "hfv-camera: stopped after %llu frames (%llu valid, %llu of them tracked through a lost sphere)\n",
+                 static_cast<unsigned long long>(frames_.load()), static_cast<unsigned long long>(valid_.load()),
+                 static_cast<unsigned long long>(tracked_.load()));
     return 0;
   }
 
@@ -162,6 +163,7 @@ class CameraNode {
     spots_writer_.Write(st);
     frames_++;
     if (r.features.valid) valid_++;
+    if (r.features.valid && r.features.tracked) tracked_++;
     last_tick_ = tick;
     if (startup_.clock_mode == "lockstep") PublishHeartbeat();
   }
@@ -178,7 +180,7 @@ class CameraNode {
   hfv::dds::Writer<msg::SpotTargetsPubSubType> spots_writer_;
   std::unique_ptr<hfv::dds::Reader<msg::GroundTruthPubSubType>> truth_reader_;  // truth depth / oracle only
   std::atomic<bool> ready_{false};
-  std::atomic<uint64_t> frames_{0}, valid_{0}, bad_images_{0}, last_tick_{0};
+  std::atomic<uint64_t> frames_{0}, valid_{0}, tracked_{0}, bad_images_{0}, last_tick_{0};
   hfv::dds::TakeReader<msg::CameraImagePubSubType> image_reader_;  // last: its listener uses the members above
 };
 

@@ -1,6 +1,9 @@
 // hfv-config: builds and checks system configs for deploy scripts and scenarios.
 //
 //   hfv-config check FILE                              validate; prints "ok" or the issues (file:line:col field)
+//       Validates the file against the schema and its cross-field rules, then builds the scene every service
+//       builds (model::Scene: chains, laws, IK, home in reach, every visited spot in the camera's view), so a
+//       config that passes is one the services start with.
 //   hfv-config merge --base FILE [--overlay FILE]... --out FILE
 //       A scenario overlay is a partial hfv.config.System in text format (e.g. `skin { stiffness_n_per_m: 2000 }`).
 //       Fields set in an overlay replace the base's: sub-messages merge field by field, a repeated field given
@@ -18,6 +21,7 @@
 #include <vector>
 
 #include "config/config.hpp"
+#include "model/model.hpp"
 #include "config/system_config.hpp"
 
 namespace {
@@ -114,7 +118,7 @@ int main(int argc, char** argv) {
   try {
     if (args[0] == "check") {
       if (args.size() != 2) return Usage();
-      hfv::config::LoadSystemConfig(args[1]);
+      hfv::model::LoadScene(args[1]);
       std::cout << args[1] << ": ok\n";
       return 0;
     }
@@ -151,7 +155,7 @@ int main(int argc, char** argv) {
     const std::string text = header + "\n" + hfv::config::ToText(merged);
     std::ofstream(out) << text;
     // Validate what was written, so that errors name a file and line the user can open.
-    hfv::config::LoadSystemConfig(out);
+    hfv::model::LoadScene(out);
     std::cout << out << "\n";
     return 0;
   } catch (const hfv::config::ConfigError& e) {

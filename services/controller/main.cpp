@@ -5,7 +5,7 @@
 //   X_RT   = FK(measured joints)                             current tool pose in R
 //   SERVO  HybridLaw: s, Z from hfv/features; s_d, Z_d of the directive's spot from hfv/spot_targets; f_S from
 //          PSM1/body/measured_cf; orientation target: the spot frame's z (into the skin) from the scene;
-//          X_RC from the scene (the configured camera <-> RCM transform).
+//          X_RC from the scene: the camera <-> RCM transform as told (X_RC_told, with ecm.told_camera_error).
 //   HOME   HomeLaw toward the home pose.     RETRACT  HomeLaw toward the pose latched at its start lifted by
 //          task.retract_height_m along -z_T (out of the skin).   HOLD  the pose latched when the hold began.
 // Writes PSM1/servo_cp (CartesianPose X_RT target; valid = false while holding) and hfv/control_status.
@@ -310,7 +310,7 @@ class ControllerNode {
       h.f_S[3 + i] = in.wrench.torque_nm()[i];
     }
     h.X_RT = X_RT;
-    h.X_RC = scene_.X_RC;
+    h.X_RC = scene_.X_RC_told;
     h.use_axis_target = true;
     h.axis_target_R = (scene_.X_WR.inverse() * scene_.X_WS[static_cast<size_t>(spot)]).linear().col(2);
     hfv::control::HybridOutput out;

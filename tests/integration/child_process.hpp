@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <initializer_list>
 #include <sstream>
@@ -21,6 +22,15 @@
 namespace hfv::testing {
 
 /// The whole content of a file ("" if it cannot be read): logs of the processes a test started.
+/// A run folder made empty: anything left at `path` by an earlier run (run folders are named by PID, and PIDs are
+/// reused) is removed first, so that no stale journal or log is mistaken for this run's. Returns `path`.
+inline std::string FreshDir(const std::string& path) {
+  std::error_code ec;
+  std::filesystem::remove_all(path, ec);
+  std::filesystem::create_directories(path, ec);
+  return path;
+}
+
 inline std::string ReadFile(const std::string& path) {
   std::ifstream f(path);
   std::stringstream ss;

@@ -61,8 +61,7 @@ struct Recording {
 /// up to the tick the task reached DONE (or FAULT) or `max_sim_s` passed.
 Recording RunScenario(const std::string& name, const std::string& overlay, double max_sim_s) {
   Recording rec;
-  const std::string dir = "/tmp/hfv_e2e_" + std::to_string(getpid()) + "_" + name;
-  mkdir(dir.c_str(), 0755);
+  const std::string dir = hfv::testing::FreshDir("/tmp/hfv_e2e_" + std::to_string(getpid()) + "_" + name);
   rec.log_dir = dir;
   const std::string overlay_path = dir + "/overlay.pbtxt", config = dir + "/config.pbtxt";
   std::ofstream(overlay_path) << overlay;

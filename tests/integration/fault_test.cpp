@@ -18,6 +18,7 @@
 #include <sys/stat.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -376,9 +377,11 @@ TEST(Fault, HalfSecondStopOfEachServiceIsRiddenOut) {
 }
 
 // Force sensor faults injected into hfv-force's readings (force_sensor.inject_fault, sim time): NaN, stuck,
-// spikes and saturation, one window each during spot 0 (approach and contact). Each must be flagged in the
-// filtered wrench's health, make the controller hold (HOLD_FORCE_UNHEALTHY) within the window, and the spot must
-// still complete once (a saturation reads as a force beyond f_max: the supervisor may abort and retry the spot).
+// spikes and saturation, one run each with one window during spot 0 (NaN and stuck while approaching, spike and
+// saturation in contact). Each must be flagged in the filtered wrench's health and make the controller hold
+// (HOLD_FORCE_UNHEALTHY) within the window; the hold ends the attempt (the task goes back through RETRACT and HOME:
+// motion never resumes mid-approach), and the spot must still complete once, on its second attempt. One run per
+// window because each hold changes the rest of the run's timeline.
 TEST(Fault, ForceSensorNanStuckSpikeSaturationHoldThenRecover) {
   struct Window {
     const char* kind;
@@ -389,18 +392,17 @@ TEST(Fault, ForceSensorNanStuckSpikeSaturationHoldThenRecover) {
                             {"SENSOR_STUCK", 2.5, 0.2, msg::kForceHealthStuck},
                             {"SENSOR_SPIKE", 4.6, 0.1, msg::kForceHealthSpike},
                             {"SENSOR_SATURATE", 5.5, 0.1, msg::kForceHealthSaturated}};
-  std::string overlay = kOneSpot + "force_sensor {\n";
   for (const auto& w : windows) {
-    overlay += "  inject_fault { kind: " + std::string(w.kind) + " start_s: " + std::to_string(w.start_s) +
-               " duration_s: " + std::to_string(w.duration_s) +
-               (std::string(w.kind) == "SENSOR_SPIKE" ? " spike_n: 2" : "") + " }\n";
-  }
-  overlay += "}\n";
-  Rig rig("force_faults", overlay);
-  rig.StartAll();
-  ASSERT_TRUE(rig.WaitUntil([&] { return rig.TaskEnded(); }, 240s, "the task to end"));
-  rig.StopAll();
-  for (const auto& w : windows) {
+    const std::string overlay = kOneSpot + "force_sensor {\n  inject_fault { kind: " + std::string(w.kind) +
+                                " start_s: " + std::to_string(w.start_s) + " duration_s: " +
+                                std::to_string(w.duration_s) +
+                                (std::string(w.kind) == "SENSOR_SPIKE" ? " spike_n: 2" : "") + " }\n}\n";
+    std::string name = std::string("force_") + w.kind;
+    std::transform(name.begin(), name.end(), name.begin(), [](unsigned char c) { return std::tolower(c); });
+    Rig rig(name, overlay);
+    rig.StartAll();
+    ASSERT_TRUE(rig.WaitUntil([&] { return rig.TaskEnded(); }, 240s, "the task to end")) << w.kind;
+    rig.StopAll();
     const auto first = static_cast<uint64_t>(std::ceil(w.start_s / rig.tick_s() - 1e-9));
     const auto last = static_cast<uint64_t>(std::floor((w.start_s + w.duration_s) / rig.tick_s())) + 1;
     bool flagged = false, held = false;
@@ -420,28 +422,34 @@ TEST(Fault, ForceSensorNanStuckSpikeSaturationHoldThenRecover) {
     EXPECT_TRUE(flagged) << w.kind << ": health flag " << w.flag << " not set in ticks " << first << ".." << last;
     EXPECT_TRUE(held) << w.kind << ": the controller did not hold (force unhealthy) in ticks " << first << ".."
                       << last;
+    const double peak = PeakForce(rig);
+    EXPECT_LE(peak, rig.system().task().f_max_n() + kForceMarginN) << w.kind;
+    ExpectCompletedOnce(name, rig);
+    ASSERT_NE(rig.LatestTask(), nullptr);
+    EXPECT_EQ(rig.LatestTask()->attempts()[0], 2u) << w.kind << ": the hold should have ended the first attempt";
     std::printf("[force_faults] %s at %.2f s for %.2f s (ticks %llu..%llu): flagged at tick %llu, controller "
-                "held at tick %llu\n",
+                "held at tick %llu; task DONE at %.3f s sim, spot 0 attempts %u; peak true force %.3f N\n",
                 w.kind, w.start_s, w.duration_s, static_cast<unsigned long long>(first),
                 static_cast<unsigned long long>(last), static_cast<unsigned long long>(flagged_at),
-                static_cast<unsigned long long>(held_at));
+                static_cast<unsigned long long>(held_at), rig.LatestTask()->header().stamp_ns() * 1e-9,
+                rig.LatestTask()->attempts()[0], peak);
   }
-  const double peak = PeakForce(rig);
-  EXPECT_LE(peak, rig.system().task().f_max_n() + kForceMarginN);
-  ExpectCompletedOnce("force_faults", rig);
-  std::printf("[force_faults] task DONE at %.3f s sim, spot 0 attempts %u; peak true force %.3f N\n",
-              rig.LatestTask()->header().stamp_ns() * 1e-9, rig.LatestTask()->attempts()[0], peak);
 }
 
 // Camera occlusion (issue 7): hfv-sim leaves end-effector landmarks out of its rendered image in configured
 // windows of sim time (sim.inject_occlusion): first one landmark for 0.5 s while spot 0 is approached (SERVO, out
-// of contact), then all four for 1.5 s while the tool is on the skin (CONTACT_DWELL, in contact). From the recording,
-// for every image inside a window: hfv-camera flags the features invalid and finds only the visible landmarks;
-// hfv-controller holds (HOLD_FEATURES_INVALID) on the first occluded tick, the tick of the image (bound: 0 ticks);
-// the supervisor holds the task (PHASE_HOLD) by the next tick (it reads control status n-1); the arm is still
-// from 0.2 s into the hold; the true force stays within kForceMarginN of its value at the start of the window
-// (held in place) and never above f_max + kForceMarginN; after the window the features are valid again at once,
-// and the spot completes once (none stitched twice).
+// of contact), then all four for 1.5 s while the tool is on the skin (CONTACT_DWELL, in contact). From the recording:
+// - one landmark hidden: hfv-camera tracks the plate through it (three blobs and the previous pose,
+//   vision/extractor.hpp): every frame of the window valid with 3 landmarks found; the controller never holds and
+//   the task never leaves SERVO;
+// - all four hidden: every frame invalid with 0 found; hfv-controller holds (HOLD_FEATURES_INVALID) on the first
+//   occluded tick, the tick of the image (bound: 0 ticks); the supervisor holds the task (PHASE_HOLD) by the next
+//   tick (it reads control status n-1); the arm is still from 0.2 s into the hold until the task leaves it and
+//   the true force stays within kForceMarginN of its value at the start of the window (held in place); the hold
+//   ends the attempt (spot_aborted HOLD_INTERRUPTED in the journal): the task leaves HOLD for RETRACT, never
+//   back into the interrupted approach;
+// - after each window the features are valid again at once; the true force never exceeds f_max + kForceMarginN,
+//   and the spot completes once (none stitched twice), on its second attempt.
 struct OcclusionWindow {
   const char* name;
   double start_s, duration_s;
@@ -449,13 +457,13 @@ struct OcclusionWindow {
 };
 
 TEST(Fault, CameraOcclusionOfOneAndOfAllLandmarksHoldsThenRecovers) {
-  const OcclusionWindow windows[] = {{"one landmark (2), approaching", kOcclusionOneStartS, 0.5, {2}},
-                                     {"all four, in contact", kOcclusionAllStartS, 1.5, {0, 1, 2, 3}}};
+  const OcclusionWindow one{"one landmark (2), approaching", kOcclusionOneStartS, 0.5, {2}};
+  const OcclusionWindow all{"all four, in contact", kOcclusionAllStartS, 1.5, {0, 1, 2, 3}};
   std::string overlay = "task { spots_to_visit: 1 }\nsim {\n  lockstep_wall_timeout_s: 5\n";
-  for (const auto& w : windows) {
-    overlay += "  inject_occlusion { start_s: " + std::to_string(w.start_s) + " duration_s: " +
-               std::to_string(w.duration_s) + " landmark: [";
-    for (size_t i = 0; i < w.landmarks.size(); ++i) overlay += (i ? ", " : "") + std::to_string(w.landmarks[i]);
+  for (const OcclusionWindow* w : {&one, &all}) {
+    overlay += "  inject_occlusion { start_s: " + std::to_string(w->start_s) + " duration_s: " +
+               std::to_string(w->duration_s) + " landmark: [";
+    for (size_t i = 0; i < w->landmarks.size(); ++i) overlay += (i ? ", " : "") + std::to_string(w->landmarks[i]);
     overlay += "] }\n";
   }
   overlay += "}\n";
@@ -476,57 +484,88 @@ TEST(Fault, CameraOcclusionOfOneAndOfAllLandmarksHoldsThenRecovers) {
     if (it == rig.task.begin()) return msg::PHASE_INIT;
     return std::prev(it)->second.phase();
   };
-  for (const auto& w : windows) {
-    // Image n (state n, sim time n * tick) is occluded when start <= n * tick < start + duration.
+  // Image n (state n, sim time n * tick) is occluded when start <= n * tick < start + duration.
+  auto window_ticks = [&](const OcclusionWindow& w) {
     const auto first = static_cast<uint64_t>(std::ceil(w.start_s / tick_s - 1e-9));
     const auto last = static_cast<uint64_t>(std::ceil((w.start_s + w.duration_s) / tick_s - 1e-9)) - 1;
-    ASSERT_LT(first, last) << w.name;
-    const uint32_t phase_before = phase_at(first - 1);
-    EXPECT_TRUE(phase_before == msg::PHASE_SERVO || phase_before == msg::PHASE_CONTACT_DWELL)
-        << w.name << ": the window does not fall into spot 0's servo (phase " << phase_before << ")";
-    // Camera: every occluded frame invalid, with only the visible landmarks found.
-    size_t frames = 0, invalid = 0;
+    return std::make_pair(first, last);
+  };
+  // Per window: frames recorded, frames valid, most landmarks found; valid again right after it.
+  struct Seen {
+    size_t frames = 0, valid = 0;
     uint32_t max_found = 0;
+  };
+  auto camera_in = [&](const OcclusionWindow& w) {
+    const auto [first, last] = window_ticks(w);
+    Seen c;
     for (uint64_t t = first; t <= last; ++t) {
       auto f = rig.features.find(t);
       if (f == rig.features.end()) continue;
-      frames++;
-      if (!f->second.valid) invalid++;
-      max_found = std::max(max_found, f->second.points_found);
+      c.frames++;
+      if (f->second.valid) c.valid++;
+      c.max_found = std::max(c.max_found, f->second.points_found);
     }
-    EXPECT_GT(frames, (last - first) * 9 / 10) << w.name << ": frames of the window missing from the recording";
-    EXPECT_EQ(invalid, frames) << w.name << ": an occluded frame was marked valid";
-    EXPECT_LE(max_found, 4u - w.landmarks.size()) << w.name << ": more landmarks found than are visible";
-    // Valid again on the first frame after the window.
-    ASSERT_TRUE(rig.features.count(last + 1)) << w.name;
-    EXPECT_TRUE(rig.features.at(last + 1).valid) << w.name << ": features not valid right after the window";
-    // Controller: holds on the first occluded tick, for invalid features, through the window.
-    ASSERT_TRUE(rig.control.count(first)) << w.name;
-    EXPECT_TRUE(rig.control.at(first).holding) << w.name;
-    EXPECT_EQ(rig.control.at(first).reason, msg::HOLD_FEATURES_INVALID) << w.name;
+    EXPECT_GT(c.frames, (last - first) * 9 / 10) << w.name << ": frames of the window missing from the recording";
+    EXPECT_LE(c.max_found, 4u - w.landmarks.size()) << w.name << ": more landmarks found than are visible";
+    EXPECT_TRUE(rig.features.count(last + 1) && rig.features.at(last + 1).valid)
+        << w.name << ": features not valid right after the window";
+    const uint32_t phase_before = phase_at(first - 1);
+    EXPECT_TRUE(phase_before == msg::PHASE_SERVO || phase_before == msg::PHASE_CONTACT_DWELL)
+        << w.name << ": the window does not fall into spot 0's servo (phase " << phase_before << ")";
+    return c;
+  };
+
+  {  // One landmark hidden: tracked, no hold.
+    const auto [first, last] = window_ticks(one);
+    const Seen c = camera_in(one);
+    EXPECT_EQ(c.valid, c.frames) << one.name << ": a frame with one landmark hidden was not tracked";
+    EXPECT_EQ(c.max_found, 3u) << one.name;
+    size_t held = 0, task_held = 0;
+    for (uint64_t t = first; t <= last + 1; ++t) {
+      auto ctl = rig.control.find(t);
+      if (ctl != rig.control.end() && ctl->second.holding) held++;
+      if (phase_at(t) != msg::PHASE_SERVO) task_held++;
+    }
+    EXPECT_EQ(held, 0u) << one.name << ": the controller held";
+    EXPECT_EQ(task_held, 0u) << one.name << ": the task left SERVO";
+    std::printf("[occlusion] %s: images of ticks %llu..%llu (%.3f-%.3f s): camera %zu of %zu frames valid "
+                "(tracked), at most %u landmarks found; controller holds %zu, task out of SERVO %zu ticks\n",
+                one.name, static_cast<unsigned long long>(first), static_cast<unsigned long long>(last),
+                first * tick_s, last * tick_s, c.valid, c.frames, c.max_found, held, task_held);
+  }
+  {  // All four hidden: hold, then the attempt ends through RETRACT.
+    const auto [first, last] = window_ticks(all);
+    const Seen c = camera_in(all);
+    EXPECT_EQ(c.valid, 0u) << all.name << ": an occluded frame was marked valid";
+    ASSERT_TRUE(rig.truth.count(first));
+    EXPECT_GT(rig.truth.at(first).peak_force_n, 0.1 * rig.system().task().f_d_n()) << all.name << ": not in contact";
+    ASSERT_TRUE(rig.control.count(first)) << all.name;
+    EXPECT_TRUE(rig.control.at(first).holding) << all.name;
+    EXPECT_EQ(rig.control.at(first).reason, msg::HOLD_FEATURES_INVALID) << all.name;
     EXPECT_FALSE(rig.control.count(first - 1) && rig.control.at(first - 1).holding)
-        << w.name << ": the controller was already holding before the window";
-    size_t held = 0;
-    for (uint64_t t = first; t <= last; ++t) {
-      auto c = rig.control.find(t);
-      if (c != rig.control.end() && c->second.holding) held++;
-    }
-    EXPECT_EQ(held, last - first + 1) << w.name << ": the controller did not hold through the window";
-    // Supervisor: the task holds by the next tick.
-    uint64_t task_hold_tick = 0;
+        << all.name << ": the controller was already holding before the window";
+    uint64_t task_hold_tick = 0, hold_end_tick = 0;
     for (uint64_t t = first; t <= last + 1; ++t) {
       if (phase_at(t) == msg::PHASE_HOLD) {
         task_hold_tick = t;
         break;
       }
     }
-    EXPECT_NE(task_hold_tick, 0u) << w.name << ": the task never held";
-    EXPECT_LE(task_hold_tick, first + 1) << w.name;
-    // The arm is still from 0.2 s into the hold to the end of the window; the force stays where it was.
+    ASSERT_NE(task_hold_tick, 0u) << all.name << ": the task never held";
+    EXPECT_LE(task_hold_tick, first + 1) << all.name;
+    for (uint64_t t = task_hold_tick; t <= rig.last_tick; ++t) {
+      if (phase_at(t) != msg::PHASE_HOLD) {
+        hold_end_tick = t;
+        break;
+      }
+    }
+    ASSERT_NE(hold_end_tick, 0u) << all.name << ": the task never left the hold";
+    EXPECT_EQ(phase_at(hold_end_tick), msg::PHASE_RETRACT) << all.name << ": the hold did not end in RETRACT";
+    // Still and in place from 0.2 s into the hold until the task leaves it (the retract then lifts the tool).
     double max_speed = 0.0;
-    const double f_start = rig.truth.count(first) ? rig.truth.at(first).peak_force_n : 0.0;
+    const double f_start = rig.truth.at(first).peak_force_n;
     double f_lo = f_start, f_hi = f_start;
-    for (uint64_t t = first; t <= last; ++t) {
+    for (uint64_t t = first; t < hold_end_tick; ++t) {
       if (static_cast<double>(t - first) * tick_s >= 0.2 && rig.joints.count(t)) {
         max_speed = std::max(max_speed, rig.joints.at(t).max_speed);
       }
@@ -535,47 +574,28 @@ TEST(Fault, CameraOcclusionOfOneAndOfAllLandmarksHoldsThenRecovers) {
         f_hi = std::max(f_hi, rig.truth.at(t).peak_force_n);
       }
     }
-    EXPECT_LT(max_speed, kStillSpeed) << w.name << ": the arm moved during the hold";
-    EXPECT_LE(f_hi, f_start + kForceMarginN) << w.name;
-    EXPECT_GE(f_lo, f_start - kForceMarginN) << w.name;
-    // How often the task entered its hold while the window lasted: the supervisor resumes after 0.5 s of "healthy"
-    // control statuses (TaskMachine resume_hold_s), and a controller told to hold reports HOLD_DIRECTIVE whatever
-    // its features are, so a longer occlusion cycles HOLD -> SERVO (the controller holds again at once) -> HOLD.
-    int task_holds = 0;
-    for (uint64_t t = first; t <= last + 1; ++t) {
-      if (phase_at(t) == msg::PHASE_HOLD && phase_at(t - 1) != msg::PHASE_HOLD) task_holds++;
-    }
-    // When the task went on after the window.
-    uint64_t resumed_tick = 0;
-    for (uint64_t t = last + 1; t <= rig.last_tick; ++t) {
-      if (phase_at(t) != msg::PHASE_HOLD) {
-        resumed_tick = t;
-        break;
-      }
-    }
-    EXPECT_GT(resumed_tick, last) << w.name << ": the task did not go on after the window";
-    std::printf("[occlusion] %s: images of ticks %llu..%llu (%.3f-%.3f s), phase before %u; camera: %zu of %zu "
-                "frames invalid, at most %u landmarks found; controller held from tick %llu (reason %u); task HOLD "
-                "at tick %llu (%d hold entries in the window), resumed (phase %u) at tick %llu (%.2f s after the "
-                "window); max joint speed in the hold %.1e; true force %.3f N at the start, %.3f-%.3f N in the "
-                "window\n",
-                w.name, static_cast<unsigned long long>(first), static_cast<unsigned long long>(last),
-                first * tick_s, last * tick_s, phase_before, invalid, frames, max_found,
+    EXPECT_LT(max_speed, kStillSpeed) << all.name << ": the arm moved during the hold";
+    EXPECT_LE(f_hi, f_start + kForceMarginN) << all.name;
+    EXPECT_GE(f_lo, f_start - kForceMarginN) << all.name;
+    // The journal: the attempt was aborted for the hold.
+    const auto aborts = CountJournal(rig).aborts;
+    const int interrupted = aborts.count(hfv::journal::HOLD_INTERRUPTED) ? aborts.at(hfv::journal::HOLD_INTERRUPTED) : 0;
+    EXPECT_EQ(interrupted, 1) << all.name << ": spot_aborted HOLD_INTERRUPTED records";
+    std::printf("[occlusion] %s: images of ticks %llu..%llu (%.3f-%.3f s): camera %zu of %zu frames invalid, at "
+                "most %u landmarks found; controller held from tick %llu (reason %u); task HOLD at tick %llu, "
+                "RETRACT at tick %llu (%.2f s later; %d HOLD_INTERRUPTED abort); max joint speed in the hold %.1e; "
+                "true force %.3f N at the start, %.3f-%.3f N while held\n",
+                all.name, static_cast<unsigned long long>(first), static_cast<unsigned long long>(last),
+                first * tick_s, last * tick_s, c.frames - c.valid, c.frames, c.max_found,
                 static_cast<unsigned long long>(first), rig.control.at(first).reason,
-                static_cast<unsigned long long>(task_hold_tick), task_holds, phase_at(resumed_tick),
-                static_cast<unsigned long long>(resumed_tick), (resumed_tick - last - 1) * tick_s, max_speed,
-                f_start, f_lo, f_hi);
-  }
-  // The second window is in contact (the in-contact hold is the case that matters for the force).
-  {
-    const auto first = static_cast<uint64_t>(std::ceil(windows[1].start_s / tick_s - 1e-9));
-    ASSERT_TRUE(rig.truth.count(first));
-    EXPECT_GT(rig.truth.at(first).peak_force_n, 0.1 * rig.system().task().f_d_n())
-        << "the all-landmarks window is not in contact";
+                static_cast<unsigned long long>(task_hold_tick), static_cast<unsigned long long>(hold_end_tick),
+                (hold_end_tick - task_hold_tick) * tick_s, interrupted, max_speed, f_start, f_lo, f_hi);
   }
   const double peak = PeakForce(rig);
   EXPECT_LE(peak, f_max + kForceMarginN);
   ExpectCompletedOnce("occlusion", rig);
+  ASSERT_NE(rig.LatestTask(), nullptr);
+  EXPECT_EQ(rig.LatestTask()->attempts()[0], 2u);
   std::string timeline;
   uint32_t prev = 999;
   for (const auto& [tick, t] : rig.task) {
@@ -740,8 +760,7 @@ TEST(Fault, MalformedSamplesOnEverySubscribedTopicAreCountedAndDropped) {
 
 // Bad and missing config files: every service exits 1 at start and names the file and the bad field.
 TEST(Fault, BadAndMissingConfigsExit1NamingTheField) {
-  const std::string dir = "/tmp/hfv_fault_" + std::to_string(getpid()) + "_configs";
-  mkdir(dir.c_str(), 0755);
+  const std::string dir = hfv::testing::FreshDir("/tmp/hfv_fault_" + std::to_string(getpid()) + "_configs");
   std::string base = Slurp("configs/default.pbtxt");
   const std::string bad = dir + "/bad.pbtxt";
   const std::string from = "stiffness_n_per_m: 500";

@@ -99,8 +99,7 @@ class Loop {
  public:
   explicit Loop(const LoopOptions& o) : o_(o) {
     if (o_.heartbeat_name.empty()) o_.heartbeat_name = o_.test;
-    dir_ = "/tmp/hfv_" + o_.test + "_" + std::to_string(getpid()) + "_" + o_.name;
-    mkdir(dir_.c_str(), 0755);
+    dir_ = FreshDir("/tmp/hfv_" + o_.test + "_" + std::to_string(getpid()) + "_" + o_.name);
     config_ = dir_ + "/config.pbtxt";
     const std::string overlay_path = dir_ + "/overlay.pbtxt";
     std::ofstream(overlay_path) << o_.overlay;
@@ -332,6 +331,7 @@ class Loop {
 /// The journal's stitching / stitched records per spot.
 struct JournalCounts {
   std::map<uint32_t, int> stitching, stitched;
+  std::map<int, int> aborts;  ///< spot_aborted records by journal::AbortReason
   int resumed = 0;
   bool done = false;
 };
@@ -342,6 +342,7 @@ inline JournalCounts CountJournal(const std::string& journal_dir) {
     if (r.has_stitching()) c.stitching[r.stitching().spot()]++;
     if (r.has_stitched()) c.stitched[r.stitched().spot()]++;
     if (r.has_resumed()) c.resumed++;
+    if (r.has_spot_aborted()) c.aborts[r.spot_aborted().reason()]++;
     if (r.has_run_done()) c.done = true;
   }
   return c;

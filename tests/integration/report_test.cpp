@@ -104,8 +104,7 @@ std::map<std::string, std::vector<Decoded>> LoadRecording(const std::string& pat
 class Report : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    g_run = "/tmp/hfv_report_test_" + std::to_string(getpid());
-    mkdir(g_run.c_str(), 0755);
+    g_run = hfv::testing::FreshDir("/tmp/hfv_report_test_" + std::to_string(getpid()));
     mkdir((g_run + "/logs").c_str(), 0755);
     const std::string config = g_run + "/config.pbtxt", logs = g_run + "/logs/";
     {
