@@ -381,8 +381,8 @@ TEST(Model, RejectedValuesNameTheConfigField) {
     const auto [path, what] = ErrorOf([&] { Scene{s}; });
     EXPECT_EQ(path, "home.x_rt") << what;
   }
-  {  // a spot where the camera would lose the tool (campaign seed 1, episode 3: spot 0's end-effector quartet at
-     // touchdown reaches the left border of the image)
+  {  // a spot where the camera would lose the tool (a scene the first campaign drew: spot 0's end-effector
+     // quartet at touchdown reaches the left border of the image)
     config::System s = base;
     auto* line = s.mutable_spots()->mutable_line();
     line->mutable_centre()->set_x_m(-0.0047);
@@ -395,9 +395,9 @@ TEST(Model, RejectedValuesNameTheConfigField) {
     EXPECT_EQ(path, "spots") << what;
     EXPECT_NE(what.find("spot 0: a landmark of the end-effector quartet at touchdown reaches 2.08 px beyond the image border"), std::string::npos)
         << what;
-    // Spots 2..4 of that layout are in view: visiting only them is accepted.
-    s.mutable_task()->set_spots_to_visit(0);
-    line->set_direction_rad(-0.1886 + kPi);  // reversed order: the former spot 0 is visited last
+    // Spots 2..4 of that layout are in view: visiting only them is accepted (the line reversed, so that they come
+    // first, and 3 of its 5 spots visited).
+    line->set_direction_rad(-0.1886 + kPi);
     s.mutable_task()->set_spots_to_visit(3);
     EXPECT_NO_THROW(Scene{s});
   }

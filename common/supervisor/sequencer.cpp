@@ -31,14 +31,17 @@ Sequencer::Sequencer(const Params& params, const std::string& dir)
   read_.records.shrink_to_fit();
 }
 
+void Sequencer::Fault(const std::string& why, int64_t sim_time_ns, StepOutput* out) {
+  if (machine_.phase() == Phase::kDone || machine_.phase() == Phase::kFault) return;
+  machine_.Fault(why, sim_time_ns);
+  for (auto& r : machine_.Events()) {
+    if (writer_.Append(r)) ++written_;  // best effort: the journal may be what failed
+  }
+  machine_.Output(out);
+}
+
 void Sequencer::Step(const StepInput& in, StepOutput* out) {
-  const auto fault = [&](const std::string& why) {
-    machine_.Fault(why, in.sim_time_ns);
-    for (auto& r : machine_.Events()) {
-      if (writer_.Append(r)) ++written_;  // best effort: the journal may be what failed
-    }
-    machine_.Output(out);
-  };
+  const auto fault = [&](const std::string& why) { Fault(why, in.sim_time_ns, out); };
   try {
     machine_.Step(in, out);
   } catch (const ReplayError& e) {

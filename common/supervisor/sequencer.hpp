@@ -35,6 +35,9 @@ class Sequencer {
   /// One tick of the machine; its records are durable when this returns. Not real-time safe when records are
   /// written (fsync), allocation-free otherwise.
   void Step(const StepInput& in, StepOutput* out);
+  /// Enters FAULT for a reason found outside the machine (e.g. the clock is gone), journals it (best effort) and
+  /// fills *out; nothing if the run already ended (DONE or FAULT).
+  void Fault(const std::string& why, int64_t sim_time_ns, StepOutput* out);
 
   /// The records journalled by the last Step (for logging).
   const std::vector<journal::Record>& LastRecords() { return machine_.Events(); }

@@ -417,11 +417,13 @@ TEST(TaskMachine, AHoldThatKeepsReturningFailsTheSpotAfterMaxRetriesAndTheRunGoe
   // Features lost at the same point of every approach: each approach is held, aborted and redone; after
   // max_retries + 1 aborts the spot fails and the next spots are done.
   Rig rig(TestParams());
-  int holds = 0;
+  int approaches = 0;
+  bool was_approaching = false;
   for (int i = 0; i < 4000 && rig.out().phase != Phase::kDone; ++i) {
     const bool approaching = rig.out().phase == Phase::kServo && rig.out().target_spot == 2;
     rig.controller.own_hold_reason = approaching ? 5u : kHoldNone;  // HOLD_FEATURES_INVALID
-    if (approaching) ++holds;
+    if (approaching && !was_approaching) ++approaches;
+    was_approaching = approaching;
     rig.Tick();
   }
   EXPECT_EQ(rig.out().phase, Phase::kDone);
@@ -430,7 +432,7 @@ TEST(TaskMachine, AHoldThatKeepsReturningFailsTheSpotAfterMaxRetriesAndTheRunGoe
   const auto aborts = rig.Of(rig.Records(), journal::Record::kSpotAborted);
   ASSERT_EQ(aborts.size(), 2u);
   for (const auto& a : aborts) EXPECT_EQ(a.spot_aborted().reason(), journal::HOLD_INTERRUPTED);
-  EXPECT_GT(holds, 0);
+  EXPECT_EQ(approaches, 2);  // max_retries + 1 approaches of spot 2, each from home
 }
 
 TEST(TaskMachine, ControllerHoldingForItsOwnReasonHoldsTheTask) {

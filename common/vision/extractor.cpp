@@ -265,15 +265,16 @@ void FeatureExtractor::ProcessSpots(std::uint64_t tick) {
 }
 
 void FeatureExtractor::ProcessEndEffector(std::uint64_t tick, const TruthInput* truth) {
-  (void)tick;
   FeatureResult& f = result_.features;
   f = FeatureResult{};
   std::array<Eigen::Vector2d, 4> pts;
   int found = 0, rejected = 0;
+  const Blob* rejected_blob = nullptr;
   for (const Blob& b : blobs_) {
     if (b.cls != LandmarkClass::kEndEffector) continue;
     if (!b.complete) {
       ++rejected;
+      rejected_blob = &b;
       continue;
     }
     if (found < 4) pts[found] = b.centre_px;
@@ -281,9 +282,10 @@ void FeatureExtractor::ProcessEndEffector(std::uint64_t tick, const TruthInput* 
   }
   f.points_found = found;
   f.points_rejected = rejected;
-  const bool had_prior = have_prior_;
+  // The prior only from a recent frame: at most 3 ticks back (a realtime camera may skip a frame or two).
+  const bool had_prior = have_prior_ && tick > prior_tick_ && tick - prior_tick_ <= 3;
   have_prior_ = false;
-  if (found == 3 && had_prior && TrackEndEffector(pts, found)) {
+  if (found == 3 && rejected <= 1 && had_prior && TrackEndEffector(pts, rejected == 1 ? rejected_blob : nullptr, tick)) {
     ApplyDepth(truth);
     return;
   }
@@ -308,28 +310,34 @@ void FeatureExtractor::ProcessEndEffector(std::uint64_t tick, const TruthInput* 
   f.quality = f.valid ? std::clamp(1.0 - fit.residual_px / params_.quartet.max_residual_px, 0.0, 1.0) : 0.0;
   if (f.valid) {
     have_prior_ = true;
+    prior_tick_ = tick;
     X_CP_prior_ = fit.X_CQ;
   }
 }
 
-bool FeatureExtractor::TrackEndEffector(const std::array<Eigen::Vector2d, 4>& pts, int found) {
-  if (params_.track_max_frames <= 0 || tracked_frames_ >= params_.track_max_frames || found != 3) return false;
+bool FeatureExtractor::TrackEndEffector(const std::array<Eigen::Vector2d, 4>& pts, const Blob* rejected,
+                                        std::uint64_t tick) {
+  if (params_.track_max_frames <= 0 || tracked_frames_ >= params_.track_max_frames) return false;
   std::array<Eigen::Vector2d, 4> predicted;
   if (!QuartetImage(camera_, X_CP_prior_, params_.corners_m, params_.sphere_radius_m, &predicted)) return false;
-  // One to one: each blob to its nearest predicted sphere, within the gate, no sphere taken twice.
+  // One to one and unambiguous: each blob to its nearest predicted sphere, within the gate, the next nearest at
+  // least twice as far, no sphere taken twice.
   std::array<int, 3> corner_of{};
   std::array<bool, 4> taken{};
   for (int k = 0; k < 3; ++k) {
     int best = -1;
-    double d_best = params_.track_gate_px;
+    double d_best = 1e300, d_second = 1e300;
     for (int c = 0; c < 4; ++c) {
       const double d = (pts[k] - predicted[c]).norm();
-      if (d <= d_best) {
+      if (d < d_best) {
+        d_second = d_best;
         d_best = d;
         best = c;
+      } else if (d < d_second) {
+        d_second = d;
       }
     }
-    if (best < 0 || taken[best]) return false;
+    if (best < 0 || d_best > params_.track_gate_px || d_second < 2.0 * d_best || taken[best]) return false;
     taken[best] = true;
     corner_of[k] = best;
   }
@@ -341,6 +349,12 @@ bool FeatureExtractor::TrackEndEffector(const std::array<Eigen::Vector2d, 4>& pt
   }
   std::array<Eigen::Vector2d, 4> image;
   if (!QuartetImage(camera_, track.X_CQ, params_.corners_m, params_.sphere_radius_m, &image)) return false;
+  // Three points fix the pose without a spare equation, so the fit's residual cannot reveal a wrong one. What can:
+  // a blob of the lost sphere that the detector saw but rejected (cut by the shaft or the border, or over the
+  // shaft's rim) must lie near where the fitted pose puts that sphere (a cut moves the centroid by up to about
+  // the sphere's image radius, which the gate allows).
+  const int lost = static_cast<int>(std::find(taken.begin(), taken.end(), false) - taken.begin());
+  if (rejected != nullptr && (rejected->centre_px - image[lost]).norm() > params_.track_gate_px) return false;
   FeatureResult f = result_.features;  // points_found and points_rejected as counted
   const camera::Intrinsics& k = params_.intrinsics;
   std::array<Eigen::Vector2d, 4> by_corner = image;  // the lost sphere: its image at the tracked pose
@@ -361,6 +375,7 @@ bool FeatureExtractor::TrackEndEffector(const std::array<Eigen::Vector2d, 4>& pt
   f.quality = 0.5 * std::clamp(1.0 - track.residual_px / params_.quartet.max_residual_px, 0.0, 1.0);
   result_.features = f;
   have_prior_ = true;
+  prior_tick_ = tick;
   X_CP_prior_ = track.X_CQ;
   return true;
 }

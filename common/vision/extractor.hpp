@@ -9,13 +9,15 @@
 // partly hidden or cut one is rejected by the blob detector, see vision/blobs.hpp), the quartet's assignment is
 // confident and its PnP residual is at most quartet.max_residual_px (vision/quartet.hpp). A partial or ambiguous
 // set is published with valid = false, never as valid.
-// Tracking through one lost sphere: when exactly three complete end-effector blobs are found and the previous
-// frame's features were valid, the three are matched to the previous pose's sphere images (each within
-// track_gate_px, one to one), the pose is continued from the previous one with those three (TrackQuartet), and the
-// fourth feature is that pose's image of the lost sphere. Valid only if the fit's residual is at most
-// quartet.max_residual_px and the pose moved at most track_max_step_m / track_max_step_rad since the previous
-// frame, for at most track_max_frames frames in a row (0: no tracking); then points_found = 3, tracked = true and
-// the quality is halved. A sphere cut by the shaft's silhouette, or one the blob detector rejects as cut though
+// Tracking through one lost sphere: when exactly three complete end-effector blobs are found (and at most one
+// rejected) and the features of a frame at most 3 ticks back were valid, the three are matched to that pose's
+// sphere images (each within track_gate_px, the next nearest sphere at least twice as far, one to one), the pose
+// is continued from the previous one with those three (TrackQuartet), and the fourth feature is that pose's image
+// of the lost sphere. Three points leave no spare equation, so the fit's residual cannot expose a wrong match; a
+// rejected blob of the lost sphere, if there is one, must lie within track_gate_px of its fitted image. Valid only
+// if the pose moved at most track_max_step_m / track_max_step_rad since the previous frame, for at most
+// track_max_frames frames in a row (0: no tracking); then points_found = 3, tracked = true and the quality is
+// halved. A sphere cut by the shaft's silhouette, or one the blob detector rejects as cut though
 // it is whole (it lies over the shaft's rim), then no longer stops the approach.
 // Depth per point (DepthMode): kPnp, the z of each landmark at the IPPE pose of the plate (default); kTruth, the
 // z of the ground truth's landmark centres of the same tick; kDesired, the depths Z* of the target spot's s_d
@@ -175,9 +177,10 @@ class FeatureExtractor {
     int n = 0;
   };
   std::vector<SpotMean> means_;
-  bool TrackEndEffector(const std::array<Eigen::Vector2d, 4>& pts, int found);
+  bool TrackEndEffector(const std::array<Eigen::Vector2d, 4>& pts, const Blob* rejected, std::uint64_t tick);
   // The previous frame's plate pose, when its features were valid (the prior of TrackEndEffector).
   bool have_prior_ = false;
+  std::uint64_t prior_tick_ = 0;
   frames::Pose X_CP_prior_ = frames::Pose::Identity();
   int tracked_frames_ = 0;
   double gate_px_ = 0.0;

@@ -191,26 +191,55 @@ bool Supervisor::AwaitMatches() {
   }
 }
 
-void Supervisor::StepAndPublish(uint64_t tick, int64_t stamp_ns, const sup::StepInput& in) {
+void Supervisor::OnClockSilent(std::chrono::steady_clock::duration wall_timeout) {
+  if (out_.phase == sup::Phase::kDone || out_.phase == sup::Phase::kFault) return;
+  const auto silent = std::chrono::steady_clock::now() - last_clock_wall_;
+  const bool sim_missing = PollServices() && missing_service_ == "sim";
+  if (!clock_lost_ && (sim_missing || silent > wall_timeout)) {
+    clock_lost_ = true;
+    Log("no hfv/clock since tick " + std::to_string(last_clock_tick_) + " for " +
+        std::to_string(std::chrono::duration<double>(silent).count()) + " s of wall time" +
+        (sim_missing ? " (hfv-sim's heartbeat missing)" : "") + ": HOLD");
+    sup::StepInput in;
+    in.sim_time_ns = last_sim_time_ns_;
+    in.inputs_healthy = false;
+    in.unhealthy_reason = msg::HOLD_SERVICE_MISSING;
+    StepAndPublish(last_clock_tick_, last_sim_time_ns_, in, false);
+  }
+  const double fault_s = startup_.config.task().hold_fault_s();
+  if (clock_lost_ && silent > std::chrono::duration<double>(fault_s)) {
+    sequencer_->Fault("no hfv/clock for " + std::to_string(fault_s) +
+                          " s of wall time (task.hold_fault_s): the simulator is gone",
+                      last_sim_time_ns_, &out_);
+    PublishTask(last_clock_tick_, last_sim_time_ns_, last_sim_time_ns_);
+  }
+}
+
+void Supervisor::StepAndPublish(uint64_t tick, int64_t stamp_ns, const sup::StepInput& in, bool publish_to_loop) {
   sequencer_->Step(in, &out_);
   ++ticks_;
+  if (publish_to_loop) {
+    hfv::dds::Stamp(directive_msg_, tick, stamp_ns);
+    directive_msg_.mode(static_cast<uint32_t>(out_.mode));
+    directive_msg_.target_spot(out_.target_spot);
+    directive_msg_.jaw_rad(out_.jaw_rad);
+    directive_->Write(directive_msg_);
+
+    hfv::dds::Stamp(colours_msg_, tick, stamp_ns);
+    colours_msg_.spot_count(static_cast<uint32_t>(out_.spot_count));
+    for (int i = 0; i < sup::kMaxSpots; ++i) colours_msg_.spots()[i] = static_cast<uint32_t>(out_.colours[i]);
+    colours_->Write(colours_msg_);
+  }
+  PublishTask(tick, stamp_ns, in.sim_time_ns);
+}
+
+void Supervisor::PublishTask(uint64_t tick, int64_t stamp_ns, int64_t sim_time_ns) {
   for (const auto& r : sequencer_->LastRecords()) {
     std::ostringstream s;
     s << "t=" << std::fixed << std::setprecision(3) << r.sim_time_ns() * 1e-9 << " s tick " << tick << " journal #"
       << r.seq() << " " << r.ShortDebugString();
     Log(s.str());
   }
-  hfv::dds::Stamp(directive_msg_, tick, stamp_ns);
-  directive_msg_.mode(static_cast<uint32_t>(out_.mode));
-  directive_msg_.target_spot(out_.target_spot);
-  directive_msg_.jaw_rad(out_.jaw_rad);
-  directive_->Write(directive_msg_);
-
-  hfv::dds::Stamp(colours_msg_, tick, stamp_ns);
-  colours_msg_.spot_count(static_cast<uint32_t>(out_.spot_count));
-  for (int i = 0; i < sup::kMaxSpots; ++i) colours_msg_.spots()[i] = static_cast<uint32_t>(out_.colours[i]);
-  colours_->Write(colours_msg_);
-
   msg::TaskState next = task_msg_;
   next.phase(static_cast<uint32_t>(out_.phase));
   next.current_spot(out_.current_spot);
@@ -234,7 +263,7 @@ void Supervisor::StepAndPublish(uint64_t tick, int64_t stamp_ns, const sup::Step
   }
   if (out_.phase != last_phase_) {
     std::ostringstream s;
-    s << "t=" << std::fixed << std::setprecision(3) << in.sim_time_ns * 1e-9 << " s tick " << tick << " phase "
+    s << "t=" << std::fixed << std::setprecision(3) << sim_time_ns * 1e-9 << " s tick " << tick << " phase "
       << sup::PhaseName(last_phase_) << " -> " << sup::PhaseName(out_.phase) << " (spot " << out_.current_spot
       << ", " << out_.done_count << " done, " << out_.failed_count << " failed)";
     if (out_.phase == sup::Phase::kFault) s << ": " << sequencer_->machine().fault_reason();
@@ -269,6 +298,7 @@ int Supervisor::RunLockstep() {
   while (!hfv::service::StopRequested()) {
     msg::Clock clock;
     if (!clock_->PopWait(clock, 100ms)) {
+      if (clock_seen_) OnClockSilent(wall_timeout);
       PublishHeartbeat(ticks_, MonotonicNs(), false);
       continue;
     }
@@ -277,6 +307,21 @@ int Supervisor::RunLockstep() {
       while (clock_->Pop(newer)) clock = newer;
     }
     const uint64_t n = clock.header().tick();
+    if (clock_lost_) {
+      Log("hfv/clock is back at tick " + std::to_string(n));
+      clock_lost_ = false;
+    }
+    if (clock_seen_ && n < last_clock_tick_) {
+      // A restarted sim starts a new world at tick 0: the arm and the skin the task was working on are gone.
+      sequencer_->Fault("hfv-sim restarted: its clock went back from tick " + std::to_string(last_clock_tick_) +
+                            " to tick " + std::to_string(n) + " (a new simulated world)",
+                        last_sim_time_ns_, &out_);
+      first = true;  // the new clock's status n - 1 is not ours to wait for
+    }
+    clock_seen_ = true;
+    last_clock_tick_ = n;
+    last_sim_time_ns_ = clock.sim_time_ns();
+    last_clock_wall_ = std::chrono::steady_clock::now();
     sup::StepInput in;
     in.sim_time_ns = clock.sim_time_ns();
     // Tick 0, and the first tick after a (re)start, use the initial state: status(n-1) may predate our reader.

@@ -54,7 +54,14 @@ class Supervisor {
   bool AwaitMatches();
   int RunLockstep();
   int RunRealtime();
-  void StepAndPublish(uint64_t tick, int64_t stamp_ns, const hfv::supervisor::StepInput& in);
+  /// Steps the task machine and publishes; publish_to_loop = false (the clock is gone) publishes only the task
+  /// state and the heartbeat, not a directive or colours for a tick the sim may still be in.
+  void StepAndPublish(uint64_t tick, int64_t stamp_ns, const hfv::supervisor::StepInput& in,
+                      bool publish_to_loop = true);
+  void PublishTask(uint64_t tick, int64_t stamp_ns, int64_t sim_time_ns);
+  /// Lockstep, no clock tick for a while: HOLD once hfv-sim's heartbeat is missing or the wall timeout passed,
+  /// FAULT once that lasted task.hold_fault_s of wall time (no sim time passes without the sim).
+  void OnClockSilent(std::chrono::steady_clock::duration wall_timeout);
   void PublishHeartbeat(uint64_t tick, int64_t stamp_ns, bool force);
   /// Reads the heartbeats received so far; a missing critical service makes `in` unhealthy (HOLD).
   void CheckServices(hfv::supervisor::StepInput* in);
@@ -87,6 +94,11 @@ class Supervisor {
   uint32_t service_state_;
   uint64_t ticks_ = 0;
   uint64_t status_timeouts_ = 0;
+  // The last clock tick (lockstep) and when it came; clock_lost_: the task was put on hold for its absence.
+  bool clock_seen_ = false, clock_lost_ = false;
+  uint64_t last_clock_tick_ = 0;
+  int64_t last_sim_time_ns_ = 0;
+  std::chrono::steady_clock::time_point last_clock_wall_{};
   std::chrono::steady_clock::time_point last_heartbeat_{};
   hfv::supervisor::Phase last_phase_ = hfv::supervisor::Phase::kInit;
 };

@@ -21,7 +21,6 @@
 
 namespace hfv::testing {
 
-/// The whole content of a file ("" if it cannot be read): logs of the processes a test started.
 /// A run folder made empty: anything left at `path` by an earlier run (run folders are named by PID, and PIDs are
 /// reused) is removed first, so that no stale journal or log is mistaken for this run's. Returns `path`.
 inline std::string FreshDir(const std::string& path) {
@@ -31,6 +30,7 @@ inline std::string FreshDir(const std::string& path) {
   return path;
 }
 
+/// The whole content of a file ("" if it cannot be read): logs of the processes a test started.
 inline std::string ReadFile(const std::string& path) {
   std::ifstream f(path);
   std::stringstream ss;

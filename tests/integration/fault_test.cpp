@@ -376,6 +376,125 @@ TEST(Fault, HalfSecondStopOfEachServiceIsRiddenOut) {
               rig.LatestTask()->header().stamp_ns() * 1e-9, peak);
 }
 
+// hfv-sim killed (-9) during spot 0's SERVO, not restarted at first. Without the sim no tick comes and no sim
+// time passes, so the supervisor judges by wall time: it holds the task (HOLD_SERVICE_MISSING) once the sim's
+// heartbeat is missing (task.heartbeat_timeout_s, 1 s), and enters FAULT once the clock has been gone for
+// task.hold_fault_s (4 s here) of wall time: the clean end the issue asks for where no recovery is possible (the
+// simulated world, arm and skin, died with the process). Every other service keeps running. A sim then restarted
+// by the process manager starts a new world at tick 0: the supervisor stays in FAULT (it names the restart), so
+// the new arm is only ever held: it does not move. Every service exits 0 on SIGTERM.
+TEST(Fault, Kill9SimHoldsThenFaultsAndARestartedSimIsOnlyHeld) {
+  Rig rig("kill_sim", "task { spots_to_visit: 1 hold_fault_s: 4 }\nsim { lockstep_wall_timeout_s: 5 }\n");
+  const double hb_timeout_s = rig.system().task().heartbeat_timeout_s();
+  const double fault_s = rig.system().task().hold_fault_s();
+  rig.StartAll();
+  ASSERT_TRUE(WaitIntoServo(rig, 1.0));
+  const uint64_t fault_tick = rig.last_tick;
+  const auto fault_wall = SteadyClock::now();
+  rig.Kill9("sim");
+  auto beat_after = [&](uint32_t state, double* at_s) {
+    return rig.WaitUntil(
+        [&] {
+          for (const auto& b : rig.supervisor) {
+            if (b.wall >= fault_wall && b.state == state &&
+                (state != msg::SERVICE_HOLD || b.hold_reason == msg::HOLD_SERVICE_MISSING)) {
+              *at_s = Seconds(b.wall - fault_wall);
+              return true;
+            }
+          }
+          return false;
+        },
+        30s, state == msg::SERVICE_HOLD ? "the supervisor's HOLD (service missing)" : "the supervisor's FAULT");
+  };
+  double hold_s = -1.0, fault_at_s = -1.0;
+  ASSERT_TRUE(beat_after(msg::SERVICE_HOLD, &hold_s));
+  ASSERT_TRUE(beat_after(msg::SERVICE_FAULT, &fault_at_s));
+  EXPECT_GE(hold_s, hb_timeout_s - 0.3);
+  EXPECT_LE(hold_s, hb_timeout_s + 1.5);
+  // hold_fault_s counts from the last clock tick, at most a tick's wall time before the kill.
+  EXPECT_GE(fault_at_s, fault_s - 0.5);
+  EXPECT_LE(fault_at_s, fault_s + 1.5);
+  for (const char* s : {"camera", "force", "controller", "ik", "supervisor"}) {
+    EXPECT_EQ(rig.Proc(s).Wait(std::chrono::milliseconds(0)), -1) << "hfv-" << s << " exited after the sim was killed";
+  }
+  const double peak_before = PeakForce(rig);
+
+  // The restarted sim: a new world at tick 0; the task stays FAULT and the arm stays where the new sim put it.
+  const auto restart_wall = SteadyClock::now();
+  rig.Start("sim");
+  size_t ticks_after = 0;
+  ASSERT_TRUE(rig.WaitUntil(
+      [&] {
+        ticks_after = 0;
+        for (const auto& [tick, j] : rig.joints) ticks_after += j.wall >= restart_wall;
+        return ticks_after >= 30;
+      },
+      60s, "30 joint states from the restarted sim"));
+  double max_speed = 0.0;
+  for (const auto& [tick, j] : rig.joints) {
+    if (j.wall >= restart_wall) max_speed = std::max(max_speed, j.max_speed);
+  }
+  EXPECT_LT(max_speed, kStillSpeed) << "the restarted sim's arm moved";
+  ASSERT_FALSE(rig.supervisor.empty());
+  EXPECT_EQ(rig.supervisor.back().state, msg::SERVICE_FAULT) << "the supervisor left FAULT after the sim's restart";
+  ASSERT_NE(rig.LatestTask(), nullptr);
+  EXPECT_EQ(rig.LatestTask()->phase(), msg::PHASE_FAULT);
+  EXPECT_EQ(rig.LatestTask()->done_count(), 0u);
+  EXPECT_LE(peak_before, rig.system().task().f_max_n() + kForceMarginN);
+  rig.StopAll();
+  std::printf("[kill_sim] killed at tick %llu; supervisor HOLD (service missing) %.2f s and FAULT %.2f s wall after "
+              "the kill (heartbeat timeout %.1f s, hold_fault_s %.1f s); the restarted sim ran %zu ticks, arm max "
+              "joint speed %.1e, task still FAULT\n",
+              static_cast<unsigned long long>(fault_tick), hold_s, fault_at_s, hb_timeout_s, fault_s, ticks_after,
+              max_speed);
+}
+
+// hfv-sim stopped (SIGSTOP) for 2.5 s during spot 0's SERVO, then continued: longer than the heartbeat timeout
+// (1 s), shorter than the participant lease (3 s). While it is stopped no tick comes: the supervisor holds the
+// task once the sim's heartbeat is missing (wall time). After SIGCONT the loop goes on from the tick it was in;
+// the hold ends the attempt (retract, home, a new approach) and the spot is stitched once. (A stop longer than the
+// lease is not in the suite: in 2 of 6 runs with 7 s one of the sim's streams never reached its reader again,
+// docs/FAULTS.md, Open.)
+TEST(Fault, StopSimTwoAndAHalfSecondsHoldsThenContinueCompletes) {
+  Rig rig("stop_sim", kOneSpot);
+  const double hb_timeout_s = rig.system().task().heartbeat_timeout_s();
+  rig.StartAll();
+  ASSERT_TRUE(WaitIntoServo(rig, 1.0));
+  const uint64_t fault_tick = rig.last_tick;
+  const auto fault_wall = SteadyClock::now();
+  rig.Proc("sim").Signal(SIGSTOP);
+  double hold_s = -1.0;
+  EXPECT_TRUE(rig.WaitUntil(
+      [&] {
+        for (const auto& b : rig.supervisor) {
+          if (b.wall >= fault_wall && b.state == msg::SERVICE_HOLD && b.hold_reason == msg::HOLD_SERVICE_MISSING) {
+            hold_s = Seconds(b.wall - fault_wall);
+            return true;
+          }
+        }
+        return false;
+      },
+      30s, "the supervisor's HOLD (service missing)"));
+  EXPECT_GE(hold_s, hb_timeout_s - 0.3);
+  EXPECT_LE(hold_s, hb_timeout_s + 1.5);
+  rig.WaitUntil([&] { return SteadyClock::now() - fault_wall >= 2500ms; }, 30s, "the stop's duration");
+  const uint64_t stopped_at = rig.last_tick;
+  rig.Proc("sim").Signal(SIGCONT);
+  ASSERT_TRUE(rig.WaitUntil([&] { return rig.TaskEnded(); }, 240s, "the task to end"));
+  rig.StopAll();
+  EXPECT_LE(stopped_at, fault_tick + 2) << "ticks went on while the sim was stopped";
+  EXPECT_LE(PeakForce(rig), rig.system().task().f_max_n() + kForceMarginN);
+  ExpectCompletedOnce("stop_sim", rig);
+  ASSERT_NE(rig.LatestTask(), nullptr);
+  EXPECT_EQ(rig.LatestTask()->attempts()[0], 2u) << "the hold should have ended the first attempt";
+  const auto aborts = CountJournal(rig).aborts;
+  EXPECT_EQ(aborts.count(hfv::journal::HOLD_INTERRUPTED) ? aborts.at(hfv::journal::HOLD_INTERRUPTED) : 0, 1);
+  std::printf("[stop_sim] stopped at tick %llu for 2.5 s; supervisor HOLD (service missing) %.2f s wall after the "
+              "stop (heartbeat timeout %.1f s); task DONE at %.3f s sim, spot 0 attempts %u, peak true force %.3f N\n",
+              static_cast<unsigned long long>(fault_tick), hold_s, hb_timeout_s,
+              rig.LatestTask()->header().stamp_ns() * 1e-9, rig.LatestTask()->attempts()[0], PeakForce(rig));
+}
+
 // Force sensor faults injected into hfv-force's readings (force_sensor.inject_fault, sim time): NaN, stuck,
 // spikes and saturation, one run each with one window during spot 0 (NaN and stuck while approaching, spike and
 // saturation in contact). Each must be flagged in the filtered wrench's health and make the controller hold
@@ -427,12 +546,26 @@ TEST(Fault, ForceSensorNanStuckSpikeSaturationHoldThenRecover) {
     ExpectCompletedOnce(name, rig);
     ASSERT_NE(rig.LatestTask(), nullptr);
     EXPECT_EQ(rig.LatestTask()->attempts()[0], 2u) << w.kind << ": the hold should have ended the first attempt";
+    // One abort ended the first attempt: the hold's, or the supervisor's force check on the faulty reading
+    // (FORCE_LIMIT / FORCE_PREDICTED), whichever came first.
+    std::string reasons;
+    int aborts = 0;
+    for (const auto& [reason, count] : CountJournal(rig).aborts) {
+      aborts += count;
+      reasons += std::string(reasons.empty() ? "" : ", ") + hfv::journal::AbortReason_Name(reason) + " x" +
+                 std::to_string(count);
+      EXPECT_TRUE(reason == hfv::journal::HOLD_INTERRUPTED || reason == hfv::journal::FORCE_LIMIT ||
+                  reason == hfv::journal::FORCE_PREDICTED)
+          << w.kind << ": abort reason " << reason;
+    }
+    EXPECT_EQ(aborts, 1) << w.kind << ": aborts " << reasons;
     std::printf("[force_faults] %s at %.2f s for %.2f s (ticks %llu..%llu): flagged at tick %llu, controller "
-                "held at tick %llu; task DONE at %.3f s sim, spot 0 attempts %u; peak true force %.3f N\n",
+                "held at tick %llu; aborted: %s; task DONE at %.3f s sim, spot 0 attempts %u; peak true force "
+                "%.3f N\n",
                 w.kind, w.start_s, w.duration_s, static_cast<unsigned long long>(first),
                 static_cast<unsigned long long>(last), static_cast<unsigned long long>(flagged_at),
-                static_cast<unsigned long long>(held_at), rig.LatestTask()->header().stamp_ns() * 1e-9,
-                rig.LatestTask()->attempts()[0], peak);
+                static_cast<unsigned long long>(held_at), reasons.c_str(),
+                rig.LatestTask()->header().stamp_ns() * 1e-9, rig.LatestTask()->attempts()[0], peak);
   }
 }
 

@@ -66,6 +66,7 @@ struct TruthRow {
   double tip[3] = {};
 };
 struct JsRow {
+  SteadyClock::time_point wall;  // when it was received (a restarted sim reuses tick numbers)
   double max_speed = 0.0;
   double q[6] = {};
 };
@@ -239,6 +240,7 @@ class Loop {
     msg::JointState js;
     while (js_->Pop(js)) {
       JsRow& r = joints[js.header().tick()];
+      r.wall = now;
       r.max_speed = 0.0;
       for (int i = 0; i < 6; ++i) {
         r.max_speed = std::max(r.max_speed, std::abs(js.velocity()[i]));

@@ -201,6 +201,10 @@ TEST(MultiHost, DefaultScenarioOverThreeHostsHoldsWhenTheControllerHostIsCutAndC
 
   ASSERT_TRUE(loop.WaitUntil([&] { return loop.TaskEnded(); }, 600s, "the task to end"));
   const double total_wall_s = Seconds(SteadyClock::now() - start_wall);
+  loop.Poll();
+  // The run up to the task's end: the sim goes on ticking while the hosts are taken down, and the observer's
+  // readers (64 samples deep) are not drained meanwhile.
+  const uint64_t end_tick = loop.task.empty() ? 0 : loop.task.rbegin()->first;
   hosts.Down();
   loop.Poll();
 
@@ -208,22 +212,26 @@ TEST(MultiHost, DefaultScenarioOverThreeHostsHoldsWhenTheControllerHostIsCutAndC
   EXPECT_LE(loop.PeakForce(), f_max + kForceMarginN);
   ASSERT_FALSE(loop.truth.empty());
   EXPECT_EQ(loop.truth.begin()->first, 0u);
-  EXPECT_EQ(loop.truth.rbegin()->first + 1, loop.truth.size()) << "ticks missing from the observer's recording";
+  size_t recorded = 0;
+  for (const auto& [tick, row] : loop.truth) recorded += tick <= end_tick;
+  EXPECT_EQ(recorded, end_tick + 1) << "ticks up to the task's end (tick " << end_tick
+                                    << ") missing from the observer's recording";
   const msg::TaskState* t = loop.LatestTask();
   std::printf(
       "[multihost] %s over hosts %s (prefix %s, discovery: %s): spot 1 in SERVO %.1f s wall after the "
       "start; link of host %s cut at tick %llu: sim hold began %.3f s sim after the last applied command (tick "
       "%llu; watchdog %.3f s), seen %.2f s wall after the cut (lockstep wall timeout %.1f s); arm still (max joint "
       "speed %.1e over %zu ticks); link healed after %.1f s: the sim left the hold %.2f s wall later (tick %llu); "
-      "task %s at %.3f s sim: %u of %u spots done, %u failed; peak true force %.3f N (f_max %.1f N); %zu ticks "
-      "recorded; %.1f s wall in all\n",
+      "task %s at %.3f s sim: %u of %u spots done, %u failed; peak true force %.3f N (f_max %.1f N); %zu of "
+      "the %llu ticks up to the task's end recorded; %.1f s wall in all\n",
       o.name.c_str(), g_hosts.c_str(), g_prefix.c_str(),
       g_server.empty() ? ("initial peers " + g_peers).c_str() : ("server " + g_server).c_str(), to_cut_wall_s, g_cut.c_str(),
       static_cast<unsigned long long>(cut_tick), hold_after_cmd_s, static_cast<unsigned long long>(last_cmd_tick),
       watchdog_s, wall_to_hold_s, wall_timeout_s, max_speed_held, held_ticks, Seconds(heal_wall - cut_wall),
       resume_wall_s, static_cast<unsigned long long>(resumed_tick),
       t->phase() == msg::PHASE_DONE ? "DONE" : "not done", t->header().stamp_ns() * 1e-9, t->done_count(),
-      t->spot_count(), t->failed_count(), loop.PeakForce(), f_max, loop.truth.size(), total_wall_s);
+      t->spot_count(), t->failed_count(), loop.PeakForce(), f_max, recorded,
+      static_cast<unsigned long long>(end_tick + 1), total_wall_s);
 }
 
 }  // namespace

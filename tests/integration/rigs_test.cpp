@@ -101,7 +101,8 @@ TEST(Rigs, TwoRigsOnOneDomainRunSideBySideWithoutCrosstalk) {
   for (const Loop* l : {&a, &b}) {
     ASSERT_FALSE(l->truth.empty());
     EXPECT_LE(l->truth.begin()->first, (l->truth.rbegin()->first + 1) / 20) << l->options().name;
-    EXPECT_GE(l->truth.size(), (l->truth.rbegin()->first + 1) * 95 / 100) << l->options().name << ": ticks missing";
+    EXPECT_GE(l->truth.size(), (l->truth.rbegin()->first - l->truth.begin()->first + 1) * 95 / 100)
+        << l->options().name << ": ticks missing";
   }
   std::printf(
       "[rigs] rig a alone: DONE at tick %llu, peak %.4f N; beside rig b: DONE at tick %llu, peak %.4f N, %zu of "
