@@ -6,9 +6,12 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <atomic>
+#include <condition_variable>
 #include <cstdio>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <opencv2/core.hpp>
 #include <stdexcept>
 #include <thread>
@@ -355,6 +358,13 @@ class SimNode {
     auto next_step = wall_start_;
     auto next_frame = wall_start_;
     int step_in_tick = 0;
+    // Frames are rendered and sent on their own thread, so that the 1 kHz physics loop never waits for one
+    // (a frame takes about 0.6 ms to render and 0.8 ms to send). Issue 8.
+    render_thread_ = std::thread([this] { RenderLoop(); });
+    struct JoinRender {
+      SimNode* node;
+      ~JoinRender() { node->StopRenderThread(); }
+    } join_render{this};
     PublishTick(options_.publish_images);
     next_frame += frame;
     while (!service::StopRequested()) {
@@ -413,10 +423,10 @@ class SimNode {
     auto hz = [&](uint64_t n) { return wall > 0.0 ? static_cast<double>(n) / wall : 0.0; };
     std::fprintf(stderr,
                  "hfv-sim: realtime rates over %.3f s: physics %.2f Hz (%llu steps), images %.3f Hz, commands "
-                 "applied %.3f Hz (%llu without a known image), slips %llu\n",
-                 wall, hz(rt_steps_), static_cast<unsigned long long>(rt_steps_), hz(images_), hz(rt_commands_),
+                 "applied %.3f Hz (%llu without a known image), slips %llu, frames replaced before rendering %llu\n",
+                 wall, hz(rt_steps_), static_cast<unsigned long long>(rt_steps_), hz(images_.load()), hz(rt_commands_),
                  static_cast<unsigned long long>(rt_commands_without_image_),
-                 static_cast<unsigned long long>(realtime_slips_));
+                 static_cast<unsigned long long>(realtime_slips_), static_cast<unsigned long long>(frames_replaced_));
     std::fprintf(stderr, "hfv-sim: realtime image->command latency: n %llu p50_us %.0f p99_us %.0f max_us %.0f\n",
                  static_cast<unsigned long long>(image_to_command_.Count()), image_to_command_.QuantileUs(0.5),
                  image_to_command_.QuantileUs(0.99), image_to_command_.MaxUs());
@@ -515,34 +525,90 @@ class SimNode {
     truth_writer_.Write(truth_);
   }
 
-  void PublishImage(int64_t stamp) {
-    const StepRecord& last = world_.LastStep();
-    const TickRecord& t = world_.LastTick();
-    std::array<frames::Pose, kinematics::kMaxJoints> X_WL = t.X_WL;
+  // What one frame shows, taken on the physics thread: the image of tick `tick`.
+  struct ImageJob {
+    uint64_t tick = 0;
+    int64_t stamp = 0;
+    double t_s = 0.0;
+    std::array<frames::Pose, kinematics::kMaxJoints> X_WL{};
+    frames::Pose X_WT = frames::Pose::Identity();
+    std::array<uint32_t, msg::kMaxSpots> spot_status{};
+  };
+
+  ImageJob MakeImageJob(int64_t stamp) {
+    ImageJob job;
+    job.tick = tick_;
+    job.stamp = stamp;
+    job.t_s = world_.Time_s();
+    job.X_WL = world_.LastTick().X_WL;
     if (!lockstep_ || tick_ == 0) {
-      for (int i = 0; i < world_.Model().NumJoints(); ++i) X_WL[i] = world_.BulletLinkFrame_W(i);
+      for (int i = 0; i < world_.Model().NumJoints(); ++i) job.X_WL[i] = world_.BulletLinkFrame_W(i);
     }
+    job.X_WT = world_.LastStep().X_WT;
+    job.spot_status = spot_status_;
+    image_stamps_[tick_ % image_stamps_.size()] = ImageStamp{tick_, stamp};
+    return job;
+  }
+
+  void PublishImage(int64_t stamp) {
+    if (lockstep_) {
+      RenderAndPublish(MakeImageJob(stamp));
+      return;
+    }
+    // Realtime: hand the frame to the render thread; a frame it has not started yet is replaced by the newer one.
+    {
+      std::lock_guard<std::mutex> lock(render_mutex_);
+      if (render_job_pending_) frames_replaced_++;
+      render_job_ = MakeImageJob(stamp);
+      render_job_pending_ = true;
+    }
+    render_cv_.notify_one();
+  }
+
+  void RenderLoop() {
+    for (;;) {
+      ImageJob job;
+      {
+        std::unique_lock<std::mutex> lock(render_mutex_);
+        render_cv_.wait(lock, [&] { return render_job_pending_ || render_stop_; });
+        if (render_stop_) return;
+        job = render_job_;
+        render_job_pending_ = false;
+      }
+      RenderAndPublish(job);
+    }
+  }
+
+  void StopRenderThread() {
+    {
+      std::lock_guard<std::mutex> lock(render_mutex_);
+      render_stop_ = true;
+    }
+    render_cv_.notify_one();
+    if (render_thread_.joinable()) render_thread_.join();
+  }
+
+  // Composes, renders and sends one frame (lockstep: on the sim's thread; realtime: on the render thread only).
+  void RenderAndPublish(const ImageJob& job) {
     // Injected occlusions (sim.inject_occlusion): the end-effector landmarks hidden at this image's sim time.
-    const double t_s = world_.Time_s();
     uint32_t hidden = 0;
     for (const OcclusionWindow& w : occlusions_) {
-      if (t_s >= w.start_s - 1e-9 && t_s < w.end_s - 1e-9) hidden |= w.mask;
+      if (job.t_s >= w.start_s - 1e-9 && job.t_s < w.end_s - 1e-9) hidden |= w.mask;
     }
     if (hidden != occluded_mask_) {
       std::fprintf(stderr, "hfv-sim: tick %llu (%.3f s): end-effector landmarks hidden by an injected occlusion: "
                            "mask 0x%x (was 0x%x)\n",
-                   static_cast<unsigned long long>(tick_), t_s, hidden, occluded_mask_);
+                   static_cast<unsigned long long>(job.tick), job.t_s, hidden, occluded_mask_);
       occluded_mask_ = hidden;
     }
-    view_.Compose(X_WL, last.X_WT, spot_status_.data(), spot_count_, &render_scene_, hidden);
+    view_.Compose(job.X_WL, job.X_WT, job.spot_status.data(), spot_count_, &render_scene_, hidden);
     const int w = static_cast<int>(startup_.config.camera().width_px());
     const int h = static_cast<int>(startup_.config.camera().height_px());
-    const uint64_t frame_index = tick_;
-    image_stamps_[tick_ % image_stamps_.size()] = ImageStamp{tick_, stamp};
+    const uint64_t frame_index = job.tick;
     images_++;
     image_writer_.WriteLoaned(
         [&](msg::CameraImage& img) {
-          dds::Stamp(img, tick_, stamp, "C");
+          dds::Stamp(img, job.tick, job.stamp, "C");
           img.width(static_cast<uint32_t>(w));
           img.height(static_cast<uint32_t>(h));
           img.step(static_cast<uint32_t>(3 * w));
@@ -647,7 +713,15 @@ class SimNode {
     int64_t stamp_ns = -1;
   };
   std::array<ImageStamp, 64> image_stamps_{};  // the stamps of the last images, by tick
-  uint64_t images_ = 0, rt_steps_ = 0, rt_commands_ = 0, rt_commands_without_image_ = 0;
+  std::atomic<uint64_t> images_{0};
+  uint64_t rt_steps_ = 0, rt_commands_ = 0, rt_commands_without_image_ = 0;
+  // Realtime render thread: one pending frame at most (the newest), handed over under render_mutex_.
+  std::thread render_thread_;
+  std::mutex render_mutex_;
+  std::condition_variable render_cv_;
+  ImageJob render_job_;
+  bool render_job_pending_ = false, render_stop_ = false;
+  uint64_t frames_replaced_ = 0;  // frames the physics thread replaced before the render thread took them
   LatencyHistogram image_to_command_;
   msg::Clock clock_;
   msg::JointState js_;
