@@ -60,6 +60,18 @@ bool IsIpv4Address(const std::string& s) {
   return false;
 }
 
+bool ParseIpv4Endpoint(const std::string& s, std::string* ip, uint32_t* port) {
+  const auto colon = s.rfind(':');
+  if (colon == std::string::npos || !IsIpv4Address(s.substr(0, colon))) return false;
+  const std::string digits = s.substr(colon + 1);
+  if (digits.empty() || digits.size() > 5 || digits.find_first_not_of("0123456789") != std::string::npos) return false;
+  const long value = std::strtol(digits.c_str(), nullptr, 10);
+  if (value < 1 || value > 65535) return false;
+  *ip = s.substr(0, colon);
+  *port = static_cast<uint32_t>(value);
+  return true;
+}
+
 std::string DefaultProfilesFile() {
   if (const char* env = std::getenv("HFV_DDS_PROFILES"); env != nullptr && *env != '\0') return env;
   return std::string(HFV_SOURCE_DIR) + "/configs/dds/hfv_profiles.xml";
@@ -150,16 +162,14 @@ void Participant::PlaceOnHost(fdds::DomainParticipantQos& qos) const {
   builtin.metatrafficUnicastLocatorList.push_back(locator(options_.host_address, 0));
   builtin.initialPeersList.clear();
   if (!options_.discovery_server.empty()) {
-    const auto colon = options_.discovery_server.rfind(':');
-    char* end = nullptr;
-    const long port = colon == std::string::npos ? -1 : std::strtol(options_.discovery_server.c_str() + colon + 1, &end, 10);
-    if (colon == std::string::npos || end == nullptr || *end != '\0' || port <= 0 || port > 65535) {
+    std::string ip;
+    uint32_t port = 0;
+    if (!ParseIpv4Endpoint(options_.discovery_server, &ip, &port)) {
       throw DdsError("discovery server '" + options_.discovery_server + "': expected IP:PORT");
     }
     rtps::RemoteServerAttributes server;
     server.ReadguidPrefix(rtps::DEFAULT_ROS2_SERVER_GUIDPREFIX);  // the server started with `-i 0`
-    server.metatrafficUnicastLocatorList.push_back(
-        locator(options_.discovery_server.substr(0, colon), static_cast<uint32_t>(port)));
+    server.metatrafficUnicastLocatorList.push_back(locator(ip, port));
     builtin.discovery_config.discoveryProtocol = rtps::DiscoveryProtocol_t::CLIENT;
     builtin.discovery_config.m_DiscoveryServers.clear();
     builtin.discovery_config.m_DiscoveryServers.push_back(server);

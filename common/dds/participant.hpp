@@ -14,6 +14,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cstdint>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -94,6 +95,9 @@ bool IsValidRigId(const std::string& rig);
 
 /// True if `s` is a dotted IPv4 address (four numbers 0..255).
 bool IsIpv4Address(const std::string& s);
+
+/// Splits "IP:PORT" (an IPv4 address, a port 1..65535, nothing else) into *ip and *port; false if `s` is not one.
+bool ParseIpv4Endpoint(const std::string& s, std::string* ip, uint32_t* port);
 
 /// $HFV_DDS_PROFILES if set, else configs/dds/hfv_profiles.xml of the source tree this was built from.
 std::string DefaultProfilesFile();

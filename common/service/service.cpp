@@ -102,11 +102,9 @@ ParseResult ParseCommandLine(int argc, const char* const* argv, const ServiceInf
         r.options.peers.push_back(peer);
       }
     } else if (a == "--discovery-server") {
-      const auto colon = v.rfind(':');
-      if (colon == std::string::npos || !dds::IsIpv4Address(v.substr(0, colon)) ||
-          std::strtol(v.c_str() + colon + 1, nullptr, 10) <= 0) {
-        return fail("--discovery-server '" + v + "': expected IP:PORT");
-      }
+      std::string ip;
+      uint32_t port = 0;
+      if (!dds::ParseIpv4Endpoint(v, &ip, &port)) return fail("--discovery-server '" + v + "': expected IP:PORT");
       r.options.discovery_server = v;
     } else if (a == "--inject-loss") {
       char* end = nullptr;

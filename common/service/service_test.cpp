@@ -76,6 +76,15 @@ TEST(ServiceCommandLine, Ipv4AddressesAreCheckedStrictly) {
   for (const char* bad : {"", "1.2.3", "1.2.3.4.5", "1.2.3.256", "1..2.3", "a.b.c.d", "1.2.3.4 ", "1234.1.1.1"}) {
     EXPECT_FALSE(dds::IsIpv4Address(bad)) << bad;
   }
+  std::string ip;
+  uint32_t port = 0;
+  EXPECT_TRUE(dds::ParseIpv4Endpoint("10.203.0.3:11811", &ip, &port));
+  EXPECT_EQ(ip, "10.203.0.3");
+  EXPECT_EQ(port, 11811u);
+  for (const char* bad : {"10.0.0.1", "10.0.0.1:", "10.0.0.1:0", "10.0.0.1:65536", "10.0.0.1:80x", "10.0.0.1:-5",
+                          "10.0.0:80", ":80", "10.0.0.1:123456"}) {
+    EXPECT_FALSE(dds::ParseIpv4Endpoint(bad, &ip, &port)) << bad;
+  }
 }
 
 TEST(ServiceStartup, ResolvesTheShippedConfigAndFlagsOverride) {

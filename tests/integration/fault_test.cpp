@@ -65,7 +65,6 @@ constexpr double kOcclusionAllStartS = 5.0;
 
 const char* const kServices[] = {"sim", "camera", "force", "controller", "ik", "supervisor"};
 
-std::string Slurp(const std::string& path) { return hfv::testing::ReadFile(path); }
 
 
 using hfv::testing::CommandRow;
@@ -107,8 +106,6 @@ bool WaitIntoServo(Rig& rig, double into_servo_s) {
       180s, "spot 0 in SERVO");
 }
 
-double PeakForce(const Rig& rig) { return rig.PeakForce(); }
-uint64_t ForceLimited(const Rig& rig) { return rig.ForceLimited(); }
 hfv::testing::JournalCounts CountJournal(const Rig& rig) { return hfv::testing::CountJournal(rig.dir() + "/journal"); }
 void ExpectCompletedOnce(const std::string& name, const Rig& rig) {
   hfv::testing::ExpectCompletedOnce(name, rig, rig.dir() + "/journal");
@@ -282,7 +279,7 @@ void RunProcessFault(const ProcessFault& f) {
   const auto end_wall = SteadyClock::now();
   rig.StopAll();
 
-  const double peak = PeakForce(rig);
+  const double peak = rig.PeakForce();
   EXPECT_LE(peak, f_max + kForceMarginN) << f.name;
   ExpectCompletedOnce(f.name, rig);
   if (f.victim == "supervisor") {
@@ -365,7 +362,7 @@ TEST(Fault, HalfSecondStopOfEachServiceIsRiddenOut) {
     EXPECT_NE(t.phase(), msg::PHASE_HOLD) << "task HOLD at tick " << tick;
     EXPECT_NE(t.phase(), msg::PHASE_FAULT) << "task FAULT at tick " << tick;
   }
-  const double peak = PeakForce(rig);
+  const double peak = rig.PeakForce();
   EXPECT_LE(peak, rig.system().task().f_max_n() + kForceMarginN);
   ExpectCompletedOnce("stop_each_0_5s", rig);
   std::string where;
@@ -417,7 +414,7 @@ TEST(Fault, Kill9SimHoldsThenFaultsAndARestartedSimIsOnlyHeld) {
   for (const char* s : {"camera", "force", "controller", "ik", "supervisor"}) {
     EXPECT_EQ(rig.Proc(s).Wait(std::chrono::milliseconds(0)), -1) << "hfv-" << s << " exited after the sim was killed";
   }
-  const double peak_before = PeakForce(rig);
+  const double peak_before = rig.PeakForce();
 
   // The restarted sim: a new world at tick 0; the task stays FAULT and the arm stays where the new sim put it.
   const auto restart_wall = SteadyClock::now();
@@ -483,7 +480,7 @@ TEST(Fault, StopSimTwoAndAHalfSecondsHoldsThenContinueCompletes) {
   ASSERT_TRUE(rig.WaitUntil([&] { return rig.TaskEnded(); }, 240s, "the task to end"));
   rig.StopAll();
   EXPECT_LE(stopped_at, fault_tick + 2) << "ticks went on while the sim was stopped";
-  EXPECT_LE(PeakForce(rig), rig.system().task().f_max_n() + kForceMarginN);
+  EXPECT_LE(rig.PeakForce(), rig.system().task().f_max_n() + kForceMarginN);
   ExpectCompletedOnce("stop_sim", rig);
   ASSERT_NE(rig.LatestTask(), nullptr);
   EXPECT_EQ(rig.LatestTask()->attempts()[0], 2u) << "the hold should have ended the first attempt";
@@ -492,7 +489,7 @@ TEST(Fault, StopSimTwoAndAHalfSecondsHoldsThenContinueCompletes) {
   std::printf("[stop_sim] stopped at tick %llu for 2.5 s; supervisor HOLD (service missing) %.2f s wall after the "
               "stop (heartbeat timeout %.1f s); task DONE at %.3f s sim, spot 0 attempts %u, peak true force %.3f N\n",
               static_cast<unsigned long long>(fault_tick), hold_s, hb_timeout_s,
-              rig.LatestTask()->header().stamp_ns() * 1e-9, rig.LatestTask()->attempts()[0], PeakForce(rig));
+              rig.LatestTask()->header().stamp_ns() * 1e-9, rig.LatestTask()->attempts()[0], rig.PeakForce());
 }
 
 // Force sensor faults injected into hfv-force's readings (force_sensor.inject_fault, sim time): NaN, stuck,
@@ -541,7 +538,7 @@ TEST(Fault, ForceSensorNanStuckSpikeSaturationHoldThenRecover) {
     EXPECT_TRUE(flagged) << w.kind << ": health flag " << w.flag << " not set in ticks " << first << ".." << last;
     EXPECT_TRUE(held) << w.kind << ": the controller did not hold (force unhealthy) in ticks " << first << ".."
                       << last;
-    const double peak = PeakForce(rig);
+    const double peak = rig.PeakForce();
     EXPECT_LE(peak, rig.system().task().f_max_n() + kForceMarginN) << w.kind;
     ExpectCompletedOnce(name, rig);
     ASSERT_NE(rig.LatestTask(), nullptr);
@@ -724,7 +721,7 @@ TEST(Fault, CameraOcclusionOfOneAndOfAllLandmarksHoldsThenRecovers) {
                 static_cast<unsigned long long>(task_hold_tick), static_cast<unsigned long long>(hold_end_tick),
                 (hold_end_tick - task_hold_tick) * tick_s, interrupted, max_speed, f_start, f_lo, f_hi);
   }
-  const double peak = PeakForce(rig);
+  const double peak = rig.PeakForce();
   EXPECT_LE(peak, f_max + kForceMarginN);
   ExpectCompletedOnce("occlusion", rig);
   ASSERT_NE(rig.LatestTask(), nullptr);
@@ -738,7 +735,7 @@ TEST(Fault, CameraOcclusionOfOneAndOfAllLandmarksHoldsThenRecovers) {
   std::printf("[occlusion] task DONE at %.3f s sim, spot 0 attempts %u, peak true force %.3f N, %llu commands "
               "force-limited; phases (phase@tick):%s\n",
               rig.LatestTask()->header().stamp_ns() * 1e-9, rig.LatestTask()->attempts()[0], peak,
-              static_cast<unsigned long long>(ForceLimited(rig)), timeline.c_str());
+              static_cast<unsigned long long>(rig.ForceLimited()), timeline.c_str());
 }
 
 // Message loss on the command path (MISSION §8, §10): hfv-controller (hfv/target_pose, hfv/control_status) and
@@ -765,7 +762,7 @@ TEST(Fault, CommandPathLoss20And50PercentIsRepairedAndChangesNothing) {
   ASSERT_TRUE(base->TaskEnded());
   ExpectCompletedOnce("loss_0", *base);
   // A normal run: the sim's force guard never acts.
-  EXPECT_EQ(ForceLimited(*base), 0u) << "the force guard cut back commands in a normal run";
+  EXPECT_EQ(base->ForceLimited(), 0u) << "the force guard cut back commands in a normal run";
   const uint64_t done_tick = base->LatestTask()->header().tick();
   for (const double percent : {20.0, 50.0}) {
     const std::string name = "loss_" + std::to_string(static_cast<int>(percent));
@@ -788,7 +785,7 @@ TEST(Fault, CommandPathLoss20And50PercentIsRepairedAndChangesNothing) {
     EXPECT_EQ(differing, 0u) << name << ": the lossy run differs from the lossless one at " << differing << " ticks";
     std::string counts;
     for (const char* s : {"controller", "ik"}) {
-      const std::string log = Slurp(lossy->dir() + "/" + s + ".log");
+      const std::string log = hfv::testing::ReadFile(lossy->dir() + "/" + s + ".log");
       const size_t at = log.find("loss injection: dropped ");
       ASSERT_NE(at, std::string::npos) << name << ": hfv-" << s << " printed no drop count";
       unsigned long long dropped = 0, total = 0;
@@ -882,7 +879,7 @@ TEST(Fault, MalformedSamplesOnEverySubscribedTopicAreCountedAndDropped) {
     if (tick >= from_tick) timeouts = std::max(timeouts, s.lockstep_timeouts);
   }
   EXPECT_EQ(timeouts, 0u) << "a malformed sample stalled the loop";
-  const double peak = PeakForce(rig);
+  const double peak = rig.PeakForce();
   EXPECT_LE(peak, rig.system().task().f_max_n() + kForceMarginN);
   ExpectCompletedOnce("malformed", rig);
   std::printf("[malformed] 5 truncated samples on each of %zu topics from tick %llu; bad samples counted per "
@@ -894,7 +891,7 @@ TEST(Fault, MalformedSamplesOnEverySubscribedTopicAreCountedAndDropped) {
 // Bad and missing config files: every service exits 1 at start and names the file and the bad field.
 TEST(Fault, BadAndMissingConfigsExit1NamingTheField) {
   const std::string dir = hfv::testing::FreshDir("/tmp/hfv_fault_" + std::to_string(getpid()) + "_configs");
-  std::string base = Slurp("configs/default.pbtxt");
+  std::string base = hfv::testing::ReadFile("configs/default.pbtxt");
   const std::string bad = dir + "/bad.pbtxt";
   const std::string from = "stiffness_n_per_m: 500";
   const size_t at = base.find(from);
@@ -903,7 +900,7 @@ TEST(Fault, BadAndMissingConfigsExit1NamingTheField) {
   // A sensor range below f_max: the one config route to a force sensor that saturates in contact, refused.
   const std::string narrow = dir + "/narrow_sensor.pbtxt";
   {
-    std::string c = Slurp("configs/default.pbtxt");
+    std::string c = hfv::testing::ReadFile("configs/default.pbtxt");
     const std::string sat = "saturation_force_n: 12";
     const size_t k = c.find(sat);
     ASSERT_NE(k, std::string::npos);
@@ -912,7 +909,7 @@ TEST(Fault, BadAndMissingConfigsExit1NamingTheField) {
   // A gain out of its range (H above 1 per tick would overshoot the home pose every tick).
   const std::string gain = dir + "/gain_out_of_range.pbtxt";
   {
-    std::string c = Slurp("configs/default.pbtxt");
+    std::string c = hfv::testing::ReadFile("configs/default.pbtxt");
     const std::string h = "home_gain_h: [0.1, 0.1, 0.1,";
     const size_t k = c.find(h);
     ASSERT_NE(k, std::string::npos);
@@ -926,8 +923,8 @@ TEST(Fault, BadAndMissingConfigsExit1NamingTheField) {
                                        {missing, "no_such_config.pbtxt"}}) {
       const std::string log = dir + "/" + s + "_" + path.substr(dir.size() + 1) + ".log";
       ChildProcess p({g_bin + "/" + s + "/hfv-" + s, "--config", path, "--domain", std::to_string(g_domain + 1)}, log);
-      EXPECT_EQ(p.Wait(20000ms), 1) << s << " " << path << ": " << Slurp(log);
-      const std::string out = Slurp(log);
+      EXPECT_EQ(p.Wait(20000ms), 1) << s << " " << path << ": " << hfv::testing::ReadFile(log);
+      const std::string out = hfv::testing::ReadFile(log);
       EXPECT_NE(out.find(expect), std::string::npos) << s << ": " << out;
       if (path == bad) {
         EXPECT_NE(out.find("bad.pbtxt"), std::string::npos) << s << ": the file is not named: " << out;
