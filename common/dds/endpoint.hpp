@@ -77,13 +77,13 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
   /// Sets header().seq to this writer's next sequence number and publishes. Returns false on failure.
   bool Write(Msg& msg) {
     msg.header().seq(seq_++);
-    const bool ok = writer_->write(&msg);
+    const bool ok = Guarded(&msg);
     if (ok) counters_.samples++;
     return ok;
   }
 
   /// Publishes without touching the header (replay, tests).
-  bool WriteRaw(Msg& msg) { return writer_->write(&msg); }
+  bool WriteRaw(Msg& msg) { return Guarded(&msg); }
 
   /// Zero-copy publication of a large plain type (e.g. CameraImage): borrows a sample from the writer's pool
   /// (in shared memory when data-sharing is on), lets `fill(Msg&)` build it in place, sets header().seq and
@@ -97,7 +97,7 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
       Msg& msg = *static_cast<Msg*>(sample);
       fill(msg);
       msg.header().seq(seq_++);
-      if (writer_->write(sample)) {
+      if (Guarded(sample)) {
         counters_.samples++;
         loaned_writes_++;
         return true;
@@ -109,6 +109,8 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
     return Write(fallback);
   }
   uint64_t LoanedWrites() const { return loaned_writes_; }
+  /// Writes that threw inside Fast DDS (counted, and the first one logged) instead of ending the process.
+  uint64_t WriteErrors() const { return write_errors_.load(); }
 
   /// Waits until at least `count` readers are matched. Returns false on timeout.
   bool WaitForMatched(int count, std::chrono::milliseconds timeout) {
@@ -147,8 +149,21 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
   Participant& participant_;
   std::string topic_name_;
   eprosima::fastdds::dds::DataWriter* writer_ = nullptr;
+  // DataWriter::write, which can throw: Fast DDS 2.9.1 locks the data-sharing notification of each reader with
+  // a timed interprocess mutex and throws boost::interprocess::interprocess_exception when the lock times out
+  // (a reader process SIGSTOPped or killed while holding it, docs/FAULTS.md). Such a write fails.
+  bool Guarded(void* sample) {
+    try {
+      return writer_->write(sample);
+    } catch (const std::exception& e) {
+      if (write_errors_++ == 0) detail::LogEvent(topic_name_, std::string("writer: write threw: ") + e.what());
+      return false;
+    }
+  }
+
   uint64_t seq_ = 0;
   uint64_t loaned_writes_ = 0;
+  std::atomic<uint64_t> write_errors_{0};
   EndpointCounters counters_;
   std::mutex mutex_;
   std::condition_variable cv_;
@@ -173,6 +188,23 @@ class ReaderEvents : public eprosima::fastdds::dds::DataReaderListener {
   const std::string& topic() const { return topic_name_; }
 
  protected:
+  /// What every reader does with a taken sample before handing it on: none for a sample without data (a
+  /// disposal), none and counted as bad when `validator` rejects it, else counted and stamped.
+  template <class Msg, class Validator>
+  std::optional<ReceiveInfo> Accept(const Msg& msg, const eprosima::fastdds::dds::SampleInfo& info,
+                                    const Validator& validator) {
+    if (!info.valid_data) return std::nullopt;
+    if (validator && !validator(msg)) {
+      counters_.bad_samples++;
+      return std::nullopt;
+    }
+    counters_.samples++;
+    ReceiveInfo ri;
+    ri.received = std::chrono::steady_clock::now();
+    ri.source_timestamp_ns = info.source_timestamp.to_ns();
+    return ri;
+  }
+
   void on_subscription_matched(eprosima::fastdds::dds::DataReader*,
                                const eprosima::fastdds::dds::SubscriptionMatchedStatus& status) override {
     {
@@ -311,25 +343,18 @@ class Reader : public detail::ReaderEvents {
     for (int taken = 0; taken < 4096; ++taken) {
       // Never throws: the type is a detail::GuardedType, whose failed deserialisations Fast DDS drops.
       if (reader->take_next_sample(&scratch_, &info) != eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK) break;
-      if (!info.valid_data) continue;
-      if (validator_ && !validator_(scratch_)) {
-        counters_.bad_samples++;
-        continue;
-      }
-      counters_.samples++;
-      ReceiveInfo ri;
-      ri.received = std::chrono::steady_clock::now();
-      ri.source_timestamp_ns = info.source_timestamp.to_ns();
+      const std::optional<ReceiveInfo> ri = Accept(scratch_, info, validator_);
+      if (!ri) continue;
       {
         std::lock_guard<std::mutex> lock(mutex_);
         latest_ = scratch_;
-        latest_info_ = ri;
+        latest_info_ = *ri;
         if (capacity_ > 0) {
           if (fifo_.size() >= capacity_) {
             fifo_.pop_front();
             counters_.dropped_samples++;
           }
-          fifo_.emplace_back(scratch_, ri);
+          fifo_.emplace_back(scratch_, *ri);
         }
       }
       cv_.notify_all();
@@ -386,16 +411,7 @@ class HandlerReader : public ReaderEvents {
  protected:
   /// Validates one taken sample and hands it on (or counts it as bad).
   void Deliver(const Msg& msg, const eprosima::fastdds::dds::SampleInfo& info) {
-    if (!info.valid_data) return;
-    if (validator_ && !validator_(msg)) {
-      counters_.bad_samples++;
-      return;
-    }
-    counters_.samples++;
-    ReceiveInfo ri;
-    ri.received = std::chrono::steady_clock::now();
-    ri.source_timestamp_ns = info.source_timestamp.to_ns();
-    handler_(msg, ri);
+    if (const std::optional<ReceiveInfo> ri = this->Accept(msg, info, validator_)) handler_(msg, *ri);
   }
 
  private:

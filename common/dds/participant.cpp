@@ -26,6 +26,7 @@ const char* QosClassName(QosClass c) {
     case QosClass::kCommand: return "command";
     case QosClass::kState: return "state";
     case QosClass::kStatus: return "status";
+    case QosClass::kImage: return "image";
   }
   return "status";
 }

@@ -8,7 +8,8 @@
 namespace hfv::dds {
 
 /// QoS classes of configs/dds/hfv_profiles.xml; the profile name is "<clock mode>.<class>".
-enum class QosClass { kSensor, kCommand, kState, kStatus };
+/// kImage is the sensor class with data-sharing (the camera image only: docs/ARCHITECTURE.md).
+enum class QosClass { kSensor, kCommand, kState, kStatus, kImage };
 
 const char* QosClassName(QosClass c);
 
@@ -21,7 +22,7 @@ inline constexpr const char* kClock = "hfv/clock";                       // Cloc
 inline constexpr const char* kMeasuredJs = "PSM1/measured_js";           // JointState, sensor
 inline constexpr const char* kMeasuredCp = "PSM1/measured_cp";           // CartesianPose (X_RT), sensor
 inline constexpr const char* kRawWrench = "PSM1/raw_cf";                 // RawWrench, sensor
-inline constexpr const char* kImage = "ECM/image_raw";                   // CameraImage, sensor
+inline constexpr const char* kImage = "ECM/image_raw";                   // CameraImage, image
 inline constexpr const char* kGroundTruth = "hfv/ground_truth";          // GroundTruth, status
 inline constexpr const char* kSimStatus = "hfv/sim_status";              // SimStatus, status
 // camera ->

@@ -1,8 +1,7 @@
 #include "vision/quartet.hpp"
 
 #include <Eigen/Dense>
-#include <opencv2/calib3d.hpp>
-#include <opencv2/core/eigen.hpp>
+#include <Eigen/Geometry>
 
 #include <algorithm>
 #include <cmath>
@@ -73,38 +72,6 @@ double Residual(const camera::PinholeCamera& camera, const frames::Pose& X_CQ, c
   return std::sqrt(sum / 4.0);
 }
 
-// IPPE on ordered points: up to two poses.
-int SolveIppe(const camera::PinholeCamera& camera, const std::array<Vec2, 4>& corners,
-              const std::array<Vec2, 4>& ordered_px, std::array<frames::Pose, 2>* poses) {
-  const camera::Intrinsics& k = camera.intrinsics();
-  std::vector<cv::Point3d> obj(4);
-  std::vector<cv::Point2d> img(4);
-  for (int i = 0; i < 4; ++i) {
-    obj[i] = cv::Point3d(corners[i].x(), corners[i].y(), 0.0);
-    img[i] = cv::Point2d(ordered_px[i].x(), ordered_px[i].y());
-  }
-  const cv::Matx33d K(k.fx_px, 0, k.cx_px, 0, k.fy_px, k.cy_px, 0, 0, 1);
-  std::vector<cv::Mat> rvecs, tvecs;
-  int n = 0;
-  try {
-    n = cv::solvePnPGeneric(obj, img, K, cv::noArray(), rvecs, tvecs, false, cv::SOLVEPNP_IPPE);
-  } catch (const cv::Exception&) {
-    return 0;
-  }
-  n = std::min(n, 2);
-  for (int s = 0; s < n; ++s) {
-    cv::Matx33d R;
-    cv::Rodrigues(rvecs[s], R);
-    frames::Pose X = frames::Pose::Identity();
-    for (int r = 0; r < 3; ++r) {
-      for (int c = 0; c < 3; ++c) X.linear()(r, c) = R(r, c);
-      X.translation()(r) = tvecs[s].at<double>(r);
-    }
-    (*poses)[s] = X;
-  }
-  return n;
-}
-
 bool Facing(const frames::Pose& X) {
   return X.linear().col(2).dot(X.translation()) > 0.0 && X.translation().z() > 0.0;
 }
@@ -120,7 +87,7 @@ Choice ChoosePose(const camera::PinholeCamera& camera, const std::array<Vec2, 4>
                   const std::array<Vec2, 4>& ordered, const frames::Vec3* expected, const QuartetParams& p) {
   Choice out;
   std::array<frames::Pose, 2> poses;
-  const int n = SolveIppe(camera, corners, ordered, &poses);
+  const int n = IppePoses(camera, corners, ordered, &poses);
   std::array<PoseResidual, 2> pr;
   for (int s = 0; s < n; ++s) {
     pr[s].X_CQ = poses[s];
@@ -173,6 +140,73 @@ bool QuartetImage(const camera::PinholeCamera& camera, const frames::Pose& X_CQ,
     (*centres_px)[i] = img.centre_px;
   }
   return true;
+}
+
+int IppePoses(const camera::PinholeCamera& camera, const std::array<Vec2, 4>& corners_m,
+              const std::array<Vec2, 4>& image_px, std::array<frames::Pose, 2>* poses) {
+  const camera::Intrinsics& k = camera.intrinsics();
+  // Model centred on its centroid c; image points in normalised coordinates.
+  const Vec2 c = (corners_m[0] + corners_m[1] + corners_m[2] + corners_m[3]) / 4.0;
+  std::array<Vec2, 4> model, norm;
+  for (int i = 0; i < 4; ++i) {
+    model[i] = corners_m[i] - c;
+    norm[i] = Vec2((image_px[i].x() - k.cx_px) / k.fx_px, (image_px[i].y() - k.cy_px) / k.fy_px);
+  }
+  static const std::array<int, 4> kInOrder{{0, 1, 2, 3}};
+  Eigen::Matrix3d H;
+  if (!Homography4(model, norm, kInOrder, &H)) return 0;
+  // The centroid's image v = (p, q) and the homography's Jacobian there (h33 = 1).
+  const double p = H(0, 2), q = H(1, 2);
+  Eigen::Matrix2d J;
+  J << H(0, 0) - H(2, 0) * p, H(0, 1) - H(2, 1) * p, H(1, 0) - H(2, 0) * q, H(1, 1) - H(2, 1) * q;
+  // With Rv taking e_z onto the viewing direction of v, a pose's first two columns R12 satisfy
+  // J = [I | -v] R12 / t_z = B (Rv^T R12)_top / t_z: the top 2x2 of Rv^T R12 is A / sigma_max(A), A = B^-1 J,
+  // and its bottom row b is fixed by orthonormality up to its sign: the two poses.
+  const Eigen::Matrix3d Rv =
+      Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), Eigen::Vector3d(p, q, 1.0)).toRotationMatrix();
+  Eigen::Matrix<double, 2, 3> M;
+  M << 1.0, 0.0, -p, 0.0, 1.0, -q;
+  const Eigen::Matrix2d B = M * Rv.leftCols<2>();
+  if (!(std::abs(B.determinant()) > 1e-12)) return 0;
+  const Eigen::Matrix2d A = B.inverse() * J;
+  const double sigma = Eigen::JacobiSVD<Eigen::Matrix2d>(A).singularValues()(0);
+  if (!(sigma > 0.0) || !std::isfinite(sigma)) return 0;
+  const Eigen::Matrix2d R22 = A / sigma;
+  const Eigen::Matrix2d C = Eigen::Matrix2d::Identity() - R22.transpose() * R22;
+  const double b0 = std::sqrt(std::max(0.0, C(0, 0)));
+  const double b1 = std::copysign(std::sqrt(std::max(0.0, C(1, 1))), C(0, 1));
+  std::array<double, 2> error{};
+  for (int s = 0; s < 2; ++s) {
+    const double sign = s == 0 ? 1.0 : -1.0;
+    const Eigen::Vector3d q0(R22(0, 0), R22(1, 0), sign * b0), q1(R22(0, 1), R22(1, 1), sign * b1);
+    Eigen::Matrix3d Q;
+    Q.col(0) = q0.normalized();
+    Q.col(1) = (q1 - Q.col(0).dot(q1) * Q.col(0)).normalized();
+    Q.col(2) = Q.col(0).cross(Q.col(1));
+    const Eigen::Matrix3d R = Rv * Q;
+    // Translation by linear least squares over the four points: [1 0 -u; 0 1 -v] (R x + t) = 0.
+    Eigen::Matrix3d N = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
+    std::array<Eigen::Vector3d, 4> X;
+    for (int i = 0; i < 4; ++i) {
+      X[i] = R * Eigen::Vector3d(model[i].x(), model[i].y(), 0.0);
+      const Eigen::Vector3d a1(1.0, 0.0, -norm[i].x()), a2(0.0, 1.0, -norm[i].y());
+      N += a1 * a1.transpose() + a2 * a2.transpose();
+      rhs -= a1 * a1.dot(X[i]) + a2 * a2.dot(X[i]);
+    }
+    const Eigen::Vector3d t = N.ldlt().solve(rhs);
+    if (!t.allFinite()) return 0;
+    for (int i = 0; i < 4; ++i) {
+      const Eigen::Vector3d P = X[i] + t;
+      error[s] += (Vec2(P.x() / P.z(), P.y() / P.z()) - norm[i]).squaredNorm();
+    }
+    frames::Pose& X_CQ = (*poses)[s];
+    X_CQ = frames::Pose::Identity();
+    X_CQ.linear() = R;
+    X_CQ.translation() = t - R * Eigen::Vector3d(c.x(), c.y(), 0.0);
+  }
+  if (error[1] < error[0]) std::swap((*poses)[0], (*poses)[1]);
+  return 2;
 }
 
 QuartetTrack TrackQuartet(const camera::PinholeCamera& camera, const frames::Pose& prior,

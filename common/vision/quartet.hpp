@@ -12,8 +12,8 @@
 // 1. For each of the 24 assignments of image points to model corners, the exact homography of the 4
 //    correspondences (normalised image coordinates) is scored by how far its first two columns are from a scaled
 //    rotation (h1 . h2 = 0, |h1| = |h2|): a wrong assignment needs a non-rigid plane.
-// 2. The best `candidates` assignments are solved with cv::solvePnPGeneric(SOLVEPNP_IPPE), which returns the two
-//    poses of the planar ambiguity. A pose must face the camera; with an expected normal (skin quartets: from the
+// 2. The best `candidates` assignments are solved with IPPE (IppePoses below), which gives the two poses of
+//    the planar ambiguity. A pose must face the camera; with an expected normal (skin quartets: from the
 //    scene) the pose nearest it is taken (within max_normal_error_rad), otherwise the facing pose with the lower
 //    reprojection error. The measured points are then corrected by the offset between each sphere's ellipse
 //    centre and its projected centre (camera::ProjectSphere) and the pose re-solved once, so that the pose
@@ -22,8 +22,7 @@
 //    the fitted pose. Confident only when the best residual is at most max_residual_px and the second-best
 //    assignment's residual is at least max(min_ambiguity_ratio * best, min_second_residual_px).
 //
-// Not real-time safe in the strict sense: solvePnPGeneric allocates small OpenCV matrices (a few per call). Never
-// throws for finite input; returns ok = false on failure.
+// Allocates nothing (fixed-size Eigen only). Never throws for finite input; returns ok = false on failure.
 #pragma once
 
 #include <Eigen/Core>
@@ -84,5 +83,13 @@ QuartetTrack TrackQuartet(const camera::PinholeCamera& camera, const frames::Pos
 bool QuartetImage(const camera::PinholeCamera& camera, const frames::Pose& X_CQ,
                   const std::array<Eigen::Vector2d, 4>& corners_m, double radius_m,
                   std::array<Eigen::Vector2d, 4>* centres_px);
+
+/// IPPE (Collins and Bartoli, "Infinitesimal Plane-Based Pose Estimation", IJCV 2014) for four points of the plane
+/// z = 0 of Q, in order: `image_px[i]` is the image (absolute px, no distortion) of `corners_m[i]`. From the exact
+/// homography's Jacobian at the model's centroid come the two poses X_CQ of the planar ambiguity, each with its
+/// translation by linear least squares over the four points; the one with the lower reprojection error first.
+/// Returns 2, or 0 when the configuration is degenerate (collinear points, a point at infinity).
+int IppePoses(const camera::PinholeCamera& camera, const std::array<Eigen::Vector2d, 4>& corners_m,
+              const std::array<Eigen::Vector2d, 4>& image_px, std::array<frames::Pose, 2>* poses);
 
 }  // namespace hfv::vision

@@ -3,6 +3,7 @@
 // of every spot against the scene geometry, PnP depths, the planar two-pose ambiguity, latching, and the
 // issue's 500 random tool poses. Bounds were set a little above the measured values, which are printed.
 #include <gtest/gtest.h>
+#include <opencv2/calib3d.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -936,6 +937,75 @@ TEST(Features, RandomToolPoses) { RandomToolPoses(true, 500, 2024); }
 // The same sampling without the instrument, so that ordering, validity and PnP depth are checked over hundreds of
 // complete quartets (only the image border cuts a landmark here).
 TEST(Features, RandomToolPosesWithoutInstrument) { RandomToolPoses(false, 500, 4048); }
+
+// IppePoses against OpenCV's IPPE (cv::solvePnPGeneric, SOLVEPNP_IPPE) on the same four points: the same two
+// poses; without noise the first is the true pose.
+TEST(Quartet, IppePosesMatchOpenCvsIppe) {
+  const hfv::camera::PinholeCamera camera(hfv::camera::DefaultIntrinsics());
+  const hfv::camera::Intrinsics& k = camera.intrinsics();
+  const std::array<Eigen::Vector2d, 4> corners{{{0.0, 0.0}, {0.012, 0.001}, {0.010, 0.011}, {-0.002, 0.008}}};
+  std::mt19937 rng(77);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::normal_distribution<double> noise(0.0, 0.3);
+  double worst_rot = 0.0, worst_pos = 0.0, worst_truth = 0.0;
+  int compared = 0;
+  for (int trial = 0; trial < 400; ++trial) {
+    hfv::frames::Pose X = hfv::frames::Pose::Identity();
+    X.linear() = (Eigen::AngleAxisd(M_PI + 0.6 * u(rng), Eigen::Vector3d(u(rng), u(rng), 0.2 * u(rng)).normalized()))
+                     .toRotationMatrix();
+    X.translation() = Eigen::Vector3d(0.02 * u(rng), 0.02 * u(rng), 0.1 + 0.03 * u(rng));
+    const bool noisy = trial % 2 == 1;
+    std::array<Eigen::Vector2d, 4> img;
+    std::vector<cv::Point3d> obj(4);
+    std::vector<cv::Point2d> pts(4);
+    bool ok = true;
+    for (int i = 0; i < 4; ++i) {
+      const Eigen::Vector3d P = X * Eigen::Vector3d(corners[i].x(), corners[i].y(), 0.0);
+      ok = ok && camera.Project(P, &img[i]) == hfv::camera::ProjectStatus::kOk;
+      if (noisy) img[i] += Eigen::Vector2d(noise(rng), noise(rng));
+      obj[i] = cv::Point3d(corners[i].x(), corners[i].y(), 0.0);
+      pts[i] = cv::Point2d(img[i].x(), img[i].y());
+    }
+    if (!ok) continue;
+    std::array<hfv::frames::Pose, 2> ours;
+    ASSERT_EQ(hfv::vision::IppePoses(camera, corners, img, &ours), 2);
+    const cv::Matx33d K(k.fx_px, 0, k.cx_px, 0, k.fy_px, k.cy_px, 0, 0, 1);
+    std::vector<cv::Mat> rvecs, tvecs;
+    ASSERT_EQ(cv::solvePnPGeneric(obj, pts, K, cv::noArray(), rvecs, tvecs, false, cv::SOLVEPNP_IPPE), 2);
+    for (int s = 0; s < 2; ++s) {
+      cv::Matx33d R;
+      cv::Rodrigues(rvecs[s], R);
+      Eigen::Matrix3d Rc;
+      for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c < 3; ++c) Rc(r, c) = R(r, c);
+      }
+      const Eigen::Vector3d tc(tvecs[s].at<double>(0), tvecs[s].at<double>(1), tvecs[s].at<double>(2));
+      // The same pose among ours (the order may differ when both reproject equally well).
+      double best_rot = 1e9, best_pos = 1e9;
+      for (const hfv::frames::Pose& o : ours) {
+        const double rot = Eigen::AngleAxisd(o.linear().transpose() * Rc).angle();
+        if (rot < best_rot) {
+          best_rot = rot;
+          best_pos = (o.translation() - tc).norm();
+        }
+      }
+      worst_rot = std::max(worst_rot, best_rot);
+      worst_pos = std::max(worst_pos, best_pos);
+    }
+    if (!noisy) {
+      worst_truth = std::max(worst_truth, Eigen::AngleAxisd(ours[0].linear().transpose() * X.linear()).angle() +
+                                              (ours[0].translation() - X.translation()).norm());
+    }
+    compared++;
+  }
+  std::printf("IPPE vs OpenCV over %d quartet images: worst rotation difference %.3g rad, position %.3g m; "
+              "noise-free first pose off the truth by at most %.3g\n",
+              compared, worst_rot, worst_pos, worst_truth);
+  EXPECT_GT(compared, 350);
+  EXPECT_LT(worst_rot, 1e-7);
+  EXPECT_LT(worst_pos, 1e-8);
+  EXPECT_LT(worst_truth, 1e-9);
+}
 
 TEST(Extractor, BadParametersAreRejected) {
   ExtractorParams p = F().params;

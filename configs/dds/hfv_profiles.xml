@@ -42,10 +42,11 @@
     <participant profile_name="hfv_participant" is_default_profile="true">
       <rtps>
         <userTransports>
-          <!-- UDP on loopback only: no SHM transport, and data-sharing is OFF in every QoS class below. Fast DDS
-               2.9.1 locks its shared-memory mutexes with a timeout and throws when it expires ("owner died"), so a
-               peer that is SIGSTOPped or killed while it holds one aborts the processes that talk to it
-               (docs/FAULTS.md). -->
+          <!-- UDP on loopback only: no SHM transport, and data-sharing is OFF in every QoS class below but
+               `image`. Fast DDS 2.9.1 locks its shared-memory mutexes with a timeout and throws when it expires
+               ("owner died"), so a peer that is SIGSTOPped or killed while it holds one aborts the processes that
+               talk to it (docs/FAULTS.md); data-sharing on the one 30 Hz image stream (one writer, hfv-sim) keeps
+               that window small, and saves the 15 datagrams of every frame. -->
           <transport_id>hfv_udp_loopback</transport_id>
         </userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
@@ -86,6 +87,33 @@
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
         <data_sharing><kind>OFF</kind></data_sharing>
+      </qos>
+      <times><heartbeatResponseDelay><sec>0</sec><nanosec>500000</nanosec></heartbeatResponseDelay></times>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>8</depth></historyQos></topic>
+      <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+    </data_reader>
+    <!-- the camera image (ECM/image_raw): the sensor class, with data-sharing (the writer's pool in shared
+         memory; a reader on another host, or of a non-plain type, gets it over UDP) -->
+    <data_writer profile_name="lockstep.image">
+      <qos>
+        <reliability><kind>RELIABLE</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+        <data_sharing><kind>AUTOMATIC</kind></data_sharing>
+      </qos>
+      <!-- a lost datagram is repaired within a heartbeat period (default 3 s) plus the response delays (5 ms
+           each by default): lockstep waits on it, so keep them short -->
+      <times>
+        <heartbeatPeriod><sec>0</sec><nanosec>5000000</nanosec></heartbeatPeriod>
+        <nackResponseDelay><sec>0</sec><nanosec>500000</nanosec></nackResponseDelay>
+      </times>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>8</depth></historyQos></topic>
+      <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+    </data_writer>
+    <data_reader profile_name="lockstep.image">
+      <qos>
+        <reliability><kind>RELIABLE</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+        <data_sharing><kind>AUTOMATIC</kind></data_sharing>
       </qos>
       <times><heartbeatResponseDelay><sec>0</sec><nanosec>500000</nanosec></heartbeatResponseDelay></times>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>8</depth></historyQos></topic>
@@ -181,6 +209,29 @@
         <deadline><period><sec>0</sec><nanosec>100000000</nanosec></period></deadline>
         <liveliness><kind>MANUAL_BY_TOPIC</kind><lease_duration><sec>0</sec><nanosec>300000000</nanosec></lease_duration></liveliness>
         <data_sharing><kind>OFF</kind></data_sharing>
+      </qos>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos></topic>
+      <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+    </data_reader>
+    <!-- the camera image: the realtime sensor class, with data-sharing (see lockstep.image) -->
+    <data_writer profile_name="realtime.image">
+      <qos>
+        <reliability><kind>BEST_EFFORT</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+        <deadline><period><sec>0</sec><nanosec>100000000</nanosec></period></deadline>
+        <liveliness><kind>MANUAL_BY_TOPIC</kind><lease_duration><sec>0</sec><nanosec>300000000</nanosec></lease_duration></liveliness>
+        <data_sharing><kind>AUTOMATIC</kind></data_sharing>
+      </qos>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos></topic>
+      <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+    </data_writer>
+    <data_reader profile_name="realtime.image">
+      <qos>
+        <reliability><kind>BEST_EFFORT</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+        <deadline><period><sec>0</sec><nanosec>100000000</nanosec></period></deadline>
+        <liveliness><kind>MANUAL_BY_TOPIC</kind><lease_duration><sec>0</sec><nanosec>300000000</nanosec></lease_duration></liveliness>
+        <data_sharing><kind>AUTOMATIC</kind></data_sharing>
       </qos>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos></topic>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>

@@ -70,7 +70,7 @@ class CameraNode {
         truth_reader_(needs_truth_ ? std::make_unique<hfv::dds::Reader<msg::GroundTruthPubSubType>>(
                                          participant_, topics::kGroundTruth, participant_.Profile(QosClass::kStatus), 256)
                                    : nullptr),
-        image_reader_(participant_, topics::kImage, participant_.Profile(QosClass::kSensor),
+        image_reader_(participant_, topics::kImage, participant_.Profile(QosClass::kImage),
                       [this](const msg::CameraImage& m, const hfv::dds::ReceiveInfo&) { OnImage(m); }) {}
 
   int Run() {

@@ -42,7 +42,7 @@ const std::vector<TopicSpec>& AllTopics() {
       {topics::kMeasuredJs, "hfv::msg::JointState", QosClass::kSensor},
       {topics::kMeasuredCp, "hfv::msg::CartesianPose", QosClass::kSensor},
       {topics::kRawWrench, "hfv::msg::RawWrench", QosClass::kSensor},
-      {topics::kImage, "hfv::msg::CameraImage", QosClass::kSensor},
+      {topics::kImage, "hfv::msg::CameraImage", QosClass::kImage},
       {topics::kGroundTruth, "hfv::msg::GroundTruth", QosClass::kStatus},
       {topics::kSimStatus, "hfv::msg::SimStatus", QosClass::kStatus},
       {topics::kFeatures, "hfv::msg::Features", QosClass::kSensor},

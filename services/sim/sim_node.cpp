@@ -138,7 +138,7 @@ class SimNode {
         js_writer_(participant_, topics::kMeasuredJs, participant_.Profile(QosClass::kSensor)),
         cp_writer_(participant_, topics::kMeasuredCp, participant_.Profile(QosClass::kSensor)),
         wrench_writer_(participant_, topics::kRawWrench, participant_.Profile(QosClass::kSensor)),
-        image_writer_(participant_, topics::kImage, participant_.Profile(QosClass::kSensor)),
+        image_writer_(participant_, topics::kImage, participant_.Profile(QosClass::kImage)),
         truth_writer_(participant_, topics::kGroundTruth, participant_.Profile(QosClass::kStatus)),
         status_writer_(participant_, topics::kSimStatus, participant_.Profile(QosClass::kStatus)),
         command_reader_(participant_, topics::kServoJp, participant_.Profile(QosClass::kCommand), 256),

@@ -141,7 +141,7 @@ def table(run, res):
                      "<= {:.0f} us".format(c["target_us"]) if c["target_us"] else "-",
                      (fmt(ratio, "{:.2f}") + " of target" if ratio is not None else "-") + note))
     for t in res.get("transport", []):
-        if t.get("data_sharing"):
+        if t.get("raw_loaned"):
             rows.append(("transport {} {} {} raw".format(t["clock"], t["topic"], t["qos"]),
                          "p50 {:.0f} / p99 {:.0f} / max {:.0f} us".format(t["raw"]["p50_us"], t["raw"]["p99_us"],
                                                                           t["raw"]["max_us"]), "-", "-"))

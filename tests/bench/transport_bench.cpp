@@ -10,10 +10,10 @@
 //   raw path:  a plain DataWriter / DataReader on the same participant, the same XML QoS, the generated type
 //              without hfv's guard; the echoer writes back from its listener; the pinger waits with
 //              wait_for_unread_message() and take_next_sample().
-//   image with data-sharing (raw path only): the image topic's QoS with data-sharing AUTOMATIC on both ends (only
-//              inside this benchmark: the project's profiles have it OFF, docs/ARCHITECTURE.md), the ping built in
-//              a loaned sample, taken as a loan; the echoer's pong is a fresh loan with the ping's header (no pixel
-//              copy), so the row is the cost of the zero-copy path the default profile gives up.
+//   image: on its own class (`image`: the sensor class with data-sharing, docs/ARCHITECTURE.md), both paths; then
+//              once more without data-sharing (raw path only, on the sensor class: the image over UDP), the ping
+//              built in a loaned sample, taken as a loan, the echoer's pong a fresh loan with the ping's header (no
+//              pixel copy), so the two image rows compare data-sharing with UDP.
 // Latency = round trip / 2 of one sample in flight (p50, p99, max over --samples). Throughput: the pinger writes
 // --burst samples back to back on the hfv path, the echoer counts what its listener takes; rate = received /
 // (last - first reception time), with the count received (a KEEP_LAST history or best effort may lose samples in
@@ -96,21 +96,19 @@ struct Options {
 };
 
 // ----------------------------------------------------------------------------------------------- raw endpoints
-fdds::DataWriterQos RawWriterQos(hfv::dds::Participant& p, const std::string& profile, bool data_sharing) {
+fdds::DataWriterQos RawWriterQos(hfv::dds::Participant& p, const std::string& profile) {
   fdds::DataWriterQos q;
   if (p.publisher()->get_datawriter_qos_from_profile(profile, q) != ReturnCode::RETCODE_OK) {
     throw hfv::dds::DdsError("no data_writer profile " + profile);
   }
-  if (data_sharing) q.data_sharing().automatic();
   return q;
 }
 
-fdds::DataReaderQos RawReaderQos(hfv::dds::Participant& p, const std::string& profile, bool data_sharing) {
+fdds::DataReaderQos RawReaderQos(hfv::dds::Participant& p, const std::string& profile) {
   fdds::DataReaderQos q;
   if (p.subscriber()->get_datareader_qos_from_profile(profile, q) != ReturnCode::RETCODE_OK) {
     throw hfv::dds::DdsError("no data_reader profile " + profile);
   }
-  if (data_sharing) q.data_sharing().automatic();
   return q;
 }
 
@@ -129,7 +127,7 @@ fdds::Topic* RawTopic(hfv::dds::Participant& p, const std::string& name) {
 }
 
 /// Raw echo: the listener takes each ping and writes it back (as a fresh loan with the ping's header when
-/// `loaned`, i.e. data-sharing).
+/// `loaned`).
 template <class PST>
 class RawEcho : public fdds::DataReaderListener {
  public:
@@ -138,8 +136,8 @@ class RawEcho : public fdds::DataReaderListener {
       : p_(p), loaned_(loaned), scratch_(std::make_unique<Msg>()) {
     ping_ = RawTopic<PST>(p, base + "/ping");
     pong_ = RawTopic<PST>(p, base + "/pong");
-    writer_ = p.publisher()->create_datawriter(pong_, RawWriterQos(p, profile, loaned));
-    reader_ = p.subscriber()->create_datareader(ping_, RawReaderQos(p, profile, loaned), this);
+    writer_ = p.publisher()->create_datawriter(pong_, RawWriterQos(p, profile));
+    reader_ = p.subscriber()->create_datareader(ping_, RawReaderQos(p, profile), this);
     if (writer_ == nullptr || reader_ == nullptr) throw hfv::dds::DdsError("cannot create raw echo on " + base);
   }
   ~RawEcho() override {
@@ -260,9 +258,9 @@ class HfvEcho : public EchoRow {
 template <class PST>
 class BothEcho : public EchoRow {
  public:
-  BothEcho(hfv::dds::Participant& p, const std::string& topic, const std::string& profile, bool data_sharing)
-      : raw_(p, "bench_raw/" + topic, profile, data_sharing) {
-    if (!data_sharing) hfv_ = std::make_unique<HfvEcho<PST>>(p, "bench/" + topic, profile, Fifo());
+  BothEcho(hfv::dds::Participant& p, const std::string& topic, const std::string& profile, bool raw_loaned)
+      : raw_(p, "bench_raw/" + topic, profile, raw_loaned) {
+    if (!raw_loaned) hfv_ = std::make_unique<HfvEcho<PST>>(p, "bench/" + topic, profile, Fifo());
   }
   void StartCounting() override {
     if (hfv_) {
@@ -303,7 +301,7 @@ Stats Summarise(std::vector<int64_t> v, size_t lost) {
 struct RowResult {
   std::string topic, type, qos, clock;
   size_t payload_bytes = 0;
-  bool data_sharing = false;
+  bool raw_loaned = false;
   bool matched = false;
   Stats hfv, raw;
   uint64_t burst_sent = 0, burst_received = 0;
@@ -366,8 +364,8 @@ class RawPing {
       : p_(p), loaned_(loaned), msg_(std::make_unique<Msg>()), in_(std::make_unique<Msg>()) {
     ping_ = RawTopic<PST>(p, base + "/ping");
     pong_ = RawTopic<PST>(p, base + "/pong");
-    writer_ = p.publisher()->create_datawriter(ping_, RawWriterQos(p, profile, loaned));
-    reader_ = p.subscriber()->create_datareader(pong_, RawReaderQos(p, profile, loaned));
+    writer_ = p.publisher()->create_datawriter(ping_, RawWriterQos(p, profile));
+    reader_ = p.subscriber()->create_datareader(pong_, RawReaderQos(p, profile));
     if (writer_ == nullptr || reader_ == nullptr) throw hfv::dds::DdsError("cannot create raw ping on " + base);
   }
   ~RawPing() {
@@ -456,15 +454,15 @@ class HfvPing {
 
 template <class PST>
 RowResult PingRow(hfv::dds::Participant& p, const Pipe& pipe, const std::string& topic, const std::string& profile,
-                  bool data_sharing, const Options& o) {
+                  bool raw_loaned, const Options& o) {
   RowResult r;
   r.type = PST().getName();
   r.payload_bytes = PST().m_typeSize;
-  r.data_sharing = data_sharing;
+  r.raw_loaned = raw_loaned;
   const size_t fifo = sizeof(typename PST::type) > 100000 ? 16 : 4096;
-  RawPing<PST> raw(p, "bench_raw/" + topic, profile, data_sharing);
+  RawPing<PST> raw(p, "bench_raw/" + topic, profile, raw_loaned);
   std::unique_ptr<HfvPing<PST>> hfv;
-  if (!data_sharing) hfv = std::make_unique<HfvPing<PST>>(p, "bench/" + topic, profile, fifo);
+  if (!raw_loaned) hfv = std::make_unique<HfvPing<PST>>(p, "bench/" + topic, profile, fifo);
   auto raw_x = [&](uint64_t t, std::chrono::milliseconds to) { return raw.Exchange(t, to); };
   r.matched = WarmUp(raw_x, 20s);
   if (hfv) {
@@ -503,7 +501,7 @@ RowResult PingRow(hfv::dds::Participant& p, const Pipe& pipe, const std::string&
 struct RowSpec {
   const char* topic;
   QosClass qos;
-  bool data_sharing;
+  bool raw_loaned;
   std::function<std::unique_ptr<EchoRow>(hfv::dds::Participant&, const std::string&, const std::string&, bool)> echo;
   std::function<RowResult(hfv::dds::Participant&, const Pipe&, const std::string&, const std::string&, bool,
                           const Options&)>
@@ -511,8 +509,8 @@ struct RowSpec {
 };
 
 template <class PST>
-RowSpec Row(const char* topic, QosClass qos, bool data_sharing = false) {
-  return RowSpec{topic, qos, data_sharing,
+RowSpec Row(const char* topic, QosClass qos, bool raw_loaned = false) {
+  return RowSpec{topic, qos, raw_loaned,
                  [](hfv::dds::Participant& p, const std::string& t, const std::string& prof, bool ds) {
                    return std::unique_ptr<EchoRow>(new BothEcho<PST>(p, t, prof, ds));
                  },
@@ -520,14 +518,14 @@ RowSpec Row(const char* topic, QosClass qos, bool data_sharing = false) {
 }
 
 // Every topic of common/dds/topics.hpp with its class (PSM1/operating_state is the same type and class as
-// hfv/task_state and is left out), then the image with data-sharing.
+// hfv/task_state and is left out), then the image over UDP (the sensor class, raw path only).
 std::vector<RowSpec> Rows() {
   return {
       Row<msg::ClockPubSubType>(topics::kClock, QosClass::kStatus),
       Row<msg::JointStatePubSubType>(topics::kMeasuredJs, QosClass::kSensor),
       Row<msg::CartesianPosePubSubType>(topics::kMeasuredCp, QosClass::kSensor),
       Row<msg::RawWrenchPubSubType>(topics::kRawWrench, QosClass::kSensor),
-      Row<msg::CameraImagePubSubType>(topics::kImage, QosClass::kSensor),
+      Row<msg::CameraImagePubSubType>(topics::kImage, QosClass::kImage),
       Row<msg::GroundTruthPubSubType>(topics::kGroundTruth, QosClass::kStatus),
       Row<msg::SimStatusPubSubType>(topics::kSimStatus, QosClass::kStatus),
       Row<msg::FeaturesPubSubType>(topics::kFeatures, QosClass::kSensor),
@@ -566,7 +564,7 @@ std::vector<Job> Jobs(const Options& o, const std::vector<RowSpec>& rows) {
 }
 
 std::string Slug(const std::string& clock, const RowSpec& r) {
-  return clock + "/" + r.topic + (r.data_sharing ? "/ds" : "");
+  return clock + "/" + r.topic + (r.raw_loaned ? "/udp" : "");
 }
 
 hfv::dds::ParticipantOptions ParticipantFor(int domain, const char* name) {
@@ -589,7 +587,7 @@ int Echoer(const Options& o, const Pipe& pipe) {
       size_t j = 0;
       in >> j;
       const RowSpec& r = rows[jobs[j].row];
-      row = r.echo(p, Slug(jobs[j].clock, r), hfv::dds::QosProfileName(jobs[j].clock, r.qos), r.data_sharing);
+      row = r.echo(p, Slug(jobs[j].clock, r), hfv::dds::QosProfileName(jobs[j].clock, r.qos), r.raw_loaned);
       pipe.Send("K");
     } else if (c == "T") {
       if (row) row->StartCounting();
@@ -621,9 +619,9 @@ void WriteJson(const std::string& file, const std::vector<RowResult>& results) {
     const RowResult& r = results[i];
     f << "  {\"clock\": \"" << r.clock << "\", \"topic\": \"" << r.topic << "\", \"type\": \"" << r.type
       << "\", \"qos\": \"" << r.qos << "\", \"payload_bytes\": " << r.payload_bytes
-      << ", \"data_sharing\": " << (r.data_sharing ? "true" : "false") << ", \"matched\": "
+      << ", \"raw_loaned\": " << (r.raw_loaned ? "true" : "false") << ", \"matched\": "
       << (r.matched ? "true" : "false") << ",\n   \"raw\": " << stats(r.raw);
-    if (!r.data_sharing) {
+    if (!r.raw_loaned) {
       f << ",\n   \"hfv\": " << stats(r.hfv) << ", \"burst_sent\": " << r.burst_sent
         << ", \"burst_received\": " << r.burst_received << ", \"msgs_per_s\": " << r.msgs_per_s
         << ", \"mbyte_per_s\": " << r.mbyte_per_s;
@@ -649,16 +647,16 @@ int Pinger(const Options& o, const Pipe& pipe, pid_t child) {
     const std::string profile = hfv::dds::QosProfileName(jobs[j].clock, spec.qos);
     pipe.Send("R " + std::to_string(j));
     pipe.Receive();
-    RowResult r = spec.ping(p, pipe, Slug(jobs[j].clock, spec), profile, spec.data_sharing, o);
-    r.topic = std::string(spec.topic) + (spec.data_sharing ? " (data-sharing)" : "");
+    RowResult r = spec.ping(p, pipe, Slug(jobs[j].clock, spec), profile, spec.raw_loaned, o);
+    r.topic = std::string(spec.topic) + (spec.raw_loaned ? " (sensor QoS: UDP)" : "");
     r.qos = hfv::dds::QosClassName(spec.qos);
     r.clock = jobs[j].clock;
     pipe.Send("D");
     pipe.Receive();
     auto ratio = [](double a, double b) { return b > 0 ? a / b : 0.0; };
-    if (spec.data_sharing) {
+    if (spec.raw_loaned) {
       std::printf("%-9s %-22s %-8s %8zu | %9s %9s %9s | %9.1f %9.1f %9.1f | %6s %6s | %9s %8s %5zu%s\n",
-                  r.clock.c_str(), "ECM/image_raw +DS", r.qos.c_str(), r.payload_bytes, "-", "-", "-", r.raw.p50_us,
+                  r.clock.c_str(), "ECM/image_raw UDP", r.qos.c_str(), r.payload_bytes, "-", "-", "-", r.raw.p50_us,
                   r.raw.p99_us, r.raw.max_us, "-", "-", "-", "-", r.raw.lost, r.matched ? "" : "  (no match)");
     } else {
       std::printf("%-9s %-22s %-8s %8zu | %9.1f %9.1f %9.1f | %9.1f %9.1f %9.1f | %6.2f %6.2f | %9.0f %8.1f %5zu%s\n",

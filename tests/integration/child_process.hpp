@@ -8,6 +8,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -121,6 +122,35 @@ class ChildProcess {
   bool exited_ = false;
   int code_ = -1;
 };
+
+/// Removes the Fast DDS data-sharing segments (/dev/shm/fast_datasharing_*, the image stream's: docs/FAULTS.md)
+/// that processes killed by a test left behind: those written since `since` that no live process maps. Fast DDS
+/// unlinks a segment when its owner deletes the endpoint, so only a `kill -9`'d hfv-sim (its image pool, 8 MB)
+/// or hfv-camera (its reader's notification) leaves one; `fastdds shm clean` does not know these. Returns how
+/// many were removed.
+inline int RemoveOrphanDataSharingSegments(std::filesystem::file_time_type since) {
+  namespace fs = std::filesystem;
+  const std::string dir = "/dev/shm/", prefix = "fast_datasharing_";
+  std::vector<std::string> mapped;
+  std::error_code ec;
+  for (const fs::directory_entry& proc : fs::directory_iterator("/proc", ec)) {
+    const std::string pid = proc.path().filename().string();
+    if (pid.find_first_not_of("0123456789") != std::string::npos) continue;
+    std::ifstream maps(proc.path() / "maps");
+    for (std::string line; std::getline(maps, line);) {
+      const size_t at = line.find(dir + prefix);
+      if (at != std::string::npos) mapped.push_back(line.substr(at + dir.size()));
+    }
+  }
+  int removed = 0;
+  for (const fs::directory_entry& e : fs::directory_iterator(dir, ec)) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind(prefix, 0) != 0 || e.last_write_time(ec) < since || ec) continue;
+    if (std::find(mapped.begin(), mapped.end(), name) != mapped.end()) continue;
+    if (fs::remove(e.path(), ec)) removed++;
+  }
+  return removed;
+}
 
 /// One "--name VALUE" flag of a process test's command line.
 struct TestFlag {

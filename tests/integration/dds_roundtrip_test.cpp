@@ -342,7 +342,7 @@ TEST(DdsProfiles, EveryQosProfileMatchesAndDelivers) {
   o.name = "hfv-profile-reader";
   Participant pr(o);
   for (const char* mode : {"lockstep", "realtime"}) {
-    for (const char* cls : {"sensor", "command", "state", "status"}) {
+    for (const char* cls : {"sensor", "command", "state", "status", "image"}) {
       const std::string profile = std::string(mode) + "." + cls;
       SCOPED_TRACE(profile);
       hfv::dds::Writer<msg::JointCommandPubSubType> w(pw, "test/profile/" + profile, profile);

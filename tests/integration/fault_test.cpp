@@ -830,7 +830,7 @@ TEST(Fault, MalformedSamplesOnEverySubscribedTopicAreCountedAndDropped) {
       MakeGarbageWriter<msg::ClockPubSubType>(p, topics::kClock, QosClass::kStatus),
       MakeGarbageWriter<msg::JointStatePubSubType>(p, topics::kMeasuredJs, QosClass::kSensor),
       MakeGarbageWriter<msg::RawWrenchPubSubType>(p, topics::kRawWrench, QosClass::kSensor),
-      MakeGarbageWriter<msg::CameraImagePubSubType>(p, topics::kImage, QosClass::kSensor),
+      MakeGarbageWriter<msg::CameraImagePubSubType>(p, topics::kImage, QosClass::kImage),
       MakeGarbageWriter<msg::FeaturesPubSubType>(p, topics::kFeatures, QosClass::kSensor),
       MakeGarbageWriter<msg::SpotTargetsPubSubType>(p, topics::kSpotTargets, QosClass::kState),
       MakeGarbageWriter<msg::FilteredWrenchPubSubType>(p, topics::kMeasuredCf, QosClass::kSensor),
@@ -941,5 +941,10 @@ int main(int argc, char** argv) {
                                    "fault_test --domain N --bin BUILD/services")) {
     return 2;
   }
-  return RUN_ALL_TESTS();
+  const auto started = std::filesystem::file_time_type::clock::now();
+  const int rc = RUN_ALL_TESTS();
+  // The kill -9 cases leave the killed processes' data-sharing segments in /dev/shm.
+  std::printf("fault_test: removed %d orphaned data-sharing segments\n",
+              hfv::testing::RemoveOrphanDataSharingSegments(started));
+  return rc;
 }

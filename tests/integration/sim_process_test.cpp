@@ -70,7 +70,7 @@ struct Rig {
         wrench(participant, topics::kRawWrench, participant.Profile(QosClass::kSensor), 4096),
         truth(participant, topics::kGroundTruth, participant.Profile(QosClass::kStatus), 4096),
         status(participant, topics::kSimStatus, participant.Profile(QosClass::kStatus), 4096),
-        image(participant, topics::kImage, participant.Profile(QosClass::kSensor),
+        image(participant, topics::kImage, participant.Profile(QosClass::kImage),
               [this](const msg::CameraImage& m, const hfv::dds::ReceiveInfo&) {
                 std::lock_guard<std::mutex> lock(image_mutex);
                 image_ticks.push_back(m.header().tick());
