@@ -1,6 +1,8 @@
-// The heartbeat every service publishes on hfv/heartbeat (status QoS class): on every Publish (per tick or on a
-// state change, as the service chooses) and, from a keep-alive thread, again whenever nothing was published for
-// kKeepAlivePeriod. So a service that is alive but waiting (a lockstep input that is late, a stalled peer) keeps
+// The heartbeat every service publishes on hfv/heartbeat (status QoS class): on a Publish (per tick or on a
+// state change, as the service chooses) that changes its state, hold reason or a counter other than `ticks`, or
+// that comes kMinPeriod after the last one sent; and, from a keep-alive thread, again whenever nothing was sent
+// for kKeepAlivePeriod. A lockstep loop at 10x real time ticks every 3 ms: one heartbeat per tick from every
+// service was a third of the samples on the wire, for a health check judged in seconds. So a service that is alive but waiting (a lockstep input that is late, a stalled peer) keeps
 // beating, and a missing heartbeat means the process is dead, stopped, or cut off (hfv-supervisor's
 // HeartbeatMonitor, issue 7).
 #pragma once
@@ -25,6 +27,8 @@ class HeartbeatPublisher {
  public:
   /// A missing heartbeat is judged against a few of these periods (task.heartbeat_timeout_s, default 1 s).
   static constexpr std::chrono::milliseconds kKeepAlivePeriod{250};
+  /// Publishes that change nothing but the tick and the `ticks` count are sent at most this often.
+  static constexpr std::chrono::milliseconds kMinPeriod{100};
 
   HeartbeatPublisher(hfv::dds::Participant& participant, const std::string& service)
       : writer_(participant, hfv::dds::topics::kHeartbeat, participant.Profile(hfv::dds::QosClass::kStatus)) {
@@ -45,10 +49,15 @@ class HeartbeatPublisher {
   HeartbeatPublisher(const HeartbeatPublisher&) = delete;
   HeartbeatPublisher& operator=(const HeartbeatPublisher&) = delete;
 
-  /// Publishes the current state; counters are totals since start. Does not allocate.
+  /// Publishes the current state (see the top of this file for when it is sent); counters are totals since start.
+  /// Does not allocate.
   void Publish(uint64_t tick, int64_t stamp_ns, uint32_t state, uint32_t hold_reason, uint64_t ticks,
                uint64_t bad_samples, uint64_t deadline_misses, uint64_t rejected_commands) {
     std::lock_guard<std::mutex> lock(mutex_);
+    const auto now = std::chrono::steady_clock::now();
+    const bool changed = !published_ || state != msg_.state() || hold_reason != msg_.hold_reason() ||
+                         bad_samples != msg_.bad_samples() || deadline_misses != msg_.deadline_misses() ||
+                         rejected_commands != msg_.rejected_commands();
     hfv::dds::Stamp(msg_, tick, stamp_ns);
     msg_.state(state);
     msg_.hold_reason(hold_reason);
@@ -56,9 +65,10 @@ class HeartbeatPublisher {
     msg_.bad_samples(bad_samples);
     msg_.deadline_misses(deadline_misses);
     msg_.rejected_commands(rejected_commands);
+    if (!changed && now - last_ < kMinPeriod) return;
     writer_.Write(msg_);
     published_ = true;
-    last_ = std::chrono::steady_clock::now();
+    last_ = now;
   }
 
  private:

@@ -74,9 +74,11 @@
         <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <!-- a lost datagram is repaired within a heartbeat period (default 3 s) plus the response delays (5 ms
-           each by default): lockstep waits on it, so keep them short -->
+           each by default): lockstep waits on it, so keep them short. Not shorter than 50 ms: every periodic
+           heartbeat is answered by every reader, and at 5 ms (shorter than a tick at 10x) that was a third of the
+           loop's datagrams (docs/PERFORMANCE.md) -->
       <times>
-        <heartbeatPeriod><sec>0</sec><nanosec>5000000</nanosec></heartbeatPeriod>
+        <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
         <nackResponseDelay><sec>0</sec><nanosec>500000</nanosec></nackResponseDelay>
       </times>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>8</depth></historyQos></topic>
@@ -101,9 +103,11 @@
         <data_sharing><kind>AUTOMATIC</kind></data_sharing>
       </qos>
       <!-- a lost datagram is repaired within a heartbeat period (default 3 s) plus the response delays (5 ms
-           each by default): lockstep waits on it, so keep them short -->
+           each by default): lockstep waits on it, so keep them short. Not shorter than 50 ms: every periodic
+           heartbeat is answered by every reader, and at 5 ms (shorter than a tick at 10x) that was a third of the
+           loop's datagrams (docs/PERFORMANCE.md) -->
       <times>
-        <heartbeatPeriod><sec>0</sec><nanosec>5000000</nanosec></heartbeatPeriod>
+        <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
         <nackResponseDelay><sec>0</sec><nanosec>500000</nanosec></nackResponseDelay>
       </times>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>8</depth></historyQos></topic>
@@ -126,9 +130,11 @@
         <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <!-- a lost datagram is repaired within a heartbeat period (default 3 s) plus the response delays (5 ms
-           each by default): lockstep waits on it, so keep them short -->
+           each by default): lockstep waits on it, so keep them short. Not shorter than 50 ms: every periodic
+           heartbeat is answered by every reader, and at 5 ms (shorter than a tick at 10x) that was a third of the
+           loop's datagrams (docs/PERFORMANCE.md) -->
       <times>
-        <heartbeatPeriod><sec>0</sec><nanosec>5000000</nanosec></heartbeatPeriod>
+        <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
         <nackResponseDelay><sec>0</sec><nanosec>500000</nanosec></nackResponseDelay>
       </times>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos></topic>
@@ -149,9 +155,11 @@
         <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <!-- a lost datagram is repaired within a heartbeat period (default 3 s) plus the response delays (5 ms
-           each by default): lockstep waits on it, so keep them short -->
+           each by default): lockstep waits on it, so keep them short. Not shorter than 50 ms: every periodic
+           heartbeat is answered by every reader, and at 5 ms (shorter than a tick at 10x) that was a third of the
+           loop's datagrams (docs/PERFORMANCE.md) -->
       <times>
-        <heartbeatPeriod><sec>0</sec><nanosec>5000000</nanosec></heartbeatPeriod>
+        <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
         <nackResponseDelay><sec>0</sec><nanosec>500000</nanosec></nackResponseDelay>
       </times>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos></topic>
@@ -172,9 +180,11 @@
         <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <!-- a lost datagram is repaired within a heartbeat period (default 3 s) plus the response delays (5 ms
-           each by default): lockstep waits on it, so keep them short -->
+           each by default): lockstep waits on it, so keep them short. Not shorter than 50 ms: every periodic
+           heartbeat is answered by every reader, and at 5 ms (shorter than a tick at 10x) that was a third of the
+           loop's datagrams (docs/PERFORMANCE.md) -->
       <times>
-        <heartbeatPeriod><sec>0</sec><nanosec>5000000</nanosec></heartbeatPeriod>
+        <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
         <nackResponseDelay><sec>0</sec><nanosec>500000</nanosec></nackResponseDelay>
       </times>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos></topic>
