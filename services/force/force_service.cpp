@@ -103,10 +103,8 @@ ForceService::ForceService(const hfv::service::Startup& startup)
 
 ForceService::~ForceService() = default;
 
-void ForceService::Beat(bool force_now) {
-  const auto now = Clock::now();
-  if (!force_now && now - last_beat_ < std::chrono::seconds(1)) return;
-  last_beat_ = now;
+void ForceService::Beat() {
+  // HeartbeatPublisher sends it at once when the state or a counter changed, else at most every 100 ms.
   const uint64_t bad = raw_reader_->BadSamples() + tare_reader_->BadSamples() +
                        chain_.conditioner().non_finite_readings();
   heartbeat_->Publish(last_tick_, last_stamp_ns_, state_, hold_reason_, ticks_, bad,
@@ -129,7 +127,6 @@ void ForceService::Publish(const hfv::force::ConditionedWrench& w, uint64_t tick
   const bool stale = (w.health_flags & health::kStale) != 0;
   const uint32_t state = stale ? msg::SERVICE_HOLD : msg::SERVICE_ACTIVE;
   const uint32_t reason = stale ? msg::HOLD_STALE_INPUT : msg::HOLD_NONE;
-  const bool changed = state != state_;
   state_ = state;
   hold_reason_ = reason;
   if (chain_.conditioner().tares_completed() != last_tares_completed_) {
@@ -139,7 +136,7 @@ void ForceService::Publish(const hfv::force::ConditionedWrench& w, uint64_t tick
                 w.bias[5]);
     std::fflush(stdout);
   }
-  Beat(changed);
+  Beat();
 }
 
 void ForceService::ApplyTares(bool lockstep, uint64_t tick) {
@@ -208,7 +205,7 @@ bool ForceService::AwaitPeers() {
       std::fflush(stdout);
       next_print = now + std::chrono::seconds(5);
     }
-    Beat(false);
+    Beat();
     raw_reader_->WaitForMatched(1, milliseconds(20));
     writer_->WaitForMatched(1, milliseconds(20));
   }
@@ -223,7 +220,7 @@ void ForceService::RunLockstep() {
     } else {
       ApplyTares(true, have_tick_ ? last_tick_ + 1 : 0);
     }
-    Beat(false);
+    Beat();
   }
 }
 
@@ -255,12 +252,12 @@ void ForceService::RunRealtime() {
       Publish(chain_.Report(now_ns), last_tick_, have_rx ? last_stamp_ns_ + Ns(t - last_rx) : 0);
       deadline = t + stale;
     }
-    Beat(false);
+    Beat();
   }
 }
 
 int ForceService::Run() {
-  Beat(true);
+  Beat();
   std::printf("%s: %s, domain %d, %s -> %s; sensor %.0f Hz, filter %.1f Hz zeta %.3f, tare %.3f s\n", kName,
               startup_.clock_mode.c_str(), startup_.domain_id, hfv::dds::topics::kRawWrench,
               hfv::dds::topics::kMeasuredCf, params_.sensor.rate_hz, params_.conditioner.filter_cutoff_hz,
@@ -269,12 +266,12 @@ int ForceService::Run() {
   if (lockstep_ && !AwaitPeers()) {
     if (hfv::service::StopRequested()) return 0;
     state_ = msg::SERVICE_FAULT;
-    Beat(true);
+    Beat();
     return 1;
   }
   state_ = msg::SERVICE_ACTIVE;
   hold_reason_ = msg::HOLD_NONE;
-  Beat(true);
+  Beat();
   std::printf("%s: ready\n", kName);
   std::fflush(stdout);
   if (lockstep_) {
@@ -283,7 +280,7 @@ int ForceService::Run() {
     RunRealtime();
   }
   state_ = msg::SERVICE_STOPPING;
-  Beat(true);
+  Beat();
   std::printf("%s: stopping after %llu outputs (%llu non-finite readings, %llu spikes, %llu bad messages)\n", kName,
               static_cast<unsigned long long>(ticks_),
               static_cast<unsigned long long>(chain_.conditioner().non_finite_readings()),

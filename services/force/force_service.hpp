@@ -64,7 +64,7 @@ class ForceService {
   void Process(const hfv::msg::RawWrench& raw);
   void ApplyTares(bool lockstep, uint64_t tick);
   void Publish(const hfv::force::ConditionedWrench& w, uint64_t tick, int64_t stamp_ns);
-  void Beat(bool force_now);
+  void Beat();
 
   hfv::service::Startup startup_;
   std::chrono::milliseconds startup_timeout_{120000};
@@ -95,7 +95,6 @@ class ForceService {
   int64_t last_stamp_ns_ = 0;
   bool have_tick_ = false;
   uint64_t out_of_order_ = 0;
-  std::chrono::steady_clock::time_point last_beat_{};
 };
 
 }  // namespace hfv::force_service

@@ -250,8 +250,17 @@ TEST_F(RecordReplay, RecordingHoldsWhatTheTestReaderSaw) {
   EXPECT_GE(TickOf(images[1]), 90u);
   EXPECT_LE(TickOf(images[1]), 92u);
   EXPECT_EQ(images[0].data.size(), 4u + 8 + 8 + 8 + 16 + 16 + 921600);  // header, 4 x ulong, the pixel array
-  // The recorder's own heartbeat is not part of the run; the sim's is.
-  EXPECT_GE(rec.by_topic.at(topics::kHeartbeat).size(), 60u);
+  // The recorder's own heartbeat is not part of the run; the sim's is: one at least every 100 ms of ticking (the
+  // rule of common/service/heartbeat.hpp, rounded up to the 33 ms tick), so at least 25 over the 5 s run.
+  std::map<std::string, size_t> beats;
+  for (const auto& m : rec.by_topic.at(topics::kHeartbeat)) {
+    // Heartbeat.service: after the encapsulation (4 bytes) and the header (stamp, tick, seq, frame_id[16]).
+    const size_t at = 4 + 8 + 8 + 8 + 16;
+    ASSERT_GE(m.data.size(), at + 24);
+    beats[std::string(reinterpret_cast<const char*>(m.data.data() + at))]++;
+  }
+  EXPECT_GE(beats["sim"], 25u);
+  EXPECT_EQ(beats.count("record"), 0u);
   // hfv-record's printed table and its end metadata agree with the file.
   EXPECT_EQ(printed.size(), 20u) << ReadText(record_out_);
   std::map<std::string, std::string> end;
