@@ -6,7 +6,7 @@
 # probe.json (realtime), logs/<service>.log, evaluate.txt.
 # Usage: closed_loop.sh --bin BUILD_DIR --config FILE --clock lockstep|realtime --domain N --out DIR
 #                       [--max-sim-time S] [--stages]
-#   --stages  (lockstep) also run loop_probe --stages: the median time of each stage of a tick (stages.json)
+#   --stages  also run loop_probe --stages: the median time of each stage of a tick (stages.json)
 # HFV_BENCH_PERF=1 runs each service under `perf record -g` (OUT/perf.<service>.data) for profiling; procs.json
 # then describes the perf processes, not the services.
 set -euo pipefail

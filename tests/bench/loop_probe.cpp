@@ -8,9 +8,13 @@
 //   --stages (lockstep): the DDS source timestamps (each writer's clock at write) of every tick's joint state
 //   (sim), features (camera), target pose (controller), joint command (ik), filtered wrench (force) and directive
 //   (supervisor), matched by tick: the median time of each stage of the loop. The probe's own readers add to
-//   the load, so deploy/bench runs it as a separate pass.
+//   the load, so deploy/bench runs it as a separate pass. In realtime a tick is one camera frame, and one more
+//   stage comes first: from the frame's stamp (hfv-sim's CLOCK_MONOTONIC when it took the frame's snapshot, carried
+//   by the features) to the camera's write of its features (render, the image's transport, extraction).
 // Usage: loop_probe --domain N --clock lockstep|realtime [--stages]
 #include <hfv/msg/hfvPubSubTypes.h>
+
+#include <time.h>
 
 #include <algorithm>
 #include <atomic>
@@ -57,7 +61,7 @@ struct Arrivals {
   }
 };
 
-// Source timestamps by tick of one stream (lockstep --stages).
+// Source timestamps by tick of one stream (--stages), and the header stamps.
 template <class PST>
 class StageStamps {
  public:
@@ -66,14 +70,27 @@ class StageStamps {
   void Drain() {
     typename PST::type m;
     hfv::dds::ReceiveInfo info;
-    while (reader_.Pop(m, &info)) stamps_[m.header().tick()] = info.source_timestamp_ns;
+    while (reader_.Pop(m, &info)) {
+      stamps_[m.header().tick()] = info.source_timestamp_ns;
+      header_stamps_[m.header().tick()] = m.header().stamp_ns();
+    }
   }
   const std::map<uint64_t, int64_t>& stamps() const { return stamps_; }
+  const std::map<uint64_t, int64_t>& header_stamps() const { return header_stamps_; }
 
  private:
   hfv::dds::Reader<PST> reader_;
   std::map<uint64_t, int64_t> stamps_;
+  std::map<uint64_t, int64_t> header_stamps_;
 };
+
+// CLOCK_REALTIME (Fast DDS source timestamps) minus CLOCK_MONOTONIC (realtime header stamps), in ns.
+int64_t RealtimeMinusMonotonicNs() {
+  timespec r{}, m{};
+  clock_gettime(CLOCK_REALTIME, &r);
+  clock_gettime(CLOCK_MONOTONIC, &m);
+  return (int64_t{r.tv_sec} - m.tv_sec) * 1000000000 + (r.tv_nsec - m.tv_nsec);
+}
 
 double MedianUs(std::vector<int64_t> v) {
   if (v.empty()) return 0.0;
@@ -113,6 +130,21 @@ int RunStages(hfv::dds::Participant& p) {
     drain();
   }
   drain();
+  if (p.options().clock_mode == "realtime") {
+    // One tick = one frame: frame stamp -> features -> target -> command (features carry the frame's stamp).
+    std::map<uint64_t, int64_t> frame;
+    const int64_t offset = RealtimeMinusMonotonicNs();
+    for (const auto& [tick, stamp] : features.header_stamps()) frame[tick] = stamp + offset;
+    const auto camera = Stage(frame, features.stamps());
+    const auto controller = Stage(features.stamps(), target.stamps());
+    const auto ik = Stage(target.stamps(), cmd.stamps());
+    const auto total = Stage(frame, cmd.stamps());
+    std::printf("{\"clock\": \"realtime\", \"frames\": %zu, \"stage_median_us\": {"
+                "\"frame_stamp_to_camera_features\": %.1f, \"camera_features_to_controller_target\": %.1f, "
+                "\"controller_target_to_ik_command\": %.1f, \"frame_stamp_to_ik_command\": %.1f}}\n",
+                total.second, camera.first, controller.first, ik.first, total.first);
+    return 0;
+  }
   const auto tick = Stage(js.stamps(), js.stamps(), 1);
   const auto camera = Stage(js.stamps(), features.stamps());
   const auto controller = Stage(features.stamps(), target.stamps());
