@@ -1,8 +1,11 @@
 #include "service/service.hpp"
 
+#include <sched.h>
 #include <signal.h>
 
+#include <cerrno>
 #include <cstdlib>
+#include <cstring>
 #include <iostream>
 #include <sstream>
 #include <stdexcept>
@@ -31,7 +34,7 @@ std::string Usage(const ServiceInfo& info, const std::vector<std::string>& extra
   s << info.name << ": " << info.summary << "\n\n"
     << "usage: " << info.name << " --config FILE [--domain N] [--clock lockstep|realtime] [--profiles FILE]"
     << " [--name NAME] [--rig ID]\n       [--host-address IP (--peers IP,... | --discovery-server IP:PORT)]"
-    << " [--inject-loss PCT]";
+    << " [--inject-loss PCT] [--rt-priority N]";
   for (const auto& f : extra_flags) s << " [" << f << " VALUE]";
   s << "\n\n"
     << "  --config FILE     system config (protobuf text, schema hfv.config.System), e.g. configs/default.pbtxt\n"
@@ -47,6 +50,9 @@ std::string Usage(const ServiceInfo& info, const std::vector<std::string>& extra
     << "  --inject-loss PCT fault tests: drop PCT % (0..90) of this process's outgoing user DATA messages\n"
     << "                    (Fast DDS test_UDPv4TransportDescriptor on 127.0.0.1; discovery untouched; the\n"
     << "                    count dropped is printed at exit)\n"
+    << "  --rt-priority N   realtime clock mode, services on the loop (sim, camera, force, controller, ik): run at\n"
+    << "                    SCHED_FIFO priority N (1..99; default " << kDefaultRtPriority << "; 0 = normal priority).\n"
+    << "                    Needs root or CAP_SYS_NICE; without it the service says so and runs normally\n"
     << "  --help            this text\n";
   if (!info.description.empty()) s << "\n" << info.description << "\n";
   s << "\nExit codes: 0 clean shutdown (SIGINT/SIGTERM), 1 bad config or failure, 2 bad command line.\n";
@@ -69,7 +75,7 @@ ParseResult ParseCommandLine(int argc, const char* const* argv, const ServiceInf
       return r;
     }
     const bool known = a == "--config" || a == "--domain" || a == "--clock" || a == "--profiles" || a == "--name" ||
-                       a == "--rig" || a == "--inject-loss" ||
+                       a == "--rig" || a == "--inject-loss" || a == "--rt-priority" ||
                        a == "--host-address" || a == "--peers" || a == "--discovery-server" || IsExtra(extra_flags, a);
     if (!known) return fail("unknown argument '" + a + "'");
     if (i + 1 >= argc) return fail("missing value after " + a);
@@ -113,6 +119,11 @@ ParseResult ParseCommandLine(int argc, const char* const* argv, const ServiceInf
         return fail("--inject-loss '" + v + "': expected a percentage 0..90");
       }
       r.options.inject_loss_percent = pct;
+    } else if (a == "--rt-priority") {
+      char* end = nullptr;
+      const long prio = std::strtol(v.c_str(), &end, 10);
+      if (end == v.c_str() || *end != '\0' || prio < 0 || prio > 99) return fail("--rt-priority '" + v + "': expected 0..99");
+      r.options.rt_priority = static_cast<int>(prio);
     } else {
       r.options.extra.push_back(a);
       r.options.extra.push_back(v);
@@ -185,6 +196,17 @@ bool SleepUnlessStopped(std::chrono::milliseconds d) {
   return g_stop.load();
 }
 
+std::string EnterRealtimePriority(const Startup& startup, const ServiceInfo& info) {
+  if (!info.realtime_loop || startup.clock_mode != "realtime" || startup.options.rt_priority <= 0) return "";
+  sched_param param{};
+  param.sched_priority = startup.options.rt_priority;
+  if (sched_setscheduler(0, SCHED_FIFO, &param) != 0) {
+    return "realtime priority SCHED_FIFO " + std::to_string(param.sched_priority) + " not permitted (" +
+           std::strerror(errno) + "): running at normal priority (--rt-priority 0 turns the attempt off)";
+  }
+  return "running at realtime priority SCHED_FIFO " + std::to_string(param.sched_priority);
+}
+
 int Main(int argc, const char* const* argv, const ServiceInfo& info, const std::vector<std::string>& extra_flags,
          const std::function<int(const Startup&)>& body) {
   const ParseResult parsed = ParseCommandLine(argc, argv, info, extra_flags);
@@ -198,6 +220,8 @@ int Main(int argc, const char* const* argv, const ServiceInfo& info, const std::
   }
   try {
     const Startup startup = Resolve(parsed.options);
+    const std::string priority = EnterRealtimePriority(startup, info);
+    if (!priority.empty()) std::cerr << info.name << ": " << priority << "\n";
     InstallStopHandlers();
     return body(startup);
   } catch (const hfv::config::ConfigError& e) {

@@ -23,7 +23,13 @@ struct ServiceInfo {
   std::string name;         ///< "hfv-sim"
   std::string summary;      ///< one line: what it does
   std::string description;  ///< what it reads and writes (topics, rates, QoS classes), safe output, statuses
+  /// On the realtime loop's path (sim, camera, force, controller, ik): in realtime clock mode it runs at
+  /// SCHED_FIFO priority --rt-priority (default kDefaultRtPriority) when the system allows it.
+  bool realtime_loop = false;
 };
+
+/// SCHED_FIFO priority of the realtime loop's services (ServiceInfo::realtime_loop) unless --rt-priority says.
+inline constexpr int kDefaultRtPriority = 10;
 
 /// Options common to every service; flags override the config's dds / sim sections.
 struct CommonOptions {
@@ -37,6 +43,7 @@ struct CommonOptions {
   std::vector<std::string> peers;  ///< multi-host: initial peers (IPv4 addresses)
   std::string discovery_server;    ///< multi-host: "IP:PORT" of a Fast DDS Discovery Server
   double inject_loss_percent = 0.0;  ///< fault tests: share of this process's outgoing user DATA dropped
+  int rt_priority = kDefaultRtPriority;  ///< realtime loop services in realtime mode: SCHED_FIFO priority, 0 = off
   std::vector<std::string> extra;  ///< service-specific "--key value" pairs, in order (validated by the service)
 };
 
@@ -73,6 +80,13 @@ Startup Resolve(const CommonOptions& options);
 /// The participant options of a service: domain, profiles file and clock mode as resolved, and its name in
 /// discovery (--name, else `default_name`, e.g. "hfv-sim").
 dds::ParticipantOptions ParticipantOptionsFor(const Startup& startup, const std::string& default_name);
+
+/// In realtime clock mode, for a service on the realtime loop (info.realtime_loop) and rt_priority > 0: puts the
+/// calling thread in SCHED_FIFO at that priority, before any DDS participant exists, so that every thread started
+/// later (Fast DDS's receive and event threads, the service's own) inherits it. Returns what was done, for the
+/// log ("" when nothing was asked); without the permission (root or CAP_SYS_NICE) it says so and the service
+/// runs at normal priority.
+std::string EnterRealtimePriority(const Startup& startup, const ServiceInfo& info);
 
 /// SIGINT / SIGTERM set a process-wide stop flag (installed once; async-signal-safe).
 void InstallStopHandlers();

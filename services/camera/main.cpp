@@ -42,7 +42,8 @@ const hfv::service::ServiceInfo kInfo{
     "        hfv/heartbeat\n"
     "Modes:  features.source IMAGE (blobs in the image) or ORACLE (projected ground truth, seed parity);\n"
     "        features.depth_source DEPTH_PNP (default), DEPTH_TRUTH (seed parity) or DEPTH_DESIRED.\n"
-    "Each output carries the tick of the image it comes from.\n"};
+    "Each output carries the tick of the image it comes from.\n",
+    /*realtime_loop=*/true};
 
 uint32_t WireDepth(hfv::vision::DepthMode m) {
   switch (m) {

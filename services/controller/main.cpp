@@ -51,7 +51,8 @@ const hfv::service::ServiceInfo kInfo{
     "        converged, hold reason), hfv/heartbeat.\n"
     "Law: MISSION §3 (s* = s_d - L Ad(X_CS) d_S, xi_T = Ad(X_TC)(-L^+ e), step = K_T xi_T, limited), gains,\n"
     "compliance, force mode and depth choice from the config's controller section.\n"
-    "Safe output: invalid features or spot target, unhealthy force, stale or non-finite input -> hold.\n"};
+    "Safe output: invalid features or spot target, unhealthy force, stale or non-finite input -> hold.\n",
+    /*realtime_loop=*/true};
 
 int64_t SteadyNowNs() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(SteadyClock::now().time_since_epoch()).count();

@@ -58,6 +58,7 @@ bool ValidRaw(const msg::RawWrench& m) {
 
 hfv::service::ServiceInfo Info() {
   hfv::service::ServiceInfo info;
+  info.realtime_loop = true;
   info.name = kName;
   info.summary = "F/T sensor model and conditioning: true contact wrench in, filtered wrench with health out";
   info.description =

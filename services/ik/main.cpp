@@ -45,7 +45,8 @@ const hfv::service::ServiceInfo kInfo{
     "        hfv/directive (Directive, command QoS): the jaw opening to command\n"
     "Writes: PSM1/servo_jp (JointCommand, command QoS), PSM1/ik_status (IkStatus, status QoS), hfv/heartbeat.\n"
     "Solver: ik.mode CONVERGE (scaled Newton + damped least squares to tolerance) or SINGLE_STEP (seed parity).\n"
-    "Safe output: invalid/unreachable/not converged/stale -> the joints latched when the hold began.\n"};
+    "Safe output: invalid/unreachable/not converged/stale -> the joints latched when the hold began.\n",
+    /*realtime_loop=*/true};
 
 int64_t SteadyNowNs() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(SteadyClock::now().time_since_epoch()).count();

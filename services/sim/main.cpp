@@ -25,7 +25,8 @@ const hfv::service::ServiceInfo kInfo{
     "Extra flags:\n"
     "  --await LIST      lockstep: comma-separated service names whose heartbeat must be up before tick 0\n"
     "  --max-ticks N     stop after N ticks (default: run until SIGINT/SIGTERM)\n"
-    "  --images on|off   publish camera images (default on)\n"};
+    "  --images on|off   publish camera images (default on)\n",
+    /*realtime_loop=*/true};
 
 }  // namespace
 
