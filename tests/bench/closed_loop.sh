@@ -95,11 +95,13 @@ hz=$(getconf CLK_TCK)
   echo "}}"
 } > "$OUT/procs.json"
 
-for s in $SERVICES; do kill -TERM "${PID[$s]}" 2>/dev/null || true; done
-for s in $SERVICES; do wait "${PID[$s]}" 2>/dev/null || true; done
+# The probe first: its counts (and the services' heartbeat counts it last saw) are those of the run, not of the
+# shutdown, when the streams of the services stopped first miss their deadlines at the others.
 if [ -n "${PROBE:-}" ]; then
   kill -TERM "$PROBE" 2>/dev/null || true
   wait "$PROBE" 2>/dev/null || true
 fi
+for s in $SERVICES; do kill -TERM "${PID[$s]}" 2>/dev/null || true; done
+for s in $SERVICES; do wait "${PID[$s]}" 2>/dev/null || true; done
 started=()
 exit "$rc"
