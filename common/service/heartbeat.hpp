@@ -2,9 +2,9 @@
 // state change, as the service chooses) that changes its state, hold reason or a counter other than `ticks`, or
 // that comes kMinPeriod after the last one sent; and, from a keep-alive thread, again whenever nothing was sent
 // for kKeepAlivePeriod. A lockstep loop at 10x real time ticks every 3 ms: one heartbeat per tick from every
-// service was a third of the samples on the wire, for a health check judged in seconds. So a service that is alive but waiting (a lockstep input that is late, a stalled peer) keeps
-// beating, and a missing heartbeat means the process is dead, stopped, or cut off (hfv-supervisor's
-// HeartbeatMonitor, issue 7).
+// service was a third of the samples on the wire, for a health check judged in seconds. So a service that is
+// alive but waiting (a lockstep input that is late, a stalled peer) keeps beating, and a missing heartbeat means
+// the process is dead, stopped, or cut off (hfv-supervisor's HeartbeatMonitor, issue 7).
 #pragma once
 
 #include <hfv/msg/hfvPubSubTypes.h>

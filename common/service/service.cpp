@@ -122,7 +122,9 @@ ParseResult ParseCommandLine(int argc, const char* const* argv, const ServiceInf
     } else if (a == "--rt-priority") {
       char* end = nullptr;
       const long prio = std::strtol(v.c_str(), &end, 10);
-      if (end == v.c_str() || *end != '\0' || prio < 0 || prio > 99) return fail("--rt-priority '" + v + "': expected 0..99");
+      if (end == v.c_str() || *end != '\0' || prio < 0 || prio > 99) {
+        return fail("--rt-priority '" + v + "': expected 0..99");
+      }
       r.options.rt_priority = static_cast<int>(prio);
     } else {
       r.options.extra.push_back(a);

@@ -2,10 +2,12 @@
 
 #include <gtest/gtest.h>
 
+#include <sched.h>
 #include <signal.h>
 
 #include <cstdio>
 #include <fstream>
+#include <thread>
 
 #include "config/config.hpp"
 
@@ -84,6 +86,47 @@ TEST(ServiceCommandLine, Ipv4AddressesAreCheckedStrictly) {
   for (const char* bad : {"10.0.0.1", "10.0.0.1:", "10.0.0.1:0", "10.0.0.1:65536", "10.0.0.1:80x", "10.0.0.1:-5",
                           "10.0.0:80", ":80", "10.0.0.1:123456"}) {
     EXPECT_FALSE(dds::ParseIpv4Endpoint(bad, &ip, &port)) << bad;
+  }
+}
+
+TEST(ServiceCommandLine, RtPriorityFlag) {
+  auto r = Parse({"--config", "x"});
+  ASSERT_EQ(r.outcome, ParseOutcome::kRun) << r.message;
+  EXPECT_EQ(r.options.rt_priority, kDefaultRtPriority);
+  r = Parse({"--config", "x", "--rt-priority", "0"});
+  ASSERT_EQ(r.outcome, ParseOutcome::kRun) << r.message;
+  EXPECT_EQ(r.options.rt_priority, 0);
+  EXPECT_NE(Parse({"--config", "x", "--rt-priority", "100"}).message.find("expected 0..99"), std::string::npos);
+  EXPECT_EQ(Parse({"--config", "x", "--rt-priority", "5x"}).outcome, ParseOutcome::kError);
+}
+
+// The realtime priority is asked for only in realtime mode, by a loop service, with a priority; when asked, the
+// thread is in SCHED_FIFO afterwards or the message says it was not permitted. Run on a thread of its own, so
+// that the test's own threads keep their policy.
+TEST(ServiceStartup, RealtimePriorityOnlyForTheRealtimeLoop) {
+  CommonOptions o;
+  o.config_path = "configs/default.pbtxt";
+  Startup s = Resolve(o);
+  ServiceInfo loop = kInfo;
+  loop.realtime_loop = true;
+  EXPECT_EQ(EnterRealtimePriority(s, loop), "");  // lockstep
+  s.clock_mode = "realtime";
+  EXPECT_EQ(EnterRealtimePriority(s, kInfo), "");  // not on the loop
+  s.options.rt_priority = 0;
+  EXPECT_EQ(EnterRealtimePriority(s, loop), "");  // turned off
+  s.options.rt_priority = 1;
+  std::string said;
+  int policy = -1;
+  std::thread t([&] {
+    said = EnterRealtimePriority(s, loop);
+    policy = sched_getscheduler(0);
+  });
+  t.join();
+  if (said.rfind("running at realtime priority SCHED_FIFO 1", 0) == 0) {
+    EXPECT_EQ(policy, SCHED_FIFO);
+  } else {
+    EXPECT_NE(said.find("not permitted"), std::string::npos) << said;
+    EXPECT_EQ(policy, SCHED_OTHER);
   }
 }
 

@@ -74,9 +74,9 @@
         <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <!-- a lost datagram is repaired within a heartbeat period (default 3 s) plus the response delays (5 ms
-           each by default): lockstep waits on it, so keep them short. Not shorter than 50 ms: every periodic
-           heartbeat is answered by every reader, and at 5 ms (shorter than a tick at 10x) that was a third of the
-           loop's datagrams (docs/PERFORMANCE.md) -->
+           each by default): lockstep waits on it, so keep them short; but 50 ms, not 5: every periodic
+           heartbeat is answered by every reader, and at 5 ms (shorter than a tick at 10x) the heartbeats and their
+           answers were half of the loop's datagrams (docs/PERFORMANCE.md) -->
       <times>
         <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
         <nackResponseDelay><sec>0</sec><nanosec>500000</nanosec></nackResponseDelay>
@@ -103,9 +103,9 @@
         <data_sharing><kind>AUTOMATIC</kind></data_sharing>
       </qos>
       <!-- a lost datagram is repaired within a heartbeat period (default 3 s) plus the response delays (5 ms
-           each by default): lockstep waits on it, so keep them short. Not shorter than 50 ms: every periodic
-           heartbeat is answered by every reader, and at 5 ms (shorter than a tick at 10x) that was a third of the
-           loop's datagrams (docs/PERFORMANCE.md) -->
+           each by default): lockstep waits on it, so keep them short; but 50 ms, not 5: every periodic
+           heartbeat is answered by every reader, and at 5 ms (shorter than a tick at 10x) the heartbeats and their
+           answers were half of the loop's datagrams (docs/PERFORMANCE.md) -->
       <times>
         <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
         <nackResponseDelay><sec>0</sec><nanosec>500000</nanosec></nackResponseDelay>
@@ -130,9 +130,9 @@
         <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <!-- a lost datagram is repaired within a heartbeat period (default 3 s) plus the response delays (5 ms
-           each by default): lockstep waits on it, so keep them short. Not shorter than 50 ms: every periodic
-           heartbeat is answered by every reader, and at 5 ms (shorter than a tick at 10x) that was a third of the
-           loop's datagrams (docs/PERFORMANCE.md) -->
+           each by default): lockstep waits on it, so keep them short; but 50 ms, not 5: every periodic
+           heartbeat is answered by every reader, and at 5 ms (shorter than a tick at 10x) the heartbeats and their
+           answers were half of the loop's datagrams (docs/PERFORMANCE.md) -->
       <times>
         <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
         <nackResponseDelay><sec>0</sec><nanosec>500000</nanosec></nackResponseDelay>
@@ -155,9 +155,9 @@
         <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <!-- a lost datagram is repaired within a heartbeat period (default 3 s) plus the response delays (5 ms
-           each by default): lockstep waits on it, so keep them short. Not shorter than 50 ms: every periodic
-           heartbeat is answered by every reader, and at 5 ms (shorter than a tick at 10x) that was a third of the
-           loop's datagrams (docs/PERFORMANCE.md) -->
+           each by default): lockstep waits on it, so keep them short; but 50 ms, not 5: every periodic
+           heartbeat is answered by every reader, and at 5 ms (shorter than a tick at 10x) the heartbeats and their
+           answers were half of the loop's datagrams (docs/PERFORMANCE.md) -->
       <times>
         <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
         <nackResponseDelay><sec>0</sec><nanosec>500000</nanosec></nackResponseDelay>
@@ -180,9 +180,9 @@
         <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <!-- a lost datagram is repaired within a heartbeat period (default 3 s) plus the response delays (5 ms
-           each by default): lockstep waits on it, so keep them short. Not shorter than 50 ms: every periodic
-           heartbeat is answered by every reader, and at 5 ms (shorter than a tick at 10x) that was a third of the
-           loop's datagrams (docs/PERFORMANCE.md) -->
+           each by default): lockstep waits on it, so keep them short; but 50 ms, not 5: every periodic
+           heartbeat is answered by every reader, and at 5 ms (shorter than a tick at 10x) the heartbeats and their
+           answers were half of the loop's datagrams (docs/PERFORMANCE.md) -->
       <times>
         <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
         <nackResponseDelay><sec>0</sec><nanosec>500000</nanosec></nackResponseDelay>
