@@ -285,7 +285,7 @@ void FeatureExtractor::ProcessEndEffector(std::uint64_t tick, const TruthInput* 
   // The prior only from a recent frame: at most 3 ticks back (a realtime camera may skip a frame or two).
   const bool had_prior = have_prior_ && tick > prior_tick_ && tick - prior_tick_ <= 3;
   have_prior_ = false;
-  if (found == 3 && rejected <= 1 && had_prior && TrackEndEffector(pts, rejected == 1 ? rejected_blob : nullptr, tick)) {
+  if (found == 3 && rejected <= 1 && had_prior && TrackEndEffector(pts, rejected_blob, tick)) {
     ApplyDepth(truth);
     return;
   }
