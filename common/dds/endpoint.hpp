@@ -379,6 +379,12 @@ namespace detail {
 /// What LoanReader and TakeReader share: the reader on a guarded topic, a validator, a handler called on the
 /// listener thread for each valid sample, the counters. Subclasses take samples in on_data_available() and
 /// pass each to Deliver().
+///
+/// The DDS reader, whose listener is this object, exists only while the subclass does: the subclass calls
+/// Open() as the last step of its constructor and Close() as the first of its destructor. A reader made in
+/// this constructor could call on_data_available() before the subclass's members exist (a restarted
+/// hfv-camera took an image into its not yet allocated buffer: the data-sharing writer had one ready at once),
+/// or after they are gone. Close() returns once no callback runs: deleting the reader waits for its listener.
 template <class PST>
 class HandlerReader : public ReaderEvents {
  public:
@@ -388,20 +394,14 @@ class HandlerReader : public ReaderEvents {
 
   HandlerReader(Participant& participant, const std::string& topic, const std::string& qos_profile, Handler handler,
                 Validator validator)
-      : ReaderEvents(topic), participant_(participant), handler_(std::move(handler)), validator_(std::move(validator)) {
-    auto* t = participant.GetGuardedTopic<PST>(topic);
-    type_failures_ = &participant.DeserializeFailures(PST().getName());
-    reader_ = participant.subscriber()->create_datareader_with_profile(t, qos_profile, this);
-    if (reader_ == nullptr) {
-      throw DdsError("cannot create reader on '" + topic + "' with QoS profile '" + qos_profile + "'");
-    }
-  }
-  ~HandlerReader() override {
-    if (reader_ != nullptr) {
-      reader_->set_listener(nullptr);
-      participant_.subscriber()->delete_datareader(reader_);
-    }
-  }
+      : ReaderEvents(topic),
+        participant_(participant),
+        topic_(participant.GetGuardedTopic<PST>(topic)),
+        qos_profile_(qos_profile),
+        handler_(std::move(handler)),
+        validator_(std::move(validator)),
+        type_failures_(&participant.DeserializeFailures(PST().getName())) {}
+  ~HandlerReader() override { Close(); }
   HandlerReader(const HandlerReader&) = delete;
   HandlerReader& operator=(const HandlerReader&) = delete;
 
@@ -409,6 +409,21 @@ class HandlerReader : public ReaderEvents {
   eprosima::fastdds::dds::DataReader* get() const { return reader_; }
 
  protected:
+  /// Creates the DDS reader, listened to by this object (the subclass's constructor, last).
+  void Open() {
+    reader_ = participant_.subscriber()->create_datareader_with_profile(topic_, qos_profile_, this);
+    if (reader_ == nullptr) {
+      throw DdsError("cannot create reader on '" + topic_->get_name() + "' with QoS profile '" + qos_profile_ + "'");
+    }
+  }
+  /// Deletes the DDS reader (the subclass's destructor, first; again here, a no-op).
+  void Close() {
+    if (reader_ == nullptr) return;
+    reader_->set_listener(nullptr);
+    participant_.subscriber()->delete_datareader(reader_);
+    reader_ = nullptr;
+  }
+
   /// Validates one taken sample and hands it on (or counts it as bad).
   void Deliver(const Msg& msg, const eprosima::fastdds::dds::SampleInfo& info) {
     if (const std::optional<ReceiveInfo> ri = this->Accept(msg, info, validator_)) handler_(msg, *ri);
@@ -416,9 +431,11 @@ class HandlerReader : public ReaderEvents {
 
  private:
   Participant& participant_;
+  eprosima::fastdds::dds::Topic* topic_;
+  std::string qos_profile_;
   Handler handler_;
   Validator validator_;
-  const std::atomic<uint64_t>* type_failures_ = nullptr;
+  const std::atomic<uint64_t>* type_failures_;
   eprosima::fastdds::dds::DataReader* reader_ = nullptr;
 };
 }  // namespace detail
@@ -444,7 +461,10 @@ class LoanReader : public detail::HandlerReader<PST> {
 
   LoanReader(Participant& participant, const std::string& topic, const std::string& qos_profile, Handler handler,
              Validator validator = nullptr)
-      : Base(participant, topic, qos_profile, std::move(handler), std::move(validator)) {}
+      : Base(participant, topic, qos_profile, std::move(handler), std::move(validator)) {
+    this->Open();
+  }
+  ~LoanReader() override { this->Close(); }
 
  private:
   void on_data_available(eprosima::fastdds::dds::DataReader* reader) override {
@@ -476,7 +496,10 @@ class TakeReader : public detail::HandlerReader<PST> {
   TakeReader(Participant& participant, const std::string& topic, const std::string& qos_profile, Handler handler,
              Validator validator = nullptr)
       : Base(participant, topic, qos_profile, std::move(handler), std::move(validator)),
-        buffer_(std::make_unique<Msg>()) {}
+        buffer_(std::make_unique<Msg>()) {
+    this->Open();
+  }
+  ~TakeReader() override { this->Close(); }
 
  private:
   void on_data_available(eprosima::fastdds::dds::DataReader* reader) override {

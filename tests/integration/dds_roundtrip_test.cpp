@@ -1,6 +1,7 @@
 // DDS layer integration test (label `integration`, run inside `unshare -n` by netns_run.sh):
 // 1. two processes exchange every wire type and the received sample equals the sent one;
-// 2. a participant made by our helper announces only loopback or shared-memory locators.
+// 2. a participant made by our helper announces only loopback or shared-memory locators;
+// 3. every QoS profile delivers; readers made and deleted while samples arrive never see a half-built object.
 #include <fastdds/dds/domain/DomainParticipantListener.hpp>
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastrtps/utils/IPLocator.h>
@@ -362,6 +363,62 @@ TEST(DdsProfiles, EveryQosProfileMatchesAndDelivers) {
       EXPECT_EQ(r.counters().incompatible_qos.load(), 0u);
     }
   }
+}
+
+// A reader whose listener takes the samples (TakeReader, LoanReader) is made and deleted again and again while a
+// writer sends images as fast as it can. A new reader matches the known writer at once and may be called with
+// data at once: no callback may reach a reader whose members are not built yet or already gone (a restarted
+// hfv-camera took an image into its not yet allocated buffer and died of SIGSEGV). Each reader gets images.
+template <template <class> class ReaderT>
+void MakeAndDeleteReadersWhileImagesArrive(const std::string& topic) {
+  ParticipantOptions o;
+  o.domain_id = g_domain + 5;
+  o.name = "hfv-churn-writer";
+  Participant pw(o);
+  o.name = "hfv-churn-reader";
+  Participant pr(o);
+  hfv::dds::Writer<msg::CameraImagePubSubType> w(pw, topic, "lockstep.image");
+  std::atomic<bool> stop{false};
+  std::thread writer([&] {
+    auto image = std::make_unique<msg::CameraImage>();
+    image->width(640);
+    image->height(480);
+    image->step(1920);
+    image->encoding(msg::ENCODING_RGB8);
+    for (uint64_t tick = 1; !stop.load(); ++tick) {
+      image->header().tick(tick);
+      w.Write(*image);
+      std::this_thread::sleep_for(200us);
+    }
+  });
+  constexpr int kReaders = 150;
+  int readers_with_images = 0;
+  for (int i = 0; i < kReaders; ++i) {
+    std::atomic<int> images{0};
+    {
+      ReaderT<msg::CameraImagePubSubType> r(pr, topic, "lockstep.image",
+                                            [&](const msg::CameraImage& m, const hfv::dds::ReceiveInfo&) {
+                                              if (m.width() == 640 && m.header().tick() > 0) images++;
+                                            });
+      for (int k = 0; k < 400 && images.load() < 3; ++k) std::this_thread::sleep_for(5ms);
+    }
+    // The reader is gone: its handler is not called any more.
+    const int after_delete = images.load();
+    std::this_thread::sleep_for(2ms);
+    EXPECT_EQ(images.load(), after_delete) << "reader " << i << " was called after it was deleted";
+    if (after_delete >= 3) readers_with_images++;
+  }
+  stop.store(true);
+  writer.join();
+  EXPECT_EQ(readers_with_images, kReaders);
+}
+
+TEST(DdsReaders, TakeReadersMadeAndDeletedWhileImagesArrive) {
+  MakeAndDeleteReadersWhileImagesArrive<hfv::dds::TakeReader>("test/churn/take");
+}
+
+TEST(DdsReaders, LoanReadersMadeAndDeletedWhileImagesArrive) {
+  MakeAndDeleteReadersWhileImagesArrive<hfv::dds::LoanReader>("test/churn/loan");
 }
 
 TEST(DdsParticipant, MissingProfilesFileIsAClearError) {
