@@ -1,9 +1,12 @@
 #include "service/service.hpp"
 
+#include <execinfo.h>
 #include <sched.h>
 #include <signal.h>
+#include <unistd.h>
 
 #include <cerrno>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <iostream>
@@ -20,6 +23,42 @@ namespace {
 std::atomic<bool> g_stop{false};
 
 void OnSignal(int) { g_stop.store(true); }
+
+char g_crash_name[64] = "hfv";
+
+void WriteAll(const char* s) {
+  size_t n = std::strlen(s);
+  while (n > 0) {
+    const ssize_t w = write(STDERR_FILENO, s, n);
+    if (w <= 0) return;
+    s += w;
+    n -= static_cast<size_t>(w);
+  }
+}
+
+// Only async-signal-safe calls (write, backtrace after its first use, signal, raise), no allocation.
+void OnFatalSignal(int sig) {
+  char number[16];
+  int i = static_cast<int>(sizeof(number)) - 1;
+  number[i] = '\0';
+  int v = sig;
+  do {
+    number[--i] = static_cast<char>('0' + v % 10);
+    v /= 10;
+  } while (v > 0 && i > 0);
+  WriteAll("\n");
+  WriteAll(g_crash_name);
+  WriteAll(": fatal signal ");
+  WriteAll(number + i);
+  WriteAll(" (");
+  WriteAll(sigabbrev_np(sig) != nullptr ? sigabbrev_np(sig) : "?");
+  WriteAll("); backtrace:\n");
+  void* frames[64];
+  const int depth = backtrace(frames, 64);
+  backtrace_symbols_fd(frames, depth, STDERR_FILENO);
+  signal(sig, SIG_DFL);
+  raise(sig);  // blocked until the handler returns, then fatal
+}
 
 bool IsExtra(const std::vector<std::string>& extra_flags, const std::string& flag) {
   for (const auto& f : extra_flags) {
@@ -186,6 +225,24 @@ void InstallStopHandlers() {
   sigaction(SIGTERM, &sa, nullptr);
 }
 
+void InstallCrashReporter(const char* name) {
+  std::snprintf(g_crash_name, sizeof(g_crash_name), "%s", name);
+  // backtrace() loads libgcc on its first call, which allocates: do that here, not in the handler.
+  void* warm[1];
+  backtrace(warm, 1);
+  // Its own stack, so that a stack overflow is reported too.
+  static char alt_stack[64 * 1024];
+  stack_t ss{};
+  ss.ss_sp = alt_stack;
+  ss.ss_size = sizeof(alt_stack);
+  sigaltstack(&ss, nullptr);
+  struct sigaction sa {};
+  sa.sa_handler = OnFatalSignal;
+  sigemptyset(&sa.sa_mask);
+  sa.sa_flags = SA_RESETHAND | SA_ONSTACK;
+  for (const int sig : {SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT}) sigaction(sig, &sa, nullptr);
+}
+
 bool StopRequested() { return g_stop.load(); }
 void RequestStop() { g_stop.store(true); }
 
@@ -220,6 +277,7 @@ int Main(int argc, const char* const* argv, const ServiceInfo& info, const std::
     std::cerr << info.name << ": " << parsed.message << "\n";
     return 2;
   }
+  InstallCrashReporter(info.name.c_str());
   try {
     const Startup startup = Resolve(parsed.options);
     const std::string priority = EnterRealtimePriority(startup, info);

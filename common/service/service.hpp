@@ -90,6 +90,11 @@ std::string EnterRealtimePriority(const Startup& startup, const ServiceInfo& inf
 
 /// SIGINT / SIGTERM set a process-wide stop flag (installed once; async-signal-safe).
 void InstallStopHandlers();
+/// On a fatal signal (SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT) writes "<name>: fatal signal N (NAME)" and the
+/// faulting thread's backtrace (one frame per line, "object(function+offset) [address]", for addr2line) to
+/// stderr, then dies of the same signal, so the exit status and any core dump are as without the handler.
+/// `name` is copied (at most 63 characters). Main installs it for every service.
+void InstallCrashReporter(const char* name);
 bool StopRequested();
 /// Sets the stop flag from code (tests, fatal errors).
 void RequestStop();

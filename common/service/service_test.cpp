@@ -6,6 +6,7 @@
 #include <signal.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <thread>
 
@@ -181,6 +182,24 @@ TEST(ServiceSignals, SigtermSetsTheStopFlag) {
   raise(SIGTERM);
   EXPECT_TRUE(StopRequested());
   EXPECT_TRUE(SleepUnlessStopped(std::chrono::milliseconds(1000)));
+}
+
+// A crash is reported on stderr (signal, then the backtrace's frames) and the process still dies of that signal.
+TEST(ServiceSignals, AFatalSignalIsReportedWithABacktraceAndStillKills) {
+  GTEST_FLAG_SET(death_test_style, "threadsafe");
+  EXPECT_EXIT(
+      {
+        InstallCrashReporter("hfv-crash-test");
+        volatile int* null = nullptr;
+        *null = 1;
+      },
+      testing::KilledBySignal(SIGSEGV), "hfv-crash-test: fatal signal 11 \\(SEGV\\); backtrace:\n.*\\[0x[0-9a-f]+\\]");
+  EXPECT_EXIT(
+      {
+        InstallCrashReporter("hfv-crash-test");
+        std::abort();
+      },
+      testing::KilledBySignal(SIGABRT), "hfv-crash-test: fatal signal 6 \\(ABRT\\); backtrace:");
 }
 
 }  // namespace

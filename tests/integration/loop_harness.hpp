@@ -257,8 +257,12 @@ class Loop {
       if (done()) return true;
       for (auto& [service, proc] : procs_) {
         if (!expected_down_.count(service) && proc->Wait(std::chrono::milliseconds(0)) >= 0) {
+          // Its log's end goes into the failure: the folder is made anew by the next run of the case.
+          const std::string log = ReadFile(dir_ + "/" + service + ".log");
           ADD_FAILURE() << o_.name << ": hfv-" << service << " exited (" << proc->Wait(std::chrono::milliseconds(0))
-                        << ") while waiting for " << what << "; logs in " << dir_;
+                        << ") while waiting for " << what << "; logs in " << dir_ << "; the end of " << service
+                        << ".log:\n"
+                        << (log.size() > 4000 ? log.substr(log.size() - 4000) : log);
           return false;
         }
       }
