@@ -215,7 +215,11 @@ class ReaderEvents : public eprosima::fastdds::dds::DataReaderListener {
   }
   void on_requested_deadline_missed(eprosima::fastdds::dds::DataReader*,
                                     const eprosima::fastdds::dds::RequestedDeadlineMissedStatus&) override {
-    counters_.deadline_misses++;
+    // Logged at the 1st, 10th, 100th, ... miss: which stream was late, without a line per period of an outage.
+    const uint64_t n = ++counters_.deadline_misses;
+    uint64_t p = 1;
+    while (p < n && p <= UINT64_MAX / 10) p *= 10;
+    if (p == n) LogEvent(topic_name_, "reader: requested deadline missed (" + std::to_string(n) + " so far)");
   }
   void on_requested_incompatible_qos(eprosima::fastdds::dds::DataReader*,
                                      const eprosima::fastdds::dds::RequestedIncompatibleQosStatus& status) override {
