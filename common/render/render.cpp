@@ -336,14 +336,14 @@ void Renderer::ComputeBackground(const SkinPlane& skin, bool skin_valid) {
     for (int y = 0; y < height_; ++y) span_buffer_[all.offset + y] = Span{0, width_ - 1};
     // Blur background_ into background_blur_ (BlurRegion reads work_, so point it at the background first).
     background_.copyTo(work_);
-    BlurRegion(all, &background_blur_);
+    BlurRegion(all, nullptr, &background_blur_);
   } else {
     background_.copyTo(background_blur_);
   }
   background_.copyTo(work_);
 }
 
-void Renderer::BlurRegion(const Region& region, cv::Mat* out) {
+void Renderer::BlurRegion(const Region& region, const FrameNoise* noise, cv::Mat* out) {
   const int R = blur_radius_;
   const int r_out0 = std::max(0, region.row0 - R);
   const int r_out1 = std::min(height_ - 1, region.row1 + R);
@@ -403,6 +403,7 @@ void Renderer::BlurRegion(const Region& region, cv::Mat* out) {
       rows[j + R] = hblur_.ptr<float>(yy) + 3 * s.x0;
     }
     BlurColumn(R, rows, kernel, 3 * (s.x1 - s.x0 + 1), out->ptr<std::uint8_t>(y) + 3 * s.x0);
+    if (noise != nullptr) AddNoiseToSpan(*noise, y, s.x0, s.x1, out);
   }
 }
 
@@ -416,32 +417,41 @@ void Renderer::RestoreRegion(const Region& region) {
   }
 }
 
-void Renderer::AddNoise(std::uint64_t frame_index, cv::Mat* out) const {
-  const std::size_t row_bytes = static_cast<std::size_t>(width_) * 3;
-  const std::size_t period = row_bytes * height_;
+namespace {
+// dst[i] = src[i] + a[i] + b[i], saturated to 0..255, for n bytes (src may be dst).
+void AddNoiseBytes(const std::uint8_t* src, std::uint8_t* dst, const std::int8_t* __restrict a,
+                   const std::int8_t* __restrict b, std::size_t n) {
+  std::size_t i = 0;
+#if CV_SIMD128
+  // Saturating u8 + s8: shift the pixel to s8 (x ^ 0x80 = x - 128), add with signed saturation, shift back.
+  const cv::v_uint8x16 bias = cv::v_setall_u8(0x80);
+  for (; i + 16 <= n; i += 16) {
+    const cv::v_int8x16 noise = cv::v_load(a + i) + cv::v_load(b + i);
+    const cv::v_int8x16 shifted = cv::v_reinterpret_as_s8(cv::v_load(src + i) ^ bias) + noise;
+    cv::v_store(dst + i, cv::v_reinterpret_as_u8(shifted) ^ bias);
+  }
+#endif
+  for (; i < n; ++i) {
+    const int v = int(src[i]) + int(a[i]) + int(b[i]);
+    dst[i] = static_cast<std::uint8_t>(v < 0 ? 0 : (v > 255 ? 255 : v));
+  }
+}
+}  // namespace
+
+Renderer::FrameNoise Renderer::NoiseOf(std::uint64_t frame_index) const {
+  const std::size_t period = static_cast<std::size_t>(width_) * 3 * height_;
   std::uint64_t state = params_.noise.seed * 0x9e3779b97f4a7c15ULL + frame_index;
   SplitMix64(&state);
-  const std::size_t off_a = SplitMix64(&state) % period;
-  const std::size_t off_b = SplitMix64(&state) % period;
-  for (int y = 0; y < height_; ++y) {
-    std::uint8_t* __restrict p = out->ptr<std::uint8_t>(y);
-    const std::int8_t* __restrict a = noise_a_.data() + off_a + y * row_bytes;
-    const std::int8_t* __restrict b = noise_b_.data() + off_b + y * row_bytes;
-    std::size_t i = 0;
-#if CV_SIMD128
-    // Saturating u8 + s8: shift the pixel to s8 (x ^ 0x80 = x - 128), add with signed saturation, shift back.
-    const cv::v_uint8x16 bias = cv::v_setall_u8(0x80);
-    for (; i + 16 <= row_bytes; i += 16) {
-      const cv::v_int8x16 noise = cv::v_load(a + i) + cv::v_load(b + i);
-      const cv::v_int8x16 shifted = cv::v_reinterpret_as_s8(cv::v_load(p + i) ^ bias) + noise;
-      cv::v_store(p + i, cv::v_reinterpret_as_u8(shifted) ^ bias);
-    }
-#endif
-    for (; i < row_bytes; ++i) {
-      const int v = int(p[i]) + int(a[i]) + int(b[i]);
-      p[i] = static_cast<std::uint8_t>(v < 0 ? 0 : (v > 255 ? 255 : v));
-    }
-  }
+  FrameNoise f;
+  f.a = noise_a_.data() + SplitMix64(&state) % period;
+  f.b = noise_b_.data() + SplitMix64(&state) % period;
+  return f;
+}
+
+void Renderer::AddNoiseToSpan(const FrameNoise& noise, int y, int x0, int x1, cv::Mat* out) const {
+  const std::size_t o = static_cast<std::size_t>(y) * width_ * 3 + 3 * static_cast<std::size_t>(x0);
+  std::uint8_t* p = out->ptr<std::uint8_t>(y) + 3 * x0;
+  AddNoiseBytes(p, p, noise.a + o, noise.b + o, 3 * static_cast<std::size_t>(x1 - x0 + 1));
 }
 
 namespace {
@@ -761,15 +771,26 @@ RenderStats Renderer::Render(const Scene& scene, std::uint64_t frame_index, cv::
     regions_[num_regions_++] = reg;
   }
 
-  // 4. Blur (only around what was drawn: elsewhere the pre-blurred background is exact), restore, noise.
-  if (blur_radius_ > 0) {
-    background_blur_.copyTo(*image_rgb8);
-    for (int r = 0; r < num_regions_; ++r) BlurRegion(regions_[r], image_rgb8);
+  // 4. Blur only around what was drawn (elsewhere the pre-blurred background is exact) and noise, in one pass
+  //    over the frame: the (blurred) background with its noise, then each drawn region's blurred pixels with
+  //    theirs. The noise of a pixel is the same whatever covers it, and a pixel that two regions blur is
+  //    written, then noised, by each in turn, so it carries the noise once.
+  const bool noisy = params_.noise.noise_sigma_grey > 0.0;
+  const FrameNoise noise = noisy ? NoiseOf(frame_index) : FrameNoise{};
+  const cv::Mat& base = blur_radius_ > 0 ? background_blur_ : work_;
+  if (noisy) {
+    const std::size_t row_bytes = w * 3;
+    for (int y = 0; y < height_; ++y) {
+      const std::size_t o = static_cast<std::size_t>(y) * row_bytes;
+      AddNoiseBytes(base.ptr<std::uint8_t>(y), image_rgb8->ptr<std::uint8_t>(y), noise.a + o, noise.b + o, row_bytes);
+    }
   } else {
-    work_.copyTo(*image_rgb8);
+    base.copyTo(*image_rgb8);
+  }
+  if (blur_radius_ > 0) {
+    for (int r = 0; r < num_regions_; ++r) BlurRegion(regions_[r], noisy ? &noise : nullptr, image_rgb8);
   }
   for (int r = 0; r < num_regions_; ++r) RestoreRegion(regions_[r]);
-  if (params_.noise.noise_sigma_grey > 0.0) AddNoise(frame_index, image_rgb8);
   return stats;
 }
 

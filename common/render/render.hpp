@@ -171,9 +171,16 @@ class Renderer {
 
   void ComputeBackground(const SkinPlane& skin, bool skin_valid);
   bool PrepareSkin(const SkinPlane& skin);
-  void BlurRegion(const Region& region, cv::Mat* out);
+  /// This frame's noise: the int8 tables from the frame's offsets, indexed by the byte's offset in the image.
+  struct FrameNoise {
+    const std::int8_t* a = nullptr;
+    const std::int8_t* b = nullptr;
+  };
+  FrameNoise NoiseOf(std::uint64_t frame_index) const;
+  void AddNoiseToSpan(const FrameNoise& noise, int y, int x0, int x1, cv::Mat* out) const;
+  /// Blurs the pixels around one drawn region into `out`, adding their noise when `noise` is given.
+  void BlurRegion(const Region& region, const FrameNoise* noise, cv::Mat* out);
   void RestoreRegion(const Region& region);
-  void AddNoise(std::uint64_t frame_index, cv::Mat* out) const;
 
   RendererParams params_;
   camera::PinholeCamera camera_;

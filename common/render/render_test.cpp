@@ -368,6 +368,43 @@ TEST(Render, NoiseHasTheRequestedSigmaAndKeepsCentroidsSmall) {
   EXPECT_LT(max_err, 0.15);
 }
 
+// The noise is one field per frame, added once to every pixel, whether the pixel shows the skin, a drawn
+// primitive or the blur around one, and where the blur regions of primitives overlap: the noisy image minus the
+// clean one is the same for a busy scene as for the bare skin (wherever nothing saturates).
+TEST(Render, NoiseIsOneFieldAddedOnceWhateverCoversAPixel) {
+  Scene busy = SkinOnly();
+  busy.cylinders[0] = Cylinder{Vec3(0.0, 0.0, 0.12), Vec3(-0.03, -0.05, 0.0), 0.004, Rgb8{150, 150, 155}};
+  busy.num_cylinders = 1;
+  AddSphere(&busy, AtPixel(300, 200, 0.1), 0.001, kRed);
+  AddSphere(&busy, AtPixel(306, 203, 0.1), 0.001, kGreen);  // overlaps the red one and its blur
+  AddSphere(&busy, AtPixel(420, 330, 0.12), 0.0012, kEeBlue);
+  AddSphere(&busy, AtPixel(5, 470, 0.1), 0.001, kRed);  // at the image's corner
+  for (const double blur : {0.7, 0.0}) {
+    SCOPED_TRACE(blur);
+    Renderer noisy(Params(2.5, blur, 5)), clean(Params(0.0, blur, 5));
+    cv::Mat n0, c0, n1, c1;
+    noisy.Render(SkinOnly(), 3, &n0);
+    clean.Render(SkinOnly(), 3, &c0);
+    noisy.Render(busy, 3, &n1);
+    clean.Render(busy, 3, &c1);
+    long compared = 0, compared_drawn = 0, differ = 0;
+    for (int y = 0; y < 480; ++y) {
+      for (int x = 0; x < 640 * 3; ++x) {
+        const int a0 = c0.ptr<std::uint8_t>(y)[x], a1 = c1.ptr<std::uint8_t>(y)[x];
+        if (a0 < 40 || a0 > 215 || a1 < 40 || a1 > 215) continue;
+        const int d0 = n0.ptr<std::uint8_t>(y)[x] - a0, d1 = n1.ptr<std::uint8_t>(y)[x] - a1;
+        ++compared;
+        if (a0 != a1) ++compared_drawn;
+        if (d0 != d1) ++differ;
+      }
+    }
+    std::printf("noise field (blur %.1f): %ld bytes compared, %ld of them drawn or blurred, %ld differ\n", blur,
+                compared, compared_drawn, differ);
+    EXPECT_EQ(differ, 0);
+    EXPECT_GT(compared_drawn, 1000);
+  }
+}
+
 TEST(Render, DeterministicWithAFixedSeed) {
   Scene scene = SkinOnly();
   AddSphere(&scene, Vec3(0.003, -0.002, 0.1), 0.001, kEeBlue);
