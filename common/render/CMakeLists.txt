@@ -1,6 +1,7 @@
 # Endoscope image renderer (skin, instrument cylinders, landmark spheres, blur, noise). OpenCV core only.
 find_package(OpenCV REQUIRED COMPONENTS core imgproc)
-hfv_add_library(hfv_render SOURCES render.cpp DEPS hfv_camera hfv_frames ${OpenCV_LIBS})
+find_package(Threads REQUIRED)
+hfv_add_library(hfv_render SOURCES render.cpp DEPS hfv_camera hfv_frames ${OpenCV_LIBS} Threads::Threads)
 target_include_directories(hfv_render SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 # The per-row ray-casting, blur and noise loops rely on auto-vectorisation, which -O2 (GCC 12) barely does;
 # -fno-math-errno and -fno-trapping-math let sqrt and the branch-free selects vectorise (nothing here reads errno

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <sstream>
 #include <stdexcept>
@@ -336,19 +337,20 @@ void Renderer::ComputeBackground(const SkinPlane& skin, bool skin_valid) {
     for (int y = 0; y < height_; ++y) span_buffer_[all.offset + y] = Span{0, width_ - 1};
     // Blur background_ into background_blur_ (BlurRegion reads work_, so point it at the background first).
     background_.copyTo(work_);
-    BlurRegion(all, nullptr, &background_blur_);
+    BlurRegion(all, nullptr, 0, height_ - 1, &background_blur_);
   } else {
     background_.copyTo(background_blur_);
   }
   background_.copyTo(work_);
 }
 
-void Renderer::BlurRegion(const Region& region, const FrameNoise* noise, cv::Mat* out) {
+void Renderer::BlurRegion(const Region& region, const FrameNoise* noise, int out_row0, int out_row1, cv::Mat* out) {
   const int R = blur_radius_;
-  const int r_out0 = std::max(0, region.row0 - R);
-  const int r_out1 = std::min(height_ - 1, region.row1 + R);
-  const int r_h0 = std::max(0, region.row0 - 2 * R);
-  const int r_h1 = std::min(height_ - 1, region.row1 + 2 * R);
+  const int r_out0 = std::max(out_row0, region.row0 - R);
+  const int r_out1 = std::min(out_row1, region.row1 + R);
+  if (r_out1 < r_out0) return;
+  const int r_h0 = std::max(0, r_out0 - R);
+  const int r_h1 = std::min(height_ - 1, r_out1 + R);
   const Span* drawn = &span_buffer_[region.offset];
   // Output spans: drawn spans within R rows, widened by R.
   for (int y = r_out0; y <= r_out1; ++y) {
@@ -482,11 +484,15 @@ void OccluderDepthRow(const FrameCylinders& cyl, const int* which, int count, co
 
 }  // namespace
 
-RenderStats Renderer::Render(const Scene& scene, std::uint64_t frame_index, cv::Mat* image_rgb8) {
+RenderStats Renderer::RenderRows(const Scene& scene, std::uint64_t frame_index, int row_begin, int row_end,
+                                 cv::Mat* image_rgb8) {
   RenderStats stats;
   if (image_rgb8->rows != height_ || image_rgb8->cols != width_ || image_rgb8->type() != CV_8UC3) {
     image_rgb8->create(height_, width_, CV_8UC3);
   }
+  // The band's output rows, and the rows drawn for it: the blur of an output row reads the rows within 2 R.
+  const int band0 = std::max(0, row_begin), band1 = std::min(height_, row_end) - 1;
+  const int draw0 = std::max(0, band0 - 2 * blur_radius_), draw1 = std::min(height_ - 1, band1 + 2 * blur_radius_);
   const camera::Intrinsics& k = params_.intrinsics;
   const Lighting& light = params_.lighting;
   const float du = static_cast<float>(1.0 / k.fx_px);
@@ -630,7 +636,8 @@ RenderStats Renderer::Render(const Scene& scene, std::uint64_t frame_index, cv::
     for (int j = 0; j < cyl.count; ++j) {
       if (j != i && cyl.geom[j].ok && (cyl.geom[j].box & g.box).area() > 0) others[num_others++] = j;
     }
-    for (int y = g.row0; y < g.row0 + g.box.height; ++y) {
+    const int y_first = std::max(g.row0, draw0), y_last = std::min(g.row0 + g.box.height - 1, draw1);
+    for (int y = y_first; y <= y_last; ++y) {
       const Span s = span_buffer_[g.span_offset + (y - g.row0)];
       if (s.x1 < s.x0) continue;
       const int n = s.x1 - s.x0 + 1;
@@ -657,10 +664,11 @@ RenderStats Renderer::Render(const Scene& scene, std::uint64_t frame_index, cv::
         for (int c = 0; c < 3; ++c) px[c] = static_cast<std::uint8_t>(std::min(255.0f, colour[c] * shade + 0.5f));
       }
     }
+    if (y_last < y_first) continue;
     Region reg;
-    reg.row0 = g.row0;
-    reg.row1 = g.row0 + g.box.height - 1;
-    reg.offset = g.span_offset;
+    reg.row0 = y_first;
+    reg.row1 = y_last;
+    reg.offset = g.span_offset + (y_first - g.row0);
     regions_[num_regions_++] = reg;
   }
 
@@ -709,6 +717,8 @@ RenderStats Renderer::Render(const Scene& scene, std::uint64_t frame_index, cv::
       ++stats.spheres_culled;
       continue;
     }
+    const int y_first = std::max(y0, draw0), y_last = std::min(y1, draw1);  // the rows this band draws
+    if (y_last < y_first) continue;
     ++stats.spheres_drawn;
     const cv::Rect box(x0, y0, x1 - x0 + 1, y1 - y0 + 1);
     int occluders[kMaxCylinders];
@@ -723,7 +733,7 @@ RenderStats Renderer::Render(const Scene& scene, std::uint64_t frame_index, cv::
     const int n = x1 - x0 + 1;
     const float px0 = static_cast<float>(x0 - mx);
     const float u0 = row_u0(x0);
-    for (int y = y0; y <= y1; ++y) {
+    for (int y = y_first; y <= y_last; ++y) {
       const float py = static_cast<float>(y - my);
       const float dy = row_dy(y);
       OccluderDepthRow(cyl, occluders, num_occluders, span_buffer_, y, x0, n, u0, du, dy, r_occ, r_tmp,
@@ -764,10 +774,10 @@ RenderStats Renderer::Render(const Scene& scene, std::uint64_t frame_index, cv::
       }
     }
     Region reg;
-    reg.row0 = y0;
-    reg.row1 = y1;
+    reg.row0 = y_first;
+    reg.row1 = y_last;
     reg.offset = (kMaxCylinders + oi) * height_;
-    for (int y = y0; y <= y1; ++y) span_buffer_[reg.offset + (y - y0)] = Span{x0, x1};
+    for (int y = y_first; y <= y_last; ++y) span_buffer_[reg.offset + (y - y_first)] = Span{x0, x1};
     regions_[num_regions_++] = reg;
   }
 
@@ -778,20 +788,78 @@ RenderStats Renderer::Render(const Scene& scene, std::uint64_t frame_index, cv::
   const bool noisy = params_.noise.noise_sigma_grey > 0.0;
   const FrameNoise noise = noisy ? NoiseOf(frame_index) : FrameNoise{};
   const cv::Mat& base = blur_radius_ > 0 ? background_blur_ : work_;
-  if (noisy) {
-    const std::size_t row_bytes = w * 3;
-    for (int y = 0; y < height_; ++y) {
+  const std::size_t row_bytes = w * 3;
+  for (int y = band0; y <= band1; ++y) {
+    if (noisy) {
       const std::size_t o = static_cast<std::size_t>(y) * row_bytes;
       AddNoiseBytes(base.ptr<std::uint8_t>(y), image_rgb8->ptr<std::uint8_t>(y), noise.a + o, noise.b + o, row_bytes);
+    } else {
+      std::memcpy(image_rgb8->ptr<std::uint8_t>(y), base.ptr<std::uint8_t>(y), row_bytes);
     }
-  } else {
-    base.copyTo(*image_rgb8);
   }
   if (blur_radius_ > 0) {
-    for (int r = 0; r < num_regions_; ++r) BlurRegion(regions_[r], noisy ? &noise : nullptr, image_rgb8);
+    for (int r = 0; r < num_regions_; ++r) {
+      BlurRegion(regions_[r], noisy ? &noise : nullptr, band0, band1, image_rgb8);
+    }
   }
   for (int r = 0; r < num_regions_; ++r) RestoreRegion(regions_[r]);
   return stats;
+}
+
+ParallelRenderer::ParallelRenderer(const RendererParams& params)
+    : top_(params), bottom_(params), split_(params.intrinsics.height_px / 2) {
+  worker_ = std::thread([this] { Work(); });
+}
+
+ParallelRenderer::~ParallelRenderer() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stop_ = true;
+  }
+  cv_.notify_all();
+  worker_.join();
+}
+
+RenderStats ParallelRenderer::Render(const Scene& scene, std::uint64_t frame_index, cv::Mat* image_rgb8) {
+  const int h = bottom_.params().intrinsics.height_px, w = bottom_.params().intrinsics.width_px;
+  if (image_rgb8->rows != h || image_rgb8->cols != w || image_rgb8->type() != CV_8UC3) {
+    image_rgb8->create(h, w, CV_8UC3);
+  }
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    scene_ = &scene;
+    frame_ = frame_index;
+    image_ = image_rgb8;
+    job_ = true;
+    done_ = false;
+  }
+  cv_.notify_all();
+  const RenderStats bottom = bottom_.RenderRows(scene, frame_index, split_, h, image_rgb8);
+  std::unique_lock<std::mutex> lock(mutex_);
+  cv_.wait(lock, [&] { return done_; });
+  RenderStats s = bottom;
+  s.spheres_drawn = std::max(top_stats_.spheres_drawn, bottom.spheres_drawn);
+  s.cylinders_drawn = std::max(top_stats_.cylinders_drawn, bottom.cylinders_drawn);
+  s.background_recomputed = top_stats_.background_recomputed || bottom.background_recomputed;
+  return s;
+}
+
+void ParallelRenderer::Work() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  for (;;) {
+    cv_.wait(lock, [&] { return job_ || stop_; });
+    if (stop_) return;
+    job_ = false;
+    const Scene* scene = scene_;
+    const std::uint64_t frame = frame_;
+    cv::Mat* image = image_;
+    lock.unlock();
+    const RenderStats top = top_.RenderRows(*scene, frame, 0, split_, image);
+    lock.lock();
+    top_stats_ = top;
+    done_ = true;
+    cv_.notify_all();
+  }
 }
 
 }  // namespace hfv::render

@@ -46,7 +46,10 @@
 #include <opencv2/core.hpp>
 
 #include <array>
+#include <condition_variable>
 #include <cstdint>
+#include <mutex>
+#include <thread>
 #include <vector>
 
 #include "camera/pinhole.hpp"
@@ -155,7 +158,15 @@ class Renderer {
 
   /// Renders `scene` as frame `frame_index` (selects the noise) into *image_rgb8 (height x width CV_8UC3, RGB).
   /// Real-time safe (see the file comment).
-  RenderStats Render(const Scene& scene, std::uint64_t frame_index, cv::Mat* image_rgb8);
+  RenderStats Render(const Scene& scene, std::uint64_t frame_index, cv::Mat* image_rgb8) {
+    return RenderRows(scene, frame_index, 0, height_, image_rgb8);
+  }
+  /// Renders only rows [row_begin, row_end) of the frame into *image_rgb8 (which must already be height x width
+  /// CV_8UC3), the same bytes as Render gives there; the other rows are left as they are. Two renderers with
+  /// the same params on two threads can so render one frame together (ParallelRenderer). The stats count what
+  /// touched the rows drawn (rows within the blur's reach of the band).
+  RenderStats RenderRows(const Scene& scene, std::uint64_t frame_index, int row_begin, int row_end,
+                         cv::Mat* image_rgb8);
 
   const RendererParams& params() const { return params_; }
   const camera::PinholeCamera& camera() const { return camera_; }
@@ -178,8 +189,9 @@ class Renderer {
   };
   FrameNoise NoiseOf(std::uint64_t frame_index) const;
   void AddNoiseToSpan(const FrameNoise& noise, int y, int x0, int x1, cv::Mat* out) const;
-  /// Blurs the pixels around one drawn region into `out`, adding their noise when `noise` is given.
-  void BlurRegion(const Region& region, const FrameNoise* noise, cv::Mat* out);
+  /// Blurs the pixels around one drawn region into output rows out_row0..out_row1 of `out`, adding their noise
+  /// when `noise` is given.
+  void BlurRegion(const Region& region, const FrameNoise* noise, int out_row0, int out_row1, cv::Mat* out);
   void RestoreRegion(const Region& region);
 
   RendererParams params_;
@@ -219,6 +231,36 @@ class Renderer {
   // Noise tables (int8), each 2 x frame bytes long.
   std::vector<std::int8_t> noise_a_;
   std::vector<std::int8_t> noise_b_;
+};
+
+/// One frame rendered by two Renderers with the same params on two threads: a worker thread renders the top half
+/// of the rows while the caller renders the bottom half (Renderer::RenderRows), then Render returns; the bytes are
+/// those of Renderer::Render. The worker lives as long as the object and inherits the creating thread's
+/// scheduling. Stats: invalid and culled counts as Renderer's; drawn counts the larger of the two halves'.
+/// One caller at a time.
+class ParallelRenderer {
+ public:
+  explicit ParallelRenderer(const RendererParams& params);
+  ~ParallelRenderer();
+  ParallelRenderer(const ParallelRenderer&) = delete;
+  ParallelRenderer& operator=(const ParallelRenderer&) = delete;
+
+  RenderStats Render(const Scene& scene, std::uint64_t frame_index, cv::Mat* image_rgb8);
+  const Renderer& renderer() const { return bottom_; }
+
+ private:
+  void Work();
+
+  Renderer top_, bottom_;
+  const int split_;
+  std::mutex mutex_;
+  std::condition_variable cv_;
+  const Scene* scene_ = nullptr;  // the job, under mutex_
+  std::uint64_t frame_ = 0;
+  cv::Mat* image_ = nullptr;
+  bool job_ = false, done_ = false, stop_ = false;
+  RenderStats top_stats_;
+  std::thread worker_;  // last: started once the members above exist
 };
 
 }  // namespace hfv::render

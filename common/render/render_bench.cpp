@@ -10,6 +10,7 @@ namespace {
 
 using hfv::frames::Vec3;
 using hfv::render::Cylinder;
+using hfv::render::ParallelRenderer;
 using hfv::render::Renderer;
 using hfv::render::RendererParams;
 using hfv::render::Rgb8;
@@ -73,6 +74,24 @@ void BM_Render(benchmark::State& state, double noise_sigma, double blur_sigma, b
     benchmark::DoNotOptimize(image.data);
   }
 }
+
+// The same frame on two threads (ParallelRenderer: the caller and a worker, one half of the rows each), as hfv-sim
+// renders it; real time per frame (the CPU time of the worker is not counted by the benchmark's CPU column).
+void BM_ParallelRender(benchmark::State& state) {
+  RendererParams p;
+  ParallelRenderer renderer(p);
+  Scene scene = TypicalScene();
+  cv::Mat image(p.intrinsics.height_px, p.intrinsics.width_px, CV_8UC3);
+  std::uint64_t frame = 0;
+  renderer.Render(scene, frame++, &image);
+  for (auto _ : state) {
+    scene.spheres[20].centre_C_m.x() += 1e-7;
+    const auto stats = renderer.Render(scene, frame++, &image);
+    benchmark::DoNotOptimize(stats);
+    benchmark::DoNotOptimize(image.data);
+  }
+}
+BENCHMARK(BM_ParallelRender)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 BENCHMARK_CAPTURE(BM_Render, noise_on_static_camera, 2.5, 0.7, false)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_Render, noise_off_static_camera, 0.0, 0.0, false)->Unit(benchmark::kMicrosecond);

@@ -23,8 +23,9 @@ void* operator new(std::size_t n) {
   if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
   throw std::bad_alloc();
 }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+// Not inlined: GCC 12 would otherwise see free() on what operator new returned (-Wmismatched-new-delete).
+__attribute__((noinline)) void operator delete(void* p) noexcept { std::free(p); }
+__attribute__((noinline)) void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 namespace hfv::render {
 namespace {
@@ -405,6 +406,37 @@ TEST(Render, NoiseIsOneFieldAddedOnceWhateverCoversAPixel) {
   }
 }
 
+// A frame rendered as two row bands (Renderer::RenderRows), or by ParallelRenderer on two threads, has the bytes of
+// the frame rendered whole: with and without blur and noise, the widest blur, and cuts at the image's edges and
+// through the primitives (the tool crosses the middle row, spheres straddle the cut).
+TEST(Render, RowBandsAndTheParallelRendererGiveTheFullFrameExactly) {
+  Scene busy = SkinOnly();
+  busy.cylinders[0] = Cylinder{Vec3(0.0, 0.0, 0.12), Vec3(-0.03, -0.05, 0.0), 0.004, Rgb8{150, 150, 155}};
+  busy.num_cylinders = 1;
+  for (int i = 0; i < 12; ++i) AddSphere(&busy, AtPixel(200 + 25 * i, 228 + 2 * i, 0.1), 0.001, i % 2 ? kRed : kEeBlue);
+  AddSphere(&busy, AtPixel(3, 2, 0.1), 0.001, kGreen);
+  for (const auto& [noise, blur] : std::vector<std::pair<double, double>>{{2.5, 0.7}, {0.0, 0.0}, {2.5, 0.0},
+                                                                          {0.0, 0.7}, {2.5, 3.0}}) {
+    SCOPED_TRACE(testing::Message() << "noise " << noise << " blur " << blur);
+    const RendererParams p = Params(noise, blur, 21);
+    Renderer whole(p), a(p), b(p);
+    ParallelRenderer parallel(p);
+    cv::Mat expected, banded(480, 640, CV_8UC3), par;
+    for (std::uint64_t frame = 0; frame < 4; ++frame) {
+      busy.spheres[0].centre_C_m.x() += 3e-4;
+      whole.Render(busy, frame, &expected);
+      for (const int cut : {1, 100, 239, 240, 241, 479}) {
+        banded.setTo(cv::Scalar(7, 77, 177));
+        a.RenderRows(busy, frame, 0, cut, &banded);
+        b.RenderRows(busy, frame, cut, 480, &banded);
+        EXPECT_EQ(cv::norm(expected, banded, cv::NORM_INF), 0.0) << "frame " << frame << ", cut at row " << cut;
+      }
+      parallel.Render(busy, frame, &par);
+      EXPECT_EQ(cv::norm(expected, par, cv::NORM_INF), 0.0) << "parallel, frame " << frame;
+    }
+  }
+}
+
 TEST(Render, DeterministicWithAFixedSeed) {
   Scene scene = SkinOnly();
   AddSphere(&scene, Vec3(0.003, -0.002, 0.1), 0.001, kEeBlue);
@@ -439,6 +471,15 @@ TEST(Render, PerFramePathAllocatesNothing) {
     renderer.Render(scene, f, &image);
   }
   EXPECT_EQ(g_allocations.load() - before, 0);
+  // Nor does the parallel renderer's (both threads: the counter is global).
+  ParallelRenderer parallel(Params(2.5, 0.7));
+  parallel.Render(scene, 0, &image);
+  const long before_parallel = g_allocations.load();
+  for (std::uint64_t f = 1; f <= 10; ++f) {
+    scene.spheres[0].centre_C_m.x() += 1e-4;
+    parallel.Render(scene, f, &image);
+  }
+  EXPECT_EQ(g_allocations.load() - before_parallel, 0);
 }
 
 TEST(Render, InvalidPrimitivesAreSkippedAndCounted) {

@@ -671,7 +671,7 @@ class SimNode {
   model::Scene scene_;
   World world_;
   SceneView view_;
-  render::Renderer renderer_;
+  render::ParallelRenderer renderer_;  // two threads: the frame is on the loop's critical path (issue 8)
   dds::Participant participant_;
   service::HeartbeatPublisher heartbeat_;
   dds::Writer<msg::ClockPubSubType> clock_writer_;
