@@ -15,9 +15,9 @@
                     the last sample (KEEP_LAST 1); readers keep 16, so that changes arriving together are not
                     overwritten before the listener takes them
     <mode>.status   per-tick status (control status, ik status, heartbeat, clock, ground truth)
-  lockstep: every consumer must see every tick, in order: RELIABLE, KEEP_LAST 64 (sensor: 8, since an image is
-            0.9 MB and the sim waits for each tick's consumers), no deadlines (a stalled producer is caught by
-            the sim's wall-clock tick timeout, MISSION §5).
+  lockstep: every consumer must see every tick, in order: RELIABLE, KEEP_LAST 64 (sensor: 8), no deadlines (a
+            stalled producer is caught by the sim's wall-clock tick timeout, MISSION §5); the image alone is
+            BEST_EFFORT over data-sharing (lockstep.image says why).
   realtime: sensor BEST_EFFORT KEEP_LAST 1 with a deadline; commands RELIABLE KEEP_LAST 1 with a deadline and
             MANUAL_BY_TOPIC liveliness (MISSION §7: AUTOMATIC liveliness waits for the participant lease).
 -->
@@ -94,32 +94,29 @@
       <topic><historyQos><kind>KEEP_LAST</kind><depth>8</depth></historyQos></topic>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_reader>
-    <!-- the camera image (ECM/image_raw): the sensor class, with data-sharing (the writer's pool in shared
-         memory; a reader on another host, or of a non-plain type, gets it over UDP) -->
+    <!-- the camera image (ECM/image_raw): BEST_EFFORT over data-sharing (the writer's pool in shared memory,
+         for a reader on hfv-sim's host; a reader elsewhere gets it over UDP). Not RELIABLE: a reliable writer's
+         event thread notifies every data-sharing reader at each periodic heartbeat, and a reader killed while
+         it held its notification mutex leaves that mutex locked: the notification timed out, threw out of Fast
+         DDS's event thread and aborted hfv-sim (fault_test kill -9 camera, 2 of 55 runs; docs/FAULTS.md). A
+         best-effort writer notifies only when it writes, on the sim's thread, where dds::Writer catches the
+         exception. Through shared memory nothing is lost; over UDP (a camera on another host) a lost frame
+         stalls its tick until the sim's wall timeout, and the watchdog holds the arm. -->
     <data_writer profile_name="lockstep.image">
       <qos>
-        <reliability><kind>RELIABLE</kind></reliability>
+        <reliability><kind>BEST_EFFORT</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
         <data_sharing><kind>AUTOMATIC</kind></data_sharing>
       </qos>
-      <!-- a lost datagram is repaired within a heartbeat period (default 3 s) plus the response delays (5 ms
-           each by default): lockstep waits on it, so keep them short; but 50 ms, not 5: every periodic
-           heartbeat is answered by every reader, and at 5 ms (shorter than a tick at 10x) the heartbeats and their
-           answers were half of the loop's datagrams (docs/PERFORMANCE.md) -->
-      <times>
-        <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
-        <nackResponseDelay><sec>0</sec><nanosec>500000</nanosec></nackResponseDelay>
-      </times>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>8</depth></historyQos></topic>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_writer>
     <data_reader profile_name="lockstep.image">
       <qos>
-        <reliability><kind>RELIABLE</kind></reliability>
+        <reliability><kind>BEST_EFFORT</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
         <data_sharing><kind>AUTOMATIC</kind></data_sharing>
       </qos>
-      <times><heartbeatResponseDelay><sec>0</sec><nanosec>500000</nanosec></heartbeatResponseDelay></times>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>8</depth></historyQos></topic>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_reader>
