@@ -3,6 +3,7 @@
 #include <opencv2/core/hal/intrin.hpp>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -830,13 +831,24 @@ RenderStats ParallelRenderer::Render(const Scene& scene, std::uint64_t frame_ind
     scene_ = &scene;
     frame_ = frame_index;
     image_ = image_rgb8;
+    requested_ = std::chrono::steady_clock::now();
     job_ = true;
     done_ = false;
   }
   cv_.notify_all();
-  const RenderStats bottom = bottom_.RenderRows(scene, frame_index, split_, h, image_rgb8);
+  const int split = split_;
+  const auto t0 = std::chrono::steady_clock::now();
+  const RenderStats bottom = bottom_.RenderRows(scene, frame_index, split, h, image_rgb8);
+  const double bottom_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   std::unique_lock<std::mutex> lock(mutex_);
   cv_.wait(lock, [&] { return done_; });
+  // Move the cut towards equal times for the next frame: the tool and the landmarks are not spread evenly
+  // over the rows, and the worker starts a little later than the caller. Any cut gives the same bytes.
+  const double total_s = top_s_ + bottom_s;
+  if (total_s > 0.0) {
+    const int step = static_cast<int>(std::lround(0.5 * h * (bottom_s - top_s_) / total_s));
+    split_ = std::max(h / 8, std::min(h - h / 8, split + std::max(-h / 8, std::min(h / 8, step))));
+  }
   RenderStats s = bottom;
   s.spheres_drawn = std::max(top_stats_.spheres_drawn, bottom.spheres_drawn);
   s.cylinders_drawn = std::max(top_stats_.cylinders_drawn, bottom.cylinders_drawn);
@@ -853,10 +865,14 @@ void ParallelRenderer::Work() {
     const Scene* scene = scene_;
     const std::uint64_t frame = frame_;
     cv::Mat* image = image_;
+    const int split = split_;
     lock.unlock();
-    const RenderStats top = top_.RenderRows(*scene, frame, 0, split_, image);
+    // Timed from the request, so that the time it took this thread to wake counts on its side.
+    const RenderStats top = top_.RenderRows(*scene, frame, 0, split, image);
+    const double top_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - requested_).count();
     lock.lock();
     top_stats_ = top;
+    top_s_ = top_s;
     done_ = true;
     cv_.notify_all();
   }

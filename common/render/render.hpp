@@ -46,6 +46,7 @@
 #include <opencv2/core.hpp>
 
 #include <array>
+#include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <mutex>
@@ -233,9 +234,10 @@ class Renderer {
   std::vector<std::int8_t> noise_b_;
 };
 
-/// One frame rendered by two Renderers with the same params on two threads: a worker thread renders the top half
-/// of the rows while the caller renders the bottom half (Renderer::RenderRows), then Render returns; the bytes are
-/// those of Renderer::Render. The worker lives as long as the object and inherits the creating thread's
+/// One frame rendered by two Renderers with the same params on two threads: a worker thread renders the top rows
+/// while the caller renders the rest (Renderer::RenderRows), then Render returns; the bytes are those of
+/// Renderer::Render. The cut between the two starts at the middle row and moves, frame by frame, to where both
+/// take the same time. The worker lives as long as the object and inherits the creating thread's
 /// scheduling. Stats: invalid and culled counts as Renderer's; drawn counts the larger of the two halves'.
 /// One caller at a time.
 class ParallelRenderer {
@@ -252,14 +254,16 @@ class ParallelRenderer {
   void Work();
 
   Renderer top_, bottom_;
-  const int split_;
+  int split_;  // the first row of the caller's half; moved each frame towards equal times
   std::mutex mutex_;
   std::condition_variable cv_;
   const Scene* scene_ = nullptr;  // the job, under mutex_
   std::uint64_t frame_ = 0;
   cv::Mat* image_ = nullptr;
+  std::chrono::steady_clock::time_point requested_;
   bool job_ = false, done_ = false, stop_ = false;
-  RenderStats top_stats_;
+  RenderStats top_stats_;  // the worker's result, under mutex_
+  double top_s_ = 0.0;
   std::thread worker_;  // last: started once the members above exist
 };
 
