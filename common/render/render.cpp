@@ -215,7 +215,12 @@ void ValidateRendererParams(const RendererParams& p) {
   }
 }
 
-Renderer::Renderer(const RendererParams& params)
+Renderer::Renderer(const RendererParams& params) : Renderer(params, nullptr) {}
+
+Renderer::Renderer(const RendererParams& params, const Renderer& share_noise_of)
+    : Renderer(params, share_noise_of.noise_) {}
+
+Renderer::Renderer(const RendererParams& params, std::shared_ptr<const NoiseTables> shared_noise)
     : params_((ValidateRendererParams(params), params)), camera_(params.intrinsics) {
   width_ = params_.intrinsics.width_px;
   height_ = params_.intrinsics.height_px;
@@ -240,13 +245,20 @@ Renderer::Renderer(const RendererParams& params)
     row_scratch_.resize(static_cast<std::size_t>(width_ + 2 * blur_radius_) * 3);
   }
 
-  if (params_.noise.noise_sigma_grey > 0.0) {
+  const std::size_t frame_bytes = static_cast<std::size_t>(width_) * height_ * 3;
+  if (params_.noise.noise_sigma_grey > 0.0 && shared_noise != nullptr &&
+      shared_noise->seed == params_.noise.seed && shared_noise->sigma == params_.noise.noise_sigma_grey &&
+      shared_noise->a.size() == 2 * frame_bytes) {
+    noise_ = std::move(shared_noise);
+  } else if (params_.noise.noise_sigma_grey > 0.0) {
     // Two tables whose sum has the requested variance after rounding each table to integers.
+    auto tables = std::make_shared<NoiseTables>();
+    tables->seed = params_.noise.seed;
+    tables->sigma = params_.noise.noise_sigma_grey;
     const double sigma = params_.noise.noise_sigma_grey;
     const double s_table = SigmaForRoundedVariance(0.5 * sigma * sigma);
-    const std::size_t frame_bytes = static_cast<std::size_t>(width_) * height_ * 3;
     std::uint64_t state = params_.noise.seed ^ 0x6a09e667f3bcc908ULL;
-    for (std::vector<std::int8_t>* table : {&noise_a_, &noise_b_}) {
+    for (std::vector<std::int8_t>* table : {&tables->a, &tables->b}) {
       table->resize(2 * frame_bytes);
       for (std::size_t i = 0; i < table->size(); i += 2) {
         const double r = std::sqrt(-2.0 * std::log(Uniform01(&state)));
@@ -258,6 +270,7 @@ Renderer::Renderer(const RendererParams& params)
         }
       }
     }
+    noise_ = std::move(tables);
   }
 }
 
@@ -446,8 +459,8 @@ Renderer::FrameNoise Renderer::NoiseOf(std::uint64_t frame_index) const {
   std::uint64_t state = params_.noise.seed * 0x9e3779b97f4a7c15ULL + frame_index;
   SplitMix64(&state);
   FrameNoise f;
-  f.a = noise_a_.data() + SplitMix64(&state) % period;
-  f.b = noise_b_.data() + SplitMix64(&state) % period;
+  f.a = noise_->a.data() + SplitMix64(&state) % period;
+  f.b = noise_->b.data() + SplitMix64(&state) % period;
   return f;
 }
 
@@ -808,7 +821,7 @@ RenderStats Renderer::RenderRows(const Scene& scene, std::uint64_t frame_index, 
 }
 
 ParallelRenderer::ParallelRenderer(const RendererParams& params)
-    : top_(params), bottom_(params), split_(params.intrinsics.height_px / 2) {
+    : top_(params), bottom_(params, top_), split_(params.intrinsics.height_px / 2) {
   worker_ = std::thread([this] { Work(); });
 }
 

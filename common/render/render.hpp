@@ -49,6 +49,7 @@
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
+#include <memory>
 #include <mutex>
 #include <thread>
 #include <vector>
@@ -156,6 +157,9 @@ class Renderer {
  public:
   /// Validates `params` (ValidateRendererParams) and allocates all buffers and noise tables.
   explicit Renderer(const RendererParams& params);
+  /// The same, sharing the noise tables of `share_noise_of` (read-only once made; 3.7 MB at 640 x 480) when it
+  /// made them for the same seed, sigma and image size.
+  Renderer(const RendererParams& params, const Renderer& share_noise_of);
 
   /// Renders `scene` as frame `frame_index` (selects the noise) into *image_rgb8 (height x width CV_8UC3, RGB).
   /// Real-time safe (see the file comment).
@@ -176,6 +180,12 @@ class Renderer {
 
  private:
   using Span = detail::Span;
+  struct NoiseTables {  // int8, each 2 x frame bytes long; the seed and sigma they were made for
+    std::uint64_t seed = 0;
+    double sigma = 0.0;
+    std::vector<std::int8_t> a, b;
+  };
+  Renderer(const RendererParams& params, std::shared_ptr<const NoiseTables> shared_noise);
   struct Region {  // rows row0..row1, spans in span_buffer_[offset + (y - row0)]
     int row0 = 0, row1 = -1;
     int offset = 0;
@@ -229,9 +239,7 @@ class Renderer {
   std::vector<float> row_buffer_;   // 11 rows of width floats: per-row ray-casting results
   int blur_radius_ = 0;
 
-  // Noise tables (int8), each 2 x frame bytes long.
-  std::vector<std::int8_t> noise_a_;
-  std::vector<std::int8_t> noise_b_;
+  std::shared_ptr<const NoiseTables> noise_;  // null when the noise is off
 };
 
 /// One frame rendered by two Renderers with the same params on two threads: a worker thread renders the top rows
