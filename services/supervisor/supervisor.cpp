@@ -376,9 +376,14 @@ int Supervisor::RunRealtime() {
     in.sim_time_ns = MonotonicNs();
     msg::ControlStatus st;
     hfv::dds::ReceiveInfo info;
-    if (status_->Latest(st, &info) && now - info.received <= stale_after) {
+    const bool have_status = status_->Latest(st, &info);
+    status_seen_ = status_seen_ || have_status;
+    if (have_status && now - info.received <= stale_after) {
       in.status = ToSample(st);
-    } else {
+    } else if (status_seen_) {
+      // Counted once the controller's status stream has started: the supervisor goes ACTIVE before the
+      // controller's first status, and those first periods are not a late status (they were the 1-2
+      // "deadline misses" of every realtime bench run). Before it, the step has no status, as before.
       ++status_timeouts_;
     }
     msg::FilteredWrench w;

@@ -93,7 +93,8 @@ class Supervisor {
   bool task_published_ = false;
   uint32_t service_state_;
   uint64_t ticks_ = 0;
-  uint64_t status_timeouts_ = 0;
+  uint64_t status_timeouts_ = 0;  // heartbeat's deadline_misses: a control status late or stale
+  bool status_seen_ = false;      // realtime: a stream that has not started yet is not late
   // The last clock tick (lockstep) and when it came; clock_lost_: the task was put on hold for its absence.
   bool clock_seen_ = false, clock_lost_ = false;
   uint64_t last_clock_tick_ = 0;
