@@ -334,14 +334,24 @@ TEST(DdsParticipant, AnnouncesOnlyLoopbackOrSharedMemoryLocators) {
   }
 }
 
+// Two participants on one domain, named <stem>-writer and <stem>-reader.
+struct TwoParticipants {
+  TwoParticipants(int domain, const std::string& stem)
+      : writer(Options(domain, stem + "-writer")), reader(Options(domain, stem + "-reader")) {}
+  static ParticipantOptions Options(int domain, const std::string& name) {
+    ParticipantOptions o;
+    o.domain_id = domain;
+    o.name = name;
+    return o;
+  }
+  Participant writer, reader;
+};
+
 // Every QoS class of both clock modes matches its own reader and delivers a sample.
 TEST(DdsProfiles, EveryQosProfileMatchesAndDelivers) {
-  ParticipantOptions o;
-  o.domain_id = g_domain + 3;
-  o.name = "hfv-profile-writer";
-  Participant pw(o);
-  o.name = "hfv-profile-reader";
-  Participant pr(o);
+  TwoParticipants two(g_domain + 3, "hfv-profile");
+  Participant& pw = two.writer;
+  Participant& pr = two.reader;
   for (const char* mode : {"lockstep", "realtime"}) {
     for (const char* cls : {"sensor", "command", "state", "status", "image"}) {
       const std::string profile = std::string(mode) + "." + cls;
@@ -371,13 +381,9 @@ TEST(DdsProfiles, EveryQosProfileMatchesAndDelivers) {
 // hfv-camera took an image into its not yet allocated buffer and died of SIGSEGV). Each reader gets images.
 template <template <class> class ReaderT>
 void MakeAndDeleteReadersWhileImagesArrive(const std::string& topic) {
-  ParticipantOptions o;
-  o.domain_id = g_domain + 5;
-  o.name = "hfv-churn-writer";
-  Participant pw(o);
-  o.name = "hfv-churn-reader";
-  Participant pr(o);
-  hfv::dds::Writer<msg::CameraImagePubSubType> w(pw, topic, "lockstep.image");
+  TwoParticipants two(g_domain + 5, "hfv-churn");
+  Participant& pr = two.reader;
+  hfv::dds::Writer<msg::CameraImagePubSubType> w(two.writer, topic, "lockstep.image");
   std::atomic<bool> stop{false};
   std::thread writer([&] {
     auto image = std::make_unique<msg::CameraImage>();
