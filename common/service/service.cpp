@@ -230,7 +230,7 @@ void InstallCrashReporter(const char* name) {
   // backtrace() loads libgcc on its first call, which allocates: do that here, not in the handler.
   void* warm[1];
   backtrace(warm, 1);
-  // Its own stack, so that a stack overflow is reported too.
+  // Its own stack, so that a stack overflow of the main thread is reported too (other threads have none).
   static char alt_stack[64 * 1024];
   stack_t ss{};
   ss.ss_sp = alt_stack;

@@ -93,6 +93,7 @@ void InstallStopHandlers();
 /// On a fatal signal (SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT) writes "<name>: fatal signal N (NAME)" and the
 /// faulting thread's backtrace (one frame per line, "object(function+offset) [address]", for addr2line) to
 /// stderr, then dies of the same signal, so the exit status and any core dump are as without the handler.
+/// (A stack overflow is reported for the main thread only: it alone gets an alternate signal stack.)
 /// `name` is copied (at most 63 characters). Main installs it for every service.
 void InstallCrashReporter(const char* name);
 bool StopRequested();
