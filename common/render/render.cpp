@@ -642,6 +642,8 @@ RenderStats Renderer::RenderRows(const Scene& scene, std::uint64_t frame_index, 
   for (int i = 0; i < cyl.count; ++i) {
     const CylinderGeom& g = cyl.geom[i];
     if (!g.ok) continue;
+    const int y_first = std::max(g.row0, draw0), y_last = std::min(g.row0 + g.box.height - 1, draw1);
+    if (y_last < y_first) continue;  // none of the rows this band draws
     ++stats.cylinders_drawn;
     const Rgb8 c8 = scene.cylinders[i].colour;
     const float colour[3] = {float(c8.r), float(c8.g), float(c8.b)};
@@ -650,7 +652,6 @@ RenderStats Renderer::RenderRows(const Scene& scene, std::uint64_t frame_index, 
     for (int j = 0; j < cyl.count; ++j) {
       if (j != i && cyl.geom[j].ok && (cyl.geom[j].box & g.box).area() > 0) others[num_others++] = j;
     }
-    const int y_first = std::max(g.row0, draw0), y_last = std::min(g.row0 + g.box.height - 1, draw1);
     for (int y = y_first; y <= y_last; ++y) {
       const Span s = span_buffer_[g.span_offset + (y - g.row0)];
       if (s.x1 < s.x0) continue;
@@ -678,7 +679,6 @@ RenderStats Renderer::RenderRows(const Scene& scene, std::uint64_t frame_index, 
         for (int c = 0; c < 3; ++c) px[c] = static_cast<std::uint8_t>(std::min(255.0f, colour[c] * shade + 0.5f));
       }
     }
-    if (y_last < y_first) continue;
     Region reg;
     reg.row0 = y_first;
     reg.row1 = y_last;
@@ -879,10 +879,11 @@ void ParallelRenderer::Work() {
     const std::uint64_t frame = frame_;
     cv::Mat* image = image_;
     const int split = split_;
+    const auto requested = requested_;
     lock.unlock();
     // Timed from the request, so that the time it took this thread to wake counts on its side.
     const RenderStats top = top_.RenderRows(*scene, frame, 0, split, image);
-    const double top_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - requested_).count();
+    const double top_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - requested).count();
     lock.lock();
     top_stats_ = top;
     top_s_ = top_s;

@@ -36,7 +36,8 @@ void WriteAll(const char* s) {
   }
 }
 
-// Only async-signal-safe calls (write, backtrace after its first use, signal, raise), no allocation.
+// Only async-signal-safe calls (write, backtrace after its first use, raise), no allocation. SA_RESETHAND has
+// put the default action back, so the raise is fatal.
 void OnFatalSignal(int sig) {
   char number[16];
   int i = static_cast<int>(sizeof(number)) - 1;
@@ -56,8 +57,7 @@ void OnFatalSignal(int sig) {
   void* frames[64];
   const int depth = backtrace(frames, 64);
   backtrace_symbols_fd(frames, depth, STDERR_FILENO);
-  signal(sig, SIG_DFL);
-  raise(sig);  // blocked until the handler returns, then fatal
+  raise(sig);  // blocked until the handler returns
 }
 
 bool IsExtra(const std::vector<std::string>& extra_flags, const std::string& flag) {
