@@ -10,6 +10,7 @@
 #include <hfv/msg/hfvPubSubTypes.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
@@ -22,6 +23,11 @@
 #include "dds/topics.hpp"
 
 namespace hfv::service {
+
+/// The service name a heartbeat carries (its fixed-size field is NUL-padded).
+inline std::string ServiceName(const hfv::msg::Heartbeat& hb) {
+  return std::string(hb.service().data(), std::find(hb.service().begin(), hb.service().end(), '\0'));
+}
 
 class HeartbeatPublisher {
  public:

@@ -215,8 +215,7 @@ class SimNode {
     for (;;) {
       msg::Heartbeat hb;
       while (heartbeat_reader_->Pop(hb)) {
-        state[std::string(hb.service().data(), std::find(hb.service().begin(), hb.service().end(), '\0'))] =
-            hb.state();
+        state[service::ServiceName(hb)] = hb.state();
       }
       std::string missing;
       for (const std::string& name : options_.await_services) {

@@ -154,7 +154,7 @@ bool Supervisor::PollServices() {
   msg::Heartbeat hb;
   hfv::dds::ReceiveInfo info;
   while (heartbeats_->Pop(hb, &info)) {
-    const std::string name(hb.service().data(), std::find(hb.service().begin(), hb.service().end(), '\0'));
+    const std::string name = hfv::service::ServiceName(hb);
     services_->Seen(name, hb.pid(), hb.state(), info.received);
   }
   std::string why;

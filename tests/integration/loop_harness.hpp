@@ -53,7 +53,9 @@ struct LoopOptions {
   std::string bin;      ///< the build's services/ directory
   int domain = 0;
   std::string rig;             ///< "" or the rig id of every service and of the test's participant
-  std::string heartbeat_name;  ///< the test's heartbeat, awaited by the sim ("": `test`)
+  /// The test's heartbeat, awaited by the sim ("": `test`). Loops alive at the same time in one rig need
+  /// different names: the sim of one would take the other's ACTIVE heartbeat for its own observer's.
+  std::string heartbeat_name;
   /// Placement of the test's participant (multi-host tests): see dds::ParticipantOptions.
   std::string host_address, discovery_server;
   std::vector<std::string> peers;
@@ -100,6 +102,7 @@ class Loop {
  public:
   explicit Loop(const LoopOptions& o) : o_(o) {
     if (o_.heartbeat_name.empty()) o_.heartbeat_name = o_.test;
+    EXPECT_LT(o_.heartbeat_name.size(), msg::Heartbeat().service().size()) << "heartbeat name too long";
     dir_ = FreshDir("/tmp/hfv_" + o_.test + "_" + std::to_string(getpid()) + "_" + o_.name);
     config_ = dir_ + "/config.pbtxt";
     const std::string overlay_path = dir_ + "/overlay.pbtxt";
@@ -233,7 +236,7 @@ class Loop {
     while (features_->Pop(f)) features[f.header().tick()] = {f.valid(), f.points_found()};
     msg::Heartbeat hb;
     while (beats_->Pop(hb)) {
-      const std::string service(hb.service().data());
+      const std::string service = service::ServiceName(hb);
       if (service == "supervisor") supervisor.push_back({now, hb.state(), hb.hold_reason()});
       bad_samples[service] = std::max(bad_samples[service], hb.bad_samples());
     }

@@ -32,6 +32,10 @@ LoopOptions Options(const std::string& name, const std::string& rig, const std::
   o.test = "rigs";
   o.name = name;
   o.rig = rig;
+  // Its own heartbeat: the solo loop's observer lives on beside the second run, in rig a's partition, and its
+  // keep-alive ACTIVE heartbeat under a shared name opened the second sim's start gate before the second
+  // observer's readers were matched (rig a's recording then began at tick 11 to 105).
+  o.heartbeat_name = "rigs_" + name;
   o.overlay = overlay;
   o.bin = g_bin;
   o.domain = g_domain;
@@ -104,13 +108,15 @@ TEST(Rigs, TwoRigsOnOneDomainRunSideBySideWithoutCrosstalk) {
     EXPECT_GE(l->truth.size(), (l->truth.rbegin()->first - l->truth.begin()->first + 1) * 95 / 100)
         << l->options().name << ": ticks missing";
   }
+  ASSERT_FALSE(solo.truth.empty());
   std::printf(
       "[rigs] rig a alone: DONE at tick %llu, peak %.4f N; beside rig b: DONE at tick %llu, peak %.4f N, %zu of "
       "%zu compared ticks differ; rig b (skin 200 N/m): DONE at tick %llu, peak %.4f N; both rigs together took %.1f s "
-      "wall\n",
+      "wall; the observers' ground truth starts at tick %llu (a alone), %llu (a), %llu (b)\n",
       static_cast<unsigned long long>(end_tick), solo.PeakForce(), static_cast<unsigned long long>(DoneTick(a)),
       a.PeakForce(), differ, compared, static_cast<unsigned long long>(DoneTick(b)),
-      b.PeakForce(), both_wall_s);
+      b.PeakForce(), both_wall_s, static_cast<unsigned long long>(solo.truth.begin()->first),
+      static_cast<unsigned long long>(a.truth.begin()->first), static_cast<unsigned long long>(b.truth.begin()->first));
 }
 
 }  // namespace
