@@ -173,7 +173,15 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
 struct ReceiveInfo {
   std::chrono::steady_clock::time_point received;  // local reception time
   int64_t source_timestamp_ns = 0;                 // DDS source timestamp
+  uint64_t writer = 0;                             // HashHandle of the writer: tells two writers of a topic apart
 };
+
+/// A 64-bit FNV-1a hash of a DDS instance handle (for an endpoint: its GUID).
+inline uint64_t HashHandle(const eprosima::fastrtps::rtps::InstanceHandle_t& h) {
+  uint64_t v = 1469598103934665603ull;
+  for (size_t i = 0; i < 16; ++i) v = (v ^ static_cast<uint8_t>(h.value[i])) * 1099511628211ull;
+  return v;
+}
 
 namespace detail {
 /// What every hfv reader's listener does besides taking data: matching (with a wait), deadline misses, lost
@@ -202,6 +210,7 @@ class ReaderEvents : public eprosima::fastdds::dds::DataReaderListener {
     ReceiveInfo ri;
     ri.received = std::chrono::steady_clock::now();
     ri.source_timestamp_ns = info.source_timestamp.to_ns();
+    ri.writer = HashHandle(info.publication_handle);
     return ri;
   }
 

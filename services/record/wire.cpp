@@ -106,12 +106,6 @@ bool WithType(const std::string& type_name, F&& f) {
   return false;
 }
 
-uint64_t HashHandle(const fdds::InstanceHandle_t& h) {
-  uint64_t v = 1469598103934665603ull;
-  for (size_t i = 0; i < 16; ++i) v = (v ^ static_cast<uint8_t>(h.value[i])) * 1099511628211ull;
-  return v;
-}
-
 template <class PST>
 class TapImpl final : public Tap, private fdds::DataReaderListener {
  public:
@@ -176,7 +170,7 @@ class TapImpl final : public Tap, private fdds::DataReaderListener {
       s.received_steady_ns = steady;
       s.received_wall_ns = wall;
       s.source_timestamp_ns = info.source_timestamp.to_ns();
-      s.writer = HashHandle(info.publication_handle);
+      s.writer = dds::HashHandle(info.publication_handle);
       for (size_t i = 0; i < 12; ++i) s.writer_participant[i] = info.publication_handle.value[i];
       eprosima::fastrtps::rtps::SerializedPayload_t payload(type_.getSerializedSizeProvider(scratch_.get())());
       if (!type_.serialize(scratch_.get(), &payload)) continue;

@@ -13,6 +13,7 @@
 #include <memory>
 #include <mutex>
 #include <opencv2/core.hpp>
+#include <set>
 #include <stdexcept>
 #include <thread>
 #include <vector>
@@ -211,11 +212,26 @@ class SimNode {
   bool AwaitStartGate() {
     const auto deadline = Clock::now() + std::chrono::duration<double>(options_.await_timeout_s);
     std::map<std::string, uint32_t> state;
+    std::map<std::string, uint64_t> writer_of;  // the heartbeat writer each name was first heard from
+    std::set<std::string> shared;               // awaited names heard from more than one writer (logged once)
     auto last_report = Clock::now() - std::chrono::seconds(10);
+    auto want = [&](const std::string& name) {
+      return std::find(options_.await_services.begin(), options_.await_services.end(), name) !=
+             options_.await_services.end();
+    };
     for (;;) {
       msg::Heartbeat hb;
-      while (heartbeat_reader_->Pop(hb)) {
-        state[service::ServiceName(hb)] = hb.state();
+      dds::ReceiveInfo info;
+      while (heartbeat_reader_->Pop(hb, &info)) {
+        const std::string name = service::ServiceName(hb);
+        state[name] = hb.state();
+        const uint64_t first = writer_of.emplace(name, info.writer).first->second;
+        if (first != info.writer && want(name) && shared.insert(name).second) {
+          std::fprintf(stderr,
+                       "hfv-sim: lockstep start: the heartbeat '%s' comes from two participants (a restart, or two "
+                       "processes or observers under one name); the ACTIVE of either opens the gate\n",
+                       name.c_str());
+        }
       }
       std::string missing;
       for (const std::string& name : options_.await_services) {
@@ -223,10 +239,6 @@ class SimNode {
         if (it == state.end() || it->second == msg::SERVICE_STARTING) missing += (missing.empty() ? "" : ", ") + name;
       }
       // Endpoints of the awaited services that the sim itself must have matched before tick 0.
-      auto want = [&](const std::string& name) {
-        return std::find(options_.await_services.begin(), options_.await_services.end(), name) !=
-               options_.await_services.end();
-      };
       if (want("ik") && command_reader_.counters().matched.load() < 1) missing += " (ik's joint command writer)";
       if (want("camera") && image_writer_.counters().matched.load() < 1) missing += " (camera's image reader)";
       if (want("force") && wrench_writer_.counters().matched.load() < 1) missing += " (force's wrench reader)";

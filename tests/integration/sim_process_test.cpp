@@ -159,6 +159,7 @@ struct RunRecord {
   std::vector<uint64_t> image_ticks, image_hashes;
   bool image_ok = false;
   int exit_code = -1;
+  std::string log;  // the sim's stderr
 };
 
 /// Lockstep run of `ticks` ticks driven by ScriptedCommand; at tick `nan_tick` a NaN command is sent first
@@ -167,7 +168,9 @@ struct RunRecord {
 RunRecord LockstepRun(int ticks, int nan_tick) {
   RunRecord run;
   Rig rig("lockstep");
-  ChildProcess sim(SimArgs("configs/default.pbtxt", "lockstep", ticks));
+  const std::string log = "/tmp/hfv_sim_test_" + std::to_string(getpid()) + "_run.log";
+  std::remove(log.c_str());
+  ChildProcess sim(SimArgs("configs/default.pbtxt", "lockstep", ticks), log);
   // Our heartbeat says we are ready once our endpoints matched the sim's.
   rig.AnnounceReady();
   for (int n = 0; n <= ticks; ++n) {
@@ -196,6 +199,7 @@ RunRecord LockstepRun(int ticks, int nan_tick) {
     rig.heartbeat.Publish(static_cast<uint64_t>(n), 0, msg::SERVICE_ACTIVE, 0, 0, 0, 0, 0);
   }
   run.exit_code = sim.Wait(10000ms);
+  run.log = ReadFile(log);
   std::this_thread::sleep_for(200ms);  // let the last samples land
   msg::RawWrench w;
   while (rig.wrench.Pop(w)) run.wrench.push_back(w);
@@ -214,6 +218,7 @@ TEST(SimProcess, LockstepTicksPressAndDeterminism) {
   const int kTicks = 100, kNanTick = 10;
   const RunRecord a = LockstepRun(kTicks, kNanTick);
   ASSERT_EQ(a.exit_code, 0);
+  EXPECT_EQ(a.log.find("comes from two participants"), std::string::npos) << a.log;
   ASSERT_EQ(a.js.size(), static_cast<size_t>(kTicks + 1));
   ASSERT_EQ(a.wrench.size(), static_cast<size_t>(kTicks + 1));
   ASSERT_EQ(a.truth.size(), static_cast<size_t>(kTicks + 1));
@@ -342,6 +347,29 @@ TEST(SimProcess, RealtimeRunsPublishesAndStops) {
   EXPECT_GT(js_n, 100u);
   EXPECT_GT(wrench_n, 10u);
   EXPECT_GT(images, 5u);
+}
+
+// The awaited heartbeat "test-ik" from a second participant (rigs_test's two observers in one rig did this under
+// one name, and the second sim started before its own observer was ready): the sim says so before tick 0.
+TEST(SimProcess, LockstepStartSaysWhenAnAwaitedHeartbeatComesFromTwoParticipants) {
+  const std::string log = "/tmp/hfv_sim_test_" + std::to_string(getpid()) + "_twin.log";
+  std::remove(log.c_str());
+  Rig rig("lockstep");
+  hfv::dds::Participant other(Rig::Options("lockstep"));
+  hfv::service::HeartbeatPublisher twin(other, "test-ik");
+  ChildProcess sim(SimArgs("configs/default.pbtxt", "lockstep", -1), log);
+  const std::string said = "the heartbeat 'test-ik' comes from two participants";
+  bool found = false;
+  for (int i = 0; i < 400 && !found; ++i) {
+    rig.heartbeat.Publish(0, 0, msg::SERVICE_STARTING, 0, 0, 0, 0, 0);
+    twin.Publish(0, 0, msg::SERVICE_STARTING, 0, 0, 0, 0, 0);
+    std::this_thread::sleep_for(50ms);
+    found = ReadFile(log).find(said) != std::string::npos;
+  }
+  EXPECT_TRUE(found) << ReadFile(log);
+  ASSERT_EQ(sim.Wait(1ms), -1) << "the sim is still at its start gate";
+  sim.Signal(SIGTERM);
+  EXPECT_EQ(sim.Wait(10000ms), 0);
 }
 
 TEST(SimProcess, BadConfigExitsOneNamingTheFieldAndSigtermExitsZero) {
