@@ -15,6 +15,7 @@
 #include <opencv2/core.hpp>
 #include <set>
 #include <stdexcept>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -95,13 +96,35 @@ void CopyPose(const frames::Pose& X, std::array<double, 3>& p, std::array<double
 // command's header carries the image's tick): 10 us bins up to 100 ms, beyond that only counted and the maximum.
 class LatencyHistogram {
  public:
-  void Add(int64_t ns) {
+  /// One latency; `at` says where it happened (the tick), kept for the largest.
+  void Add(int64_t ns, uint64_t at = 0) {
     const int64_t bin = std::max<int64_t>(0, ns) / kBinNs;
     bins_[static_cast<size_t>(std::min<int64_t>(bin, kBins - 1))]++;
     n_++;
-    max_ns_ = std::max(max_ns_, ns);
+    if (ns > max_ns_) {
+      max_ns_ = ns;
+      max_at_ = at;
+    }
+    if (ns >= kSlowNs && slow_n_ < slow_at_.size()) slow_at_[slow_n_++] = at;
+    if (n_ > 1) max_later_ns_ = std::max(max_later_ns_, ns);
   }
+  /// The maximum of all but the first (the first command of a run pays for the services' first-time work).
+  double MaxAfterFirstUs() const { return max_later_ns_ * 1e-3; }
+  /// Where the first latencies over kSlowNs happened (at most 8), as "a, b, c".
+  std::string SlowAt() const {
+    std::string list;
+    for (size_t i = 0; i < slow_n_; ++i) list += (i ? ", " : "") + std::to_string(slow_at_[i]);
+    return list;
+  }
+  static constexpr int64_t kSlowNs = 10'000'000;
   uint64_t Count() const { return n_; }
+  uint64_t MaxAt() const { return max_at_; }
+  /// How many were over kSlowNs (to the bin's resolution, 10 us).
+  uint64_t CountSlow() const {
+    uint64_t over = 0;
+    for (int64_t i = kSlowNs / kBinNs; i < kBins; ++i) over += bins_[static_cast<size_t>(i)];
+    return over;
+  }
   /// Upper edge of the bin holding quantile q (0..1) [us]; the maximum for the overflow bin.
   double QuantileUs(double q) const {
     if (n_ == 0) return 0.0;
@@ -121,6 +144,10 @@ class LatencyHistogram {
   std::array<uint64_t, kBins> bins_{};
   uint64_t n_ = 0;
   int64_t max_ns_ = 0;
+  uint64_t max_at_ = 0;
+  int64_t max_later_ns_ = 0;
+  std::array<uint64_t, 8> slow_at_{};
+  size_t slow_n_ = 0;
 };
 
 class SimNode {
@@ -394,7 +421,7 @@ class SimNode {
         rt_commands_++;
         const ImageStamp& from = image_stamps_[cmd.header().tick() % image_stamps_.size()];
         if (from.tick == cmd.header().tick() && from.stamp_ns >= 0) {
-          image_to_command_.Add(SteadyNowNs() - from.stamp_ns);
+          image_to_command_.Add(SteadyNowNs() - from.stamp_ns, cmd.header().tick());
         } else {
           rt_commands_without_image_++;
         }
@@ -438,9 +465,14 @@ class SimNode {
                  wall, hz(rt_steps_), static_cast<unsigned long long>(rt_steps_), hz(images_.load()), hz(rt_commands_),
                  static_cast<unsigned long long>(rt_commands_without_image_),
                  static_cast<unsigned long long>(realtime_slips_), static_cast<unsigned long long>(frames_replaced_));
-    std::fprintf(stderr, "hfv-sim: realtime image->command latency: n %llu p50_us %.0f p99_us %.0f max_us %.0f\n",
+    std::fprintf(stderr,
+                 "hfv-sim: realtime image->command latency: n %llu p50_us %.0f p99_us %.0f max_us %.0f (image tick %llu "
+                 "of %llu images), max_after_first_us %.0f, over 10 ms: %llu (image ticks %s)\n",
                  static_cast<unsigned long long>(image_to_command_.Count()), image_to_command_.QuantileUs(0.5),
-                 image_to_command_.QuantileUs(0.99), image_to_command_.MaxUs());
+                 image_to_command_.QuantileUs(0.99), image_to_command_.MaxUs(),
+                 static_cast<unsigned long long>(image_to_command_.MaxAt()),
+                 static_cast<unsigned long long>(images_.load()), image_to_command_.MaxAfterFirstUs(),
+                 static_cast<unsigned long long>(image_to_command_.CountSlow()), image_to_command_.SlowAt().c_str());
   }
 
   // ----- publication -----

@@ -122,6 +122,11 @@ def loop(run, clock):
         if m:
             out["image_to_command_us"] = {"n": int(m.group(1)), "p50": float(m.group(2)), "p99": float(m.group(3)),
                                           "max": float(m.group(4))}
+            m = re.search(r"\(image tick (\d+) of \d+ images\), max_after_first_us (\d+), over 10 ms: (\d+)", log)
+            if m:
+                out["image_to_command_us"].update({"max_at_tick": int(m.group(1)),
+                                                   "max_after_first": float(m.group(2)),
+                                                   "over_10ms": int(m.group(3))})
     return out
 
 
@@ -186,7 +191,10 @@ def table(run, res):
         lat = rt.get("image_to_command_us")
         if lat:
             rows.append(("realtime image -> command applied (n {})".format(lat["n"]),
-                         "p50 {:.0f} / p99 {:.0f} / max {:.0f} us".format(lat["p50"], lat["p99"], lat["max"]),
+                         "p50 {:.0f} / p99 {:.0f} / max {:.0f} us".format(lat["p50"], lat["p99"], lat["max"]) +
+                         ("" if "max_after_first" not in lat else
+                          " (max at image tick {}; after the first command max {:.0f} us; {} over 10 ms)".format(
+                              lat["max_at_tick"], lat["max_after_first"], lat["over_10ms"])),
                          "p99 <= 5000 us", "{:.2f} of target".format(lat["p99"] / 5000.0)))
         misses = rt.get("probe", {}).get("service_deadline_misses", {})
         probe_misses = rt.get("probe", {}).get("probe_deadline_misses", {})
