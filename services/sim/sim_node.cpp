@@ -110,7 +110,7 @@ class LatencyHistogram {
   }
   /// The maximum of all but the first (the first command of a run pays for the services' first-time work).
   double MaxAfterFirstUs() const { return max_later_ns_ * 1e-3; }
-  /// Where the first latencies over kSlowNs happened (at most 8), as "a, b, c".
+  /// Where the first latencies of kSlowNs or more happened (at most 8), as "a, b, c".
   std::string SlowAt() const {
     std::string list;
     for (size_t i = 0; i < slow_n_; ++i) list += (i ? ", " : "") + std::to_string(slow_at_[i]);
@@ -119,7 +119,7 @@ class LatencyHistogram {
   static constexpr int64_t kSlowNs = 10'000'000;
   uint64_t Count() const { return n_; }
   uint64_t MaxAt() const { return max_at_; }
-  /// How many were over kSlowNs (to the bin's resolution, 10 us).
+  /// How many were kSlowNs or more (to the bin's resolution, 10 us).
   uint64_t CountSlow() const {
     uint64_t over = 0;
     for (int64_t i = kSlowNs / kBinNs; i < kBins; ++i) over += bins_[static_cast<size_t>(i)];
