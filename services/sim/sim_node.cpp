@@ -204,6 +204,7 @@ class SimNode {
   }
 
   int Run() {
+    WarmUpRenderer();
     if (lockstep_) {
       if (!AwaitStartGate()) return service::StopRequested() ? 0 : 1;
       // The heartbeats are read only by the start gate: without the reader, no service sends its per-tick
@@ -629,6 +630,20 @@ class SimNode {
     }
     render_cv_.notify_one();
     if (render_thread_.joinable()) render_thread_.join();
+  }
+
+  // The first frame drawn costs some 30 ms more than the next (realtime, measured from the render call: 31 ms,
+  // then 2.9, 0.9, 0.6 ms; one-time work in the renderer and OpenCV), and in realtime it made the run's first
+  // image -> command its worst. One frame of the start pose drawn into the fallback image before tick 0 pays
+  // it; what the renderer draws does not depend on what it drew before.
+  void WarmUpRenderer() {
+    std::array<frames::Pose, kinematics::kMaxJoints> X_WL{};
+    for (int i = 0; i < world_.Model().NumJoints(); ++i) X_WL[i] = world_.BulletLinkFrame_W(i);
+    view_.Compose(X_WL, world_.LastStep().X_WT, spot_status_.data(), spot_count_, &render_scene_);
+    const int w = static_cast<int>(startup_.config.camera().width_px());
+    const int h = static_cast<int>(startup_.config.camera().height_px());
+    cv::Mat scratch(h, w, CV_8UC3, fallback_image_->data().data(), static_cast<size_t>(3 * w));
+    renderer_.Render(render_scene_, 0, &scratch);
   }
 
   // Composes, renders and sends one frame (lockstep: on the sim's thread; realtime: on the render thread only).
