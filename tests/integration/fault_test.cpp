@@ -855,8 +855,22 @@ TEST(Fault, MalformedSamplesOnEverySubscribedTopicAreCountedAndDropped) {
     }
     EXPECT_GE(st.current_count, 1) << w.topic << ": no reader matched the garbage writer";
   }
-  const uint64_t from_tick = rig.last_tick;
   char dummy[8] = {};
+  // The image is BEST_EFFORT: a sample sent before hfv-camera's reader has matched the garbage writer (the
+  // writer's side of the match, checked above, can come first) is lost for good, and CI once counted 4 of 5.
+  // Truncated images one at a time until the camera has counted one: from then on its reader knows the writer.
+  GarbageWriter& image = *std::find_if(writers.begin(), writers.end(),
+                                       [](const GarbageWriter& w) { return w.topic == topics::kImage; });
+  for (int i = 0; i < 40 && rig.bad_samples["camera"] == 0; ++i) {
+    EXPECT_TRUE(image.writer->write(dummy));
+    for (int k = 0; k < 25 && rig.bad_samples["camera"] == 0; ++k) {  // 0.5 s: the count comes in a heartbeat
+      rig.Poll();
+      std::this_thread::sleep_for(20ms);
+    }
+  }
+  const uint64_t camera_before = rig.bad_samples["camera"];
+  ASSERT_GT(camera_before, 0u) << "hfv-camera counted none of 40 truncated images";
+  const uint64_t from_tick = rig.last_tick;
   for (int round = 0; round < 5; ++round) {
     for (auto& w : writers) EXPECT_TRUE(w.writer->write(dummy)) << w.topic;
     rig.Poll();
@@ -872,8 +886,9 @@ TEST(Fault, MalformedSamplesOnEverySubscribedTopicAreCountedAndDropped) {
     counts += std::string(" ") + s + " " + std::to_string(rig.bad_samples[s]) + ";";
   }
   // hfv-camera reads one topic from the services' side (the image; ground truth only for truth depth or the
-  // oracle): every one of the 5 truncated images is counted (its image reader deserialises each sample).
-  EXPECT_EQ(rig.bad_samples["camera"], 5u) << "hfv-camera did not count every truncated image";
+  // oracle): every one of the 5 truncated images after the handshake is counted (its image reader deserialises
+  // each sample).
+  EXPECT_EQ(rig.bad_samples["camera"], camera_before + 5) << "hfv-camera did not count every truncated image";
   uint64_t timeouts = 0;
   for (const auto& [tick, s] : rig.sim_status) {
     if (tick >= from_tick) timeouts = std::max(timeouts, s.lockstep_timeouts);
@@ -882,9 +897,11 @@ TEST(Fault, MalformedSamplesOnEverySubscribedTopicAreCountedAndDropped) {
   const double peak = rig.PeakForce();
   EXPECT_LE(peak, rig.system().task().f_max_n() + kForceMarginN);
   ExpectCompletedOnce("malformed", rig);
-  std::printf("[malformed] 5 truncated samples on each of %zu topics from tick %llu; bad samples counted per "
-              "service:%s lockstep timeouts %llu; task DONE at %.3f s sim, peak true force %.3f N\n",
-              writers.size(), static_cast<unsigned long long>(from_tick), counts.c_str(),
+  std::printf("[malformed] 5 truncated samples on each of %zu topics from tick %llu (hfv-camera had counted %llu "
+              "before: the handshake); bad samples counted per service:%s lockstep timeouts %llu; task DONE at %.3f "
+              "s sim, peak true force %.3f N\n",
+              writers.size(), static_cast<unsigned long long>(from_tick),
+              static_cast<unsigned long long>(camera_before), counts.c_str(),
               static_cast<unsigned long long>(timeouts), rig.LatestTask()->header().stamp_ns() * 1e-9, peak);
 }
 
