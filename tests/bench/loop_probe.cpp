@@ -29,6 +29,7 @@
 #include "dds/endpoint.hpp"
 #include "dds/participant.hpp"
 #include "dds/topics.hpp"
+#include "service/heartbeat.hpp"
 #include "service/service.hpp"
 
 namespace {
@@ -207,7 +208,7 @@ int main(int argc, char** argv) {
   });
   hfv::dds::Reader<msg::HeartbeatPubSubType> hb_r(
       p, topics::kHeartbeat, p.Profile(QosClass::kStatus), 0, [&](const msg::Heartbeat& h) {
-        const std::string name(h.service().data(), std::find(h.service().begin(), h.service().end(), '\0'));
+        const std::string name = hfv::service::ServiceName(h);
         std::lock_guard<std::mutex> lock(hb_mutex);
         hb_misses[name] = std::max(hb_misses[name], static_cast<uint64_t>(h.deadline_misses()));
         return true;
