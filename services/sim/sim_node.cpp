@@ -579,15 +579,19 @@ class SimNode {
     std::array<uint32_t, msg::kMaxSpots> spot_status{};
   };
 
+  /// The links' poses as Bullet has them now.
+  std::array<frames::Pose, kinematics::kMaxJoints> BulletLinkFrames() const {
+    std::array<frames::Pose, kinematics::kMaxJoints> X_WL{};
+    for (int i = 0; i < world_.Model().NumJoints(); ++i) X_WL[i] = world_.BulletLinkFrame_W(i);
+    return X_WL;
+  }
+
   ImageJob MakeImageJob(int64_t stamp) {
     ImageJob job;
     job.tick = tick_;
     job.stamp = stamp;
     job.t_s = world_.Time_s();
-    job.X_WL = world_.LastTick().X_WL;
-    if (!lockstep_ || tick_ == 0) {
-      for (int i = 0; i < world_.Model().NumJoints(); ++i) job.X_WL[i] = world_.BulletLinkFrame_W(i);
-    }
+    job.X_WL = (!lockstep_ || tick_ == 0) ? BulletLinkFrames() : world_.LastTick().X_WL;
     job.X_WT = world_.LastStep().X_WT;
     job.spot_status = spot_status_;
     image_stamps_[tick_ % image_stamps_.size()] = ImageStamp{tick_, stamp};
@@ -637,9 +641,7 @@ class SimNode {
   // image -> command its worst. One frame of the start pose drawn into the fallback image before tick 0 pays
   // it; what the renderer draws does not depend on what it drew before.
   void WarmUpRenderer() {
-    std::array<frames::Pose, kinematics::kMaxJoints> X_WL{};
-    for (int i = 0; i < world_.Model().NumJoints(); ++i) X_WL[i] = world_.BulletLinkFrame_W(i);
-    view_.Compose(X_WL, world_.LastStep().X_WT, spot_status_.data(), spot_count_, &render_scene_);
+    view_.Compose(BulletLinkFrames(), world_.LastStep().X_WT, spot_status_.data(), spot_count_, &render_scene_);
     const int w = static_cast<int>(startup_.config.camera().width_px());
     const int h = static_cast<int>(startup_.config.camera().height_px());
     cv::Mat scratch(h, w, CV_8UC3, fallback_image_->data().data(), static_cast<size_t>(3 * w));
