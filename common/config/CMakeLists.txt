@@ -31,6 +31,6 @@ target_link_libraries(hfv_config_proto PUBLIC protobuf::libprotobuf)
 
 hfv_add_library(hfv_config
   SOURCES config.cpp system_config.cpp
-  DEPS hfv_config_proto hfv_frames Eigen3::Eigen protobuf::libprotobuf)
+  DEPS hfv_config_proto hfv_frames hfv_surface Eigen3::Eigen protobuf::libprotobuf)
 
 hfv_add_test(config_test SOURCES config_test.cpp DEPS hfv_config)

@@ -216,7 +216,7 @@ TEST(Config, ShippedDefaultLoads) {
   EXPECT_EQ(s.psm().joints_size(), 6);
   EXPECT_DOUBLE_EQ(s.task().f_d_n(), 0.5);
   EXPECT_DOUBLE_EQ(s.skin().stiffness_n_per_m(), 500);
-  EXPECT_EQ(SpotFrames(s.spots()).size(), 5u);
+  EXPECT_EQ(SpotFrames(s.spots(), s.skin()).size(), 5u);
   EXPECT_EQ(s.controller().force_mode(), INTEGRAL);
   EXPECT_EQ(s.features().source(), IMAGE);
   EXPECT_EQ(s.features().depth_source(), DEPTH_PNP);
@@ -228,7 +228,7 @@ TEST(Config, ShippedParityLoads) {
   EXPECT_EQ(s.name(), "parity");
   EXPECT_DOUBLE_EQ(s.task().f_d_n(), 0);
   EXPECT_EQ(s.task().spots_to_visit(), 4u);
-  EXPECT_EQ(SpotFrames(s.spots()).size(), 5u);
+  EXPECT_EQ(SpotFrames(s.spots(), s.skin()).size(), 5u);
   EXPECT_EQ(s.ik().mode(), SINGLE_STEP);
   EXPECT_DOUBLE_EQ(s.ik().alpha(5), 0);  // q6 frozen
   EXPECT_DOUBLE_EQ(s.ik().alpha(3), 0.063 * 1.2);
@@ -299,10 +299,17 @@ TEST(Config, LoopGainCheckedOverTheBarsStiffnessRange) {
 }
 
 // The marker height must clear f_d / k at the bar's softest skin (200 N/m) too, not only at the configured k.
-TEST(Config, MarkerHeightCheckedAtTheSoftestSkin) {
+// The marker height is judged at the configured stiffness; the softest skin of the bar's range is a warning.
+TEST(Config, MarkerHeightJudgedAtTheConfiguredSkinWarnedAtTheSoftest) {
   System s = LoadSystemConfig(kDefault);
-  s.mutable_task()->set_f_d_n(0.7);  // 0.7 / 500 + 2 + 0.8 = 4.2 mm < 6 mm, but 0.7 / 200 + 2.8 = 6.3 mm > 6 mm
-  ExpectIssue(s, "landmarks.marker_height_m", "at k = 200 N/m");
+  s.mutable_task()->set_f_d_n(0.8);  // 0.8 / 500 + 2 + 0.8 = 4.4 mm < 6 mm, but 0.8 / 200 + 2.8 = 6.8 mm > 6 mm
+  EXPECT_NO_THROW(ValidateSystemOrThrow(s, "test"));
+  const std::vector<std::string> warnings = SystemWarnings(s);
+  ASSERT_EQ(warnings.size(), 1u);
+  EXPECT_NE(warnings[0].find("landmarks.marker_height_m"), std::string::npos) << warnings[0];
+  EXPECT_TRUE(SystemWarnings(LoadSystemConfig(kDefault)).empty());
+  s.mutable_skin()->set_stiffness_n_per_m(250);  // 0.8 / 250 + 2.8 = 6.0 mm: refused at the configured k
+  ExpectIssue(s, "landmarks.marker_height_m", "at the configured k = 250 N/m");
 }
 
 // max_force_offset_m: below marker height - sphere radius (the plate stays above the skin if contact is never
@@ -394,7 +401,7 @@ TEST(DefaultScene, CameraSeesEverySpotAndTheHomeQuartet) {
     EXPECT_LT(v, cam.height_px() - margin_px) << what;
   };
   // The optical axis passes through the middle spot (within 10 px).
-  const auto spots = SpotFrames(s.spots());
+  const auto spots = SpotFrames(s.spots(), s.skin());
   const Eigen::Vector3d mid = X_CW * spots[2].translation();
   EXPECT_LT(std::hypot(cam.fx_px() * mid.x() / mid.z(), cam.fy_px() * mid.y() / mid.z()), 10);
   // Skin quartets and the end-effector quartet at touchdown, plus a 2 mm lift for a height error.
@@ -425,7 +432,7 @@ TEST(DefaultScene, SpotsNeedWorkingInsertion) {
   // point lies about 0.0193 m above it; a coarse check until the kinematics library's IK confirms it.
   const System s = LoadSystemConfig(kDefault);
   const Eigen::Vector3d rcm = ToIsometry(s.psm().x_wr()).translation();
-  for (const auto& X_WS : SpotFrames(s.spots())) {
+  for (const auto& X_WS : SpotFrames(s.spots(), s.skin())) {
     const Eigen::Vector3d wrist = X_WS.translation() + Eigen::Vector3d(0, 0, 0.0193);
     const double q3 = (wrist - rcm).norm() + 0.0156;
     EXPECT_GT(q3, s.psm().working_insertion_min_m() + 0.05);

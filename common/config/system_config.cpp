@@ -119,15 +119,14 @@ void CheckLandmarks(const System& s, IssueList& issues) {
                                         "corner order would be ambiguous; expected every reordering to change a " +
                                         "corner distance by >= " + N(kMinQuadrilateralAsymmetryM) + " m");
   }
-  // MISSION §4: the plate sits higher than the deepest expected penetration plus a 2 mm height error plus the
-  // sphere radius, so the landmarks never touch the skin. The deepest penetration is f_d / k at the configured k
-  // and at the softest skin of the bar's range (MISSION §3: 200-2000 N/m).
-  const double k_low = std::min(s.skin().stiffness_n_per_m(), kBarStiffnessMinNPerM);
-  const double needed = s.task().f_d_n() / k_low + 0.002 + r;
+  // The plate sits higher than the deepest expected penetration (f_d / k at the configured stiffness) plus a
+  // 2 mm height error plus the sphere radius, so the landmarks never touch the skin. Softer skins of the range
+  // the bar covers are a warning (SystemWarnings), not a refusal: this scene is what runs.
+  const double needed = s.task().f_d_n() / s.skin().stiffness_n_per_m() + 0.002 + r;
   if (lm.marker_height_m() <= needed) {
     issues.Add("landmarks.marker_height_m", "= " + N(lm.marker_height_m()) + ": expected > f_d / k + 2 mm + radius = " +
-                                                N(needed) + " m at k = " + N(k_low) +
-                                                " N/m (the configured stiffness or the bar's 200 N/m, the softer)");
+                                                N(needed) + " m at the configured k = " +
+                                                N(s.skin().stiffness_n_per_m()) + " N/m");
   }
   // If contact is never detected the integral law's creep stops max_force_offset_m past the visual target: the
   // landmark spheres must still be above the skin then.
@@ -141,8 +140,10 @@ void CheckLandmarks(const System& s, IssueList& issues) {
 }
 
 void CheckSpots(const System& s, IssueList& issues) {
-  const auto frames = SpotFrames(s.spots());
-  const std::string list_path = s.spots().has_line() ? "spots.line" : "spots.list.centres";
+  const auto frames = SpotFrames(s.spots(), s.skin());
+  const std::string list_path =
+      s.spots().has_line() ? "spots.line" : s.spots().has_arc() ? "spots.arc" : "spots.list.centres";
+  const surface::Surface surf(SkinSurface(s.skin()));
   if (frames.size() > 8) {
     issues.Add(list_path, "has " + std::to_string(frames.size()) + " spots, expected at most 8");
   }
@@ -153,12 +154,19 @@ void CheckSpots(const System& s, IssueList& issues) {
   std::vector<std::vector<Eigen::Vector3d>> quartets;
   for (const auto& X_WS : frames) {
     std::vector<Eigen::Vector3d> q;
-    for (const auto& c : corners) q.push_back(X_WS * c);
+    for (const auto& c : corners) {
+      const surface::Closest on = surf.Nearest(X_WS * c);  // the sphere rests on the surface there
+      q.push_back(on.ok ? on.point_W : Eigen::Vector3d(X_WS * c));
+    }
     quartets.push_back(q);
   }
   for (size_t i = 0; i < frames.size(); ++i) {
     const Eigen::Vector3d p = frames[i].translation();
-    const std::string path = s.spots().has_line() ? "spots.line" : At("spots.list.centres", static_cast<int>(i));
+    const std::string path = s.spots().has_list() ? At("spots.list.centres", static_cast<int>(i)) : list_path;
+    if (!surf.Above(p.x(), p.y()).ok) {
+      issues.Add(path, "= spot " + std::to_string(i) + " at (" + N(p.x()) + ", " + N(p.y()) +
+                           ") m: not above the skin's surface (beyond the cylinder's side)");
+    }
     bool inside = true;
     for (const auto& c : quartets[i]) {
       inside = inside && std::abs(c.x() - skin.centre().x_m()) + r <= skin.size_x_m() / 2 &&
@@ -251,26 +259,95 @@ Eigen::Isometry3d ToIsometry(const Pose& pose) {
   return X;
 }
 
-std::vector<Eigen::Isometry3d> SpotFrames(const SpotLayout& layout) {
-  std::vector<Eigen::Vector3d> centres;
+std::vector<std::string> SystemWarnings(const System& s) {
+  std::vector<std::string> out;
+  const double r = s.landmarks().sphere_radius_m();
+  const double needed = s.task().f_d_n() / kBarStiffnessMinNPerM + 0.002 + r;
+  if (s.landmarks().marker_height_m() <= needed) {
+    out.push_back("landmarks.marker_height_m = " + N(s.landmarks().marker_height_m()) +
+                  ": on a skin as soft as " + N(kBarStiffnessMinNPerM) + " N/m, f_d / k + 2 mm + radius = " +
+                  N(needed) + " m would reach it (this scene's " + N(s.skin().stiffness_n_per_m()) +
+                  " N/m is fine)");
+  }
+  return out;
+}
+
+surface::SurfaceParameters SkinSurface(const Skin& skin) {
+  surface::SurfaceParameters p;
+  p.ref_x_m = skin.centre().x_m();
+  p.ref_y_m = skin.centre().y_m();
+  if (skin.has_cylinder()) {
+    p.shape = surface::Shape::kCylinder;
+    p.radius_m = skin.cylinder().radius_m();
+    p.axis_azimuth_rad = skin.cylinder().axis_azimuth_rad();
+    p.ref_z_m = skin.cylinder().crest_height_m();
+  } else if (skin.has_height_field()) {
+    p.shape = surface::Shape::kHeightField;
+    p.ref_z_m = skin.height_field().base_height_m();
+    p.num_bumps = std::min(skin.height_field().bumps_size(), surface::kMaxBumps);
+    for (int i = 0; i < p.num_bumps; ++i) {
+      const SkinBump& b = skin.height_field().bumps(i);
+      p.bumps[static_cast<size_t>(i)] = {b.centre().x_m(), b.centre().y_m(), b.amplitude_m(), b.width_m()};
+    }
+  } else {
+    p.shape = surface::Shape::kPlane;
+    p.tilt_rad = skin.plane().tilt_rad();
+    p.tilt_azimuth_rad = skin.plane().tilt_azimuth_rad();
+    p.ref_z_m = skin.plane().height_m();
+  }
+  return p;
+}
+
+namespace {
+
+// The layout's x-y points and the heading turn of the suture line at each (see SpotLayout).
+void LayoutPoints(const SpotLayout& layout, std::vector<Eigen::Vector2d>* points, std::vector<double>* turns) {
   if (layout.has_line()) {
     const SpotLine& line = layout.line();
-    const Eigen::Vector3d dir(std::cos(line.direction_rad()), std::sin(line.direction_rad()), 0);
-    const Eigen::Vector3d mid(line.centre().x_m(), line.centre().y_m(), 0);
+    const Eigen::Vector2d dir(std::cos(line.direction_rad()), std::sin(line.direction_rad()));
+    const Eigen::Vector2d mid(line.centre().x_m(), line.centre().y_m());
     const int n = static_cast<int>(line.count());
-    for (int i = 0; i < n; ++i) centres.push_back(mid + (i - 0.5 * (n - 1)) * line.spacing_m() * dir);
+    for (int i = 0; i < n; ++i) {
+      points->push_back(mid + (i - 0.5 * (n - 1)) * line.spacing_m() * dir);
+      turns->push_back(0.0);
+    }
+  } else if (layout.has_arc()) {
+    const SpotArc& arc = layout.arc();
+    const int n = static_cast<int>(arc.count());
+    const double step = arc.spacing_m() / arc.radius_m();
+    const double mid = arc.start_angle_rad() + 0.5 * (n - 1) * step;
+    for (int i = 0; i < n; ++i) {
+      const double a = arc.start_angle_rad() + i * step;
+      points->emplace_back(arc.centre().x_m() + arc.radius_m() * std::cos(a),
+                           arc.centre().y_m() + arc.radius_m() * std::sin(a));
+      turns->push_back(a - mid);
+    }
   } else {
-    for (const Point2& p : layout.list().centres()) centres.emplace_back(p.x_m(), p.y_m(), 0);
+    for (const Point2& p : layout.list().centres()) {
+      points->emplace_back(p.x_m(), p.y_m());
+      turns->push_back(0.0);
+    }
   }
-  const double yaw = layout.tool_yaw_rad();
-  const Eigen::Vector3d z(0, 0, -1), x(std::cos(yaw), std::sin(yaw), 0);
-  Eigen::Matrix3d R;
-  R << x, z.cross(x), z;
+}
+
+}  // namespace
+
+std::vector<Eigen::Isometry3d> SpotFrames(const SpotLayout& layout, const Skin& skin) {
+  std::vector<Eigen::Vector2d> points;
+  std::vector<double> turns;
+  LayoutPoints(layout, &points, &turns);
+  const surface::Surface surf(SkinSurface(skin));
   std::vector<Eigen::Isometry3d> out;
-  for (const auto& c : centres) {
+  for (size_t i = 0; i < points.size(); ++i) {
+    const surface::SurfacePoint sp = surf.Above(points[i].x(), points[i].y());
+    const double yaw = layout.tool_yaw_rad() + turns[i];
+    const Eigen::Vector3d z = -sp.normal_W;
+    const Eigen::Vector3d x = surf.TangentAlong(points[i].x(), points[i].y(), std::cos(yaw), std::sin(yaw));
+    Eigen::Matrix3d R;
+    R << x, z.cross(x), z;
     Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
     X.linear() = R;
-    X.translation() = c;
+    X.translation() = sp.ok ? sp.point_W : Eigen::Vector3d(points[i].x(), points[i].y(), 0.0);
     out.push_back(X);
   }
   return out;

@@ -9,6 +9,7 @@
 
 #include "config/config.hpp"
 #include "hfv/config/system.pb.h"
+#include "surface/surface.hpp"
 
 namespace hfv::config {
 
@@ -32,9 +33,18 @@ void ValidateSystemOrThrow(const System& system, const std::string& origin);
 /// The pose as an isometry (quaternion normalised). Precondition: validated.
 Eigen::Isometry3d ToIsometry(const Pose& pose);
 
-/// X_WS_i for every spot in visiting order: origin at the spot centre on the skin (z = 0), z into the skin,
-/// x at tool_yaw_rad from x_W (see SpotLayout in system.proto).
-std::vector<Eigen::Isometry3d> SpotFrames(const SpotLayout& layout);
+/// Not errors but worth saying: what would fail elsewhere in the range the bar covers (e.g. a marker height
+/// that a softer skin than this scene's would reach). One sentence each, naming the field.
+std::vector<std::string> SystemWarnings(const System& system);
+
+/// The skin's true surface (skin.plane, skin.cylinder or skin.height_field) as hfv::surface parameters, its
+/// reference point at skin.centre. Precondition: validated.
+surface::SurfaceParameters SkinSurface(const Skin& skin);
+
+/// X_WS_i for every spot in visiting order, on the skin's surface: origin on the surface above the layout's x-y
+/// point, z the inward local normal, x the surface tangent at tool_yaw_rad (+ the line's turn) from x_W (see
+/// SpotLayout in system.proto). Precondition: validated (spots above the surface).
+std::vector<Eigen::Isometry3d> SpotFrames(const SpotLayout& layout, const Skin& skin);
 
 /// The landmark corners in the plate frame P (z = 0 there), as 3-vectors [m].
 std::vector<Eigen::Vector3d> CornerPoints(const Landmarks& landmarks);

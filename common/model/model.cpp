@@ -365,7 +365,7 @@ IkConfig MakeIkConfig(const System& s) {
   return out;
 }
 
-std::vector<frames::Pose> MakeSpotFrames(const System& s) { return config::SpotFrames(s.spots()); }
+std::vector<frames::Pose> MakeSpotFrames(const System& s) { return config::SpotFrames(s.spots(), s.skin()); }
 
 std::array<frames::Vec3, 4> LandmarkGeometry::CornersInTool(double height_m) const {
   std::array<frames::Vec3, 4> out;
@@ -392,6 +392,25 @@ LandmarkGeometry MakeLandmarkGeometry(const System& s) {
   return g;
 }
 
+TrueScene MakeTrueScene(const System& s, const LandmarkGeometry& landmarks) {
+  TrueScene t;
+  try {
+    t.surface = surface::Surface(config::SkinSurface(s.skin()));
+  } catch (const std::invalid_argument& e) {
+    Fail(s, "skin", std::string("rejected by hfv::surface: ") + e.what());
+  }
+  t.X_WS = MakeSpotFrames(s);
+  for (const frames::Pose& X_WS : t.X_WS) {
+    std::array<frames::Vec3, 4> q;
+    for (size_t i = 0; i < 4; ++i) {
+      const surface::Closest on = t.surface.Nearest(X_WS * landmarks.corners_P[i]);
+      q[i] = on.point_W + landmarks.sphere_radius_m * on.normal_W;
+    }
+    t.spheres_W.push_back(q);
+  }
+  return t;
+}
+
 namespace {
 
 // The camera must see, for every spot the task visits, the skin quartet and the end-effector quartet with the
@@ -400,15 +419,16 @@ namespace {
 // between the home quartet and these, inside the image). Fails naming `spots` with the nearest landmark.
 constexpr double kViewMarginPx = 3.0;  // between a landmark's image ellipse and the border
 
-void CheckSpotsInView(const System& s, const std::vector<frames::Pose>& X_WS, const frames::Pose& X_WC,
+void CheckSpotsInView(const System& s, const TrueScene& truth, const frames::Pose& X_WC,
                       const camera::Intrinsics& k, const LandmarkGeometry& lm) {
+  const std::vector<frames::Pose>& X_WS = truth.X_WS;
   const camera::PinholeCamera cam(k);
   const frames::Pose X_CW = X_WC.inverse();
   const size_t visited = s.task().spots_to_visit() == 0 ? X_WS.size()
                                                          : std::min<size_t>(s.task().spots_to_visit(), X_WS.size());
   for (size_t i = 0; i < visited; ++i) {
     std::vector<std::pair<frames::Vec3, const char*>> points;
-    for (const frames::Vec3& p : lm.SkinCornersInWorld(X_WS[i])) points.emplace_back(p, "skin");
+    for (const frames::Vec3& p : truth.spheres_W[i]) points.emplace_back(p, "skin");
     for (double height : {lm.marker_height_m, lm.told_marker_height_m}) {
       for (double lift : {0.0, 0.003}) {
         const frames::Pose X_WT = X_WS[i] * Eigen::Translation3d(0, 0, -lift);
@@ -494,11 +514,12 @@ Scene::Scene(const System& s)
       q_home(HomeJoints(s, psm, ik)),
       X_RT_home(Fk(psm, q_home)),
       X_WS(MakeSpotFrames(s)),
-      landmarks(MakeLandmarkGeometry(s)) {
+      landmarks(MakeLandmarkGeometry(s)),
+      truth(MakeTrueScene(s, landmarks)) {
   if (!kinematics::WithinLimits(psm, q_home)) {
     Fail(s, s.home().has_joint_positions() ? "home.joint_positions.q" : "home.x_rt", "outside the PSM's joint limits");
   }
-  CheckSpotsInView(s, X_WS, X_WC, intrinsics, landmarks);
+  CheckSpotsInView(s, truth, X_WC, intrinsics, landmarks);
 }
 
 frames::Pose Scene::X_RT_touchdown(size_t i) const { return X_WR.inverse() * X_WS.at(i); }

@@ -31,6 +31,7 @@
 #include "frames/frames.hpp"
 #include "ik/ik.hpp"
 #include "kinematics/dh_chain.hpp"
+#include "surface/surface.hpp"
 
 namespace hfv::model {
 
@@ -110,6 +111,16 @@ struct LandmarkGeometry {
 };
 LandmarkGeometry MakeLandmarkGeometry(const config::System& system);
 
+/// The true scene: the skin's surface, the spot frames on it and the skin quartets' sphere centres resting on
+/// it. hfv-sim builds it and the judge grades against it; the services that control the arm are not told it.
+struct TrueScene {
+  surface::Surface surface;
+  std::vector<frames::Pose> X_WS;                      ///< spot frames in visiting order (on the surface)
+  std::vector<std::array<frames::Vec3, 4>> spheres_W;  ///< skin quartet sphere centres per spot [m]
+};
+/// Throws config::ConfigError naming skin when the surface is rejected.
+TrueScene MakeTrueScene(const config::System& system, const LandmarkGeometry& landmarks);
+
 // ----- the bundle -------------------------------------------------------------------------------------------
 
 /// What most services need, built once from one config and validated: the chain models, the camera pose, the
@@ -136,8 +147,9 @@ struct Scene {
   IkConfig ik;
   kinematics::JointVector q_home;  ///< home joint values (home.joint_positions, or IK of home.x_rt)
   frames::Pose X_RT_home;          ///< home tool pose in R (FK of q_home)
-  std::vector<frames::Pose> X_WS;  ///< spot frames in visiting order
+  std::vector<frames::Pose> X_WS;  ///< spot frames in visiting order (= truth.X_WS)
   LandmarkGeometry landmarks;
+  TrueScene truth;
 
   /// Tool pose in R at touchdown on spot i: X_WR^-1 X_WS_i. Precondition: i < X_WS.size().
   frames::Pose X_RT_touchdown(size_t i) const;

@@ -194,7 +194,7 @@ void BlurColumn(int r, const float* const* rows, const float* k, int n, std::uin
 bool operator==(const SkinPlane& a, const SkinPlane& b) {
   return a.enabled == b.enabled && a.centre_C_m == b.centre_C_m && a.normal_C == b.normal_C &&
          a.axis_u_C == b.axis_u_C && a.half_size_u_m == b.half_size_u_m && a.half_size_v_m == b.half_size_v_m &&
-         a.colour == b.colour;
+         a.colour == b.colour && a.shape == b.shape;
 }
 
 void ValidateRendererParams(const RendererParams& p) {
@@ -231,6 +231,8 @@ Renderer::Renderer(const RendererParams& params, std::shared_ptr<const NoiseTabl
   out_spans_.assign(height_, Span{0, -1});
   h_spans_.assign(height_, Span{0, -1});
   row_buffer_.assign(static_cast<std::size_t>(width_) * 11, 0.0f);
+  skin_depth_.assign(static_cast<std::size_t>(width_) * static_cast<std::size_t>(height_),
+                     std::numeric_limits<float>::infinity());
 
   if (params_.noise.blur_sigma_px > 0.0) {
     const double s = params_.noise.blur_sigma_px;
@@ -316,7 +318,10 @@ void Renderer::ComputeBackground(const SkinPlane& skin, bool skin_valid) {
   const float du = float(1.0 / k.fx_px);
   const float u0 = float(-k.cx_px / k.fx_px);
   float* __restrict shade_row = row_buffer_.data();
+  const float kInf = std::numeric_limits<float>::infinity();
+  const SkinShape* shape = draw_skin ? skin.shape : nullptr;
   for (int y = 0; y < height_; ++y) {
+    float* __restrict depth_row = skin_depth_.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(width_);
     const float dy = float((y - k.cy_px) / k.fy_px);
     const float sn_row = sn[1] * dy + sn[2], su_row = su[1] * dy + su[2], sv_row = sv[1] * dy + sv[2];
     for (int x = 0; x < width_; ++x) {
@@ -330,6 +335,23 @@ void Renderer::ComputeBackground(const SkinPlane& skin, bool skin_valid) {
       const float ndotl =
           facing * (sn[0] * l0 + sn[1] * l1 + sn[2] * l2) / std::sqrt(l0 * l0 + l1 * l1 + l2 * l2);
       shade_row[x] = hit ? amb + dif * std::max(ndotl, 0.0f) : -1.0f;
+      depth_row[x] = hit ? t : kInf;
+    }
+    if (shape != nullptr) {  // a curved skin: its own ray caster, in double precision
+      for (int x = 0; x < width_; ++x) {
+        const double ud = (x - k.cx_px) / k.fx_px, vd = (y - k.cy_px) / k.fy_px;
+        double t = 0.0;
+        Vec3 n;
+        if (!shape->Hit(Vec3(ud, vd, 1.0), &t, &n) || !(t > 0.0)) {
+          shade_row[x] = -1.0f;
+          depth_row[x] = kInf;
+          continue;
+        }
+        const Vec3 l = params_.lighting.light_C_m - t * Vec3(ud, vd, 1.0);
+        const double ndotl = n.dot(l) / l.norm();
+        shade_row[x] = float(amb + dif * std::max(ndotl, 0.0));
+        depth_row[x] = float(t);
+      }
     }
     std::uint8_t* px = background_.ptr<std::uint8_t>(y);
     for (int x = 0; x < width_; ++x, px += 3) {
@@ -533,16 +555,6 @@ RenderStats Renderer::RenderRows(const Scene& scene, std::uint64_t frame_index, 
     stats.background_recomputed = true;
   }
   num_regions_ = 0;
-  const bool skin_clips = skin_valid && skin_active_;
-  // Skin plane for clipping cylinders, single precision: depth along d is np / (n . d), in-plane coordinates
-  // t (d . u) - p0 . u and t (d . v) - p0 . v. A disabled skin gets an empty rectangle.
-  const float sn[3] = {float(skin_normal_.x()), float(skin_normal_.y()), float(skin_normal_.z())};
-  const float su[3] = {float(skin_u_.x()), float(skin_u_.y()), float(skin_u_.z())};
-  const float sv[3] = {float(skin_v_.x()), float(skin_v_.y()), float(skin_v_.z())};
-  const float s_np = float(skin_normal_.dot(skin_point_));
-  const float s_pu = float(skin_u_.dot(skin_point_)), s_pv = float(skin_v_.dot(skin_point_));
-  const float s_hu = skin_clips ? float(scene.skin.half_size_u_m) : -1.0f;
-  const float s_hv = skin_clips ? float(scene.skin.half_size_v_m) : -1.0f;
 
   // 2. Cylinders: geometry and outline spans first (they occlude one another), then pixels.
   FrameCylinders cyl;
@@ -659,14 +671,12 @@ RenderStats Renderer::RenderRows(const Scene& scene, std::uint64_t frame_index, 
       const float u0 = row_u0(s.x0), dy = row_dy(y);
       CylinderRow(g, u0, du, dy, n, r_t, r_nx, r_ny, r_nz);
       OccluderDepthRow(cyl, others, num_others, span_buffer_, y, s.x0, n, u0, du, dy, r_occ, r_tmp, r_scratch);
-      const float sn_row = sn[1] * dy + sn[2], su_row = su[1] * dy + su[2], sv_row = sv[1] * dy + sv[2];
+      // The skin's depth at these pixels (+inf where there is none), from the cached background.
+      const float* skin_t = skin_depth_.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(width_) + s.x0;
       for (int x = 0; x < n; ++x) {
         const float u = u0 + static_cast<float>(x) * du;
         const float t = r_t[x];
-        const float t_skin = s_np / (sn[0] * u + sn_row);
-        const float lu = t_skin * (su[0] * u + su_row) - s_pu, lv = t_skin * (sv[0] * u + sv_row) - s_pv;
-        const bool skin_in_front = (t_skin > 0.0f) & (std::abs(lu) <= s_hu) & (std::abs(lv) <= s_hv) & (t_skin < t);
-        const bool visible = (t < kInfF) & (t < r_occ[x]) & !skin_in_front;
+        const bool visible = (t < kInfF) & (t < r_occ[x]) & !(skin_t[x] < t);
         const float l0 = lx - t * u, l1 = ly - t * dy, l2 = lz - t;
         const float ndotl = (r_nx[x] * l0 + r_ny[x] * l1 + r_nz[x] * l2) / std::sqrt(l0 * l0 + l1 * l1 + l2 * l2);
         const float shade = amb + dif * std::max(ndotl, 0.0f);

@@ -7,12 +7,13 @@
 // - Colours are 8-bit linear RGB. The output image is CV_8UC3 in R, G, B channel order (not OpenCV's usual BGR).
 //
 // What is drawn, in this order:
-// 1. The skin: a finite rectangle of a plane with Lambert shading; outside it, a flat background colour. Its image
-//    only depends on the skin (in C), the intrinsics and the light, so it is computed once and reused until the
-//    skin in C changes (i.e. when the camera or the skin moves), then recomputed (a few ms, see render_bench).
+// 1. The skin: a finite rectangle of a plane, or a curved surface given as a ray caster (SkinShape), with Lambert
+//    shading; elsewhere a flat background colour. Its image and its depth per pixel only depend on the skin (in
+//    C), the intrinsics and the light, so they are computed once and reused until the skin in C changes (i.e.
+//    when the camera or the skin moves), then recomputed (a few ms for a plane, see render_bench).
 // 2. Capped cylinders (shaft, wrist): ray-cast at each pixel centre (hard, aliased edges) inside the cylinder's
 //    projected outline only (a convex hull, row by row), nearest cylinder wins, and a cylinder pixel is hidden
-//    where the skin plane (inside its rectangle) is nearer: the part of the tool below the skin is not seen.
+//    where the skin is nearer at that pixel: the part of the tool below the skin is not seen.
 //    A cylinder that reaches the camera's plane is drawn only where it is more than ~(radius + 1 mm) in front.
 // 3. Spheres (landmarks), far to near (painter's order by distance from the camera centre): each is the exact
 //    perspective image of the sphere, an ellipse (camera::ProjectSphere), filled with a coverage-based
@@ -67,9 +68,21 @@ struct Rgb8 {
 inline bool operator==(const Rgb8& a, const Rgb8& b) { return a.r == b.r && a.g == b.g && a.b == b.b; }
 inline bool operator!=(const Rgb8& a, const Rgb8& b) { return !(a == b); }
 
+/// A curved skin, as the caller's ray caster in C: the first hit of the ray t * dir_C from the camera centre
+/// (dir_C = (x, y, 1) for the pixel, so t is the depth z_C), t > 0, with the outward unit normal there; false
+/// if the ray misses the skin. Called once per pixel when the background is (re)computed, never per frame.
+class SkinShape {
+ public:
+  virtual ~SkinShape() = default;
+  virtual bool Hit(const frames::Vec3& dir_C, double* t, frames::Vec3* normal_C) const = 0;
+};
+
 /// The skin: the rectangle of the plane through centre_C_m with normal normal_C, with sides along axis_u_C and
 /// normal_C x axis_u_C of half-lengths half_size_u_m, half_size_v_m. normal_C and axis_u_C need not be unit (they
 /// are normalised; axis_u_C is orthogonalised against the normal) but must not be zero or parallel.
+/// With `shape` set, the skin is that surface instead (the plane's fields are then only validated); the shape
+/// must outlive the frames rendered with it and not change while it is set (the background is cached by the
+/// pointer).
 struct SkinPlane {
   bool enabled = true;
   frames::Vec3 centre_C_m = frames::Vec3(0.0, 0.0, 0.1);
@@ -78,6 +91,7 @@ struct SkinPlane {
   double half_size_u_m = 0.1;
   double half_size_v_m = 0.1;
   Rgb8 colour{205, 150, 135};
+  const SkinShape* shape = nullptr;
 };
 bool operator==(const SkinPlane& a, const SkinPlane& b);
 
@@ -217,6 +231,7 @@ class Renderer {
   cv::Mat background_;       // unblurred skin image (RGB8)
   cv::Mat background_blur_;  // blurred skin image (== background_ when the blur is off)
   cv::Mat work_;             // background_ plus this frame's primitives (unblurred); restored after each frame
+  std::vector<float> skin_depth_;  // width x height: the skin's depth t at each pixel centre, +inf where none
 
   // Skin plane of the current frame (normalised), for clipping cylinders.
   bool skin_active_ = false;

@@ -119,6 +119,9 @@ int main(int argc, char** argv) {
     if (args[0] == "check") {
       if (args.size() != 2) return Usage();
       hfv::model::LoadScene(args[1]);
+      for (const std::string& w : hfv::config::SystemWarnings(hfv::config::LoadSystemConfig(args[1]))) {
+        std::cerr << args[1] << ": warning: " << w << "\n";
+      }
       std::cout << args[1] << ": ok\n";
       return 0;
     }

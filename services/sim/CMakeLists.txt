@@ -5,7 +5,7 @@ find_package(benchmark REQUIRED)
 
 add_library(hfv_sim_world STATIC command_guard.cpp skin.cpp world.cpp)
 target_include_directories(hfv_sim_world PUBLIC ${PROJECT_SOURCE_DIR}/services)
-target_link_libraries(hfv_sim_world PUBLIC hfv_kinematics hfv_frames Eigen3::Eigen PRIVATE PkgConfig::BULLET64)
+target_link_libraries(hfv_sim_world PUBLIC hfv_kinematics hfv_frames hfv_surface Eigen3::Eigen PRIVATE PkgConfig::BULLET64)
 hfv_target_defaults(hfv_sim_world)
 
 # The endoscope view (scene composition and landmark truth) and the process (DDS, clocks) around the world.

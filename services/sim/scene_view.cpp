@@ -2,6 +2,8 @@
 
 #include <hfv/msg/hfv.h>
 
+#include <cmath>
+#include <memory>
 #include <stdexcept>
 #include <string>
 
@@ -15,6 +17,27 @@ render::Rgb8 ToRgb8(const config::Rgb& c) {
   return render::Rgb8{static_cast<std::uint8_t>(c.r()), static_cast<std::uint8_t>(c.g()),
                       static_cast<std::uint8_t>(c.b())};
 }
+
+// The skin's surface seen from the camera: hfv::surface's ray cast, inside the footprint.
+class SurfaceSkin : public render::SkinShape {
+ public:
+  SurfaceSkin(const SceneViewParameters& p) : p_(p), X_WC_(p.X_WC) {}
+  bool Hit(const frames::Vec3& dir_C, double* t, frames::Vec3* normal_C) const override {
+    frames::Vec3 n_W;
+    if (!p_.skin_surface.Raycast(X_WC_.translation(), X_WC_.linear() * dir_C, 1e-4, 10.0, t, &n_W)) return false;
+    const frames::Vec3 hit = X_WC_.translation() + *t * (X_WC_.linear() * dir_C);
+    if (std::abs(hit.x() - p_.skin_centre_x_m) > 0.5 * p_.skin_size_x_m ||
+        std::abs(hit.y() - p_.skin_centre_y_m) > 0.5 * p_.skin_size_y_m) {
+      return false;
+    }
+    *normal_C = X_WC_.linear().transpose() * n_W;
+    return true;
+  }
+
+ private:
+  SceneViewParameters p_;
+  frames::Pose X_WC_;
+};
 
 }  // namespace
 
@@ -30,12 +53,8 @@ SceneViewParameters MakeSceneViewParameters(const config::System& system, const 
   p.shaft_radius_m = 0.5 * system.psm().shaft_diameter_m();
   p.sphere_radius_m = scene.landmarks.sphere_radius_m;
   p.ee_corners_T = scene.landmarks.CornersInTool(scene.landmarks.marker_height_m);
-  // Skin landmarks rest on the skin: their centres are one radius above the surface points of the quartet.
-  for (const frames::Pose& X_WS : scene.X_WS) {
-    std::array<frames::Vec3, 4> q = scene.landmarks.SkinCornersInWorld(X_WS);
-    for (frames::Vec3& c : q) c.z() += scene.landmarks.sphere_radius_m;
-    p.skin_quartets_W.push_back(q);
-  }
+  p.skin_surface = scene.truth.surface;
+  p.skin_quartets_W = scene.truth.spheres_W;  // resting on the surface
   const auto& colours = system.landmarks().colours();
   p.colour_end_effector = ToRgb8(colours.end_effector());
   p.colour_pending = ToRgb8(colours.idle());
@@ -64,6 +83,12 @@ SceneView::SceneView(SceneViewParameters parameters) : p_(std::move(parameters))
   skin_C_.axis_u_C = X_CW_.linear() * frames::Vec3::UnitX();
   skin_C_.half_size_u_m = 0.5 * p_.skin_size_x_m;
   skin_C_.half_size_v_m = 0.5 * p_.skin_size_y_m;
+  const surface::SurfaceParameters& sp = p_.skin_surface.Parameters();
+  const bool flat_level = sp.shape == surface::Shape::kPlane && sp.tilt_rad == 0.0 && sp.ref_z_m == 0.0;
+  if (!flat_level) {
+    shape_ = std::make_shared<SurfaceSkin>(p_);
+    skin_C_.shape = shape_.get();
+  }
 }
 
 void SceneView::Compose(const std::array<frames::Pose, kinematics::kMaxJoints>& X_WL, const frames::Pose& X_WT,

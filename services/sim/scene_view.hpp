@@ -5,17 +5,17 @@
 // modified-DH link frames of the PSM, P the landmark plate (T moved by the true marker height along -z_T).
 //
 // What is drawn:
-// - the skin's top face (the rectangle of the plane z_W = 0 given by the skin section), facing the camera;
+// - the skin's surface over its footprint (the skin section): a flat, level skin as the rectangle of its plane,
+//   any other shape ray-cast through hfv::surface (render::SkinShape), shaded so that its relief shows;
 // - the instrument: the shaft from the RCM point to the wrist pitch axis (origin of L_5), the wrist from L_5 to
 //   the wrist yaw axis (origin of L_6), the jaw from L_6 to the tip, as capped cylinders (the shaft's diameter
 //   from psm.shaft_diameter_m; the wrist has the shaft's, the jaw a third of it). Only what lies inside the
 //   patient is drawn: the shaft stops at the RCM (the body wall). The landmark plate itself is not drawn.
 // - the four end-effector landmarks: spheres centred at X_WT * CornersInTool(marker_height_m) (true height),
 //   except those an injected occlusion hides;
-// - the skin quartets: spheres resting on the skin, centred one radius above the surface points
-//   X_WS_i * corners_P (with the tip on spot i and the tool along the spot frame, the end-effector centres are
-//   those surface points lifted by the marker height: hfv-camera removes the radius before lifting), coloured
-//   by the spot's status (pending, target, done; a failed spot is drawn pending: it is not stitched).
+// - the skin quartets: spheres resting on the skin (model::TrueScene::spheres_W: one radius along the local
+//   normal above the surface point closest to X_WS_i * corners_P), coloured by the spot's status (pending,
+//   target, done; a failed spot is drawn pending: it is not stitched).
 //
 // Real-time safety: the constructor allocates and throws std::invalid_argument; Compose and the truth
 // functions allocate nothing and never throw.
@@ -23,12 +23,14 @@
 
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "camera/pinhole.hpp"
 #include "frames/frames.hpp"
 #include "kinematics/dh_chain.hpp"
 #include "render/render.hpp"
+#include "surface/surface.hpp"
 
 namespace hfv::config {
 class System;
@@ -45,6 +47,7 @@ struct SceneViewParameters {
   frames::Pose X_WR = frames::Pose::Identity();  ///< RCM point = origin of R: where the drawn shaft starts
   double skin_centre_x_m = 0.0, skin_centre_y_m = 0.0;
   double skin_size_x_m = 0.1, skin_size_y_m = 0.1;
+  surface::Surface skin_surface;  ///< the true surface (default: the plane z = 0)
   double shaft_radius_m = 0.004;
   double sphere_radius_m = 0.0008;
   std::array<frames::Vec3, 4> ee_corners_T;      ///< end-effector landmark centres in T (true height)
@@ -90,6 +93,7 @@ class SceneView {
   camera::PinholeCamera camera_;
   frames::Pose X_CW_;
   render::SkinPlane skin_C_;
+  std::shared_ptr<const render::SkinShape> shape_;  // a curved or tilted skin (shared by copies: immutable)
 };
 
 }  // namespace hfv::sim

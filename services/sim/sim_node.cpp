@@ -75,6 +75,7 @@ WorldParameters MakeWorldParameters(const service::Startup& startup, const model
   p.skin.size_x_m = s.skin().size_x_m();
   p.skin.size_y_m = s.skin().size_y_m();
   p.skin.thickness_m = s.skin().thickness_m();
+  p.skin.surface = scene.truth.surface;
   p.q_initial = scene.q_home;
   return p;
 }
@@ -179,7 +180,7 @@ class SimNode {
                                                     std::to_string(msg::kImageMaxWidth) + " x " +
                                                     std::to_string(msg::kImageMaxHeight) + " px");
     }
-    if (startup.config.spots().line().count() > msg::kMaxSpots) {
+    if (scene_.truth.X_WS.size() > msg::kMaxSpots) {
       throw ConfigFieldError(startup, "spots", "at most " + std::to_string(msg::kMaxSpots) + " spots fit the wire types");
     }
     steps_per_tick_ = world_.Parameters().steps_per_tick;
@@ -192,7 +193,7 @@ class SimNode {
     jaw_upper_ = jaw.upper_rad();
     jaw_speed_ = jaw.velocity_limit_rad_per_s();
     spot_status_.fill(msg::SPOT_PENDING);
-    spot_count_ = static_cast<int>(scene_.X_WS.size());
+    spot_count_ = static_cast<int>(scene_.truth.X_WS.size());
     fallback_image_ = std::make_unique<msg::CameraImage>();
     for (const config::Occlusion& o : startup.config.sim().inject_occlusion()) {
       OcclusionWindow w;
@@ -566,6 +567,15 @@ class SimNode {
     truth_.sample_count(count);
     truth_.min_normal_force_n(lo);
     truth_.peak_normal_force_n(hi);
+    for (int k = 0; k < 3; ++k) {
+      truth_.contact_point_W_m()[k] = last.contact.surface_point_W[k];
+      truth_.contact_normal_W()[k] = last.contact.normal_W[k];
+    }
+    truth_.tangential_force_n(last.contact.tangential_force_n);
+    // Lockstep: the max over the tick's steps; realtime: the value at the tick's end.
+    truth_.peak_tangential_force_n(lockstep_ && tick_ > 0 ? std::max(world_.LastTick().tangential_force_max_n,
+                                                                     last.contact.tangential_force_n)
+                                                          : last.contact.tangential_force_n);
     truth_writer_.Write(truth_);
   }
 

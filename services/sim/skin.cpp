@@ -36,21 +36,27 @@ void SkinParameters::Validate() const {
 
 SkinContact ComputeSkinContact(const SkinParameters& skin, const frames::Vec3& p_W, const frames::Vec3& v_W) {
   SkinContact c;
-  const double penetration_m = -p_W.z();
-  const bool inside = std::abs(p_W.x() - skin.center_x_m) <= 0.5 * skin.size_x_m &&
-                      std::abs(p_W.y() - skin.center_y_m) <= 0.5 * skin.size_y_m;
+  const surface::Closest on = skin.surface.Nearest(p_W);
+  if (!on.ok) return c;
+  const bool inside = std::abs(on.point_W.x() - skin.center_x_m) <= 0.5 * skin.size_x_m &&
+                      std::abs(on.point_W.y() - skin.center_y_m) <= 0.5 * skin.size_y_m;
+  if (!inside) return c;
+  c.surface_point_W = on.point_W;
+  c.normal_W = on.normal_W;
+  const double penetration_m = -on.signed_distance_m;
   // Written so that a NaN position or velocity gives no contact and no force.
-  if (!(inside && penetration_m > 0.0 && penetration_m <= skin.thickness_m) || !v_W.allFinite()) return c;
+  if (!(penetration_m > 0.0 && penetration_m <= skin.thickness_m) || !v_W.allFinite()) return c;
+  const frames::Vec3& n = on.normal_W;
   c.in_contact = true;
   c.penetration_m = penetration_m;
-  c.penetration_rate_m_s = -v_W.z();
+  c.penetration_rate_m_s = -v_W.dot(n);
   c.normal_force_n =
       std::max(0.0, skin.stiffness_n_per_m * penetration_m + skin.damping_n_s_per_m * c.penetration_rate_m_s);
-  const double vx = v_W.x();
-  const double vy = v_W.y();
+  const frames::Vec3 v_t = v_W - v_W.dot(n) * n;
   const double scale = skin.friction_coefficient * c.normal_force_n /
-                       std::sqrt(vx * vx + vy * vy + skin.friction_regularisation_m_s * skin.friction_regularisation_m_s);
-  c.force_on_tool_W = frames::Vec3(-scale * vx, -scale * vy, c.normal_force_n);
+                       std::sqrt(v_t.squaredNorm() + skin.friction_regularisation_m_s * skin.friction_regularisation_m_s);
+  c.tangential_force_n = scale * v_t.norm();
+  c.force_on_tool_W = c.normal_force_n * n - scale * v_t;
   return c;
 }
 

@@ -280,24 +280,30 @@ World::World(const kinematics::ChainModel& model, WorldParameters parameters)
 
 World::~World() = default;
 
-double World::TipDepth(const kinematics::JointRef& q) {
+double World::TipDepth(const kinematics::JointRef& q, Vec3* normal_W) {
   kinematics::ForwardKinematics(model_, q, guard_kin_);
-  return -(parameters_.X_WR * guard_kin_.X_BT.translation()).z();
+  const surface::Closest on = parameters_.skin.surface.Nearest(parameters_.X_WR * guard_kin_.X_BT.translation());
+  if (normal_W != nullptr) *normal_W = on.normal_W;
+  return on.ok ? -on.signed_distance_m : -INFINITY;
 }
 
 bool World::LimitDepth(JointVector& q, int steps) {
   const auto& p = parameters_;
   const double f_now = last_.contact.normal_force_n;
   const Vec3 tip_now = last_.X_WT.translation();
-  const double d_now = -tip_now.z();
-  const double v_now = -last_.v_tip_W_m_s.z();
+  // Depth and approach speed along the local normal at the tip's closest surface point.
+  const surface::Closest on_now = p.skin.surface.Nearest(tip_now);
+  const double d_now = on_now.ok ? -on_now.signed_distance_m : -INFINITY;
+  const double v_now = -last_.v_tip_W_m_s.dot(on_now.normal_W);
   const double command_s = static_cast<double>(std::max(1, steps)) * p.step_s;
   const double d_allow = force_guard_.AllowedDepth(f_now, d_now, v_now, command_s);
   const double tol = force_guard_.Parameters().depth_tolerance_m;
-  double d_cmd = TipDepth(q);
+  Vec3 n_W = on_now.normal_W;
+  double d_cmd = TipDepth(q, &n_W);
   auto over_skin = [&](const Vec3& x) {
-    return std::abs(x.x() - p.skin.center_x_m) <= 0.5 * p.skin.size_x_m &&
-           std::abs(x.y() - p.skin.center_y_m) <= 0.5 * p.skin.size_y_m;
+    const surface::Closest on = p.skin.surface.Nearest(x);
+    return on.ok && std::abs(on.point_W.x() - p.skin.center_x_m) <= 0.5 * p.skin.size_x_m &&
+           std::abs(on.point_W.y() - p.skin.center_y_m) <= 0.5 * p.skin.size_y_m;
   };
   const Vec3 tip_cmd = p.X_WR * guard_kin_.X_BT.translation();
   // Nothing to guard: the command goes no deeper than allowed, or neither end of the move is over the skin.
@@ -307,17 +313,18 @@ bool World::LimitDepth(JointVector& q, int steps) {
   }
   const double excess = d_cmd - d_allow;
   // Remove the motion into the skin: Gauss-Newton on the tip's depth, the least-squares joint change along the
-  // depth gradient g = -n_R^T J_v (n_R the skin normal in R), clamped into the joint limits.
-  const Vec3 n_R = p.X_WR.linear().transpose() * Vec3::UnitZ();
+  // depth gradient g = -n_R^T J_v (n_R the local skin normal at the commanded tip, in R), clamped into the
+  // joint limits.
   bool ok = false;
   for (int iter = 0; iter < 6; ++iter) {
+    const Vec3 n_R = p.X_WR.linear().transpose() * n_W;
     kinematics::ComputeJacobian(model_, q, guard_kin_);
     const JointVector g = -(n_R.transpose() * guard_kin_.J_T.topRows<3>()).transpose();
     const double gg = g.squaredNorm();
     if (!(gg > 1e-12)) break;
     q -= g * ((d_cmd - d_allow) / gg);
     kinematics::ClampToLimits(model_, q);
-    d_cmd = TipDepth(q);
+    d_cmd = TipDepth(q, &n_W);
     if (d_cmd <= d_allow + tol) {
       ok = true;
       break;
@@ -449,7 +456,7 @@ const TickRecord& World::Tick(const kinematics::JointRef& q_cmd) {
 
 const TickRecord& World::TickWithoutCommand() {
   const int n = parameters_.steps_per_tick;
-  double f_min = 0.0, f_max = 0.0, pen_max = 0.0;
+  double f_min = 0.0, f_max = 0.0, pen_max = 0.0, ft_max = 0.0;
   for (int s = 0; s < n; ++s) {
     Step();
     const double f = last_.contact.normal_force_n;
@@ -458,6 +465,7 @@ const TickRecord& World::TickWithoutCommand() {
     f_min = s == 0 ? f : std::min(f_min, f);
     f_max = s == 0 ? f : std::max(f_max, f);
     pen_max = std::max(pen_max, last_.contact.penetration_m);
+    ft_max = std::max(ft_max, last_.contact.tangential_force_n);
   }
   ++tick_.tick;
   tick_.time_s = last_.time_s;
@@ -465,6 +473,7 @@ const TickRecord& World::TickWithoutCommand() {
   tick_.normal_force_min_n = f_min;
   tick_.normal_force_max_n = f_max;
   tick_.normal_force_end_n = last_.contact.normal_force_n;
+  tick_.tangential_force_max_n = ft_max;
   tick_.penetration_end_m = last_.contact.penetration_m;
   tick_.penetration_max_m = pen_max;
   tick_.joints = last_.joints;

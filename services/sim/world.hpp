@@ -136,6 +136,7 @@ struct TickRecord {
   double normal_force_min_n = 0.0;
   double normal_force_max_n = 0.0;
   double normal_force_end_n = 0.0;
+  double tangential_force_max_n = 0.0;  ///< max |friction force| over the tick's steps
   double penetration_end_m = 0.0;
   double penetration_max_m = 0.0;
   JointState joints;                 ///< at the end of the tick
@@ -207,7 +208,9 @@ class World {
   struct Bullet;
   void ReadState();        // fills last_ from Bullet and computes the contact
   void ApplyServo();       // interpolation, watchdog, motor targets
-  double TipDepth(const kinematics::JointRef& q);  // depth below the skin top of the tip at q (FK) [m]
+  // Depth of the tip at q (FK) below the skin's surface along the normal at its closest point [m] (-inf if
+  // none), and that normal.
+  double TipDepth(const kinematics::JointRef& q, frames::Vec3* normal_W);
   bool LimitDepth(kinematics::JointVector& q, int steps);  // the force guard on a usable command; true: cut
 
   kinematics::ChainModel model_;

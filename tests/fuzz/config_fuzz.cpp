@@ -27,7 +27,7 @@ void CheckAccepted(const config::System& system) {
   HFV_FUZZ_CHECK(google::protobuf::util::MessageDifferencer::Equals(system, again));
   HFV_FUZZ_CHECK(config::ToIsometry(system.psm().x_wr()).matrix().allFinite());
   HFV_FUZZ_CHECK(config::ToIsometry(system.ecm().x_kc()).matrix().allFinite());
-  for (const auto& X_WS : config::SpotFrames(system.spots())) HFV_FUZZ_CHECK(X_WS.matrix().allFinite());
+  for (const auto& X_WS : config::SpotFrames(system.spots(), system.skin())) HFV_FUZZ_CHECK(X_WS.matrix().allFinite());
   for (const auto& p : config::CornerPoints(system.landmarks())) HFV_FUZZ_CHECK(p.allFinite());
 }
 
