@@ -18,14 +18,16 @@ ExtractorParams MakeExtractorParams(const config::System& system, const model::S
   p.sphere_radius_m = scene.landmarks.sphere_radius_m;
   p.skin_landmark_height_m = scene.landmarks.sphere_radius_m;
   p.told_marker_height_m = scene.landmarks.told_marker_height_m;
-  const frames::Pose X_CW = scene.X_WC.inverse();
-  for (const frames::Pose& X_WS : scene.X_WS) p.X_CS.push_back(X_CW * X_WS);
+  p.oracle = system.features().source() == config::ORACLE;
+  if (p.oracle) {  // the report's procedure: s_d from the true spot frames, seen from the true camera
+    const frames::Pose X_CW = scene.X_WC.inverse();
+    for (const frames::Pose& X_WS : scene.truth.X_WS) p.oracle_X_CS.push_back(X_CW * X_WS);
+  }
   switch (system.features().depth_source()) {
     case config::DEPTH_TRUTH: p.depth = DepthMode::kTruth; break;
     case config::DEPTH_DESIRED: p.depth = DepthMode::kDesired; break;
     default: p.depth = DepthMode::kPnp; break;
   }
-  p.oracle = system.features().source() == config::ORACLE;
   p.track_max_frames = static_cast<int>(system.features().track_max_frames());
   try {
     ValidateExtractorParams(p);

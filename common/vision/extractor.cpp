@@ -42,14 +42,14 @@ void ValidateExtractorParams(const ExtractorParams& p) {
   if (!(p.skin_landmark_height_m >= 0.0 && p.skin_landmark_height_m < 0.01)) {
     Reject("skin_landmark_height_m", p.skin_landmark_height_m, "in [0, 0.01) m");
   }
-  if (p.X_CS.size() > kMaxSpots) Reject("X_CS.size()", double(p.X_CS.size()), "<= 8 spots");
-  for (size_t i = 0; i < p.X_CS.size(); ++i) {
-    if (!frames::IsValidPose(p.X_CS[i])) Reject("X_CS[" + std::to_string(i) + "]", 0, "a valid pose");
+  if (p.oracle_X_CS.size() > kMaxSpots) Reject("oracle_X_CS.size()", double(p.oracle_X_CS.size()), "<= 8 spots");
+  if (!p.oracle && !p.oracle_X_CS.empty()) Reject("oracle_X_CS.size()", double(p.oracle_X_CS.size()), "0 without the oracle");
+  for (size_t i = 0; i < p.oracle_X_CS.size(); ++i) {
+    if (!frames::IsValidPose(p.oracle_X_CS[i])) Reject("oracle_X_CS[" + std::to_string(i) + "]", 0, "a valid pose");
   }
   for (const auto& c : p.corners_m) {
     if (!c.allFinite()) Reject("corners_m", 0, "finite corners");
   }
-  if (!(p.spot_gate_px >= 0.0)) Reject("spot_gate_px", p.spot_gate_px, ">= 0");
   if (p.sd_average_frames < 1 || p.sd_average_frames > 100000) {
     Reject("sd_average_frames", p.sd_average_frames, "1..100000 frames");
   }
@@ -66,56 +66,24 @@ FeatureExtractor::FeatureExtractor(const ExtractorParams& params)
     : params_(params), camera_(params.intrinsics), detector_(params.blobs, params.intrinsics) {
   ValidateExtractorParams(params_);
   blobs_.reserve(params_.blobs.max_blobs);
-  const size_t n = params_.X_CS.size();
-  predicted_centres_.resize(n);
-  predicted_spheres_.resize(n);
+  const size_t n = params_.oracle_X_CS.size();
   geometric_.resize(n);
-  spot_members_.resize(n);
-  spot_member_count_.assign(n, 0);
-  means_.assign(n, SpotMean{});
-  result_.spots.resize(n);
   for (size_t i = 0; i < n; ++i) {
-    // The quartet's image centre: the mean of its four sphere images.
-    std::array<Eigen::Vector2d, 4> c;
-    frames::Pose X_CQ = params_.X_CS[i];
+    frames::Pose X_CQ = params_.oracle_X_CS[i];
     X_CQ.translation() -= params_.skin_landmark_height_m * X_CQ.linear().col(2);
-    if (!QuartetImage(camera_, X_CQ, params_.corners_m, params_.sphere_radius_m, &c)) {
-      Reject("X_CS[" + std::to_string(i) + "]", 0, "a spot quartet in front of the camera");
-    }
-    predicted_centres_[i] = 0.25 * (c[0] + c[1] + c[2] + c[3]);
-    predicted_spheres_[i] = c;
     geometric_[i].spot_id = static_cast<int>(i);
     if (!SpotFromPose(X_CQ, &geometric_[i])) {
-      Reject("X_CS[" + std::to_string(i) + "]", 0, "a lifted quartet in front of the camera");
+      Reject("oracle_X_CS[" + std::to_string(i) + "]", 0, "a lifted quartet in front of the camera");
     }
     geometric_[i].valid = true;
-    result_.spots[i].spot_id = static_cast<int>(i);
   }
-  gate_px_ = params_.spot_gate_px;
-  if (gate_px_ <= 0.0) {
-    // Half the smallest image distance between two predicted skin spheres (of any spots): a blob within it of
-    // a predicted sphere belongs to that sphere's spot. Quartets 12 mm across, 15 mm apart, interleave in the
-    // image, so the nearest spot centre would misgroup (the neighbours' nearest spheres are 4 mm apart).
-    double d_min = 1e9;
-    for (size_t i = 0; i < n; ++i) {
-      for (size_t j = i; j < n; ++j) {
-        for (int a = 0; a < 4; ++a) {
-          for (int b = (i == j ? a + 1 : 0); b < 4; ++b) {
-            d_min = std::min(d_min, (predicted_spheres_[i][a] - predicted_spheres_[j][b]).norm());
-          }
-        }
-      }
-    }
-    gate_px_ = d_min < 1e9 ? 0.5 * d_min : 200.0;
-  }
+  Reset();
 }
 
 void FeatureExtractor::Reset() {
-  for (size_t i = 0; i < result_.spots.size(); ++i) {
-    result_.spots[i] = SpotResult{};
-    result_.spots[i].spot_id = static_cast<int>(i);
-  }
-  std::fill(means_.begin(), means_.end(), SpotMean{});
+  result_.spots.assign(params_.oracle ? geometric_.size() : 1, SpotResult{});
+  if (!params_.oracle) result_.spots[0].spot_id = kTargetQuartet;
+  mean_ = SpotMean{};
   result_.target_spot = -1;
   have_prior_ = false;
   tracked_frames_ = 0;
@@ -135,6 +103,8 @@ bool FeatureExtractor::SpotFromPose(const frames::Pose& X_CQ, SpotResult* out) c
   }
   out->normal_C = -z;
   out->position_C_m = X_CQ.translation() + params_.skin_landmark_height_m * z;
+  out->X_CS = X_CQ;
+  out->X_CS.translation() = out->position_C_m;
   return true;
 }
 
@@ -172,96 +142,68 @@ const FrameResult& FeatureExtractor::Process(const cv::Mat& rgb, std::uint64_t t
 }
 
 void FeatureExtractor::ProcessSpots(std::uint64_t tick) {
-  const size_t n = params_.X_CS.size();
-  std::fill(spot_member_count_.begin(), spot_member_count_.end(), 0);
-  std::array<bool, kMaxSpots> spoiled{};
-  for (int b = 0; b < static_cast<int>(blobs_.size()); ++b) {
-    const Blob& blob = blobs_[b];
-    if (!IsSkinClass(blob.cls)) continue;
-    int nearest = -1;
-    double d_best = gate_px_;
-    for (size_t i = 0; i < n; ++i) {
-      for (int c = 0; c < 4; ++c) {
-        const double d = (blob.centre_px - predicted_spheres_[i][c]).norm();
-        if (d < d_best) {
-          d_best = d;
-          nearest = static_cast<int>(i);
-        }
-      }
-    }
-    if (nearest < 0) continue;
+  SpotResult& out = result_.spots[0];
+  out.visible = false;
+  if (out.valid) out.latched = true;
+  result_.target_spot = -1;
+  // The target quartet: exactly four complete blobs of the target colour, and none cut.
+  std::array<Eigen::Vector2d, 4> pts;
+  int found = 0;
+  bool spoiled = false;
+  for (const Blob& blob : blobs_) {
+    if (blob.cls != LandmarkClass::kTarget) continue;
     if (!blob.complete) {
-      spoiled[nearest] = true;
+      spoiled = true;
       continue;
     }
-    int& count = spot_member_count_[nearest];
-    if (count < 8) spot_members_[nearest][count] = b;
-    ++count;
+    if (found < 4) pts[static_cast<size_t>(found)] = blob.centre_px;
+    ++found;
   }
-  for (size_t i = 0; i < n; ++i) {
-    SpotResult& out = result_.spots[i];
-    out.visible = false;
-    bool fitted = false;
-    const int count = spot_member_count_[i];
-    if (count == 4 && !spoiled[i]) {
-      const LandmarkClass cls = blobs_[spot_members_[i][0]].cls;
-      bool same = true;
-      std::array<Eigen::Vector2d, 4> pts;
-      for (int k = 0; k < 4; ++k) {
-        same = same && blobs_[spot_members_[i][k]].cls == cls;
-        pts[k] = blobs_[spot_members_[i][k]].centre_px;
+  if (found == 4 && !spoiled) {
+    const QuartetFit single =
+        FitQuartet(camera_, pts, params_.corners_m, params_.sphere_radius_m, nullptr, params_.quartet);
+    if (single.confident) {
+      std::array<Eigen::Vector2d, 4> ordered;
+      for (int i = 0; i < 4; ++i) ordered[static_cast<size_t>(i)] = pts[static_cast<size_t>(single.order[i])];
+      // Running mean of the ordered centres, restarted by a frame that disagrees (bumped, or another quartet).
+      SpotMean& m = mean_;
+      double disagreement = 0.0;
+      for (size_t c = 0; c < 4; ++c) disagreement = std::max(disagreement, (ordered[c] - m.centres_px[c]).norm());
+      int restarts = out.restarts;
+      if (m.n > 0 && disagreement > params_.sd_reset_px) {
+        m.n = 0;
+        ++restarts;
       }
-      if (same) {
-        frames::Pose X_CQ_expected = params_.X_CS[i];
-        const frames::Vec3 expected = X_CQ_expected.linear().col(2);
-        const QuartetFit fit =
-            FitQuartet(camera_, pts, params_.corners_m, params_.sphere_radius_m, &expected, params_.quartet);
-        SpotResult candidate = out;
-        if (fit.confident && SpotFromPose(fit.X_CQ, &candidate)) {
-          // Running mean with the earlier fits, unless this one disagrees (bumped): then it restarts the mean.
-          SpotMean& m = means_[i];
-          double disagreement = 0.0;
-          for (int c = 0; c < 4; ++c) {
-            disagreement = std::max(disagreement, (candidate.s_d_px - m.s_d_px).segment<2>(2 * c).norm());
-          }
-          if (m.n > 0 && disagreement > params_.sd_reset_px) {
-            m.n = 0;
-            ++candidate.restarts;
-          }
-          m.n = std::min(m.n + 1, params_.sd_average_frames);
-          const double a = 1.0 / m.n;
-          m.s_d_px += a * (candidate.s_d_px - m.s_d_px);
-          m.depth_m += a * (candidate.depth_m - m.depth_m);
-          m.normal_C += a * (candidate.normal_C - m.normal_C);
-          m.position_C_m += a * (candidate.position_C_m - m.position_C_m);
-          candidate.s_d_px = m.s_d_px;
-          candidate.depth_m = m.depth_m;
-          candidate.normal_C = m.normal_C.normalized();
-          candidate.position_C_m = m.position_C_m;
-          candidate.frames_averaged = m.n;
-          candidate.valid = true;
-          candidate.visible = true;
-          candidate.latched = false;
-          candidate.latched_tick = tick;
-          candidate.colour = cls;
-          candidate.residual_px = fit.residual_px;
-          out = candidate;
-          fitted = true;
-        }
-        // The colour is the spot's state even when the fit fails.
-        out.colour = cls;
+      m.n = std::min(m.n + 1, params_.sd_average_frames);
+      const double a = 1.0 / m.n;
+      for (size_t c = 0; c < 4; ++c) m.centres_px[c] += a * (ordered[c] - m.centres_px[c]);
+      m.residual_px += a * (single.residual_px - m.residual_px);
+      const QuartetFit fit =
+          FitQuartet(camera_, m.centres_px, params_.corners_m, params_.sphere_radius_m, nullptr, params_.quartet);
+      SpotResult candidate = out;
+      if (fit.ok && SpotFromPose(fit.X_CQ, &candidate)) {
+        // The mean's error per centre: a single frame's residual over the root of the frames averaged, plus a
+        // fixed centroid bias that no averaging removes (about 0.1 px: blur and shading shift a small blob's
+        // centroid from its ellipse centre, vision_test).
+        const double bias_px = 0.1;
+        const double sigma_px = std::sqrt(m.residual_px * m.residual_px / static_cast<double>(m.n) + bias_px * bias_px);
+        const PoseUncertainty u =
+            QuartetUncertainty(camera_, fit.X_CQ, params_.corners_m, params_.sphere_radius_m, sigma_px);
+        candidate.normal_sigma_rad = u.ok ? u.normal_sigma_rad : 1.0;
+        candidate.position_sigma_m = u.ok ? u.position_sigma_m : 1.0;
+        candidate.frames_averaged = m.n;
+        candidate.restarts = restarts;
+        candidate.valid = true;
+        candidate.visible = true;
+        candidate.latched = false;
+        candidate.latched_tick = tick;
+        candidate.colour = LandmarkClass::kTarget;
+        candidate.residual_px = fit.residual_px;
+        out = candidate;
       }
     }
-    if (!fitted && out.valid) out.latched = true;
   }
-  // Target: the spot whose quartet was last seen in the target colour (only one at a time).
-  result_.target_spot = -1;
-  for (size_t i = 0; i < n; ++i) {
-    if (result_.spots[i].colour == LandmarkClass::kTarget && result_.spots[i].valid) {
-      result_.target_spot = static_cast<int>(i);
-      break;
-    }
-  }
+  if (out.valid) result_.target_spot = 0;
 }
 
 void FeatureExtractor::ProcessEndEffector(std::uint64_t tick, const TruthInput* truth) {

@@ -24,26 +24,29 @@
 // (the spot whose quartet was last seen in the target colour). When the chosen depth is not available (no truth
 // of that tick, no target yet) the PnP depth is used and Features::depth_mode says so.
 //
-// Skin quartets: blobs of the idle, target and done colours, grouped by the nearest predicted skin sphere image
-// (the spot frames seen from the fixed camera, X_CS_i; within half the smallest distance between two predicted
-// spheres, spot_gate_px), four of one colour per spot; the order within a quartet still comes from the image.
-// Each is located by IPPE with the
-// scene's skin normal as the prior that resolves the planar two-pose ambiguity (vision/quartet.hpp), lifted along
-// its normal by told_marker_height_m (the sphere centres rest skin_landmark_height_m above the skin, the
-// end-effector ones marker height above the tip) and projected as analytic ellipse centres: s_d. While the
-// quartet is seen and fits, s_d is recomputed each frame (visible, latched = false, latched_tick = this tick);
-// when it is covered or fails, the last good value is kept (visible = false, latched = true, latched_tick = the
-// frame it came from); a spot never seen is valid = false.
-// Averaging: the skin does not move, so while a quartet is seen its s_d (and depths, normal, position) is the
-// running mean of its single-frame fits (at most sd_average_frames of them, then an exponential mean with that
-// horizon), which averages the detection noise out of the PnP (a single frame's s_d errs by up to ~1 px, the lift
-// amplifying the normal's noise). A fit whose s_d differs from the mean by more than sd_reset_px at any point (the
-// skin or the quartet was bumped, or the layout changed) restarts the mean from that fit. Latched, the mean is
-// kept. SpotResult::frames_averaged says how many fits the value holds.
-//
-// Oracle (the seed's way, parity and tests): s and depths are the ground truth's (ellipse centres and landmark
-// centres of the same tick), from_oracle = true, and every s_d is computed from the configured scene geometry
-// (the tip on the spot, the plate at the told height) instead of the image.
+// Skin quartets: the extractor is told no spot pose, no normal and no surface. The spot being servoed to is the
+// one the supervisor has coloured as the target, so its quartet is the four complete blobs of the target colour
+// (at most one such quartet is ever drawn); it is published as the one entry kTargetQuartet, and the controller
+// pairs it with its directive's spot by time (docs/ARCHITECTURE.md). Its centres are put in corner order by a
+// single-frame fit (FitQuartet, no prior), averaged over the frames they are seen in (a running mean of at most
+// sd_average_frames frames, then an exponential mean with that horizon: the skin does not move), and the
+// quartet's pose is fitted to the mean centres by IPPE with the lower-residual pose of the planar two-pose
+// ambiguity (on a curved skin the four sphere centres are not coplanar: the planar fit's residual says how
+// far). A frame whose centres differ from the mean by more than sd_reset_px at any point (the skin or the
+// quartet was bumped, or the target moved to another spot) restarts the mean (SpotResult::restarts counts it).
+// From the pose: the spot frame estimate (origin on the skin under the quartet's origin, z into the skin; the
+// spheres rest skin_landmark_height_m above the skin), its uncertainty (QuartetUncertainty with the
+// single-frame residual over the square root of the frames averaged, plus a 0.1 px centroid bias that averaging
+// does not remove) and s_d (the plate with the tip on the spot: the quartet lifted along its normal by
+// told_marker_height_m, projected as analytic ellipse centres). While the target quartet is seen and fits, the
+// value is recomputed each frame (visible, latched = false, latched_tick = this tick); when it is covered or
+// fails, the last good value is kept (visible = false, latched = true, latched_tick = the frame it came from);
+// before any target quartet was seen the entry is valid = false. SpotResult::frames_averaged says how many
+// frames the mean holds.
+// Oracle (the report's procedure, parity and tests): s and depths are the ground truth's (ellipse centres and
+// landmark centres of the same tick), from_oracle = true, and every s_d is computed from the true spot frames
+// (oracle_X_CS: the tip on the spot, the plate at the told height) instead of the image. Only the oracle is
+// given spot frames.
 //
 // Real-time: Process() does not throw; it allocates only inside OpenCV's solvePnP (small matrices). Not
 // thread-safe.
@@ -73,10 +76,9 @@ struct ExtractorParams {
   double sphere_radius_m = 0.0008;
   double told_marker_height_m = 0.006;   ///< plate height above the tip used for s_d [m]
   double skin_landmark_height_m = 0.0008;  ///< skin sphere centres above the skin surface (resting spheres) [m]
-  std::vector<frames::Pose> X_CS;        ///< spot frames in C, in spot order (z into the skin); at most 8
+  std::vector<frames::Pose> oracle_X_CS;  ///< oracle only: the true spot frames in C (z into the skin); at most 8
   DepthMode depth = DepthMode::kPnp;
   bool oracle = false;
-  double spot_gate_px = 0.0;  ///< max distance [px] of a skin blob from a predicted skin sphere; 0: from the layout
   int sd_average_frames = 30;  ///< horizon of the running mean of each spot's s_d [frames], 1: single frame
   double sd_reset_px = 2.0;    ///< a fit this far [px] from the mean (any point) restarts it
   int track_max_frames = 150;        ///< frames in a row tracked with one end-effector sphere lost (0: off)
@@ -117,20 +119,26 @@ struct SpotResult {
   camera::Depths depth_m = camera::Depths::Zero();
   frames::Vec3 normal_C = frames::Vec3::Zero();      ///< skin normal, out of the skin (towards the camera side)
   frames::Vec3 position_C_m = frames::Vec3::Zero();  ///< spot centre on the skin surface
+  frames::Pose X_CS = frames::Pose::Identity();      ///< the spot frame estimate (z = -normal_C, origin = position)
+  double normal_sigma_rad = 0.0;   ///< standard deviation of the normal's direction (worst direction) [rad]
+  double position_sigma_m = 0.0;   ///< standard deviation of the position [m]
   bool valid = false;
   bool visible = false;
   bool latched = false;
   std::uint64_t latched_tick = 0;
   LandmarkClass colour = LandmarkClass::kNone;  ///< colour the quartet was last seen in
   double residual_px = 0.0;                     ///< of the latest fit the value comes from
-  int frames_averaged = 0;                      ///< single-frame fits in the mean, <= sd_average_frames (0: none)
-  int restarts = 0;                             ///< times the mean was restarted by a disagreeing fit
+  int frames_averaged = 0;                      ///< frames in the mean, <= sd_average_frames (0: none)
+  int restarts = 0;                             ///< times the mean was restarted by a disagreeing frame
 };
+
+/// spot_id of the entry that holds the target-coloured quartet (idl TARGET_QUARTET).
+constexpr int kTargetQuartet = 255;
 
 struct FrameResult {
   FeatureResult features;
-  std::vector<SpotResult> spots;  ///< one per configured spot
-  int target_spot = -1;           ///< spot last seen in the target colour, -1 if none
+  std::vector<SpotResult> spots;  ///< the target quartet (one entry, kTargetQuartet); oracle: one per spot
+  int target_spot = -1;           ///< index into spots of the target quartet when its s_d is valid; -1 otherwise
   DetectStats detect;
 };
 
@@ -149,9 +157,7 @@ class FeatureExtractor {
   const FrameResult& last() const { return result_; }
   const ExtractorParams& params() const { return params_; }
   const camera::PinholeCamera& camera() const { return camera_; }
-  /// Predicted image centre (absolute px) of spot i's quartet, from the layout.
-  const Eigen::Vector2d& predicted_spot_centre_px(size_t i) const { return predicted_centres_[i]; }
-  /// s_d of spot i from the configured geometry alone (what the oracle publishes).
+  /// s_d of spot i from the oracle's spot frames (what the oracle publishes). Precondition: i < oracle_X_CS.size().
   const SpotResult& geometric_spot(size_t i) const { return geometric_[i]; }
 
  private:
@@ -164,26 +170,22 @@ class FeatureExtractor {
   camera::PinholeCamera camera_;
   BlobDetector detector_;
   std::vector<Blob> blobs_;
-  std::vector<Eigen::Vector2d> predicted_centres_;
-  std::vector<std::array<Eigen::Vector2d, 4>> predicted_spheres_;  // ellipse centres of each spot's skin spheres
-  std::vector<SpotResult> geometric_;
-  std::vector<std::array<int, 8>> spot_members_;  // blob indices per spot this frame
-  std::vector<int> spot_member_count_;
-  struct SpotMean {
-    camera::Features s_d_px = camera::Features::Zero();
-    camera::Depths depth_m = camera::Depths::Zero();
-    frames::Vec3 normal_C = frames::Vec3::Zero();
-    frames::Vec3 position_C_m = frames::Vec3::Zero();
+  std::vector<SpotResult> geometric_;  // oracle: s_d from oracle_X_CS
+  struct SpotMean {  // running mean of a spot's ordered sphere centres [px, absolute]
+    SpotMean() {
+      for (Eigen::Vector2d& c : centres_px) c.setZero();
+    }
+    std::array<Eigen::Vector2d, 4> centres_px;
+    double residual_px = 0.0;  // running mean of the single-frame fits' residuals
     int n = 0;
   };
-  std::vector<SpotMean> means_;
+  SpotMean mean_;
   bool TrackEndEffector(const std::array<Eigen::Vector2d, 4>& pts, const Blob* rejected, std::uint64_t tick);
   // The previous frame's plate pose, when its features were valid (the prior of TrackEndEffector).
   bool have_prior_ = false;
   std::uint64_t prior_tick_ = 0;
   frames::Pose X_CP_prior_ = frames::Pose::Identity();
   int tracked_frames_ = 0;
-  double gate_px_ = 0.0;
   FrameResult result_;
 };
 

@@ -356,4 +356,30 @@ QuartetFit FitQuartet(const camera::PinholeCamera& camera, const std::array<Vec2
   return fit;
 }
 
+PoseUncertainty QuartetUncertainty(const camera::PinholeCamera& camera, const frames::Pose& X_CQ,
+                                   const std::array<Vec2, 4>& corners_m, double radius_m, double sigma_px) {
+  PoseUncertainty u;
+  std::array<Vec2, 4> c0;
+  if (!(sigma_px >= 0.0) || !QuartetImage(camera, X_CQ, corners_m, radius_m, &c0)) return u;
+  Eigen::Matrix<double, 8, 6> J;
+  const double h[2] = {1e-6, 1e-6};  // [m], [rad]
+  for (int k = 0; k < 6; ++k) {
+    frames::Vec6 xi = frames::Vec6::Zero();
+    xi[k] = h[k / 3];
+    std::array<Vec2, 4> c1;
+    if (!QuartetImage(camera, X_CQ * frames::ExpSE3(xi), corners_m, radius_m, &c1)) return u;
+    for (int i = 0; i < 4; ++i) J.block<2, 1>(2 * i, k) = (c1[i] - c0[i]) / h[k / 3];
+  }
+  const Eigen::Matrix<double, 6, 6> info = J.transpose() * J;
+  Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(info);
+  if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 0.0)) return u;
+  const Eigen::Matrix<double, 6, 6> cov = sigma_px * sigma_px * ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
+  const Eigen::Matrix2d tilt = cov.block<2, 2>(3, 3);  // rotations about x_Q and y_Q tilt z_Q
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(tilt);
+  u.normal_sigma_rad = std::sqrt(std::max(0.0, eig.eigenvalues().maxCoeff()));
+  u.position_sigma_m = std::sqrt(std::max(0.0, cov.block<3, 3>(0, 0).trace()));
+  u.ok = std::isfinite(u.normal_sigma_rad) && std::isfinite(u.position_sigma_m);
+  return u;
+}
+
 }  // namespace hfv::vision

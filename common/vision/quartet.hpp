@@ -92,4 +92,17 @@ bool QuartetImage(const camera::PinholeCamera& camera, const frames::Pose& X_CQ,
 int IppePoses(const camera::PinholeCamera& camera, const std::array<Eigen::Vector2d, 4>& corners_m,
               const std::array<Eigen::Vector2d, 4>& image_px, std::array<frames::Pose, 2>* poses);
 
+/// How well a quartet pose is known from its image: with independent image noise of `sigma_px` [px] on each
+/// ellipse centre, the first-order covariance sigma^2 (J^T J)^-1 of the pose (J: the 8 x 6 derivative of the
+/// four ellipse centres by a small motion X_CQ * exp(v, w), v and w in Q). normal_sigma_rad: the standard
+/// deviation of the tilt of z_Q along its worst direction; position_sigma_m: of the origin's position (root of
+/// the covariance's trace). ok = false if the pose does not project or J is degenerate. Allocates nothing.
+struct PoseUncertainty {
+  bool ok = false;
+  double normal_sigma_rad = 0.0;
+  double position_sigma_m = 0.0;
+};
+PoseUncertainty QuartetUncertainty(const camera::PinholeCamera& camera, const frames::Pose& X_CQ,
+                                   const std::array<Eigen::Vector2d, 4>& corners_m, double radius_m, double sigma_px);
+
 }  // namespace hfv::vision

@@ -531,20 +531,24 @@ TEST(Features, SceneToolPosesValidExactlyWhenEveryLandmarkIsVisible) {
   std::printf("%d of %d scene tool poses have every end-effector landmark fully visible\n", all_visible, n);
 }
 
-// s_d of every spot from the image (tool at home: every quartet seen) against the scene geometry: each frame's
-// single fit (an extractor with sd_average_frames = 1) and the running mean of the default extractor over the
-// same frames. The skin does not move, so the mean converges to the fit of the noise-free centroids.
+// s_d of every spot from the image (tool at home: every quartet seen), each spot in turn the target (drawn red,
+// labelled so), against the scene geometry: each frame's single fit (an extractor with sd_average_frames = 1)
+// and the running mean of the default extractor over the same frames. The extractor is told no spot frame. The
+// skin does not move, so the mean converges to the fit of the noise-free centroids.
 TEST(SpotTargets, DesiredFeaturesMatchSceneGeometry) {
   SceneRenderer sr(F().system, F().scene, 2.5, 0.7, 21);
-  FeatureExtractor ex(F().params);
   ExtractorParams p1 = F().params;
   p1.sd_average_frames = 1;
-  FeatureExtractor single(p1);
+  ExtractorParams po = F().params;  // the oracle: s_d from the true spot frames
+  po.oracle = true;
+  for (const Pose& X_WS : F().scene.truth.X_WS) po.oracle_X_CS.push_back(sr.X_CW() * X_WS);
+  const FeatureExtractor oracle(po);
   cv::Mat img;
   SceneDraw draw;
   draw.X_CT = sr.X_CT_home();
   const size_t n = F().scene.X_WS.size();
   std::vector<double> max_err(n, 0.0), mean_err(n, 0.0), max_depth(n, 0.0), max_normal_deg(n, 0.0);
+  std::vector<double> mean_normal_deg(n, 0.0), sigma_deg(n, 0.0);
   double max_geometric = 0.0, max_jump = 0.0;
   const int frames = F().params.sd_average_frames;
   const auto& k = F().params.intrinsics;
@@ -556,51 +560,66 @@ TEST(SpotTargets, DesiredFeaturesMatchSceneGeometry) {
     }
     return e;
   };
-  for (int f = 0; f < frames; ++f) {
-    sr.Render(draw, f, &img);
-    const FrameResult& r1 = single.Process(img, 100 + f, nullptr);
-    const FrameResult& r = ex.Process(img, 100 + f, nullptr);
-    for (size_t i = 0; i < n; ++i) {
-      const SpotResult& s = r1.spots[i];
+  std::vector<camera::Features> averaged_s_d(n);
+  for (size_t i = 0; i < n; ++i) {
+    FeatureExtractor ex(F().params);
+    FeatureExtractor single(p1);
+    draw.spot_colours.assign(n, LandmarkClass::kIdle);
+    draw.spot_colours[i] = LandmarkClass::kTarget;
+    const Vec3 n_true = -(sr.X_CW() * F().scene.X_WS[i]).linear().col(2);
+    for (int f = 0; f < frames; ++f) {
+      sr.Render(draw, f, &img);
+      const FrameResult& r1 = single.Process(img, 100 + f, nullptr);
+      const FrameResult& r = ex.Process(img, 100 + f, nullptr);
+      ASSERT_EQ(r.spots.size(), 1u);
+      const SpotResult& s = r1.spots[0];
       ASSERT_TRUE(s.valid && s.visible && !s.latched) << "spot " << i << " frame " << f;
-      ASSERT_TRUE(r.spots[i].valid && r.spots[i].visible && !r.spots[i].latched) << "spot " << i << " frame " << f;
+      ASSERT_TRUE(r.spots[0].valid && r.spots[0].visible && !r.spots[0].latched) << "spot " << i << " frame " << f;
+      EXPECT_EQ(r.spots[0].spot_id, kTargetQuartet);
+      EXPECT_EQ(r.target_spot, 0);
       EXPECT_EQ(s.latched_tick, 100u + f);
-      EXPECT_EQ(r.spots[i].frames_averaged, f + 1);
-      EXPECT_EQ(r.spots[i].restarts, 0) << "spot " << i << " frame " << f;  // noise alone never restarts the mean
+      EXPECT_EQ(r.spots[0].frames_averaged, f + 1);
+      EXPECT_EQ(r.spots[0].restarts, 0) << "spot " << i << " frame " << f;  // noise alone never restarts the mean
       std::array<double, 4> z;
       const auto truth = sr.SpotTargetImage(i, &z);
       for (int c = 0; c < 4; ++c) {
         const Eigen::Vector2d t(truth[c].x() - k.cx_px, truth[c].y() - k.cy_px);
         max_depth[i] = std::max(max_depth[i], std::abs(s.depth_m(c) - z[c]));
-        max_geometric = std::max(max_geometric, (ex.geometric_spot(i).s_d_px.segment<2>(2 * c) - t).norm());
-        max_jump = std::max(max_jump, (s.s_d_px - r.spots[i].s_d_px).segment<2>(2 * c).norm());
+        max_geometric = std::max(max_geometric, (oracle.geometric_spot(i).s_d_px.segment<2>(2 * c) - t).norm());
+        max_jump = std::max(max_jump, (s.s_d_px - r.spots[0].s_d_px).segment<2>(2 * c).norm());
       }
       max_err[i] = std::max(max_err[i], error(i, s.s_d_px));
       mean_err[i] += error(i, s.s_d_px) / frames;
-      const Vec3 n_true = -(sr.X_CW() * F().scene.X_WS[i]).linear().col(2);
       max_normal_deg[i] = std::max(max_normal_deg[i], std::acos(std::min(1.0, s.normal_C.dot(n_true))) * 180 / M_PI);
     }
+    mean_normal_deg[i] = std::acos(std::min(1.0, ex.last().spots[0].normal_C.dot(n_true))) * 180 / M_PI;
+    sigma_deg[i] = ex.last().spots[0].normal_sigma_rad * 180 / M_PI;
+    averaged_s_d[i] = ex.last().spots[0].s_d_px;
   }
   double worst = 0.0, worst_mean = 0.0;
   for (size_t i = 0; i < n; ++i) {
-    const double averaged = error(i, ex.last().spots[i].s_d_px);
+    const double averaged = error(i, averaged_s_d[i]);
     std::printf("spot %zu over %d noisy frames: single-frame s_d error max %.3f px (mean %.3f px), depth error max "
-                "%.3f mm, normal error max %.2f deg; the %d-frame mean's s_d error %.3f px\n", i, frames, max_err[i],
-                mean_err[i], 1e3 * max_depth[i], max_normal_deg[i], ex.last().spots[i].frames_averaged, averaged);
+                "%.3f mm, normal error max %.2f deg; the %d-frame mean's s_d error %.3f px, its normal %.2f deg off "
+                "(sigma %.2f deg)\n", i, frames, max_err[i], mean_err[i], 1e3 * max_depth[i], max_normal_deg[i],
+                frames, averaged, mean_normal_deg[i], sigma_deg[i]);
     worst = std::max(worst, max_err[i]);
     worst_mean = std::max(worst_mean, averaged);
-    EXPECT_LT(max_normal_deg[i], 6.0);
+    EXPECT_LT(max_normal_deg[i], 8.0);
+    EXPECT_LT(mean_normal_deg[i], 3.0);
+    EXPECT_GT(sigma_deg[i], 0.0);
+    EXPECT_LT(mean_normal_deg[i], 3.0 * sigma_deg[i]) << "spot " << i << ": the stated uncertainty must cover the error";
     EXPECT_LT(max_depth[i], 1e-3);
     EXPECT_LT(averaged, mean_err[i]) << "spot " << i << ": the mean must beat a typical single frame";
   }
   std::printf("largest distance of a single fit from the running mean %.3f px (restart threshold %.1f px)\n",
               max_jump, F().params.sd_reset_px);
   EXPECT_LT(max_geometric, 1e-9);  // the oracle's s_d is the truth itself
-  // Measured: single frames up to 0.54 px, the 30-frame mean up to 0.34 px (the rest is the centroids' fixed
-  // bias, see Blobs.SkinCentroidsInEverySpotColour, amplified by the lift of the PnP's normal).
-  EXPECT_LT(worst, 0.6);
-  EXPECT_LT(worst_mean, 0.4);
-  EXPECT_LT(max_jump, 0.6 * F().params.sd_reset_px);  // noise stays well clear of the restart threshold
+  // Measured: single frames up to 0.62 px, the 30-frame mean up to 0.46 px, its normal up to 0.57 deg off (the
+  // centroids' fixed bias, see Blobs.SkinCentroidsInEverySpotColour, amplified by the lift along the normal).
+  EXPECT_LT(worst, 1.0);
+  EXPECT_LT(worst_mean, 0.5);
+  EXPECT_LT(max_jump, 0.8 * F().params.sd_reset_px);  // noise stays clear of the restart threshold
 }
 
 // A bumped quartet: spot 2's skin moved 0.6 mm along x_W after 10 frames. The first frame of the new place
@@ -615,6 +634,8 @@ TEST(SpotTargets, BumpedQuartetRestartsTheMean) {
   SceneDraw draw;
   draw.X_CT = sr.X_CT_home();
   draw.draw_tool = false;
+  draw.spot_colours.assign(F().scene.X_WS.size(), LandmarkClass::kIdle);
+  draw.spot_colours[2] = LandmarkClass::kTarget;
   const auto& k = F().params.intrinsics;
   auto error = [&](const SceneRenderer& r, const camera::Features& s_d) {
     const auto truth = r.SpotTargetImage(2);
@@ -628,23 +649,23 @@ TEST(SpotTargets, BumpedQuartetRestartsTheMean) {
     sr.Render(draw, f, &img);
     ex.Process(img, f, nullptr);
   }
-  const SpotResult before = ex.last().spots[2];
+  const SpotResult before = ex.last().spots[0];
   ASSERT_TRUE(before.visible);
   EXPECT_EQ(before.frames_averaged, 10);
   double first_err = 0.0;
   for (int f = 10; f < 40; ++f) {
     sb.Render(draw, f, &img);
-    const SpotResult& s = ex.Process(img, f, nullptr).spots[2];
+    const SpotResult& s = ex.Process(img, f, nullptr).spots[0];
     ASSERT_TRUE(s.visible) << "frame " << f;
     EXPECT_EQ(s.restarts, 1) << "frame " << f;
     EXPECT_EQ(s.frames_averaged, f - 9) << "frame " << f;
     if (f == 10) first_err = error(sb, s.s_d_px);
   }
-  const double old_err = error(sb, before.s_d_px), final_err = error(sb, ex.last().spots[2].s_d_px);
+  const double old_err = error(sb, before.s_d_px), final_err = error(sb, ex.last().spots[0].s_d_px);
   std::printf("bumped 0.6 mm: the old mean is %.2f px off the new place; first frame after the bump %.3f px, after "
               "30 frames %.3f px\n", old_err, first_err, final_err);
   EXPECT_GT(old_err, 2.0 * F().params.sd_reset_px);
-  EXPECT_LT(first_err, 0.6);   // a single frame's bound (DesiredFeaturesMatchSceneGeometry)
+  EXPECT_LT(first_err, 1.0);   // a single frame's bound (DesiredFeaturesMatchSceneGeometry)
   EXPECT_LT(final_err, 0.35);  // measured 0.29 px
 }
 
@@ -687,10 +708,16 @@ TEST(SpotTargets, TwoPoseAmbiguityResolvedBySkinSide) {
     EXPECT_EQ(with.order, (std::array<int, 4>{{3, 2, 1, 0}})) << "spot " << i;
     const double chosen = std::acos(std::min(1.0, with.X_CQ.linear().col(2).dot(z_true))) * 180 / M_PI;
     const double other = std::acos(std::min(1.0, with.other_pose_normal_C.dot(z_true))) * 180 / M_PI;
+    const QuartetFit without = FitQuartet(ex.camera(), pts, F().params.corners_m, F().params.sphere_radius_m, nullptr,
+                                          F().params.quartet);
+    const double chosen_alone = std::acos(std::min(1.0, without.X_CQ.linear().col(2).dot(z_true))) * 180 / M_PI;
     std::printf("spot %zu: chosen normal %.2f deg from the truth (residual %.3f px), the other IPPE pose %.1f deg "
-                "(residual %.3f px)\n", i, chosen, with.residual_px, other, with.other_pose_residual_px);
+                "(residual %.3f px); without the prior %.2f deg\n", i, chosen, with.residual_px, other,
+                with.other_pose_residual_px, chosen_alone);
     EXPECT_LT(chosen, 6.0);
     EXPECT_GT(other, 15.0);
+    EXPECT_TRUE(without.confident);
+    EXPECT_EQ(without.order, with.order);
   }
 }
 
@@ -709,8 +736,8 @@ TEST(SpotTargets, CoveredQuartetKeepsItsLatchedValue) {
   draw.X_CT = sr.X_CT_home();
   sr.Render(draw, 0, &img);
   const FrameResult first = ex.Process(img, 40, nullptr);
-  ASSERT_TRUE(first.spots[2].valid && first.spots[2].visible);
-  EXPECT_EQ(first.target_spot, 2);
+  ASSERT_TRUE(first.spots[0].valid && first.spots[0].visible);
+  EXPECT_EQ(first.target_spot, 0);
   // Touchdown on spot 2 with the rod over its quartet.
   draw.X_CT = sr.X_CT_touchdown(2);
   render::Scene rs = sr.Build(draw);
@@ -739,22 +766,21 @@ TEST(SpotTargets, CoveredQuartetKeepsItsLatchedValue) {
   }());
   renderer.Render(rs, 1, &img);
   const FrameResult& r = ex.Process(img, 41, nullptr);
-  EXPECT_TRUE(r.spots[2].valid);
-  EXPECT_FALSE(r.spots[2].visible);
-  EXPECT_TRUE(r.spots[2].latched);
-  EXPECT_EQ(r.spots[2].latched_tick, 40u);
-  EXPECT_EQ(r.spots[2].s_d_px, first.spots[2].s_d_px);
-  EXPECT_EQ(r.target_spot, 2);
-  // The other spots are still seen (the rod hides only spot 2).
-  for (size_t i : {0u, 4u}) EXPECT_TRUE(r.spots[i].visible) << "spot " << i;
+  EXPECT_TRUE(r.spots[0].valid);
+  EXPECT_FALSE(r.spots[0].visible);
+  EXPECT_TRUE(r.spots[0].latched);
+  EXPECT_EQ(r.spots[0].latched_tick, 40u);
+  EXPECT_EQ(r.spots[0].s_d_px, first.spots[0].s_d_px);
+  EXPECT_EQ(r.target_spot, 0);
+  EXPECT_EQ(r.spots.size(), 1u) << "only the target quartet is estimated";
   // A spot never seen is not valid.
   FeatureExtractor fresh(F().params);
-  EXPECT_FALSE(fresh.Process(img, 42, nullptr).spots[2].valid);
+  EXPECT_FALSE(fresh.Process(img, 42, nullptr).spots[0].valid);
   // Without the rod the quartet is seen at touchdown (the tool does not cover it): visible again, not latched.
   sr.Render(draw, 3, &img);
   const FrameResult& again = ex.Process(img, 43, nullptr);
-  EXPECT_TRUE(again.spots[2].visible && !again.spots[2].latched);
-  EXPECT_EQ(again.spots[2].latched_tick, 43u);
+  EXPECT_TRUE(again.spots[0].visible && !again.spots[0].latched);
+  EXPECT_EQ(again.spots[0].latched_tick, 43u);
 }
 
 TEST(Features, DepthModes) {
@@ -784,7 +810,7 @@ TEST(Features, DepthModes) {
   FeatureExtractor d(p);
   const FrameResult& rd = d.Process(img, 0, nullptr);
   EXPECT_EQ(rd.features.depth_mode, DepthMode::kDesired);
-  EXPECT_EQ(rd.features.depth_m, rd.spots[1].depth_m);
+  EXPECT_EQ(rd.features.depth_m, rd.spots[0].depth_m);
   p.oracle = true;
   FeatureExtractor o(p);
   const FrameResult& ro = o.Process(cv::Mat(), 0, &truth);
@@ -799,7 +825,7 @@ TEST(Features, DepthModes) {
 void RandomToolPoses(bool with_instrument, int num_poses, std::uint64_t seed) {
   SceneRenderer sr(F().system, F().scene, 2.5, 0.7, 37);
   ExtractorParams p = F().params;
-  p.X_CS.clear();  // no skin quartets: the tool alone over a skin plane behind it
+  // No skin quartet is drawn: the tool alone over a skin plane behind it.
   FeatureExtractor ex(p);
   BlobDetector det(p.blobs, p.intrinsics);
   std::vector<Blob> blobs;

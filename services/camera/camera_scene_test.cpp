@@ -1,6 +1,6 @@
 // hfv-camera's extractor on the frames hfv-sim renders (services/sim/scene_view + common/render), with the
 // default noise: at home and at touchdown on every spot of the default scene, the end-effector features are
-// valid and within 0.5 px of the analytic truth, and each spot's s_d (the running mean over 30 frames at home) is
+// valid and within 0.5 px of the analytic truth, and the target spot's s_d (the running mean over 30 frames at home) is
 // close to the truth image of the end-effector quartet with the tip on that spot (same told and true marker
 // height); the bounds are set a little above the measured values, which are printed.
 #include <gtest/gtest.h>
@@ -113,11 +113,13 @@ TEST_P(CameraOnSimFramesAt, HomeFeaturesAndEverySpotsDesiredFeatures) {
                                      << ", rejected " << home.features.points_rejected << ", residual "
                                      << home.features.residual_px;
     e_home_max = std::max(e_home_max, MaxError(home.features.s_px, truth));
-    ASSERT_EQ(home.spots.size(), n);
+    ASSERT_EQ(home.spots.size(), 1u);  // the target quartet only
+    EXPECT_EQ(home.spots[0].valid, GetParam() >= 0 && GetParam() < static_cast<int>(n));
     for (size_t i = 0; i < n; ++i) {
-      const auto& sp = f.single.last().spots[i];
+      if (static_cast<int>(i) != GetParam()) continue;  // only the target's frame is estimated
+      const auto& sp = f.single.last().spots[0];
       ASSERT_TRUE(sp.valid && sp.visible) << "spot " << i << " frame " << frame << ": residual " << sp.residual_px;
-      ASSERT_TRUE(home.spots[i].visible) << "spot " << i << " frame " << frame;
+      ASSERT_TRUE(home.spots[0].visible) << "spot " << i << " frame " << frame;
       // Truth: the end-effector quartet's image with the tip on the spot (tool frame = spot frame).
       const double e = MaxError(sp.s_d_px, f.view.EeLandmarks(f.scene.X_WS[i]));
       if (frame == 1) first_err[i] = e;
@@ -127,7 +129,8 @@ TEST_P(CameraOnSimFramesAt, HomeFeaturesAndEverySpotsDesiredFeatures) {
   std::printf("[home] %d frames: feature error max %.3f px\n", kFrames, e_home_max);
   EXPECT_LT(e_home_max, 0.5);
   for (size_t i = 0; i < n; ++i) {
-    const auto& sp = f.extractor.last().spots[i];
+    if (static_cast<int>(i) != GetParam()) continue;
+    const auto& sp = f.extractor.last().spots[0];
     EXPECT_EQ(sp.frames_averaged, kFrames) << "spot " << i;
     EXPECT_EQ(sp.restarts, 0) << "spot " << i;
     const double e = MaxError(sp.s_d_px, f.view.EeLandmarks(f.scene.X_WS[i]));
@@ -144,22 +147,21 @@ TEST_P(CameraOnSimFramesAt, HomeFeaturesAndEverySpotsDesiredFeatures) {
 INSTANTIATE_TEST_SUITE_P(TargetSpot, CameraOnSimFramesAt, ::testing::Values(-1, 0, 1, 2, 3, 4, 5));
 
 // 30 consecutive frames at home, as the sim renders them (its noise seed, frame index = tick): every frame's
-// features are valid and every spot's s_d is valid (seen, or latched from an earlier frame).
+// features are valid and the target spot's s_d is valid (seen, or latched from an earlier frame).
 TEST(CameraOnSimFrames, EveryFrameAtHomeIsUsable) {
   Fixture f;
   const auto status = Statuses(0);
-  int seen[8] = {0};
+  int seen = 0;
   for (uint64_t frame = 0; frame < 30; ++frame) {
     hfv::sim::EeLandmarkTruth truth;
     const auto& r = f.See(f.scene.q_home, frame, &truth, status.data());
     EXPECT_TRUE(r.features.valid) << "frame " << frame;
-    for (size_t i = 0; i < r.spots.size(); ++i) {
-      EXPECT_TRUE(r.spots[i].valid) << "frame " << frame << " spot " << i;
-      if (r.spots[i].visible) seen[i]++;
-    }
+    ASSERT_EQ(r.spots.size(), 1u);
+    EXPECT_TRUE(r.spots[0].valid) << "frame " << frame;
+    if (r.spots[0].visible) seen++;
   }
-  std::printf("[frames] spot quartets fitted in 30 frames: %d %d %d %d %d\n", seen[0], seen[1], seen[2], seen[3],
-              seen[4]);
+  std::printf("[frames] target quartet fitted in %d of 30 frames\n", seen);
+  EXPECT_GT(seen, 25);
 }
 
 TEST(CameraOnSimFrames, FeaturesAtTouchdownOnEverySpot) {

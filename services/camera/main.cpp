@@ -1,7 +1,9 @@
 // hfv-camera: features from the endoscope image (common/vision): the end-effector landmark blobs with sub-pixel
-// centroids, their order, depths (PnP on the known quartet by default; truth or desired by config), and each
-// spot's desired features s_d from its skin quartet (PnP, lifted by the told marker height, latched while the
-// tool covers it). Every image of tick n gives hfv/features(n) and hfv/spot_targets(n).
+// centroids, their order, depths (PnP on the known quartet by default; truth or desired by config), and the
+// target spot's frame estimate with its uncertainty and its desired features s_d, from its skin quartet (PnP on
+// the averaged centres, lifted by the told marker height, latched while the tool covers it). It is told no spot
+// pose, no normal and no surface: the target is the quartet the supervisor has coloured as such. Every image of
+// tick n gives hfv/features(n) and hfv/spot_targets(n).
 //
 // Images are taken into one buffer of the reader's (dds::TakeReader: one deserialisation copy, which checks the
 // payload's length, so a truncated or malformed image is counted and dropped; a zero-copy loan of a plain type is
@@ -38,7 +40,9 @@ const hfv::service::ServiceInfo kInfo{
     "Reads:  ECM/image_raw (CameraImage RGB8, sensor QoS, taken into one buffer: malformed images counted)\n"
     "        hfv/ground_truth (GroundTruth, status QoS): only for features.depth_source DEPTH_TRUTH or ORACLE\n"
     "Writes: hfv/features (Features, sensor QoS): s (4 points, px from the principal point), depths, validity\n"
-    "        hfv/spot_targets (SpotTargets, state QoS): per spot s_d, depths, skin normal, latched/visible\n"
+    "        hfv/spot_targets (SpotTargets, state QoS): the target-coloured quartet (spot_id TARGET_QUARTET; the\n"
+    "        oracle: every spot by its index): s_d, depths, the spot frame estimate (normal, position, x axis)\n"
+    "        and its uncertainty, latched/visible\n"
     "        hfv/heartbeat\n"
     "Modes:  features.source IMAGE (blobs in the image) or ORACLE (projected ground truth, seed parity);\n"
     "        features.depth_source DEPTH_PNP (default), DEPTH_TRUTH (seed parity) or DEPTH_DESIRED.\n"
@@ -155,7 +159,11 @@ class CameraNode {
       for (int k = 0; k < 3; ++k) {
         o.normal_C()[k] = s.normal_C[k];
         o.position_C_m()[k] = s.position_C_m[k];
+        o.x_axis_C()[k] = s.X_CS.linear()(k, 0);
       }
+      o.normal_sigma_rad(s.normal_sigma_rad);
+      o.position_sigma_m(s.position_sigma_m);
+      o.frames_averaged(static_cast<uint32_t>(s.frames_averaged));
       o.valid(s.valid);
       o.visible(s.visible);
       o.latched(s.latched);

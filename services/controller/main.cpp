@@ -3,9 +3,12 @@
 //
 // Per tick n (lockstep: every input of tick n; realtime: each new feature set with the newest other inputs):
 //   X_RT   = FK(measured joints)                             current tool pose in R
-//   SERVO  HybridLaw: s, Z from hfv/features; s_d, Z_d of the directive's spot from hfv/spot_targets; f_S from
-//          PSM1/body/measured_cf; orientation target: the spot frame's z (into the skin) from the scene;
-//          X_RC from the scene: the camera <-> RCM transform as told (X_RC_told, with ecm.told_camera_error).
+//   SERVO  HybridLaw: s, Z from hfv/features; f_S from PSM1/body/measured_cf; the directive's spot frame as the
+//          camera estimates it (hfv/spot_targets), its normal refined in contact from the measured force
+//          direction (control/spot_frame.hpp); the orientation target is that normal, and s_d, Z_d are the
+//          plate's image with the tip on that frame, so that both follow one estimate. X_RC: the camera <-> RCM
+//          transform as told (X_RC_told, with ecm.told_camera_error). The controller is told no surface, no
+//          spot pose and no normal.
 //   HOME   HomeLaw toward the home pose.     RETRACT  HomeLaw toward the pose latched at its start lifted by
 //          task.retract_height_m along -z_T (out of the skin).   HOLD  the pose latched when the hold began.
 // Writes PSM1/servo_cp (CartesianPose X_RT target; valid = false while holding) and hfv/control_status.
@@ -18,6 +21,7 @@
 
 #include "control/home_law.hpp"
 #include "control/hybrid_law.hpp"
+#include "control/spot_frame.hpp"
 #include "dds/endpoint.hpp"
 #include "dds/header.hpp"
 #include "dds/participant.hpp"
@@ -74,6 +78,8 @@ class ControllerNode {
         scene_(startup.config),
         hybrid_(scene_.hybrid, scene_.intrinsics),
         home_(scene_.home),
+        camera_(scene_.intrinsics),
+        refiner_(hfv::control::NormalRefinerParams{}),
         chain_(scene_.psm),
         participant_(hfv::service::ParticipantOptionsFor(startup, "hfv-controller")),
         heartbeat_(participant_, "controller"),
@@ -96,6 +102,12 @@ class ControllerNode {
     home_tol_rad_ = startup.config.home().orientation_tolerance_rad();
     f_d_ = task.f_d_n();
     X_hold_ = scene_.X_RT_home;
+    estimate_wait_ticks_ = static_cast<uint64_t>(std::ceil(1.0 / scene_.tick_s));  // 1 s
+    for (size_t i = 0; i < 4; ++i) {
+      pattern_.corners_m[i] = Eigen::Vector2d(scene_.landmarks.corners_P[i].x(), scene_.landmarks.corners_P[i].y());
+    }
+    pattern_.sphere_radius_m = scene_.landmarks.sphere_radius_m;
+    pattern_.told_marker_height_m = scene_.landmarks.told_marker_height_m;
   }
 
   int Run() {
@@ -227,6 +239,12 @@ class ControllerNode {
     const long spot = in.directive.target_spot();
     if (mode != mode_ || spot != spot_) {  // a new directive: reset what belongs to the old one
       if (mode == msg::MODE_SERVO) state_.Reset();
+      if (spot != spot_) {  // a retry of the same spot keeps its refined normal and its accepted estimate
+        refiner_.Reset();
+        estimate_accepted_ = false;
+        spot_since_tick_ = n;
+        X_spot_start_ = X_RT;
+      }
       if (mode == msg::MODE_RETRACT) X_retract_goal_ = X_RT * Pose(Eigen::Translation3d(0.0, 0.0, -retract_height_m_));
       mode_ = mode;
       spot_ = spot;
@@ -280,31 +298,63 @@ class ControllerNode {
     if (!in.have_features || !in.features.valid() || !Finite(in.features.s_px()) || !Finite(in.features.depth_m())) {
       return HoldFrom(msg::HOLD_FEATURES_INVALID, X_RT);
     }
+    // The spot's frame estimate: the oracle's entry of that spot, else the target-coloured quartet, once an image
+    // taken after this spot's directive shows it (the image of tick n shows the colours of directive n - 1).
     const msg::SpotTarget* target = nullptr;
     if (in.have_spots) {
       for (uint32_t i = 0; i < std::min<uint32_t>(in.spots.count(), msg::kMaxSpots); ++i) {
-        if (static_cast<long>(in.spots.spots()[i].spot_id()) == spot) target = &in.spots.spots()[i];
+        const msg::SpotTarget& e = in.spots.spots()[i];
+        if (static_cast<long>(e.spot_id()) == spot) target = &e;
+        if (e.spot_id() == msg::TARGET_QUARTET && target == nullptr) target = &e;
       }
     }
-    if (target == nullptr || !target->valid() || !Finite(target->s_d_px()) || !Finite(target->depth_m()) ||
-        spot < 0 || static_cast<size_t>(spot) >= scene_.X_WS.size()) {
+    if (target != nullptr && target->valid() &&
+        (target->spot_id() != msg::TARGET_QUARTET || target->latched_tick() > spot_since_tick_)) {
+      estimate_accepted_ = true;
+    }
+    if (!estimate_accepted_ && spot >= 0 && last_tick_ - spot_since_tick_ <= estimate_wait_ticks_) {
+      Outcome o;  // the new target's colours are not in an image yet: stay where the spot began
+      o.X_RT_target = X_spot_start_;
+      return o;
+    }
+    if (!estimate_accepted_ || target == nullptr || !target->valid() || !Finite(target->normal_C()) ||
+        !Finite(target->position_C_m()) || !Finite(target->x_axis_C()) || spot < 0) {
       if (!holding_) {
         std::fprintf(stderr, "hfv-controller: spot %ld: %s\n", spot,
-                     target == nullptr ? "no desired features for it" : "its desired features are not valid");
+                     target == nullptr ? "no estimate of its frame" : "its frame estimate is not valid");
       }
       return HoldFrom(msg::HOLD_FEATURES_INVALID, X_RT);
     }
     if (!in.have_wrench || !in.wrench.healthy() || !Finite(in.wrench.force_n()) || !Finite(in.wrench.torque_nm())) {
       return HoldFrom(msg::HOLD_FORCE_UNHEALTHY, X_RT);
     }
+    // The spot frame as the camera estimates it (z into the skin), its normal refined by the contact force.
+    const Vec3 z_C = -Vec3(target->normal_C()[0], target->normal_C()[1], target->normal_C()[2]).normalized();
+    Vec3 x_C(target->x_axis_C()[0], target->x_axis_C()[1], target->x_axis_C()[2]);
+    x_C = (x_C - x_C.dot(z_C) * z_C).normalized();
+    Pose X_CS = Pose::Identity();
+    X_CS.linear() << x_C, z_C.cross(x_C), z_C;
+    X_CS.translation() = Vec3(target->position_C_m()[0], target->position_C_m()[1], target->position_C_m()[2]);
+    const Eigen::Matrix3d& R_RC = scene_.X_RC_told.linear();
+    const Vec3 f_on_skin_R = X_RT.linear() * Vec3(in.wrench.force_n()[0], in.wrench.force_n()[1], in.wrench.force_n()[2]);
+    normal_camera_R_ = R_RC * z_C;
+    const Vec3 n_R = refiner_.Update(normal_camera_R_, f_on_skin_R, state_.contact);
+    normal_sigma_rad_ = target->normal_sigma_rad();
     hfv::control::HybridInput h;
+    hfv::camera::Features s_d;
+    hfv::camera::Depths Z_d;
+    if (!hfv::control::PlateOnSpot(camera_, hfv::control::TiltOnto(X_CS, R_RC.transpose() * n_R), pattern_, &s_d,
+                                   &Z_d) ||
+        !s_d.allFinite() || !Z_d.allFinite()) {
+      return HoldFrom(msg::HOLD_FEATURES_INVALID, X_RT);
+    }
     for (int i = 0; i < 8; ++i) {
       h.s_px[i] = in.features.s_px()[i];
-      h.s_d_px[i] = target->s_d_px()[i];
+      h.s_d_px[i] = s_d[i];
     }
     for (int i = 0; i < 4; ++i) {
       h.Z_m[i] = in.features.depth_m()[i];
-      h.Z_d_m[i] = target->depth_m()[i];
+      h.Z_d_m[i] = Z_d[i];
     }
     for (int i = 0; i < 3; ++i) {
       h.f_S[i] = in.wrench.force_n()[i];
@@ -313,7 +363,7 @@ class ControllerNode {
     h.X_RT = X_RT;
     h.X_RC = scene_.X_RC_told;
     h.use_axis_target = true;
-    h.axis_target_R = (scene_.X_WR.inverse() * scene_.X_WS[static_cast<size_t>(spot)]).linear().col(2);
+    h.axis_target_R = n_R;
     hfv::control::HybridOutput out;
     if (hybrid_.Step(h, &state_, &out) != hfv::control::LawStatus::kOk) {
       return HoldFrom(msg::HOLD_INVALID_INPUT, X_RT);
@@ -352,6 +402,12 @@ class ControllerNode {
     s.converged(o.converged);
     s.holding(o.holding);
     s.hold_reason(o.hold_reason);
+    for (int k = 0; k < 3; ++k) {
+      s.normal_target_R()[k] = refiner_.normal_R()[k];
+      s.normal_camera_R()[k] = normal_camera_R_[k];
+    }
+    s.normal_sigma_rad(normal_sigma_rad_);
+    s.normal_samples(static_cast<uint32_t>(refiner_.samples()));
     status_writer_.Write(s);
     Heartbeat(n);
   }
@@ -371,6 +427,15 @@ class ControllerNode {
   hfv::model::Scene scene_;
   hfv::control::HybridLaw hybrid_;
   hfv::control::HomeLaw home_;
+  hfv::camera::PinholeCamera camera_;
+  hfv::control::NormalRefiner refiner_;
+  hfv::control::SpotPattern pattern_;
+  Vec3 normal_camera_R_ = -Vec3::UnitZ();
+  double normal_sigma_rad_ = 0.0;
+  bool estimate_accepted_ = false;  // the directive's spot has a frame estimate from an image after its directive
+  uint64_t spot_since_tick_ = 0;    // tick of the first directive naming the current spot
+  Pose X_spot_start_ = Pose::Identity();
+  uint64_t estimate_wait_ticks_ = 30;  // how long a new spot may wait for its estimate before the controller holds
   hfv::control::HybridState state_;
   hfv::kinematics::ChainData chain_;
   hfv::dds::Participant participant_;

@@ -1,0 +1,71 @@
+#include "control/spot_frame.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+
+namespace hfv::control {
+
+bool PlateOnSpot(const camera::PinholeCamera& camera, const frames::Pose& X_CS, const SpotPattern& pattern,
+                 camera::Features* s_d_px, camera::Depths* Z_d_m) {
+  for (int i = 0; i < 4; ++i) {
+    const frames::Vec3 q = X_CS * frames::Vec3(pattern.corners_m[static_cast<size_t>(i)].x(),
+                                               pattern.corners_m[static_cast<size_t>(i)].y(),
+                                               -pattern.told_marker_height_m);
+    camera::SphereImage img;
+    if (camera::ProjectSphere(camera, q, pattern.sphere_radius_m, &img) != camera::SphereStatus::kOk) return false;
+    s_d_px->segment<2>(2 * i) = img.centre_centred_px;
+    (*Z_d_m)(i) = q.z();
+  }
+  return true;
+}
+
+frames::Pose TiltOnto(const frames::Pose& X_AS, const frames::Vec3& z_new_A) {
+  const frames::Vec3 z = X_AS.linear().col(2);
+  const frames::Vec3 n = z_new_A.normalized();
+  const frames::Vec3 axis = z.cross(n);
+  const double s = axis.norm(), c = z.dot(n);
+  frames::Pose out = X_AS;
+  if (!(s > 1e-15)) return out;  // already along it (or exactly opposite: no unique smallest turn)
+  out.linear() = frames::ExpSO3(axis / s * std::atan2(s, c)) * X_AS.linear();
+  return out;
+}
+
+void ValidateNormalRefinerParams(const NormalRefinerParams& p) {
+  auto reject = [](const char* field, double v, const char* expected) {
+    std::ostringstream os;
+    os << "NormalRefinerParams." << field << " = " << v << ", expected " << expected;
+    throw std::invalid_argument(os.str());
+  };
+  if (!(p.gain_per_tick > 0.0 && p.gain_per_tick <= 1.0)) reject("gain_per_tick", p.gain_per_tick, "in (0, 1]");
+  if (!(p.min_force_n > 0.0 && std::isfinite(p.min_force_n))) reject("min_force_n", p.min_force_n, "> 0 N");
+  if (!(p.max_tilt_rad > 0.0 && p.max_tilt_rad < 1.5)) reject("max_tilt_rad", p.max_tilt_rad, "in (0, 1.5) rad");
+}
+
+NormalRefiner::NormalRefiner(const NormalRefinerParams& p) : p_(p) { ValidateNormalRefinerParams(p_); }
+
+void NormalRefiner::Reset() {
+  have_ = false;
+  samples_ = 0;
+}
+
+const frames::Vec3& NormalRefiner::Update(const frames::Vec3& n_camera_R, const frames::Vec3& f_on_skin_R,
+                                          bool contact) {
+  const bool camera_ok = n_camera_R.allFinite() && n_camera_R.norm() > 0.5;
+  if (samples_ == 0 && camera_ok) {  // not refined yet: follow the camera's (averaging) estimate
+    n_ = n_camera_R.normalized();
+    have_ = true;
+  }
+  if (!have_ || !contact || !f_on_skin_R.allFinite()) return n_;
+  const double f = f_on_skin_R.norm();
+  if (!(f >= p_.min_force_n)) return n_;
+  const frames::Vec3 d = f_on_skin_R / f;
+  const frames::Vec3 reference = camera_ok ? n_camera_R.normalized() : n_;
+  if (std::acos(std::clamp(d.dot(reference), -1.0, 1.0)) > p_.max_tilt_rad) return n_;
+  n_ = (n_ + p_.gain_per_tick * (d - n_)).normalized();
+  ++samples_;
+  return n_;
+}
+
+}  // namespace hfv::control

@@ -1,0 +1,68 @@
+// The target spot's frame as hfv-controller uses it, from what it is told (the landmark pattern and the told
+// marker height) and what it measures: the camera's estimate of the spot frame, its normal refined in contact
+// from the measured force, and the desired features s_d of the plate with the tip on that frame.
+//
+// Frames: S the spot frame (origin on the skin, z into the skin), C the camera, R the RCM frame. Units SI.
+// Why the force: a 12 mm quartet seen from 0.1 m tilts its image by a fraction of a pixel per degree, so the
+// camera's normal is uncertain by a degree or more; a spring contact with Coulomb friction pushes back within
+// atan(mu) of the normal, and exactly along it while the tool does not slide.
+// Why s_d follows the refined normal: the plate sits told_marker_height_m above the tip along the tool axis, so
+// an s_d made with one normal and a tool axis along another places the tip off the spot by the height times the
+// angle between them (6 mm x 3 degrees = 0.3 mm).
+//
+// Real-time safety: no allocation; nothing throws except the constructors' validation (std::invalid_argument).
+#pragma once
+
+#include <array>
+
+#include "camera/pinhole.hpp"
+#include "frames/frames.hpp"
+
+namespace hfv::control {
+
+/// The landmark pattern a spot is marked with and the plate's told height above the tip.
+struct SpotPattern {
+  std::array<Eigen::Vector2d, 4> corners_m{};  ///< corners (x, y) in the plate frame and in each spot frame [m]
+  double sphere_radius_m = 0.0008;
+  double told_marker_height_m = 0.006;
+};
+
+/// s_d and its depths: the ellipse centres (centred px) of the plate's spheres with the tip at X_CS (plate
+/// sphere i at X_CS * (corner_i, -told_marker_height_m)). False if a sphere does not project.
+bool PlateOnSpot(const camera::PinholeCamera& camera, const frames::Pose& X_CS, const SpotPattern& pattern,
+                 camera::Features* s_d_px, camera::Depths* Z_d_m);
+
+/// X_AS turned about its origin by the smallest rotation that takes its z axis onto z_new_A (unit or not).
+frames::Pose TiltOnto(const frames::Pose& X_AS, const frames::Vec3& z_new_A);
+
+struct NormalRefinerParams {
+  double gain_per_tick = 0.05;  ///< share of the gap to the measured force direction taken per tick, (0, 1]
+  double min_force_n = 0.25;    ///< the force must be at least this for its direction to count [N], > 0
+  double max_tilt_rad = 0.35;   ///< a force direction further than this from the camera's normal is ignored
+};
+/// Throws std::invalid_argument naming the field.
+void ValidateNormalRefinerParams(const NormalRefinerParams& p);
+
+/// The inward normal of one spot in R: the camera's estimate until the contact force says better, then the
+/// running mean of the measured force direction (which stays, out of contact, for a retry of the same spot).
+class NormalRefiner {
+ public:
+  explicit NormalRefiner(const NormalRefinerParams& p);
+  /// Forgets the refinement (a new spot).
+  void Reset();
+  /// One tick. n_camera_R: the inward normal from the camera's estimate (unit); f_on_skin_R: the filtered force
+  /// the tool exerts on the skin, R axes [N]; contact: the law's contact state. Non-finite input is ignored.
+  /// Returns the inward normal to use (unit).
+  const frames::Vec3& Update(const frames::Vec3& n_camera_R, const frames::Vec3& f_on_skin_R, bool contact);
+  const frames::Vec3& normal_R() const { return n_; }
+  bool refined() const { return samples_ > 0; }
+  int samples() const { return samples_; }
+
+ private:
+  NormalRefinerParams p_;
+  frames::Vec3 n_ = -frames::Vec3::UnitZ();
+  bool have_ = false;
+  int samples_ = 0;
+};
+
+}  // namespace hfv::control

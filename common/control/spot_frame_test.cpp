@@ -1,0 +1,74 @@
+#include "control/spot_frame.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+namespace hfv::control {
+namespace {
+
+using frames::Vec3;
+
+double AngleBetween(const Vec3& a, const Vec3& b) { return std::acos(std::clamp(a.normalized().dot(b.normalized()), -1.0, 1.0)); }
+
+TEST(TiltOnto, TurnsZOntoTheTargetByTheSmallestRotationAboutTheOrigin) {
+  frames::Pose X = frames::FromPositionRpy(Vec3(0.01, -0.02, 0.1), Vec3(0.3, -0.2, 1.1));
+  const Vec3 z_new = Vec3(0.2, -0.1, 1.0).normalized();
+  const frames::Pose Y = TiltOnto(X, z_new);
+  EXPECT_NEAR((Y.linear().col(2) - z_new).norm(), 0.0, 1e-12);
+  EXPECT_NEAR((Y.translation() - X.translation()).norm(), 0.0, 1e-15);
+  EXPECT_NEAR((Y.linear() * Y.linear().transpose() - frames::Mat3::Identity()).norm(), 0.0, 1e-12);
+  // The rotation from X to Y turns by exactly the angle between the two z axes (no twist about them).
+  const Vec3 w = frames::LogSO3(Y.linear() * X.linear().transpose());
+  EXPECT_NEAR(w.norm(), AngleBetween(X.linear().col(2), z_new), 1e-12);
+  EXPECT_NEAR(w.dot(z_new), 0.0, 1e-12);
+}
+
+TEST(PlateOnSpot, ProjectsThePlateAtTheToldHeightAboveTheSpot) {
+  const camera::PinholeCamera cam(camera::DefaultIntrinsics());
+  SpotPattern p;
+  p.corners_m = {Eigen::Vector2d(0.006, 0.001), Eigen::Vector2d(-0.002, 0.005), Eigen::Vector2d(-0.005, -0.003),
+                 Eigen::Vector2d(0.003, -0.006)};
+  // A spot 0.12 m in front of the camera, its z (into the skin) along the optical axis: the plate is nearer.
+  frames::Pose X_CS = frames::Pose::Identity();
+  X_CS.translation() = Vec3(0.0, 0.0, 0.12);
+  camera::Features s;
+  camera::Depths Z;
+  ASSERT_TRUE(PlateOnSpot(cam, X_CS, p, &s, &Z));
+  for (int i = 0; i < 4; ++i) EXPECT_NEAR(Z(i), 0.12 - p.told_marker_height_m, 1e-15);
+  // Centred pixels of a sphere on the optical axis plane: about f x / z (the ellipse centre is a little further).
+  const double f = camera::DefaultIntrinsics().fx_px;
+  EXPECT_NEAR(s(0), f * 0.006 / 0.114, 0.05);
+  X_CS.translation() = Vec3(0.0, 0.0, -0.1);  // behind the camera
+  EXPECT_FALSE(PlateOnSpot(cam, X_CS, p, &s, &Z));
+}
+
+TEST(NormalRefiner, FollowsTheCameraUntilContactThenAveragesTheForceDirection) {
+  NormalRefiner r(NormalRefinerParams{});
+  const Vec3 cam = Vec3(0.05, 0.0, -1.0).normalized();
+  const Vec3 truth = Vec3(0.0, 0.03, -1.0).normalized();
+  EXPECT_NEAR((r.Update(cam, 0.5 * truth, /*contact=*/false) - cam).norm(), 0.0, 1e-15);
+  EXPECT_FALSE(r.refined());
+  EXPECT_NEAR((r.Update(cam, 0.1 * truth, true) - cam).norm(), 0.0, 1e-15) << "below min_force_n: not used";
+  for (int i = 0; i < 200; ++i) r.Update(cam, 0.5 * truth, true);
+  EXPECT_TRUE(r.refined());
+  EXPECT_LT(AngleBetween(r.normal_R(), truth), 1e-4);
+  // Out of contact (a retry), the refined normal stays; a new spot forgets it.
+  EXPECT_LT(AngleBetween(r.Update(cam, Vec3::Zero(), false), truth), 1e-4);
+  r.Reset();
+  EXPECT_NEAR((r.Update(cam, Vec3::Zero(), false) - cam).norm(), 0.0, 1e-15);
+}
+
+TEST(NormalRefiner, IgnoresForcesFarFromTheCamerasNormalAndNonFiniteInput) {
+  NormalRefiner r(NormalRefinerParams{});
+  const Vec3 cam = -Vec3::UnitZ();
+  r.Update(cam, Vec3(1.0, 0.0, -0.2), true);  // 79 degrees off: a snag, not the normal
+  EXPECT_FALSE(r.refined());
+  r.Update(cam, Vec3(NAN, 0.0, -1.0), true);
+  EXPECT_FALSE(r.refined());
+  EXPECT_TRUE(r.normal_R().allFinite());
+  EXPECT_THROW(NormalRefiner(NormalRefinerParams{0.0, 0.25, 0.35}), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace hfv::control
