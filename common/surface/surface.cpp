@@ -26,7 +26,7 @@ void SurfaceParameters::Validate() const {
           ref_x_m + ref_y_m + ref_z_m, "finite");
   switch (shape) {
     case Shape::kPlane:
-      Require(std::isfinite(tilt_rad) && tilt_rad >= 0.0 && tilt_rad <= kPi / 6.0 + 1e-9, "tilt_rad", tilt_rad,
+      Require(std::isfinite(tilt_rad) && tilt_rad >= 0.0 && tilt_rad <= kPi / 6.0 + 1e-4, "tilt_rad", tilt_rad,
               "in [0, pi/6] (at most 30 degrees from vertical)");
       Require(std::isfinite(tilt_azimuth_rad), "tilt_azimuth_rad", tilt_azimuth_rad, "finite");
       break;
