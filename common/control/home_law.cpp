@@ -8,8 +8,9 @@ namespace hfv::control {
 
 HomeParams DefaultHomeParams() {
   HomeParams p;
-  // The seed's H = diag([1 1 1 0.1 0.1 0.1] * 1e-1): translation 0.1, rotation 0.01 of the error per tick.
-  p.gain_T << 0.1, 0.1, 0.1, 0.01, 0.01, 0.01;
+  // 0.1 of the error per tick in translation and rotation (the report's H turns at 0.01 per tick: a tool tilted
+  // onto a sloping skin then takes 18 s to turn back home).
+  p.gain_T << 0.1, 0.1, 0.1, 0.1, 0.1, 0.1;
   p.limits = DefaultStepLimits();
   return p;
 }
