@@ -33,6 +33,10 @@ void ValidateExtractorParams(const ExtractorParams& p) {
   camera::ValidateIntrinsics(p.intrinsics);
   ValidateBlobParams(p.blobs);
   ValidateQuartetParams(p.quartet);
+  ValidateQuartetParams(p.skin_quartet);
+  if (!(p.track_prior_scale_m > 0.0) || !(p.track_prior_scale_rad > 0.0)) {
+    Reject("track_prior_scale_m / _rad", p.track_prior_scale_m, "> 0");
+  }
   if (!(p.sphere_radius_m > 0.0 && p.sphere_radius_m <= 0.002)) {
     Reject("sphere_radius_m", p.sphere_radius_m, "in (0, 0.002] m");
   }
@@ -161,7 +165,7 @@ void FeatureExtractor::ProcessSpots(std::uint64_t tick) {
   }
   if (found == 4 && !spoiled) {
     const QuartetFit single =
-        FitQuartet(camera_, pts, params_.corners_m, params_.sphere_radius_m, nullptr, params_.quartet);
+        FitQuartet(camera_, pts, params_.corners_m, params_.sphere_radius_m, nullptr, params_.skin_quartet);
     if (single.confident) {
       std::array<Eigen::Vector2d, 4> ordered;
       for (int i = 0; i < 4; ++i) ordered[static_cast<size_t>(i)] = pts[static_cast<size_t>(single.order[i])];
@@ -179,7 +183,7 @@ void FeatureExtractor::ProcessSpots(std::uint64_t tick) {
       for (size_t c = 0; c < 4; ++c) m.centres_px[c] += a * (ordered[c] - m.centres_px[c]);
       m.residual_px += a * (single.residual_px - m.residual_px);
       const QuartetFit fit =
-          FitQuartet(camera_, m.centres_px, params_.corners_m, params_.sphere_radius_m, nullptr, params_.quartet);
+          FitQuartet(camera_, m.centres_px, params_.corners_m, params_.sphere_radius_m, nullptr, params_.skin_quartet);
       SpotResult candidate = out;
       if (fit.ok && SpotFromPose(fit.X_CQ, &candidate)) {
         // The mean's error per centre: a single frame's residual over the root of the frames averaged, plus a
@@ -254,7 +258,45 @@ void FeatureExtractor::ProcessEndEffector(std::uint64_t tick, const TruthInput* 
     have_prior_ = true;
     prior_tick_ = tick;
     X_CP_prior_ = fit.X_CQ;
+    return;
   }
+  // Four blobs that do not fit: one may be a sphere the shaft cuts without the detector seeing the cut (its
+  // centroid pulled off). With a recent pose, track from each three and keep the best, the fourth then held to
+  // the same gate as a rejected blob of the lost sphere.
+  if (!had_prior || rejected != 0) return;
+  const FeatureResult four = result_.features;
+  const frames::Pose prior = X_CP_prior_;
+  const int frames_before = tracked_frames_;
+  int best = -1;
+  double best_residual = 1e300;
+  for (int out = 0; out < 4; ++out) {
+    std::array<Eigen::Vector2d, 4> three;
+    for (int i = 0, j = 0; i < 4; ++i) {
+      if (i != out) three[static_cast<size_t>(j++)] = pts[static_cast<size_t>(i)];
+    }
+    Blob left_out;
+    left_out.centre_px = pts[static_cast<size_t>(out)];
+    result_.features = four;
+    X_CP_prior_ = prior;
+    tracked_frames_ = frames_before;
+    have_prior_ = false;
+    if (TrackEndEffector(three, &left_out, tick) && result_.features.residual_px < best_residual) {
+      best = out;
+      best_residual = result_.features.residual_px;
+    }
+  }
+  result_.features = four;
+  X_CP_prior_ = prior;
+  tracked_frames_ = frames_before;
+  have_prior_ = false;
+  if (best < 0) return;
+  std::array<Eigen::Vector2d, 4> three;
+  for (int i = 0, j = 0; i < 4; ++i) {
+    if (i != best) three[static_cast<size_t>(j++)] = pts[static_cast<size_t>(i)];
+  }
+  Blob left_out;
+  left_out.centre_px = pts[static_cast<size_t>(best)];
+  if (TrackEndEffector(three, &left_out, tick)) ApplyDepth(truth);
 }
 
 bool FeatureExtractor::TrackEndEffector(const std::array<Eigen::Vector2d, 4>& pts, const Blob* rejected,
@@ -284,7 +326,8 @@ bool FeatureExtractor::TrackEndEffector(const std::array<Eigen::Vector2d, 4>& pt
     corner_of[k] = best;
   }
   const QuartetTrack track =
-      TrackQuartet(camera_, X_CP_prior_, {pts[0], pts[1], pts[2]}, corner_of, params_.corners_m, params_.sphere_radius_m);
+      TrackQuartet(camera_, X_CP_prior_, {pts[0], pts[1], pts[2]}, corner_of, params_.corners_m, params_.sphere_radius_m,
+                   params_.track_prior_scale_m, params_.track_prior_scale_rad);
   if (!track.ok || !(track.residual_px <= params_.quartet.max_residual_px) || track.step_m > params_.track_max_step_m ||
       track.step_rad > params_.track_max_step_rad) {
     return false;

@@ -72,6 +72,11 @@ struct ExtractorParams {
   camera::Intrinsics intrinsics;
   BlobParams blobs;
   QuartetParams quartet;
+  /// The target skin quartet's fit: on a curved skin its four sphere centres are not coplanar (a cylinder of
+  /// 60 mm radius lifts the corners of a 12 mm quartet ~0.3 mm off its plane), so the planar fit leaves a larger
+  /// residual than the rigid plate's; the corner order stays unambiguous (every other assignment of the
+  /// asymmetric quadrilateral is millimetres off).
+  QuartetParams skin_quartet{2.5, 2.5, 3.0, 3, 0.6};
   std::array<Eigen::Vector2d, 4> corners_m{};  ///< landmark corners (x, y) in P and in each S_i [m]
   double sphere_radius_m = 0.0008;
   double told_marker_height_m = 0.006;   ///< plate height above the tip used for s_d [m]
@@ -85,6 +90,10 @@ struct ExtractorParams {
   double track_gate_px = 6.0;        ///< a blob's distance from the previous pose's sphere image [px]
   double track_max_step_m = 0.002;   ///< plate translation between two frames [m]
   double track_max_step_rad = 0.05;  ///< plate rotation between two frames [rad]
+  /// Pull of the previous frame's pose on a three-blob fit: 1 px per this much motion (three points leave one
+  /// direction of the plate's pose nearly free; a weak pull lets noise walk along it frame by frame).
+  double track_prior_scale_m = 0.001;
+  double track_prior_scale_rad = 0.02;
 };
 
 /// Throws std::invalid_argument naming the field (also via ValidateBlobParams / ValidateQuartetParams).

@@ -170,6 +170,16 @@ class CameraNode {
       o.latched_tick(s.latched_tick);
     }
     spots_writer_.Write(st);
+    if (was_valid_ && !r.features.valid) {  // say once why the features were lost
+      std::fprintf(stderr,
+                   "hfv-camera: tick %llu: end-effector features lost: %d complete blobs, %d rejected, residual "
+                   "%.3f px, ordering %s, tracked for %d frames before\n",
+                   static_cast<unsigned long long>(tick), r.features.points_found, r.features.points_rejected,
+                   r.features.residual_px, r.features.ordering_confident ? "confident" : "not confident",
+                   last_tracked_frames_);
+    }
+    was_valid_ = r.features.valid;
+    last_tracked_frames_ = r.features.tracked_frames;
     frames_++;
     if (r.features.valid) valid_++;
     if (r.features.valid && r.features.tracked) tracked_++;
@@ -189,6 +199,8 @@ class CameraNode {
   hfv::dds::Writer<msg::SpotTargetsPubSubType> spots_writer_;
   std::unique_ptr<hfv::dds::Reader<msg::GroundTruthPubSubType>> truth_reader_;  // truth depth / oracle only
   std::atomic<bool> ready_{false};
+  bool was_valid_ = false;        // listener thread only
+  int last_tracked_frames_ = 0;
   std::atomic<uint64_t> frames_{0}, valid_{0}, tracked_{0}, bad_images_{0}, last_tick_{0};
   hfv::dds::TakeReader<msg::CameraImagePubSubType> image_reader_;  // last: its listener uses the members above
 };
