@@ -13,13 +13,12 @@ namespace {
 
 // Values of idl/hfv.idl (kept here so that this library does not depend on the generated DDS types).
 constexpr std::uint32_t kPhaseServo = 3;
-constexpr std::uint32_t kPhaseDwell = 4;
-constexpr std::uint32_t kPhaseStitch = 5;
 constexpr std::uint32_t kPhaseRetract = 6;
 constexpr std::uint32_t kPhaseHold = 8;
 constexpr std::uint32_t kSpotDone = 2;
 
 constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
+constexpr size_t kNone = std::numeric_limits<size_t>::max();
 
 std::string Fmt(const char* name, double value, const char* op, double bound) {
   char buf[160];
@@ -27,126 +26,217 @@ std::string Fmt(const char* name, double value, const char* op, double bound) {
   return buf;
 }
 
+/// A sample of the record: tick index k, sample j within it.
+struct At {
+  size_t k = kNone;
+  size_t j = 0;
+  bool valid() const { return k != kNone; }
+};
+
+double SampleTime(const TickSample& t, size_t j) {
+  return t.sim_time_s - static_cast<double>(t.normal_force_n.size() - 1 - j) * t.step_s;
+}
+
+/// One approach of a spot: its ticks [begin, end) of the record (end: the next attempt's start or the record's
+/// end), its first contact and where its contact ends (the first RETRACT tick, or the first tick no longer
+/// naming the spot).
+struct Attempt {
+  size_t begin = 0, end = 0;
+  At contact;
+  size_t contact_end = kNone;  // tick index; the contact is [contact, (contact_end, 0))
+};
+
+double AngleDeg(const frames::Vec3& a, const frames::Vec3& b) {
+  const double na = a.norm(), nb = b.norm();
+  if (!(na > 0.0) || !(nb > 0.0)) return 180.0;
+  return std::acos(std::clamp(a.dot(b) / (na * nb), -1.0, 1.0)) * kRadToDeg;
+}
+
+/// RMS over the 4 landmarks of the distance between the true image and the image with the tool at X_WT_ideal.
+double ImageError(const ImageModel& m, const TickSample& t, const frames::Pose& X_WT_ideal) {
+  const camera::PinholeCamera cam(m.intrinsics);
+  const frames::Pose X_CW = m.X_WC.inverse();
+  double sum = 0.0;
+  for (size_t i = 0; i < 4; ++i) {
+    camera::SphereImage img;
+    if (camera::ProjectSphere(cam, X_CW * (X_WT_ideal * m.ee_corners_T[i]), m.sphere_radius_m, &img) !=
+        camera::SphereStatus::kOk) {
+      return std::numeric_limits<double>::infinity();
+    }
+    sum += (img.centre_centred_px - t.ee_image_px[i]).squaredNorm();
+  }
+  return std::sqrt(sum / 4.0);
+}
+
 report::SpotSummary SpotFigures(const RunInfo& info, const std::vector<TickSample>& samples, int spot) {
   report::SpotSummary s;
   s.set_spot(static_cast<std::uint32_t>(spot));
+  const Bounds& b = info.bounds;
   const double f_d = info.f_d_n;
-  const double bounce_f = std::max(info.bounds.bounce_force_fraction * f_d, info.bounds.min_contact_force_n);
+  const double contact_f = std::max(b.bounce_force_fraction * f_d, b.min_contact_force_n);
+  const double band = b.settle_band_fraction * f_d;
   const size_t n = samples.size();
-  const size_t none = std::numeric_limits<size_t>::max();
-  size_t first_named = none, first_servo = none, touchdown = none, done_at = none;
-  double contact_time = 0.0;
-  double peak = 0.0;
-  std::uint32_t ik_failures = 0, holds = 0, bounces = 0, attempts = 0;
-  bool prev_hold = false, prev_servo = false;
-  std::uint32_t prev_phase = 0;
-  int below = 0;
-  bool contact_seen = false;
-  // The last contiguous dwell.
-  size_t dwell_begin = none, dwell_end = none, run_begin = none;
+  auto mine = [&](size_t k) { return k < n && samples[k].current_spot == spot; };
+
+  // Spot-wide figures and the attempts.
+  size_t first_named = kNone, done_at = kNone;
+  double peak = 0.0, peak_t = 0.0;
+  std::uint32_t ik_failures = 0, holds = 0;
+  bool prev_hold = false;
+  std::vector<Attempt> attempts;
   for (size_t k = 0; k < n; ++k) {
     const TickSample& t = samples[k];
-    if (done_at == none && t.spot_status[static_cast<size_t>(spot)] == kSpotDone) done_at = k;
-    const bool mine = t.current_spot == spot;
-    const bool in_dwell = mine && t.phase == kPhaseDwell;
-    if (in_dwell && run_begin == none) run_begin = k;
-    if (!in_dwell && run_begin != none) {
-      dwell_begin = run_begin;
-      dwell_end = k - 1;
-      run_begin = none;
-    }
-    if (!mine) {
+    if (done_at == kNone && t.spot_status[static_cast<size_t>(spot)] == kSpotDone) done_at = k;
+    if (!mine(k)) {
       prev_hold = false;
-      prev_servo = false;
-      prev_phase = t.phase;
       continue;
     }
-    if (first_named == none) first_named = k;
-    const bool servo = t.phase == kPhaseServo;
-    if (servo && !prev_servo && prev_phase != kPhaseHold) attempts++;  // back from a hold: the same attempt
-    prev_servo = servo;
-    prev_phase = t.phase;
-    if (servo && first_servo == none) first_servo = k;
+    if (first_named == kNone) first_named = k;
+    for (double f : t.normal_force_n) peak = std::max(peak, f);
+    peak_t = std::max(peak_t, t.peak_tangential_force_n);
     if (t.ik_failure) ik_failures++;
     if (t.controller_holding && !prev_hold) holds++;
     prev_hold = t.controller_holding;
-    const bool approach_to_retract =
-        t.phase == kPhaseServo || t.phase == kPhaseDwell || t.phase == kPhaseStitch || t.phase == kPhaseRetract;
-    const bool servo_or_dwell = t.phase == kPhaseServo || t.phase == kPhaseDwell;
-    for (size_t j = 0; j < t.normal_force_n.size(); ++j) {
-      const double f = t.normal_force_n[j];
-      if (approach_to_retract) peak = std::max(peak, f);
-      if (!servo_or_dwell) {
-        below = 0;
-        continue;
-      }
-      if (!contact_seen && f >= bounce_f) {
-        contact_seen = true;
-        touchdown = k;
-        // Sample j of tick k: the tick's samples end at its sim time.
-        contact_time = t.sim_time_s - static_cast<double>(t.normal_force_n.size() - 1 - j) * t.step_s;
-      }
-      if (!contact_seen) continue;
-      if (f < bounce_f) {
-        if (++below == info.bounds.bounce_samples + 1) bounces++;
-      } else {
-        below = 0;
-      }
+    const bool continues = k > 0 && mine(k - 1) &&
+                           (samples[k - 1].phase == kPhaseServo || samples[k - 1].phase == kPhaseHold);
+    if (t.phase == kPhaseServo && !continues) {
+      if (!attempts.empty()) attempts.back().end = k;
+      Attempt a;
+      a.begin = k;
+      a.end = n;
+      attempts.push_back(a);
     }
   }
-  if (run_begin != none) {
-    dwell_begin = run_begin;
-    dwell_end = n - 1;
-  }
-  s.set_attempts(attempts);
-  s.set_sutured(done_at != none);
+  s.set_attempts(static_cast<std::uint32_t>(attempts.size()));
+  s.set_sutured(done_at != kNone);
   s.set_peak_force_n(peak);
-  s.set_bounces(bounces);
+  s.set_peak_tangential_force_n(peak_t);
   s.set_ik_failures(ik_failures);
   s.set_holds(holds);
-  if (first_servo != none && contact_seen) {
-    s.set_time_to_contact_s(contact_time - samples[first_servo].sim_time_s);
-  }
-  if (first_named != none && done_at != none) {
+  if (first_named != kNone && done_at != kNone) {
     s.set_time_to_done_s(samples[done_at].sim_time_s - samples[first_named].sim_time_s);
   }
-  if (touchdown != none) {
-    const double c = std::clamp(samples[touchdown].tool_z_W.normalized().dot(-frames::Vec3::UnitZ()), -1.0, 1.0);
-    s.set_axis_angle_deg(std::acos(c) * kRadToDeg);
-  }
-  if (dwell_begin != none && info.dwell_window_s > 0.0) {
-    // Only the judged window: the last dwell_window_s of the run (whole ticks).
-    while (dwell_begin < dwell_end &&
-           samples[dwell_end].sim_time_s - samples[dwell_begin].sim_time_s + samples[dwell_begin].step_s *
-                   static_cast<double>(samples[dwell_begin].normal_force_n.size()) >
-               info.dwell_window_s + 1e-9) {
-      ++dwell_begin;
-    }
-  }
-  if (dwell_begin != none) {
-    double sum = 0.0;
-    size_t count = 0;
-    for (size_t k = dwell_begin; k <= dwell_end; ++k) {
-      for (double f : samples[k].normal_force_n) {
-        sum += std::abs(f - f_d);
-        ++count;
+
+  // Each attempt's contact and bounces.
+  std::uint32_t bounces = 0;
+  const Attempt* judged = nullptr;
+  for (Attempt& a : attempts) {
+    size_t k = a.begin;
+    for (; k < a.end && mine(k) && samples[k].phase != kPhaseRetract && !a.contact.valid(); ++k) {
+      const auto& f = samples[k].normal_force_n;
+      for (size_t j = 0; j < f.size(); ++j) {
+        if (f[j] > contact_f) {
+          a.contact = {k, j};
+          break;
+        }
       }
     }
-    s.set_mean_force_error_n(count > 0 ? sum / static_cast<double>(count) : 0.0);
-    s.set_dwell_s(samples[dwell_end].sim_time_s - samples[dwell_begin].sim_time_s +
-                  static_cast<double>(samples[dwell_begin].normal_force_n.size()) * samples[dwell_begin].step_s);
-    s.set_servo_error_px(samples[dwell_end].servo_error_px);
-    if (static_cast<size_t>(spot) < info.spot_centres_W.size()) {
-      const frames::Vec3 d = samples[dwell_end].tip_W - info.spot_centres_W[static_cast<size_t>(spot)];
-      s.set_placement_error_mm(1e3 * std::hypot(d.x(), d.y()));
+    if (!a.contact.valid()) continue;
+    k = a.contact.k;
+    while (k < a.end && mine(k) && samples[k].phase != kPhaseRetract) ++k;
+    a.contact_end = k;
+    int below = 0;
+    for (size_t kk = a.contact.k; kk < a.contact_end; ++kk) {
+      const auto& f = samples[kk].normal_force_n;
+      for (size_t j = kk == a.contact.k ? a.contact.j : 0; j < f.size(); ++j) {
+        if (f[j] < contact_f) {
+          if (++below == b.bounce_samples + 1) bounces++;
+        } else {
+          below = 0;
+        }
+      }
     }
+    judged = &a;
   }
+  s.set_bounces(bounces);
+
+  // The judged attempt's settled contact.
+  bool settled = false;
+  if (judged != nullptr) {
+    const Attempt& a = *judged;
+    const TickSample& c = samples[a.contact.k];
+    const double t_contact = SampleTime(c, a.contact.j);
+    s.set_time_to_contact_s(t_contact - samples[a.begin].sim_time_s);
+    // The settled contact starts after the contact's last sample outside the band, if its very last one is inside.
+    At last_out, last;
+    for (size_t k = a.contact.k; k < a.contact_end; ++k) {
+      const auto& f = samples[k].normal_force_n;
+      for (size_t j = k == a.contact.k ? a.contact.j : 0; j < f.size(); ++j) {
+        if (std::abs(f[j] - f_d) > band) last_out = {k, j};
+        last = {k, j};
+      }
+    }
+    At start;
+    if (!(last_out.valid() && last_out.k == last.k && last_out.j == last.j)) {
+      start = a.contact;
+      if (last_out.valid()) {  // the sample after it (there is one: the last sample is inside the band)
+        start = {last_out.k, last_out.j + 1};
+        while (start.j >= samples[start.k].normal_force_n.size()) {  // on to the next tick with samples
+          ++start.k;
+          start.j = 0;
+        }
+      }
+    }
+    const size_t last_tick = a.contact_end - 1;
+    const TickSample& end = samples[last_tick];
+    const double t_end = end.sim_time_s + end.step_s;  // just after the contact's last sample
+    if (!start.valid()) {
+      s.set_settle_s(t_end - t_contact);
+    } else {
+      settled = true;
+      const double t_start = SampleTime(samples[start.k], start.j);
+      s.set_settle_s(t_start - t_contact);
+      double sum = 0.0;
+      size_t count = 0;
+      for (size_t k = start.k; k < a.contact_end; ++k) {
+        const auto& f = samples[k].normal_force_n;
+        for (size_t j = k == start.k ? start.j : 0; j < f.size(); ++j) {
+          sum += std::abs(f[j] - f_d);
+          ++count;
+        }
+      }
+      s.set_settled_s(static_cast<double>(count) * samples[start.k].step_s);
+      s.set_mean_force_error_n(count > 0 ? sum / static_cast<double>(count) : 0.0);
+      // Pose figures over the ticks whose state lies in the settled contact.
+      double place_max = 0.0, place_sum = 0.0, axis_max = 0.0, axis_sum = 0.0;
+      const frames::Pose* X_WS =
+          static_cast<size_t>(spot) < info.X_WS.size() ? &info.X_WS[static_cast<size_t>(spot)] : nullptr;
+      for (size_t k = start.k; k < a.contact_end; ++k) {
+        const TickSample& t = samples[k];
+        if (X_WS != nullptr) {
+          const frames::Vec3 z = X_WS->linear().col(2);
+          const frames::Vec3 d = t.tip_W - X_WS->translation();
+          const double mm = 1e3 * (d - d.dot(z) * z).norm();
+          place_max = std::max(place_max, mm);
+          place_sum += mm;
+        }
+        const double deg = AngleDeg(t.tool_z_W, -t.contact_normal_W);
+        axis_max = std::max(axis_max, deg);
+        axis_sum += deg;
+      }
+      const double ticks = static_cast<double>(a.contact_end - start.k);
+      s.set_placement_error_mm(place_max);
+      s.set_placement_mean_mm(place_sum / ticks);
+      s.set_axis_angle_deg(axis_max);
+      s.set_axis_mean_deg(axis_sum / ticks);
+      if (info.image && X_WS != nullptr) {
+        const frames::Pose X_WT_ideal = *X_WS * Eigen::Translation3d(0.0, 0.0, end.penetration_m);
+        s.set_image_error_px(ImageError(*info.image, end, X_WT_ideal));
+      }
+    }
+    s.set_servo_error_px_reported(end.servo_error_px_reported);
+  }
+  s.set_settled(settled);
+
   // The bar.
-  const Bounds& b = info.bounds;
   auto fail = [&](const std::string& why) { s.add_failed_bounds(why); };
   if (!s.sutured()) fail("not sutured");
-  if (dwell_begin == none) fail("no dwell");
-  if (touchdown == none) fail("no contact");
+  if (judged == nullptr) {
+    fail("no contact");
+  } else if (!settled) {
+    fail("not settled");
+  }
+  if (settled && s.settle_s() > b.settle_s) fail(Fmt("settle_s", s.settle_s(), ">", b.settle_s));
   if (s.mean_force_error_n() > b.mean_force_error_fraction * f_d) {
     fail(Fmt("mean_force_error_n", s.mean_force_error_n(), ">", b.mean_force_error_fraction * f_d));
   }
@@ -154,7 +244,6 @@ report::SpotSummary SpotFigures(const RunInfo& info, const std::vector<TickSampl
     fail(Fmt("peak_force_n", s.peak_force_n(), ">", b.peak_force_fraction * f_d));
   }
   if (s.bounces() > 0) fail(Fmt("bounces", s.bounces(), ">", 0));
-  if (s.servo_error_px() > b.servo_error_px) fail(Fmt("servo_error_px", s.servo_error_px(), ">", b.servo_error_px));
   if (s.placement_error_mm() > b.placement_mm) {
     fail(Fmt("placement_error_mm", s.placement_error_mm(), ">", b.placement_mm));
   }
@@ -167,50 +256,81 @@ report::SpotSummary SpotFigures(const RunInfo& info, const std::vector<TickSampl
 
 report::RunSummary ComputeSummary(const RunInfo& info, const std::vector<TickSample>& samples) {
   report::RunSummary r;
-  const int spots = static_cast<int>(info.spot_centres_W.size());
+  const int spots = static_cast<int>(info.X_WS.size());
   std::uint32_t sutured = 0, meeting = 0;
   for (int i = 0; i < spots; ++i) {
     *r.add_spots() = SpotFigures(info, samples, i);
     if (r.spots(i).sutured()) sutured++;
     if (r.spots(i).meets_bar()) meeting++;
   }
+  // Every tick of the run judged once: distinct ticks of the record within the run's span.
+  std::uint64_t judged = 0;
+  bool ordered = true;
+  for (size_t k = 0; k < samples.size(); ++k) {
+    if (k > 0 && samples[k].tick <= samples[k - 1].tick) {
+      ordered = false;
+      continue;
+    }
+    if (samples[k].tick >= info.first_tick && samples[k].tick - info.first_tick < info.ticks_total) judged++;
+  }
+  r.set_first_tick(info.first_tick);
+  r.set_ticks_total(info.ticks_total);
+  r.set_ticks_judged(judged);
+  if (!ordered) r.add_run_failed_bounds("ground-truth ticks out of order or repeated");
+  if (judged != info.ticks_total || info.ticks_total == 0) {
+    r.add_run_failed_bounds("ticks_judged " + std::to_string(judged) + " != ticks_total " +
+                            std::to_string(info.ticks_total));
+  }
   r.set_spots_total(static_cast<std::uint32_t>(spots));
   r.set_spots_sutured(sutured);
   r.set_spots_meeting_bar(meeting);
   r.set_desired_force_n(info.f_d_n);
   r.set_max_force_n(info.f_max_n);
-  r.set_ticks(samples.size());
   r.set_sim_time_s(samples.empty() ? 0.0 : samples.back().sim_time_s);
-  r.set_all_met_bar(spots > 0 && meeting == static_cast<std::uint32_t>(spots));
-  r.set_bound_mean_force_error_fraction(info.bounds.mean_force_error_fraction);
-  r.set_bound_peak_force_fraction(info.bounds.peak_force_fraction);
-  r.set_bound_servo_error_px(info.bounds.servo_error_px);
-  r.set_bound_placement_mm(info.bounds.placement_mm);
-  r.set_bound_axis_deg(info.bounds.axis_deg);
+  r.set_all_met_bar(spots > 0 && meeting == static_cast<std::uint32_t>(spots) && r.run_failed_bounds_size() == 0);
+  const Bounds& b = info.bounds;
+  r.set_bound_settle_s(b.settle_s);
+  r.set_bound_settle_band_fraction(b.settle_band_fraction);
+  r.set_bound_mean_force_error_fraction(b.mean_force_error_fraction);
+  r.set_bound_peak_force_fraction(b.peak_force_fraction);
+  r.set_bound_placement_mm(b.placement_mm);
+  r.set_bound_axis_deg(b.axis_deg);
   return r;
 }
 
 std::string FormatTable(const report::RunSummary& r) {
   std::ostringstream o;
-  char line[512];
-  std::snprintf(line, sizeof line, "%-4s %-7s %-4s %9s %9s %9s %10s %7s %9s %9s %8s %4s %5s  %s\n", "spot",
-                "sutured", "try", "contact_s", "done_s", "peak_N", "mean|e|_N", "bounce", "servo_px", "place_mm",
-                "axis_deg", "ikf", "holds", "bar");
+  char line[1024];
+  std::snprintf(line, sizeof line, "%-4s %-3s %3s %9s %8s %7s %6s %9s %3s %8s %8s %8s %9s %3s %4s  %s\n", "spot",
+                "sut", "try", "contact_s", "settle_s", "done_s", "peak_N", "mean|e|_N", "bnc", "place_mm", "axis_deg",
+                "image_px", "servo_px*", "ikf", "hold", "bar");
   o << line;
   for (const auto& s : r.spots()) {
     std::string bar = s.meets_bar() ? "ok" : "FAIL:";
     for (const auto& f : s.failed_bounds()) bar += " [" + f + "]";
-    std::snprintf(line, sizeof line, "%-4u %-7s %-4u %9.2f %9.2f %9.3f %10.4f %7u %9.3f %9.3f %8.2f %4u %5u  %s\n",
-                  s.spot(), s.sutured() ? "yes" : "no", s.attempts(), s.time_to_contact_s(), s.time_to_done_s(),
-                  s.peak_force_n(), s.mean_force_error_n(), s.bounces(), s.servo_error_px(), s.placement_error_mm(),
-                  s.axis_angle_deg(), s.ik_failures(), s.holds(), bar.c_str());
+    char settle[16];
+    if (s.settled()) {
+      std::snprintf(settle, sizeof settle, "%8.2f", s.settle_s());
+    } else {
+      std::snprintf(settle, sizeof settle, "%8s", "-");
+    }
+    std::snprintf(line, sizeof line,
+                  "%-4u %-3s %3u %9.2f %s %7.2f %6.3f %9.4f %3u %8.3f %8.2f %8.2f %9.3f %3u %4u  %s\n", s.spot(),
+                  s.sutured() ? "yes" : "no", s.attempts(), s.time_to_contact_s(), settle, s.time_to_done_s(),
+                  s.peak_force_n(), s.mean_force_error_n(), s.bounces(), s.placement_error_mm(), s.axis_angle_deg(),
+                  s.image_error_px(), s.servo_error_px_reported(), s.ik_failures(), s.holds(), bar.c_str());
     o << line;
   }
   std::snprintf(line, sizeof line,
-                "sutured %u/%u, meeting the bar %u/%u; f_d %.3f N; sim time %.2f s, wall %.2f s, x%.1f real time\n",
+                "sutured %u/%u, meeting the bar %u/%u; f_d %.3f N; ticks judged %llu/%llu; sim %.2f s, wall %.2f s, "
+                "x%.1f real time\n",
                 r.spots_sutured(), r.spots_total(), r.spots_meeting_bar(), r.spots_total(), r.desired_force_n(),
+                static_cast<unsigned long long>(r.ticks_judged()), static_cast<unsigned long long>(r.ticks_total()),
                 r.sim_time_s(), r.wall_time_s(), r.real_time_factor());
   o << line;
+  for (const auto& f : r.run_failed_bounds()) o << "FAIL (run): " << f << "\n";
+  o << "place_mm, axis_deg: worst over the settled contact; servo_px*: the controller's own figure (self-reported, "
+       "no bound)\n";
   return o.str();
 }
 

@@ -1,68 +1,106 @@
-// The per-spot figures of MISSION §9, computed from a run's per-tick record of ground truth and the task's
-// phases. Used by hfv-evaluate (live, for deploy/demo's summary.json) and by the end-to-end test (from the
-// recording). Pure computation: no DDS, no files.
+// The per-spot figures of the bar (what "good" means for a suturing run, defined below; the README's summary
+// table shows them), computed from a run's per-tick record of ground truth on the true surface and the task's
+// phases. Used by hfv-evaluate (live, for summary.json); the
+// end-to-end test recomputes them with its own small implementation and compares. Pure computation: no DDS,
+// no files. No figure of the bar comes from what a service says about itself: the task's phases only say which
+// spot is current and where an attempt and its retract begin; the controller's servo error is carried through
+// as `servo_error_px_reported`, labelled self-reported, and bounds nothing.
 //
-// Definitions (f: the sim's true normal force, 1 kHz; f_d: the desired force; spot i's ticks: those whose task
-// state names spot i as current):
-// - first contact: the first 1 kHz sample of spot i's SERVO/CONTACT_DWELL ticks with f >= max(0.1 f_d, 0.05 N);
-//   time_to_contact_s from the first SERVO tick of the spot to it; touchdown = the tick of first contact.
-// - dwell: the last task.dwell_s seconds of the last contiguous run of CONTACT_DWELL ticks of spot i (the window
-//   the supervisor judged before stitching; the whole run if it is shorter or dwell_window_s is 0);
-//   mean_force_error_n = mean |f - f_d| over its 1 kHz samples; servo_error_px and placement (tip to spot
-//   centre, in the skin plane x-y of W) at its last tick.
-// - peak_force_n: max f over spot i's SERVO, CONTACT_DWELL, STITCH and RETRACT ticks.
-// - bounces: after first contact, while SERVO or CONTACT_DWELL, runs of more than 5 consecutive samples (5 ms)
-//   with f < 0.1 f_d.
-// - axis_angle_deg: angle between the tip frame's z axis and the inward skin normal (-z_W) at touchdown.
-// - ik_failures: spot i's ticks whose IK status held for an unreachable / non-converged target; holds: hold
-//   episodes (rising edges) of the controller's status during spot i.
-// - time_to_done_s: from the first tick naming spot i to the first tick whose task state marks it done.
-// Bar: mean error <= 5 % f_d, peak <= 1.2 f_d, no bounce, servo error <= 0.5 px, placement <= 0.5 mm,
-// axis <= 5 deg, sutured.
+// Definitions. f: the sim's true normal force along the true local surface normal at the contact, one sample per
+// physics step (1 kHz); a tick's samples are the steps that led to its state and belong to its phase; sample j
+// of a tick of n samples lies at the tick's sim time minus (n - 1 - j) steps. f_d: the desired force. A spot's
+// ticks: those whose task state names it current (any phase, holds included).
+// - attempt: begins at a SERVO tick of the spot whose previous tick was not a SERVO or HOLD tick of the same
+//   spot (a new approach after a retract, or the first one); `attempts` counts them.
+// - an attempt's contact: from its first sample with f > max(0.1 f_d, 0.05 N) ("first contact") to the
+//   attempt's retract (its first RETRACT tick, excluded), or to the first tick that no longer names the spot.
+// - bounces: within each attempt's contact, runs of more than 5 consecutive samples (5 ms) with f below that
+//   contact force, summed over the attempts (a retried spot's new approach starts from zero: not a bounce).
+// - the judged attempt: the spot's last attempt with a contact (the one that stitched, on a sutured spot).
+//   Its settled contact: the samples after the last one before the retract with |f - f_d| > 10 % f_d (none such:
+//   the whole contact); empty, `settled` = false, when the contact's last sample is outside that band.
+//   settle_s: from first contact to the start of the settled contact (when not settled: to the retract);
+//   settled_s: the settled contact's length; mean_force_error_n: mean |f - f_d| over its samples.
+// - placement_error_mm / placement_mean_mm: the worst / mean, over the ticks whose state lies in the settled
+//   contact, of |tip - spot centre| projected onto the spot's true tangent plane (perpendicular to the spot
+//   frame's z, the true inward normal there).
+// - axis_angle_deg / axis_mean_deg: the worst / mean over the same ticks of the angle between the tip frame's z
+//   and the true inward local normal at the tip's closest surface point.
+// - image_error_px: at the last tick of the settled contact, RMS over the 4 end-effector landmarks of the
+//   distance between their true image (the sim's analytic ellipse centres from the true camera) and their image
+//   with the tool exactly in the spot frame, pushed in along its z by the tick's true penetration. No bound.
+// - peak_force_n: max f over every spot tick, every phase, holds and retries included; peak_tangential_force_n:
+//   the same for the true friction force.
+// - time_to_contact_s: from the judged attempt's first SERVO tick to its first contact; time_to_done_s: from the
+//   first tick naming the spot to the first tick whose task state marks it done.
+// - ik_failures: spot ticks whose IK status held for an unreachable / non-converged target; holds: hold
+//   episodes (rising edges) of the controller's status during the spot's ticks.
+// - ticks_judged: the record's ticks in [first_tick, first_tick + ticks_total), each counted once; it must
+//   equal ticks_total (the sim's clock ticks of the run), or the run fails the bar whatever its spots did.
+// Bar per spot: sutured; contact; settled with settle_s <= 2 s; mean error <= 5 % f_d; peak <= 1.2 f_d; no
+// bounce; placement (worst) <= 0.5 mm; axis (worst) <= 5 deg.
 #pragma once
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "camera/pinhole.hpp"
 #include "frames/frames.hpp"
 #include "hfv/report/summary.pb.h"
 
 namespace hfv::metrics {
 
-/// What is known at one tick. Phases and spot statuses use the PHASE_* / SPOT_* values of idl/hfv.idl.
+/// What is known at one tick (ground truth unless the name says otherwise). Phases and spot statuses use the
+/// PHASE_* / SPOT_* values of idl/hfv.idl.
 struct TickSample {
   std::uint64_t tick = 0;
   double sim_time_s = 0.0;
   std::uint32_t phase = 0;
   int current_spot = -1;
   std::array<std::uint32_t, 8> spot_status{};
-  std::vector<double> normal_force_n;  ///< the true force at each physics step of the tick (1 kHz)
+  std::vector<double> normal_force_n;  ///< the true normal force at each physics step of the tick (1 kHz)
   double step_s = 0.001;
+  double peak_tangential_force_n = 0.0;  ///< max of the tick's true friction force
   frames::Vec3 tip_W = frames::Vec3::Zero();
-  frames::Vec3 tool_z_W = -frames::Vec3::UnitZ();
-  double servo_error_px = 0.0;  ///< controller status of the tick
+  frames::Vec3 tool_z_W = -frames::Vec3::UnitZ();          ///< the tip frame's z axis in W
+  frames::Vec3 contact_normal_W = frames::Vec3::UnitZ();   ///< true OUTWARD normal at the tip's closest surface point
+  double penetration_m = 0.0;                               ///< true penetration along that normal (0 out of contact)
+  std::array<camera::Vec2, 4> ee_image_px{};  ///< true end-effector landmark image (centred px)
+  double servo_error_px_reported = 0.0;       ///< the controller's own status of the tick (self-reported)
   bool controller_holding = false;
-  bool ik_failure = false;      ///< IK held: unreachable or not converged
+  bool ik_failure = false;  ///< IK held: unreachable or not converged
 };
 
 struct Bounds {
+  double settle_s = 2.0;
+  double settle_band_fraction = 0.1;  ///< settled: |f - f_d| <= this x f_d
   double mean_force_error_fraction = 0.05;
   double peak_force_fraction = 1.2;
-  double bounce_force_fraction = 0.1;
-  double min_contact_force_n = 0.05;  ///< contact / bounce force never below this (f_d = 0 in the parity profile)
-  int bounce_samples = 5;  ///< more than this many consecutive samples below the bounce force
-  double servo_error_px = 0.5;
+  double bounce_force_fraction = 0.1;  ///< also the contact force
+  double min_contact_force_n = 0.05;   ///< contact / bounce force never below this (f_d = 0 in the parity profile)
+  int bounce_samples = 5;              ///< more than this many consecutive samples below the bounce force
   double placement_mm = 0.5;
   double axis_deg = 5.0;
+};
+
+/// How the true camera images the end-effector landmarks (for image_error_px).
+struct ImageModel {
+  camera::Intrinsics intrinsics;
+  frames::Pose X_WC = frames::Pose::Identity();
+  std::array<frames::Vec3, 4> ee_corners_T{};  ///< landmark sphere centres in the tip frame (true marker height)
+  double sphere_radius_m = 0.0;
 };
 
 struct RunInfo {
   double f_d_n = 0.5;
   double f_max_n = 3.0;
-  std::vector<frames::Vec3> spot_centres_W;  ///< in visiting order
-  double dwell_window_s = 0.0;               ///< task.dwell_s: the dwell judged; 0: the whole dwell run
+  std::vector<frames::Pose> X_WS;  ///< true spot frames in visiting order (z the inward normal)
+  std::optional<ImageModel> image;  ///< without it image_error_px is not computed (0)
+  std::uint64_t first_tick = 0;     ///< the run's first sim clock tick
+  std::uint64_t ticks_total = 0;    ///< the sim's clock ticks of the run, from first_tick
   Bounds bounds;
 };
 
@@ -71,7 +109,7 @@ struct RunInfo {
 /// `samples` must be in tick order.
 report::RunSummary ComputeSummary(const RunInfo& info, const std::vector<TickSample>& samples);
 
-/// A per-spot table for a terminal, one line per spot, with the bound violations.
+/// A per-spot table for a terminal (about 110 columns), one line per spot, with the bound violations.
 std::string FormatTable(const report::RunSummary& summary);
 
 /// The summary as JSON with the proto field names.

@@ -1,16 +1,39 @@
-// hfv-evaluate: watches a run and judges it against MISSION §9 from ground truth. It records, per tick, the
-// sim's true 1 kHz normal force and tip pose (hfv/ground_truth), the supervisor's phase and spot statuses
-// (hfv/task_state), the controller's servo error and holds (hfv/control_status) and the IK's failures
+// hfv-evaluate: the judge. Watches a run and grades it against the bar from ground truth on the true surface
+// (definitions: common/metrics/run_metrics.hpp). It records, per tick, the sim's hfv/ground_truth (the true
+// 1 kHz normal force along the true local normal, the friction force, the tip pose, the true contact normal and
+// penetration, the true camera's image of the end-effector landmarks), the supervisor's phase and spot statuses
+// (hfv/task_state: which spot is current, where an attempt and its retract begin), the controller's servo error
+// (carried through as self-reported only) and holds (hfv/control_status), and the IK's failures
 // (PSM1/ik_status); prints each spot's progress as it happens; and when the task ends (DONE or FAULT), the
-// sim-time limit passes, or it is stopped, computes the figures (common/metrics), prints the per-spot table,
+// sim-time limit passes, or it is stopped, computes the figures (common/metrics) against the true scene
+// (model::TrueScene: spot frames on the surface; the true camera and marker height), prints the per-spot table,
 // and writes summary.json (hfv.report.RunSummary as JSON, proto field names) into --out.
-// Exit: 0 if every spot was sutured and met the bar, 3 if not, 1 on a start-up error.
+//
+// Every tick judged. ticks_total counts the sim's clock ticks of the run (hfv/clock: from tick 0 in lockstep, or
+// the first tick heard in realtime, to the tick the task ended), ticks_judged the ground-truth samples of those
+// ticks that were used; a run in which they differ fails the bar, whatever its spots did, and so does one in
+// which a task-state change was missed (a gap in the supervisor's sequence numbers). How none goes missing in
+// lockstep: the sim's start gate awaits this judge's heartbeat ("evaluate": deploy/up --await-extra, as
+// deploy/demo starts it), so tick 0 is heard; every reader here is RELIABLE and its listener moves each sample
+// at once into a FIFO sized for the whole run (--max-sim-time), so the reader side never drops. What is left is
+// the writer's history (the status class keeps 64 samples): a judge starved of CPU for more than 64 ticks (about
+// 0.2 s of wall time at x10) would see the oldest samples replaced before it acknowledged them. That is not
+// hidden: the judge counts them (a sequence gap, on_sample_lost) and the run fails with ticks_judged <
+// ticks_total. The heartbeat's tick is the last tick up to which every ground-truth sample has arrived, so
+// that the sim can hold its clock on it. In realtime the ground truth is best effort (KEEP_LAST 4) and the sim
+// does not wait: a lost sample fails the run there too.
+// Exit: 0 if every spot was sutured and met the bar and every tick was judged, 3 if not, 1 on a start-up error.
 #include <hfv/msg/hfvPubSubTypes.h>
 
+#include <algorithm>
+#include <array>
+#include <chrono>
 #include <cstdio>
 #include <fstream>
 #include <map>
 #include <string>
+#include <thread>
+#include <vector>
 #include <sys/stat.h>
 
 #include "dds/endpoint.hpp"
@@ -31,19 +54,30 @@ using SteadyClock = std::chrono::steady_clock;
 using namespace std::chrono_literals;
 
 const hfv::service::ServiceInfo kInfo{
-    "hfv-evaluate", "judges a suturing run against MISSION §9 from ground truth and writes summary.json",
-    "Reads:  hfv/ground_truth, hfv/task_state, hfv/control_status, PSM1/ik_status, hfv/clock\n"
-    "Writes: hfv/heartbeat; files: <out>/summary.json, the per-spot table on stdout\n"
+    "hfv-evaluate",
+    "the judge: grades a suturing run against the bar from ground truth on the true surface, writes summary.json",
+    "Reads:  hfv/ground_truth, hfv/clock, hfv/task_state, hfv/control_status, PSM1/ik_status\n"
+    "Writes: hfv/heartbeat (service \"evaluate\"; its tick: every ground-truth sample up to it has arrived);\n"
+    "        files: <out>/summary.json, the per-spot table on stdout\n"
+    "Every figure of the bar comes from ground truth; the controller's servo error is reported beside it as\n"
+    "servo_error_px_reported (self-reported, no bound). ticks_judged must equal ticks_total.\n"
     "Extra flags:\n"
     "  --out DIR             where summary.json goes (created; default .)\n"
     "  --max-sim-time S      give up after S seconds of sim time (default 600)\n"
     "  --scenario NAME       recorded in the summary (default: default)\n"
-    "Exit: 0 all spots sutured and meeting the bar, 3 otherwise, 1 start-up error.\n"};
+    "Exit: 0 all spots sutured and meeting the bar and every tick judged, 3 otherwise, 1 start-up error.\n"};
 
 const char* PhaseName(uint32_t p) {
   static const char* names[] = {"INIT", "HOME", "SELECT", "SERVO", "CONTACT_DWELL",
                                 "STITCH", "RETRACT", "DONE", "HOLD", "FAULT"};
   return p < 10 ? names[p] : "?";
+}
+
+constexpr uint64_t kNoTick = UINT64_MAX;
+
+// Reader FIFOs hold every sample of a run of `max_sim_time_s` (plus slack): the listener never drops one.
+size_t RunCapacity(double max_sim_time_s, double tick_s) {
+  return static_cast<size_t>(std::max(0.0, max_sim_time_s) / tick_s) + 4096;
 }
 
 class Evaluator {
@@ -54,16 +88,23 @@ class Evaluator {
         out_dir_(std::move(out_dir)),
         max_sim_time_s_(max_sim_time_s),
         scenario_(std::move(scenario)),
+        lockstep_(startup.clock_mode == "lockstep"),
         participant_(hfv::service::ParticipantOptionsFor(startup, "hfv-evaluate")),
         heartbeat_(participant_, "evaluate"),
-        truth_reader_(participant_, topics::kGroundTruth, participant_.Profile(QosClass::kStatus), 1 << 15),
-        task_reader_(participant_, topics::kTaskState, participant_.Profile(QosClass::kState), 4096),
-        control_reader_(participant_, topics::kControlStatus, participant_.Profile(QosClass::kStatus), 1 << 15),
-        ik_reader_(participant_, topics::kIkStatus, participant_.Profile(QosClass::kStatus), 1 << 15) {}
+        truth_reader_(participant_, topics::kGroundTruth, participant_.Profile(QosClass::kStatus),
+                      RunCapacity(max_sim_time_s, scene_.tick_s)),
+        clock_reader_(participant_, topics::kClock, participant_.Profile(QosClass::kStatus),
+                      RunCapacity(max_sim_time_s, scene_.tick_s)),
+        task_reader_(participant_, topics::kTaskState, participant_.Profile(QosClass::kState), 1 << 16),
+        control_reader_(participant_, topics::kControlStatus, participant_.Profile(QosClass::kStatus),
+                        RunCapacity(max_sim_time_s, scene_.tick_s)),
+        ik_reader_(participant_, topics::kIkStatus, participant_.Profile(QosClass::kStatus),
+                   RunCapacity(max_sim_time_s, scene_.tick_s)) {}
 
   int Run() {
     const std::vector<hfv::service::ReadyCheck> checks = {
         {"a hfv/ground_truth writer", [&] { return truth_reader_.counters().matched >= 1; }},
+        {"a hfv/clock writer", [&] { return clock_reader_.counters().matched >= 1; }},
         {"a hfv/task_state writer", [&] { return task_reader_.counters().matched >= 1; }},
         {"a hfv/control_status writer", [&] { return control_reader_.counters().matched >= 1; }},
         {"a PSM1/ik_status writer", [&] { return ik_reader_.counters().matched >= 1; }},
@@ -74,28 +115,43 @@ class Evaluator {
     const auto wall_start = SteadyClock::now();
     bool wall_started = false;
     auto started_at = wall_start;
-    uint64_t end_tick = UINT64_MAX;
+    uint64_t end_tick = kNoTick;
     std::string end_reason = "stopped";
+    // Once the end is known, the judge waits for the ground truth up to it; should the sim stop first (a
+    // sample lost for good), it gives up after this long without a new sample.
+    auto last_progress = SteadyClock::now();
+    size_t truth_seen = 0;
     while (!hfv::service::StopRequested()) {
       Drain();
+      if (truth_.size() != truth_seen) {
+        truth_seen = truth_.size();
+        last_progress = SteadyClock::now();
+      }
       if (!wall_started && !truth_.empty()) {
         wall_started = true;
         started_at = SteadyClock::now();
       }
-      if (end_tick == UINT64_MAX && ended_) {
+      if (end_tick == kNoTick && ended_) {
         end_tick = end_task_tick_;
         end_reason = PhaseName(end_phase_);
       }
-      if (end_tick == UINT64_MAX && !truth_.empty() && LastSimTime() > max_sim_time_s_) {
-        end_tick = truth_.rbegin()->first;
+      if (end_tick == kNoTick && last_clock_tick_ != kNoTick && SimTime(last_clock_tick_) > max_sim_time_s_) {
+        end_tick = last_clock_tick_;
         end_reason = "sim-time limit";
       }
-      if (end_tick != UINT64_MAX && !truth_.empty() && truth_.rbegin()->first >= end_tick) break;
-      heartbeat_.Publish(truth_.empty() ? 0 : truth_.rbegin()->first, 0, msg::SERVICE_ACTIVE, msg::HOLD_NONE,
+      if (end_tick != kNoTick && contiguous_ != kNoTick && contiguous_ >= end_tick) break;
+      if (end_tick != kNoTick && !truth_.empty() && truth_.rbegin()->first >= end_tick &&
+          SteadyClock::now() - last_progress > 5s) {
+        break;  // samples before the end are missing and will not come: they show as ticks not judged
+      }
+      heartbeat_.Publish(contiguous_ == kNoTick ? 0 : contiguous_, 0, msg::SERVICE_ACTIVE, msg::HOLD_NONE,
                          truth_.size(), truth_reader_.BadSamples(), 0, 0);
-      std::this_thread::sleep_for(20ms);
+      std::this_thread::sleep_for(10ms);
     }
     Drain();
+    if (end_tick == kNoTick) {  // stopped: judge what the sim's clock reached
+      end_tick = last_clock_tick_ != kNoTick ? last_clock_tick_ : (truth_.empty() ? 0 : truth_.rbegin()->first);
+    }
     const double wall_s = std::chrono::duration<double>(SteadyClock::now() - started_at).count();
     hfv::report::RunSummary summary = Summarise(end_tick);
     summary.set_wall_time_s(wall_s);
@@ -103,6 +159,12 @@ class Evaluator {
     summary.set_end_phase(end_reason);
     std::printf("\n%s", hfv::metrics::FormatTable(summary).c_str());
     std::printf("run ended: %s\n", end_reason.c_str());
+    if (truth_seq_gaps_ > 0 || truth_reader_.counters().lost_samples > 0 || truth_reader_.counters().dropped_samples > 0) {
+      std::printf("ground truth: %llu samples missing by sequence number (%llu reported lost, %llu dropped here)\n",
+                  static_cast<unsigned long long>(truth_seq_gaps_),
+                  static_cast<unsigned long long>(truth_reader_.counters().lost_samples.load()),
+                  static_cast<unsigned long long>(truth_reader_.counters().dropped_samples.load()));
+    }
     mkdir(out_dir_.c_str(), 0755);
     const std::string path = out_dir_ + "/summary.json";
     std::ofstream(path) << hfv::metrics::ToJson(summary);
@@ -115,17 +177,37 @@ class Evaluator {
   // Sim time of a tick: the sim advances exactly steps_per_tick physics steps per tick in both clock modes
   // (header stamps are sim time only in lockstep; in realtime they are CLOCK_MONOTONIC).
   double SimTime(uint64_t tick) const { return static_cast<double>(tick) * scene_.tick_s; }
-  double LastSimTime() const { return truth_.empty() ? 0.0 : SimTime(truth_.rbegin()->first); }
 
   void Drain() {
+    msg::Clock k0;
+    while (clock_reader_.Pop(k0)) {
+      const uint64_t tick = k0.header().tick();
+      if (first_clock_tick_ == kNoTick) first_clock_tick_ = tick;
+      if (last_clock_tick_ == kNoTick || tick > last_clock_tick_) last_clock_tick_ = tick;
+    }
     msg::GroundTruth t;
-    while (truth_reader_.Pop(t)) truth_[t.header().tick()] = t;
+    while (truth_reader_.Pop(t)) {
+      if (truth_seq_ != kNoTick && t.header().seq() > truth_seq_ + 1) truth_seq_gaps_ += t.header().seq() - truth_seq_ - 1;
+      truth_seq_ = t.header().seq();
+      truth_[t.header().tick()] = t;
+    }
+    // The last tick up to which every ground-truth sample of the run has arrived.
+    const uint64_t first = lockstep_ ? 0 : first_clock_tick_;
+    if (first != kNoTick) {
+      uint64_t next = contiguous_ == kNoTick ? first : contiguous_ + 1;
+      while (truth_.count(next) != 0) contiguous_ = next++;
+    }
     msg::ControlStatus c;
     while (control_reader_.Pop(c)) control_[c.header().tick()] = c;
     msg::IkStatus k;
     while (ik_reader_.Pop(k)) ik_[k.header().tick()] = k;
     msg::TaskState s;
-    while (task_reader_.Pop(s)) {
+    hfv::dds::ReceiveInfo info;
+    while (task_reader_.Pop(s, &info)) {
+      // Each state change is one sample; a gap in a writer's sequence numbers is a change this judge never saw.
+      auto seq = task_seq_.find(info.writer);
+      if (seq != task_seq_.end() && s.header().seq() > seq->second + 1) task_seq_gaps_ += s.header().seq() - seq->second - 1;
+      task_seq_[info.writer] = s.header().seq();
       ReportProgress(s);
       tasks_[s.header().tick()] = s;
       if (s.phase() == msg::PHASE_DONE || s.phase() == msg::PHASE_FAULT) {
@@ -159,15 +241,24 @@ class Evaluator {
     hfv::metrics::RunInfo info;
     info.f_d_n = startup_.config.task().f_d_n();
     info.f_max_n = startup_.config.task().f_max_n();
-    info.dwell_window_s = startup_.config.task().dwell_s();
     const uint32_t visit = startup_.config.task().spots_to_visit();
-    for (size_t i = 0; i < scene_.X_WS.size() && (visit == 0 || i < visit); ++i) {
-      info.spot_centres_W.push_back(scene_.X_WS[i].translation());
+    for (size_t i = 0; i < scene_.truth.X_WS.size() && (visit == 0 || i < visit); ++i) {
+      info.X_WS.push_back(scene_.truth.X_WS[i]);
     }
+    hfv::metrics::ImageModel image;
+    image.intrinsics = scene_.intrinsics;
+    image.X_WC = scene_.X_WC;
+    image.ee_corners_T = scene_.landmarks.CornersInTool(scene_.landmarks.marker_height_m);
+    image.sphere_radius_m = scene_.landmarks.sphere_radius_m;
+    info.image = image;
+    // Lockstep: the start gate makes tick 0 the run's first; realtime: the first tick this judge heard.
+    info.first_tick = lockstep_ || first_clock_tick_ == kNoTick ? 0 : first_clock_tick_;
+    info.ticks_total = end_tick >= info.first_tick ? end_tick - info.first_tick + 1 : 0;
     std::vector<hfv::metrics::TickSample> samples;
     const msg::TaskState* task = nullptr;
     auto task_it = tasks_.begin();
     for (const auto& [tick, gt] : truth_) {
+      if (tick < info.first_tick) continue;
       if (tick > end_tick) break;
       while (task_it != tasks_.end() && task_it->first <= tick) task = &(task_it++)->second;
       hfv::metrics::TickSample s;
@@ -181,13 +272,19 @@ class Evaluator {
       }
       s.normal_force_n.assign(gt.normal_force_samples_n().begin(),
                               gt.normal_force_samples_n().begin() + std::min<uint32_t>(gt.sample_count(), 64));
+      s.peak_tangential_force_n = gt.peak_tangential_force_n();
       const hfv::frames::Pose X_WT =
           hfv::frames::FromPositionQuaternion(gt.X_WT_position_m().data(), gt.X_WT_orientation_xyzw().data());
       s.tip_W = X_WT.translation();
       s.tool_z_W = X_WT.linear().col(2);
+      s.contact_normal_W = hfv::frames::Vec3(gt.contact_normal_W()[0], gt.contact_normal_W()[1], gt.contact_normal_W()[2]);
+      s.penetration_m = gt.penetration_m();
+      for (size_t i = 0; i < 4; ++i) {
+        s.ee_image_px[i] = hfv::camera::Vec2(gt.ee_landmarks_image_px()[2 * i], gt.ee_landmarks_image_px()[2 * i + 1]);
+      }
       auto c = control_.find(tick);
       if (c != control_.end()) {
-        s.servo_error_px = c->second.servo_error_px_rms();
+        s.servo_error_px_reported = c->second.servo_error_px_rms();
         s.controller_holding = c->second.holding();
       }
       auto k = ik_.find(tick);
@@ -198,6 +295,10 @@ class Evaluator {
       samples.push_back(std::move(s));
     }
     hfv::report::RunSummary r = hfv::metrics::ComputeSummary(info, samples);
+    if (task_seq_gaps_ > 0) {
+      r.add_run_failed_bounds("task_state: " + std::to_string(task_seq_gaps_) + " state changes missed");
+      r.set_all_met_bar(false);
+    }
     r.set_scenario(scenario_);
     r.set_profile(startup_.config.name());
     r.set_feature_source(hfv::config::FeatureSource_Name(startup_.config.features().source()));
@@ -212,9 +313,11 @@ class Evaluator {
   std::string out_dir_;
   double max_sim_time_s_;
   std::string scenario_;
+  bool lockstep_;
   hfv::dds::Participant participant_;
   hfv::service::HeartbeatPublisher heartbeat_;
   hfv::dds::Reader<msg::GroundTruthPubSubType> truth_reader_;
+  hfv::dds::Reader<msg::ClockPubSubType> clock_reader_;
   hfv::dds::Reader<msg::TaskStatePubSubType> task_reader_;
   hfv::dds::Reader<msg::ControlStatusPubSubType> control_reader_;
   hfv::dds::Reader<msg::IkStatusPubSubType> ik_reader_;
@@ -222,6 +325,13 @@ class Evaluator {
   std::map<uint64_t, msg::ControlStatus> control_;
   std::map<uint64_t, msg::IkStatus> ik_;
   std::map<uint64_t, msg::TaskState> tasks_;
+  std::map<uint64_t, uint64_t> task_seq_;  // per task-state writer: the last sequence number
+  uint64_t task_seq_gaps_ = 0;
+  uint64_t truth_seq_ = kNoTick;
+  uint64_t truth_seq_gaps_ = 0;
+  uint64_t first_clock_tick_ = kNoTick;
+  uint64_t last_clock_tick_ = kNoTick;
+  uint64_t contiguous_ = kNoTick;
   std::array<uint32_t, 8> last_status_{};
   uint32_t last_phase_ = 0;
   bool ended_ = false;

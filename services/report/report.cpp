@@ -679,33 +679,40 @@ class Builder {
     o << "<p>" << s.spots_sutured() << " of " << s.spots_total() << " spots sutured, " << s.spots_meeting_bar()
       << " meeting the bar; end phase " << Html(s.end_phase()) << "; " << Fmt("%.2f", s.sim_time_s())
       << " s sim time in " << Fmt("%.2f", s.wall_time_s()) << " s wall (" << Fmt("%.1f", s.real_time_factor())
-      << "x real time), " << s.ticks() << " ticks. Profile " << Html(s.profile()) << ", scenario "
-      << Html(s.scenario()) << ", " << Html(s.clock_mode()) << ", features " << Html(s.feature_source())
-      << ", depth " << Html(s.depth_source()) << ", force " << Html(s.force_mode()) << "; f_d "
-      << Fmt("%.3g", s.desired_force_n()) << " N, f_max " << Fmt("%.3g", s.max_force_n()) << " N.</p>\n";
+      << "x real time), " << s.ticks_judged() << " of " << s.ticks_total() << " ticks judged. Profile "
+      << Html(s.profile()) << ", scenario " << Html(s.scenario()) << ", " << Html(s.clock_mode()) << ", features "
+      << Html(s.feature_source()) << ", depth " << Html(s.depth_source()) << ", force " << Html(s.force_mode())
+      << "; f_d " << Fmt("%.3g", s.desired_force_n()) << " N, f_max " << Fmt("%.3g", s.max_force_n()) << " N.";
+    for (const auto& f : s.run_failed_bounds()) o << " <b>Run fails the bar: " << Html(f) << ".</b>";
+    o << " Every figure is from ground truth on the true surface; placement and axis are the worst over the settled "
+         "contact; the servo error is the controller's own (self-reported, no bound).</p>\n";
     const double fd = s.desired_force_n();
     o << "<table class='summary'><tr><th>spot</th><th>sutured</th><th>attempts</th><th>time to contact [s]</th>"
-         "<th>time to done [s]</th><th>peak force [N]<br>&le; "
-      << Fmt("%.3g", s.bound_peak_force_fraction() * fd) << "</th><th>mean |f - f_d| [N]<br>&le; "
-      << Fmt("%.3g", s.bound_mean_force_error_fraction() * fd) << "</th><th>bounces<br>0</th><th>servo error [px]<br>&le; "
-      << Fmt("%.3g", s.bound_servo_error_px()) << "</th><th>placement [mm]<br>&le; " << Fmt("%.3g", s.bound_placement_mm())
-      << "</th><th>axis [deg]<br>&le; " << Fmt("%.3g", s.bound_axis_deg())
-      << "</th><th>dwell [s]</th><th>IK failures</th><th>holds</th><th>meets bar</th><th>failed bounds</th></tr>\n";
+         "<th>settle [s]<br>&le; "
+      << Fmt("%.3g", s.bound_settle_s()) << "</th><th>time to done [s]</th><th>peak force [N]<br>&le; "
+      << Fmt("%.3g", s.bound_peak_force_fraction() * fd) << "</th><th>peak friction [N]</th><th>mean |f - f_d| [N]<br>&le; "
+      << Fmt("%.3g", s.bound_mean_force_error_fraction() * fd) << "</th><th>bounces<br>0</th><th>placement [mm]<br>&le; "
+      << Fmt("%.3g", s.bound_placement_mm()) << "</th><th>axis [deg]<br>&le; " << Fmt("%.3g", s.bound_axis_deg())
+      << "</th><th>image error [px]</th><th>servo error [px]<br>self-reported</th><th>settled contact [s]</th>"
+         "<th>IK failures</th><th>holds</th><th>meets bar</th><th>failed bounds</th></tr>\n";
     for (const auto& sp : s.spots()) {
       auto cell = [&](double v, const char* f, bool bad) {
         return std::string("<td") + (bad ? " class='bad'" : "") + ">" + Fmt(f, v) + "</td>";
       };
       o << "<tr class='" << (sp.meets_bar() ? "ok" : "bad") << "'><td>" << sp.spot() << "</td><td>"
         << (sp.sutured() ? "yes" : "no") << "</td><td>" << sp.attempts() << "</td>" << cell(sp.time_to_contact_s(), "%.2f", false)
+        << (sp.settled() ? cell(sp.settle_s(), "%.2f", sp.settle_s() > s.bound_settle_s())
+                         : std::string("<td class='bad'>not settled</td>"))
         << cell(sp.time_to_done_s(), "%.2f", false)
         << cell(sp.peak_force_n(), "%.3f", sp.peak_force_n() > s.bound_peak_force_fraction() * fd)
+        << cell(sp.peak_tangential_force_n(), "%.3f", false)
         << cell(sp.mean_force_error_n(), "%.4f", sp.mean_force_error_n() > s.bound_mean_force_error_fraction() * fd)
         << cell(sp.bounces(), "%.0f", sp.bounces() > 0)
-        << cell(sp.servo_error_px(), "%.3f", sp.servo_error_px() > s.bound_servo_error_px())
         << cell(sp.placement_error_mm(), "%.3f", sp.placement_error_mm() > s.bound_placement_mm())
-        << cell(sp.axis_angle_deg(), "%.2f", sp.axis_angle_deg() > s.bound_axis_deg()) << cell(sp.dwell_s(), "%.2f", false)
-        << "<td>" << sp.ik_failures() << "</td><td>" << sp.holds() << "</td><td>" << (sp.meets_bar() ? "yes" : "no")
-        << "</td><td>";
+        << cell(sp.axis_angle_deg(), "%.2f", sp.axis_angle_deg() > s.bound_axis_deg())
+        << cell(sp.image_error_px(), "%.2f", false) << cell(sp.servo_error_px_reported(), "%.3f", false)
+        << cell(sp.settled_s(), "%.2f", false) << "<td>" << sp.ik_failures() << "</td><td>" << sp.holds()
+        << "</td><td>" << (sp.meets_bar() ? "yes" : "no") << "</td><td>";
       for (int i = 0; i < sp.failed_bounds_size(); ++i) o << (i ? "<br>" : "") << Html(sp.failed_bounds(i));
       o << "</td></tr>\n";
     }
@@ -731,7 +738,7 @@ class Builder {
     o << "<p>Contents: <a href='#summary'>summary</a> · <a href='#features'>features per spot</a> · "
          "<a href='#force'>force</a> · <a href='#servo_error'>servo error</a> · <a href='#joints'>joints</a> · "
          "<a href='#snapshots'>snapshots</a> · <a href='#data'>data</a></p>\n";
-    o << "<h2 id='summary'>Summary (MISSION §9, from ground truth)</h2>\n";
+    o << "<h2 id='summary'>Summary: the bar, from ground truth on the true surface</h2>\n";
     o << (have_summary_ ? SummaryTable() : "<p class='warn'>no summary.json</p>\n");
 
     o << "<h2 id='features'>Features per spot (image plane)</h2>\n<p>The four end-effector landmark features s (hfv/features, "

@@ -51,7 +51,7 @@ for ((run = 1; run <= RUNS; run++)); do
 import json, sys
 d = sys.argv[1]
 s, p = json.load(open(d + "/summary.json")), json.load(open(d + "/procs.json"))
-ticks = int(s["ticks"])
+ticks = int(s.get("ticks_total", s.get("ticks")))
 cpu = ", ".join("%s %.0f" % (n, (v["utime_ticks"] + v["stime_ticks"]) / p["clk_tck"] / ticks * 1e6)
                 for n, v in p["services"].items())
 print("   real-time factor x%.2f (%d / %d spots met the bar), %.1f UDP datagrams per tick; CPU us per tick: %s"

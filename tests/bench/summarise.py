@@ -76,6 +76,8 @@ def loop(run, clock):
         return None
     out = {"clock": clock}
     wall = None
+    # The run's sim ticks (summaries before ticks_total called them "ticks").
+    ticks = summary.get("ticks_total", summary.get("ticks")) if summary else None
     if summary:
         spots = summary.get("spots", [])
         wall = summary.get("wall_time_s")
@@ -83,7 +85,7 @@ def loop(run, clock):
             "sim_time_s": summary.get("sim_time_s"), "wall_time_s": wall,
             "real_time_factor": summary.get("real_time_factor"),
             "spots": summary.get("spots_total", len(spots)), "spots_sutured": summary.get("spots_sutured", 0),
-            "spots_met_bar": summary.get("spots_meeting_bar", 0), "ticks": summary.get("ticks"),
+            "spots_met_bar": summary.get("spots_meeting_bar", 0), "ticks": ticks,
             "all_met_bar": summary.get("all_met_bar", False)})
     if procs:
         tck = procs.get("clk_tck", 100)
@@ -97,12 +99,12 @@ def loop(run, clock):
                       "peak_rss_mib": round(p["vm_hwm_kb"] / MIB, 1), "rss_mib": round(p["vm_rss_kb"] / MIB, 1),
                       "threads": p["threads"], "alive_at_end": p["alive"],
                       "context_switches": p.get("voluntary_ctxt_switches", 0) + p.get("nonvoluntary_ctxt_switches", 0)}
-            if summary and summary.get("ticks"):
-                per[s]["context_switches_per_tick"] = round(per[s]["context_switches"] / float(summary["ticks"]), 1)
-                per[s]["cpu_us_per_tick"] = round(1e6 * cpu_s / float(summary["ticks"]), 0)
+            if ticks:
+                per[s]["context_switches_per_tick"] = round(per[s]["context_switches"] / float(ticks), 1)
+                per[s]["cpu_us_per_tick"] = round(1e6 * cpu_s / float(ticks), 0)
         out["processes"] = per
-        if summary and summary.get("ticks") and "udp_in_datagrams" in procs:
-            out["udp_datagrams_per_tick"] = round(procs["udp_in_datagrams"] / float(summary["ticks"]), 1)
+        if ticks and "udp_in_datagrams" in procs:
+            out["udp_datagrams_per_tick"] = round(procs["udp_in_datagrams"] / float(ticks), 1)
         out["total_cpu_s"] = round(sum(v["cpu_s"] for v in per.values()), 2)
     if clock == "realtime":
         probe = load(os.path.join(d, "probe.json"))
