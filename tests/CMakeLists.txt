@@ -32,11 +32,12 @@ add_dependencies(force_service_test hfv-force)
 hfv_add_netns_test(supervisor_process_test 60 SOURCES integration/supervisor_process_test.cpp
   DEPS hfv_dds hfv_config hfv_journal ARGS --supervisor $<TARGET_FILE:hfv-supervisor>)
 add_dependencies(supervisor_process_test hfv-supervisor)
-# The closed loop end to end: the six services as separate binaries, figures recomputed from the test's own
-# recording (domains 80..84).
+# The closed loop end to end: the six services and the judge (hfv-evaluate) as separate binaries; the bar
+# recomputed from the test's own recording by a second implementation and compared with summary.json
+# (domains 80..84).
 hfv_add_netns_test(e2e_test 80 SOURCES integration/e2e_test.cpp DEPS hfv_dds hfv_service hfv_metrics hfv_model
                    ARGS --bin ${PROJECT_BINARY_DIR}/services TIMEOUT 1200)
-add_dependencies(e2e_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config)
+add_dependencies(e2e_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config hfv-evaluate)
 # Fault injection on the closed loop (label fault): kill -9 / SIGSTOP of services during SERVO, a saturating force
 # sensor, bad and missing configs; invariants from the test's own recording (domains 110..114).
 hfv_add_netns_test(fault_test 110 SOURCES integration/fault_test.cpp DEPS hfv_dds hfv_service hfv_config hfv_journal

@@ -1,13 +1,16 @@
-// The closed loop end to end (MISSION §9, §10; issue 5): the six services as separate binaries over real DDS,
-// in lockstep, inside the test's network namespace, with image features and PnP depth. The test itself is the
+// The closed loop end to end: the six services and the judge (hfv-evaluate) as separate binaries over real
+// DDS, in lockstep, inside the test's network namespace, with image features and PnP depth. The test is also a
 // recorder: it subscribes to the ground truth, the task state, the controller's and the IK's status and the
-// features, keeps every tick, and recomputes the MISSION §9 figures from that recording with common/metrics
-// (not from any service's summary). It fails if a feature came from the oracle or a depth from ground truth.
+// features and keeps every tick. From that recording it recomputes the bar with a second, small implementation
+// written here (Recompute; it shares nothing with common/metrics but the config and the true scene) and compares
+// every figure with the judge's summary.json. It fails if a feature came from the oracle or a depth from ground
+// truth, or if the judge or this recording missed a tick.
 //
 // Scenarios: the default scene (5 spots) twice (the two recordings must be identical), 200 and 2000 N/m, and
 // the depth-uncertainty contrast: with the marker height 2 mm off either way, the hybrid law still meets the
 // bar while the vision-only baseline (C = 0) ends without contact or pressing about k x 2 mm.
 // Usage: e2e_test --domain N --bin DIR (the build's services/ directory).
+#include <google/protobuf/util/json_util.h>
 #include <gtest/gtest.h>
 #include <hfv/msg/hfvPubSubTypes.h>
 #include <sys/stat.h>
@@ -55,6 +58,9 @@ struct Recording {
   uint64_t done_tick = 0;
   std::string log_dir;
   double wall_s = 0.0;  ///< from the first recorded tick to the end of the run
+  int judge_exit = -1;  ///< hfv-evaluate's exit code
+  hfv::report::RunSummary summary;  ///< hfv-evaluate's summary.json
+  bool summary_read = false;
 };
 
 /// Runs one scenario: `overlay` (text format, may be empty) over configs/default.pbtxt; returns what was recorded
@@ -93,7 +99,7 @@ Recording RunScenario(const std::string& name, const std::string& overlay, doubl
   };
   std::vector<std::unique_ptr<ChildProcess>> procs;
   auto sim_args = args("sim");
-  sim_args.insert(sim_args.end(), {"--await", "camera,force,controller,ik,supervisor,e2e"});
+  sim_args.insert(sim_args.end(), {"--await", "camera,force,controller,ik,supervisor,evaluate,e2e"});
   procs.push_back(std::make_unique<ChildProcess>(sim_args, dir + "/sim.log"));
   for (const char* s : {"camera", "force", "controller", "ik"}) {
     procs.push_back(std::make_unique<ChildProcess>(args(s), dir + "/" + s + ".log"));
@@ -101,6 +107,11 @@ Recording RunScenario(const std::string& name, const std::string& overlay, doubl
   auto sup = args("supervisor");
   sup.insert(sup.end(), {"--journal", dir + "/journal"});
   procs.push_back(std::make_unique<ChildProcess>(sup, dir + "/supervisor.log"));
+  // The judge: writes summary.json into the run folder when the task ends (it exits then, 0 or 3).
+  auto judge_args = args("evaluate");
+  judge_args.insert(judge_args.end(),
+                    {"--out", dir, "--scenario", name, "--max-sim-time", std::to_string(max_sim_s + 10.0)});
+  ChildProcess judge(judge_args, dir + "/evaluate.log");
 
   const auto start = std::chrono::steady_clock::now();
   auto first_tick_wall = start;
@@ -153,58 +164,165 @@ Recording RunScenario(const std::string& name, const std::string& overlay, doubl
     std::this_thread::sleep_for(20ms);
   }
   rec.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - first_tick_wall).count();
+  // The judge ends by itself once it has every tick up to the end (give it the ticks still in flight).
+  if (rec.done) rec.judge_exit = judge.Wait(60000ms);
+  if (rec.judge_exit < 0) rec.judge_exit = judge.Kill();
   for (auto& proc : procs) EXPECT_EQ(proc->Kill(), 0) << name << ": a service did not stop cleanly (logs in " << dir << ")";
+  const std::string json = ReadFile(dir + "/summary.json");
+  rec.summary_read = !json.empty() && google::protobuf::util::JsonStringToMessage(json, &rec.summary).ok();
+  EXPECT_TRUE(rec.summary_read) << name << ": no summary.json from hfv-evaluate (log " << dir << "/evaluate.log)";
   return rec;
 }
 
-std::vector<hfv::metrics::TickSample> Samples(const Recording& rec, const hfv::config::System& system) {
-  std::vector<hfv::metrics::TickSample> out;
+// ----- the bar, recomputed here --------------------------------------------------------------------------
+// A second implementation, deliberately written apart from common/metrics (flat sample lists instead of a tick
+// walk, its own sphere projection), of the bar's definitions: per attempt (a SERVO tick whose previous tick is
+// not a SERVO or HOLD tick of the same spot) its first contact (f > 0.1 f_d, at least 0.05 N) and its contact up
+// to the retract; bounces per attempt; on the spot's last attempt with a contact the settled contact (after the
+// last sample outside f_d +- 10 %), its mean |f - f_d|, the worst placement in the spot's tangent plane and the
+// worst tool axis against the true inward normal over its ticks, the image error at its last tick; the peak over
+// every tick naming the spot.
+
+struct Figures {
+  bool sutured = false, contact = false, settled = false, meets_bar = false;
+  uint32_t attempts = 0, bounces = 0;
+  double peak_n = 0.0, peak_tangential_n = 0.0, settle_s = 0.0, mean_error_n = 0.0, placement_mm = 0.0,
+         axis_deg = 0.0, image_px = 0.0, servo_px_reported = 0.0;
+};
+
+struct Recomputed {
+  std::vector<Figures> spots;
+  uint64_t ticks_total = 0, ticks_recorded = 0;
+};
+
+// The analytic image of a sphere's centre (centred px): in normalised coordinates (c_x c_z, c_y c_z) / (c_z^2 - r^2).
+Eigen::Vector2d SphereCentrePx(const hfv::camera::Intrinsics& k, const Eigen::Vector3d& c, double r) {
+  const double d = c.z() * c.z() - r * r;
+  return {k.fx_px * c.x() * c.z() / d, k.fy_px * c.y() * c.z() / d};
+}
+
+Recomputed Recompute(const Recording& rec, const hfv::config::System& system, const hfv::model::Scene& scene) {
+  struct Tick {
+    const msg::GroundTruth* gt;
+    double t_s;  // sim time of the tick's last sample
+    int spot;
+    uint32_t phase;
+    const uint32_t* spot_status;
+    double servo_px;
+  };
+  std::vector<Tick> ticks;
   const msg::TaskState* task = nullptr;
   auto it = rec.task.begin();
   for (const auto& [tick, gt] : rec.truth) {
-    if (rec.done && tick > rec.done_tick) break;
+    if (tick > rec.done_tick) break;
     while (it != rec.task.end() && it->first <= tick) task = &(it++)->second;
-    hfv::metrics::TickSample s;
-    s.tick = tick;
-    s.sim_time_s = gt.header().stamp_ns() * 1e-9;
-    s.step_s = system.sim().physics_step_s();
-    if (task != nullptr) {
-      s.phase = task->phase();
-      s.current_spot = task->current_spot();
-      for (int i = 0; i < 8; ++i) s.spot_status[i] = task->spots()[i];
+    static const uint32_t kNoStatus[8] = {};
+    const auto c = rec.control.find(tick);
+    ticks.push_back({&gt, gt.header().stamp_ns() * 1e-9, task ? task->current_spot() : -1,
+                     task ? task->phase() : msg::PHASE_INIT, task ? task->spots().data() : kNoStatus,
+                     c == rec.control.end() ? 0.0 : c->second.servo_error_px_rms()});
+  }
+  Recomputed out;
+  out.ticks_total = rec.done_tick + 1;
+  out.ticks_recorded = ticks.size();
+  const double f_d = system.task().f_d_n(), dt = system.sim().physics_step_s();
+  const double contact_f = std::max(0.1 * f_d, 0.05);
+  const uint32_t visit = system.task().spots_to_visit() == 0 ? scene.truth.X_WS.size() : system.task().spots_to_visit();
+  const Eigen::Isometry3d X_CW = scene.X_WC.inverse();
+  for (uint32_t i = 0; i < visit; ++i) {
+    Figures fig;
+    const Eigen::Isometry3d& X_WS = scene.truth.X_WS[i];
+    struct Sample {
+      double f, t;
+      size_t k;
+    };
+    std::vector<Sample> judged;  // the last contact found
+    for (size_t k = 0; k < ticks.size(); ++k) {
+      const Tick& tk = ticks[k];
+      if (tk.spot_status[i] == msg::SPOT_DONE) fig.sutured = true;
+      if (tk.spot != static_cast<int>(i)) continue;
+      const uint32_t n = tk.gt->sample_count();
+      for (uint32_t j = 0; j < n; ++j) fig.peak_n = std::max(fig.peak_n, tk.gt->normal_force_samples_n()[j]);
+      fig.peak_tangential_n = std::max(fig.peak_tangential_n, tk.gt->peak_tangential_force_n());
+      const bool continued = k > 0 && ticks[k - 1].spot == static_cast<int>(i) &&
+                             (ticks[k - 1].phase == msg::PHASE_SERVO || ticks[k - 1].phase == msg::PHASE_HOLD);
+      if (tk.phase != msg::PHASE_SERVO || continued) continue;
+      // A new attempt: its samples up to the retract.
+      fig.attempts++;
+      std::vector<Sample> all;
+      for (size_t m = k; m < ticks.size() && ticks[m].spot == static_cast<int>(i) &&
+                         ticks[m].phase != msg::PHASE_RETRACT;
+           ++m) {
+        const uint32_t cnt = ticks[m].gt->sample_count();
+        for (uint32_t j = 0; j < cnt; ++j) {
+          all.push_back({ticks[m].gt->normal_force_samples_n()[j], ticks[m].t_s - (cnt - 1.0 - j) * dt, m});
+        }
+      }
+      auto first = std::find_if(all.begin(), all.end(), [&](const Sample& x) { return x.f > contact_f; });
+      if (first == all.end()) continue;
+      std::vector<Sample> contact(first, all.end());
+      for (size_t a = 0; a < contact.size();) {  // runs below the contact force
+        size_t e = a;
+        while (e < contact.size() && contact[e].f < contact_f) ++e;
+        if (e - a > 5) fig.bounces++;
+        a = e > a ? e : a + 1;
+      }
+      judged = std::move(contact);
+      fig.contact = true;
     }
-    s.normal_force_n.assign(gt.normal_force_samples_n().begin(), gt.normal_force_samples_n().begin() + gt.sample_count());
-    const auto X_WT = hfv::frames::FromPositionQuaternion(gt.X_WT_position_m().data(), gt.X_WT_orientation_xyzw().data());
-    s.tip_W = X_WT.translation();
-    s.tool_z_W = X_WT.linear().col(2);
-    if (auto c = rec.control.find(tick); c != rec.control.end()) {
-      s.servo_error_px = c->second.servo_error_px_rms();
-      s.controller_holding = c->second.holding();
+    if (fig.contact) {
+      fig.servo_px_reported = ticks[judged.back().k].servo_px;
+      size_t start = 0;
+      for (size_t a = 0; a < judged.size(); ++a) {
+        if (std::abs(judged[a].f - f_d) > 0.1 * f_d) start = a + 1;
+      }
+      fig.settled = start < judged.size();
+      if (!fig.settled) {
+        fig.settle_s = judged.back().t + dt - judged.front().t;
+      } else {
+        fig.settle_s = judged[start].t - judged.front().t;
+        double sum = 0.0;
+        for (size_t a = start; a < judged.size(); ++a) sum += std::abs(judged[a].f - f_d);
+        fig.mean_error_n = sum / static_cast<double>(judged.size() - start);
+        const Eigen::Vector3d z_S = X_WS.linear().col(2);
+        for (size_t k = judged[start].k; k <= judged.back().k; ++k) {
+          const msg::GroundTruth& g = *ticks[k].gt;
+          const auto X_WT = hfv::frames::FromPositionQuaternion(g.X_WT_position_m().data(), g.X_WT_orientation_xyzw().data());
+          const Eigen::Vector3d d = X_WT.translation() - X_WS.translation();
+          fig.placement_mm = std::max(fig.placement_mm, 1e3 * (d - d.dot(z_S) * z_S).norm());
+          const Eigen::Vector3d n_in = -Eigen::Vector3d(g.contact_normal_W()[0], g.contact_normal_W()[1], g.contact_normal_W()[2]);
+          const Eigen::Vector3d tool_z = X_WT.linear().col(2);
+          const double c = std::clamp(tool_z.dot(n_in) / (tool_z.norm() * n_in.norm()), -1.0, 1.0);
+          fig.axis_deg = std::max(fig.axis_deg, std::acos(c) * 180.0 / M_PI);
+        }
+        const msg::GroundTruth& g = *ticks[judged.back().k].gt;
+        const Eigen::Isometry3d X_WT_on = X_WS * Eigen::Translation3d(0.0, 0.0, g.penetration_m());
+        double sq = 0.0;
+        for (size_t p = 0; p < 4; ++p) {
+          const Eigen::Vector3d c_C =
+              X_CW * (X_WT_on * scene.landmarks.CornersInTool(scene.landmarks.marker_height_m)[p]);
+          const Eigen::Vector2d want = SphereCentrePx(scene.intrinsics, c_C, scene.landmarks.sphere_radius_m);
+          sq += (want - Eigen::Vector2d(g.ee_landmarks_image_px()[2 * p], g.ee_landmarks_image_px()[2 * p + 1])).squaredNorm();
+        }
+        fig.image_px = std::sqrt(sq / 4.0);
+      }
     }
-    if (auto k = rec.ik.find(tick); k != rec.ik.end()) {
-      s.ik_failure = k->second.holding() && (k->second.hold_reason() == msg::HOLD_UNREACHABLE ||
-                                             k->second.hold_reason() == msg::HOLD_NOT_CONVERGED);
-    }
-    out.push_back(std::move(s));
+    fig.meets_bar = fig.sutured && fig.contact && fig.settled && fig.settle_s <= 2.0 && fig.mean_error_n <= 0.05 * f_d &&
+                    fig.peak_n <= 1.2 * f_d && fig.bounces == 0 && fig.placement_mm <= 0.5 && fig.axis_deg <= 5.0;
+    out.spots.push_back(fig);
   }
   return out;
 }
 
+/// Checks the run's own invariants and compares the judge's summary with the recomputation; returns the summary.
 hfv::report::RunSummary Judge(const std::string& name, const Recording& rec) {
   const hfv::config::System system = hfv::config::LoadSystemConfig(rec.log_dir + "/config.pbtxt");
   const hfv::model::Scene scene(system);
-  hfv::metrics::RunInfo info;
-  info.f_d_n = system.task().f_d_n();
-  info.f_max_n = system.task().f_max_n();
-  info.dwell_window_s = system.task().dwell_s();
-  const uint32_t visit = system.task().spots_to_visit() == 0 ? scene.X_WS.size() : system.task().spots_to_visit();
-  for (uint32_t i = 0; i < visit; ++i) info.spot_centres_W.push_back(scene.X_WS[i].translation());
-  hfv::report::RunSummary r = hfv::metrics::ComputeSummary(info, Samples(rec, system));
-  r.set_wall_time_s(rec.wall_s);
-  r.set_real_time_factor(rec.wall_s > 0.0 ? r.sim_time_s() / rec.wall_s : 0.0);
-  std::printf("[%s] %llu ticks, %llu features (%llu valid)\n%s", name.c_str(),
+  const hfv::report::RunSummary& r = rec.summary;
+  std::printf("[%s] %llu ticks, %llu features (%llu valid); hfv-evaluate exited %d\n%s", name.c_str(),
               static_cast<unsigned long long>(rec.truth.size()), static_cast<unsigned long long>(rec.features),
-              static_cast<unsigned long long>(rec.features_valid), hfv::metrics::FormatTable(r).c_str());
+              static_cast<unsigned long long>(rec.features_valid), rec.judge_exit,
+              hfv::metrics::FormatTable(r).c_str());
   EXPECT_EQ(rec.features_from_oracle, 0u) << name << ": features came from the oracle";
   EXPECT_EQ(rec.features_not_pnp, 0u) << name << ": depths did not come from PnP";
   // The sim's force guard (sim.force_guard_n) never acts in these scenes: nothing comes near it.
@@ -213,10 +331,51 @@ hfv::report::RunSummary Judge(const std::string& name, const Recording& rec) {
   std::printf("[%s] force guard: %llu commands cut back\n", name.c_str(),
               static_cast<unsigned long long>(rec.force_limited));
   EXPECT_GT(rec.features, 0u);
+  EXPECT_TRUE(rec.summary_read) << name;
+  if (!rec.summary_read) return r;
+
+  const Recomputed mine = Recompute(rec, system, scene);
+  // Every tick judged, by the judge and by this recording.
+  EXPECT_EQ(r.ticks_total(), mine.ticks_total) << name << ": the judge's run is not the run recorded here";
+  EXPECT_EQ(r.ticks_judged(), r.ticks_total()) << name << ": the judge missed ticks";
+  EXPECT_EQ(mine.ticks_recorded, mine.ticks_total) << name << ": this test's recording missed ticks";
+  EXPECT_EQ(r.run_failed_bounds_size(), 0) << name << ": " << r.DebugString();
+  EXPECT_EQ(rec.judge_exit, r.all_met_bar() ? 0 : 3) << name;
+  EXPECT_EQ(static_cast<size_t>(r.spots_size()), mine.spots.size()) << name;
+  if (static_cast<size_t>(r.spots_size()) != mine.spots.size()) return r;
+  double worst = 0.0;
+  for (size_t i = 0; i < mine.spots.size(); ++i) {
+    const auto& s = r.spots(static_cast<int>(i));
+    const Figures& f = mine.spots[i];
+    const std::string at = name + " spot " + std::to_string(i);
+    EXPECT_EQ(s.sutured(), f.sutured) << at;
+    EXPECT_EQ(s.attempts(), f.attempts) << at;
+    EXPECT_EQ(s.bounces(), f.bounces) << at;
+    EXPECT_EQ(s.settled(), f.settled) << at;
+    EXPECT_EQ(s.meets_bar(), f.meets_bar) << at << ": " << s.DebugString();
+    // Sample times differ by the stamp's rounding to ns; the rest is the same arithmetic on the same doubles.
+    auto near = [&](const char* what, double judge, double here, double tol) {
+      EXPECT_NEAR(judge, here, tol) << at << ": " << what;
+      worst = std::max(worst, std::abs(judge - here) / tol);
+    };
+    near("peak_force_n", s.peak_force_n(), f.peak_n, 1e-9);
+    near("peak_tangential_force_n", s.peak_tangential_force_n(), f.peak_tangential_n, 1e-9);
+    near("settle_s", s.settle_s(), f.settle_s, 1e-6);
+    near("mean_force_error_n", s.mean_force_error_n(), f.mean_error_n, 1e-9);
+    near("placement_error_mm", s.placement_error_mm(), f.placement_mm, 1e-6);
+    near("axis_angle_deg", s.axis_angle_deg(), f.axis_deg, 1e-6);
+    near("image_error_px", s.image_error_px(), f.image_px, 1e-6);
+    near("servo_error_px_reported", s.servo_error_px_reported(), f.servo_px_reported, 1e-12);
+  }
+  std::printf("[%s] recomputed from the recording: %zu spots, every figure within tolerance of the judge's "
+              "(worst at %.3g of its tolerance); %llu of %llu ticks judged, %llu recorded here\n",
+              name.c_str(), mine.spots.size(), worst, static_cast<unsigned long long>(r.ticks_judged()),
+              static_cast<unsigned long long>(r.ticks_total()), static_cast<unsigned long long>(mine.ticks_recorded));
   return r;
 }
 
 void ExpectBar(const std::string& name, const hfv::report::RunSummary& r) {
+  EXPECT_TRUE(r.all_met_bar()) << name;
   EXPECT_EQ(r.spots_sutured(), r.spots_total()) << name;
   for (const auto& s : r.spots()) EXPECT_TRUE(s.meets_bar()) << name << " spot " << s.spot() << ": " << s.DebugString();
 }
