@@ -31,6 +31,7 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -117,19 +118,22 @@ class Evaluator {
     auto started_at = wall_start;
     uint64_t end_tick = kNoTick;
     std::string end_reason = "stopped";
-    // Once the end is known, the judge waits for the ground truth up to it; should the sim stop first (a
-    // sample lost for good), it gives up after this long without a new sample.
-    auto last_progress = SteadyClock::now();
+    // Once the end is known, the judge waits for the ground truth up to it: it stops when every sample up to the
+    // end has arrived, or 2 s after a sample at or past the end came while some before it are still missing (a
+    // reliable repair takes about 50 ms; those are lost), or after 10 s without any new sample (the sim stopped).
+    auto last_sample_at = SteadyClock::now();
+    std::optional<SteadyClock::time_point> past_end_at;
     size_t truth_seen = 0;
     while (!hfv::service::StopRequested()) {
       Drain();
+      const auto now = SteadyClock::now();
       if (truth_.size() != truth_seen) {
         truth_seen = truth_.size();
-        last_progress = SteadyClock::now();
+        last_sample_at = now;
       }
       if (!wall_started && !truth_.empty()) {
         wall_started = true;
-        started_at = SteadyClock::now();
+        started_at = now;
       }
       if (end_tick == kNoTick && ended_) {
         end_tick = end_task_tick_;
@@ -139,10 +143,11 @@ class Evaluator {
         end_tick = last_clock_tick_;
         end_reason = "sim-time limit";
       }
-      if (end_tick != kNoTick && contiguous_ != kNoTick && contiguous_ >= end_tick) break;
-      if (end_tick != kNoTick && !truth_.empty() && truth_.rbegin()->first >= end_tick &&
-          SteadyClock::now() - last_progress > 5s) {
-        break;  // samples before the end are missing and will not come: they show as ticks not judged
+      if (end_tick != kNoTick) {
+        if (contiguous_ != kNoTick && contiguous_ >= end_tick) break;
+        if (!past_end_at && !truth_.empty() && truth_.rbegin()->first >= end_tick) past_end_at = now;
+        if (past_end_at && now - *past_end_at > 2s) break;  // the missing ones show as ticks not judged
+        if (now - last_sample_at > 10s) break;
       }
       heartbeat_.Publish(contiguous_ == kNoTick ? 0 : contiguous_, 0, msg::SERVICE_ACTIVE, msg::HOLD_NONE,
                          truth_.size(), truth_reader_.BadSamples(), 0, 0);
