@@ -19,9 +19,10 @@
 // the writer's history (the status class keeps 64 samples): a judge starved of CPU for more than 64 ticks (about
 // 0.2 s of wall time at x10) would see the oldest samples replaced before it acknowledged them. That is not
 // hidden: the judge counts them (a sequence gap, on_sample_lost) and the run fails with ticks_judged <
-// ticks_total. The heartbeat's tick is the last tick up to which every ground-truth sample has arrived, so
-// that the sim can hold its clock on it. In realtime the ground truth is best effort (KEEP_LAST 4) and the sim
-// does not wait: a lost sample fails the run there too.
+// ticks_total. Closing that last gap needs the sim to wait for the judge (an acknowledgement of each tick's
+// ground truth, or a writer history that keeps every unacknowledged sample); hfv-sim does not do that yet. The
+// heartbeat's tick here is already the last tick up to which every ground-truth sample has arrived. In realtime
+// the ground truth is best effort (KEEP_LAST 4) and the sim does not wait: a lost sample fails the run there too.
 // Exit: 0 if every spot was sutured and met the bar and every tick was judged, 3 if not, 1 on a start-up error.
 #include <hfv/msg/hfvPubSubTypes.h>
 

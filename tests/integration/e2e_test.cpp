@@ -213,10 +213,10 @@ Recomputed Recompute(const Recording& rec, const hfv::config::System& system, co
   std::vector<Tick> ticks;
   const msg::TaskState* task = nullptr;
   auto it = rec.task.begin();
+  static const uint32_t kNoStatus[8] = {};
   for (const auto& [tick, gt] : rec.truth) {
     if (tick > rec.done_tick) break;
     while (it != rec.task.end() && it->first <= tick) task = &(it++)->second;
-    static const uint32_t kNoStatus[8] = {};
     const auto c = rec.control.find(tick);
     ticks.push_back({&gt, gt.header().stamp_ns() * 1e-9, task ? task->current_spot() : -1,
                      task ? task->phase() : msg::PHASE_INIT, task ? task->spots().data() : kNoStatus,
