@@ -63,8 +63,10 @@ const frames::Vec3& NormalRefiner::Update(const frames::Vec3& n_camera_R, const 
   const frames::Vec3 d = f_on_skin_R / f;
   const frames::Vec3 reference = camera_ok ? n_camera_R.normalized() : n_;
   if (std::acos(std::clamp(d.dot(reference), -1.0, 1.0)) > p_.max_tilt_rad) return n_;
-  n_ = (n_ + p_.gain_per_tick * (d - n_)).normalized();
   ++samples_;
+  const double gain = std::max(1.0 / samples_, p_.gain_per_tick);
+  sum_ = samples_ == 1 ? d : frames::Vec3(sum_ + gain * (d - sum_));
+  n_ = sum_.normalized();
   return n_;
 }
 

@@ -36,7 +36,10 @@ bool PlateOnSpot(const camera::PinholeCamera& camera, const frames::Pose& X_CS, 
 frames::Pose TiltOnto(const frames::Pose& X_AS, const frames::Vec3& z_new_A);
 
 struct NormalRefinerParams {
-  double gain_per_tick = 0.05;  ///< share of the gap to the measured force direction taken per tick, (0, 1]
+  /// The force directions are averaged: the k-th sample in contact weighs max(1 / k, gain_per_tick), a running
+  /// mean that settles into an exponential one with this horizon (a still contact's direction does not move,
+  /// and a mean that keeps moving the axis makes the tip slide), (0, 1].
+  double gain_per_tick = 0.02;
   double min_force_n = 0.25;    ///< the force must be at least this for its direction to count [N], > 0
   double max_tilt_rad = 0.35;   ///< a force direction further than this from the camera's normal is ignored
 };
@@ -44,7 +47,7 @@ struct NormalRefinerParams {
 void ValidateNormalRefinerParams(const NormalRefinerParams& p);
 
 /// The inward normal of one spot in R: the camera's estimate until the contact force says better, then the
-/// running mean of the measured force direction (which stays, out of contact, for a retry of the same spot).
+/// running mean of the measured force directions (it stays, out of contact, for a retry of the same spot).
 class NormalRefiner {
  public:
   explicit NormalRefiner(const NormalRefinerParams& p);
@@ -61,6 +64,7 @@ class NormalRefiner {
  private:
   NormalRefinerParams p_;
   frames::Vec3 n_ = -frames::Vec3::UnitZ();
+  frames::Vec3 sum_ = -frames::Vec3::UnitZ();  // the mean of the force directions (not unit)
   bool have_ = false;
   int samples_ = 0;
 };
