@@ -41,6 +41,7 @@ void ValidateNormalRefinerParams(const NormalRefinerParams& p) {
   if (!(p.gain_per_tick > 0.0 && p.gain_per_tick <= 1.0)) reject("gain_per_tick", p.gain_per_tick, "in (0, 1]");
   if (!(p.min_force_n > 0.0 && std::isfinite(p.min_force_n))) reject("min_force_n", p.min_force_n, "> 0 N");
   if (!(p.max_tilt_rad > 0.0 && p.max_tilt_rad < 1.5)) reject("max_tilt_rad", p.max_tilt_rad, "in (0, 1.5) rad");
+  if (!(p.max_slide_m > 0.0 && std::isfinite(p.max_slide_m))) reject("max_slide_m", p.max_slide_m, "> 0 m");
 }
 
 NormalRefiner::NormalRefiner(const NormalRefinerParams& p) : p_(p) { ValidateNormalRefinerParams(p_); }
@@ -51,13 +52,15 @@ void NormalRefiner::Reset() {
 }
 
 const frames::Vec3& NormalRefiner::Update(const frames::Vec3& n_camera_R, const frames::Vec3& f_on_skin_R,
-                                          bool contact) {
+                                          bool contact, const frames::Vec3& tip_step_R) {
   const bool camera_ok = n_camera_R.allFinite() && n_camera_R.norm() > 0.5;
   if (samples_ == 0 && camera_ok) {  // not refined yet: follow the camera's (averaging) estimate
     n_ = n_camera_R.normalized();
     have_ = true;
   }
-  if (!have_ || !contact || !f_on_skin_R.allFinite()) return n_;
+  if (!have_ || !contact || !f_on_skin_R.allFinite() || !tip_step_R.allFinite()) return n_;
+  const frames::Vec3 across = tip_step_R - tip_step_R.dot(n_) * n_;
+  if (across.norm() > p_.max_slide_m) return n_;  // sliding: friction tilts the force
   const double f = f_on_skin_R.norm();
   if (!(f >= p_.min_force_n)) return n_;
   const frames::Vec3 d = f_on_skin_R / f;

@@ -42,6 +42,9 @@ struct NormalRefinerParams {
   double gain_per_tick = 0.02;
   double min_force_n = 0.25;    ///< the force must be at least this for its direction to count [N], > 0
   double max_tilt_rad = 0.35;   ///< a force direction further than this from the camera's normal is ignored
+  /// A tick whose tip moved more than this across the normal is a sliding one: friction (up to atan(mu) off the
+  /// normal) then pulls the force direction along, so it is not used [m per tick], > 0.
+  double max_slide_m = 2e-5;
 };
 /// Throws std::invalid_argument naming the field.
 void ValidateNormalRefinerParams(const NormalRefinerParams& p);
@@ -54,9 +57,10 @@ class NormalRefiner {
   /// Forgets the refinement (a new spot).
   void Reset();
   /// One tick. n_camera_R: the inward normal from the camera's estimate (unit); f_on_skin_R: the filtered force
-  /// the tool exerts on the skin, R axes [N]; contact: the law's contact state. Non-finite input is ignored.
-  /// Returns the inward normal to use (unit).
-  const frames::Vec3& Update(const frames::Vec3& n_camera_R, const frames::Vec3& f_on_skin_R, bool contact);
+  /// the tool exerts on the skin, R axes [N]; contact: the law's contact state; tip_step_R: the tip's motion
+  /// since the previous tick [m]. Non-finite input is ignored. Returns the inward normal to use (unit).
+  const frames::Vec3& Update(const frames::Vec3& n_camera_R, const frames::Vec3& f_on_skin_R, bool contact,
+                             const frames::Vec3& tip_step_R);
   const frames::Vec3& normal_R() const { return n_; }
   bool refined() const { return samples_ > 0; }
   int samples() const { return samples_; }

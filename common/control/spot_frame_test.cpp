@@ -47,27 +47,30 @@ TEST(NormalRefiner, FollowsTheCameraUntilContactThenAveragesTheForceDirection) {
   NormalRefiner r(NormalRefinerParams{});
   const Vec3 cam = Vec3(0.05, 0.0, -1.0).normalized();
   const Vec3 truth = Vec3(0.0, 0.03, -1.0).normalized();
-  EXPECT_NEAR((r.Update(cam, 0.5 * truth, /*contact=*/false) - cam).norm(), 0.0, 1e-15);
+  EXPECT_NEAR((r.Update(cam, 0.5 * truth, /*contact=*/false, Vec3::Zero()) - cam).norm(), 0.0, 1e-15);
   EXPECT_FALSE(r.refined());
-  EXPECT_NEAR((r.Update(cam, 0.1 * truth, true) - cam).norm(), 0.0, 1e-15) << "below min_force_n: not used";
-  for (int i = 0; i < 200; ++i) r.Update(cam, 0.5 * truth, true);
+  EXPECT_NEAR((r.Update(cam, 0.1 * truth, true, Vec3::Zero()) - cam).norm(), 0.0, 1e-15) << "below min_force_n: not used";
+  // Sliding ticks (the tip moved 0.1 mm across the normal) do not count: friction tilts the force.
+  r.Update(cam, 0.5 * Vec3(0.3, 0.0, -1.0).normalized(), true, Vec3(1e-4, 0.0, 0.0));
+  EXPECT_FALSE(r.refined());
+  for (int i = 0; i < 200; ++i) r.Update(cam, 0.5 * truth, true, Vec3::Zero());
   EXPECT_TRUE(r.refined());
   EXPECT_LT(AngleBetween(r.normal_R(), truth), 1e-4);
   // Out of contact (a retry), the refined normal stays; a new spot forgets it.
-  EXPECT_LT(AngleBetween(r.Update(cam, Vec3::Zero(), false), truth), 1e-4);
+  EXPECT_LT(AngleBetween(r.Update(cam, Vec3::Zero(), false, Vec3::Zero()), truth), 1e-4);
   r.Reset();
-  EXPECT_NEAR((r.Update(cam, Vec3::Zero(), false) - cam).norm(), 0.0, 1e-15);
+  EXPECT_NEAR((r.Update(cam, Vec3::Zero(), false, Vec3::Zero()) - cam).norm(), 0.0, 1e-15);
 }
 
 TEST(NormalRefiner, IgnoresForcesFarFromTheCamerasNormalAndNonFiniteInput) {
   NormalRefiner r(NormalRefinerParams{});
   const Vec3 cam = -Vec3::UnitZ();
-  r.Update(cam, Vec3(1.0, 0.0, -0.2), true);  // 79 degrees off: a snag, not the normal
+  r.Update(cam, Vec3(1.0, 0.0, -0.2), true, Vec3::Zero());  // 79 degrees off: a snag, not the normal
   EXPECT_FALSE(r.refined());
-  r.Update(cam, Vec3(NAN, 0.0, -1.0), true);
+  r.Update(cam, Vec3(NAN, 0.0, -1.0), true, Vec3::Zero());
   EXPECT_FALSE(r.refined());
   EXPECT_TRUE(r.normal_R().allFinite());
-  EXPECT_THROW(NormalRefiner(NormalRefinerParams{0.0, 0.25, 0.35}), std::invalid_argument);
+  EXPECT_THROW(NormalRefiner(NormalRefinerParams{0.0, 0.25, 0.35, 2e-5}), std::invalid_argument);
 }
 
 }  // namespace

@@ -231,6 +231,14 @@ class ControllerNode {
       return;
     }
     const Pose X_RT = chain_.X_BT;
+    struct RememberTip {  // the tip's motion between ticks tells the normal refiner when the tool slides
+      ControllerNode* node;
+      Vec3 tip;
+      ~RememberTip() {
+        node->last_tip_R_ = tip;
+        node->have_last_tip_ = true;
+      }
+    } remember_tip{this, X_RT.translation()};
     if (!in.have_directive) {
       Publish(n, stamp, HoldFrom(msg::HOLD_STARTUP, X_RT), in);
       return;
@@ -338,7 +346,8 @@ class ControllerNode {
     const Eigen::Matrix3d& R_RC = scene_.X_RC_told.linear();
     const Vec3 f_on_skin_R = X_RT.linear() * Vec3(in.wrench.force_n()[0], in.wrench.force_n()[1], in.wrench.force_n()[2]);
     normal_camera_R_ = R_RC * z_C;
-    const Vec3 n_R = refiner_.Update(normal_camera_R_, f_on_skin_R, state_.contact);
+    const Vec3 tip_step_R = have_last_tip_ ? Vec3(X_RT.translation() - last_tip_R_) : Vec3(Vec3::Constant(NAN));
+    const Vec3 n_R = refiner_.Update(normal_camera_R_, f_on_skin_R, state_.contact, tip_step_R);
     normal_sigma_rad_ = target->normal_sigma_rad();
     hfv::control::HybridInput h;
     hfv::camera::Features s_d;
@@ -432,6 +441,8 @@ class ControllerNode {
   hfv::control::SpotPattern pattern_;
   Vec3 normal_camera_R_ = -Vec3::UnitZ();
   double normal_sigma_rad_ = 0.0;
+  Vec3 last_tip_R_ = Vec3::Zero();
+  bool have_last_tip_ = false;
   bool estimate_accepted_ = false;  // the directive's spot has a frame estimate from an image after its directive
   uint64_t spot_since_tick_ = 0;    // tick of the first directive naming the current spot
   Pose X_spot_start_ = Pose::Identity();
