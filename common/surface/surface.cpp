@@ -66,8 +66,9 @@ Surface::Surface(const SurfaceParameters& p) : p_(p) {
   }
 }
 
-double Surface::HeightField(double x, double y, double* dh_dx, double* dh_dy) const {
+double Surface::HeightField(double x, double y, double* dh_dx, double* dh_dy, Curvature* second) const {
   double h = p_.ref_z_m, gx = 0.0, gy = 0.0;
+  Curvature c;
   for (int i = 0; i < p_.num_bumps; ++i) {
     const Bump& b = p_.bumps[static_cast<size_t>(i)];
     const double dx = x - b.centre_x_m, dy = y - b.centre_y_m, w2 = b.width_m * b.width_m;
@@ -75,9 +76,13 @@ double Surface::HeightField(double x, double y, double* dh_dx, double* dh_dy) co
     h += g;
     gx -= g * dx / w2;
     gy -= g * dy / w2;
+    c.hxx += g * (dx * dx / (w2 * w2) - 1.0 / w2);
+    c.hxy += g * dx * dy / (w2 * w2);
+    c.hyy += g * (dy * dy / (w2 * w2) - 1.0 / w2);
   }
   *dh_dx = gx;
   *dh_dy = gy;
+  if (second != nullptr) *second = c;
   return h;
 }
 
@@ -143,19 +148,10 @@ Closest Surface::Nearest(const Vec3& p_W) const {
       // Newton on (u, v) for min 1/2 |(u, v, h(u, v)) - p|^2, from the point above p.
       double u = p_W.x(), v = p_W.y();
       for (int iter = 0; iter < 20; ++iter) {
-        double hx = 0.0, hy = 0.0, hxx = 0.0, hxy = 0.0, hyy = 0.0;
-        double h = p_.ref_z_m;
-        for (int i = 0; i < p_.num_bumps; ++i) {
-          const Bump& b = p_.bumps[static_cast<size_t>(i)];
-          const double dx = u - b.centre_x_m, dy = v - b.centre_y_m, w2 = b.width_m * b.width_m;
-          const double g = b.amplitude_m * std::exp(-(dx * dx + dy * dy) / (2.0 * w2));
-          h += g;
-          hx -= g * dx / w2;
-          hy -= g * dy / w2;
-          hxx += g * (dx * dx / (w2 * w2) - 1.0 / w2);
-          hxy += g * dx * dy / (w2 * w2);
-          hyy += g * (dy * dy / (w2 * w2) - 1.0 / w2);
-        }
+        double hx = 0.0, hy = 0.0;
+        Curvature k;
+        const double h = HeightField(u, v, &hx, &hy, &k);
+        const double hxx = k.hxx, hxy = k.hxy, hyy = k.hyy;
         const double rz = h - p_W.z();
         const double gu = (u - p_W.x()) + hx * rz, gv = (v - p_W.y()) + hy * rz;
         double a = 1.0 + hx * hx + rz * hxx, bb = hx * hy + rz * hxy, d = 1.0 + hy * hy + rz * hyy;

@@ -95,7 +95,10 @@ class Surface {
   frames::Vec3 TangentAlong(double x_m, double y_m, double dx, double dy) const;
 
  private:
-  double HeightField(double x, double y, double* dh_dx, double* dh_dy) const;
+  struct Curvature {  // second derivatives of the height field
+    double hxx = 0.0, hxy = 0.0, hyy = 0.0;
+  };
+  double HeightField(double x, double y, double* dh_dx, double* dh_dy, Curvature* second = nullptr) const;
 
   SurfaceParameters p_;
   frames::Vec3 plane_normal_W_ = frames::Vec3::UnitZ();
