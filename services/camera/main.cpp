@@ -8,14 +8,23 @@
 // Images are taken into one buffer of the reader's (dds::TakeReader: one deserialisation copy, which checks the
 // payload's length, so a truncated or malformed image is counted and dropped; a zero-copy loan of a plain type is
 // not deserialised at all, docs/FAULTS.md) and processed on the reader's listener thread, in order, one at a
-// time. Depth `truth` and the oracle mode also need the
-// tick's hfv/ground_truth, waited for (up to the lockstep wall timeout) before the image is processed.
+// time. Depth `truth` and the oracle mode also need the tick's hfv/ground_truth: there the listener only copies
+// the image into a slot, and a thread of the camera's own waits for that tick's ground truth (up to the lockstep
+// wall timeout) and processes it. The image listener never waits for another topic: Fast DDS 2.9 hands a sample
+// that is not addressed to one reader (a topic with several readers) to every reader on the receiving port in
+// turn, each under that reader's mutex, which a waiting image listener holds; so the UDP receive thread carrying
+// the ground truth stopped at the image reader and never reached the truth reader (with the image over UDP, the
+// listener was that thread itself), and every tick stalled until the wall timeout.
 // Safe output: a frame whose four landmarks are not all found, not confidently ordered or fit badly gives
 // features with valid = false (never a partial or mis-ordered set marked valid).
 #include <hfv/msg/hfvPubSubTypes.h>
 
 #include <atomic>
+#include <condition_variable>
 #include <cstdio>
+#include <memory>
+#include <mutex>
+#include <thread>
 
 #include "dds/endpoint.hpp"
 #include "dds/header.hpp"
@@ -76,7 +85,12 @@ class CameraNode {
                                          participant_, topics::kGroundTruth, participant_.Profile(QosClass::kStatus), 256)
                                    : nullptr),
         image_reader_(participant_, topics::kImage, participant_.Profile(QosClass::kImage),
-                      [this](const msg::CameraImage& m, const hfv::dds::ReceiveInfo&) { OnImage(m); }) {}
+                      [this](const msg::CameraImage& m, const hfv::dds::ReceiveInfo&) { OnImage(m); }) {
+    if (needs_truth_) truth_thread_ = std::thread([this] { TruthLoop(); });
+  }
+  ~CameraNode() { StopTruthThread(); }
+  CameraNode(const CameraNode&) = delete;
+  CameraNode& operator=(const CameraNode&) = delete;
 
   int Run() {
     std::vector<hfv::service::ReadyCheck> checks = {
@@ -90,9 +104,15 @@ class CameraNode {
     }
     ready_ = true;
     while (!hfv::service::SleepUnlessStopped(100ms)) PublishHeartbeat();
+    StopTruthThread();
     std::fprintf(stderr, "hfv-camera: stopped after %llu frames (%llu valid, %llu of them tracked through a lost sphere)\n",
                  static_cast<unsigned long long>(frames_.load()), static_cast<unsigned long long>(valid_.load()),
                  static_cast<unsigned long long>(tracked_.load()));
+    if (needs_truth_) {
+      std::fprintf(stderr, "hfv-camera: %llu frames without their tick's ground truth, %llu replaced before processing\n",
+                   static_cast<unsigned long long>(without_truth_.load()),
+                   static_cast<unsigned long long>(replaced_.load()));
+    }
     return 0;
   }
 
@@ -106,29 +126,77 @@ class CameraNode {
 
   // Listener thread of the image reader.
   void OnImage(const msg::CameraImage& m) {
-    const uint64_t tick = m.header().tick();
     const int w = static_cast<int>(m.width()), h = static_cast<int>(m.height());
     if (m.encoding() != msg::ENCODING_RGB8 || w != params_.intrinsics.width_px || h != params_.intrinsics.height_px ||
         m.step() < static_cast<uint32_t>(3 * w) || static_cast<size_t>(m.step()) * h > m.data().size()) {
       bad_images_++;
       return;
     }
-    hfv::vision::TruthInput truth;
-    const hfv::vision::TruthInput* truth_ptr = nullptr;
-    if (needs_truth_) {
+    if (!needs_truth_) {
+      Process(m, nullptr);
+      return;
+    }
+    // Truth depth / oracle: hand the image to TruthLoop (one slot; in lockstep the sim sends the next image only
+    // after this one's features, so a frame is replaced only once its tick was given up, or in realtime).
+    {
+      std::lock_guard<std::mutex> lock(slot_mutex_);
+      if (slot_full_) replaced_++;
+      *slot_ = m;
+      slot_full_ = true;
+    }
+    slot_cv_.notify_one();
+  }
+
+  // Truth depth / oracle: the camera's own thread, which may wait for ground truth without holding a DDS thread.
+  void TruthLoop() {
+    auto image = std::make_unique<msg::CameraImage>();
+    for (;;) {
+      {
+        std::unique_lock<std::mutex> lock(slot_mutex_);
+        slot_cv_.wait(lock, [&] { return slot_full_ || truth_stop_; });
+        if (truth_stop_) return;
+        std::swap(image, slot_);
+        slot_full_ = false;
+      }
+      const uint64_t tick = image->header().tick();
       msg::GroundTruth gt;
       if (truth_reader_->PopUntil(gt, [&](const msg::GroundTruth& g) { return g.header().tick() >= tick; },
                                  wall_timeout_) &&
           gt.header().tick() == tick) {
+        hfv::vision::TruthInput truth;
         for (int i = 0; i < 4; ++i) {
           truth.ee_C_m[i] = hfv::frames::Vec3(gt.ee_landmarks_C_m()[3 * i], gt.ee_landmarks_C_m()[3 * i + 1],
                                               gt.ee_landmarks_C_m()[3 * i + 2]);
           truth.ee_image_centred_px[i] =
               Eigen::Vector2d(gt.ee_landmarks_image_px()[2 * i], gt.ee_landmarks_image_px()[2 * i + 1]);
         }
-        truth_ptr = &truth;
+        Process(*image, &truth);
+      } else {
+        if (truth_stop_) return;
+        if (without_truth_++ == 0) {
+          std::fprintf(stderr, "hfv-camera: tick %llu: no hfv/ground_truth of that tick within %lld ms\n",
+                       static_cast<unsigned long long>(tick), static_cast<long long>(wall_timeout_.count()));
+        }
+        Process(*image, nullptr);
       }
     }
+  }
+
+  void StopTruthThread() {
+    if (!truth_thread_.joinable()) return;
+    {
+      std::lock_guard<std::mutex> lock(slot_mutex_);
+      truth_stop_ = true;
+    }
+    slot_cv_.notify_one();
+    truth_reader_->Interrupt();
+    truth_thread_.join();
+  }
+
+  // One valid image (and its tick's truth, or nullptr) -> features(n) and spot targets(n).
+  void Process(const msg::CameraImage& m, const hfv::vision::TruthInput* truth_ptr) {
+    const uint64_t tick = m.header().tick();
+    const int w = static_cast<int>(m.width()), h = static_cast<int>(m.height());
     const cv::Mat image(h, w, CV_8UC3, const_cast<uint8_t*>(m.data().data()), m.step());
     const hfv::vision::FrameResult& r = extractor_.Process(image, tick, truth_ptr);
     const int64_t stamp = m.header().stamp_ns();
@@ -199,9 +267,17 @@ class CameraNode {
   hfv::dds::Writer<msg::SpotTargetsPubSubType> spots_writer_;
   std::unique_ptr<hfv::dds::Reader<msg::GroundTruthPubSubType>> truth_reader_;  // truth depth / oracle only
   std::atomic<bool> ready_{false};
-  bool was_valid_ = false;        // listener thread only
+  bool was_valid_ = false;        // Process()'s thread only (the listener, or TruthLoop)
   int last_tracked_frames_ = 0;
   std::atomic<uint64_t> frames_{0}, valid_{0}, tracked_{0}, bad_images_{0}, last_tick_{0};
+  // Truth depth / oracle only: the image slot between the listener and TruthLoop.
+  std::mutex slot_mutex_;
+  std::condition_variable slot_cv_;
+  std::unique_ptr<msg::CameraImage> slot_ = std::make_unique<msg::CameraImage>();
+  bool slot_full_ = false;
+  std::atomic<bool> truth_stop_{false};
+  std::atomic<uint64_t> without_truth_{0}, replaced_{0};
+  std::thread truth_thread_;
   hfv::dds::TakeReader<msg::CameraImagePubSubType> image_reader_;  // last: its listener uses the members above
 };
 
