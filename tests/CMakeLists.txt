@@ -38,6 +38,14 @@ add_dependencies(supervisor_process_test hfv-supervisor)
 hfv_add_netns_test(e2e_test 80 SOURCES integration/e2e_test.cpp DEPS hfv_dds hfv_service hfv_metrics hfv_model
                    ARGS --bin ${PROJECT_BINARY_DIR}/services TIMEOUT 1200)
 add_dependencies(e2e_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config hfv-evaluate)
+# The report-parity profile through deploy/demo (--no-build: this build's services under supervisord, hfv-record,
+# hfv-evaluate, hfv-report), all 4 of its spots, judged from the run's recording (label parity; domain 130).
+hfv_add_netns_test(parity_test 130 SOURCES integration/parity_test.cpp
+                   DEPS hfv_mcap hfv_dds_decode hfv_config hfv_model hfv_journal hfv_camera
+                   ARGS --build ${PROJECT_BINARY_DIR} TIMEOUT 1800)
+set_property(TEST parity_test APPEND PROPERTY LABELS parity)
+add_dependencies(parity_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-record
+                 hfv-evaluate hfv-config hfv-report)
 # Fault injection on the closed loop (label fault): kill -9 / SIGSTOP of services during SERVO, a saturating force
 # sensor, bad and missing configs; invariants from the test's own recording (domains 110..114).
 hfv_add_netns_test(fault_test 110 SOURCES integration/fault_test.cpp DEPS hfv_dds hfv_service hfv_config hfv_journal
