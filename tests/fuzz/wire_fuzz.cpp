@@ -117,3 +117,17 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   kTypes[data[0] % kTypeCount](data + 1, size - 1);
   return 0;
 }
+
+#ifdef HFV_FUZZ_TARGET
+// The replay build (a gtest binary): kTypes is every struct of idl/hfv.idl, so that no wire type goes unfuzzed.
+#include <gtest/gtest.h>
+
+TEST(WireFuzz, TypesAreEveryStructOfTheIdl) {
+  std::ifstream idl(std::string(HFV_SOURCE_DIR) + "/idl/hfv.idl");
+  ASSERT_TRUE(idl.good());
+  size_t structs = 0;
+  for (std::string line; std::getline(idl, line);) structs += line.rfind("struct ", 0) == 0 ? 1 : 0;
+  EXPECT_EQ(sizeof(kTypes) / sizeof(kTypes[0]), structs);
+  EXPECT_EQ(structs, 21u) << "README's fuzzing status counts 21 wire types";
+}
+#endif

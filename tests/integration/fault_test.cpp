@@ -188,6 +188,10 @@ void RunProcessFault(const ProcessFault& f) {
         << f.name;
     EXPECT_GE(supervisor_hold_wall_s, hb_timeout_s - 0.3) << f.name;
     EXPECT_LE(supervisor_hold_wall_s, wall_timeout_s + 3.0) << f.name;
+    // ... and its log names the service whose heartbeat stopped.
+    EXPECT_NE(hfv::testing::ReadFile(rig.dir() + "/supervisor.log").find("hfv-" + f.victim + ": no heartbeat for"),
+              std::string::npos)
+        << f.name << ": the supervisor's log does not name hfv-" << f.victim;
   }
 
   // Stay faulted a while (kStop: the configured stop; kill: 1.5 s) so the hold is seen to keep the arm still.
