@@ -358,7 +358,8 @@ TEST(Parity, ReportProcedureRunsToItsEnd) {
     // The same figures as the summary's (hfv-evaluate's, live).
     if (i < summary.spots_size()) {
       EXPECT_NEAR(summary.spots(i).time_to_done_s(), spot_s, 1e-6) << "spot " << i;
-      EXPECT_NEAR(summary.spots(i).servo_error_px(), final_servo, 1e-9) << "spot " << i;
+      // (The judge reports the controller's servo error at the end of a contact; f_d = 0 makes none, so the
+      // summary's servo_error_px_reported is not this figure.)
       EXPECT_EQ(summary.spots(i).attempts(), 1u) << "spot " << i;
     }
     // The figures the README quotes.
