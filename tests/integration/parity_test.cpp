@@ -1,9 +1,10 @@
 // The report-parity profile end to end (label parity; domain 130): `deploy/demo --profile parity` as a user runs
 // it (supervisord, the six services, hfv-record, hfv-evaluate, hfv-report) in lockstep, then the run folder is
 // judged here from its recording (run.mcap, decoded with the generated types), its config, the supervisor's
-// journal and the summary. The whole procedure runs, all 4 visited spots: about 17 minutes of sim time, about
-// 200 s of wall time on a 2-core machine (x5), so the default suite can afford it; lockstep makes every figure
-// below exact, so they are asserted.
+// journal and the summary. The whole procedure runs, all 4 visited spots: about 17 minutes of sim time, 210-250 s
+// of wall time on this shared 2-core machine (x4-x5 with another build beside it), which the default suite can
+// afford, so the test does not cut the run to its first spots; lockstep makes every figure below exact, so they
+// are asserted.
 //
 // What the procedure does, checked from the recording:
 // - deploy/demo exits 0 (its parity outcome) and the task ends DONE with the 4 visited spots stitched; the fifth
@@ -16,14 +17,15 @@
 //   with depths from the sim, and the image error |s_d - s| recomputed from hfv/features and hfv/spot_targets
 //   equals what the controller reports;
 // - no contact force target: task.f_d_n = 0, every SERVO status has f_d = force_error_n + force_n = 0, and the
-//   true normal force never reaches 0.05 N (the figures' contact threshold);
+//   true normal force stays under 0.01 N (the last spot grazes the skin with about 7 mN);
 // - the landmark colours: on hfv/landmark_colours each visited quartet goes idle -> target (red) when its spot is
 //   selected -> done (green) when it is stitched, never back, spot i+1 red only once spot i is green; and in the
 //   recorded camera frames (hfv-record's snapshots at tick 0 and at each touchdown and stitch) the quartets'
 //   spheres have those colours (yellow, red, green);
-// - the figures the README quotes: time per spot (selection to stitch) 90-150 s, the run 16-18.5 minutes of
-//   sim time to DONE, final image error (at the end of each dwell) 2.5-3.0 px, recomputed here and equal to
-//   the summary's.
+// - the figures the README quotes (docs/CLAIMS.md): time per spot (selection to stitch) 95-135 s, the run 16-18
+//   minutes of sim time to DONE, final servo error |s* - s| 2.7-3 px and image error |s_d - s| 1.2-3 px (at the
+//   end of each dwell), recomputed here; the time per spot equals the summary's (hfv-evaluate judges no settled contact in
+//   this profile, so its image and servo errors are not filled in).
 // Usage: parity_test --domain N --build BUILD_DIR [--run-dir DIR] (with --run-dir: judge that existing run
 // folder instead of running deploy/demo).
 #include <gtest/gtest.h>
@@ -285,7 +287,8 @@ TEST(Parity, ReportProcedureRunsToItsEnd) {
   EXPECT_EQ(f_d_nonzero, 0u) << "SERVO ticks with f_d = force_error_n + force_n != 0";
   EXPECT_EQ(error_differs, 0u) << "recomputed |s_d - s| differs from the controller's (worst " << worst_error_diff
                                << " px)";
-  EXPECT_LT(peak_force, 0.05) << "the true normal force reached the contact threshold";
+  EXPECT_LT(peak_force, 0.01) << "the true normal force";
+  std::printf("peak true normal force over the run: %.4f N\n", peak_force);
 
   // Spots in order, each once, each by its own exit.
   std::vector<int> order;
@@ -363,17 +366,18 @@ TEST(Parity, ReportProcedureRunsToItsEnd) {
       EXPECT_EQ(summary.spots(i).attempts(), 1u) << "spot " << i;
     }
     // The figures the README quotes.
-    EXPECT_GE(spot_s, 90.0) << "spot " << i << ": time from selection to stitch";
-    EXPECT_LE(spot_s, 150.0) << "spot " << i << ": time from selection to stitch";
-    EXPECT_GE(final_servo, 2.5) << "spot " << i << ": final servo error";
+    EXPECT_GE(spot_s, 95.0) << "spot " << i << ": time from selection to stitch";
+    EXPECT_LE(spot_s, 135.0) << "spot " << i << ": time from selection to stitch";
+    EXPECT_GE(final_servo, 2.7) << "spot " << i << ": final servo error";
     EXPECT_LE(final_servo, thr) << "spot " << i << ": final servo error";
-    EXPECT_GE(final_image, 1.0) << "spot " << i << ": final image error";
+    EXPECT_GE(final_image, 1.2) << "spot " << i << ": final image error";
     EXPECT_LE(final_image, thr) << "spot " << i << ": final image error";
   }
-  std::printf("run: %.2f s of sim time to DONE (%.1f min); deploy/demo %.1f s of wall time\n", run_s, run_s / 60.0,
-              demo_wall_s);
+  std::printf("run: %.2f s of sim time to DONE (%.1f min); deploy/demo %.1f s of wall time, the loop x%.1f real "
+              "time (summary)\n",
+              run_s, run_s / 60.0, demo_wall_s, summary.real_time_factor());
   EXPECT_GE(run_s, 16.0 * 60.0);
-  EXPECT_LE(run_s, 18.5 * 60.0);
+  EXPECT_LE(run_s, 18.0 * 60.0);
 
   // The journal: each spot stitched once, no abort, run_done.
   {
