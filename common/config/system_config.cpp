@@ -332,6 +332,13 @@ void LayoutPoints(const SpotLayout& layout, std::vector<Eigen::Vector2d>* points
 
 }  // namespace
 
+size_t SpotCount(const SpotLayout& layout) {
+  std::vector<Eigen::Vector2d> points;
+  std::vector<double> turns;
+  LayoutPoints(layout, &points, &turns);
+  return points.size();
+}
+
 std::vector<Eigen::Isometry3d> SpotFrames(const SpotLayout& layout, const Skin& skin) {
   std::vector<Eigen::Vector2d> points;
   std::vector<double> turns;

@@ -46,6 +46,9 @@ surface::SurfaceParameters SkinSurface(const Skin& skin);
 /// SpotLayout in system.proto). Precondition: validated (spots above the surface).
 std::vector<Eigen::Isometry3d> SpotFrames(const SpotLayout& layout, const Skin& skin);
 
+/// How many spots the layout has (a line's or an arc's count, a list's length).
+size_t SpotCount(const SpotLayout& layout);
+
 /// The landmark corners in the plate frame P (z = 0 there), as 3-vectors [m].
 std::vector<Eigen::Vector3d> CornerPoints(const Landmarks& landmarks);
 

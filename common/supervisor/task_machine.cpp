@@ -1,5 +1,7 @@
 #include "supervisor/task_machine.hpp"
 
+#include "config/system_config.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
@@ -30,10 +32,7 @@ const char* PhaseName(Phase p) {
 Params ParamsFromConfig(const hfv::config::System& system) {
   Params p;
   const auto& task = system.task();
-  int layout_count = 0;
-  if (system.spots().has_line()) layout_count = static_cast<int>(system.spots().line().count());
-  if (system.spots().has_list()) layout_count = system.spots().list().centres_size();
-  if (system.spots().has_arc()) layout_count = static_cast<int>(system.spots().arc().count());
+  const int layout_count = static_cast<int>(hfv::config::SpotCount(system.spots()));
   p.spot_count = layout_count;
   if (task.spots_to_visit() > 0) p.spot_count = std::min(layout_count, static_cast<int>(task.spots_to_visit()));
   if (p.spot_count < 1 || p.spot_count > kMaxSpots) {
