@@ -267,9 +267,8 @@ void FeatureExtractor::ProcessEndEffector(std::uint64_t tick, const TruthInput* 
   const FeatureResult four = result_.features;
   const frames::Pose prior = X_CP_prior_;
   const int frames_before = tracked_frames_;
-  int best = -1;
-  double best_residual = 1e300;
-  for (int out = 0; out < 4; ++out) {
+  // Tracks from the three blobs other than `out`, that one held to the gate as a rejected blob would be.
+  auto track_without = [&](int out) {
     std::array<Eigen::Vector2d, 4> three;
     for (int i = 0, j = 0; i < 4; ++i) {
       if (i != out) three[static_cast<size_t>(j++)] = pts[static_cast<size_t>(i)];
@@ -280,23 +279,24 @@ void FeatureExtractor::ProcessEndEffector(std::uint64_t tick, const TruthInput* 
     X_CP_prior_ = prior;
     tracked_frames_ = frames_before;
     have_prior_ = false;
-    if (TrackEndEffector(three, &left_out, tick) && result_.features.residual_px < best_residual) {
+    return TrackEndEffector(three, &left_out, tick);
+  };
+  int best = -1;
+  double best_residual = 1e300;
+  for (int out = 0; out < 4; ++out) {
+    if (track_without(out) && result_.features.residual_px < best_residual) {
       best = out;
       best_residual = result_.features.residual_px;
     }
+  }
+  if (best >= 0 && track_without(best)) {
+    ApplyDepth(truth);
+    return;
   }
   result_.features = four;
   X_CP_prior_ = prior;
   tracked_frames_ = frames_before;
   have_prior_ = false;
-  if (best < 0) return;
-  std::array<Eigen::Vector2d, 4> three;
-  for (int i = 0, j = 0; i < 4; ++i) {
-    if (i != best) three[static_cast<size_t>(j++)] = pts[static_cast<size_t>(i)];
-  }
-  Blob left_out;
-  left_out.centre_px = pts[static_cast<size_t>(best)];
-  if (TrackEndEffector(three, &left_out, tick)) ApplyDepth(truth);
 }
 
 bool FeatureExtractor::TrackEndEffector(const std::array<Eigen::Vector2d, 4>& pts, const Blob* rejected,
