@@ -220,7 +220,12 @@ report::SpotSummary SpotFigures(const RunInfo& info, const std::vector<TickSampl
       s.set_axis_angle_deg(axis_max);
       s.set_axis_mean_deg(axis_sum / ticks);
       if (info.image && X_WS != nullptr) {
-        const frames::Pose X_WT_ideal = *X_WS * Eigen::Translation3d(0.0, 0.0, end.penetration_m);
+        // The tool exactly on the spot at the same insertion and with its own roll about the normal (the roll
+        // is free for the task: the controller chooses it for the camera's view of the plate).
+        const frames::Vec3 x_S = X_WS->linear().col(0), z_S = X_WS->linear().col(2);
+        const double roll = std::atan2(x_S.cross(end.tool_x_W).dot(z_S), x_S.dot(end.tool_x_W));
+        const frames::Pose X_WT_ideal = *X_WS * Eigen::AngleAxisd(roll, frames::Vec3::UnitZ()) *
+                                        Eigen::Translation3d(0.0, 0.0, end.penetration_m);
         s.set_image_error_px(ImageError(*info.image, end, X_WT_ideal));
       }
     }

@@ -66,6 +66,7 @@ struct TickSample {
   double peak_tangential_force_n = 0.0;  ///< max of the tick's true friction force
   frames::Vec3 tip_W = frames::Vec3::Zero();
   frames::Vec3 tool_z_W = -frames::Vec3::UnitZ();          ///< the tip frame's z axis in W
+  frames::Vec3 tool_x_W = frames::Vec3::UnitX();           ///< the tip frame's x axis in W (its roll)
   frames::Vec3 contact_normal_W = frames::Vec3::UnitZ();   ///< true OUTWARD normal at the tip's closest surface point
   double penetration_m = 0.0;                               ///< true penetration along that normal (0 out of contact)
   std::array<camera::Vec2, 4> ee_image_px{};  ///< true end-effector landmark image (centred px)

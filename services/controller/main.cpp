@@ -21,6 +21,7 @@
 
 #include "control/home_law.hpp"
 #include "control/hybrid_law.hpp"
+#include "control/plate_roll.hpp"
 #include "control/spot_frame.hpp"
 #include "dds/endpoint.hpp"
 #include "dds/header.hpp"
@@ -108,6 +109,7 @@ class ControllerNode {
     }
     pattern_.sphere_radius_m = scene_.landmarks.sphere_radius_m;
     pattern_.told_marker_height_m = scene_.landmarks.told_marker_height_m;
+    roll_params_.shaft_radius_m = 0.5 * startup.config.psm().shaft_diameter_m();
   }
 
   int Run() {
@@ -250,6 +252,7 @@ class ControllerNode {
       if (spot != spot_) {  // a retry of the same spot keeps its refined normal and its accepted estimate
         refiner_.Reset();
         estimate_accepted_ = false;
+        have_roll_ = false;
         spot_since_tick_ = n;
         X_spot_start_ = X_RT;
       }
@@ -352,8 +355,9 @@ class ControllerNode {
     hfv::control::HybridInput h;
     hfv::camera::Features s_d;
     hfv::camera::Depths Z_d;
-    if (!hfv::control::PlateOnSpot(camera_, hfv::control::TiltOnto(X_CS, R_RC.transpose() * n_R), pattern_, &s_d,
-                                   &Z_d) ||
+    const Pose X_CS_refined = hfv::control::TiltOnto(X_CS, R_RC.transpose() * n_R);
+    if (!have_roll_) ChooseRoll(spot, X_CS_refined, in.js);
+    if (!hfv::control::PlateOnSpot(camera_, hfv::control::RollAboutZ(X_CS_refined, roll_rad_), pattern_, &s_d, &Z_d) ||
         !s_d.allFinite() || !Z_d.allFinite()) {
       return HoldFrom(msg::HOLD_FEATURES_INVALID, X_RT);
     }
@@ -387,6 +391,23 @@ class ControllerNode {
     o.rotation_error = out.axis_error_rad;
     o.converged = out.contact && out.servo_error_rms_px <= servo_threshold_px_;
     return o;
+  }
+
+  // The plate's roll about the spot's normal for this spot (kept for its retries): the spot frame's own unless
+  // the shaft, the wrist or the target quartet would spoil a plate sphere's image at touchdown.
+  void ChooseRoll(long spot, const Pose& X_CS, const msg::JointState& js) {
+    const int nj = scene_.psm.NumJoints();
+    Eigen::VectorXd q(nj);
+    for (int i = 0; i < nj; ++i) q[i] = js.position()[i];
+    const hfv::control::PlateRollChoice c =
+        hfv::control::ChoosePlateRoll(camera_, scene_.X_RC_told, X_CS, pattern_, scene_.psm, q, roll_params_);
+    have_roll_ = true;
+    roll_rad_ = c.ok ? c.roll_rad : 0.0;
+    if (c.ok && roll_rad_ != 0.0) {
+      std::fprintf(stderr,
+                   "hfv-controller: spot %ld: plate rolled %.0f deg about the normal (gap %.1f px; %.1f px unrolled)\n",
+                   spot, roll_rad_ * 180.0 / M_PI, c.gap_px, c.gap_at_zero_px);
+    }
   }
 
   void Publish(uint64_t n, int64_t stamp, const Outcome& o, const Inputs& in) {
@@ -439,6 +460,9 @@ class ControllerNode {
   hfv::camera::PinholeCamera camera_;
   hfv::control::NormalRefiner refiner_;
   hfv::control::SpotPattern pattern_;
+  hfv::control::PlateRollParams roll_params_;
+  bool have_roll_ = false;  // roll_rad_ is chosen for the current spot
+  double roll_rad_ = 0.0;   // the plate's roll about the spot normal (control/plate_roll.hpp)
   Vec3 normal_camera_R_ = -Vec3::UnitZ();
   double normal_sigma_rad_ = 0.0;
   Vec3 last_tip_R_ = Vec3::Zero();

@@ -283,6 +283,7 @@ class Evaluator {
           hfv::frames::FromPositionQuaternion(gt.X_WT_position_m().data(), gt.X_WT_orientation_xyzw().data());
       s.tip_W = X_WT.translation();
       s.tool_z_W = X_WT.linear().col(2);
+      s.tool_x_W = X_WT.linear().col(0);
       s.contact_normal_W = hfv::frames::Vec3(gt.contact_normal_W()[0], gt.contact_normal_W()[1], gt.contact_normal_W()[2]);
       s.penetration_m = gt.penetration_m();
       for (size_t i = 0; i < 4; ++i) {

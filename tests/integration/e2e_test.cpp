@@ -296,7 +296,12 @@ Recomputed Recompute(const Recording& rec, const hfv::config::System& system, co
           fig.axis_deg = std::max(fig.axis_deg, std::acos(c) * 180.0 / M_PI);
         }
         const msg::GroundTruth& g = *ticks[judged.back().k].gt;
-        const Eigen::Isometry3d X_WT_on = X_WS * Eigen::Translation3d(0.0, 0.0, g.penetration_m());
+        // On the spot with the tool's own roll about the spot's z (the controller may roll the plate).
+        const auto X_WT_end = hfv::frames::FromPositionQuaternion(g.X_WT_position_m().data(), g.X_WT_orientation_xyzw().data());
+        const Eigen::Vector3d tool_x = X_WT_end.linear().col(0);
+        const double roll = std::atan2(X_WS.linear().col(0).cross(tool_x).dot(z_S), X_WS.linear().col(0).dot(tool_x));
+        const Eigen::Isometry3d X_WT_on =
+            X_WS * Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitZ()) * Eigen::Translation3d(0.0, 0.0, g.penetration_m());
         double sq = 0.0;
         for (size_t p = 0; p < 4; ++p) {
           const Eigen::Vector3d c_C =
