@@ -343,6 +343,84 @@ TEST(Metrics, ImageErrorAgainstTheToolExactlyOnTheSpotAtTheSameInsertion) {
   }
 }
 
+TEST(Metrics, NormalEstimatesAgainstTheTrueSpotNormal) {
+  // The PSM's RCM frame turned 90 deg about x_W and 30 deg about z_W (and moved): the controller reports its
+  // normals in R, the judge grades them in W. The true inward normal of the flat spot is -z_W.
+  frames::Pose X_WR = frames::Pose::Identity();
+  X_WR.linear() = (Eigen::AngleAxisd(30.0 * kPi / 180.0, frames::Vec3::UnitZ()) *
+                   Eigen::AngleAxisd(kPi / 2.0, frames::Vec3::UnitX()))
+                      .toRotationMatrix();
+  X_WR.translation() = frames::Vec3(0.1, -0.2, 0.15);
+  // The inward normal tilted by `deg` towards azimuth `az` (both in W), as the controller would report it in R.
+  auto tilted_R = [&](double deg, double az) {
+    const double t = deg * kPi / 180.0;
+    const frames::Vec3 n_W(std::sin(t) * std::cos(az), std::sin(t) * std::sin(az), -std::cos(t));
+    return frames::Vec3(X_WR.linear().transpose() * n_W);
+  };
+  Builder b = OneSpot(0.0, 0.05);
+  // The first contact (a force above 0.05 N) and the contact's last tick (the last before the retract).
+  size_t contact = 0, last = 0;
+  while (contact < b.samples.size() && b.samples[contact].normal_force_n.back() <= 0.05) ++contact;
+  for (size_t k = 0; k < b.samples.size(); ++k) {
+    if (b.samples[k].phase == kStitch) last = k;
+  }
+  ASSERT_EQ(contact, 30u);
+  ASSERT_EQ(b.samples[last + 1].phase, kRetract);
+  for (size_t k = 0; k < b.samples.size(); ++k) {
+    TickSample& t = b.samples[k];
+    t.control_reported = true;
+    t.control_target_spot = t.current_spot;
+    // Other ticks report other tilts: only the first contact's camera estimate and the last tick's target count.
+    t.normal_camera_R_reported = tilted_R(k == contact ? 7.0 : 20.0, 0.3);
+    t.normal_target_R_reported = tilted_R(k == last ? 1.5 : 12.0, -2.0);
+    t.normal_samples_reported = static_cast<std::uint32_t>(k);
+  }
+  RunInfo info = Info(b);
+  info.X_WR = X_WR;
+  auto s = ComputeSummary(info, b.samples).spots(0);
+  EXPECT_NEAR(s.normal_camera_error_deg(), 7.0, 1e-9);
+  EXPECT_NEAR(s.normal_refined_error_deg(), 1.5, 1e-9);
+  EXPECT_EQ(s.normal_refined_samples(), last);
+  EXPECT_TRUE(s.meets_bar()) << "the normal estimates are reported, not bounded: " << s.DebugString();
+  // Graded without turning R into W, the same reports would read far off (so the frame matters here).
+  info.X_WR = frames::Pose::Identity();
+  EXPECT_GT(std::abs(ComputeSummary(info, b.samples).spots(0).normal_camera_error_deg() - 7.0), 10.0);
+  info.X_WR = X_WR;
+  // On a tilted spot the truth is that spot's z: a camera estimate of -z_W is off by the tilt.
+  {
+    const double a = 20.0 * kPi / 180.0;
+    frames::Pose X_WS = frames::Pose::Identity();
+    X_WS.linear() = Eigen::AngleAxisd(a, frames::Vec3::UnitX()).toRotationMatrix() * FlatSpot().linear();
+    Builder c = b;
+    for (auto& t : c.samples) t.normal_camera_R_reported = tilted_R(0.0, 0.0);
+    RunInfo tilted = info;
+    tilted.X_WS = {X_WS};
+    EXPECT_NEAR(ComputeSummary(tilted, c.samples).spots(0).normal_camera_error_deg(), 20.0, 1e-9);
+  }
+  // The status of the first contact's tick missing, or about another spot: absent (-1), not taken from a
+  // neighbouring tick; the same for the last contact tick.
+  Builder m = b;
+  m.samples[contact].control_reported = false;
+  m.samples[last].control_target_spot = 1;
+  s = ComputeSummary(info, m.samples).spots(0);
+  EXPECT_EQ(s.normal_camera_error_deg(), -1.0);
+  EXPECT_EQ(s.normal_refined_error_deg(), -1.0);
+  EXPECT_EQ(s.normal_refined_samples(), 0u);
+  EXPECT_TRUE(s.meets_bar());
+  const std::string table = FormatTable(ComputeSummary(info, m.samples));
+  EXPECT_NE(table.find("camera@contact"), std::string::npos) << table;
+  // A non-finite report is absent too.
+  m.samples[contact].control_reported = true;
+  m.samples[contact].normal_camera_R_reported = frames::Vec3(NAN, 0.0, 1.0);
+  EXPECT_EQ(ComputeSummary(info, m.samples).spots(0).normal_camera_error_deg(), -1.0);
+  // No contact at all: absent.
+  Builder n = b;
+  for (auto& t : n.samples) std::fill(t.normal_force_n.begin(), t.normal_force_n.end(), 0.0);
+  s = ComputeSummary(info, n.samples).spots(0);
+  EXPECT_EQ(s.normal_camera_error_deg(), -1.0);
+  EXPECT_EQ(s.normal_refined_error_deg(), -1.0);
+}
+
 TEST(Metrics, EveryTickJudged) {
   Builder b = OneSpot(0.01, 0.05);
   RunInfo info = Info(b);
@@ -376,7 +454,8 @@ TEST(Metrics, JsonAndTable) {
   const auto r = ComputeSummary(Info(b), b.samples);
   const std::string json = ToJson(r);
   for (const char* field : {"\"mean_force_error_n\"", "\"settle_s\"", "\"image_error_px\"", "\"servo_error_px_reported\"",
-                            "\"peak_tangential_force_n\"", "\"ticks_judged\"", "\"ticks_total\""}) {
+                            "\"peak_tangential_force_n\"", "\"ticks_judged\"", "\"ticks_total\"",
+                            "\"normal_camera_error_deg\": -1", "\"normal_refined_error_deg\": -1"}) {
     EXPECT_NE(json.find(field), std::string::npos) << field << "\n" << json;
   }
   EXPECT_NE(json.find("\"spots_sutured\": 1"), std::string::npos) << json;

@@ -52,6 +52,13 @@ double AngleDeg(const frames::Vec3& a, const frames::Vec3& b) {
   return std::acos(std::clamp(a.dot(b) / (na * nb), -1.0, 1.0)) * kRadToDeg;
 }
 
+/// The angle between a normal the controller reported in R, turned into W, and the spot's true inward normal;
+/// -1 when the report is not a finite, non-zero vector.
+double NormalErrorDeg(const frames::Pose& X_WR, const frames::Vec3& n_R, const frames::Vec3& inward_W) {
+  if (!n_R.allFinite() || !(n_R.norm() > 0.0)) return -1.0;
+  return AngleDeg(X_WR.linear() * n_R, inward_W);
+}
+
 /// RMS over the 4 landmarks of the distance between the true image and the image with the tool at X_WT_ideal.
 double ImageError(const ImageModel& m, const TickSample& t, const frames::Pose& X_WT_ideal) {
   const camera::PinholeCamera cam(m.intrinsics);
@@ -71,6 +78,9 @@ double ImageError(const ImageModel& m, const TickSample& t, const frames::Pose& 
 report::SpotSummary SpotFigures(const RunInfo& info, const std::vector<TickSample>& samples, int spot) {
   report::SpotSummary s;
   s.set_spot(static_cast<std::uint32_t>(spot));
+  s.set_normal_camera_error_deg(-1.0);  // absent until the judged attempt's statuses say otherwise
+  s.set_normal_refined_error_deg(-1.0);
+  s.set_normal_refined_samples(0);
   const Bounds& b = info.bounds;
   const double f_d = info.f_d_n;
   const double contact_f = std::max(b.bounce_force_fraction * f_d, b.min_contact_force_n);
@@ -157,6 +167,18 @@ report::SpotSummary SpotFigures(const RunInfo& info, const std::vector<TickSampl
     const TickSample& c = samples[a.contact.k];
     const double t_contact = SampleTime(c, a.contact.j);
     s.set_time_to_contact_s(t_contact - samples[a.begin].sim_time_s);
+    // The controller's normal estimates against the true inward normal: the camera's at the first contact, the
+    // refined target at the contact's last tick; each only from that tick's own status about this spot.
+    if (static_cast<size_t>(spot) < info.X_WS.size()) {
+      const frames::Vec3 inward_W = info.X_WS[static_cast<size_t>(spot)].linear().col(2);
+      auto about_spot = [&](const TickSample& t) { return t.control_reported && t.control_target_spot == spot; };
+      if (about_spot(c)) s.set_normal_camera_error_deg(NormalErrorDeg(info.X_WR, c.normal_camera_R_reported, inward_W));
+      const TickSample& last_contact = samples[a.contact_end - 1];
+      if (about_spot(last_contact)) {
+        s.set_normal_refined_error_deg(NormalErrorDeg(info.X_WR, last_contact.normal_target_R_reported, inward_W));
+        if (s.normal_refined_error_deg() >= 0.0) s.set_normal_refined_samples(last_contact.normal_samples_reported);
+      }
+    }
     // The settled contact starts after the contact's last sample outside the band, if its very last one is inside.
     At last_out, last;
     for (size_t k = a.contact.k; k < a.contact_end; ++k) {
@@ -331,6 +353,25 @@ std::string FormatTable(const report::RunSummary& r) {
   for (const auto& f : r.run_failed_bounds()) o << "FAIL (run): " << f << "\n";
   o << "place_mm, axis_deg: worst over the settled contact; servo_px*: the controller's own figure (self-reported, "
        "no bound)\n";
+  // The controller's normal estimates against the true inward normal (reported, no bound; "-": absent).
+  o << "normal estimates to the true inward normal, deg (no bound; - absent):\n";
+  std::snprintf(line, sizeof line, "%-4s %17s %20s %13s\n", "spot", "camera@contact", "refined@last_contact",
+                "force_samples");
+  o << line;
+  auto deg = [](double v) {
+    char b[32];
+    if (v >= 0.0) {
+      std::snprintf(b, sizeof b, "%.2f", v);
+    } else {
+      std::snprintf(b, sizeof b, "-");
+    }
+    return std::string(b);
+  };
+  for (const auto& s : r.spots()) {
+    std::snprintf(line, sizeof line, "%-4u %17s %20s %13u\n", s.spot(), deg(s.normal_camera_error_deg()).c_str(),
+                  deg(s.normal_refined_error_deg()).c_str(), s.normal_refined_samples());
+    o << line;
+  }
   return o.str();
 }
 

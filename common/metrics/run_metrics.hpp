@@ -31,6 +31,13 @@
 //   with the tool exactly in the spot frame, pushed in along its z by the tick's true penetration. No bound.
 // - peak_force_n: max f over every spot tick, every phase, holds and retries included; peak_tangential_force_n:
 //   the same for the true friction force.
+// - normal_camera_error_deg: the angle between the controller's camera estimate of the spot's inward normal
+//   (hfv/control_status normal_camera_R, turned into W by the true X_WR) at the tick of the judged attempt's first
+//   contact and the spot's true inward normal (z of its true frame X_WS); normal_refined_error_deg: the same for
+//   the force-refined target normal_target_R at the contact's last tick (the one before its retract), and
+//   normal_refined_samples that status's force-sample count. These are the controller's own estimates graded
+//   against the truth; no bound. -1 (and 0 samples) when absent: no judged attempt, or no control status of that
+//   tick naming the spot (never taken from another tick).
 // - time_to_contact_s: from the judged attempt's first SERVO tick to its first contact; time_to_done_s: from the
 //   first tick naming the spot to the first tick whose task state marks it done.
 // - ik_failures: spot ticks whose IK status held for an unreachable / non-converged target; holds: hold
@@ -71,6 +78,12 @@ struct TickSample {
   std::array<camera::Vec2, 4> ee_image_px{};  ///< true end-effector landmark image (centred px)
   double servo_error_px_reported = 0.0;       ///< the controller's own status of the tick (self-reported)
   bool controller_holding = false;
+  /// The controller's status of this tick arrived (hfv/control_status); the fields below are its normals.
+  bool control_reported = false;
+  int control_target_spot = -1;                                    ///< the spot the status is about
+  frames::Vec3 normal_camera_R_reported = frames::Vec3::Zero();   ///< the camera's inward-normal estimate, R
+  frames::Vec3 normal_target_R_reported = frames::Vec3::Zero();   ///< the force-refined target normal, R
+  std::uint32_t normal_samples_reported = 0;                       ///< force directions behind the target
   bool ik_failure = false;  ///< IK held: unreachable or not converged
 };
 
@@ -98,6 +111,7 @@ struct RunInfo {
   double f_d_n = 0.5;
   double f_max_n = 3.0;
   std::vector<frames::Pose> X_WS;  ///< true spot frames in visiting order (z the inward normal)
+  frames::Pose X_WR = frames::Pose::Identity();  ///< the PSM's RCM frame in W (the controller's normals are in R)
   std::optional<ImageModel> image;  ///< without it image_error_px is not computed (0)
   std::uint64_t first_tick = 0;     ///< the run's first sim clock tick
   std::uint64_t ticks_total = 0;    ///< the sim's clock ticks of the run, from first_tick

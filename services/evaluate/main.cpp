@@ -3,7 +3,8 @@
 // 1 kHz normal force along the true local normal, the friction force, the tip pose, the true contact normal and
 // penetration, the true camera's image of the end-effector landmarks), the supervisor's phase and spot statuses
 // (hfv/task_state: which spot is current, where an attempt and its retract begin), the controller's servo error
-// (carried through as self-reported only) and holds (hfv/control_status), and the IK's failures
+// (carried through as self-reported only), holds and its estimates of the spot's normal (hfv/control_status: the
+// camera's and the force-refined one, graded against the true spot normal, no bound), and the IK's failures
 // (PSM1/ik_status); prints each spot's progress as it happens; and when the task ends (DONE or FAULT), the
 // sim-time limit passes, or it is stopped, computes the figures (common/metrics) against the true scene
 // (model::TrueScene: spot frames on the surface; the true camera and marker height), prints the per-spot table,
@@ -23,6 +24,8 @@
 // ground truth, or a writer history that keeps every unacknowledged sample); hfv-sim does not do that yet. The
 // heartbeat's tick here is already the last tick up to which every ground-truth sample has arrived. In realtime
 // the ground truth is best effort (KEEP_LAST 4) and the sim does not wait: a lost sample fails the run there too.
+// The control status has its own reader and FIFO and is never waited for: a tick whose status is missing only
+// leaves that tick's controller-reported figures absent (the normal errors -1), and is still judged.
 // Exit: 0 if every spot was sutured and met the bar and every tick was judged, 3 if not, 1 on a start-up error.
 #include <hfv/msg/hfvPubSubTypes.h>
 
@@ -62,7 +65,9 @@ const hfv::service::ServiceInfo kInfo{
     "Writes: hfv/heartbeat (service \"evaluate\"; its tick: every ground-truth sample up to it has arrived);\n"
     "        files: <out>/summary.json, the per-spot table on stdout\n"
     "Every figure of the bar comes from ground truth; the controller's servo error is reported beside it as\n"
-    "servo_error_px_reported (self-reported, no bound). ticks_judged must equal ticks_total.\n"
+    "servo_error_px_reported (self-reported, no bound), and its estimates of the spot's normal against the true\n"
+    "one as normal_camera_error_deg / normal_refined_error_deg (no bound; -1: no contact, or no controller\n"
+    "status of that tick about the spot). ticks_judged must equal ticks_total.\n"
     "Extra flags:\n"
     "  --out DIR             where summary.json goes (created; default .)\n"
     "  --max-sim-time S      give up after S seconds of sim time (default 600)\n"
@@ -257,6 +262,7 @@ class Evaluator {
     image.ee_corners_T = scene_.landmarks.CornersInTool(scene_.landmarks.marker_height_m);
     image.sphere_radius_m = scene_.landmarks.sphere_radius_m;
     info.image = image;
+    info.X_WR = scene_.X_WR;  // the controller's normals are in R
     // Lockstep: the start gate makes tick 0 the run's first; realtime: the first tick this judge heard.
     info.first_tick = lockstep_ || first_clock_tick_ == kNoTick ? 0 : first_clock_tick_;
     info.ticks_total = end_tick >= info.first_tick ? end_tick - info.first_tick + 1 : 0;
@@ -292,6 +298,13 @@ class Evaluator {
       if (c != control_.end()) {
         s.servo_error_px_reported = c->second.servo_error_px_rms();
         s.controller_holding = c->second.holding();
+        s.control_reported = true;
+        s.control_target_spot = c->second.target_spot();
+        const auto& nc = c->second.normal_camera_R();
+        const auto& nt = c->second.normal_target_R();
+        s.normal_camera_R_reported = hfv::frames::Vec3(nc[0], nc[1], nc[2]);
+        s.normal_target_R_reported = hfv::frames::Vec3(nt[0], nt[1], nt[2]);
+        s.normal_samples_reported = c->second.normal_samples();
       }
       auto k = ik_.find(tick);
       if (k != ik_.end()) {

@@ -685,7 +685,9 @@ class Builder {
       << "; f_d " << Fmt("%.3g", s.desired_force_n()) << " N, f_max " << Fmt("%.3g", s.max_force_n()) << " N.";
     for (const auto& f : s.run_failed_bounds()) o << " <b>Run fails the bar: " << Html(f) << ".</b>";
     o << " Every figure is from ground truth on the true surface; placement and axis are the worst over the settled "
-         "contact; the servo error is the controller's own (self-reported, no bound).</p>\n";
+         "contact; the servo error is the controller's own (self-reported, no bound); the normals are the angles from "
+         "the controller's estimates of the spot's inward normal (the camera's at the first contact, the force-refined "
+         "one at the contact's end) to the true one (no bound; -: no contact, or no status of that tick).</p>\n";
     const double fd = s.desired_force_n();
     o << "<table class='summary'><tr><th>spot</th><th>sutured</th><th>attempts</th><th>time to contact [s]</th>"
          "<th>settle [s]<br>&le; "
@@ -693,7 +695,8 @@ class Builder {
       << Fmt("%.3g", s.bound_peak_force_fraction() * fd) << "</th><th>peak friction [N]</th><th>mean |f - f_d| [N]<br>&le; "
       << Fmt("%.3g", s.bound_mean_force_error_fraction() * fd) << "</th><th>bounces<br>0</th><th>placement [mm]<br>&le; "
       << Fmt("%.3g", s.bound_placement_mm()) << "</th><th>axis [deg]<br>&le; " << Fmt("%.3g", s.bound_axis_deg())
-      << "</th><th>image error [px]</th><th>servo error [px]<br>self-reported</th><th>settled contact [s]</th>"
+      << "</th><th>image error [px]</th><th>servo error [px]<br>self-reported</th><th>camera normal [deg]<br>at contact</th>"
+         "<th>refined normal [deg]<br>at the end</th><th>settled contact [s]</th>"
          "<th>IK failures</th><th>holds</th><th>meets bar</th><th>failed bounds</th></tr>\n";
     for (const auto& sp : s.spots()) {
       auto cell = [&](double v, const char* f, bool bad) {
@@ -711,6 +714,8 @@ class Builder {
         << cell(sp.placement_error_mm(), "%.3f", sp.placement_error_mm() > s.bound_placement_mm())
         << cell(sp.axis_angle_deg(), "%.2f", sp.axis_angle_deg() > s.bound_axis_deg())
         << cell(sp.image_error_px(), "%.2f", false) << cell(sp.servo_error_px_reported(), "%.3f", false)
+        << (sp.normal_camera_error_deg() >= 0.0 ? cell(sp.normal_camera_error_deg(), "%.2f", false) : "<td>-</td>")
+        << (sp.normal_refined_error_deg() >= 0.0 ? cell(sp.normal_refined_error_deg(), "%.2f", false) : "<td>-</td>")
         << cell(sp.settled_s(), "%.2f", false) << "<td>" << sp.ik_failures() << "</td><td>" << sp.holds()
         << "</td><td>" << (sp.meets_bar() ? "yes" : "no") << "</td><td>";
       for (int i = 0; i < sp.failed_bounds_size(); ++i) o << (i ? "<br>" : "") << Html(sp.failed_bounds(i));
