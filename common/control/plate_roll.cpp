@@ -52,6 +52,23 @@ frames::Pose RollAboutZ(const frames::Pose& X_AS, double roll_rad) {
   return out;
 }
 
+frames::Pose LookAsidePose(const camera::PinholeCamera& camera, const frames::Pose& X_RC, const frames::Pose& X_RT,
+                           double step_m, bool other_side) {
+  const Vec3 tip = X_RT.translation();
+  Vec3 across = X_RT.linear().col(2).cross(tip - X_RC.translation());
+  if (!(across.norm() > 1e-9)) across = X_RT.linear().col(0);  // looking down the tool: any side will do
+  across.normalize();
+  auto off_centre = [&](const Vec3& p_R) {
+    camera::Vec2 uv;
+    if (camera.ProjectCentred(X_RC.inverse() * p_R, &uv) != camera::ProjectStatus::kOk) return 1e300;
+    return uv.norm();
+  };
+  const double sign = (off_centre(tip + step_m * across) <= off_centre(tip - step_m * across)) != other_side ? 1.0 : -1.0;
+  frames::Pose out = X_RT;
+  out.translation() = tip + sign * step_m * across;
+  return out;
+}
+
 PlateView PlateGapPx(const camera::PinholeCamera& camera, const frames::Pose& X_RC, const SpotPattern& pattern, const kinematics::ChainModel& psm, const kinematics::JointRef& q_seed,
                      const frames::Pose& X_RT, const PlateRollParams& params) {
   PlateView gaps;
@@ -103,7 +120,13 @@ PlateRollChoice ChoosePlateRoll(const camera::PinholeCamera& camera, const frame
     const int step = (k + 1) / 2;
     const double roll = (k % 2 == 1 ? 1.0 : -1.0) * 2.0 * M_PI * step / n;
     if (std::abs(roll) > M_PI + 1e-12) continue;
-    const PlateView v = PlateGapPx(camera, X_RC, pattern, psm, q_seed, X_RC * RollAboutZ(X_CS, roll), params);
+    // At touchdown and on the last centimetre of the approach along the normal.
+    PlateView v = PlateGapPx(camera, X_RC, pattern, psm, q_seed, X_RC * RollAboutZ(X_CS, roll), params);
+    for (double lift : {0.004, 0.010}) {
+      const PlateView above = PlateGapPx(camera, X_RC, pattern, psm, q_seed,
+                                         X_RC * RollAboutZ(X_CS, roll) * Eigen::Translation3d(0.0, 0.0, -lift), params);
+      for (size_t i = 0; i < 4; ++i) v.gap_px[i] = std::min(v.gap_px[i], above.gap_px[i]);
+    }
     const double smallest = *std::min_element(v.gap_px.begin(), v.gap_px.end());
     if (k == 0) out.gap_at_zero_px = smallest;
     int clear = 0, hidden = 0, placed = 0;

@@ -3,8 +3,9 @@
 // With the tool axis along the normal, the roll about it is free for the task, but not for the camera: seen from
 // the endoscope, the shaft and the bent wrist can cover a plate sphere just before contact (on a surface tilted
 // toward the camera the view runs nearly along the tool). ChoosePlateRoll tries rolls about the estimated spot
-// normal, places the instrument for each (IK of the PSM with the tip on the spot, from the measured joints) and
-// measures, in the image, each plate sphere's gap to the instrument in front of it. It keeps the spot frame's
+// normal, places the instrument for each (IK of the PSM with the tip on the spot and 4 and 10 mm above it along
+// the normal, from the measured joints) and measures, in the image, each plate sphere's smallest gap to the
+// instrument in front of it. It keeps the spot frame's
 // own roll when that is clear, and otherwise the clear roll nearest to it (all four spheres clear if it can,
 // else three and the fourth wholly hidden: the camera tracks the plate through one lost sphere).
 //
@@ -56,6 +57,12 @@ PlateRollChoice ChoosePlateRoll(const camera::PinholeCamera& camera, const frame
                                 const frames::Pose& X_CS, const SpotPattern& pattern,
                                 const kinematics::ChainModel& psm, const kinematics::JointRef& q_seed,
                                 const PlateRollParams& params);
+
+/// Where to step the tool when the camera cannot see the target quartet, perhaps behind the instrument: X_RT
+/// moved by step_m across the view (perpendicular to the tool axis and to the camera's line of sight to the tip),
+/// to the side that brings the tip's image nearer the image centre, or the other side when `other_side`.
+frames::Pose LookAsidePose(const camera::PinholeCamera& camera, const frames::Pose& X_RC, const frames::Pose& X_RT,
+                           double step_m, bool other_side);
 
 /// X_AS turned about its own z by roll_rad.
 frames::Pose RollAboutZ(const frames::Pose& X_AS, double roll_rad);

@@ -97,6 +97,27 @@ TEST_F(PlateRollTest, TurnsThePlateWhenTheShaftHidesASphere) {
   }
 }
 
+TEST_F(PlateRollTest, LooksAsideAcrossTheViewTowardTheImageCentre) {
+  // The camera off to the tool's -x side and a little to its +y side: stepping across the view moves the tip
+  // perpendicular to both the tool axis and the line of sight, first toward the image centre.
+  const Vec3 tip = X_RT_.translation();
+  const frames::Pose X_RC = LookAt(tip + Vec3(-0.03, 0.01, 0.1), tip + Vec3(0.0, 0.004, 0.0));
+  const frames::Pose a = LookAsidePose(camera_, X_RC, X_RT_, 0.015, false);
+  const frames::Pose b = LookAsidePose(camera_, X_RC, X_RT_, 0.015, true);
+  const Vec3 step = a.translation() - tip;
+  EXPECT_NEAR(step.norm(), 0.015, 1e-12);
+  EXPECT_NEAR(step.dot(X_RT_.linear().col(2)), 0.0, 1e-12);
+  EXPECT_NEAR(step.dot(tip - X_RC.translation()), 0.0, 1e-12);
+  EXPECT_NEAR((b.translation() - tip + step).norm(), 0.0, 1e-12);  // the other side
+  EXPECT_TRUE(a.linear().isApprox(X_RT_.linear()));
+  auto off_centre = [&](const frames::Pose& X) {
+    camera::Vec2 uv;
+    EXPECT_EQ(camera_.ProjectCentred(X_RC.inverse() * X.translation(), &uv), camera::ProjectStatus::kOk);
+    return uv.norm();
+  };
+  EXPECT_LT(off_centre(a), off_centre(b));
+}
+
 TEST(RollAboutZ, TurnsAboutTheFramesOwnZ) {
   const frames::Pose X = frames::FromPositionRpy(Vec3(0.01, 0.02, 0.03), Vec3(0.2, -0.4, 0.9));
   const frames::Pose Y = RollAboutZ(X, 0.7);

@@ -32,6 +32,18 @@ frames::Pose TiltOnto(const frames::Pose& X_AS, const frames::Vec3& z_new_A) {
   return out;
 }
 
+frames::Vec3 SpotOnTouchPlane(const frames::Vec3& camera_A, const frames::Vec3& spot_A, const frames::Vec3& n_A,
+                              const frames::Vec3& touch_A, double max_move_m) {
+  const frames::Vec3 d = spot_A - camera_A;
+  const double range = d.norm();
+  if (!(range > 0.0) || !(n_A.norm() > 0.0) || !touch_A.allFinite()) return spot_A;
+  const frames::Vec3 ray = d / range, n = n_A.normalized();
+  const double c = n.dot(ray);
+  if (!(std::abs(c) > 0.17)) return spot_A;  // within ~10 degrees of grazing
+  const frames::Vec3 on = camera_A + (n.dot(touch_A - camera_A) / c) * ray;
+  return (on - spot_A).norm() <= max_move_m ? on : spot_A;
+}
+
 void ValidateNormalRefinerParams(const NormalRefinerParams& p) {
   auto reject = [](const char* field, double v, const char* expected) {
     std::ostringstream os;

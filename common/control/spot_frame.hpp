@@ -35,6 +35,14 @@ bool PlateOnSpot(const camera::PinholeCamera& camera, const frames::Pose& X_CS, 
 /// X_AS turned about its origin by the smallest rotation that takes its z axis onto z_new_A (unit or not).
 frames::Pose TiltOnto(const frames::Pose& X_AS, const frames::Vec3& z_new_A);
 
+/// The spot centre moved along the camera's line of sight onto the skin as the tool found it: the plane through
+/// touch_A (the tip where it first touched the skin) with normal n_A. The camera sees the centre's direction well
+/// but its depth poorly (a quartet's tilt and depth trade off in the image, more so on a curved patch), and a
+/// depth error d places the tool d sin(view angle) off the spot. Returns spot_A unchanged when the line of sight
+/// runs within ~10 degrees of the plane or the move would exceed max_move_m. All in one frame A.
+frames::Vec3 SpotOnTouchPlane(const frames::Vec3& camera_A, const frames::Vec3& spot_A, const frames::Vec3& n_A,
+                              const frames::Vec3& touch_A, double max_move_m);
+
 struct NormalRefinerParams {
   /// The force directions are averaged: the k-th sample in contact weighs max(1 / k, gain_per_tick), a running
   /// mean that settles into an exponential one with this horizon (a still contact's direction does not move,

@@ -24,6 +24,21 @@ TEST(TiltOnto, TurnsZOntoTheTargetByTheSmallestRotationAboutTheOrigin) {
   EXPECT_NEAR(w.dot(z_new), 0.0, 1e-12);
 }
 
+TEST(SpotOnTouchPlane, SlidesTheCentreAlongTheLineOfSightOntoThePlaneOfTheTouch) {
+  const Vec3 camera(0.0, -0.04, 0.11);
+  const Vec3 truth(0.002, 0.001, 0.0);                  // the spot centre on a plane tilted 20 degrees
+  const Vec3 n = Vec3(0.0, std::sin(0.35), std::cos(0.35));
+  const Vec3 estimate = camera + 1.02 * (truth - camera);  // seen in the right direction, 2 % too deep
+  const Vec3 touch = truth + 0.0008 * n.cross(Vec3::UnitX()).normalized();  // a touch 0.8 mm aside, on the plane
+  const Vec3 moved = SpotOnTouchPlane(camera, estimate, n, touch, 0.005);
+  EXPECT_NEAR((moved - truth).norm(), 0.0, 1e-12);
+  EXPECT_NEAR((moved - camera).normalized().dot((estimate - camera).normalized()), 1.0, 1e-12);
+  // Too far a move, or a line of sight along the plane: unchanged.
+  EXPECT_EQ(SpotOnTouchPlane(camera, estimate, n, touch + 0.01 * n, 0.005), estimate);
+  const Vec3 grazing = camera + Vec3(0.0, 0.1, 0.0);
+  EXPECT_EQ(SpotOnTouchPlane(camera, grazing, Vec3::UnitZ(), touch, 0.005), grazing);
+}
+
 TEST(PlateOnSpot, ProjectsThePlateAtTheToldHeightAboveTheSpot) {
   const camera::PinholeCamera cam(camera::DefaultIntrinsics());
   SpotPattern p;

@@ -248,7 +248,10 @@ class ControllerNode {
     const uint32_t mode = in.directive.mode();
     const long spot = in.directive.target_spot();
     if (mode != mode_ || spot != spot_) {  // a new directive: reset what belongs to the old one
-      if (mode == msg::MODE_SERVO) state_.Reset();
+      if (mode == msg::MODE_SERVO) {
+        state_.Reset();
+        have_touch_ = false;  // each attempt finds the skin anew
+      }
       if (spot != spot_) {  // a retry of the same spot keeps its refined normal and its accepted estimate
         refiner_.Reset();
         estimate_accepted_ = false;
@@ -323,9 +326,22 @@ class ControllerNode {
         (target->spot_id() != msg::TARGET_QUARTET || target->latched_tick() > spot_since_tick_)) {
       estimate_accepted_ = true;
     }
-    if (!estimate_accepted_ && spot >= 0 && last_tick_ - spot_since_tick_ <= estimate_wait_ticks_) {
-      Outcome o;  // the new target's colours are not in an image yet: stay where the spot began
+    if (!estimate_accepted_ && spot >= 0 && last_tick_ - spot_since_tick_ <= 3 * estimate_wait_ticks_) {
+      // The new target's colours are not in an image yet: stay where the spot began. If the camera still sees
+      // no target quartet after the wait, the instrument may stand between them: step aside, across the view
+      // (control/plate_roll.hpp), first to one side, then to the other.
+      Outcome o;
       o.X_RT_target = X_spot_start_;
+      const uint64_t waited = last_tick_ - spot_since_tick_;
+      if (waited > estimate_wait_ticks_) {
+        const Pose aside = hfv::control::LookAsidePose(camera_, scene_.X_RC_told, X_spot_start_, kLookAsideM,
+                                                       waited > 2 * estimate_wait_ticks_);
+        hfv::control::HomeOutput h;
+        if (home_.Step(X_RT, aside, &h) == hfv::control::LawStatus::kOk) o.X_RT_target = h.X_RT_next;
+        if (waited == estimate_wait_ticks_ + 1 || waited == 2 * estimate_wait_ticks_ + 1) {
+          std::fprintf(stderr, "hfv-controller: spot %ld: no target quartet in view; stepping the tool aside\n", spot);
+        }
+      }
       return o;
     }
     if (!estimate_accepted_ || target == nullptr || !target->valid() || !Finite(target->normal_C()) ||
@@ -355,7 +371,22 @@ class ControllerNode {
     hfv::control::HybridInput h;
     hfv::camera::Features s_d;
     hfv::camera::Depths Z_d;
-    const Pose X_CS_refined = hfv::control::TiltOnto(X_CS, R_RC.transpose() * n_R);
+    Pose X_CS_refined = hfv::control::TiltOnto(X_CS, R_RC.transpose() * n_R);
+    // After the touch, the centre slides along the camera's line of sight onto the skin where the tip found it,
+    // blended in over kTouchBlendTicks (the tool then moves in contact, so not in one step).
+    if (state_.contact && !have_touch_) {
+      have_touch_ = true;
+      touch_R_ = X_RT.translation();
+      touch_ticks_ = 0;
+    }
+    if (have_touch_) {
+      touch_ticks_ = std::min(touch_ticks_ + 1, kTouchBlendTicks);
+      const Pose& X_RC = scene_.X_RC_told;
+      const Vec3 spot_R = X_RC * X_CS.translation();
+      const Vec3 moved_R = hfv::control::SpotOnTouchPlane(X_RC.translation(), spot_R, n_R, touch_R_, kTouchMaxMoveM);
+      const double w = static_cast<double>(touch_ticks_) / kTouchBlendTicks;
+      X_CS_refined.translation() = X_RC.inverse() * Vec3(spot_R + w * (moved_R - spot_R));
+    }
     if (!have_roll_) ChooseRoll(spot, X_CS_refined, in.js);
     if (!hfv::control::PlateOnSpot(camera_, hfv::control::RollAboutZ(X_CS_refined, roll_rad_), pattern_, &s_d, &Z_d) ||
         !s_d.allFinite() || !Z_d.allFinite()) {
@@ -470,7 +501,13 @@ class ControllerNode {
   bool estimate_accepted_ = false;  // the directive's spot has a frame estimate from an image after its directive
   uint64_t spot_since_tick_ = 0;    // tick of the first directive naming the current spot
   Pose X_spot_start_ = Pose::Identity();
-  uint64_t estimate_wait_ticks_ = 30;  // how long a new spot may wait for its estimate before the controller holds
+  uint64_t estimate_wait_ticks_ = 30;  // how long a new spot waits for its estimate before stepping aside
+  static constexpr double kLookAsideM = 0.015;
+  bool have_touch_ = false;  // the tip touched the skin in this attempt, at touch_R_
+  Vec3 touch_R_ = Vec3::Zero();
+  int touch_ticks_ = 0;
+  static constexpr int kTouchBlendTicks = 30;        // 1 s
+  static constexpr double kTouchMaxMoveM = 0.003;    // a larger move is not a depth error: keep the camera's  // the step aside: a quartet's half width, the shaft's, a margin
   hfv::control::HybridState state_;
   hfv::kinematics::ChainData chain_;
   hfv::dds::Participant participant_;
