@@ -372,8 +372,10 @@ class ControllerNode {
     hfv::camera::Features s_d;
     hfv::camera::Depths Z_d;
     Pose X_CS_refined = hfv::control::TiltOnto(X_CS, R_RC.transpose() * n_R);
-    // After the touch, the centre slides along the camera's line of sight onto the skin where the tip found it,
-    // blended in over kTouchBlendTicks (the tool then moves in contact, so not in one step).
+    // After the touch, the centre slides along the camera's line of sight onto the skin where the tip found it:
+    // the camera's depth follows its tilt error (a quartet's tilt barely shows in its image, least on a curved
+    // patch), and a depth error d places the tool d sin(view angle) off the spot. Blended in over
+    // kTouchBlendTicks (the tool then moves in contact, so not in one step).
     if (state_.contact && !have_touch_) {
       have_touch_ = true;
       touch_R_ = X_RT.translation();
@@ -502,12 +504,12 @@ class ControllerNode {
   uint64_t spot_since_tick_ = 0;    // tick of the first directive naming the current spot
   Pose X_spot_start_ = Pose::Identity();
   uint64_t estimate_wait_ticks_ = 30;  // how long a new spot waits for its estimate before stepping aside
-  static constexpr double kLookAsideM = 0.015;
+  static constexpr double kLookAsideM = 0.015;  // the step aside: a quartet's half width, the shaft's, a margin
   bool have_touch_ = false;  // the tip touched the skin in this attempt, at touch_R_
   Vec3 touch_R_ = Vec3::Zero();
   int touch_ticks_ = 0;
   static constexpr int kTouchBlendTicks = 30;        // 1 s
-  static constexpr double kTouchMaxMoveM = 0.003;    // a larger move is not a depth error: keep the camera's  // the step aside: a quartet's half width, the shaft's, a margin
+  static constexpr double kTouchMaxMoveM = 0.003;    // a larger move is not a depth error: keep the camera's
   hfv::control::HybridState state_;
   hfv::kinematics::ChainData chain_;
   hfv::dds::Participant participant_;
