@@ -44,6 +44,14 @@ frames::Vec3 SpotOnTouchPlane(const frames::Vec3& camera_A, const frames::Vec3& 
   return (on - spot_A).norm() <= max_move_m ? on : spot_A;
 }
 
+frames::Vec3 TurnToward(const frames::Vec3& from, const frames::Vec3& to, double max_rad) {
+  const frames::Vec3 a = from.normalized(), b = to.normalized();
+  const frames::Vec3 axis = a.cross(b);
+  const double s = axis.norm(), angle = std::atan2(s, a.dot(b));
+  if (angle <= max_rad || !(s > 1e-15)) return angle <= max_rad ? b : a;
+  return frames::ExpSO3(axis / s * max_rad) * a;
+}
+
 void ValidateNormalRefinerParams(const NormalRefinerParams& p) {
   auto reject = [](const char* field, double v, const char* expected) {
     std::ostringstream os;

@@ -43,6 +43,9 @@ frames::Pose TiltOnto(const frames::Pose& X_AS, const frames::Vec3& z_new_A);
 frames::Vec3 SpotOnTouchPlane(const frames::Vec3& camera_A, const frames::Vec3& spot_A, const frames::Vec3& n_A,
                               const frames::Vec3& touch_A, double max_move_m);
 
+/// Unit vector `from` turned toward `to` (unit or not) by at most max_rad about their common normal.
+frames::Vec3 TurnToward(const frames::Vec3& from, const frames::Vec3& to, double max_rad);
+
 struct NormalRefinerParams {
   /// The force directions are averaged: the k-th sample in contact weighs max(1 / k, gain_per_tick), a running
   /// mean that settles into an exponential one with this horizon (a still contact's direction does not move,

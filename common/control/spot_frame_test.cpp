@@ -39,6 +39,15 @@ TEST(SpotOnTouchPlane, SlidesTheCentreAlongTheLineOfSightOntoThePlaneOfTheTouch)
   EXPECT_EQ(SpotOnTouchPlane(camera, grazing, Vec3::UnitZ(), touch, 0.005), grazing);
 }
 
+TEST(TurnToward, TurnsByAtMostTheLimitInTheirCommonPlane) {
+  const Vec3 a = Vec3(0.0, 0.0, 1.0), b = Vec3(0.0, std::sin(0.3), std::cos(0.3));
+  const Vec3 c = TurnToward(a, 2.0 * b, 0.1);
+  EXPECT_NEAR(AngleBetween(a, c), 0.1, 1e-12);
+  EXPECT_NEAR(AngleBetween(c, b), 0.2, 1e-12);
+  EXPECT_NEAR(c.norm(), 1.0, 1e-12);
+  EXPECT_NEAR((TurnToward(a, b, 0.5) - b).norm(), 0.0, 1e-12);  // within the limit: all the way
+}
+
 TEST(PlateOnSpot, ProjectsThePlateAtTheToldHeightAboveTheSpot) {
   const camera::PinholeCamera cam(camera::DefaultIntrinsics());
   SpotPattern p;

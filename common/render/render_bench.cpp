@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "render/render.hpp"
+#include "surface/surface.hpp"
 
 namespace {
 
@@ -102,5 +103,54 @@ BENCHMARK_CAPTURE(BM_Render, noise_on_static_camera_at_5cm, 2.5, 0.7, false, -0.
 BENCHMARK_CAPTURE(BM_Render, noise_on_moving_camera, 2.5, 0.7, true)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
+
+// A curved skin's background: the skin is ray-cast at every pixel whenever its background is computed, which
+// hfv-sim does once (a still camera). Two equal shapes taken in turn make every frame compute it, so a frame here
+// is that one-time cost plus a frame's own; compare noise_on_moving_camera (the flat skin's recomputed background).
+class SurfaceShape : public hfv::render::SkinShape {
+ public:
+  explicit SurfaceShape(const hfv::surface::SurfaceParameters& p) : surface_(p) {}
+  bool Hit(const Vec3& dir_C, double* t, Vec3* normal_C) const override {
+    // W: the camera 0.1 m above the surface's reference, looking straight down (x_C = x_W, y_C = -y_W).
+    const Eigen::Matrix3d R_WC = Eigen::Vector3d(1.0, -1.0, -1.0).asDiagonal();
+    Vec3 n_W;
+    if (!surface_.Raycast(Vec3(0.0, 0.0, 0.1), R_WC * dir_C, 1e-4, 1.0, t, &n_W)) return false;
+    *normal_C = R_WC.transpose() * n_W;
+    return true;
+  }
+
+ private:
+  hfv::surface::Surface surface_;
+};
+
+void BM_CurvedSkinBackground(benchmark::State& state, bool bumps) {
+  hfv::surface::SurfaceParameters sp;
+  if (bumps) {
+    sp.shape = hfv::surface::Shape::kHeightField;
+    sp.num_bumps = 3;
+    sp.bumps[0] = {-0.0225, 0.004, 0.004, 0.015};
+    sp.bumps[1] = {0.0075, -0.003, -0.003, 0.016};
+    sp.bumps[2] = {0.0225, 0.002, 0.005, 0.018};
+  } else {
+    sp.shape = hfv::surface::Shape::kCylinder;
+    sp.radius_m = 0.06;
+  }
+  const SurfaceShape a(sp), b(sp);
+  RendererParams p;
+  p.noise.noise_sigma_grey = 2.5;
+  p.noise.blur_sigma_px = 0.7;
+  Renderer renderer(p);
+  Scene scene = TypicalScene(0.0);
+  cv::Mat image(p.intrinsics.height_px, p.intrinsics.width_px, CV_8UC3);
+  std::uint64_t frame = 0;
+  for (auto _ : state) {
+    scene.skin.shape = frame % 2 == 0 ? &a : &b;
+    const auto stats = renderer.Render(scene, frame++, &image);
+    benchmark::DoNotOptimize(stats);
+    benchmark::DoNotOptimize(image.data);
+  }
+}
+BENCHMARK_CAPTURE(BM_CurvedSkinBackground, cylinder_r60, false)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_CurvedSkinBackground, three_bumps, true)->Unit(benchmark::kMicrosecond);
 
 BENCHMARK_MAIN();

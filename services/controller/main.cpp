@@ -254,6 +254,7 @@ class ControllerNode {
       }
       if (spot != spot_) {  // a retry of the same spot keeps its refined normal and its accepted estimate
         refiner_.Reset();
+        have_normal_used_ = false;
         estimate_accepted_ = false;
         have_roll_ = false;
         spot_since_tick_ = n;
@@ -366,27 +367,43 @@ class ControllerNode {
     const Vec3 f_on_skin_R = X_RT.linear() * Vec3(in.wrench.force_n()[0], in.wrench.force_n()[1], in.wrench.force_n()[2]);
     normal_camera_R_ = R_RC * z_C;
     const Vec3 tip_step_R = have_last_tip_ ? Vec3(X_RT.translation() - last_tip_R_) : Vec3(Vec3::Constant(NAN));
-    const Vec3 n_R = refiner_.Update(normal_camera_R_, f_on_skin_R, state_.contact, tip_step_R);
+    const Vec3 n_refined_R = refiner_.Update(normal_camera_R_, f_on_skin_R, state_.contact, tip_step_R);
+    // The normal the tool turns to and s_d is made with: the refined one, but in contact turned toward it by at most
+    // kMaxTurnInContactRad a tick (a fast turn of a tool pressed into the skin makes force peaks).
+    if (!state_.contact || !have_normal_used_) {
+      normal_used_R_ = n_refined_R;
+    } else {
+      normal_used_R_ = hfv::control::TurnToward(normal_used_R_, n_refined_R, kMaxTurnInContactRad);
+    }
+    have_normal_used_ = true;
+    const Vec3& n_R = normal_used_R_;
     normal_sigma_rad_ = target->normal_sigma_rad();
     hfv::control::HybridInput h;
     hfv::camera::Features s_d;
     hfv::camera::Depths Z_d;
     Pose X_CS_refined = hfv::control::TiltOnto(X_CS, R_RC.transpose() * n_R);
-    // After the touch, the centre slides along the camera's line of sight onto the skin where the tip found it:
-    // the camera's depth follows its tilt error (a quartet's tilt barely shows in its image, least on a curved
-    // patch), and a depth error d places the tool d sin(view angle) off the spot. Blended in over
-    // kTouchBlendTicks (the tool then moves in contact, so not in one step).
+    // After the touch, when the force says that the camera's normal was far off, the centre slides along the
+    // camera's line of sight onto the skin where the tip found it: the camera's depth error follows its tilt
+    // error (a quartet's tilt barely shows in its image, least on a curved patch whose spheres are not
+    // coplanar), and a depth error d places the tool d sin(view angle) off the spot. The touch's own error is
+    // the hand-eye calibration's (the tip is known in R, the line of sight in C), so it weighs in only from
+    // kTouchTrustRad of disagreement between the two normals (fully from kTouchTrustRad + kTouchRampRad; never
+    // lowered within an attempt, so that the target does not follow the refined normal's jitter), blended in
+    // over kTouchBlendTicks (the tool then moves in contact, so not in one step).
     if (state_.contact && !have_touch_) {
       have_touch_ = true;
       touch_R_ = X_RT.translation();
       touch_ticks_ = 0;
+      trust_touch_ = 0.0;
     }
     if (have_touch_) {
-      touch_ticks_ = std::min(touch_ticks_ + 1, kTouchBlendTicks);
+      const double disagree = std::acos(std::clamp(n_R.dot(normal_camera_R_), -1.0, 1.0));
+      trust_touch_ = std::max(trust_touch_, std::clamp((disagree - kTouchTrustRad) / kTouchRampRad, 0.0, 1.0));
+      if (trust_touch_ > 0.0) touch_ticks_ = std::min(touch_ticks_ + 1, kTouchBlendTicks);
       const Pose& X_RC = scene_.X_RC_told;
       const Vec3 spot_R = X_RC * X_CS.translation();
       const Vec3 moved_R = hfv::control::SpotOnTouchPlane(X_RC.translation(), spot_R, n_R, touch_R_, kTouchMaxMoveM);
-      const double w = static_cast<double>(touch_ticks_) / kTouchBlendTicks;
+      const double w = trust_touch_ * static_cast<double>(touch_ticks_) / kTouchBlendTicks;
       X_CS_refined.translation() = X_RC.inverse() * Vec3(spot_R + w * (moved_R - spot_R));
     }
     if (!have_roll_) ChooseRoll(spot, X_CS_refined, in.js);
@@ -510,6 +527,12 @@ class ControllerNode {
   int touch_ticks_ = 0;
   static constexpr int kTouchBlendTicks = 30;        // 1 s
   static constexpr double kTouchMaxMoveM = 0.003;    // a larger move is not a depth error: keep the camera's
+  static constexpr double kTouchTrustRad = 6.0 * M_PI / 180.0;  // beyond the camera's usual error and the calibration's
+  static constexpr double kTouchRampRad = 3.0 * M_PI / 180.0;
+  Vec3 normal_used_R_ = -Vec3::UnitZ();
+  bool have_normal_used_ = false;
+  static constexpr double kMaxTurnInContactRad = 0.15 * M_PI / 180.0;  // 4.5 degrees a second
+  double trust_touch_ = 0.0;  // how far the touch's depth replaces the camera's in this attempt, 0..1
   hfv::control::HybridState state_;
   hfv::kinematics::ChainData chain_;
   hfv::dds::Participant participant_;
