@@ -110,6 +110,9 @@ class ControllerNode {
     pattern_.sphere_radius_m = scene_.landmarks.sphere_radius_m;
     pattern_.told_marker_height_m = scene_.landmarks.told_marker_height_m;
     roll_params_.shaft_radius_m = 0.5 * startup.config.psm().shaft_diameter_m();
+    // The plate's roll is chosen so that the image processing sees every plate sphere; projected (oracle)
+    // features, the parity profile's, see them all anyway, and s_d stays the spot quartet's own image there.
+    choose_roll_ = startup.config.features().source() != hfv::config::ORACLE;
   }
 
   int Run() {
@@ -387,7 +390,11 @@ class ControllerNode {
       const double w = static_cast<double>(touch_ticks_) / kTouchBlendTicks;
       X_CS_refined.translation() = X_RC.inverse() * Vec3(spot_R + w * (moved_R - spot_R));
     }
-    if (!have_roll_) ChooseRoll(spot, X_CS_refined, in.js);
+    if (!have_roll_ && choose_roll_) ChooseRoll(spot, X_CS_refined, in.js);
+    if (!have_roll_ && !choose_roll_) {
+      have_roll_ = true;
+      roll_rad_ = 0.0;
+    }
     if (!hfv::control::PlateOnSpot(camera_, hfv::control::RollAboutZ(X_CS_refined, roll_rad_), pattern_, &s_d, &Z_d) ||
         !s_d.allFinite() || !Z_d.allFinite()) {
       return HoldFrom(msg::HOLD_FEATURES_INVALID, X_RT);
@@ -492,6 +499,7 @@ class ControllerNode {
   hfv::control::NormalRefiner refiner_;
   hfv::control::SpotPattern pattern_;
   hfv::control::PlateRollParams roll_params_;
+  bool choose_roll_ = true;  // features from the image: choose the plate's roll (ORACLE: the spot frame's own)
   bool have_roll_ = false;  // roll_rad_ is chosen for the current spot
   double roll_rad_ = 0.0;   // the plate's roll about the spot normal (control/plate_roll.hpp)
   Vec3 normal_camera_R_ = -Vec3::UnitZ();
