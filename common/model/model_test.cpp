@@ -12,6 +12,9 @@
 #include <string>
 #include <unistd.h>
 
+#include <Eigen/Eigenvalues>
+
+#include "control/spot_frame.hpp"
 #include "kinematics/dvrk_models.hpp"
 
 namespace hfv::model {
@@ -330,6 +333,147 @@ TEST(Model, ParityLoadsIntoAScene) {
   EXPECT_EQ(scene.X_WC.matrix(), d.X_WC.matrix());
   EXPECT_EQ(scene.q_home, d.q_home);
   EXPECT_EQ(scene.X_WS.size(), d.X_WS.size());
+}
+
+// The parity profile's tool tilt. Its wrist yaw q6 is frozen (ik.alpha_6 = 0), and the exact touchdown on an
+// off-centre spot needs it: the outer yaw q1 tilts the shaft along the suture line and only q6 turns the jaw back
+// (q6 = -q1), so with q6 frozen those spot poses, and the plate image s_d that fixes all six axes of the plate, are
+// out of the arm's reach.
+TEST(Model, ParityOffCentreTouchdownNeedsTheFrozenWristYaw) {
+  const Scene scene = LoadScene(kParity);
+  ik::IkOptions o = scene.ik.options;
+  o.max_iterations = 200;
+  o.displacement_cap_tick_s = 0.0;
+  ik::IkWorkspace ws(scene.psm);
+  JointVector q(6);
+  for (size_t i = 0; i < 4; ++i) {
+    SCOPED_TRACE("spot " + std::to_string(i));
+    ASSERT_TRUE(ik::Solve(scene.psm, o, scene.X_RT_touchdown(i), scene.q_home, ws, q).converged);
+    std::printf("parity spot %zu touchdown: q1 %.4f rad, q6 %.4f rad\n", i, q[0], q[5]);
+    EXPECT_NEAR(q[5], -q[0], 1e-4);
+    if (i != 2) {
+      EXPECT_GT(std::abs(q[5]), 0.1);  // spot 2, under the RCM, is the only one q6 = 0 reaches
+    }
+  }
+}
+
+// The parity loop in one process, for the tests below: the end-effector plate's image projected from the tool
+// pose (the profile's oracle features and truth depths), s_d with the tip on the true spot frame (what the
+// controller computes from the oracle's estimate), the hybrid law, one ik::StepOnce per tick, and the joints
+// taken as commanded (the sim's servos track a tick's command within the tick). No skin: f_S = 0.
+struct ParitySpotRun {
+  double exit_s = -1.0;  // sim time of the first servo error at or under task.servo_error_threshold_px; -1: none
+  double worst_px = 0.0;  // the largest servo error
+  double tilt_deg = 0.0;  // the tool axis to the spot's normal at the exit [deg]
+};
+ParitySpotRun RunParitySpot(const Scene& scene, const config::System& system, size_t spot, bool tilt_in_law,
+                            double max_s) {
+  const control::HybridLaw law(scene.hybrid, scene.intrinsics);
+  const camera::PinholeCamera camera(scene.intrinsics);
+  control::SpotPattern pattern;
+  for (size_t i = 0; i < 4; ++i) pattern.corners_m[i] = scene.landmarks.corners_P[i].head<2>();
+  pattern.sphere_radius_m = scene.landmarks.sphere_radius_m;
+  pattern.told_marker_height_m = scene.landmarks.told_marker_height_m;
+  const auto plate_T = scene.landmarks.CornersInTool(scene.landmarks.marker_height_m);
+  const Pose X_CR = scene.X_RC.inverse();
+  control::HybridInput in;
+  EXPECT_TRUE(control::PlateOnSpot(camera, scene.X_WC.inverse() * scene.X_WS[spot], pattern, &in.s_d_px, &in.Z_d_m));
+  in.X_RC = scene.X_RC_told;
+  in.use_axis_target = !tilt_in_law;  // as hfv-controller runs the profile: the tilt step is orientation_gain = 0
+  in.axis_target_R = scene.X_WR.linear().transpose() * scene.X_WS[spot].linear().col(2);
+  kinematics::ChainData chain(scene.psm);
+  ik::IkWorkspace ws(scene.psm);
+  JointVector q = scene.q_home, q_next(6);
+  control::HybridState state;
+  ParitySpotRun run;
+  for (int n = 0; n * scene.tick_s <= max_s; ++n) {
+    kinematics::ForwardKinematics(scene.psm, q, chain);
+    in.X_RT = chain.X_BT;
+    for (size_t i = 0; i < 4; ++i) {
+      const Vec3 p_C = X_CR * (in.X_RT * plate_T[i]);
+      camera::SphereImage image;
+      if (camera::ProjectSphere(camera, p_C, scene.landmarks.sphere_radius_m, &image) != camera::SphereStatus::kOk) {
+        run.worst_px = INFINITY;  // the plate left the camera's half space
+        return run;
+      }
+      in.s_px.segment<2>(2 * i) = image.centre_centred_px;
+      in.Z_m[i] = p_C.z();
+    }
+    control::HybridOutput out;
+    if (law.Step(in, &state, &out) != control::LawStatus::kOk) {
+      run.worst_px = INFINITY;
+      return run;
+    }
+    run.worst_px = std::max(run.worst_px, out.servo_error_rms_px);
+    if (out.servo_error_rms_px <= system.task().servo_error_threshold_px()) {
+      run.exit_s = n * scene.tick_s;
+      run.tilt_deg = std::acos(std::clamp(in.X_RT.linear().col(2).dot(in.axis_target_R.normalized()), -1.0, 1.0)) *
+                     180.0 / kPi;
+      return run;
+    }
+    ik::StepOnce(scene.psm, scene.ik.options, out.X_RT_next, q, scene.ik.alpha, ws, q_next);
+    q = q_next;
+  }
+  return run;
+}
+
+// Why the profile keeps the tilt out of the image law. The report's law turned wx, wy by the image law at
+// k_t = 0.315 (it servoed a hidden dummy the arm followed, not the arm's own landmarks); on the arm's own
+// landmarks, through one IK step per tick with q6 frozen, that six-axis law is unstable: linearised, the tick's
+// twist is diag(alpha) J^-1 K applied to the pose error (K = k_t in tool axes), and with alpha_6 = 0 that map has
+// an eigenvalue of negative real part (with q6 free, none). On spot 0 the tool then tumbles and never exits,
+// while with the tilt left to the arm (the profile as it runs) it reaches the 3 px exit in about two minutes, its
+// tool tilted with the shaft.
+TEST(Model, ParityTiltStaysOutOfTheImageLaw) {
+  const config::System system = config::LoadSystemConfig(kParity);
+  const Scene scene(system);
+  EXPECT_EQ(scene.hybrid.tilt_gain, 0.0);
+  EXPECT_EQ(scene.ik.alpha[5], 0.0);
+  kinematics::ChainData chain(scene.psm);
+  ASSERT_EQ(kinematics::ComputeJacobian(scene.psm, scene.q_home, chain), kinematics::KinematicsStatus::kOk);
+  const Eigen::Matrix<double, 6, 6> J = chain.J_T.leftCols(6);
+  Eigen::Matrix<double, 6, 6> R = Eigen::Matrix<double, 6, 6>::Zero();
+  R.topLeftCorner<3, 3>() = chain.X_BT.linear();
+  R.bottomRightCorner<3, 3>() = chain.X_BT.linear();
+  auto min_real = [&](const Eigen::Matrix<double, 6, 1>& alpha) {
+    const Eigen::Matrix<double, 6, 6> M =
+        alpha.asDiagonal() * J.inverse() * R * scene.hybrid.gain_T.asDiagonal() * R.transpose() * J;
+    const Eigen::EigenSolver<Eigen::Matrix<double, 6, 6>> es(M);
+    double m = INFINITY;
+    for (int i = 0; i < 6; ++i) {
+      if (std::abs(es.eigenvalues()[i]) > 1e-12) m = std::min(m, es.eigenvalues()[i].real());
+    }
+    return m;
+  };
+  const Eigen::Matrix<double, 6, 1> alpha = scene.ik.alpha.head<6>();
+  Eigen::Matrix<double, 6, 1> alpha_q6_free = alpha;
+  alpha_q6_free[5] = alpha[4];
+  std::printf("six-axis law at home: smallest real part of the loop's eigenvalues %.2e per tick (q6 frozen), "
+              "%.2e (q6 at alpha_5)\n",
+              min_real(alpha), min_real(alpha_q6_free));
+  EXPECT_LT(min_real(alpha), -1e-4);
+  EXPECT_GT(min_real(alpha_q6_free), 0.0);
+
+  // The profile as it runs: each off-centre spot reaches the exit, its tool tilted with the shaft by q1.
+  ik::IkOptions o = scene.ik.options;
+  o.max_iterations = 200;
+  o.displacement_cap_tick_s = 0.0;
+  ik::IkWorkspace ws(scene.psm);
+  JointVector q(6);
+  for (size_t spot : {0, 1, 3}) {
+    SCOPED_TRACE("spot " + std::to_string(spot));
+    ASSERT_TRUE(ik::Solve(scene.psm, o, scene.X_RT_touchdown(spot), scene.q_home, ws, q).converged);
+    const ParitySpotRun kept = RunParitySpot(scene, system, spot, /*tilt_in_law=*/false, 600.0);
+    std::printf("parity spot %zu, tilt left to the arm: exit at %.2f s, tool axis %.1f deg off the normal "
+                "(q1 %.1f deg)\n", spot, kept.exit_s, kept.tilt_deg, std::abs(q[0]) * 180.0 / kPi);
+    EXPECT_GT(kept.exit_s, 95.0);
+    EXPECT_LT(kept.exit_s, 135.0);
+    EXPECT_NEAR(kept.tilt_deg, std::abs(q[0]) * 180.0 / kPi, 1.0);
+  }
+  const ParitySpotRun six = RunParitySpot(scene, system, 0, /*tilt_in_law=*/true, 600.0);
+  std::printf("parity spot 0, six-axis law: exit %.2f s, worst servo error %.0f px\n", six.exit_s, six.worst_px);
+  EXPECT_LT(six.exit_s, 0.0) << "the six-axis law reached the exit";
+  EXPECT_GT(six.worst_px, 1000.0) << "the six-axis law did not diverge";
 }
 
 // Runs f expecting a ConfigError; returns its single issue's path and the whole message.

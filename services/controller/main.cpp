@@ -413,6 +413,10 @@ class ControllerNode {
     }
     h.X_RT = X_RT;
     h.X_RC = scene_.X_RC_told;
+    // Always the orientation-target solve: the tilt step is controller.orientation_gain times the tilt toward n_R
+    // and the image law solves vx, vy, vz, wz. With orientation_gain 0 (the parity profile) the tilt is left out
+    // of the image law altogether: the six-axis law at the report's K, through one IK step per tick with q6
+    // frozen, is unstable and aims at spot poses that need q6 (configs/parity.pbtxt says why).
     h.use_axis_target = true;
     h.axis_target_R = n_R;
     hfv::control::HybridOutput out;
