@@ -110,6 +110,9 @@ class ControllerNode {
     pattern_.sphere_radius_m = scene_.landmarks.sphere_radius_m;
     pattern_.told_marker_height_m = scene_.landmarks.told_marker_height_m;
     roll_params_.shaft_radius_m = 0.5 * startup.config.psm().shaft_diameter_m();
+    // The plate's roll is chosen so that the image processing sees every plate sphere; projected (oracle)
+    // features, the parity profile's, see them all anyway, and s_d stays the spot quartet's own image there.
+    choose_roll_ = startup.config.features().source() != hfv::config::ORACLE;
   }
 
   int Run() {
@@ -406,7 +409,11 @@ class ControllerNode {
       const double w = trust_touch_ * static_cast<double>(touch_ticks_) / kTouchBlendTicks;
       X_CS_refined.translation() = X_RC.inverse() * Vec3(spot_R + w * (moved_R - spot_R));
     }
-    if (!have_roll_) ChooseRoll(spot, X_CS_refined, in.js);
+    if (!have_roll_ && choose_roll_) ChooseRoll(spot, X_CS_refined, in.js);
+    if (!have_roll_ && !choose_roll_) {
+      have_roll_ = true;
+      roll_rad_ = 0.0;
+    }
     if (!hfv::control::PlateOnSpot(camera_, hfv::control::RollAboutZ(X_CS_refined, roll_rad_), pattern_, &s_d, &Z_d) ||
         !s_d.allFinite() || !Z_d.allFinite()) {
       return HoldFrom(msg::HOLD_FEATURES_INVALID, X_RT);
@@ -425,6 +432,10 @@ class ControllerNode {
     }
     h.X_RT = X_RT;
     h.X_RC = scene_.X_RC_told;
+    // Always the orientation-target solve: the tilt step is controller.orientation_gain times the tilt toward n_R
+    // and the image law solves vx, vy, vz, wz. With orientation_gain 0 (the parity profile) the tilt is left out
+    // of the image law altogether: the six-axis law at the report's K, through one IK step per tick with q6
+    // frozen, is unstable and aims at spot poses that need q6 (configs/parity.pbtxt says why).
     h.use_axis_target = true;
     h.axis_target_R = n_R;
     hfv::control::HybridOutput out;
@@ -511,6 +522,7 @@ class ControllerNode {
   hfv::control::NormalRefiner refiner_;
   hfv::control::SpotPattern pattern_;
   hfv::control::PlateRollParams roll_params_;
+  bool choose_roll_ = true;  // features from the image: choose the plate's roll (ORACLE: the spot frame's own)
   bool have_roll_ = false;  // roll_rad_ is chosen for the current spot
   double roll_rad_ = 0.0;   // the plate's roll about the spot normal (control/plate_roll.hpp)
   Vec3 normal_camera_R_ = -Vec3::UnitZ();
