@@ -98,6 +98,7 @@ class ControllerNode {
         directive_in_(directive_reader_) {
     const auto& task = startup.config.task();
     servo_threshold_px_ = task.servo_error_threshold_px();
+    position_tolerance_m_ = task.position_tolerance_m();
     retract_height_m_ = task.retract_height_m();
     home_tol_m_ = startup.config.home().position_tolerance_m();
     home_tol_rad_ = startup.config.home().orientation_tolerance_rad();
@@ -451,6 +452,11 @@ class ControllerNode {
     o.saturated = out.saturated;
     o.rotation_error = out.axis_error_rad;
     o.converged = out.contact && out.servo_error_rms_px <= servo_threshold_px_;
+    if (position_tolerance_m_ > 0.0) {  // and on position (task.position_tolerance_m)
+      const Vec3 d = X_RT.translation() - scene_.X_RC_told * X_CS_refined.translation();
+      o.position_error = (d - d.dot(n_R) * n_R).norm();
+      o.converged = o.converged && o.position_error <= position_tolerance_m_;
+    }
     return o;
   }
 
@@ -562,6 +568,7 @@ class ControllerNode {
   hfv::service::TickInput<msg::JointStatePubSubType> js_in_;
   hfv::service::TickInput<msg::DirectivePubSubType> directive_in_;
   double servo_threshold_px_ = 0.3, retract_height_m_ = 0.02, home_tol_m_ = 1e-4, home_tol_rad_ = 1e-3, f_d_ = 0.5;
+  double position_tolerance_m_ = 0.0;  // task.position_tolerance_m: 0 off
   uint32_t mode_ = 0xffffffffu;
   long spot_ = -2;
   Pose X_hold_ = Pose::Identity();
