@@ -549,7 +549,7 @@ class ControllerNode {
   static constexpr double kTouchRampRad = 3.0 * M_PI / 180.0;
   Vec3 normal_used_R_ = -Vec3::UnitZ();
   bool have_normal_used_ = false;
-  static constexpr double kMaxTurnInContactRad = 0.15 * M_PI / 180.0;  // 4.5 degrees a second
+  static constexpr double kMaxTurnInContactRad = 0.6 * M_PI / 180.0;  // 18 degrees a second
   double trust_touch_ = 0.0;  // how far the touch's depth replaces the camera's in this attempt, 0..1
   hfv::control::HybridState state_;
   hfv::kinematics::ChainData chain_;
