@@ -26,7 +26,7 @@ namespace hfv::control {
 
 struct PlateRollParams {
   int candidates = 36;        ///< rolls tried, evenly over a turn (the spot frame's own roll is one of them)
-  double clear_px = 3.0;      ///< a roll whose smallest gap is at least this is clear [px]
+  double clear_px = 0.5;      ///< a roll whose smallest gap is at least this is clear [px]
   double shaft_radius_m = 0.004;  ///< the instrument's shaft and wrist; the jaw is drawn a third as thick
 };
 
