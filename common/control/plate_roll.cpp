@@ -137,6 +137,13 @@ PlateRollChoice ChoosePlateRoll(const camera::PinholeCamera& camera, const frame
       if (v.gap_px[i] <= -2.0 * v.radius_px[i]) ++hidden;
     }
     if (placed < 4) continue;
+    if (k == 0 && smallest >= params.keep_px) {  // the spot frame's own roll is seen whole: keep it
+      out.ok = true;
+      out.roll_rad = 0.0;
+      out.gap_px = smallest;
+      out.clear_spheres = clear;
+      return out;
+    }
     const int rank = clear == 4 ? 3 : (clear == 3 && hidden == 1) ? 2 : clear == 3 ? 1 : 0;
     if (rank > best_rank || (rank == 0 && best_rank == 0 && smallest > best_gap)) {
       best_rank = rank;

@@ -6,8 +6,9 @@
 // normal, places the instrument for each (IK of the PSM with the tip on the spot and 4 and 10 mm above it along
 // the normal, from the measured joints) and measures, in the image, each plate sphere's smallest gap to the
 // instrument in front of it. It keeps the spot frame's
-// own roll when that is clear, and otherwise the clear roll nearest to it (all four spheres clear if it can,
-// else three and the fourth wholly hidden: the camera tracks the plate through one lost sphere).
+// own roll when every sphere clears the instrument (by keep_px), and otherwise the clear roll nearest to it, clear
+// by the wider clear_px (a roll is taken for its margin): all four spheres if it can, else three and the fourth
+// wholly hidden (the camera tracks the plate through one lost sphere).
 //
 // Everything it uses is told or estimated (camera intrinsics and the told camera pose, the landmark pattern,
 // the PSM's kinematics and shaft diameter, the camera's estimate of the spot frame), never the true scene.
@@ -26,7 +27,8 @@ namespace hfv::control {
 
 struct PlateRollParams {
   int candidates = 36;        ///< rolls tried, evenly over a turn (the spot frame's own roll is one of them)
-  double clear_px = 0.5;      ///< a roll whose smallest gap is at least this is clear [px]
+  double keep_px = 0.5;       ///< the spot frame's own roll stays when its smallest gap is at least this [px]
+  double clear_px = 3.0;      ///< another roll counts as clear for a sphere with at least this gap [px]
   double shaft_radius_m = 0.004;  ///< the instrument's shaft and wrist; the jaw is drawn a third as thick
 };
 
