@@ -1,14 +1,14 @@
-// The plate's roll about the spot normal, chosen so that the camera sees every plate sphere whole at touchdown.
+// The plate's roll about the spot normal, chosen so that the camera sees every plate sphere whole near touchdown.
 //
 // With the tool axis along the normal, the roll about it is free for the task, but not for the camera: seen from
 // the endoscope, the shaft and the bent wrist can cover a plate sphere just before contact (on a surface tilted
 // toward the camera the view runs nearly along the tool). ChoosePlateRoll tries rolls about the estimated spot
 // normal, places the instrument for each (IK of the PSM with the tip on the spot and 4 and 10 mm above it along
 // the normal, from the measured joints) and measures, in the image, each plate sphere's smallest gap to the
-// instrument in front of it. It keeps the spot frame's
-// own roll when every sphere clears the instrument (by keep_px), and otherwise the clear roll nearest to it, clear
-// by the wider clear_px (a roll is taken for its margin): all four spheres if it can, else three and the fourth
-// wholly hidden (the camera tracks the plate through one lost sphere).
+// instrument in front of it. It keeps the spot frame's own roll when every sphere clears the instrument (by
+// keep_px), and otherwise the nearest roll that clears it by the wider clear_px (a roll is taken for its
+// margin): all four spheres if it can, else three and the fourth wholly hidden (the camera tracks the plate
+// through one lost sphere).
 //
 // Everything it uses is told or estimated (camera intrinsics and the told camera pose, the landmark pattern,
 // the PSM's kinematics and shaft diameter, the camera's estimate of the spot frame), never the true scene.

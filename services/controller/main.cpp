@@ -461,7 +461,7 @@ class ControllerNode {
   }
 
   // The plate's roll about the spot's normal for this spot (kept for its retries): the spot frame's own unless
-  // the shaft, the wrist or the target quartet would spoil a plate sphere's image at touchdown.
+  // the shaft or the wrist would cover a plate sphere on the last centimetre of the approach.
   void ChooseRoll(long spot, const Pose& X_CS, const msg::JointState& js) {
     const int nj = scene_.psm.NumJoints();
     Eigen::VectorXd q(nj);
