@@ -19,6 +19,10 @@ ExtractorParams MakeExtractorParams(const config::System& system, const model::S
   p.skin_landmark_height_m = scene.landmarks.sphere_radius_m;
   p.told_marker_height_m = scene.landmarks.told_marker_height_m;
   p.oracle = system.features().source() == config::ORACLE;
+  // The skin quartets' side of the planar ambiguity: their outward normal leans toward the remote centre of
+  // motion (the origin of R), at the camera pose the services are told.
+  p.skin_quartet.use_side = true;
+  p.skin_quartet.side_point_C = scene.X_RC_told.inverse().translation();
   if (p.oracle) {  // the report's procedure: s_d from the true spot frames, seen from the true camera
     const frames::Pose X_CW = scene.X_WC.inverse();
     for (const frames::Pose& X_WS : scene.truth.X_WS) p.oracle_X_CS.push_back(X_CW * X_WS);

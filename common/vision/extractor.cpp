@@ -203,6 +203,8 @@ void FeatureExtractor::ProcessSpots(std::uint64_t tick) {
         candidate.latched_tick = tick;
         candidate.colour = LandmarkClass::kTarget;
         candidate.residual_px = fit.residual_px;
+        candidate.other_normal_C = -fit.other_pose_normal_C;
+        candidate.other_residual_px = fit.other_pose_residual_px;
         out = candidate;
       }
     }

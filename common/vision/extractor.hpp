@@ -137,6 +137,8 @@ struct SpotResult {
   std::uint64_t latched_tick = 0;
   LandmarkClass colour = LandmarkClass::kNone;  ///< colour the quartet was last seen in
   double residual_px = 0.0;                     ///< of the latest fit the value comes from
+  frames::Vec3 other_normal_C = frames::Vec3::Zero();  ///< the planar ambiguity's other pose: its normal (out)
+  double other_residual_px = 1e9;                      ///< and its residual (1e9: none)
   int frames_averaged = 0;                      ///< frames in the mean, <= sd_average_frames (0: none)
   int restarts = 0;                             ///< times the mean was restarted by a disagreeing frame
 };

@@ -108,6 +108,18 @@ Choice ChoosePose(const camera::PinholeCamera& camera, const std::array<Vec2, 4>
     }
   }
   if (best < 0) return out;
+  if (expected == nullptr && p.use_side && n == 2 && pr[1 - best].facing) {
+    // The side rule: the pose whose outward normal (-z) leans toward side_point_C, unless the other fits clearly
+    // better.
+    auto lean = [&](const PoseResidual& q) {
+      const frames::Vec3 to = p.side_point_C - q.X_CQ.translation();
+      return to.norm() > 0.0 ? -q.X_CQ.linear().col(2).dot(to.normalized()) : 0.0;
+    };
+    const int side = lean(pr[0]) >= lean(pr[1]) ? 0 : 1;
+    const double r_side = pr[side].residual_px, r_other = pr[1 - side].residual_px;
+    const bool other_clearly_better = r_other * p.side_keep_ratio < r_side && r_other + p.side_keep_px < r_side;
+    best = other_clearly_better ? 1 - side : side;
+  }
   out.ok = true;
   out.chosen = pr[best];
   if (n == 2) out.other = pr[1 - best];
@@ -129,6 +141,9 @@ void ValidateQuartetParams(const QuartetParams& p) {
   if (!(p.max_normal_error_rad > 0.0 && p.max_normal_error_rad < M_PI / 2)) {
     reject("max_normal_error_rad", p.max_normal_error_rad, "in (0, pi/2)");
   }
+  if (p.use_side && !p.side_point_C.allFinite()) reject("side_point_C", p.side_point_C.norm(), "finite");
+  if (!(p.side_keep_ratio >= 1.0)) reject("side_keep_ratio", p.side_keep_ratio, ">= 1");
+  if (!(p.side_keep_px >= 0.0)) reject("side_keep_px", p.side_keep_px, ">= 0 px");
 }
 
 bool QuartetImage(const camera::PinholeCamera& camera, const frames::Pose& X_CQ, const std::array<Vec2, 4>& corners,

@@ -14,8 +14,11 @@
 //    rotation (h1 . h2 = 0, |h1| = |h2|): a wrong assignment needs a non-rigid plane.
 // 2. The best `candidates` assignments are solved with IPPE (IppePoses below), which gives the two poses of
 //    the planar ambiguity. A pose must face the camera; with an expected normal (skin quartets: from the
-//    scene) the pose nearest it is taken (within max_normal_error_rad), otherwise the facing pose with the lower
-//    reprojection error. The measured points are then corrected by the offset between each sphere's ellipse
+//    scene) the pose nearest it is taken (within max_normal_error_rad); with a side point (QuartetParams::use_side)
+//    the pose whose outward normal leans toward it, unless the other fits clearly better; otherwise the facing
+//    pose with the lower reprojection error. Why the side: the two poses' normals are mirror images about the
+//    line of sight, and on a curved patch (four sphere centres not coplanar) the mirror pose can fit the image
+//    better than the true one (a 45 degree error seen on cylinders of 50-80 mm radius). The measured points are then corrected by the offset between each sphere's ellipse
 //    centre and its projected centre (camera::ProjectSphere) and the pose re-solved once, so that the pose
 //    describes sphere centres, not ellipse centres.
 // 3. Residual: RMS distance [px] between the measured centres and the analytic ellipse centres of the spheres at
@@ -40,6 +43,15 @@ struct QuartetParams {
   double min_second_residual_px = 2.0;  ///< ... and the second best at least this
   int candidates = 3;                   ///< assignments solved with IPPE after the homography ranking, 2..24
   double max_normal_error_rad = 0.6;    ///< with an expected normal: largest accepted deviation
+  /// Without an expected normal, the side the quartet's outward normal (-z_Q) leans to: when `use_side`, of the
+  /// two facing poses the one whose outward normal is nearer the direction from the quartet to `side_point_C` is
+  /// taken, unless the other fits clearly better (its residual below side_keep_ratio times less and side_keep_px
+  /// less than the side's). A skin quartet: the instrument's remote centre of motion, through which the tool
+  /// reaches the spot (the skin it works on faces it), as the camera is told it.
+  bool use_side = false;
+  frames::Vec3 side_point_C = frames::Vec3::Zero();
+  double side_keep_ratio = 4.0;
+  double side_keep_px = 0.5;
 };
 
 /// Throws std::invalid_argument naming the field.

@@ -721,6 +721,56 @@ TEST(SpotTargets, TwoPoseAmbiguityResolvedBySkinSide) {
   }
 }
 
+// The side rule (QuartetParams::use_side): with the remote centre of motion as the side point every default spot's
+// pose is the true one; with a side point out along the mirror pose's normal the mirror pose is taken unless the
+// true one fits clearly better, and with no margin for the side at all the lower residual decides.
+TEST(SpotTargets, TwoPoseAmbiguityResolvedTowardTheSidePoint) {
+  SceneRenderer sr(F().system, F().scene, 2.5, 0.7, 23);
+  FeatureExtractor ex(F().params);
+  BlobDetector det(F().params.blobs, F().params.intrinsics);
+  cv::Mat img;
+  SceneDraw draw;
+  draw.X_CT = sr.X_CT_home();
+  sr.Render(draw, 0, &img);
+  std::vector<Blob> blobs;
+  det.Detect(img, &blobs);
+  const render::Scene rs = sr.Build(draw);
+  const Vec3 rcm_C = (sr.X_CW() * F().scene.X_WR).translation();
+  auto angle_deg = [](const Vec3& a, const Vec3& b) { return std::acos(std::clamp(a.dot(b), -1.0, 1.0)) * 180 / M_PI; };
+  for (size_t i = 0; i < F().scene.X_WS.size(); ++i) {
+    std::array<Eigen::Vector2d, 4> pts;
+    for (int c = 0; c < 4; ++c) {
+      const render::Sphere& sphere = rs.spheres[4 * i + c];
+      camera::SphereImage truth;
+      ASSERT_EQ(camera::ProjectSphere(sr.camera(), sphere.centre_C_m, sphere.radius_m, &truth),
+                camera::SphereStatus::kOk);
+      const Blob* b = Nearest(blobs, LandmarkClass::kIdle, truth.centre_px);
+      ASSERT_NE(b, nullptr) << "spot " << i << " sphere " << c;
+      pts[c] = b->centre_px;
+    }
+    const Vec3 z_true = (sr.X_CW() * F().scene.X_WS[i]).linear().col(2);
+    QuartetParams p = F().params.quartet;
+    p.use_side = true;
+    p.side_point_C = rcm_C;
+    const QuartetFit toward_rcm = FitQuartet(ex.camera(), pts, F().params.corners_m, F().params.sphere_radius_m,
+                                             nullptr, p);
+    ASSERT_TRUE(toward_rcm.ok) << "spot " << i;
+    EXPECT_LT(angle_deg(toward_rcm.X_CQ.linear().col(2), z_true), 6.0) << "spot " << i;
+    const Vec3 mirror_z = toward_rcm.other_pose_normal_C;
+    p.side_point_C = toward_rcm.X_CQ.translation() - 0.1 * mirror_z;  // out along the mirror's outward normal
+    p.side_keep_ratio = 1.0;
+    p.side_keep_px = 1e9;  // the side always wins
+    const QuartetFit side_wins = FitQuartet(ex.camera(), pts, F().params.corners_m, F().params.sphere_radius_m,
+                                            nullptr, p);
+    EXPECT_LT(angle_deg(side_wins.X_CQ.linear().col(2), mirror_z), 1.0) << "spot " << i;
+    EXPECT_GT(side_wins.residual_px, toward_rcm.residual_px) << "spot " << i;
+    p.side_keep_px = 0.0;  // the lower residual decides
+    const QuartetFit residual_wins = FitQuartet(ex.camera(), pts, F().params.corners_m, F().params.sphere_radius_m,
+                                                nullptr, p);
+    EXPECT_LT(angle_deg(residual_wins.X_CQ.linear().col(2), z_true), 6.0) << "spot " << i;
+  }
+}
+
 // Latching: spot 2 (the target) is seen at home, then the tool is at touchdown on it with a rod (8 mm radius,
 // lying 9 mm above the skin across the quartet, like a drape or the other instrument) over the quartet, which by
 // ground truth hides at least one of its spheres completely: the spot keeps the value of the last frame it was
