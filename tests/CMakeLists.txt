@@ -118,3 +118,8 @@ add_test(NAME bench_smoke COMMAND ${PROJECT_SOURCE_DIR}/deploy/bench --quick --n
                                   --out ${CMAKE_CURRENT_BINARY_DIR}/bench_smoke WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(bench_smoke PROPERTIES LABELS integration TIMEOUT 300 RESOURCE_LOCK hfv_processes
                      ENVIRONMENT HFV_BUILD_DIR=${PROJECT_BINARY_DIR})
+
+# The camera's spot-frame estimate against the truth on rendered frames, per config (a diagnostic that prints).
+add_executable(spot_estimate_probe bench/spot_estimate_probe.cpp)
+target_link_libraries(spot_estimate_probe PRIVATE hfv_vision hfv_sim_node hfv_model hfv_control)
+hfv_target_defaults(spot_estimate_probe)

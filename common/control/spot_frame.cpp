@@ -44,6 +44,71 @@ frames::Vec3 SpotOnTouchPlane(const frames::Vec3& camera_A, const frames::Vec3& 
   return (on - spot_A).norm() <= max_move_m ? on : spot_A;
 }
 
+namespace {
+
+// The four sphere centres' images of a spot frame (pattern corners, lift_m out of the skin, i.e. along -z).
+bool CentreImages(const camera::PinholeCamera& camera, const frames::Pose& X_CS, const SpotPattern& pattern,
+                  double lift_m, Eigen::Matrix<double, 8, 1>* uv) {
+  for (int i = 0; i < 4; ++i) {
+    const auto& c = pattern.corners_m[static_cast<size_t>(i)];
+    Eigen::Vector2d p;
+    if (camera.Project(X_CS * frames::Vec3(c.x(), c.y(), -lift_m), &p) != camera::ProjectStatus::kOk) return false;
+    uv->segment<2>(2 * i) = p;
+  }
+  return true;
+}
+
+}  // namespace
+
+bool RefitToNormal(const camera::PinholeCamera& camera, const frames::Pose& X_CS, const frames::Vec3& z_new_C,
+                   const SpotPattern& pattern, double lift_m, frames::Pose* out) {
+  Eigen::Matrix<double, 8, 1> own;
+  if (!CentreImages(camera, X_CS, pattern, lift_m, &own)) return false;
+  std::array<Eigen::Vector2d, 4> centres;
+  for (int i = 0; i < 4; ++i) centres[static_cast<size_t>(i)] = own.segment<2>(2 * i);
+  return RefitToNormal(camera, X_CS, z_new_C, pattern, lift_m, centres, out);
+}
+
+bool RefitToNormal(const camera::PinholeCamera& camera, const frames::Pose& X_CS, const frames::Vec3& z_new_C,
+                   const SpotPattern& pattern, double lift_m, const std::array<Eigen::Vector2d, 4>& centres_px,
+                   frames::Pose* out) {
+  using Vec8 = Eigen::Matrix<double, 8, 1>;
+  Vec8 target;
+  for (int i = 0; i < 4; ++i) target.segment<2>(2 * i) = centres_px[static_cast<size_t>(i)];
+  if (!z_new_C.allFinite() || !(z_new_C.norm() > 0.0) || !target.allFinite()) return false;
+  const frames::Vec3 z = z_new_C.normalized();
+  frames::Pose X = TiltOnto(X_CS, z);
+  // Parameters: the translation (3) and the roll about z (1), as increments of X.
+  auto apply = [&](const frames::Pose& base, const Eigen::Vector4d& d) {
+    frames::Pose next = base;
+    next.linear() = frames::ExpSO3(z * d(3)) * base.linear();
+    next.translation() = base.translation() + d.head<3>();
+    return next;
+  };
+  for (int iter = 0; iter < 10; ++iter) {
+    Vec8 uv;
+    if (!CentreImages(camera, X, pattern, lift_m, &uv)) return false;
+    const Vec8 r = target - uv;
+    Eigen::Matrix<double, 8, 4> J;
+    const double h[4] = {1e-6, 1e-6, 1e-6, 1e-6};
+    for (int k = 0; k < 4; ++k) {
+      Eigen::Vector4d d = Eigen::Vector4d::Zero();
+      d(k) = h[k];
+      Vec8 uv_k;
+      if (!CentreImages(camera, apply(X, d), pattern, lift_m, &uv_k)) return false;
+      J.col(k) = (uv_k - uv) / h[k];
+    }
+    const Eigen::Vector4d step = (J.transpose() * J).ldlt().solve(J.transpose() * r);
+    if (!step.allFinite()) return false;
+    X = apply(X, step);
+    if (step.head<3>().norm() < 1e-9 && std::abs(step(3)) < 1e-9) {
+      *out = X;
+      return true;
+    }
+  }
+  return false;
+}
+
 frames::Vec3 TurnToward(const frames::Vec3& from, const frames::Vec3& to, double max_rad) {
   const frames::Vec3 a = from.normalized(), b = to.normalized();
   const frames::Vec3 axis = a.cross(b);

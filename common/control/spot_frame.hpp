@@ -43,6 +43,20 @@ frames::Pose TiltOnto(const frames::Pose& X_AS, const frames::Vec3& z_new_A);
 frames::Vec3 SpotOnTouchPlane(const frames::Vec3& camera_A, const frames::Vec3& spot_A, const frames::Vec3& n_A,
                               const frames::Vec3& touch_A, double max_move_m);
 
+/// The spot frame refitted to its own quartet's image with its normal given: the four sphere centres of X_CS
+/// (pattern corners, lifted lift_m out of the skin) are projected, and the frame with z along z_new_C whose
+/// centres project nearest those images (least squares over its position and its roll about z_new_C, Gauss-Newton)
+/// is returned. Why: the image fixes a small quartet's direction well but trades its tilt against its depth (about
+/// 0.6 mm of depth a degree of tilt at 0.1 m); on a curved patch the fit's tilt errs by degrees, and a depth error
+/// d places the tool d sin(view angle) off the spot. With a better normal the same image gives a better depth.
+/// False (out unchanged) if a centre does not project or the solve does not converge.
+bool RefitToNormal(const camera::PinholeCamera& camera, const frames::Pose& X_CS, const frames::Vec3& z_new_C,
+                   const SpotPattern& pattern, double lift_m, frames::Pose* out);
+/// The same, to given sphere image centres (absolute px, corner order) instead of X_CS's own.
+bool RefitToNormal(const camera::PinholeCamera& camera, const frames::Pose& X_CS, const frames::Vec3& z_new_C,
+                   const SpotPattern& pattern, double lift_m, const std::array<Eigen::Vector2d, 4>& centres_px,
+                   frames::Pose* out);
+
 /// Unit vector `from` turned toward `to` (unit or not) by at most max_rad about their common normal.
 frames::Vec3 TurnToward(const frames::Vec3& from, const frames::Vec3& to, double max_rad);
 

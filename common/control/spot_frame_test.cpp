@@ -39,6 +39,51 @@ TEST(SpotOnTouchPlane, SlidesTheCentreAlongTheLineOfSightOntoThePlaneOfTheTouch)
   EXPECT_EQ(SpotOnTouchPlane(camera, grazing, Vec3::UnitZ(), touch, 0.005), grazing);
 }
 
+SpotPattern TestPattern() {
+  SpotPattern p;
+  p.corners_m = {Eigen::Vector2d(-0.0065, -0.0055), Eigen::Vector2d(0.0075, -0.006), Eigen::Vector2d(0.006, 0.007),
+                 Eigen::Vector2d(-0.0055, 0.0062)};
+  return p;
+}
+
+camera::Intrinsics TestIntrinsics() {
+  camera::Intrinsics k;
+  k.width_px = 1280;
+  k.height_px = 1024;
+  k.fx_px = k.fy_px = 1100.0;
+  k.cx_px = 640.0;
+  k.cy_px = 512.0;
+  return k;
+}
+
+// The images of a spot frame's quartet fix its position once the normal is given: a frame with a wrong tilt and
+// the depth that goes with it is refitted, with the true normal, back onto the true frame; with its own normal the
+// refit leaves it where it is.
+TEST(RefitToNormal, TheTrueNormalGivesTheTrueDepth) {
+  const camera::PinholeCamera camera(TestIntrinsics());
+  const SpotPattern pattern = TestPattern();
+  const frames::Pose truth = frames::FromPositionRpy(Vec3(0.004, -0.003, 0.105), Vec3(0.5, -0.3, 0.4));
+  // The true quartet's sphere images, and a pose that fits them with a 3 degree tilt error (the fit's trade).
+  std::array<Eigen::Vector2d, 4> images;
+  for (int i = 0; i < 4; ++i) {
+    const auto& c = pattern.corners_m[static_cast<size_t>(i)];
+    ASSERT_EQ(camera.Project(truth * Vec3(c.x(), c.y(), -0.0008), &images[static_cast<size_t>(i)]),
+              camera::ProjectStatus::kOk);
+  }
+  const Vec3 z_wrong = frames::ExpSO3(Vec3(0.05, 0.02, 0.0)) * truth.linear().col(2);
+  frames::Pose tilted;
+  ASSERT_TRUE(RefitToNormal(camera, truth, z_wrong, pattern, 0.0008, images, &tilted));
+  EXPECT_GT((tilted.translation() - truth.translation()).norm(), 5e-4);  // the tilt costs depth
+  frames::Pose back;
+  ASSERT_TRUE(RefitToNormal(camera, tilted, truth.linear().col(2), pattern, 0.0008, images, &back));
+  EXPECT_NEAR((back.translation() - truth.translation()).norm(), 0.0, 1e-7);
+  EXPECT_NEAR(AngleBetween(back.linear().col(2), truth.linear().col(2)), 0.0, 1e-9);
+  frames::Pose same;
+  ASSERT_TRUE(RefitToNormal(camera, tilted, tilted.linear().col(2), pattern, 0.0008, &same));
+  EXPECT_NEAR((same.translation() - tilted.translation()).norm(), 0.0, 1e-8);
+  EXPECT_FALSE(RefitToNormal(camera, truth, Vec3(NAN, 0.0, 1.0), pattern, 0.0008, &same));
+}
+
 TEST(TurnToward, TurnsByAtMostTheLimitInTheirCommonPlane) {
   const Vec3 a = Vec3(0.0, 0.0, 1.0), b = Vec3(0.0, std::sin(0.3), std::cos(0.3));
   const Vec3 c = TurnToward(a, 2.0 * b, 0.1);

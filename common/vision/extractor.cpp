@@ -205,6 +205,7 @@ void FeatureExtractor::ProcessSpots(std::uint64_t tick) {
         candidate.residual_px = fit.residual_px;
         candidate.other_normal_C = -fit.other_pose_normal_C;
         candidate.other_residual_px = fit.other_pose_residual_px;
+        for (size_t c = 0; c < 4; ++c) candidate.centres_px[c] = m.centres_px[static_cast<size_t>(fit.order[c])];
         out = candidate;
       }
     }

@@ -139,6 +139,7 @@ struct SpotResult {
   double residual_px = 0.0;                     ///< of the latest fit the value comes from
   frames::Vec3 other_normal_C = frames::Vec3::Zero();  ///< the planar ambiguity's other pose: its normal (out)
   double other_residual_px = 1e9;                      ///< and its residual (1e9: none)
+  std::array<Eigen::Vector2d, 4> centres_px{};          ///< the mean sphere image centres (absolute px, corner order)
   int frames_averaged = 0;                      ///< frames in the mean, <= sd_average_frames (0: none)
   int restarts = 0;                             ///< times the mean was restarted by a disagreeing frame
 };
