@@ -61,6 +61,11 @@ add_dependencies(rigs_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hf
 add_test(NAME campaign_smoke COMMAND ${HFV_NETNS} ${CMAKE_CURRENT_SOURCE_DIR}/integration/campaign_smoke.sh
          ${PROJECT_BINARY_DIR} 178 WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(campaign_smoke PROPERTIES LABELS "integration;campaign" TIMEOUT 600 RESOURCE_LOCK hfv_processes)
+# deploy/campaign --engine slurm on a single-node Slurm cluster the test starts and stops itself, against the local
+# engine (label slurm; domains 200..206). It makes its own network namespace (it is not run by netns_run.sh).
+add_test(NAME slurm_campaign COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/integration/slurm_campaign.sh ${PROJECT_BINARY_DIR} 200
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(slurm_campaign PROPERTIES LABELS "integration;slurm;campaign" TIMEOUT 600 RESOURCE_LOCK hfv_processes)
 # The default scenario over three hosts (network namespaces on a bridge, configs/deploy/three_hosts.manifest),
 # with the controller host's link cut and healed during SERVO (label multihost; domain 175).
 add_executable(multihost_test integration/multihost_test.cpp)

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # deploy/campaign end to end, small: 2 episodes on 2 rigs at once (one spot each), in this test's network
-# namespace. Checks that both episodes ran to a summary on their own rig, and that the table and the CSV hold
-# them. Usage: campaign_smoke.sh BUILD_DIR DOMAIN
+# namespace. Checks that both episodes ran to a summary on their own rig, that the table and the CSV hold
+# them, and that runs.csv says where each ran. Usage: campaign_smoke.sh BUILD_DIR DOMAIN
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 out="$(mktemp -d /tmp/hfv_campaign_smoke.XXXXXX)"
@@ -13,7 +13,14 @@ for i in 0 1; do
   grep -q -- "--rig rig$i" "$out/episodes/$i/supervisord.conf" || fail "episode $i's services were not given --rig rig$i"
 done
 grep -q "episodes meeting the bar on every spot" "$out/table.md" || fail "table.md has no success rate"
-grep -q "^| 1 | 1 |" "$out/table.md" || fail "table.md has no row for episode 1 on rig 1"
+grep -q "^| 1 | " "$out/table.md" || fail "table.md has no row for episode 1"
+grep -q "^1,local,[^,]*,local,$2,rig1," "$out/runs.csv" || fail "runs.csv does not say episode 1 ran locally as rig1 on domain $2"
+# Run again on the same folder: both episodes have a result, so nothing runs (and the table stays).
+cp "$out/table.md" "$out/table.first"
+HFV_BUILD_DIR="$1" "$ROOT/deploy/campaign" --no-build --episodes 2 --rigs 2 --spots 1 --seed 3 --domain "$2" --out "$out" > "$out/again.log"
+grep -q "2 episodes have a result already; running the other 0" "$out/again.log" || fail "a second run did not skip the finished episodes"
+cmp -s "$out/table.md" "$out/table.first" || fail "a second run changed the table"
+[ ! -d "$out/aborted" ] || [ -z "$(ls "$out/aborted")" ] || fail "a second run moved finished episodes aside"
 echo "campaign_smoke: 2 episodes on 2 rigs ran; table:"
 cat "$out/table.md"
 rm -rf "$out"
