@@ -36,6 +36,26 @@ cleanup() { "$ROOT/deploy/hosts" down --manifest "$MANIFEST" --prefix "$PREFIX" 
 trap cleanup EXIT
 trap 'exit 130' INT TERM
 "$ROOT/deploy/hosts" up --manifest "$MANIFEST" --prefix "$PREFIX"
+# Counters of the UDP traffic between the hosts, at the switch (nftables, table bridge hfvc in the switch
+# namespace; the test reads them): by destination port on the test's domain, an even port from PB + 10 on is a
+# participant's metatraffic (discovery, liveliness) port, an odd one from PB + 11 on its user-data port
+# (PB = 7400 + 250 x domain, 120 participant ids); "udp" counts every UDP packet, the Discovery Server's own
+# port among them (metatraffic = meta + udp - meta - user).
+domain=""
+for ((i = 0; i + 1 < ${#args[@]}; i++)); do [ "${args[$i]}" = --domain ] && domain="${args[$((i + 1))]}"; done
+if command -v nft >/dev/null && [ -n "$domain" ]; then
+  pb=$((7400 + 250 * domain))
+  ip netns exec "$PREFIX-sw" nft -f - <<NFT
+table bridge hfvc {
+  chain count {
+    type filter hook forward priority 0; policy accept;
+    udp dport $((pb + 10))-$((pb + 249)) udp dport & 1 == 0 counter comment "meta"
+    udp dport $((pb + 10))-$((pb + 249)) udp dport & 1 == 1 counter comment "user"
+    meta l4proto udp counter comment "udp"
+  }
+}
+NFT
+fi
 read -r -a placement <<< "$(manifest_dds_flags "$OBSERVER")"
 hosts="$(IFS=,; echo "${MANIFEST_HOSTS[*]}")"
 set +e
@@ -43,4 +63,10 @@ ip netns exec "$PREFIX-$OBSERVER" "$BIN" "$@" --prefix "$PREFIX" --hosts "$hosts
 rc=$?
 set -e
 "$ROOT/deploy/hosts" list --manifest "$MANIFEST" --prefix "$PREFIX"
+# Per host, the UDP datagrams it received and those that arrived for a port nobody listened on (NoPorts: e.g.
+# sent to 127.0.0.1 to a participant that listens on the host's address only).
+for h in "${MANIFEST_HOSTS[@]}"; do
+  ip netns exec "$PREFIX-$h" awk -v h="$h" '/^Udp:/ { if (!n++) { for (i = 2; i <= NF; i++) k[i] = $i } else {
+    for (i = 2; i <= NF; i++) if (k[i] == "InDatagrams" || k[i] == "NoPorts") printf "%s%s %s", (c++ ? ", " : "udp on host " h ": "), k[i], $i; print "" } }' /proc/net/snmp
+done
 exit $rc

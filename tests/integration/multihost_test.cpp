@@ -20,6 +20,7 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <map>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -67,6 +68,28 @@ int Run(const std::vector<std::string>& argv, const std::string& log, std::chron
 void SetLink(const std::string& host, bool up, const std::string& log) {
   ASSERT_EQ(Run({"/usr/sbin/ip", "-n", g_prefix + "-sw", "link", "set", "p-" + host, up ? "up" : "down"}, log), 0)
       << hfv::testing::ReadFile(log);
+}
+
+/// The switch's UDP counters (multihost_run.sh's nftables table `bridge hfvc`): packets and bytes per rule
+/// comment ("meta", "user", "udp"); empty when there is no such table (no nft).
+struct Traffic {
+  uint64_t packets = 0, bytes = 0;
+};
+std::map<std::string, Traffic> ReadCounters(const std::string& log) {
+  std::map<std::string, Traffic> out;
+  if (Run({"/usr/sbin/ip", "netns", "exec", g_prefix + "-sw", "nft", "list", "table", "bridge", "hfvc"}, log) != 0) return out;
+  std::istringstream in(hfv::testing::ReadFile(log));
+  std::string line;
+  while (std::getline(in, line)) {
+    unsigned long long p = 0, b = 0;
+    char name[32] = {0};
+    const size_t at = line.find("counter packets ");
+    if (at == std::string::npos) continue;
+    if (std::sscanf(line.c_str() + at, "counter packets %llu bytes %llu comment \"%31[a-z]\"", &p, &b, name) == 3) {
+      out[name] = {p, b};
+    }
+  }
+  return out;
 }
 
 /// Every host's services under its own supervisord, started inside the host's namespace (deploy/up).
@@ -125,7 +148,15 @@ TEST(MultiHost, DefaultScenarioOverThreeHostsHoldsWhenTheControllerHostIsCutAndC
   const auto start_wall = SteadyClock::now();
   Hosts hosts(loop);
   ASSERT_FALSE(HasFailure()) << "a host's deploy/up failed";
+  const auto up_wall = SteadyClock::now();
   loop.Connect();
+  // Discovery: the sim starts tick 0 once every service of every host and the observer have found it (and it
+  // them); the observer sees tick 0 once it matched the sim's writers. The counters split metatraffic (discovery,
+  // liveliness) from user data (the services' heartbeats before tick 0) by port.
+  ASSERT_TRUE(loop.WaitUntil([&] { return !loop.truth.empty(); }, 120s, "tick 0 at the observer"));
+  const double to_tick0_s = Seconds(SteadyClock::now() - start_wall);
+  const double connect_to_tick0_s = Seconds(SteadyClock::now() - up_wall);
+  const auto at_tick0 = ReadCounters(loop.dir() + "/counters_tick0.log");
 
   // Spot 0 done, spot 1 servoed for 1 s of sim time.
   double servo_start_s = -1.0;
@@ -205,6 +236,7 @@ TEST(MultiHost, DefaultScenarioOverThreeHostsHoldsWhenTheControllerHostIsCutAndC
   // The run up to the task's end: the sim goes on ticking while the hosts are taken down, and the observer's
   // readers (64 samples deep) are not drained meanwhile.
   const uint64_t end_tick = loop.task.empty() ? 0 : loop.task.rbegin()->first;
+  const auto at_end = ReadCounters(loop.dir() + "/counters_end.log");
   hosts.Down();
   loop.Poll();
 
@@ -216,6 +248,29 @@ TEST(MultiHost, DefaultScenarioOverThreeHostsHoldsWhenTheControllerHostIsCutAndC
   for (const auto& [tick, row] : loop.truth) recorded += tick <= end_tick;
   EXPECT_EQ(recorded, end_tick + 1) << "ticks up to the task's end (tick " << end_tick
                                     << ") missing from the observer's recording";
+  // The metatraffic across the switch: every UDP packet but those to a participant's user-data port.
+  auto meta = [](const std::map<std::string, Traffic>& c) {
+    Traffic m;
+    if (c.count("udp") == 0) return m;
+    m.packets = c.at("udp").packets - c.at("user").packets;
+    m.bytes = c.at("udp").bytes - c.at("user").bytes;
+    return m;
+  };
+  const Traffic meta0 = meta(at_tick0), meta1 = meta(at_end);
+  const Traffic user1 = at_end.count("user") ? at_end.at("user") : Traffic{};
+  if (!at_end.empty()) {
+    EXPECT_GT(meta0.packets, 0u) << "no metatraffic counted across the switch before tick 0";
+    EXPECT_GT(user1.packets, 0u) << "no user data counted across the switch";
+  }
+  std::printf(
+      "[multihost] discovery (%s): tick 0 at the observer %.2f s wall after the first host's deploy/up, %.2f s after "
+      "the observer joined; metatraffic across the switch until tick 0: %llu packets, %llu bytes; over the whole "
+      "run (%.1f s wall): metatraffic %llu packets, %llu bytes, user data %llu packets, %llu bytes%s\n",
+      g_server.empty() ? "initial peers" : "discovery server", to_tick0_s, connect_to_tick0_s,
+      static_cast<unsigned long long>(meta0.packets), static_cast<unsigned long long>(meta0.bytes),
+      Seconds(SteadyClock::now() - start_wall), static_cast<unsigned long long>(meta1.packets),
+      static_cast<unsigned long long>(meta1.bytes), static_cast<unsigned long long>(user1.packets),
+      static_cast<unsigned long long>(user1.bytes), at_end.empty() ? " (no counters: nft missing)" : "");
   const msg::TaskState* t = loop.LatestTask();
   std::printf(
       "[multihost] %s over hosts %s (prefix %s, discovery: %s): spot 1 in SERVO %.1f s wall after the "
