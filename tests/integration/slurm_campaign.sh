@@ -167,25 +167,25 @@ cat "$T/submit1.out"
 array1="$(awk 'NR == 1 {print $1}' "$SLURM/slurm/jobs.txt")"
 [ -n "$array1" ] || fail "no job array recorded in $SLURM/slurm/jobs.txt"
 
-# A running task whose episode's services are up (its supervisord.pid is there, and its judge has started).
-victim="" victim_job=""
+# A running task whose episode's six services are up (taken as soon as they are: an episode's loop may last
+# only seconds on an idle machine).
+victim="" victim_job="" svc_pids=""
 find_victim() {
-  local d job
+  local d job pids
   for d in "$SLURM"/episodes/*/; do
-    [ -f "$d/run.txt" ] && [ ! -f "$d/status" ] && [ -f "$d/supervisord.pid" ] && [ -f "$d/logs/evaluate.log" ] || continue
+    [ -f "$d/run.txt" ] && [ ! -f "$d/status" ] && [ -f "$d/supervisord.pid" ] || continue
     job="$(sed -n 's/^job=//p' "$d/run.txt")"
     [ "$(squeue -h -j "$job" -o %T 2>/dev/null)" = RUNNING ] || continue
-    victim="$(basename "$d")" victim_job="$job"
+    pids="$(supervisorctl -c "$d/supervisord.conf" pid all 2>/dev/null | grep -E '^[1-9][0-9]*$' | tr '\n' ' ')" || true
+    [ "$(wc -w <<< "$pids")" -eq 6 ] || continue
+    victim="$(basename "$d")" victim_job="$job" svc_pids="$pids"
     return 0
   done
   return 1
 }
-wait_for find_victim 120 || { squeue; fail "no running task with its services up within 120 s"; }
-sleep 2
+wait_for find_victim 120 || { squeue; fail "no running task with its six services up within 120 s"; }
 vdir="$SLURM/episodes/$victim"
 sup_pid="$(cat "$vdir/supervisord.pid")"
-svc_pids="$(supervisorctl -c "$vdir/supervisord.conf" pid all | grep -E '^[0-9]+$' | tr '\n' ' ')"
-[ -n "$svc_pids" ] || fail "episode $victim's services have no PIDs"
 log "cancelling task $victim_job (episode $victim; supervisord $sup_pid, services $svc_pids)"
 scancel "$victim_job"
 wait_for "gone $sup_pid" 30 || fail "episode $victim's supervisord ($sup_pid) still runs 30 s after scancel"
