@@ -9,6 +9,7 @@ find_package(fastcdr REQUIRED)
 find_package(fastrtps REQUIRED)
 find_package(Protobuf REQUIRED)
 find_package(Threads REQUIRED)
+find_package(ZLIB REQUIRED)  # CRC-32 of the journal and MCAP files
 
 if(HFV_FUZZ)
   # Only the fuzz targets and the libraries under them (common/CMakeLists.txt picks those).

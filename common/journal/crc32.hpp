@@ -1,5 +1,5 @@
-// CRC-32 (IEEE 802.3 / zlib / PNG: reflected polynomial 0xEDB88320, initial and final XOR 0xFFFFFFFF).
-// Real-time safe (table lookup, no allocation).
+// CRC-32 (IEEE 802.3 / zlib / PNG: reflected polynomial 0xEDB88320, initial and final XOR 0xFFFFFFFF), computed
+// by zlib's crc32_z. Real-time safe: no allocation, no lock (crc32_test checks the first, crc32_bench the cost).
 #pragma once
 
 #include <cstddef>
