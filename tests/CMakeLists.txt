@@ -1,6 +1,12 @@
 # Multi-process integration tests: each runs alone (RESOURCE_LOCK) on its own DDS domain id, inside a private
-# network namespace (MISSION §8, §10).
+# network namespace (docs/METHOD.md §Network, §Tests).
+#
+# Exit code 77 means "skipped" to every test here (SKIP_RETURN_CODE), always with the reason printed: netns_run.sh
+# when it cannot create a namespace (neither root nor unprivileged user namespaces), multihost_run.sh when not
+# root, a check whose npm packages are missing (tests/mcap_js/check.sh). ctest lists such tests as "Skipped" and
+# deploy/test repeats them at its end; a skip is never counted as a pass.
 set(HFV_NETNS ${CMAKE_CURRENT_SOURCE_DIR}/integration/netns_run.sh)
+set(HFV_SKIP_CODE 77)
 
 # hfv_add_netns_test(<name> <domain id> SOURCES ... DEPS ... [ARGS ...] [TIMEOUT s]): a test binary run as
 # `netns_run.sh <binary> --domain <id> ARGS...` from the repository root, label integration, serialised with
@@ -16,7 +22,8 @@ function(hfv_add_netns_test name domain)
   hfv_target_defaults(${name})
   add_test(NAME ${name} COMMAND ${HFV_NETNS} $<TARGET_FILE:${name}> --domain ${domain} ${ARG_ARGS}
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-  set_tests_properties(${name} PROPERTIES LABELS integration TIMEOUT ${ARG_TIMEOUT} RESOURCE_LOCK hfv_processes)
+  set_tests_properties(${name} PROPERTIES LABELS integration TIMEOUT ${ARG_TIMEOUT} RESOURCE_LOCK hfv_processes
+                                           SKIP_RETURN_CODE ${HFV_SKIP_CODE})
 endfunction()
 
 # Domain ids: each test owns a block of 5 starting at the id given here.
@@ -60,7 +67,8 @@ add_dependencies(rigs_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hf
 # deploy/campaign, small: 2 episodes on 2 rigs at once (label campaign; domain 178).
 add_test(NAME campaign_smoke COMMAND ${HFV_NETNS} ${CMAKE_CURRENT_SOURCE_DIR}/integration/campaign_smoke.sh
          ${PROJECT_BINARY_DIR} 178 WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-set_tests_properties(campaign_smoke PROPERTIES LABELS "integration;campaign" TIMEOUT 600 RESOURCE_LOCK hfv_processes)
+set_tests_properties(campaign_smoke PROPERTIES LABELS "integration;campaign" TIMEOUT 600 RESOURCE_LOCK hfv_processes
+                                                SKIP_RETURN_CODE ${HFV_SKIP_CODE})
 # The default scenario over three hosts (network namespaces on a bridge, configs/deploy/three_hosts.manifest),
 # with the controller host's link cut and healed during SERVO (label multihost; domain 175).
 add_executable(multihost_test integration/multihost_test.cpp)
@@ -72,14 +80,24 @@ add_test(NAME multihost_test
                  --bin ${PROJECT_BINARY_DIR}/services --manifest ${PROJECT_SOURCE_DIR}/configs/deploy/three_hosts.manifest
                  --observer sup --cut ctrl
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-set_tests_properties(multihost_test PROPERTIES LABELS "integration;multihost" TIMEOUT 900 RESOURCE_LOCK hfv_processes)
+# Needs root (namespaces, veth pairs, a bridge): skipped with a message otherwise.
+set_tests_properties(multihost_test PROPERTIES LABELS "integration;multihost" TIMEOUT 900 RESOURCE_LOCK hfv_processes
+                                                SKIP_RETURN_CODE ${HFV_SKIP_CODE})
 add_dependencies(multihost_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config)
-# hfv-record / hfv-replay / hfv-monitor against the real hfv-sim, and the recording read by the official MCAP
-# TypeScript library (tests/mcap_js, packages from deploy/setup) (domains 70..74).
+# hfv-record / hfv-replay / hfv-monitor against the real hfv-sim (domains 70..74), and, as a test of its own
+# from the same binary, a recording read by the official MCAP TypeScript library (tests/mcap_js, npm packages
+# from `deploy/setup test`; Skipped when they are missing; domains 140..144).
+set(HFV_RECORD_REPLAY_ARGS --sim $<TARGET_FILE:hfv-sim> --record $<TARGET_FILE:hfv-record>
+                           --replay $<TARGET_FILE:hfv-replay> --monitor $<TARGET_FILE:hfv-monitor>)
 hfv_add_netns_test(record_replay_test 70 SOURCES integration/record_replay_test.cpp DEPS hfv_dds hfv_mcap
-                   ARGS --sim $<TARGET_FILE:hfv-sim> --record $<TARGET_FILE:hfv-record>
-                        --replay $<TARGET_FILE:hfv-replay> --monitor $<TARGET_FILE:hfv-monitor>)
+                   ARGS ${HFV_RECORD_REPLAY_ARGS} --gtest_filter=-*.TheOfficialMcapLibraryReadsTheRecording)
 add_dependencies(record_replay_test hfv-sim hfv-record hfv-replay hfv-monitor)
+add_test(NAME mcap_official_reader_test
+         COMMAND ${HFV_NETNS} $<TARGET_FILE:record_replay_test> --domain 140 ${HFV_RECORD_REPLAY_ARGS}
+                 --gtest_filter=*.TheOfficialMcapLibraryReadsTheRecording
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(mcap_official_reader_test PROPERTIES LABELS "integration;npm" TIMEOUT 180
+                     RESOURCE_LOCK hfv_processes SKIP_RETURN_CODE ${HFV_SKIP_CODE})
 
 # Benchmarks over real DDS between processes (label bench: numbers only, not in the default run).
 add_executable(image_transport_bench bench/image_transport_bench.cpp)
@@ -101,7 +119,7 @@ hfv_add_netns_test(report_test 100 SOURCES integration/report_test.cpp
 add_dependencies(report_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-record
                  hfv-evaluate hfv-config hfv-report)
 # Every topic on its QoS class, hfv endpoints vs raw Fast DDS with the same payload, plus the image with
-# data-sharing (issue 8; domain 120). deploy/bench runs it with more samples and keeps its JSON.
+# data-sharing (docs/PERFORMANCE.md; domain 120). deploy/bench runs it with more samples and keeps its JSON.
 add_executable(transport_bench bench/transport_bench.cpp)
 target_link_libraries(transport_bench PRIVATE hfv_dds)
 hfv_target_defaults(transport_bench)

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Runs the multi-host test (issue 9): the manifest's hosts become network namespaces joined by a bridge
+# Runs the multi-host test (docs/DEPLOYMENT.md): the manifest's hosts become network namespaces joined by a bridge
 # (deploy/hosts), the test binary runs on the observer host, and the namespaces are removed on every exit path:
 # by the trap below, and, should this script itself be killed, with its private mount namespace (the
 # namespaces' names live only there).
@@ -7,8 +7,9 @@
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 if [ "$(id -u)" != "0" ]; then
-  echo "multihost_run.sh: needs root (network namespaces, veth pairs, a bridge)" >&2
-  exit 2
+  # 77: ctest's Skipped for this test (tests/CMakeLists.txt), with the reason.
+  echo "multihost_run.sh: SKIPPED: needs root (named network namespaces, veth pairs, a bridge: deploy/hosts)" >&2
+  exit 77
 fi
 if [ -z "${HFV_MULTIHOST_INNER:-}" ]; then
   export HFV_MULTIHOST_INNER=1

@@ -1,4 +1,4 @@
-// hfv-record, hfv-replay and hfv-monitor against the real hfv-sim over real DDS (MISSION §10; netns, domains
+// hfv-record, hfv-replay and hfv-monitor against the real hfv-sim over real DDS (docs/METHOD.md §Tests; netns, domains
 // 70..74):
 // - record: a realtime sim run of 150 ticks is recorded with two snapshot images; the file (read strictly by
 //   common/mcap) holds the per-tick topics in order through the last tick, every loss (realtime QoS is best
@@ -6,7 +6,8 @@
 //   1 kHz joint states with their gaps counted, the snapshot frames, and the counts hfv-record printed and
 //   stored;
 // - the official MCAP TypeScript library reads the same file (tests/mcap_js/check_mcap.mjs: CRCs, indexes,
-//   schemas, every payload decoded) and counts what common/mcap counts;
+//   schemas, every payload decoded) and counts what common/mcap counts; ctest runs this case as its own test,
+//   mcap_official_reader_test, reported SKIPPED (exit 77) when the npm packages are not installed;
 // - replay: hfv-replay publishes the recording (reliable lockstep QoS) to a test reader, which receives every
 //   recorded message of the chosen topics, in order, byte-identical, no faster than the requested pace;
 // - monitor: `echo --once`, `list`, `hz` and `status` against a live sim name what the sim publishes, with
@@ -296,14 +297,16 @@ TEST_F(RecordReplay, TheOfficialMcapLibraryReadsTheRecording) {
   }
   const std::string log = Temp("js.log");
   const std::string cmd = "tests/mcap_js/check.sh " + file_ + " " + expected + " > " + log + " 2>&1";
-  const int rc = std::system(cmd.c_str());
+  const int status = std::system(cmd.c_str());
+  const int rc = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   const std::string out = ReadText(log);
   std::printf("%s", out.c_str());
+  std::remove(expected.c_str());
+  std::remove(log.c_str());
+  if (rc == 77) GTEST_SKIP() << "the official MCAP library is not installed: " << out;
   EXPECT_EQ(rc, 0) << out;
   EXPECT_NE(out.find(" 0 failed"), std::string::npos);
   EXPECT_NE(out.find("ok    data section CRC"), std::string::npos);
-  std::remove(expected.c_str());
-  std::remove(log.c_str());
 }
 
 TEST_F(RecordReplay, ReplayPublishesEveryRecordedMessageByteIdentical) {
@@ -414,5 +417,9 @@ int main(int argc, char** argv) {
           "record_replay_test --domain N --sim PATH --record PATH --replay PATH --monitor PATH")) {
     return 2;
   }
-  return RUN_ALL_TESTS();
+  const int rc = RUN_ALL_TESTS();
+  // ctest's SKIP_RETURN_CODE: every test that ran was skipped (the official reader's check without its packages).
+  const auto* unit = ::testing::UnitTest::GetInstance();
+  if (rc == 0 && unit->skipped_test_count() > 0 && unit->successful_test_count() == 0) return 77;
+  return rc;
 }
