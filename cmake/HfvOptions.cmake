@@ -48,7 +48,7 @@ function(hfv_add_library name)
 endfunction()
 
 # hfv_add_test(<name> SOURCES ... DEPS ... [LABELS ...] [LOCK] [TIMEOUT s]): a GoogleTest executable run by ctest.
-# LOCK serialises tests that start processes (MISSION §10: one at a time, each on its own DDS domain).
+# LOCK serialises tests that start processes (docs/METHOD.md §Tests: one at a time, each on its own DDS domain).
 function(hfv_add_test name)
   if(HFV_FUZZ)
     return()  # the fuzz build has no unit tests

@@ -19,7 +19,7 @@ foreach(idl ${HFV_IDL_FILES})
 endforeach()
 
 add_library(hfv_msgs STATIC ${HFV_IDL_SOURCES})
-# Generated code: no project warnings, no -Werror (MISSION §10).
+# Generated code: no project warnings, no -Werror (docs/METHOD.md §Tests).
 target_compile_options(hfv_msgs PRIVATE -w)
 target_include_directories(hfv_msgs SYSTEM PUBLIC ${CMAKE_CURRENT_BINARY_DIR}/gen)
 target_link_libraries(hfv_msgs PUBLIC fastrtps fastcdr)

@@ -70,7 +70,7 @@ TEST(Camera, ValidationNamesTheField) {
   EXPECT_THROW(PinholeCamera{k}, std::invalid_argument);
 }
 
-// With fx = fy the matrix is exactly MISSION §3's textbook form.
+// With fx = fy the matrix is exactly the form of docs/METHOD.md §Features.
 TEST(Camera, InteractionIsTextbookForm) {
   const PinholeCamera cam(DefaultIntrinsics());
   const double f = 800.0;

@@ -9,9 +9,9 @@ namespace hfv::camera {
 
 Intrinsics DefaultIntrinsics() {
   Intrinsics k;
-  k.width_px = 640;   // dVRK Classic endoscope image width (MISSION §4)
+  k.width_px = 640;   // dVRK Classic endoscope image width (docs/METHOD.md §Facts)
   k.height_px = 480;  // and height
-  k.fx_px = 800.0;    // f ~ 800 px (MISSION §4): ~44 deg horizontal field of view
+  k.fx_px = 800.0;    // f ~ 800 px (docs/METHOD.md §Facts): ~44 deg horizontal field of view
   k.fy_px = 800.0;    // square pixels
   k.cx_px = 319.5;    // principal point at the image centre: pixel centres run 0 .. width-1
   k.cy_px = 239.5;

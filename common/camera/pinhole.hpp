@@ -41,7 +41,7 @@ struct Intrinsics {
   double cy_px = 0.0;
 };
 
-/// The endoscope of MISSION §4: the dVRK Classic's 640x480 monocular image; f = 800 px (the seed scene's value,
+/// The endoscope of docs/METHOD.md §Facts: the dVRK Classic's 640x480 monocular image; f = 800 px (the value of the report's scene,
 /// a ~44 deg horizontal field of view, which shows a 12 mm quartet at 0.1 m as ~100 px); principal point at the
 /// image centre (an ideal, simulated camera has no offset).
 Intrinsics DefaultIntrinsics();

@@ -23,7 +23,7 @@ foreach(stem ${HFV_CONFIG_PROTOS})
   list(APPEND HFV_CONFIG_PROTO_SOURCES ${outs})
 endforeach()
 
-# Generated code: no project warnings (MISSION §10).
+# Generated code: no project warnings (docs/METHOD.md §Tests).
 add_library(hfv_config_proto STATIC ${HFV_CONFIG_PROTO_SOURCES})
 target_compile_options(hfv_config_proto PRIVATE -w)
 target_include_directories(hfv_config_proto SYSTEM PUBLIC ${HFV_CONFIG_GEN})

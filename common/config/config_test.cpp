@@ -280,7 +280,7 @@ void ExpectIssue(const System& s, const std::string& field, const std::string& t
   }
 }
 
-// MISSION §3: the bar covers 200-2000 N/m, so a loop gain stable at the configured 500 N/m but unstable at
+// docs/METHOD.md §Gain: the bar covers 200-2000 N/m, so a loop gain stable at the configured 500 N/m but unstable at
 // 2000 N/m is rejected, naming the field.
 TEST(Config, LoopGainCheckedOverTheBarsStiffnessRange) {
   System s = LoadSystemConfig(kDefault);
@@ -356,7 +356,7 @@ TEST(Config, QuadrilateralAsymmetry) {
   EXPECT_GT(QuadrilateralAsymmetry(CornerPoints(LoadSystemConfig(kDefault).landmarks())), 2e-3);
 }
 
-// ----- the default scene against the facts of MISSION §4 (a small DH chain here, independent of the
+// ----- the default scene against the facts of docs/METHOD.md §Facts (a small DH chain here, independent of the
 // kinematics library) -----------------------------------------------------------------------------------
 
 Eigen::Isometry3d DhChain(const google::protobuf::RepeatedPtrField<DhJoint>& joints, const std::vector<double>& q) {
@@ -393,7 +393,7 @@ TEST(DefaultScene, CameraSeesEverySpotAndTheHomeQuartet) {
   auto expect_in_image = [&](const Eigen::Vector3d& p_W, const std::string& what) {
     const Eigen::Vector3d p = X_CW * p_W;
     ASSERT_GT(p.z(), 0.05) << what;
-    ASSERT_LT(p.z(), 0.15) << what;  // working distance 0.05-0.15 m (§4)
+    ASSERT_LT(p.z(), 0.15) << what;  // working distance 0.05-0.15 m (docs/METHOD.md §Facts)
     const double u = cam.cx_px() + cam.fx_px() * p.x() / p.z(), v = cam.cy_px() + cam.fy_px() * p.y() / p.z();
     EXPECT_GT(u, margin_px) << what;
     EXPECT_LT(u, cam.width_px() - margin_px) << what;
@@ -427,7 +427,7 @@ TEST(DefaultScene, CameraSeesEverySpotAndTheHomeQuartet) {
 }
 
 TEST(DefaultScene, SpotsNeedWorkingInsertion) {
-  // Closed form of §4 for the first three joints: the wrist point is r = q3 - 0.0156 m from the RCM, the tip
+  // Closed form of docs/METHOD.md §Facts for the first three joints: the wrist point is r = q3 - 0.0156 m from the RCM, the tip
   // 0.0193 m further along the shaft when the wrist is straight. With the tip vertical on a spot, the wrist
   // point lies about 0.0193 m above it; a coarse check until the kinematics library's IK confirms it.
   const System s = LoadSystemConfig(kDefault);

@@ -20,7 +20,7 @@ std::string N(double v) {
 }
 std::string At(const std::string& path, int i) { return path + "[" + std::to_string(i) + "]"; }
 
-// MISSION §3: the bar covers skin stiffness 200-2000 N/m; stiffness-dependent checks hold over that range as
+// docs/METHOD.md §Gain: the bar covers skin stiffness 200-2000 N/m; stiffness-dependent checks hold over that range as
 // well as at the configured value.
 constexpr double kBarStiffnessMinNPerM = 200.0;
 constexpr double kBarStiffnessMaxNPerM = 2000.0;
@@ -224,7 +224,7 @@ void CheckController(const System& s, IssueList& issues) {
                                                     "controller.approach_zone_m = " + N(c.approach_zone_m()) + " m");
   }
   if (c.force_mode() == PROPORTIONAL && s.ik().mode() == CONVERGE) {
-    // MISSION §3: with a converged IK, z(n+1) = z(n) + K_z (C_z f_d - (1 + C_z k) z(n)), g = K_z (1 + C_z k).
+    // docs/METHOD.md §Gain: with a converged IK, z(n+1) = z(n) + K_z (C_z f_d - (1 + C_z k) z(n)), g = K_z (1 + C_z k).
     // Checked at the configured k and at the stiffest of the bar's range.
     for (const double kk : {k, kBarStiffnessMaxNPerM}) {
       const double g = c.k_t(2) * (1 + c_z * kk);

@@ -16,7 +16,7 @@ namespace hfv::config {
 /// Cross-field checks of a System that the schema cannot express: joint limits ordered and holding the
 /// configured values, rotations orthonormal, f_d < f_warn < f_max, 4 landmark corners forming a quadrilateral
 /// without rotational or mirror symmetry, spots (at most 8) inside the skin and apart, marker height above the
-/// deepest expected penetration, loop-gain bounds of MISSION §3, clock and filter consistency.
+/// deepest expected penetration, loop-gain bounds of docs/METHOD.md §Gain, clock and filter consistency.
 /// Precondition: the schema rules hold (ValidateAgainstSchema found nothing).
 void CheckSystem(const System& system, IssueList& issues);
 

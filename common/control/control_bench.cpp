@@ -1,4 +1,4 @@
-// Per-tick costs of the control chain (label bench, numbers only, not asserted; MISSION §9 targets: an IK solve
+// Per-tick costs of the control chain (label bench, numbers only, not asserted; docs/METHOD.md §Bar targets: an IK solve
 // <= 50 us): PSM forward kinematics + Jacobian, one IK solve to convergence from a seed one tick away, the 8x6
 // interaction matrix + its damped pseudo-inverse, and one step of the hybrid law (default parameters).
 #include <benchmark/benchmark.h>
@@ -46,7 +46,7 @@ void BM_FkJacobian(benchmark::State& state) {
 }
 BENCHMARK(BM_FkJacobian)->Unit(benchmark::kMicrosecond);
 
-// Each target is FK(q), the seed q moved by one tick at the velocity caps (what hfv-ik solves every tick).
+// Each target is FK(q), the initial guess q moved by one tick at the velocity caps (what hfv-ik solves every tick).
 void BM_IkSolve(benchmark::State& state) {
   const ChainModel& model = Psm();
   ChainData data(model);

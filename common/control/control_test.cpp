@@ -100,7 +100,7 @@ struct RunConfig {
   bool axis_target = true;
   int ticks = 900;
   // true: the tip moves linearly across the tick (as the sim interpolates its joint setpoint); false: the pose is
-  // set at the start of the tick and held (the idealised model of MISSION §3's loop-gain analysis; the velocity
+  // set at the start of the tick and held (the idealised model of docs/METHOD.md §Gain's loop-gain analysis; the velocity
   // impulse of the jump is left out of the damping term).
   bool interpolate = true;
   double noise_n = 0.0;  // sensor noise sigma on the raw 1 kHz force before the filter [N]
@@ -229,7 +229,7 @@ TEST(HybridLaw, DefaultsAreValidAndBadParamsNameTheField) {
   p = DefaultHybridParams();
   p.f_d_S(2) = 0.0;
   EXPECT_THROW(HybridLaw(p, camera::DefaultIntrinsics()), std::invalid_argument);
-  p.force_mode = ForceMode::kProportional;  // f_d = 0 is allowed in the seed form (parity profile)
+  p.force_mode = ForceMode::kProportional;  // f_d = 0 is allowed in the report's form (parity profile)
   EXPECT_NO_THROW(HybridLaw(p, camera::DefaultIntrinsics()));
   p = DefaultHybridParams();
   p.limits.max_rotation_rad = 0.0;
@@ -542,7 +542,7 @@ TEST(HybridLaw, ProportionalLoopGainOscillatoryButStable) {
   EXPECT_LT(r.late_amplitude_n, 0.05 * 0.5);
 }
 
-// Sensor noise of 0.03 N (MISSION §3's 1-D model) on the raw force: the default law still holds f_d.
+// Sensor noise of 0.03 N (docs/METHOD.md §Gain's 1-D model) on the raw force: the default law still holds f_d.
 TEST(HybridLaw, ClosedLoopWithSensorNoise) {
   const HybridLaw law(DefaultHybridParams(), camera::DefaultIntrinsics());
   for (double k : {200.0, 2000.0}) {

@@ -34,12 +34,12 @@ HybridParams DefaultHybridParams() {
   // In integral mode K_z only tracks the force target (the force loop is the integrator); in proportional mode it
   // enters g = K_z (1 + C_z k).
   p.gain_T << 0.3, 0.3, 0.3, 0.3, 0.3, 0.3;
-  // C_S = diag(0, 0, C_z, 0, 0, 0): force control along the tool axis only (MISSION §3; the seed's lateral
+  // C_S = diag(0, 0, C_z, 0, 0, 0): force control along the tool axis only (docs/METHOD.md §Law; the report's lateral
   // compliance turns skin friction into cm steps). C_z = 3e-4 m/N is the largest that keeps the proportional
   // mode's g = K_z (1 + C_z k) <= 0.5 (peak <= 1.2 f_d) up to k = 2000 N/m with K_z = 0.3; its steady force is
   // then only 0.06-0.38 f_d over 200-2000 N/m, which is why the integral mode is the default.
   p.compliance_S << 0.0, 0.0, 3e-4, 0.0, 0.0, 0.0;
-  // f_d = 0.5 N along the tool axis: skin closure forces are 0.5-3 N (MISSION §4).
+  // f_d = 0.5 N along the tool axis: skin closure forces are 0.5-3 N (docs/METHOD.md §Facts).
   p.f_d_S << 0.0, 0.0, 0.5, 0.0, 0.0, 0.0;
   p.X_TS = Pose::Identity();  // the sensor frame is the tip frame (z along the tool axis, out of the tip)
   p.force_mode = ForceMode::kIntegral;  // a proportional law cannot hold f_d +-5 % over 200-2000 N/m
@@ -49,14 +49,14 @@ HybridParams DefaultHybridParams() {
   // Plain pseudo-inverse: 4 points at 0.05-0.15 m give a full-rank L; the weakly observable tilt is taken from the
   // orientation target rather than damped.
   p.pinv_damping = 0.0;
-  p.tick_s = 0.033;                  // 33 physics steps of 1 ms (MISSION §5)
-  p.approach_distance_m = 3e-3;      // MISSION §3: slow approach over the last 3 mm before the visual target
+  p.tick_s = 0.033;                  // 33 physics steps of 1 ms (docs/METHOD.md §Tick)
+  p.approach_distance_m = 3e-3;      // docs/METHOD.md §Gain: slow approach over the last 3 mm before the visual target
   p.approach_speed_mps = 2e-3;       // <= 2 mm/s: 66 um per tick, 0.13 N per tick at 2000 N/m
   p.approach_start_servo_px = 1.0;   // ~0.12 mm at 0.1 m: the tool is at the approach start before it creeps
-  p.contact_threshold_ratio = 0.2;   // contact: filtered force above 0.2 f_d (MISSION §3)
+  p.contact_threshold_ratio = 0.2;   // contact: filtered force above 0.2 f_d (docs/METHOD.md §Gain)
   p.contact_threshold_min_n = 0.05;  // never below ~2 sigma of the sensor noise (0.02-0.05 N), e.g. if f_d = 0
   // k_i = 2e-4 m/N per tick: integrator loop gain k_i k = 0.04-0.4 over 200-2000 N/m, settling in 1-5 s without
-  // overshoot even with a 10-20 Hz force filter (MISSION §3).
+  // overshoot even with a 10-20 Hz force filter (docs/METHOD.md §Gain).
   p.integral_gain_m_per_n = 2e-4;
   // 4.8 mm, between two bounds:
   // - below marker height - sphere radius = 6 - 0.8 = 5.2 mm: if contact is never detected the creep stops here,
@@ -69,7 +69,7 @@ HybridParams DefaultHybridParams() {
   // and >= approach_distance_m (3 mm, ValidateHybridParams) so that the creep can pass the visual target.
   p.max_force_offset_m = 4.8e-3;
   p.tilt_gain = 0.3;  // same rate as the image law
-  p.use_sensor_to_camera_transform = true;  // W = Ad(X_CS) on the force displacement (MISSION §3)
+  p.use_sensor_to_camera_transform = true;  // W = Ad(X_CS) on the force displacement (docs/METHOD.md §Law)
   p.limits = DefaultStepLimits();
   return p;
 }
@@ -176,7 +176,7 @@ LawStatus HybridLaw::Step(const HybridInput& in, HybridState* state, HybridOutpu
   // Feature change of a sensor-frame displacement d_S: -L Ad(X_CS) d_S. Only its column 2 is needed in integral
   // mode, the whole matrix in proportional mode.
   // Without W (seed parity, use_sensor_to_camera_transform = false) the sensor-frame displacement is used
-  // directly as the camera twist, as the seed did: -L d_S.
+  // directly as the camera twist, as the report's code did: -L d_S.
   const camera::Mat86 LW = p_.use_sensor_to_camera_transform ? camera::Mat86(L * frames::Adjoint(X_CS)) : L;
 
   // Image-law solver (tip twist, tool axes, that removes the image error e): its Jacobians.

@@ -1,4 +1,4 @@
-// The external hybrid vision/force law of MISSION §3 (supervisor mode 1), eye-to-hand.
+// The external hybrid vision/force law of docs/METHOD.md §Law (supervisor mode 1), eye-to-hand.
 //
 // Frames: R the RCM (PSM base), T the tool tip (z along the tool axis, out of the tip), C the camera (OpenCV
 // optical: z forward, x right, y down), S the force sensor frame at the tip (X_TS, identity by default). A twist
@@ -6,7 +6,7 @@
 //
 // Per tick, with s, s_d the current and desired features (4 points, centred px), Z, Z_d their depths [m]:
 //   L      = interaction matrix (depth choice current / desired / mean; "desired" is (s_d, Z_d))
-//   d_S    = C_S (f_d - f_S)                     proportional force mode (the seed form)
+//   d_S    = C_S (f_d - f_S)                     proportional force mode (the report's form)
 //          = (0, 0, z_i, 0, 0, 0)                integral force mode (z_i: HybridState::offset_m, see below)
 //   s*     = s_d - L Ad(X_CS) d_S                force coupling in sensor space (the same L as below);
 //                                                s_d - L d_S without W (use_sensor_to_camera_transform = false)
@@ -35,7 +35,7 @@
 // from the law itself, steady error zero whatever the height error.
 //
 // Orientation target (optional, per tick). The tool's tilt (rotation about tool x and y) is barely observable in
-// the image: at 0.1 m a 5 deg tilt of the 12 mm quartet moves its image by 0.1-0.3 px (MISSION §3), and in L it
+// the image: at 0.1 m a 5 deg tilt of the 12 mm quartet moves its image by 0.1-0.3 px (docs/METHOD.md §Law), and in L it
 // is nearly collinear with lateral translation. When a desired tool-axis direction is given (e.g. the inward
 // skin normal), the tilt step is K_tilt times the rotation (about tool x, y) that aligns the tool z axis with it,
 // and the image law is solved in least squares for the remaining 4 tip-twist components (v_x, v_y, v_z, w_z)

@@ -15,7 +15,7 @@ struct StepLimits {
 };
 
 /// 1 mm and 0.02 rad per 33 ms tick (30 mm/s, 0.6 rad/s): a tenth of the dVRK simulators' Cartesian caps
-/// (0.2-0.4 m/s, 1-5 rad/s, MISSION §4), well inside one converged IK solve (13 mm / 0.17 rad per tick), and
+/// (0.2-0.4 m/s, 1-5 rad/s, docs/METHOD.md §Facts), well inside one converged IK solve (13 mm / 0.17 rad per tick), and
 /// fast enough to servo a few-mm error in well under a second.
 StepLimits DefaultStepLimits();
 

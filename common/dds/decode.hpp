@@ -2,7 +2,7 @@
 // through detail::GuardedType, hfv-report and hfv-record on recorded payloads, and the wire fuzz target).
 //
 // fastddsgen 2.3's PubSubType::deserialize catches only NotEnoughMemoryException; other Fast CDR exceptions
-// escape from it, e.g. BadParamException for a boolean byte other than 0 or 1 (MISSION §8). Deserialize
+// escape from it, e.g. BadParamException for a boolean byte other than 0 or 1 (docs/METHOD.md §Network). Deserialize
 // catches every Fast CDR exception and reports the payload as malformed instead.
 //
 // A payload is the 4-byte encapsulation header (representation id and options, CDR_BE or CDR_LE) followed by

@@ -1,4 +1,4 @@
-// Typed writer and reader helpers over Participant (MISSION §7-§8, STYLE 5-7).
+// Typed writer and reader helpers over Participant (docs/METHOD.md §Safety, §Network, STYLE 5-7).
 //
 // - Entities are created from named QoS profiles ("<clock mode>.<class>", configs/dds/hfv_profiles.xml).
 // - Reader callbacks only store: every sample goes into a bounded FIFO and a latest-value slot; the owner's

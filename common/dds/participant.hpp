@@ -1,4 +1,4 @@
-// Fast DDS participant of an hfv process, made only from the loopback-only profile (MISSION §8).
+// Fast DDS participant of an hfv process, made only from the loopback-only profile (docs/METHOD.md §Network).
 //
 // The profiles file (configs/dds/hfv_profiles.xml by default) is loaded explicitly before the participant is
 // created; if it cannot be loaded, or the named participant profile is missing, construction throws rather
@@ -62,8 +62,8 @@ struct ParticipantOptions {
   /// Rig id ([A-Za-z0-9_]+, or empty): every endpoint of the participant is in DDS partition RigPartition(rig),
   /// so that several rigs share a domain without crosstalk. Empty: the default partition (no rig).
   std::string rig;
-  /// Multi-host deployments (issue 9; docs/DEPLOYMENT.md). Empty: loopback only, the profile as it is (MISSION
-  /// §8). Set: this host's IPv4 address; the profile's UDP transport is whitelisted to it instead of 127.0.0.1,
+  /// Multi-host deployments (docs/DEPLOYMENT.md). Empty: loopback only, the profile as it is (docs/METHOD.md
+  /// §Network). Set: this host's IPv4 address; the profile's UDP transport is whitelisted to it instead of 127.0.0.1,
   /// and metatraffic is announced on it. Discovery then goes to `discovery_server` if set, else to `peers`.
   std::string host_address;
   /// With host_address: unicast initial peers, IPv4 addresses of the other hosts (and this one).

@@ -1,4 +1,4 @@
-// Every topic of hfv in one place: name, wire type and QoS class (MISSION §6). docs/ARCHITECTURE.md lists the same.
+// Every topic of hfv in one place: name, wire type and QoS class . docs/ARCHITECTURE.md §Topics lists the same.
 // Names follow the dVRK's CRTK convention where one fits (PSM1/..., ECM/...); the project's own topics live
 // under "hfv/".
 #pragma once

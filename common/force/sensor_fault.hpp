@@ -1,4 +1,4 @@
-// Faults injected into F/T sensor readings (force_sensor.inject_fault, issue 7): NaN, stuck, spikes and
+// Faults injected into F/T sensor readings (force_sensor.inject_fault; docs/FAULTS.md): NaN, stuck, spikes and
 // saturation over windows of sim time, applied to each reading after the sensor model and before the
 // conditioner, so that hfv-force's health checks, the controller's hold and the supervisor's hold are exercised
 // on the real processes. Configure-time: the constructor validates; Apply is real-time safe.

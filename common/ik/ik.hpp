@@ -1,4 +1,4 @@
-// Inverse kinematics of a kinematics::ChainModel: the seed's scaled Newton iteration q += alpha J^+ e,
+// Inverse kinematics of a kinematics::ChainModel: the scaled Newton iteration of the report hfv re-implements (docs/METHOD.md §Origins) q += alpha J^+ e,
 // solved to convergence each tick (Solve) or as one scaled step per tick for the report-parity profile
 // (StepOnce).
 //
@@ -12,7 +12,7 @@
 //   damping_max as sigma_min falls to 0: lambda^2 = damping_max^2 (1 - (sigma_min / threshold)^2). Away from
 //   singularities this is the plain pseudo-inverse (for the 6-joint PSM: J^-1, independent of W).
 // - bounds: every joint stays in [lower, upper] and, with a displacement cap, within velocity_max * tick_s of
-//   the seed. A joint sitting on a bound whose step would push it further out is frozen for the iteration
+//   the initial guess. A joint sitting on a bound whose step would push it further out is frozen for the iteration
 //   (the step is re-solved without it); a step that would cross a bound is clamped onto it. A joint that
 //   the solution needs back inside is released on the next iteration.
 // - the step is scaled by gain, then uniformly shrunk so that no joint moves more than the per-iteration
@@ -101,13 +101,13 @@ struct IkWorkspace {
 
 /// Solves for q_out with X_BT(q_out) = X_BT_target, starting from q_seed.
 /// Preconditions (otherwise kInvalidInput): q_seed and q_out of size N, q_seed finite, X_BT_target a finite
-/// rigid pose, options valid, workspace built for a model with N joints. A seed outside the limits is first
+/// rigid pose, options valid, workspace built for a model with N joints. An initial guess (q_seed) outside the limits is first
 /// clamped into them. q_out always ends within the joint limits (and the displacement cap); on
-/// kInvalidInput it is the clamped seed when the seed is usable, otherwise left unchanged.
+/// kInvalidInput it is the clamped initial guess when that is usable, otherwise left unchanged.
 IkStatus Solve(const kinematics::ChainModel& model, const IkOptions& options, const frames::Pose& X_BT_target,
                const kinematics::JointRef& q_seed, IkWorkspace& workspace, kinematics::JointOut q_out);
 
-/// The seed's one scaled step: q_out = clamp(q + diag(alpha) J^+ e), J^+ the damped pseudo-inverse above
+/// The report's one scaled step (docs/METHOD.md §Parity): q_out = clamp(q + diag(alpha) J^+ e), J^+ the damped pseudo-inverse above
 /// (no freezing, gain unused, per-iteration caps and displacement cap applied). alpha: per-joint gains, size N,
 /// finite, >= 0 (the parity profile uses 0.063 [1 1 1 1.2 0.2 0]). The status's residuals are those of q_out;
 /// reason is kConverged when they are within tolerance, kMaxIterations otherwise.

@@ -216,7 +216,7 @@ TEST_F(PsmIk, DisplacementCapLimitsOneSolve) {
       EXPECT_EQ(status.reason, IkReason::kUnreachable);
       ++capped_count;
     }
-    // Closer than the seed was.
+    // Closer than the initial guess was.
     double pos_seed, rot_seed, pos_out, rot_out;
     Residuals(q_seed, target, pos_seed, rot_seed);
     Residuals(q_out, target, pos_out, rot_out);

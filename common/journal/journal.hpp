@@ -1,4 +1,4 @@
-// The supervisor's durable progress (MISSION §7: no spot stitched twice, none skipped, no record lost):
+// The supervisor's durable progress (docs/METHOD.md §Safety: no spot stitched twice, none skipped, no record lost):
 // an append-only journal of hfv.journal.Record (proto/hfv/journal/journal.proto) and an atomically replaced
 // snapshot. Files only, no DDS.
 //

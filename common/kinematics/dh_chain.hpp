@@ -42,7 +42,7 @@ using JointOut = Eigen::Ref<Eigen::VectorXd>;
 enum class JointType { kRevolute, kPrismatic };
 
 /// One row of a modified-DH table. A plain struct on purpose: the config library fills it from the
-/// protobuf config, the factories in dvrk_models.hpp fill it with MISSION §4's defaults.
+/// protobuf config, the factories in dvrk_models.hpp fill it with docs/METHOD.md §Facts's defaults.
 struct DhJoint {
   std::string name;
   JointType type = JointType::kRevolute;

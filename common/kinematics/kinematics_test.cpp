@@ -16,7 +16,7 @@ using frames::Mat3;
 using frames::Pose;
 using frames::Vec3;
 
-// MISSION §4: r = q3 - 0.0156 m is the distance from the RCM to the wrist point, 0.0193 m more to the tip.
+// docs/METHOD.md §Facts: r = q3 - 0.0156 m is the distance from the RCM to the wrist point, 0.0193 m more to the tip.
 constexpr double kWristFromRcmAtZero_m = 0.4318 - 0.4162;
 constexpr double kTipBeyondWrist_m = 0.0091 + 0.0102;
 
@@ -27,7 +27,7 @@ JointVector Q(std::initializer_list<double> values) {
   return q;
 }
 
-// Shaft direction in the RCM frame for yaw q1 and pitch q2 (MISSION §4's closed form).
+// Shaft direction in the RCM frame for yaw q1 and pitch q2 (docs/METHOD.md §Facts's closed form).
 Vec3 ShaftDirection(double q1, double q2) {
   return Vec3(std::sin(q1) * std::cos(q2), -std::sin(q2), -std::cos(q1) * std::cos(q2));
 }
@@ -54,7 +54,7 @@ TEST_F(PsmTest, TableShape) {
   EXPECT_NEAR(model.VelocityLimits()[2] * kDefaultTick_s, 0.013, 0.001);
 }
 
-// MISSION §4, first check point: tip at (0, 0, -0.1237) m pointing along -z, rotation [[0,1,0],[1,0,0],[0,0,-1]].
+// docs/METHOD.md §Facts, first check point: tip at (0, 0, -0.1237) m pointing along -z, rotation [[0,1,0],[1,0,0],[0,0,-1]].
 TEST_F(PsmTest, CheckPointAtZeroWrist) {
   ASSERT_EQ(ForwardKinematics(model, Q({0, 0, 0.12, 0, 0, 0}), data), KinematicsStatus::kOk);
   EXPECT_LT((data.X_BT.translation() - Vec3(0.0, 0.0, -0.1237)).norm(), 1e-12);
@@ -64,7 +64,7 @@ TEST_F(PsmTest, CheckPointAtZeroWrist) {
   EXPECT_LT((data.X_BT.linear().col(2) - Vec3(0, 0, -1)).norm(), 1e-12);
 }
 
-// MISSION §4, second check point (printed to 5 decimals), and the closed form of the first three joints.
+// docs/METHOD.md §Facts, second check point (printed to 5 decimals), and the closed form of the first three joints.
 TEST_F(PsmTest, CheckPointYawPitch) {
   const double q1 = 0.2, q2 = -0.1, q3 = 0.12;
   ASSERT_EQ(ForwardKinematics(model, Q({q1, q2, q3, 0, 0, 0}), data), KinematicsStatus::kOk);
@@ -137,7 +137,7 @@ TEST_F(PsmTest, JacobianMatchesFiniteDifference) {
   std::printf("[ info ] Jacobian vs central FD, 1000 configurations: max |error| = %.3g\n", worst);
 }
 
-// MISSION §4: the Jacobian is singular at q3 = 0.0156 m (wrist pitch axis through the RCM), not above 0.03 m.
+// docs/METHOD.md §Facts: the Jacobian is singular at q3 = 0.0156 m (wrist pitch axis through the RCM), not above 0.03 m.
 TEST_F(PsmTest, SingularAtWristThroughRcm) {
   ASSERT_EQ(ComputeJacobian(model, Q({0.3, -0.2, kWristFromRcmAtZero_m, 0.4, 0.3, -0.2}), data),
             KinematicsStatus::kOk);

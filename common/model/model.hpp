@@ -4,11 +4,11 @@
 // (RCM pose, spot frames, landmark quadrilateral, home pose), and a Scene that bundles them, built once and
 // validated.
 //
-// The config is the source of the kinematics (MISSION §4 "read from a config table"); the factories of
+// The config is the source of the kinematics (docs/METHOD.md §Facts gives its tables); the factories of
 // kinematics/dvrk_models.hpp and the Default*() functions of the other libraries are test fixtures that the
 // shipped default config must equal (model_test checks it).
 //
-// Frames (MISSION §6): world W (z up, skin top at z = 0), RCM frame R (PSM base), tool tip T, ECM base E,
+// Frames (docs/METHOD.md §Frames): world W (z up, skin top at z = 0), RCM frame R (PSM base), tool tip T, ECM base E,
 // camera C (OpenCV optical), landmark plate P (T moved by the marker height along -z_T, same axes), spot
 // frame S_i (the tool pose at touchdown on spot i: origin at the spot centre, z into the skin).
 //
@@ -66,9 +66,9 @@ double MakeTick_s(const config::System& system);
 
 /// HybridParams from the controller section (field map in system.proto's Controller comments), task.f_d_n as
 /// f_d_S = (0, 0, f_d, 0, 0, 0), tick from MakeTick_s, X_TS = identity (the sensor frame is the tip frame,
-/// MISSION §3). force_mode NONE (vision only) becomes the library's proportional mode with C_S = 0.
+/// docs/METHOD.md §Law). force_mode NONE (vision only) becomes the library's proportional mode with C_S = 0.
 /// Validated by control::ValidateHybridParams. controller.use_sensor_to_camera_transform becomes
-/// HybridParams::use_sensor_to_camera_transform (false: the seed's "no W", parity profile only).
+/// HybridParams::use_sensor_to_camera_transform (false: the report's "no W", parity profile only).
 control::HybridParams MakeHybridParams(const config::System& system);
 
 /// HomeParams: controller.home_gain_h and the same step limits as the hybrid law. Validated.

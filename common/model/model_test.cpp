@@ -55,7 +55,7 @@ JointVector Q(std::initializer_list<double> v) {
   return q;
 }
 
-// ----- the PSM table: MISSION §4 and the kinematics library's fixture --------------------------------------
+// ----- the PSM table: docs/METHOD.md §Facts and the kinematics library's fixture --------------------------------------
 
 TEST(Model, PsmFromConfigReproducesMissionAndEqualsFactory) {
   const config::System s = config::LoadSystemConfig(kDefault);
@@ -78,7 +78,7 @@ TEST(Model, PsmFromConfigReproducesMissionAndEqualsFactory) {
   EXPECT_LT((A.linear() - R).norm(), 1e-12);
   const Pose B = Fk(psm, Q({0.2, -0.1, 0.12, 0, 0, 0}));
   EXPECT_LT((B.translation() - Vec3(0.02445, 0.01235, -0.12063)).norm(), 1e-5);
-  // The closed form of the first three joints (MISSION §4): wrist point r (s1 c2, -s2, -c1 c2) with
+  // The closed form of the first three joints (docs/METHOD.md §Facts): wrist point r (s1 c2, -s2, -c1 c2) with
   // r = q3 - 0.0156, the tip 0.0193 m further along the shaft.
   const double q1 = 0.2, q2 = -0.1, r = 0.12 - 0.0156;
   const Vec3 shaft(std::sin(q1) * std::cos(q2), -std::sin(q2), -std::cos(q1) * std::cos(q2));
@@ -265,7 +265,7 @@ TEST(DefaultScene, CameraSeesEveryQuartetInsideTheImageAtWorkingDistance) {
     const Vec3 p_C = X_CW * p_W;
     camera::Vec2 uv;
     ASSERT_EQ(cam.Project(p_C, &uv), camera::ProjectStatus::kOk) << what;
-    EXPECT_GE(p_C.z(), 0.05) << what;  // working distance 0.05-0.15 m (MISSION §4)
+    EXPECT_GE(p_C.z(), 0.05) << what;  // working distance 0.05-0.15 m (docs/METHOD.md §Facts)
     EXPECT_LE(p_C.z(), 0.15) << what;
     EXPECT_GE(uv.x(), margin_px) << what;
     EXPECT_LE(uv.x(), scene.intrinsics.width_px - 1 - margin_px) << what;
@@ -279,7 +279,7 @@ TEST(DefaultScene, CameraSeesEveryQuartetInsideTheImageAtWorkingDistance) {
     PixelRange skin, ee;
     for (const Vec3& p : lm.SkinCornersInWorld(X_WS)) add(p, &skin, "skin quartet of spot " + std::to_string(i));
     // End-effector quartet with the tip on the spot (X_WT = X_WS) and 3 mm above it (the approach start); the
-    // images s_d for a told marker height off by +-2 mm (MISSION §9) lie between these lifts.
+    // images s_d for a told marker height off by +-2 mm (docs/METHOD.md §Bar) lie between these lifts.
     for (double lift : {-0.002, 0.0, 0.002, 0.003}) {
       const Pose X_WT = X_WS * Eigen::Translation3d(0, 0, -lift);
       for (const Vec3& p_T : lm.CornersInTool(lm.marker_height_m)) {

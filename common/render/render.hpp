@@ -31,7 +31,7 @@
 //
 // Noise model, stated honestly: the noise is not drawn afresh for every pixel of every frame (0.9 million Gaussian
 // draws per frame). At construction two tables of 2 x (width * height * 3) rounded Gaussian values are drawn from
-// the seed (int8, 1.8 MB each at 640x480); frame n adds table A from offset a_n plus table B from offset b_n, with
+// the random seed (int8, 1.8 MB each at 640x480); frame n adds table A from offset a_n plus table B from offset b_n, with
 // (a_n, b_n) a hash of (seed, n). Within a frame the noise is i.i.d. across pixels and channels with the requested
 // standard deviation (each table's variance after rounding is exactly half the requested one); two frames share a
 // component only when an offset repeats (probability 1 / (w h 3) per frame pair), but every frame's field is a sum
@@ -103,7 +103,7 @@ struct Cylinder {
   Rgb8 colour{150, 150, 155};
 };
 
-/// A landmark sphere, centre [m] in C, radius_m > 0 (landmarks: <= 1 mm, MISSION §4). The caller picks the colour
+/// A landmark sphere, centre [m] in C, radius_m > 0 (landmarks: <= 1 mm, docs/METHOD.md §Facts). The caller picks the colour
 /// (pending, target red, done green, end-effector colour). A sphere not entirely in front of the camera (centre z
 /// <= radius) is not drawn.
 struct Sphere {
@@ -131,7 +131,7 @@ struct Lighting {
   double diffuse = 0.6;                           // [0, 1], ambient + diffuse <= 1 (no colour saturates)
 };
 
-/// Image degradation (MISSION §4 defaults). 0 switches either effect off.
+/// Image degradation (docs/METHOD.md §Facts defaults). 0 switches either effect off.
 struct ImageNoise {
   double noise_sigma_grey = 2.5;  // standard deviation of the additive Gaussian noise [grey levels]: 0 or [0.5, 20]
   double blur_sigma_px = 0.7;     // standard deviation of the Gaussian blur [px]: 0 or [0.2, 3]
@@ -194,7 +194,7 @@ class Renderer {
 
  private:
   using Span = detail::Span;
-  struct NoiseTables {  // int8, each 2 x frame bytes long; the seed and sigma they were made for
+  struct NoiseTables {  // int8, each 2 x frame bytes long; the random seed and sigma they were made for
     std::uint64_t seed = 0;
     double sigma = 0.0;
     std::vector<std::int8_t> a, b;

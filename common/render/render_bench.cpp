@@ -18,7 +18,7 @@ using hfv::render::Rgb8;
 using hfv::render::Scene;
 using hfv::render::Sphere;
 
-// Irregular quadrilateral about 12 mm across (MISSION §4), in its own plane [m].
+// Irregular quadrilateral about 12 mm across (docs/METHOD.md §Facts), in its own plane [m].
 const double kQuad[4][2] = {{-0.0050, -0.0040}, {0.0062, -0.0051}, {0.0041, 0.0052}, {-0.0060, 0.0031}};
 
 // dz shifts the whole scene along the optical axis (dz = -0.05 m: the 0.05 m end of the working distance, where the

@@ -341,7 +341,7 @@ TEST(Render, NoiseHasTheRequestedSigmaAndKeepsCentroidsSmall) {
     EXPECT_NEAR(mean, 0.0, 0.02);
   }
 
-  // Centroid error with MISSION §4 defaults (sigma 2.5, blur 0.7), over 8 frames per case.
+  // Centroid error with docs/METHOD.md §Facts defaults (sigma 2.5, blur 0.7), over 8 frames per case.
   Renderer noisy(Params(2.5, 0.7, 3));
   Renderer clean(Params(0.0, 0.7, 3));
   cv::Mat background, image;

@@ -4,7 +4,7 @@
 // for kKeepAlivePeriod. A lockstep loop at 10x real time ticks every 3 ms: one heartbeat per tick from every
 // service was a third of the samples on the wire, for a health check judged in seconds. So a service that is
 // alive but waiting (a lockstep input that is late, a stalled peer) keeps beating, and a missing heartbeat means
-// the process is dead, stopped, or cut off (hfv-supervisor's HeartbeatMonitor, issue 7).
+// the process is dead, stopped, or cut off (hfv-supervisor's HeartbeatMonitor; docs/FAULTS.md).
 #pragma once
 
 #include <hfv/msg/hfvPubSubTypes.h>

@@ -1,4 +1,4 @@
-// Which critical services are alive, from their hfv/heartbeat samples (issue 7, MISSION §7): hfv-supervisor
+// Which critical services are alive, from their hfv/heartbeat samples (docs/FAULTS.md, docs/METHOD.md §Safety): hfv-supervisor
 // holds the task while one is missing. Pure: the caller gives the receive times (steady clock, wall time: a
 // heartbeat is wall-timed in both clock modes, HeartbeatPublisher::kKeepAlivePeriod).
 //

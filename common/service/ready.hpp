@@ -1,4 +1,4 @@
-// The lockstep start-up handshake of a service (MISSION §5): a VOLATILE reader misses what was written before
+// The lockstep start-up handshake of a service (docs/METHOD.md §Tick): a VOLATILE reader misses what was written before
 // it matched, so nobody may miss tick 0. A service reports SERVICE_STARTING in its heartbeat until each of its
 // endpoints has matched a peer, then SERVICE_ACTIVE; the sim starts tick 0 only once the services it awaits
 // (hfv-sim --await) are ACTIVE.

@@ -1,5 +1,5 @@
-// Combining inputs of one tick (MISSION §5: "consumers combine inputs of the same tick, never whatever came
-// last"). A TickInput wraps a dds::Reader and hands out the sample of a given tick: older samples are
+// Combining inputs of one tick (docs/METHOD.md §Tick: a consumer combines the inputs of one tick, never whatever
+// arrived last). A TickInput wraps a dds::Reader and hands out the sample of a given tick: older samples are
 // dropped (counted), a sample of a later tick is kept for later and reported as kAhead, so that a service
 // that waits for several inputs of tick n abandons n as soon as any input has moved past it (the system
 // has moved on, e.g. after a lockstep timeout) instead of pairing samples of different ticks.

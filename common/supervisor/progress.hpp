@@ -1,4 +1,4 @@
-// What a journal implies about the task (MISSION §7): per spot done / failed / pending, attempts, aborts,
+// What a journal implies about the task (docs/METHOD.md §Safety): per spot done / failed / pending, attempts, aborts,
 // metrics, and what a restart must do first. One rule set (Apply) serves both the live state machine and the
 // replay of a journal after a restart, so they cannot disagree. No DDS, no files.
 #pragma once

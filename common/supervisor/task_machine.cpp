@@ -186,7 +186,7 @@ bool TaskMachine::ForceGuard(const StatusSample& s, int64_t t) {
 
 bool TaskMachine::DwellSample(const StatusSample& s, int64_t t) {
   const double f = s.force_n;
-  // f_d = 0 (the seed's parity profile): the seed's mode-1 exit, image converged, with no force criterion.
+  // f_d = 0 (the parity profile): the report's mode-1 exit, image converged, with no force criterion.
   const bool force_task = params_.f_d_n > 0;
   const bool ok = (!force_task || (s.in_contact && std::abs(f - params_.f_d_n) <=
                                                        params_.sample_band_fraction * params_.f_d_n)) &&
@@ -303,7 +303,7 @@ void TaskMachine::Step(const StepInput& in, StepOutput* out) {
           if (ok_since_ns_ < 0) ok_since_ns_ = t;
           if (Seconds(t - ok_since_ns_) + 1e-9 >= params_.resume_hold_s) {
             hold_reason_ = kHoldNone;
-            // An approach is never continued after a hold (MISSION 7): its attempt ends, the tool retracts and
+            // An approach is never continued after a hold (docs/METHOD.md §Safety): its attempt ends, the tool retracts and
             // goes home, and the spot is approached anew (or failed, after max_retries aborts).
             if (resume_stage_ == Stage::kServo) {
               Abort(journal::HOLD_INTERRUPTED, s.force_n, t);

@@ -1,4 +1,4 @@
-// hfv-supervisor's task state machine (MISSION §3's 11 steps, §7's safety), pure: no DDS, no files.
+// hfv-supervisor's task state machine (the steps of docs/METHOD.md §Task, the rules of §Safety), pure: no DDS, no files.
 //
 //   INIT -> HOME -> SELECT spot -> SERVO -> CONTACT_DWELL -> STITCH -> RETRACT -> HOME -> ... -> DONE
 //   plus HOLD (inputs missing / unhealthy, the controller holding for its own reason, start-up, resume check)
@@ -9,8 +9,8 @@
 // decided in Events(); the caller must make them durable before it publishes the output (Sequencer does):
 // the "stitching i" record reaches the disk before the jaw-close directive leaves the process.
 //
-// With f_d = 0 (the parity profile: the seed had no desired force) SERVO ends once the image converged and the dwell
-// judges only the servo error, the seed's mode-1 exit.
+// With f_d = 0 (the parity profile: the report had no desired force) SERVO ends once the image converged and the dwell
+// judges only the servo error, the report's mode-1 exit.
 // Spot attempt: SERVO until the status says in contact (time to contact), then CONTACT_DWELL: samples with
 // force within f_d (1 +- sample_band) and servo error under its threshold accumulate a window; a sample outside
 // restarts it; a window of dwell_s whose mean |f - f_d| is within force_band f_d passes. STITCH: jaw closed
@@ -61,7 +61,7 @@ struct Params {
   double f_d_n = 0.5;
   double f_max_n = 3.0;
   /// The dwell passes when the mean |f - f_d| of the filtered force over the window is within this fraction of
-  /// f_d: MISSION §9's figure on the sensor's view, with margin (the bar, 5 %, is judged on the true force).
+  /// f_d: docs/METHOD.md §Bar's figure on the sensor's view, with margin (the bar, 5 %, is judged on the true force).
   double force_band_fraction = 0.04;
   /// Every dwell sample within f_d (1 +- this): 10 % = 5 sigma of the filtered force noise (~0.01 N at 15 Hz),
   /// so a window starts only once the force has settled (0.25 let windows start on the rise, whose mean

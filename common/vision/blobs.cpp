@@ -266,7 +266,7 @@ DetectStats BlobDetector::Detect(const cv::Mat& rgb, std::vector<Blob>* blobs) {
   // 1. Screen: label every grid sample whose best class response is above that class's t1. Per row, the
   // samples' channels go into float rows, then each class runs over the whole row: per sample the same float
   // operations in the same order as ResponseF and the same first-maximum rule as a per-sample loop over the
-  // classes (so the same labels), in a form GCC vectorises (the per-sample loop stayed scalar; issue 8).
+  // classes (so the same labels), in a form GCC vectorises (the per-sample loop stayed scalar; docs/PERFORMANCE.md).
   float* const r_row = screen_r_.data();
   float* const g_row = screen_g_.data();
   float* const b_row = screen_b_.data();

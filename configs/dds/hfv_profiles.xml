@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  Fast DDS 2.9 profiles of hfv (MISSION §5, §7, §8). Loaded explicitly by common/dds before any participant
+  Fast DDS 2.9 profiles of hfv (docs/METHOD.md §Tick, §Safety, §Network). Loaded explicitly by common/dds before any participant
   is made; a participant is created from `hfv_participant`, entities from the named QoS classes below.
 
   Participant (hfv_participant): loopback only. Builtin transports off; one user transport: UDPv4 whitelisted
@@ -16,10 +16,10 @@
                     overwritten before the listener takes them
     <mode>.status   per-tick status (control status, ik status, heartbeat, clock, ground truth)
   lockstep: every consumer must see every tick, in order: RELIABLE, KEEP_LAST 64 (sensor: 8), no deadlines (a
-            stalled producer is caught by the sim's wall-clock tick timeout, MISSION §5); the image alone is
+            stalled producer is caught by the sim's wall-clock tick timeout, docs/METHOD.md §Tick); the image alone is
             BEST_EFFORT over data-sharing (lockstep.image says why).
   realtime: sensor BEST_EFFORT KEEP_LAST 1 with a deadline; commands RELIABLE KEEP_LAST 1 with a deadline and
-            MANUAL_BY_TOPIC liveliness (MISSION §7: AUTOMATIC liveliness waits for the participant lease).
+            MANUAL_BY_TOPIC liveliness (docs/METHOD.md §Safety: AUTOMATIC liveliness waits for the participant lease).
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>

@@ -1,5 +1,5 @@
 // hfv-controller: the hybrid force-vision law (mode 1, servo), the home-pose law (mode 0), the retract move and
-// the hold, with per-tick step limits, from the camera frame to the RCM frame (MISSION §3).
+// the hold, with per-tick step limits, from the camera frame to the RCM frame (docs/METHOD.md §Law).
 //
 // Per tick n (lockstep: every input of tick n; realtime: each new feature set with the newest other inputs):
 //   X_RT   = FK(measured joints)                             current tool pose in R
@@ -16,7 +16,7 @@
 //   HOME   HomeLaw toward the home pose.     RETRACT  HomeLaw toward the pose latched at its start lifted by
 //          task.retract_height_m along -z_T (out of the skin).   HOLD  the pose latched when the hold began.
 // Writes PSM1/servo_cp (CartesianPose X_RT target; valid = false while holding) and hfv/control_status.
-// Safe output (MISSION §7): features invalid, spot target invalid, force unhealthy, a non-finite input, a bad
+// Safe output (docs/METHOD.md §Safety): features invalid, spot target invalid, force unhealthy, a non-finite input, a bad
 // law status or (realtime) an input older than 3 ticks -> hold, with the reason in the status.
 #include <hfv/msg/hfvPubSubTypes.h>
 
@@ -58,7 +58,7 @@ const hfv::service::ServiceInfo kInfo{
     "Writes: PSM1/servo_cp (CartesianPose X_RT target, command QoS; valid=false while holding),\n"
     "        hfv/control_status (ControlStatus: servo/image error px RMS, force error, contact, saturation,\n"
     "        converged, hold reason), hfv/heartbeat.\n"
-    "Law: MISSION §3 (s* = s_d - L Ad(X_CS) d_S, xi_T = Ad(X_TC)(-L^+ e), step = K_T xi_T, limited), gains,\n"
+    "Law: docs/METHOD.md §Law (s* = s_d - L Ad(X_CS) d_S, xi_T = Ad(X_TC)(-L^+ e), step = K_T xi_T, limited), gains,\n"
     "compliance, force mode and depth choice from the config's controller section.\n"
     "Safe output: invalid features or spot target, unhealthy force, stale or non-finite input -> hold.\n",
     /*realtime_loop=*/true};

@@ -1,4 +1,4 @@
-// hfv-force: the F/T sensor chain as a service (MISSION §2). One component class; main.cpp only wires it to
+// hfv-force: the F/T sensor chain as a service (docs/ARCHITECTURE.md). One component class; main.cpp only wires it to
 // service::Main.
 //
 // Inputs and outputs (QoS classes of configs/dds/hfv_profiles.xml, profile "<clock>.<class>"):
@@ -10,7 +10,7 @@
 //   writes hfv/heartbeat          Heartbeat       status  service "force": STARTING until ready, then ACTIVE;
 //                                                         HOLD (HOLD_STALE_INPUT) while the input is stale
 // Per raw message: every sample in order through SensorModel and Conditioner, then one FilteredWrench with the
-// message's header tick and the time of its last sample (MISSION §5: the controller combines inputs of a tick).
+// message's header tick and the time of its last sample (docs/METHOD.md §Tick: the controller combines inputs of a tick).
 //
 // lockstep: before it reports ready (heartbeat ACTIVE) it waits, with a wall-clock timeout, until the raw-wrench
 //   reader has a matched writer and the measured_cf writer a matched reader. Staleness is judged in sim time (a

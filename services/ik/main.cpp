@@ -1,9 +1,9 @@
 // hfv-ik: joint targets from tool targets. Solves each tick's target (PSM1/servo_cp, X_RT in R) from the
-// measured joints (PSM1/measured_js) with common/ik: to convergence (ik.mode CONVERGE) or with the seed's one
+// measured joints (PSM1/measured_js) with common/ik: to convergence (ik.mode CONVERGE) or with the report's one
 // scaled step (SINGLE_STEP, parity profile); joint limits and the per-tick velocity caps are enforced inside
 // the solver. Publishes PSM1/servo_jp (JointCommand) and PSM1/ik_status (IkStatus) with the tick of its inputs.
 //
-// Safe output (MISSION §7): an invalid or non-finite target, an unreachable or non-converged solve, or stale
+// Safe output (docs/METHOD.md §Safety): an invalid or non-finite target, an unreachable or non-converged solve, or stale
 // inputs -> hold: the joint command is the joint vector latched when the hold began (the sim keeps servoing to
 // it), and the status says why. An hfv-ik that joins a running loop (its first tick > 0: a restart) holds the
 // measured joints for its first 0.5 s of ticks (HOLD_STARTUP) before it commands any solve.
@@ -41,7 +41,7 @@ using namespace std::chrono_literals;
 const hfv::service::ServiceInfo kInfo{
     "hfv-ik", "inverse kinematics of the PSM: tool target pose -> joint command, limits and velocity caps",
     "Reads:  PSM1/servo_cp (CartesianPose, command QoS): target X_RT in R, valid=false asks for a hold\n"
-    "        PSM1/measured_js (JointState, sensor QoS): the seed of each solve\n"
+    "        PSM1/measured_js (JointState, sensor QoS): the initial guess of each solve\n"
     "        hfv/directive (Directive, command QoS): the jaw opening to command\n"
     "Writes: PSM1/servo_jp (JointCommand, command QoS), PSM1/ik_status (IkStatus, status QoS), hfv/heartbeat.\n"
     "Solver: ik.mode CONVERGE (scaled Newton + damped least squares to tolerance) or SINGLE_STEP (seed parity).\n"
@@ -157,7 +157,7 @@ class IkNode {
                const msg::Directive* directive, uint32_t reason) {
     ticks_++;
     last_tick_ = tick;
-    if (ticks_ == 1 && tick > 0) {  // joined a running loop: re-enter through a hold (MISSION §7)
+    if (ticks_ == 1 && tick > 0) {  // joined a running loop: re-enter through a hold (docs/METHOD.md §Safety)
       startup_hold_ticks_ = static_cast<uint64_t>(std::ceil(kRejoinHoldS / scene_.tick_s));
       std::fprintf(stderr, "hfv-ik: tick %llu: joined a running loop, holding the measured joints for %llu ticks\n",
                    static_cast<unsigned long long>(tick), static_cast<unsigned long long>(startup_hold_ticks_));
@@ -180,7 +180,7 @@ class IkNode {
                                                                          target.orientation_xyzw().data());
       if (scene_.ik.mode == hfv::model::IkMode::kSingleStep) {
         st = hfv::ik::StepOnce(scene_.psm, scene_.ik.options, X_RT, q_seed, scene_.ik.alpha, workspace_, q_out_);
-        // The seed's one step never converges in a tick by design: its output is the command.
+        // The report's one step never converges in a tick by design: its output is the command.
         if (st.reason == hfv::ik::IkReason::kInvalidInput) reason = msg::HOLD_INVALID_INPUT;
       } else {
         st = hfv::ik::Solve(scene_.psm, scene_.ik.options, X_RT, q_seed, workspace_, q_out_);

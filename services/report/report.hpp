@@ -8,7 +8,7 @@
 //                               "the plot holds every recorded sample" can be checked from outside
 //   report/<plot>.gp, .log      the gnuplot script of each figure and what gnuplot printed
 //   report/<plot>.svg|.png      the figures; report/snapshot_tick<N>.png the recorded camera frames
-// Plots (MISSION §3, issue 6): per spot, the four end-effector features (hfv/features) converging onto the
+// Plots (docs/METHOD.md §Task): per spot, the four end-effector features (hfv/features) converging onto the
 // target quartet s_d (hfv/spot_targets) in the image plane; the true normal force (hfv/ground_truth, end of
 // tick with the tick's 1 kHz min..max) and the filtered force norm (PSM1/body/measured_cf) over time with the
 // task phases shaded (red: SERVO, approaching and pushing; green: CONTACT_DWELL and STITCH, on target); the

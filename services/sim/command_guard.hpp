@@ -1,4 +1,4 @@
-// The safety layer of the sim's joint-command path (MISSION §7), as a pure class with no Bullet in it:
+// The safety layer of the sim's joint-command path (docs/METHOD.md §Safety), as a pure class with no Bullet in it:
 // - every command is checked: wrong size or any non-finite value -> rejected; a value outside the joint
 //   limits -> rejected or clamped (LimitPolicy); each outcome is counted;
 // - a watchdog on sim time: when no valid command has arrived for watchdog_s, the guard enters HOLD and
@@ -96,8 +96,8 @@ class CommandGuard {
   CommandGuardStatus status_;
 };
 
-/// The force guard's rule (issue 7, MISSION §7: "the guard acts before f_max, predictively, from force and
-/// approach speed"), as pure arithmetic along the skin normal, with no kinematics in it: the owner (World)
+/// The force guard's rule (docs/FAULTS.md, docs/METHOD.md §Safety: it acts before f_max, predictively, from
+/// force and approach speed), as pure arithmetic along the skin normal, with no kinematics in it: the owner (World)
 /// measures and turns the allowed depth into joint values.
 ///
 /// Depth d [m] is the tip's position below the skin top along the skin's inward normal (> 0 in the skin);

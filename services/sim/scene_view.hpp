@@ -1,7 +1,7 @@
 // What the endoscope sees of the sim's world, as a render::Scene, and the true image of the end-effector
 // landmarks (for the ground-truth topic and the oracle mode). Pure geometry: no Bullet, no DDS.
 //
-// Frames (MISSION §6): W world (z up, skin top at z = 0), C camera (OpenCV optical), T tool tip, L_i the
+// Frames (docs/METHOD.md §Frames): W world (z up, skin top at z = 0), C camera (OpenCV optical), T tool tip, L_i the
 // modified-DH link frames of the PSM, P the landmark plate (T moved by the true marker height along -z_T).
 //
 // What is drawn:

@@ -65,7 +65,7 @@ WorldParameters MakeWorldParameters(const service::Startup& startup, const model
   if (s.skin().contact_model() != config::EXPLICIT_SPRING) {
     throw ConfigFieldError(startup, "skin.contact_model",
                            "only EXPLICIT_SPRING is implemented by hfv-sim (Bullet's own contact is linear only "
-                           "below 0.8 of the tip radius, MISSION §4)");
+                           "below 0.8 of the tip radius, docs/METHOD.md §Facts)");
   }
   p.skin.stiffness_n_per_m = s.skin().stiffness_n_per_m();
   p.skin.damping_n_s_per_m = s.skin().damping_n_s_per_m();
@@ -209,7 +209,7 @@ class SimNode {
     if (lockstep_) {
       if (!AwaitStartGate()) return service::StopRequested() ? 0 : 1;
       // The heartbeats are read only by the start gate: without the reader, no service sends its per-tick
-      // heartbeat to the sim any more (7 samples a tick that woke the sim's receive thread; issue 8).
+      // heartbeat to the sim any more (7 samples a tick that woke the sim's receive thread; docs/PERFORMANCE.md).
       heartbeat_reader_.reset();
       RunLockstep();
     } else {
@@ -399,7 +399,7 @@ class SimNode {
     auto next_frame = wall_start_;
     int step_in_tick = 0;
     // Frames are rendered and sent on their own thread, so that the 1 kHz physics loop never waits for one
-    // (a frame takes about 0.6 ms to render and 0.8 ms to send). Issue 8.
+    // (a frame takes about 0.6 ms to render and 0.8 ms to send). docs/PERFORMANCE.md.
     render_thread_ = std::thread([this] { RenderLoop(); });
     struct JoinRender {
       SimNode* node;
@@ -497,7 +497,7 @@ class SimNode {
     const TickRecord& t = world_.LastTick();
     // The image first: rendering it, sending it and extracting its features is the longest branch of the loop
     // (camera -> controller -> ik), so the camera starts while the small samples below are still being written
-    // (force and supervisor, which they feed, finish well within the camera's time). Issue 8.
+    // (force and supervisor, which they feed, finish well within the camera's time). docs/PERFORMANCE.md.
     if (image) PublishImage(stamp);
 
     clock_.mode(lockstep_ ? msg::CLOCK_MODE_LOCKSTEP : msg::CLOCK_MODE_REALTIME);
@@ -741,7 +741,7 @@ class SimNode {
   model::Scene scene_;
   World world_;
   SceneView view_;
-  render::ParallelRenderer renderer_;  // two threads: the frame is on the loop's critical path (issue 8)
+  render::ParallelRenderer renderer_;  // two threads: the frame is on the loop's critical path (docs/PERFORMANCE.md)
   dds::Participant participant_;
   service::HeartbeatPublisher heartbeat_;
   dds::Writer<msg::ClockPubSubType> clock_writer_;

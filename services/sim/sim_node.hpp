@@ -1,5 +1,5 @@
 // hfv-sim as a process: the Bullet world (world.hpp), the endoscope renderer (render/render.hpp, fed by
-// scene_view.hpp) and the DDS topics around them, in the two clock modes of MISSION §5.
+// scene_view.hpp) and the DDS topics around them, in the two clock modes of docs/METHOD.md §Tick.
 //
 // lockstep (deterministic): the sim owns the clock. For tick n = 0, 1, ...:
 //   1. publish state(n), all with header tick n: hfv/clock, PSM1/measured_js, PSM1/measured_cp, PSM1/raw_cf

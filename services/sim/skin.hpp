@@ -21,8 +21,8 @@
 namespace hfv::sim {
 
 struct SkinParameters {
-  double stiffness_n_per_m = 500.0;        ///< k, > 0 (MISSION §4: 200..2000, default 500)
-  double damping_n_s_per_m = 2.0;          ///< c, >= 0 (MISSION §4: 1..5, default 2)
+  double stiffness_n_per_m = 500.0;        ///< k, > 0 (docs/METHOD.md §Facts: 200..2000, default 500)
+  double damping_n_s_per_m = 2.0;          ///< c, >= 0 (docs/METHOD.md §Facts: 1..5, default 2)
   double friction_coefficient = 0.3;       ///< mu, >= 0 (a scene parameter)
   double friction_regularisation_m_s = 2e-3;  ///< v_reg, > 0: tangential speed below which friction is ~viscous
   double center_x_m = 0.0;                 ///< centre of the footprint, world x

@@ -84,7 +84,7 @@ struct WorldParameters {
   std::vector<LinkInertia> links;   ///< one per joint (size N)
   std::vector<JointServo> servos;   ///< one per joint (size N)
   SkinParameters skin;
-  double watchdog_s = 0.1;          ///< command watchdog, sim time (MISSION §7)
+  double watchdog_s = 0.1;          ///< command watchdog, sim time (docs/METHOD.md §Safety)
   LimitPolicy limit_policy = LimitPolicy::kReject;
   /// Force guard (ForceGuard in command_guard.hpp) on every usable command, with the skin's stiffness: the guard
   /// level [N] (<= 0: off, the default of this library; hfv-sim takes it from sim.force_guard_n) and the

@@ -32,7 +32,7 @@ const ChainModel& Psm() {
 }
 
 // RCM 0.11 m above the skin, axes of the world: at q = (0, 0, q3, 0, 0, 0) the tool points straight down and
-// the tip is at z = 0.11 - q3 - 0.0037 m (MISSION §4: -0.1237 m at q3 = 0.12).
+// the tip is at z = 0.11 - q3 - 0.0037 m (docs/METHOD.md §Facts: -0.1237 m at q3 = 0.12).
 Pose RcmAboveSkin() {
   Pose X = Pose::Identity();
   X.translation() = Vec3(0.0, 0.0, 0.11);
@@ -90,7 +90,7 @@ TEST(SimWorld, BulletLinkFramesEqualChainKinematics) {
   }
   std::printf("[frames] 200 configurations: max position error %.3g m, max rotation error %.3g rad\n", max_pos_err,
               max_rot_err);
-  // MISSION §4's check, through Bullet.
+  // docs/METHOD.md §Facts's check, through Bullet.
   World w2(Psm(), DefaultPsmWorldParameters(Psm()));
   ASSERT_TRUE(w2.ResetJointState(Home(0.12)));
   EXPECT_LT((w2.LastStep().X_RT.translation() - Vec3(0.0, 0.0, -0.1237)).norm(), 1e-4);
@@ -426,7 +426,7 @@ TEST(SimWorld, BadCommandsNeverReachTheMotors) {
   }
 }
 
-// (7) The force guard in the command path (issue 7): a command stream that drives the tool straight into the skin
+// (7) The force guard in the command path (docs/FAULTS.md): a command stream that drives the tool straight into the skin
 // to twice f_max (3 N) is cut back so that the true force (every 1 kHz step) never passes the guard level plus
 // kGuardMarginN, over skin stiffness 200-2000 N/m and approach speeds 2-200 mm/s; retreat commands are accepted
 // untouched and take the force back to zero; the same stream without the guard does pass f_max (so the stream

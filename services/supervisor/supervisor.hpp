@@ -1,4 +1,4 @@
-// hfv-supervisor: sequences the suturing task over DDS, persisting its progress (MISSION §2, §3, §5, §7).
+// hfv-supervisor: sequences the suturing task over DDS, persisting its progress (docs/METHOD.md §Task, §Tick, §Safety).
 //
 // Reads
 //   hfv/clock               Clock           status   lockstep: one per tick n, the step trigger

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# One closed-loop run for deploy/bench (issue 8): the six services and hfv-evaluate as plain processes (no
+# One closed-loop run for deploy/bench (docs/PERFORMANCE.md): the six services and hfv-evaluate as plain processes (no
 # supervisord, no recorder), plus tests/bench/loop_probe in realtime; when hfv-evaluate ends the run, samples
 # /proc of every service (VmHWM, VmRSS, utime + stime) while they are still alive, then stops each by its PID.
 # Run it inside tests/integration/netns_run.sh. Writes into OUT: summary.json (hfv-evaluate), procs.json,

@@ -1,4 +1,4 @@
-// Closed-loop probe for deploy/bench (issue 8; numbers only): beside a running system, counts what arrives on the
+// Closed-loop probe for deploy/bench (docs/PERFORMANCE.md; numbers only): beside a running system, counts what arrives on the
 // small streams of the loop and the deadline misses every service reports in its heartbeat, until SIGINT/SIGTERM,
 // then prints one JSON object on stdout. The camera image is not subscribed (a 921 600-byte stream would load the
 // loop it measures): hfv-sim logs its own image and physics rates.

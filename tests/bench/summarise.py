@@ -3,7 +3,7 @@
 
 Inputs in the folder (each optional; what is missing is left out): components/<bench>.json (Google Benchmark
 JSON), transport.json (tests/bench/transport_bench), loop_lockstep/ and loop_realtime/ (tests/bench/closed_loop.sh:
-summary.json, procs.json, probe.json, logs/sim.log), machine.json. Targets are MISSION §9 / issue 8; every ratio is
+summary.json, procs.json, probe.json, logs/sim.log), machine.json. Targets are those of docs/METHOD.md §Bar; every ratio is
 figure / target, or figure / the baseline measured in the same run where there is one. Nothing is asserted.
 Usage: summarise.py RUN_DIR
 """

@@ -1,5 +1,5 @@
 // A malformed sample on a subscribed topic is caught and counted, and the reader keeps working
-// (MISSION §8: fastddsgen 2.3's deserialisers catch only NotEnoughMemoryException, so a bad boolean throws
+// (docs/METHOD.md §Network: fastddsgen 2.3's deserialisers catch only NotEnoughMemoryException, so a bad boolean throws
 // eprosima::fastcdr::exception::BadParamException out of take_next_sample()).
 // The garbage comes from a raw writer that registers a type of the same name with its own serialiser.
 #include <fastdds/dds/topic/TopicDataType.hpp>

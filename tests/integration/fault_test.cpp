@@ -1,4 +1,4 @@
-// Fault injection on the real closed loop (issue 7, MISSION §5, §7, §10): the six service binaries in lockstep
+// Fault injection on the real closed loop (docs/FAULTS.md, docs/METHOD.md §Tick, §Safety, §Tests): the six service binaries in lockstep
 // inside the test's network namespace, a one-spot scene with a 5 s lockstep wall timeout. The test records
 // hfv/ground_truth, hfv/sim_status, hfv/task_state, hfv/control_status, PSM1/ik_status, PSM1/servo_jp and
 // PSM1/measured_js itself, injects one process fault per scenario and checks the safety invariants from that recording:
@@ -570,7 +570,7 @@ TEST(Fault, ForceSensorNanStuckSpikeSaturationHoldThenRecover) {
   }
 }
 
-// Camera occlusion (issue 7): hfv-sim leaves end-effector landmarks out of its rendered image in configured
+// Camera occlusion (docs/FAULTS.md): hfv-sim leaves end-effector landmarks out of its rendered image in configured
 // windows of sim time (sim.inject_occlusion): first one landmark for 0.5 s while spot 0 is approached (SERVO, out
 // of contact), then all four for 1.5 s while the tool is on the skin (CONTACT_DWELL, in contact). From the recording:
 // - one landmark hidden: hfv-camera tracks the plate through it (three blobs and the previous pose,
@@ -742,7 +742,7 @@ TEST(Fault, CameraOcclusionOfOneAndOfAllLandmarksHoldsThenRecovers) {
               static_cast<unsigned long long>(rig.ForceLimited()), timeline.c_str());
 }
 
-// Message loss on the command path (MISSION §8, §10): hfv-controller (hfv/target_pose, hfv/control_status) and
+// Message loss on the command path (docs/METHOD.md §Network, §Tests): hfv-controller (hfv/target_pose, hfv/control_status) and
 // hfv-ik (PSM1/servo_jp, PSM1/ik_status) drop 20 % and then 50 % of their outgoing user DATA datagrams
 // (--inject-loss: Fast DDS's test_UDPv4TransportDescriptor, UDP only, evenly spread). The path's QoS in lockstep
 // is RELIABLE, VOLATILE, KEEP_LAST 64 (command and status classes, heartbeat period 20 ms): every lost sample is

@@ -1,6 +1,6 @@
 // The running closed loop as a process test sees it: a merged config, the service processes (or whatever
 // started them), and the test's own recording of the run from its own DDS participant. Shared by the fault,
-// rig and multi-host tests (MISSION §10: every figure is computed from the test's recording).
+// rig and multi-host tests (docs/METHOD.md §Tests: every figure is computed from the test's recording).
 //
 // The recording keeps per tick: ground truth (sim time, peak true force, tip), the sim's status (hold and its
 // cause), the task state, control and ik statuses, the joint command and joint state, force health; and the

@@ -1,4 +1,4 @@
-// The default scenario over three hosts (issue 9), run by multihost_run.sh: each host of the manifest
+// The default scenario over three hosts (docs/DEPLOYMENT.md), run by multihost_run.sh: each host of the manifest
 // (configs/deploy/three_hosts.manifest) is a network namespace with one veth link to a bridge, and its services
 // are started there the way a user starts them on a real host: `deploy/up --manifest M --host H` (supervisord,
 // the host's address, the manifest's discovery: unicast initial peers, or a Fast DDS Discovery Server). This test

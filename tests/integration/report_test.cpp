@@ -1,4 +1,4 @@
-// hfv-report on a real run (issue 6; netns, domains 100..104): the six services, hfv-record and hfv-evaluate
+// hfv-report on a real run (netns, domains 100..104): the six services, hfv-record and hfv-evaluate
 // run the two-spot scene in lockstep into a run folder, as deploy/demo does; then hfv-report builds the page.
 // - Every plot's data holds as many samples as the recording has for its topic (in the plot's scope), counted
 //   here from the MCAP file with common/mcap and decoded with the file's own omgidl schemas (the report decodes

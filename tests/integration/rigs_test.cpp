@@ -1,4 +1,4 @@
-// Several rigs on one DDS domain (issue 9): each rig's services and its observer join the DDS partition of
+// Several rigs on one DDS domain (docs/DEPLOYMENT.md): each rig's services and its observer join the DDS partition of
 // their rig id (`--rig`), so two scenarios run side by side without crosstalk.
 //
 // Rig a (one spot of the default scene) first runs alone; then rig a again and rig b (one spot, a softer skin)

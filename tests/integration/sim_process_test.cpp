@@ -1,4 +1,4 @@
-// hfv-sim as a process over real DDS (MISSION §5, §7, §10): the test plays the IK (and the awaited service),
+// hfv-sim as a process over real DDS (docs/METHOD.md §Tick, §Safety, §Tests): the test plays the IK (and the awaited service),
 // starts the real hfv-sim binary inside the test's network namespace, and checks
 // - lockstep: every tick's state arrives once, in order, with its tick; the command of tick n is applied;
 //   pressing 2 mm into the 500 N/m skin gives 1 N of true and raw normal force; the image of every tick arrives;
@@ -343,7 +343,7 @@ TEST(SimProcess, RealtimeRunsPublishesAndStops) {
   std::printf("[realtime] %.2f s wall (incl. discovery): %zu joint states, %zu wrench batches, %zu images, last "
               "tick %llu\n",
               wall, js_n, wrench_n, images, static_cast<unsigned long long>(last_tick));
-  // Nothing about rates is asserted (MISSION §10); that it ran and published is.
+  // Nothing about rates is asserted (docs/METHOD.md §Tests); that it ran and published is.
   EXPECT_GT(js_n, 100u);
   EXPECT_GT(wrench_n, 10u);
   EXPECT_GT(images, 5u);
