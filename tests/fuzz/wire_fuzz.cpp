@@ -128,6 +128,6 @@ TEST(WireFuzz, TypesAreEveryStructOfTheIdl) {
   size_t structs = 0;
   for (std::string line; std::getline(idl, line);) structs += line.rfind("struct ", 0) == 0 ? 1 : 0;
   EXPECT_EQ(sizeof(kTypes) / sizeof(kTypes[0]), structs);
-  EXPECT_EQ(structs, 21u) << "README's fuzzing status counts 21 wire types";
+  EXPECT_EQ(structs, 21u) << "docs/CLAIMS.md's fuzzing status counts 21 wire types";
 }
 #endif
