@@ -371,7 +371,7 @@ Eigen::Isometry3d DhChain(const google::protobuf::RepeatedPtrField<DhJoint>& joi
   return X;
 }
 
-TEST(DefaultScene, PsmTableReproducesMissionCheckPoints) {
+TEST(DefaultScene, PsmTableReproducesTheCheckPointsOfTheMethod) {
   const System s = LoadSystemConfig(kDefault);
   const Eigen::Isometry3d X_6T = ToIsometry(s.psm().x_6t());
   const Eigen::Isometry3d A = DhChain(s.psm().joints(), {0, 0, 0.12, 0, 0, 0}) * X_6T;

@@ -57,7 +57,7 @@ JointVector Q(std::initializer_list<double> v) {
 
 // ----- the PSM table: docs/METHOD.md §Facts and the kinematics library's fixture --------------------------------------
 
-TEST(Model, PsmFromConfigReproducesMissionAndEqualsFactory) {
+TEST(Model, PsmFromConfigReproducesTheMethodTableAndEqualsFactory) {
   const config::System s = config::LoadSystemConfig(kDefault);
   const kinematics::ChainParameters p = MakePsmParameters(s);
   const kinematics::ChainParameters f = kinematics::PsmClassicLndParameters();
