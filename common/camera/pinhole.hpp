@@ -41,9 +41,9 @@ struct Intrinsics {
   double cy_px = 0.0;
 };
 
-/// The endoscope of docs/METHOD.md §Facts: the dVRK Classic's 640x480 monocular image; f = 800 px (the value of the report's scene,
-/// a ~44 deg horizontal field of view, which shows a 12 mm quartet at 0.1 m as ~100 px); principal point at the
-/// image centre (an ideal, simulated camera has no offset).
+/// The endoscope of docs/METHOD.md §Facts: the dVRK Classic's 640x480 monocular image; f = 800 px (the value of the
+/// report's scene, a ~44 deg horizontal field of view, which shows a 12 mm quartet at 0.1 m as ~100 px); principal
+/// point at the image centre (an ideal, simulated camera has no offset).
 Intrinsics DefaultIntrinsics();
 
 /// Throws std::invalid_argument naming the field, its value and what was expected, if `k` is not a valid

@@ -427,9 +427,9 @@ TEST(DefaultScene, CameraSeesEverySpotAndTheHomeQuartet) {
 }
 
 TEST(DefaultScene, SpotsNeedWorkingInsertion) {
-  // Closed form of docs/METHOD.md §Facts for the first three joints: the wrist point is r = q3 - 0.0156 m from the RCM, the tip
-  // 0.0193 m further along the shaft when the wrist is straight. With the tip vertical on a spot, the wrist
-  // point lies about 0.0193 m above it; a coarse check until the kinematics library's IK confirms it.
+  // Closed form of docs/METHOD.md §Facts for the first three joints: the wrist point is r = q3 - 0.0156 m from the
+  // RCM, the tip 0.0193 m further along the shaft when the wrist is straight. With the tip vertical on a spot, the
+  // wrist point lies about 0.0193 m above it; a coarse check until the kinematics library's IK confirms it.
   const System s = LoadSystemConfig(kDefault);
   const Eigen::Vector3d rcm = ToIsometry(s.psm().x_wr()).translation();
   for (const auto& X_WS : SpotFrames(s.spots(), s.skin())) {

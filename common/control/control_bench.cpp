@@ -1,5 +1,5 @@
-// Per-tick costs of the control chain (label bench, numbers only, not asserted; docs/METHOD.md §Bar targets: an IK solve
-// <= 50 us): PSM forward kinematics + Jacobian, one IK solve to convergence from a seed one tick away, the 8x6
+// Per-tick costs of the control chain (label bench, numbers only, not asserted; docs/METHOD.md §Bar targets: an IK
+// solve <= 50 us): PSM forward kinematics + Jacobian, one IK solve to convergence from a seed one tick away, the 8x6
 // interaction matrix + its damped pseudo-inverse, and one step of the hybrid law (default parameters).
 #include <benchmark/benchmark.h>
 

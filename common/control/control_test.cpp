@@ -100,8 +100,8 @@ struct RunConfig {
   bool axis_target = true;
   int ticks = 900;
   // true: the tip moves linearly across the tick (as the sim interpolates its joint setpoint); false: the pose is
-  // set at the start of the tick and held (the idealised model of docs/METHOD.md §Gain's loop-gain analysis; the velocity
-  // impulse of the jump is left out of the damping term).
+  // set at the start of the tick and held (the idealised model of docs/METHOD.md §Gain's loop-gain analysis; the
+  // velocity impulse of the jump is left out of the damping term).
   bool interpolate = true;
   double noise_n = 0.0;  // sensor noise sigma on the raw 1 kHz force before the filter [N]
   double f_ref_n = 0.5;  // reference for the oscillation count

@@ -18,9 +18,9 @@ struct HomeParams {
   StepLimits limits;
 };
 
-/// H = diag([1 1 1 0.1 0.1 0.1] * 1e-1): the report's home gain (docs/METHOD.md §Parity). With a converged IK each tick this is
-/// the fraction of the remaining error removed per 33 ms tick: position time constant ~10 ticks (0.33 s),
-/// rotation ~100 ticks (3.3 s), gentle because homing moves the tool through free space with large rotations.
+/// H = diag([1 1 1 0.1 0.1 0.1] * 1e-1): the report's home gain (docs/METHOD.md §Parity). With a converged IK each
+/// tick this is the fraction of the remaining error removed per 33 ms tick: position time constant ~10 ticks (0.33
+/// s), rotation ~100 ticks (3.3 s), gentle because homing moves the tool through free space with large rotations.
 /// Limits: DefaultStepLimits().
 HomeParams DefaultHomeParams();
 

@@ -35,8 +35,8 @@
 // from the law itself, steady error zero whatever the height error.
 //
 // Orientation target (optional, per tick). The tool's tilt (rotation about tool x and y) is barely observable in
-// the image: at 0.1 m a 5 deg tilt of the 12 mm quartet moves its image by 0.1-0.3 px (docs/METHOD.md §Law), and in L it
-// is nearly collinear with lateral translation. When a desired tool-axis direction is given (e.g. the inward
+// the image: at 0.1 m a 5 deg tilt of the 12 mm quartet moves its image by 0.1-0.3 px (docs/METHOD.md §Law), and in L
+// it is nearly collinear with lateral translation. When a desired tool-axis direction is given (e.g. the inward
 // skin normal), the tilt step is K_tilt times the rotation (about tool x, y) that aligns the tool z axis with it,
 // and the image law is solved in least squares for the remaining 4 tip-twist components (v_x, v_y, v_z, w_z)
 // given the tilt step actually applied: step_free = K_free (-J_free^+ e) - J_free^+ J_tilt (K_tilt w_tilt),

@@ -114,7 +114,8 @@ Participant::Participant(const ParticipantOptions& options) : options_(options) 
   // Never build a participant from a default-constructed QoS: it ignores the XML and binds every interface.
   if (qos.transport().use_builtin_transports) {
     throw DdsError("participant profile '" + options_.participant_profile +
-                   "' enables Fast DDS's builtin transports; hfv requires the loopback-only profile (docs/METHOD.md §Network)");
+                   "' enables Fast DDS's builtin transports; hfv requires the loopback-only profile "
+                   "(docs/METHOD.md §Network)");
   }
   qos.name(options_.name);
   if (!options_.host_address.empty()) PlaceOnHost(qos);

@@ -1,9 +1,9 @@
 // The F/T sensor model of hfv-force: turns the true contact wrench that hfv-sim publishes (PSM1/raw_cf, one
 // sample per physics step) into the readings a wrist F/T sensor at the tip would give.
 //
-// Frame and sign (docs/METHOD.md §Frames): the wrench the tool exerts on the skin, in the sensor frame S at the tip (z along
-// the tool axis, out of the tip), ordered (fx, fy, fz [N], tx, ty, tz [N m]); pushing gives f_z > 0. The sensor
-// sits at the tip (S = T), so no frame transform is applied.
+// Frame and sign (docs/METHOD.md §Frames): the wrench the tool exerts on the skin, in the sensor frame S at the tip
+// (z along the tool axis, out of the tip), ordered (fx, fy, fz [N], tx, ty, tz [N m]); pushing gives f_z > 0. The
+// sensor sits at the tip (S = T), so no frame transform is applied.
 //
 // Per sensor sample, per axis i: reading_i = clip(q * round((true_i + bias_i + n_i) / q), -sat, +sat), with
 // n_i ~ N(0, sigma^2) from a seeded generator (mt19937_64 and Box-Muller written out here, so that the same seed

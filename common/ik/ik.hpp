@@ -1,5 +1,6 @@
-// Inverse kinematics of a kinematics::ChainModel: the scaled Newton iteration of the report hfv re-implements (docs/METHOD.md §Origins) q += alpha J^+ e,
-// solved to convergence each tick (Solve) or as one scaled step per tick for the report-parity profile
+// Inverse kinematics of a kinematics::ChainModel: the scaled Newton iteration of the report hfv re-implements
+// (docs/METHOD.md §Origins) q += alpha J^+ e, solved to convergence each tick (Solve) or as one scaled step per tick
+// for the report-parity profile
 // (StepOnce).
 //
 // e = frames::PoseErrorInBase(X_BT(q), X_BT_target): position error [m] and axis-angle rotation error [rad],

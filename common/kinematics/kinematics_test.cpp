@@ -54,7 +54,8 @@ TEST_F(PsmTest, TableShape) {
   EXPECT_NEAR(model.VelocityLimits()[2] * kDefaultTick_s, 0.013, 0.001);
 }
 
-// docs/METHOD.md §Facts, first check point: tip at (0, 0, -0.1237) m pointing along -z, rotation [[0,1,0],[1,0,0],[0,0,-1]].
+// docs/METHOD.md §Facts, first check point: tip at (0, 0, -0.1237) m pointing along -z, rotation
+// [[0,1,0],[1,0,0],[0,0,-1]].
 TEST_F(PsmTest, CheckPointAtZeroWrist) {
   ASSERT_EQ(ForwardKinematics(model, Q({0, 0, 0.12, 0, 0, 0}), data), KinematicsStatus::kOk);
   EXPECT_LT((data.X_BT.translation() - Vec3(0.0, 0.0, -0.1237)).norm(), 1e-12);

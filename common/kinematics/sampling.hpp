@@ -8,8 +8,8 @@
 
 namespace hfv::kinematics {
 
-/// Uniform within the joint limits, with every prismatic joint at least `min_insertion_m` (docs/METHOD.md §Facts: keep the
-/// PSM's insertion above ~0.03 m, away from the singularity at q3 = 0.0156 m).
+/// Uniform within the joint limits, with every prismatic joint at least `min_insertion_m` (docs/METHOD.md §Facts:
+/// keep the PSM's insertion above ~0.03 m, away from the singularity at q3 = 0.0156 m).
 template <class Rng>
 JointVector SampleWithinLimits(const ChainModel& model, Rng& rng, double min_insertion_m) {
   JointVector q(model.NumJoints());

@@ -88,7 +88,9 @@ TEST(Crc32, NoCallAllocatesTheFirstOneIncluded) {
   EXPECT_EQ(AllocationsOf([&] { sink = sink + hfv::mcap::ComputeCrc32(data.data(), data.size()); }), 0);
   EXPECT_EQ(AllocationsOf([&] {
               hfv::mcap::Crc32 crc;
-              for (size_t at = 0; at < data.size(); at += 4093) crc.Update(data.data() + at, std::min<size_t>(4093, data.size() - at));
+              for (size_t at = 0; at < data.size(); at += 4093) {
+                crc.Update(data.data() + at, std::min<size_t>(4093, data.size() - at));
+              }
               sink = sink + crc.Value();
             }),
             0);

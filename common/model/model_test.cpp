@@ -55,7 +55,7 @@ JointVector Q(std::initializer_list<double> v) {
   return q;
 }
 
-// ----- the PSM table: docs/METHOD.md §Facts and the kinematics library's fixture --------------------------------------
+// ----- the PSM table: docs/METHOD.md §Facts and the kinematics library's fixture -------------------------------
 
 TEST(Model, PsmFromConfigReproducesTheMethodTableAndEqualsFactory) {
   const config::System s = config::LoadSystemConfig(kDefault);

@@ -31,11 +31,11 @@
 //
 // Noise model, stated honestly: the noise is not drawn afresh for every pixel of every frame (0.9 million Gaussian
 // draws per frame). At construction two tables of 2 x (width * height * 3) rounded Gaussian values are drawn from
-// the random seed (int8, 1.8 MB each at 640x480); frame n adds table A from offset a_n plus table B from offset b_n, with
-// (a_n, b_n) a hash of (seed, n). Within a frame the noise is i.i.d. across pixels and channels with the requested
-// standard deviation (each table's variance after rounding is exactly half the requested one); two frames share a
-// component only when an offset repeats (probability 1 / (w h 3) per frame pair), but every frame's field is a sum
-// of two shifted copies of fixed fields, not fresh noise.
+// the random seed (int8, 1.8 MB each at 640x480); frame n adds table A from offset a_n plus table B from offset b_n,
+// with (a_n, b_n) a hash of (seed, n). Within a frame the noise is i.i.d. across pixels and channels with the
+// requested standard deviation (each table's variance after rounding is exactly half the requested one); two frames
+// share a component only when an offset repeats (probability 1 / (w h 3) per frame pair), but every frame's field is
+// a sum of two shifted copies of fixed fields, not fresh noise.
 // The same (seed, frame index, scene) always gives the same image, independently of the frames rendered before.
 //
 // Real-time safety: the constructor validates the parameters and throws std::invalid_argument naming the field,

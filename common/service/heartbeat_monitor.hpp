@@ -1,6 +1,6 @@
-// Which critical services are alive, from their hfv/heartbeat samples (docs/FAULTS.md, docs/METHOD.md §Safety): hfv-supervisor
-// holds the task while one is missing. Pure: the caller gives the receive times (steady clock, wall time: a
-// heartbeat is wall-timed in both clock modes, HeartbeatPublisher::kKeepAlivePeriod).
+// Which critical services are alive, from their hfv/heartbeat samples (docs/FAULTS.md, docs/METHOD.md §Safety):
+// hfv-supervisor holds the task while one is missing. Pure: the caller gives the receive times (steady clock, wall
+// time: a heartbeat is wall-timed in both clock modes, HeartbeatPublisher::kKeepAlivePeriod).
 //
 // A service is missing when its newest heartbeat is older than the timeout, when it has never been heard from
 // for the timeout since the monitor started, or when it says FAULT or STOPPING. A restarted service (a new pid)

@@ -303,8 +303,8 @@ void TaskMachine::Step(const StepInput& in, StepOutput* out) {
           if (ok_since_ns_ < 0) ok_since_ns_ = t;
           if (Seconds(t - ok_since_ns_) + 1e-9 >= params_.resume_hold_s) {
             hold_reason_ = kHoldNone;
-            // An approach is never continued after a hold (docs/METHOD.md §Safety): its attempt ends, the tool retracts and
-            // goes home, and the spot is approached anew (or failed, after max_retries aborts).
+            // An approach is never continued after a hold (docs/METHOD.md §Safety): its attempt ends, the tool
+            // retracts and goes home, and the spot is approached anew (or failed, after max_retries aborts).
             if (resume_stage_ == Stage::kServo) {
               Abort(journal::HOLD_INTERRUPTED, s.force_n, t);
             } else {

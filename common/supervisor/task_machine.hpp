@@ -1,4 +1,4 @@
-// hfv-supervisor's task state machine (the steps of docs/METHOD.md §Task, the rules of §Safety), pure: no DDS, no files.
+// hfv-supervisor's task state machine (docs/METHOD.md: the steps of §Task, the rules of §Safety); no DDS, no files.
 //
 //   INIT -> HOME -> SELECT spot -> SERVO -> CONTACT_DWELL -> STITCH -> RETRACT -> HOME -> ... -> DONE
 //   plus HOLD (inputs missing / unhealthy, the controller holding for its own reason, start-up, resume check)

@@ -16,8 +16,8 @@
 //   HOME   HomeLaw toward the home pose.     RETRACT  HomeLaw toward the pose latched at its start lifted by
 //          task.retract_height_m along -z_T (out of the skin).   HOLD  the pose latched when the hold began.
 // Writes PSM1/servo_cp (CartesianPose X_RT target; valid = false while holding) and hfv/control_status.
-// Safe output (docs/METHOD.md §Safety): features invalid, spot target invalid, force unhealthy, a non-finite input, a bad
-// law status or (realtime) an input older than 3 ticks -> hold, with the reason in the status.
+// Safe output (docs/METHOD.md §Safety): features invalid, spot target invalid, force unhealthy, a non-finite input, a
+// bad law status or (realtime) an input older than 3 ticks -> hold, with the reason in the status.
 #include <hfv/msg/hfvPubSubTypes.h>
 
 #include <cmath>

@@ -10,7 +10,8 @@
 //   writes hfv/heartbeat          Heartbeat       status  service "force": STARTING until ready, then ACTIVE;
 //                                                         HOLD (HOLD_STALE_INPUT) while the input is stale
 // Per raw message: every sample in order through SensorModel and Conditioner, then one FilteredWrench with the
-// message's header tick and the time of its last sample (docs/METHOD.md §Tick: the controller combines inputs of a tick).
+// message's header tick and the time of its last sample (docs/METHOD.md §Tick: the controller combines the inputs
+// of a tick).
 //
 // lockstep: before it reports ready (heartbeat ACTIVE) it waits, with a wall-clock timeout, until the raw-wrench
 //   reader has a matched writer and the measured_cf writer a matched reader. Staleness is judged in sim time (a

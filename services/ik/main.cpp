@@ -3,8 +3,8 @@
 // scaled step (SINGLE_STEP, parity profile); joint limits and the per-tick velocity caps are enforced inside
 // the solver. Publishes PSM1/servo_jp (JointCommand) and PSM1/ik_status (IkStatus) with the tick of its inputs.
 //
-// Safe output (docs/METHOD.md §Safety): an invalid or non-finite target, an unreachable or non-converged solve, or stale
-// inputs -> hold: the joint command is the joint vector latched when the hold began (the sim keeps servoing to
+// Safe output (docs/METHOD.md §Safety): an invalid or non-finite target, an unreachable or non-converged solve, or
+// stale inputs -> hold: the joint command is the joint vector latched when the hold began (the sim keeps servoing to
 // it), and the status says why. An hfv-ik that joins a running loop (its first tick > 0: a restart) holds the
 // measured joints for its first 0.5 s of ticks (HOLD_STARTUP) before it commands any solve.
 //

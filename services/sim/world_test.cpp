@@ -426,8 +426,8 @@ TEST(SimWorld, BadCommandsNeverReachTheMotors) {
   }
 }
 
-// (7) The force guard in the command path (docs/FAULTS.md): a command stream that drives the tool straight into the skin
-// to twice f_max (3 N) is cut back so that the true force (every 1 kHz step) never passes the guard level plus
+// (7) The force guard in the command path (docs/FAULTS.md): a command stream that drives the tool straight into the
+// skin to twice f_max (3 N) is cut back so that the true force (every 1 kHz step) never passes the guard level plus
 // kGuardMarginN, over skin stiffness 200-2000 N/m and approach speeds 2-200 mm/s; retreat commands are accepted
 // untouched and take the force back to zero; the same stream without the guard does pass f_max (so the stream
 // is a real test of the guard).

@@ -290,8 +290,8 @@ int Supervisor::RunLockstep() {
   const auto tick_period = std::chrono::milliseconds(std::max<int64_t>(
       1, std::llround(startup_.config.sim().steps_per_tick() * startup_.config.sim().physics_step_s() * 1000)));
   bool first = true;
-  // After a missing status the sim advances at wall pace (one tick per tick period, docs/METHOD.md §Tick). Waiting the full
-  // wall timeout for every tick would leave the supervisor further behind the clock with each tick, and a
+  // After a missing status the sim advances at wall pace (one tick per tick period, docs/METHOD.md §Tick). Waiting
+  // the full wall timeout for every tick would leave the supervisor further behind the clock with each tick, and a
   // restarted controller waiting for a directive of the current tick would never get one: so, once behind, run
   // on the newest clock tick and wait one tick period, like the sim, until a status of the right tick arrives.
   bool behind = false;

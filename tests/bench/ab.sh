@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# A/B comparison of two builds (docs/PERFORMANCE.md): interleaved closed-loop runs (tests/bench/closed_loop.sh, each in its own
-# network namespace and DDS domain) of the default scene, before, after, before, after, ... Numbers only, nothing
-# asserted. Each build uses its own source tree's DDS profiles (the config names them relative to the tree).
+# A/B comparison of two builds (docs/PERFORMANCE.md): interleaved closed-loop runs (tests/bench/closed_loop.sh, each
+# in its own network namespace and DDS domain) of the default scene, before, after, before, after, ... Numbers only,
+# nothing asserted. Each build uses its own source tree's DDS profiles (the config names them relative to the tree).
 #   realtime: per run the sim's achieved rates and its image -> command latency (from the sim's log);
 #   lockstep: per run the real-time factor, UDP datagrams per tick and CPU per tick of each service, then the
 #             mean and range of the real-time factor of each side and their ratio.

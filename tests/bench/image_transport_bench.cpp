@@ -1,6 +1,7 @@
 // Image publish -> receive latency between two processes over the project's DDS profiles (the image
-// transport's benchmark, docs/PERFORMANCE.md). Three paths, each 300 samples at 100 Hz, lockstep.sensor QoS (reliable, data-sharing
-// automatic), measured as reception CLOCK_MONOTONIC minus the stamp taken just before write():
+// transport's benchmark, docs/PERFORMANCE.md). Three paths, each 300 samples at 100 Hz, lockstep.sensor QoS
+// (reliable, data-sharing automatic), measured as reception CLOCK_MONOTONIC minus the stamp taken just before
+// write():
 //   small:  a 48-byte Clock message through Writer::Write / Reader (the transport baseline);
 //   loaned: CameraImage (921 600 bytes) built in a loaned sample (Writer::WriteLoaned) and read in place by
 //           dds::LoanReader (what hfv-sim and hfv-camera do);

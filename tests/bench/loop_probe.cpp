@@ -1,7 +1,7 @@
-// Closed-loop probe for deploy/bench (docs/PERFORMANCE.md; numbers only): beside a running system, counts what arrives on the
-// small streams of the loop and the deadline misses every service reports in its heartbeat, until SIGINT/SIGTERM,
-// then prints one JSON object on stdout. The camera image is not subscribed (a 921 600-byte stream would load the
-// loop it measures): hfv-sim logs its own image and physics rates.
+// Closed-loop probe for deploy/bench (docs/PERFORMANCE.md; numbers only): beside a running system, counts what
+// arrives on the small streams of the loop and the deadline misses every service reports in its heartbeat, until
+// SIGINT/SIGTERM, then prints one JSON object on stdout. The camera image is not subscribed (a 921 600-byte stream
+// would load the loop it measures): hfv-sim logs its own image and physics rates.
 //   rates (first to last reception): PSM1/measured_js (one per physics step in realtime), wrench samples (the
 //   sum of PSM1/raw_cf counts), PSM1/body/measured_cf, hfv/features, PSM1/servo_jp;
 //   deadline misses: the probe's own readers (realtime QoS) and each service's heartbeat total (last value).

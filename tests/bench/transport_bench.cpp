@@ -1,5 +1,5 @@
-// Transport benchmark (docs/PERFORMANCE.md; label bench, numbers only, nothing asserted): for every hfv topic, on the QoS
-// class it uses (configs/dds/hfv_profiles.xml, lockstep and realtime), publish -> receive latency and throughput
+// Transport benchmark (docs/PERFORMANCE.md; label bench, numbers only, nothing asserted): for every hfv topic, on the
+// QoS class it uses (configs/dds/hfv_profiles.xml, lockstep and realtime), publish -> receive latency and throughput
 // between two processes over the project's loopback-only participant, against a raw Fast DDS ping-pong with the
 // same payload and QoS in the same run.
 //

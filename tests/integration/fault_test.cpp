@@ -1,7 +1,8 @@
-// Fault injection on the real closed loop (docs/FAULTS.md, docs/METHOD.md §Tick, §Safety, §Tests): the six service binaries in lockstep
-// inside the test's network namespace, a one-spot scene with a 5 s lockstep wall timeout. The test records
-// hfv/ground_truth, hfv/sim_status, hfv/task_state, hfv/control_status, PSM1/ik_status, PSM1/servo_jp and
-// PSM1/measured_js itself, injects one process fault per scenario and checks the safety invariants from that recording:
+// Fault injection on the real closed loop (docs/FAULTS.md, docs/METHOD.md §Tick, §Safety, §Tests): the six service
+// binaries in lockstep inside the test's network namespace, a one-spot scene with a 5 s lockstep wall timeout. The
+// test records hfv/ground_truth, hfv/sim_status, hfv/task_state, hfv/control_status, PSM1/ik_status, PSM1/servo_jp
+// and PSM1/measured_js itself, injects one process fault per scenario and checks the safety invariants from that
+// recording:
 //   - the fault is detected: the sim holds (SIM_HOLD_LOCKSTEP_TIMEOUT after the wall timeout; the watchdog hold
 //     begins at sim.watchdog_s of sim time after the last command);
 //   - the arm is still during the hold (every joint speed < 1e-3 from 0.2 s of sim time after the hold began);

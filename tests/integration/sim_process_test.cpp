@@ -1,5 +1,5 @@
-// hfv-sim as a process over real DDS (docs/METHOD.md §Tick, §Safety, §Tests): the test plays the IK (and the awaited service),
-// starts the real hfv-sim binary inside the test's network namespace, and checks
+// hfv-sim as a process over real DDS (docs/METHOD.md §Tick, §Safety, §Tests): the test plays the IK (and the awaited
+// service), starts the real hfv-sim binary inside the test's network namespace, and checks
 // - lockstep: every tick's state arrives once, in order, with its tick; the command of tick n is applied;
 //   pressing 2 mm into the 500 N/m skin gives 1 N of true and raw normal force; the image of every tick arrives;
 // - lockstep determinism: two runs of the same command sequence give bit-identical joint trajectories,
