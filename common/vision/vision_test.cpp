@@ -669,18 +669,30 @@ TEST(SpotTargets, BumpedQuartetRestartsTheMean) {
   EXPECT_LT(final_err, 0.35);  // measured 0.29 px
 }
 
+// The default scene at home (every quartet idle), rendered once with noise, and the blobs found in it.
+struct HomeView {
+  HomeView() : sr(F().system, F().scene, 2.5, 0.7, 23), ex(F().params) {
+    BlobDetector det(F().params.blobs, F().params.intrinsics);
+    cv::Mat img;
+    SceneDraw draw;
+    draw.X_CT = sr.X_CT_home();
+    sr.Render(draw, 0, &img);
+    det.Detect(img, &blobs);
+    rs = sr.Build(draw);
+  }
+  SceneRenderer sr;
+  FeatureExtractor ex;
+  std::vector<Blob> blobs;
+  render::Scene rs;
+};
+
 // The planar two-pose ambiguity: the chosen normal is the true one, the other IPPE pose is clearly off.
 TEST(SpotTargets, TwoPoseAmbiguityResolvedBySkinSide) {
-  SceneRenderer sr(F().system, F().scene, 2.5, 0.7, 23);
-  FeatureExtractor ex(F().params);
-  BlobDetector det(F().params.blobs, F().params.intrinsics);
-  cv::Mat img;
-  SceneDraw draw;
-  draw.X_CT = sr.X_CT_home();
-  sr.Render(draw, 0, &img);
-  std::vector<Blob> blobs;
-  det.Detect(img, &blobs);
-  const render::Scene rs = sr.Build(draw);
+  HomeView v;
+  SceneRenderer& sr = v.sr;
+  const FeatureExtractor& ex = v.ex;
+  const std::vector<Blob>& blobs = v.blobs;
+  const render::Scene& rs = v.rs;
   for (size_t i = 0; i < F().scene.X_WS.size(); ++i) {
     // The blobs of spot i's own spheres (by ground truth: neighbouring quartets interleave in the image, so a
     // radius around the spot centre would take a neighbour's sphere), in the order of the corners.
@@ -725,16 +737,11 @@ TEST(SpotTargets, TwoPoseAmbiguityResolvedBySkinSide) {
 // pose is the true one; with a side point out along the mirror pose's normal the mirror pose is taken unless the
 // true one fits clearly better, and with no margin for the side at all the lower residual decides.
 TEST(SpotTargets, TwoPoseAmbiguityResolvedTowardTheSidePoint) {
-  SceneRenderer sr(F().system, F().scene, 2.5, 0.7, 23);
-  FeatureExtractor ex(F().params);
-  BlobDetector det(F().params.blobs, F().params.intrinsics);
-  cv::Mat img;
-  SceneDraw draw;
-  draw.X_CT = sr.X_CT_home();
-  sr.Render(draw, 0, &img);
-  std::vector<Blob> blobs;
-  det.Detect(img, &blobs);
-  const render::Scene rs = sr.Build(draw);
+  HomeView v;
+  SceneRenderer& sr = v.sr;
+  const FeatureExtractor& ex = v.ex;
+  const std::vector<Blob>& blobs = v.blobs;
+  const render::Scene& rs = v.rs;
   const Vec3 rcm_C = (sr.X_CW() * F().scene.X_WR).translation();
   auto angle_deg = [](const Vec3& a, const Vec3& b) { return std::acos(std::clamp(a.dot(b), -1.0, 1.0)) * 180 / M_PI; };
   for (size_t i = 0; i < F().scene.X_WS.size(); ++i) {
