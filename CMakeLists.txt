@@ -9,6 +9,7 @@ find_package(fastcdr REQUIRED)
 find_package(fastrtps REQUIRED)
 find_package(Protobuf REQUIRED)
 find_package(Threads REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)  # hfv-foxglove's JSON, and the tests that read it
 
 if(HFV_FUZZ)
   # Only the fuzz targets and the libraries under them (common/CMakeLists.txt picks those).

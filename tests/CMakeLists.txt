@@ -76,7 +76,8 @@ set_tests_properties(multihost_test PROPERTIES LABELS "integration;multihost" TI
 add_dependencies(multihost_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config)
 # hfv-record / hfv-replay / hfv-monitor against the real hfv-sim, and the recording read by the official MCAP
 # TypeScript library (tests/mcap_js, packages from deploy/setup) (domains 70..74).
-hfv_add_netns_test(record_replay_test 70 SOURCES integration/record_replay_test.cpp DEPS hfv_dds hfv_mcap
+hfv_add_netns_test(record_replay_test 70 SOURCES integration/record_replay_test.cpp
+                   DEPS hfv_dds hfv_mcap nlohmann_json::nlohmann_json
                    ARGS --sim $<TARGET_FILE:hfv-sim> --record $<TARGET_FILE:hfv-record>
                         --replay $<TARGET_FILE:hfv-replay> --monitor $<TARGET_FILE:hfv-monitor>)
 add_dependencies(record_replay_test hfv-sim hfv-record hfv-replay hfv-monitor)

@@ -6,6 +6,8 @@
 #include <memory>
 #include <sstream>
 
+#include <zstd.h>
+
 namespace hfv::mcap {
 
 namespace {
@@ -200,7 +202,14 @@ bool SameChannel(const Channel& a, const Channel& b) {
 
 // ===================================== Writer =====================================
 
+void CheckCompression(const std::string& compression) {
+  if (compression != "zstd" && !compression.empty()) {
+    throw McapError("chunk compression '" + compression + "': expected zstd or none");
+  }
+}
+
 Writer::Writer(const std::string& path, const WriterOptions& options) : options_(options), path_(path) {
+  CheckCompression(options_.compression);
   file_ = std::fopen(path.c_str(), "wb");
   if (file_ == nullptr) throw McapError("cannot create '" + path + "': " + std::strerror(errno));
   Put(kMagic, sizeof kMagic);
@@ -315,20 +324,35 @@ void Writer::FlushChunk() {
   index.message_start_time = chunk_start_time_;
   index.message_end_time = chunk_end_time_;
   index.chunk_start_offset = offset_;
-  index.compression = "";
-  index.compressed_size = chunk_records_.size();
   index.uncompressed_size = chunk_records_.size();
+  // zstd when asked and when it helps; otherwise the records as they are.
+  const uint8_t* stored = chunk_records_.data();
+  size_t stored_size = chunk_records_.size();
+  if (options_.compression == "zstd") {
+    compressed_.resize(ZSTD_compressBound(chunk_records_.size()));
+    const size_t n = ZSTD_compress(compressed_.data(), compressed_.size(), chunk_records_.data(),
+                                   chunk_records_.size(), options_.zstd_level);
+    if (ZSTD_isError(n)) throw McapError("'" + path_ + "': zstd: " + ZSTD_getErrorName(n));
+    if (n < chunk_records_.size()) {
+      index.compression = "zstd";
+      stored = compressed_.data();
+      stored_size = n;
+    }
+  }
+  index.compressed_size = stored_size;
+  chunk_bytes_uncompressed_ += chunk_records_.size();
+  chunk_bytes_stored_ += stored_size;
 
   std::vector<uint8_t> c;
-  c.reserve(chunk_records_.size() + 64);
+  c.reserve(stored_size + 64);
   Encoder e(c);
   e.U64(chunk_start_time_);
   e.U64(chunk_end_time_);
   e.U64(chunk_records_.size());
   e.U32(ComputeCrc32(chunk_records_.data(), chunk_records_.size()));
-  e.String("");
-  e.U64(chunk_records_.size());
-  e.Bytes(chunk_records_.data(), chunk_records_.size());
+  e.String(index.compression);
+  e.U64(stored_size);
+  e.Bytes(stored, stored_size);
   PutRecord(Opcode::kChunk, c);
   index.chunk_length = offset_ - index.chunk_start_offset;
 
@@ -523,6 +547,7 @@ ReadSummary ReadStream(std::FILE* file, const std::string& name, const ReadOptio
 
   std::vector<ChunkSeen> chunks;
   bool after_chunk = false;  // Message Index records may follow only a chunk (and each other)
+  std::vector<uint8_t> inflated;  // a zstd chunk's records
   std::map<uint16_t, Schema> summary_schemas;
   std::map<uint16_t, Channel> summary_channels;
   bool saw_data_end = false, saw_header = false;
@@ -645,9 +670,55 @@ ReadSummary ReadStream(std::FILE* file, const std::string& name, const ReadOptio
           const uint64_t uncompressed_size = d.U64("uncompressed_size");
           const uint32_t crc = d.U32("uncompressed_crc");
           const std::string compression = d.String("compression");
-          const uint64_t records_length = d.U64("records length");
-          const uint8_t* records = d.Take(records_length, "records");
-          if (!compression.empty()) d.Fail("compression '" + compression + "' is not supported (only none)");
+          uint64_t records_length = d.U64("records length");
+          const uint8_t* stored = d.Take(records_length, "records");
+          const uint8_t* records = stored;
+          if (compression == "zstd") {
+            // One zstd frame that states its content size, equal to the chunk's uncompressed_size.
+            const unsigned long long frame_size = ZSTD_getFrameContentSize(stored, records_length);
+            if (frame_size == ZSTD_CONTENTSIZE_ERROR || frame_size == ZSTD_CONTENTSIZE_UNKNOWN) {
+              d.Fail("the zstd frame of the chunk is invalid or does not state its size");
+            }
+            if (frame_size != uncompressed_size) {
+              d.Fail("the zstd frame holds " + std::to_string(frame_size) + " bytes, uncompressed_size says " +
+                     std::to_string(uncompressed_size));
+            }
+            // Streamed in pieces of at most 1 MiB, so that what is allocated never runs ahead of what the frame
+            // really holds (a frame header can claim any size).
+            ZSTD_DStream* stream = ZSTD_createDStream();
+            if (stream == nullptr) d.Fail("zstd: out of memory");
+            std::unique_ptr<ZSTD_DStream, size_t (*)(ZSTD_DStream*)> guard(stream, ZSTD_freeDStream);
+            // A window of at most 16 MiB (zstd's levels 1-19 use at most 8 MiB): a corrupted window descriptor
+            // is an error instead of a 128 MiB allocation.
+            ZSTD_DCtx_setParameter(stream, ZSTD_d_windowLogMax, 24);
+            inflated.clear();
+            ZSTD_inBuffer in{stored, static_cast<size_t>(records_length), 0};
+            size_t last = 1;
+            while (inflated.size() < uncompressed_size) {
+              const size_t have = inflated.size();
+              const size_t piece = static_cast<size_t>(std::min<uint64_t>(uncompressed_size - have, uint64_t{1} << 20));
+              inflated.resize(have + piece);
+              ZSTD_outBuffer sink{inflated.data() + have, piece, 0};
+              while (sink.pos < sink.size) {
+                const size_t before_in = in.pos, before_out = sink.pos;
+                last = ZSTD_decompressStream(stream, &sink, &in);
+                if (ZSTD_isError(last)) d.Fail(std::string("zstd: ") + ZSTD_getErrorName(last));
+                if (last == 0 || (in.pos == before_in && sink.pos == before_out)) break;
+              }
+              inflated.resize(have + sink.pos);
+              if (sink.pos < piece) break;
+            }
+            const size_t n = inflated.size();
+            if (n != uncompressed_size || last != 0 || in.pos != in.size) {
+              d.Fail("the zstd frame decompressed to " + std::to_string(n) + " bytes (uncompressed_size says " +
+                     std::to_string(uncompressed_size) + ")" + (last != 0 ? ", the frame is incomplete" : "") +
+                     (in.pos != in.size ? ", bytes follow the frame" : ""));
+            }
+            records = inflated.data();
+            records_length = n;
+          } else if (!compression.empty()) {
+            d.Fail("compression '" + compression + "' is not supported (only zstd and none)");
+          }
           if (records_length != uncompressed_size) {
             d.Fail("records are " + std::to_string(records_length) + " bytes, uncompressed_size says " +
                    std::to_string(uncompressed_size));

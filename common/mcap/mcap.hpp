@@ -4,8 +4,9 @@
 //   <Summary: Schema* Channel* Statistics Chunk Index* Metadata Index*><Summary Offset*><Footer><magic>
 // - Schema and Channel records go straight into the data section when they are added (outside chunks), so a
 //   file cut anywhere still describes every channel whose messages survive.
-// - Messages go into uncompressed chunks; each chunk carries the CRC-32 of its records and is followed by one
-//   Message Index record per channel in it. A chunk is written (and the file flushed) when it is full or when
+// - Messages go into chunks, compressed with zstd by default (WriterOptions::compression; "" stores them as
+//   they are); each chunk carries the CRC-32 of its uncompressed records and is followed by one Message Index
+//   record per channel in it. The reader takes both. A chunk is written (and the file flushed) when it is full or when
 //   the writer is asked to (e.g. every N ms): a crash loses at most the open chunk.
 // - Close() writes Data End (CRC-32 of every byte from the file start up to it), the summary (every Schema and
 //   Channel again, Statistics, a Chunk Index per chunk, Metadata Index), Summary Offset records, the Footer
@@ -109,7 +110,14 @@ struct WriterOptions {
   std::string profile;                       ///< Header.profile ("" or an "x-" custom profile)
   std::string library = "hfv-mcap 0.1";      ///< Header.library
   size_t chunk_size_bytes = 1 << 20;         ///< a chunk is written once its records reach this size
+  /// Chunk compression: "zstd" (the default) or "" (none). A chunk that zstd does not make smaller is stored
+  /// uncompressed (the spec lets each chunk say its own compression).
+  std::string compression = "zstd";
+  int zstd_level = 3;                        ///< zstd's own default: fast, and most of the gain
 };
+
+/// Throws McapError unless `compression` is "zstd" or "" (for tools that take it from a flag).
+void CheckCompression(const std::string& compression);
 
 /// Append-only MCAP writer (see the file comment). Not thread-safe: one thread writes.
 class Writer {
@@ -140,6 +148,9 @@ class Writer {
 
   const Statistics& statistics() const { return stats_; }
   uint64_t BytesWritten() const { return offset_; }
+  /// Bytes of chunk records before and after compression, over every chunk written so far.
+  uint64_t ChunkBytesUncompressed() const { return chunk_bytes_uncompressed_; }
+  uint64_t ChunkBytesStored() const { return chunk_bytes_stored_; }
 
  private:
   void Put(const void* data, size_t n);  // to the file, counted in offset_ and (before Data End) the data CRC
@@ -157,6 +168,8 @@ class Writer {
   std::vector<std::pair<uint64_t, uint64_t>> metadata_index_;  // offset, length
   std::vector<std::string> metadata_names_;
   Statistics stats_;
+  uint64_t chunk_bytes_uncompressed_ = 0, chunk_bytes_stored_ = 0;
+  std::vector<uint8_t> compressed_;  // scratch for one chunk
   // The open chunk.
   std::vector<uint8_t> chunk_records_;
   std::map<uint16_t, std::vector<std::pair<uint64_t, uint64_t>>> chunk_message_index_;  // log_time, offset

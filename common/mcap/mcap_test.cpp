@@ -1,5 +1,6 @@
 // MCAP writer/reader and IDL model: round trips, every CRC checked and a corrupted byte named, crash images
-// (files cut anywhere) yield exactly the messages of their complete chunks, schemas cut from idl/hfv.idl
+// (files cut anywhere) yield exactly the messages of their complete chunks, zstd chunks read back and a
+// corrupted one is an error that delivers no wrong message, schemas cut from idl/hfv.idl
 // re-parse to the same types.
 #include <gtest/gtest.h>
 #include <sys/resource.h>
@@ -149,9 +150,12 @@ TEST(Mcap, EmptyFileIsValid) {
   std::remove(path.c_str());
 }
 
-/// Writes the corpus in chunks of 100 messages (FlushChunk), closes, and returns the chunk indexes.
-std::vector<mcap::ChunkIndex> WriteHundreds(const std::string& path, const Corpus& corpus) {
+/// Writes the corpus in chunks of 100 messages (FlushChunk), closes, and returns the chunk indexes. Chunks are
+/// uncompressed unless `compression` says (the CRC tests flip bytes of the records themselves).
+std::vector<mcap::ChunkIndex> WriteHundreds(const std::string& path, const Corpus& corpus,
+                                            const std::string& compression = "") {
   mcap::WriterOptions o;
+  o.compression = compression;
   o.chunk_size_bytes = size_t{1} << 30;  // only explicit flushes
   mcap::Writer w(path, o);
   AddChannels(w);
@@ -193,6 +197,115 @@ TEST(Mcap, CorruptedChunkIsDetectedWithAClearError) {
   mcap::ReadOptions lenient;
   lenient.allow_truncated = true;
   EXPECT_NE(ErrorOf(bad, lenient).find("CRC mismatch"), std::string::npos);
+  std::remove(path.c_str());
+  std::remove(bad.c_str());
+}
+
+/// A corpus that compresses: every payload repeats a short pattern.
+Corpus Compressible(int n) {
+  Corpus c(n);
+  for (auto& m : c.messages) {
+    for (size_t i = 0; i < m.data.size(); ++i) m.data[i] = static_cast<uint8_t>("hfv-zstd"[i % 8] + m.channel_id);
+  }
+  return c;
+}
+
+TEST(Mcap, ZstdChunksAreTheDefaultAndReadBack) {
+  const Corpus corpus = Compressible(2000);
+  const std::string path = TempPath("zstd");
+  uint64_t stored = 0, raw = 0;
+  {
+    mcap::WriterOptions o;
+    o.chunk_size_bytes = 16 * 1024;
+    EXPECT_EQ(o.compression, "zstd");
+    mcap::Writer w(path, o);
+    AddChannels(w);
+    for (const auto& m : corpus.messages) Write(w, m);
+    w.Close();
+    stored = w.ChunkBytesStored();
+    raw = w.ChunkBytesUncompressed();
+  }
+  mcap::ReadSummary s;
+  const auto got = mcap::ReadAllMessages(path, {}, &s);
+  ExpectSame(got, corpus.messages, corpus.messages.size());
+  ASSERT_GT(s.chunk_indexes.size(), 5u);
+  uint64_t sum_compressed = 0, sum_uncompressed = 0;
+  for (const auto& ci : s.chunk_indexes) {
+    EXPECT_EQ(ci.compression, "zstd");
+    EXPECT_LT(ci.compressed_size, ci.uncompressed_size);
+    sum_compressed += ci.compressed_size;
+    sum_uncompressed += ci.uncompressed_size;
+  }
+  EXPECT_EQ(sum_compressed, stored);
+  EXPECT_EQ(sum_uncompressed, raw);
+  EXPECT_LT(stored * 4, raw);  // a repeated pattern: far smaller
+  std::remove(path.c_str());
+}
+
+TEST(Mcap, IncompressibleChunksAreStoredAsTheyAre) {
+  // Random payloads that zstd cannot shrink are kept uncompressed, chunk by chunk.
+  Corpus corpus(400);
+  for (auto& m : corpus.messages) m.data.resize(300);
+  std::mt19937 rng(11);
+  for (auto& m : corpus.messages) {
+    for (auto& b : m.data) b = static_cast<uint8_t>(rng());
+  }
+  const std::string path = TempPath("zstd_random");
+  const auto chunks = WriteHundreds(path, corpus, "zstd");
+  ASSERT_EQ(chunks.size(), 4u);
+  for (const auto& ci : chunks) {
+    EXPECT_LE(ci.compressed_size, ci.uncompressed_size);
+    if (ci.compression.empty()) {
+      EXPECT_EQ(ci.compressed_size, ci.uncompressed_size);
+    }
+  }
+  ExpectSame(mcap::ReadAllMessages(path), corpus.messages, corpus.messages.size());
+  std::remove(path.c_str());
+}
+
+TEST(Mcap, CorruptedZstdChunkIsAnErrorNeverWrongMessages) {
+  const Corpus corpus = Compressible(300);
+  const std::string path = TempPath("zstd_bad");
+  const auto chunks = WriteHundreds(path, corpus, "zstd");
+  ASSERT_EQ(chunks.size(), 3u);
+  ASSERT_EQ(chunks[1].compression, "zstd");
+  const auto good = Slurp(path);
+  // Bytes across the second chunk's compressed records (about 200, header included) flipped in turn: every
+  // read fails. Either the chunk is
+  // named (a zstd error, a size mismatch or the CRC of the decompressed records), or the flip left the
+  // decompressed records as they were (a bit zstd does not read) and the data section's CRC catches it; no
+  // message that differs from what was written is ever delivered.
+  const uint64_t records_end = chunks[1].chunk_start_offset + chunks[1].chunk_length;
+  const uint64_t records_start = records_end - chunks[1].compressed_size;
+  const std::string bad = TempPath("zstd_bad2");
+  int named = 0, unchanged = 0;
+  const uint64_t stride = std::max<uint64_t>(1, (records_end - records_start) / 200);  // about 200 flips
+  for (uint64_t at = records_start; at < records_end; at += stride) {
+    auto bytes = good;
+    bytes[at] ^= 0x04;
+    Dump(bad, bytes);
+    std::vector<mcap::Message> got;
+    std::string err;
+    try {
+      mcap::ReadFile(bad, {}, [&](const mcap::Message& m, const mcap::Channel&) { got.push_back(m); });
+    } catch (const McapError& e) {
+      err = e.what();
+    }
+    ASSERT_FALSE(err.empty()) << "flip at " << at;
+    if (err.find("Chunk record at offset " + std::to_string(chunks[1].chunk_start_offset)) != std::string::npos) {
+      ++named;
+      ExpectSame(got, corpus.messages, 100);  // the first chunk's, none of the corrupted one's
+    } else {
+      ++unchanged;
+      EXPECT_NE(err.find("data section CRC mismatch"), std::string::npos) << err;
+      ExpectSame(got, corpus.messages, corpus.messages.size());
+    }
+  }
+  EXPECT_GT(named, unchanged);
+  EXPECT_THROW(mcap::CheckCompression("lz4"), McapError);
+  mcap::WriterOptions o;
+  o.compression = "lz4";
+  EXPECT_THROW(mcap::Writer(TempPath("lz4"), o), McapError);
   std::remove(path.c_str());
   std::remove(bad.c_str());
 }

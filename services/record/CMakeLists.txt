@@ -11,7 +11,7 @@ target_link_libraries(hfv_wire PUBLIC hfv_dds hfv_msgs hfv_mcap)
 hfv_target_defaults(hfv_wire)
 
 add_library(hfv_record STATIC recorder.cpp)
-target_link_libraries(hfv_record PUBLIC hfv_wire hfv_service)
+target_link_libraries(hfv_record PUBLIC hfv_wire hfv_service hfv_foxglove_json)
 hfv_target_defaults(hfv_record)
 
 add_executable(hfv-record main.cpp)

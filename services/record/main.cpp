@@ -20,14 +20,17 @@ const hfv::service::ServiceInfo kInfo{
     "                           or a spot is marked done (needs hfv/task_state among the topics)\n"
     "  --duration S             stop after S seconds of wall time\n"
     "  --chunk-kb N             chunk size (default 1024 KiB)\n"
-    "  --chunk-ms N             write the open chunk at least this often (default 500 ms)\n"};
+    "  --chunk-ms N             write the open chunk at least this often (default 500 ms)\n"
+    "  --compression zstd|none  chunk compression (default zstd)\n"
+    "  --image-schema LIST      hfv and/or foxglove: kept camera frames on ECM/image_raw (hfv CDR, the default)\n"
+    "                           and/or on foxglove/image as foxglove.RawImage (JSON) for Foxglove's Image panel\n"};
 
 }  // namespace
 
 int main(int argc, char** argv) {
   return hfv::service::Main(argc, argv, kInfo,
                             {"--out", "--topics", "--images", "--snapshot-ticks", "--snapshot-events", "--duration", "--chunk-kb",
-                             "--chunk-ms"},
+                             "--chunk-ms", "--compression", "--image-schema"},
                             [](const hfv::service::Startup& startup) {
                               return hfv::record::RunRecord(startup,
                                                             hfv::record::ParseRecordOptions(startup.options.extra));

@@ -14,6 +14,7 @@
 
 #include "dds/decode.hpp"
 #include "dds/participant.hpp"
+#include "foxglove/foxglove_json.hpp"
 #include "mcap/mcap.hpp"
 #include "mcap/omgidl.hpp"
 #include "record/wire.hpp"
@@ -54,6 +55,9 @@ struct ChannelState {
   uint64_t seq_gaps = 0;                  // samples missing between consecutive seqs of one writer
   std::map<uint64_t, uint64_t> last_seq;  // writer -> last seq
   bool filtered = false;                  // snapshots only: gaps are by design, not counted
+  bool write_cdr = true;                  // the topic's own channel (false: images on foxglove/image only)
+  int foxglove_channel = -1;              // images: the foxglove.RawImage channel, or -1
+  uint64_t foxglove_written = 0;
 };
 
 }  // namespace
@@ -92,6 +96,21 @@ RecordOptions ParseRecordOptions(const std::vector<std::string>& extra) {
       o.chunk_bytes = static_cast<size_t>(ParseNumber(k, v, 1) * 1024);
     } else if (k == "--chunk-ms") {
       o.chunk_ms = static_cast<int>(ParseNumber(k, v, 1));
+    } else if (k == "--compression") {
+      if (v != "zstd" && v != "none") throw std::invalid_argument("--compression '" + v + "': expected zstd or none");
+      o.compression = v == "zstd" ? "zstd" : "";
+    } else if (k == "--image-schema") {
+      o.image_hfv = o.image_foxglove = false;
+      for (const auto& e : SplitList(v)) {
+        if (e == "hfv") {
+          o.image_hfv = true;
+        } else if (e == "foxglove") {
+          o.image_foxglove = true;
+        } else {
+          throw std::invalid_argument("--image-schema: '" + e + "': expected hfv and/or foxglove");
+        }
+      }
+      if (!o.image_hfv && !o.image_foxglove) throw std::invalid_argument("--image-schema: empty list");
     }
   }
   if (o.out_path.empty()) throw std::invalid_argument("--out FILE.mcap is required");
@@ -118,6 +137,7 @@ int RunRecord(const service::Startup& startup, const RecordOptions& options) {
   wo.profile = "x-hfv";
   wo.library = "hfv-record 0.1";
   wo.chunk_size_bytes = options.chunk_bytes;
+  wo.compression = options.compression;
   mcap::Writer writer(options.out_path, wo);
   const mcap::IdlModel idl(WireIdl());
 
@@ -136,6 +156,10 @@ int RunRecord(const service::Startup& startup, const RecordOptions& options) {
                                                  : (snapshot_list.empty() && event_list.empty() ? "off" : "snapshots")},
                        {"snapshot_ticks", snapshot_list},
                        {"snapshot_events", event_list},
+                       {"image_schema", std::string(options.image_hfv ? "hfv" : "") +
+                                            (options.image_hfv && options.image_foxglove ? "," : "") +
+                                            (options.image_foxglove ? "foxglove" : "")},
+                       {"compression", options.compression.empty() ? "none" : options.compression},
                        {"log_time", "CLOCK_MONOTONIC at reception [ns]"},
                        {"publish_time", startup.clock_mode == "lockstep" ? "header.stamp_ns: sim time [ns]"
                                                                          : "header.stamp_ns: CLOCK_MONOTONIC [ns]"},
@@ -150,8 +174,17 @@ int RunRecord(const service::Startup& startup, const RecordOptions& options) {
       it = schema_ids.emplace(s.type_name, writer.AddSchema(s.type_name, "omgidl", idl.SchemaFor(s.type_name))).first;
     }
     channels[i].spec = &s;
-    channels[i].channel_id = writer.AddChannel(
-        it->second, s.topic, "cdr", {{"qos_class", dds::QosClassName(s.qos)}, {"clock_mode", startup.clock_mode}});
+    const bool image = s.topic == dds::topics::kImage;
+    channels[i].write_cdr = !image || options.image_hfv;
+    if (channels[i].write_cdr) {
+      channels[i].channel_id = writer.AddChannel(
+          it->second, s.topic, "cdr", {{"qos_class", dds::QosClassName(s.qos)}, {"clock_mode", startup.clock_mode}});
+    }
+    if (image && options.image_foxglove) {
+      const uint16_t schema = writer.AddSchema(foxglove::kRawImageSchemaName, "jsonschema", foxglove::RawImageSchema());
+      channels[i].foxglove_channel = writer.AddChannel(schema, foxglove::kImageTopic, "json",
+                                                       {{"source_topic", s.topic}, {"clock_mode", startup.clock_mode}});
+    }
   }
 
   // Listener threads push; this thread writes.
@@ -218,6 +251,7 @@ int RunRecord(const service::Startup& startup, const RecordOptions& options) {
   const auto start = std::chrono::steady_clock::now();
   auto last_heartbeat = start - std::chrono::seconds(2);
   uint64_t written = 0;
+  std::unique_ptr<msg::CameraImage> image_scratch;  // this thread only
   auto drain = [&] {
     {
       std::lock_guard<std::mutex> lock(queue_mutex);
@@ -230,10 +264,26 @@ int RunRecord(const service::Startup& startup, const RecordOptions& options) {
         if (s.seq > it->second + 1) c.seq_gaps += s.seq - it->second - 1;
         it->second = s.seq;
       }
-      writer.WriteMessage(c.channel_id, static_cast<uint32_t>(s.seq), static_cast<uint64_t>(s.received_steady_ns),
-                          static_cast<uint64_t>(std::max<int64_t>(0, s.stamp_ns)), s.cdr.data(), s.cdr.size());
-      c.written++;
-      ++written;
+      const uint64_t publish_time = static_cast<uint64_t>(std::max<int64_t>(0, s.stamp_ns));
+      if (c.write_cdr) {
+        writer.WriteMessage(c.channel_id, static_cast<uint32_t>(s.seq), static_cast<uint64_t>(s.received_steady_ns),
+                            publish_time, s.cdr.data(), s.cdr.size());
+        c.written++;
+        ++written;
+      }
+      if (c.foxglove_channel >= 0) {
+        if (!image_scratch) image_scratch = std::make_unique<msg::CameraImage>();
+        if (dds::DeserializeBytes<msg::CameraImagePubSubType>(s.cdr.data(), s.cdr.size(), *image_scratch)) {
+          const std::string json = foxglove::RawImageJson(*image_scratch);
+          if (!json.empty()) {
+            writer.WriteMessage(static_cast<uint16_t>(c.foxglove_channel), static_cast<uint32_t>(s.seq),
+                                static_cast<uint64_t>(s.received_steady_ns), publish_time,
+                                reinterpret_cast<const uint8_t*>(json.data()), json.size());
+            c.foxglove_written++;
+            ++written;
+          }
+        }
+      }
     }
     batch.clear();
   };
@@ -281,6 +331,7 @@ int RunRecord(const service::Startup& startup, const RecordOptions& options) {
   end.entries["stop_wall_ns"] = std::to_string(WallNowNs());
   for (const auto& c : channels) {
     end.entries[c.spec->topic + ".messages"] = std::to_string(c.written);
+    if (c.foxglove_channel >= 0) end.entries[std::string(foxglove::kImageTopic) + ".messages"] = std::to_string(c.foxglove_written);
     if (!c.filtered) end.entries[c.spec->topic + ".seq_gaps"] = std::to_string(c.seq_gaps);
   }
   writer.AddMetadata(end);
@@ -290,10 +341,22 @@ int RunRecord(const service::Startup& startup, const RecordOptions& options) {
   std::printf("hfv-record: wrote %s: %" PRIu64 " messages in %u chunks, %" PRIu64 " bytes, %.2f s\n",
               options.out_path.c_str(), writer.statistics().message_count, writer.statistics().chunk_count,
               writer.BytesWritten(), secs);
+  std::printf("hfv-record: chunk records %" PRIu64 " bytes, stored %" PRIu64 " bytes (%s, ratio %.2f)\n",
+              writer.ChunkBytesUncompressed(), writer.ChunkBytesStored(),
+              options.compression.empty() ? "none" : options.compression.c_str(),
+              writer.ChunkBytesStored() > 0
+                  ? static_cast<double>(writer.ChunkBytesUncompressed()) / static_cast<double>(writer.ChunkBytesStored())
+                  : 1.0);
   std::printf("%-24s %-28s %10s %9s\n", "topic", "type", "messages", "seq_gaps");
   for (const auto& c : channels) {
-    std::printf("%-24s %-28s %10" PRIu64 " %9s\n", c.spec->topic.c_str(), c.spec->type_name.c_str(), c.written,
-                c.filtered ? "-" : std::to_string(c.seq_gaps).c_str());
+    if (c.write_cdr) {
+      std::printf("%-24s %-28s %10" PRIu64 " %9s\n", c.spec->topic.c_str(), c.spec->type_name.c_str(), c.written,
+                  c.filtered ? "-" : std::to_string(c.seq_gaps).c_str());
+    }
+    if (c.foxglove_channel >= 0) {
+      std::printf("%-24s %-28s %10" PRIu64 " %9s\n", foxglove::kImageTopic, foxglove::kRawImageSchemaName,
+                  c.foxglove_written, "-");
+    }
   }
   std::fflush(stdout);
   return 0;

@@ -12,6 +12,10 @@
 //         realtime), sequence = header.seq (low 32 bits). Metadata "hfv.recording" at the start (clock mode,
 //         domain, config, topics), "hfv.recording.end" at close (per-topic counts and sequence gaps).
 //         A chunk is written when it reaches --chunk-kb or is --chunk-ms old, so a crash loses at most that.
+//         Chunks are zstd-compressed unless --compression none (a chunk zstd cannot shrink is stored as it is).
+//         --image-schema foxglove (or hfv,foxglove) puts the kept camera frames on channel foxglove/image as
+//         foxglove.RawImage (JSON, jsonschema; services/foxglove/foxglove_json.hpp), which Foxglove's Image
+//         panel shows, instead of (or beside) ECM/image_raw in hfv's own CDR.
 // Lockstep: readers are reliable, but the sim waits for its consumers, not for the recorder: if the recorder
 //         fell more than a writer's history behind (8 samples for sensor streams, 64 for status), the writer
 //         would overwrite samples it had not delivered. Such losses show as sequence gaps (printed and stored),
@@ -37,6 +41,9 @@ struct RecordOptions {
   double duration_s = -1.0;             ///< < 0: until SIGINT/SIGTERM
   size_t chunk_bytes = 1 << 20;
   int chunk_ms = 500;
+  std::string compression = "zstd";     ///< "zstd" or "" (none)
+  bool image_hfv = true;                ///< kept frames on ECM/image_raw (hfv::msg::CameraImage, CDR)
+  bool image_foxglove = false;          ///< kept frames on foxglove/image (foxglove.RawImage, JSON)
 };
 
 /// Parses the record-specific flags (service::CommonOptions::extra). Throws std::invalid_argument.

@@ -3,8 +3,8 @@
 // - record: a realtime sim run of 150 ticks is recorded with two snapshot images; the file (read strictly by
 //   common/mcap) holds the per-tick topics in order through the last tick, every loss (realtime QoS is best
 //   effort) counted by hfv-record as a sequence gap, payloads byte-identical to what a test reader got, the
-//   1 kHz joint states with their gaps counted, the snapshot frames, and the counts hfv-record printed and
-//   stored;
+//   1 kHz joint states with their gaps counted, the snapshot frames (also on foxglove/image as
+//   foxglove.RawImage JSON, pixel for pixel), zstd chunks, and the counts hfv-record printed and stored;
 // - the official MCAP TypeScript library reads the same file (tests/mcap_js/check_mcap.mjs: CRCs, indexes,
 //   schemas, every payload decoded) and counts what common/mcap counts;
 // - replay: hfv-replay publishes the recording (reliable lockstep QoS) to a test reader, which receives every
@@ -13,10 +13,13 @@
 //   its pid.
 // Usage: record_replay_test --domain N --sim PATH --record PATH --replay PATH --monitor PATH (ctest passes them).
 #include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
 #include <hfv/msg/hfvPubSubTypes.h>
 
 #include <fastdds/rtps/common/SerializedPayload.h>
 
+#include <algorithm>
 #include <cinttypes>
 #include <fstream>
 #include <map>
@@ -121,6 +124,30 @@ std::map<std::string, std::pair<uint64_t, std::string>> PrintedCounts(const std:
   return counts;
 }
 
+/// RFC 4648 base64 (padded) to bytes; empty on a character outside the alphabet.
+std::vector<uint8_t> FromBase64(const std::string& text) {
+  std::vector<uint8_t> out;
+  uint32_t acc = 0;
+  int bits = 0;
+  for (char ch : text) {
+    int v = -1;
+    if (ch >= 'A' && ch <= 'Z') v = ch - 'A';
+    if (ch >= 'a' && ch <= 'z') v = ch - 'a' + 26;
+    if (ch >= '0' && ch <= '9') v = ch - '0' + 52;
+    if (ch == '+') v = 62;
+    if (ch == '/') v = 63;
+    if (ch == '=') break;
+    if (v < 0) return {};
+    acc = (acc << 6) | static_cast<uint32_t>(v);
+    bits += 6;
+    if (bits >= 8) {
+      bits -= 8;
+      out.push_back(static_cast<uint8_t>(acc >> bits));
+    }
+  }
+  return out;
+}
+
 uint64_t SeqOf(const hfv::mcap::Message& m) {
   uint64_t t = 0;
   for (int i = 0; i < 8; ++i) t |= static_cast<uint64_t>(m.data[4 + 16 + i]) << (8 * i);
@@ -144,7 +171,8 @@ class RecordReplay : public ::testing::Test {
     rig_ = std::make_unique<Rig>("realtime", g_domain);
     {
       ChildProcess record({g_record, "--config", "configs/default.pbtxt", "--domain", std::to_string(g_domain),
-                           "--clock", "realtime", "--out", file_, "--snapshot-ticks", "0,90", "--chunk-ms", "200"},
+                           "--clock", "realtime", "--out", file_, "--snapshot-ticks", "0,90", "--chunk-ms", "200",
+                           "--image-schema", "hfv,foxglove"},
                           record_out_);
       // Ready once its heartbeat (published after every tap exists) is seen.
       msg::Heartbeat hb;
@@ -250,6 +278,47 @@ TEST_F(RecordReplay, RecordingHoldsWhatTheTestReaderSaw) {
   EXPECT_GE(TickOf(images[1]), 90u);
   EXPECT_LE(TickOf(images[1]), 92u);
   EXPECT_EQ(images[0].data.size(), 4u + 8 + 8 + 8 + 16 + 16 + 921600);  // header, 4 x ulong, the pixel array
+  // --image-schema hfv,foxglove: the same two frames on foxglove/image as foxglove.RawImage (JSON), pixel for
+  // pixel, with the CDR frame's sequence and publish time.
+  ASSERT_EQ(rec.by_topic.count("foxglove/image"), 1u);
+  const auto& fox = rec.by_topic.at("foxglove/image");
+  ASSERT_EQ(fox.size(), images.size());
+  for (size_t i = 0; i < fox.size(); ++i) {
+    const auto j = nlohmann::json::parse(fox[i].data.begin(), fox[i].data.end());
+    EXPECT_EQ(j.at("width"), 640);
+    EXPECT_EQ(j.at("height"), 480);
+    EXPECT_EQ(j.at("step"), 1920);
+    EXPECT_EQ(j.at("encoding"), "rgb8");
+    EXPECT_EQ(j.at("frame_id"), "C");
+    const uint64_t stamp = j.at("timestamp").at("sec").get<uint64_t>() * 1000000000ull +
+                           j.at("timestamp").at("nsec").get<uint64_t>();
+    EXPECT_EQ(stamp, images[i].publish_time);
+    EXPECT_EQ(fox[i].publish_time, images[i].publish_time);
+    EXPECT_EQ(fox[i].sequence, images[i].sequence);
+    const std::vector<uint8_t> pixels = FromBase64(j.at("data").get<std::string>());
+    ASSERT_EQ(pixels.size(), 921600u);
+    EXPECT_TRUE(std::equal(pixels.begin(), pixels.end(), images[i].data.begin() + 4 + 40 + 16)) << "frame " << i;
+  }
+  for (const auto& m : rec.summary.channels) {
+    if (m.second.topic == "foxglove/image") {
+      EXPECT_EQ(rec.summary.schemas.at(m.second.schema_id).name, "foxglove.RawImage");
+      EXPECT_EQ(rec.summary.schemas.at(m.second.schema_id).encoding, "jsonschema");
+      EXPECT_EQ(m.second.message_encoding, "json");
+    }
+  }
+  // Chunks are zstd by default; hfv-record prints the ratio it got.
+  size_t zstd_chunks = 0;
+  uint64_t stored = 0, raw = 0;
+  for (const auto& ci : rec.summary.chunk_indexes) {
+    zstd_chunks += ci.compression == "zstd" ? 1 : 0;
+    stored += ci.compressed_size;
+    raw += ci.uncompressed_size;
+  }
+  EXPECT_GT(zstd_chunks, rec.summary.chunks / 2);
+  EXPECT_LT(stored, raw);
+  EXPECT_NE(ReadText(record_out_).find("(zstd, ratio "), std::string::npos);
+  std::printf("[record] chunks: %zu of %" PRIu64 " zstd, %" PRIu64 " bytes of records stored in %" PRIu64 "\n",
+              zstd_chunks, rec.summary.chunks, raw, stored);
   // The recorder's own heartbeat is not part of the run; the sim's is: one at least every 100 ms of ticking (the
   // rule of common/service/heartbeat.hpp, rounded up to the 33 ms tick), so at least 25 over the 5 s run.
   std::map<std::string, size_t> beats;

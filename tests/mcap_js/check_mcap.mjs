@@ -10,6 +10,10 @@
 //    validated, and the Statistics counts per channel equal what was read;
 //  - every schema is "omgidl", named hfv::msg::*, parses, and decodes every message of its channels; each
 //    message's header.seq equals the record's sequence and header.stamp_ns its publish_time;
+//  - chunks are read through the zstd decompressor of fzstd (a separate implementation from libzstd), and every
+//    chunk's compression is zstd or none;
+//  - a foxglove.RawImage channel (schema encoding jsonschema, message encoding json) holds JSON frames whose
+//    base64 data is height * step bytes and whose timestamp equals the record's publish_time;
 //  - EXPECTED.json, if given ({"topic": count, ...}), equals the counts per channel read here.
 // Ends with "N passed, N failed"; exit code 1 if any check failed.
 import { readFileSync } from "node:fs";
@@ -20,6 +24,12 @@ const require = createRequire(import.meta.url);
 const { crc32 } = require("@foxglove/crc");
 const { parseIDL } = require("@foxglove/omgidl-parser");
 const { MessageReader } = require("@foxglove/omgidl-serialization");
+const fzstd = require("fzstd");
+
+// @mcap/core calls this for every zstd chunk (it bundles no decompressor of its own).
+const decompressHandlers = {
+  zstd: (buffer, decompressedSize) => fzstd.decompress(buffer, new Uint8Array(Number(decompressedSize))),
+};
 
 const [file, expectedFile] = process.argv.slice(2);
 if (!file) {
@@ -57,7 +67,7 @@ let statistics;
 let footer;
 let records = 0;
 attempt("stream read with validateCrcs", () => {
-  const reader = new McapStreamReader({ validateCrcs: true });
+  const reader = new McapStreamReader({ validateCrcs: true, decompressHandlers });
   reader.append(bytes);
   for (let r; (r = reader.nextRecord()); ) {
     records++;
@@ -92,7 +102,7 @@ const readable = {
 };
 let indexed;
 try {
-  indexed = await McapIndexedReader.Initialize({ readable });
+  indexed = await McapIndexedReader.Initialize({ readable, decompressHandlers });
   check("indexed reader: footer, summary and its CRC", true,
         `${indexed.chunkIndexes.length} chunk indexes, ${indexed.channelsById.size} channels`);
 } catch (e) {
@@ -110,6 +120,10 @@ if (indexed) {
   } catch (e) {
     check("indexed readMessages (chunk CRCs validated) = stream read", false, String(e.message ?? e));
   }
+  const compressions = new Map();
+  for (const ci of indexed.chunkIndexes) compressions.set(ci.compression, (compressions.get(ci.compression) ?? 0) + 1);
+  check("every chunk is zstd or uncompressed", [...compressions.keys()].every((c) => c === "zstd" || c === ""),
+        [...compressions.entries()].map(([c, n]) => `${n} ${c || "none"}`).join(", "));
   const stats = indexed.statistics;
   const statsOk = stats !== undefined && [...channels.values()].every(
       (c) => Number(stats.channelMessageCounts.get(c.id) ?? 0n) === (streamCounts.get(c.topic) ?? 0));
@@ -119,7 +133,14 @@ if (indexed) {
 
 // ----- schemas and CDR payloads -----
 const readers = new Map();
+const jsonImageSchemas = new Set();
 for (const s of schemas.values()) {
+  if (s.encoding === "jsonschema" && s.name === "foxglove.RawImage") {
+    const parsed = attempt(`schema ${s.id} ${s.name} is JSON`, () => JSON.parse(new TextDecoder().decode(s.data)));
+    check(`schema ${s.id} ${s.name} (jsonschema) describes data`, parsed?.properties?.data?.type === "string");
+    jsonImageSchemas.add(s.id);
+    continue;
+  }
   const okName = s.encoding === "omgidl" && /^hfv::msg::[A-Za-z]+$/.test(s.name);
   check(`schema ${s.id} ${s.name} is omgidl`, okName, s.encoding);
   const defs = attempt(`schema ${s.name} parses`, () => parseIDL(new TextDecoder().decode(s.data)));
@@ -129,6 +150,29 @@ for (const s of schemas.values()) {
   }
 }
 for (const c of channels.values()) {
+  if (!jsonImageSchemas.has(c.schemaId)) continue;
+  const msgs = messagesByChannel.get(c.id) ?? [];
+  let bad = 0;
+  let detail = "";
+  for (const m of msgs) {
+    try {
+      const j = JSON.parse(new TextDecoder().decode(m.data));
+      const data = Buffer.from(j.data, "base64");
+      const stamp = BigInt(j.timestamp.sec) * 1000000000n + BigInt(j.timestamp.nsec);
+      if (data.length !== j.height * j.step || j.step < j.width * 3 || stamp !== m.publishTime ||
+          !["rgb8", "bgr8"].includes(j.encoding)) {
+        bad++;
+      }
+      detail ||= `${j.width}x${j.height} ${j.encoding}, frame ${j.frame_id}`;
+    } catch (e) {
+      bad++;
+    }
+  }
+  check(`channel ${c.topic}: ${msgs.length} foxglove.RawImage frames (json): data = height * step, timestamp = publish_time`,
+        c.messageEncoding === "json" && msgs.length > 0 && bad === 0, `${bad} bad; ${detail}`);
+}
+for (const c of channels.values()) {
+  if (jsonImageSchemas.has(c.schemaId)) continue;
   if (c.messageEncoding !== "cdr") {
     check(`channel ${c.topic} encoding`, false, c.messageEncoding);
     continue;
