@@ -101,6 +101,16 @@ hfv_add_netns_test(report_test 100 SOURCES integration/report_test.cpp
        --chromium ${HFV_CHROMIUM} TIMEOUT 600)
 add_dependencies(report_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-record
                  hfv-evaluate hfv-config hfv-report)
+# hfv-foxglove during a lockstep run, with Foxglove's own client library (tests/foxglove_js, packages from
+# deploy/setup) checking every channel against the recording, and a page in headless Chromium drawing a live
+# camera frame; its screenshot lands in foxglove_test_output/ (domains 190..192).
+# (hfv_report for its OpenCV: imgcodecs reads the screenshot.)
+hfv_add_netns_test(foxglove_test 190 SOURCES integration/foxglove_test.cpp DEPS hfv_report
+                   ARGS --bin ${PROJECT_BINARY_DIR}/services --out-dir ${CMAKE_CURRENT_BINARY_DIR}/foxglove_test_output
+                        --chromium ${HFV_CHROMIUM} TIMEOUT 300)
+add_dependencies(foxglove_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-record
+                 hfv-config hfv-foxglove)
+
 # Every topic on its QoS class, hfv endpoints vs raw Fast DDS with the same payload, plus the image with
 # data-sharing (issue 8; domain 120). deploy/bench runs it with more samples and keeps its JSON.
 add_executable(transport_bench bench/transport_bench.cpp)

@@ -1,0 +1,373 @@
+// hfv-foxglove seen by Foxglove's own client library (@foxglove/ws-protocol) and CDR deserialiser
+// (@foxglove/omgidl-serialization), checked against the run's recording (read with @mcap/core). Nothing here
+// shares code with hfv.
+//
+//   node client.mjs collect --url ws://127.0.0.1:PORT --out FILE [--until-tick N] [--seconds S]
+//       connects, checks serverInfo and the advertised channels, subscribes to every channel, sets the image
+//       rate, unsubscribes from one channel for a while and subscribes again, and keeps what arrives until a
+//       clock tick >= N (or S seconds); writes it to FILE (v8 serialisation).
+//   node client.mjs compare --in FILE --mcap RUN.mcap
+//       every hfv message that arrived after the run's first tick is in the recording, byte for byte, on its
+//       topic; decoded with the advertised schema it equals the recording's sample decoded with the recording's
+//       schema; message timestamps are header.stamp_ns; time frames are the clock's stamps; the RawImage
+//       frames equal the CDR frames of the same stamp pixel for pixel; the scene's arm tip and the R -> T
+//       transform agree with the true tool pose of that tick (hfv/ground_truth) within 0.1 mm; the landmark
+//       spheres take the colours that the recorded landmark colours give at that time.
+// Prints "ok"/"FAIL" per check and ends with "N passed, N failed"; exit 1 on any failure.
+import { readFileSync, writeFileSync } from "node:fs";
+import { createRequire } from "node:module";
+import v8 from "node:v8";
+import { McapStreamReader } from "@mcap/core";
+
+const require = createRequire(import.meta.url);
+const { FoxgloveClient } = require("@foxglove/ws-protocol");
+const { parseIDL } = require("@foxglove/omgidl-parser");
+const { MessageReader } = require("@foxglove/omgidl-serialization");
+const fzstd = require("fzstd");
+const WebSocket = require("ws");
+
+const args = process.argv.slice(2);
+const mode = args[0];
+const opt = (name, dflt) => {
+  const i = args.indexOf(name);
+  return i >= 0 ? args[i + 1] : dflt;
+};
+
+let passed = 0;
+let failed = 0;
+function check(name, ok, detail = "") {
+  if (ok) passed++;
+  else failed++;
+  console.log(`${ok ? "ok  " : "FAIL"}  ${name}${detail ? ": " + detail : ""}`);
+}
+function finish() {
+  console.log(`${passed} passed, ${failed} failed`);
+  process.exit(failed === 0 ? 0 : 1);
+}
+
+const HFV_TOPIC_COUNT = 20;
+const FOX_TOPICS = ["foxglove/image", "foxglove/scene", "foxglove/tf"];
+const KEEP_IMAGES = 6;  // frames kept per image channel (each is about 1 MB)
+
+async function collect() {
+  const url = opt("--url");
+  const out = opt("--out");
+  const untilTick = BigInt(opt("--until-tick", "600"));
+  const seconds = Number(opt("--seconds", "60"));
+  const client = new FoxgloveClient({ ws: new WebSocket(url, [FoxgloveClient.SUPPORTED_SUBPROTOCOL]) });
+  const got = { serverInfo: null, channels: [], messages: [], times: [], parameters: [], statuses: [], unsubscribed: null };
+  const channelsById = new Map();
+  const subscriptions = new Map();  // subscription id -> channel
+  let clockReader = null;
+  let imageCounts = new Map();
+  let done;
+  const finished = new Promise((resolve) => (done = resolve));
+  const timer = setTimeout(() => done("time limit"), seconds * 1000);
+  let heartbeatChannel = null;
+  let heartbeatSub = null;
+  let heartbeatsBefore = 0;
+
+  client.on("open", () => console.log(`collect: connected to ${url}`));
+  client.on("error", (e) => console.log(`collect: error ${e?.message ?? e}`));
+  client.on("serverInfo", (info) => (got.serverInfo = info));
+  client.on("status", (s) => got.statuses.push(s));
+  client.on("parameterValues", (p) => got.parameters.push(p));
+  client.on("time", (t) => got.times.push(t.timestamp));
+  client.on("advertise", (channels) => {
+    for (const c of channels) {
+      got.channels.push(c);
+      channelsById.set(c.id, c);
+      if (c.topic === "hfv/clock") clockReader = new MessageReader(c.schemaName, parseIDL(c.schema));
+      const sub = client.subscribe(c.id);
+      subscriptions.set(sub, c);
+      if (c.topic === "hfv/heartbeat") {
+        heartbeatChannel = c;
+        heartbeatSub = sub;
+      }
+    }
+    client.setParameters([{ name: "image_rate_hz", value: 8 }], "set-rate");
+    client.getParameters(["image_rate_hz", "scene_rate_hz"], "get-rates");
+    console.log(`collect: subscribed to ${channels.length} channels`);
+  });
+  client.on("message", (m) => {
+    const c = subscriptions.get(m.subscriptionId);
+    if (!c) {
+      got.messages.push({ topic: "?unknown-subscription", subscriptionId: m.subscriptionId });
+      return;
+    }
+    const data = new Uint8Array(m.data.buffer, m.data.byteOffset, m.data.byteLength).slice();
+    const image = c.topic === "ECM/image_raw" || c.topic === "foxglove/image";
+    const n = (imageCounts.get(c.topic) ?? 0) + 1;
+    if (image) imageCounts.set(c.topic, n);
+    got.messages.push({ topic: c.topic, timestamp: m.timestamp, data: image && n > KEEP_IMAGES ? null : data });
+    if (c === heartbeatChannel && got.unsubscribed === null && ++heartbeatsBefore === 20) {
+      // Unsubscribe for about half a second, then subscribe again under a new id.
+      client.unsubscribe(heartbeatSub);
+      subscriptions.delete(heartbeatSub);
+      got.unsubscribed = { at: got.messages.length, oldId: heartbeatSub };
+      setTimeout(() => {
+        got.unsubscribed.resubscribedAt = got.messages.length;
+        const sub = client.subscribe(heartbeatChannel.id);
+        subscriptions.set(sub, heartbeatChannel);
+        got.unsubscribed.newId = sub;
+      }, 500);
+    }
+    if (c.topic === "hfv/clock" && clockReader) {
+      const tick = BigInt(clockReader.readMessage(data).header.tick);
+      if (tick >= untilTick) done(`tick ${tick}`);
+    }
+  });
+  // Messages of the old heartbeat subscription after the unsubscribe would arrive under an id no longer in
+  // `subscriptions`: they are kept as "?unknown-subscription" and counted against the server.
+  const why = await finished;
+  clearTimeout(timer);
+  client.close();
+  console.log(`collect: stopped (${why}); ${got.messages.length} messages, ${got.times.length} time frames`);
+  writeFileSync(out, v8.serialize(got));
+  process.exit(0);
+}
+
+function readRecording(path) {
+  const bytes = new Uint8Array(readFileSync(path));
+  const reader = new McapStreamReader({
+    validateCrcs: true,
+    decompressHandlers: { zstd: (b, size) => fzstd.decompress(b, new Uint8Array(Number(size))) },
+  });
+  reader.append(bytes);
+  const schemas = new Map();
+  const channels = new Map();
+  const byTopic = new Map();
+  for (let r; (r = reader.nextRecord()); ) {
+    if (r.type === "Schema") schemas.set(r.id, r);
+    else if (r.type === "Channel") channels.set(r.id, r);
+    else if (r.type === "Message") {
+      const c = channels.get(r.channelId);
+      if (!byTopic.has(c.topic)) byTopic.set(c.topic, []);
+      byTopic.get(c.topic).push(r);
+    }
+  }
+  return { schemas, channels, byTopic };
+}
+
+const hex = (u8) => Buffer.from(u8).toString("hex");
+function sameValue(a, b) {
+  if (typeof a === "bigint" || typeof b === "bigint") return BigInt(a) === BigInt(b);
+  if (ArrayBuffer.isView(a) && ArrayBuffer.isView(b)) return Buffer.compare(Buffer.from(a.buffer, a.byteOffset, a.byteLength), Buffer.from(b.buffer, b.byteOffset, b.byteLength)) === 0;
+  if (Array.isArray(a) && Array.isArray(b)) return a.length === b.length && a.every((x, i) => sameValue(x, b[i]));
+  if (a && b && typeof a === "object" && typeof b === "object") {
+    const ka = Object.keys(a), kb = Object.keys(b);
+    return ka.length === kb.length && ka.every((k) => sameValue(a[k], b[k]));
+  }
+  return Object.is(a, b);
+}
+
+function compare() {
+  const got = v8.deserialize(readFileSync(opt("--in")));
+  const rec = readRecording(opt("--mcap"));
+  const recSchemaByType = new Map();
+  for (const c of rec.channels.values()) {
+    const s = rec.schemas.get(c.schemaId);
+    if (s && s.encoding === "omgidl") recSchemaByType.set(s.name, new TextDecoder().decode(s.data));
+  }
+
+  // serverInfo and advertise.
+  const info = got.serverInfo;
+  check("serverInfo: name and the time and parameters capabilities", info?.name === "hfv-foxglove" &&
+        info.capabilities.includes("time") && info.capabilities.includes("parameters"),
+        JSON.stringify(info?.capabilities));
+  const hfvChannels = got.channels.filter((c) => c.encoding === "cdr");
+  const foxChannels = got.channels.filter((c) => c.encoding === "json");
+  check(`advertise: ${HFV_TOPIC_COUNT} hfv topics as cdr/omgidl, and the three Foxglove channels as json`,
+        hfvChannels.length === HFV_TOPIC_COUNT && hfvChannels.every((c) => c.schemaEncoding === "omgidl") &&
+        FOX_TOPICS.every((t) => foxChannels.some((c) => c.topic === t && c.schemaEncoding === "jsonschema")),
+        `${hfvChannels.length} cdr, ${foxChannels.map((c) => c.topic + ":" + c.schemaName).join(" ")}`);
+  const schemaMismatch = hfvChannels.filter((c) => recSchemaByType.has(c.schemaName) && recSchemaByType.get(c.schemaName) !== c.schema);
+  check("every advertised omgidl schema equals the recording's schema of that type", schemaMismatch.length === 0 &&
+        hfvChannels.filter((c) => recSchemaByType.has(c.schemaName)).length >= 15,
+        schemaMismatch.map((c) => c.topic).join(" "));
+
+  // Decoders from the advertised schemas, and from the recording's.
+  const readers = new Map();
+  for (const c of hfvChannels) readers.set(c.topic, new MessageReader(c.schemaName, parseIDL(c.schema)));
+  const recReaders = new Map();
+  for (const c of rec.channels.values()) {
+    const s = rec.schemas.get(c.schemaId);
+    if (s?.encoding === "omgidl") recReaders.set(c.topic, new MessageReader(s.name, parseIDL(new TextDecoder().decode(s.data))));
+  }
+
+  // The run's first tick, as the client saw it.
+  const firstClock = got.messages.findIndex((m) => m.topic === "hfv/clock");
+  check("the client saw the run's clock", firstClock >= 0);
+  check("no message arrived under a subscription id the client did not hold",
+        !got.messages.some((m) => m.topic === "?unknown-subscription"));
+
+  // Every hfv message after the first tick is in the recording, byte for byte, decoded equally.
+  const recorded = new Map();  // topic -> Map(hex -> record)
+  for (const [topic, list] of rec.byTopic) {
+    const m = new Map();
+    for (const r of list) m.set(hex(r.data), r);
+    recorded.set(topic, m);
+  }
+  const perTopic = new Map();
+  let stampMismatch = 0;
+  for (let i = Math.max(0, firstClock); i < got.messages.length; i++) {
+    const m = got.messages[i];
+    if (!readers.has(m.topic) || m.data === null) continue;
+    const t = perTopic.get(m.topic) ?? { n: 0, found: 0, decodedSame: 0, own: 0 };
+    perTopic.set(m.topic, t);
+    t.n++;
+    const d = readers.get(m.topic).readMessage(m.data);
+    if (BigInt(d.header.stamp_ns) >= 0n && BigInt(d.header.stamp_ns) !== m.timestamp) stampMismatch++;
+    if (m.topic === "hfv/heartbeat" && String.fromCharCode(...d.service.filter((x) => x !== 0)).startsWith("record")) {
+      t.own++;  // hfv-record leaves its own heartbeat out of its file
+      continue;
+    }
+    if (m.topic === "ECM/image_raw") continue;  // snapshots only in the recording: checked against RawImage below
+    const r = recorded.get(m.topic)?.get(hex(m.data));
+    if (!r) continue;
+    t.found++;
+    if (sameValue(d, recReaders.get(m.topic).readMessage(r.data))) t.decodedSame++;
+  }
+  check("message timestamps are header.stamp_ns", stampMismatch === 0, `${stampMismatch} differ`);
+  const lines = [];
+  let allFound = true;
+  let topicsSeen = 0;
+  for (const [topic, t] of perTopic) {
+    if (topic === "ECM/image_raw") continue;
+    topicsSeen++;
+    const expect = t.n - t.own;
+    if (t.found !== expect || t.decodedSame !== t.found) allFound = false;
+    lines.push(`${topic} ${t.found}/${expect}`);
+  }
+  check("every hfv message after the first tick is in the recording, byte for byte, and decodes the same",
+        allFound && topicsSeen >= 15, lines.join(", "));
+  for (const topic of ["hfv/clock", "PSM1/measured_js", "hfv/features", "PSM1/body/measured_cf", "PSM1/servo_jp", "hfv/ground_truth"]) {
+    const t = perTopic.get(topic);
+    check(`${topic}: messages of most ticks arrived`, t !== undefined && t.n >= 0.9 * (perTopic.get("hfv/clock")?.n ?? 1e9),
+          t ? `${t.n} messages` : "none");
+  }
+
+  // Time frames: each is the stamp of a recorded clock sample, in order.
+  const clockStamps = new Set((rec.byTopic.get("hfv/clock") ?? []).map((r) => r.publishTime));
+  const times = got.times;
+  check("time frames follow the sim clock (each a recorded hfv/clock stamp, never going back)",
+        times.length >= 100 && times.every((t, i) => clockStamps.has(t) && (i === 0 || t >= times[i - 1])),
+        `${times.length} frames, last ${times.at(-1)} ns`);
+
+  // Parameters.
+  const set = got.parameters.find((p) => p.id === "set-rate");
+  const get = got.parameters.find((p) => p.id === "get-rates");
+  check("setParameters image_rate_hz = 8 is answered with the new value",
+        set?.parameters?.some((p) => p.name === "image_rate_hz" && p.value === 8), JSON.stringify(set?.parameters));
+  check("getParameters returns both rates", get?.parameters?.length === 2, JSON.stringify(get?.parameters));
+
+  // Unsubscribe / subscribe.
+  const u = got.unsubscribed;
+  if (u) {
+    const during = got.messages.slice(u.at, u.resubscribedAt ?? u.at).filter((m) => m.topic === "hfv/heartbeat").length;
+    const after = got.messages.slice(u.resubscribedAt ?? got.messages.length).filter((m) => m.topic === "hfv/heartbeat").length;
+    // One heartbeat may already be on its way when the unsubscribe goes out.
+    check("unsubscribe stops a channel and a new subscribe starts it again", during <= 1 && after > 0,
+          `${during} while unsubscribed, ${after} after`);
+  } else {
+    check("unsubscribe stops a channel and a new subscribe starts it again", false, "never unsubscribed");
+  }
+
+  // RawImage frames against the CDR frames of the same stamp.
+  const imageReader = readers.get("ECM/image_raw");
+  const cdrImages = new Map();
+  for (const m of got.messages) {
+    if (m.topic === "ECM/image_raw" && m.data) cdrImages.set(m.timestamp, imageReader.readMessage(m.data));
+  }
+  let imagesCompared = 0, imagesSame = 0, rawCount = 0;
+  for (const m of got.messages) {
+    if (m.topic !== "foxglove/image") continue;
+    rawCount++;
+    if (!m.data) continue;
+    const j = JSON.parse(new TextDecoder().decode(m.data));
+    const cdr = cdrImages.get(m.timestamp);
+    if (!cdr) continue;
+    imagesCompared++;
+    const pixels = Buffer.from(j.data, "base64");
+    const n = cdr.height * cdr.step;
+    if (j.width === cdr.width && j.height === cdr.height && j.step === cdr.step && j.encoding === "rgb8" &&
+        pixels.length === n && Buffer.compare(pixels, Buffer.from(cdr.data.buffer, cdr.data.byteOffset, n)) === 0) {
+      imagesSame++;
+    }
+  }
+  check("foxglove/image frames equal the CDR frames of the same stamp, pixel for pixel",
+        imagesCompared >= 2 && imagesSame === imagesCompared, `${imagesSame}/${imagesCompared} compared, ${rawCount} frames`);
+
+  // The scene and the transforms against the truth of the same tick.
+  const truth = new Map();
+  const truthReader = recReaders.get("hfv/ground_truth");
+  for (const r of rec.byTopic.get("hfv/ground_truth") ?? []) truth.set(r.publishTime, truthReader.readMessage(r.data));
+  const coloursReader = recReaders.get("hfv/landmark_colours");
+  const colours = (rec.byTopic.get("hfv/landmark_colours") ?? []).map((r) => [r.publishTime, coloursReader.readMessage(r.data)]);
+  const tickNs = 33_000_000n;
+  let scenes = 0, tipsChecked = 0, tipWorst = 0, colourChecked = 0, colourOk = 0, statics = 0;
+  let tfChecked = 0, tfWorst = 0;
+  const rgbOf = (c) => [c.r, c.g, c.b].map((x) => Math.round(255 * x)).join(",");
+  for (const m of got.messages) {
+    if (m.topic === "foxglove/scene" && m.data) {
+      const update = JSON.parse(new TextDecoder().decode(m.data));
+      const ids = update.entities.map((e) => e.id);
+      if (ids.includes("skin")) statics++;
+      if (!ids.includes("arm")) continue;
+      scenes++;
+      const arm = update.entities.find((e) => e.id === "arm");
+      const tip = arm.lines[0].points.at(-1);
+      const t = truth.get(m.timestamp);
+      if (t) {
+        const p = t.X_WT_position_m;
+        tipWorst = Math.max(tipWorst, Math.hypot(tip.x - p[0], tip.y - p[1], tip.z - p[2]));
+        tipsChecked++;
+      }
+      // The skin quartets' colours: the status of a landmark colour sample within 3 ticks of the update.
+      const spheres = update.entities.find((e) => e.id === "landmarks").spheres;
+      const near = colours.filter(([s]) => s >= m.timestamp - 3n * tickNs && s <= m.timestamp + 3n * tickNs).map(([, c]) => c);
+      const before = colours.filter(([s]) => s <= m.timestamp).at(-1);
+      if (before) near.push(before[1]);
+      if (near.length === 0) continue;
+      colourChecked++;
+      const palette = { 0: "255,210,0", 1: "255,0,0", 2: "0,200,0", 3: "255,210,0" };
+      const ok = near.some((c) => {
+        for (let q = 0; q < c.spot_count; q++) {
+          for (let k = 0; k < 4; k++) if (rgbOf(spheres[4 * q + k].color) !== palette[c.spots[q]]) return false;
+        }
+        return true;
+      });
+      if (ok) colourOk++;
+    } else if (m.topic === "foxglove/tf" && m.data) {
+      const tf = JSON.parse(new TextDecoder().decode(m.data)).transforms;
+      const wr = tf.find((x) => x.child_frame_id === "R");
+      const rt = tf.find((x) => x.child_frame_id === "T");
+      const t = truth.get(m.timestamp);
+      if (!wr || !rt || !t) continue;
+      // p_W = X_WR * p_R: rotate the R -> T translation by W -> R's quaternion, then add its translation.
+      const q = wr.rotation, v = rt.translation;
+      const uv = [q.y * v.z - q.z * v.y, q.z * v.x - q.x * v.z, q.x * v.y - q.y * v.x];
+      const uuv = [q.y * uv[2] - q.z * uv[1], q.z * uv[0] - q.x * uv[2], q.x * uv[1] - q.y * uv[0]];
+      const r = [v.x + 2 * (q.w * uv[0] + uuv[0]), v.y + 2 * (q.w * uv[1] + uuv[1]), v.z + 2 * (q.w * uv[2] + uuv[2])];
+      const p = t.X_WT_position_m;
+      tfWorst = Math.max(tfWorst, Math.hypot(r[0] + wr.translation.x - p[0], r[1] + wr.translation.y - p[1],
+                                             r[2] + wr.translation.z - p[2]));
+      tfChecked++;
+    }
+  }
+  check("foxglove/scene: the static skin and spot frames came on subscribing", statics >= 1, `${statics}`);
+  check("foxglove/scene: the arm's tip (FK of the measured joints) is the true tool position of its tick within 0.1 mm",
+        tipsChecked >= 5 && tipWorst <= 1e-4, `${tipsChecked} updates, worst ${(tipWorst * 1e3).toFixed(4)} mm`);
+  check("foxglove/scene: skin landmark colours follow the recorded landmark colours",
+        colourChecked >= 5 && colourOk === colourChecked, `${colourOk}/${colourChecked} (${scenes} updates)`);
+  check("foxglove/tf: W -> R -> T is the true tool position of its tick within 0.1 mm",
+        tfChecked >= 5 && tfWorst <= 1e-4, `${tfChecked} transforms, worst ${(tfWorst * 1e3).toFixed(4)} mm`);
+  finish();
+}
+
+if (mode === "collect") await collect();
+else if (mode === "compare") compare();
+else {
+  console.error("usage: node client.mjs collect --url URL --out FILE [--until-tick N] [--seconds S] | compare --in FILE --mcap RUN.mcap");
+  process.exit(2);
+}
