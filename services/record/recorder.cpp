@@ -169,14 +169,14 @@ int RunRecord(const service::Startup& startup, const RecordOptions& options) {
   std::vector<ChannelState> channels(specs.size());
   for (size_t i = 0; i < specs.size(); ++i) {
     const TopicSpec& s = *specs[i];
-    auto it = schema_ids.find(s.type_name);
-    if (it == schema_ids.end()) {
-      it = schema_ids.emplace(s.type_name, writer.AddSchema(s.type_name, "omgidl", idl.SchemaFor(s.type_name))).first;
-    }
     channels[i].spec = &s;
     const bool image = s.topic == dds::topics::kImage;
     channels[i].write_cdr = !image || options.image_hfv;
     if (channels[i].write_cdr) {
+      auto it = schema_ids.find(s.type_name);
+      if (it == schema_ids.end()) {
+        it = schema_ids.emplace(s.type_name, writer.AddSchema(s.type_name, "omgidl", idl.SchemaFor(s.type_name))).first;
+      }
       channels[i].channel_id = writer.AddChannel(
           it->second, s.topic, "cdr", {{"qos_class", dds::QosClassName(s.qos)}, {"clock_mode", startup.clock_mode}});
     }

@@ -4,7 +4,7 @@
 //
 //   node client.mjs collect --url ws://127.0.0.1:PORT --out FILE [--until-tick N] [--seconds S]
 //       connects, checks serverInfo and the advertised channels, subscribes to every channel, sets the image
-//       rate, unsubscribes from one channel for a while and subscribes again, and keeps what arrives until a
+//       and scene rates, unsubscribes from one channel for a while and subscribes again, and keeps what arrives until a
 //       clock tick >= N (or S seconds); writes it to FILE (v8 serialisation).
 //   node client.mjs compare --in FILE --mcap RUN.mcap
 //       every hfv message that arrived after the run's first tick is in the recording, byte for byte, on its
@@ -85,7 +85,9 @@ async function collect() {
         heartbeatSub = sub;
       }
     }
-    client.setParameters([{ name: "image_rate_hz", value: 8 }], "set-rate");
+    // Faster than the defaults (5 and 10 a second), so that a short run at many times real time still gives
+    // enough frames and scene updates to compare.
+    client.setParameters([{ name: "image_rate_hz", value: 10 }, { name: "scene_rate_hz", value: 30 }], "set-rate");
     client.getParameters(["image_rate_hz", "scene_rate_hz"], "get-rates");
     console.log(`collect: subscribed to ${channels.length} channels`);
   });
@@ -257,9 +259,11 @@ function compare() {
   // Parameters.
   const set = got.parameters.find((p) => p.id === "set-rate");
   const get = got.parameters.find((p) => p.id === "get-rates");
-  check("setParameters image_rate_hz = 8 is answered with the new value",
-        set?.parameters?.some((p) => p.name === "image_rate_hz" && p.value === 8), JSON.stringify(set?.parameters));
-  check("getParameters returns both rates", get?.parameters?.length === 2, JSON.stringify(get?.parameters));
+  check("setParameters image_rate_hz = 10, scene_rate_hz = 30 is answered with the new values",
+        set?.parameters?.some((p) => p.name === "image_rate_hz" && p.value === 10) &&
+        set?.parameters?.some((p) => p.name === "scene_rate_hz" && p.value === 30), JSON.stringify(set?.parameters));
+  check("getParameters returns both rates", get?.parameters?.length === 2 &&
+        get.parameters.some((p) => p.name === "scene_rate_hz" && p.value === 30), JSON.stringify(get?.parameters));
 
   // Unsubscribe / subscribe.
   const u = got.unsubscribed;
