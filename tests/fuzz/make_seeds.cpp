@@ -230,11 +230,13 @@ void JournalSeeds(const std::string& dir, const std::string& tmp) {
   std::remove(path.c_str());
 }
 
-void McapSeeds(const std::string& dir, const std::string& tmp) {
+/// One small file: two channels, six messages, chunks of 200 bytes, compressed as `compression` says.
+std::string McapSeedFile(const std::string& tmp, const std::string& compression) {
   const std::string path = tmp + "/seed.mcap";
   {
     hfv::mcap::WriterOptions options;
     options.chunk_size_bytes = 200;
+    options.compression = compression;
     hfv::mcap::Writer w(path, options);
     const uint16_t schema = w.AddSchema("hfv::msg::ForceTare", "omgidl", "struct ForceTare { unsigned long long request_id; };");
     const uint16_t tare = w.AddChannel(schema, "hfv/force_tare", "cdr", {{"qos", "state"}});
@@ -247,10 +249,19 @@ void McapSeeds(const std::string& dir, const std::string& tmp) {
     w.Close();
   }
   const std::string file = ReadBytes(path);
+  std::remove(path.c_str());
+  return file;
+}
+
+void McapSeeds(const std::string& dir, const std::string& tmp) {
+  const std::string file = McapSeedFile(tmp, "");
   WriteFile(dir + "/complete", std::string(1, '\0') + file);
   WriteFile(dir + "/complete_nocrc", std::string(1, '\2') + file);
   WriteFile(dir + "/truncated", std::string(1, '\1') + file.substr(0, file.size() * 2 / 3));
-  std::remove(path.c_str());
+  // zstd chunks (hfv-record's default): the reader's decompression path.
+  const std::string zstd = McapSeedFile(tmp, "zstd");
+  WriteFile(dir + "/complete_zstd", std::string(1, '\0') + zstd);
+  WriteFile(dir + "/truncated_zstd", std::string(1, '\1') + zstd.substr(0, zstd.size() * 2 / 3));
 }
 
 }  // namespace
