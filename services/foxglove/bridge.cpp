@@ -152,15 +152,27 @@ class Bridge {
     dds::Participant participant(service::ParticipantOptionsFor(startup_, "hfv-foxglove"));
     const auto& specs = record::AllTopics();
     for (size_t i = 0; i < specs.size(); ++i) {
-      const bool image = specs[i].topic == topics::kImage;
+      const std::string& topic = specs[i].topic;
+      const bool image = topic == topics::kImage;
+      const bool scene_input =
+          topic == topics::kMeasuredJs || topic == topics::kLandmarkColours || topic == topics::kMeasuredCf;
+      const bool clock = topic == topics::kClock;
       record::TickFilter filter;
       if (image) {
         // Serialising a frame costs 0.9 MB of copying: only frames someone will see, at the chosen rate.
+        image_tap_ = i;
         filter = [this](uint64_t) {
           const bool wanted = channels_[image_tap_]->subscribers.load() > 0 || image_channel_->subscribers.load() > 0;
           return wanted && image_gate_.Pass();
         };
-        image_tap_ = i;
+      } else {
+        // Nothing is copied or queued for a topic that no client needs: the bridge costs the run little while
+        // nobody watches (the clock feeds every client's time frames, three topics feed the scene).
+        Channel* channel = channels_[i].get();
+        filter = [this, channel, scene_input, clock](uint64_t) {
+          return channel->subscribers.load() > 0 || (clock && open_clients_.load() > 0) ||
+                 (scene_input && (scene_channel_->subscribers.load() > 0 || tf_channel_->subscribers.load() > 0));
+        };
       }
       taps_.push_back(record::MakeTap(
           participant, specs[i], i, image ? 2 : 256,
@@ -220,6 +232,7 @@ class Bridge {
     Client& c = clients_[h];
     c.name = con->get_remote_endpoint();
     ++connections_;
+    open_clients_++;
     json info;
     info["op"] = "serverInfo";
     info["name"] = "hfv-foxglove";
@@ -252,6 +265,7 @@ class Bridge {
     auto it = clients_.find(h);
     if (it == clients_.end()) return;
     for (const auto& [sub, channel] : it->second.channel_of) channels_[channel - 1]->subscribers--;
+    open_clients_--;
     std::fprintf(stderr, "hfv-foxglove: client %s left\n", it->second.name.c_str());
     clients_.erase(it);
   }
@@ -474,6 +488,7 @@ class Bridge {
   RateGate image_gate_, scene_gate_;
   bool stopping_ = false;
   uint64_t connections_ = 0, time_sent_ = 0;
+  std::atomic<int> open_clients_{0};  // read by the taps' filters
   int64_t session_id_ = record::WallNowNs();
   // The scene's live state.
   int64_t last_stamp_ns_ = 0;

@@ -2,10 +2,11 @@
 // (@foxglove/omgidl-serialization), checked against the run's recording (read with @mcap/core). Nothing here
 // shares code with hfv.
 //
-//   node client.mjs collect --url ws://127.0.0.1:PORT --out FILE [--until-tick N] [--seconds S]
+//   node client.mjs collect --url ws://127.0.0.1:PORT --out FILE [--until-tick N] [--seconds S] [--topics a,b]
 //       connects, checks serverInfo and the advertised channels, subscribes to every channel, sets the image
 //       and scene rates, unsubscribes from one channel for a while and subscribes again, and keeps what arrives until a
-//       clock tick >= N (or S seconds); writes it to FILE (v8 serialisation).
+//       clock tick >= N (or S seconds); writes it to FILE (v8 serialisation). --topics: subscribe to these
+//       channels only (for measurements; compare expects every channel).
 //   node client.mjs compare --in FILE --mcap RUN.mcap
 //       every hfv message that arrived after the run's first tick is in the recording, byte for byte, on its
 //       topic; decoded with the advertised schema it equals the recording's sample decoded with the recording's
@@ -54,6 +55,7 @@ async function collect() {
   const out = opt("--out");
   const untilTick = BigInt(opt("--until-tick", "600"));
   const seconds = Number(opt("--seconds", "60"));
+  const only = opt("--topics", "") ? new Set(opt("--topics").split(",")) : null;  // default: every channel
   const client = new FoxgloveClient({ ws: new WebSocket(url, [FoxgloveClient.SUPPORTED_SUBPROTOCOL]) });
   const got = { serverInfo: null, channels: [], messages: [], times: [], parameters: [], statuses: [], unsubscribed: null };
   const channelsById = new Map();
@@ -78,6 +80,7 @@ async function collect() {
       got.channels.push(c);
       channelsById.set(c.id, c);
       if (c.topic === "hfv/clock") clockReader = new MessageReader(c.schemaName, parseIDL(c.schema));
+      if (only && !only.has(c.topic)) continue;
       const sub = client.subscribe(c.id);
       subscriptions.set(sub, c);
       if (c.topic === "hfv/heartbeat") {
@@ -89,7 +92,7 @@ async function collect() {
     // enough frames and scene updates to compare.
     client.setParameters([{ name: "image_rate_hz", value: 10 }, { name: "scene_rate_hz", value: 30 }], "set-rate");
     client.getParameters(["image_rate_hz", "scene_rate_hz"], "get-rates");
-    console.log(`collect: subscribed to ${channels.length} channels`);
+    console.log(`collect: subscribed to ${subscriptions.size} of ${channels.length} channels`);
   });
   client.on("message", (m) => {
     const c = subscriptions.get(m.subscriptionId);
