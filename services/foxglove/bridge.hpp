@@ -18,7 +18,9 @@
 // foxglove/tf at most `scene_rate_hz` (default --scene-rate 10). A client sets them with setParameters
 // (0 stops the stream, at most 30) and reads them with getParameters; the values are the server's, for every
 // client. A client that does not keep up (more than 32 MiB waiting in its socket) loses messages rather than
-// slowing anything: they are counted and printed at exit. The sim never waits for the bridge.
+// slowing anything: they are counted and printed at exit. The sim never waits for the bridge. A sample is
+// copied and queued only for a topic some client needs (the clock while any client is connected; joint state,
+// landmark colours and force while the scene or the transforms are watched).
 // Stops on SIGINT/SIGTERM: closes every connection (going away) and prints what it sent.
 #pragma once
 

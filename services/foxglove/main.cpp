@@ -7,8 +7,8 @@ namespace {
 const hfv::service::ServiceInfo kInfo{
     "hfv-foxglove",
     "live bridge from the hfv topics to Foxglove (WebSocket, subprotocol foxglove.websocket.v1)",
-    "Reads:  every hfv topic, QoS class of each in the run's clock mode (the camera only while a client\n"
-    "        watches it, at the image rate).\n"
+    "Reads:  every hfv topic, QoS class of each in the run's clock mode; a sample is copied only for a topic\n"
+    "        some client needs (the camera at the image rate).\n"
     "Writes: nothing on DDS. Serves ws://ADDRESS:PORT (default 127.0.0.1:8765): every hfv topic as cdr with\n"
     "        its omgidl schema, foxglove/image (foxglove.RawImage), foxglove/scene (foxglove.SceneUpdate: arm\n"
     "        from FK of the measured joints, skin, landmarks in their colours, spot frames, force arrow) and\n"
