@@ -97,7 +97,9 @@ async function collect() {
   client.on("message", (m) => {
     const c = subscriptions.get(m.subscriptionId);
     if (!c) {
-      got.messages.push({ topic: "?unknown-subscription", subscriptionId: m.subscriptionId });
+      // The old heartbeat subscription: frames the server sent before it read the unsubscribe.
+      const retired = got.unsubscribed !== null && m.subscriptionId === got.unsubscribed.oldId;
+      got.messages.push({ topic: retired ? "?retired-subscription" : "?unknown-subscription", subscriptionId: m.subscriptionId });
       return;
     }
     const data = new Uint8Array(m.data.buffer, m.data.byteOffset, m.data.byteLength).slice();
@@ -122,8 +124,8 @@ async function collect() {
       if (tick >= untilTick) done(`tick ${tick}`);
     }
   });
-  // Messages of the old heartbeat subscription after the unsubscribe would arrive under an id no longer in
-  // `subscriptions`: they are kept as "?unknown-subscription" and counted against the server.
+  // Frames of the old heartbeat subscription still on their way when the unsubscribe went out arrive under an
+  // id no longer in `subscriptions`: kept as "?retired-subscription" (a few at most); any other id is unknown.
   const why = await finished;
   clearTimeout(timer);
   client.close();
@@ -273,9 +275,11 @@ function compare() {
   if (u) {
     const during = got.messages.slice(u.at, u.resubscribedAt ?? u.at).filter((m) => m.topic === "hfv/heartbeat").length;
     const after = got.messages.slice(u.resubscribedAt ?? got.messages.length).filter((m) => m.topic === "hfv/heartbeat").length;
-    // One heartbeat may already be on its way when the unsubscribe goes out.
-    check("unsubscribe stops a channel and a new subscribe starts it again", during <= 1 && after > 0,
-          `${during} while unsubscribed, ${after} after`);
+    // Frames already sent when the server read the unsubscribe come under the old id: a few, within the first
+    // 0.1 s of a 0.5 s gap (the run's heartbeats come every 100 ms per service at most).
+    const inFlight = got.messages.filter((m) => m.topic === "?retired-subscription").length;
+    check("unsubscribe stops a channel and a new subscribe starts it again", during === 0 && inFlight <= 8 && after > 0,
+          `${during} while unsubscribed, ${inFlight} already sent under the old id, ${after} after`);
   } else {
     check("unsubscribe stops a channel and a new subscribe starts it again", false, "never unsubscribed");
   }

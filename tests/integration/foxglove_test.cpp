@@ -8,6 +8,7 @@
 //   and draws a live camera frame from foxglove/image; the screenshot is kept in foxglove_test_output/ and must
 //   show the target (red), idle (yellow) and end-effector (blue) landmark colours over the skin.
 // And the service's own contract: --help, a bad config and a bad flag, a taken port, SIGTERM ends it with 0.
+// Skipped as a whole (exit 77, with the reason) when the npm packages of tests/foxglove_js are not installed.
 // Usage: foxglove_test --domain N --bin BUILD/services --out-dir DIR [--chromium PATH] (ctest passes them).
 #include <arpa/inet.h>
 #include <gtest/gtest.h>
@@ -16,6 +17,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
 #include <thread>
@@ -214,6 +216,14 @@ int main(int argc, char** argv) {
                                    {{"--bin", &g_bin}, {"--out-dir", &g_out_dir}, {"--chromium", &g_chromium, false}},
                                    "foxglove_test --domain N --bin BUILD/services --out-dir DIR [--chromium PATH]")) {
     return 2;
+  }
+  // Without Foxglove's client library (npm registry unreachable at setup) the whole test is skipped, saying why:
+  // exit 77, ctest's SKIP_RETURN_CODE, which deploy/test lists at its end; never a pass.
+  if (!std::filesystem::exists("tests/foxglove_js/node_modules/@foxglove/ws-protocol") ||
+      std::system("command -v node > /dev/null 2>&1") != 0) {
+    std::printf("foxglove_test: SKIPPED: node or tests/foxglove_js/node_modules is missing: run deploy/setup test "
+                "where the npm registry is reachable (npm ci of the committed lockfile)\n");
+    return 77;
   }
   return RUN_ALL_TESTS();
 }
