@@ -1,6 +1,8 @@
-# MCAP files (writer, reader, CRC-32) and the OMG IDL model for their schemas and CDR payloads. Pure C++: no
-# Fast DDS, no generated types; the CRC is zlib's.
-hfv_add_library(hfv_mcap SOURCES crc32.cpp mcap.cpp omgidl.cpp DEPS ZLIB::ZLIB)
+# MCAP files (writer, reader, CRC-32, zstd chunks) and the OMG IDL model for their schemas and CDR payloads.
+# Pure C++: no Fast DDS, no generated types; the CRC is zlib's, the chunk compression libzstd's.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
+hfv_add_library(hfv_mcap SOURCES crc32.cpp mcap.cpp omgidl.cpp DEPS ZLIB::ZLIB PkgConfig::ZSTD)
 hfv_add_test(mcap_test SOURCES mcap_test.cpp DEPS hfv_mcap)
 # Both CRC-32 entry points (this one and common/journal's): values, chaining, no allocation.
 hfv_add_test(crc32_test SOURCES crc32_test.cpp DEPS hfv_mcap hfv_journal)
