@@ -59,6 +59,13 @@ hfv_add_netns_test(fault_test 110 SOURCES integration/fault_test.cpp DEPS hfv_dd
                    ARGS --bin ${PROJECT_BINARY_DIR}/services TIMEOUT 900)
 set_property(TEST fault_test APPEND PROPERTY LABELS fault)
 add_dependencies(fault_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config)
+# An operator pauses and resumes a running lockstep task with hfv-monitor pub; the supervisor's journal shows both
+# (domain 150).
+hfv_add_netns_test(operator_test 150 SOURCES integration/operator_test.cpp
+                   DEPS hfv_dds hfv_service hfv_config hfv_journal hfv_supervisor
+                   ARGS --bin ${PROJECT_BINARY_DIR}/services TIMEOUT 300)
+add_dependencies(operator_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config
+                 hfv-monitor)
 # Two rigs side by side on one domain, each in its own DDS partition (label multirig; domains 170..174).
 hfv_add_netns_test(rigs_test 170 SOURCES integration/rigs_test.cpp DEPS hfv_dds hfv_service hfv_config hfv_journal
                    ARGS --bin ${PROJECT_BINARY_DIR}/services TIMEOUT 600)

@@ -1,5 +1,7 @@
 #include "dds/participant.hpp"
 
+#include <unistd.h>
+
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/rtps/attributes/ServerAttributes.h>
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
@@ -118,6 +120,13 @@ Participant::Participant(const ParticipantOptions& options) : options_(options) 
                    "(docs/METHOD.md §Network)");
   }
   qos.name(options_.name);
+  // Who runs this participant, sent with discovery (hfv-monitor info shows it): host name and pid.
+  {
+    char host[256] = {};
+    if (gethostname(host, sizeof host - 1) != 0) host[0] = '\0';
+    qos.properties().properties().emplace_back(std::string(kHostProperty), std::string(host), true);
+    qos.properties().properties().emplace_back(std::string(kPidProperty), std::to_string(getpid()), true);
+  }
   if (!options_.host_address.empty()) PlaceOnHost(qos);
   if (options_.inject_loss_percent > 0.0) InjectLoss(qos);
   participant_ = factory->create_participant(options_.domain_id, qos, options_.listener);

@@ -52,6 +52,10 @@ class GuardedType : public PST {
 };
 }  // namespace detail
 
+/// Participant properties every hfv participant sends with discovery: its host name and process id.
+inline constexpr const char* kHostProperty = "hfv.host";
+inline constexpr const char* kPidProperty = "hfv.pid";
+
 struct ParticipantOptions {
   int domain_id = 0;
   /// Fast DDS XML profiles file; empty: DefaultProfilesFile().

@@ -42,6 +42,8 @@ inline constexpr const char* kDirective = "hfv/directive";               // Dire
 inline constexpr const char* kTaskState = "hfv/task_state";              // TaskState, state
 inline constexpr const char* kOperatingState = "PSM1/operating_state";   // TaskState (CRTK alias), state
 inline constexpr const char* kLandmarkColours = "hfv/landmark_colours";  // LandmarkColours, state
+// operator (hfv-monitor pub, user tools) ->
+inline constexpr const char* kOperator = "hfv/operator";                 // OperatorCommand (-> supervisor), state
 // every service ->
 inline constexpr const char* kHeartbeat = "hfv/heartbeat";               // Heartbeat, status
 }  // namespace topics

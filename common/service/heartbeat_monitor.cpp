@@ -11,8 +11,8 @@ namespace hfv::service {
 const char* HoldReasonName(uint32_t reason) {
   static const char* const names[] = {"none",          "directive",   "stale input",   "invalid input",
                                       "force unhealthy", "features invalid", "force limit", "unreachable",
-                                      "not converged", "startup",     "service missing"};
-  static_assert(sizeof(names) / sizeof(names[0]) == hfv::msg::HOLD_SERVICE_MISSING + 1);
+                                      "not converged", "startup",     "service missing", "operator"};
+  static_assert(sizeof(names) / sizeof(names[0]) == hfv::msg::HOLD_OPERATOR + 1);
   return reason < sizeof(names) / sizeof(names[0]) ? names[reason] : "?";
 }
 

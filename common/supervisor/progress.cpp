@@ -1,5 +1,7 @@
 #include "supervisor/progress.hpp"
 
+#include <algorithm>
+
 namespace hfv::supervisor {
 
 int Progress::DoneCount() const {
@@ -84,7 +86,8 @@ void Apply(Progress& p, const journal::Record& r) {
       break;
     case journal::Record::kSpotAborted:
       require_pending("abort");
-      p.spots[spot].aborts++;
+      // An operator's pause is not a failed attempt: it does not count against task.max_retries.
+      if (r.spot_aborted().reason() != journal::OPERATOR_PAUSE) p.spots[spot].aborts++;
       if (p.unconfirmed_stitch == spot) p.unconfirmed_stitch = -1;
       p.near_skin = true;
       break;
@@ -101,6 +104,9 @@ void Apply(Progress& p, const journal::Record& r) {
     case journal::Record::kRunDone:
       if (p.NextPendingSpot() >= 0) throw fail("RunDone with spot " + std::to_string(p.NextPendingSpot()) + " pending");
       p.run_done = true;
+      break;
+    case journal::Record::kOperatorCommand:
+      p.last_operator_request = std::max(p.last_operator_request, r.operator_command().request_id());
       break;
     case journal::Record::kResumed:
     case journal::Record::kFault:

@@ -43,6 +43,9 @@ struct Progress {
   /// HomeReached. A restart then retracts before it goes home.
   bool near_skin = false;
   uint64_t records = 0;  ///< records applied
+  /// The largest request_id of the OperatorCommand records: a restarted supervisor does not act again on a
+  /// request it journalled (hfv/operator is latched).
+  uint64_t last_operator_request = 0;
 
   int DoneCount() const;
   int FailedCount() const;

@@ -119,6 +119,98 @@ void TaskMachine::Fault(const std::string& reason, int64_t sim_time_ns) {
   EnterFault(reason, sim_time_ns);
 }
 
+void TaskMachine::Operate(const OperatorRequest& request, int64_t t) {
+  journal::Record rec;
+  rec.set_sim_time_ns(t);
+  auto* op = rec.mutable_operator_command();
+  op->set_action(journal::OperatorAction_IsValid(static_cast<int>(request.action))
+                     ? static_cast<journal::OperatorAction>(request.action)
+                     : journal::OPERATOR_ACTION_UNSPECIFIED);
+  op->set_request_id(request.request_id);
+  op->set_origin(request.origin == nullptr ? "" : request.origin);
+  const bool ended = stage_ == Stage::kDone || stage_ == Stage::kFault;
+  const std::string where = std::string(" in ") + PhaseName(phase()) + (spot_ >= 0 ? " at spot " + std::to_string(spot_) : "");
+  bool applied = false;
+  std::string note;
+  int target = -1;
+  if (ended) {
+    note = "refused: the run has ended";
+  } else {
+    switch (request.action) {
+      case journal::PAUSE:
+        applied = !paused_;
+        note = applied ? "paused" + where : "refused: already paused";
+        break;
+      case journal::RESUME:
+        applied = paused_;
+        note = applied ? "resumed" + where : "refused: not paused";
+        break;
+      case journal::SKIP_SPOT: {
+        target = attempt_active_ && spot_ >= 0 ? spot_ : progress_.NextPendingSpot();
+        const bool stitching = stage_ == Stage::kStitchClose || stage_ == Stage::kStitchOpen ||
+                               stage_ == Stage::kVerifyHold || stage_ == Stage::kVerifyDwell ||
+                               (target >= 0 && progress_.unconfirmed_stitch == target);
+        if (target < 0) {
+          note = "refused: no pending spot";
+        } else if (stitching) {
+          note = "refused: the stitch of spot " + std::to_string(target) + " is in progress";
+        } else {
+          applied = true;
+          note = "skipped spot " + std::to_string(target) + where;
+        }
+        break;
+      }
+      case journal::ABORT:
+        applied = true;
+        note = "aborted" + where;
+        break;
+      default:
+        note = "refused: unknown action " + std::to_string(request.action);
+        break;
+    }
+  }
+  op->set_applied(applied);
+  op->set_note(note);
+  op->set_spot(target >= 0 ? target : spot_);
+  Apply(progress_, rec);
+  events_.push_back(std::move(rec));
+  if (!applied) return;
+  switch (request.action) {
+    case journal::PAUSE:
+      paused_ = true;
+      break;
+    case journal::RESUME:
+      paused_ = false;
+      hold_since_ns_ = t;  // the hold timeout counts from the end of the pause
+      ok_since_ns_ = -1;
+      break;
+    case journal::SKIP_SPOT: {
+      const bool active = attempt_active_ && target == spot_;
+      auto& f = Emit(t);
+      f.mutable_spot_failed()->set_spot(static_cast<uint32_t>(target));
+      f.mutable_spot_failed()->set_reason(journal::OPERATOR_SKIP);
+      if (active) *f.mutable_spot_failed()->mutable_metrics() = metrics_;
+      Apply(progress_, f);
+      if (active) {
+        attempt_active_ = false;
+        // The tool may be at the skin: retract (after the hold, if the task is held).
+        if (stage_ == Stage::kHold) {
+          resume_stage_ = Stage::kRetract;
+        } else {
+          Enter(Stage::kRetract, t);
+        }
+      }
+      break;
+    }
+    case journal::ABORT:
+      paused_ = false;
+      EnterFault(std::string("aborted by the operator") + (request.origin && *request.origin ? std::string(" (") + request.origin + ")" : ""), t);
+      break;
+    default:
+      break;
+  }
+}
+
 void TaskMachine::Abort(journal::AbortReason reason, double force_n, int64_t t) {
   auto& a = Emit(t);
   auto* ab = a.mutable_spot_aborted();
@@ -231,8 +323,13 @@ void TaskMachine::Step(const StepInput& in, StepOutput* out) {
   last_ns_ = t;
   have_last_ = true;
   const StatusSample& s = in.status;
+  if (in.request.action != 0) Operate(in.request, t);
   uint32_t reason = kHoldNone;
-  const bool ok = InputsOk(in, &reason);
+  bool ok = InputsOk(in, &reason);
+  if (paused_) {
+    ok = false;
+    reason = kHoldOperator;
+  }
 
   // The force guard acts in every stage of an attempt, holds included.
   const bool aborted = attempt_active_ && s.present && ForceGuard(s, t);
@@ -253,6 +350,7 @@ void TaskMachine::Step(const StepInput& in, StepOutput* out) {
     if (resume != Stage::kFault) {
       resume_stage_ = resume;
       hold_reason_ = reason;
+      operator_interrupted_ = reason == kHoldOperator;
       Enter(Stage::kHold, t);
     }
   }
@@ -306,7 +404,7 @@ void TaskMachine::Step(const StepInput& in, StepOutput* out) {
             // An approach is never continued after a hold (docs/METHOD.md §Safety): its attempt ends, the tool
             // retracts and goes home, and the spot is approached anew (or failed, after max_retries aborts).
             if (resume_stage_ == Stage::kServo) {
-              Abort(journal::HOLD_INTERRUPTED, s.force_n, t);
+              Abort(operator_interrupted_ ? journal::OPERATOR_PAUSE : journal::HOLD_INTERRUPTED, s.force_n, t);
             } else {
               Enter(resume_stage_, t);
             }
@@ -316,7 +414,7 @@ void TaskMachine::Step(const StepInput& in, StepOutput* out) {
           ok_since_ns_ = -1;
           hold_reason_ = reason;
         }
-        if (Seconds(t - hold_since_ns_) > params_.hold_fault_s) {
+        if (!paused_ && Seconds(t - hold_since_ns_) > params_.hold_fault_s) {
           EnterFault("held longer than " + std::to_string(params_.hold_fault_s) + " s (hold reason " +
                          std::to_string(hold_reason_) + ")",
                      t);
@@ -411,7 +509,7 @@ void TaskMachine::Step(const StepInput& in, StepOutput* out) {
             break;
           }
         }
-        if (Seconds(t - hold_since_ns_) > params_.hold_fault_s) {
+        if (!paused_ && Seconds(t - hold_since_ns_) > params_.hold_fault_s) {
           EnterFault("resume check: held longer than " + std::to_string(params_.hold_fault_s) + " s", t);
         }
         break;

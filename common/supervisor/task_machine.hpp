@@ -28,6 +28,12 @@
 // STITCH ends in the same re-check. A hold inside SERVO or CONTACT_DWELL ends the attempt (HOLD_INTERRUPTED,
 // counted as an abort): retract, home, and a new approach, never a continued one.
 //
+// Operator (hfv/operator, one request per Step, journalled first as an OperatorCommand record, applied or refused):
+// PAUSE holds the task as an input loss does (same resume rules; an approach interrupted by a pause is aborted
+// with OPERATOR_PAUSE, which does not count against max_retries), with no hold_fault_s timeout while paused;
+// RESUME ends the pause; SKIP_SPOT fails the current spot (or, between attempts, the next pending one) with
+// OPERATOR_SKIP and retracts, refused while a stitch is in progress or unconfirmed; ABORT ends the run in FAULT.
+//
 // Real-time safety: Step allocates only when it emits records (a few per spot), never in a steady phase.
 #pragma once
 
@@ -53,6 +59,14 @@ inline constexpr uint32_t kHoldNone = 0;
 inline constexpr uint32_t kHoldDirective = 1;
 inline constexpr uint32_t kHoldStaleInput = 2;
 inline constexpr uint32_t kHoldStartup = 9;
+inline constexpr uint32_t kHoldOperator = 11;  ///< paused by the operator (hfv/operator)
+
+/// An operator's request (hfv/operator): its OperatorAction (journal.proto; 0 = none), its id and sender.
+struct OperatorRequest {
+  uint32_t action = 0;
+  uint64_t request_id = 0;
+  const char* origin = "";
+};
 
 const char* PhaseName(Phase p);
 
@@ -106,6 +120,7 @@ struct StepInput {
   StatusSample status;
   bool inputs_healthy = true;      ///< other inputs (force health, realtime freshness); false: HOLD
   uint32_t unhealthy_reason = 0;   ///< HoldReason when !inputs_healthy
+  OperatorRequest request;         ///< applied before the tick's rules (journalled: an OperatorCommand record)
 };
 
 struct StepOutput {
@@ -145,6 +160,8 @@ class TaskMachine {
   void Output(StepOutput* out) { Fill(out); }
 
   Phase phase() const;
+  /// Paused by the operator (OPERATOR_PAUSE until OPERATOR_RESUME): the machine holds, with no hold timeout.
+  bool paused() const { return paused_; }
   const Progress& progress() const { return progress_; }
   const Params& params() const { return params_; }
 
@@ -169,6 +186,8 @@ class TaskMachine {
   // Adds a dwell sample; true when the window passed (metrics filled).
   bool DwellSample(const StatusSample& s, int64_t t);
   void EnterFault(const std::string& reason, int64_t t);
+  /// Applies an operator's request: journals it (applied or refused, with a note), then acts.
+  void Operate(const OperatorRequest& request, int64_t t);
   void Fill(StepOutput* out);
 
   Params params_;
@@ -194,6 +213,8 @@ class TaskMachine {
   journal::SpotMetrics metrics_;
   std::string fault_reason_;
   double jaw_rad_ = 0;  // last jaw command
+  bool paused_ = false;             // the operator's pause
+  bool operator_interrupted_ = false;  // the current hold interrupted a motion stage because of the pause
 };
 
 }  // namespace hfv::supervisor

@@ -123,6 +123,8 @@ class Rig {
     in.sim_time_ns = n_ * kTickNs;
     in.status = status_;
     in.status.present = have_status_ && !drop_status_;
+    in.request = request;
+    request = OperatorRequest{};  // one tick
     seq_->Step(in, &out_);
     const bool closed = out_.jaw_rad == params_.jaw_closed_rad;
     if (closed && !jaw_was_closed_) {
@@ -166,6 +168,12 @@ class Rig {
 
   FakeController controller;
   bool drop_status_ = false;
+  OperatorRequest request;  ///< sent with the next tick only
+  void Send(uint32_t action) {
+    request.action = action;
+    request.request_id = ++request_ids_;
+    request.origin = "test";
+  }
   const StepOutput& out() const { return out_; }
   const std::string& dir() const { return dir_; }
   const Params& params() const { return params_; }
@@ -185,6 +193,7 @@ class Rig {
   bool have_status_ = false;
   bool jaw_was_closed_ = false;
   int runs_ = 0;
+  uint64_t request_ids_ = 0;
 };
 
 bool Contains(const std::vector<Phase>& seq, const std::vector<Phase>& sub) {
@@ -674,6 +683,163 @@ TEST(Progress, ReplayRefusesAStitchTwiceAndAStitchedWithoutStitching) {
   sel.mutable_spot_selected()->set_spot(5);
   out_of_range.push_back(sel);
   EXPECT_THROW(Replay(out_of_range, 2), ReplayError);
+}
+
+}  // namespace
+}  // namespace hfv::supervisor
+
+namespace hfv::supervisor {
+namespace {
+
+std::vector<journal::OperatorCommand> OperatorRecords(const Rig& rig) {
+  std::vector<journal::OperatorCommand> v;
+  for (const auto& r : rig.Records()) {
+    if (r.has_operator_command()) v.push_back(r.operator_command());
+  }
+  return v;
+}
+
+TEST(TaskMachineOperator, PauseHoldsWithoutTimeoutAndResumeRedoesTheApproachWithoutCountingIt) {
+  Params p = TestParams();
+  p.spot_count = 2;
+  p.hold_fault_s = 2.0;
+  Rig rig(p);
+  ASSERT_TRUE(rig.RunUntil([](const StepOutput& o) { return o.phase == Phase::kServo; }));
+  rig.Send(journal::PAUSE);
+  rig.Tick();
+  EXPECT_EQ(rig.out().phase, Phase::kHold);
+  EXPECT_EQ(rig.out().mode, Mode::kHold);
+  EXPECT_EQ(rig.out().hold_reason, kHoldOperator);
+  EXPECT_TRUE(rig.seq().machine().paused());
+  // Paused for twice hold_fault_s: no FAULT, still holding.
+  for (int i = 0; i < static_cast<int>(2 * p.hold_fault_s * 1e9 / kTickNs); ++i) {
+    rig.Tick();
+    ASSERT_EQ(rig.out().phase, Phase::kHold) << "tick " << i;
+  }
+  rig.Send(journal::RESUME);
+  rig.Tick();
+  EXPECT_FALSE(rig.seq().machine().paused());
+  ASSERT_TRUE(rig.RunToEnd());
+  EXPECT_EQ(rig.out().phase, Phase::kDone);
+  EXPECT_EQ(rig.out().done_count, 2);
+  const auto ops = OperatorRecords(rig);
+  ASSERT_EQ(ops.size(), 2u);
+  EXPECT_EQ(ops[0].action(), journal::PAUSE);
+  EXPECT_TRUE(ops[0].applied());
+  EXPECT_EQ(ops[0].origin(), "test");
+  EXPECT_EQ(ops[1].action(), journal::RESUME);
+  EXPECT_TRUE(ops[1].applied());
+  const auto aborts = Rig::Of(rig.Records(), journal::Record::kSpotAborted);
+  ASSERT_EQ(aborts.size(), 1u);
+  EXPECT_EQ(aborts[0].spot_aborted().reason(), journal::OPERATOR_PAUSE);
+  const auto progress = Replay(rig.Records(), 2);
+  EXPECT_EQ(progress.spots[0].aborts, 0u) << "a pause is not a failed attempt";
+  EXPECT_EQ(progress.spots[0].attempts, 2u);
+  EXPECT_EQ(progress.last_operator_request, 2u);
+}
+
+TEST(TaskMachineOperator, RefusedRequestsAreJournalledAndChangeNothing) {
+  Params p = TestParams();
+  p.spot_count = 1;
+  Rig rig(p);
+  ASSERT_TRUE(rig.RunUntil([](const StepOutput& o) { return o.phase == Phase::kHome; }));
+  rig.Send(journal::RESUME);  // not paused
+  rig.Tick();
+  EXPECT_EQ(rig.out().phase, Phase::kHome);
+  rig.Send(journal::PAUSE);
+  rig.Tick();
+  rig.Send(journal::PAUSE);  // already paused
+  rig.Tick();
+  rig.Send(journal::RESUME);
+  rig.Tick();
+  const auto ops = OperatorRecords(rig);
+  ASSERT_EQ(ops.size(), 4u);
+  EXPECT_FALSE(ops[0].applied());
+  EXPECT_NE(ops[0].note().find("not paused"), std::string::npos) << ops[0].note();
+  EXPECT_TRUE(ops[1].applied());
+  EXPECT_FALSE(ops[2].applied());
+  EXPECT_NE(ops[2].note().find("already paused"), std::string::npos) << ops[2].note();
+  EXPECT_TRUE(ops[3].applied());
+  // A pause in HOME resumes in HOME: nothing aborted.
+  ASSERT_TRUE(rig.RunToEnd());
+  EXPECT_EQ(rig.out().done_count, 1);
+  EXPECT_TRUE(Rig::Of(rig.Records(), journal::Record::kSpotAborted).empty());
+}
+
+TEST(TaskMachineOperator, SkipFailsTheCurrentSpotAndGoesOnRefusedDuringAStitch) {
+  Params p = TestParams();
+  p.spot_count = 3;
+  Rig rig(p);
+  ASSERT_TRUE(rig.RunUntil([](const StepOutput& o) { return o.phase == Phase::kServo && o.target_spot == 0; }));
+  rig.Send(journal::SKIP_SPOT);
+  rig.Tick();
+  EXPECT_EQ(rig.out().phase, Phase::kRetract);
+  EXPECT_EQ(rig.out().colours[0], SpotColour::kFailed);
+  // Spot 1 in STITCH: a skip is refused, the stitch completes.
+  ASSERT_TRUE(rig.RunUntil([](const StepOutput& o) { return o.phase == Phase::kStitch && o.target_spot == 1; }));
+  rig.Send(journal::SKIP_SPOT);
+  rig.Tick();
+  ASSERT_TRUE(rig.RunToEnd());
+  EXPECT_EQ(rig.out().phase, Phase::kDone);
+  EXPECT_EQ(rig.out().failed_count, 1);
+  EXPECT_EQ(rig.out().done_count, 2);
+  const auto failed = Rig::Of(rig.Records(), journal::Record::kSpotFailed);
+  ASSERT_EQ(failed.size(), 1u);
+  EXPECT_EQ(failed[0].spot_failed().spot(), 0u);
+  EXPECT_EQ(failed[0].spot_failed().reason(), journal::OPERATOR_SKIP);
+  const auto ops = OperatorRecords(rig);
+  ASSERT_EQ(ops.size(), 2u);
+  EXPECT_TRUE(ops[0].applied());
+  EXPECT_EQ(ops[0].spot(), 0);
+  EXPECT_FALSE(ops[1].applied());
+  EXPECT_NE(ops[1].note().find("in progress"), std::string::npos) << ops[1].note();
+  EXPECT_EQ(rig.jaw_closes_[0], 0);
+  EXPECT_EQ(rig.jaw_closes_[1], 1);
+}
+
+TEST(TaskMachineOperator, SkipWhilePausedRetractsAfterTheResume) {
+  Params p = TestParams();
+  p.spot_count = 2;
+  Rig rig(p);
+  ASSERT_TRUE(rig.RunUntil([](const StepOutput& o) { return o.phase == Phase::kServo; }));
+  rig.Send(journal::PAUSE);
+  rig.Tick();
+  rig.Send(journal::SKIP_SPOT);
+  rig.Tick();
+  EXPECT_EQ(rig.out().phase, Phase::kHold);
+  EXPECT_EQ(rig.out().colours[0], SpotColour::kFailed);
+  rig.Send(journal::RESUME);
+  ASSERT_TRUE(rig.RunToEnd());
+  EXPECT_EQ(rig.out().phase, Phase::kDone);
+  EXPECT_EQ(rig.out().failed_count, 1);
+  EXPECT_EQ(rig.out().done_count, 1);
+  EXPECT_TRUE(Contains(rig.phases_, {Phase::kServo, Phase::kHold, Phase::kRetract, Phase::kHome, Phase::kSelect}));
+}
+
+TEST(TaskMachineOperator, AbortEndsTheRunInFaultAndLaterRequestsAreRefused) {
+  Params p = TestParams();
+  p.spot_count = 2;
+  Rig rig(p);
+  ASSERT_TRUE(rig.RunUntil([](const StepOutput& o) { return o.phase == Phase::kServo; }));
+  rig.Send(journal::ABORT);
+  rig.Tick();
+  EXPECT_EQ(rig.out().phase, Phase::kFault);
+  EXPECT_EQ(rig.out().mode, Mode::kHold);
+  EXPECT_NE(rig.seq().machine().fault_reason().find("aborted by the operator (test)"), std::string::npos)
+      << rig.seq().machine().fault_reason();
+  rig.Send(journal::RESUME);
+  rig.Tick();
+  EXPECT_EQ(rig.out().phase, Phase::kFault);
+  const auto ops = OperatorRecords(rig);
+  ASSERT_EQ(ops.size(), 2u);
+  EXPECT_TRUE(ops[0].applied());
+  EXPECT_FALSE(ops[1].applied());
+  EXPECT_NE(ops[1].note().find("ended"), std::string::npos);
+  const auto rs = rig.Records();
+  ASSERT_GE(rs.size(), 2u);
+  // The request is journalled before the fault it caused.
+  EXPECT_EQ(Rig::Of(rs, journal::Record::kFault).size(), 1u);
+  EXPECT_LT(Rig::Of(rs, journal::Record::kOperatorCommand)[0].seq(), Rig::Of(rs, journal::Record::kFault)[0].seq());
 }
 
 }  // namespace

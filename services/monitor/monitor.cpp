@@ -4,6 +4,8 @@
 #include <fastdds/rtps/participant/ParticipantDiscoveryInfo.h>
 #include <fastdds/rtps/reader/ReaderDiscoveryInfo.h>
 #include <fastdds/rtps/writer/WriterDiscoveryInfo.h>
+#include <fastrtps/utils/IPLocator.h>
+#include <unistd.h>
 #include <hfv/msg/hfvPubSubTypes.h>
 
 #include <algorithm>
@@ -22,7 +24,10 @@
 #include <stdexcept>
 #include <thread>
 
+#include "dds/header.hpp"
 #include "dds/participant.hpp"
+#include "dds/endpoint.hpp"
+#include "dds/topics.hpp"
 #include "mcap/omgidl.hpp"
 #include "record/wire.hpp"
 #include "service/service.hpp"
@@ -51,11 +56,22 @@ const char* kUsage =
     "  echo   TOPIC [--once] [--csv] [--count N] [--duration S]  decoded samples\n"
     "  hz     TOPIC [--count N] [--duration S]               rate, min/max period, jitter\n"
     "  delay  TOPIC [--count N] [--duration S]               source stamp -> reception latency\n"
-    "  status [--count FRAMES] [--duration S] [--period-ms MS] [--plain]  live dashboard\n";
+    "  status [--count FRAMES] [--duration S] [--period-ms MS] [--plain]  live dashboard\n"
+    "  info   TOPIC [--duration S]                           type, QoS, writers and readers: processes, hosts\n"
+    "  bw     TOPIC [--count N] [--duration S]               bandwidth: bytes/s, mean and max sample size\n"
+    "  pub    tare|pause|resume|skip|abort [--yes] [--timeout S]\n"
+    "                                                        an operator request (hfv/force_tare, hfv/operator);\n"
+    "                                                        pause, resume, skip and abort move the arm: they ask\n"
+    "                                                        for confirmation unless --yes is given\n"
+    "The domain defaults to $HFV_DOMAIN_ID (else 0); the clock mode, when --clock is not given, is the running\n"
+    "system's (hfv/clock's mode; realtime when no clock is found within 2 s).\n";
 
 struct Args {
   int domain = 0;
   std::string clock = "realtime";
+  bool clock_given = false;  ///< --clock given; else found from the running system
+  bool yes = false;          ///< pub: no confirmation prompt
+  double timeout_s = 5.0;    ///< pub: wait this long for the reader and its acknowledgement
   std::string profiles;
   std::string rig;  ///< watch this rig's partition ("": the default partition)
   std::string host_address, discovery_server;  ///< multi-host placement (see hfv::dds::ParticipantOptions)
@@ -75,8 +91,18 @@ double Number(const std::string& flag, const std::string& v) {
   return x;
 }
 
+const std::set<std::string> kPubActions = {"tare", "pause", "resume", "skip", "abort"};
+const std::map<std::string, const char*> kQuestions = {
+    {"pause", "Pause the task"},
+    {"resume", "Resume the task"},
+    {"skip", "Skip the current spot (it is marked failed)"},
+    {"abort", "Abort the run (FAULT: the arm holds where it is)"}};
+
 Args Parse(const std::vector<std::string>& a) {
   Args r;
+  if (const char* env = std::getenv("HFV_DOMAIN_ID"); env != nullptr && *env != '\0') {
+    r.domain = static_cast<int>(Number("HFV_DOMAIN_ID", env));
+  }
   for (size_t i = 0; i < a.size(); ++i) {
     const std::string& k = a[i];
     auto value = [&]() -> std::string {
@@ -91,6 +117,11 @@ Args Parse(const std::vector<std::string>& a) {
     } else if (k == "--clock") {
       r.clock = value();
       if (r.clock != "lockstep" && r.clock != "realtime") throw UsageError("--clock: lockstep or realtime");
+      r.clock_given = true;
+    } else if (k == "--yes" || k == "-y") {
+      r.yes = true;
+    } else if (k == "--timeout") {
+      r.timeout_s = Number(k, value());
     } else if (k == "--profiles") {
       r.profiles = value();
     } else if (k == "--rig") {
@@ -130,12 +161,15 @@ Args Parse(const std::vector<std::string>& a) {
     }
   }
   if (r.command.empty()) throw UsageError("no command");
-  static const std::set<std::string> kCommands = {"list", "echo", "hz", "delay", "status"};
+  static const std::set<std::string> kCommands = {"list", "echo", "hz", "delay", "status", "info", "bw", "pub"};
   if (kCommands.count(r.command) == 0) throw UsageError("unknown command '" + r.command + "'");
-  if ((r.command == "echo" || r.command == "hz" || r.command == "delay") && r.topic.empty()) {
+  if ((r.command == "echo" || r.command == "hz" || r.command == "delay" || r.command == "info" ||
+       r.command == "bw") && r.topic.empty()) {
     throw UsageError(r.command + " needs a TOPIC");
   }
-  if (!r.topic.empty() && record::FindTopic(r.topic) == nullptr) {
+  if (r.command == "pub") {
+    if (kPubActions.count(r.topic) == 0) throw UsageError("pub: one of tare, pause, resume, skip, abort");
+  } else if (!r.topic.empty() && record::FindTopic(r.topic) == nullptr) {
     throw UsageError("'" + r.topic + "' is not an hfv topic (see common/dds/topics.hpp or `hfv-monitor list`)");
   }
   if (r.once) r.count = 1;
@@ -206,6 +240,10 @@ class Discovery : public fdds::DomainParticipantListener {
     std::string topic, type;
     Prefix participant{};
     bool writer = false;
+    std::string qos;  ///< reliability, durability, deadline, liveliness as discovered
+  };
+  struct Peer {
+    std::string name, host, pid, addresses;
   };
   void on_participant_discovery(fdds::DomainParticipant*, rtps::ParticipantDiscoveryInfo&& info) override {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -213,17 +251,32 @@ class Discovery : public fdds::DomainParticipantListener {
     if (info.status == rtps::ParticipantDiscoveryInfo::DISCOVERED_PARTICIPANT ||
         info.status == rtps::ParticipantDiscoveryInfo::CHANGED_QOS_PARTICIPANT) {
       participants_[p] = info.info.m_participantName.to_string();
+      Peer peer;
+      peer.name = participants_[p];
+      for (auto it = info.info.m_properties.begin(); it != info.info.m_properties.end(); ++it) {
+        if (it->first() == dds::kHostProperty) peer.host = it->second();
+        if (it->first() == dds::kPidProperty) peer.pid = it->second();
+      }
+      std::set<std::string> addresses;
+      for (const auto& l : info.info.metatraffic_locators.unicast) addresses.insert(rtps::IPLocator::toIPv4string(l));
+      for (const auto& a : addresses) peer.addresses += (peer.addresses.empty() ? "" : ",") + a;
+      peers_[p] = peer;
     } else {
       participants_.erase(p);
+      peers_.erase(p);
     }
   }
   void on_subscriber_discovery(fdds::DomainParticipant*, rtps::ReaderDiscoveryInfo&& info) override {
     Add(info.info.guid(), info.info.topicName().to_string(), info.info.typeName().to_string(), false,
-        info.status == rtps::ReaderDiscoveryInfo::REMOVED_READER);
+        info.status == rtps::ReaderDiscoveryInfo::REMOVED_READER, QosText(info.info.m_qos));
   }
   void on_publisher_discovery(fdds::DomainParticipant*, rtps::WriterDiscoveryInfo&& info) override {
     Add(info.info.guid(), info.info.topicName().to_string(), info.info.typeName().to_string(), true,
-        info.status == rtps::WriterDiscoveryInfo::REMOVED_WRITER);
+        info.status == rtps::WriterDiscoveryInfo::REMOVED_WRITER, QosText(info.info.m_qos));
+  }
+  std::map<Prefix, Peer> Peers() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return peers_;
   }
   std::map<Prefix, std::string> Participants() {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -240,18 +293,41 @@ class Discovery : public fdds::DomainParticipantListener {
   }
 
  private:
-  void Add(const rtps::GUID_t& guid, const std::string& topic, const std::string& type, bool writer, bool removed) {
+  template <class Q>
+  static std::string QosText(const Q& q) {
+    std::ostringstream o;
+    o << (q.m_reliability.kind == fdds::RELIABLE_RELIABILITY_QOS ? "reliable" : "best-effort") << ", ";
+    switch (q.m_durability.kind) {
+      case fdds::VOLATILE_DURABILITY_QOS: o << "volatile"; break;
+      case fdds::TRANSIENT_LOCAL_DURABILITY_QOS: o << "transient-local"; break;
+      case fdds::TRANSIENT_DURABILITY_QOS: o << "transient"; break;
+      default: o << "persistent"; break;
+    }
+    const auto& d = q.m_deadline.period;
+    if (d != eprosima::fastrtps::c_TimeInfinite) o << ", deadline " << d.to_ns() / 1000000.0 << " ms";
+    o << ", liveliness "
+      << (q.m_liveliness.kind == fdds::AUTOMATIC_LIVELINESS_QOS            ? "automatic"
+          : q.m_liveliness.kind == fdds::MANUAL_BY_PARTICIPANT_LIVELINESS_QOS ? "manual-by-participant"
+                                                                           : "manual-by-topic");
+    if (q.m_liveliness.lease_duration != eprosima::fastrtps::c_TimeInfinite) {
+      o << " " << q.m_liveliness.lease_duration.to_ns() / 1000000.0 << " ms";
+    }
+    return o.str();
+  }
+  void Add(const rtps::GUID_t& guid, const std::string& topic, const std::string& type, bool writer, bool removed,
+           std::string qos) {
     std::ostringstream key;
     key << guid;
     std::lock_guard<std::mutex> lock(mutex_);
     if (removed) {
       endpoints_.erase(key.str());
     } else {
-      endpoints_[key.str()] = {topic, type, ToPrefix(guid.guidPrefix), writer};
+      endpoints_[key.str()] = {topic, type, ToPrefix(guid.guidPrefix), writer, std::move(qos)};
     }
   }
   std::mutex mutex_;
   std::map<Prefix, std::string> participants_;
+  std::map<Prefix, Peer> peers_;
   std::map<std::string, Endpoint> endpoints_;
 };
 
@@ -310,6 +386,162 @@ int List(const Args& args) {
   }
   std::fflush(stdout);
   return topics.empty() ? 1 : 0;
+}
+
+// ----------------------------------------------------------------- info
+
+int Info(const Args& args) {
+  const TopicSpec& spec = *record::FindTopic(args.topic);
+  Discovery discovery;
+  dds::Participant participant(Options(args, &discovery));
+  participant.get()->set_listener(&discovery, fdds::StatusMask::none());
+  const Prefix own = Discovery::ToPrefix(participant.get()->guid().guidPrefix);
+  const double duration = args.duration_s >= 0 ? args.duration_s : 2.0;
+  service::SleepUnlessStopped(std::chrono::milliseconds(static_cast<int64_t>(duration * 1000)));
+  const auto peers = discovery.Peers();
+  auto who = [&](const Prefix& p) {
+    auto it = peers.find(p);
+    if (it == peers.end()) return std::string("? (participant not discovered)");
+    const auto& x = it->second;
+    return x.name + " (pid " + (x.pid.empty() ? "?" : x.pid) + ", host " + (x.host.empty() ? "?" : x.host) +
+           (x.addresses.empty() ? "" : ", " + x.addresses) + ")";
+  };
+  std::printf("topic: %s\ntype: %s\nQoS class: %s (profile %s)\n", spec.topic.c_str(), spec.type_name.c_str(),
+              dds::QosClassName(spec.qos), dds::QosProfileName(args.clock, spec.qos).c_str());
+  int writers = 0, readers = 0;
+  std::string wtext, rtext;
+  for (const auto& [guid, e] : discovery.Endpoints()) {
+    if (e.topic != spec.topic || e.participant == own) continue;
+    std::string line = "  " + who(e.participant) + "\n      " + e.qos + (e.type != spec.type_name ? "  TYPE " + e.type : "") + "\n";
+    (e.writer ? wtext : rtext) += line;
+    (e.writer ? writers : readers)++;
+  }
+  std::printf("writers (%d):\n%s", writers, wtext.c_str());
+  std::printf("readers (%d):\n%s", readers, rtext.c_str());
+  std::fflush(stdout);
+  return writers + readers > 0 ? 0 : 1;
+}
+
+// ----------------------------------------------------------------- bw
+
+int Bw(const Args& args) {
+  dds::Participant participant(Options(args));
+  const TopicSpec& spec = *record::FindTopic(args.topic);
+  std::mutex m;
+  uint64_t n = 0, bytes = 0, window_n = 0, window_bytes = 0, max_size = 0;
+  auto tap = record::MakeTap(participant, spec, 0, 256, [&](RawSample&& s) {
+    std::lock_guard<std::mutex> lock(m);
+    ++n;
+    ++window_n;
+    bytes += s.cdr.size();
+    window_bytes += s.cdr.size();
+    max_size = std::max<uint64_t>(max_size, s.cdr.size());
+  });
+  const auto start = Clock::now();
+  auto last = start;
+  auto line = [&](const char* what, double seconds, uint64_t k, uint64_t b) {
+    std::printf("%s%s: %.1f KB/s  mean %.0f B  max %" PRIu64 " B  n=%" PRIu64 " over %.2f s\n", what,
+                spec.topic.c_str(), seconds > 0 ? static_cast<double>(b) / 1000.0 / seconds : 0.0,
+                k > 0 ? static_cast<double>(b) / static_cast<double>(k) : 0.0, max_size, k, seconds);
+    std::fflush(stdout);
+  };
+  Loop(args, std::chrono::milliseconds(10), [&] {
+    std::lock_guard<std::mutex> lock(m);
+    if (Clock::now() - last >= std::chrono::seconds(1)) {
+      line("", std::chrono::duration<double>(Clock::now() - last).count(), window_n, window_bytes);
+      window_n = 0;
+      window_bytes = 0;
+      last = Clock::now();
+    }
+    return args.count < 0 || static_cast<long>(n) < args.count;
+  });
+  tap.reset();
+  line("final ", std::chrono::duration<double>(Clock::now() - start).count(), n, bytes);
+  return n > 0 ? 0 : 1;
+}
+
+// ----------------------------------------------------------------- pub
+
+/// Asks on the terminal; false without a terminal (scripts pass --yes).
+bool Confirm(const Args& args, const std::string& what) {
+  if (args.yes) return true;
+  if (isatty(STDIN_FILENO) == 0) {
+    std::fprintf(stderr, "hfv-monitor: '%s' moves the arm: confirm on a terminal or pass --yes\n", args.topic.c_str());
+    return false;
+  }
+  std::fprintf(stderr, "%s on domain %d%s? [y/N] ", what.c_str(), args.domain,
+               args.rig.empty() ? "" : (" rig " + args.rig).c_str());
+  std::fflush(stderr);
+  char answer[16] = {};
+  if (std::fgets(answer, sizeof answer, stdin) == nullptr) return false;
+  return answer[0] == 'y' || answer[0] == 'Y';
+}
+
+template <class PST>
+int Send(const Args& args, const char* topic, typename PST::type& sample, const std::string& what) {
+  dds::Participant participant(Options(args));
+  dds::Writer<PST> writer(participant, topic, participant.Profile(record::FindTopic(topic)->qos));
+  const auto timeout = std::chrono::milliseconds(static_cast<int64_t>(args.timeout_s * 1000));
+  if (!writer.WaitForMatched(1, timeout)) {
+    std::fprintf(stderr, "hfv-monitor: no reader of %s on domain %d within %.1f s (is %s running?)\n", topic,
+                 args.domain, args.timeout_s, std::string(topic) == dds::topics::kForceTare ? "hfv-force" : "hfv-supervisor");
+    return 1;
+  }
+  if (!writer.Write(sample)) {
+    std::fprintf(stderr, "hfv-monitor: writing %s failed\n", topic);
+    return 1;
+  }
+  eprosima::fastrtps::Duration_t wait(static_cast<int32_t>(args.timeout_s), 0);
+  const bool acked = writer.get()->wait_for_acknowledgments(wait) == eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK;
+  std::printf("%s: %s %d reader(s) of %s\n", what.c_str(), acked ? "acknowledged by" : "NOT acknowledged, sent to",
+              writer.counters().matched.load(), topic);
+  std::fflush(stdout);
+  return acked ? 0 : 1;
+}
+
+int Pub(const Args& args) {
+  const uint64_t request_id = static_cast<uint64_t>(record::WallNowNs());  // increasing across invocations
+  if (args.topic == "tare") {
+    msg::ForceTare tare;
+    dds::Stamp(tare, 0, record::SteadyNowNs());
+    tare.request_id(request_id);
+    return Send<msg::ForceTarePubSubType>(args, dds::topics::kForceTare, tare,
+                                          "tare (request " + std::to_string(request_id) + ")");
+  }
+  static const std::map<std::string, uint32_t> kActions = {{"pause", msg::OPERATOR_PAUSE},
+                                                            {"resume", msg::OPERATOR_RESUME},
+                                                            {"skip", msg::OPERATOR_SKIP_SPOT},
+                                                            {"abort", msg::OPERATOR_ABORT}};
+  const uint32_t action = kActions.at(args.topic);
+  msg::OperatorCommand c;
+  dds::Stamp(c, 0, record::SteadyNowNs());
+  c.action(action);
+  c.request_id(request_id);
+  char host[64] = {};
+  if (gethostname(host, sizeof host - 1) != 0) host[0] = '\0';
+  const std::string origin = "hfv-monitor@" + std::string(host) + " pid " + std::to_string(getpid());
+  std::snprintf(c.origin().data(), c.origin().size(), "%s", origin.c_str());
+  return Send<msg::OperatorCommandPubSubType>(args, dds::topics::kOperator, c,
+                                              args.topic + " (request " + std::to_string(request_id) + ")");
+}
+
+/// The running system's clock mode: hfv/clock's `mode`, read with the realtime (best-effort) status profile,
+/// which matches the clock's writer in either mode. Empty when no clock arrives within `wait`.
+std::string DetectClock(const Args& args, std::chrono::milliseconds wait) {
+  Args probe = args;
+  probe.clock = "realtime";
+  dds::Participant participant(Options(probe));
+  Inbox inbox;
+  auto tap = record::MakeTap(participant, *record::FindTopic(dds::topics::kClock), 0, 16, inbox.Handler());
+  const auto until = Clock::now() + wait;
+  while (Clock::now() < until && !service::StopRequested()) {
+    for (const RawSample& s : inbox.Take()) {
+      const auto f = Fields(*record::FindTopic(dds::topics::kClock), s);
+      return f.at("mode").number == msg::CLOCK_MODE_LOCKSTEP ? "lockstep" : "realtime";
+    }
+    service::SleepUnlessStopped(std::chrono::milliseconds(20));
+  }
+  return "";
 }
 
 // ----------------------------------------------------------------- echo
@@ -604,9 +836,26 @@ int Main(const std::vector<std::string>& argv) {
     std::fputs(kUsage, stdout);
     return 0;
   }
+  // A motion request is confirmed before anything else (no DDS traffic for a refused one).
+  if (args.command == "pub" && kQuestions.count(args.topic) > 0 && !Confirm(args, kQuestions.at(args.topic))) {
+    return 2;
+  }
   service::InstallStopHandlers();
   try {
+    if (!args.clock_given) {
+      const std::string found = DetectClock(args, std::chrono::milliseconds(2000));
+      if (!found.empty()) {
+        args.clock = found;
+        std::fprintf(stderr, "hfv-monitor: domain %d, clock mode %s (from hfv/clock)\n", args.domain, found.c_str());
+      } else {
+        std::fprintf(stderr, "hfv-monitor: no hfv/clock on domain %d within 2 s: clock mode realtime (--clock to set)\n",
+                     args.domain);
+      }
+    }
     if (args.command == "list") return List(args);
+    if (args.command == "info") return Info(args);
+    if (args.command == "bw") return Bw(args);
+    if (args.command == "pub") return Pub(args);
     if (args.command == "echo") return Echo(args);
     if (args.command == "hz") return Hz(args);
     if (args.command == "delay") return Delay(args);

@@ -58,6 +58,7 @@ const std::vector<TopicSpec>& AllTopics() {
       {topics::kOperatingState, "hfv::msg::TaskState", QosClass::kState},
       {topics::kLandmarkColours, "hfv::msg::LandmarkColours", QosClass::kState},
       {topics::kHeartbeat, "hfv::msg::Heartbeat", QosClass::kStatus},
+      {topics::kOperator, "hfv::msg::OperatorCommand", QosClass::kState},
   };
   return all;
 }
@@ -102,6 +103,7 @@ bool WithType(const std::string& type_name, F&& f) {
   HFV_WIRE_TYPE(SimStatus)
   HFV_WIRE_TYPE(Heartbeat)
   HFV_WIRE_TYPE(ForceTare)
+  HFV_WIRE_TYPE(OperatorCommand)
 #undef HFV_WIRE_TYPE
   return false;
 }

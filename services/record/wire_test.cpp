@@ -42,7 +42,7 @@ using WireTypes = ::testing::Types<msg::ClockPubSubType, msg::JointStatePubSubTy
                                    msg::ControlStatusPubSubType, msg::IkStatusPubSubType, msg::DirectivePubSubType,
                                    msg::TaskStatePubSubType, msg::LandmarkColoursPubSubType,
                                    msg::GroundTruthPubSubType, msg::SimStatusPubSubType, msg::HeartbeatPubSubType,
-                                   msg::ForceTarePubSubType>;
+                                   msg::ForceTarePubSubType, msg::OperatorCommandPubSubType>;
 TYPED_TEST_SUITE(WireTypeTest, WireTypes);
 
 TYPED_TEST(WireTypeTest, HeaderRoundTripsAndThePayloadIsConsumedExactly) {
@@ -112,7 +112,7 @@ TEST(Wire, FieldValuesOfArraysNestedArraysBooleansAndStrings) {
 
 TEST(Wire, TheTopicTableCoversTopicsHppWithWireTypes) {
   const auto& all = hfv::record::AllTopics();
-  EXPECT_EQ(all.size(), 20u);
+  EXPECT_EQ(all.size(), 21u);
   for (const auto& t : all) EXPECT_TRUE(hfv::record::IsWireType(t.type_name)) << t.topic;
   ASSERT_NE(hfv::record::FindTopic("PSM1/measured_js"), nullptr);
   EXPECT_EQ(hfv::record::FindTopic("PSM1/measured_js")->type_name, "hfv::msg::JointState");

@@ -1,6 +1,7 @@
 #include "supervisor.hpp"
 
 #include <algorithm>
+#include <cstring>
 #include <cmath>
 #include <iomanip>
 #include <iostream>
@@ -39,6 +40,9 @@ static_assert(static_cast<uint32_t>(sup::SpotColour::kFailed) == msg::SPOT_FAILE
 static_assert(sup::kHoldDirective == msg::HOLD_DIRECTIVE && sup::kHoldStaleInput == msg::HOLD_STALE_INPUT &&
               sup::kHoldStartup == msg::HOLD_STARTUP && sup::kHoldNone == msg::HOLD_NONE);
 static_assert(sup::kMaxSpots == msg::kMaxSpots);
+static_assert(sup::kHoldOperator == msg::HOLD_OPERATOR);
+static_assert(hfv::journal::PAUSE == msg::OPERATOR_PAUSE && hfv::journal::RESUME == msg::OPERATOR_RESUME &&
+              hfv::journal::SKIP_SPOT == msg::OPERATOR_SKIP_SPOT && hfv::journal::ABORT == msg::OPERATOR_ABORT);
 
 namespace {
 
@@ -88,6 +92,9 @@ Supervisor::Supervisor(const hfv::service::Startup& startup, Options options)
                                                                               p.Profile(QosClass::kSensor), 0);
   heartbeats_ = std::make_unique<hfv::dds::Reader<msg::HeartbeatPubSubType>>(p, t::kHeartbeat,
                                                                              p.Profile(QosClass::kStatus), 4096);
+  operator_ = std::make_unique<hfv::dds::Reader<msg::OperatorCommandPubSubType>>(p, t::kOperator,
+                                                                                  p.Profile(QosClass::kState), 16);
+  last_operator_request_ = sequencer_->machine().progress().last_operator_request;
   directive_ = std::make_unique<hfv::dds::Writer<msg::DirectivePubSubType>>(p, t::kDirective,
                                                                              p.Profile(QosClass::kCommand));
   colours_ = std::make_unique<hfv::dds::Writer<msg::LandmarkColoursPubSubType>>(p, t::kLandmarkColours,
@@ -102,6 +109,7 @@ Supervisor::Supervisor(const hfv::service::Startup& startup, Options options)
 Supervisor::~Supervisor() {
   // Writers and readers before the participant.
   heartbeat_.reset();
+  operator_.reset();
   operating_state_.reset();
   task_state_.reset();
   colours_.reset();
@@ -125,6 +133,22 @@ sup::StatusSample Supervisor::ToSample(const msg::ControlStatus& s) {
   x.holding = s.holding();
   x.hold_reason = s.hold_reason();
   return x;
+}
+
+void Supervisor::TakeOperatorRequest(sup::StepInput* in) {
+  msg::OperatorCommand c;
+  while (operator_->Pop(c)) {
+    if (c.request_id() <= last_operator_request_) continue;  // seen (or journalled before a restart)
+    last_operator_request_ = c.request_id();
+    const auto& o = c.origin();
+    operator_origin_.assign(o.data(), strnlen(o.data(), o.size()));
+    in->request.action = c.action();
+    in->request.request_id = c.request_id();
+    in->request.origin = operator_origin_.c_str();
+    Log("operator request " + std::to_string(c.request_id()) + " (action " + std::to_string(c.action()) + ") from " +
+        operator_origin_);
+    return;  // one per tick; the rest stay queued
+  }
 }
 
 void Supervisor::PublishHeartbeat(uint64_t tick, int64_t stamp_ns, bool force) {
@@ -215,7 +239,9 @@ void Supervisor::OnClockSilent(std::chrono::steady_clock::duration wall_timeout)
   }
 }
 
-void Supervisor::StepAndPublish(uint64_t tick, int64_t stamp_ns, const sup::StepInput& in, bool publish_to_loop) {
+void Supervisor::StepAndPublish(uint64_t tick, int64_t stamp_ns, const sup::StepInput& given, bool publish_to_loop) {
+  sup::StepInput in = given;
+  if (publish_to_loop) TakeOperatorRequest(&in);
   sequencer_->Step(in, &out_);
   ++ticks_;
   if (publish_to_loop) {

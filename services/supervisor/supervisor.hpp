@@ -11,6 +11,10 @@
 //                                                    older than task.heartbeat_timeout_s (wall), or in FAULT:
 //                                                    HOLD (HOLD_SERVICE_MISSING); a hold longer than
 //                                                    task.hold_fault_s: FAULT
+//   hfv/operator            OperatorCommand state    an operator's pause / resume / skip spot / abort (hfv-monitor
+//                                                    pub): one per tick, journalled (OperatorCommand record) before
+//                                                    its effect is published; ids up to the journal's largest are
+//                                                    ignored (the topic is latched)
 // Writes
 //   hfv/directive           Directive       command  every tick: mode (HOME/SERVO/HOLD/RETRACT), target spot, jaw
 //   hfv/landmark_colours    LandmarkColours state    every tick: pending / target / done / failed per spot
@@ -68,6 +72,8 @@ class Supervisor {
   /// Reads the heartbeats received so far and logs changes; true while a critical service is missing.
   bool PollServices();
   static hfv::supervisor::StatusSample ToSample(const hfv::msg::ControlStatus& s);
+  /// Moves the next new operator request (if any) into `in`.
+  void TakeOperatorRequest(hfv::supervisor::StepInput* in);
 
   hfv::service::Startup startup_;
   Options options_;
@@ -78,6 +84,9 @@ class Supervisor {
   std::unique_ptr<hfv::dds::Reader<hfv::msg::ControlStatusPubSubType>> status_;
   std::unique_ptr<hfv::dds::Reader<hfv::msg::FilteredWrenchPubSubType>> wrench_;
   std::unique_ptr<hfv::dds::Reader<hfv::msg::HeartbeatPubSubType>> heartbeats_;
+  std::unique_ptr<hfv::dds::Reader<hfv::msg::OperatorCommandPubSubType>> operator_;
+  uint64_t last_operator_request_ = 0;  // the largest request id acted on (or journalled before a restart)
+  std::string operator_origin_;         // of the request being stepped
   std::unique_ptr<hfv::service::HeartbeatMonitor> services_;  // made when the supervisor turns ACTIVE
   std::string missing_service_;                              // the one holding the task now, "" if none
   std::unique_ptr<hfv::dds::Writer<hfv::msg::DirectivePubSubType>> directive_;
