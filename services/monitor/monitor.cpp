@@ -846,7 +846,10 @@ int Main(const std::vector<std::string>& argv) {
       const std::string found = DetectClock(args, std::chrono::milliseconds(2000));
       if (!found.empty()) {
         args.clock = found;
-        std::fprintf(stderr, "hfv-monitor: domain %d, clock mode %s (from hfv/clock)\n", args.domain, found.c_str());
+        // Said where it matters (an operator's request, a QoS listing); quiet for output that scripts parse.
+        if (args.command == "pub" || args.command == "info") {
+          std::fprintf(stderr, "hfv-monitor: domain %d, clock mode %s (from hfv/clock)\n", args.domain, found.c_str());
+        }
       } else {
         std::fprintf(stderr, "hfv-monitor: no hfv/clock on domain %d within 2 s: clock mode realtime (--clock to set)\n",
                      args.domain);
