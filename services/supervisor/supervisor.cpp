@@ -10,6 +10,7 @@
 
 #include "dds/header.hpp"
 #include "dds/topics.hpp"
+#include "service/log.hpp"
 
 namespace hfv::supervisor_service {
 
@@ -55,7 +56,10 @@ int64_t MonotonicNs() {
       .count();
 }
 
-void Log(const std::string& line) { std::cout << "hfv-supervisor: " << line << std::endl; }
+// Every line in the services' one format (common/service/log.hpp): wall time, sim time, level, program.
+void Log(const std::string& line, hfv::service::LogLevel level = hfv::service::LogLevel::kInfo) {
+  hfv::service::Log(level, "hfv-supervisor", line);
+}
 
 }  // namespace
 
@@ -184,8 +188,8 @@ bool Supervisor::PollServices() {
   std::string why;
   const std::string missing = services_->Missing(now, &why);
   if (missing != missing_service_) {
-    Log(missing.empty() ? "hfv-" + missing_service_ + " is back (heartbeat)"
-                        : "hfv-" + missing + ": " + why + ": HOLD");
+    Log(missing.empty() ? "hfv-" + missing_service_ + " is back (heartbeat)" : "hfv-" + missing + ": " + why + ": HOLD",
+        missing.empty() ? hfv::service::LogLevel::kInfo : hfv::service::LogLevel::kWarn);
     missing_service_ = missing;
   }
   return !missing.empty();
@@ -202,8 +206,8 @@ bool Supervisor::AwaitMatches() {
     if (missing.empty()) return true;
     const auto now = std::chrono::steady_clock::now();
     if (now - start > std::chrono::duration<double>(options_.startup_timeout_s)) {
-      std::cerr << "hfv-supervisor: start-up timed out after " << options_.startup_timeout_s
-                << " s waiting for:" << missing << "\n";
+      Log("start-up timed out after " + std::to_string(options_.startup_timeout_s) + " s waiting for:" + missing,
+          hfv::service::LogLevel::kError);
       return false;
     }
     if (now - last_print > 5s || last_print == start) {
@@ -294,7 +298,9 @@ void Supervisor::PublishTask(uint64_t tick, int64_t stamp_ns, int64_t sim_time_n
       << ", " << out_.done_count << " done, " << out_.failed_count << " failed)";
     if (out_.phase == sup::Phase::kFault) s << ": " << sequencer_->machine().fault_reason();
     if (out_.phase == sup::Phase::kHold) s << ": " << hfv::service::HoldReasonName(out_.hold_reason);
-    Log(s.str());
+    Log(s.str(), out_.phase == sup::Phase::kFault  ? hfv::service::LogLevel::kError
+                 : out_.phase == sup::Phase::kHold ? hfv::service::LogLevel::kWarn
+                                                   : hfv::service::LogLevel::kInfo);
     last_phase_ = out_.phase;
   }
   const uint32_t state = out_.phase == sup::Phase::kFault  ? msg::SERVICE_FAULT
@@ -347,6 +353,7 @@ int Supervisor::RunLockstep() {
     clock_seen_ = true;
     last_clock_tick_ = n;
     last_sim_time_ns_ = clock.sim_time_ns();
+    hfv::service::SetLogSimTime(last_sim_time_ns_);
     last_clock_wall_ = std::chrono::steady_clock::now();
     sup::StepInput in;
     in.sim_time_ns = clock.sim_time_ns();
@@ -424,7 +431,9 @@ int Supervisor::RunRealtime() {
       }
     }
     msg::Clock clock;
-    const uint64_t tick = clock_->Latest(clock) ? clock.header().tick() : ticks_;
+    const bool have_clock = clock_->Latest(clock);
+    const uint64_t tick = have_clock ? clock.header().tick() : ticks_;
+    if (have_clock) hfv::service::SetLogSimTime(clock.sim_time_ns());
     CheckServices(&in);
     StepAndPublish(tick, in.sim_time_ns, in);
   }

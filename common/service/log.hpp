@@ -1,0 +1,29 @@
+// One log line format for hfv services: wall time (UTC, ms), sim time, level, program, message.
+//
+//   2026-12-23T21:01:33.123Z sim=12.345 INFO  hfv-supervisor: phase SERVO -> HOLD (spot 0, ...)
+//
+// sim= is the last sim time the process set with SetLogSimTime (lockstep: the tick's; realtime: the sim
+// clock's last tick it saw), "sim=-" before any. Each line is written whole to stdout with one write and
+// flushed, so lines of threads never interleave. Messages must not contain a newline (they are cut there).
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+namespace hfv::service {
+
+enum class LogLevel { kDebug, kInfo, kWarn, kError };
+
+const char* LogLevelName(LogLevel level);
+
+/// The sim time printed in this process's next lines [ns]; negative: unknown ("sim=-").
+void SetLogSimTime(int64_t sim_time_ns);
+
+/// The line for the given times (no trailing newline): the format above, pure (for tests).
+std::string FormatLogLine(LogLevel level, int64_t wall_unix_ns, int64_t sim_time_ns, const std::string& program,
+                          const std::string& message);
+
+/// Writes one line with the current wall time and the process's sim time to stdout.
+void Log(LogLevel level, const std::string& program, const std::string& message);
+
+}  // namespace hfv::service

@@ -1,0 +1,26 @@
+// The one log line format of hfv services (common/service/log.hpp).
+#include "service/log.hpp"
+
+#include <gtest/gtest.h>
+
+namespace hfv::service {
+namespace {
+
+TEST(LogLine, WallTimeSimTimeLevelProgramMessage) {
+  // 2026-12-23T21:01:33.123Z
+  const int64_t wall = 1798059693LL * 1000000000LL + 123456789LL;
+  EXPECT_EQ(FormatLogLine(LogLevel::kInfo, wall, 12345678901LL, "hfv-supervisor", "phase SERVO -> HOLD"),
+            "2026-12-23T21:01:33.123Z sim=12.345 INFO  hfv-supervisor: phase SERVO -> HOLD");
+  EXPECT_EQ(FormatLogLine(LogLevel::kError, wall, -1, "hfv-sim", "bad config"),
+            "2026-12-23T21:01:33.123Z sim=- ERROR hfv-sim: bad config");
+  EXPECT_EQ(FormatLogLine(LogLevel::kWarn, wall, 0, "x", "a\nb"), "2026-12-23T21:01:33.123Z sim=0.000 WARN  x: a");
+}
+
+TEST(LogLine, EveryLevelHasAFiveCharacterName) {
+  for (LogLevel l : {LogLevel::kDebug, LogLevel::kInfo, LogLevel::kWarn, LogLevel::kError}) {
+    EXPECT_EQ(std::string(LogLevelName(l)).size(), 5u);
+  }
+}
+
+}  // namespace
+}  // namespace hfv::service
