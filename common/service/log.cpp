@@ -4,6 +4,8 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cstdarg>
+#include <vector>
 #include <cinttypes>
 #include <cstdio>
 #include <mutex>
@@ -61,6 +63,32 @@ void Log(LogLevel level, const std::string& program, const std::string& message)
     const ssize_t n = ::write(STDOUT_FILENO, line.data() + done, line.size() - done);
     if (n <= 0) break;
     done += static_cast<size_t>(n);
+  }
+}
+
+void Logf(LogLevel level, const char* format, ...) {
+  va_list args;
+  va_start(args, format);
+  va_list copy;
+  va_copy(copy, args);
+  const int n = std::vsnprintf(nullptr, 0, format, copy);
+  va_end(copy);
+  std::string text(n > 0 ? static_cast<size_t>(n) : 0, '\0');
+  if (n > 0) std::vsnprintf(text.data(), text.size() + 1, format, args);
+  va_end(args);
+  while (!text.empty() && text.back() == '\n') text.pop_back();
+  std::string program = "hfv";
+  const size_t colon = text.find(": ");
+  if (colon != std::string::npos && colon < 40 && text.find(' ') >= colon) {
+    program = text.substr(0, colon);
+    text = text.substr(colon + 2);
+  }
+  size_t start = 0;
+  for (;;) {
+    const size_t nl = text.find('\n', start);
+    Log(level, program, text.substr(start, nl == std::string::npos ? std::string::npos : nl - start));
+    if (nl == std::string::npos) break;
+    start = nl + 1;
   }
 }
 

@@ -26,4 +26,8 @@ std::string FormatLogLine(LogLevel level, int64_t wall_unix_ns, int64_t sim_time
 /// Writes one line with the current wall time and the process's sim time to stdout.
 void Log(LogLevel level, const std::string& program, const std::string& message);
 
+/// printf-style: formats "program: message[\n]" (the services' older form: the program is what precedes the
+/// first ": "), then logs it as Log(level, program, message). One line per trailing-newline-separated part.
+void Logf(LogLevel level, const char* format, ...) __attribute__((format(printf, 2, 3)));
+
 }  // namespace hfv::service

@@ -22,5 +22,17 @@ TEST(LogLine, EveryLevelHasAFiveCharacterName) {
   }
 }
 
+TEST(LogLine, LogfTakesTheProgramFromTheOldPrefix) {
+  ::testing::internal::CaptureStdout();
+  SetLogSimTime(1500000000);
+  Logf(LogLevel::kWarn, "hfv-ik: tick %d: hold\n", 7);
+  SetLogSimTime(-1);
+  Logf(LogLevel::kInfo, "no prefix here\nsecond line\n");
+  const std::string out = ::testing::internal::GetCapturedStdout();
+  EXPECT_NE(out.find(" sim=1.500 WARN  hfv-ik: tick 7: hold\n"), std::string::npos) << out;
+  EXPECT_NE(out.find(" sim=- INFO  hfv: no prefix here\n"), std::string::npos) << out;
+  EXPECT_NE(out.find(" sim=- INFO  hfv: second line\n"), std::string::npos) << out;
+}
+
 }  // namespace
 }  // namespace hfv::service

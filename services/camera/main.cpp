@@ -36,6 +36,7 @@
 #include "service/service.hpp"
 #include "vision/config.hpp"
 #include "vision/extractor.hpp"
+#include "service/log.hpp"
 
 namespace {
 
@@ -105,11 +106,11 @@ class CameraNode {
     ready_ = true;
     while (!hfv::service::SleepUnlessStopped(100ms)) PublishHeartbeat();
     StopTruthThread();
-    std::fprintf(stderr, "hfv-camera: stopped after %llu frames (%llu valid, %llu of them tracked through a lost sphere)\n",
+    hfv::service::Logf(hfv::service::LogLevel::kInfo, "hfv-camera: stopped after %llu frames (%llu valid, %llu of them tracked through a lost sphere)\n",
                  static_cast<unsigned long long>(frames_.load()), static_cast<unsigned long long>(valid_.load()),
                  static_cast<unsigned long long>(tracked_.load()));
     if (needs_truth_) {
-      std::fprintf(stderr, "hfv-camera: %llu frames without their tick's ground truth, %llu replaced before processing\n",
+      hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-camera: %llu frames without their tick's ground truth, %llu replaced before processing\n",
                    static_cast<unsigned long long>(without_truth_.load()),
                    static_cast<unsigned long long>(replaced_.load()));
     }
@@ -174,7 +175,7 @@ class CameraNode {
       } else {
         if (truth_stop_) return;
         if (without_truth_++ == 0) {
-          std::fprintf(stderr, "hfv-camera: tick %llu: no hfv/ground_truth of that tick within %lld ms\n",
+          hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-camera: tick %llu: no hfv/ground_truth of that tick within %lld ms\n",
                        static_cast<unsigned long long>(tick), static_cast<long long>(wall_timeout_.count()));
         }
         Process(*image, nullptr);
@@ -196,6 +197,7 @@ class CameraNode {
   // One valid image (and its tick's truth, or nullptr) -> features(n) and spot targets(n).
   void Process(const msg::CameraImage& m, const hfv::vision::TruthInput* truth_ptr) {
     const uint64_t tick = m.header().tick();
+    if (startup_.clock_mode == "lockstep") hfv::service::SetLogSimTime(m.header().stamp_ns());  // sim time
     const int w = static_cast<int>(m.width()), h = static_cast<int>(m.height());
     const cv::Mat image(h, w, CV_8UC3, const_cast<uint8_t*>(m.data().data()), m.step());
     const hfv::vision::FrameResult& r = extractor_.Process(image, tick, truth_ptr);
@@ -239,7 +241,7 @@ class CameraNode {
     }
     spots_writer_.Write(st);
     if (was_valid_ && !r.features.valid) {  // say once why the features were lost
-      std::fprintf(stderr,
+      hfv::service::Logf(hfv::service::LogLevel::kWarn,
                    "hfv-camera: tick %llu: end-effector features lost: %d complete blobs, %d rejected, residual "
                    "%.3f px, ordering %s, tracked for %d frames before\n",
                    static_cast<unsigned long long>(tick), r.features.points_found, r.features.points_rejected,

@@ -38,6 +38,7 @@
 #include "service/ready.hpp"
 #include "service/service.hpp"
 #include "service/tick_input.hpp"
+#include "service/log.hpp"
 
 namespace {
 
@@ -137,7 +138,7 @@ class ControllerNode {
     } else {
       RunRealtime();
     }
-    std::fprintf(stderr, "hfv-controller: stopped after %llu ticks (%llu holds, %llu abandoned ticks)\n",
+    hfv::service::Logf(hfv::service::LogLevel::kInfo, "hfv-controller: stopped after %llu ticks (%llu holds, %llu abandoned ticks)\n",
                  static_cast<unsigned long long>(ticks_), static_cast<unsigned long long>(holds_),
                  static_cast<unsigned long long>(abandoned_));
     return 0;
@@ -159,7 +160,7 @@ class ControllerNode {
     const TickWait w = in.WaitFor(n, timeout, out);
     if (w == TickWait::kAhead || w == TickWait::kTimeout) abandoned_++;
     if (w == TickWait::kTimeout) {
-      std::fprintf(stderr, "hfv-controller: tick %llu abandoned: no %s of that tick within the wall timeout\n",
+      hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-controller: tick %llu abandoned: no %s of that tick within the wall timeout\n",
                    static_cast<unsigned long long>(n), what);
     }
     return w;
@@ -230,6 +231,7 @@ class ControllerNode {
   }
 
   void Process(uint64_t n, int64_t stamp, const Inputs& in) {
+    if (lockstep_) hfv::service::SetLogSimTime(stamp);  // the tick's sim time in lockstep
     ticks_++;
     last_tick_ = n;
     // Current tool pose from the measured joints.
@@ -296,7 +298,7 @@ class ControllerNode {
     o.spot = spot;
     if (in.have_wrench) o.force = in.wrench.force_n()[2];
     if (!o.holding && holding_) {
-      std::fprintf(stderr, "hfv-controller: tick %llu: hold ends\n", static_cast<unsigned long long>(n));
+      hfv::service::Logf(hfv::service::LogLevel::kInfo, "hfv-controller: tick %llu: hold ends\n", static_cast<unsigned long long>(n));
       holding_ = false;
       hold_reason_ = msg::HOLD_NONE;
     }
@@ -305,7 +307,7 @@ class ControllerNode {
 
   Outcome HoldFrom(uint32_t reason, std::optional<Pose> X_RT) {
     if (!holding_ || reason != hold_reason_) {
-      std::fprintf(stderr, "hfv-controller: tick %llu: hold (%s)\n", static_cast<unsigned long long>(last_tick_),
+      hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-controller: tick %llu: hold (%s)\n", static_cast<unsigned long long>(last_tick_),
                    hfv::service::HoldReasonName(reason));
     }
     if (!holding_ || ticks_ == 1) {  // latch once, when the hold begins (holding_ starts true: also tick 1)
@@ -348,7 +350,7 @@ class ControllerNode {
         hfv::control::HomeOutput h;
         if (home_.Step(X_RT, aside, &h) == hfv::control::LawStatus::kOk) o.X_RT_target = h.X_RT_next;
         if (waited == estimate_wait_ticks_ + 1 || waited == 2 * estimate_wait_ticks_ + 1) {
-          std::fprintf(stderr, "hfv-controller: spot %ld: no target quartet in view; stepping the tool aside\n", spot);
+          hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-controller: spot %ld: no target quartet in view; stepping the tool aside\n", spot);
         }
       }
       return o;
@@ -356,7 +358,7 @@ class ControllerNode {
     if (!estimate_accepted_ || target == nullptr || !target->valid() || !Finite(target->normal_C()) ||
         !Finite(target->position_C_m()) || !Finite(target->x_axis_C()) || spot < 0) {
       if (!holding_) {
-        std::fprintf(stderr, "hfv-controller: spot %ld: %s\n", spot,
+        hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-controller: spot %ld: %s\n", spot,
                      target == nullptr ? "no estimate of its frame" : "its frame estimate is not valid");
       }
       return HoldFrom(msg::HOLD_FEATURES_INVALID, X_RT);
@@ -475,7 +477,7 @@ class ControllerNode {
     have_roll_ = true;
     roll_rad_ = c.ok ? c.roll_rad : 0.0;
     if (c.ok && roll_rad_ != 0.0) {
-      std::fprintf(stderr,
+      hfv::service::Logf(hfv::service::LogLevel::kWarn,
                    "hfv-controller: spot %ld: plate rolled %.0f deg about the normal (gap %.1f px; %.1f px unrolled)\n",
                    spot, roll_rad_ * 180.0 / M_PI, c.gap_px, c.gap_at_zero_px);
     }

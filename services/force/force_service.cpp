@@ -10,6 +10,7 @@
 #include "config/config.hpp"
 #include "dds/header.hpp"
 #include "dds/topics.hpp"
+#include "service/log.hpp"
 
 namespace hfv::force_service {
 namespace {
@@ -132,7 +133,7 @@ void ForceService::Publish(const hfv::force::ConditionedWrench& w, uint64_t tick
   hold_reason_ = reason;
   if (chain_.conditioner().tares_completed() != last_tares_completed_) {
     last_tares_completed_ = chain_.conditioner().tares_completed();
-    std::printf("%s: tared at tick %llu: bias f = (%.4f, %.4f, %.4f) N, t = (%.5f, %.5f, %.5f) N m\n", kName,
+    hfv::service::Logf(hfv::service::LogLevel::kInfo, "%s: tared at tick %llu: bias f = (%.4f, %.4f, %.4f) N, t = (%.5f, %.5f, %.5f) N m\n", kName,
                 static_cast<unsigned long long>(tick), w.bias[0], w.bias[1], w.bias[2], w.bias[3], w.bias[4],
                 w.bias[5]);
     std::fflush(stdout);
@@ -154,7 +155,7 @@ void ForceService::ApplyTares(bool lockstep, uint64_t tick) {
     last_request_id_ = t.request_id();
     ++tares_requested_;
     chain_.RequestTare();
-    std::printf("%s: tare request %llu (stamped tick %llu) starts at tick %llu\n", kName,
+    hfv::service::Logf(hfv::service::LogLevel::kInfo, "%s: tare request %llu (stamped tick %llu) starts at tick %llu\n", kName,
                 static_cast<unsigned long long>(t.request_id()), static_cast<unsigned long long>(t.header().tick()),
                 static_cast<unsigned long long>(tick));
     std::fflush(stdout);
@@ -164,8 +165,9 @@ void ForceService::ApplyTares(bool lockstep, uint64_t tick) {
 
 void ForceService::Process(const msg::RawWrench& raw) {
   const uint64_t tick = raw.header().tick();
+  if (lockstep_) hfv::service::SetLogSimTime(raw.header().stamp_ns());  // sim time in lockstep
   if (lockstep_ && have_tick_ && tick != last_tick_ + 1 && out_of_order_++ < 5) {
-    std::fprintf(stderr, "%s: raw wrench of tick %llu after tick %llu (expected %llu)\n", kName,
+    hfv::service::Logf(hfv::service::LogLevel::kWarn, "%s: raw wrench of tick %llu after tick %llu (expected %llu)\n", kName,
                  static_cast<unsigned long long>(tick), static_cast<unsigned long long>(last_tick_),
                  static_cast<unsigned long long>(last_tick_ + 1));
   }
@@ -198,11 +200,11 @@ bool ForceService::AwaitPeers() {
       if (!raw_ok) what += std::string(" a writer of ") + hfv::dds::topics::kRawWrench + " (hfv-sim);";
       if (!out_ok) what += std::string(" a reader of ") + hfv::dds::topics::kMeasuredCf + " (hfv-controller);";
       if (now - start > startup_timeout_) {
-        std::fprintf(stderr, "%s: gave up after %.0f s waiting for:%s\n", kName,
+        hfv::service::Logf(hfv::service::LogLevel::kError, "%s: gave up after %.0f s waiting for:%s\n", kName,
                      std::chrono::duration<double>(startup_timeout_).count(), what.c_str());
         return false;
       }
-      std::printf("%s: lockstep start-up, waiting for:%s\n", kName, what.c_str());
+      hfv::service::Logf(hfv::service::LogLevel::kInfo, "%s: lockstep start-up, waiting for:%s\n", kName, what.c_str());
       std::fflush(stdout);
       next_print = now + std::chrono::seconds(5);
     }
@@ -259,7 +261,7 @@ void ForceService::RunRealtime() {
 
 int ForceService::Run() {
   Beat();
-  std::printf("%s: %s, domain %d, %s -> %s; sensor %.0f Hz, filter %.1f Hz zeta %.3f, tare %.3f s\n", kName,
+  hfv::service::Logf(hfv::service::LogLevel::kInfo, "%s: %s, domain %d, %s -> %s; sensor %.0f Hz, filter %.1f Hz zeta %.3f, tare %.3f s\n", kName,
               startup_.clock_mode.c_str(), startup_.domain_id, hfv::dds::topics::kRawWrench,
               hfv::dds::topics::kMeasuredCf, params_.sensor.rate_hz, params_.conditioner.filter_cutoff_hz,
               params_.conditioner.filter_damping_ratio, params_.conditioner.tare_window_s);
@@ -273,7 +275,7 @@ int ForceService::Run() {
   state_ = msg::SERVICE_ACTIVE;
   hold_reason_ = msg::HOLD_NONE;
   Beat();
-  std::printf("%s: ready\n", kName);
+  hfv::service::Logf(hfv::service::LogLevel::kInfo, "%s: ready\n", kName);
   std::fflush(stdout);
   if (lockstep_) {
     RunLockstep();
@@ -282,7 +284,7 @@ int ForceService::Run() {
   }
   state_ = msg::SERVICE_STOPPING;
   Beat();
-  std::printf("%s: stopping after %llu outputs (%llu non-finite readings, %llu spikes, %llu bad messages)\n", kName,
+  hfv::service::Logf(hfv::service::LogLevel::kInfo, "%s: stopping after %llu outputs (%llu non-finite readings, %llu spikes, %llu bad messages)\n", kName,
               static_cast<unsigned long long>(ticks_),
               static_cast<unsigned long long>(chain_.conditioner().non_finite_readings()),
               static_cast<unsigned long long>(chain_.conditioner().spike_readings()),

@@ -28,6 +28,7 @@
 #include "service/ready.hpp"
 #include "service/service.hpp"
 #include "service/tick_input.hpp"
+#include "service/log.hpp"
 
 namespace {
 
@@ -96,7 +97,7 @@ class IkNode {
     } else {
       RunRealtime();
     }
-    std::fprintf(stderr, "hfv-ik: stopped after %llu ticks (%llu holds, %llu abandoned ticks)\n",
+    hfv::service::Logf(hfv::service::LogLevel::kInfo, "hfv-ik: stopped after %llu ticks (%llu holds, %llu abandoned ticks)\n",
                  static_cast<unsigned long long>(ticks_), static_cast<unsigned long long>(holds_),
                  static_cast<unsigned long long>(abandoned_));
     return 0;
@@ -155,11 +156,12 @@ class IkNode {
 
   void Process(uint64_t tick, int64_t stamp, const msg::JointState& js, const msg::CartesianPose& target,
                const msg::Directive* directive, uint32_t reason) {
+    if (lockstep_) hfv::service::SetLogSimTime(stamp);  // the tick's sim time in lockstep
     ticks_++;
     last_tick_ = tick;
     if (ticks_ == 1 && tick > 0) {  // joined a running loop: re-enter through a hold (docs/METHOD.md §Safety)
       startup_hold_ticks_ = static_cast<uint64_t>(std::ceil(kRejoinHoldS / scene_.tick_s));
-      std::fprintf(stderr, "hfv-ik: tick %llu: joined a running loop, holding the measured joints for %llu ticks\n",
+      hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-ik: tick %llu: joined a running loop, holding the measured joints for %llu ticks\n",
                    static_cast<unsigned long long>(tick), static_cast<unsigned long long>(startup_hold_ticks_));
     }
     if (directive != nullptr && std::isfinite(directive->jaw_rad())) jaw_ = directive->jaw_rad();

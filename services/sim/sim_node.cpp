@@ -29,6 +29,7 @@
 #include "service/heartbeat.hpp"
 #include "sim/scene_view.hpp"
 #include "sim/world.hpp"
+#include "service/log.hpp"
 
 namespace hfv::sim {
 namespace {
@@ -219,9 +220,9 @@ class SimNode {
     }
     // Over UDP the last ticks' samples may still be unacknowledged: let them arrive before the writers go.
     if (!participant_.Flush(std::chrono::milliseconds(1000))) {
-      std::fprintf(stderr, "hfv-sim: some readers did not acknowledge the last samples within 1 s\n");
+      hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-sim: some readers did not acknowledge the last samples within 1 s\n");
     }
-    std::fprintf(stderr,
+    hfv::service::Logf(hfv::service::LogLevel::kInfo,
                  "hfv-sim: stopped after %llu ticks (%.3f s of sim time), %llu loaned image writes, %llu ticks "
                  "without the previous tick's landmark colours, %llu of %llu commands force-limited\n",
                  static_cast<unsigned long long>(tick_), world_.Time_s(),
@@ -256,7 +257,7 @@ class SimNode {
         state[name] = hb.state();
         const uint64_t first = writer_of.emplace(name, info.writer).first->second;
         if (first != info.writer && want(name) && shared.insert(name).second) {
-          std::fprintf(stderr,
+          hfv::service::Logf(hfv::service::LogLevel::kWarn,
                        "hfv-sim: lockstep start: the heartbeat '%s' comes from two participants (a restart, or two "
                        "processes or observers under one name); the ACTIVE of either opens the gate\n",
                        name.c_str());
@@ -277,12 +278,12 @@ class SimNode {
       if (missing.empty()) return true;
       if (service::StopRequested()) return false;
       if (Clock::now() > deadline) {
-        std::fprintf(stderr, "hfv-sim: lockstep start: gave up after %.0f s waiting for: %s\n",
+        hfv::service::Logf(hfv::service::LogLevel::kError, "hfv-sim: lockstep start: gave up after %.0f s waiting for: %s\n",
                      options_.await_timeout_s, missing.c_str());
         return false;
       }
       if (Clock::now() - last_report > std::chrono::seconds(5)) {
-        std::fprintf(stderr, "hfv-sim: lockstep start: waiting for %s\n", missing.c_str());
+        hfv::service::Logf(hfv::service::LogLevel::kInfo, "hfv-sim: lockstep start: waiting for %s\n", missing.c_str());
         last_report = Clock::now();
       }
       heartbeat_.Publish(0, StampNs(), msg::SERVICE_STARTING, msg::HOLD_STARTUP, 0, 0, 0, 0);
@@ -322,7 +323,7 @@ class SimNode {
         ApplyCommand(cmd);
       } else {
         if (!timed_out_) {
-          std::fprintf(stderr,
+          hfv::service::Logf(hfv::service::LogLevel::kWarn,
                        "hfv-sim: tick %llu: no joint command within %.1f s of wall time: advancing without "
                        "commands (the watchdog holds the arm)\n",
                        static_cast<unsigned long long>(tick_), wall_timeout.count());
@@ -461,13 +462,13 @@ class SimNode {
   void PrintRealtimeRates() const {
     const double wall = std::chrono::duration<double>(Clock::now() - wall_start_).count();
     auto hz = [&](uint64_t n) { return wall > 0.0 ? static_cast<double>(n) / wall : 0.0; };
-    std::fprintf(stderr,
+    hfv::service::Logf(hfv::service::LogLevel::kInfo,
                  "hfv-sim: realtime rates over %.3f s: physics %.2f Hz (%llu steps), images %.3f Hz, commands "
                  "applied %.3f Hz (%llu without a known image), slips %llu, frames replaced before rendering %llu\n",
                  wall, hz(rt_steps_), static_cast<unsigned long long>(rt_steps_), hz(images_.load()), hz(rt_commands_),
                  static_cast<unsigned long long>(rt_commands_without_image_),
                  static_cast<unsigned long long>(realtime_slips_), static_cast<unsigned long long>(frames_replaced_));
-    std::fprintf(stderr,
+    hfv::service::Logf(hfv::service::LogLevel::kInfo,
                  "hfv-sim: realtime image->command latency: n %llu p50_us %.0f p99_us %.0f max_us %.0f (image tick %llu "
                  "of %llu images), max_after_first_us %.0f, over 10 ms: %llu (image ticks %s)\n",
                  static_cast<unsigned long long>(image_to_command_.Count()), image_to_command_.QuantileUs(0.5),
@@ -502,6 +503,7 @@ class SimNode {
 
     clock_.mode(lockstep_ ? msg::CLOCK_MODE_LOCKSTEP : msg::CLOCK_MODE_REALTIME);
     clock_.sim_time_ns(static_cast<int64_t>(std::llround(world_.Time_s() * 1e9)));
+    hfv::service::SetLogSimTime(clock_.sim_time_ns());
     clock_.steps_per_tick(static_cast<uint32_t>(steps_per_tick_));
     clock_.physics_step_s(step_s_);
     dds::Stamp(clock_, tick_, stamp, "");
@@ -666,7 +668,7 @@ class SimNode {
       if (job.t_s >= w.start_s - 1e-9 && job.t_s < w.end_s - 1e-9) hidden |= w.mask;
     }
     if (hidden != occluded_mask_) {
-      std::fprintf(stderr, "hfv-sim: tick %llu (%.3f s): end-effector landmarks hidden by an injected occlusion: "
+      hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-sim: tick %llu (%.3f s): end-effector landmarks hidden by an injected occlusion: "
                            "mask 0x%x (was 0x%x)\n",
                    static_cast<unsigned long long>(job.tick), job.t_s, hidden, occluded_mask_);
       occluded_mask_ = hidden;
@@ -713,7 +715,7 @@ class SimNode {
     if (fg.limited_n > force_limited_logged_) {
       // The first cut and then every 30th (about once a second while it keeps pushing).
       if (force_limited_logged_ == 0 || fg.limited_n >= force_limited_logged_ + 30) {
-        std::fprintf(stderr,
+        hfv::service::Logf(hfv::service::LogLevel::kWarn,
                      "hfv-sim: tick %llu: force guard cut back a command pushing into the skin (%llu so far; true "
                      "force %.3f N, guard %.3f N)\n",
                      static_cast<unsigned long long>(tick_), static_cast<unsigned long long>(fg.limited_n),
