@@ -190,6 +190,12 @@ void WireSeeds(const std::string& dir) {
   Stamped(tare, "");
   tare.request_id(3);
   WireSeed(dir, 20, "ForceTare", tare);
+  msg::OperatorCommand op;
+  Stamped(op, "");
+  op.action(msg::OPERATOR_PAUSE);
+  op.request_id(4);
+  hfv::dds::SetFixedString(op.origin(), "hfv-monitor@host pid 1");
+  WireSeed(dir, 21, "OperatorCommand", op);
 }
 
 void JournalSeeds(const std::string& dir, const std::string& tmp) {

@@ -107,6 +107,7 @@ const FuzzFn kTypes[] = {
     HFV_WIRE_TYPE(ControlStatus),  HFV_WIRE_TYPE(IkStatus),      HFV_WIRE_TYPE(Directive),
     HFV_WIRE_TYPE(TaskState),      HFV_WIRE_TYPE(LandmarkColours), HFV_WIRE_TYPE(GroundTruth),
     HFV_WIRE_TYPE(SimStatus),      HFV_WIRE_TYPE(Heartbeat),     HFV_WIRE_TYPE(ForceTare),
+    HFV_WIRE_TYPE(OperatorCommand),
 };
 
 }  // namespace
@@ -128,6 +129,6 @@ TEST(WireFuzz, TypesAreEveryStructOfTheIdl) {
   size_t structs = 0;
   for (std::string line; std::getline(idl, line);) structs += line.rfind("struct ", 0) == 0 ? 1 : 0;
   EXPECT_EQ(sizeof(kTypes) / sizeof(kTypes[0]), structs);
-  EXPECT_EQ(structs, 21u) << "docs/CLAIMS.md's fuzzing status counts 21 wire types";
+  EXPECT_EQ(structs, 22u) << "docs/FUZZING.md counts 22 wire types";
 }
 #endif
