@@ -1,6 +1,7 @@
 #include "supervisor.hpp"
 
 #include <algorithm>
+#include <cstring>
 #include <cmath>
 #include <iomanip>
 #include <iostream>
@@ -9,6 +10,7 @@
 
 #include "dds/header.hpp"
 #include "dds/topics.hpp"
+#include "service/log.hpp"
 
 namespace hfv::supervisor_service {
 
@@ -39,6 +41,9 @@ static_assert(static_cast<uint32_t>(sup::SpotColour::kFailed) == msg::SPOT_FAILE
 static_assert(sup::kHoldDirective == msg::HOLD_DIRECTIVE && sup::kHoldStaleInput == msg::HOLD_STALE_INPUT &&
               sup::kHoldStartup == msg::HOLD_STARTUP && sup::kHoldNone == msg::HOLD_NONE);
 static_assert(sup::kMaxSpots == msg::kMaxSpots);
+static_assert(sup::kHoldOperator == msg::HOLD_OPERATOR);
+static_assert(hfv::journal::PAUSE == msg::OPERATOR_PAUSE && hfv::journal::RESUME == msg::OPERATOR_RESUME &&
+              hfv::journal::SKIP_SPOT == msg::OPERATOR_SKIP_SPOT && hfv::journal::ABORT == msg::OPERATOR_ABORT);
 
 namespace {
 
@@ -51,7 +56,10 @@ int64_t MonotonicNs() {
       .count();
 }
 
-void Log(const std::string& line) { std::cout << "hfv-supervisor: " << line << std::endl; }
+// Every line in the services' one format (common/service/log.hpp): wall time, sim time, level, program.
+void Log(const std::string& line, hfv::service::LogLevel level = hfv::service::LogLevel::kInfo) {
+  hfv::service::Log(level, "hfv-supervisor", line);
+}
 
 }  // namespace
 
@@ -88,6 +96,9 @@ Supervisor::Supervisor(const hfv::service::Startup& startup, Options options)
                                                                               p.Profile(QosClass::kSensor), 0);
   heartbeats_ = std::make_unique<hfv::dds::Reader<msg::HeartbeatPubSubType>>(p, t::kHeartbeat,
                                                                              p.Profile(QosClass::kStatus), 4096);
+  operator_ = std::make_unique<hfv::dds::Reader<msg::OperatorCommandPubSubType>>(p, t::kOperator,
+                                                                                  p.Profile(QosClass::kState), 16);
+  last_operator_request_ = sequencer_->machine().progress().last_operator_request;
   directive_ = std::make_unique<hfv::dds::Writer<msg::DirectivePubSubType>>(p, t::kDirective,
                                                                              p.Profile(QosClass::kCommand));
   colours_ = std::make_unique<hfv::dds::Writer<msg::LandmarkColoursPubSubType>>(p, t::kLandmarkColours,
@@ -102,6 +113,7 @@ Supervisor::Supervisor(const hfv::service::Startup& startup, Options options)
 Supervisor::~Supervisor() {
   // Writers and readers before the participant.
   heartbeat_.reset();
+  operator_.reset();
   operating_state_.reset();
   task_state_.reset();
   colours_.reset();
@@ -125,6 +137,22 @@ sup::StatusSample Supervisor::ToSample(const msg::ControlStatus& s) {
   x.holding = s.holding();
   x.hold_reason = s.hold_reason();
   return x;
+}
+
+void Supervisor::TakeOperatorRequest(sup::StepInput* in) {
+  msg::OperatorCommand c;
+  while (operator_->Pop(c)) {
+    if (c.request_id() <= last_operator_request_) continue;  // seen (or journalled before a restart)
+    last_operator_request_ = c.request_id();
+    const auto& o = c.origin();
+    operator_origin_.assign(o.data(), strnlen(o.data(), o.size()));
+    in->request.action = c.action();
+    in->request.request_id = c.request_id();
+    in->request.origin = operator_origin_.c_str();
+    Log("operator request " + std::to_string(c.request_id()) + " (action " + std::to_string(c.action()) + ") from " +
+        operator_origin_);
+    return;  // one per tick; the rest stay queued
+  }
 }
 
 void Supervisor::PublishHeartbeat(uint64_t tick, int64_t stamp_ns, bool force) {
@@ -160,8 +188,8 @@ bool Supervisor::PollServices() {
   std::string why;
   const std::string missing = services_->Missing(now, &why);
   if (missing != missing_service_) {
-    Log(missing.empty() ? "hfv-" + missing_service_ + " is back (heartbeat)"
-                        : "hfv-" + missing + ": " + why + ": HOLD");
+    Log(missing.empty() ? "hfv-" + missing_service_ + " is back (heartbeat)" : "hfv-" + missing + ": " + why + ": HOLD",
+        missing.empty() ? hfv::service::LogLevel::kInfo : hfv::service::LogLevel::kWarn);
     missing_service_ = missing;
   }
   return !missing.empty();
@@ -178,8 +206,8 @@ bool Supervisor::AwaitMatches() {
     if (missing.empty()) return true;
     const auto now = std::chrono::steady_clock::now();
     if (now - start > std::chrono::duration<double>(options_.startup_timeout_s)) {
-      std::cerr << "hfv-supervisor: start-up timed out after " << options_.startup_timeout_s
-                << " s waiting for:" << missing << "\n";
+      Log("start-up timed out after " + std::to_string(options_.startup_timeout_s) + " s waiting for:" + missing,
+          hfv::service::LogLevel::kError);
       return false;
     }
     if (now - last_print > 5s || last_print == start) {
@@ -215,7 +243,9 @@ void Supervisor::OnClockSilent(std::chrono::steady_clock::duration wall_timeout)
   }
 }
 
-void Supervisor::StepAndPublish(uint64_t tick, int64_t stamp_ns, const sup::StepInput& in, bool publish_to_loop) {
+void Supervisor::StepAndPublish(uint64_t tick, int64_t stamp_ns, const sup::StepInput& given, bool publish_to_loop) {
+  sup::StepInput in = given;
+  if (publish_to_loop) TakeOperatorRequest(&in);
   sequencer_->Step(in, &out_);
   ++ticks_;
   if (publish_to_loop) {
@@ -268,7 +298,9 @@ void Supervisor::PublishTask(uint64_t tick, int64_t stamp_ns, int64_t sim_time_n
       << ", " << out_.done_count << " done, " << out_.failed_count << " failed)";
     if (out_.phase == sup::Phase::kFault) s << ": " << sequencer_->machine().fault_reason();
     if (out_.phase == sup::Phase::kHold) s << ": " << hfv::service::HoldReasonName(out_.hold_reason);
-    Log(s.str());
+    Log(s.str(), out_.phase == sup::Phase::kFault  ? hfv::service::LogLevel::kError
+                 : out_.phase == sup::Phase::kHold ? hfv::service::LogLevel::kWarn
+                                                   : hfv::service::LogLevel::kInfo);
     last_phase_ = out_.phase;
   }
   const uint32_t state = out_.phase == sup::Phase::kFault  ? msg::SERVICE_FAULT
@@ -321,6 +353,7 @@ int Supervisor::RunLockstep() {
     clock_seen_ = true;
     last_clock_tick_ = n;
     last_sim_time_ns_ = clock.sim_time_ns();
+    hfv::service::SetLogSimTime(last_sim_time_ns_);
     last_clock_wall_ = std::chrono::steady_clock::now();
     sup::StepInput in;
     in.sim_time_ns = clock.sim_time_ns();
@@ -398,7 +431,9 @@ int Supervisor::RunRealtime() {
       }
     }
     msg::Clock clock;
-    const uint64_t tick = clock_->Latest(clock) ? clock.header().tick() : ticks_;
+    const bool have_clock = clock_->Latest(clock);
+    const uint64_t tick = have_clock ? clock.header().tick() : ticks_;
+    if (have_clock) hfv::service::SetLogSimTime(clock.sim_time_ns());
     CheckServices(&in);
     StepAndPublish(tick, in.sim_time_ns, in);
   }
