@@ -680,6 +680,20 @@ struct HomeView {
     det.Detect(img, &blobs);
     rs = sr.Build(draw);
   }
+  // The complete blobs of spot i's own spheres, in corner order (by ground truth: neighbouring quartets
+  // interleave in the image, so a radius around the spot centre would take a neighbour's sphere).
+  void SpotCentres(size_t i, std::array<Eigen::Vector2d, 4>* pts) const {
+    for (int c = 0; c < 4; ++c) {
+      const render::Sphere& sphere = rs.spheres[4 * i + c];
+      camera::SphereImage truth;
+      ASSERT_EQ(camera::ProjectSphere(sr.camera(), sphere.centre_C_m, sphere.radius_m, &truth),
+                camera::SphereStatus::kOk);
+      const Blob* b = Nearest(blobs, LandmarkClass::kIdle, truth.centre_px);
+      ASSERT_NE(b, nullptr) << "spot " << i << " sphere " << c;
+      ASSERT_TRUE(b->complete) << "spot " << i << " sphere " << c;
+      (*pts)[static_cast<size_t>(c)] = b->centre_px;
+    }
+  }
   SceneRenderer sr;
   FeatureExtractor ex;
   std::vector<Blob> blobs;
@@ -691,25 +705,11 @@ TEST(SpotTargets, TwoPoseAmbiguityResolvedBySkinSide) {
   HomeView v;
   SceneRenderer& sr = v.sr;
   const FeatureExtractor& ex = v.ex;
-  const std::vector<Blob>& blobs = v.blobs;
-  const render::Scene& rs = v.rs;
   for (size_t i = 0; i < F().scene.X_WS.size(); ++i) {
-    // The blobs of spot i's own spheres (by ground truth: neighbouring quartets interleave in the image, so a
-    // radius around the spot centre would take a neighbour's sphere), in the order of the corners.
     std::array<Eigen::Vector2d, 4> pts;
-    int n = 0;
-    for (int c = 0; c < 4; ++c) {
-      const render::Sphere& sphere = rs.spheres[4 * i + c];
-      camera::SphereImage truth;
-      ASSERT_EQ(camera::ProjectSphere(sr.camera(), sphere.centre_C_m, sphere.radius_m, &truth),
-                camera::SphereStatus::kOk);
-      const Blob* b = Nearest(blobs, LandmarkClass::kIdle, truth.centre_px);
-      ASSERT_NE(b, nullptr) << "spot " << i << " sphere " << c;
-      ASSERT_TRUE(b->complete) << "spot " << i << " sphere " << c;
-      pts[3 - c] = b->centre_px;  // reversed: the fit must find the order itself
-      ++n;
-    }
-    ASSERT_EQ(n, 4);
+    v.SpotCentres(i, &pts);
+    if (HasFatalFailure()) return;
+    std::reverse(pts.begin(), pts.end());  // the fit must find the order itself
     const Pose X_CS = sr.X_CW() * F().scene.X_WS[i];
     const Vec3 z_true = X_CS.linear().col(2);
     // With the scene prior, and with the facing rule alone (lowest residual among facing poses).
@@ -740,21 +740,12 @@ TEST(SpotTargets, TwoPoseAmbiguityResolvedTowardTheSidePoint) {
   HomeView v;
   SceneRenderer& sr = v.sr;
   const FeatureExtractor& ex = v.ex;
-  const std::vector<Blob>& blobs = v.blobs;
-  const render::Scene& rs = v.rs;
   const Vec3 rcm_C = (sr.X_CW() * F().scene.X_WR).translation();
   auto angle_deg = [](const Vec3& a, const Vec3& b) { return std::acos(std::clamp(a.dot(b), -1.0, 1.0)) * 180 / M_PI; };
   for (size_t i = 0; i < F().scene.X_WS.size(); ++i) {
     std::array<Eigen::Vector2d, 4> pts;
-    for (int c = 0; c < 4; ++c) {
-      const render::Sphere& sphere = rs.spheres[4 * i + c];
-      camera::SphereImage truth;
-      ASSERT_EQ(camera::ProjectSphere(sr.camera(), sphere.centre_C_m, sphere.radius_m, &truth),
-                camera::SphereStatus::kOk);
-      const Blob* b = Nearest(blobs, LandmarkClass::kIdle, truth.centre_px);
-      ASSERT_NE(b, nullptr) << "spot " << i << " sphere " << c;
-      pts[c] = b->centre_px;
-    }
+    v.SpotCentres(i, &pts);
+    if (HasFatalFailure()) return;
     const Vec3 z_true = (sr.X_CW() * F().scene.X_WS[i]).linear().col(2);
     QuartetParams p = F().params.quartet;
     p.use_side = true;
