@@ -25,8 +25,8 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 [ $# -eq 2 ] || { echo "usage: $0 BUILD_DIR DOMAIN" >&2; exit 2; }
 BIN="$(realpath "$1")" DOMAIN="$2"
 if [ "$(id -u)" != "0" ]; then
-  echo "slurm_campaign: needs root (namespaces; Slurm's daemons as root)" >&2
-  exit 2
+  echo "slurm_campaign: SKIPPED: needs root (namespaces; Slurm's daemons as root)" >&2
+  exit 77
 fi
 for c in munged slurmctld slurmd sbatch squeue scancel sinfo; do
   command -v "$c" >/dev/null || { echo "slurm_campaign: $c missing: run deploy/setup (slurm-wlm, munge)" >&2; exit 1; }
