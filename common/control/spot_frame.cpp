@@ -90,13 +90,11 @@ bool RefitToNormal(const camera::PinholeCamera& camera, const frames::Pose& X_CS
     if (!CentreImages(camera, X, pattern, lift_m, &uv)) return false;
     const Vec8 r = target - uv;
     Eigen::Matrix<double, 8, 4> J;
-    const double h[4] = {1e-6, 1e-6, 1e-6, 1e-6};
+    constexpr double kStep = 1e-6;  // of each parameter [m, rad], for the forward differences
     for (int k = 0; k < 4; ++k) {
-      Eigen::Vector4d d = Eigen::Vector4d::Zero();
-      d(k) = h[k];
       Vec8 uv_k;
-      if (!CentreImages(camera, apply(X, d), pattern, lift_m, &uv_k)) return false;
-      J.col(k) = (uv_k - uv) / h[k];
+      if (!CentreImages(camera, apply(X, kStep * Eigen::Vector4d::Unit(k)), pattern, lift_m, &uv_k)) return false;
+      J.col(k) = (uv_k - uv) / kStep;
     }
     const Eigen::Vector4d step = (J.transpose() * J).ldlt().solve(J.transpose() * r);
     if (!step.allFinite()) return false;
