@@ -35,7 +35,7 @@ std::string FormatLogLine(LogLevel level, int64_t wall_unix_ns, int64_t sim_time
   const int millis = static_cast<int>((wall_unix_ns % 1000000000) / 1000000);
   tm utc{};
   gmtime_r(&seconds, &utc);
-  char wall[40];
+  char wall[96];  // room for any int in each field, so that -Wformat-truncation has nothing to say
   std::snprintf(wall, sizeof wall, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ", utc.tm_year + 1900, utc.tm_mon + 1,
                 utc.tm_mday, utc.tm_hour, utc.tm_min, utc.tm_sec, millis);
   char sim[40];
