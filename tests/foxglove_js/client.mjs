@@ -27,6 +27,8 @@ const { MessageReader } = require("@foxglove/omgidl-serialization");
 const fzstd = require("fzstd");
 const WebSocket = require("ws");
 
+// Ticks in a row with nothing under an unsubscribed id before subscribing to the channel again.
+const QUIET_TICKS = 60;
 const args = process.argv.slice(2);
 const mode = args[0];
 const opt = (name, dflt) => {
@@ -95,12 +97,27 @@ async function collect() {
     client.getParameters(["image_rate_hz", "scene_rate_hz"], "get-rates");
     console.log(`collect: subscribed to ${subscriptions.size} of ${channels.length} channels`);
   });
+  // Subscribes to the heartbeat channel again under a new id once QUIET_TICKS clock ticks in a row arrived with
+  // nothing under the old id: the gap is counted in the run's own ticks, so a slow machine (a longer backlog of
+  // frames sent before the server read the unsubscribe) shifts it but cannot shorten it.
+  const resubscribe = () => {
+    const u = got.unsubscribed;
+    u.resubscribedAt = got.messages.length;
+    const sub = client.subscribe(heartbeatChannel.id);
+    subscriptions.set(sub, heartbeatChannel);
+    u.newId = sub;
+  };
   client.on("message", (m) => {
     const c = subscriptions.get(m.subscriptionId);
+    const u = got.unsubscribed;
     if (!c) {
       // The old heartbeat subscription: frames the server sent before it read the unsubscribe.
-      const retired = got.unsubscribed !== null && m.subscriptionId === got.unsubscribed.oldId;
+      const retired = u !== null && m.subscriptionId === u.oldId;
       got.messages.push({ topic: retired ? "?retired-subscription" : "?unknown-subscription", subscriptionId: m.subscriptionId });
+      if (retired) {
+        u.quietFrom = got.messages.length;
+        u.quietTicks = 0;
+      }
       return;
     }
     const data = new Uint8Array(m.data.buffer, m.data.byteOffset, m.data.byteLength).slice();
@@ -108,17 +125,13 @@ async function collect() {
     const n = (imageCounts.get(c.topic) ?? 0) + 1;
     if (image) imageCounts.set(c.topic, n);
     got.messages.push({ topic: c.topic, timestamp: m.timestamp, data: image && n > KEEP_IMAGES ? null : data });
-    if (c === heartbeatChannel && got.unsubscribed === null && ++heartbeatsBefore === 20) {
-      // Unsubscribe for about half a second, then subscribe again under a new id.
+    if (c === heartbeatChannel && u === null && ++heartbeatsBefore === 20) {
       client.unsubscribe(heartbeatSub);
       subscriptions.delete(heartbeatSub);
-      got.unsubscribed = { at: got.messages.length, oldId: heartbeatSub };
-      setTimeout(() => {
-        got.unsubscribed.resubscribedAt = got.messages.length;
-        const sub = client.subscribe(heartbeatChannel.id);
-        subscriptions.set(sub, heartbeatChannel);
-        got.unsubscribed.newId = sub;
-      }, 500);
+      got.unsubscribed = { at: got.messages.length, oldId: heartbeatSub, quietFrom: got.messages.length, quietTicks: 0 };
+    }
+    if (c.topic === "hfv/clock" && u !== null && u.resubscribedAt === undefined && ++u.quietTicks >= QUIET_TICKS) {
+      resubscribe();
     }
     if (c.topic === "hfv/clock" && clockReader) {
       const tick = BigInt(clockReader.readMessage(data).header.tick);
@@ -126,7 +139,7 @@ async function collect() {
     }
   });
   // Frames of the old heartbeat subscription still on their way when the unsubscribe went out arrive under an
-  // id no longer in `subscriptions`: kept as "?retired-subscription" (a few at most); any other id is unknown.
+  // id no longer in `subscriptions`: kept as "?retired-subscription"; any other id is unknown.
   const why = await finished;
   clearTimeout(timer);
   client.close();
@@ -271,18 +284,28 @@ function compare() {
   check("getParameters returns both rates", get?.parameters?.length === 2 &&
         get.parameters.some((p) => p.name === "scene_rate_hz" && p.value === 30), JSON.stringify(get?.parameters));
 
-  // Unsubscribe / subscribe.
+  // Unsubscribe / subscribe. Frames the server had sent before it read the unsubscribe arrive under the old id;
+  // how many depends on the machine's load, so it is printed, not bounded. What is checked: the old id went
+  // quiet for QUIET_TICKS ticks before the new subscription, the recording has heartbeats inside that quiet
+  // window (so the channel was live and the server held them back), none arrived under any id in the window,
+  // nothing came under the old id after it, and heartbeats came again under the new id.
   const u = got.unsubscribed;
-  if (u) {
-    const during = got.messages.slice(u.at, u.resubscribedAt ?? u.at).filter((m) => m.topic === "hfv/heartbeat").length;
-    const after = got.messages.slice(u.resubscribedAt ?? got.messages.length).filter((m) => m.topic === "hfv/heartbeat").length;
-    // Frames already sent when the server read the unsubscribe come under the old id: a few, within the first
-    // 0.1 s of a 0.5 s gap (the run's heartbeats come every 100 ms per service at most).
+  if (u && u.resubscribedAt !== undefined) {
+    const window = got.messages.slice(u.quietFrom, u.resubscribedAt);
+    const clocks = window.filter((m) => m.topic === "hfv/clock").map((m) => m.timestamp);
+    const from = clocks[0], to = clocks.at(-1);
+    const heldBack = (rec.byTopic.get("hfv/heartbeat") ?? []).filter((r) => r.publishTime > from && r.publishTime < to).length;
+    const during = window.filter((m) => m.topic === "hfv/heartbeat" || m.topic === "?retired-subscription").length;
+    const late = got.messages.slice(u.resubscribedAt).filter((m) => m.topic === "?retired-subscription").length;
+    const after = got.messages.slice(u.resubscribedAt).filter((m) => m.topic === "hfv/heartbeat").length;
     const inFlight = got.messages.filter((m) => m.topic === "?retired-subscription").length;
-    check("unsubscribe stops a channel and a new subscribe starts it again", during === 0 && inFlight <= 8 && after > 0,
-          `${during} while unsubscribed, ${inFlight} already sent under the old id, ${after} after`);
+    check("unsubscribe stops a channel and a new subscribe starts it again",
+          clocks.length >= QUIET_TICKS && heldBack >= 2 && during === 0 && late === 0 && after > 0,
+          `${inFlight} already sent under the old id; then ${clocks.length} ticks with ${heldBack} recorded heartbeats ` +
+          `and ${during} received; ${late} under the old id after; ${after} under the new id`);
   } else {
-    check("unsubscribe stops a channel and a new subscribe starts it again", false, "never unsubscribed");
+    check("unsubscribe stops a channel and a new subscribe starts it again", false,
+          u ? "the old subscription never went quiet" : "never unsubscribed");
   }
 
   // RawImage frames against the CDR frames of the same stamp.
