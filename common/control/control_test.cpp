@@ -105,6 +105,9 @@ struct RunConfig {
   bool interpolate = true;
   double noise_n = 0.0;  // sensor noise sigma on the raw 1 kHz force before the filter [N]
   double f_ref_n = 0.5;  // reference for the oscillation count
+  // s_d computed with the spot moved this far along the camera's line of sight (a camera depth error) [m]
+  double depth_error_m = 0.0;
+  double line_of_sight_weight = 0.0;  // HybridInput::line_of_sight_weight (the line: camera to that spot)
   const char* name = "";
 };
 
@@ -117,7 +120,10 @@ RunResult RunClosedLoop(const HybridLaw& law, const RunConfig& rc) {
   const double f_d = 0.5;
   camera::Features s_d;
   camera::Depths Z_d;
-  sc.Features(cam, sc.X_WT_spot, sc.height_m + rc.height_error_m, &s_d, &Z_d);
+  Pose X_WT_seen = sc.X_WT_spot;  // the spot as the camera estimates it
+  const Vec3 sight_W = (sc.spot_W - sc.X_WC.translation()).normalized();
+  X_WT_seen.translation() += rc.depth_error_m * sight_W;
+  sc.Features(cam, X_WT_seen, sc.height_m + rc.height_error_m, &s_d, &Z_d);
   // Start a few mm and a few degrees off the spot, 4 mm above it.
   Vec6 off;
   off << 3e-3, -2e-3, -4e-3, 3 * kDeg, -4 * kDeg, 5 * kDeg;
@@ -148,6 +154,8 @@ RunResult RunClosedLoop(const HybridLaw& law, const RunConfig& rc) {
     in.X_RC = sc.X_WR.inverse() * sc.X_WC;
     in.use_axis_target = rc.axis_target;
     in.axis_target_R = sc.X_WR.linear().transpose() * Vec3(0, 0, -1);
+    in.line_of_sight_C = sc.X_WC.inverse() * X_WT_seen.translation();
+    in.line_of_sight_weight = rc.line_of_sight_weight;
     if (law.Step(in, &state, &out) != LawStatus::kOk) ++r.bad_status;
     const Pose X_WT_next = sc.X_WR * out.X_RT_next;
     // 1 kHz contact: the tip moves linearly across the tick (the sim interpolates its setpoint).
@@ -493,6 +501,55 @@ RunConfig ProportionalRun(double k, double C_z) {
 }
 
 // (c) The proportional (seed-form) law on both sides of the loop-gain bound g = K_z (1 + C_z k).
+// The camera's depth error along its line of sight places the tool d sin(view angle) off the spot when the force
+// target moves along the tool axis, and not when it moves along the line of sight until contact; a marker height
+// error does the opposite (dh tan(view angle)). The scene's camera looks 35 deg off the normal.
+TEST(HybridLaw, LineOfSightTradesTheCameraDepthErrorForTheMarkerHeightError) {
+  const HybridLaw law(DefaultHybridParams(), camera::DefaultIntrinsics());
+  auto run = [&](double depth_m, double height_m, double w, const char* name) {
+    RunConfig rc;
+    rc.depth_error_m = depth_m;
+    rc.height_error_m = height_m;
+    rc.line_of_sight_weight = w;
+    rc.name = name;
+    const RunResult r = RunClosedLoop(law, rc);
+    EXPECT_EQ(r.bad_status, 0) << name;
+    EXPECT_NEAR(r.tail_mean_force_n, 0.5, 0.025) << name;  // the force loop is the same either way
+    EXPECT_LE(r.peak_force_n, 0.6) << name;
+    return r.final_place_mm;
+  };
+  const double s35 = std::sin(35 * kDeg), t35 = std::tan(35 * kDeg);
+  // 1.5 mm too deep along the line of sight.
+  EXPECT_NEAR(run(1.5e-3, 0.0, 0.0, "depth error, tool axis"), 1.5 * s35, 0.15);
+  EXPECT_LT(run(1.5e-3, 0.0, 1.0, "depth error, line of sight"), 0.25);  // second-order terms: the plate is 6 mm up
+  EXPECT_NEAR(run(1.5e-3, 0.0, 0.5, "depth error, half and half"), 0.5 * 1.5 * s35, 0.15);
+  // The plate told 1 mm higher than it is.
+  EXPECT_LT(run(0.0, 1e-3, 0.0, "height error, tool axis"), 0.1);
+  const double along_sight = run(0.0, 1e-3, 1.0, "height error, line of sight");
+  EXPECT_GT(along_sight, 0.7 * t35);
+  EXPECT_LT(along_sight, 1.3 * t35);
+}
+
+TEST(HybridLaw, LineOfSightWeightFromTheQuartetResidual) {
+  HybridParams p = DefaultHybridParams();
+  EXPECT_EQ(LineOfSightWeight(p, 1.0), 0.0);  // off by default
+  p.use_line_of_sight = true;
+  p.line_of_sight_from_px = 0.1;
+  p.line_of_sight_full_px = 0.2;
+  EXPECT_NO_THROW(ValidateHybridParams(p));
+  EXPECT_EQ(LineOfSightWeight(p, 0.05), 0.0);
+  EXPECT_NEAR(LineOfSightWeight(p, 0.15), 0.5, 1e-12);
+  EXPECT_EQ(LineOfSightWeight(p, 0.5), 1.0);
+  EXPECT_EQ(LineOfSightWeight(p, NAN), 0.0);
+  p.line_of_sight_full_px = 0.1;
+  try {
+    ValidateHybridParams(p);
+    ADD_FAILURE() << "a ramp that does not rise was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("line_of_sight_full_px"), std::string::npos) << e.what();
+  }
+}
+
 TEST(HybridLaw, ProportionalLoopGainBound) {
   const double k = 500.0;
   const double C_z = 0.01;  // C_z k = 5

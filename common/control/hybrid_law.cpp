@@ -114,7 +114,19 @@ void ValidateHybridParams(const HybridParams& p) {
   CheckRange("tilt_gain", p.tilt_gain, 0.0, 1.0);
   if (p.force_mode == ForceMode::kIntegral && !(p.f_d_S[2] > 0.0))
     Fail("f_d_S[2]", p.f_d_S[2], "> 0 in the integral force mode (it regulates the push along the tool axis)");
+  if (p.use_line_of_sight) {
+    CheckRange("line_of_sight_from_px", p.line_of_sight_from_px, 0.0, 10.0);
+    CheckRange("line_of_sight_full_px", p.line_of_sight_full_px, 0.0, 10.0);
+    if (!(p.line_of_sight_full_px > p.line_of_sight_from_px))
+      Fail("line_of_sight_full_px", p.line_of_sight_full_px, "> line_of_sight_from_px");
+  }
   ValidateStepLimits(p.limits, "hybrid law");
+}
+
+double LineOfSightWeight(const HybridParams& p, double fit_residual_px) {
+  if (!p.use_line_of_sight || !std::isfinite(fit_residual_px)) return 0.0;
+  return std::clamp((fit_residual_px - p.line_of_sight_from_px) / (p.line_of_sight_full_px - p.line_of_sight_from_px),
+                    0.0, 1.0);
 }
 
 HybridLaw::HybridLaw(const HybridParams& p, const camera::Intrinsics& intrinsics) : p_(p), camera_(intrinsics) {
@@ -241,24 +253,46 @@ LawStatus HybridLaw::Step(const HybridInput& in, HybridState* state, HybridOutpu
     next.offset_m = d_S(2);
   } else {
     const double dz_creep = p_.approach_speed_mps * p_.tick_s;
-    auto s_star_at = [&](double offset) -> camera::Features { return in.s_d_px - LW.col(2) * offset; };
+    // The direction of z_i before contact: the tool axis turned toward the line of sight, with a unit z component.
+    Vec3 r_S = Vec3::UnitZ();
+    const double w = std::clamp(in.line_of_sight_weight, 0.0, 1.0);
+    if (p_.use_sensor_to_camera_transform && w > 0.0 && in.line_of_sight_C.norm() > 0.0) {
+      const Vec3 r = X_CS.linear().transpose() * in.line_of_sight_C.normalized();
+      if (r.z() > 0.5) r_S = Vec3::UnitZ() + w * (r / r.z() - Vec3::UnitZ());
+    }
+    // The force target's displacement for offset z_i, with z_t (the offset at contact) taken along r_S = u_S.
+    auto displacement = [&](double offset, double touch, bool contact) -> Vec6 {
+      const double on_ray = contact ? touch : offset;
+      Vec6 d = Vec6::Zero();
+      d.head<3>() = on_ray * r_S + (offset - on_ray) * Vec3::UnitZ();
+      return d;
+    };
+    auto s_star_at = [&](double offset, double touch, bool contact) -> camera::Features {
+      return in.s_d_px - LW * displacement(offset, touch, contact);
+    };
     // The offset the image law tracks this tick (before this tick's increment).
+    const bool was_contact = state->phase == ForcePhase::kContact;
     double offset_track = state->phase == ForcePhase::kFree ? -p_.approach_distance_m : state->offset_m;
-    Vec6 xi_track = solve(s_star_at(offset_track) - in.s_px);
+    double touch = state->touch_offset_m;
+    Vec6 xi_track = solve(s_star_at(offset_track, touch, was_contact) - in.s_px);
     double dz = 0.0;
     const bool touching = f_z > threshold;
-    if (touching && state->phase != ForcePhase::kContact) {
+    if (touching && !was_contact) {
       // Contact: re-anchor the offset at the tool's current position (offset minus the remaining displacement
       // along S z), so that the integrator starts from where the tool is.
-      const double remaining = (Ad_ST * solve(s_star_at(offset_track) - in.s_px, true))(2);
+      const double remaining = (Ad_ST * solve(s_star_at(offset_track, touch, false) - in.s_px, true))(2);
       offset_track = std::clamp(offset_track - remaining, -p_.max_force_offset_m, p_.max_force_offset_m);
-      xi_track = solve(s_star_at(offset_track) - in.s_px);
+      touch = offset_track;
+      xi_track = solve(s_star_at(offset_track, touch, true) - in.s_px);
       next.phase = ForcePhase::kContact;
       next.contact = true;
-    } else if (state->phase == ForcePhase::kFree && Rms4(s_star_at(offset_track) - in.s_px) < p_.approach_start_servo_px) {
+      next.touch_offset_m = touch;
+    } else if (state->phase == ForcePhase::kFree &&
+               Rms4(s_star_at(offset_track, touch, false) - in.s_px) < p_.approach_start_servo_px) {
       next.phase = ForcePhase::kApproach;
     }
-    if (next.phase == ForcePhase::kContact) {
+    const bool in_contact = next.phase == ForcePhase::kContact;
+    if (in_contact) {
       dz = p_.integral_gain_m_per_n * (f_d_z - f_z);
     } else if (next.phase == ForcePhase::kApproach) {
       dz = dz_creep;
@@ -266,19 +300,20 @@ LawStatus HybridLaw::Step(const HybridInput& in, HybridState* state, HybridOutpu
     const double offset_new = std::clamp(offset_track + dz, -p_.max_force_offset_m, p_.max_force_offset_m);
     dz = offset_new - offset_track;
     next.offset_m = offset_new;
+    const Vec3 dir_S = in_contact ? Vec3(Vec3::UnitZ()) : r_S;  // where this tick's increment goes
     Vec6 d_ff = Vec6::Zero();
-    d_ff(2) = dz;
+    d_ff.head<3>() = dz * dir_S;
     step = xi_track + Ad_TS * d_ff;
     if (next.phase == ForcePhase::kApproach) {
       // Creep: at most approach_speed along the tool axis, into the skin.
       const double along = (Ad_ST * step)(2);
       if (along > dz_creep) {
         Vec6 excess = Vec6::Zero();
-        excess(2) = along - dz_creep;
+        excess.head<3>() = (along - dz_creep) * dir_S;
         step -= Ad_TS * excess;
       }
     }
-    s_star = s_star_at(offset_new);
+    s_star = s_star_at(offset_new, touch, in_contact);
   }
 
   o.step_scale = LimitStep(p_.limits, &step);

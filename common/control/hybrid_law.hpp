@@ -33,6 +33,17 @@
 // Feeding dz_i forward makes the tool follow z_i exactly (a converged IK), while K_z only removes the tracking
 // error; the force loop is then a pure integrator of loop gain k_i k (0.04-0.4 over 200-2000 N/m): no overshoot
 // from the law itself, steady error zero whatever the height error.
+// Line of sight (HybridInput::line_of_sight_C and its weight w, integral mode). The camera sees the direction of
+// a spot well and its depth poorly: a quartet's depth error follows its tilt error, and a curved patch's
+// non-planar quartet errs by up to 2 mm. Displaced along the tool axis, a force target whose visual target is d
+// too deep or too shallow along the line of sight meets the skin d sin(view angle) beside the spot; displaced
+// along the line of sight it meets the skin on the spot whatever d, but then a marker height error dh (the
+// plate is matched, not the tip) moves the touch by dh tan(view angle). So until contact z_i displaces the
+// target along u_S = e_z + w (r_S - e_z), r_S the line of sight to the spot in S scaled to r_S,z = 1 (d_S =
+// z_i u_S; u_S,z = 1 keeps z_i the travel along the tool axis): the touch is off by (1 - w) d sin - w dh tan.
+// From contact on, what z_i adds beyond its value at contact (HybridState::touch_offset_m) is along the tool
+// axis, as the penetration is: d_S = z_t u_S + (z_i - z_t) e_z. Ignored when the line runs more than 60 deg
+// from the tool axis, or without W.
 //
 // Orientation target (optional, per tick). The tool's tilt (rotation about tool x and y) is barely observable in
 // the image: at 0.1 m a 5 deg tilt of the 12 mm quartet moves its image by 0.1-0.3 px (docs/METHOD.md §Law), and in L
@@ -86,8 +97,17 @@ struct HybridParams {
   // W = Ad(X_CS) applied to the force displacement (s* = s_d - L Ad(X_CS) d_S). false only for seed parity
   // ("no W"): the sensor-frame displacement is then used directly as the camera twist, s* = s_d - L d_S.
   bool use_sensor_to_camera_transform = true;
+  // Integral mode: the weight of the line of sight before contact (LineOfSightWeight) from the planar fit
+  // residual of the spot's quartet: 0 up to line_of_sight_from_px, 1 from line_of_sight_full_px, linear between.
+  bool use_line_of_sight = false;
+  double line_of_sight_from_px = 0.0;
+  double line_of_sight_full_px = 0.0;
   StepLimits limits;
 };
+
+/// The weight of the line of sight in the force target's travel before contact, 0..1 (0 when unused or when the
+/// residual is not finite).
+double LineOfSightWeight(const HybridParams& p, double fit_residual_px);
 
 /// Defaults (values and reasons in hybrid_law.cpp):
 ///   K_T = 0.3 on every axis; C_S = diag(0, 0, 3e-4 m/N, 0, 0, 0); f_d = (0, 0, 0.5 N, 0, 0, 0);
@@ -104,10 +124,12 @@ void ValidateHybridParams(const HybridParams& p);
 struct HybridState {
   ForcePhase phase = ForcePhase::kFree;
   double offset_m = 0.0;  // z_i: force-target displacement beyond the visual target along S z [m]
+  double touch_offset_m = 0.0;  // z_i when contact began (the part of z_i taken along the line of sight) [m]
   bool contact = false;   // contact detected (latched)
   void Reset() {
     phase = ForcePhase::kFree;
     offset_m = 0.0;
+    touch_offset_m = 0.0;
     contact = false;
   }
 };
@@ -124,6 +146,10 @@ struct HybridInput {
   frames::Pose X_RC = frames::Pose::Identity();  // camera pose in R
   bool use_axis_target = false;                  // apply the orientation target
   frames::Vec3 axis_target_R = frames::Vec3::UnitZ();  // desired direction of the tool z axis in R (any length > 0)
+  // Integral mode: the camera's line of sight to the spot (camera frame, any length; zero: none) and its weight
+  // 0..1. Until contact the force target moves along (1 - w) e_z + w r_S, and along the tool axis from then on.
+  frames::Vec3 line_of_sight_C = frames::Vec3::Zero();
+  double line_of_sight_weight = 0.0;
 };
 
 /// One tick's outputs.

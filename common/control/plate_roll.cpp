@@ -120,6 +120,10 @@ PlateRollChoice ChoosePlateRoll(const camera::PinholeCamera& camera, const frame
     const int step = (k + 1) / 2;
     const double roll = (k % 2 == 1 ? 1.0 : -1.0) * 2.0 * M_PI * step / n;
     if (std::abs(roll) > M_PI + 1e-12) continue;
+    if (std::isfinite(params.avoid_rad) &&
+        std::abs(std::remainder(roll - params.avoid_rad, 2.0 * M_PI)) < params.avoid_within_rad) {
+      continue;
+    }
     // At touchdown and on the last centimetre of the approach along the normal.
     PlateView v = PlateGapPx(camera, X_RC, pattern, psm, q_seed, X_RC * RollAboutZ(X_CS, roll), params);
     for (double lift : {0.004, 0.010}) {

@@ -8,7 +8,8 @@
 // instrument in front of it. It keeps the spot frame's own roll when every sphere clears the instrument (by
 // keep_px), and otherwise the nearest roll that clears it by the wider clear_px (a roll is taken for its
 // margin): all four spheres if it can, else three and the fourth wholly hidden (the camera tracks the plate
-// through one lost sphere).
+// through one lost sphere). The check covers touchdown, not the whole way there: a retry of a spot whose plate
+// was lost on the way is given the failed roll to avoid (PlateRollParams::avoid_rad).
 //
 // Everything it uses is told or estimated (camera intrinsics and the told camera pose, the landmark pattern,
 // the PSM's kinematics and shaft diameter, the camera's estimate of the spot frame), never the true scene.
@@ -17,6 +18,7 @@
 #pragma once
 
 #include <array>
+#include <limits>
 
 #include "camera/pinhole.hpp"
 #include "control/spot_frame.hpp"
@@ -30,6 +32,10 @@ struct PlateRollParams {
   double keep_px = 0.5;       ///< the spot frame's own roll stays when its smallest gap is at least this [px]
   double clear_px = 3.0;      ///< another roll counts as clear for a sphere with at least this gap [px]
   double shaft_radius_m = 0.004;  ///< the instrument's shaft and wrist; the jaw is drawn a third as thick
+  /// A roll not to choose again (NaN: none), e.g. the one with which a first attempt lost the plate on the way:
+  /// candidates within avoid_within_rad of it are skipped.
+  double avoid_rad = std::numeric_limits<double>::quiet_NaN();
+  double avoid_within_rad = 0.6;
 };
 
 struct PlateRollChoice {

@@ -97,6 +97,26 @@ TEST_F(PlateRollTest, TurnsThePlateWhenTheShaftHidesASphere) {
   }
 }
 
+TEST_F(PlateRollTest, ARetryAvoidsTheRollThatFailed) {
+  const Vec3 tip = X_RT_.translation();
+  const Vec3 x_T = X_RT_.linear().col(0);
+  const frames::Pose X_RC = LookAt(tip + 0.11 * (std::cos(0.5) * Vec3::UnitZ() + std::sin(0.5) * x_T), tip);
+  const frames::Pose X_CS = SpotInCamera(X_RC);
+  const PlateRollChoice first = ChoosePlateRoll(camera_, X_RC, X_CS, pattern_, psm_, q_, params_);
+  ASSERT_TRUE(first.ok);
+  PlateRollParams retry = params_;
+  retry.avoid_rad = first.roll_rad;
+  const PlateRollChoice second = ChoosePlateRoll(camera_, X_RC, X_CS, pattern_, psm_, q_, retry);
+  ASSERT_TRUE(second.ok);
+  EXPECT_GE(std::abs(std::remainder(second.roll_rad - first.roll_rad, 2.0 * M_PI)), retry.avoid_within_rad)
+      << first.roll_rad << " then " << second.roll_rad;
+  // Avoiding the spot frame's own roll works too (a clear view at roll 0 is then not kept).
+  retry.avoid_rad = 0.0;
+  const PlateRollChoice third = ChoosePlateRoll(camera_, X_RC, X_CS, pattern_, psm_, q_, retry);
+  ASSERT_TRUE(third.ok);
+  EXPECT_GE(std::abs(third.roll_rad), retry.avoid_within_rad);
+}
+
 TEST_F(PlateRollTest, LooksAsideAcrossTheViewTowardTheImageCentre) {
   // The camera off to the tool's -x side and a little to its +y side: stepping across the view moves the tip
   // perpendicular to both the tool axis and the line of sight, first toward the image centre.

@@ -272,6 +272,14 @@ control::HybridParams MakeHybridParams(const System& s) {
   p.max_force_offset_m = c.max_force_offset_m();
   p.tilt_gain = c.orientation_gain();
   p.use_sensor_to_camera_transform = c.use_sensor_to_camera_transform();  // false: the parity profile's "no W"
+  if (c.line_of_sight_residual_px_size() == 2) {
+    p.use_line_of_sight = true;
+    p.line_of_sight_from_px = c.line_of_sight_residual_px(0);
+    p.line_of_sight_full_px = c.line_of_sight_residual_px(1);
+  } else if (c.line_of_sight_residual_px_size() != 0) {
+    Fail(s, "controller.line_of_sight_residual_px",
+         std::to_string(c.line_of_sight_residual_px_size()) + " values, expected 2 (from, full) or none");
+  }
   p.limits = MakeStepLimits(s);
   try {
     control::ValidateHybridParams(p);
@@ -290,6 +298,8 @@ control::HybridParams MakeHybridParams(const System& s) {
                {"integral_gain_m_per_n", "controller.integral_gain_m_per_n", false},
                {"max_force_offset_m", "controller.max_force_offset_m", false},
                {"tilt_gain", "controller.orientation_gain", false},
+               {"line_of_sight_from_px", "controller.line_of_sight_residual_px[0]", false},
+               {"line_of_sight_full_px", "controller.line_of_sight_residual_px[1]", false},
                kLimitFields[0], kLimitFields[1]},
               "controller");
   }

@@ -233,6 +233,7 @@ class CameraNode {
       }
       o.normal_sigma_rad(s.normal_sigma_rad);
       o.position_sigma_m(s.position_sigma_m);
+      o.fit_residual_px(s.residual_px);
       o.frames_averaged(static_cast<uint32_t>(s.frames_averaged));
       o.valid(s.valid);
       o.visible(s.visible);

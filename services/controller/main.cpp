@@ -20,8 +20,10 @@
 // bad law status or (realtime) an input older than 3 ticks -> hold, with the reason in the status.
 #include <hfv/msg/hfvPubSubTypes.h>
 
+#include <array>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 
 #include "control/home_law.hpp"
 #include "control/hybrid_law.hpp"
@@ -406,14 +408,18 @@ class ControllerNode {
       touch_ticks_ = 0;
       trust_touch_ = 0.0;
     }
-    if (have_touch_) {
+    if (!state_.contact) {
+      line_of_sight_w_ = hfv::control::LineOfSightWeight(hybrid_.params(), target->fit_residual_px());
+    }
+    if (have_touch_ && line_of_sight_w_ < 1.0) {
       const double disagree = std::acos(std::clamp(n_R.dot(normal_camera_R_), -1.0, 1.0));
       trust_touch_ = std::max(trust_touch_, std::clamp((disagree - kTouchTrustRad) / kTouchRampRad, 0.0, 1.0));
       if (trust_touch_ > 0.0) touch_ticks_ = std::min(touch_ticks_ + 1, kTouchBlendTicks);
       const Pose& X_RC = scene_.X_RC_told;
       const Vec3 spot_R = X_RC * X_CS.translation();
       const Vec3 moved_R = hfv::control::SpotOnTouchPlane(X_RC.translation(), spot_R, n_R, touch_R_, kTouchMaxMoveM);
-      const double w = trust_touch_ * static_cast<double>(touch_ticks_) / kTouchBlendTicks;
+      // What the line of sight already took of the camera's depth error is not corrected twice.
+      const double w = (1.0 - line_of_sight_w_) * trust_touch_ * static_cast<double>(touch_ticks_) / kTouchBlendTicks;
       X_CS_refined.translation() = X_RC.inverse() * Vec3(spot_R + w * (moved_R - spot_R));
     }
     if (!have_roll_ && choose_roll_) ChooseRoll(spot, X_CS_refined, in.js);
@@ -445,6 +451,8 @@ class ControllerNode {
     // frozen, is unstable and aims at spot poses that need q6 (configs/parity.pbtxt says why).
     h.use_axis_target = true;
     h.axis_target_R = n_R;
+    h.line_of_sight_C = X_CS.translation();  // the camera's own centre: the touch plane moves it along this line
+    h.line_of_sight_weight = line_of_sight_w_;
     hfv::control::HybridOutput out;
     if (hybrid_.Step(h, &state_, &out) != hfv::control::LawStatus::kOk) {
       return HoldFrom(msg::HOLD_INVALID_INPUT, X_RT);
@@ -472,10 +480,20 @@ class ControllerNode {
     const int nj = scene_.psm.NumJoints();
     Eigen::VectorXd q(nj);
     for (int i = 0; i < nj; ++i) q[i] = js.position()[i];
+    // A spot served again is a retry: its last attempt did not end well with the roll it had, so another.
+    const bool retry = spot >= 0 && spot < static_cast<long>(msg::kMaxSpots) && std::isfinite(roll_tried_[spot]);
+    hfv::control::PlateRollParams params = roll_params_;
+    if (retry) params.avoid_rad = roll_tried_[spot];
     const hfv::control::PlateRollChoice c =
-        hfv::control::ChoosePlateRoll(camera_, scene_.X_RC_told, X_CS, pattern_, scene_.psm, q, roll_params_);
+        hfv::control::ChoosePlateRoll(camera_, scene_.X_RC_told, X_CS, pattern_, scene_.psm, q, params);
     have_roll_ = true;
     roll_rad_ = c.ok ? c.roll_rad : 0.0;
+    if (spot >= 0 && spot < static_cast<long>(msg::kMaxSpots)) roll_tried_[spot] = roll_rad_;
+    if (retry) {
+      hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-controller: spot %ld: retried with the plate rolled %.0f deg (not %.0f)\n",
+                         spot, roll_rad_ * 180.0 / M_PI, params.avoid_rad * 180.0 / M_PI);
+      return;
+    }
     if (c.ok && roll_rad_ != 0.0) {
       hfv::service::Logf(hfv::service::LogLevel::kWarn,
                    "hfv-controller: spot %ld: plate rolled %.0f deg about the normal (gap %.1f px; %.1f px unrolled)\n",
@@ -535,6 +553,13 @@ class ControllerNode {
   hfv::control::SpotPattern pattern_;
   hfv::control::PlateRollParams roll_params_;
   bool choose_roll_ = true;  // features from the image: choose the plate's roll (ORACLE: the spot frame's own)
+  // The roll each spot was last served with (NaN: not yet): a retry avoids it.
+  std::array<double, msg::kMaxSpots> roll_tried_ = MakeNanArray();
+  static std::array<double, msg::kMaxSpots> MakeNanArray() {
+    std::array<double, msg::kMaxSpots> a;
+    a.fill(std::numeric_limits<double>::quiet_NaN());
+    return a;
+  }
   bool have_roll_ = false;  // roll_rad_ is chosen for the current spot
   double roll_rad_ = 0.0;   // the plate's roll about the spot normal (control/plate_roll.hpp)
   Vec3 normal_camera_R_ = -Vec3::UnitZ();
@@ -546,6 +571,7 @@ class ControllerNode {
   Pose X_spot_start_ = Pose::Identity();
   uint64_t estimate_wait_ticks_ = 30;  // how long a new spot waits for its estimate before stepping aside
   static constexpr double kLookAsideM = 0.015;  // the step aside: a quartet's half width, the shaft's, a margin
+  double line_of_sight_w_ = 0.0;  // the line of sight's weight in this attempt's approach (latched at contact)
   bool have_touch_ = false;  // the tip touched the skin in this attempt, at touch_R_
   Vec3 touch_R_ = Vec3::Zero();
   int touch_ticks_ = 0;
