@@ -8,6 +8,17 @@
 set(HFV_NETNS ${CMAKE_CURRENT_SOURCE_DIR}/integration/netns_run.sh)
 set(HFV_SKIP_CODE 77)
 
+# DDS Security (docs/DEPLOYMENT.md §Security). Services default to it on; a test that starts them says which way it
+# wants them: with the test PKI (--pki ${HFV_TEST_PKI}, made once per ctest run by the fixture below) or, by
+# default for the process tests that predate it, off through HFV_SECURITY=off in their environment. deploy/up
+# makes a PKI in each run folder by itself, so the tests that go through deploy/ run with security on.
+set(HFV_TEST_PKI ${PROJECT_BINARY_DIR}/test-pki)
+add_test(NAME security_pki COMMAND ${PROJECT_SOURCE_DIR}/deploy/pki --out ${HFV_TEST_PKI} --force)
+# A second deployment with a CA of its own: its documents must be refused by the first one's participants.
+add_test(NAME security_pki_other COMMAND ${PROJECT_SOURCE_DIR}/deploy/pki --out ${HFV_TEST_PKI}-other --force)
+set_tests_properties(security_pki security_pki_other PROPERTIES LABELS "integration;security" TIMEOUT 60
+                                                               FIXTURES_SETUP hfv_pki)
+
 # hfv_add_netns_test(<name> <domain id> SOURCES ... DEPS ... [ARGS ...] [TIMEOUT s]): a test binary run as
 # `netns_run.sh <binary> --domain <id> ARGS...` from the repository root, label integration, serialised with
 # every other process test. ARGS may use generator expressions, e.g. `--sim $<TARGET_FILE:hfv-sim>`.
@@ -23,7 +34,7 @@ function(hfv_add_netns_test name domain)
   add_test(NAME ${name} COMMAND ${HFV_NETNS} $<TARGET_FILE:${name}> --domain ${domain} ${ARG_ARGS}
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   set_tests_properties(${name} PROPERTIES LABELS integration TIMEOUT ${ARG_TIMEOUT} RESOURCE_LOCK hfv_processes
-                                           SKIP_RETURN_CODE ${HFV_SKIP_CODE})
+                                           SKIP_RETURN_CODE ${HFV_SKIP_CODE} ENVIRONMENT HFV_SECURITY=off)
 endfunction()
 
 # Domain ids: each test owns a block of 5 starting at the id given here.
@@ -32,6 +43,14 @@ hfv_add_netns_test(dds_malformed_test 20 SOURCES integration/dds_malformed_test.
 hfv_add_netns_test(sim_process_test 50 SOURCES integration/sim_process_test.cpp DEPS hfv_dds hfv_service
                    ARGS --sim $<TARGET_FILE:hfv-sim>)
 add_dependencies(sim_process_test hfv-sim)
+# DDS Security against the real hfv-sim (label security; domains 185..189): an unauthenticated participant sees
+# nothing and its commands never arrive; read-only identities cannot write commands; bad security files stop a
+# service with a clear error.
+hfv_add_netns_test(security_test 185 SOURCES integration/security_test.cpp DEPS hfv_dds hfv_service
+                   ARGS --sim $<TARGET_FILE:hfv-sim> --pki ${HFV_TEST_PKI} --other-pki ${HFV_TEST_PKI}-other)
+set_property(TEST security_test APPEND PROPERTY LABELS security)
+set_tests_properties(security_test PROPERTIES FIXTURES_REQUIRED hfv_pki)
+add_dependencies(security_test hfv-sim)
 # hfv-force as a process: lockstep ticks vs the library, realtime staleness, bad config, SIGTERM (domains 40..44).
 hfv_add_netns_test(force_service_test 40 SOURCES integration/force_service_test.cpp DEPS hfv_force hfv_dds
                    ARGS --force-bin $<TARGET_FILE:hfv-force>)
@@ -43,7 +62,8 @@ add_dependencies(supervisor_process_test hfv-supervisor)
 # recomputed from the test's own recording by a second implementation and compared with summary.json
 # (domains 80..84).
 hfv_add_netns_test(e2e_test 80 SOURCES integration/e2e_test.cpp DEPS hfv_dds hfv_service hfv_metrics hfv_model
-                   ARGS --bin ${PROJECT_BINARY_DIR}/services TIMEOUT 1200)
+                   ARGS --bin ${PROJECT_BINARY_DIR}/services --pki ${HFV_TEST_PKI} TIMEOUT 1200)
+set_tests_properties(e2e_test PROPERTIES FIXTURES_REQUIRED hfv_pki)
 add_dependencies(e2e_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config hfv-evaluate)
 # The report-parity profile through deploy/demo (--no-build: this build's services under supervisord, hfv-record,
 # hfv-evaluate, hfv-report), all 4 of its spots, judged from the run's recording (label parity; domain 130).

@@ -1,5 +1,6 @@
 #include "dds/participant.hpp"
 
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
@@ -10,6 +11,7 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <functional>
 #include <random>
 #include <fstream>
@@ -80,6 +82,17 @@ std::string DefaultProfilesFile() {
   return std::string(HFV_SOURCE_DIR) + "/configs/dds/hfv_profiles.xml";
 }
 
+std::string DefaultSecurityDir() { return std::string(HFV_SOURCE_DIR) + "/runs/live/pki"; }
+
+std::string ResolveSecurityDir(const std::string& flag) {
+  std::string value = flag;
+  if (value.empty()) {
+    const char* env = std::getenv("HFV_SECURITY");
+    value = env != nullptr && *env != '\0' ? env : DefaultSecurityDir();
+  }
+  return value == "off" ? std::string() : value;
+}
+
 void LoadProfiles(const std::string& file) {
   static std::mutex mutex;
   static std::set<std::string> loaded;
@@ -92,6 +105,62 @@ void LoadProfiles(const std::string& file) {
     throw DdsError("DDS profiles file '" + file + "' is not a valid Fast DDS XML profiles file");
   }
   loaded.insert(file);
+}
+
+SecurityFiles CheckSecurityFiles(const std::string& dir, const std::string& identity) {
+  if (identity.empty() || identity.find_first_of("/ \t") != std::string::npos) {
+    throw DdsError("DDS Security identity '" + identity + "': expected a name such as hfv-sim");
+  }
+  struct stat st {};
+  if (stat(dir.c_str(), &st) != 0 || !S_ISDIR(st.st_mode)) {
+    throw DdsError("DDS Security folder '" + dir + "' does not exist (make it with deploy/pki --out " + dir +
+                   ", or turn security off with --security off)");
+  }
+  SecurityFiles f;
+  f.ca_cert = dir + "/ca.cert.pem";
+  f.governance = dir + "/governance.smime";
+  f.cert = dir + "/" + identity + ".cert.pem";
+  f.key = dir + "/" + identity + ".key.pem";
+  f.permissions = dir + "/" + identity + ".permissions.smime";
+  for (const std::string* file : {&f.ca_cert, &f.governance, &f.cert, &f.key, &f.permissions}) {
+    if (!std::ifstream(*file).good()) {
+      throw DdsError("DDS Security file '" + *file + "' cannot be read" +
+                     (file == &f.cert ? " (no identity '" + identity + "' in " + dir + ")" : std::string()));
+    }
+  }
+  if (stat(f.key.c_str(), &st) == 0 && (st.st_mode & 077) != 0) {
+    char mode[8];
+    std::snprintf(mode, sizeof mode, "%04o", static_cast<unsigned>(st.st_mode & 07777));
+    throw DdsError("DDS Security private key '" + f.key + "' has mode " + mode +
+                   ": it must be readable by its owner only (chmod 600)");
+  }
+  for (const std::string* file : {&f.governance, &f.permissions}) {
+    std::ifstream in(*file);
+    std::string first, second;
+    std::getline(in, first);
+    std::getline(in, second);
+    if (first.rfind("MIME-Version:", 0) != 0 || second.find("multipart/signed") == std::string::npos) {
+      throw DdsError("DDS Security document '" + *file +
+                     "' is not S/MIME-signed (sign it with `openssl smime -sign -text`, as deploy/pki does)");
+    }
+  }
+  return f;
+}
+
+void AddSecurityProperties(const SecurityFiles& f, fdds::DomainParticipantQos& qos) {
+  auto& p = qos.properties().properties();
+  auto add = [&p](const char* name, const std::string& value) { p.emplace_back(std::string(name), value); };
+  // Fast DDS 2.9 takes "file://" followed by the path as given to fopen: make it absolute.
+  auto uri = [](const std::string& file) { return "file://" + std::filesystem::absolute(file).string(); };
+  add("dds.sec.auth.plugin", "builtin.PKI-DH");
+  add("dds.sec.auth.builtin.PKI-DH.identity_ca", uri(f.ca_cert));
+  add("dds.sec.auth.builtin.PKI-DH.identity_certificate", uri(f.cert));
+  add("dds.sec.auth.builtin.PKI-DH.private_key", uri(f.key));
+  add("dds.sec.access.plugin", "builtin.Access-Permissions");
+  add("dds.sec.access.builtin.Access-Permissions.permissions_ca", uri(f.ca_cert));
+  add("dds.sec.access.builtin.Access-Permissions.governance", uri(f.governance));
+  add("dds.sec.access.builtin.Access-Permissions.permissions", uri(f.permissions));
+  add("dds.sec.crypto.plugin", "builtin.AES-GCM-GMAC");
 }
 
 Participant::Participant(const ParticipantOptions& options) : options_(options) {
@@ -129,8 +198,19 @@ Participant::Participant(const ParticipantOptions& options) : options_(options) 
   }
   if (!options_.host_address.empty()) PlaceOnHost(qos);
   if (options_.inject_loss_percent > 0.0) InjectLoss(qos);
+  if (!options_.security_dir.empty()) {
+    AddSecurityProperties(CheckSecurityFiles(options_.security_dir, options_.identity), qos);
+  }
   participant_ = factory->create_participant(options_.domain_id, qos, options_.listener);
   if (participant_ == nullptr) {
+    if (!options_.security_dir.empty()) {
+      // Fast DDS says only "initialization error": name what it checked.
+      throw DdsError("cannot create DDS participant on domain " + std::to_string(options_.domain_id) +
+                     " with DDS Security identity '" + options_.identity + "' of " + options_.security_dir +
+                     ": its certificate, permissions and governance must all be signed by that folder's " +
+                     "ca.cert.pem, the permissions' subject must be the certificate's, and both be valid now " +
+                     "(deploy/pki --force remakes the folder)");
+    }
     throw DdsError("cannot create DDS participant on domain " + std::to_string(options_.domain_id));
   }
   fdds::PublisherQos pub_qos = fdds::PUBLISHER_QOS_DEFAULT;

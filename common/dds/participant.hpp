@@ -79,6 +79,12 @@ struct ParticipantOptions {
   std::string clock_mode = "lockstep";
   /// Optional participant listener, attached at creation so that no discovery event is missed.
   eprosima::fastdds::dds::DomainParticipantListener* listener = nullptr;
+  /// DDS Security (docs/DEPLOYMENT.md §Security): the folder made by deploy/pki. Empty: security off, the
+  /// participant is unauthenticated and sees only other unauthenticated ones.
+  std::string security_dir;
+  /// With security_dir: whose certificate, key and permissions the participant uses (files
+  /// `<identity>.cert.pem`, `<identity>.key.pem`, `<identity>.permissions.smime` of security_dir).
+  std::string identity;
   /// Fault tests (> 0): the profile's transport is replaced by Fast DDS's test_UDPv4TransportDescriptor on
   /// 127.0.0.1 (same buffers, builtin transports still off) that drops this share [%] of the outgoing user DATA
   /// submessages' datagrams, evenly spread; discovery traffic, heartbeats and acknacks pass.
@@ -102,6 +108,26 @@ bool IsIpv4Address(const std::string& s);
 
 /// Splits "IP:PORT" (an IPv4 address, a port 1..65535, nothing else) into *ip and *port; false if `s` is not one.
 bool ParseIpv4Endpoint(const std::string& s, std::string* ip, uint32_t* port);
+
+/// The files of one identity in a deploy/pki folder.
+struct SecurityFiles {
+  std::string ca_cert, governance, cert, key, permissions;
+};
+
+/// The files of `identity` in `dir`, checked: each readable, the key readable by its owner only (mode 0600 or
+/// stricter), governance and permissions S/MIME-signed documents. Throws DdsError naming the file and what to do.
+SecurityFiles CheckSecurityFiles(const std::string& dir, const std::string& identity);
+
+/// The `dds.sec.*` properties (PKI-DH authentication, Access-Permissions, AES-GCM-GMAC crypto) for those files.
+void AddSecurityProperties(const SecurityFiles& files, eprosima::fastdds::dds::DomainParticipantQos& qos);
+
+/// The DDS Security folder a process uses, from its --security value: "off" -> "" (security off); a folder -> that
+/// folder; "" (not given) -> $HFV_SECURITY if set (a folder, or "off"), else DefaultSecurityDir(): security is on
+/// unless a user turns it off.
+std::string ResolveSecurityDir(const std::string& flag);
+
+/// runs/live/pki of the source tree this was built from: the PKI of deploy/up's default run folder.
+std::string DefaultSecurityDir();
 
 /// $HFV_DDS_PROFILES if set, else configs/dds/hfv_profiles.xml of the source tree this was built from.
 std::string DefaultProfilesFile();

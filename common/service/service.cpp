@@ -73,7 +73,7 @@ std::string Usage(const ServiceInfo& info, const std::vector<std::string>& extra
   s << info.name << ": " << info.summary << "\n\n"
     << "usage: " << info.name << " --config FILE [--domain N] [--clock lockstep|realtime] [--profiles FILE]"
     << " [--name NAME] [--rig ID]\n       [--host-address IP (--peers IP,... | --discovery-server IP:PORT)]"
-    << " [--inject-loss PCT] [--rt-priority N]";
+    << " [--inject-loss PCT] [--rt-priority N]\n       [--security DIR|off] [--identity NAME]";
   for (const auto& f : extra_flags) s << " [" << f << " VALUE]";
   s << "\n\n"
     << "  --config FILE     system config (protobuf text, schema hfv.config.System), e.g. configs/default.pbtxt\n"
@@ -92,6 +92,9 @@ std::string Usage(const ServiceInfo& info, const std::vector<std::string>& extra
     << "  --rt-priority N   realtime clock mode, services on the loop (sim, camera, force, controller, ik): run at\n"
     << "                    SCHED_FIFO priority N (1..99; default " << kDefaultRtPriority << "; 0 = normal priority).\n"
     << "                    Needs root or CAP_SYS_NICE; without it the service says so and runs normally\n"
+    << "  --security DIR    DDS Security (docs/DEPLOYMENT.md): the folder made by deploy/pki (default:\n"
+    << "                    $HFV_SECURITY, else runs/live/pki); `off`: unauthenticated, unencrypted DDS\n"
+    << "  --identity NAME   whose certificate and permissions in that folder (default: " << info.name << ")\n"
     << "  --help            this text\n";
   if (!info.description.empty()) s << "\n" << info.description << "\n";
   s << "\nExit codes: 0 clean shutdown (SIGINT/SIGTERM), 1 bad config or failure, 2 bad command line.\n";
@@ -115,7 +118,8 @@ ParseResult ParseCommandLine(int argc, const char* const* argv, const ServiceInf
     }
     const bool known = a == "--config" || a == "--domain" || a == "--clock" || a == "--profiles" || a == "--name" ||
                        a == "--rig" || a == "--inject-loss" || a == "--rt-priority" ||
-                       a == "--host-address" || a == "--peers" || a == "--discovery-server" || IsExtra(extra_flags, a);
+                       a == "--host-address" || a == "--peers" || a == "--discovery-server" || a == "--security" ||
+                       a == "--identity" || IsExtra(extra_flags, a);
     if (!known) return fail("unknown argument '" + a + "'");
     if (i + 1 >= argc) return fail("missing value after " + a);
     const std::string v = argv[++i];
@@ -151,6 +155,14 @@ ParseResult ParseCommandLine(int argc, const char* const* argv, const ServiceInf
       uint32_t port = 0;
       if (!dds::ParseIpv4Endpoint(v, &ip, &port)) return fail("--discovery-server '" + v + "': expected IP:PORT");
       r.options.discovery_server = v;
+    } else if (a == "--security") {
+      if (v.empty()) return fail("--security '': expected a folder made by deploy/pki, or off");
+      r.options.security = v;
+    } else if (a == "--identity") {
+      if (v.empty() || v.find_first_of("/ \t") != std::string::npos) {
+        return fail("--identity '" + v + "': expected a name such as hfv-sim");
+      }
+      r.options.identity = v;
     } else if (a == "--inject-loss") {
       char* end = nullptr;
       const double pct = std::strtod(v.c_str(), &end);
@@ -200,6 +212,7 @@ Startup Resolve(const CommonOptions& options) {
   // The partition comes from --rig only: the shipped configs name their rig (dds.rig_id "rig0"), and a tool
   // started without a config (hfv-monitor, a test's observer) must see a system started without --rig.
   s.rig_id = options.rig_id;
+  s.security_dir = dds::ResolveSecurityDir(options.security);
   return s;
 }
 
@@ -214,6 +227,8 @@ dds::ParticipantOptions ParticipantOptionsFor(const Startup& startup, const std:
   o.host_address = startup.options.host_address;
   o.peers = startup.options.peers;
   o.discovery_server = startup.options.discovery_server;
+  o.security_dir = startup.security_dir;
+  o.identity = startup.options.identity.empty() ? default_name : startup.options.identity;
   return o;
 }
 

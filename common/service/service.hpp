@@ -2,7 +2,8 @@
 // the DDS participant options derived from config and flags, and the heartbeat.
 //
 //   hfv-<name> --config FILE [--domain N] [--clock lockstep|realtime] [--profiles FILE] [--name NAME] [--rig ID]
-//            [--host-address IP (--peers IP,... | --discovery-server IP:PORT)] [--help]
+//            [--host-address IP (--peers IP,... | --discovery-server IP:PORT)] [--security DIR|off]
+//            [--identity NAME] [--help]
 //
 // Exit codes: 0 clean shutdown (or --help), 1 bad config or failure at start, 2 bad command line.
 #pragma once
@@ -42,6 +43,8 @@ struct CommonOptions {
   std::string host_address;        ///< multi-host: this host's IPv4 address ("": loopback only)
   std::vector<std::string> peers;  ///< multi-host: initial peers (IPv4 addresses)
   std::string discovery_server;    ///< multi-host: "IP:PORT" of a Fast DDS Discovery Server
+  std::string security;  ///< --security: a deploy/pki folder, "off", or "" (dds::ResolveSecurityDir's default)
+  std::string identity;  ///< --identity: the DDS Security identity ("": the service's name, e.g. hfv-sim)
   double inject_loss_percent = 0.0;  ///< fault tests: share of this process's outgoing user DATA dropped
   int rt_priority = kDefaultRtPriority;  ///< realtime loop services in realtime mode: SCHED_FIFO priority, 0 = off
   std::vector<std::string> extra;  ///< service-specific "--key value" pairs, in order (validated by the service)
@@ -71,6 +74,7 @@ struct Startup {
   std::string clock_mode;     ///< "lockstep" or "realtime"
   std::string profiles_file;  ///< absolute or as given
   std::string rig_id;         ///< "" (no rig) or the rig id given by --rig
+  std::string security_dir;   ///< the deploy/pki folder; "": DDS Security off
 };
 
 /// Loads and validates the config and applies the flags. Throws hfv::config::ConfigError (bad config) or
@@ -78,7 +82,8 @@ struct Startup {
 Startup Resolve(const CommonOptions& options);
 
 /// The participant options of a service: domain, profiles file and clock mode as resolved, and its name in
-/// discovery (--name, else `default_name`, e.g. "hfv-sim").
+/// discovery (--name, else `default_name`, e.g. "hfv-sim"), and its DDS Security identity (--identity, else
+/// `default_name`).
 dds::ParticipantOptions ParticipantOptionsFor(const Startup& startup, const std::string& default_name);
 
 /// In realtime clock mode, for a service on the realtime loop (info.realtime_loop) and rt_priority > 0: puts the

@@ -51,7 +51,8 @@ class UsageError : public std::invalid_argument {
 
 const char* kUsage =
     "usage: hfv-monitor [--domain N] [--clock lockstep|realtime] [--profiles FILE] [--rig ID]\n"
-    "                   [--host-address IP (--peers IP,... | --discovery-server IP:PORT)] COMMAND ...\n"
+    "                   [--host-address IP (--peers IP,... | --discovery-server IP:PORT)]\n"
+    "                   [--security DIR|off] [--identity NAME] COMMAND ...\n"
     "  list   [--duration S]                                 topics, types, writers, readers, processes\n"
     "  echo   TOPIC [--once] [--csv] [--count N] [--duration S]  decoded samples\n"
     "  hz     TOPIC [--count N] [--duration S]               rate, min/max period, jitter\n"
@@ -63,6 +64,8 @@ const char* kUsage =
     "                                                        an operator request (hfv/force_tare, hfv/operator);\n"
     "                                                        pause, resume, skip and abort move the arm: they ask\n"
     "                                                        for confirmation unless --yes is given\n"
+    "DDS Security: --security is the deploy/pki folder (default $HFV_SECURITY, else runs/live/pki; `off`:\n"
+    "none); the identity is hfv-monitor (read-only), or hfv-operator for pub, unless --identity says.\n"
     "The domain defaults to $HFV_DOMAIN_ID (else 0); the clock mode, when --clock is not given, is the running\n"
     "system's (hfv/clock's mode; realtime when no clock is found within 2 s).\n";
 
@@ -76,6 +79,8 @@ struct Args {
   std::string rig;  ///< watch this rig's partition ("": the default partition)
   std::string host_address, discovery_server;  ///< multi-host placement (see hfv::dds::ParticipantOptions)
   std::vector<std::string> peers;
+  std::string security;  ///< --security (dds::ResolveSecurityDir)
+  std::string identity;  ///< --identity ("": hfv-monitor, or hfv-operator for pub)
   std::string command;
   std::string topic;
   bool once = false, csv = false, plain = false;
@@ -138,6 +143,12 @@ Args Parse(const std::vector<std::string>& a) {
       }
     } else if (k == "--discovery-server") {
       r.discovery_server = value();
+    } else if (k == "--security") {
+      r.security = value();
+      if (r.security.empty()) throw UsageError("--security: a folder made by deploy/pki, or off");
+    } else if (k == "--identity") {
+      r.identity = value();
+      if (r.identity.empty()) throw UsageError("--identity: a name such as hfv-monitor");
     } else if (k == "--once") {
       r.once = true;
     } else if (k == "--csv") {
@@ -228,6 +239,9 @@ dds::ParticipantOptions Options(const Args& a, fdds::DomainParticipantListener* 
   o.peers = a.peers;
   o.discovery_server = a.discovery_server;
   o.name = "hfv-monitor";
+  o.security_dir = dds::ResolveSecurityDir(a.security);
+  // The operator's requests need the operator's identity; every other command only reads.
+  o.identity = !a.identity.empty() ? a.identity : a.command == "pub" ? "hfv-operator" : "hfv-monitor";
   o.listener = listener;
   return o;
 }

@@ -15,9 +15,12 @@ const char* kUsage =
     "hfv-replay: publishes an hfv-record MCAP file back onto DDS\n"
     "usage: hfv-replay --in FILE.mcap [--domain N] [--clock lockstep|realtime] [--profiles FILE]\n"
     "                  [--rig ID] [--rate X | --as-fast-as-possible] [--topics a,b,...] [--wait-match S]\n"
+    "                  [--security DIR|off]\n"
     "  --domain N             DDS domain (default 0)\n"
     "  --clock MODE           QoS profile set (default: the recording's clock mode)\n"
     "  --rig ID               publish into this rig's DDS partition (default: none)\n"
+    "  --security DIR         DDS Security folder of deploy/pki (default $HFV_SECURITY, else runs/live/pki),\n"
+    "                         or off; with it, only a rig whose id starts with 'replay' can be replayed into\n"
     "  --rate X               X times the recorded pace (publish-time deltas; default 1)\n"
     "  --as-fast-as-possible  no pacing\n"
     "  --topics a,b           only these topics\n"
@@ -59,6 +62,9 @@ int main(int argc, char** argv) {
         o.clock_mode = v;
       } else if (a == "--profiles") {
         o.profiles_file = v;
+      } else if (a == "--security") {
+        if (v.empty()) throw std::invalid_argument("--security '': a folder made by deploy/pki, or off");
+        o.security = v;
       } else if (a == "--rig") {
         if (v.empty() || !hfv::dds::IsValidRigId(v)) throw std::invalid_argument("--rig '" + v + "': letters, digits, '_'");
         o.rig = v;

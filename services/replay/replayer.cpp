@@ -50,6 +50,12 @@ int RunReplay(const ReplayOptions& options) {
   po.rig = options.rig;
   po.clock_mode = clock_mode;
   po.name = "hfv-replay";
+  po.security_dir = dds::ResolveSecurityDir(options.security);
+  po.identity = "hfv-replay";
+  if (!po.security_dir.empty() && options.rig.rfind("replay", 0) != 0) {
+    throw dds::DdsError("with DDS Security, hfv-replay may publish only into a rig whose id starts with 'replay' "
+                        "(--rig replay...), never into a live one; or give --security off");
+  }
   dds::Participant participant(po);
 
   std::map<uint16_t, Output> outputs;

@@ -27,6 +27,8 @@ struct ReplayOptions {
   std::string clock_mode;     ///< "": the recording's
   std::string profiles_file;  ///< "": the default profiles
   std::string rig;            ///< "": no rig (the default partition)
+  std::string security;       ///< --security (dds::ResolveSecurityDir); identity hfv-replay, whose permissions
+                              ///< let it publish only into rigs whose id starts with "replay"
   double rate = 1.0;
   bool as_fast_as_possible = false;
   std::vector<std::string> topics;  ///< empty: every recorded hfv topic

@@ -173,12 +173,18 @@ int main(int argc, char** argv) {
     if (a == "--clock") clock = argv[i + 1];
   }
   bool stages = false;
-  for (int i = 1; i < argc; ++i) stages = stages || std::string(argv[i]) == "--stages";
+  std::string security;  // --security DIR|off (dds::ResolveSecurityDir); the identity is hfv-test (read-only)
+  for (int i = 1; i < argc; ++i) {
+    stages = stages || std::string(argv[i]) == "--stages";
+    if (std::string(argv[i]) == "--security" && i + 1 < argc) security = argv[i + 1];
+  }
   hfv::service::InstallStopHandlers();
   hfv::dds::ParticipantOptions po;
   po.domain_id = domain;
   po.clock_mode = clock;
   po.name = "loop_probe";
+  po.security_dir = hfv::dds::ResolveSecurityDir(security);
+  po.identity = "hfv-test";
   hfv::dds::Participant p(po);
   if (stages) return RunStages(p);
   Arrivals js, raw, cf, features, commands;
