@@ -6,10 +6,13 @@
 // every figure with the judge's summary.json. It fails if a feature came from the oracle or a depth from ground
 // truth, or if the judge or this recording missed a tick.
 //
+// Every run is under DDS Security (the test PKI of --pki), but the default scene's second run, which has it off:
+// the two recordings must be identical, every tick's ground truth to the bit, so security changes nothing
+// in lockstep.
 // Scenarios: the default scene (5 spots) twice (the two recordings must be identical), 200 and 2000 N/m, and
 // the depth-uncertainty contrast: with the marker height 2 mm off either way, the hybrid law still meets the
 // bar while the vision-only baseline (C = 0) ends without contact or pressing about k x 2 mm.
-// Usage: e2e_test --domain N --bin DIR (the build's services/ directory).
+// Usage: e2e_test --domain N --bin DIR --pki DIR (the build's services/ directory; a deploy/pki folder).
 #include <google/protobuf/util/json_util.h>
 #include <gtest/gtest.h>
 #include <hfv/msg/hfvPubSubTypes.h>
@@ -44,7 +47,7 @@ using hfv::testing::ReadFile;
 using namespace std::chrono_literals;
 
 int g_domain = 80;
-std::string g_bin;
+std::string g_bin, g_pki;
 
 struct Recording {
   std::map<uint64_t, msg::GroundTruth> truth;
@@ -58,14 +61,16 @@ struct Recording {
   uint64_t done_tick = 0;
   std::string log_dir;
   double wall_s = 0.0;  ///< from the first recorded tick to the end of the run
+  double start_s = 0.0;  ///< wall time from starting the services to the first recorded tick (discovery)
   int judge_exit = -1;  ///< hfv-evaluate's exit code
   hfv::report::RunSummary summary;  ///< hfv-evaluate's summary.json
   bool summary_read = false;
 };
 
 /// Runs one scenario: `overlay` (text format, may be empty) over configs/default.pbtxt; returns what was recorded
-/// up to the tick the task reached DONE (or FAULT) or `max_sim_s` passed.
-Recording RunScenario(const std::string& name, const std::string& overlay, double max_sim_s) {
+/// up to the tick the task reached DONE (or FAULT) or `max_sim_s` passed. `secure`: every process, the test's
+/// participant too (identity hfv-test), under DDS Security with the PKI of --pki; else all with it off.
+Recording RunScenario(const std::string& name, const std::string& overlay, double max_sim_s, bool secure = true) {
   Recording rec;
   const std::string dir = hfv::testing::FreshDir("/tmp/hfv_e2e_" + std::to_string(getpid()) + "_" + name);
   rec.log_dir = dir;
@@ -83,6 +88,10 @@ Recording RunScenario(const std::string& name, const std::string& overlay, doubl
   o.domain_id = g_domain;
   o.clock_mode = "lockstep";
   o.name = "e2e_test";
+  if (secure) {
+    o.security_dir = g_pki;
+    o.identity = "hfv-test";
+  }
   hfv::dds::Participant p(o);
   hfv::service::HeartbeatPublisher heartbeat(p, "e2e");
   hfv::dds::Reader<msg::GroundTruthPubSubType> truth(p, topics::kGroundTruth, p.Profile(QosClass::kStatus), 1 << 16);
@@ -95,7 +104,8 @@ Recording RunScenario(const std::string& name, const std::string& overlay, doubl
 
   auto args = [&](const std::string& service) {
     return std::vector<std::string>{g_bin + "/" + service + "/hfv-" + service, "--config", config, "--domain",
-                                    std::to_string(g_domain), "--clock", "lockstep"};
+                                    std::to_string(g_domain), "--clock", "lockstep", "--security",
+                                    secure ? g_pki : "off"};
   };
   std::vector<std::unique_ptr<ChildProcess>> procs;
   auto sim_args = args("sim");
@@ -164,6 +174,9 @@ Recording RunScenario(const std::string& name, const std::string& overlay, doubl
     std::this_thread::sleep_for(20ms);
   }
   rec.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - first_tick_wall).count();
+  rec.start_s = std::chrono::duration<double>(first_tick_wall - start).count();
+  std::printf("[%s] security %s: %.2f s from start to the first tick, %.2f s of wall time after it\n", name.c_str(),
+              secure ? "on" : "off", rec.start_s, rec.wall_s);
   // The judge ends by itself once it has every tick up to the end (give it the ticks still in flight).
   if (rec.done) rec.judge_exit = judge.Wait(60000ms);
   if (rec.judge_exit < 0) rec.judge_exit = judge.Kill();
@@ -414,27 +427,34 @@ double EndOfServoForce(const Recording& rec) {
   return n > 0 ? sum / static_cast<double>(n) : 0.0;
 }
 
+/// Every field of a sample as it goes on the wire (CDR).
+std::vector<uint8_t> Cdr(const msg::GroundTruth& g) {
+  msg::GroundTruthPubSubType type;
+  auto* data = const_cast<msg::GroundTruth*>(&g);
+  eprosima::fastrtps::rtps::SerializedPayload_t payload(type.getSerializedSizeProvider(data)());
+  EXPECT_TRUE(type.serialize(data, &payload));
+  return std::vector<uint8_t>(payload.data, payload.data + payload.length);
+}
+
 TEST(EndToEnd, DefaultSceneMeetsTheBarAndTwoRunsRecordTheSame) {
   const Recording a = RunScenario("default_a", "", 300.0);
   ASSERT_TRUE(a.done) << "logs in " << a.log_dir;
   ExpectBar("default", Judge("default", a));
-  const Recording b = RunScenario("default_b", "", 300.0);
+  // The same scene with DDS Security off: the same run, bit for bit.
+  const Recording b = RunScenario("default_b", "", 300.0, /*secure=*/false);
   ASSERT_TRUE(b.done);
   EXPECT_EQ(a.done_tick, b.done_tick);
   size_t differing = 0;
   for (const auto& [tick, ga] : a.truth) {
     if (tick > a.done_tick) break;
     auto gb = b.truth.find(tick);
-    if (gb == b.truth.end() ||
-        std::memcmp(&ga.X_WT_position_m(), &gb->second.X_WT_position_m(), sizeof(double) * 3) != 0 ||
-        std::memcmp(ga.normal_force_samples_n().data(), gb->second.normal_force_samples_n().data(),
-                    sizeof(double) * 64) != 0) {
-      differing++;
-    }
+    if (gb == b.truth.end() || Cdr(ga) != Cdr(gb->second)) differing++;
   }
-  EXPECT_EQ(differing, 0u) << "lockstep runs differ at " << differing << " ticks";
-  std::printf("[determinism] %llu ticks compared, %zu differ\n", static_cast<unsigned long long>(a.done_tick + 1),
-              differing);
+  EXPECT_EQ(differing, 0u) << "lockstep runs with security on and off differ at " << differing << " ticks";
+  std::printf("[determinism] security on vs off: %llu ticks of ground truth compared byte for byte, %zu differ\n",
+              static_cast<unsigned long long>(a.done_tick + 1), differing);
+  std::printf("[security] start to first tick: %.2f s on, %.2f s off; run after it: %.2f s on, %.2f s off\n",
+              a.start_s, b.start_s, a.wall_s, b.wall_s);
 }
 
 TEST(EndToEnd, SoftAndStiffSkinMeetTheBar) {
@@ -473,8 +493,8 @@ TEST(EndToEnd, MarkerHeightErrorHybridHoldsVisionOnlyMisses) {
 
 int main(int argc, char** argv) {
   ::testing::InitGoogleTest(&argc, argv);
-  if (!hfv::testing::ReadTestFlags(argc, argv, &g_domain, {{"--bin", &g_bin}},
-                                   "e2e_test --domain N --bin BUILD/services")) {
+  if (!hfv::testing::ReadTestFlags(argc, argv, &g_domain, {{"--bin", &g_bin}, {"--pki", &g_pki}},
+                                   "e2e_test --domain N --bin BUILD/services --pki DIR")) {
     return 2;
   }
   return RUN_ALL_TESTS();
