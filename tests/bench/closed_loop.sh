@@ -5,12 +5,13 @@
 # Run it inside tests/integration/netns_run.sh. Writes into OUT: summary.json (hfv-evaluate), procs.json,
 # probe.json (realtime), logs/<service>.log, evaluate.txt.
 # Usage: closed_loop.sh --bin BUILD_DIR --config FILE --clock lockstep|realtime --domain N --out DIR
-#                       [--max-sim-time S] [--stages]
+#                       [--max-sim-time S] [--stages] [--security DIR|off]
+#   --security  DDS Security for every process (a deploy/pki folder; default OUT/pki, made here), or off
 #   --stages  also run loop_probe --stages: the median time of each stage of a tick (stages.json)
 # HFV_BENCH_PERF=1 runs each service under `perf record -g` (OUT/perf.<service>.data) for profiling; procs.json
 # then describes the perf processes, not the services.
 set -euo pipefail
-BIN="" CONFIG="" CLOCK="lockstep" DOMAIN="" OUT="" MAX_SIM="600" STAGES=""
+BIN="" CONFIG="" CLOCK="lockstep" DOMAIN="" OUT="" MAX_SIM="600" STAGES="" SECURITY=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --bin) BIN="$2"; shift 2 ;;
@@ -20,12 +21,18 @@ while [ $# -gt 0 ]; do
     --out) OUT="$2"; shift 2 ;;
     --max-sim-time) MAX_SIM="$2"; shift 2 ;;
     --stages) STAGES=1; shift ;;
+    --security) SECURITY="$2"; shift 2 ;;
     *) echo "closed_loop.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
 mkdir -p "$OUT/logs"
 SERVICES="sim camera force controller ik supervisor"
-common=(--config "$CONFIG" --domain "$DOMAIN" --clock "$CLOCK")
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
+if [ "$SECURITY" != off ]; then
+  [ -n "$SECURITY" ] || SECURITY="$OUT/pki"
+  "$ROOT/deploy/pki" --out "$SECURITY" >/dev/null
+fi
+common=(--config "$CONFIG" --domain "$DOMAIN" --clock "$CLOCK" --security "$SECURITY")
 declare -A PID
 started=()
 cleanup() {
@@ -35,12 +42,12 @@ cleanup() {
 trap cleanup EXIT
 
 if [ "$CLOCK" = "realtime" ]; then
-  "$BIN/tests/loop_probe" --domain "$DOMAIN" --clock "$CLOCK" > "$OUT/probe.json" 2> "$OUT/logs/probe.log" &
+  "$BIN/tests/loop_probe" --domain "$DOMAIN" --clock "$CLOCK" --security "$SECURITY" > "$OUT/probe.json" 2> "$OUT/logs/probe.log" &
   PROBE=$!
   started+=("$PROBE")
 fi
 if [ -n "$STAGES" ]; then
-  "$BIN/tests/loop_probe" --domain "$DOMAIN" --clock "$CLOCK" --stages > "$OUT/stages.json" 2> "$OUT/logs/probe.log" &
+  "$BIN/tests/loop_probe" --domain "$DOMAIN" --clock "$CLOCK" --stages --security "$SECURITY" > "$OUT/stages.json" 2> "$OUT/logs/probe.log" &
   PROBE=$!
   started+=("$PROBE")
 fi

@@ -68,8 +68,9 @@ def components(run):
     return rows
 
 
-def loop(run, clock):
-    d = os.path.join(run, "loop_" + clock)
+def loop(run, clock, suffix=""):
+    """The closed loop of `clock` (suffix "_nosec": the same run with DDS Security off)."""
+    d = os.path.join(run, "loop_" + clock + suffix)
     summary = load(os.path.join(d, "summary.json"))
     procs = load(os.path.join(d, "procs.json"))
     if summary is None and procs is None:
@@ -211,6 +212,22 @@ def table(run, res):
                          "{:.2f} s ({}% of wall), {:.1f} MiB".format(p["cpu_s"], p["cpu_pct_of_wall"],
                                                                     p["peak_rss_mib"]),
                          "RSS <= 64 MiB", "{:.2f} of target".format(p["peak_rss_mib"] / 64.0)))
+    # DDS Security's cost: the same loop with it on (the runs above) and off, in this run.
+    for clock in ("lockstep", "realtime"):
+        on, off = res.get(clock), res.get(clock + "_nosec")
+        if not on or not off:
+            continue
+        if clock == "lockstep":
+            a, b = on.get("real_time_factor"), off.get("real_time_factor")
+            rows.append(("lockstep real-time factor, security on / off", "x{} / x{}".format(fmt(a, "{:.2f}"),
+                                                                                          fmt(b, "{:.2f}")),
+                         "on >= x10", fmt(a / b if a and b else None, "{:.3f}") + " (on / off)"))
+        else:
+            a = (on.get("image_to_command_us") or {}).get("p99")
+            b = (off.get("image_to_command_us") or {}).get("p99")
+            rows.append(("realtime image -> command p99, security on / off", "{} / {} us".format(
+                fmt(a, "{:.0f}"), fmt(b, "{:.0f}")), "on <= 5000 us", fmt(a / b if a and b else None, "{:.3f}") +
+                " (on / off)"))
     return rows
 
 
@@ -225,9 +242,11 @@ def main():
     if transport is not None:
         res["transport"] = transport
     for clock in ("lockstep", "realtime"):
-        lp = loop(run, clock)
-        if lp:
-            res[clock] = lp
+        for suffix in ("", "_nosec"):
+            lp = loop(run, clock, suffix)
+            if lp:
+                lp["security"] = "off" if suffix else "on"
+                res[clock + suffix] = lp
     with open(os.path.join(run, "results.json"), "w") as f:
         json.dump(res, f, indent=1)
     rows = table(run, res)

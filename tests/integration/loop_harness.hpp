@@ -61,6 +61,9 @@ struct LoopOptions {
   std::vector<std::string> peers;
   /// The test's participant is made by Connect() (e.g. once the services run), not by the constructor.
   bool connect_later = false;
+  /// DDS Security: a deploy/pki folder for every service (--security) and the test's participant (identity
+  /// hfv-test); "": off for all.
+  std::string security_dir;
 };
 
 struct TruthRow {
@@ -126,6 +129,8 @@ class Loop {
     po.host_address = o_.host_address;
     po.discovery_server = o_.discovery_server;
     po.peers = o_.peers;
+    po.security_dir = o_.security_dir;
+    po.identity = "hfv-test";
     p_ = std::make_unique<dds::Participant>(po);
     auto& p = *p_;
     using dds::QosClass;
@@ -166,7 +171,8 @@ class Loop {
   /// A service's command line: lockstep, the test's domain and rig; the sim awaits the five others and the test.
   std::vector<std::string> Args(const std::string& service) const {
     std::vector<std::string> a{o_.bin + "/" + service + "/hfv-" + service, "--config", config_, "--domain",
-                               std::to_string(o_.domain), "--clock", "lockstep"};
+                               std::to_string(o_.domain), "--clock", "lockstep", "--security",
+                               o_.security_dir.empty() ? "off" : o_.security_dir};
     if (!o_.rig.empty()) a.insert(a.end(), {"--rig", o_.rig});
     if (service == "sim") a.insert(a.end(), {"--await", "camera,force,controller,ik,supervisor," + o_.heartbeat_name});
     if (service == "supervisor") a.insert(a.end(), {"--journal", dir_ + "/journal"});

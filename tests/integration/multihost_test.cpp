@@ -39,6 +39,9 @@ using namespace std::chrono_literals;
 
 int g_domain = 175;
 std::string g_bin, g_manifest, g_prefix, g_hosts, g_cut, g_address, g_server, g_peers, g_observer;
+/// DDS Security: the one PKI of every host and the observer ("", as ctest runs it: off; the shipped manifest has
+/// a Discovery Server, which does not work under DDS Security yet: docs/DEPLOYMENT.md §Security).
+std::string g_pki;
 
 constexpr double kForceMarginN = 0.3;
 constexpr double kStillSpeed = 1e-3;
@@ -97,13 +100,14 @@ class Hosts {
  public:
   explicit Hosts(const Loop& loop) : loop_(loop) {
     setenv("HFV_BUILD_DIR", BuildDir().c_str(), 1);
+    // One PKI for every host (and the observer, identity hfv-test), as a deployment copies it to each.
     for (const auto& h : Split(g_hosts)) {
       const std::string run = loop.dir() + "/" + h;
       const std::string log = loop.dir() + "/up_" + h + ".log";
       const int rc = Run({"/usr/sbin/ip", "netns", "exec", g_prefix + "-" + h, RepoRoot() + "/deploy/up", "--manifest",
                           g_manifest, "--host", h, "--run", run, "--config", loop.config_path(), "--domain",
                           std::to_string(g_domain), "--clock", "lockstep", "--await-extra", "observer", "--journal",
-                          loop.dir() + "/journal"},
+                          loop.dir() + "/journal", "--security", g_pki.empty() ? "off" : g_pki},
                          log);
       EXPECT_EQ(rc, 0) << h << ": " << hfv::testing::ReadFile(log);
       if (rc == 0) runs_.push_back({h, run});
@@ -141,6 +145,7 @@ TEST(MultiHost, DefaultScenarioOverThreeHostsHoldsWhenTheControllerHostIsCutAndC
   o.discovery_server = g_server;
   o.peers = Split(g_peers);
   o.connect_later = true;
+  o.security_dir = g_pki;
   Loop loop(o);
   const double watchdog_s = loop.system().sim().watchdog_s();
   const double wall_timeout_s = loop.system().sim().lockstep_wall_timeout_s();
@@ -302,7 +307,8 @@ int main(int argc, char** argv) {
                                     {"--host-address", &g_address},
                                     {"--discovery-server", &g_server, false},
                                     {"--peers", &g_peers, false},
-                                    {"--observer", &g_observer}},
+                                    {"--observer", &g_observer},
+                                    {"--pki", &g_pki, false}},
                                    "multihost_run.sh multihost_test --domain N --bin BUILD/services --manifest FILE "
                                    "--observer HOST --cut HOST")) {
     return 2;
