@@ -151,6 +151,41 @@ TEST(ServiceStartup, ResolvesTheShippedConfigAndFlagsOverride) {
   EXPECT_EQ(s.clock_mode, "realtime");
 }
 
+TEST(ServiceStartup, SecurityIsOnUnlessTurnedOff) {
+  unsetenv("HFV_SECURITY");
+  CommonOptions o;
+  o.config_path = "configs/default.pbtxt";
+  // No flag, no environment: the PKI of deploy/up's default run folder, under the service's own identity.
+  dds::ParticipantOptions p = ParticipantOptionsFor(Resolve(o), "hfv-sim");
+  EXPECT_EQ(p.security_dir, dds::DefaultSecurityDir());
+  EXPECT_EQ(p.identity, "hfv-sim");
+  setenv("HFV_SECURITY", "/srv/pki", 1);
+  EXPECT_EQ(ParticipantOptionsFor(Resolve(o), "hfv-sim").security_dir, "/srv/pki");
+  setenv("HFV_SECURITY", "off", 1);
+  EXPECT_EQ(ParticipantOptionsFor(Resolve(o), "hfv-sim").security_dir, "");
+  // The flag wins over the environment.
+  o.security = "/run/pki";
+  o.identity = "hfv-ik";
+  p = ParticipantOptionsFor(Resolve(o), "hfv-sim");
+  EXPECT_EQ(p.security_dir, "/run/pki");
+  EXPECT_EQ(p.identity, "hfv-ik");
+  unsetenv("HFV_SECURITY");
+  o.security = "off";
+  EXPECT_EQ(ParticipantOptionsFor(Resolve(o), "hfv-sim").security_dir, "");
+}
+
+TEST(ServiceCommandLine, SecurityFlags) {
+  auto r = Parse({"--config", "c.pbtxt", "--security", "off", "--identity", "hfv-operator"});
+  ASSERT_EQ(r.outcome, ParseOutcome::kRun) << r.message;
+  EXPECT_EQ(r.options.security, "off");
+  EXPECT_EQ(r.options.identity, "hfv-operator");
+  r = Parse({"--config", "c.pbtxt", "--identity", "a/b"});
+  EXPECT_EQ(r.outcome, ParseOutcome::kError);
+  EXPECT_NE(r.message.find("--identity 'a/b'"), std::string::npos) << r.message;
+  r = Parse({"--config", "c.pbtxt", "--security", ""});
+  EXPECT_EQ(r.outcome, ParseOutcome::kError);
+}
+
 TEST(ServiceMain, BadConfigExitsOneWithoutRunningTheBody) {
   const std::string path = ::testing::TempDir() + "/hfv_bad_service_config.pbtxt";
   std::ofstream(path) << "skin { stiffness_n_per_m: \"soft\" }\n";
