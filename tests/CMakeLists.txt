@@ -131,7 +131,8 @@ add_test(NAME mcap_official_reader_test
                  --gtest_filter=*.TheOfficialMcapLibraryReadsTheRecording
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(mcap_official_reader_test PROPERTIES LABELS "integration;npm" TIMEOUT 180
-                     RESOURCE_LOCK hfv_processes SKIP_RETURN_CODE ${HFV_SKIP_CODE})
+                     RESOURCE_LOCK hfv_processes SKIP_RETURN_CODE ${HFV_SKIP_CODE}
+                     ENVIRONMENT HFV_SECURITY=off)
 
 # Benchmarks over real DDS between processes (label bench: numbers only, not in the default run).
 add_executable(image_transport_bench bench/image_transport_bench.cpp)

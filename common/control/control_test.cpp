@@ -500,7 +500,6 @@ RunConfig ProportionalRun(double k, double C_z) {
   return rc;
 }
 
-// (c) The proportional (seed-form) law on both sides of the loop-gain bound g = K_z (1 + C_z k).
 // The camera's depth error along its line of sight places the tool d sin(view angle) off the spot when the force
 // target moves along the tool axis, and not when it moves along the line of sight until contact; a marker height
 // error does the opposite (dh tan(view angle)). The scene's camera looks 35 deg off the normal.
@@ -541,6 +540,12 @@ TEST(HybridLaw, LineOfSightWeightFromTheQuartetResidual) {
   EXPECT_NEAR(LineOfSightWeight(p, 0.15), 0.5, 1e-12);
   EXPECT_EQ(LineOfSightWeight(p, 0.5), 1.0);
   EXPECT_EQ(LineOfSightWeight(p, NAN), 0.0);
+  HybridParams vision_only = p;  // the law takes no line of sight outside the integral mode, nor without W
+  vision_only.force_mode = ForceMode::kProportional;
+  EXPECT_EQ(LineOfSightWeight(vision_only, 0.5), 0.0);
+  HybridParams no_w = p;
+  no_w.use_sensor_to_camera_transform = false;
+  EXPECT_EQ(LineOfSightWeight(no_w, 0.5), 0.0);
   p.line_of_sight_full_px = 0.1;
   try {
     ValidateHybridParams(p);
@@ -550,6 +555,7 @@ TEST(HybridLaw, LineOfSightWeightFromTheQuartetResidual) {
   }
 }
 
+// (c) The proportional (seed-form) law on both sides of the loop-gain bound g = K_z (1 + C_z k).
 TEST(HybridLaw, ProportionalLoopGainBound) {
   const double k = 500.0;
   const double C_z = 0.01;  // C_z k = 5

@@ -124,7 +124,11 @@ void ValidateHybridParams(const HybridParams& p) {
 }
 
 double LineOfSightWeight(const HybridParams& p, double fit_residual_px) {
-  if (!p.use_line_of_sight || !std::isfinite(fit_residual_px)) return 0.0;
+  // The law takes the line of sight in the integral mode with W only.
+  if (!p.use_line_of_sight || p.force_mode != ForceMode::kIntegral || !p.use_sensor_to_camera_transform ||
+      !std::isfinite(fit_residual_px)) {
+    return 0.0;
+  }
   return std::clamp((fit_residual_px - p.line_of_sight_from_px) / (p.line_of_sight_full_px - p.line_of_sight_from_px),
                     0.0, 1.0);
 }

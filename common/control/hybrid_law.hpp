@@ -35,7 +35,7 @@
 // from the law itself, steady error zero whatever the height error.
 // Line of sight (HybridInput::line_of_sight_C and its weight w, integral mode). The camera sees the direction of
 // a spot well and its depth poorly: a quartet's depth error follows its tilt error, and a curved patch's
-// non-planar quartet errs by up to 2 mm. Displaced along the tool axis, a force target whose visual target is d
+// non-planar quartet errs by up to 1.7 mm. Displaced along the tool axis, a force target whose visual target is d
 // too deep or too shallow along the line of sight meets the skin d sin(view angle) beside the spot; displaced
 // along the line of sight it meets the skin on the spot whatever d, but then a marker height error dh (the
 // plate is matched, not the tip) moves the touch by dh tan(view angle). So until contact z_i displaces the
@@ -105,8 +105,9 @@ struct HybridParams {
   StepLimits limits;
 };
 
-/// The weight of the line of sight in the force target's travel before contact, 0..1 (0 when unused or when the
-/// residual is not finite).
+/// The weight of the line of sight in the force target's travel before contact, 0..1: 0 when unused, outside
+/// the integral mode, without W, or when the residual is not finite. (Step also falls back to the tool axis when
+/// the line runs more than 60 deg from it.)
 double LineOfSightWeight(const HybridParams& p, double fit_residual_px);
 
 /// Defaults (values and reasons in hybrid_law.cpp):

@@ -323,6 +323,8 @@ class ControllerNode {
 
   Outcome Servo(const Pose& X_RT, long spot, const Inputs& in) {
     if (!in.have_features || !in.features.valid() || !Finite(in.features.s_px()) || !Finite(in.features.depth_m())) {
+      // The plate lost with the roll this spot had: its retry takes another (ChooseRoll).
+      if (have_roll_ && spot >= 0 && spot < static_cast<long>(msg::kMaxSpots)) plate_lost_[spot] = true;
       return HoldFrom(msg::HOLD_FEATURES_INVALID, X_RT);
     }
     // The spot's frame estimate: the oracle's entry of that spot, else the target-coloured quartet, once an image
@@ -451,7 +453,7 @@ class ControllerNode {
     // frozen, is unstable and aims at spot poses that need q6 (configs/parity.pbtxt says why).
     h.use_axis_target = true;
     h.axis_target_R = n_R;
-    h.line_of_sight_C = X_CS.translation();  // the camera's own centre: the touch plane moves it along this line
+    h.line_of_sight_C = X_CS.translation();  // the camera's own spot centre: the touch plane moves it along this line
     h.line_of_sight_weight = line_of_sight_w_;
     hfv::control::HybridOutput out;
     if (hybrid_.Step(h, &state_, &out) != hfv::control::LawStatus::kOk) {
@@ -474,21 +476,25 @@ class ControllerNode {
     return o;
   }
 
-  // The plate's roll about the spot's normal for this spot (kept for its retries): the spot frame's own unless
-  // the shaft or the wrist would cover a plate sphere on the last centimetre of the approach.
+  // The plate's roll about the spot's normal for this spot: the spot frame's own unless the shaft or the wrist
+  // would cover a plate sphere on the last centimetre of the approach; for a retry of a spot whose plate was lost
+  // with the roll it had, another roll.
   void ChooseRoll(long spot, const Pose& X_CS, const msg::JointState& js) {
     const int nj = scene_.psm.NumJoints();
     Eigen::VectorXd q(nj);
     for (int i = 0; i < nj; ++i) q[i] = js.position()[i];
-    // A spot served again is a retry: its last attempt did not end well with the roll it had, so another.
-    const bool retry = spot >= 0 && spot < static_cast<long>(msg::kMaxSpots) && std::isfinite(roll_tried_[spot]);
+    const bool indexed = spot >= 0 && spot < static_cast<long>(msg::kMaxSpots);
+    const bool retry = indexed && plate_lost_[spot] && std::isfinite(roll_tried_[spot]);
     hfv::control::PlateRollParams params = roll_params_;
     if (retry) params.avoid_rad = roll_tried_[spot];
     const hfv::control::PlateRollChoice c =
         hfv::control::ChoosePlateRoll(camera_, scene_.X_RC_told, X_CS, pattern_, scene_.psm, q, params);
     have_roll_ = true;
     roll_rad_ = c.ok ? c.roll_rad : 0.0;
-    if (spot >= 0 && spot < static_cast<long>(msg::kMaxSpots)) roll_tried_[spot] = roll_rad_;
+    if (indexed) {
+      plate_lost_[spot] = false;
+      if (c.ok) roll_tried_[spot] = roll_rad_;
+    }
     if (retry) {
       hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-controller: spot %ld: retried with the plate rolled %.0f deg (not %.0f)\n",
                          spot, roll_rad_ * 180.0 / M_PI, params.avoid_rad * 180.0 / M_PI);
@@ -553,8 +559,10 @@ class ControllerNode {
   hfv::control::SpotPattern pattern_;
   hfv::control::PlateRollParams roll_params_;
   bool choose_roll_ = true;  // features from the image: choose the plate's roll (ORACLE: the spot frame's own)
-  // The roll each spot was last served with (NaN: not yet): a retry avoids it.
+  // The roll each spot was last served with (NaN: not yet), and whether its plate was lost with it: a retry of
+  // such a spot avoids that roll.
   std::array<double, msg::kMaxSpots> roll_tried_ = MakeNanArray();
+  std::array<bool, msg::kMaxSpots> plate_lost_{};
   static std::array<double, msg::kMaxSpots> MakeNanArray() {
     std::array<double, msg::kMaxSpots> a;
     a.fill(std::numeric_limits<double>::quiet_NaN());
