@@ -16,6 +16,7 @@ const char* ToString(CommandVerdict verdict) {
     case CommandVerdict::kRejectedWrongSize: return "rejected: wrong size";
     case CommandVerdict::kRejectedNonFinite: return "rejected: not finite";
     case CommandVerdict::kRejectedOutOfLimits: return "rejected: out of limits";
+    case CommandVerdict::kRejectedStepTooLarge: return "rejected: step larger than the per-command cap";
     case CommandVerdict::kForceLimited: return "force-limited: motion into the skin cut back";
   }
   return "unknown";
@@ -46,6 +47,20 @@ CommandGuard::CommandGuard(CommandGuardParameters parameters, double start_s) : 
     os << "limit_tolerance = " << p.limit_tolerance << ", expected finite and >= 0";
     fail(os.str());
   }
+  if (p.max_step.size() != 0) {
+    if (p.max_step.size() != p.lower.size()) {
+      std::ostringstream os;
+      os << "max_step.size() = " << p.max_step.size() << ", expected 0 (off) or lower.size() = " << p.lower.size();
+      fail(os.str());
+    }
+    for (Eigen::Index i = 0; i < p.max_step.size(); ++i) {
+      if (!std::isfinite(p.max_step[i]) || p.max_step[i] <= 0.0) {
+        std::ostringstream os;
+        os << "max_step[" << i << "] = " << p.max_step[i] << ", expected finite and > 0";
+        fail(os.str());
+      }
+    }
+  }
   if (!std::isfinite(start_s)) {
     std::ostringstream os;
     os << "start_s = " << start_s << ", expected finite";
@@ -55,7 +70,8 @@ CommandGuard::CommandGuard(CommandGuardParameters parameters, double start_s) : 
   status_.last_command_s = start_s;
 }
 
-CommandVerdict CommandGuard::Submit(const kinematics::JointRef& q_cmd, double now_s, kinematics::JointVector& q_out) {
+CommandVerdict CommandGuard::Check(const kinematics::JointRef& q_cmd, double now_s,
+                                   const kinematics::JointRef* q_measured, kinematics::JointVector& q_out) {
   const auto& p = parameters_;
   const Eigen::Index n = p.lower.size();
   if (q_cmd.size() != n) {
@@ -74,6 +90,17 @@ CommandVerdict CommandGuard::Submit(const kinematics::JointRef& q_cmd, double no
     ++status_.rejected_out_of_limits_n;
     return CommandVerdict::kRejectedOutOfLimits;
   }
+  if (p.max_step.size() == n && q_measured != nullptr) {
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const double q = std::min(std::max(q_cmd[i], p.lower[i]), p.upper[i]);
+      // A measured value that is not finite (or missing) gives no reference: the step cannot be judged, refuse.
+      const double from = i < q_measured->size() ? (*q_measured)[i] : std::numeric_limits<double>::quiet_NaN();
+      if (!(std::abs(q - from) <= p.max_step[i])) {
+        ++status_.rejected_step_n;
+        return CommandVerdict::kRejectedStepTooLarge;
+      }
+    }
+  }
   q_out.resize(n);
   for (Eigen::Index i = 0; i < n; ++i) q_out[i] = std::min(std::max(q_cmd[i], p.lower[i]), p.upper[i]);
   status_.last_command_s = now_s;
@@ -90,6 +117,11 @@ bool CommandGuard::Update(double now_s, const kinematics::JointRef& q_measured) 
   if (status_.holding) return false;
   // The tolerance absorbs the rounding of sim times built from integer step counts.
   if (now_s - status_.last_command_s < parameters_.watchdog_s - 1e-9) return false;
+  return BeginHold(now_s, q_measured);
+}
+
+bool CommandGuard::BeginHold(double now_s, const kinematics::JointRef& q_measured) {
+  if (status_.holding) return false;
   const auto& p = parameters_;
   const Eigen::Index n = p.lower.size();
   status_.hold_q.resize(n);

@@ -1,6 +1,8 @@
 // The safety layer of the sim's joint-command path (docs/METHOD.md §Safety), as a pure class with no Bullet in it:
 // - every command is checked: wrong size or any non-finite value -> rejected; a value outside the joint
-//   limits -> rejected or clamped (LimitPolicy); each outcome is counted;
+//   limits -> rejected or clamped (LimitPolicy); a step from the measured joints larger than the per-command
+//   cap (max_step: the velocity caps over one command period, plus a margin) -> rejected; each outcome is
+//   counted;
 // - a watchdog on sim time: when no valid command has arrived for watchdog_s, the guard enters HOLD and
 //   latches the measured pose once, at the moment the hold begins (it never re-latches while holding: a
 //   re-latched measured pose lets a loaded arm sag); the next valid command ends the hold.
@@ -35,6 +37,10 @@ struct CommandGuardParameters {
   /// Values up to this far outside a limit count as inside (and are clamped onto it), so that a command
   /// computed exactly at a limit is not refused for a rounding error; >= 0, joint-value units.
   double limit_tolerance = 1e-9;
+  /// Per-command step cap [joint-value units], size N with every entry > 0, or empty (off): a command with
+  /// |q_cmd[i] - q_measured[i]| > max_step[i] for any joint (after clamping) is refused as a whole. hfv-sim sets
+  /// it to the joints' velocity caps times one tick times (1 + sim.command_step_margin).
+  kinematics::JointVector max_step;
 };
 
 enum class CommandVerdict {
@@ -43,6 +49,7 @@ enum class CommandVerdict {
   kRejectedWrongSize,     ///< q.size() != N
   kRejectedNonFinite,     ///< a NaN or an infinity
   kRejectedOutOfLimits,   ///< out of limits (LimitPolicy::kReject)
+  kRejectedStepTooLarge,  ///< a joint would move further than max_step from the measured joints in one command
   /// Set by the owner of a ForceGuard (World), never by CommandGuard: the command would have pushed the tip
   /// further into the skin than the force guard allows; its motion into the skin was cut back and the rest used.
   kForceLimited,
@@ -64,6 +71,7 @@ struct CommandGuardStatus {
   std::uint64_t rejected_wrong_size_n = 0;
   std::uint64_t rejected_non_finite_n = 0;
   std::uint64_t rejected_out_of_limits_n = 0;
+  std::uint64_t rejected_step_n = 0;  ///< refused by the step cap
   std::uint64_t holds_n = 0;  ///< number of holds begun
 };
 
@@ -73,16 +81,29 @@ class CommandGuard {
   /// The watchdog starts counting at start_s, as if a command had arrived then.
   explicit CommandGuard(CommandGuardParameters parameters, double start_s = 0.0);
 
-  /// Checks q_cmd, received at sim time now_s. When usable, writes the command to servo (clamped when the
-  /// policy says so) into q_out, feeds the watchdog and ends a hold; otherwise leaves q_out, the watchdog
-  /// and the hold as they were. Counts the outcome. Real-time safe.
-  CommandVerdict Submit(const kinematics::JointRef& q_cmd, double now_s, kinematics::JointVector& q_out);
+  /// Checks q_cmd, received at sim time now_s, with the arm at q_measured (size N; used by the step cap only).
+  /// When usable, writes the command to servo (clamped when the policy says so) into q_out, feeds the watchdog
+  /// and ends a hold; otherwise leaves q_out, the watchdog and the hold as they were. Counts the outcome.
+  /// Real-time safe.
+  CommandVerdict Submit(const kinematics::JointRef& q_cmd, double now_s, const kinematics::JointRef& q_measured,
+                        kinematics::JointVector& q_out) {
+    return Check(q_cmd, now_s, &q_measured, q_out);
+  }
+  /// The same without a measured pose: every check but the step cap.
+  CommandVerdict Submit(const kinematics::JointRef& q_cmd, double now_s, kinematics::JointVector& q_out) {
+    return Check(q_cmd, now_s, nullptr, q_out);
+  }
 
   /// Call once per physics step, before the servo uses its setpoint, with the pose to hold if a hold
   /// begins now (the measured pose, or where the arm can stop: the owner decides). Returns true exactly when
   /// a hold begins on this call; the latched pose (q_measured clamped into the limits; a non-finite entry
   /// keeps the previous latch's value) is then in Status().hold_q. Real-time safe.
   bool Update(double now_s, const kinematics::JointRef& q_measured);
+
+  /// Begins a hold now (unless one is on), latching q_measured as Update does: for the owner's own reasons (a
+  /// refused commander). Ends like any hold, with the next usable command. Returns true when a hold began.
+  /// Real-time safe.
+  bool BeginHold(double now_s, const kinematics::JointRef& q_measured);
 
   /// Restarts the watchdog at now_s and ends any hold without counting a command (used when the owner
   /// resets the arm to an initial configuration).
@@ -92,6 +113,9 @@ class CommandGuard {
   const CommandGuardParameters& Parameters() const { return parameters_; }
 
  private:
+  CommandVerdict Check(const kinematics::JointRef& q_cmd, double now_s, const kinematics::JointRef* q_measured,
+                       kinematics::JointVector& q_out);
+
   CommandGuardParameters parameters_;
   CommandGuardStatus status_;
 };

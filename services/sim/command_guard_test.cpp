@@ -179,5 +179,27 @@ TEST(ForceGuard, CountsCutsWithTheirTimes) {
   EXPECT_DOUBLE_EQ(g.Status().max_excess_m, 0.002);
 }
 
+TEST(CommandGuard, StepCapRefusesALargerStepFromTheMeasuredJoints) {
+  auto p = TwoJoints(LimitPolicy::kClamp);
+  p.max_step = Q(0.1, 0.2);
+  CommandGuard g(p);
+  JointVector out = Q(0.0, 0.0);
+  EXPECT_EQ(g.Submit(Q(0.15, 0.0), 0.01, Q(0.0, 0.0), out), CommandVerdict::kRejectedStepTooLarge);
+  EXPECT_EQ(g.Submit(Q(0.0, -0.25), 0.02, Q(0.0, 0.0), out), CommandVerdict::kRejectedStepTooLarge);
+  EXPECT_EQ(out, Q(0.0, 0.0));
+  EXPECT_EQ(g.Status().last_command_s, 0.0);  // refused: the watchdog is not fed
+  EXPECT_EQ(g.Submit(Q(0.15, -0.1), 0.03, Q(0.1, 0.0), out), CommandVerdict::kAccepted);  // from where the arm is
+  EXPECT_EQ(out, Q(0.15, -0.1));
+  // A clamped command is judged by what would be used: 1.5 clamps to 1.0, 0.05 from the arm.
+  EXPECT_EQ(g.Submit(Q(1.5, 0.0), 0.04, Q(0.95, 0.0), out), CommandVerdict::kClamped);
+  // No usable measured pose: the step cannot be judged, refused.
+  EXPECT_EQ(g.Submit(Q(0.0, 0.0), 0.05, Q(std::nan(""), 0.0), out), CommandVerdict::kRejectedStepTooLarge);
+  EXPECT_EQ(g.Status().rejected_step_n, 3u);
+  p.max_step = Q(0.1, 0.0);
+  EXPECT_THROW(CommandGuard{p}, std::invalid_argument);
+  p.max_step = JointVector::Constant(3, 0.1);
+  EXPECT_THROW(CommandGuard{p}, std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace hfv::sim

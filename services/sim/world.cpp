@@ -85,6 +85,9 @@ void Validate(const kinematics::ChainModel& model, const WorldParameters& p) {
   if (!std::isfinite(p.force_guard_horizon_s) || p.force_guard_horizon_s <= 0.0) {
     Fail("force_guard_horizon_s", Str(p.force_guard_horizon_s), "finite and > 0");
   }
+  if (!std::isfinite(p.command_step_cap_factor)) {
+    Fail("command_step_cap_factor", Str(p.command_step_cap_factor), "finite (<= 0: off)");
+  }
   try {
     p.skin.Validate();
   } catch (const std::invalid_argument& e) {
@@ -98,6 +101,9 @@ CommandGuardParameters GuardParameters(const kinematics::ChainModel& model, cons
   g.upper = model.UpperLimits();
   g.watchdog_s = p.watchdog_s;
   g.limit_policy = p.limit_policy;
+  if (p.command_step_cap_factor > 0.0) {
+    g.max_step = model.VelocityLimits() * (p.command_step_cap_factor * p.step_s * p.steps_per_tick);
+  }
   return g;
 }
 
@@ -263,6 +269,9 @@ World::World(const kinematics::ChainModel& model, WorldParameters parameters)
   sp_k_ = 1;
   sp_n_ = 1;
   command_scratch_ = p.q_initial;
+  path_scratch_ = p.q_initial;
+  guard_end_ = p.q_initial;
+  guard_try_ = p.q_initial;
   brake_q_ = p.q_initial;
   last_.joints.position = p.q_initial;
   last_.joints.velocity = JointVector::Zero(n_);
@@ -280,67 +289,115 @@ World::World(const kinematics::ChainModel& model, WorldParameters parameters)
 
 World::~World() = default;
 
-double World::TipDepth(const kinematics::JointRef& q, Vec3* normal_W) {
+bool World::OverSkin(const surface::Closest& on, double margin_m) const {
+  const auto& p = parameters_;
+  return on.ok && std::abs(on.point_W.x() - p.skin.center_x_m) <= 0.5 * p.skin.size_x_m + margin_m &&
+         std::abs(on.point_W.y() - p.skin.center_y_m) <= 0.5 * p.skin.size_y_m + margin_m;
+}
+
+double World::GuardedDepth(const kinematics::JointRef& q, Vec3* normal_W) {
+  const auto& p = parameters_;
   kinematics::ForwardKinematics(model_, q, guard_kin_);
-  const surface::Closest on = parameters_.skin.surface.Nearest(parameters_.X_WR * guard_kin_.X_BT.translation());
+  const Vec3 tip_W = p.X_WR * guard_kin_.X_BT.translation();
+  const surface::Closest on = p.skin.surface.Nearest(tip_W);
+  if (!on.ok) return -INFINITY;
   if (normal_W != nullptr) *normal_W = on.normal_W;
-  return on.ok ? -on.signed_distance_m : -INFINITY;
+  const double depth = -on.signed_distance_m;
+  // Beside the skin nothing is touched: a point below the skin's top there counts as on the surface (depth 0),
+  // so that entering the skin from the side is judged by the depth it enters at. The footprint is widened by
+  // kFootprintMargin_m: the skin's side is a step in force (k x depth), and a setpoint held just outside it
+  // would let the servo's tracking error carry the tip over it.
+  const bool over = OverSkin(on, kFootprintMargin_m);
+  return over ? depth : std::min(depth, 0.0);
+}
+
+double World::WorstPathExcess(const JointVector& q_end, int steps, double d_allow, double d_start, Vec3* normal_W) {
+  double worst = -INFINITY;
+  for (int k = 1; k <= steps; ++k) {
+    // The servo's setpoint at step k of the move (ApplyServo interpolates the same way; the end exactly).
+    const double s = static_cast<double>(k) / static_cast<double>(steps);
+    path_scratch_ = k == steps ? q_end : JointVector(sp_ + (q_end - sp_) * s);
+    Vec3 n_W = Vec3::UnitZ();
+    const double d = GuardedDepth(path_scratch_, &n_W);
+    // Allowed at this point: d_allow, or the chord from the setpoint's own depth to d_allow when the setpoint is
+    // already deeper (the tip lags it): only a new push into the skin is an excess. The end: d_allow exactly.
+    const double allowed = k == steps ? d_allow : std::max(d_allow, (1.0 - s) * d_start + s * d_allow);
+    const double e = d - allowed;
+    // NaN counts as the worst: a path the guard cannot judge is not let through.
+    if (!(e <= worst)) {
+      worst = std::isnan(e) ? INFINITY : e;
+      if (normal_W != nullptr) *normal_W = n_W;
+    }
+  }
+  return worst;
 }
 
 bool World::LimitDepth(JointVector& q, int steps) {
   const auto& p = parameters_;
+  steps = std::max(1, steps);
   const double f_now = last_.contact.normal_force_n;
   const Vec3 tip_now = last_.X_WT.translation();
-  // Depth and approach speed along the local normal at the tip's closest surface point.
+  // Depth and approach speed along the local normal at the tip's closest surface point, now.
   const surface::Closest on_now = p.skin.surface.Nearest(tip_now);
-  const double d_now = on_now.ok ? -on_now.signed_distance_m : -INFINITY;
+  const double d_now = on_now.ok ? (OverSkin(on_now, 0.0) ? -on_now.signed_distance_m
+                                                     : std::min(-on_now.signed_distance_m, 0.0))
+                                 : -INFINITY;
   const double v_now = -last_.v_tip_W_m_s.dot(on_now.normal_W);
-  const double command_s = static_cast<double>(std::max(1, steps)) * p.step_s;
+  const double command_s = static_cast<double>(steps) * p.step_s;
   const double d_allow = force_guard_.AllowedDepth(f_now, d_now, v_now, command_s);
   const double tol = force_guard_.Parameters().depth_tolerance_m;
-  Vec3 n_W = on_now.normal_W;
-  double d_cmd = TipDepth(q, &n_W);
-  auto over_skin = [&](const Vec3& x) {
-    const surface::Closest on = p.skin.surface.Nearest(x);
-    return on.ok && std::abs(on.point_W.x() - p.skin.center_x_m) <= 0.5 * p.skin.size_x_m &&
-           std::abs(on.point_W.y() - p.skin.center_y_m) <= 0.5 * p.skin.size_y_m;
-  };
-  const Vec3 tip_cmd = p.X_WR * guard_kin_.X_BT.translation();
-  // Nothing to guard: the command goes no deeper than allowed, or neither end of the move is over the skin.
-  if (!(d_cmd > d_allow + tol) || (!over_skin(tip_now) && !over_skin(tip_cmd))) {
+  const double d_start = GuardedDepth(sp_, nullptr);
+  // The whole move is judged, not its end: every setpoint of the interpolated path (a side entry, a sweep along
+  // the skin, a path dipping between its end points) is held to d_allow.
+  const double excess = WorstPathExcess(q, steps, d_allow, d_start, nullptr);
+  if (!(excess > tol)) {
     force_guard_.Count(false, 0.0, last_.time_s);
     return false;
   }
-  const double excess = d_cmd - d_allow;
-  // Remove the motion into the skin: Gauss-Newton on the tip's depth, the least-squares joint change along the
-  // depth gradient g = -n_R^T J_v (n_R the local skin normal at the commanded tip, in R), clamped into the
-  // joint limits.
-  bool ok = false;
-  for (int iter = 0; iter < 6; ++iter) {
-    const Vec3 n_R = p.X_WR.linear().transpose() * n_W;
+  // 1. Remove the end's motion into the skin: Gauss-Newton on the end tip's depth, the least-squares joint change
+  // along the depth gradient g = -n_R^T J_v (n_R the local skin normal at the commanded tip, in R), clamped into
+  // the joint limits. The motion along the skin is kept.
+  Vec3 n_end_W = on_now.normal_W;
+  double d_end = GuardedDepth(q, &n_end_W);
+  for (int iter = 0; iter < 6 && d_end > d_allow + tol; ++iter) {
+    const Vec3 n_R = p.X_WR.linear().transpose() * n_end_W;
     kinematics::ComputeJacobian(model_, q, guard_kin_);
     const JointVector g = -(n_R.transpose() * guard_kin_.J_T.topRows<3>()).transpose();
     const double gg = g.squaredNorm();
     if (!(gg > 1e-12)) break;
-    q -= g * ((d_cmd - d_allow) / gg);
+    q -= g * ((d_end - d_allow) / gg);
     kinematics::ClampToLimits(model_, q);
-    d_cmd = TipDepth(q, &n_W);
-    if (d_cmd <= d_allow + tol) {
-      ok = true;
-      break;
+    d_end = GuardedDepth(q, &n_end_W);
+  }
+  // 2. If the path still goes too deep on the way (it enters from the side, or dips), shorten the move: the
+  // largest fraction a of it (q = sp + a (q - sp), bisection) whose whole path stays within the allowance.
+  bool ok = q.allFinite() && WorstPathExcess(q, steps, d_allow, d_start, nullptr) <= tol;
+  if (!ok && q.allFinite()) {
+    guard_end_ = q;
+    double lo = 0.0, hi = 1.0;
+    for (int iter = 0; iter < 12; ++iter) {
+      const double a = 0.5 * (lo + hi);
+      guard_try_ = sp_ + (guard_end_ - sp_) * a;
+      if (WorstPathExcess(guard_try_, steps, d_allow, d_start, nullptr) <= tol) {
+        lo = a;
+      } else {
+        hi = a;
+      }
     }
+    q = sp_ + (guard_end_ - sp_) * lo;
+    ok = lo > 0.0 || WorstPathExcess(q, steps, d_allow, d_start, nullptr) <= tol;
   }
   if (!ok || !q.allFinite()) {
     // Fall back on the measured joints: the tip stays where it is (depth d_now <= d_allow).
     q = last_.joints.position;
     kinematics::ClampToLimits(model_, q);
   }
-  force_guard_.Count(true, excess, last_.time_s);
+  force_guard_.Count(true, std::isfinite(excess) ? excess : 0.0, last_.time_s);
   return true;
 }
 
 CommandVerdict World::SetJointTarget(const kinematics::JointRef& q_target, int steps) {
-  CommandVerdict v = guard_.Submit(q_target, last_.time_s, command_scratch_);
+  CommandVerdict v = guard_.Submit(q_target, last_.time_s, last_.joints.position, command_scratch_);
   if (!IsUsable(v)) return v;
   if (force_guard_.Enabled() && LimitDepth(command_scratch_, steps)) v = CommandVerdict::kForceLimited;
   sp_start_ = sp_;
@@ -360,7 +417,9 @@ void World::ApplyServo() {
     const double v = last_.joints.velocity[i];
     brake_q_[i] = last_.joints.position[i] + v * std::abs(v) / (2.0 * p.servos[static_cast<size_t>(i)].accel_limit);
   }
-  if (guard_.Update(last_.time_s, brake_q_)) {
+  const bool asked = hold_now_ && guard_.BeginHold(last_.time_s, brake_q_);
+  hold_now_ = false;
+  if (asked || guard_.Update(last_.time_s, brake_q_)) {
     // The hold pose is latched once, here; the setpoint then stays on it until a new command.
     sp_start_ = guard_.Status().hold_q;
     sp_end_ = sp_start_;

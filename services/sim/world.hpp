@@ -91,6 +91,10 @@ struct WorldParameters {
   /// prediction's horizon [s] (> 0; >= one tick so that a tick's command cannot pass the guard level).
   double force_guard_n = 0.0;
   double force_guard_horizon_s = 0.1;
+  /// Per-command step cap (CommandGuardParameters::max_step): each joint may move at most its velocity cap x
+  /// one tick (steps_per_tick x step_s) x this factor from the measured joints in one command. <= 0: off (the
+  /// default of this library; hfv-sim uses 1 + sim.command_step_margin).
+  double command_step_cap_factor = 0.0;
   kinematics::JointVector q_initial;  ///< initial configuration, size N, within the limits
   int solver_iterations = 50;         ///< Bullet constraint-solver iterations per step, >= 1
 };
@@ -158,15 +162,23 @@ class World {
   World& operator=(const World&) = delete;
 
   /// The per-tick command: checks q_target through the command guard (non-finite / wrong size rejected,
-  /// out of limits rejected or clamped, counted; a usable command feeds the watchdog and ends a hold), then
-  /// through the force guard when it is on: from the true contact force, the tip's depth and approach speed
-  /// along the skin normal (world +z) measured now, a command whose tip would end deeper than
-  /// ForceGuard::AllowedDepth (over `steps` steps) has its motion into the skin removed (joint values moved,
-  /// least squares, along the depth gradient until its tip ends at the allowed depth; the measured joints if
-  /// that fails) and returns kForceLimited; the rest of the motion is kept, and a retreat is never touched.
-  /// Then it moves the servo setpoint linearly from where it is to the target over the next `steps` physics
-  /// steps (steps < 1 counts as 1). A rejected command changes nothing. Real-time safe.
+  /// out of limits rejected or clamped, a step from the measured joints beyond the step cap rejected, counted;
+  /// a usable command feeds the watchdog and ends a hold), then through the force guard when it is on: from the
+  /// true contact force, the tip's depth and approach speed along the local skin normal measured now, every
+  /// setpoint of the interpolated move (the `steps` steps from the current setpoint to the target, not only
+  /// its end) is held to ForceGuard::AllowedDepth; depth beside the skin's footprint counts as 0, so a move
+  /// entering the skin from the side is judged by the depth it enters at. A move that goes too deep has its
+  /// end's motion into the skin removed (joint values moved, least squares, along the depth gradient until its
+  /// tip ends at the allowed depth), then, if its path still dips too deep on the way, is shortened (the
+  /// largest fraction of it whose path stays within; the measured joints if none) and returns kForceLimited;
+  /// the rest of the motion is kept, and a retreat is never touched. Then it moves the servo setpoint linearly
+  /// from where it is to the target over the next `steps` physics steps (steps < 1 counts as 1). A rejected
+  /// command changes nothing. Real-time safe.
   CommandVerdict SetJointTarget(const kinematics::JointRef& q_target, int steps);
+
+  /// Holds the arm from the next step on, as the watchdog does (the pose it can stop at, latched once), until
+  /// the next usable command. For the owner's reasons (a refused commander). Real-time safe.
+  void HoldNow() { hold_now_ = true; }
 
   /// One physics step of step_s. Real-time safe.
   void Step();
@@ -208,9 +220,19 @@ class World {
   struct Bullet;
   void ReadState();        // fills last_ from Bullet and computes the contact
   void ApplyServo();       // interpolation, watchdog, motor targets
+  // Whether the surface point lies inside the skin's footprint widened by margin_m on every side.
+  bool OverSkin(const surface::Closest& on, double margin_m) const;
+  // The force guard's widening of the footprint for commanded points [m] (see GuardedDepth): well above the
+  // servo's lateral tracking error (0.1 mm at 10 mm/s), well below any skin's size.
+  static constexpr double kFootprintMargin_m = 1e-3;
   // Depth of the tip at q (FK) below the skin's surface along the normal at its closest point [m] (-inf if
-  // none), and that normal.
-  double TipDepth(const kinematics::JointRef& q, frames::Vec3* normal_W);
+  // none; beside the footprint, widened by kFootprintMargin_m, at most 0: nothing is touched there), and that
+  // normal.
+  double GuardedDepth(const kinematics::JointRef& q, frames::Vec3* normal_W);
+  // The largest excess over the force guard's allowance of the setpoints of a move from sp_ to q_end over
+  // `steps` steps [m] (> 0: too deep somewhere), the normal at the worst point.
+  double WorstPathExcess(const kinematics::JointVector& q_end, int steps, double d_allow, double d_start,
+                         frames::Vec3* normal_W);
   bool LimitDepth(kinematics::JointVector& q, int steps);  // the force guard on a usable command; true: cut
 
   kinematics::ChainModel model_;
@@ -224,8 +246,10 @@ class World {
   // Setpoint interpolation: q_sp = start + (end - start) * k / n for step k of n.
   kinematics::JointVector sp_start_, sp_end_, sp_, sp_rate_;
   int sp_k_ = 0, sp_n_ = 1;
+  bool hold_now_ = false;  // HoldNow(): begin a hold at the next step
   kinematics::JointVector effort_limit_;
   kinematics::JointVector command_scratch_;
+  kinematics::JointVector path_scratch_, guard_end_, guard_try_;  // the force guard's path checks
   kinematics::JointVector brake_q_;
   frames::Vec3 external_tip_force_W_ = frames::Vec3::Zero();
   StepRecord last_;

@@ -14,6 +14,7 @@
 
 #include "kinematics/dvrk_models.hpp"
 #include "kinematics/sampling.hpp"
+#include "surface/surface.hpp"
 
 namespace hfv::sim {
 namespace {
@@ -536,6 +537,159 @@ TEST(SimWorld, ForceGuardLeavesAnOrdinaryContactAlone) {
   EXPECT_EQ(world.ForceGuardState().checked_n, 200u);
   EXPECT_NEAR(world.LastStep().contact.normal_force_n, 0.5, 0.05);
   std::printf("[force guard] ordinary contact to 0.5 N at 2 mm/s: 0 of 200 commands cut, peak %.3f N\n", peak);
+}
+
+
+// (8) The force guard over the whole interpolated move (docs/FAULTS.md): two streams whose every command ENDS at a
+// depth an end-point check lets through, but whose path does not.
+constexpr double kPathGuardN = 1.0;
+
+Vec3 TipOf(const JointVector& q) {
+  kinematics::ChainData data(Psm());
+  kinematics::ForwardKinematics(Psm(), q, data);
+  return RcmAboveSkin() * data.X_BT.translation();
+}
+
+struct SweepResult {
+  double peak_n = 0.0;
+  uint64_t limited = 0;
+  int accepted_uncut = 0;  // commands accepted as they were
+};
+
+// Side entry: the tip starts beside the skin's footprint, 4 mm below the top of its surface, and a yaw sweep
+// carries it sideways into the skin (the footprint's edge 2 mm away). Before the tip is over the skin nothing
+// touches it, so the force jumps at the edge to k x the depth it enters at, unless the guard judges the path by
+// the depth it enters at. Over the three surface shapes (the cylinder's axis and the sweep both along the
+// tip's direction of motion; the height field with a bump in the footprint).
+SweepResult SideEntry(surface::Shape shape, bool guard_on) {
+  const double k = 1000.0;
+  const double q3 = 0.1103;  // tip 4 mm below z = 0
+  JointVector q0 = Home(q3);
+  JointVector q1 = q0;
+  q1[kYaw] = 0.01;
+  const Vec3 tip0 = TipOf(q0);
+  Vec3 dir = TipOf(q1) - tip0;
+  dir.z() = 0.0;
+  dir.normalize();
+  WorldParameters p = DefaultPsmWorldParameters(Psm(), RcmAboveSkin());
+  p.skin.stiffness_n_per_m = k;
+  p.skin.size_x_m = 0.02;
+  p.skin.size_y_m = 0.02;
+  const Vec3 centre = tip0 + dir * 0.012;  // the footprint's near edge 2 mm ahead of the tip
+  p.skin.center_x_m = centre.x();
+  p.skin.center_y_m = centre.y();
+  surface::SurfaceParameters sp;
+  sp.shape = shape;
+  sp.ref_x_m = centre.x();
+  sp.ref_y_m = centre.y();
+  if (shape == surface::Shape::kCylinder) {
+    sp.radius_m = 0.06;
+    sp.axis_azimuth_rad = std::atan2(dir.y(), dir.x());  // crest line along the sweep
+  } else if (shape == surface::Shape::kHeightField) {
+    sp.num_bumps = 1;
+    sp.bumps[0] = surface::Bump{centre.x(), centre.y(), 0.002, 0.015};
+  }
+  p.skin.surface = surface::Surface(sp);
+  p.q_initial = q0;
+  p.force_guard_n = guard_on ? kPathGuardN : 0.0;
+  World world(Psm(), p);
+  SweepResult r;
+  for (int tick = 0; tick < 65; ++tick) {
+    JointVector q = q0;
+    q[kYaw] = 0.15 * std::min(1.0, tick / 45.0);  // 16 mm sideways over 1.5 s, then held
+    const TickRecord& t = world.Tick(q);
+    r.peak_n = std::max(r.peak_n, t.normal_force_max_n);
+    if (t.verdict == CommandVerdict::kAccepted) r.accepted_uncut++;
+  }
+  r.limited = world.ForceGuardState().limited_n;
+  return r;
+}
+
+class SideEntryTest : public ::testing::TestWithParam<surface::Shape> {};
+
+TEST_P(SideEntryTest, IsCutBackToTheGuardLevel) {
+  const SweepResult on = SideEntry(GetParam(), true);
+  const SweepResult off = SideEntry(GetParam(), false);
+  std::printf("[force guard] side entry, shape %d: peak true force %.4f N with the guard (%.2f N + %.2f N), %llu "
+              "commands cut; without it %.3f N\n",
+              static_cast<int>(GetParam()), on.peak_n, kPathGuardN, kGuardMarginN,
+              static_cast<unsigned long long>(on.limited), off.peak_n);
+  EXPECT_GT(off.peak_n, 2.0 * kPathGuardN) << "the stream does not reach the skin: no test of the guard";
+  EXPECT_LE(on.peak_n, kPathGuardN + kGuardMarginN);
+  EXPECT_GT(on.limited, 0u);
+  EXPECT_GT(on.accepted_uncut, 0) << "the moves beside the skin were cut too";
+}
+
+INSTANTIATE_TEST_SUITE_P(Shapes, SideEntryTest,
+                         ::testing::Values(surface::Shape::kPlane, surface::Shape::kCylinder,
+                                           surface::Shape::kHeightField));
+
+// Lateral sweep: the tip in light contact (0.3 N) swings between yaw -A and +A, one command per swing held for
+// half a second. At both ends the tip is 0.15 mm deep, but the straight joint path between them carries it on an
+// arc around the RCM that dips 0.7 mm deep half way (k = 2000 N/m: 1.4 N). An end-point check passes every
+// command of this stream.
+SweepResult LateralSweep(bool guard_on, double* end_force_n) {
+  const double k = 2000.0, A = 0.1, end_depth_m = 0.15e-3;
+  const double L = (0.11 + end_depth_m) / std::cos(A);  // RCM to tip
+  JointVector q_minus = Home(L - 0.0037);
+  q_minus[kYaw] = -A;
+  JointVector q_plus = q_minus;
+  q_plus[kYaw] = A;
+  *end_force_n = k * -TipOf(q_plus).z();
+  WorldParameters p = DefaultPsmWorldParameters(Psm(), RcmAboveSkin());
+  p.skin.stiffness_n_per_m = k;
+  p.q_initial = q_minus;
+  p.force_guard_n = guard_on ? kPathGuardN : 0.0;
+  World world(Psm(), p);
+  SweepResult r;
+  for (int tick = 0; tick < 15; ++tick) world.Tick(q_minus);  // settle at one end
+  for (int swing = 0; swing < 4; ++swing) {
+    const JointVector& q = swing % 2 == 0 ? q_plus : q_minus;
+    for (int tick = 0; tick < 15; ++tick) {
+      const TickRecord& t = world.Tick(q);
+      r.peak_n = std::max(r.peak_n, t.normal_force_max_n);
+    }
+  }
+  r.limited = world.ForceGuardState().limited_n;
+  return r;
+}
+
+TEST(SimWorld, ForceGuardCutsALateralSweepDippingBetweenItsEnds) {
+  double end_force = 0.0;
+  const SweepResult on = LateralSweep(true, &end_force);
+  const SweepResult off = LateralSweep(false, &end_force);
+  std::printf("[force guard] lateral sweep, ends at %.3f N: peak true force %.4f N with the guard (%.2f N + %.2f "
+              "N), %llu commands cut; without it %.3f N\n",
+              end_force, on.peak_n, kPathGuardN, kGuardMarginN, static_cast<unsigned long long>(on.limited),
+              off.peak_n);
+  EXPECT_LT(end_force, 0.5 * kPathGuardN) << "the ends alone would be cut: not a test of the path";
+  EXPECT_GT(off.peak_n, kPathGuardN + 0.2) << "the path does not dip: not a test of the guard";
+  EXPECT_LE(on.peak_n, kPathGuardN + kGuardMarginN);
+  EXPECT_GT(on.limited, 0u);
+}
+
+// (9) The per-command step cap: a command moving a joint further than its velocity cap x one tick x the factor
+// from the measured joints is refused and counted, the setpoint untouched; one just inside it is used.
+TEST(SimWorld, StepCapRefusesALargerStepAndCountsIt) {
+  WorldParameters p = DefaultPsmWorldParameters(Psm(), RcmAboveSkin());
+  p.command_step_cap_factor = 1.5;
+  World world(Psm(), p);
+  const double cap = Psm().VelocityLimits()[kYaw] * 0.033 * 1.5;
+  const JointVector setpoint = world.LastStep().setpoint;
+  JointVector q = p.q_initial;
+  q[kYaw] += 1.01 * cap;
+  EXPECT_EQ(world.SetJointTarget(q, 33), CommandVerdict::kRejectedStepTooLarge);
+  world.Step();
+  EXPECT_EQ(world.LastStep().setpoint, setpoint);
+  EXPECT_EQ(world.GuardStatus().rejected_step_n, 1u);
+  q[kYaw] = p.q_initial[kYaw] - 0.99 * cap;
+  EXPECT_EQ(world.SetJointTarget(q, 33), CommandVerdict::kAccepted);
+  EXPECT_EQ(world.GuardStatus().rejected_step_n, 1u);
+  // The cap is measured from where the arm is, not from the last setpoint: after the arm got there, the same
+  // step again is used.
+  for (int k = 0; k < 200; ++k) world.Step();
+  q[kYaw] -= 0.99 * cap;
+  EXPECT_EQ(world.SetJointTarget(q, 33), CommandVerdict::kAccepted);
 }
 
 }  // namespace
