@@ -220,6 +220,15 @@ bool JournalWriter::Append(Record& record) {
   PutU32(buffer_, Crc32(buffer_.data(), 4));
   PutU32(buffer_, Crc32(payload.data(), payload.size()));
   buffer_ += payload;
+  if (inject_errno_ != 0 && inject_after_-- == 0) {
+    // Injected: half the frame reaches the file, then the write fails (a full disk or a failing device).
+    const bool half = WriteAll(fd_, buffer_.data(), buffer_.size() / 2) && ::fsync(fd_) == 0;
+    errno = half ? inject_errno_ : errno;
+    inject_errno_ = 0;
+    last_error_ = Errno("cannot append to journal", path_) + " (injected)";
+    failed_ = true;
+    return false;
+  }
   if (!WriteAll(fd_, buffer_.data(), buffer_.size()) || ::fsync(fd_) != 0) {
     last_error_ = Errno("cannot append to journal", path_);
     failed_ = true;
@@ -227,6 +236,41 @@ bool JournalWriter::Append(Record& record) {
   }
   ++next_seq_;
   return true;
+}
+
+JournalLock::JournalLock(const std::string& journal_path) : path_(journal_path + ".lock") {
+  fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd_ < 0) throw JournalError(Errno("cannot open the journal's lock file", path_));
+  struct flock lock {};
+  lock.l_type = F_WRLCK;
+  lock.l_whence = SEEK_SET;
+  if (::fcntl(fd_, F_SETLK, &lock) != 0) {
+    const int err = errno;
+    struct flock holder {};
+    holder.l_type = F_WRLCK;
+    holder.l_whence = SEEK_SET;
+    const bool known = ::fcntl(fd_, F_GETLK, &holder) == 0 && holder.l_type != F_UNLCK;
+    ::close(fd_);
+    fd_ = -1;
+    if (err == EACCES || err == EAGAIN) {
+      throw JournalError("journal '" + journal_path + "' is in use: its lock '" + path_ + "' is held by pid " +
+                         (known ? std::to_string(holder.l_pid) : std::string("(unknown)")) +
+                         " (another hfv-supervisor on the same journal); refusing to start");
+    }
+    errno = err;
+    throw JournalError(Errno("cannot lock", path_));
+  }
+  const std::string pid = std::to_string(::getpid()) + "\n";
+  if (::ftruncate(fd_, 0) != 0 || !WriteAll(fd_, pid.data(), pid.size())) {
+    const std::string e = Errno("cannot write the holder's pid to", path_);
+    ::close(fd_);
+    fd_ = -1;
+    throw JournalError(e);
+  }
+}
+
+JournalLock::~JournalLock() {
+  if (fd_ >= 0) ::close(fd_);  // closing releases the lock
 }
 
 std::string EncodeSnapshot(const Snapshot& snapshot) {

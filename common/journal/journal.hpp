@@ -74,6 +74,14 @@ class JournalWriter {
   /// in a partial record that only the next ReadJournal can cut off.
   bool Append(Record& record);
 
+  /// A test hook (hfv-supervisor --inject-journal-error): the Append after `after` more successful ones writes
+  /// the first half of its frame, then fails with errno `err`, as a full disk (ENOSPC) or a failing device (EIO)
+  /// would; the journal then ends in a torn record, as it would after the real failure.
+  void InjectFailure(int err, uint64_t after) {
+    inject_errno_ = err;
+    inject_after_ = after;
+  }
+
   uint64_t NextSeq() const { return next_seq_; }
   const std::string& LastError() const { return last_error_; }
   const std::string& Path() const { return path_; }
@@ -85,6 +93,28 @@ class JournalWriter {
   bool failed_ = false;
   std::string last_error_;
   std::string buffer_;
+  int inject_errno_ = 0;
+  uint64_t inject_after_ = 0;
+};
+
+/// One writer per journal: an exclusive POSIX record lock (fcntl F_SETLK, F_WRLCK) on "<journal path>.lock",
+/// which holds the holder's pid as text. The kernel releases it when the holder ends, however it ends (kill -9
+/// included), so a stale lock file never blocks a restart. Take it before reading the journal: a second
+/// process must not even cut a torn tail off a journal that is being written.
+class JournalLock {
+ public:
+  /// Throws JournalError naming the lock file and the holder's pid when another process holds it, or on I/O
+  /// errors.
+  explicit JournalLock(const std::string& journal_path);
+  ~JournalLock();
+  JournalLock(const JournalLock&) = delete;
+  JournalLock& operator=(const JournalLock&) = delete;
+
+  const std::string& Path() const { return path_; }
+
+ private:
+  std::string path_;
+  int fd_ = -1;
 };
 
 /// The snapshot file's bytes for `snapshot` (magic, length, CRC, payload).

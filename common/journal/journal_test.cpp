@@ -4,7 +4,11 @@
 
 #include <gtest/gtest.h>
 #include <stdlib.h>
+#include <signal.h>
+#include <sys/wait.h>
 #include <unistd.h>
+
+#include <cerrno>
 
 #include <filesystem>
 #include <fstream>
@@ -238,6 +242,75 @@ TEST_F(TempDir, MakeDirectoriesCreatesParents) {
   const std::string file = dir_ + "/a/file";
   std::ofstream(file) << "x";
   EXPECT_THROW(MakeDirectories(file), JournalError);
+}
+
+// A failed append (injected: half the frame written, then ENOSPC or EIO) is reported with the errno's text, every
+// later append fails too, and the journal reads back as the records before it plus a torn tail, which the next
+// writer cuts off before continuing at the same seq.
+TEST_F(TempDir, AFailedAppendLeavesATornTailThatTheNextWriterCutsOff) {
+  for (const auto& [err, text] : {std::pair<int, std::string>{ENOSPC, "No space left on device"}, {EIO, "Input/output error"}}) {
+    fs::remove(path_);
+    {
+      JournalWriter w(path_, ReadJournal(path_));
+      w.InjectFailure(err, 2);
+      for (int i = 0; i < 4; ++i) {
+        Record r;
+        r.mutable_spot_selected()->set_spot(static_cast<uint32_t>(i));
+        EXPECT_EQ(w.Append(r), i < 2) << text << " " << i;
+      }
+      EXPECT_NE(w.LastError().find(text), std::string::npos) << w.LastError();
+    }
+    const ReadResult torn = ReadJournal(path_);
+    EXPECT_EQ(torn.records.size(), 2u) << text;
+    EXPECT_TRUE(torn.torn_tail) << text;
+    JournalWriter again(path_, torn);
+    EXPECT_EQ(again.NextSeq(), 2u);
+    Record r;
+    r.mutable_spot_selected()->set_spot(9);
+    ASSERT_TRUE(again.Append(r)) << again.LastError();
+    const ReadResult healed = ReadJournal(path_);
+    EXPECT_FALSE(healed.torn_tail);
+    ASSERT_EQ(healed.records.size(), 3u);
+    EXPECT_EQ(healed.records[2].spot_selected().spot(), 9u);
+  }
+}
+
+// One writer per journal: a second process cannot take the lock and is told the holder's pid; once the holder
+// is gone (here: killed), the lock is free again, whatever the lock file still says.
+TEST_F(TempDir, JournalLockIsExclusiveAcrossProcessesAndNamesTheHolder) {
+  int ready[2], go[2];
+  ASSERT_EQ(pipe(ready), 0);
+  ASSERT_EQ(pipe(go), 0);
+  const pid_t holder = fork();
+  ASSERT_GE(holder, 0);
+  if (holder == 0) {
+    JournalLock lock(path_);
+    char c = 1;
+    if (write(ready[1], &c, 1) != 1) _exit(2);
+    if (read(go[0], &c, 1) != 1) _exit(3);  // hold until told
+    _exit(0);
+  }
+  char c = 0;
+  ASSERT_EQ(read(ready[0], &c, 1), 1);
+  // The test process is another process: its attempt must fail, naming the holder.
+  try {
+    JournalLock second(path_);
+    ADD_FAILURE() << "a second process took the lock";
+  } catch (const JournalError& e) {
+    EXPECT_NE(std::string(e.what()).find("held by pid " + std::to_string(holder)), std::string::npos) << e.what();
+  }
+  kill(holder, SIGKILL);
+  int status = 0;
+  ASSERT_EQ(waitpid(holder, &status, 0), holder);
+  JournalLock after(path_);  // free again after the holder died
+  std::ifstream f(after.Path());
+  std::string pid;
+  f >> pid;
+  EXPECT_EQ(pid, std::to_string(getpid()));
+  close(ready[0]);
+  close(ready[1]);
+  close(go[0]);
+  close(go[1]);
 }
 
 }  // namespace

@@ -2,6 +2,11 @@
 
 namespace hfv::supervisor {
 
+std::string Sequencer::Prepare(const std::string& dir) {
+  journal::MakeDirectories(dir);
+  return JournalPath(dir);
+}
+
 Progress Sequencer::Open(const Params& params, const std::string& dir, OpenReport* report,
                          journal::ReadResult* read) {
   journal::MakeDirectories(dir);
@@ -25,6 +30,7 @@ Progress Sequencer::Open(const Params& params, const std::string& dir, OpenRepor
 Sequencer::Sequencer(const Params& params, const std::string& dir)
     : journal_path_(JournalPath(dir)),
       snapshot_path_(SnapshotPath(dir)),
+      lock_(Prepare(dir)),
       machine_(params, Open(params, dir, &report_, &read_)),
       writer_(journal_path_, read_) {
   read_.records.clear();

@@ -1,6 +1,7 @@
 // The task state machine bound to its journal directory: what hfv-supervisor runs each tick.
 //
 //   <dir>/journal.hfvj        append-only records (common/journal), the authority
+//   <dir>/journal.hfvj.lock   the exclusive lock of the one supervisor writing it (journal::JournalLock)
 //   <dir>/snapshot.pb         atomically replaced summary, rewritten after every step that journalled records
 //   <dir>/journal.hfvj.torn-N a torn tail cut off at offset N when the journal was reopened (kept for inspection)
 //
@@ -29,7 +30,8 @@ struct OpenReport {
 
 class Sequencer {
  public:
-  /// Creates `dir` if needed. Throws journal::JournalError (I/O, corruption, lost records) or ReplayError.
+  /// Creates `dir` if needed and locks the journal. Throws journal::JournalError (held by another process, I/O,
+  /// corruption, lost records) or ReplayError.
   Sequencer(const Params& params, const std::string& dir);
 
   /// One tick of the machine; its records are durable when this returns. Not real-time safe when records are
@@ -45,6 +47,8 @@ class Sequencer {
   const OpenReport& open_report() const { return report_; }
   const TaskMachine& machine() const { return machine_; }
   const std::string& journal_path() const { return journal_path_; }
+  /// Test hook: see journal::JournalWriter::InjectFailure.
+  void InjectJournalFailure(int err, uint64_t after) { writer_.InjectFailure(err, after); }
   const std::string& snapshot_path() const { return snapshot_path_; }
   /// Records written since the Sequencer was created.
   uint64_t records_written() const { return written_; }
@@ -53,11 +57,13 @@ class Sequencer {
   static std::string SnapshotPath(const std::string& dir) { return dir + "/snapshot.pb"; }
 
  private:
+  static std::string Prepare(const std::string& dir);  // makes the directory; the journal's path
   static Progress Open(const Params& params, const std::string& dir, OpenReport* report,
                        journal::ReadResult* read);
 
   std::string journal_path_;
   std::string snapshot_path_;
+  journal::JournalLock lock_;  // before anything reads the journal
   OpenReport report_;
   journal::ReadResult read_;
   TaskMachine machine_;

@@ -1,5 +1,7 @@
 // hfv-supervisor: parses the command line, loads the config, opens the journal, runs until SIGINT/SIGTERM.
+#include <cerrno>
 #include <cstdlib>
+#include <string>
 #include <iostream>
 
 #include "service/service.hpp"
@@ -16,6 +18,9 @@ const hfv::service::ServiceInfo kInfo{
     "                           created if missing): journal.hfvj (append-only, CRC-framed, fsync'd records)\n"
     "                           and snapshot.pb. Use a new directory for a new run; an existing one resumes.\n"
     "  --startup-timeout-s S    lockstep: wall time to wait for the endpoints to match (default 60)\n"
+    "  --inject-journal-error ENOSPC|EIO:N   fault injection (tests): the journal append after N more fails with\n"
+    "                           that errno, half its record written (the task goes to FAULT, the arm held)\n"
+    "  One supervisor per journal: a second one on the same directory exits 1 naming the holder's pid.\n"
     "\n"
     "States: INIT -> HOME -> SELECT -> SERVO -> CONTACT_DWELL -> STITCH -> RETRACT -> HOME ... -> DONE,\n"
     "        HOLD (inputs missing or unhealthy, controller holding, a critical service's heartbeat missing,\n"
@@ -39,12 +44,26 @@ const hfv::service::ServiceInfo kInfo{
 }  // namespace
 
 int main(int argc, char** argv) {
-  return hfv::service::Main(argc, argv, kInfo, {"--journal", "--startup-timeout-s"},
+  return hfv::service::Main(argc, argv, kInfo, {"--journal", "--startup-timeout-s", "--inject-journal-error"},
                             [](const hfv::service::Startup& startup) {
                               hfv::supervisor_service::Options options;
                               const auto& extra = startup.options.extra;
                               for (size_t i = 0; i + 1 < extra.size(); i += 2) {
                                 if (extra[i] == "--journal") options.journal_dir = extra[i + 1];
+                                if (extra[i] == "--inject-journal-error") {
+                                  const std::string& v = extra[i + 1];
+                                  const size_t colon = v.find(':');
+                                  const std::string name = v.substr(0, colon);
+                                  char* end = nullptr;
+                                  const char* n = colon == std::string::npos ? "" : v.c_str() + colon + 1;
+                                  const long long after = std::strtoll(n, &end, 10);
+                                  options.inject_journal_errno = name == "ENOSPC" ? ENOSPC : name == "EIO" ? EIO : 0;
+                                  if (options.inject_journal_errno == 0 || end == n || *end != '\0' || after < 0) {
+                                    throw std::invalid_argument("--inject-journal-error '" + v +
+                                                                "': expected ENOSPC:N or EIO:N, N >= 0");
+                                  }
+                                  options.inject_journal_after = static_cast<uint64_t>(after);
+                                }
                                 if (extra[i] == "--startup-timeout-s") {
                                   char* end = nullptr;
                                   options.startup_timeout_s = std::strtod(extra[i + 1].c_str(), &end);

@@ -85,6 +85,12 @@ Supervisor::Supervisor(const hfv::service::Startup& startup, Options options)
     s << "; new run of " << params_.spot_count << " spots";
   }
   Log(s.str());
+  if (options_.inject_journal_errno != 0) {
+    sequencer_->InjectJournalFailure(options_.inject_journal_errno, options_.inject_journal_after);
+    Log("fault injection: journal append #" + std::to_string(options_.inject_journal_after + 1) +
+            " from now fails with " + std::strerror(options_.inject_journal_errno),
+        hfv::service::LogLevel::kWarn);
+  }
 
   participant_ = std::make_unique<hfv::dds::Participant>(hfv::service::ParticipantOptionsFor(startup, "hfv-supervisor"));
   auto& p = *participant_;

@@ -27,6 +27,7 @@
 
 #include <hfv/msg/hfvPubSubTypes.h>
 
+#include <cstdint>
 #include <memory>
 #include <string>
 
@@ -42,6 +43,8 @@ namespace hfv::supervisor_service {
 struct Options {
   std::string journal_dir = "out/journal";
   double startup_timeout_s = 60.0;  ///< lockstep: wait this long (wall) for the endpoints to match
+  int inject_journal_errno = 0;     ///< test hook: != 0 makes a journal append fail (JournalWriter::InjectFailure)
+  uint64_t inject_journal_after = 0;
 };
 
 class Supervisor {

@@ -167,12 +167,12 @@ class SupervisorProcess : public ::testing::Test {
     fs::remove_all(dir_);
   }
   std::string Log(int run) const { return dir_ + "/supervisor." + std::to_string(run) + ".log"; }
-  std::unique_ptr<Process> StartSupervisor() {
+  std::unique_ptr<Process> StartSupervisor(const std::vector<std::string>& extra = {}) {
     ++runs_;
-    return std::make_unique<Process>(
-        std::vector<std::string>{g_supervisor, "--config", config_, "--domain", std::to_string(g_domain), "--clock",
-                                 "lockstep", "--journal", journal_, "--startup-timeout-s", "60"},
-        Log(runs_));
+    std::vector<std::string> args{g_supervisor, "--config", config_, "--domain", std::to_string(g_domain), "--clock",
+                                  "lockstep", "--journal", journal_, "--startup-timeout-s", "60"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return std::make_unique<Process>(args, Log(runs_));
   }
 
   std::string dir_, config_, journal_;
@@ -379,6 +379,142 @@ TEST_F(SupervisorProcess, CorruptJournalIsRefusedAtStart) {
   const std::string log = ReadText(Log(1));
   EXPECT_NE(log.find("not an hfv journal"), std::string::npos) << log;
 }
+
+// One supervisor per journal: a second one started on the same journal directory exits 1 at once, naming the
+// first one's pid, and leaves the journal as it was.
+TEST_F(SupervisorProcess, SecondSupervisorOnTheSameJournalExits1NamingTheHolder) {
+  hfv::dds::ParticipantOptions po;
+  po.domain_id = g_domain;
+  po.name = "hfv-test-heartbeats";
+  hfv::dds::Participant p(po);
+  hfv::dds::Reader<msg::HeartbeatPubSubType> heartbeats(
+      p, topics::kHeartbeat, hfv::dds::QosProfileName("lockstep", hfv::dds::QosClass::kStatus), 256);
+  auto first = StartSupervisor();
+  ASSERT_TRUE(AwaitHeartbeat(heartbeats, first->pid(), msg::SERVICE_STARTING, 30s)) << "no STARTING heartbeat";
+  const auto before = hfv::journal::ReadJournal(journal_ + "/journal.hfvj");
+  auto second = StartSupervisor();
+  const int st = second->Signal(0, 20s);
+  ASSERT_NE(st, -1) << "the second supervisor did not exit";
+  EXPECT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 1) << "wait status " << st;
+  const std::string log = ReadText(Log(2));
+  EXPECT_NE(log.find("held by pid " + std::to_string(first->pid())), std::string::npos) << log;
+  const auto after = hfv::journal::ReadJournal(journal_ + "/journal.hfvj");
+  EXPECT_EQ(after.file_bytes, before.file_bytes) << "the second supervisor touched the journal";
+  EXPECT_EQ(first->Signal(0, 100ms), -1) << "the first supervisor exited";
+  const int st1 = first->Signal(SIGTERM, 10s);
+  EXPECT_TRUE(WIFEXITED(st1) && WEXITSTATUS(st1) == 0) << "wait status " << st1;
+}
+
+// An append that fails (injected: ENOSPC, a full disk, or EIO, a failing device; half the record written) puts
+// the task in FAULT with the directive a hold from then on; a supervisor restarted on the same journal (without
+// the fault) cuts the torn record off, resumes through a hold and finishes every spot, each stitched once.
+class JournalFailure : public SupervisorProcess, public ::testing::WithParamInterface<const char*> {};
+
+TEST_P(JournalFailure, GoesToFaultWithTheArmHeldThenARestartResumes) {
+  const std::string err = GetParam();
+  hfv::dds::ParticipantOptions po;
+  po.domain_id = g_domain + 1;
+  po.name = "hfv-test-sim-controller";
+  hfv::dds::Participant p(po);
+  const std::string status_qos = hfv::dds::QosProfileName("lockstep", hfv::dds::QosClass::kStatus);
+  const std::string command_qos = hfv::dds::QosProfileName("lockstep", hfv::dds::QosClass::kCommand);
+  const std::string state_qos = hfv::dds::QosProfileName("lockstep", hfv::dds::QosClass::kState);
+  hfv::dds::Reader<msg::HeartbeatPubSubType> heartbeats(p, topics::kHeartbeat, status_qos, 256);
+  hfv::dds::Writer<msg::ClockPubSubType> clock(p, topics::kClock, status_qos);
+  hfv::dds::Writer<msg::ControlStatusPubSubType> status(p, topics::kControlStatus, status_qos);
+  hfv::dds::Reader<msg::DirectivePubSubType> directives(p, topics::kDirective, command_qos, 256);
+  hfv::dds::Reader<msg::TaskStatePubSubType> task(p, topics::kTaskState, state_qos, 64);
+  const int domain = g_domain + 1;
+  auto start = [&](const std::vector<std::string>& extra) {
+    ++runs_;
+    std::vector<std::string> args{g_supervisor, "--config", config_, "--domain", std::to_string(domain), "--clock",
+                                  "lockstep", "--journal", journal_, "--startup-timeout-s", "60"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return std::make_unique<Process>(args, Log(runs_));
+  };
+  // The 6th record fails: after the start, home and the first spot's selection, before its stitch.
+  auto sup = start({"--inject-journal-error", err + ":5"});
+  ASSERT_TRUE(AwaitHeartbeat(heartbeats, sup->pid(), msg::SERVICE_ACTIVE, 30s)) << "no ACTIVE heartbeat";
+  ASSERT_TRUE(directives.WaitForMatched(1, 20s));
+  ASSERT_TRUE(status.WaitForMatched(1, 20s));
+
+  FakeController ctl;
+  uint64_t n = 0;
+  std::map<int, int> jaw_closes;  // spot -> closes, over both runs
+  bool jaw_closed = false;
+  msg::TaskState last_task;
+  auto tick = [&](msg::Directive& d) {
+    msg::Clock c;
+    hfv::dds::Stamp(c, n, static_cast<int64_t>(n) * kTickNs);
+    c.mode(msg::CLOCK_MODE_LOCKSTEP);
+    c.sim_time_ns(static_cast<int64_t>(n) * kTickNs);
+    c.steps_per_tick(33);
+    c.physics_step_s(1e-3);
+    EXPECT_TRUE(clock.Write(c));
+    const bool got = directives.PopUntil(d, [&](const msg::Directive& m) { return m.header().tick() >= n; }, 15s);
+    EXPECT_TRUE(got) << "no directive for tick " << n;
+    if (!got) return false;
+    msg::TaskState ts;
+    while (task.Pop(ts)) last_task = ts;
+    const bool closed = d.jaw_rad() < -0.1;
+    if (closed && !jaw_closed) jaw_closes[d.target_spot()]++;
+    jaw_closed = closed;
+    msg::ControlStatus s;
+    hfv::dds::Stamp(s, n, static_cast<int64_t>(n) * kTickNs);
+    ctl.Respond(d, s);
+    EXPECT_TRUE(status.Write(s));
+    ++n;
+    return true;
+  };
+  msg::Directive d;
+  bool faulted = false;
+  for (int i = 0; i < 3000 && !faulted; ++i) {
+    ASSERT_TRUE(tick(d));
+    faulted = last_task.phase() == msg::PHASE_FAULT;
+  }
+  ASSERT_TRUE(faulted) << "the injected " << err << " did not bring FAULT";
+  // Held: every directive after the FAULT is a hold, and the supervisor keeps running.
+  for (int i = 0; i < 30; ++i) {
+    ASSERT_TRUE(tick(d));
+    EXPECT_EQ(d.mode(), msg::MODE_HOLD) << "tick " << n;
+  }
+  EXPECT_EQ(sup->Signal(0, 100ms), -1) << "the supervisor exited in FAULT";
+  const std::string log1 = ReadText(Log(runs_));
+  const std::string text = err == "ENOSPC" ? "No space left on device" : "Input/output error";
+  EXPECT_NE(log1.find(text), std::string::npos) << "the FAULT does not name the error: " << log1;
+  const auto torn = hfv::journal::ReadJournal(journal_ + "/journal.hfvj");
+  EXPECT_TRUE(torn.torn_tail) << "the injected failure left no torn record";
+  EXPECT_EQ(torn.records.size(), 5u);
+  const int st = sup->Signal(SIGTERM, 10s);
+  EXPECT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 0) << "wait status " << st;
+
+  // The restart resumes: a hold first, then every spot, each stitched once.
+  n += 30;
+  sup = start({});
+  ASSERT_TRUE(AwaitHeartbeat(heartbeats, sup->pid(), msg::SERVICE_ACTIVE, 30s)) << "restarted supervisor not ACTIVE";
+  ASSERT_TRUE(tick(d));
+  EXPECT_EQ(d.mode(), msg::MODE_HOLD) << "a restarted supervisor must start with a hold";
+  bool done = false;
+  for (int i = 0; i < 3000 && !done; ++i) {
+    ASSERT_TRUE(tick(d));
+    done = last_task.phase() == msg::PHASE_DONE;
+  }
+  ASSERT_TRUE(done) << "the restarted supervisor never reached DONE (phase " << last_task.phase() << ")";
+  EXPECT_EQ(last_task.done_count(), 2u);
+  EXPECT_EQ(last_task.failed_count(), 0u);
+  EXPECT_EQ(jaw_closes[0], 1);
+  EXPECT_EQ(jaw_closes[1], 1);
+  EXPECT_NE(ReadText(Log(runs_)).find("torn tail cut off"), std::string::npos) << ReadText(Log(runs_));
+  const int st2 = sup->Signal(SIGTERM, 10s);
+  EXPECT_TRUE(WIFEXITED(st2) && WEXITSTATUS(st2) == 0) << "wait status " << st2;
+  const auto j = hfv::journal::ReadJournal(journal_ + "/journal.hfvj");
+  EXPECT_FALSE(j.torn_tail);
+  int stitched = 0;
+  for (const auto& r : j.records) stitched += r.has_stitched() ? 1 : 0;
+  EXPECT_EQ(stitched, 2);
+}
+
+INSTANTIATE_TEST_SUITE_P(Errno, JournalFailure, ::testing::Values("ENOSPC", "EIO"));
 
 }  // namespace
 
