@@ -2,10 +2,15 @@
 
 #include <hfv/msg/hfvPubSubTypes.h>
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <atomic>
+#include <cerrno>
 #include <cinttypes>
 #include <cstdio>
+#include <cstring>
 #include <map>
 #include <mutex>
 #include <set>
@@ -117,7 +122,36 @@ RecordOptions ParseRecordOptions(const std::vector<std::string>& extra) {
   return o;
 }
 
-int RunRecord(const service::Startup& startup, const RecordOptions& options) {
+std::string ClaimOutputPath(const std::string& path) {
+  // "<stem><ext>" -> "<stem>.<n><ext>" for n = 1, 2, ...: the first name that does not exist, created empty with
+  // O_EXCL so that two recorders never share one.
+  const size_t slash = path.rfind('/');
+  const size_t dot = path.rfind('.');
+  const bool has_ext = dot != std::string::npos && (slash == std::string::npos || dot > slash + 1);
+  const std::string stem = has_ext ? path.substr(0, dot) : path;
+  const std::string ext = has_ext ? path.substr(dot) : "";
+  for (int n = 0; n < 10000; ++n) {
+    const std::string candidate = n == 0 ? path : stem + "." + std::to_string(n) + ext;
+    const int fd = ::open(candidate.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+    if (fd >= 0) {
+      ::close(fd);
+      return candidate;
+    }
+    if (errno != EEXIST) {
+      throw std::runtime_error("cannot create the recording '" + candidate + "': " + std::strerror(errno));
+    }
+  }
+  throw std::runtime_error("no free name for a recording beside '" + path + "' (tried " + stem + ".1" + ext +
+                           " .. .9999)");
+}
+
+int RunRecord(const service::Startup& startup, const RecordOptions& requested) {
+  RecordOptions options = requested;
+  options.out_path = ClaimOutputPath(requested.out_path);
+  if (options.out_path != requested.out_path) {
+    std::fprintf(stderr, "hfv-record: %s exists (an earlier recording, left untouched): writing %s beside it\n",
+                 requested.out_path.c_str(), options.out_path.c_str());
+  }
   const dds::ParticipantOptions po = service::ParticipantOptionsFor(startup, "hfv-record");
 
   // Topics to record.

@@ -5,7 +5,8 @@
 //         ECM/image_raw only with --images on, or the first frame at or after each --snapshot-ticks tick, or
 //         (--snapshot-events) the first frame after the task state (hfv/task_state) shows an event: touchdown
 //         (the phase turns CONTACT_DWELL: the tool is on its spot) or done (a spot turns SPOT_DONE).
-// Writes: the MCAP file; hfv/heartbeat ("record", once a second; ticks = messages written).
+// Writes: the MCAP file (never over an existing one: if --out exists, a restarted recorder writes
+//         "<stem>.1.mcap", "<stem>.2.mcap", ... beside it and says so); hfv/heartbeat ("record", once a second; ticks = messages written).
 // File:   one omgidl schema per wire type (idl/hfv.idl cut to what the type needs), one channel per topic
 //         (message encoding "cdr": the exact CDR payload with its encapsulation header), log_time =
 //         CLOCK_MONOTONIC at reception, publish_time = header.stamp_ns (sim time in lockstep, CLOCK_MONOTONIC in
@@ -50,6 +51,10 @@ struct RecordOptions {
 RecordOptions ParseRecordOptions(const std::vector<std::string>& extra);
 
 /// Records until stopped; returns the exit code (0 on a clean stop).
+/// A name for the recording that did not exist, created empty (O_EXCL): `path` itself, else "<stem>.<n><ext>" for the
+/// first n = 1, 2, ... free. Throws std::runtime_error naming the file on an I/O error.
+std::string ClaimOutputPath(const std::string& path);
+
 int RunRecord(const service::Startup& startup, const RecordOptions& options);
 
 }  // namespace hfv::record

@@ -22,6 +22,7 @@
 
 #include <algorithm>
 #include <cinttypes>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <set>
@@ -410,6 +411,30 @@ TEST_F(RecordReplay, ReplayPublishesEveryRecordedMessageByteIdentical) {
   std::printf("[replay] recorded span %.3f s, replay at %.0fx took %.3f s (incl. discovery)\n", span, rate, wall);
   EXPECT_GE(wall, 0.9 * span / rate);
   std::remove(out.c_str());
+}
+
+// hfv-record never truncates a recording: started again on the same --out (a restart by the process manager), it
+// leaves the earlier file byte for byte and writes run.1.mcap, then run.2.mcap, beside it.
+TEST(Record, ARestartedRecorderWritesANewFileBesideTheExistingOne) {
+  const std::string dir = Temp("restart_dir");
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const std::string out = dir + "/run.mcap";
+  const std::string earlier = "an earlier recording: these bytes must survive";
+  std::ofstream(out, std::ios::binary) << earlier;
+  for (int n = 1; n <= 2; ++n) {
+    const std::string log = dir + "/record." + std::to_string(n) + ".log";
+    ChildProcess record({g_record, "--config", "configs/default.pbtxt", "--domain", std::to_string(g_domain + 3),
+                         "--clock", "realtime", "--out", out, "--duration", "0.5"},
+                        log);
+    ASSERT_EQ(record.Wait(20000ms), 0) << ReadText(log);
+    const std::string beside = dir + "/run." + std::to_string(n) + ".mcap";
+    EXPECT_NE(ReadText(log).find("writing " + beside + " beside it"), std::string::npos) << ReadText(log);
+    const std::string bytes = ReadText(beside);
+    EXPECT_EQ(bytes.substr(0, 8), std::string("\x89MCAP0\r\n", 8)) << beside << " is not an MCAP file";
+  }
+  EXPECT_EQ(ReadText(out), earlier) << "the existing recording was overwritten";
+  std::filesystem::remove_all(dir);
 }
 
 TEST(Monitor, EchoListHzAndStatusAgainstALiveSim) {
