@@ -59,6 +59,13 @@ hfv_add_netns_test(fault_test 110 SOURCES integration/fault_test.cpp DEPS hfv_dd
                    ARGS --bin ${PROJECT_BINARY_DIR}/services TIMEOUT 900)
 set_property(TEST fault_test APPEND PROPERTY LABELS fault)
 add_dependencies(fault_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config)
+# Command integrity on the closed loop (label fault): a second hfv-ik during SERVO makes the sim hold naming it until
+# the operator clears it (domains 200..204).
+hfv_add_netns_test(commander_test 200 SOURCES integration/commander_test.cpp DEPS hfv_dds hfv_service hfv_config
+                   hfv_journal ARGS --bin ${PROJECT_BINARY_DIR}/services TIMEOUT 600)
+set_property(TEST commander_test APPEND PROPERTY LABELS fault)
+add_dependencies(commander_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config
+                 hfv-monitor)
 # An operator pauses and resumes a running lockstep task with hfv-monitor pub; the supervisor's journal shows both
 # (domain 150).
 hfv_add_netns_test(operator_test 150 SOURCES integration/operator_test.cpp

@@ -1,5 +1,6 @@
 #include "dds/endpoint.hpp"
 
+#include <cstdio>
 #include <iostream>
 
 namespace hfv::dds::detail {
@@ -15,3 +16,27 @@ void LogEvent(const std::string& topic, const std::string& what) {
 }
 
 }  // namespace hfv::dds::detail
+
+namespace hfv::dds {
+
+std::string GuidText(const std::array<uint8_t, 16>& guid) {
+  std::string out;
+  char b[4];
+  for (size_t i = 0; i < guid.size(); ++i) {
+    std::snprintf(b, sizeof b, "%02x", guid[i]);
+    out += b;
+    if (i == 11) {
+      out += '|';
+    } else if (i % 4 == 3 && i + 1 < guid.size()) {
+      out += '.';
+    }
+  }
+  return out;
+}
+
+long GuidPid(const std::array<uint8_t, 16>& guid) {
+  if (guid[0] != 0x01 || guid[1] != 0x0f) return -1;  // not eProsima's vendor id: the layout is not known
+  return static_cast<long>(static_cast<uint32_t>(guid[4]) | (static_cast<uint32_t>(guid[5]) << 8));
+}
+
+}  // namespace hfv::dds

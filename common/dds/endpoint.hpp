@@ -21,6 +21,8 @@
 #include <fastdds/dds/subscriber/SampleInfo.hpp>
 #include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
 
+#include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -31,6 +33,7 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "dds/participant.hpp"
 
@@ -174,7 +177,23 @@ struct ReceiveInfo {
   std::chrono::steady_clock::time_point received;  // local reception time
   int64_t source_timestamp_ns = 0;                 // DDS source timestamp
   uint64_t writer = 0;                             // HashHandle of the writer: tells two writers of a topic apart
+  std::array<uint8_t, 16> writer_guid{};           // the writer's GUID (prefix: vendor, host, pid, participant)
 };
+
+/// Age of a sample by its arrival [ns]: `now` minus when this reader received it (ReceiveInfo::received, taken on
+/// the local steady clock as the sample arrived). The sender's clocks (header stamps, the DDS source timestamp) play
+/// no part, so a sender whose clock is skewed or on another host is judged the same. Real-time safe.
+inline int64_t ArrivalAgeNs(const ReceiveInfo& info,
+                            std::chrono::steady_clock::time_point now = std::chrono::steady_clock::now()) {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(now - info.received).count();
+}
+
+/// The writer's GUID as text: the 12 bytes of its participant's prefix in three groups of 4, '|', the 4 of its
+/// entity id, in hex ("010f7f01.6c5847bf.00000000|00000203").
+std::string GuidText(const std::array<uint8_t, 16>& guid);
+/// For a Fast DDS 2.x participant (vendor 01.0f): the writer's process id modulo 65536, which its GUID prefix
+/// carries in bytes 4-5 (little-endian; bytes 2-3 are its host's, 6-7 random); -1 for another vendor.
+long GuidPid(const std::array<uint8_t, 16>& guid);
 
 /// A 64-bit FNV-1a hash of a DDS instance handle (for an endpoint: its GUID).
 inline uint64_t HashHandle(const eprosima::fastrtps::rtps::InstanceHandle_t& h) {
@@ -194,6 +213,12 @@ class ReaderEvents : public eprosima::fastdds::dds::DataReaderListener {
   }
   const EndpointCounters& counters() const { return counters_; }
   const std::string& topic() const { return topic_name_; }
+  /// Whether the writer (ReceiveInfo::writer) is matched now: false once it left (its participant ended or was
+  /// dropped at its lease).
+  bool WriterMatched(uint64_t writer) const {
+    std::lock_guard<std::mutex> lock(match_mutex_);
+    return std::find(matched_writers_.begin(), matched_writers_.end(), writer) != matched_writers_.end();
+  }
 
  protected:
   /// What every reader does with a taken sample before handing it on: none for a sample without data (a
@@ -211,6 +236,7 @@ class ReaderEvents : public eprosima::fastdds::dds::DataReaderListener {
     ri.received = std::chrono::steady_clock::now();
     ri.source_timestamp_ns = info.source_timestamp.to_ns();
     ri.writer = HashHandle(info.publication_handle);
+    for (size_t i = 0; i < ri.writer_guid.size(); ++i) ri.writer_guid[i] = info.publication_handle.value[i];
     return ri;
   }
 
@@ -219,6 +245,10 @@ class ReaderEvents : public eprosima::fastdds::dds::DataReaderListener {
     {
       std::lock_guard<std::mutex> lock(match_mutex_);
       counters_.matched = status.current_count;
+      const uint64_t writer = HashHandle(status.last_publication_handle);
+      auto it = std::find(matched_writers_.begin(), matched_writers_.end(), writer);
+      if (status.current_count_change > 0 && it == matched_writers_.end()) matched_writers_.push_back(writer);
+      if (status.current_count_change < 0 && it != matched_writers_.end()) matched_writers_.erase(it);
     }
     match_cv_.notify_all();
   }
@@ -247,8 +277,9 @@ class ReaderEvents : public eprosima::fastdds::dds::DataReaderListener {
 
   std::string topic_name_;
   EndpointCounters counters_;
-  std::mutex match_mutex_;
+  mutable std::mutex match_mutex_;
   std::condition_variable match_cv_;
+  std::vector<uint64_t> matched_writers_;  // HashHandle of each matched writer, under match_mutex_
 };
 }  // namespace detail
 
@@ -349,6 +380,26 @@ class Reader : public detail::ReaderEvents {
   uint64_t BadSamples() const { return counters_.bad_samples.load() + type_failures_->load(); }
   eprosima::fastdds::dds::DataReader* get() const { return reader_; }
 
+  /// One writer only (a command path: the target pose at hfv-ik, the directive at hfv-controller and hfv-ik): from
+  /// now on the writer of the first sample taken is latched, by GUID, and samples of any other writer are dropped
+  /// in the listener and counted (ForeignSamples(); the last such writer in ForeignWriter()). The latch moves only
+  /// when the latched writer is no longer matched (its process ended), or on ReleaseWriter().
+  void AcceptOneWriter() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    one_writer_ = true;
+  }
+  /// Forgets the latched writer: the next sample's writer is latched (an operator's clear).
+  void ReleaseWriter() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    latched_ = false;
+  }
+  uint64_t ForeignSamples() const { return foreign_samples_.load(); }
+  /// The writer of the last dropped sample (all zero if none).
+  std::array<uint8_t, 16> ForeignWriter() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return foreign_guid_;
+  }
+
  private:
   void on_data_available(eprosima::fastdds::dds::DataReader* reader) override {
     eprosima::fastdds::dds::SampleInfo info;
@@ -360,6 +411,17 @@ class Reader : public detail::ReaderEvents {
       if (!ri) continue;
       {
         std::lock_guard<std::mutex> lock(mutex_);
+        if (one_writer_) {
+          if (latched_ && ri->writer != writer_ && !WriterMatched(writer_)) latched_ = false;  // it left
+          if (!latched_) {
+            latched_ = true;
+            writer_ = ri->writer;
+          } else if (ri->writer != writer_) {
+            foreign_guid_ = ri->writer_guid;
+            foreign_samples_++;
+            continue;
+          }
+        }
         latest_ = scratch_;
         latest_info_ = *ri;
         if (capacity_ > 0) {
@@ -386,6 +448,10 @@ class Reader : public detail::ReaderEvents {
   ReceiveInfo latest_info_;
   std::deque<std::pair<Msg, ReceiveInfo>> fifo_;
   bool interrupted_ = false;
+  bool one_writer_ = false, latched_ = false;  // AcceptOneWriter(), under mutex_
+  uint64_t writer_ = 0;
+  std::array<uint8_t, 16> foreign_guid_{};
+  std::atomic<uint64_t> foreign_samples_{0};
 };
 
 namespace detail {

@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
@@ -29,6 +30,14 @@ inline std::string ServiceName(const hfv::msg::Heartbeat& hb) {
   return std::string(hb.service().data(), std::find(hb.service().begin(), hb.service().end(), '\0'));
 }
 
+/// The digest of the config this process runs (service::ConfigDigest of its resolved config; 0: none, e.g. a tool
+/// without a config), set once by service::Main before the service starts, carried by every heartbeat the process
+/// publishes: hfv-supervisor holds the task when a critical service runs another config than its own.
+inline std::atomic<uint64_t>& ProcessConfigDigest() {
+  static std::atomic<uint64_t> digest{0};
+  return digest;
+}
+
 class HeartbeatPublisher {
  public:
   /// A missing heartbeat is judged against a few of these periods (task.heartbeat_timeout_s, default 1 s).
@@ -40,6 +49,7 @@ class HeartbeatPublisher {
       : writer_(participant, hfv::dds::topics::kHeartbeat, participant.Profile(hfv::dds::QosClass::kStatus)) {
     hfv::dds::SetFixedString(msg_.service(), service);
     msg_.pid(static_cast<int32_t>(getpid()));
+    msg_.config_digest(ProcessConfigDigest().load());
     keep_alive_ = std::thread([this] { KeepAlive(); });
   }
 

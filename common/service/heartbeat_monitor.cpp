@@ -11,8 +11,9 @@ namespace hfv::service {
 const char* HoldReasonName(uint32_t reason) {
   static const char* const names[] = {"none",          "directive",   "stale input",   "invalid input",
                                       "force unhealthy", "features invalid", "force limit", "unreachable",
-                                      "not converged", "startup",     "service missing", "operator"};
-  static_assert(sizeof(names) / sizeof(names[0]) == hfv::msg::HOLD_OPERATOR + 1);
+                                      "not converged", "startup",     "service missing", "operator",
+                                      "config mismatch", "foreign writer"};
+  static_assert(sizeof(names) / sizeof(names[0]) == hfv::msg::HOLD_FOREIGN_WRITER + 1);
   return reason < sizeof(names) / sizeof(names[0]) ? names[reason] : "?";
 }
 

@@ -1,6 +1,8 @@
 #include "service/service.hpp"
 
 #include <execinfo.h>
+#include <google/protobuf/io/coded_stream.h>
+#include <google/protobuf/io/zero_copy_stream_impl_lite.h>
 #include <sched.h>
 #include <signal.h>
 #include <unistd.h>
@@ -16,6 +18,7 @@
 
 #include "config/config.hpp"
 #include "config/system_config.hpp"
+#include "service/heartbeat.hpp"
 
 namespace hfv::service {
 
@@ -181,6 +184,19 @@ ParseResult ParseCommandLine(int argc, const char* const* argv, const ServiceInf
   return r;
 }
 
+uint64_t ConfigDigest(const hfv::config::System& config) {
+  std::string bytes;
+  {
+    google::protobuf::io::StringOutputStream out(&bytes);
+    google::protobuf::io::CodedOutputStream coded(&out);
+    coded.SetSerializationDeterministic(true);
+    config.SerializeToCodedStream(&coded);
+  }
+  uint64_t h = 1469598103934665603ull;
+  for (const char c : bytes) h = (h ^ static_cast<uint8_t>(c)) * 1099511628211ull;
+  return h == 0 ? 1 : h;
+}
+
 Startup Resolve(const CommonOptions& options) {
   Startup s;
   s.options = options;
@@ -200,6 +216,7 @@ Startup Resolve(const CommonOptions& options) {
   // The partition comes from --rig only: the shipped configs name their rig (dds.rig_id "rig0"), and a tool
   // started without a config (hfv-monitor, a test's observer) must see a system started without --rig.
   s.rig_id = options.rig_id;
+  s.config_digest = ConfigDigest(s.config);
   return s;
 }
 
@@ -280,6 +297,7 @@ int Main(int argc, const char* const* argv, const ServiceInfo& info, const std::
   InstallCrashReporter(info.name.c_str());
   try {
     const Startup startup = Resolve(parsed.options);
+    ProcessConfigDigest() = startup.config_digest;
     const std::string priority = EnterRealtimePriority(startup, info);
     if (!priority.empty()) std::cerr << info.name << ": " << priority << "\n";
     InstallStopHandlers();

@@ -71,7 +71,12 @@ struct Startup {
   std::string clock_mode;     ///< "lockstep" or "realtime"
   std::string profiles_file;  ///< absolute or as given
   std::string rig_id;         ///< "" (no rig) or the rig id given by --rig
+  uint64_t config_digest = 0; ///< ConfigDigest(config): what this process runs, in its heartbeats
 };
+
+/// A 64-bit FNV-1a digest of the config's deterministic binary serialisation: equal for equal configs, whatever
+/// file or overlays they were read from. Never 0.
+uint64_t ConfigDigest(const hfv::config::System& config);
 
 /// Loads and validates the config and applies the flags. Throws hfv::config::ConfigError (bad config) or
 /// std::invalid_argument (bad flag value).

@@ -35,6 +35,7 @@
 #include "model/model.hpp"
 #include "service/heartbeat.hpp"
 #include "service/heartbeat_monitor.hpp"
+#include "service/one_writer.hpp"
 #include "service/ready.hpp"
 #include "service/service.hpp"
 #include "service/tick_input.hpp"
@@ -100,7 +101,9 @@ class ControllerNode {
         spots_in_(spots_reader_),
         wrench_in_(wrench_reader_),
         js_in_(js_reader_),
-        directive_in_(directive_reader_) {
+        directive_in_(directive_reader_),
+        writers_(participant_, "hfv-controller") {
+    writers_.Watch(directive_reader_, "hfv/directive");
     const auto& task = startup.config.task();
     servo_threshold_px_ = task.servo_error_threshold_px();
     position_tolerance_m_ = task.position_tolerance_m();
@@ -190,18 +193,21 @@ class ControllerNode {
     const int64_t stale_ns = static_cast<int64_t>(3.0 * scene_.tick_s * 1e9);
     while (!hfv::service::StopRequested()) {
       Inputs in;
-      if (!features_reader_.PopWait(in.features, 100ms)) {
+      hfv::dds::ReceiveInfo features_info, js_info, wrench_info;
+      if (!features_reader_.PopWait(in.features, 100ms, &features_info)) {
         Heartbeat(last_tick_);
         continue;
       }
       in.have_features = true;
       const int64_t now = SteadyNowNs();
-      auto fresh = [&](const auto& m) { return now - static_cast<int64_t>(m.header().stamp_ns()) <= stale_ns; };
-      const bool js_ok = js_reader_.Latest(in.js) && fresh(in.js);
+      // Fresh by arrival (the reader's reception time), never by the sender's stamp: hosts' clocks differ.
+      const auto now_steady = std::chrono::steady_clock::now();
+      auto fresh = [&](const hfv::dds::ReceiveInfo& info) { return hfv::dds::ArrivalAgeNs(info, now_steady) <= stale_ns; };
+      const bool js_ok = js_reader_.Latest(in.js, &js_info) && fresh(js_info);
       in.have_spots = spots_reader_.Latest(in.spots);
-      in.have_wrench = wrench_reader_.Latest(in.wrench) && fresh(in.wrench);
+      in.have_wrench = wrench_reader_.Latest(in.wrench, &wrench_info) && fresh(wrench_info);
       in.have_directive = directive_reader_.Latest(in.directive);
-      if (!js_ok || !in.have_wrench || !fresh(in.features)) in.stale_reason = msg::HOLD_STALE_INPUT;
+      if (!js_ok || !in.have_wrench || !fresh(features_info)) in.stale_reason = msg::HOLD_STALE_INPUT;
       if (!js_ok) {
         Publish(in.features.header().tick(), now, Hold(msg::HOLD_STALE_INPUT), in);
         continue;
@@ -232,6 +238,7 @@ class ControllerNode {
 
   void Process(uint64_t n, int64_t stamp, const Inputs& in) {
     if (lockstep_) hfv::service::SetLogSimTime(stamp);  // the tick's sim time in lockstep
+    const bool foreign_writer = writers_.Holding(n);
     ticks_++;
     last_tick_ = n;
     // Current tool pose from the measured joints.
@@ -294,6 +301,7 @@ class ControllerNode {
       o = HoldFrom(msg::HOLD_DIRECTIVE, X_RT);
     }
     if (in.stale_reason != msg::HOLD_NONE && !o.holding) o = HoldFrom(in.stale_reason, X_RT);
+    if (foreign_writer && !o.holding) o = HoldFrom(msg::HOLD_FOREIGN_WRITER, X_RT);
     o.mode = o.holding ? msg::MODE_HOLD : mode;
     o.spot = spot;
     if (in.have_wrench) o.force = in.wrench.force_n()[2];
@@ -573,6 +581,7 @@ class ControllerNode {
   hfv::service::TickInput<msg::FilteredWrenchPubSubType> wrench_in_;
   hfv::service::TickInput<msg::JointStatePubSubType> js_in_;
   hfv::service::TickInput<msg::DirectivePubSubType> directive_in_;
+  hfv::service::OneWriterGuard writers_;  // one supervisor
   double servo_threshold_px_ = 0.3, retract_height_m_ = 0.02, home_tol_m_ = 1e-4, home_tol_rad_ = 1e-3, f_d_ = 0.5;
   double position_tolerance_m_ = 0.0;  // task.position_tolerance_m: 0 off
   uint32_t mode_ = 0xffffffffu;

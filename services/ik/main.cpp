@@ -26,6 +26,7 @@
 #include "model/model.hpp"
 #include "service/heartbeat.hpp"
 #include "service/ready.hpp"
+#include "service/one_writer.hpp"
 #include "service/service.hpp"
 #include "service/tick_input.hpp"
 #include "service/log.hpp"
@@ -76,7 +77,10 @@ class IkNode {
         directive_reader_(participant_, topics::kDirective, participant_.Profile(QosClass::kCommand), 256),
         target_in_(target_reader_),
         js_in_(js_reader_),
-        directive_in_(directive_reader_) {
+        directive_in_(directive_reader_),
+        writers_(participant_, "hfv-ik") {
+    writers_.Watch(target_reader_, "PSM1/servo_cp");
+    writers_.Watch(directive_reader_, "hfv/directive");
     q_hold_ = scene_.q_home;
     jaw_ = startup.config.psm().jaw().position_rad();
     q_out_.resize(scene_.psm.NumJoints());
@@ -144,8 +148,8 @@ class IkNode {
       msg::JointState js;
       hfv::dds::ReceiveInfo js_info;
       uint32_t reason = msg::HOLD_NONE;
-      if (!js_reader_.Latest(js, &js_info) ||
-          SteadyNowNs() - static_cast<int64_t>(js.header().stamp_ns()) > stale_ns) {
+      // Fresh by arrival (the reader's reception time), never by the sender's stamp: hosts' clocks differ.
+      if (!js_reader_.Latest(js, &js_info) || hfv::dds::ArrivalAgeNs(js_info) > stale_ns) {
         reason = msg::HOLD_STALE_INPUT;
       }
       msg::Directive directive;
@@ -169,7 +173,9 @@ class IkNode {
     hfv::kinematics::JointVector q_seed(n);
     for (int i = 0; i < n; ++i) q_seed[i] = js.position()[i];
     hfv::ik::IkStatus st;
+    const bool foreign_writer = writers_.Holding(tick);
     if (reason == msg::HOLD_NONE && !AllFinite(js.position().data(), n)) reason = msg::HOLD_INVALID_INPUT;
+    if (reason == msg::HOLD_NONE && foreign_writer) reason = msg::HOLD_FOREIGN_WRITER;
     if (reason == msg::HOLD_NONE && startup_hold_ticks_ > 0) reason = msg::HOLD_STARTUP;
     if (startup_hold_ticks_ > 0) startup_hold_ticks_--;
     if (reason == msg::HOLD_NONE && !target.valid()) reason = msg::HOLD_DIRECTIVE;
@@ -245,6 +251,7 @@ class IkNode {
   hfv::service::TickInput<msg::CartesianPosePubSubType> target_in_;
   hfv::service::TickInput<msg::JointStatePubSubType> js_in_;
   hfv::service::TickInput<msg::DirectivePubSubType> directive_in_;
+  hfv::service::OneWriterGuard writers_;  // one controller, one supervisor
   hfv::kinematics::JointVector q_hold_, q_out_;
   double jaw_ = 0.0;
   static constexpr double kRejoinHoldS = 0.5;  // sim time a restarted ik holds before its first solve

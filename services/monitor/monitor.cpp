@@ -59,9 +59,10 @@ const char* kUsage =
     "  status [--count FRAMES] [--duration S] [--period-ms MS] [--plain]  live dashboard\n"
     "  info   TOPIC [--duration S]                           type, QoS, writers and readers: processes, hosts\n"
     "  bw     TOPIC [--count N] [--duration S]               bandwidth: bytes/s, mean and max sample size\n"
-    "  pub    tare|pause|resume|skip|abort [--yes] [--timeout S]\n"
-    "                                                        an operator request (hfv/force_tare, hfv/operator);\n"
-    "                                                        pause, resume, skip and abort move the arm: they ask\n"
+    "  pub    tare|pause|resume|skip|abort|clear-commander [--yes] [--timeout S]\n"
+    "                                                        an operator request (hfv/force_tare, hfv/operator;\n"
+    "                                                        clear-commander: hfv-sim's hold for a refused writer);\n"
+    "                                                        all but tare move the arm: they ask\n"
     "                                                        for confirmation unless --yes is given\n"
     "The domain defaults to $HFV_DOMAIN_ID (else 0); the clock mode, when --clock is not given, is the running\n"
     "system's (hfv/clock's mode; realtime when no clock is found within 2 s).\n";
@@ -91,12 +92,13 @@ double Number(const std::string& flag, const std::string& v) {
   return x;
 }
 
-const std::set<std::string> kPubActions = {"tare", "pause", "resume", "skip", "abort"};
+const std::set<std::string> kPubActions = {"tare", "pause", "resume", "skip", "abort", "clear-commander"};
 const std::map<std::string, const char*> kQuestions = {
     {"pause", "Pause the task"},
     {"resume", "Resume the task"},
     {"skip", "Skip the current spot (it is marked failed)"},
-    {"abort", "Abort the run (FAULT: the arm holds where it is)"}};
+    {"abort", "Abort the run (FAULT: the arm holds where it is)"},
+    {"clear-commander", "End hfv-sim's hold for a refused commander (the next joint command's writer is latched)"}};
 
 Args Parse(const std::vector<std::string>& a) {
   Args r;
@@ -491,6 +493,19 @@ int Send(const Args& args, const char* topic, typename PST::type& sample, const 
     std::fprintf(stderr, "hfv-monitor: writing %s failed\n", topic);
     return 1;
   }
+  // hfv/operator has several readers (the supervisor; for clear-commander hfv-sim, hfv-controller, hfv-ik), which
+  // may match at different times: the writer stays until the matched count has been the same for 1 s (state QoS
+  // is transient-local: a reader that matches late still gets the sample), then waits for every one's ack.
+  {
+    const auto until = std::chrono::steady_clock::now() + timeout;
+    int last = writer.counters().matched.load(), stable = 0;
+    while (stable < 10 && std::chrono::steady_clock::now() < until) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      const int now = writer.counters().matched.load();
+      stable = now == last ? stable + 1 : 0;
+      last = now;
+    }
+  }
   eprosima::fastrtps::Duration_t wait(static_cast<int32_t>(args.timeout_s), 0);
   const bool acked = writer.get()->wait_for_acknowledgments(wait) == eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK;
   std::printf("%s: %s %d reader(s) of %s\n", what.c_str(), acked ? "acknowledged by" : "NOT acknowledged, sent to",
@@ -511,7 +526,8 @@ int Pub(const Args& args) {
   static const std::map<std::string, uint32_t> kActions = {{"pause", msg::OPERATOR_PAUSE},
                                                             {"resume", msg::OPERATOR_RESUME},
                                                             {"skip", msg::OPERATOR_SKIP_SPOT},
-                                                            {"abort", msg::OPERATOR_ABORT}};
+                                                            {"abort", msg::OPERATOR_ABORT},
+                                                            {"clear-commander", msg::OPERATOR_CLEAR_COMMANDER}};
   const uint32_t action = kActions.at(args.topic);
   msg::OperatorCommand c;
   dds::Stamp(c, 0, record::SteadyNowNs());

@@ -9,6 +9,7 @@
 #include <atomic>
 #include <condition_variable>
 #include <cstdio>
+#include <cstring>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -60,6 +61,7 @@ WorldParameters MakeWorldParameters(const service::Startup& startup, const model
   p.limit_policy = s.sim().invalid_command_policy() == config::CLAMP ? LimitPolicy::kClamp : LimitPolicy::kReject;
   p.force_guard_n = s.sim().force_guard_n();
   p.force_guard_horizon_s = s.sim().force_guard_horizon_s();
+  p.command_step_cap_factor = 1.0 + s.sim().command_step_margin();
   for (int i = 0; i < s.psm().joints_size() && i < static_cast<int>(p.servos.size()); ++i) {
     p.servos[i].effort_limit = s.psm().joints(i).effort_limit();
   }
@@ -173,6 +175,7 @@ class SimNode {
         status_writer_(participant_, topics::kSimStatus, participant_.Profile(QosClass::kStatus)),
         command_reader_(participant_, topics::kServoJp, participant_.Profile(QosClass::kCommand), 256),
         colours_reader_(participant_, topics::kLandmarkColours, participant_.Profile(QosClass::kState), 64),
+        operator_reader_(participant_, topics::kOperator, participant_.Profile(QosClass::kState), 16),
         heartbeat_reader_(std::make_unique<dds::Reader<msg::HeartbeatPubSubType>>(
             participant_, topics::kHeartbeat, participant_.Profile(QosClass::kStatus), 1024)) {
     const auto& cam = startup.config.camera();
@@ -310,7 +313,9 @@ class SimNode {
       while (!got && !service::StopRequested()) {
         const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(until - Clock::now());
         if (left.count() <= 0) break;
-        if (!command_reader_.PopWait(cmd, std::min(left, std::chrono::milliseconds(100)))) continue;
+        dds::ReceiveInfo info;
+        if (!command_reader_.PopWait(cmd, std::min(left, std::chrono::milliseconds(100)), &info)) continue;
+        if (!FromCommander(info, cmd.header().tick() == tick_)) continue;
         if (cmd.header().tick() == tick_) {
           got = true;
         } else {
@@ -318,6 +323,7 @@ class SimNode {
         }
       }
       if (service::StopRequested()) return;
+      TakeOperatorRequests();
       if (got) {
         timed_out_ = false;
         ApplyCommand(cmd);
@@ -340,7 +346,9 @@ class SimNode {
 
   void ApplyCommand(const msg::JointCommand& cmd) {
     requested_hold_ = cmd.hold();
-    if (cmd.hold()) {
+    if (foreign_hold_) {  // held for a refused commander: nobody's command moves the arm until it is cleared
+      world_.TickWithoutCommand();
+    } else if (cmd.hold()) {
       world_.TickWithoutCommand();
     } else {
       kinematics::JointVector q(6);
@@ -350,6 +358,80 @@ class SimNode {
       if (std::isfinite(jaw)) jaw_target_ = std::clamp(jaw, jaw_lower_, jaw_upper_);
     }
     AdvanceJaw(tick_s_);
+  }
+
+  // ----- one commander -----
+  // Whether a PSM1/servo_jp sample comes from the commander. The first writer whose command is usable (`usable`:
+  // of the current tick in lockstep) is latched, by GUID. The latch is released when that writer is no longer
+  // matched (its process ended) or has gone silent long enough for the watchdog to hold the arm (a restarted
+  // hfv-ik then re-enters through the hold); never while held for a refused writer. A sample of any other
+  // writer is refused and counted, and the arm is held (SIM_HOLD_FOREIGN_COMMANDER, the writer named in
+  // hfv/sim_status) until the operator clears it (OPERATOR_CLEAR_COMMANDER on hfv/operator).
+  bool FromCommander(const dds::ReceiveInfo& info, bool usable) {
+    if (commander_latched_ && info.writer != commander_ && !foreign_hold_) {
+      const CommandGuardStatus& g = world_.GuardStatus();
+      const bool silent = g.holding && !requested_hold_ && world_.Time_s() - g.last_command_s >= world_.Parameters().watchdog_s;
+      if (!command_reader_.WriterMatched(commander_) || silent) {
+        hfv::service::Logf(hfv::service::LogLevel::kWarn,
+                           "hfv-sim: tick %llu: the commander (pid16 %ld, writer %s) %s: its latch is released\n",
+                           static_cast<unsigned long long>(tick_), dds::GuidPid(commander_guid_),
+                           dds::GuidText(commander_guid_).c_str(),
+                           silent ? "has been silent for the watchdog's time (the arm holds)" : "left");
+        commander_latched_ = false;
+      }
+    }
+    if (!commander_latched_ && !foreign_hold_) {
+      if (!usable) return true;  // judged (as stale) by the caller; not latched on it
+      commander_latched_ = true;
+      commander_ = info.writer;
+      commander_guid_ = info.writer_guid;
+      hfv::service::Logf(hfv::service::LogLevel::kInfo, "hfv-sim: tick %llu: commander latched: pid16 %ld, writer %s\n",
+                         static_cast<unsigned long long>(tick_), dds::GuidPid(info.writer_guid),
+                         dds::GuidText(info.writer_guid).c_str());
+      return true;
+    }
+    if (commander_latched_ && info.writer == commander_) return true;
+    commands_foreign_++;
+    const std::string name = "pid16 " + std::to_string(dds::GuidPid(info.writer_guid)) + ", writer " +
+                             dds::GuidText(info.writer_guid);
+    std::snprintf(status_.foreign_commander().data(), status_.foreign_commander().size(), "%s", name.c_str());
+    if (!foreign_hold_) {
+      foreign_hold_ = true;
+      operator_id_at_hold_ = operator_last_id_;
+      world_.HoldNow();
+      hfv::service::Logf(hfv::service::LogLevel::kError,
+                         "hfv-sim: tick %llu: refused PSM1/servo_jp from a second writer (%s; the commander is pid %ld, "
+                         "writer %s): the arm holds until the operator clears it (hfv-monitor pub clear-commander)\n",
+                         static_cast<unsigned long long>(tick_), name.c_str(), dds::GuidPid(commander_guid_),
+                         dds::GuidText(commander_guid_).c_str());
+    }
+    return false;
+  }
+
+  // hfv/operator: OPERATOR_CLEAR_COMMANDER newer than the hold ends a foreign-commander hold and releases the
+  // latch (the next usable command's writer is latched). Other actions are the supervisor's.
+  void TakeOperatorRequests() {
+    msg::OperatorCommand c;
+    while (operator_reader_.Pop(c)) {
+      operator_last_id_ = std::max(operator_last_id_, c.request_id());
+      if (c.action() != msg::OPERATOR_CLEAR_COMMANDER) continue;
+      const auto& o = c.origin();
+      const std::string origin(o.data(), strnlen(o.data(), o.size()));
+      if (!foreign_hold_ || c.request_id() <= operator_id_at_hold_) {
+        hfv::service::Logf(hfv::service::LogLevel::kInfo,
+                           "hfv-sim: tick %llu: clear-commander request %llu from %s: nothing to clear\n",
+                           static_cast<unsigned long long>(tick_), static_cast<unsigned long long>(c.request_id()),
+                           origin.c_str());
+        continue;
+      }
+      foreign_hold_ = false;
+      commander_latched_ = false;
+      hfv::service::Logf(hfv::service::LogLevel::kWarn,
+                         "hfv-sim: tick %llu: clear-commander request %llu from %s: the hold for %s ends with the next "
+                         "command, whose writer is latched\n",
+                         static_cast<unsigned long long>(tick_), static_cast<unsigned long long>(c.request_id()),
+                         origin.c_str(), status_.foreign_commander().data());
+    }
   }
 
   void AdvanceJaw(double dt) {
@@ -417,9 +499,19 @@ class SimNode {
         next_frame = now;
       }
       next_step += step;
-      msg::JointCommand cmd;
+      msg::JointCommand cmd, next;
       bool have = false;
-      while (command_reader_.Pop(cmd)) have = true;  // the newest command wins
+      dds::ReceiveInfo info;
+      while (command_reader_.Pop(next, &info)) {  // the newest command of the commander wins
+        if (!FromCommander(info, true)) continue;
+        cmd = next;
+        have = true;
+      }
+      if (++operator_poll_ >= steps_per_tick_) {
+        operator_poll_ = 0;
+        TakeOperatorRequests();
+      }
+      if (foreign_hold_) have = false;
       if (have) {
         rt_commands_++;
         const ImageStamp& from = image_stamps_[cmd.header().tick() % image_stamps_.size()];
@@ -698,7 +790,8 @@ class SimNode {
     status_.holding(g.holding);
     uint32_t cause = msg::SIM_HOLD_NONE;
     if (g.holding) {
-      cause = timed_out_ ? msg::SIM_HOLD_LOCKSTEP_TIMEOUT
+      cause = foreign_hold_ ? msg::SIM_HOLD_FOREIGN_COMMANDER
+              : timed_out_  ? msg::SIM_HOLD_LOCKSTEP_TIMEOUT
               : requested_hold_ ? msg::SIM_HOLD_REQUESTED
                                 : msg::SIM_HOLD_WATCHDOG;
     }
@@ -724,13 +817,16 @@ class SimNode {
       }
     }
     status_.commands_stale(commands_stale_);
+    status_.commands_rejected_step(g.rejected_step_n);
+    status_.commands_rejected_foreign(commands_foreign_);
     status_.holds(g.holds_n);
     status_.lockstep_timeouts(lockstep_timeouts_);
     status_.realtime_slips(realtime_slips_);
     const double wall = std::chrono::duration<double>(Clock::now() - wall_start_).count();
     status_.real_time_factor(wall > 0.0 ? world_.Time_s() / wall : 0.0);
     status_writer_.Write(status_);
-    const uint64_t rejected = g.rejected_non_finite_n + g.rejected_out_of_limits_n + g.rejected_wrong_size_n;
+    const uint64_t rejected = g.rejected_non_finite_n + g.rejected_out_of_limits_n + g.rejected_wrong_size_n +
+                              g.rejected_step_n + commands_foreign_;
     heartbeat_.Publish(tick_, stamp, g.holding ? msg::SERVICE_HOLD : msg::SERVICE_ACTIVE,
                        g.holding ? msg::HOLD_STALE_INPUT : msg::HOLD_NONE, tick_,
                        command_reader_.BadSamples() + colours_reader_.BadSamples(),
@@ -755,6 +851,15 @@ class SimNode {
   dds::Writer<msg::SimStatusPubSubType> status_writer_;
   dds::Reader<msg::JointCommandPubSubType> command_reader_;
   dds::Reader<msg::LandmarkColoursPubSubType> colours_reader_;
+  dds::Reader<msg::OperatorCommandPubSubType> operator_reader_;
+  // One commander (FromCommander): the latched writer of PSM1/servo_jp, and the hold for a refused one.
+  bool commander_latched_ = false;
+  uint64_t commander_ = 0;
+  std::array<uint8_t, 16> commander_guid_{};
+  bool foreign_hold_ = false;
+  uint64_t commands_foreign_ = 0;
+  uint64_t operator_last_id_ = 0, operator_id_at_hold_ = 0;
+  int operator_poll_ = 0;
   int64_t colours_tick_ = -1;   // tick of the colours applied last
   uint64_t colours_late_ = 0;   // lockstep: colours of tick n-1 not there within the wall timeout
   std::unique_ptr<dds::Reader<msg::HeartbeatPubSubType>> heartbeat_reader_;  // lockstep start gate only

@@ -1,6 +1,7 @@
 #include "supervisor.hpp"
 
 #include <algorithm>
+#include <cstdio>
 #include <cstring>
 #include <cmath>
 #include <iomanip>
@@ -150,6 +151,7 @@ void Supervisor::TakeOperatorRequest(sup::StepInput* in) {
   while (operator_->Pop(c)) {
     if (c.request_id() <= last_operator_request_) continue;  // seen (or journalled before a restart)
     last_operator_request_ = c.request_id();
+    if (c.action() == msg::OPERATOR_CLEAR_COMMANDER) continue;  // hfv-sim's request, not the task's
     const auto& o = c.origin();
     operator_origin_.assign(o.data(), strnlen(o.data(), o.size()));
     in->request.action = c.action();
@@ -174,6 +176,10 @@ void Supervisor::CheckServices(sup::StepInput* in) {
     in->inputs_healthy = false;
     in->unhealthy_reason = msg::HOLD_SERVICE_MISSING;
   }
+  if (!mismatch_service_.empty() && in->inputs_healthy) {
+    in->inputs_healthy = false;
+    in->unhealthy_reason = msg::HOLD_CONFIG_MISMATCH;
+  }
 }
 
 bool Supervisor::PollServices() {
@@ -190,6 +196,27 @@ bool Supervisor::PollServices() {
   while (heartbeats_->Pop(hb, &info)) {
     const std::string name = hfv::service::ServiceName(hb);
     services_->Seen(name, hb.pid(), hb.state(), info.received);
+    if (services_->Count(name) > 0) digests_[name] = hb.config_digest();  // critical services only
+  }
+  // Every critical service must run the config this supervisor runs (its heartbeat's digest; 0: not told).
+  std::string mismatch;
+  for (const auto& [name, digest] : digests_) {
+    if (digest != 0 && digest != startup_.config_digest) {
+      mismatch = name;
+      break;
+    }
+  }
+  if (mismatch != mismatch_service_) {
+    if (mismatch.empty()) {
+      Log("hfv-" + mismatch_service_ + " runs this supervisor's config again", hfv::service::LogLevel::kInfo);
+    } else {
+      char text[160];
+      std::snprintf(text, sizeof text, "hfv-%s runs another config (digest %016llx, this supervisor's %016llx): HOLD",
+                    mismatch.c_str(), static_cast<unsigned long long>(digests_.at(mismatch)),
+                    static_cast<unsigned long long>(startup_.config_digest));
+      Log(text, hfv::service::LogLevel::kError);
+    }
+    mismatch_service_ = mismatch;
   }
   std::string why;
   const std::string missing = services_->Missing(now, &why);

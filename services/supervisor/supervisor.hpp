@@ -28,6 +28,7 @@
 #include <hfv/msg/hfvPubSubTypes.h>
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <string>
 
@@ -92,6 +93,8 @@ class Supervisor {
   std::string operator_origin_;         // of the request being stepped
   std::unique_ptr<hfv::service::HeartbeatMonitor> services_;  // made when the supervisor turns ACTIVE
   std::string missing_service_;                              // the one holding the task now, "" if none
+  std::map<std::string, uint64_t> digests_;                  // config digest per critical service (its heartbeats)
+  std::string mismatch_service_;  // a critical service running another config than this supervisor's, "" if none
   std::unique_ptr<hfv::dds::Writer<hfv::msg::DirectivePubSubType>> directive_;
   std::unique_ptr<hfv::dds::Writer<hfv::msg::LandmarkColoursPubSubType>> colours_;
   std::unique_ptr<hfv::dds::Writer<hfv::msg::TaskStatePubSubType>> task_state_;

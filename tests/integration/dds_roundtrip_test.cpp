@@ -15,6 +15,8 @@
 
 #include <atomic>
 #include <chrono>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <iostream>
 #include <memory>
@@ -108,6 +110,7 @@ struct Rng {
   void Fill(msg::Heartbeat& m) {
     Fill(m.header()); m.service().fill('\0'); m.service()[0] = 's'; Fill(m.pid()); Fill(m.state());
     Fill(m.hold_reason()); Fill(m.ticks()); Fill(m.bad_samples()); Fill(m.deadline_misses()); Fill(m.rejected_commands());
+    Fill(m.config_digest());
   }
 };
 
@@ -417,6 +420,87 @@ void MakeAndDeleteReadersWhileImagesArrive(const std::string& topic) {
   stop.store(true);
   writer.join();
   EXPECT_EQ(readers_with_images, kReaders);
+}
+
+// Staleness by arrival (hfv-controller and hfv-ik in realtime judge an input's age with dds::ArrivalAgeNs): a
+// sender whose clock is an hour ahead or an hour behind the reader's gets its fresh samples judged fresh, and a
+// sample that has waited is judged by how long it waited, whatever its stamp says. The stamps' own "age" (the rule
+// before) would call the first sample an hour old and the second an hour in the future.
+TEST(DdsReaders, AgeByArrivalIgnoresASkewedSenderClock) {
+  TwoParticipants two(g_domain + 1, "hfv-skew");
+  const std::string profile = "realtime.sensor";
+  hfv::dds::Writer<msg::JointStatePubSubType> w(two.writer, "test/skew", profile);
+  hfv::dds::Reader<msg::JointStatePubSubType> r(two.reader, "test/skew", profile, 4);
+  ASSERT_TRUE(w.WaitForMatched(1, 20s));
+  ASSERT_TRUE(r.WaitForMatched(1, 20s));
+  constexpr int64_t kHourNs = 3600'000'000'000;
+  constexpr int64_t kStaleNs = 100'000'000;  // 3 ticks of 33 ms, the services' bound
+  for (const int64_t skew_ns : {kHourNs, -kHourNs}) {
+    SCOPED_TRACE(skew_ns > 0 ? "sender an hour ahead" : "sender an hour behind");
+    msg::JointState sent, got;
+    const int64_t sender_now = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                   std::chrono::steady_clock::now().time_since_epoch()).count() + skew_ns;
+    hfv::dds::Stamp(sent, 7, sender_now, "");
+    hfv::dds::ReceiveInfo info;
+    bool delivered = false;
+    for (int i = 0; i < 50 && !delivered; ++i) {
+      ASSERT_TRUE(w.Write(sent));
+      delivered = r.PopWait(got, 100ms, &info);
+    }
+    ASSERT_TRUE(delivered);
+    const int64_t reader_now = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                   std::chrono::steady_clock::now().time_since_epoch()).count();
+    const int64_t by_stamp_ns = reader_now - static_cast<int64_t>(got.header().stamp_ns());
+    EXPECT_GT(std::llabs(by_stamp_ns), kHourNs / 2) << "the sender's clock is not skewed: no test";
+    const int64_t age_ns = hfv::dds::ArrivalAgeNs(info);
+    EXPECT_GE(age_ns, 0);
+    EXPECT_LT(age_ns, kStaleNs) << "a fresh sample judged stale";
+    // Left waiting for 150 ms, the same sample is stale by arrival.
+    std::this_thread::sleep_for(150ms);
+    EXPECT_GT(hfv::dds::ArrivalAgeNs(info), kStaleNs);
+    std::printf("[skew] sender clock %+.0f s: age by stamp %.1f s, by arrival %.3f ms (then %.1f ms after 150 ms)\n",
+                skew_ns * 1e-9, by_stamp_ns * 1e-9, age_ns * 1e-6, hfv::dds::ArrivalAgeNs(info) * 1e-6);
+  }
+}
+
+// One writer per command-path input (dds::Reader::AcceptOneWriter, used by hfv-ik and hfv-controller): the first
+// writer's samples pass; a second writer's are dropped and counted, its GUID kept; once the first writer is gone
+// (unmatched), the next sample's writer is latched; ReleaseWriter() forgets the latch at once.
+TEST(DdsReaders, OneWriterReaderDropsASecondWritersSamples) {
+  ParticipantOptions oa = TwoParticipants::Options(g_domain + 1, "hfv-one-writer-a");
+  ParticipantOptions ob = TwoParticipants::Options(g_domain + 1, "hfv-one-writer-b");
+  ParticipantOptions orr = TwoParticipants::Options(g_domain + 1, "hfv-one-writer-reader");
+  Participant pa(oa), pb(ob), pr(orr);
+  const std::string profile = "lockstep.command";
+  hfv::dds::Reader<msg::DirectivePubSubType> r(pr, "test/one_writer", profile, 64);
+  r.AcceptOneWriter();
+  auto wa = std::make_unique<hfv::dds::Writer<msg::DirectivePubSubType>>(pa, "test/one_writer", profile);
+  hfv::dds::Writer<msg::DirectivePubSubType> wb(pb, "test/one_writer", profile);
+  ASSERT_TRUE(r.WaitForMatched(2, 20s));
+  ASSERT_TRUE(wa->WaitForMatched(1, 20s));
+  ASSERT_TRUE(wb.WaitForMatched(1, 20s));
+  msg::Directive d, got;
+  d.target_spot(1);
+  ASSERT_TRUE(wa->Write(d));
+  ASSERT_TRUE(r.PopWait(got, 5000ms));
+  EXPECT_EQ(got.target_spot(), 1);
+  d.target_spot(2);
+  for (int i = 0; i < 3; ++i) ASSERT_TRUE(wb.Write(d));
+  d.target_spot(3);
+  ASSERT_TRUE(wa->Write(d));
+  ASSERT_TRUE(r.PopWait(got, 5000ms));
+  EXPECT_EQ(got.target_spot(), 3) << "a second writer's sample got through";
+  EXPECT_EQ(r.ForeignSamples(), 3u);
+  EXPECT_EQ(hfv::dds::GuidPid(r.ForeignWriter()), static_cast<long>(getpid() & 0xffff));
+  // The first writer leaves: the second's next sample is latched.
+  wa.reset();
+  for (int i = 0; i < 100 && r.counters().matched.load() > 1; ++i) std::this_thread::sleep_for(50ms);
+  ASSERT_EQ(r.counters().matched.load(), 1);
+  d.target_spot(4);
+  ASSERT_TRUE(wb.Write(d));
+  ASSERT_TRUE(r.PopWait(got, 5000ms));
+  EXPECT_EQ(got.target_spot(), 4);
+  EXPECT_EQ(r.ForeignSamples(), 3u);
 }
 
 TEST(DdsReaders, TakeReadersMadeAndDeletedWhileImagesArrive) {

@@ -17,6 +17,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <functional>
 #include <map>
@@ -61,6 +62,7 @@ struct LoopOptions {
   std::vector<std::string> peers;
   /// The test's participant is made by Connect() (e.g. once the services run), not by the constructor.
   bool connect_later = false;
+  std::string clock = "lockstep";  ///< the clock mode of every service and of the test's participant
 };
 
 struct TruthRow {
@@ -79,6 +81,8 @@ struct SimStatusRow {
   double hold_started_s = -1.0;
   uint64_t lockstep_timeouts = 0;
   uint64_t force_limited = 0;  // commands the sim's force guard cut back, so far
+  uint64_t rejected_foreign = 0, rejected_step = 0;  // refused: a second commander's, a too large step
+  std::string foreign_commander;  // the refused writer the sim names ("" if none)
 };
 struct StatusRow {
   SteadyClock::time_point wall;
@@ -120,7 +124,7 @@ class Loop {
   void Connect() {
     dds::ParticipantOptions po;
     po.domain_id = o_.domain;
-    po.clock_mode = "lockstep";
+    po.clock_mode = o_.clock;
     po.name = "hfv-" + o_.heartbeat_name;
     po.rig = o_.rig;
     po.host_address = o_.host_address;
@@ -163,10 +167,11 @@ class Loop {
   const LoopOptions& options() const { return o_; }
   double tick_s() const { return tick_s_; }
 
-  /// A service's command line: lockstep, the test's domain and rig; the sim awaits the five others and the test.
+  /// A service's command line: the clock mode, the test's domain and rig; the sim awaits the five others and the
+  /// test (lockstep).
   std::vector<std::string> Args(const std::string& service) const {
     std::vector<std::string> a{o_.bin + "/" + service + "/hfv-" + service, "--config", config_, "--domain",
-                               std::to_string(o_.domain), "--clock", "lockstep"};
+                               std::to_string(o_.domain), "--clock", o_.clock};
     if (!o_.rig.empty()) a.insert(a.end(), {"--rig", o_.rig});
     if (service == "sim") a.insert(a.end(), {"--await", "camera,force,controller,ik,supervisor," + o_.heartbeat_name});
     if (service == "supervisor") a.insert(a.end(), {"--journal", dir_ + "/journal"});
@@ -217,6 +222,10 @@ class Loop {
       r.hold_started_s = s.hold_started_ns() * 1e-9;
       r.lockstep_timeouts = s.lockstep_timeouts();
       r.force_limited = s.commands_force_limited();
+      r.rejected_foreign = s.commands_rejected_foreign();
+      r.rejected_step = s.commands_rejected_step();
+      r.foreign_commander.assign(s.foreign_commander().data(),
+                                 strnlen(s.foreign_commander().data(), s.foreign_commander().size()));
     }
     msg::TaskState t;
     while (task_->Pop(t)) task[t.header().tick()] = t;
