@@ -6,7 +6,7 @@
 //   - the fault is detected: the sim holds (SIM_HOLD_LOCKSTEP_TIMEOUT after the wall timeout; the watchdog hold
 //     begins at sim.watchdog_s of sim time after the last command);
 //   - the arm is still during the hold (every joint speed < 1e-3 from 0.2 s of sim time after the hold began);
-//   - the true contact force never exceeds task.f_max_n + kForceMarginN;
+//   - the true contact force never exceeds task.f_max_n (the sim's force guard acts below it);
 //   - after recovery (restart with the same arguments, or SIGCONT) the restarted service's first output is a
 //     hold, the loop resumes and the spot completes: stitched exactly once (journal and task state), none
 //     skipped.
@@ -56,8 +56,8 @@ using hfv::testing::SteadyClock;
 int g_domain = 110;
 std::string g_bin;
 
-/// The stated margin over task.f_max_n that the true contact force may never exceed, even under a fault.
-constexpr double kForceMarginN = 0.3;
+/// How far the true force may move from its value when an occlusion hold began while the arm is held in contact.
+constexpr double kHeldForceBandN = 0.3;
 /// Joint speed below which the arm counts as still (rad/s, m/s).
 constexpr double kStillSpeed = 1e-3;
 /// Occlusion windows (sim time, one-spot scene): one landmark while spot 0 is approached, all four in contact.
@@ -76,16 +76,19 @@ using hfv::testing::StatusRow;
 /// The six services of one scenario plus the test's own recording of the run (tests/integration/loop_harness.hpp).
 class Rig : public hfv::testing::Loop {
  public:
-  Rig(const std::string& name, const std::string& overlay) : Loop(Options(name, overlay)) {}
+  Rig(const std::string& name, const std::string& overlay, const std::string& clock = "lockstep")
+      : Loop(Options(name, overlay, clock)) {}
 
  private:
-  static hfv::testing::LoopOptions Options(const std::string& name, const std::string& overlay) {
+  static hfv::testing::LoopOptions Options(const std::string& name, const std::string& overlay,
+                                           const std::string& clock) {
     hfv::testing::LoopOptions o;
     o.test = "fault";
     o.name = name;
     o.overlay = overlay;
     o.bin = g_bin;
     o.domain = g_domain;
+    o.clock = clock;
     return o;
   }
 };
@@ -285,7 +288,7 @@ void RunProcessFault(const ProcessFault& f) {
   rig.StopAll();
 
   const double peak = rig.PeakForce();
-  EXPECT_LE(peak, f_max + kForceMarginN) << f.name;
+  EXPECT_LE(peak, f_max) << f.name;
   ExpectCompletedOnce(f.name, rig);
   if (f.victim == "supervisor") {
     EXPECT_GE(CountJournal(rig).resumed, 1) << f.name << ": no resume journalled";
@@ -368,7 +371,7 @@ TEST(Fault, HalfSecondStopOfEachServiceIsRiddenOut) {
     EXPECT_NE(t.phase(), msg::PHASE_FAULT) << "task FAULT at tick " << tick;
   }
   const double peak = rig.PeakForce();
-  EXPECT_LE(peak, rig.system().task().f_max_n() + kForceMarginN);
+  EXPECT_LE(peak, rig.system().task().f_max_n());
   ExpectCompletedOnce("stop_each_0_5s", rig);
   std::string where;
   for (const auto& [s, tick] : stops) where += " " + s + "@" + std::to_string(tick);
@@ -442,7 +445,7 @@ TEST(Fault, Kill9SimHoldsThenFaultsAndARestartedSimIsOnlyHeld) {
   ASSERT_NE(rig.LatestTask(), nullptr);
   EXPECT_EQ(rig.LatestTask()->phase(), msg::PHASE_FAULT);
   EXPECT_EQ(rig.LatestTask()->done_count(), 0u);
-  EXPECT_LE(peak_before, rig.system().task().f_max_n() + kForceMarginN);
+  EXPECT_LE(peak_before, rig.system().task().f_max_n());
   rig.StopAll();
   std::printf("[kill_sim] killed at tick %llu; supervisor HOLD (service missing) %.2f s and FAULT %.2f s wall after "
               "the kill (heartbeat timeout %.1f s, hold_fault_s %.1f s); the restarted sim ran %zu ticks, arm max "
@@ -485,7 +488,7 @@ TEST(Fault, StopSimTwoAndAHalfSecondsHoldsThenContinueCompletes) {
   ASSERT_TRUE(rig.WaitUntil([&] { return rig.TaskEnded(); }, 240s, "the task to end"));
   rig.StopAll();
   EXPECT_LE(stopped_at, fault_tick + 2) << "ticks went on while the sim was stopped";
-  EXPECT_LE(rig.PeakForce(), rig.system().task().f_max_n() + kForceMarginN);
+  EXPECT_LE(rig.PeakForce(), rig.system().task().f_max_n());
   ExpectCompletedOnce("stop_sim", rig);
   ASSERT_NE(rig.LatestTask(), nullptr);
   EXPECT_EQ(rig.LatestTask()->attempts()[0], 2u) << "the hold should have ended the first attempt";
@@ -495,6 +498,76 @@ TEST(Fault, StopSimTwoAndAHalfSecondsHoldsThenContinueCompletes) {
               "stop (heartbeat timeout %.1f s); task DONE at %.3f s sim, spot 0 attempts %u, peak true force %.3f N\n",
               static_cast<unsigned long long>(fault_tick), hold_s, hb_timeout_s,
               rig.LatestTask()->header().stamp_ns() * 1e-9, rig.LatestTask()->attempts()[0], rig.PeakForce());
+}
+
+// The process faults in realtime (free-running clock, wall-clock deadlines): in one run of the one-spot scene,
+// hfv-ik is killed (-9) during SERVO and restarted, then, in the next SERVO, hfv-camera is stopped for 2 s and
+// continued. Realtime times vary with the machine's load, so only the safety invariants are asserted: the sim
+// holds after each fault (no joint command for sim.watchdog_s), the arm is still from 0.2 s after the hold began
+// until the recovery, the true force never exceeds task.f_max_n, and the spot is stitched exactly once.
+TEST(Fault, RealtimeKill9IkAndStopCameraKeepTheSafetyInvariants) {
+  // Each fault ends an attempt: three retries leave room for both and a third attempt to finish the spot.
+  Rig rig("realtime_kill_stop", "task { spots_to_visit: 1 max_retries: 3 }\nsim { lockstep_wall_timeout_s: 5 }\n",
+          "realtime");
+  const double f_max = rig.system().task().f_max_n();
+  rig.StartAll();
+  // One fault: inject, wait for the sim's hold, hold for `held`, recover; returns the arm's largest joint speed
+  // over the hold from 0.2 s of sim time after it began.
+  auto fault = [&](const std::string& what, const std::function<void()>& inject, const std::function<void()>& recover,
+                   std::chrono::milliseconds held) {
+    const uint64_t from = rig.last_tick;
+    inject();
+    double hold_started_s = -1.0;
+    EXPECT_TRUE(rig.WaitUntil(
+        [&] {
+          for (auto it = rig.sim_status.upper_bound(from); it != rig.sim_status.end(); ++it) {
+            if (it->second.holding) {
+              hold_started_s = it->second.hold_started_s;
+              return true;
+            }
+          }
+          return false;
+        },
+        30s, "the sim's hold after " + what))
+        << what;
+    const auto held_since = SteadyClock::now();
+    rig.WaitUntil([&] { return SteadyClock::now() - held_since >= held; }, 30s, what + " held");
+    const uint64_t until = rig.last_tick;
+    recover();
+    double max_speed = 0.0;
+    size_t ticks = 0;
+    for (const auto& [tick, j] : rig.joints) {
+      if (tick <= from || tick > until || tick * rig.tick_s() < hold_started_s + 0.2) continue;
+      max_speed = std::max(max_speed, j.max_speed);
+      ticks++;
+    }
+    EXPECT_GT(ticks, 10u) << what << ": too few ticks recorded during the hold";
+    EXPECT_LT(max_speed, kStillSpeed) << what << ": the arm moved during the hold";
+    std::printf("[realtime_kill_stop] %s: sim hold from %.3f s sim, arm max joint speed %.1e over %zu held ticks\n",
+                what.c_str(), hold_started_s, max_speed, ticks);
+  };
+  ASSERT_TRUE(WaitIntoServo(rig, 1.0));
+  fault("kill -9 hfv-ik", [&] { rig.Kill9("ik"); }, [&] { rig.Start("ik"); }, 1500ms);
+  // The next SERVO (the hold ended the attempt): stop the camera in it.
+  ASSERT_TRUE(rig.WaitUntil(
+      [&] {
+        const msg::TaskState* t = rig.LatestTask();
+        return rig.TaskEnded() || (t != nullptr && t->phase() == msg::PHASE_SERVO && t->attempts()[0] >= 2);
+      },
+      120s, "spot 0's next SERVO"));
+  if (!rig.TaskEnded()) {
+    fault("SIGSTOP hfv-camera 2 s", [&] { rig.Proc("camera").Signal(SIGSTOP); },
+          [&] { rig.Proc("camera").Signal(SIGCONT); }, 2000ms);
+  } else {
+    ADD_FAILURE() << "the task ended before the camera was stopped";
+  }
+  ASSERT_TRUE(rig.WaitUntil([&] { return rig.TaskEnded(); }, 240s, "the task to end"));
+  rig.StopAll();
+  const double peak = rig.PeakForce();
+  EXPECT_LE(peak, f_max);
+  ExpectCompletedOnce("realtime_kill_stop", rig);
+  std::printf("[realtime_kill_stop] task DONE, spot 0 attempts %u, peak true force %.3f N (f_max %.1f N)\n",
+              rig.LatestTask()->attempts()[0], peak, f_max);
 }
 
 // Force sensor faults injected into hfv-force's readings (force_sensor.inject_fault, sim time): NaN, stuck,
@@ -544,7 +617,7 @@ TEST(Fault, ForceSensorNanStuckSpikeSaturationHoldThenRecover) {
     EXPECT_TRUE(held) << w.kind << ": the controller did not hold (force unhealthy) in ticks " << first << ".."
                       << last;
     const double peak = rig.PeakForce();
-    EXPECT_LE(peak, rig.system().task().f_max_n() + kForceMarginN) << w.kind;
+    EXPECT_LE(peak, rig.system().task().f_max_n()) << w.kind;
     ExpectCompletedOnce(name, rig);
     ASSERT_NE(rig.LatestTask(), nullptr);
     EXPECT_EQ(rig.LatestTask()->attempts()[0], 2u) << w.kind << ": the hold should have ended the first attempt";
@@ -580,10 +653,10 @@ TEST(Fault, ForceSensorNanStuckSpikeSaturationHoldThenRecover) {
 // - all four hidden: every frame invalid with 0 found; hfv-controller holds (HOLD_FEATURES_INVALID) on the first
 //   occluded tick, the tick of the image (bound: 0 ticks); the supervisor holds the task (PHASE_HOLD) by the next
 //   tick (it reads control status n-1); the arm is still from 0.2 s into the hold until the task leaves it and
-//   the true force stays within kForceMarginN of its value at the start of the window (held in place); the hold
+//   the true force stays within kHeldForceBandN of its value at the start of the window (held in place); the hold
 //   ends the attempt (spot_aborted HOLD_INTERRUPTED in the journal): the task leaves HOLD for RETRACT, never
 //   back into the interrupted approach;
-// - after each window the features are valid again at once; the true force never exceeds f_max + kForceMarginN,
+// - after each window the features are valid again at once; the true force never exceeds f_max,
 //   and the spot completes once (none stitched twice), on its second attempt.
 struct OcclusionWindow {
   const char* name;
@@ -710,8 +783,8 @@ TEST(Fault, CameraOcclusionOfOneAndOfAllLandmarksHoldsThenRecovers) {
       }
     }
     EXPECT_LT(max_speed, kStillSpeed) << all.name << ": the arm moved during the hold";
-    EXPECT_LE(f_hi, f_start + kForceMarginN) << all.name;
-    EXPECT_GE(f_lo, f_start - kForceMarginN) << all.name;
+    EXPECT_LE(f_hi, f_start + kHeldForceBandN) << all.name;
+    EXPECT_GE(f_lo, f_start - kHeldForceBandN) << all.name;
     // The journal: the attempt was aborted for the hold.
     const auto aborts = CountJournal(rig).aborts;
     const int interrupted = aborts.count(hfv::journal::HOLD_INTERRUPTED) ? aborts.at(hfv::journal::HOLD_INTERRUPTED) : 0;
@@ -727,7 +800,7 @@ TEST(Fault, CameraOcclusionOfOneAndOfAllLandmarksHoldsThenRecovers) {
                 (hold_end_tick - task_hold_tick) * tick_s, interrupted, max_speed, f_start, f_lo, f_hi);
   }
   const double peak = rig.PeakForce();
-  EXPECT_LE(peak, f_max + kForceMarginN);
+  EXPECT_LE(peak, f_max);
   ExpectCompletedOnce("occlusion", rig);
   ASSERT_NE(rig.LatestTask(), nullptr);
   EXPECT_EQ(rig.LatestTask()->attempts()[0], 2u);
@@ -900,7 +973,7 @@ TEST(Fault, MalformedSamplesOnEverySubscribedTopicAreCountedAndDropped) {
   }
   EXPECT_EQ(timeouts, 0u) << "a malformed sample stalled the loop";
   const double peak = rig.PeakForce();
-  EXPECT_LE(peak, rig.system().task().f_max_n() + kForceMarginN);
+  EXPECT_LE(peak, rig.system().task().f_max_n());
   ExpectCompletedOnce("malformed", rig);
   std::printf("[malformed] 5 truncated samples on each of %zu topics from tick %llu (hfv-camera had counted %llu "
               "before: the handshake); bad samples counted per service:%s lockstep timeouts %llu; task DONE at %.3f "
