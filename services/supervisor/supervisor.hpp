@@ -27,6 +27,8 @@
 
 #include <hfv/msg/hfvPubSubTypes.h>
 
+#include <cstdint>
+#include <map>
 #include <memory>
 #include <string>
 
@@ -42,6 +44,8 @@ namespace hfv::supervisor_service {
 struct Options {
   std::string journal_dir = "out/journal";
   double startup_timeout_s = 60.0;  ///< lockstep: wait this long (wall) for the endpoints to match
+  int inject_journal_errno = 0;     ///< test hook: != 0 makes a journal append fail (JournalWriter::InjectFailure)
+  uint64_t inject_journal_after = 0;
 };
 
 class Supervisor {
@@ -89,6 +93,8 @@ class Supervisor {
   std::string operator_origin_;         // of the request being stepped
   std::unique_ptr<hfv::service::HeartbeatMonitor> services_;  // made when the supervisor turns ACTIVE
   std::string missing_service_;                              // the one holding the task now, "" if none
+  std::map<std::string, uint64_t> digests_;                  // config digest per critical service (its heartbeats)
+  std::string mismatch_service_;  // a critical service running another config than this supervisor's, "" if none
   std::unique_ptr<hfv::dds::Writer<hfv::msg::DirectivePubSubType>> directive_;
   std::unique_ptr<hfv::dds::Writer<hfv::msg::LandmarkColoursPubSubType>> colours_;
   std::unique_ptr<hfv::dds::Writer<hfv::msg::TaskStatePubSubType>> task_state_;
