@@ -35,6 +35,13 @@ class PlateRollTest : public ::testing::Test {
   }
   // The spot frame as the camera sees it, with the tool exactly on it (T = S).
   frames::Pose SpotInCamera(const frames::Pose& X_RC) const { return X_RC.inverse() * X_RT_; }
+  // The camera on the far side of the plate's three near corners, 0.5 rad off the tool axis: the shaft stands
+  // between it and them.
+  frames::Pose FarSideCamera() const {
+    const Vec3 tip = X_RT_.translation();
+    const Vec3 x_T = X_RT_.linear().col(0);
+    return LookAt(tip + 0.11 * (std::cos(0.5) * Vec3::UnitZ() + std::sin(0.5) * x_T), tip);
+  }
 
   kinematics::ChainModel psm_;
   camera::PinholeCamera camera_;
@@ -75,10 +82,7 @@ TEST_F(PlateRollTest, KeepsTheSpotsOwnRollWhenItIsClear) {
 }
 
 TEST_F(PlateRollTest, TurnsThePlateWhenTheShaftHidesASphere) {
-  // The camera on the far side of the plate's three near corners: the shaft stands between it and them.
-  const Vec3 tip = X_RT_.translation();
-  const Vec3 x_T = X_RT_.linear().col(0);
-  const frames::Pose X_RC = LookAt(tip + 0.11 * (std::cos(0.5) * Vec3::UnitZ() + std::sin(0.5) * x_T), tip);
+  const frames::Pose X_RC = FarSideCamera();
   const frames::Pose X_CS = SpotInCamera(X_RC);
   const PlateRollChoice c = ChoosePlateRoll(camera_, X_RC, X_CS, pattern_, psm_, q_, params_);
   ASSERT_TRUE(c.ok);
@@ -98,9 +102,7 @@ TEST_F(PlateRollTest, TurnsThePlateWhenTheShaftHidesASphere) {
 }
 
 TEST_F(PlateRollTest, ARetryAvoidsTheRollThatFailed) {
-  const Vec3 tip = X_RT_.translation();
-  const Vec3 x_T = X_RT_.linear().col(0);
-  const frames::Pose X_RC = LookAt(tip + 0.11 * (std::cos(0.5) * Vec3::UnitZ() + std::sin(0.5) * x_T), tip);
+  const frames::Pose X_RC = FarSideCamera();
   const frames::Pose X_CS = SpotInCamera(X_RC);
   const PlateRollChoice first = ChoosePlateRoll(camera_, X_RC, X_CS, pattern_, psm_, q_, params_);
   ASSERT_TRUE(first.ok);
