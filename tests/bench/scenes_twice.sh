@@ -21,7 +21,10 @@ while [ $# -gt 0 ]; do
   esac
 done
 [ ${#SCENES[@]} -gt 0 ] || SCENES=(tilted_15 tilted_30 cylinder_r60 bumps curved_line_tilted)
-if [ ! -d "$ROOT/tests/mcap_js/node_modules/@mcap/core" ]; then
+# The packages first (exit 77 from tests/npm_check.sh when they are missing), not after the runs.
+rc=0
+"$ROOT/tests/npm_check.sh" "$ROOT/tests/mcap_js" @mcap/core same_run.mjs > /dev/null 2>&1 || rc=$?
+if [ "$rc" -eq 77 ]; then
   echo "scenes_twice.sh: tests/mcap_js/node_modules is missing: run deploy/setup test" >&2
   exit 2
 fi
@@ -38,6 +41,7 @@ for s in "${SCENES[@]}"; do
     fi
   done
   echo "== $s"
-  node "$ROOT/tests/mcap_js/same_run.mjs" "$OUT/$s-a/run.mcap" "$OUT/$s-b/run.mcap" || status=1
+  "$ROOT/tests/npm_check.sh" "$ROOT/tests/mcap_js" @mcap/core same_run.mjs "$OUT/$s-a/run.mcap" "$OUT/$s-b/run.mcap" ||
+    status=1
 done
 exit $status

@@ -1,18 +1,6 @@
 #!/bin/sh
-# Runs the independent MCAP check (check_mcap.mjs) with the pinned packages that `deploy/setup test` installs
-# (npm ci of the committed lockfile; the tests themselves run offline, inside a network namespace).
+# Runs the independent MCAP check (check_mcap.mjs) with this folder's pinned npm packages (tests/npm_check.sh:
+# exit 77, skipped, when node or the packages are missing; otherwise the check's own exit code).
 # Usage: check.sh FILE.mcap [EXPECTED.json]
-# Exit 77 (the suite's "skipped", with the reason on stderr) when node or the packages are missing, e.g. after a
-# setup that could not reach the npm registry; otherwise the check's own exit code.
-set -eu
 DIR="$(cd "$(dirname "$0")" && pwd)"
-if ! command -v node >/dev/null; then
-  echo "check.sh: SKIPPED: node is not installed (deploy/setup test installs nodejs)" >&2
-  exit 77
-fi
-if [ ! -d "$DIR/node_modules/@mcap/core" ]; then
-  echo "check.sh: SKIPPED: $DIR/node_modules is missing: run deploy/setup test where the npm registry is" \
-    "reachable (npm ci of the committed lockfile)" >&2
-  exit 77
-fi
-exec node "$DIR/check_mcap.mjs" "$@"
+exec "$DIR/../npm_check.sh" "$DIR" @mcap/core check_mcap.mjs "$@"
