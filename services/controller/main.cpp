@@ -27,6 +27,7 @@
 
 #include "control/home_law.hpp"
 #include "control/hybrid_law.hpp"
+#include "control/marker_height.hpp"
 #include "control/plate_roll.hpp"
 #include "control/spot_frame.hpp"
 #include "dds/endpoint.hpp"
@@ -89,6 +90,7 @@ class ControllerNode {
         home_(scene_.home),
         camera_(scene_.intrinsics),
         refiner_(hfv::control::NormalRefinerParams{}),
+        marker_height_(MarkerHeightParamsFor(scene_), scene_.X_RC_told.inverse(), scene_.landmarks.corners_P),
         chain_(scene_.psm),
         participant_(hfv::service::ParticipantOptionsFor(startup, "hfv-controller")),
         heartbeat_(participant_, "controller"),
@@ -124,6 +126,7 @@ class ControllerNode {
     // The plate's roll is chosen so that the image processing sees every plate sphere; projected (oracle)
     // features, the parity profile's, see them all anyway, and s_d stays the spot quartet's own image there.
     choose_roll_ = startup.config.features().source() != hfv::config::ORACLE;
+    marker_accept_sigma_m_ = choose_roll_ ? startup.config.controller().marker_height_accept_sigma_m() : 0.0;
   }
 
   int Run() {
@@ -252,6 +255,7 @@ class ControllerNode {
       return;
     }
     const Pose X_RT = chain_.X_BT;
+    LearnMarkerHeight(X_RT, in);
     struct RememberTip {  // the tip's motion between ticks tells the normal refiner when the tool slides
       ControllerNode* node;
       Vec3 tip;
@@ -285,7 +289,14 @@ class ControllerNode {
     }
     Outcome o;
     if (mode == msg::MODE_HOME || mode == msg::MODE_RETRACT) {
-      const Pose& goal = mode == msg::MODE_HOME ? scene_.X_RT_home : X_retract_goal_;
+      // When the plate height is to be learned, the first home move ends with the tool tilted about its tip to
+      // each of kCalibrationTilts in turn, so that the tool axis turns in the camera's view.
+      const bool calibrating = mode == msg::MODE_HOME && CalibrationPending();
+      if (calibrating) UpdateMarkerHeight(-1);
+      Pose goal = mode == msg::MODE_HOME ? scene_.X_RT_home : X_retract_goal_;
+      if (calibrating && calibration_step_ < kCalibrationTilts.size()) {
+        goal = scene_.X_RT_home * Eigen::AngleAxisd(kCalibrationTiltRad, kCalibrationTilts[calibration_step_]);
+      }
       hfv::control::HomeOutput h;
       if (home_.Step(X_RT, goal, &h) != hfv::control::LawStatus::kOk) {
         o = HoldFrom(msg::HOLD_INVALID_INPUT, X_RT);
@@ -296,6 +307,10 @@ class ControllerNode {
         o.saturated = h.saturated;
         const double tol = mode == msg::MODE_HOME ? home_tol_m_ : 5.0 * home_tol_m_;
         o.converged = h.position_error_m <= tol && h.rotation_error_rad <= home_tol_rad_;
+        if (calibrating && calibration_step_ < kCalibrationTilts.size()) {
+          if (o.converged) calibration_step_++;
+          o.converged = false;
+        }
       }
     } else if (mode == msg::MODE_SERVO) {
       o = Servo(X_RT, spot, in);
@@ -313,6 +328,63 @@ class ControllerNode {
       hold_reason_ = msg::HOLD_NONE;
     }
     Publish(n, stamp, o, in);
+  }
+
+  static hfv::control::MarkerHeightParams MarkerHeightParamsFor(const hfv::model::Scene& scene) {
+    hfv::control::MarkerHeightParams p;
+    p.told_height_m = scene.landmarks.told_marker_height_m;
+    return p;
+  }
+
+  // The plate's sphere centres as hfv/features measures them (image points at their PnP depths), with the tool
+  // pose of the same tick, stored when the tool has moved or turned since the last sample.
+  void LearnMarkerHeight(const Pose& X_RT, const Inputs& in) {
+    if (!(marker_accept_sigma_m_ > 0.0) || !in.have_features || !in.features.valid() || in.features.from_oracle() ||
+        !Finite(in.features.s_px()) || !Finite(in.features.depth_m())) {
+      return;
+    }
+    if (have_marker_sample_ &&
+        (X_RT.translation() - last_marker_sample_.translation()).norm() < kMarkerSampleMoveM &&
+        X_RT.linear().col(2).dot(last_marker_sample_.linear().col(2)) > std::cos(kMarkerSampleTurnRad)) {
+      return;
+    }
+    std::array<Vec3, 4> centres_C;
+    for (size_t j = 0; j < 4; ++j) {
+      const double Z = in.features.depth_m()[j];
+      centres_C[j] = Vec3(Z * in.features.s_px()[2 * j] / scene_.intrinsics.fx_px,
+                          Z * in.features.s_px()[2 * j + 1] / scene_.intrinsics.fy_px, Z);
+    }
+    if (marker_height_.Add(X_RT, centres_C)) {
+      last_marker_sample_ = X_RT;
+      have_marker_sample_ = true;
+      marker_samples_since_solve_++;
+    }
+  }
+
+  bool CalibrationPending() const {
+    return marker_accept_sigma_m_ > 0.0 && calibration_step_ < kCalibrationTilts.size();
+  }
+
+  // Before contact: the plate height s_d is made with becomes the learned one once it is known to
+  // controller.marker_height_accept_sigma_m (and within kMarkerMaxChangeM of the told one).
+  void UpdateMarkerHeight(long spot) {
+    if (!(marker_accept_sigma_m_ > 0.0) || marker_samples_since_solve_ < kMarkerSolveEverySamples) return;
+    marker_samples_since_solve_ = 0;
+    hfv::control::MarkerHeightEstimate e;
+    if (!marker_height_.Solve(&e)) return;
+    const double told = scene_.landmarks.told_marker_height_m;
+    const bool use = e.sigma_m <= marker_accept_sigma_m_ && std::abs(e.height_m - told) <= kMarkerMaxChangeM;
+    if (use && !marker_height_learned_) {
+      hfv::service::Logf(hfv::service::LogLevel::kInfo,
+                         "hfv-controller: %s: plate height learned: %.3f mm +- %.3f (told %.3f), from %zu "
+                         "samples, tool axis spread %.2f deg, camera rotation error %.2f deg\n",
+                         spot < 0 ? "home" : ("spot " + std::to_string(spot)).c_str(), 1e3 * e.height_m, 1e3 * e.sigma_m, 1e3 * told, e.samples,
+                         e.axis_spread_rad * 180.0 / M_PI, e.rotation_C.norm() * 180.0 / M_PI);
+    }
+    if (use) {
+      marker_height_learned_ = true;
+      pattern_.told_marker_height_m = e.height_m;
+    }
   }
 
   Outcome HoldFrom(uint32_t reason, std::optional<Pose> X_RT) {
@@ -420,6 +492,7 @@ class ControllerNode {
     }
     if (!state_.contact) {
       line_of_sight_w_ = hfv::control::LineOfSightWeight(hybrid_.params(), target->fit_residual_px());
+      UpdateMarkerHeight(spot);
     }
     if (have_touch_ && line_of_sight_w_ < 1.0) {
       const double disagree = std::acos(std::clamp(n_R.dot(normal_camera_R_), -1.0, 1.0));
@@ -564,7 +637,22 @@ class ControllerNode {
   hfv::control::HomeLaw home_;
   hfv::camera::PinholeCamera camera_;
   hfv::control::NormalRefiner refiner_;
-  hfv::control::SpotPattern pattern_;
+  hfv::control::MarkerHeightEstimator marker_height_;
+  hfv::control::SpotPattern pattern_;  // its plate height: the told one, or the learned one (UpdateMarkerHeight)
+  double marker_accept_sigma_m_ = 0.0;  // controller.marker_height_accept_sigma_m; 0: keep the told height
+  Pose last_marker_sample_ = Pose::Identity();
+  bool have_marker_sample_ = false;
+  bool marker_height_learned_ = false;
+  int marker_samples_since_solve_ = 0;
+  static constexpr double kMarkerSampleMoveM = 0.0005;                 // a new sample after 0.5 mm
+  static constexpr double kMarkerSampleTurnRad = 0.3 * M_PI / 180.0;  // or 0.3 degrees of the tool axis
+  static constexpr int kMarkerSolveEverySamples = 4;
+  static constexpr double kMarkerMaxChangeM = 0.003;
+  // The tilts about the tip at the end of the first home move (about tool x and y, each way).
+  inline static const std::array<Vec3, 4> kCalibrationTilts = {Vec3::UnitX(), -Vec3::UnitX(), Vec3::UnitY(),
+                                                               -Vec3::UnitY()};
+  static constexpr double kCalibrationTiltRad = 8.0 * M_PI / 180.0;
+  size_t calibration_step_ = 0;
   hfv::control::PlateRollParams roll_params_;
   bool choose_roll_ = true;  // features from the image: choose the plate's roll (ORACLE: the spot frame's own)
   // The roll each spot was last served with (NaN: not yet), and whether its plate was lost with it: a retry of
