@@ -27,12 +27,15 @@
 //   kApproach: entered when the servo error is below approach_start_servo_px; z_i grows by
 //              approach_speed_mps * tick_s per tick and the tool-axis step is capped at that, so the tool creeps
 //              at <= 2 mm/s through the visual target until it touches, whatever the height error.
-//   kContact:  entered when the filtered f_S,z exceeds contact_threshold (from kFree or kApproach); z_i is first
-//              re-anchored to the tool's current offset (no jump), then dz_i = integral_gain_m_per_n (f_d - f_S)_z
-//              per tick, |z_i| <= max_force_offset_m. Latched until HybridState::Reset().
-// Feeding dz_i forward makes the tool follow z_i exactly (a converged IK), while K_z only removes the tracking
-// error; the force loop is then a pure integrator of loop gain k_i k (0.04-0.4 over 200-2000 N/m): no overshoot
-// from the law itself, steady error zero whatever the height error.
+//   kContact:  entered when the filtered f_S,z exceeds contact_threshold (from kFree or kApproach); z_i is
+//              re-anchored to the tool's current offset (no jump), at contact and on every tick in contact, then
+//              dz_i = integral_gain_m_per_n (f_d - f_S)_z per tick, |z_i| <= max_force_offset_m. In contact the
+//              step along S z is dz_i alone: the image law keeps the other axes, so a moving s* (the tool
+//              turning toward a refined normal, a corrected spot centre) does not press the tool in or draw it
+//              out. Latched until HybridState::Reset().
+// Feeding dz_i forward makes the tool follow z_i exactly (a converged IK); the force loop is then a pure
+// integrator of loop gain k_i k (0.04-0.4 over 200-2000 N/m): no overshoot from the law itself, steady error
+// zero whatever the height error.
 // Line of sight (HybridInput::line_of_sight_C and its weight w, integral mode). The camera sees the direction of
 // a spot well and its depth poorly: a quartet's depth error follows its tilt error, and a curved patch's
 // non-planar quartet errs by up to 1.7 mm. Displaced along the tool axis, a force target whose visual target is d
