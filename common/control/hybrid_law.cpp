@@ -291,12 +291,6 @@ LawStatus HybridLaw::Step(const HybridInput& in, HybridState* state, HybridOutpu
       next.phase = ForcePhase::kContact;
       next.contact = true;
       next.touch_offset_m = touch;
-    } else if (was_contact) {
-      // In contact the offset follows the tool along its axis, as at contact: what s* asks along the axis is the
-      // force loop's alone (below), and the servo error is then the image law's lateral and turning remainder.
-      const double remaining = (Ad_ST * solve(s_star_at(offset_track, touch, true) - in.s_px, true))(2);
-      offset_track = std::clamp(offset_track - remaining, -p_.max_force_offset_m, p_.max_force_offset_m);
-      xi_track = solve(s_star_at(offset_track, touch, true) - in.s_px);
     } else if (state->phase == ForcePhase::kFree &&
                Rms4(s_star_at(offset_track, touch, false) - in.s_px) < p_.approach_start_servo_px) {
       next.phase = ForcePhase::kApproach;
@@ -313,12 +307,13 @@ LawStatus HybridLaw::Step(const HybridInput& in, HybridState* state, HybridOutpu
     const Vec3 dir_S = in_contact ? Vec3(Vec3::UnitZ()) : r_S;  // where this tick's increment goes
     Vec6 d_ff = Vec6::Zero();
     d_ff.head<3>() = dz * dir_S;
-    if (in_contact) {
-      // In contact the force loop alone moves the tool along its axis: the image law's share of that axis
-      // would press the tool in or draw it out whenever s* moves (the tool turning toward the refined normal,
-      // the touch-plane correction), and a stiff skin turns tens of micrometres into force peaks.
+    if (in_contact && was_contact) {
+      // In contact the image law's share of the tool axis is slow (contact_axis_track_m a tick at most): it
+      // would press the tool in or draw it out as fast as s* moves (the tool turning toward the refined normal,
+      // the touch-plane correction), and a stiff skin turns tens of micrometres into force peaks. The force
+      // loop's own increment is not limited by it.
       Vec6 xi_S = Ad_ST * xi_track;
-      xi_S(2) = 0.0;
+      xi_S(2) = std::clamp(xi_S(2), -p_.contact_axis_track_m, p_.contact_axis_track_m);
       xi_track = Ad_TS * xi_S;
     }
     step = xi_track + Ad_TS * d_ff;

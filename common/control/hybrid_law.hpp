@@ -27,13 +27,14 @@
 //   kApproach: entered when the servo error is below approach_start_servo_px; z_i grows by
 //              approach_speed_mps * tick_s per tick and the tool-axis step is capped at that, so the tool creeps
 //              at <= 2 mm/s through the visual target until it touches, whatever the height error.
-//   kContact:  entered when the filtered f_S,z exceeds contact_threshold (from kFree or kApproach); z_i is
-//              re-anchored to the tool's current offset (no jump), at contact and on every tick in contact, then
-//              dz_i = integral_gain_m_per_n (f_d - f_S)_z per tick, |z_i| <= max_force_offset_m. In contact the
-//              step along S z is dz_i alone: the image law keeps the other axes, so a moving s* (the tool
-//              turning toward a refined normal, a corrected spot centre) does not press the tool in or draw it
-//              out. Latched until HybridState::Reset().
-// Feeding dz_i forward makes the tool follow z_i exactly (a converged IK); the force loop is then a pure
+//   kContact:  entered when the filtered f_S,z exceeds contact_threshold (from kFree or kApproach); z_i is first
+//              re-anchored to the tool's current offset (no jump), then dz_i = integral_gain_m_per_n (f_d - f_S)_z
+//              per tick, |z_i| <= max_force_offset_m; the image law's own step along S z is then at most
+//              contact_axis_track_m a tick, so that a moving s* (the tool turning toward a refined normal, a
+//              corrected spot centre) does not press the tool in faster than the force loop answers. Latched
+//              until HybridState::Reset().
+// Feeding dz_i forward makes the tool follow z_i exactly (a converged IK), while K_z only removes the tracking
+// error (slowly, in contact); the force loop is then a pure
 // integrator of loop gain k_i k (0.04-0.4 over 200-2000 N/m): no overshoot from the law itself, steady error
 // zero whatever the height error.
 // Line of sight (HybridInput::line_of_sight_C and its weight w, integral mode). The camera sees the direction of
@@ -96,6 +97,7 @@ struct HybridParams {
   double contact_threshold_min_n = 0.0;      // [N]
   double integral_gain_m_per_n = 0.0;        // k_i: z_i += k_i (f_d - f_S)_z per tick [m/N]
   double max_force_offset_m = 0.0;           // bound on |z_i| [m]
+  double contact_axis_track_m = 5e-6;        // in contact, the image law's step along S z is at most this [m/tick]
   double tilt_gain = 0.0;                    // K_tilt of the orientation target [per tick]
   // W = Ad(X_CS) applied to the force displacement (s* = s_d - L Ad(X_CS) d_S). false only for seed parity
   // ("no W"): the sensor-frame displacement is then used directly as the camera twist, s* = s_d - L d_S.
