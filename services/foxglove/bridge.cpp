@@ -18,7 +18,7 @@
 #include "foxglove/foxglove_json.hpp"
 #include "foxglove/scene.hpp"
 #include "mcap/omgidl.hpp"
-#include "record/wire.hpp"
+#include "wire/wire.hpp"
 
 namespace hfv::foxglove {
 
@@ -91,8 +91,8 @@ class Bridge {
   Bridge(const service::Startup& startup, const BridgeOptions& options)
       : startup_(startup), options_(options), scene_(startup.config), image_gate_(options.image_rate_hz),
         scene_gate_(options.scene_rate_hz) {
-    const mcap::IdlModel idl(record::WireIdl());
-    for (const auto& spec : record::AllTopics()) {
+    const mcap::IdlModel idl(wire::WireIdl());
+    for (const auto& spec : wire::AllTopics()) {
       auto c = std::make_unique<Channel>();
       c->id = static_cast<uint32_t>(channels_.size() + 1);
       c->topic = spec.topic;
@@ -150,14 +150,14 @@ class Bridge {
     }
 
     dds::Participant participant(service::ParticipantOptionsFor(startup_, "hfv-foxglove"));
-    const auto& specs = record::AllTopics();
+    const auto& specs = wire::AllTopics();
     for (size_t i = 0; i < specs.size(); ++i) {
       const std::string& topic = specs[i].topic;
       const bool image = topic == topics::kImage;
       const bool scene_input =
           topic == topics::kMeasuredJs || topic == topics::kLandmarkColours || topic == topics::kMeasuredCf;
       const bool clock = topic == topics::kClock;
-      record::TickFilter filter;
+      wire::TickFilter filter;
       if (image) {
         // Serialising a frame costs 0.9 MB of copying: only frames someone will see, at the chosen rate.
         image_tap_ = i;
@@ -174,9 +174,9 @@ class Bridge {
                  (scene_input && (scene_channel_->subscribers.load() > 0 || tf_channel_->subscribers.load() > 0));
         };
       }
-      taps_.push_back(record::MakeTap(
+      taps_.push_back(wire::MakeTap(
           participant, specs[i], i, image ? 2 : 256,
-          [this](record::RawSample&& s) {
+          [this](wire::RawSample&& s) {
             asio::post(ioc_, [this, sample = std::move(s)]() { OnSample(sample); });
           },
           filter));
@@ -423,7 +423,7 @@ class Bridge {
     PublishJson(scene_channel_, last_stamp_ns_, scene_.LiveUpdate(last_stamp_ns_, in), only);
   }
 
-  void OnSample(const record::RawSample& s) {
+  void OnSample(const wire::RawSample& s) {
     if (stopping_) return;
     Channel* channel = channels_[s.tap_id].get();
     const std::string& topic = channel->topic;
@@ -484,12 +484,12 @@ class Bridge {
   Channel* tf_channel_ = nullptr;
   size_t image_tap_ = 0;
   std::map<Hdl, Client, std::owner_less<Hdl>> clients_;
-  std::vector<std::unique_ptr<record::Tap>> taps_;
+  std::vector<std::unique_ptr<wire::Tap>> taps_;
   RateGate image_gate_, scene_gate_;
   bool stopping_ = false;
   uint64_t connections_ = 0, time_sent_ = 0;
   std::atomic<int> open_clients_{0};  // read by the taps' filters
-  int64_t session_id_ = record::WallNowNs();
+  int64_t session_id_ = wire::WallNowNs();
   // The scene's live state.
   int64_t last_stamp_ns_ = 0;
   std::vector<double> q_;

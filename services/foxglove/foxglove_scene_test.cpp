@@ -12,7 +12,7 @@
 #include "foxglove/foxglove_json.hpp"
 #include "foxglove/scene.hpp"
 #include "model/model.hpp"
-#include "record/wire.hpp"
+#include "wire/wire.hpp"
 #include <fstream>
 #include <regex>
 
@@ -192,7 +192,7 @@ TEST(FoxgloveLayout, EveryTopicItNamesIsServed) {
   ASSERT_TRUE(f.good());
   const json layout = json::parse(f);
   std::set<std::string> served = {fox::kImageTopic, fox::kSceneTopic, fox::kTransformsTopic};
-  for (const auto& t : hfv::record::AllTopics()) served.insert(t.topic);
+  for (const auto& t : hfv::wire::AllTopics()) served.insert(t.topic);
   std::set<std::string> named;
   const json& panels = layout.at("configById");
   named.insert(panels.at("Image!hfv").at("imageMode").at("imageTopic").get<std::string>());

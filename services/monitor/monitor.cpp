@@ -29,7 +29,7 @@
 #include "dds/endpoint.hpp"
 #include "dds/topics.hpp"
 #include "mcap/omgidl.hpp"
-#include "record/wire.hpp"
+#include "wire/wire.hpp"
 #include "service/service.hpp"
 
 namespace hfv::monitor {
@@ -39,8 +39,8 @@ namespace {
 namespace msg = hfv::msg;
 namespace fdds = eprosima::fastdds::dds;
 namespace rtps = eprosima::fastrtps::rtps;
-using record::RawSample;
-using record::TopicSpec;
+using wire::RawSample;
+using wire::TopicSpec;
 using Clock = std::chrono::steady_clock;
 using Prefix = std::array<uint8_t, 12>;
 
@@ -182,7 +182,7 @@ Args Parse(const std::vector<std::string>& a) {
   }
   if (r.command == "pub") {
     if (kPubActions.count(r.topic) == 0) throw UsageError("pub: one of tare, pause, resume, skip, abort");
-  } else if (!r.topic.empty() && record::FindTopic(r.topic) == nullptr) {
+  } else if (!r.topic.empty() && wire::FindTopic(r.topic) == nullptr) {
     throw UsageError("'" + r.topic + "' is not an hfv topic (see common/dds/topics.hpp or `hfv-monitor list`)");
   }
   if (r.once) r.count = 1;
@@ -190,7 +190,7 @@ Args Parse(const std::vector<std::string>& a) {
 }
 
 const mcap::IdlModel& Idl() {
-  static const mcap::IdlModel model(record::WireIdl());
+  static const mcap::IdlModel model(wire::WireIdl());
   return model;
 }
 
@@ -203,7 +203,7 @@ std::map<std::string, mcap::CdrField> Fields(const TopicSpec& spec, const RawSam
 /// Samples of some taps, collected on listener threads, popped by the command's loop.
 class Inbox {
  public:
-  record::SampleHandler Handler() {
+  wire::SampleHandler Handler() {
     return [this](RawSample&& s) {
       std::lock_guard<std::mutex> lock(mutex_);
       samples_.push_back(std::move(s));
@@ -356,13 +356,13 @@ int List(const Args& args) {
   const Prefix own = Discovery::ToPrefix(participant.get()->guid().guidPrefix);
   // pids: from hfv/heartbeat, by the writing participant
   Inbox inbox;
-  auto tap = record::MakeTap(participant, *record::FindTopic(dds::topics::kHeartbeat), 0, 256, inbox.Handler());
+  auto tap = wire::MakeTap(participant, *wire::FindTopic(dds::topics::kHeartbeat), 0, 256, inbox.Handler());
   std::map<Prefix, std::pair<std::string, long>> heartbeat;  // participant -> service, pid
   const double duration = args.duration_s >= 0 ? args.duration_s : 2.0;
   const auto until = Clock::now() + std::chrono::duration<double>(duration);
   while (Clock::now() < until && !service::StopRequested()) {
     for (const RawSample& s : inbox.Take()) {
-      const auto f = Fields(*record::FindTopic(dds::topics::kHeartbeat), s);
+      const auto f = Fields(*wire::FindTopic(dds::topics::kHeartbeat), s);
       heartbeat[s.writer_participant] = {f.at("service").text, static_cast<long>(f.at("pid").number)};
     }
     service::SleepUnlessStopped(std::chrono::milliseconds(50));
@@ -407,7 +407,7 @@ int List(const Args& args) {
 // ----------------------------------------------------------------- info
 
 int Info(const Args& args) {
-  const TopicSpec& spec = *record::FindTopic(args.topic);
+  const TopicSpec& spec = *wire::FindTopic(args.topic);
   Discovery discovery;
   dds::Participant participant(Options(args, &discovery));
   participant.get()->set_listener(&discovery, fdds::StatusMask::none());
@@ -442,10 +442,10 @@ int Info(const Args& args) {
 
 int Bw(const Args& args) {
   dds::Participant participant(Options(args));
-  const TopicSpec& spec = *record::FindTopic(args.topic);
+  const TopicSpec& spec = *wire::FindTopic(args.topic);
   std::mutex m;
   uint64_t n = 0, bytes = 0, window_n = 0, window_bytes = 0, max_size = 0;
-  auto tap = record::MakeTap(participant, spec, 0, 256, [&](RawSample&& s) {
+  auto tap = wire::MakeTap(participant, spec, 0, 256, [&](RawSample&& s) {
     std::lock_guard<std::mutex> lock(m);
     ++n;
     ++window_n;
@@ -496,7 +496,7 @@ bool Confirm(const Args& args, const std::string& what) {
 template <class PST>
 int Send(const Args& args, const char* topic, typename PST::type& sample, const std::string& what) {
   dds::Participant participant(Options(args));
-  dds::Writer<PST> writer(participant, topic, participant.Profile(record::FindTopic(topic)->qos));
+  dds::Writer<PST> writer(participant, topic, participant.Profile(wire::FindTopic(topic)->qos));
   const auto timeout = std::chrono::milliseconds(static_cast<int64_t>(args.timeout_s * 1000));
   if (!writer.WaitForMatched(1, timeout)) {
     std::fprintf(stderr, "hfv-monitor: no reader of %s on domain %d within %.1f s (is %s running?)\n", topic,
@@ -529,10 +529,10 @@ int Send(const Args& args, const char* topic, typename PST::type& sample, const 
 }
 
 int Pub(const Args& args) {
-  const uint64_t request_id = static_cast<uint64_t>(record::WallNowNs());  // increasing across invocations
+  const uint64_t request_id = static_cast<uint64_t>(wire::WallNowNs());  // increasing across invocations
   if (args.topic == "tare") {
     msg::ForceTare tare;
-    dds::Stamp(tare, 0, record::SteadyNowNs());
+    dds::Stamp(tare, 0, wire::SteadyNowNs());
     tare.request_id(request_id);
     return Send<msg::ForceTarePubSubType>(args, dds::topics::kForceTare, tare,
                                           "tare (request " + std::to_string(request_id) + ")");
@@ -544,7 +544,7 @@ int Pub(const Args& args) {
                                                             {"clear-commander", msg::OPERATOR_CLEAR_COMMANDER}};
   const uint32_t action = kActions.at(args.topic);
   msg::OperatorCommand c;
-  dds::Stamp(c, 0, record::SteadyNowNs());
+  dds::Stamp(c, 0, wire::SteadyNowNs());
   c.action(action);
   c.request_id(request_id);
   char host[64] = {};
@@ -562,11 +562,11 @@ std::string DetectClock(const Args& args, std::chrono::milliseconds wait) {
   probe.clock = "realtime";
   dds::Participant participant(Options(probe));
   Inbox inbox;
-  auto tap = record::MakeTap(participant, *record::FindTopic(dds::topics::kClock), 0, 16, inbox.Handler());
+  auto tap = wire::MakeTap(participant, *wire::FindTopic(dds::topics::kClock), 0, 16, inbox.Handler());
   const auto until = Clock::now() + wait;
   while (Clock::now() < until && !service::StopRequested()) {
     for (const RawSample& s : inbox.Take()) {
-      const auto f = Fields(*record::FindTopic(dds::topics::kClock), s);
+      const auto f = Fields(*wire::FindTopic(dds::topics::kClock), s);
       return f.at("mode").number == msg::CLOCK_MODE_LOCKSTEP ? "lockstep" : "realtime";
     }
     service::SleepUnlessStopped(std::chrono::milliseconds(20));
@@ -621,9 +621,9 @@ void PrintSample(const TopicSpec& spec, const RawSample& s, bool csv, bool& csv_
 
 int Echo(const Args& args) {
   dds::Participant participant(Options(args));
-  const TopicSpec& spec = *record::FindTopic(args.topic);
+  const TopicSpec& spec = *wire::FindTopic(args.topic);
   Inbox inbox;
-  auto tap = record::MakeTap(participant, spec, 0, 256, inbox.Handler());
+  auto tap = wire::MakeTap(participant, spec, 0, 256, inbox.Handler());
   long printed = 0;
   bool header_done = false;
   Loop(args, std::chrono::milliseconds(5), [&] {
@@ -663,13 +663,13 @@ double Percentile(std::vector<double> v, double q) {
 
 int Hz(const Args& args) {
   dds::Participant participant(Options(args));
-  const TopicSpec& spec = *record::FindTopic(args.topic);
+  const TopicSpec& spec = *wire::FindTopic(args.topic);
   std::mutex m;
   std::vector<int64_t> times;
   // The filter sees every sample before it would be copied: timing without serialising images.
-  auto tap = record::MakeTap(participant, spec, 0, 256, [](RawSample&&) {}, [&](uint64_t) {
+  auto tap = wire::MakeTap(participant, spec, 0, 256, [](RawSample&&) {}, [&](uint64_t) {
     std::lock_guard<std::mutex> lock(m);
-    times.push_back(record::SteadyNowNs());
+    times.push_back(wire::SteadyNowNs());
     return false;
   });
   auto report = [&](bool final_line) {
@@ -702,9 +702,9 @@ int Hz(const Args& args) {
 
 int Delay(const Args& args) {
   dds::Participant participant(Options(args));
-  const TopicSpec& spec = *record::FindTopic(args.topic);
+  const TopicSpec& spec = *wire::FindTopic(args.topic);
   Inbox inbox;
-  auto tap = record::MakeTap(participant, spec, 0, 256, inbox.Handler());
+  auto tap = wire::MakeTap(participant, spec, 0, 256, inbox.Handler());
   const bool lockstep = args.clock == "lockstep";
   std::vector<double> delays_ms;
   Loop(args, std::chrono::milliseconds(10), [&] {
@@ -741,13 +741,13 @@ int Status(const Args& args) {
   const std::vector<std::string> rated = {dds::topics::kMeasuredJs, dds::topics::kImage,    dds::topics::kFeatures,
                                           dds::topics::kMeasuredCf, dds::topics::kServoCp,  dds::topics::kServoJp,
                                           dds::topics::kControlStatus};
-  std::vector<std::unique_ptr<record::Tap>> taps;
+  std::vector<std::unique_ptr<wire::Tap>> taps;
   for (size_t i = 0; i < decoded.size(); ++i) {
-    taps.push_back(record::MakeTap(participant, *record::FindTopic(decoded[i]), i, 256, inbox.Handler()));
+    taps.push_back(wire::MakeTap(participant, *wire::FindTopic(decoded[i]), i, 256, inbox.Handler()));
   }
-  std::vector<std::unique_ptr<record::Tap>> rate_taps;
+  std::vector<std::unique_ptr<wire::Tap>> rate_taps;
   for (const auto& t : rated) {
-    rate_taps.push_back(record::MakeTap(participant, *record::FindTopic(t), 100, 256, [](RawSample&&) {},
+    rate_taps.push_back(wire::MakeTap(participant, *wire::FindTopic(t), 100, 256, [](RawSample&&) {},
                                         [](uint64_t) { return false; }));
   }
   std::map<std::string, mcap::CdrField> task, control, sim;
@@ -765,7 +765,7 @@ int Status(const Args& args) {
   auto colour = [&](const char* c, const std::string& s) { return ansi ? std::string(c) + s + "\033[0m" : s; };
   Loop(args, std::chrono::milliseconds(args.period_ms), [&] {
     for (const RawSample& s : inbox.Take()) {
-      const TopicSpec& spec = *record::FindTopic(decoded[s.tap_id]);
+      const TopicSpec& spec = *wire::FindTopic(decoded[s.tap_id]);
       auto f = Fields(spec, s);
       if (s.tap_id == 0) task = std::move(f);
       if (s.tap_id == 1) control = std::move(f);
@@ -821,7 +821,7 @@ int Status(const Args& args) {
       out += line;
     }
     out += "services:\n";
-    const int64_t now = record::SteadyNowNs();
+    const int64_t now = wire::SteadyNowNs();
     for (auto& [name, sv] : services) {
       const double age = static_cast<double>(now - sv.seen_ns) * 1e-9;
       const std::string state = age > 3.0 ? "SILENT" : Name(kService, sv.last["state"].number);

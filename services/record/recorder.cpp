@@ -22,14 +22,25 @@
 #include "foxglove/foxglove_json.hpp"
 #include "mcap/mcap.hpp"
 #include "mcap/omgidl.hpp"
-#include "record/wire.hpp"
 #include "service/heartbeat.hpp"
+#include "wire/wire.hpp"
 
 namespace hfv::record {
 
 namespace {
 
 namespace msg = hfv::msg;
+using wire::AllTopics;
+using wire::FindTopic;
+using wire::MakeTap;
+using wire::RawSample;
+using wire::SampleHandler;
+using wire::SteadyNowNs;
+using wire::Tap;
+using wire::TickFilter;
+using wire::TopicSpec;
+using wire::WallNowNs;
+using wire::WireIdl;
 
 constexpr int kDepth = 1024;      // history of a non-image tap
 constexpr int kImageDepth = 4;

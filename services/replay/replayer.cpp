@@ -10,7 +10,7 @@
 
 #include "dds/participant.hpp"
 #include "mcap/mcap.hpp"
-#include "record/wire.hpp"
+#include "wire/wire.hpp"
 #include "service/service.hpp"
 
 namespace hfv::replay {
@@ -18,7 +18,7 @@ namespace hfv::replay {
 namespace {
 
 struct Output {
-  std::unique_ptr<record::RawWriter> writer;
+  std::unique_ptr<wire::RawWriter> writer;
   uint64_t published = 0, failed = 0;
 };
 
@@ -65,7 +65,7 @@ int RunReplay(const ReplayOptions& options) {
       continue;
     }
     const auto schema = summary.schemas.find(channel.schema_id);
-    const record::TopicSpec* spec = record::FindTopic(channel.topic);
+    const wire::TopicSpec* spec = wire::FindTopic(channel.topic);
     if (schema == summary.schemas.end() || spec == nullptr || schema->second.name != spec->type_name ||
         channel.message_encoding != "cdr") {
       std::fprintf(stderr, "hfv-replay: skipping channel '%s' (not an hfv topic with its wire type)\n",
@@ -74,7 +74,7 @@ int RunReplay(const ReplayOptions& options) {
     }
     if (summary.messages_per_channel.count(id) == 0) continue;  // nothing to publish
     // Images keep their profile's history: a writer's pool is depth x 0.9 MB in shared memory.
-    outputs[id].writer = record::MakeRawWriter(participant, *spec, spec->topic == dds::topics::kImage ? 1 : 1024);
+    outputs[id].writer = wire::MakeRawWriter(participant, *spec, spec->topic == dds::topics::kImage ? 1 : 1024);
   }
   for (const auto& t : options.topics) {
     bool found = false;

@@ -48,7 +48,7 @@ function finish() {
   process.exit(failed === 0 ? 0 : 1);
 }
 
-// Every topic of the wire table (services/record/wire.cpp, AllTopics), hfv/operator included.
+// Every topic of the wire table (common/wire/wire.cpp, AllTopics), hfv/operator included.
 const HFV_TOPIC_COUNT = 21;
 const FOX_TOPICS = ["foxglove/image", "foxglove/scene", "foxglove/tf"];
 const KEEP_IMAGES = 6;  // frames kept per image channel (each is about 1 MB)

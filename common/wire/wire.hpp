@@ -23,7 +23,7 @@
 #include "dds/participant.hpp"
 #include "dds/topics.hpp"
 
-namespace hfv::record {
+namespace hfv::wire {
 
 /// The text of idl/hfv.idl, compiled in.
 const std::string& WireIdl();
@@ -90,4 +90,4 @@ std::unique_ptr<RawWriter> MakeRawWriter(dds::Participant& participant, const To
 int64_t SteadyNowNs();
 int64_t WallNowNs();
 
-}  // namespace hfv::record
+}  // namespace hfv::wire

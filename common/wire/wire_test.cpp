@@ -11,7 +11,7 @@
 
 #include "dds/header.hpp"
 #include "mcap/omgidl.hpp"
-#include "record/wire.hpp"
+#include "wire/wire.hpp"
 
 namespace {
 
@@ -26,7 +26,7 @@ std::vector<uint8_t> Serialize(typename PST::type& m) {
 }
 
 std::map<std::string, hfv::mcap::CdrField> Decode(const std::string& type, const std::vector<uint8_t>& cdr) {
-  static const hfv::mcap::IdlModel model(hfv::record::WireIdl());
+  static const hfv::mcap::IdlModel model(hfv::wire::WireIdl());
   std::map<std::string, hfv::mcap::CdrField> out;
   for (auto& f : hfv::mcap::DecodeCdr(model, type, cdr.data(), cdr.size())) out[f.path] = f;
   return out;
@@ -51,7 +51,7 @@ TYPED_TEST(WireTypeTest, HeaderRoundTripsAndThePayloadIsConsumedExactly) {
   hfv::dds::Stamp(*m, 123456789012ull, -42, "RCM");
   m->header().seq(77);
   const std::string type = PST().getName();
-  EXPECT_TRUE(hfv::record::IsWireType(type)) << type;
+  EXPECT_TRUE(hfv::wire::IsWireType(type)) << type;
   const auto cdr = Serialize<PST>(*m);
   const auto f = Decode(type, cdr);
   EXPECT_EQ(f.at("header.tick").text, "123456789012");
@@ -111,13 +111,13 @@ TEST(Wire, FieldValuesOfArraysNestedArraysBooleansAndStrings) {
 }
 
 TEST(Wire, TheTopicTableCoversTopicsHppWithWireTypes) {
-  const auto& all = hfv::record::AllTopics();
+  const auto& all = hfv::wire::AllTopics();
   EXPECT_EQ(all.size(), 21u);
-  for (const auto& t : all) EXPECT_TRUE(hfv::record::IsWireType(t.type_name)) << t.topic;
-  ASSERT_NE(hfv::record::FindTopic("PSM1/measured_js"), nullptr);
-  EXPECT_EQ(hfv::record::FindTopic("PSM1/measured_js")->type_name, "hfv::msg::JointState");
-  EXPECT_EQ(hfv::record::FindTopic("nope"), nullptr);
-  EXPECT_FALSE(hfv::record::IsWireType("hfv::msg::Nope"));
+  for (const auto& t : all) EXPECT_TRUE(hfv::wire::IsWireType(t.type_name)) << t.topic;
+  ASSERT_NE(hfv::wire::FindTopic("PSM1/measured_js"), nullptr);
+  EXPECT_EQ(hfv::wire::FindTopic("PSM1/measured_js")->type_name, "hfv::msg::JointState");
+  EXPECT_EQ(hfv::wire::FindTopic("nope"), nullptr);
+  EXPECT_FALSE(hfv::wire::IsWireType("hfv::msg::Nope"));
 }
 
 }  // namespace

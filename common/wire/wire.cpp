@@ -1,4 +1,4 @@
-#include "record/wire.hpp"
+#include "wire/wire.hpp"
 
 #include <fastdds/dds/publisher/DataWriter.hpp>
 #include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
@@ -16,7 +16,7 @@
 #include "dds/decode.hpp"
 #include "dds/endpoint.hpp"
 
-namespace hfv::record {
+namespace hfv::wire {
 
 namespace fdds = eprosima::fastdds::dds;
 namespace msg = hfv::msg;
@@ -269,4 +269,4 @@ std::unique_ptr<RawWriter> MakeRawWriter(dds::Participant& participant, const To
   return w;
 }
 
-}  // namespace hfv::record
+}  // namespace hfv::wire
