@@ -150,6 +150,38 @@ class Decoder {
   std::string where_;
 };
 
+// ----- the records: one Encode (content bytes, without opcode and length) and one Decode each -----
+// The writer and the reader share these, so that a field's order, width and name are stated once. A record
+// that only one side handles (the reader skips Metadata Index and Summary Offset) has only that side.
+
+/// Appends a record (opcode, uint64 content length, content) to `out`.
+void AppendRecord(std::vector<uint8_t>& out, Opcode op, const std::vector<uint8_t>& content) {
+  Encoder e(out);
+  e.U8(static_cast<uint8_t>(op));
+  e.U64(content.size());
+  e.Bytes(content.data(), content.size());
+}
+
+struct Header {
+  std::string profile;
+  std::string library;
+};
+
+std::vector<uint8_t> EncodeHeader(const Header& h) {
+  std::vector<uint8_t> c;
+  Encoder e(c);
+  e.String(h.profile);
+  e.String(h.library);
+  return c;
+}
+
+Header DecodeHeader(Decoder& d) {
+  Header h;
+  h.profile = d.String("profile");
+  h.library = d.String("library");
+  return h;
+}
+
 std::vector<uint8_t> EncodeSchema(const Schema& s) {
   std::vector<uint8_t> c;
   Encoder e(c);
@@ -158,6 +190,15 @@ std::vector<uint8_t> EncodeSchema(const Schema& s) {
   e.String(s.encoding);
   e.String(s.data);  // uint32 length-prefixed bytes: the same layout as a string
   return c;
+}
+
+Schema DecodeSchema(Decoder& d) {
+  Schema s;
+  s.id = d.U16("id");
+  s.name = d.String("name");
+  s.encoding = d.String("encoding");
+  s.data = d.String("data");
+  return s;
 }
 
 std::vector<uint8_t> EncodeChannel(const Channel& ch) {
@@ -171,15 +212,6 @@ std::vector<uint8_t> EncodeChannel(const Channel& ch) {
   return c;
 }
 
-Schema DecodeSchema(Decoder& d) {
-  Schema s;
-  s.id = d.U16("id");
-  s.name = d.String("name");
-  s.encoding = d.String("encoding");
-  s.data = d.String("data");
-  return s;
-}
-
 Channel DecodeChannel(Decoder& d) {
   Channel c;
   c.id = d.U16("id");
@@ -188,6 +220,242 @@ Channel DecodeChannel(Decoder& d) {
   c.message_encoding = d.String("message_encoding");
   c.metadata = d.StringMap("metadata");
   return c;
+}
+
+/// Content length of a Message record with `size` payload bytes.
+constexpr uint64_t MessageContentLength(size_t size) { return 2 + 4 + 8 + 8 + size; }
+
+/// Appends a Message record's content (no copy of the payload into a Message first: the writer's hot path).
+void EncodeMessage(Encoder& e, uint16_t channel_id, uint32_t sequence, uint64_t log_time, uint64_t publish_time,
+                   const uint8_t* data, size_t size) {
+  e.U16(channel_id);
+  e.U32(sequence);
+  e.U64(log_time);
+  e.U64(publish_time);
+  e.Bytes(data, size);
+}
+
+/// The payload is the rest of the record.
+Message DecodeMessage(Decoder& d) {
+  Message m;
+  m.channel_id = d.U16("channel_id");
+  m.sequence = d.U32("sequence");
+  m.log_time = d.U64("log_time");
+  m.publish_time = d.U64("publish_time");
+  const size_t n = d.Remaining();
+  const uint8_t* p = d.Take(n, "data");
+  m.data.assign(p, p + n);
+  return m;
+}
+
+/// A Chunk record; `records` points at the stored (possibly compressed) records, owned by the caller.
+struct Chunk {
+  uint64_t message_start_time = 0;
+  uint64_t message_end_time = 0;
+  uint64_t uncompressed_size = 0;
+  uint32_t uncompressed_crc = 0;
+  std::string compression;
+  const uint8_t* records = nullptr;
+  uint64_t records_length = 0;
+};
+
+std::vector<uint8_t> EncodeChunk(const Chunk& ch) {
+  std::vector<uint8_t> c;
+  c.reserve(ch.records_length + 64);
+  Encoder e(c);
+  e.U64(ch.message_start_time);
+  e.U64(ch.message_end_time);
+  e.U64(ch.uncompressed_size);
+  e.U32(ch.uncompressed_crc);
+  e.String(ch.compression);
+  e.U64(ch.records_length);
+  e.Bytes(ch.records, ch.records_length);
+  return c;
+}
+
+/// `records` points into the decoder's bytes.
+Chunk DecodeChunk(Decoder& d) {
+  Chunk ch;
+  ch.message_start_time = d.U64("message_start_time");
+  ch.message_end_time = d.U64("message_end_time");
+  ch.uncompressed_size = d.U64("uncompressed_size");
+  ch.uncompressed_crc = d.U32("uncompressed_crc");
+  ch.compression = d.String("compression");
+  ch.records_length = d.U64("records length");
+  ch.records = d.Take(ch.records_length, "records");
+  return ch;
+}
+
+/// (log_time [ns], offset of the Message record in the chunk's uncompressed records) pairs.
+using IndexEntries = std::vector<std::pair<uint64_t, uint64_t>>;
+
+struct MessageIndex {
+  uint16_t channel_id = 0;
+  IndexEntries entries;
+};
+
+std::vector<uint8_t> EncodeMessageIndex(const MessageIndex& m) {
+  std::vector<uint8_t> c;
+  Encoder e(c);
+  e.U16(m.channel_id);
+  e.U32(static_cast<uint32_t>(m.entries.size() * 16));
+  for (const auto& [log_time, at] : m.entries) {
+    e.U64(log_time);
+    e.U64(at);
+  }
+  return c;
+}
+
+/// The entries must fill the rest of the record exactly.
+MessageIndex DecodeMessageIndex(Decoder& d) {
+  MessageIndex m;
+  m.channel_id = d.U16("channel_id");
+  const uint32_t n = d.U32("records length");
+  if (n % 16 != 0 || n != d.Remaining()) d.Fail("records length " + std::to_string(n) + " is inconsistent");
+  for (uint32_t i = 0; i < n / 16; ++i) {
+    const uint64_t t = d.U64("log_time");
+    m.entries.emplace_back(t, d.U64("offset"));
+  }
+  return m;
+}
+
+std::vector<uint8_t> EncodeChunkIndex(const ChunkIndex& ci) {
+  std::vector<uint8_t> c;
+  Encoder e(c);
+  e.U64(ci.message_start_time);
+  e.U64(ci.message_end_time);
+  e.U64(ci.chunk_start_offset);
+  e.U64(ci.chunk_length);
+  e.U16U64Map(ci.message_index_offsets);
+  e.U64(ci.message_index_length);
+  e.String(ci.compression);
+  e.U64(ci.compressed_size);
+  e.U64(ci.uncompressed_size);
+  return c;
+}
+
+ChunkIndex DecodeChunkIndex(Decoder& d) {
+  ChunkIndex ci;
+  ci.message_start_time = d.U64("message_start_time");
+  ci.message_end_time = d.U64("message_end_time");
+  ci.chunk_start_offset = d.U64("chunk_start_offset");
+  ci.chunk_length = d.U64("chunk_length");
+  ci.message_index_offsets = d.U16U64Map("message_index_offsets");
+  ci.message_index_length = d.U64("message_index_length");
+  ci.compression = d.String("compression");
+  ci.compressed_size = d.U64("compressed_size");
+  ci.uncompressed_size = d.U64("uncompressed_size");
+  return ci;
+}
+
+std::vector<uint8_t> EncodeStatistics(const Statistics& s) {
+  std::vector<uint8_t> c;
+  Encoder e(c);
+  e.U64(s.message_count);
+  e.U16(s.schema_count);
+  e.U32(s.channel_count);
+  e.U32(s.attachment_count);
+  e.U32(s.metadata_count);
+  e.U32(s.chunk_count);
+  e.U64(s.message_start_time);
+  e.U64(s.message_end_time);
+  e.U16U64Map(s.channel_message_counts);
+  return c;
+}
+
+Statistics DecodeStatistics(Decoder& d) {
+  Statistics s;
+  s.message_count = d.U64("message_count");
+  s.schema_count = d.U16("schema_count");
+  s.channel_count = d.U32("channel_count");
+  s.attachment_count = d.U32("attachment_count");
+  s.metadata_count = d.U32("metadata_count");
+  s.chunk_count = d.U32("chunk_count");
+  s.message_start_time = d.U64("message_start_time");
+  s.message_end_time = d.U64("message_end_time");
+  s.channel_message_counts = d.U16U64Map("channel_message_counts");
+  return s;
+}
+
+std::vector<uint8_t> EncodeMetadata(const Metadata& m) {
+  std::vector<uint8_t> c;
+  Encoder e(c);
+  e.String(m.name);
+  e.StringMap(m.entries);
+  return c;
+}
+
+Metadata DecodeMetadata(Decoder& d) {
+  Metadata m;
+  m.name = d.String("name");
+  m.entries = d.StringMap("metadata");
+  return m;
+}
+
+struct MetadataIndex {
+  uint64_t offset = 0;  ///< of the Metadata record in the file
+  uint64_t length = 0;  ///< of the whole Metadata record (opcode and length included)
+  std::string name;
+};
+
+std::vector<uint8_t> EncodeMetadataIndex(const MetadataIndex& m) {
+  std::vector<uint8_t> c;
+  Encoder e(c);
+  e.U64(m.offset);
+  e.U64(m.length);
+  e.String(m.name);
+  return c;
+}
+
+/// Where the summary's records of one opcode are (file offset and byte length of the group).
+struct SummaryOffset {
+  Opcode group_opcode = Opcode::kHeader;
+  uint64_t group_start = 0;
+  uint64_t group_length = 0;
+};
+
+std::vector<uint8_t> EncodeSummaryOffset(const SummaryOffset& s) {
+  std::vector<uint8_t> c;
+  Encoder e(c);
+  e.U8(static_cast<uint8_t>(s.group_opcode));
+  e.U64(s.group_start);
+  e.U64(s.group_length);
+  return c;
+}
+
+std::vector<uint8_t> EncodeDataEnd(uint32_t data_section_crc) {
+  std::vector<uint8_t> c;
+  Encoder e(c);
+  e.U32(data_section_crc);
+  return c;
+}
+
+uint32_t DecodeDataEnd(Decoder& d) { return d.U32("data_section_crc"); }
+
+struct Footer {
+  uint64_t summary_start = 0;
+  uint64_t summary_offset_start = 0;
+  uint32_t summary_crc = 0;
+};
+
+/// The summary CRC covers the Footer's opcode, length and the fields before it: this many content bytes.
+constexpr size_t kFooterCrcCoveredBytes = 8 + 8;
+
+std::vector<uint8_t> EncodeFooter(const Footer& f) {
+  std::vector<uint8_t> c;
+  Encoder e(c);
+  e.U64(f.summary_start);
+  e.U64(f.summary_offset_start);
+  e.U32(f.summary_crc);
+  return c;
+}
+
+Footer DecodeFooter(Decoder& d) {
+  Footer f;
+  f.summary_start = d.U64("summary_start");
+  f.summary_offset_start = d.U64("summary_offset_start");
+  f.summary_crc = d.U32("summary_crc");
+  return f;
 }
 
 bool SameSchema(const Schema& a, const Schema& b) {
@@ -213,11 +481,7 @@ Writer::Writer(const std::string& path, const WriterOptions& options) : options_
   file_ = std::fopen(path.c_str(), "wb");
   if (file_ == nullptr) throw McapError("cannot create '" + path + "': " + std::strerror(errno));
   Put(kMagic, sizeof kMagic);
-  std::vector<uint8_t> c;
-  Encoder e(c);
-  e.String(options_.profile);
-  e.String(options_.library);
-  PutRecord(Opcode::kHeader, c);
+  PutRecord(Opcode::kHeader, EncodeHeader({options_.profile, options_.library}));
   if (std::fflush(file_) != 0) throw McapError("cannot write '" + path_ + "': " + std::strerror(errno));
 }
 
@@ -269,12 +533,8 @@ uint16_t Writer::AddChannel(uint16_t schema_id, const std::string& topic, const 
 }
 
 void Writer::AddMetadata(const Metadata& metadata) {
-  std::vector<uint8_t> c;
-  Encoder e(c);
-  e.String(metadata.name);
-  e.StringMap(metadata.entries);
   const uint64_t at = offset_;
-  PutRecord(Opcode::kMetadata, c);
+  PutRecord(Opcode::kMetadata, EncodeMetadata(metadata));
   metadata_index_.emplace_back(at, offset_ - at);
   metadata_names_.push_back(metadata.name);
   stats_.metadata_count++;
@@ -293,12 +553,8 @@ void Writer::WriteMessage(uint16_t channel_id, uint32_t sequence, uint64_t log_t
   const uint64_t at = chunk_records_.size();
   Encoder e(chunk_records_);
   e.U8(static_cast<uint8_t>(Opcode::kMessage));
-  e.U64(2 + 4 + 8 + 8 + size);
-  e.U16(channel_id);
-  e.U32(sequence);
-  e.U64(log_time);
-  e.U64(publish_time);
-  e.Bytes(data, size);
+  e.U64(MessageContentLength(size));
+  EncodeMessage(e, channel_id, sequence, log_time, publish_time, data, size);
   chunk_message_index_[channel_id].emplace_back(log_time, at);
   chunk_start_time_ = std::min(chunk_start_time_, log_time);
   chunk_end_time_ = std::max(chunk_end_time_, log_time);
@@ -326,50 +582,33 @@ void Writer::FlushChunk() {
   index.chunk_start_offset = offset_;
   index.uncompressed_size = chunk_records_.size();
   // zstd when asked and when it helps; otherwise the records as they are.
-  const uint8_t* stored = chunk_records_.data();
-  size_t stored_size = chunk_records_.size();
+  Chunk chunk{chunk_start_time_, chunk_end_time_, chunk_records_.size(),
+              ComputeCrc32(chunk_records_.data(), chunk_records_.size()), "", chunk_records_.data(),
+              chunk_records_.size()};
   if (options_.compression == "zstd") {
     compressed_.resize(ZSTD_compressBound(chunk_records_.size()));
     const size_t n = ZSTD_compress(compressed_.data(), compressed_.size(), chunk_records_.data(),
                                    chunk_records_.size(), options_.zstd_level);
     if (ZSTD_isError(n)) throw McapError("'" + path_ + "': zstd: " + ZSTD_getErrorName(n));
     if (n < chunk_records_.size()) {
-      index.compression = "zstd";
-      stored = compressed_.data();
-      stored_size = n;
+      chunk.compression = "zstd";
+      chunk.records = compressed_.data();
+      chunk.records_length = n;
     }
   }
-  index.compressed_size = stored_size;
+  index.compression = chunk.compression;
+  index.compressed_size = chunk.records_length;
   chunk_bytes_uncompressed_ += chunk_records_.size();
-  chunk_bytes_stored_ += stored_size;
-
-  std::vector<uint8_t> c;
-  c.reserve(stored_size + 64);
-  Encoder e(c);
-  e.U64(chunk_start_time_);
-  e.U64(chunk_end_time_);
-  e.U64(chunk_records_.size());
-  e.U32(ComputeCrc32(chunk_records_.data(), chunk_records_.size()));
-  e.String(index.compression);
-  e.U64(stored_size);
-  e.Bytes(stored, stored_size);
-  PutRecord(Opcode::kChunk, c);
+  chunk_bytes_stored_ += chunk.records_length;
+  PutRecord(Opcode::kChunk, EncodeChunk(chunk));
   index.chunk_length = offset_ - index.chunk_start_offset;
 
   const uint64_t indexes_start = offset_;
   for (auto& [channel_id, entries] : chunk_message_index_) {
     std::stable_sort(entries.begin(), entries.end(),
                      [](const auto& a, const auto& b) { return a.first < b.first; });
-    std::vector<uint8_t> m;
-    Encoder me(m);
-    me.U16(channel_id);
-    me.U32(static_cast<uint32_t>(entries.size() * 16));
-    for (const auto& [log_time, at] : entries) {
-      me.U64(log_time);
-      me.U64(at);
-    }
     index.message_index_offsets[channel_id] = offset_;
-    PutRecord(Opcode::kMessageIndex, m);
+    PutRecord(Opcode::kMessageIndex, EncodeMessageIndex({channel_id, std::move(entries)}));
   }
   index.message_index_length = offset_ - indexes_start;
   chunk_indexes_.push_back(index);
@@ -382,111 +621,61 @@ void Writer::FlushChunk() {
 void Writer::Close() {
   if (file_ == nullptr) return;
   FlushChunk();
-  {
-    std::vector<uint8_t> c;
-    Encoder e(c);
-    e.U32(data_crc_.Value());
-    data_ended_ = true;  // the Data End record itself is not in the data section's CRC
-    PutRecord(Opcode::kDataEnd, c);
-  }
+  const std::vector<uint8_t> data_end = EncodeDataEnd(data_crc_.Value());
+  data_ended_ = true;  // the Data End record itself is not in the data section's CRC
+  PutRecord(Opcode::kDataEnd, data_end);
+  WriteSummary();
+  std::FILE* f = file_;
+  file_ = nullptr;
+  if (std::fclose(f) != 0) throw McapError("cannot close '" + path_ + "': " + std::strerror(errno));
+}
+
+void Writer::WriteSummary() {
   // Summary: records grouped by opcode, each group remembered for its Summary Offset record.
   const uint64_t summary_start = offset_;
-  Crc32 summary_crc;
-  std::vector<std::tuple<Opcode, uint64_t, uint64_t>> groups;
   std::vector<uint8_t> summary;
+  std::vector<SummaryOffset> groups;
   auto group = [&](Opcode op, const std::vector<std::vector<uint8_t>>& records) {
     if (records.empty()) return;
     const uint64_t start = summary_start + summary.size();
-    for (const auto& content : records) {
-      Encoder e(summary);
-      e.U8(static_cast<uint8_t>(op));
-      e.U64(content.size());
-      e.Bytes(content.data(), content.size());
-    }
-    groups.emplace_back(op, start, summary_start + summary.size() - start);
+    for (const auto& content : records) AppendRecord(summary, op, content);
+    groups.push_back({op, start, summary_start + summary.size() - start});
   };
-  std::vector<std::vector<uint8_t>> records;
-  for (const Schema& s : schemas_) records.push_back(EncodeSchema(s));
-  group(Opcode::kSchema, records);
-  records.clear();
-  for (const Channel& ch : channels_) records.push_back(EncodeChannel(ch));
-  group(Opcode::kChannel, records);
-  records.clear();
-  {
-    stats_.schema_count = static_cast<uint16_t>(schemas_.size());
-    stats_.channel_count = static_cast<uint32_t>(channels_.size());
-    std::vector<uint8_t> c;
-    Encoder e(c);
-    e.U64(stats_.message_count);
-    e.U16(stats_.schema_count);
-    e.U32(stats_.channel_count);
-    e.U32(stats_.attachment_count);
-    e.U32(stats_.metadata_count);
-    e.U32(stats_.chunk_count);
-    e.U64(stats_.message_start_time);
-    e.U64(stats_.message_end_time);
-    e.U16U64Map(stats_.channel_message_counts);
-    records.push_back(c);
-    group(Opcode::kStatistics, records);
-    records.clear();
-  }
-  for (const ChunkIndex& ci : chunk_indexes_) {
-    std::vector<uint8_t> c;
-    Encoder e(c);
-    e.U64(ci.message_start_time);
-    e.U64(ci.message_end_time);
-    e.U64(ci.chunk_start_offset);
-    e.U64(ci.chunk_length);
-    e.U16U64Map(ci.message_index_offsets);
-    e.U64(ci.message_index_length);
-    e.String(ci.compression);
-    e.U64(ci.compressed_size);
-    e.U64(ci.uncompressed_size);
-    records.push_back(c);
-  }
-  group(Opcode::kChunkIndex, records);
-  records.clear();
+  stats_.schema_count = static_cast<uint16_t>(schemas_.size());
+  stats_.channel_count = static_cast<uint32_t>(channels_.size());
+  std::vector<std::vector<uint8_t>> schemas, channels, chunk_indexes, metadata_indexes;
+  for (const Schema& s : schemas_) schemas.push_back(EncodeSchema(s));
+  for (const Channel& ch : channels_) channels.push_back(EncodeChannel(ch));
+  for (const ChunkIndex& ci : chunk_indexes_) chunk_indexes.push_back(EncodeChunkIndex(ci));
   for (size_t i = 0; i < metadata_index_.size(); ++i) {
-    std::vector<uint8_t> c;
-    Encoder e(c);
-    e.U64(metadata_index_[i].first);
-    e.U64(metadata_index_[i].second);
-    e.String(metadata_names_[i]);
-    records.push_back(c);
+    metadata_indexes.push_back(
+        EncodeMetadataIndex({metadata_index_[i].first, metadata_index_[i].second, metadata_names_[i]}));
   }
-  group(Opcode::kMetadataIndex, records);
+  group(Opcode::kSchema, schemas);
+  group(Opcode::kChannel, channels);
+  group(Opcode::kStatistics, {EncodeStatistics(stats_)});
+  group(Opcode::kChunkIndex, chunk_indexes);
+  group(Opcode::kMetadataIndex, metadata_indexes);
+  Crc32 summary_crc;
   Put(summary.data(), summary.size());
   summary_crc.Update(summary.data(), summary.size());
 
   const uint64_t summary_offset_start = offset_;
   std::vector<uint8_t> offsets;
-  for (const auto& [op, start, length] : groups) {
-    std::vector<uint8_t> c;
-    Encoder e(c);
-    e.U8(static_cast<uint8_t>(op));
-    e.U64(start);
-    e.U64(length);
-    Encoder oe(offsets);
-    oe.U8(static_cast<uint8_t>(Opcode::kSummaryOffset));
-    oe.U64(c.size());
-    oe.Bytes(c.data(), c.size());
-  }
+  for (const SummaryOffset& g : groups) AppendRecord(offsets, Opcode::kSummaryOffset, EncodeSummaryOffset(g));
   Put(offsets.data(), offsets.size());
   summary_crc.Update(offsets.data(), offsets.size());
 
-  std::vector<uint8_t> footer;
-  Encoder fe(footer);
-  fe.U8(static_cast<uint8_t>(Opcode::kFooter));
-  fe.U64(8 + 8 + 4);
-  fe.U64(summary_start);
-  fe.U64(summary_offset_start);
-  summary_crc.Update(footer.data(), footer.size());
-  fe.U32(summary_crc.Value());
-  Put(footer.data(), footer.size());
+  // The summary CRC ends inside the Footer: encoded once to take the CRC of its start, then with the CRC.
+  Footer footer{summary_start, summary_offset_start, 0};
+  std::vector<uint8_t> record;
+  AppendRecord(record, Opcode::kFooter, EncodeFooter(footer));
+  summary_crc.Update(record.data(), 9 + kFooterCrcCoveredBytes);
+  footer.summary_crc = summary_crc.Value();
+  record.clear();
+  AppendRecord(record, Opcode::kFooter, EncodeFooter(footer));
+  Put(record.data(), record.size());
   Put(kMagic, sizeof kMagic);
-  std::FILE* f = file_;
-  file_ = nullptr;
-  if (std::fclose(f) != 0) throw McapError("cannot close '" + path_ + "': " + std::strerror(errno));
 }
 
 // ===================================== Reader =====================================
@@ -502,6 +691,7 @@ struct RawRecord {
   uint8_t opcode = 0;
   uint64_t offset = 0;
   uint64_t length = 0;  // content length
+  uint8_t prefix[9] = {};  // opcode and length as the file holds them
   std::vector<uint8_t> content;
 };
 
@@ -512,10 +702,445 @@ class Truncated : public std::runtime_error {
 
 struct ChunkSeen {
   uint64_t offset = 0, length = 0;
-  std::map<uint16_t, std::vector<std::pair<uint64_t, uint64_t>>> index;  // from its messages
-  std::map<uint16_t, uint64_t> index_record_offsets;                      // Message Index records after it
+  std::map<uint16_t, IndexEntries> index;             // from its messages
+  std::map<uint16_t, uint64_t> index_record_offsets;  // Message Index records after it
   uint64_t index_records_length = 0;
 };
+
+/// One pass over a file from its start (see ReadStream): one method per record kind, each checking what the
+/// record says against what came before; Read() ends with the summary checked against the data section.
+class StreamReader {
+ public:
+  using MessageCallback = std::function<void(const Message&, const Channel&)>;
+
+  StreamReader(std::FILE* file, const std::string& name, const ReadOptions& options, const MessageCallback& on_message)
+      : file_(file), name_(name), options_(options), on_message_(on_message) {}
+
+  ReadSummary Read();
+
+ private:
+  size_t ReadExact(void* dst, size_t n);
+  RawRecord ReadRecord();
+  std::string Where(const RawRecord& r) const {
+    return "'" + name_ + "': " + OpcodeName(r.opcode) + " record at offset " + std::to_string(r.offset);
+  }
+  void OnRecord(const RawRecord& r);
+
+  void OnHeader(Decoder& d);
+  void OnSchema(const RawRecord& r, Decoder& d);
+  void OnChannel(const RawRecord& r, Decoder& d);
+  void OnMessage(Decoder& d);
+  void OnChunk(const RawRecord& r, Decoder& d);
+  void OnMessageIndex(const RawRecord& r, Decoder& d);
+  void OnMetadata(Decoder& d) { out_.metadata.push_back(DecodeMetadata(d)); }
+  void OnDataEnd(const RawRecord& r, Decoder& d);
+  void OnStatistics(Decoder& d);
+  void OnChunkIndex(Decoder& d) { out_.chunk_indexes.push_back(DecodeChunkIndex(d)); }
+  void OnFooter(const RawRecord& r, Decoder& d);
+
+  /// A zstd chunk's records, into inflated_. Fails on anything but one whole frame of `uncompressed_size` bytes.
+  void Inflate(Decoder& d, const Chunk& chunk);
+  /// Decodes a chunk's (uncompressed) records; delivers its messages once all of them decoded.
+  void ReadChunkRecords(const RawRecord& r, const uint8_t* records, uint64_t length, ChunkSeen& seen);
+
+  void Deliver(const Message& m);
+  void AddSchema(const Schema& s, const std::string& at);
+  void AddChannel(const Channel& c, const std::string& at);
+
+  [[noreturn]] void SummaryFails(const std::string& what) const {
+    throw McapError("'" + name_ + "': summary disagrees with the data: " + what);
+  }
+  void CheckSummary() const;
+  void CheckSummaryCopies() const;
+  void CheckStatistics() const;
+  void CheckChunkIndexes() const;
+
+  std::FILE* file_;
+  const std::string& name_;
+  const ReadOptions& options_;
+  const MessageCallback& on_message_;
+
+  ReadSummary out_;
+  uint64_t offset_ = 0;
+  Crc32 data_crc_, summary_crc_;
+  Crc32 data_crc_before_, summary_crc_before_;  // of every byte before the current record
+  bool in_summary_ = false;  // after Data End
+  uint64_t data_end_at_ = 0;
+  std::vector<ChunkSeen> chunks_;
+  bool after_chunk_ = false;      // Message Index records may follow only a chunk (and each other)
+  std::vector<uint8_t> inflated_;  // a zstd chunk's records
+  std::map<uint16_t, Schema> summary_schemas_;
+  std::map<uint16_t, Channel> summary_channels_;
+  bool saw_data_end_ = false, saw_header_ = false;
+};
+
+size_t StreamReader::ReadExact(void* dst, size_t n) {
+  const size_t got = std::fread(dst, 1, n, file_);
+  data_crc_.Update(dst, got);
+  if (in_summary_) summary_crc_.Update(dst, got);
+  offset_ += got;
+  return got;
+}
+
+RawRecord StreamReader::ReadRecord() {
+  RawRecord r;
+  r.offset = offset_;
+  data_crc_before_ = data_crc_;
+  summary_crc_before_ = summary_crc_;
+  const size_t got = ReadExact(r.prefix, 9);
+  if (got == 0) throw Truncated("ends at offset " + std::to_string(offset_) + " without a Footer");
+  if (got < 9) throw Truncated("ends inside the opcode/length of a record at offset " + std::to_string(r.offset));
+  r.opcode = r.prefix[0];
+  for (int i = 0; i < 8; ++i) r.length |= static_cast<uint64_t>(r.prefix[1 + i]) << (8 * i);
+  // Guard against absurd lengths before allocating (a corrupted length field).
+  if (r.length > (uint64_t{1} << 34)) {
+    throw McapError(Where(r) + ": record length " + std::to_string(r.length) + " is implausible");
+  }
+  // Read the content in pieces of at most 1 MiB, so that a corrupted length (or a file cut short) never
+  // allocates more than the file holds.
+  uint64_t body = 0;
+  while (body < r.length) {
+    const size_t piece = static_cast<size_t>(std::min<uint64_t>(r.length - body, uint64_t{1} << 20));
+    r.content.resize(static_cast<size_t>(body) + piece);
+    const size_t read = ReadExact(r.content.data() + body, piece);
+    body += read;
+    if (read < piece) break;
+  }
+  if (body < r.length) {
+    throw Truncated(std::string(OpcodeName(r.opcode)) + " record at offset " + std::to_string(r.offset) +
+                    " needs " + std::to_string(r.length) + " bytes, only " + std::to_string(body) + " remain");
+  }
+  return r;
+}
+
+ReadSummary StreamReader::Read() {
+  try {
+    uint8_t magic[8];
+    if (ReadExact(magic, 8) != 8) throw Truncated("shorter than the 8-byte magic");
+    if (std::memcmp(magic, kMagic, 8) != 0) throw McapError("'" + name_ + "' is not an MCAP file (bad magic)");
+    while (!out_.complete) OnRecord(ReadRecord());
+  } catch (const Truncated& t) {
+    const std::string msg = "'" + name_ + "' is truncated: " + t.what();
+    if (!options_.allow_truncated) throw McapError(msg);
+    out_.truncation = msg;
+    return out_;
+  }
+  CheckSummary();
+  return out_;
+}
+
+void StreamReader::OnRecord(const RawRecord& r) {
+  Decoder d(r.content.data(), r.content.size(), Where(r));
+  const Opcode op = static_cast<Opcode>(r.opcode);
+  if (op != Opcode::kMessageIndex) after_chunk_ = false;
+  if (!saw_header_ && op != Opcode::kHeader) d.Fail("the first record must be a Header");
+  switch (op) {
+    case Opcode::kHeader: OnHeader(d); break;
+    case Opcode::kSchema: OnSchema(r, d); break;
+    case Opcode::kChannel: OnChannel(r, d); break;
+    case Opcode::kMessage: OnMessage(d); break;
+    case Opcode::kChunk: OnChunk(r, d); break;
+    case Opcode::kMessageIndex: OnMessageIndex(r, d); break;
+    case Opcode::kMetadata: OnMetadata(d); break;
+    case Opcode::kDataEnd: OnDataEnd(r, d); break;
+    case Opcode::kStatistics: OnStatistics(d); break;
+    case Opcode::kChunkIndex: OnChunkIndex(d); break;
+    case Opcode::kFooter: OnFooter(r, d); break;
+    default:
+      break;  // Attachments, their indexes, Metadata Index, Summary Offset and unknown records: skipped
+  }
+}
+
+void StreamReader::OnHeader(Decoder& d) {
+  if (saw_header_) d.Fail("a second Header record");
+  saw_header_ = true;
+  Header h = DecodeHeader(d);
+  out_.profile = std::move(h.profile);
+  out_.library = std::move(h.library);
+}
+
+void StreamReader::OnSchema(const RawRecord& r, Decoder& d) {
+  const Schema s = DecodeSchema(d);
+  if (s.id == 0) return;  // invalid by the spec; ignored
+  if (in_summary_) {
+    summary_schemas_[s.id] = s;  // compared with the data section's once the summary CRC checked out
+  } else {
+    AddSchema(s, Where(r));
+  }
+}
+
+void StreamReader::OnChannel(const RawRecord& r, Decoder& d) {
+  const Channel c = DecodeChannel(d);
+  if (in_summary_) {
+    summary_channels_[c.id] = c;
+  } else {
+    AddChannel(c, Where(r));
+  }
+}
+
+void StreamReader::OnMessage(Decoder& d) {
+  if (in_summary_) d.Fail("Message records are not allowed in the summary");
+  Deliver(DecodeMessage(d));
+}
+
+void StreamReader::OnChunk(const RawRecord& r, Decoder& d) {
+  if (in_summary_) d.Fail("Chunk records are not allowed in the summary");
+  const Chunk chunk = DecodeChunk(d);
+  const uint8_t* records = chunk.records;
+  uint64_t records_length = chunk.records_length;
+  if (chunk.compression == "zstd") {
+    Inflate(d, chunk);
+    records = inflated_.data();
+    records_length = inflated_.size();
+  } else if (!chunk.compression.empty()) {
+    d.Fail("compression '" + chunk.compression + "' is not supported (only zstd and none)");
+  }
+  if (records_length != chunk.uncompressed_size) {
+    d.Fail("records are " + std::to_string(records_length) + " bytes, uncompressed_size says " +
+           std::to_string(chunk.uncompressed_size));
+  }
+  if (options_.validate_crcs && chunk.uncompressed_crc != 0) {
+    const uint32_t actual = ComputeCrc32(records, records_length);
+    if (actual != chunk.uncompressed_crc) {
+      d.Fail("CRC mismatch: the CRC-32 of the chunk's records is " + Hex(actual) + ", the chunk says " +
+             Hex(chunk.uncompressed_crc) + " (the chunk is corrupted)");
+    }
+  }
+  ChunkSeen seen;
+  seen.offset = r.offset;
+  seen.length = 9 + r.length;
+  ReadChunkRecords(r, records, records_length, seen);
+  chunks_.push_back(std::move(seen));
+  out_.chunks++;
+  after_chunk_ = true;
+}
+
+void StreamReader::Inflate(Decoder& d, const Chunk& chunk) {
+  const uint64_t uncompressed_size = chunk.uncompressed_size;
+  // One zstd frame that states its content size, equal to the chunk's uncompressed_size.
+  const unsigned long long frame_size = ZSTD_getFrameContentSize(chunk.records, chunk.records_length);
+  if (frame_size == ZSTD_CONTENTSIZE_ERROR || frame_size == ZSTD_CONTENTSIZE_UNKNOWN) {
+    d.Fail("the zstd frame of the chunk is invalid or does not state its size");
+  }
+  if (frame_size != uncompressed_size) {
+    d.Fail("the zstd frame holds " + std::to_string(frame_size) + " bytes, uncompressed_size says " +
+           std::to_string(uncompressed_size));
+  }
+  // Streamed in pieces of at most 1 MiB, so that what is allocated never runs ahead of what the frame
+  // really holds (a frame header can claim any size).
+  ZSTD_DStream* stream = ZSTD_createDStream();
+  if (stream == nullptr) d.Fail("zstd: out of memory");
+  std::unique_ptr<ZSTD_DStream, size_t (*)(ZSTD_DStream*)> guard(stream, ZSTD_freeDStream);
+  // A window of at most 16 MiB (zstd's levels 1-19 use at most 8 MiB): a corrupted window descriptor
+  // is an error instead of a 128 MiB allocation.
+  ZSTD_DCtx_setParameter(stream, ZSTD_d_windowLogMax, 24);
+  inflated_.clear();
+  ZSTD_inBuffer in{chunk.records, static_cast<size_t>(chunk.records_length), 0};
+  size_t last = 1;
+  while (inflated_.size() < uncompressed_size) {
+    const size_t have = inflated_.size();
+    const size_t piece = static_cast<size_t>(std::min<uint64_t>(uncompressed_size - have, uint64_t{1} << 20));
+    inflated_.resize(have + piece);
+    ZSTD_outBuffer sink{inflated_.data() + have, piece, 0};
+    while (sink.pos < sink.size) {
+      const size_t before_in = in.pos, before_out = sink.pos;
+      last = ZSTD_decompressStream(stream, &sink, &in);
+      if (ZSTD_isError(last)) d.Fail(std::string("zstd: ") + ZSTD_getErrorName(last));
+      if (last == 0 || (in.pos == before_in && sink.pos == before_out)) break;
+    }
+    inflated_.resize(have + sink.pos);
+    if (sink.pos < piece) break;
+  }
+  const size_t n = inflated_.size();
+  if (n != uncompressed_size || last != 0 || in.pos != in.size) {
+    d.Fail("the zstd frame decompressed to " + std::to_string(n) + " bytes (uncompressed_size says " +
+           std::to_string(uncompressed_size) + ")" + (last != 0 ? ", the frame is incomplete" : "") +
+           (in.pos != in.size ? ", bytes follow the frame" : ""));
+  }
+}
+
+void StreamReader::ReadChunkRecords(const RawRecord& r, const uint8_t* records, uint64_t length, ChunkSeen& seen) {
+  // Validate the whole chunk before delivering any of its messages.
+  std::vector<Message> msgs;
+  Decoder inner(records, length, Where(r) + " (inside)");
+  while (inner.Remaining() > 0) {
+    const uint64_t at = inner.Position();
+    const uint8_t iop = inner.U8("opcode");
+    const uint64_t ilen = inner.U64("length");
+    const uint8_t* ip = inner.Take(ilen, "record content");
+    Decoder id(ip, ilen, Where(r) + ": inner " + OpcodeName(iop) + " record at chunk offset " + std::to_string(at));
+    switch (static_cast<Opcode>(iop)) {
+      case Opcode::kSchema: {
+        const Schema s = DecodeSchema(id);
+        if (s.id != 0) AddSchema(s, Where(r));
+        break;
+      }
+      case Opcode::kChannel: AddChannel(DecodeChannel(id), Where(r)); break;
+      case Opcode::kMessage: {
+        Message m = DecodeMessage(id);
+        seen.index[m.channel_id].emplace_back(m.log_time, at);
+        msgs.push_back(std::move(m));
+        break;
+      }
+      default: id.Fail("this record type is not allowed inside a chunk");
+    }
+  }
+  for (const Message& m : msgs) Deliver(m);
+}
+
+void StreamReader::OnMessageIndex(const RawRecord& r, Decoder& d) {
+  if (!after_chunk_ || chunks_.empty()) d.Fail("a Message Index record must follow a Chunk");
+  ChunkSeen& c = chunks_.back();
+  MessageIndex index = DecodeMessageIndex(d);
+  auto expected = c.index[index.channel_id];
+  std::sort(expected.begin(), expected.end());
+  std::sort(index.entries.begin(), index.entries.end());
+  if (index.entries != expected) {
+    d.Fail("the index of channel " + std::to_string(index.channel_id) + " does not match the " +
+           std::to_string(expected.size()) + " messages of the chunk before it");
+  }
+  c.index_record_offsets[index.channel_id] = r.offset;
+  c.index_records_length += 9 + r.length;
+}
+
+void StreamReader::OnDataEnd(const RawRecord& r, Decoder& d) {
+  const uint32_t crc = DecodeDataEnd(d);
+  if (saw_data_end_) d.Fail("a second Data End record");
+  // The data-section CRC covers every byte from the file start up to this record.
+  if (options_.validate_crcs && crc != 0 && data_crc_before_.Value() != crc) {
+    d.Fail("data section CRC mismatch: computed " + Hex(data_crc_before_.Value()) + ", Data End says " + Hex(crc));
+  }
+  saw_data_end_ = true;
+  data_end_at_ = r.offset;
+  in_summary_ = true;
+}
+
+void StreamReader::OnStatistics(Decoder& d) {
+  if (out_.has_statistics) d.Fail("a second Statistics record");
+  out_.statistics = DecodeStatistics(d);
+  out_.has_statistics = true;
+}
+
+void StreamReader::OnFooter(const RawRecord& r, Decoder& d) {
+  const Footer footer = DecodeFooter(d);
+  if (!saw_data_end_) d.Fail("Footer without a Data End record before it");
+  uint8_t tail[8];
+  if (ReadExact(tail, 8) != 8) throw Truncated("ends inside the trailing magic");
+  if (std::memcmp(tail, kMagic, 8) != 0) d.Fail("the trailing magic is wrong");
+  uint8_t extra;
+  if (std::fread(&extra, 1, 1, file_) != 0) d.Fail("bytes after the trailing magic");
+  const uint64_t data_end_next = data_end_at_ + 9 + 4;
+  if (footer.summary_start != 0 && footer.summary_start != data_end_next) {
+    d.Fail("summary_start " + std::to_string(footer.summary_start) + " is not the record after Data End (" +
+           std::to_string(data_end_next) + ")");
+  }
+  if (footer.summary_offset_start > r.offset) d.Fail("summary_offset_start points past the Footer");
+  if (options_.validate_crcs && footer.summary_crc != 0 && footer.summary_start != 0) {
+    // From the summary start up to and including summary_offset_start: the Footer's opcode, length and
+    // first two fields on top of what came before the Footer.
+    Crc32 crc = summary_crc_before_;
+    crc.Update(r.prefix, 9);
+    crc.Update(r.content.data(), kFooterCrcCoveredBytes);
+    if (crc.Value() != footer.summary_crc) {
+      d.Fail("summary CRC mismatch: computed " + Hex(crc.Value()) + ", the Footer says " + Hex(footer.summary_crc));
+    }
+  }
+  out_.complete = true;
+}
+
+void StreamReader::Deliver(const Message& m) {
+  const auto channel = out_.channels.find(m.channel_id);
+  if (channel == out_.channels.end()) {
+    throw McapError("'" + name_ + "': message on channel " + std::to_string(m.channel_id) +
+                    " before its Channel record");
+  }
+  out_.messages++;
+  out_.messages_per_channel[m.channel_id]++;
+  if (on_message_) on_message_(m, channel->second);
+}
+
+void StreamReader::AddSchema(const Schema& s, const std::string& at) {
+  auto it = out_.schemas.find(s.id);
+  if (it != out_.schemas.end() && !SameSchema(it->second, s)) {
+    throw McapError(at + ": schema " + std::to_string(s.id) + " differs from an earlier record of the same id");
+  }
+  out_.schemas[s.id] = s;
+}
+
+void StreamReader::AddChannel(const Channel& c, const std::string& at) {
+  auto it = out_.channels.find(c.id);
+  if (it != out_.channels.end() && !SameChannel(it->second, c)) {
+    throw McapError(at + ": channel " + std::to_string(c.id) + " differs from an earlier record of the same id");
+  }
+  if (c.schema_id != 0 && out_.schemas.count(c.schema_id) == 0) {
+    throw McapError(at + ": channel '" + c.topic + "' refers to schema " + std::to_string(c.schema_id) +
+                    ", which no earlier record defines");
+  }
+  out_.channels[c.id] = c;
+}
+
+void StreamReader::CheckSummary() const {
+  // A complete file: the summary must agree with what the data section holds.
+  CheckSummaryCopies();
+  if (out_.has_statistics) CheckStatistics();
+  if (!out_.chunk_indexes.empty() || out_.has_statistics) CheckChunkIndexes();
+}
+
+void StreamReader::CheckSummaryCopies() const {
+  for (const auto& [id, s] : summary_schemas_) {
+    const auto it = out_.schemas.find(id);
+    if (it == out_.schemas.end() || !SameSchema(it->second, s)) SummaryFails("schema " + std::to_string(id) + " differs");
+  }
+  for (const auto& [id, c] : summary_channels_) {
+    const auto it = out_.channels.find(id);
+    if (it == out_.channels.end() || !SameChannel(it->second, c)) {
+      SummaryFails("channel " + std::to_string(id) + " differs");
+    }
+  }
+  if (out_.has_statistics && summary_channels_.size() != out_.channels.size()) {
+    SummaryFails("the summary holds " + std::to_string(summary_channels_.size()) + " of " +
+                 std::to_string(out_.channels.size()) + " channels");
+  }
+}
+
+void StreamReader::CheckStatistics() const {
+  const Statistics& s = out_.statistics;
+  if (s.message_count != out_.messages) {
+    SummaryFails("Statistics counts " + std::to_string(s.message_count) + " messages, the file holds " +
+                 std::to_string(out_.messages));
+  }
+  if (s.chunk_count != out_.chunks) SummaryFails("Statistics counts " + std::to_string(s.chunk_count) + " chunks");
+  if (s.channel_count != out_.channels.size()) SummaryFails("channel_count");
+  if (s.schema_count != out_.schemas.size()) SummaryFails("schema_count");
+  if (s.metadata_count != out_.metadata.size()) SummaryFails("metadata_count");
+  for (const auto& [id, n] : s.channel_message_counts) {
+    const auto it = out_.messages_per_channel.find(id);
+    const uint64_t have = it == out_.messages_per_channel.end() ? 0 : it->second;
+    if (have != n) {
+      SummaryFails("channel " + std::to_string(id) + ": Statistics says " + std::to_string(n) +
+                   " messages, the file holds " + std::to_string(have));
+    }
+  }
+}
+
+void StreamReader::CheckChunkIndexes() const {
+  if (out_.chunk_indexes.size() != chunks_.size()) {
+    SummaryFails(std::to_string(out_.chunk_indexes.size()) + " chunk indexes for " + std::to_string(chunks_.size()) +
+                 " chunks");
+  }
+  for (size_t i = 0; i < chunks_.size(); ++i) {
+    const ChunkIndex& ci = out_.chunk_indexes[i];
+    if (ci.chunk_start_offset != chunks_[i].offset || ci.chunk_length != chunks_[i].length) {
+      SummaryFails("chunk index " + std::to_string(i) + " points at offset " + std::to_string(ci.chunk_start_offset) +
+                   ", the chunk is at " + std::to_string(chunks_[i].offset));
+    }
+    if (ci.message_index_offsets != chunks_[i].index_record_offsets ||
+        ci.message_index_length != chunks_[i].index_records_length) {
+      SummaryFails("chunk index " + std::to_string(i) +
+                   ": message index offsets do not match the records after the chunk");
+    }
+  }
+}
 
 }  // namespace
 
@@ -528,409 +1153,7 @@ ReadSummary ReadFile(const std::string& path, const ReadOptions& options,
 
 ReadSummary ReadStream(std::FILE* file, const std::string& name, const ReadOptions& options,
                        const std::function<void(const Message&, const Channel&)>& on_message) {
-  ReadSummary out;
-  uint64_t offset = 0;
-  Crc32 data_crc, summary_crc;
-  bool in_summary = false;  // after Data End
-  uint64_t data_end_at = 0;
-
-  auto read_exact = [&](void* dst, size_t n) -> size_t {
-    const size_t got = std::fread(dst, 1, n, file);
-    data_crc.Update(dst, got);
-    if (in_summary) summary_crc.Update(dst, got);
-    offset += got;
-    return got;
-  };
-  auto where = [&](const RawRecord& r) {
-    return "'" + name + "': " + OpcodeName(r.opcode) + " record at offset " + std::to_string(r.offset);
-  };
-
-  std::vector<ChunkSeen> chunks;
-  bool after_chunk = false;  // Message Index records may follow only a chunk (and each other)
-  std::vector<uint8_t> inflated;  // a zstd chunk's records
-  std::map<uint16_t, Schema> summary_schemas;
-  std::map<uint16_t, Channel> summary_channels;
-  bool saw_data_end = false, saw_header = false;
-
-  auto deliver = [&](const Message& m) {
-    const auto channel = out.channels.find(m.channel_id);
-    if (channel == out.channels.end()) {
-      throw McapError("'" + name + "': message on channel " + std::to_string(m.channel_id) +
-                      " before its Channel record");
-    }
-    out.messages++;
-    out.messages_per_channel[m.channel_id]++;
-    if (on_message) on_message(m, channel->second);
-  };
-  auto decode_message = [&](Decoder& d, Message& m) {
-    m.channel_id = d.U16("channel_id");
-    m.sequence = d.U32("sequence");
-    m.log_time = d.U64("log_time");
-    m.publish_time = d.U64("publish_time");
-    const size_t n = d.Remaining();
-    const uint8_t* p = d.Take(n, "data");
-    m.data.assign(p, p + n);
-  };
-  auto add_schema = [&](const Schema& s, const std::string& at) {
-    auto it = out.schemas.find(s.id);
-    if (it != out.schemas.end() && !SameSchema(it->second, s)) {
-      throw McapError(at + ": schema " + std::to_string(s.id) + " differs from an earlier record of the same id");
-    }
-    out.schemas[s.id] = s;
-  };
-  auto add_channel = [&](const Channel& c, const std::string& at) {
-    auto it = out.channels.find(c.id);
-    if (it != out.channels.end() && !SameChannel(it->second, c)) {
-      throw McapError(at + ": channel " + std::to_string(c.id) + " differs from an earlier record of the same id");
-    }
-    if (c.schema_id != 0 && out.schemas.count(c.schema_id) == 0) {
-      throw McapError(at + ": channel '" + c.topic + "' refers to schema " + std::to_string(c.schema_id) +
-                      ", which no earlier record defines");
-    }
-    out.channels[c.id] = c;
-  };
-
-  try {
-    uint8_t magic[8];
-    if (read_exact(magic, 8) != 8) throw Truncated("shorter than the 8-byte magic");
-    if (std::memcmp(magic, kMagic, 8) != 0) throw McapError("'" + name + "' is not an MCAP file (bad magic)");
-
-    for (;;) {
-      RawRecord r;
-      r.offset = offset;
-      const Crc32 data_crc_before = data_crc;  // CRC of every byte before this record
-      const Crc32 summary_crc_before = summary_crc;
-      uint8_t prefix[9];
-      const size_t got = read_exact(prefix, 9);
-      if (got == 0) throw Truncated("ends at offset " + std::to_string(offset) + " without a Footer");
-      if (got < 9) throw Truncated("ends inside the opcode/length of a record at offset " + std::to_string(r.offset));
-      r.opcode = prefix[0];
-      for (int i = 0; i < 8; ++i) r.length |= static_cast<uint64_t>(prefix[1 + i]) << (8 * i);
-      // Guard against absurd lengths before allocating (a corrupted length field).
-      if (r.length > (uint64_t{1} << 34)) {
-        throw McapError(where(r) + ": record length " + std::to_string(r.length) + " is implausible");
-      }
-      // Read the content in pieces of at most 1 MiB, so that a corrupted length (or a file cut short) never
-      // allocates more than the file holds: one 12 GB allocation for a length field hit by a bit flip
-      // aborted the reader (found by the mcap fuzz target).
-      uint64_t body = 0;
-      while (body < r.length) {
-        const size_t piece = static_cast<size_t>(std::min<uint64_t>(r.length - body, uint64_t{1} << 20));
-        r.content.resize(static_cast<size_t>(body) + piece);
-        const size_t read = read_exact(r.content.data() + body, piece);
-        body += read;
-        if (read < piece) break;
-      }
-      if (body < r.length) {
-        throw Truncated(std::string(OpcodeName(r.opcode)) + " record at offset " + std::to_string(r.offset) +
-                        " needs " + std::to_string(r.length) + " bytes, only " + std::to_string(body) + " remain");
-      }
-      Decoder d(r.content.data(), r.content.size(), where(r));
-      const Opcode op = static_cast<Opcode>(r.opcode);
-      if (op != Opcode::kMessageIndex) after_chunk = false;
-      if (!saw_header && op != Opcode::kHeader) d.Fail("the first record must be a Header");
-
-      switch (op) {
-        case Opcode::kHeader:
-          if (saw_header) d.Fail("a second Header record");
-          saw_header = true;
-          out.profile = d.String("profile");
-          out.library = d.String("library");
-          break;
-        case Opcode::kSchema: {
-          const Schema s = DecodeSchema(d);
-          if (s.id == 0) break;  // invalid by the spec; ignored
-          if (in_summary) {
-            summary_schemas[s.id] = s;  // compared with the data section's once the summary CRC checked out
-          } else {
-            add_schema(s, where(r));
-          }
-          break;
-        }
-        case Opcode::kChannel: {
-          const Channel c = DecodeChannel(d);
-          if (in_summary) {
-            summary_channels[c.id] = c;
-          } else {
-            add_channel(c, where(r));
-          }
-          break;
-        }
-        case Opcode::kMessage: {
-          if (in_summary) d.Fail("Message records are not allowed in the summary");
-          Message m;
-          decode_message(d, m);
-          deliver(m);
-          break;
-        }
-        case Opcode::kChunk: {
-          if (in_summary) d.Fail("Chunk records are not allowed in the summary");
-          d.U64("message_start_time");
-          d.U64("message_end_time");
-          const uint64_t uncompressed_size = d.U64("uncompressed_size");
-          const uint32_t crc = d.U32("uncompressed_crc");
-          const std::string compression = d.String("compression");
-          uint64_t records_length = d.U64("records length");
-          const uint8_t* stored = d.Take(records_length, "records");
-          const uint8_t* records = stored;
-          if (compression == "zstd") {
-            // One zstd frame that states its content size, equal to the chunk's uncompressed_size.
-            const unsigned long long frame_size = ZSTD_getFrameContentSize(stored, records_length);
-            if (frame_size == ZSTD_CONTENTSIZE_ERROR || frame_size == ZSTD_CONTENTSIZE_UNKNOWN) {
-              d.Fail("the zstd frame of the chunk is invalid or does not state its size");
-            }
-            if (frame_size != uncompressed_size) {
-              d.Fail("the zstd frame holds " + std::to_string(frame_size) + " bytes, uncompressed_size says " +
-                     std::to_string(uncompressed_size));
-            }
-            // Streamed in pieces of at most 1 MiB, so that what is allocated never runs ahead of what the frame
-            // really holds (a frame header can claim any size).
-            ZSTD_DStream* stream = ZSTD_createDStream();
-            if (stream == nullptr) d.Fail("zstd: out of memory");
-            std::unique_ptr<ZSTD_DStream, size_t (*)(ZSTD_DStream*)> guard(stream, ZSTD_freeDStream);
-            // A window of at most 16 MiB (zstd's levels 1-19 use at most 8 MiB): a corrupted window descriptor
-            // is an error instead of a 128 MiB allocation.
-            ZSTD_DCtx_setParameter(stream, ZSTD_d_windowLogMax, 24);
-            inflated.clear();
-            ZSTD_inBuffer in{stored, static_cast<size_t>(records_length), 0};
-            size_t last = 1;
-            while (inflated.size() < uncompressed_size) {
-              const size_t have = inflated.size();
-              const size_t piece = static_cast<size_t>(std::min<uint64_t>(uncompressed_size - have, uint64_t{1} << 20));
-              inflated.resize(have + piece);
-              ZSTD_outBuffer sink{inflated.data() + have, piece, 0};
-              while (sink.pos < sink.size) {
-                const size_t before_in = in.pos, before_out = sink.pos;
-                last = ZSTD_decompressStream(stream, &sink, &in);
-                if (ZSTD_isError(last)) d.Fail(std::string("zstd: ") + ZSTD_getErrorName(last));
-                if (last == 0 || (in.pos == before_in && sink.pos == before_out)) break;
-              }
-              inflated.resize(have + sink.pos);
-              if (sink.pos < piece) break;
-            }
-            const size_t n = inflated.size();
-            if (n != uncompressed_size || last != 0 || in.pos != in.size) {
-              d.Fail("the zstd frame decompressed to " + std::to_string(n) + " bytes (uncompressed_size says " +
-                     std::to_string(uncompressed_size) + ")" + (last != 0 ? ", the frame is incomplete" : "") +
-                     (in.pos != in.size ? ", bytes follow the frame" : ""));
-            }
-            records = inflated.data();
-            records_length = n;
-          } else if (!compression.empty()) {
-            d.Fail("compression '" + compression + "' is not supported (only zstd and none)");
-          }
-          if (records_length != uncompressed_size) {
-            d.Fail("records are " + std::to_string(records_length) + " bytes, uncompressed_size says " +
-                   std::to_string(uncompressed_size));
-          }
-          if (options.validate_crcs && crc != 0) {
-            const uint32_t actual = ComputeCrc32(records, records_length);
-            if (actual != crc) {
-              d.Fail("CRC mismatch: the CRC-32 of the chunk's records is " + Hex(actual) + ", the chunk says " +
-                     Hex(crc) + " (the chunk is corrupted)");
-            }
-          }
-          ChunkSeen seen;
-          seen.offset = r.offset;
-          seen.length = 9 + r.length;
-          // Validate the whole chunk before delivering any of its messages.
-          std::vector<Message> msgs;
-          Decoder inner(records, records_length, where(r) + " (inside)");
-          while (inner.Remaining() > 0) {
-            const uint64_t at = inner.Position();
-            const uint8_t iop = inner.U8("opcode");
-            const uint64_t ilen = inner.U64("length");
-            const uint8_t* ip = inner.Take(ilen, "record content");
-            Decoder id(ip, ilen, where(r) + ": inner " + OpcodeName(iop) + " record at chunk offset " +
-                                     std::to_string(at));
-            switch (static_cast<Opcode>(iop)) {
-              case Opcode::kSchema: {
-                const Schema s = DecodeSchema(id);
-                if (s.id != 0) add_schema(s, where(r));
-                break;
-              }
-              case Opcode::kChannel: add_channel(DecodeChannel(id), where(r)); break;
-              case Opcode::kMessage: {
-                Message m;
-                decode_message(id, m);
-                seen.index[m.channel_id].emplace_back(m.log_time, at);
-                msgs.push_back(std::move(m));
-                break;
-              }
-              default: id.Fail("this record type is not allowed inside a chunk");
-            }
-          }
-          for (const Message& m : msgs) deliver(m);
-          chunks.push_back(std::move(seen));
-          out.chunks++;
-          after_chunk = true;
-          break;
-        }
-        case Opcode::kMessageIndex: {
-          if (!after_chunk || chunks.empty()) d.Fail("a Message Index record must follow a Chunk");
-          ChunkSeen& c = chunks.back();
-          const uint16_t channel_id = d.U16("channel_id");
-          const uint32_t n = d.U32("records length");
-          if (n % 16 != 0 || n != d.Remaining()) d.Fail("records length " + std::to_string(n) + " is inconsistent");
-          std::vector<std::pair<uint64_t, uint64_t>> entries;
-          for (uint32_t i = 0; i < n / 16; ++i) {
-            const uint64_t t = d.U64("log_time");
-            entries.emplace_back(t, d.U64("offset"));
-          }
-          auto expected = c.index[channel_id];
-          std::sort(expected.begin(), expected.end());
-          std::sort(entries.begin(), entries.end());
-          if (entries != expected) {
-            d.Fail("the index of channel " + std::to_string(channel_id) + " does not match the " +
-                   std::to_string(expected.size()) + " messages of the chunk before it");
-          }
-          c.index_record_offsets[channel_id] = r.offset;
-          c.index_records_length += 9 + r.length;
-          break;
-        }
-        case Opcode::kMetadata: {
-          Metadata m;
-          m.name = d.String("name");
-          m.entries = d.StringMap("metadata");
-          out.metadata.push_back(std::move(m));
-          break;
-        }
-        case Opcode::kDataEnd: {
-          const uint32_t crc = d.U32("data_section_crc");
-          if (saw_data_end) d.Fail("a second Data End record");
-          // The data-section CRC covers every byte from the file start up to this record.
-          if (options.validate_crcs && crc != 0 && data_crc_before.Value() != crc) {
-            d.Fail("data section CRC mismatch: computed " + Hex(data_crc_before.Value()) + ", Data End says " +
-                   Hex(crc));
-          }
-          saw_data_end = true;
-          data_end_at = r.offset;
-          in_summary = true;
-          break;
-        }
-        case Opcode::kStatistics: {
-          if (out.has_statistics) d.Fail("a second Statistics record");
-          Statistics& s = out.statistics;
-          s.message_count = d.U64("message_count");
-          s.schema_count = d.U16("schema_count");
-          s.channel_count = d.U32("channel_count");
-          s.attachment_count = d.U32("attachment_count");
-          s.metadata_count = d.U32("metadata_count");
-          s.chunk_count = d.U32("chunk_count");
-          s.message_start_time = d.U64("message_start_time");
-          s.message_end_time = d.U64("message_end_time");
-          s.channel_message_counts = d.U16U64Map("channel_message_counts");
-          out.has_statistics = true;
-          break;
-        }
-        case Opcode::kChunkIndex: {
-          ChunkIndex ci;
-          ci.message_start_time = d.U64("message_start_time");
-          ci.message_end_time = d.U64("message_end_time");
-          ci.chunk_start_offset = d.U64("chunk_start_offset");
-          ci.chunk_length = d.U64("chunk_length");
-          ci.message_index_offsets = d.U16U64Map("message_index_offsets");
-          ci.message_index_length = d.U64("message_index_length");
-          ci.compression = d.String("compression");
-          ci.compressed_size = d.U64("compressed_size");
-          ci.uncompressed_size = d.U64("uncompressed_size");
-          out.chunk_indexes.push_back(std::move(ci));
-          break;
-        }
-        case Opcode::kFooter: {
-          const uint64_t footer_at = r.offset;
-          const uint64_t summary_start = d.U64("summary_start");
-          const uint64_t summary_offset_start = d.U64("summary_offset_start");
-          const uint32_t summary_crc_field = d.U32("summary_crc");
-          if (!saw_data_end) d.Fail("Footer without a Data End record before it");
-          uint8_t tail[8];
-          if (read_exact(tail, 8) != 8) throw Truncated("ends inside the trailing magic");
-          if (std::memcmp(tail, kMagic, 8) != 0) d.Fail("the trailing magic is wrong");
-          uint8_t extra;
-          if (std::fread(&extra, 1, 1, file) != 0) d.Fail("bytes after the trailing magic");
-          const uint64_t data_end_next = data_end_at + 9 + 4;
-          if (summary_start != 0 && summary_start != data_end_next) {
-            d.Fail("summary_start " + std::to_string(summary_start) + " is not the record after Data End (" +
-                   std::to_string(data_end_next) + ")");
-          }
-          if (summary_offset_start > footer_at) d.Fail("summary_offset_start points past the Footer");
-          if (options.validate_crcs && summary_crc_field != 0 && summary_start != 0) {
-            // From the summary start up to and including summary_offset_start: the Footer's opcode, length and
-            // first two fields on top of what came before the Footer.
-            Crc32 crc = summary_crc_before;
-            crc.Update(prefix, 9);
-            crc.Update(r.content.data(), 16);
-            if (crc.Value() != summary_crc_field) {
-              d.Fail("summary CRC mismatch: computed " + Hex(crc.Value()) + ", the Footer says " +
-                     Hex(summary_crc_field));
-            }
-          }
-          out.complete = true;
-          break;
-        }
-        default:
-          break;  // Attachments, their indexes, Metadata Index, Summary Offset and unknown records: skipped
-      }
-      if (out.complete) break;
-    }
-  } catch (const Truncated& t) {
-    const std::string msg = "'" + name + "' is truncated: " + t.what();
-    if (!options.allow_truncated) throw McapError(msg);
-    out.truncation = msg;
-    return out;
-  }
-
-  // A complete file: the summary must agree with what the data section holds.
-  auto fail = [&](const std::string& what) { throw McapError("'" + name + "': summary disagrees with the data: " + what); };
-  for (const auto& [id, s] : summary_schemas) {
-    const auto it = out.schemas.find(id);
-    if (it == out.schemas.end() || !SameSchema(it->second, s)) fail("schema " + std::to_string(id) + " differs");
-  }
-  for (const auto& [id, c] : summary_channels) {
-    const auto it = out.channels.find(id);
-    if (it == out.channels.end() || !SameChannel(it->second, c)) fail("channel " + std::to_string(id) + " differs");
-  }
-  if (out.has_statistics && summary_channels.size() != out.channels.size()) {
-    fail("the summary holds " + std::to_string(summary_channels.size()) + " of " + std::to_string(out.channels.size()) +
-         " channels");
-  }
-  if (out.has_statistics) {
-    const Statistics& s = out.statistics;
-    if (s.message_count != out.messages) {
-      fail("Statistics counts " + std::to_string(s.message_count) + " messages, the file holds " +
-           std::to_string(out.messages));
-    }
-    if (s.chunk_count != out.chunks) fail("Statistics counts " + std::to_string(s.chunk_count) + " chunks");
-    if (s.channel_count != out.channels.size()) fail("channel_count");
-    if (s.schema_count != out.schemas.size()) fail("schema_count");
-    if (s.metadata_count != out.metadata.size()) fail("metadata_count");
-    for (const auto& [id, n] : s.channel_message_counts) {
-      const auto it = out.messages_per_channel.find(id);
-      const uint64_t have = it == out.messages_per_channel.end() ? 0 : it->second;
-      if (have != n) {
-        fail("channel " + std::to_string(id) + ": Statistics says " + std::to_string(n) + " messages, the file holds " +
-             std::to_string(have));
-      }
-    }
-  }
-  if (!out.chunk_indexes.empty() || out.has_statistics) {
-    if (out.chunk_indexes.size() != chunks.size()) {
-      fail(std::to_string(out.chunk_indexes.size()) + " chunk indexes for " + std::to_string(chunks.size()) +
-           " chunks");
-    }
-    for (size_t i = 0; i < chunks.size(); ++i) {
-      const ChunkIndex& ci = out.chunk_indexes[i];
-      if (ci.chunk_start_offset != chunks[i].offset || ci.chunk_length != chunks[i].length) {
-        fail("chunk index " + std::to_string(i) + " points at offset " + std::to_string(ci.chunk_start_offset) +
-             ", the chunk is at " + std::to_string(chunks[i].offset));
-      }
-      if (ci.message_index_offsets != chunks[i].index_record_offsets ||
-          ci.message_index_length != chunks[i].index_records_length) {
-        fail("chunk index " + std::to_string(i) + ": message index offsets do not match the records after the chunk");
-      }
-    }
-  }
-  return out;
+  return StreamReader(file, name, options, on_message).Read();
 }
 
 std::vector<Message> ReadAllMessages(const std::string& path, const ReadOptions& options, ReadSummary* summary) {

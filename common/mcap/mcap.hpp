@@ -155,6 +155,7 @@ class Writer {
  private:
   void Put(const void* data, size_t n);  // to the file, counted in offset_ and (before Data End) the data CRC
   void PutRecord(Opcode op, const std::vector<uint8_t>& content);
+  void WriteSummary();  // after Data End: the summary, summary offsets, footer and trailing magic
 
   WriterOptions options_;
   std::string path_;
