@@ -7,11 +7,13 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cerrno>
 #include <cinttypes>
 #include <cstdio>
 #include <cstring>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <set>
 #include <sstream>
@@ -156,244 +158,330 @@ std::string ClaimOutputPath(const std::string& path) {
                            " .. .9999)");
 }
 
-int RunRecord(const service::Startup& startup, const RecordOptions& requested) {
-  RecordOptions options = requested;
-  options.out_path = ClaimOutputPath(requested.out_path);
-  if (options.out_path != requested.out_path) {
-    std::fprintf(stderr, "hfv-record: %s exists (an earlier recording, left untouched): writing %s beside it\n",
-                 requested.out_path.c_str(), options.out_path.c_str());
-  }
-  const dds::ParticipantOptions po = service::ParticipantOptionsFor(startup, "hfv-record");
+namespace {
 
-  // Topics to record.
-  std::vector<const TopicSpec*> specs;
+/// One recording from start to stop (RunRecord): listener threads push samples into a queue, the thread that
+/// called Run() writes them. Run() once.
+class Recorder {
+ public:
+  Recorder(const service::Startup& startup, const RecordOptions& requested)
+      : startup_(startup), requested_(requested), options_(requested) {}
+
+  int Run();
+
+ private:
+  void ClaimPath();
+  void ChooseTopics();
+  /// Opens the file and writes the "hfv.recording" metadata, one schema per wire type and the channels.
+  void OpenWriter();
+  void WriteStartMetadata();
+  void AddChannels();
+  void StartTaps();
+  /// Lockstep: reports STARTING until the streams the sim's tick 0 depends on have writers here.
+  void AwaitLockstepWriters();
+  /// The topics of AwaitLockstepWriters() that have no writer yet, comma-separated.
+  std::string MissingWriters() const;
+  void RecordUntilStopped();
+  /// Writes every queued sample (this thread).
+  void Drain();
+  void WriteSample(const RawSample& s);
+  void WriteEndMetadata();
+  void PrintSummary(double secs) const;
+
+  // Listener threads.
+  void Push(RawSample&& s);
+  /// The task-state listener: arms a snapshot on a touchdown or done event (--snapshot-events).
+  void WatchTask(const RawSample& s);
+  /// The image listener's filter when only snapshots are kept: the first frame at or after each snapshot tick,
+  /// and the first frame after an armed event.
+  bool KeepFrame(uint64_t tick);
+
+  const service::Startup& startup_;
+  const RecordOptions& requested_;
+  RecordOptions options_;  // out_path: the file claimed
+  std::vector<const TopicSpec*> specs_;
+  std::unique_ptr<mcap::Writer> writer_;
+  std::vector<ChannelState> channels_;  // one per spec, indexed by tap id
+  uint64_t written_ = 0;
+  std::unique_ptr<msg::CameraImage> image_scratch_;  // this thread only
+  std::chrono::steady_clock::time_point start_, last_heartbeat_;
+
+  std::mutex queue_mutex_;
+  std::vector<RawSample> queue_, batch_;
+
+  size_t next_snapshot_ = 0;  // image listener only
+  // Snapshot events: the task-state listener arms, the image listener takes the next frame. In lockstep the
+  // task state of tick n is published before the sim renders tick n + 1, so that frame shows the event.
+  std::atomic<bool> snapshot_armed_{false};
+  std::mutex task_mutex_;
+  bool have_task_ = false;
+  msg::TaskState last_task_;
+
+  // Declared last: destroyed first, so that no listener runs on a recorder that is being destroyed.
+  std::unique_ptr<dds::Participant> participant_;
+  std::vector<std::unique_ptr<Tap>> taps_;
+  std::unique_ptr<service::HeartbeatPublisher> heartbeat_;
+};
+
+int Recorder::Run() {
+  ClaimPath();
+  const dds::ParticipantOptions po = service::ParticipantOptionsFor(startup_, "hfv-record");
+  ChooseTopics();
+  OpenWriter();
+  participant_ = std::make_unique<dds::Participant>(po);
+  StartTaps();
+  heartbeat_ = std::make_unique<service::HeartbeatPublisher>(*participant_, "record");
+
+  std::fprintf(stderr, "hfv-record: recording %zu topics (%s clock, domain %d) into %s\n", specs_.size(),
+               startup_.clock_mode.c_str(), startup_.domain_id, options_.out_path.c_str());
+  start_ = std::chrono::steady_clock::now();
+  last_heartbeat_ = start_ - std::chrono::seconds(2);
+  if (startup_.clock_mode == "lockstep") AwaitLockstepWriters();
+  RecordUntilStopped();
+  taps_.clear();  // no more samples
+  Drain();
+
+  WriteEndMetadata();
+  writer_->Close();
+  PrintSummary(std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count());
+  return 0;
+}
+
+void Recorder::ClaimPath() {
+  options_.out_path = ClaimOutputPath(requested_.out_path);
+  if (options_.out_path != requested_.out_path) {
+    std::fprintf(stderr, "hfv-record: %s exists (an earlier recording, left untouched): writing %s beside it\n",
+                 requested_.out_path.c_str(), options_.out_path.c_str());
+  }
+}
+
+void Recorder::ChooseTopics() {
   for (const auto& s : AllTopics()) {
-    const bool chosen = options.topics.empty() ||
-                        std::find(options.topics.begin(), options.topics.end(), s.topic) != options.topics.end();
+    const bool chosen = options_.topics.empty() ||
+                        std::find(options_.topics.begin(), options_.topics.end(), s.topic) != options_.topics.end();
     if (!chosen) continue;
-    if (s.topic == dds::topics::kImage && !options.images && options.snapshot_ticks.empty() &&
-        !options.snapshot_touchdown && !options.snapshot_done) {
+    if (s.topic == dds::topics::kImage && !options_.images && options_.snapshot_ticks.empty() &&
+        !options_.snapshot_touchdown && !options_.snapshot_done) {
       continue;
     }
-    specs.push_back(&s);
+    specs_.push_back(&s);
   }
+}
 
+void Recorder::OpenWriter() {
   mcap::WriterOptions wo;
   wo.profile = "x-hfv";
   wo.library = "hfv-record 0.1";
-  wo.chunk_size_bytes = options.chunk_bytes;
-  wo.compression = options.compression;
-  mcap::Writer writer(options.out_path, wo);
-  const mcap::IdlModel idl(WireIdl());
+  wo.chunk_size_bytes = options_.chunk_bytes;
+  wo.compression = options_.compression;
+  writer_ = std::make_unique<mcap::Writer>(options_.out_path, wo);
+  WriteStartMetadata();
+  AddChannels();
+}
 
+void Recorder::WriteStartMetadata() {
   std::string topic_list;
-  for (const auto* s : specs) topic_list += (topic_list.empty() ? "" : ",") + s->topic;
+  for (const auto* s : specs_) topic_list += (topic_list.empty() ? "" : ",") + s->topic;
   std::string snapshot_list, event_list;
-  for (uint64_t t : options.snapshot_ticks) snapshot_list += (snapshot_list.empty() ? "" : ",") + std::to_string(t);
-  if (options.snapshot_touchdown) event_list = "touchdown";
-  if (options.snapshot_done) event_list += event_list.empty() ? "done" : ",done";
-  writer.AddMetadata({"hfv.recording",
-                      {{"clock_mode", startup.clock_mode},
-                       {"domain_id", std::to_string(startup.domain_id)},
-                       {"config", startup.options.config_path},
-                       {"topics", topic_list},
-                       {"images", options.images ? "on"
-                                                 : (snapshot_list.empty() && event_list.empty() ? "off" : "snapshots")},
-                       {"snapshot_ticks", snapshot_list},
-                       {"snapshot_events", event_list},
-                       {"image_schema", std::string(options.image_hfv ? "hfv" : "") +
-                                            (options.image_hfv && options.image_foxglove ? "," : "") +
-                                            (options.image_foxglove ? "foxglove" : "")},
-                       {"compression", options.compression.empty() ? "none" : options.compression},
-                       {"log_time", "CLOCK_MONOTONIC at reception [ns]"},
-                       {"publish_time", startup.clock_mode == "lockstep" ? "header.stamp_ns: sim time [ns]"
-                                                                         : "header.stamp_ns: CLOCK_MONOTONIC [ns]"},
-                       {"start_wall_ns", std::to_string(WallNowNs())}}});
+  for (uint64_t t : options_.snapshot_ticks) snapshot_list += (snapshot_list.empty() ? "" : ",") + std::to_string(t);
+  if (options_.snapshot_touchdown) event_list = "touchdown";
+  if (options_.snapshot_done) event_list += event_list.empty() ? "done" : ",done";
+  writer_->AddMetadata({"hfv.recording",
+                        {{"clock_mode", startup_.clock_mode},
+                         {"domain_id", std::to_string(startup_.domain_id)},
+                         {"config", startup_.options.config_path},
+                         {"topics", topic_list},
+                         {"images", options_.images ? "on"
+                                                    : (snapshot_list.empty() && event_list.empty() ? "off" : "snapshots")},
+                         {"snapshot_ticks", snapshot_list},
+                         {"snapshot_events", event_list},
+                         {"image_schema", std::string(options_.image_hfv ? "hfv" : "") +
+                                              (options_.image_hfv && options_.image_foxglove ? "," : "") +
+                                              (options_.image_foxglove ? "foxglove" : "")},
+                         {"compression", options_.compression.empty() ? "none" : options_.compression},
+                         {"log_time", "CLOCK_MONOTONIC at reception [ns]"},
+                         {"publish_time", startup_.clock_mode == "lockstep" ? "header.stamp_ns: sim time [ns]"
+                                                                            : "header.stamp_ns: CLOCK_MONOTONIC [ns]"},
+                         {"start_wall_ns", std::to_string(WallNowNs())}}});
+}
 
+void Recorder::AddChannels() {
+  const mcap::IdlModel idl(WireIdl());
   std::map<std::string, uint16_t> schema_ids;
-  std::vector<ChannelState> channels(specs.size());
-  for (size_t i = 0; i < specs.size(); ++i) {
-    const TopicSpec& s = *specs[i];
-    channels[i].spec = &s;
+  channels_.resize(specs_.size());
+  for (size_t i = 0; i < specs_.size(); ++i) {
+    const TopicSpec& s = *specs_[i];
+    ChannelState& c = channels_[i];
+    c.spec = &s;
     const bool image = s.topic == dds::topics::kImage;
-    channels[i].write_cdr = !image || options.image_hfv;
-    if (channels[i].write_cdr) {
+    c.write_cdr = !image || options_.image_hfv;
+    if (c.write_cdr) {
       auto it = schema_ids.find(s.type_name);
       if (it == schema_ids.end()) {
-        it = schema_ids.emplace(s.type_name, writer.AddSchema(s.type_name, "omgidl", idl.SchemaFor(s.type_name))).first;
+        it = schema_ids.emplace(s.type_name, writer_->AddSchema(s.type_name, "omgidl", idl.SchemaFor(s.type_name))).first;
       }
-      channels[i].channel_id = writer.AddChannel(
-          it->second, s.topic, "cdr", {{"qos_class", dds::QosClassName(s.qos)}, {"clock_mode", startup.clock_mode}});
+      c.channel_id = writer_->AddChannel(
+          it->second, s.topic, "cdr", {{"qos_class", dds::QosClassName(s.qos)}, {"clock_mode", startup_.clock_mode}});
     }
-    if (image && options.image_foxglove) {
-      const uint16_t schema = writer.AddSchema(foxglove::kRawImageSchemaName, "jsonschema", foxglove::RawImageSchema());
-      channels[i].foxglove_channel = writer.AddChannel(schema, foxglove::kImageTopic, "json",
-                                                       {{"source_topic", s.topic}, {"clock_mode", startup.clock_mode}});
+    if (image && options_.image_foxglove) {
+      const uint16_t schema = writer_->AddSchema(foxglove::kRawImageSchemaName, "jsonschema", foxglove::RawImageSchema());
+      c.foxglove_channel = writer_->AddChannel(schema, foxglove::kImageTopic, "json",
+                                               {{"source_topic", s.topic}, {"clock_mode", startup_.clock_mode}});
     }
   }
+}
 
-  // Listener threads push; this thread writes.
-  std::mutex queue_mutex;
-  std::vector<RawSample> queue, batch;
-  auto push = [&](RawSample&& s) {
-    std::lock_guard<std::mutex> lock(queue_mutex);
-    queue.push_back(std::move(s));
-  };
+void Recorder::Push(RawSample&& s) {
+  std::lock_guard<std::mutex> lock(queue_mutex_);
+  queue_.push_back(std::move(s));
+}
 
-  dds::Participant participant(po);
-  std::vector<std::unique_ptr<Tap>> taps;
-  size_t next_snapshot = 0;  // image listener only
-  // Snapshot events: the task-state listener arms, the image listener takes the next frame. In lockstep the
-  // task state of tick n is published before the sim renders tick n + 1, so that frame shows the event.
-  std::atomic<bool> snapshot_armed{false};
-  std::mutex task_mutex;
-  bool have_task = false;
-  msg::TaskState last_task;
-  auto watch_task = [&](const RawSample& s) {
-    msg::TaskState t;
-    if (!dds::DeserializeBytes<msg::TaskStatePubSubType>(s.cdr.data(), s.cdr.size(), t)) return;
-    std::lock_guard<std::mutex> lock(task_mutex);
-    bool event = false;
-    if (options.snapshot_touchdown && t.phase() == msg::PHASE_CONTACT_DWELL &&
-        (!have_task || last_task.phase() != msg::PHASE_CONTACT_DWELL)) {
-      event = true;
-    }
-    for (size_t k = 0; options.snapshot_done && k < t.spots().size(); ++k) {
-      if (t.spots()[k] == msg::SPOT_DONE && (!have_task || last_task.spots()[k] != msg::SPOT_DONE)) event = true;
-    }
-    if (event) snapshot_armed = true;
-    last_task = t;
-    have_task = true;
-  };
-  const bool events = options.snapshot_touchdown || options.snapshot_done;
-  for (size_t i = 0; i < specs.size(); ++i) {
-    const bool image = specs[i]->topic == dds::topics::kImage;
+void Recorder::WatchTask(const RawSample& s) {
+  msg::TaskState t;
+  if (!dds::DeserializeBytes<msg::TaskStatePubSubType>(s.cdr.data(), s.cdr.size(), t)) return;
+  std::lock_guard<std::mutex> lock(task_mutex_);
+  bool event = false;
+  if (options_.snapshot_touchdown && t.phase() == msg::PHASE_CONTACT_DWELL &&
+      (!have_task_ || last_task_.phase() != msg::PHASE_CONTACT_DWELL)) {
+    event = true;
+  }
+  for (size_t k = 0; options_.snapshot_done && k < t.spots().size(); ++k) {
+    if (t.spots()[k] == msg::SPOT_DONE && (!have_task_ || last_task_.spots()[k] != msg::SPOT_DONE)) event = true;
+  }
+  if (event) snapshot_armed_ = true;
+  last_task_ = t;
+  have_task_ = true;
+}
+
+bool Recorder::KeepFrame(uint64_t tick) {
+  const std::vector<uint64_t>& ticks = options_.snapshot_ticks;
+  const bool armed = snapshot_armed_.exchange(false);
+  if (next_snapshot_ >= ticks.size() || tick < ticks[next_snapshot_]) return armed;
+  while (next_snapshot_ < ticks.size() && ticks[next_snapshot_] <= tick) ++next_snapshot_;
+  return true;
+}
+
+void Recorder::StartTaps() {
+  const bool events = options_.snapshot_touchdown || options_.snapshot_done;
+  for (size_t i = 0; i < specs_.size(); ++i) {
+    const bool image = specs_[i]->topic == dds::topics::kImage;
     TickFilter filter;
-    if (image && !options.images) {
-      filter = [&options, &next_snapshot, &snapshot_armed](uint64_t tick) {
-        const bool armed = snapshot_armed.exchange(false);
-        if (next_snapshot >= options.snapshot_ticks.size() || tick < options.snapshot_ticks[next_snapshot]) return armed;
-        while (next_snapshot < options.snapshot_ticks.size() && options.snapshot_ticks[next_snapshot] <= tick) {
-          ++next_snapshot;
-        }
-        return true;
+    if (image && !options_.images) filter = [this](uint64_t tick) { return KeepFrame(tick); };
+    channels_[i].filtered = static_cast<bool>(filter);
+    SampleHandler handler = [this](RawSample&& s) { Push(std::move(s)); };
+    if (events && !options_.images && specs_[i]->topic == dds::topics::kTaskState) {
+      handler = [this](RawSample&& s) {
+        WatchTask(s);
+        Push(std::move(s));
       };
     }
-    channels[i].filtered = static_cast<bool>(filter);
-    SampleHandler handler = push;
-    if (events && !options.images && specs[i]->topic == dds::topics::kTaskState) {
-      handler = [&push, &watch_task](RawSample&& s) {
-        watch_task(s);
-        push(std::move(s));
-      };
-    }
-    taps.push_back(MakeTap(participant, *specs[i], i, image ? kImageDepth : kDepth, handler, filter));
+    taps_.push_back(MakeTap(*participant_, *specs_[i], i, image ? kImageDepth : kDepth, handler, filter));
   }
-  service::HeartbeatPublisher heartbeat(participant, "record");
+}
 
-  std::fprintf(stderr, "hfv-record: recording %zu topics (%s clock, domain %d) into %s\n", specs.size(),
-               startup.clock_mode.c_str(), startup.domain_id, options.out_path.c_str());
-  const auto start = std::chrono::steady_clock::now();
-  auto last_heartbeat = start - std::chrono::seconds(2);
-  uint64_t written = 0;
-  std::unique_ptr<msg::CameraImage> image_scratch;  // this thread only
-  auto drain = [&] {
-    {
-      std::lock_guard<std::mutex> lock(queue_mutex);
-      batch.swap(queue);
-    }
-    for (RawSample& s : batch) {
-      ChannelState& c = channels[s.tap_id];
-      auto [it, fresh] = c.last_seq.emplace(s.writer, s.seq);
-      if (!fresh && !c.filtered) {
-        if (s.seq > it->second + 1) c.seq_gaps += s.seq - it->second - 1;
-        it->second = s.seq;
-      }
-      const uint64_t publish_time = static_cast<uint64_t>(std::max<int64_t>(0, s.stamp_ns));
-      if (c.write_cdr) {
-        writer.WriteMessage(c.channel_id, static_cast<uint32_t>(s.seq), static_cast<uint64_t>(s.received_steady_ns),
-                            publish_time, s.cdr.data(), s.cdr.size());
-        c.written++;
-        ++written;
-      }
-      if (c.foxglove_channel >= 0) {
-        if (!image_scratch) image_scratch = std::make_unique<msg::CameraImage>();
-        if (dds::DeserializeBytes<msg::CameraImagePubSubType>(s.cdr.data(), s.cdr.size(), *image_scratch)) {
-          const std::string json = foxglove::RawImageJson(*image_scratch);
-          if (!json.empty()) {
-            writer.WriteMessage(static_cast<uint16_t>(c.foxglove_channel), static_cast<uint32_t>(s.seq),
-                                static_cast<uint64_t>(s.received_steady_ns), publish_time,
-                                reinterpret_cast<const uint8_t*>(json.data()), json.size());
-            c.foxglove_written++;
-            ++written;
-          }
-        }
-      }
-    }
-    batch.clear();
-  };
-  // Lockstep: the sim waits for the services it is told to await (deploy/up adds "record") before tick 0, so
-  // report STARTING until the streams of the six services have matched writers here; nothing of tick 0 is lost.
-  if (startup.clock_mode == "lockstep") {
-    const std::vector<std::string> needed = {dds::topics::kClock,        dds::topics::kGroundTruth,
-                                             dds::topics::kMeasuredJs,   dds::topics::kFeatures,
-                                             dds::topics::kMeasuredCf,   dds::topics::kServoJp,
-                                             dds::topics::kControlStatus, dds::topics::kTaskState};
-    auto missing = [&] {
-      std::string m;
-      for (size_t i = 0; i < specs.size(); ++i) {
-        if (std::find(needed.begin(), needed.end(), specs[i]->topic) == needed.end()) continue;
-        if (taps[i]->MatchedWriters() < 1) m += (m.empty() ? "" : ", ") + specs[i]->topic;
-      }
-      return m;
-    };
-    const auto wait_start = std::chrono::steady_clock::now();
-    std::string m = missing();
-    while (!m.empty() && !service::StopRequested() &&
-           std::chrono::steady_clock::now() - wait_start < std::chrono::seconds(120)) {
-      heartbeat.Publish(0, SteadyNowNs(), msg::SERVICE_STARTING, msg::HOLD_STARTUP, 0, 0, 0, 0);
-      service::SleepUnlessStopped(std::chrono::milliseconds(100));
-      drain();
-      m = missing();
-    }
-    if (!m.empty()) std::fprintf(stderr, "hfv-record: starting without writers on: %s\n", m.c_str());
+void Recorder::Drain() {
+  {
+    std::lock_guard<std::mutex> lock(queue_mutex_);
+    batch_.swap(queue_);
   }
+  for (const RawSample& s : batch_) WriteSample(s);
+  batch_.clear();
+}
+
+void Recorder::WriteSample(const RawSample& s) {
+  ChannelState& c = channels_[s.tap_id];
+  auto [it, fresh] = c.last_seq.emplace(s.writer, s.seq);
+  if (!fresh && !c.filtered) {
+    if (s.seq > it->second + 1) c.seq_gaps += s.seq - it->second - 1;
+    it->second = s.seq;
+  }
+  const uint64_t publish_time = static_cast<uint64_t>(std::max<int64_t>(0, s.stamp_ns));
+  if (c.write_cdr) {
+    writer_->WriteMessage(c.channel_id, static_cast<uint32_t>(s.seq), static_cast<uint64_t>(s.received_steady_ns),
+                          publish_time, s.cdr.data(), s.cdr.size());
+    c.written++;
+    ++written_;
+  }
+  if (c.foxglove_channel < 0) return;
+  if (!image_scratch_) image_scratch_ = std::make_unique<msg::CameraImage>();
+  if (!dds::DeserializeBytes<msg::CameraImagePubSubType>(s.cdr.data(), s.cdr.size(), *image_scratch_)) return;
+  const std::string json = foxglove::RawImageJson(*image_scratch_);
+  if (json.empty()) return;
+  writer_->WriteMessage(static_cast<uint16_t>(c.foxglove_channel), static_cast<uint32_t>(s.seq),
+                        static_cast<uint64_t>(s.received_steady_ns), publish_time,
+                        reinterpret_cast<const uint8_t*>(json.data()), json.size());
+  c.foxglove_written++;
+  ++written_;
+}
+
+std::string Recorder::MissingWriters() const {
+  // The sim waits for the services it is told to await (deploy/up adds "record") before tick 0: once these
+  // streams have matched writers here, nothing of tick 0 is lost.
+  static const std::vector<std::string> kNeeded = {dds::topics::kClock,        dds::topics::kGroundTruth,
+                                                   dds::topics::kMeasuredJs,   dds::topics::kFeatures,
+                                                   dds::topics::kMeasuredCf,   dds::topics::kServoJp,
+                                                   dds::topics::kControlStatus, dds::topics::kTaskState};
+  std::string m;
+  for (size_t i = 0; i < specs_.size(); ++i) {
+    if (std::find(kNeeded.begin(), kNeeded.end(), specs_[i]->topic) == kNeeded.end()) continue;
+    if (taps_[i]->MatchedWriters() < 1) m += (m.empty() ? "" : ", ") + specs_[i]->topic;
+  }
+  return m;
+}
+
+void Recorder::AwaitLockstepWriters() {
+  const auto wait_start = std::chrono::steady_clock::now();
+  std::string m = MissingWriters();
+  while (!m.empty() && !service::StopRequested() &&
+         std::chrono::steady_clock::now() - wait_start < std::chrono::seconds(120)) {
+    heartbeat_->Publish(0, SteadyNowNs(), msg::SERVICE_STARTING, msg::HOLD_STARTUP, 0, 0, 0, 0);
+    service::SleepUnlessStopped(std::chrono::milliseconds(100));
+    Drain();
+    m = MissingWriters();
+  }
+  if (!m.empty()) std::fprintf(stderr, "hfv-record: starting without writers on: %s\n", m.c_str());
+}
+
+void Recorder::RecordUntilStopped() {
   while (!service::StopRequested()) {
     service::SleepUnlessStopped(std::chrono::milliseconds(5));
-    drain();
-    if (writer.OpenChunkAge() >= std::chrono::milliseconds(options.chunk_ms)) writer.FlushChunk();
+    Drain();
+    if (writer_->OpenChunkAge() >= std::chrono::milliseconds(options_.chunk_ms)) writer_->FlushChunk();
     const auto now = std::chrono::steady_clock::now();
-    if (now - last_heartbeat >= std::chrono::seconds(1)) {
-      heartbeat.Publish(0, SteadyNowNs(), msg::SERVICE_ACTIVE, 0, written, 0, 0, 0);
-      last_heartbeat = now;
+    if (now - last_heartbeat_ >= std::chrono::seconds(1)) {
+      heartbeat_->Publish(0, SteadyNowNs(), msg::SERVICE_ACTIVE, 0, written_, 0, 0, 0);
+      last_heartbeat_ = now;
     }
-    if (options.duration_s >= 0 && now - start >= std::chrono::duration<double>(options.duration_s)) break;
+    if (options_.duration_s >= 0 && now - start_ >= std::chrono::duration<double>(options_.duration_s)) break;
   }
-  taps.clear();  // no more samples
-  drain();
+}
 
+void Recorder::WriteEndMetadata() {
   mcap::Metadata end{"hfv.recording.end", {}};
   end.entries["stop_wall_ns"] = std::to_string(WallNowNs());
-  for (const auto& c : channels) {
+  for (const auto& c : channels_) {
     end.entries[c.spec->topic + ".messages"] = std::to_string(c.written);
-    if (c.foxglove_channel >= 0) end.entries[std::string(foxglove::kImageTopic) + ".messages"] = std::to_string(c.foxglove_written);
+    if (c.foxglove_channel >= 0) {
+      end.entries[std::string(foxglove::kImageTopic) + ".messages"] = std::to_string(c.foxglove_written);
+    }
     if (!c.filtered) end.entries[c.spec->topic + ".seq_gaps"] = std::to_string(c.seq_gaps);
   }
-  writer.AddMetadata(end);
-  writer.Close();
+  writer_->AddMetadata(end);
+}
 
-  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+void Recorder::PrintSummary(double secs) const {
+  const mcap::Writer& w = *writer_;
   std::printf("hfv-record: wrote %s: %" PRIu64 " messages in %u chunks, %" PRIu64 " bytes, %.2f s\n",
-              options.out_path.c_str(), writer.statistics().message_count, writer.statistics().chunk_count,
-              writer.BytesWritten(), secs);
+              options_.out_path.c_str(), w.statistics().message_count, w.statistics().chunk_count, w.BytesWritten(),
+              secs);
   std::printf("hfv-record: chunk records %" PRIu64 " bytes, stored %" PRIu64 " bytes (%s, ratio %.2f)\n",
-              writer.ChunkBytesUncompressed(), writer.ChunkBytesStored(),
-              options.compression.empty() ? "none" : options.compression.c_str(),
-              writer.ChunkBytesStored() > 0
-                  ? static_cast<double>(writer.ChunkBytesUncompressed()) / static_cast<double>(writer.ChunkBytesStored())
+              w.ChunkBytesUncompressed(), w.ChunkBytesStored(),
+              options_.compression.empty() ? "none" : options_.compression.c_str(),
+              w.ChunkBytesStored() > 0
+                  ? static_cast<double>(w.ChunkBytesUncompressed()) / static_cast<double>(w.ChunkBytesStored())
                   : 1.0);
   std::printf("%-24s %-28s %10s %9s\n", "topic", "type", "messages", "seq_gaps");
-  for (const auto& c : channels) {
+  for (const auto& c : channels_) {
     if (c.write_cdr) {
       std::printf("%-24s %-28s %10" PRIu64 " %9s\n", c.spec->topic.c_str(), c.spec->type_name.c_str(), c.written,
                   c.filtered ? "-" : std::to_string(c.seq_gaps).c_str());
@@ -404,7 +492,12 @@ int RunRecord(const service::Startup& startup, const RecordOptions& requested) {
     }
   }
   std::fflush(stdout);
-  return 0;
+}
+
+}  // namespace
+
+int RunRecord(const service::Startup& startup, const RecordOptions& options) {
+  return Recorder(startup, options).Run();
 }
 
 }  // namespace hfv::record

@@ -50,11 +50,11 @@ struct RecordOptions {
 /// Parses the record-specific flags (service::CommonOptions::extra). Throws std::invalid_argument.
 RecordOptions ParseRecordOptions(const std::vector<std::string>& extra);
 
-/// Records until stopped; returns the exit code (0 on a clean stop).
 /// A name for the recording that did not exist, created empty (O_EXCL): `path` itself, else "<stem>.<n><ext>" for the
 /// first n = 1, 2, ... free. Throws std::runtime_error naming the file on an I/O error.
 std::string ClaimOutputPath(const std::string& path);
 
+/// Records until stopped (into ClaimOutputPath(options.out_path)); returns the exit code (0 on a clean stop).
 int RunRecord(const service::Startup& startup, const RecordOptions& options);
 
 }  // namespace hfv::record
