@@ -34,6 +34,134 @@ void Stamp(const T& m, uint64_t* tick, int64_t* stamp_ns) {
   *stamp_ns = m.header().stamp_ns();
 }
 
+// One decoder per drawn topic: each appends the message's row to `rec` and returns false if it did not decode.
+
+bool AddFeatures(const mcap::Message& m, Recording* rec) {
+  msg::Features f;
+  if (!Decode<msg::FeaturesPubSubType>(m, &f)) return false;
+  FeatureRow r;
+  Stamp(f, &r.tick, &r.stamp_ns);
+  std::copy(f.s_px().begin(), f.s_px().end(), r.s_px.begin());
+  r.valid = f.valid();
+  rec->features.push_back(r);
+  return true;
+}
+
+bool AddTargets(const mcap::Message& m, Recording* rec) {
+  msg::SpotTargets s;
+  if (!Decode<msg::SpotTargetsPubSubType>(m, &s)) return false;
+  TargetsRow r;
+  Stamp(s, &r.tick, &r.stamp_ns);
+  for (uint32_t j = 0; j < std::min<uint32_t>(s.count(), msg::kMaxSpots); ++j) {
+    const msg::SpotTarget& st = s.spots()[j];
+    if (st.spot_id() >= 8) continue;
+    std::copy(st.s_d_px().begin(), st.s_d_px().end(), r.s_d_px[st.spot_id()].begin());
+    r.valid[st.spot_id()] = st.valid();
+  }
+  rec->targets.push_back(r);
+  return true;
+}
+
+bool AddTruth(const mcap::Message& m, Recording* rec) {
+  msg::GroundTruth g;
+  if (!Decode<msg::GroundTruthPubSubType>(m, &g)) return false;
+  TruthRow r;
+  Stamp(g, &r.tick, &r.stamp_ns);
+  r.normal_force_n = g.normal_force_n();
+  r.min_force_n = g.min_normal_force_n();
+  r.peak_force_n = g.peak_normal_force_n();
+  rec->truth.push_back(r);
+  return true;
+}
+
+bool AddWrench(const mcap::Message& m, Recording* rec) {
+  msg::FilteredWrench w;
+  if (!Decode<msg::FilteredWrenchPubSubType>(m, &w)) return false;
+  WrenchRow r;
+  Stamp(w, &r.tick, &r.stamp_ns);
+  const auto& f = w.force_n();
+  r.norm_n = std::sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
+  r.fz_n = f[2];
+  r.in_contact = w.in_contact();
+  rec->wrench.push_back(r);
+  return true;
+}
+
+bool AddControl(const mcap::Message& m, Recording* rec) {
+  msg::ControlStatus s;
+  if (!Decode<msg::ControlStatusPubSubType>(m, &s)) return false;
+  ControlRow r;
+  Stamp(s, &r.tick, &r.stamp_ns);
+  r.servo_error_px = s.servo_error_px_rms();
+  r.image_error_px = s.image_error_px_rms();
+  r.mode = s.mode();
+  r.target_spot = s.target_spot();
+  rec->control.push_back(r);
+  return true;
+}
+
+bool AddJoints(const mcap::Message& m, Recording* rec) {
+  msg::JointState js;
+  if (!Decode<msg::JointStatePubSubType>(m, &js)) return false;
+  JointRow r;
+  Stamp(js, &r.tick, &r.stamp_ns);
+  std::copy(js.position().begin(), js.position().end(), r.q.begin());
+  rec->joints.push_back(r);
+  return true;
+}
+
+bool AddTask(const mcap::Message& m, Recording* rec) {
+  msg::TaskState s;
+  if (!Decode<msg::TaskStatePubSubType>(m, &s)) return false;
+  TaskRow r;
+  Stamp(s, &r.tick, &r.stamp_ns);
+  r.phase = s.phase();
+  r.current_spot = s.current_spot();
+  r.spot_count = s.spot_count();
+  std::copy(s.spots().begin(), s.spots().end(), r.spots.begin());
+  rec->task.push_back(r);
+  return true;
+}
+
+/// A camera frame as a BGR snapshot; false also for a frame whose size, step or encoding does not add up.
+/// `image` is the caller's buffer for the (large) decoded message.
+bool AddSnapshot(const mcap::Message& m, msg::CameraImage* image, Recording* rec) {
+  if (!Decode<msg::CameraImagePubSubType>(m, image)) return false;
+  const msg::CameraImage& im = *image;
+  const int w = static_cast<int>(im.width()), h = static_cast<int>(im.height());
+  const size_t step = im.step();
+  const int channels = im.encoding() == msg::ENCODING_MONO8 ? 1 : 3;
+  if (!(w > 0 && h > 0 && step >= static_cast<size_t>(w) * channels &&
+        step * static_cast<size_t>(h) <= im.data().size() && im.encoding() <= msg::ENCODING_MONO8)) {
+    return false;
+  }
+  const cv::Mat view(h, w, channels == 1 ? CV_8UC1 : CV_8UC3, const_cast<uint8_t*>(im.data().data()), step);
+  Snapshot s;
+  Stamp(im, &s.tick, &s.stamp_ns);
+  if (im.encoding() == msg::ENCODING_RGB8) {
+    cv::cvtColor(view, s.bgr, cv::COLOR_RGB2BGR);
+  } else if (im.encoding() == msg::ENCODING_MONO8) {
+    cv::cvtColor(view, s.bgr, cv::COLOR_GRAY2BGR);
+  } else {
+    s.bgr = view.clone();
+  }
+  rec->snapshots.push_back(std::move(s));
+  return true;
+}
+
+/// The message into its topic's series; true for topics the report does not draw.
+bool AddMessage(const mcap::Message& m, const std::string& t, msg::CameraImage* image, Recording* rec) {
+  if (t == topics::kFeatures) return AddFeatures(m, rec);
+  if (t == topics::kSpotTargets) return AddTargets(m, rec);
+  if (t == topics::kGroundTruth) return AddTruth(m, rec);
+  if (t == topics::kMeasuredCf) return AddWrench(m, rec);
+  if (t == topics::kControlStatus) return AddControl(m, rec);
+  if (t == topics::kMeasuredJs) return AddJoints(m, rec);
+  if (t == topics::kTaskState) return AddTask(m, rec);
+  if (t == topics::kImage) return AddSnapshot(m, image, rec);
+  return true;
+}
+
 }  // namespace
 
 Recording ReadRecording(const std::string& mcap_path) {
@@ -45,105 +173,7 @@ Recording ReadRecording(const std::string& mcap_path) {
   mcap::ReadSummary summary;
   try {
     summary = mcap::ReadFile(mcap_path, options, [&](const mcap::Message& m, const mcap::Channel& c) {
-      const std::string& t = c.topic;
-      bool ok = true;
-      if (t == topics::kFeatures) {
-        msg::Features f;
-        if ((ok = Decode<msg::FeaturesPubSubType>(m, &f))) {
-          FeatureRow r;
-          Stamp(f, &r.tick, &r.stamp_ns);
-          std::copy(f.s_px().begin(), f.s_px().end(), r.s_px.begin());
-          r.valid = f.valid();
-          rec.features.push_back(r);
-        }
-      } else if (t == topics::kSpotTargets) {
-        msg::SpotTargets s;
-        if ((ok = Decode<msg::SpotTargetsPubSubType>(m, &s))) {
-          TargetsRow r;
-          Stamp(s, &r.tick, &r.stamp_ns);
-          for (uint32_t j = 0; j < std::min<uint32_t>(s.count(), msg::kMaxSpots); ++j) {
-            const msg::SpotTarget& st = s.spots()[j];
-            if (st.spot_id() >= 8) continue;
-            std::copy(st.s_d_px().begin(), st.s_d_px().end(), r.s_d_px[st.spot_id()].begin());
-            r.valid[st.spot_id()] = st.valid();
-          }
-          rec.targets.push_back(r);
-        }
-      } else if (t == topics::kGroundTruth) {
-        msg::GroundTruth g;
-        if ((ok = Decode<msg::GroundTruthPubSubType>(m, &g))) {
-          TruthRow r;
-          Stamp(g, &r.tick, &r.stamp_ns);
-          r.normal_force_n = g.normal_force_n();
-          r.min_force_n = g.min_normal_force_n();
-          r.peak_force_n = g.peak_normal_force_n();
-          rec.truth.push_back(r);
-        }
-      } else if (t == topics::kMeasuredCf) {
-        msg::FilteredWrench w;
-        if ((ok = Decode<msg::FilteredWrenchPubSubType>(m, &w))) {
-          WrenchRow r;
-          Stamp(w, &r.tick, &r.stamp_ns);
-          const auto& f = w.force_n();
-          r.norm_n = std::sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
-          r.fz_n = f[2];
-          r.in_contact = w.in_contact();
-          rec.wrench.push_back(r);
-        }
-      } else if (t == topics::kControlStatus) {
-        msg::ControlStatus s;
-        if ((ok = Decode<msg::ControlStatusPubSubType>(m, &s))) {
-          ControlRow r;
-          Stamp(s, &r.tick, &r.stamp_ns);
-          r.servo_error_px = s.servo_error_px_rms();
-          r.image_error_px = s.image_error_px_rms();
-          r.mode = s.mode();
-          r.target_spot = s.target_spot();
-          rec.control.push_back(r);
-        }
-      } else if (t == topics::kMeasuredJs) {
-        msg::JointState js;
-        if ((ok = Decode<msg::JointStatePubSubType>(m, &js))) {
-          JointRow r;
-          Stamp(js, &r.tick, &r.stamp_ns);
-          std::copy(js.position().begin(), js.position().end(), r.q.begin());
-          rec.joints.push_back(r);
-        }
-      } else if (t == topics::kTaskState) {
-        msg::TaskState s;
-        if ((ok = Decode<msg::TaskStatePubSubType>(m, &s))) {
-          TaskRow r;
-          Stamp(s, &r.tick, &r.stamp_ns);
-          r.phase = s.phase();
-          r.current_spot = s.current_spot();
-          r.spot_count = s.spot_count();
-          std::copy(s.spots().begin(), s.spots().end(), r.spots.begin());
-          rec.task.push_back(r);
-        }
-      } else if (t == topics::kImage) {
-        if ((ok = Decode<msg::CameraImagePubSubType>(m, image.get()))) {
-          const msg::CameraImage& im = *image;
-          const int w = static_cast<int>(im.width()), h = static_cast<int>(im.height());
-          const size_t step = im.step();
-          const int channels = im.encoding() == msg::ENCODING_MONO8 ? 1 : 3;
-          ok = w > 0 && h > 0 && step >= static_cast<size_t>(w) * channels &&
-               step * static_cast<size_t>(h) <= im.data().size() && im.encoding() <= msg::ENCODING_MONO8;
-          if (ok) {
-            const cv::Mat view(h, w, channels == 1 ? CV_8UC1 : CV_8UC3, const_cast<uint8_t*>(im.data().data()), step);
-            Snapshot s;
-            Stamp(im, &s.tick, &s.stamp_ns);
-            if (im.encoding() == msg::ENCODING_RGB8) {
-              cv::cvtColor(view, s.bgr, cv::COLOR_RGB2BGR);
-            } else if (im.encoding() == msg::ENCODING_MONO8) {
-              cv::cvtColor(view, s.bgr, cv::COLOR_GRAY2BGR);
-            } else {
-              s.bgr = view.clone();
-            }
-            rec.snapshots.push_back(std::move(s));
-          }
-        }
-      }
-      if (!ok) ++rec.undecodable;
+      if (!AddMessage(m, c.topic, image.get(), &rec)) ++rec.undecodable;
     });
   } catch (const mcap::McapError& e) {
     throw ReportError(mcap_path + ": " + e.what());
