@@ -1,13 +1,8 @@
-# hfv-foxglove: the live bridge to Foxglove (foxglove.websocket.v1), and the JSON encodings of Foxglove's own
-# schemas that it shares with hfv-record (hfv_foxglove_json).
-
-add_library(hfv_foxglove_json STATIC foxglove_json.cpp)
-target_include_directories(hfv_foxglove_json PUBLIC ${PROJECT_SOURCE_DIR}/services)
-target_link_libraries(hfv_foxglove_json PUBLIC hfv_msgs nlohmann_json::nlohmann_json)
-hfv_target_defaults(hfv_foxglove_json)
+# hfv-foxglove: the live bridge to Foxglove (foxglove.websocket.v1), on common/foxglove's JSON encodings.
 
 # The scene of Foxglove's 3D panel (config + FK).
 add_library(hfv_foxglove_scene STATIC scene.cpp)
+target_include_directories(hfv_foxglove_scene PUBLIC ${PROJECT_SOURCE_DIR}/services)
 target_link_libraries(hfv_foxglove_scene PUBLIC hfv_foxglove_json hfv_model hfv_kinematics)
 hfv_target_defaults(hfv_foxglove_scene)
 

@@ -15,7 +15,7 @@
 //         A chunk is written when it reaches --chunk-kb or is --chunk-ms old, so a crash loses at most that.
 //         Chunks are zstd-compressed unless --compression none (a chunk zstd cannot shrink is stored as it is).
 //         --image-schema foxglove (or hfv,foxglove) puts the kept camera frames on channel foxglove/image as
-//         foxglove.RawImage (JSON, jsonschema; services/foxglove/foxglove_json.hpp), which Foxglove's Image
+//         foxglove.RawImage (JSON, jsonschema; common/foxglove/foxglove_json.hpp), which Foxglove's Image
 //         panel shows, instead of (or beside) ECM/image_raw in hfv's own CDR.
 // Lockstep: readers are reliable, but the sim waits for its consumers, not for the recorder: if the recorder
 //         fell more than a writer's history behind (8 samples for sensor streams, 64 for status), the writer
