@@ -29,8 +29,8 @@
 #include "dds/endpoint.hpp"
 #include "dds/topics.hpp"
 #include "mcap/omgidl.hpp"
-#include "wire/wire.hpp"
 #include "service/service.hpp"
+#include "wire/wire.hpp"
 
 namespace hfv::monitor {
 

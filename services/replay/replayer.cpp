@@ -10,8 +10,8 @@
 
 #include "dds/participant.hpp"
 #include "mcap/mcap.hpp"
-#include "wire/wire.hpp"
 #include "service/service.hpp"
+#include "wire/wire.hpp"
 
 namespace hfv::replay {
 
