@@ -1,4 +1,4 @@
-// Every hfv topic as data, for the tools that handle topics generically (hfv-record, hfv-replay,
+// Every hfv topic as data, for the tools that handle topics generically (hfv-record, hfv-replay, hfv-foxglove,
 // hfv-monitor): name, wire type, QoS class, and type-erased endpoints that move exact CDR payloads.
 //
 // - A Tap is a DDS reader of one topic whose listener takes each sample, serialises it again with the type's
