@@ -175,7 +175,8 @@ class Recorder {
   /// Opens the file and writes the "hfv.recording" metadata, one schema per wire type and the channels.
   void OpenWriter();
   void WriteStartMetadata();
-  void AddChannels();
+  /// One channel per topic (and foxglove/image), each wire type's schema cut from `idl` once.
+  void AddChannels(const mcap::IdlModel& idl);
   void StartTaps();
   /// Lockstep: reports STARTING until the streams the sim's tick 0 depends on have writers here.
   void AwaitLockstepWriters();
@@ -275,8 +276,9 @@ void Recorder::OpenWriter() {
   wo.chunk_size_bytes = options_.chunk_bytes;
   wo.compression = options_.compression;
   writer_ = std::make_unique<mcap::Writer>(options_.out_path, wo);
+  const mcap::IdlModel idl(WireIdl());
   WriteStartMetadata();
-  AddChannels();
+  AddChannels(idl);
 }
 
 void Recorder::WriteStartMetadata() {
@@ -305,8 +307,7 @@ void Recorder::WriteStartMetadata() {
                          {"start_wall_ns", std::to_string(WallNowNs())}}});
 }
 
-void Recorder::AddChannels() {
-  const mcap::IdlModel idl(WireIdl());
+void Recorder::AddChannels(const mcap::IdlModel& idl) {
   std::map<std::string, uint16_t> schema_ids;
   channels_.resize(specs_.size());
   for (size_t i = 0; i < specs_.size(); ++i) {
