@@ -15,7 +15,7 @@
 //         A chunk is written when it reaches --chunk-kb or is --chunk-ms old, so a crash loses at most that.
 //         Chunks are zstd-compressed unless --compression none (a chunk zstd cannot shrink is stored as it is).
 //         --image-schema foxglove (or hfv,foxglove) puts the kept camera frames on channel foxglove/image as
-//         foxglove.RawImage (JSON, jsonschema; services/foxglove/foxglove_json.hpp), which Foxglove's Image
+//         foxglove.RawImage (JSON, jsonschema; common/foxglove/foxglove_json.hpp), which Foxglove's Image
 //         panel shows, instead of (or beside) ECM/image_raw in hfv's own CDR.
 // Lockstep: readers are reliable, but the sim waits for its consumers, not for the recorder: if the recorder
 //         fell more than a writer's history behind (8 samples for sensor streams, 64 for status), the writer
@@ -50,11 +50,11 @@ struct RecordOptions {
 /// Parses the record-specific flags (service::CommonOptions::extra). Throws std::invalid_argument.
 RecordOptions ParseRecordOptions(const std::vector<std::string>& extra);
 
-/// Records until stopped; returns the exit code (0 on a clean stop).
 /// A name for the recording that did not exist, created empty (O_EXCL): `path` itself, else "<stem>.<n><ext>" for the
 /// first n = 1, 2, ... free. Throws std::runtime_error naming the file on an I/O error.
 std::string ClaimOutputPath(const std::string& path);
 
+/// Records until stopped (into ClaimOutputPath(options.out_path)); returns the exit code (0 on a clean stop).
 int RunRecord(const service::Startup& startup, const RecordOptions& options);
 
 }  // namespace hfv::record

@@ -1,4 +1,4 @@
-// Every hfv topic as data, for the tools that handle topics generically (hfv-record, hfv-replay,
+// Every hfv topic as data, for the tools that handle topics generically (hfv-record, hfv-replay, hfv-foxglove,
 // hfv-monitor): name, wire type, QoS class, and type-erased endpoints that move exact CDR payloads.
 //
 // - A Tap is a DDS reader of one topic whose listener takes each sample, serialises it again with the type's
@@ -23,7 +23,7 @@
 #include "dds/participant.hpp"
 #include "dds/topics.hpp"
 
-namespace hfv::record {
+namespace hfv::wire {
 
 /// The text of idl/hfv.idl, compiled in.
 const std::string& WireIdl();
@@ -90,4 +90,4 @@ std::unique_ptr<RawWriter> MakeRawWriter(dds::Participant& participant, const To
 int64_t SteadyNowNs();
 int64_t WallNowNs();
 
-}  // namespace hfv::record
+}  // namespace hfv::wire
