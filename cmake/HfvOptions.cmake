@@ -1,4 +1,5 @@
-# Central build options of hfv: language standard, warnings, compile_commands, the test helper.
+# Central build options of hfv: language standard, warnings, compile_commands, and the helpers that add a
+# library, a test, a benchmark or generated protobuf code.
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
@@ -68,4 +69,49 @@ function(hfv_add_test name)
   if(ARG_LOCK)
     set_tests_properties(${name} PROPERTIES RESOURCE_LOCK hfv_processes)
   endif()
+endfunction()
+
+# hfv_add_bench(<name> SOURCES ... DEPS ...): a Google Benchmark executable, run by ctest with label bench
+# (numbers only, never a pass/fail figure) from the source root. Not built by the fuzz build.
+function(hfv_add_bench name)
+  if(HFV_FUZZ)
+    return()
+  endif()
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  find_package(benchmark REQUIRED)
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_DEPS} benchmark::benchmark)
+  hfv_target_defaults(${name})
+  add_test(NAME ${name} COMMAND ${name} --benchmark_min_time=0.2 WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(${name} PROPERTIES LABELS bench)
+endfunction()
+
+# hfv_protoc(<target> ROOT <dir> PROTOS <path> ...): compiles each <dir>/<path>.proto (path without ".proto", e.g.
+# hfv/journal/journal) with protoc into gen/ of the current build folder at build time, and makes the static
+# library <target> of the generated C++ (public include root gen/, linking protobuf; generated code gets no
+# project warnings, docs/METHOD.md §Tests). Each file is compiled again when any proto of the call changes (they
+# may import one another); imports resolve against <dir> and protobuf's own include folder.
+function(hfv_protoc target)
+  cmake_parse_arguments(ARG "" "ROOT" "PROTOS" ${ARGN})
+  set(gen ${CMAKE_CURRENT_BINARY_DIR}/gen)
+  set(proto_files)
+  foreach(path ${ARG_PROTOS})
+    list(APPEND proto_files ${ARG_ROOT}/${path}.proto)
+  endforeach()
+  set(sources)
+  foreach(path ${ARG_PROTOS})
+    set(outs ${gen}/${path}.pb.h ${gen}/${path}.pb.cc)
+    add_custom_command(
+      OUTPUT ${outs}
+      COMMAND ${CMAKE_COMMAND} -E make_directory ${gen}
+      COMMAND protobuf::protoc --cpp_out=${gen} -I ${ARG_ROOT} -I ${Protobuf_INCLUDE_DIRS} ${ARG_ROOT}/${path}.proto
+      DEPENDS ${proto_files} protobuf::protoc
+      COMMENT "protoc ${path}.proto"
+      VERBATIM)
+    list(APPEND sources ${outs})
+  endforeach()
+  add_library(${target} STATIC ${sources})
+  target_compile_options(${target} PRIVATE -w)
+  target_include_directories(${target} SYSTEM PUBLIC ${gen})
+  target_link_libraries(${target} PUBLIC protobuf::libprotobuf)
 endfunction()

@@ -10,9 +10,4 @@ target_compile_options(hfv_render PRIVATE -O3 -fno-math-errno -fno-trapping-math
 
 hfv_add_test(render_test SOURCES render_test.cpp DEPS hfv_render opencv_imgproc)
 
-find_package(benchmark REQUIRED)
-add_executable(render_bench render_bench.cpp)
-target_link_libraries(render_bench PRIVATE hfv_render hfv_surface benchmark::benchmark)
-hfv_target_defaults(render_bench)
-add_test(NAME render_bench COMMAND render_bench --benchmark_min_time=0.2)
-set_tests_properties(render_bench PROPERTIES LABELS bench)
+hfv_add_bench(render_bench SOURCES render_bench.cpp DEPS hfv_render hfv_surface)

@@ -13,9 +13,4 @@ hfv_add_library(hfv_vision_testing SOURCES testing/scene_render.cpp DEPS hfv_vis
 
 hfv_add_test(vision_test SOURCES vision_test.cpp DEPS hfv_vision hfv_vision_testing TIMEOUT 600)
 
-find_package(benchmark REQUIRED)
-add_executable(vision_bench vision_bench.cpp)
-target_link_libraries(vision_bench PRIVATE hfv_vision hfv_vision_testing benchmark::benchmark)
-hfv_target_defaults(vision_bench)
-add_test(NAME vision_bench COMMAND vision_bench --benchmark_min_time=0.2 WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-set_tests_properties(vision_bench PROPERTIES LABELS bench)
+hfv_add_bench(vision_bench SOURCES vision_bench.cpp DEPS hfv_vision hfv_vision_testing)
