@@ -8,14 +8,15 @@
 #include <limits>
 #include <sstream>
 
+#include "enums/wire_enums.hpp"
+
 namespace hfv::metrics {
 namespace {
 
-// Values of idl/hfv.idl (kept here so that this library does not depend on the generated DDS types).
-constexpr std::uint32_t kPhaseServo = 3;
-constexpr std::uint32_t kPhaseRetract = 6;
-constexpr std::uint32_t kPhaseHold = 8;
-constexpr std::uint32_t kSpotDone = 2;
+constexpr std::uint32_t kPhaseServo = enums::Value(enums::TaskPhase::kServo);
+constexpr std::uint32_t kPhaseRetract = enums::Value(enums::TaskPhase::kRetract);
+constexpr std::uint32_t kPhaseHold = enums::Value(enums::TaskPhase::kHold);
+constexpr std::uint32_t kSpotDone = enums::Value(enums::SpotStatus::kDone);
 
 constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 constexpr size_t kNone = std::numeric_limits<size_t>::max();

@@ -9,25 +9,8 @@
 namespace hfv::supervisor {
 
 namespace {
-inline constexpr uint32_t kHoldInvalidInput = 3;
 double Seconds(int64_t ns) { return static_cast<double>(ns) * 1e-9; }
 }  // namespace
-
-const char* PhaseName(Phase p) {
-  switch (p) {
-    case Phase::kInit: return "INIT";
-    case Phase::kHome: return "HOME";
-    case Phase::kSelect: return "SELECT";
-    case Phase::kServo: return "SERVO";
-    case Phase::kContactDwell: return "CONTACT_DWELL";
-    case Phase::kStitch: return "STITCH";
-    case Phase::kRetract: return "RETRACT";
-    case Phase::kDone: return "DONE";
-    case Phase::kHold: return "HOLD";
-    case Phase::kFault: return "FAULT";
-  }
-  return "?";
-}
 
 Params ParamsFromConfig(const hfv::config::System& system) {
   Params p;
@@ -129,7 +112,8 @@ void TaskMachine::Operate(const OperatorRequest& request, int64_t t) {
   op->set_request_id(request.request_id);
   op->set_origin(request.origin == nullptr ? "" : request.origin);
   const bool ended = stage_ == Stage::kDone || stage_ == Stage::kFault;
-  const std::string where = std::string(" in ") + PhaseName(phase()) + (spot_ >= 0 ? " at spot " + std::to_string(spot_) : "");
+  const std::string where =
+      std::string(" in ") + enums::TaskPhaseName(phase()) + (spot_ >= 0 ? " at spot " + std::to_string(spot_) : "");
   bool applied = false;
   std::string note;
   int target = -1;

@@ -42,24 +42,23 @@
 #include <string>
 #include <vector>
 
+#include "enums/wire_enums.hpp"
 #include "hfv/config/system.pb.h"
 #include "hfv/journal/journal.pb.h"
 #include "supervisor/progress.hpp"
 
 namespace hfv::supervisor {
 
-// The values of idl/hfv.idl's constants (services/supervisor static_asserts that they agree).
-enum class Mode : uint32_t { kHome = 0, kServo = 1, kHold = 2, kRetract = 3 };
-enum class Phase : uint32_t {
-  kInit = 0, kHome = 1, kSelect = 2, kServo = 3, kContactDwell = 4, kStitch = 5, kRetract = 6, kDone = 7,
-  kHold = 8, kFault = 9
-};
-enum class SpotColour : uint32_t { kPending = 0, kTarget = 1, kDone = 2, kFailed = 3 };
-inline constexpr uint32_t kHoldNone = 0;
-inline constexpr uint32_t kHoldDirective = 1;
-inline constexpr uint32_t kHoldStaleInput = 2;
-inline constexpr uint32_t kHoldStartup = 9;
-inline constexpr uint32_t kHoldOperator = 11;  ///< paused by the operator (hfv/operator)
+// The wire enums of the directive and the task state (enums/wire_enums.hpp, the values of idl/hfv.idl).
+using Mode = enums::ControlMode;
+using Phase = enums::TaskPhase;
+using SpotColour = enums::SpotStatus;
+inline constexpr uint32_t kHoldNone = enums::Value(enums::HoldReason::kNone);
+inline constexpr uint32_t kHoldDirective = enums::Value(enums::HoldReason::kDirective);
+inline constexpr uint32_t kHoldStaleInput = enums::Value(enums::HoldReason::kStaleInput);
+inline constexpr uint32_t kHoldInvalidInput = enums::Value(enums::HoldReason::kInvalidInput);
+inline constexpr uint32_t kHoldStartup = enums::Value(enums::HoldReason::kStartup);
+inline constexpr uint32_t kHoldOperator = enums::Value(enums::HoldReason::kOperator);  ///< paused by the operator
 
 /// An operator's request (hfv/operator): its OperatorAction (journal.proto; 0 = none), its id and sender.
 struct OperatorRequest {
@@ -67,8 +66,6 @@ struct OperatorRequest {
   uint64_t request_id = 0;
   const char* origin = "";
 };
-
-const char* PhaseName(Phase p);
 
 struct Params {
   int spot_count = 5;

@@ -44,6 +44,7 @@
 #include "dds/endpoint.hpp"
 #include "dds/participant.hpp"
 #include "dds/topics.hpp"
+#include "enums/wire_enums.hpp"
 #include "metrics/run_metrics.hpp"
 #include "model/model.hpp"
 #include "service/heartbeat.hpp"
@@ -73,12 +74,6 @@ const hfv::service::ServiceInfo kInfo{
     "  --max-sim-time S      give up after S seconds of sim time (default 600)\n"
     "  --scenario NAME       recorded in the summary (default: default)\n"
     "Exit: 0 all spots sutured and meeting the bar and every tick judged, 3 otherwise, 1 start-up error.\n"};
-
-const char* PhaseName(uint32_t p) {
-  static const char* names[] = {"INIT", "HOME", "SELECT", "SERVO", "CONTACT_DWELL",
-                                "STITCH", "RETRACT", "DONE", "HOLD", "FAULT"};
-  return p < 10 ? names[p] : "?";
-}
 
 constexpr uint64_t kNoTick = UINT64_MAX;
 
@@ -143,7 +138,7 @@ class Evaluator {
       }
       if (end_tick == kNoTick && ended_) {
         end_tick = end_task_tick_;
-        end_reason = PhaseName(end_phase_);
+        end_reason = hfv::enums::TaskPhaseName(end_phase_);
       }
       if (end_tick == kNoTick && last_clock_tick_ != kNoTick && SimTime(last_clock_tick_) > max_sim_time_s_) {
         end_tick = last_clock_tick_;
@@ -233,15 +228,14 @@ class Evaluator {
     const double t = SimTime(s.header().tick());
     for (uint32_t i = 0; i < std::min<uint32_t>(s.spot_count(), msg::kMaxSpots); ++i) {
       if (s.spots()[i] != last_status_[i]) {
-        static const char* names[] = {"pending", "target", "done", "failed"};
-        std::printf("[%8.2f s] spot %u: %s (attempt %u)\n", t, i, s.spots()[i] < 4 ? names[s.spots()[i]] : "?",
+        std::printf("[%8.2f s] spot %u: %s (attempt %u)\n", t, i, hfv::enums::SpotStatusName(s.spots()[i]),
                     s.attempts()[i]);
         last_status_[i] = s.spots()[i];
       }
     }
     if (s.phase() != last_phase_) {
       if (s.phase() == msg::PHASE_DONE || s.phase() == msg::PHASE_FAULT || s.phase() == msg::PHASE_HOLD) {
-        std::printf("[%8.2f s] task: %s\n", t, PhaseName(s.phase()));
+        std::printf("[%8.2f s] task: %s\n", t, hfv::enums::TaskPhaseName(s.phase()));
       }
       last_phase_ = s.phase();
     }

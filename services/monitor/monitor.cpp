@@ -28,6 +28,7 @@
 #include "dds/participant.hpp"
 #include "dds/endpoint.hpp"
 #include "dds/topics.hpp"
+#include "enums/wire_enums.hpp"
 #include "mcap/omgidl.hpp"
 #include "record/wire.hpp"
 #include "service/service.hpp"
@@ -728,10 +729,12 @@ const char* Name(const std::vector<const char*>& names, double v) {
   const size_t i = static_cast<size_t>(v);
   return v >= 0 && i < names.size() ? names[i] : "?";
 }
-const std::vector<const char*> kPhases = {"INIT", "HOME", "SELECT", "SERVO", "CONTACT_DWELL", "STITCH", "RETRACT", "DONE", "HOLD", "FAULT"};
-const std::vector<const char*> kModes = {"HOME", "SERVO", "HOLD", "RETRACT"};
+// A decoded enum field (its value as a number) by a name function of enums/wire_enums.hpp; "?" outside uint32.
+const char* WireName(const char* (*name_of)(std::uint32_t), double v) {
+  return v >= 0 && v < 4294967296.0 ? name_of(static_cast<std::uint32_t>(v)) : "?";
+}
+// The spots as the status screen shows them: the two that need the operator's eye in capitals.
 const std::vector<const char*> kSpot = {"pending", "TARGET", "done", "FAILED"};
-const std::vector<const char*> kService = {"STARTING", "ACTIVE", "HOLD", "FAULT", "STOPPING"};
 
 int Status(const Args& args) {
   dds::Participant participant(Options(args));
@@ -789,8 +792,8 @@ int Status(const Args& args) {
       out += "task: no hfv/task_state yet\n";
     } else {
       std::snprintf(line, sizeof line, "task: phase %s  spot %s  done %s/%s  failed %s\n",
-                    Name(kPhases, task["phase"].number), task["current_spot"].text.c_str(), task["done_count"].text.c_str(),
-                    task["spot_count"].text.c_str(), task["failed_count"].text.c_str());
+                    WireName(enums::TaskPhaseName, task["phase"].number), task["current_spot"].text.c_str(),
+                    task["done_count"].text.c_str(), task["spot_count"].text.c_str(), task["failed_count"].text.c_str());
       out += line;
       out += "spots:";
       for (int i = 0; i < static_cast<int>(task["spot_count"].number) && i < 8; ++i) {
@@ -807,8 +810,8 @@ int Status(const Args& args) {
     } else {
       std::snprintf(line, sizeof line,
                     "control: mode %s  target %s  force %.3f N (error %.3f N)  servo error %.3f px  %s%s\n",
-                    Name(kModes, control["mode"].number), control["target_spot"].text.c_str(), control["force_n"].number,
-                    control["force_error_n"].number, control["servo_error_px_rms"].number,
+                    WireName(enums::ControlModeName, control["mode"].number), control["target_spot"].text.c_str(),
+                    control["force_n"].number, control["force_error_n"].number, control["servo_error_px_rms"].number,
                     control["in_contact"].text == "true" ? "contact " : "",
                     control["holding"].text == "true" ? ("HOLD reason " + control["hold_reason"].text).c_str() : "");
       out += line;
@@ -824,7 +827,7 @@ int Status(const Args& args) {
     const int64_t now = record::SteadyNowNs();
     for (auto& [name, sv] : services) {
       const double age = static_cast<double>(now - sv.seen_ns) * 1e-9;
-      const std::string state = age > 3.0 ? "SILENT" : Name(kService, sv.last["state"].number);
+      const std::string state = age > 3.0 ? "SILENT" : WireName(enums::ServiceStateName, sv.last["state"].number);
       std::snprintf(line, sizeof line,
                     "  %-12s %-9s pid %-7ld ticks %-8s deadline misses %-5s bad %-5s rejected %-5s restarts %d  (%.1f s ago)\n",
                     name.c_str(), state.c_str(), sv.pid, sv.last["ticks"].text.c_str(),

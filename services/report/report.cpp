@@ -20,6 +20,7 @@
 #include "config/system_config.hpp"
 #include "dds/decode.hpp"
 #include "dds/topics.hpp"
+#include "enums/wire_enums.hpp"
 #include "hfv/report/summary.pb.h"
 #include "mcap/mcap.hpp"
 
@@ -175,16 +176,8 @@ namespace {
 // ---------------------------------------------------------------------------------------------------------
 // Helpers
 
-const char* PhaseName(uint32_t p) {
-  static const char* names[] = {"INIT", "HOME", "SELECT", "SERVO", "CONTACT_DWELL",
-                                "STITCH", "RETRACT", "DONE", "HOLD", "FAULT"};
-  return p < 10 ? names[p] : "?";
-}
-
-const char* SpotStatusName(uint32_t s) {
-  static const char* names[] = {"pending", "target", "done", "failed"};
-  return s < 4 ? names[s] : "?";
-}
+using hfv::enums::SpotStatusName;
+using hfv::enums::TaskPhaseName;
 
 std::string Html(const std::string& s) {
   std::string o;
@@ -670,7 +663,7 @@ class Builder {
     for (size_t k = 0; prev != nullptr && k < t->spots.size(); ++k) {
       if (t->spots[k] == 2 && prev->spots[k] != 2) return "spot " + std::to_string(k) + " done";
     }
-    return PhaseName(t->phase);
+    return TaskPhaseName(t->phase);
   }
 
   std::string SummaryTable() const {
@@ -771,7 +764,7 @@ class Builder {
         << s.tick << "'><figcaption><b>" << Html(SnapshotLabel(s.tick, i == 0)) << "</b>: tick " << s.tick << ", "
         << Fmt("%.2f", T(s.stamp_ns)) << " s";
       if (t != nullptr) {
-        o << ", " << PhaseName(t->phase) << ", current spot " << t->current_spot << "; spots:";
+        o << ", " << TaskPhaseName(t->phase) << ", current spot " << t->current_spot << "; spots:";
         for (uint32_t k = 0; k < std::min<uint32_t>(t->spot_count, 8); ++k) o << " " << k << " " << SpotStatusName(t->spots[k]);
       }
       o << "</figcaption></figure>\n";

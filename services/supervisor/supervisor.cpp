@@ -20,29 +20,8 @@ namespace sup = hfv::supervisor;
 using hfv::dds::QosClass;
 using namespace std::chrono_literals;
 
-// The library mirrors the wire constants; they must agree.
-static_assert(static_cast<uint32_t>(sup::Mode::kHome) == msg::MODE_HOME);
-static_assert(static_cast<uint32_t>(sup::Mode::kServo) == msg::MODE_SERVO);
-static_assert(static_cast<uint32_t>(sup::Mode::kHold) == msg::MODE_HOLD);
-static_assert(static_cast<uint32_t>(sup::Mode::kRetract) == msg::MODE_RETRACT);
-static_assert(static_cast<uint32_t>(sup::Phase::kInit) == msg::PHASE_INIT);
-static_assert(static_cast<uint32_t>(sup::Phase::kHome) == msg::PHASE_HOME);
-static_assert(static_cast<uint32_t>(sup::Phase::kSelect) == msg::PHASE_SELECT);
-static_assert(static_cast<uint32_t>(sup::Phase::kServo) == msg::PHASE_SERVO);
-static_assert(static_cast<uint32_t>(sup::Phase::kContactDwell) == msg::PHASE_CONTACT_DWELL);
-static_assert(static_cast<uint32_t>(sup::Phase::kStitch) == msg::PHASE_STITCH);
-static_assert(static_cast<uint32_t>(sup::Phase::kRetract) == msg::PHASE_RETRACT);
-static_assert(static_cast<uint32_t>(sup::Phase::kDone) == msg::PHASE_DONE);
-static_assert(static_cast<uint32_t>(sup::Phase::kHold) == msg::PHASE_HOLD);
-static_assert(static_cast<uint32_t>(sup::Phase::kFault) == msg::PHASE_FAULT);
-static_assert(static_cast<uint32_t>(sup::SpotColour::kPending) == msg::SPOT_PENDING);
-static_assert(static_cast<uint32_t>(sup::SpotColour::kTarget) == msg::SPOT_TARGET);
-static_assert(static_cast<uint32_t>(sup::SpotColour::kDone) == msg::SPOT_DONE);
-static_assert(static_cast<uint32_t>(sup::SpotColour::kFailed) == msg::SPOT_FAILED);
-static_assert(sup::kHoldDirective == msg::HOLD_DIRECTIVE && sup::kHoldStaleInput == msg::HOLD_STALE_INPUT &&
-              sup::kHoldStartup == msg::HOLD_STARTUP && sup::kHoldNone == msg::HOLD_NONE);
+// The library takes its wire values from enums/wire_enums.hpp (checked against the IDL by wire_enums_test).
 static_assert(sup::kMaxSpots == msg::kMaxSpots);
-static_assert(sup::kHoldOperator == msg::HOLD_OPERATOR);
 static_assert(hfv::journal::PAUSE == msg::OPERATOR_PAUSE && hfv::journal::RESUME == msg::OPERATOR_RESUME &&
               hfv::journal::SKIP_SPOT == msg::OPERATOR_SKIP_SPOT && hfv::journal::ABORT == msg::OPERATOR_ABORT);
 
@@ -327,10 +306,10 @@ void Supervisor::PublishTask(uint64_t tick, int64_t stamp_ns, int64_t sim_time_n
   if (out_.phase != last_phase_) {
     std::ostringstream s;
     s << "t=" << std::fixed << std::setprecision(3) << sim_time_ns * 1e-9 << " s tick " << tick << " phase "
-      << sup::PhaseName(last_phase_) << " -> " << sup::PhaseName(out_.phase) << " (spot " << out_.current_spot
-      << ", " << out_.done_count << " done, " << out_.failed_count << " failed)";
+      << hfv::enums::TaskPhaseName(last_phase_) << " -> " << hfv::enums::TaskPhaseName(out_.phase) << " (spot "
+      << out_.current_spot << ", " << out_.done_count << " done, " << out_.failed_count << " failed)";
     if (out_.phase == sup::Phase::kFault) s << ": " << sequencer_->machine().fault_reason();
-    if (out_.phase == sup::Phase::kHold) s << ": " << hfv::service::HoldReasonName(out_.hold_reason);
+    if (out_.phase == sup::Phase::kHold) s << ": " << hfv::enums::HoldReasonName(out_.hold_reason);
     Log(s.str(), out_.phase == sup::Phase::kFault  ? hfv::service::LogLevel::kError
                  : out_.phase == sup::Phase::kHold ? hfv::service::LogLevel::kWarn
                                                    : hfv::service::LogLevel::kInfo);
