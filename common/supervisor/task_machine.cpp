@@ -69,10 +69,12 @@ Phase TaskMachine::phase() const {
   return Phase::kFault;
 }
 
-journal::Record& TaskMachine::Emit(int64_t t) {
-  events_.emplace_back();
-  events_.back().set_sim_time_ns(t);
-  return events_.back();
+template <typename FillRecord>
+void TaskMachine::Journal(int64_t t, FillRecord fill) {
+  journal::Record& r = events_.emplace_back();
+  r.set_sim_time_ns(t);
+  fill(&r);
+  Apply(progress_, r);
 }
 
 void TaskMachine::Enter(Stage s, int64_t t) {
@@ -90,9 +92,7 @@ void TaskMachine::Enter(Stage s, int64_t t) {
 void TaskMachine::EnterFault(const std::string& reason, int64_t t) {
   if (stage_ == Stage::kFault) return;
   fault_reason_ = reason;
-  auto& r = Emit(t);
-  r.mutable_fault()->set_reason(reason);
-  Apply(progress_, r);
+  Journal(t, [&](journal::Record* r) { r->mutable_fault()->set_reason(reason); });
   attempt_active_ = false;
   Enter(Stage::kFault, t);
 }
@@ -103,14 +103,6 @@ void TaskMachine::Fault(const std::string& reason, int64_t sim_time_ns) {
 }
 
 void TaskMachine::Operate(const OperatorRequest& request, int64_t t) {
-  journal::Record rec;
-  rec.set_sim_time_ns(t);
-  auto* op = rec.mutable_operator_command();
-  op->set_action(journal::OperatorAction_IsValid(static_cast<int>(request.action))
-                     ? static_cast<journal::OperatorAction>(request.action)
-                     : journal::OPERATOR_ACTION_UNSPECIFIED);
-  op->set_request_id(request.request_id);
-  op->set_origin(request.origin == nullptr ? "" : request.origin);
   const bool ended = stage_ == Stage::kDone || stage_ == Stage::kFault;
   const std::string where =
       std::string(" in ") + enums::TaskPhaseName(phase()) + (spot_ >= 0 ? " at spot " + std::to_string(spot_) : "");
@@ -153,11 +145,17 @@ void TaskMachine::Operate(const OperatorRequest& request, int64_t t) {
         break;
     }
   }
-  op->set_applied(applied);
-  op->set_note(note);
-  op->set_spot(target >= 0 ? target : spot_);
-  Apply(progress_, rec);
-  events_.push_back(std::move(rec));
+  Journal(t, [&](journal::Record* r) {
+    auto* op = r->mutable_operator_command();
+    op->set_action(journal::OperatorAction_IsValid(static_cast<int>(request.action))
+                       ? static_cast<journal::OperatorAction>(request.action)
+                       : journal::OPERATOR_ACTION_UNSPECIFIED);
+    op->set_request_id(request.request_id);
+    op->set_origin(request.origin == nullptr ? "" : request.origin);
+    op->set_applied(applied);
+    op->set_note(note);
+    op->set_spot(target >= 0 ? target : spot_);
+  });
   if (!applied) return;
   switch (request.action) {
     case journal::PAUSE:
@@ -170,11 +168,12 @@ void TaskMachine::Operate(const OperatorRequest& request, int64_t t) {
       break;
     case journal::SKIP_SPOT: {
       const bool active = attempt_active_ && target == spot_;
-      auto& f = Emit(t);
-      f.mutable_spot_failed()->set_spot(static_cast<uint32_t>(target));
-      f.mutable_spot_failed()->set_reason(journal::OPERATOR_SKIP);
-      if (active) *f.mutable_spot_failed()->mutable_metrics() = metrics_;
-      Apply(progress_, f);
+      Journal(t, [&](journal::Record* r) {
+        auto* failed = r->mutable_spot_failed();
+        failed->set_spot(static_cast<uint32_t>(target));
+        failed->set_reason(journal::OPERATOR_SKIP);
+        if (active) *failed->mutable_metrics() = metrics_;
+      });
       if (active) {
         attempt_active_ = false;
         // The tool may be at the skin: retract (after the hold, if the task is held).
@@ -196,19 +195,20 @@ void TaskMachine::Operate(const OperatorRequest& request, int64_t t) {
 }
 
 void TaskMachine::Abort(journal::AbortReason reason, double force_n, int64_t t) {
-  auto& a = Emit(t);
-  auto* ab = a.mutable_spot_aborted();
-  ab->set_spot(static_cast<uint32_t>(spot_));
-  ab->set_reason(reason);
-  ab->set_force_n(force_n);
-  ab->set_attempt(progress_.spots[spot_].attempts);
-  Apply(progress_, a);
+  Journal(t, [&](journal::Record* r) {
+    auto* aborted = r->mutable_spot_aborted();
+    aborted->set_spot(static_cast<uint32_t>(spot_));
+    aborted->set_reason(reason);
+    aborted->set_force_n(force_n);
+    aborted->set_attempt(progress_.spots[spot_].attempts);
+  });
   if (progress_.spots[spot_].aborts > params_.max_retries) {
-    auto& f = Emit(t);
-    f.mutable_spot_failed()->set_spot(static_cast<uint32_t>(spot_));
-    f.mutable_spot_failed()->set_reason(journal::RETRIES_EXHAUSTED);
-    *f.mutable_spot_failed()->mutable_metrics() = metrics_;
-    Apply(progress_, f);
+    Journal(t, [&](journal::Record* r) {
+      auto* failed = r->mutable_spot_failed();
+      failed->set_spot(static_cast<uint32_t>(spot_));
+      failed->set_reason(journal::RETRIES_EXHAUSTED);
+      *failed->mutable_metrics() = metrics_;
+    });
   }
   attempt_active_ = false;
   Enter(Stage::kRetract, t);
@@ -317,219 +317,233 @@ void TaskMachine::Step(const StepInput& in, StepOutput* out) {
 
   // The force guard acts in every stage of an attempt, holds included.
   const bool aborted = attempt_active_ && s.present && ForceGuard(s, t);
-
-  if (!aborted && !ok) {
-    Stage resume = stage_;
-    switch (stage_) {
-      case Stage::kServo:
-      case Stage::kDwell: resume = Stage::kServo; break;
-      case Stage::kStitchClose:
-      case Stage::kStitchOpen:
-      case Stage::kVerifyDwell: resume = Stage::kVerifyHold; break;
-      case Stage::kHome:
-      case Stage::kSelect:
-      case Stage::kRetract: break;
-      default: resume = Stage::kFault; break;  // not a motion stage: handled below
-    }
-    if (resume != Stage::kFault) {
-      resume_stage_ = resume;
-      hold_reason_ = reason;
-      operator_interrupted_ = reason == kHoldOperator;
-      Enter(Stage::kHold, t);
-    }
-  }
-
   if (!aborted) {
+    if (!ok) HoldMotion(reason, t);
+    const Tick tick{s, t, dt, ok, reason};
     switch (stage_) {
-      case Stage::kInit: {
-        if (progress_.started) {
-          resumed_run_ = true;
-          auto& r = Emit(t);
-          auto* res = r.mutable_resumed();
-          res->set_records_replayed(static_cast<uint32_t>(progress_.records));
-          res->set_unconfirmed_stitch_spot(progress_.unconfirmed_stitch);
-          res->set_next_spot(progress_.NextPendingSpot());
-          Apply(progress_, r);
-          if (progress_.run_done) {
-            Enter(Stage::kDone, t);
-            break;
-          }
-          if (progress_.unconfirmed_stitch >= 0) {
-            spot_ = progress_.unconfirmed_stitch;
-            attempt_active_ = true;
-            metrics_.Clear();
-            metrics_.set_attempts(progress_.spots[spot_].attempts);
-            hold_reason_ = kHoldStartup;
-            Enter(Stage::kVerifyHold, t);
-            break;
-          }
-          spot_ = progress_.last_spot;
-          resume_stage_ = progress_.near_skin && spot_ >= 0 ? Stage::kRetract : Stage::kHome;
-        } else {
-          auto& r = Emit(t);
-          auto* rs = r.mutable_run_started();
-          rs->set_spot_count(static_cast<uint32_t>(params_.spot_count));
-          rs->set_f_d_n(params_.f_d_n);
-          rs->set_f_max_n(params_.f_max_n);
-          rs->set_config_name(params_.config_name);
-          Apply(progress_, r);
-          resume_stage_ = Stage::kHome;
-        }
-        hold_reason_ = kHoldStartup;
-        Enter(Stage::kStartupHold, t);
-        break;
-      }
+      case Stage::kInit: StepInit(t); break;
       case Stage::kStartupHold:
-      case Stage::kHold:
-        if (ok) {
-          if (ok_since_ns_ < 0) ok_since_ns_ = t;
-          if (Seconds(t - ok_since_ns_) + 1e-9 >= params_.resume_hold_s) {
-            hold_reason_ = kHoldNone;
-            // An approach is never continued after a hold (docs/METHOD.md §Safety): its attempt ends, the tool
-            // retracts and goes home, and the spot is approached anew (or failed, after max_retries aborts).
-            if (resume_stage_ == Stage::kServo) {
-              Abort(operator_interrupted_ ? journal::OPERATOR_PAUSE : journal::HOLD_INTERRUPTED, s.force_n, t);
-            } else {
-              Enter(resume_stage_, t);
-            }
-            break;
-          }
-        } else {
-          ok_since_ns_ = -1;
-          hold_reason_ = reason;
-        }
-        if (!paused_ && Seconds(t - hold_since_ns_) > params_.hold_fault_s) {
-          EnterFault("held longer than " + std::to_string(params_.hold_fault_s) + " s (hold reason " +
-                         std::to_string(hold_reason_) + ")",
-                     t);
-        }
-        break;
-      case Stage::kHome:
-        stage_active_s_ += dt;
-        if (Answers(s, Mode::kHome) && s.converged) {
-          auto& r = Emit(t);
-          r.mutable_home_reached();
-          Apply(progress_, r);
-          Enter(Stage::kSelect, t);
-        } else if (stage_active_s_ > params_.home_timeout_s) {
-          EnterFault("home not reached within task.home_timeout_s = " + std::to_string(params_.home_timeout_s) + " s",
-                     t);
-        }
-        break;
-      case Stage::kSelect: {
-        const int next = progress_.NextPendingSpot();
-        if (next < 0) {
-          auto& r = Emit(t);
-          r.mutable_run_done()->set_done(static_cast<uint32_t>(progress_.DoneCount()));
-          r.mutable_run_done()->set_failed(static_cast<uint32_t>(progress_.FailedCount()));
-          Apply(progress_, r);
-          spot_ = -1;
-          Enter(Stage::kDone, t);
-          break;
-        }
-        spot_ = next;
-        auto& r = Emit(t);
-        r.mutable_spot_selected()->set_spot(static_cast<uint32_t>(next));
-        r.mutable_spot_selected()->set_attempt(progress_.spots[next].attempts + 1);
-        Apply(progress_, r);
-        metrics_.Clear();
-        metrics_.set_attempts(progress_.spots[next].attempts);
-        attempt_active_ = true;
-        attempt_active_s_ = 0;
-        prev_force_valid_ = false;
-        Enter(Stage::kServo, t);
-        break;
-      }
-      case Stage::kServo:
-        attempt_active_s_ += dt;
-        // With f_d = 0 (parity) there is no contact to wait for: the dwell starts once the image converged.
-        if (Answers(s, Mode::kServo) &&
-            (params_.f_d_n > 0 ? s.in_contact : s.servo_error_px <= params_.servo_error_threshold_px)) {
-          if (!metrics_.has_time_to_contact_s()) metrics_.set_time_to_contact_s(attempt_active_s_);
-          Enter(Stage::kDwell, t);
-        } else if (attempt_active_s_ > params_.servo_timeout_s) {
-          Abort(journal::SERVO_TIMEOUT, s.force_n, t);
-        }
-        break;
-      case Stage::kDwell:
-        attempt_active_s_ += dt;
-        if (Answers(s, Mode::kServo) && DwellSample(s, t)) {
-          auto& r = Emit(t);
-          r.mutable_stitching()->set_spot(static_cast<uint32_t>(spot_));
-          Apply(progress_, r);
-          Enter(Stage::kStitchClose, t);
-        } else if (attempt_active_s_ > params_.servo_timeout_s) {
-          Abort(journal::SERVO_TIMEOUT, s.force_n, t);
-        }
-        break;
-      case Stage::kStitchClose:
-        attempt_active_s_ += dt;
-        if (Seconds(t - stage_start_ns_) + 1e-9 >= params_.jaw_phase_s) Enter(Stage::kStitchOpen, t);
-        break;
-      case Stage::kStitchOpen:
-        attempt_active_s_ += dt;
-        if (Seconds(t - stage_start_ns_) + 1e-9 >= params_.jaw_phase_s) {
-          metrics_.set_time_to_done_s(attempt_active_s_);
-          auto& r = Emit(t);
-          r.mutable_stitched()->set_spot(static_cast<uint32_t>(spot_));
-          *r.mutable_stitched()->mutable_metrics() = metrics_;
-          Apply(progress_, r);
-          attempt_active_ = false;
-          Enter(Stage::kRetract, t);
-        }
-        break;
-      case Stage::kVerifyHold:
-        if (!ok) {
-          ok_since_ns_ = -1;
-          hold_reason_ = reason;
-        } else if (!s.in_contact) {
-          Abort(journal::RESUME_CHECK_FAILED, s.force_n, t);
-          break;
-        } else {
-          if (ok_since_ns_ < 0) ok_since_ns_ = t;
-          if (Seconds(t - ok_since_ns_) + 1e-9 >= params_.resume_hold_s) {
-            hold_reason_ = kHoldNone;
-            Enter(Stage::kVerifyDwell, t);
-            break;
-          }
-        }
-        if (!paused_ && Seconds(t - hold_since_ns_) > params_.hold_fault_s) {
-          EnterFault("resume check: held longer than " + std::to_string(params_.hold_fault_s) + " s", t);
-        }
-        break;
-      case Stage::kVerifyDwell:
-        if (s.present && !s.in_contact) {
-          Abort(journal::RESUME_CHECK_FAILED, s.force_n, t);
-        } else if (Answers(s, Mode::kServo) && DwellSample(s, t)) {
-          metrics_.set_confirmed_on_resume(true);
-          auto& r = Emit(t);
-          r.mutable_stitched()->set_spot(static_cast<uint32_t>(spot_));
-          *r.mutable_stitched()->mutable_metrics() = metrics_;
-          Apply(progress_, r);
-          attempt_active_ = false;
-          Enter(Stage::kRetract, t);
-        } else if (Seconds(t - stage_start_ns_) > params_.resume_check_timeout_s) {
-          Abort(journal::RESUME_CHECK_FAILED, s.force_n, t);
-        }
-        break;
-      case Stage::kRetract:
-        stage_active_s_ += dt;
-        if (Answers(s, Mode::kRetract) && s.converged) {
-          auto& r = Emit(t);
-          r.mutable_retracted()->set_spot(static_cast<uint32_t>(std::max(spot_, 0)));
-          Apply(progress_, r);
-          Enter(Stage::kHome, t);
-        } else if (stage_active_s_ > params_.home_timeout_s) {
-          EnterFault("retract not done within task.home_timeout_s = " + std::to_string(params_.home_timeout_s) + " s",
-                     t);
-        }
-        break;
+      case Stage::kHold: StepHold(tick); break;
+      case Stage::kHome: StepHome(tick); break;
+      case Stage::kSelect: StepSelect(t); break;
+      case Stage::kServo: StepServo(tick); break;
+      case Stage::kDwell: StepDwell(tick); break;
+      case Stage::kStitchClose: StepStitchClose(tick); break;
+      case Stage::kStitchOpen: StepStitchOpen(tick); break;
+      case Stage::kVerifyHold: StepVerifyHold(tick); break;
+      case Stage::kVerifyDwell: StepVerifyDwell(tick); break;
+      case Stage::kRetract: StepRetract(tick); break;
       case Stage::kDone:
-      case Stage::kFault:
-        break;
+      case Stage::kFault: break;
     }
   }
   Fill(out);
+}
+
+void TaskMachine::HoldMotion(uint32_t reason, int64_t t) {
+  Stage resume = stage_;
+  switch (stage_) {
+    case Stage::kServo:
+    case Stage::kDwell: resume = Stage::kServo; break;
+    case Stage::kStitchClose:
+    case Stage::kStitchOpen:
+    case Stage::kVerifyDwell: resume = Stage::kVerifyHold; break;
+    case Stage::kHome:
+    case Stage::kSelect:
+    case Stage::kRetract: break;
+    default: return;  // not a motion stage: its handler deals with the inputs
+  }
+  resume_stage_ = resume;
+  hold_reason_ = reason;
+  operator_interrupted_ = reason == kHoldOperator;
+  Enter(Stage::kHold, t);
+}
+
+bool TaskMachine::HealthyLongEnough(int64_t t) {
+  if (ok_since_ns_ < 0) ok_since_ns_ = t;
+  return Seconds(t - ok_since_ns_) + 1e-9 >= params_.resume_hold_s;
+}
+
+void TaskMachine::Stitched(int64_t t) {
+  Journal(t, [&](journal::Record* r) {
+    r->mutable_stitched()->set_spot(static_cast<uint32_t>(spot_));
+    *r->mutable_stitched()->mutable_metrics() = metrics_;
+  });
+  attempt_active_ = false;
+  Enter(Stage::kRetract, t);
+}
+
+void TaskMachine::StepInit(int64_t t) {
+  if (progress_.started) {
+    resumed_run_ = true;
+    Journal(t, [&](journal::Record* r) {
+      auto* res = r->mutable_resumed();
+      res->set_records_replayed(static_cast<uint32_t>(progress_.records));
+      res->set_unconfirmed_stitch_spot(progress_.unconfirmed_stitch);
+      res->set_next_spot(progress_.NextPendingSpot());
+    });
+    if (progress_.run_done) {
+      Enter(Stage::kDone, t);
+      return;
+    }
+    if (progress_.unconfirmed_stitch >= 0) {
+      spot_ = progress_.unconfirmed_stitch;
+      attempt_active_ = true;
+      metrics_.Clear();
+      metrics_.set_attempts(progress_.spots[spot_].attempts);
+      hold_reason_ = kHoldStartup;
+      Enter(Stage::kVerifyHold, t);
+      return;
+    }
+    spot_ = progress_.last_spot;
+    resume_stage_ = progress_.near_skin && spot_ >= 0 ? Stage::kRetract : Stage::kHome;
+  } else {
+    Journal(t, [&](journal::Record* r) {
+      auto* rs = r->mutable_run_started();
+      rs->set_spot_count(static_cast<uint32_t>(params_.spot_count));
+      rs->set_f_d_n(params_.f_d_n);
+      rs->set_f_max_n(params_.f_max_n);
+      rs->set_config_name(params_.config_name);
+    });
+    resume_stage_ = Stage::kHome;
+  }
+  hold_reason_ = kHoldStartup;
+  Enter(Stage::kStartupHold, t);
+}
+
+void TaskMachine::StepHold(const Tick& k) {
+  if (k.ok) {
+    if (HealthyLongEnough(k.t)) {
+      hold_reason_ = kHoldNone;
+      // An approach is never continued after a hold (docs/METHOD.md §Safety): its attempt ends, the tool
+      // retracts and goes home, and the spot is approached anew (or failed, after max_retries aborts).
+      if (resume_stage_ == Stage::kServo) {
+        Abort(operator_interrupted_ ? journal::OPERATOR_PAUSE : journal::HOLD_INTERRUPTED, k.s.force_n, k.t);
+      } else {
+        Enter(resume_stage_, k.t);
+      }
+      return;
+    }
+  } else {
+    ok_since_ns_ = -1;
+    hold_reason_ = k.reason;
+  }
+  if (!paused_ && Seconds(k.t - hold_since_ns_) > params_.hold_fault_s) {
+    EnterFault("held longer than " + std::to_string(params_.hold_fault_s) + " s (hold reason " +
+                   std::to_string(hold_reason_) + ")",
+               k.t);
+  }
+}
+
+void TaskMachine::StepHome(const Tick& k) {
+  stage_active_s_ += k.dt;
+  if (Answers(k.s, Mode::kHome) && k.s.converged) {
+    Journal(k.t, [](journal::Record* r) { r->mutable_home_reached(); });
+    Enter(Stage::kSelect, k.t);
+  } else if (stage_active_s_ > params_.home_timeout_s) {
+    EnterFault("home not reached within task.home_timeout_s = " + std::to_string(params_.home_timeout_s) + " s",
+               k.t);
+  }
+}
+
+void TaskMachine::StepSelect(int64_t t) {
+  const int next = progress_.NextPendingSpot();
+  if (next < 0) {
+    Journal(t, [&](journal::Record* r) {
+      r->mutable_run_done()->set_done(static_cast<uint32_t>(progress_.DoneCount()));
+      r->mutable_run_done()->set_failed(static_cast<uint32_t>(progress_.FailedCount()));
+    });
+    spot_ = -1;
+    Enter(Stage::kDone, t);
+    return;
+  }
+  spot_ = next;
+  Journal(t, [&](journal::Record* r) {
+    r->mutable_spot_selected()->set_spot(static_cast<uint32_t>(next));
+    r->mutable_spot_selected()->set_attempt(progress_.spots[next].attempts + 1);
+  });
+  metrics_.Clear();
+  metrics_.set_attempts(progress_.spots[next].attempts);
+  attempt_active_ = true;
+  attempt_active_s_ = 0;
+  prev_force_valid_ = false;
+  Enter(Stage::kServo, t);
+}
+
+void TaskMachine::StepServo(const Tick& k) {
+  attempt_active_s_ += k.dt;
+  // With f_d = 0 (parity) there is no contact to wait for: the dwell starts once the image converged.
+  if (Answers(k.s, Mode::kServo) &&
+      (params_.f_d_n > 0 ? k.s.in_contact : k.s.servo_error_px <= params_.servo_error_threshold_px)) {
+    if (!metrics_.has_time_to_contact_s()) metrics_.set_time_to_contact_s(attempt_active_s_);
+    Enter(Stage::kDwell, k.t);
+  } else if (attempt_active_s_ > params_.servo_timeout_s) {
+    Abort(journal::SERVO_TIMEOUT, k.s.force_n, k.t);
+  }
+}
+
+void TaskMachine::StepDwell(const Tick& k) {
+  attempt_active_s_ += k.dt;
+  if (Answers(k.s, Mode::kServo) && DwellSample(k.s, k.t)) {
+    Journal(k.t, [&](journal::Record* r) { r->mutable_stitching()->set_spot(static_cast<uint32_t>(spot_)); });
+    Enter(Stage::kStitchClose, k.t);
+  } else if (attempt_active_s_ > params_.servo_timeout_s) {
+    Abort(journal::SERVO_TIMEOUT, k.s.force_n, k.t);
+  }
+}
+
+void TaskMachine::StepStitchClose(const Tick& k) {
+  attempt_active_s_ += k.dt;
+  if (Seconds(k.t - stage_start_ns_) + 1e-9 >= params_.jaw_phase_s) Enter(Stage::kStitchOpen, k.t);
+}
+
+void TaskMachine::StepStitchOpen(const Tick& k) {
+  attempt_active_s_ += k.dt;
+  if (Seconds(k.t - stage_start_ns_) + 1e-9 >= params_.jaw_phase_s) {
+    metrics_.set_time_to_done_s(attempt_active_s_);
+    Stitched(k.t);
+  }
+}
+
+void TaskMachine::StepVerifyHold(const Tick& k) {
+  if (!k.ok) {
+    ok_since_ns_ = -1;
+    hold_reason_ = k.reason;
+  } else if (!k.s.in_contact) {
+    Abort(journal::RESUME_CHECK_FAILED, k.s.force_n, k.t);
+    return;
+  } else if (HealthyLongEnough(k.t)) {
+    hold_reason_ = kHoldNone;
+    Enter(Stage::kVerifyDwell, k.t);
+    return;
+  }
+  if (!paused_ && Seconds(k.t - hold_since_ns_) > params_.hold_fault_s) {
+    EnterFault("resume check: held longer than " + std::to_string(params_.hold_fault_s) + " s", k.t);
+  }
+}
+
+void TaskMachine::StepVerifyDwell(const Tick& k) {
+  if (k.s.present && !k.s.in_contact) {
+    Abort(journal::RESUME_CHECK_FAILED, k.s.force_n, k.t);
+  } else if (Answers(k.s, Mode::kServo) && DwellSample(k.s, k.t)) {
+    metrics_.set_confirmed_on_resume(true);
+    Stitched(k.t);
+  } else if (Seconds(k.t - stage_start_ns_) > params_.resume_check_timeout_s) {
+    Abort(journal::RESUME_CHECK_FAILED, k.s.force_n, k.t);
+  }
+}
+
+void TaskMachine::StepRetract(const Tick& k) {
+  stage_active_s_ += k.dt;
+  if (Answers(k.s, Mode::kRetract) && k.s.converged) {
+    Journal(k.t, [&](journal::Record* r) {
+      r->mutable_retracted()->set_spot(static_cast<uint32_t>(std::max(spot_, 0)));
+    });
+    Enter(Stage::kHome, k.t);
+  } else if (stage_active_s_ > params_.home_timeout_s) {
+    EnterFault("retract not done within task.home_timeout_s = " + std::to_string(params_.home_timeout_s) + " s",
+               k.t);
+  }
 }
 
 void TaskMachine::Fill(StepOutput* out) {

@@ -174,8 +174,39 @@ class TaskMachine {
     void Reset() { n = 0; }
   };
 
+  /// What every stage handler of one Step reads: the status, its time [ns], the time since the last Step [s],
+  /// whether the inputs are usable and, if not, why (a HoldReason).
+  struct Tick {
+    const StatusSample& s;
+    int64_t t;
+    double dt;
+    bool ok;
+    uint32_t reason;
+  };
+
   void Enter(Stage s, int64_t t);
-  journal::Record& Emit(int64_t t);
+  /// Appends the record of time t to Events(), `fill(journal::Record*)` setting its event, and applies it to
+  /// progress(): every journal record of the machine is made here.
+  template <typename FillRecord>
+  void Journal(int64_t t, FillRecord fill);
+  /// Inputs unusable in a motion stage: enters HOLD, to resume the stage (or the re-check) afterwards.
+  void HoldMotion(uint32_t reason, int64_t t);
+  /// The inputs have been usable since ok_since_ns_ (set to t if unset) for resume_hold_s.
+  bool HealthyLongEnough(int64_t t);
+  /// Journals "stitched" with the metrics, ends the attempt and retracts.
+  void Stitched(int64_t t);
+  // One handler per stage, called by Step once the force guard and the hold rule have been applied.
+  void StepInit(int64_t t);
+  void StepHold(const Tick& k);  // kStartupHold, kHold
+  void StepHome(const Tick& k);
+  void StepSelect(int64_t t);
+  void StepServo(const Tick& k);
+  void StepDwell(const Tick& k);
+  void StepStitchClose(const Tick& k);
+  void StepStitchOpen(const Tick& k);
+  void StepVerifyHold(const Tick& k);
+  void StepVerifyDwell(const Tick& k);
+  void StepRetract(const Tick& k);
   void Abort(journal::AbortReason reason, double force_n, int64_t t);
   bool InputsOk(const StepInput& in, uint32_t* reason) const;
   bool Answers(const StatusSample& s, Mode mode) const;
