@@ -13,11 +13,6 @@
 namespace hfv::metrics {
 namespace {
 
-constexpr std::uint32_t kPhaseServo = enums::Value(enums::TaskPhase::kServo);
-constexpr std::uint32_t kPhaseRetract = enums::Value(enums::TaskPhase::kRetract);
-constexpr std::uint32_t kPhaseHold = enums::Value(enums::TaskPhase::kHold);
-constexpr std::uint32_t kSpotDone = enums::Value(enums::SpotStatus::kDone);
-
 constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 constexpr size_t kNone = std::numeric_limits<size_t>::max();
 
@@ -76,20 +71,23 @@ double ImageError(const ImageModel& m, const TickSample& t, const frames::Pose& 
   return std::sqrt(sum / 4.0);
 }
 
-report::SpotSummary SpotFigures(const RunInfo& info, const std::vector<TickSample>& samples, int spot) {
-  report::SpotSummary s;
-  s.set_spot(static_cast<std::uint32_t>(spot));
-  s.set_normal_camera_error_deg(-1.0);  // absent until the judged attempt's statuses say otherwise
-  s.set_normal_refined_error_deg(-1.0);
-  s.set_normal_refined_samples(0);
-  const Bounds& b = info.bounds;
-  const double f_d = info.f_d_n;
-  const double contact_f = std::max(b.bounce_force_fraction * f_d, b.min_contact_force_n);
-  const double band = b.settle_band_fraction * f_d;
-  const size_t n = samples.size();
-  auto mine = [&](size_t k) { return k < n && samples[k].current_spot == spot; };
+/// What the steps of SpotFigures share: the run, its record, the spot and the thresholds derived from the bounds.
+struct SpotRecord {
+  const RunInfo& info;
+  const std::vector<TickSample>& samples;
+  int spot;
+  double contact_f;  // a sample above this force is in contact [N]
+  double band;       // the settled band's half-width about f_d [N]
+  /// Tick k exists and names this spot.
+  bool Mine(size_t k) const { return k < samples.size() && samples[k].current_spot == spot; }
+};
 
-  // Spot-wide figures and the attempts.
+/// Spot-wide figures (attempts, sutured, peaks, IK failures, holds, time to done) into *s; returns the attempts.
+std::vector<Attempt> SpotWideFigures(const SpotRecord& r, report::SpotSummary* s) {
+  const std::vector<TickSample>& samples = r.samples;
+  const size_t n = samples.size();
+  const std::uint32_t phase_servo = enums::Value(enums::TaskPhase::kServo);
+  const std::uint32_t phase_hold = enums::Value(enums::TaskPhase::kHold);
   size_t first_named = kNone, done_at = kNone;
   double peak = 0.0, peak_t = 0.0;
   std::uint32_t ik_failures = 0, holds = 0;
@@ -97,8 +95,10 @@ report::SpotSummary SpotFigures(const RunInfo& info, const std::vector<TickSampl
   std::vector<Attempt> attempts;
   for (size_t k = 0; k < n; ++k) {
     const TickSample& t = samples[k];
-    if (done_at == kNone && t.spot_status[static_cast<size_t>(spot)] == kSpotDone) done_at = k;
-    if (!mine(k)) {
+    if (done_at == kNone && t.spot_status[static_cast<size_t>(r.spot)] == enums::Value(enums::SpotStatus::kDone)) {
+      done_at = k;
+    }
+    if (!r.Mine(k)) {
       prev_hold = false;
       continue;
     }
@@ -108,9 +108,9 @@ report::SpotSummary SpotFigures(const RunInfo& info, const std::vector<TickSampl
     if (t.ik_failure) ik_failures++;
     if (t.controller_holding && !prev_hold) holds++;
     prev_hold = t.controller_holding;
-    const bool continues = k > 0 && mine(k - 1) &&
-                           (samples[k - 1].phase == kPhaseServo || samples[k - 1].phase == kPhaseHold);
-    if (t.phase == kPhaseServo && !continues) {
+    const bool continues = k > 0 && r.Mine(k - 1) &&
+                           (samples[k - 1].phase == phase_servo || samples[k - 1].phase == phase_hold);
+    if (t.phase == phase_servo && !continues) {
       if (!attempts.empty()) attempts.back().end = k;
       Attempt a;
       a.begin = k;
@@ -118,25 +118,31 @@ report::SpotSummary SpotFigures(const RunInfo& info, const std::vector<TickSampl
       attempts.push_back(a);
     }
   }
-  s.set_attempts(static_cast<std::uint32_t>(attempts.size()));
-  s.set_sutured(done_at != kNone);
-  s.set_peak_force_n(peak);
-  s.set_peak_tangential_force_n(peak_t);
-  s.set_ik_failures(ik_failures);
-  s.set_holds(holds);
+  s->set_attempts(static_cast<std::uint32_t>(attempts.size()));
+  s->set_sutured(done_at != kNone);
+  s->set_peak_force_n(peak);
+  s->set_peak_tangential_force_n(peak_t);
+  s->set_ik_failures(ik_failures);
+  s->set_holds(holds);
   if (first_named != kNone && done_at != kNone) {
-    s.set_time_to_done_s(samples[done_at].sim_time_s - samples[first_named].sim_time_s);
+    s->set_time_to_done_s(samples[done_at].sim_time_s - samples[first_named].sim_time_s);
   }
+  return attempts;
+}
 
-  // Each attempt's contact and bounces.
+/// Each attempt's first contact and contact end (into the attempts) and the bounces of all (into *s); returns the
+/// judged attempt, the last one with a contact, or null.
+const Attempt* ContactsAndBounces(const SpotRecord& r, std::vector<Attempt>* attempts, report::SpotSummary* s) {
+  const std::vector<TickSample>& samples = r.samples;
+  const std::uint32_t phase_retract = enums::Value(enums::TaskPhase::kRetract);
   std::uint32_t bounces = 0;
   const Attempt* judged = nullptr;
-  for (Attempt& a : attempts) {
+  for (Attempt& a : *attempts) {
     size_t k = a.begin;
-    for (; k < a.end && mine(k) && samples[k].phase != kPhaseRetract && !a.contact.valid(); ++k) {
+    for (; k < a.end && r.Mine(k) && samples[k].phase != phase_retract && !a.contact.valid(); ++k) {
       const auto& f = samples[k].normal_force_n;
       for (size_t j = 0; j < f.size(); ++j) {
-        if (f[j] > contact_f) {
+        if (f[j] > r.contact_f) {
           a.contact = {k, j};
           break;
         }
@@ -144,14 +150,14 @@ report::SpotSummary SpotFigures(const RunInfo& info, const std::vector<TickSampl
     }
     if (!a.contact.valid()) continue;
     k = a.contact.k;
-    while (k < a.end && mine(k) && samples[k].phase != kPhaseRetract) ++k;
+    while (k < a.end && r.Mine(k) && samples[k].phase != phase_retract) ++k;
     a.contact_end = k;
     int below = 0;
     for (size_t kk = a.contact.k; kk < a.contact_end; ++kk) {
       const auto& f = samples[kk].normal_force_n;
       for (size_t j = kk == a.contact.k ? a.contact.j : 0; j < f.size(); ++j) {
-        if (f[j] < contact_f) {
-          if (++below == b.bounce_samples + 1) bounces++;
+        if (f[j] < r.contact_f) {
+          if (++below == r.info.bounds.bounce_samples + 1) bounces++;
         } else {
           below = 0;
         }
@@ -159,124 +165,172 @@ report::SpotSummary SpotFigures(const RunInfo& info, const std::vector<TickSampl
     }
     judged = &a;
   }
-  s.set_bounces(bounces);
+  s->set_bounces(bounces);
+  return judged;
+}
 
-  // The judged attempt's settled contact.
-  bool settled = false;
-  if (judged != nullptr) {
-    const Attempt& a = *judged;
-    const TickSample& c = samples[a.contact.k];
-    const double t_contact = SampleTime(c, a.contact.j);
-    s.set_time_to_contact_s(t_contact - samples[a.begin].sim_time_s);
-    // The controller's normal estimates against the true inward normal: the camera's at the first contact, the
-    // refined target at the contact's last tick; each only from that tick's own status about this spot.
-    if (static_cast<size_t>(spot) < info.X_WS.size()) {
-      const frames::Vec3 inward_W = info.X_WS[static_cast<size_t>(spot)].linear().col(2);
-      auto about_spot = [&](const TickSample& t) { return t.control_reported && t.control_target_spot == spot; };
-      if (about_spot(c)) s.set_normal_camera_error_deg(NormalErrorDeg(info.X_WR, c.normal_camera_R_reported, inward_W));
-      const TickSample& last_contact = samples[a.contact_end - 1];
-      if (about_spot(last_contact)) {
-        s.set_normal_refined_error_deg(NormalErrorDeg(info.X_WR, last_contact.normal_target_R_reported, inward_W));
-        if (s.normal_refined_error_deg() >= 0.0) s.set_normal_refined_samples(last_contact.normal_samples_reported);
-      }
-    }
-    // The settled contact starts after the contact's last sample outside the band, if its very last one is inside.
-    At last_out, last;
-    for (size_t k = a.contact.k; k < a.contact_end; ++k) {
-      const auto& f = samples[k].normal_force_n;
-      for (size_t j = k == a.contact.k ? a.contact.j : 0; j < f.size(); ++j) {
-        if (std::abs(f[j] - f_d) > band) last_out = {k, j};
-        last = {k, j};
-      }
-    }
-    At start;
-    if (!(last_out.valid() && last_out.k == last.k && last_out.j == last.j)) {
-      start = a.contact;
-      if (last_out.valid()) {  // the sample after it (there is one: the last sample is inside the band)
-        start = {last_out.k, last_out.j + 1};
-        while (start.j >= samples[start.k].normal_force_n.size()) {  // on to the next tick with samples
-          ++start.k;
-          start.j = 0;
-        }
-      }
-    }
-    const size_t last_tick = a.contact_end - 1;
-    const TickSample& end = samples[last_tick];
-    const double t_end = end.sim_time_s + end.step_s;  // just after the contact's last sample
-    if (!start.valid()) {
-      s.set_settle_s(t_end - t_contact);
-    } else {
-      settled = true;
-      const double t_start = SampleTime(samples[start.k], start.j);
-      s.set_settle_s(t_start - t_contact);
-      double sum = 0.0;
-      size_t count = 0;
-      for (size_t k = start.k; k < a.contact_end; ++k) {
-        const auto& f = samples[k].normal_force_n;
-        for (size_t j = k == start.k ? start.j : 0; j < f.size(); ++j) {
-          sum += std::abs(f[j] - f_d);
-          ++count;
-        }
-      }
-      s.set_settled_s(static_cast<double>(count) * samples[start.k].step_s);
-      s.set_mean_force_error_n(count > 0 ? sum / static_cast<double>(count) : 0.0);
-      // Pose figures over the ticks whose state lies in the settled contact.
-      double place_max = 0.0, place_sum = 0.0, axis_max = 0.0, axis_sum = 0.0;
-      const frames::Pose* X_WS =
-          static_cast<size_t>(spot) < info.X_WS.size() ? &info.X_WS[static_cast<size_t>(spot)] : nullptr;
-      for (size_t k = start.k; k < a.contact_end; ++k) {
-        const TickSample& t = samples[k];
-        if (X_WS != nullptr) {
-          const frames::Vec3 z = X_WS->linear().col(2);
-          const frames::Vec3 d = t.tip_W - X_WS->translation();
-          const double mm = 1e3 * (d - d.dot(z) * z).norm();
-          place_max = std::max(place_max, mm);
-          place_sum += mm;
-        }
-        const double deg = AngleDeg(t.tool_z_W, -t.contact_normal_W);
-        axis_max = std::max(axis_max, deg);
-        axis_sum += deg;
-      }
-      const double ticks = static_cast<double>(a.contact_end - start.k);
-      s.set_placement_error_mm(place_max);
-      s.set_placement_mean_mm(place_sum / ticks);
-      s.set_axis_angle_deg(axis_max);
-      s.set_axis_mean_deg(axis_sum / ticks);
-      if (info.image && X_WS != nullptr) {
-        // The tool exactly on the spot at the same insertion and with its own roll about the normal (the roll
-        // is free for the task: the controller chooses it for the camera's view of the plate).
-        const frames::Vec3 x_S = X_WS->linear().col(0), z_S = X_WS->linear().col(2);
-        const double roll = std::atan2(x_S.cross(end.tool_x_W).dot(z_S), x_S.dot(end.tool_x_W));
-        const frames::Pose X_WT_ideal = *X_WS * Eigen::AngleAxisd(roll, frames::Vec3::UnitZ()) *
-                                        Eigen::Translation3d(0.0, 0.0, end.penetration_m);
-        s.set_image_error_px(ImageError(*info.image, end, X_WT_ideal));
-      }
-    }
-    s.set_servo_error_px_reported(end.servo_error_px_reported);
+/// The controller's normal estimates against the true inward normal: the camera's at the first contact, the
+/// refined target at the contact's last tick; each only from that tick's own status about this spot.
+void NormalEstimates(const SpotRecord& r, const Attempt& a, report::SpotSummary* s) {
+  if (static_cast<size_t>(r.spot) >= r.info.X_WS.size()) return;
+  const TickSample& c = r.samples[a.contact.k];
+  const frames::Vec3 inward_W = r.info.X_WS[static_cast<size_t>(r.spot)].linear().col(2);
+  auto about_spot = [&](const TickSample& t) { return t.control_reported && t.control_target_spot == r.spot; };
+  if (about_spot(c)) s->set_normal_camera_error_deg(NormalErrorDeg(r.info.X_WR, c.normal_camera_R_reported, inward_W));
+  const TickSample& last_contact = r.samples[a.contact_end - 1];
+  if (about_spot(last_contact)) {
+    s->set_normal_refined_error_deg(NormalErrorDeg(r.info.X_WR, last_contact.normal_target_R_reported, inward_W));
+    if (s->normal_refined_error_deg() >= 0.0) s->set_normal_refined_samples(last_contact.normal_samples_reported);
   }
-  s.set_settled(settled);
+}
 
-  // The bar.
-  auto fail = [&](const std::string& why) { s.add_failed_bounds(why); };
-  if (!s.sutured()) fail("not sutured");
-  if (judged == nullptr) {
+/// The first sample of the settled contact: the one after the contact's last sample outside the band, if its very
+/// last sample is inside; invalid when it is not.
+At SettleStart(const SpotRecord& r, const Attempt& a) {
+  const std::vector<TickSample>& samples = r.samples;
+  const double f_d = r.info.f_d_n;
+  At last_out, last;
+  for (size_t k = a.contact.k; k < a.contact_end; ++k) {
+    const auto& f = samples[k].normal_force_n;
+    for (size_t j = k == a.contact.k ? a.contact.j : 0; j < f.size(); ++j) {
+      if (std::abs(f[j] - f_d) > r.band) last_out = {k, j};
+      last = {k, j};
+    }
+  }
+  At start;
+  if (!(last_out.valid() && last_out.k == last.k && last_out.j == last.j)) {
+    start = a.contact;
+    if (last_out.valid()) {  // the sample after it (there is one: the last sample is inside the band)
+      start = {last_out.k, last_out.j + 1};
+      while (start.j >= samples[start.k].normal_force_n.size()) {  // on to the next tick with samples
+        ++start.k;
+        start.j = 0;
+      }
+    }
+  }
+  return start;
+}
+
+/// Force figures of the settled contact from `start` (settled time, mean |f - f_d|) into *s.
+void SettledForce(const SpotRecord& r, const Attempt& a, At start, report::SpotSummary* s) {
+  const std::vector<TickSample>& samples = r.samples;
+  const double f_d = r.info.f_d_n;
+  double sum = 0.0;
+  size_t count = 0;
+  for (size_t k = start.k; k < a.contact_end; ++k) {
+    const auto& f = samples[k].normal_force_n;
+    for (size_t j = k == start.k ? start.j : 0; j < f.size(); ++j) {
+      sum += std::abs(f[j] - f_d);
+      ++count;
+    }
+  }
+  s->set_settled_s(static_cast<double>(count) * samples[start.k].step_s);
+  s->set_mean_force_error_n(count > 0 ? sum / static_cast<double>(count) : 0.0);
+}
+
+/// Pose figures over the ticks whose state lies in the settled contact (from tick start_k): placement [mm] and
+/// axis angle [deg], worst and mean, and the image error at the contact's last tick, into *s.
+void SettledPose(const SpotRecord& r, const Attempt& a, size_t start_k, report::SpotSummary* s) {
+  const std::vector<TickSample>& samples = r.samples;
+  const RunInfo& info = r.info;
+  double place_max = 0.0, place_sum = 0.0, axis_max = 0.0, axis_sum = 0.0;
+  const frames::Pose* X_WS =
+      static_cast<size_t>(r.spot) < info.X_WS.size() ? &info.X_WS[static_cast<size_t>(r.spot)] : nullptr;
+  for (size_t k = start_k; k < a.contact_end; ++k) {
+    const TickSample& t = samples[k];
+    if (X_WS != nullptr) {
+      const frames::Vec3 z = X_WS->linear().col(2);
+      const frames::Vec3 d = t.tip_W - X_WS->translation();
+      const double mm = 1e3 * (d - d.dot(z) * z).norm();
+      place_max = std::max(place_max, mm);
+      place_sum += mm;
+    }
+    const double deg = AngleDeg(t.tool_z_W, -t.contact_normal_W);
+    axis_max = std::max(axis_max, deg);
+    axis_sum += deg;
+  }
+  const double ticks = static_cast<double>(a.contact_end - start_k);
+  s->set_placement_error_mm(place_max);
+  s->set_placement_mean_mm(place_sum / ticks);
+  s->set_axis_angle_deg(axis_max);
+  s->set_axis_mean_deg(axis_sum / ticks);
+  if (info.image && X_WS != nullptr) {
+    // The tool exactly on the spot at the same insertion and with its own roll about the normal (the roll
+    // is free for the task: the controller chooses it for the camera's view of the plate).
+    const TickSample& end = samples[a.contact_end - 1];
+    const frames::Vec3 x_S = X_WS->linear().col(0), z_S = X_WS->linear().col(2);
+    const double roll = std::atan2(x_S.cross(end.tool_x_W).dot(z_S), x_S.dot(end.tool_x_W));
+    const frames::Pose X_WT_ideal = *X_WS * Eigen::AngleAxisd(roll, frames::Vec3::UnitZ()) *
+                                    Eigen::Translation3d(0.0, 0.0, end.penetration_m);
+    s->set_image_error_px(ImageError(*info.image, end, X_WT_ideal));
+  }
+}
+
+/// The judged attempt's contact: time to contact, normal estimates, settle time and, once settled, the settled
+/// figures, into *s; returns whether the contact settled.
+bool JudgedContact(const SpotRecord& r, const Attempt& a, report::SpotSummary* s) {
+  const std::vector<TickSample>& samples = r.samples;
+  const double t_contact = SampleTime(samples[a.contact.k], a.contact.j);
+  s->set_time_to_contact_s(t_contact - samples[a.begin].sim_time_s);
+  NormalEstimates(r, a, s);
+  const At start = SettleStart(r, a);
+  const TickSample& end = samples[a.contact_end - 1];
+  const double t_end = end.sim_time_s + end.step_s;  // just after the contact's last sample
+  bool settled = false;
+  if (!start.valid()) {
+    s->set_settle_s(t_end - t_contact);
+  } else {
+    settled = true;
+    const double t_start = SampleTime(samples[start.k], start.j);
+    s->set_settle_s(t_start - t_contact);
+    SettledForce(r, a, start, s);
+    SettledPose(r, a, start.k, s);
+  }
+  s->set_servo_error_px_reported(end.servo_error_px_reported);
+  return settled;
+}
+
+/// The bar: each bound the spot's figures miss into failed_bounds, and meets_bar.
+void JudgeBar(const RunInfo& info, bool contact, bool settled, report::SpotSummary* s) {
+  const Bounds& b = info.bounds;
+  const double f_d = info.f_d_n;
+  auto fail = [&](const std::string& why) { s->add_failed_bounds(why); };
+  if (!s->sutured()) fail("not sutured");
+  if (!contact) {
     fail("no contact");
   } else if (!settled) {
     fail("not settled");
   }
-  if (settled && s.settle_s() > b.settle_s) fail(Fmt("settle_s", s.settle_s(), ">", b.settle_s));
-  if (s.mean_force_error_n() > b.mean_force_error_fraction * f_d) {
-    fail(Fmt("mean_force_error_n", s.mean_force_error_n(), ">", b.mean_force_error_fraction * f_d));
+  if (settled && s->settle_s() > b.settle_s) fail(Fmt("settle_s", s->settle_s(), ">", b.settle_s));
+  if (s->mean_force_error_n() > b.mean_force_error_fraction * f_d) {
+    fail(Fmt("mean_force_error_n", s->mean_force_error_n(), ">", b.mean_force_error_fraction * f_d));
   }
-  if (s.peak_force_n() > b.peak_force_fraction * f_d) {
-    fail(Fmt("peak_force_n", s.peak_force_n(), ">", b.peak_force_fraction * f_d));
+  if (s->peak_force_n() > b.peak_force_fraction * f_d) {
+    fail(Fmt("peak_force_n", s->peak_force_n(), ">", b.peak_force_fraction * f_d));
   }
-  if (s.bounces() > 0) fail(Fmt("bounces", s.bounces(), ">", 0));
-  if (s.placement_error_mm() > b.placement_mm) {
-    fail(Fmt("placement_error_mm", s.placement_error_mm(), ">", b.placement_mm));
+  if (s->bounces() > 0) fail(Fmt("bounces", s->bounces(), ">", 0));
+  if (s->placement_error_mm() > b.placement_mm) {
+    fail(Fmt("placement_error_mm", s->placement_error_mm(), ">", b.placement_mm));
   }
-  if (s.axis_angle_deg() > b.axis_deg) fail(Fmt("axis_angle_deg", s.axis_angle_deg(), ">", b.axis_deg));
-  s.set_meets_bar(s.failed_bounds_size() == 0);
+  if (s->axis_angle_deg() > b.axis_deg) fail(Fmt("axis_angle_deg", s->axis_angle_deg(), ">", b.axis_deg));
+  s->set_meets_bar(s->failed_bounds_size() == 0);
+}
+
+report::SpotSummary SpotFigures(const RunInfo& info, const std::vector<TickSample>& samples, int spot) {
+  report::SpotSummary s;
+  s.set_spot(static_cast<std::uint32_t>(spot));
+  s.set_normal_camera_error_deg(-1.0);  // absent until the judged attempt's statuses say otherwise
+  s.set_normal_refined_error_deg(-1.0);
+  s.set_normal_refined_samples(0);
+  const Bounds& b = info.bounds;
+  const double f_d = info.f_d_n;
+  const SpotRecord r{info, samples, spot, std::max(b.bounce_force_fraction * f_d, b.min_contact_force_n),
+                     b.settle_band_fraction * f_d};
+  std::vector<Attempt> attempts = SpotWideFigures(r, &s);
+  const Attempt* judged = ContactsAndBounces(r, &attempts, &s);
+  const bool settled = judged != nullptr && JudgedContact(r, *judged, &s);
+  s.set_settled(settled);
+  JudgeBar(info, judged != nullptr, settled, &s);
   return s;
 }
 
