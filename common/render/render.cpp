@@ -65,6 +65,10 @@ double SigmaForRoundedVariance(double target_var) {
 
 constexpr float kInfF = std::numeric_limits<float>::infinity();
 
+}  // namespace
+
+namespace detail {
+
 struct CylinderGeom {
   bool ok = false;
   cv::Rect box;   // pixel box of the outline, clipped to the image
@@ -76,6 +80,12 @@ struct CylinderGeom {
   float ap[3] = {0, 0, 0};
   float a_ax = 0, c0 = 0, len = 0, r2 = 0, inv_r = 0;
 };
+
+}  // namespace detail
+
+namespace {
+
+using detail::CylinderGeom;
 
 // Ray-casts the pixels of one image row against a capped cylinder: ray i is t * (u0 + i du, dy, 1), so t is the
 // depth z. Writes the nearest hit depth t[i] (+inf if none) and the unit outward normal there. Branch-free single
@@ -492,13 +502,34 @@ void Renderer::AddNoiseToSpan(const FrameNoise& noise, int y, int x0, int x1, cv
   AddNoiseBytes(p, p, noise.a + o, noise.b + o, 3 * static_cast<std::size_t>(x1 - x0 + 1));
 }
 
-namespace {
+namespace detail {
 
 // Everything a frame needs to know about the cylinders (stack-allocated per frame).
 struct FrameCylinders {
   std::array<CylinderGeom, kMaxCylinders> geom;
   int count = 0;
 };
+
+// What the drawing stages of one frame share: the rows they draw, the ray of a pixel, the light (single
+// precision) and the per-row buffers (row_buffer_, width floats each).
+struct FrameRows {
+  int draw0 = 0, draw1 = -1;  // the rows drawn for the band
+  const camera::Intrinsics* intrinsics = nullptr;
+  float du = 0;  // ray x step per pixel (the ray of pixel x, y is t (u0 + x du, dy, 1))
+  float amb = 0, dif = 0, lx = 0, ly = 0, lz = 0;
+  float *r_t = nullptr, *r_nx = nullptr, *r_ny = nullptr, *r_nz = nullptr;
+  float *r_occ = nullptr, *r_tmp = nullptr, *r_scratch = nullptr;  // r_scratch: 3 rows
+  float *r_shade = nullptr, *r_cov = nullptr;
+  float U0(int x) const { return static_cast<float>((x - intrinsics->cx_px) / intrinsics->fx_px); }
+  float Dy(int y) const { return static_cast<float>((y - intrinsics->cy_px) / intrinsics->fy_px); }
+};
+
+}  // namespace detail
+
+namespace {
+
+using detail::FrameCylinders;
+using detail::FrameRows;
 
 // Minimum over the cylinders in `which` of their depth along the rays of row y, pixels x0..x0+n-1, into t_min
 // (+inf where none is hit). Only pixels inside a cylinder's outline span are ray-cast.
@@ -518,145 +549,162 @@ void OccluderDepthRow(const FrameCylinders& cyl, const int* which, int count, co
   }
 }
 
+// The single-precision ray-casting constants of cylinder `in` into *g; false (g untouched but for them) if the
+// cylinder is not finite, has no positive radius or no length.
+bool CylinderRayConstants(const Cylinder& in, CylinderGeom* g) {
+  const Vec3 axis = in.end_b_C_m - in.end_a_C_m;
+  if (!in.end_a_C_m.allFinite() || !in.end_b_C_m.allFinite() || !std::isfinite(in.radius_m) ||
+      in.radius_m <= 0.0 || axis.norm() < 1e-9) {
+    return false;
+  }
+  const Vec3 ax = axis.normalized();
+  const double a_ax = in.end_a_C_m.dot(ax);
+  const Vec3 a_perp = in.end_a_C_m - a_ax * ax;
+  for (int c = 0; c < 3; ++c) {
+    g->ax[c] = static_cast<float>(ax[c]);
+    g->ap[c] = static_cast<float>(a_perp[c]);
+  }
+  g->a_ax = static_cast<float>(a_ax);
+  g->c0 = static_cast<float>(a_perp.squaredNorm() - in.radius_m * in.radius_m);
+  g->len = static_cast<float>(axis.norm());
+  g->r2 = static_cast<float>(in.radius_m * in.radius_m);
+  g->inv_r = static_cast<float>(1.0 / in.radius_m);
+  return true;
+}
+
+// A sphere in single precision for SphereRow: its centre [m] and |c|^2 - r^2 in C, and the 2x2 matrix E of its
+// ellipse (q = p^T E p = 1 on the outline, p in px from the ellipse centre).
+struct SphereShape {
+  float cx = 0, cy = 0, cz = 0, cc = 0;
+  float f00 = 0, f01 = 0, f11 = 0;
+};
+
+// One row of a sphere's pixels x = 0..n-1 (ray t (u0 + x du, dy, 1), x - px0 and py [px] from the ellipse centre):
+// coverage, zero where a cylinder (f.r_occ) is nearer, into f.r_cov, Lambert shade into f.r_shade.
+void SphereRow(const SphereShape& sp, const FrameRows& f, float px0, float py, float u0, float dy, int n) {
+  const float du = f.du, amb = f.amb, dif = f.dif, lx = f.lx, ly = f.ly, lz = f.lz;
+  const float* const r_occ = f.r_occ;
+  float *const r_shade = f.r_shade, *const r_cov = f.r_cov;
+  const float cx = sp.cx, cy = sp.cy, cz = sp.cz, cc = sp.cc;
+  const float f00 = sp.f00, f01 = sp.f01, f11 = sp.f11;
+  for (int x = 0; x < n; ++x) {
+    // Coverage: 0.5 + signed distance [px] to the ellipse q = 1, q = p^T E p; for a circle it is exact.
+    const float px = px0 + static_cast<float>(x);
+    const float ex = f00 * px + f01 * py, ey = f01 * px + f11 * py;
+    const float q = px * ex + py * ey;
+    const float s = std::sqrt(q);
+    const float g = std::sqrt(ex * ex + ey * ey);
+    const float dist = q > 1e-12f ? (1.0f - s) * s / g : 1.0f;
+    float coverage = std::min(1.0f, std::max(0.0f, 0.5f + dist));
+    // Ray t (u, dy, 1) against the sphere; on the rim (no real root) the tangent point.
+    const float u = u0 + static_cast<float>(x) * du;
+    const float dd = u * u + dy * dy + 1.0f;
+    const float dc = u * cx + dy * cy + cz;
+    const float disc = std::max(0.0f, dc * dc - dd * cc);
+    const float t = (dc - std::sqrt(disc)) / dd;
+    coverage = t < r_occ[x] ? coverage : 0.0f;  // hidden behind a cylinder
+    const float h0 = t * u, h1 = t * dy, h2 = t;
+    const float n0 = h0 - cx, n1 = h1 - cy, n2 = h2 - cz;
+    const float l0 = lx - h0, l1 = ly - h1, l2 = lz - h2;
+    const float ndotl = (n0 * l0 + n1 * l1 + n2 * l2) /
+                        std::sqrt((n0 * n0 + n1 * n1 + n2 * n2) * (l0 * l0 + l1 * l1 + l2 * l2));
+    r_shade[x] = amb + dif * std::max(ndotl, 0.0f);
+    r_cov[x] = coverage;
+  }
+}
+
 }  // namespace
 
-RenderStats Renderer::RenderRows(const Scene& scene, std::uint64_t frame_index, int row_begin, int row_end,
-                                 cv::Mat* image_rgb8) {
-  RenderStats stats;
-  if (image_rgb8->rows != height_ || image_rgb8->cols != width_ || image_rgb8->type() != CV_8UC3) {
-    image_rgb8->create(height_, width_, CV_8UC3);
-  }
-  // The band's output rows, and the rows drawn for it: the blur of an output row reads the rows within 2 R.
-  const int band0 = std::max(0, row_begin), band1 = std::min(height_, row_end) - 1;
-  const int draw0 = std::max(0, band0 - 2 * blur_radius_), draw1 = std::min(height_ - 1, band1 + 2 * blur_radius_);
-  const camera::Intrinsics& k = params_.intrinsics;
-  const Lighting& light = params_.lighting;
-  const float du = static_cast<float>(1.0 / k.fx_px);
-  auto row_u0 = [&](int x) { return static_cast<float>((x - k.cx_px) / k.fx_px); };
-  auto row_dy = [&](int y) { return static_cast<float>((y - k.cy_px) / k.fy_px); };
-  const float amb = static_cast<float>(light.ambient), dif = static_cast<float>(light.diffuse);
-  const float lx = static_cast<float>(light.light_C_m.x()), ly = static_cast<float>(light.light_C_m.y()),
-              lz = static_cast<float>(light.light_C_m.z());
-  float* const buf = row_buffer_.data();
-  const std::size_t w = static_cast<std::size_t>(width_);
-  float *const r_t = buf, *const r_nx = buf + w, *const r_ny = buf + 2 * w, *const r_nz = buf + 3 * w;
-  float *const r_occ = buf + 4 * w, *const r_tmp = buf + 5 * w, *const r_scratch = buf + 6 * w;  // 3 w
-  float *const r_shade = buf + 9 * w, *const r_cov = buf + 10 * w;
-
-  // 1. Skin background (cached).
+bool Renderer::UpdateBackground(const Scene& scene, RenderStats* stats) {
   const bool skin_valid = PrepareSkin(scene.skin);
-  stats.skin_invalid = !skin_valid;
+  stats->skin_invalid = !skin_valid;
   const bool same_skin = skin_valid ? (cached_skin_valid_ && scene.skin == cached_skin_) : !cached_skin_valid_;
-  if (!have_background_ || !same_skin) {
-    ComputeBackground(scene.skin, skin_valid);
-    have_background_ = true;
-    cached_skin_valid_ = skin_valid;
-    cached_skin_ = scene.skin;
-    stats.background_recomputed = true;
-  }
-  num_regions_ = 0;
+  if (have_background_ && same_skin) return false;
+  ComputeBackground(scene.skin, skin_valid);
+  have_background_ = true;
+  cached_skin_valid_ = skin_valid;
+  cached_skin_ = scene.skin;
+  return true;
+}
 
-  // 2. Cylinders: geometry and outline spans first (they occlude one another), then pixels.
-  FrameCylinders cyl;
-  cyl.count = std::max(0, std::min(scene.num_cylinders, kMaxCylinders));
-  for (int i = 0; i < cyl.count; ++i) {
-    const Cylinder& in = scene.cylinders[i];
-    CylinderGeom& g = cyl.geom[i];
-    g.ok = false;
-    const Vec3 axis = in.end_b_C_m - in.end_a_C_m;
-    if (!in.end_a_C_m.allFinite() || !in.end_b_C_m.allFinite() || !std::isfinite(in.radius_m) ||
-        in.radius_m <= 0.0 || axis.norm() < 1e-9) {
-      ++stats.cylinders_invalid;
-      continue;
+bool Renderer::CylinderOutline(const Cylinder& in, int index, CylinderGeom* g) {
+  const camera::Intrinsics& k = params_.intrinsics;
+  const Vec3 ax = (in.end_b_C_m - in.end_a_C_m).normalized();
+  // Outline: the hull of the projected circumscribed cap polygons of the part with z >= z_clip, which contains
+  // every point of that part (perspective preserves convexity in front of the camera).
+  const double r_out = in.radius_m / std::cos(M_PI / kCapPoints);
+  const double z_clip = r_out + 1e-3;
+  Vec3 p0 = in.end_a_C_m;
+  Vec3 p1 = in.end_b_C_m;
+  if (p0.z() < z_clip && p1.z() < z_clip) return false;
+  if (p0.z() < z_clip) p0 = p1 + (p0 - p1) * ((p1.z() - z_clip) / (p1.z() - p0.z()));
+  if (p1.z() < z_clip) p1 = p0 + (p1 - p0) * ((p0.z() - z_clip) / (p0.z() - p1.z()));
+  const Vec3 e1 = ax.unitOrthogonal();
+  const Vec3 e2 = ax.cross(e1);
+  Pt pts[2 * kCapPoints];
+  Pt hull[2 * kCapPoints + 1];
+  for (int c = 0; c < 2; ++c) {
+    const Vec3& centre = c == 0 ? p0 : p1;
+    for (int j = 0; j < kCapPoints; ++j) {
+      const double phi = 2.0 * M_PI * j / kCapPoints;
+      const Vec3 q = centre + r_out * (std::cos(phi) * e1 + std::sin(phi) * e2);
+      pts[c * kCapPoints + j] = Pt{k.fx_px * q.x() / q.z() + k.cx_px, k.fy_px * q.y() / q.z() + k.cy_px};
     }
-    const Vec3 ax = axis.normalized();
-    const double a_ax = in.end_a_C_m.dot(ax);
-    const Vec3 a_perp = in.end_a_C_m - a_ax * ax;
-    for (int c = 0; c < 3; ++c) {
-      g.ax[c] = static_cast<float>(ax[c]);
-      g.ap[c] = static_cast<float>(a_perp[c]);
-    }
-    g.a_ax = static_cast<float>(a_ax);
-    g.c0 = static_cast<float>(a_perp.squaredNorm() - in.radius_m * in.radius_m);
-    g.len = static_cast<float>(axis.norm());
-    g.r2 = static_cast<float>(in.radius_m * in.radius_m);
-    g.inv_r = static_cast<float>(1.0 / in.radius_m);
-    // Outline: the hull of the projected circumscribed cap polygons of the part with z >= z_clip, which contains
-    // every point of that part (perspective preserves convexity in front of the camera).
-    const double r_out = in.radius_m / std::cos(M_PI / kCapPoints);
-    const double z_clip = r_out + 1e-3;
-    Vec3 p0 = in.end_a_C_m;
-    Vec3 p1 = in.end_b_C_m;
-    if (p0.z() < z_clip && p1.z() < z_clip) {
-      ++stats.cylinders_culled;
-      continue;
-    }
-    if (p0.z() < z_clip) p0 = p1 + (p0 - p1) * ((p1.z() - z_clip) / (p1.z() - p0.z()));
-    if (p1.z() < z_clip) p1 = p0 + (p1 - p0) * ((p0.z() - z_clip) / (p0.z() - p1.z()));
-    const Vec3 e1 = ax.unitOrthogonal();
-    const Vec3 e2 = ax.cross(e1);
-    Pt pts[2 * kCapPoints];
-    Pt hull[2 * kCapPoints + 1];
-    for (int c = 0; c < 2; ++c) {
-      const Vec3& centre = c == 0 ? p0 : p1;
-      for (int j = 0; j < kCapPoints; ++j) {
-        const double phi = 2.0 * M_PI * j / kCapPoints;
-        const Vec3 q = centre + r_out * (std::cos(phi) * e1 + std::sin(phi) * e2);
-        pts[c * kCapPoints + j] = Pt{k.fx_px * q.x() / q.z() + k.cx_px, k.fy_px * q.y() / q.z() + k.cy_px};
-      }
-    }
-    const int nh = ConvexHull(pts, 2 * kCapPoints, hull);
-    hull[nh] = hull[0];
-    double ymin = kInf, ymax = -kInf;
-    for (int j = 0; j < nh; ++j) {
-      ymin = std::min(ymin, hull[j].y);
-      ymax = std::max(ymax, hull[j].y);
-    }
-    const int row0 = std::max(0, static_cast<int>(std::ceil(ymin)));
-    const int row1 = std::min(height_ - 1, static_cast<int>(std::floor(ymax)));
-    g.row0 = row0;
-    g.span_offset = i * height_;
-    int bx0 = width_, bx1 = -1;
-    for (int y = row0; y <= row1; ++y) {
-      double xmin = kInf, xmax = -kInf;
-      for (int j = 0; j < nh; ++j) {
-        const Pt& a = hull[j];
-        const Pt& b = hull[j + 1];
-        if ((y - a.y) * (y - b.y) > 0.0) continue;
-        if (a.y == b.y) {
-          xmin = std::min(xmin, std::min(a.x, b.x));
-          xmax = std::max(xmax, std::max(a.x, b.x));
-          continue;
-        }
-        const double x = a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y);
-        xmin = std::min(xmin, x);
-        xmax = std::max(xmax, x);
-      }
-      Span s{0, -1};
-      if (xmin <= xmax) {
-        s.x0 = std::max(0, static_cast<int>(std::ceil(xmin)));
-        s.x1 = std::min(width_ - 1, static_cast<int>(std::floor(xmax)));
-      }
-      if (s.x1 < s.x0) s = Span{0, -1};
-      span_buffer_[g.span_offset + (y - row0)] = s;
-      if (s.x1 >= s.x0) {
-        bx0 = std::min(bx0, s.x0);
-        bx1 = std::max(bx1, s.x1);
-      }
-    }
-    if (bx1 < bx0) {
-      ++stats.cylinders_culled;
-      continue;
-    }
-    g.box = cv::Rect(bx0, row0, bx1 - bx0 + 1, row1 - row0 + 1);
-    g.ok = true;
   }
+  const int nh = ConvexHull(pts, 2 * kCapPoints, hull);
+  hull[nh] = hull[0];
+  double ymin = kInf, ymax = -kInf;
+  for (int j = 0; j < nh; ++j) {
+    ymin = std::min(ymin, hull[j].y);
+    ymax = std::max(ymax, hull[j].y);
+  }
+  const int row0 = std::max(0, static_cast<int>(std::ceil(ymin)));
+  const int row1 = std::min(height_ - 1, static_cast<int>(std::floor(ymax)));
+  g->row0 = row0;
+  g->span_offset = index * height_;
+  int bx0 = width_, bx1 = -1;
+  for (int y = row0; y <= row1; ++y) {
+    double xmin = kInf, xmax = -kInf;
+    for (int j = 0; j < nh; ++j) {
+      const Pt& a = hull[j];
+      const Pt& b = hull[j + 1];
+      if ((y - a.y) * (y - b.y) > 0.0) continue;
+      if (a.y == b.y) {
+        xmin = std::min(xmin, std::min(a.x, b.x));
+        xmax = std::max(xmax, std::max(a.x, b.x));
+        continue;
+      }
+      const double x = a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y);
+      xmin = std::min(xmin, x);
+      xmax = std::max(xmax, x);
+    }
+    Span s{0, -1};
+    if (xmin <= xmax) {
+      s.x0 = std::max(0, static_cast<int>(std::ceil(xmin)));
+      s.x1 = std::min(width_ - 1, static_cast<int>(std::floor(xmax)));
+    }
+    if (s.x1 < s.x0) s = Span{0, -1};
+    span_buffer_[g->span_offset + (y - row0)] = s;
+    if (s.x1 >= s.x0) {
+      bx0 = std::min(bx0, s.x0);
+      bx1 = std::max(bx1, s.x1);
+    }
+  }
+  if (bx1 < bx0) return false;
+  g->box = cv::Rect(bx0, row0, bx1 - bx0 + 1, row1 - row0 + 1);
+  return true;
+}
+
+void Renderer::DrawCylinders(const Scene& scene, const FrameCylinders& cyl, const FrameRows& f, RenderStats* stats) {
+  const float du = f.du, amb = f.amb, dif = f.dif, lx = f.lx, ly = f.ly, lz = f.lz;
+  float *const r_t = f.r_t, *const r_nx = f.r_nx, *const r_ny = f.r_ny, *const r_nz = f.r_nz;
+  float *const r_occ = f.r_occ, *const r_tmp = f.r_tmp, *const r_scratch = f.r_scratch, *const r_shade = f.r_shade;
   for (int i = 0; i < cyl.count; ++i) {
     const CylinderGeom& g = cyl.geom[i];
     if (!g.ok) continue;
-    const int y_first = std::max(g.row0, draw0), y_last = std::min(g.row0 + g.box.height - 1, draw1);
+    const int y_first = std::max(g.row0, f.draw0), y_last = std::min(g.row0 + g.box.height - 1, f.draw1);
     if (y_last < y_first) continue;  // none of the rows this band draws
-    ++stats.cylinders_drawn;
+    ++stats->cylinders_drawn;
     const Rgb8 c8 = scene.cylinders[i].colour;
     const float colour[3] = {float(c8.r), float(c8.g), float(c8.b)};
     int others[kMaxCylinders];
@@ -668,7 +716,7 @@ RenderStats Renderer::RenderRows(const Scene& scene, std::uint64_t frame_index, 
       const Span s = span_buffer_[g.span_offset + (y - g.row0)];
       if (s.x1 < s.x0) continue;
       const int n = s.x1 - s.x0 + 1;
-      const float u0 = row_u0(s.x0), dy = row_dy(y);
+      const float u0 = f.U0(s.x0), dy = f.Dy(y);
       CylinderRow(g, u0, du, dy, n, r_t, r_nx, r_ny, r_nz);
       OccluderDepthRow(cyl, others, num_others, span_buffer_, y, s.x0, n, u0, du, dy, r_occ, r_tmp, r_scratch);
       // The skin's depth at these pixels (+inf where there is none), from the cached background.
@@ -695,18 +743,19 @@ RenderStats Renderer::RenderRows(const Scene& scene, std::uint64_t frame_index, 
     reg.offset = g.span_offset + (y_first - g.row0);
     regions_[num_regions_++] = reg;
   }
+}
 
-  // 3. Spheres, far to near.
+int Renderer::SortSpheres(const Scene& scene, RenderStats* stats) {
   const int num_spheres = std::max(0, std::min(scene.num_spheres, kMaxSpheres));
   int num_order = 0;
   for (int i = 0; i < num_spheres; ++i) {
     const Sphere& s = scene.spheres[i];
     if (!s.centre_C_m.allFinite() || !std::isfinite(s.radius_m) || s.radius_m <= 0.0) {
-      ++stats.spheres_invalid;
+      ++stats->spheres_invalid;
       continue;
     }
     if (s.centre_C_m.z() <= s.radius_m) {
-      ++stats.spheres_culled;
+      ++stats->spheres_culled;
       continue;
     }
     distance_[i] = s.centre_C_m.norm();
@@ -717,102 +766,80 @@ RenderStats Renderer::RenderRows(const Scene& scene, std::uint64_t frame_index, 
     }
     order_[j] = i;
   }
-  for (int oi = 0; oi < num_order; ++oi) {
-    const Sphere& sph = scene.spheres[order_[oi]];
-    camera::SphereImage img;
-    if (camera::ProjectSphere(camera_, sph.centre_C_m, sph.radius_m, &img) != camera::SphereStatus::kOk) {
-      ++stats.spheres_culled;
-      continue;
-    }
-    const double e00 = img.shape_px(0, 0), e01 = img.shape_px(0, 1), e11 = img.shape_px(1, 1);
-    const double det = e00 * e11 - e01 * e01;
-    if (!(det > 0.0)) {
-      ++stats.spheres_culled;
-      continue;
-    }
-    const double half_w = std::sqrt(e11 / det);  // sqrt((E^-1)_00)
-    const double half_h = std::sqrt(e00 / det);
-    const double mx = img.centre_px.x(), my = img.centre_px.y();
-    const int x0 = std::max(0, static_cast<int>(std::floor(mx - half_w - 1.0)));
-    const int x1 = std::min(width_ - 1, static_cast<int>(std::ceil(mx + half_w + 1.0)));
-    const int y0 = std::max(0, static_cast<int>(std::floor(my - half_h - 1.0)));
-    const int y1 = std::min(height_ - 1, static_cast<int>(std::ceil(my + half_h + 1.0)));
-    if (x1 < x0 || y1 < y0) {
-      ++stats.spheres_culled;
-      continue;
-    }
-    const int y_first = std::max(y0, draw0), y_last = std::min(y1, draw1);  // the rows this band draws
-    if (y_last < y_first) continue;
-    ++stats.spheres_drawn;
-    const cv::Rect box(x0, y0, x1 - x0 + 1, y1 - y0 + 1);
-    int occluders[kMaxCylinders];
-    int num_occluders = 0;
-    for (int j = 0; j < cyl.count; ++j) {
-      if (cyl.geom[j].ok && (cyl.geom[j].box & box).area() > 0) occluders[num_occluders++] = j;
-    }
-    const float cx = float(sph.centre_C_m.x()), cy = float(sph.centre_C_m.y()), cz = float(sph.centre_C_m.z());
-    const float cc = float(sph.centre_C_m.squaredNorm() - sph.radius_m * sph.radius_m);
-    const float f00 = float(e00), f01 = float(e01), f11 = float(e11);
-    const float colour[3] = {float(sph.colour.r), float(sph.colour.g), float(sph.colour.b)};
-    const int n = x1 - x0 + 1;
-    const float px0 = static_cast<float>(x0 - mx);
-    const float u0 = row_u0(x0);
-    for (int y = y_first; y <= y_last; ++y) {
-      const float py = static_cast<float>(y - my);
-      const float dy = row_dy(y);
-      OccluderDepthRow(cyl, occluders, num_occluders, span_buffer_, y, x0, n, u0, du, dy, r_occ, r_tmp,
-                       r_scratch);
-      for (int x = 0; x < n; ++x) {
-        // Coverage: 0.5 + signed distance [px] to the ellipse q = 1, q = p^T E p; for a circle it is exact.
-        const float px = px0 + static_cast<float>(x);
-        const float ex = f00 * px + f01 * py, ey = f01 * px + f11 * py;
-        const float q = px * ex + py * ey;
-        const float s = std::sqrt(q);
-        const float g = std::sqrt(ex * ex + ey * ey);
-        const float dist = q > 1e-12f ? (1.0f - s) * s / g : 1.0f;
-        float coverage = std::min(1.0f, std::max(0.0f, 0.5f + dist));
-        // Ray t (u, dy, 1) against the sphere; on the rim (no real root) the tangent point.
-        const float u = u0 + static_cast<float>(x) * du;
-        const float dd = u * u + dy * dy + 1.0f;
-        const float dc = u * cx + dy * cy + cz;
-        const float disc = std::max(0.0f, dc * dc - dd * cc);
-        const float t = (dc - std::sqrt(disc)) / dd;
-        coverage = t < r_occ[x] ? coverage : 0.0f;  // hidden behind a cylinder
-        const float h0 = t * u, h1 = t * dy, h2 = t;
-        const float n0 = h0 - cx, n1 = h1 - cy, n2 = h2 - cz;
-        const float l0 = lx - h0, l1 = ly - h1, l2 = lz - h2;
-        const float ndotl = (n0 * l0 + n1 * l1 + n2 * l2) /
-                            std::sqrt((n0 * n0 + n1 * n1 + n2 * n2) * (l0 * l0 + l1 * l1 + l2 * l2));
-        r_shade[x] = amb + dif * std::max(ndotl, 0.0f);
-        r_cov[x] = coverage;
-      }
-      std::uint8_t* pix = work_.ptr<std::uint8_t>(y) + 3 * x0;
-      for (int x = 0; x < n; ++x, pix += 3) {
-        const float cov = r_cov[x];
-        if (!(cov > 0.0f)) continue;
-        const float shade = r_shade[x];
-        for (int c = 0; c < 3; ++c) {
-          const float v = pix[c] + cov * (colour[c] * shade - pix[c]);
-          pix[c] = static_cast<std::uint8_t>(std::min(255.0f, std::max(0.0f, v) + 0.5f));
-        }
-      }
-    }
-    Region reg;
-    reg.row0 = y_first;
-    reg.row1 = y_last;
-    reg.offset = (kMaxCylinders + oi) * height_;
-    for (int y = y_first; y <= y_last; ++y) span_buffer_[reg.offset + (y - y_first)] = Span{x0, x1};
-    regions_[num_regions_++] = reg;
-  }
+  return num_order;
+}
 
-  // 4. Blur only around what was drawn (elsewhere the pre-blurred background is exact) and noise, in one pass
-  //    over the frame: the (blurred) background with its noise, then each drawn region's blurred pixels with
-  //    theirs. The noise of a pixel is the same whatever covers it, and a pixel that two regions blur is
-  //    written, then noised, by each in turn, so it carries the noise once.
+void Renderer::DrawSphere(const Sphere& sph, int order_index, const FrameCylinders& cyl, const FrameRows& f,
+                          RenderStats* stats) {
+  camera::SphereImage img;
+  if (camera::ProjectSphere(camera_, sph.centre_C_m, sph.radius_m, &img) != camera::SphereStatus::kOk) {
+    ++stats->spheres_culled;
+    return;
+  }
+  const double e00 = img.shape_px(0, 0), e01 = img.shape_px(0, 1), e11 = img.shape_px(1, 1);
+  const double det = e00 * e11 - e01 * e01;
+  if (!(det > 0.0)) {
+    ++stats->spheres_culled;
+    return;
+  }
+  const double half_w = std::sqrt(e11 / det);  // sqrt((E^-1)_00)
+  const double half_h = std::sqrt(e00 / det);
+  const double mx = img.centre_px.x(), my = img.centre_px.y();
+  const int x0 = std::max(0, static_cast<int>(std::floor(mx - half_w - 1.0)));
+  const int x1 = std::min(width_ - 1, static_cast<int>(std::ceil(mx + half_w + 1.0)));
+  const int y0 = std::max(0, static_cast<int>(std::floor(my - half_h - 1.0)));
+  const int y1 = std::min(height_ - 1, static_cast<int>(std::ceil(my + half_h + 1.0)));
+  if (x1 < x0 || y1 < y0) {
+    ++stats->spheres_culled;
+    return;
+  }
+  const int y_first = std::max(y0, f.draw0), y_last = std::min(y1, f.draw1);  // the rows this band draws
+  if (y_last < y_first) return;
+  ++stats->spheres_drawn;
+  const cv::Rect box(x0, y0, x1 - x0 + 1, y1 - y0 + 1);
+  int occluders[kMaxCylinders];
+  int num_occluders = 0;
+  for (int j = 0; j < cyl.count; ++j) {
+    if (cyl.geom[j].ok && (cyl.geom[j].box & box).area() > 0) occluders[num_occluders++] = j;
+  }
+  SphereShape sp;
+  sp.cx = float(sph.centre_C_m.x()), sp.cy = float(sph.centre_C_m.y()), sp.cz = float(sph.centre_C_m.z());
+  sp.cc = float(sph.centre_C_m.squaredNorm() - sph.radius_m * sph.radius_m);
+  sp.f00 = float(e00), sp.f01 = float(e01), sp.f11 = float(e11);
+  const float colour[3] = {float(sph.colour.r), float(sph.colour.g), float(sph.colour.b)};
+  const int n = x1 - x0 + 1;
+  const float px0 = static_cast<float>(x0 - mx);
+  const float u0 = f.U0(x0);
+  for (int y = y_first; y <= y_last; ++y) {
+    const float py = static_cast<float>(y - my);
+    const float dy = f.Dy(y);
+    OccluderDepthRow(cyl, occluders, num_occluders, span_buffer_, y, x0, n, u0, f.du, dy, f.r_occ, f.r_tmp,
+                     f.r_scratch);
+    SphereRow(sp, f, px0, py, u0, dy, n);
+    std::uint8_t* pix = work_.ptr<std::uint8_t>(y) + 3 * x0;
+    for (int x = 0; x < n; ++x, pix += 3) {
+      const float cov = f.r_cov[x];
+      if (!(cov > 0.0f)) continue;
+      const float shade = f.r_shade[x];
+      for (int c = 0; c < 3; ++c) {
+        const float v = pix[c] + cov * (colour[c] * shade - pix[c]);
+        pix[c] = static_cast<std::uint8_t>(std::min(255.0f, std::max(0.0f, v) + 0.5f));
+      }
+    }
+  }
+  Region reg;
+  reg.row0 = y_first;
+  reg.row1 = y_last;
+  reg.offset = (kMaxCylinders + order_index) * height_;
+  for (int y = y_first; y <= y_last; ++y) span_buffer_[reg.offset + (y - y_first)] = Span{x0, x1};
+  regions_[num_regions_++] = reg;
+}
+
+void Renderer::BlurAndNoise(std::uint64_t frame_index, int band0, int band1, cv::Mat* image_rgb8) {
   const bool noisy = params_.noise.noise_sigma_grey > 0.0;
   const FrameNoise noise = noisy ? NoiseOf(frame_index) : FrameNoise{};
   const cv::Mat& base = blur_radius_ > 0 ? background_blur_ : work_;
-  const std::size_t row_bytes = w * 3;
+  const std::size_t row_bytes = static_cast<std::size_t>(width_) * 3;
   for (int y = band0; y <= band1; ++y) {
     if (noisy) {
       const std::size_t o = static_cast<std::size_t>(y) * row_bytes;
@@ -827,6 +854,62 @@ RenderStats Renderer::RenderRows(const Scene& scene, std::uint64_t frame_index, 
     }
   }
   for (int r = 0; r < num_regions_; ++r) RestoreRegion(regions_[r]);
+}
+
+RenderStats Renderer::RenderRows(const Scene& scene, std::uint64_t frame_index, int row_begin, int row_end,
+                                 cv::Mat* image_rgb8) {
+  RenderStats stats;
+  if (image_rgb8->rows != height_ || image_rgb8->cols != width_ || image_rgb8->type() != CV_8UC3) {
+    image_rgb8->create(height_, width_, CV_8UC3);
+  }
+  // The band's output rows, and the rows drawn for it: the blur of an output row reads the rows within 2 R.
+  const int band0 = std::max(0, row_begin), band1 = std::min(height_, row_end) - 1;
+  FrameRows f;
+  f.draw0 = std::max(0, band0 - 2 * blur_radius_);
+  f.draw1 = std::min(height_ - 1, band1 + 2 * blur_radius_);
+  f.intrinsics = &params_.intrinsics;
+  const Lighting& light = params_.lighting;
+  f.du = static_cast<float>(1.0 / f.intrinsics->fx_px);
+  f.amb = static_cast<float>(light.ambient);
+  f.dif = static_cast<float>(light.diffuse);
+  f.lx = static_cast<float>(light.light_C_m.x());
+  f.ly = static_cast<float>(light.light_C_m.y());
+  f.lz = static_cast<float>(light.light_C_m.z());
+  float* const buf = row_buffer_.data();
+  const std::size_t w = static_cast<std::size_t>(width_);
+  f.r_t = buf, f.r_nx = buf + w, f.r_ny = buf + 2 * w, f.r_nz = buf + 3 * w;
+  f.r_occ = buf + 4 * w, f.r_tmp = buf + 5 * w, f.r_scratch = buf + 6 * w;  // 3 w
+  f.r_shade = buf + 9 * w, f.r_cov = buf + 10 * w;
+
+  // 1. Skin background (cached).
+  stats.background_recomputed = UpdateBackground(scene, &stats);
+  num_regions_ = 0;
+
+  // 2. Cylinders: geometry and outline spans first (they occlude one another), then pixels.
+  FrameCylinders cyl;
+  cyl.count = std::max(0, std::min(scene.num_cylinders, kMaxCylinders));
+  for (int i = 0; i < cyl.count; ++i) {
+    CylinderGeom& g = cyl.geom[i];
+    g.ok = false;
+    if (!CylinderRayConstants(scene.cylinders[i], &g)) {
+      ++stats.cylinders_invalid;
+    } else if (!CylinderOutline(scene.cylinders[i], i, &g)) {
+      ++stats.cylinders_culled;
+    } else {
+      g.ok = true;
+    }
+  }
+  DrawCylinders(scene, cyl, f, &stats);
+
+  // 3. Spheres, far to near.
+  const int num_order = SortSpheres(scene, &stats);
+  for (int oi = 0; oi < num_order; ++oi) DrawSphere(scene.spheres[order_[oi]], oi, cyl, f, &stats);
+
+  // 4. Blur only around what was drawn (elsewhere the pre-blurred background is exact) and noise, in one pass
+  //    over the frame: the (blurred) background with its noise, then each drawn region's blurred pixels with
+  //    theirs. The noise of a pixel is the same whatever covers it, and a pixel that two regions blur is
+  //    written, then noised, by each in turn, so it carries the noise once.
+  BlurAndNoise(frame_index, band0, band1, image_rgb8);
   return stats;
 }
 

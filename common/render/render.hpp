@@ -165,6 +165,9 @@ namespace detail {
 struct Span {  // pixels x0..x1 of one row (inclusive); empty when x1 < x0
   int x0, x1;
 };
+struct CylinderGeom;    // one cylinder's ray-casting constants and outline (render.cpp)
+struct FrameCylinders;  // every cylinder of a frame
+struct FrameRows;       // the rows, rays, light and row buffers the drawing stages of a frame share
 }  // namespace detail
 
 class Renderer {
@@ -207,6 +210,25 @@ class Renderer {
 
   void ComputeBackground(const SkinPlane& skin, bool skin_valid);
   bool PrepareSkin(const SkinPlane& skin);
+
+  // The stages of RenderRows (see the file comment), in order. None allocates or throws.
+  /// 1. Validates the scene's skin (stats->skin_invalid) and recomputes the cached background if the skin
+  /// changed; true when it did.
+  bool UpdateBackground(const Scene& scene, RenderStats* stats);
+  /// 2a. The outline of cylinder `index` (its ray constants already in *g): its spans into span_buffer_, its
+  /// rows and box into *g. False when no part of it is in front of the camera inside the image (culled).
+  bool CylinderOutline(const Cylinder& in, int index, detail::CylinderGeom* g);
+  /// 2b. Draws the outlined cylinders' pixels of rows f.draw0..f.draw1 into work_, each a region.
+  void DrawCylinders(const Scene& scene, const detail::FrameCylinders& cyl, const detail::FrameRows& f,
+                     RenderStats* stats);
+  /// 3a. The valid spheres in front of the camera into order_, far to near; returns their count.
+  int SortSpheres(const Scene& scene, RenderStats* stats);
+  /// 3b. Draws sphere `sph`, the order_index-th far to near, into work_ (rows f.draw0..f.draw1), a region.
+  void DrawSphere(const Sphere& sph, int order_index, const detail::FrameCylinders& cyl, const detail::FrameRows& f,
+                  RenderStats* stats);
+  /// 4. Output rows band0..band1 of *image_rgb8: the (blurred) background and the blurred regions, with the
+  /// frame's noise; then restores work_ to the background.
+  void BlurAndNoise(std::uint64_t frame_index, int band0, int band1, cv::Mat* image_rgb8);
   /// This frame's noise: the int8 tables from the frame's offsets, indexed by the byte's offset in the image.
   struct FrameNoise {
     const std::int8_t* a = nullptr;
