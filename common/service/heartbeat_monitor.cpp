@@ -6,16 +6,11 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "enums/wire_enums.hpp"
+
 namespace hfv::service {
 
-const char* HoldReasonName(uint32_t reason) {
-  static const char* const names[] = {"none",          "directive",   "stale input",   "invalid input",
-                                      "force unhealthy", "features invalid", "force limit", "unreachable",
-                                      "not converged", "startup",     "service missing", "operator",
-                                      "config mismatch", "foreign writer"};
-  static_assert(sizeof(names) / sizeof(names[0]) == hfv::msg::HOLD_FOREIGN_WRITER + 1);
-  return reason < sizeof(names) / sizeof(names[0]) ? names[reason] : "?";
-}
+const char* HoldReasonName(uint32_t reason) { return enums::HoldReasonName(reason); }
 
 HeartbeatMonitor::HeartbeatMonitor(std::vector<std::string> services, Clock::duration timeout,
                                    Clock::time_point start)
