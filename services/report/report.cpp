@@ -12,22 +12,16 @@
 #include <fstream>
 #include <sstream>
 
+#include "enums/wire_enums.hpp"
 #include "report/builder.hpp"
 
 namespace hfv::reporting {
 
 namespace internal {
 
-const char* PhaseName(uint32_t p) {
-  static const char* names[] = {"INIT", "HOME", "SELECT", "SERVO", "CONTACT_DWELL",
-                                "STITCH", "RETRACT", "DONE", "HOLD", "FAULT"};
-  return p < 10 ? names[p] : "?";
-}
+const char* PhaseName(uint32_t p) { return hfv::enums::TaskPhaseName(p); }
 
-const char* SpotStatusName(uint32_t s) {
-  static const char* names[] = {"pending", "target", "done", "failed"};
-  return s < 4 ? names[s] : "?";
-}
+const char* SpotStatusName(uint32_t s) { return hfv::enums::SpotStatusName(s); }
 
 std::string Fmt(const char* f, double v) {
   char b[64];
