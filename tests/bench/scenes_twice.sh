@@ -49,7 +49,9 @@ for s in "${SCENES[@]}"; do
     scenario=(--scenario "$f")
   fi
   for run in "${RUNS[@]}"; do
-    if ! "$ROOT/deploy/demo" --no-build "${scenario[@]}" --out "$OUT/$s-$run" --domain "$DOMAIN" > "$OUT/$s-$run.log" 2>&1; then
+    # A run that misses the bar (the vision-only baseline) still leaves a recording to compare.
+    if ! "$ROOT/deploy/demo" --no-build "${scenario[@]}" --out "$OUT/$s-$run" --domain "$DOMAIN" > "$OUT/$s-$run.log" 2>&1 &&
+        ! grep -q "^run ended:" "$OUT/$s-$run.log"; then
       echo "$s: run $run failed (log: $OUT/$s-$run.log)"
       status=1
       continue 2
