@@ -474,8 +474,12 @@ TEST(EndToEnd, MarkerHeightErrorHybridHoldsVisionOnlyMisses) {
     const Recording hybrid = RunScenario(std::string("hybrid_") + name, one_spot + height, 120.0);
     ASSERT_TRUE(hybrid.done) << name;
     ExpectBar(std::string("hybrid ") + name, Judge(std::string("hybrid_") + name, hybrid));
-    const Recording vision =
-        RunScenario(std::string("vision_") + name, one_spot + height + "controller { force_mode: NONE }\n", 120.0);
+    // The vision-only baseline as configs/scenarios/vision_only.pbtxt defines it: the told plate height, not
+    // a learned one (with a learned height the image law alone would park the tip on the skin).
+    const Recording vision = RunScenario(std::string("vision_") + name,
+                                         one_spot + height +
+                                             "controller { force_mode: NONE marker_height_accept_sigma_m: 0 }\n",
+                                         120.0);
     const hfv::report::RunSummary v = Judge(std::string("vision_") + name, vision);
     const double f_end = EndOfServoForce(vision);
     std::printf("[%s] vision only: true force at the end of servo %.4f N (k x 2 mm = %.3f N)\n", name, f_end,

@@ -94,6 +94,10 @@ class Rig : public hfv::testing::Loop {
 };
 
 const std::string kOneSpot = "task { spots_to_visit: 1 }\nsim { lockstep_wall_timeout_s: 5 }\n";
+// The force-sensor and occlusion windows below are placed at sim times of the task's timeline with the told
+// plate height: the first home move's calibration tilts (controller.marker_height_accept_sigma_m) would move
+// the approach and the contact about a second later.
+const std::string kToldPlateHeight = "controller { marker_height_accept_sigma_m: 0 }\n";
 
 /// Waits until spot 0 has been servoed for `into_servo_s` of sim time (the tool is moving toward the skin).
 bool WaitIntoServo(Rig& rig, double into_servo_s) {
@@ -587,7 +591,7 @@ TEST(Fault, ForceSensorNanStuckSpikeSaturationHoldThenRecover) {
                             {"SENSOR_SPIKE", 4.6, 0.1, msg::kForceHealthSpike},
                             {"SENSOR_SATURATE", 5.5, 0.1, msg::kForceHealthSaturated}};
   for (const auto& w : windows) {
-    const std::string overlay = kOneSpot + "force_sensor {\n  inject_fault { kind: " + std::string(w.kind) +
+    const std::string overlay = kOneSpot + kToldPlateHeight + "force_sensor {\n  inject_fault { kind: " + std::string(w.kind) +
                                 " start_s: " + std::to_string(w.start_s) + " duration_s: " +
                                 std::to_string(w.duration_s) +
                                 (std::string(w.kind) == "SENSOR_SPIKE" ? " spike_n: 2" : "") + " }\n}\n";
@@ -674,7 +678,7 @@ TEST(Fault, CameraOcclusionOfOneAndOfAllLandmarksHoldsThenRecovers) {
     for (size_t i = 0; i < w->landmarks.size(); ++i) overlay += (i ? ", " : "") + std::to_string(w->landmarks[i]);
     overlay += "] }\n";
   }
-  overlay += "}\n";
+  overlay += "}\n" + kToldPlateHeight;
   Rig rig("occlusion", overlay);
   rig.StartAll();
   ASSERT_TRUE(rig.WaitUntil([&] { return rig.TaskEnded(); }, 240s, "the task to end"));

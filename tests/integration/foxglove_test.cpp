@@ -93,11 +93,12 @@ class Foxglove : public ::testing::Test {
     ChildProcess collect({js, "client.mjs", "collect", "--url", "ws://127.0.0.1:" + std::to_string(kPort), "--out",
                           g_run + "/got.bin", "--until-tick", "700", "--seconds", "150"},
                          logs + "collect.log");
-    // The page keeps the first frame stamped at or after 1.5 s of sim time: the first spot is the target (red)
-    // from about 0.6 s until it is done at about 7 s, and frames come 10 a wall-clock second (the rate the
-    // collecting client sets), so even a run at 20 times real time gives one within that span.
+    // The page keeps the first frame stamped at or after 10 s of sim time: the first spot is the target (red)
+    // from about 9 s (after the home move and its calibration tilts) until it is done at about 16 s, and frames
+    // come 10 a wall-clock second (the rate the collecting client sets), so even a run at 20 times real time
+    // gives one within that span.
     ChildProcess screenshot({js, "screenshot.mjs", "--chromium", g_chromium, "--url",
-                             "ws://127.0.0.1:" + std::to_string(kPort), "--after-ns", "1500000000", "--out",
+                             "ws://127.0.0.1:" + std::to_string(kPort), "--after-ns", "10000000000", "--out",
                              g_out_dir + "/foxglove_camera.png", "--timeout", "150"},
                             logs + "screenshot.log");
     ASSERT_TRUE(WaitFor([&] { return Count(ReadFile(logs + "foxglove.log"), " connected") >= 2; }, 60000ms))
