@@ -72,6 +72,17 @@ const TopicSpec* FindTopic(const std::string& topic) {
 
 namespace {
 
+// A KEEP_LAST endpoint of a profile keeps at least `depth` samples (reader or writer QoS alike).
+template <class Qos>
+void KeepAtLeast(int depth, Qos* qos) {
+  if (qos->history().kind == fdds::KEEP_LAST_HISTORY_QOS && qos->history().depth < depth) {
+    qos->history().depth = depth;
+    qos->resource_limits().max_samples = depth;
+    qos->resource_limits().max_samples_per_instance = depth;
+    qos->resource_limits().allocated_samples = std::min(depth, 16);
+  }
+}
+
 template <class PST>
 struct Tag {
   using type = PST;
@@ -127,12 +138,7 @@ class TapImpl final : public Tap, private fdds::DataReaderListener {
     if (participant.subscriber()->get_datareader_qos_from_profile(profile, qos) != ReturnCode_t::RETCODE_OK) {
       throw dds::DdsError("QoS profile '" + profile + "' not found");
     }
-    if (qos.history().kind == fdds::KEEP_LAST_HISTORY_QOS && qos.history().depth < depth) {
-      qos.history().depth = depth;
-      qos.resource_limits().max_samples = depth;
-      qos.resource_limits().max_samples_per_instance = depth;
-      qos.resource_limits().allocated_samples = std::min(depth, 16);
-    }
+    KeepAtLeast(depth, &qos);
     own_prefix_ = participant.get()->guid().guidPrefix;
     reader_ = participant.subscriber()->create_datareader(topic, qos, this);
     if (reader_ == nullptr) throw dds::DdsError("cannot create a reader on '" + spec.topic + "'");
@@ -213,12 +219,7 @@ class RawWriterImpl final : public RawWriter {
     if (participant.publisher()->get_datawriter_qos_from_profile(profile, qos) != ReturnCode_t::RETCODE_OK) {
       throw dds::DdsError("QoS profile '" + profile + "' not found");
     }
-    if (qos.history().kind == fdds::KEEP_LAST_HISTORY_QOS && qos.history().depth < depth) {
-      qos.history().depth = depth;
-      qos.resource_limits().max_samples = depth;
-      qos.resource_limits().max_samples_per_instance = depth;
-      qos.resource_limits().allocated_samples = std::min(depth, 16);
-    }
+    KeepAtLeast(depth, &qos);
     writer_ = participant.publisher()->create_datawriter(topic, qos, nullptr);
     if (writer_ == nullptr) throw dds::DdsError("cannot create a writer on '" + spec.topic + "'");
   }
