@@ -294,7 +294,7 @@ class ControllerNode {
       const bool calibrating = mode == msg::MODE_HOME && CalibrationPending();
       if (calibrating) UpdateMarkerHeight(-1);
       Pose goal = mode == msg::MODE_HOME ? scene_.X_RT_home : X_retract_goal_;
-      if (calibrating && calibration_step_ < kCalibrationTilts.size()) {
+      if (calibrating) {
         goal = scene_.X_RT_home * Eigen::AngleAxisd(kCalibrationTiltRad, kCalibrationTilts[calibration_step_]);
       }
       hfv::control::HomeOutput h;
@@ -307,7 +307,7 @@ class ControllerNode {
         o.saturated = h.saturated;
         const double tol = mode == msg::MODE_HOME ? home_tol_m_ : 5.0 * home_tol_m_;
         o.converged = h.position_error_m <= tol && h.rotation_error_rad <= home_tol_rad_;
-        if (calibrating && calibration_step_ < kCalibrationTilts.size()) {
+        if (calibrating) {
           if (o.converged) calibration_step_++;
           o.converged = false;
         }
