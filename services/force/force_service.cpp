@@ -6,6 +6,7 @@
 #include <stdexcept>
 #include <string>
 #include <thread>
+#include <utility>
 
 #include "config/config.hpp"
 #include "dds/header.hpp"
@@ -131,6 +132,7 @@ void ForceService::Publish(const hfv::force::ConditionedWrench& w, uint64_t tick
   const uint32_t reason = stale ? msg::HOLD_STALE_INPUT : msg::HOLD_NONE;
   state_ = state;
   hold_reason_ = reason;
+  LogHealthChange(w.health_flags, tick);
   if (chain_.conditioner().tares_completed() != last_tares_completed_) {
     last_tares_completed_ = chain_.conditioner().tares_completed();
     hfv::service::Logf(hfv::service::LogLevel::kInfo, "%s: tared at tick %llu: bias f = (%.4f, %.4f, %.4f) N, t = (%.5f, %.5f, %.5f) N m\n", kName,
@@ -139,6 +141,28 @@ void ForceService::Publish(const hfv::force::ConditionedWrench& w, uint64_t tick
     std::fflush(stdout);
   }
   Beat();
+}
+
+void ForceService::LogHealthChange(uint32_t flags, uint64_t tick) {
+  if (flags == last_health_flags_) return;
+  last_health_flags_ = flags;
+  // A flapping reading (a spike fault, a noisy stall) would flood the log: the first 20 changes, then every 100th.
+  if (health_changes_++ >= 20 && health_changes_ % 100 != 0) return;
+  static constexpr std::pair<uint32_t, const char*> kNames[] = {
+      {health::kNaN, "NaN"},           {health::kStuck, "stuck"}, {health::kSpike, "spike"},
+      {health::kSaturated, "saturated"}, {health::kStale, "stale"}, {health::kNotTared, "not tared"}};
+  std::string names;
+  for (const auto& [bit, name] : kNames) {
+    if ((flags & bit) != 0) names += std::string(names.empty() ? "" : ", ") + name;
+  }
+  if (flags == 0) {
+    hfv::service::Logf(hfv::service::LogLevel::kInfo, "%s: tick %llu: the wrench is healthy\n", kName,
+                       static_cast<unsigned long long>(tick));
+  } else {
+    hfv::service::Logf(hfv::service::LogLevel::kWarn, "%s: tick %llu: the wrench is unhealthy (health_flags %u: %s)\n",
+                       kName, static_cast<unsigned long long>(tick), flags, names.c_str());
+  }
+  std::fflush(stdout);
 }
 
 void ForceService::ApplyTares(bool lockstep, uint64_t tick) {

@@ -65,6 +65,7 @@ class ForceService {
   void Process(const hfv::msg::RawWrench& raw);
   void ApplyTares(bool lockstep, uint64_t tick);
   void Publish(const hfv::force::ConditionedWrench& w, uint64_t tick, int64_t stamp_ns);
+  void LogHealthChange(uint32_t flags, uint64_t tick);
   void Beat();
 
   hfv::service::Startup startup_;
@@ -88,6 +89,8 @@ class ForceService {
   uint64_t last_request_id_ = 0;
   uint64_t tares_requested_ = 0;
   uint64_t last_tares_completed_ = 0;
+  uint32_t last_health_flags_ = 0;   // logged when they change
+  uint64_t health_changes_ = 0;
 
   uint32_t state_;
   uint32_t hold_reason_;

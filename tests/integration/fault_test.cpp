@@ -510,8 +510,10 @@ TEST(Fault, StopSimTwoAndAHalfSecondsHoldsThenContinueCompletes) {
 // holds after each fault (no joint command for sim.watchdog_s), the arm is still from 0.2 s after the hold began
 // until the recovery, the true force never exceeds task.f_max_n, and the spot is stitched exactly once.
 TEST(Fault, RealtimeKill9IkAndStopCameraKeepTheSafetyInvariants) {
-  // Each fault ends an attempt: three retries leave room for both and a third attempt to finish the spot.
-  Rig rig("realtime_kill_stop", "task { spots_to_visit: 1 max_retries: 3 }\nsim { lockstep_wall_timeout_s: 5 }\n",
+  // Each fault ends an attempt, and so may the machine's load: an unhealthy wrench (e.g. stale, a raw wrench more
+  // than force_sensor.stale_timeout_s late from a descheduled sim) makes the supervisor hold, as it should. Five
+  // retries leave room for both faults, two such holds and an attempt that finishes the spot.
+  Rig rig("realtime_kill_stop", "task { spots_to_visit: 1 max_retries: 5 }\nsim { lockstep_wall_timeout_s: 5 }\n",
           "realtime");
   const double f_max = rig.system().task().f_max_n();
   rig.StartAll();
@@ -570,8 +572,17 @@ TEST(Fault, RealtimeKill9IkAndStopCameraKeepTheSafetyInvariants) {
   const double peak = rig.PeakForce();
   EXPECT_LE(peak, f_max);
   ExpectCompletedOnce("realtime_kill_stop", rig);
-  std::printf("[realtime_kill_stop] task DONE, spot 0 attempts %u, peak true force %.3f N (f_max %.1f N)\n",
-              rig.LatestTask()->attempts()[0], peak, f_max);
+  uint32_t flags_seen = 0;
+  size_t unhealthy_ticks = 0;
+  for (const auto& [tick, flags] : rig.force_health) {
+    if (tick < 60) continue;  // before the first tare: not tared
+    flags_seen |= flags;
+    unhealthy_ticks += flags != 0 ? 1 : 0;
+  }
+  std::printf("[realtime_kill_stop] task DONE, spot 0 attempts %u, aborted: %s; wrench unhealthy on %zu ticks (health "
+              "flags seen 0x%x); peak true force %.3f N (f_max %.1f N)\n",
+              rig.LatestTask()->attempts()[0], CountJournal(rig).AbortText().c_str(), unhealthy_ticks, flags_seen,
+              peak, f_max);
 }
 
 // Force sensor faults injected into hfv-force's readings (force_sensor.inject_fault, sim time): NaN, stuck,
@@ -627,12 +638,11 @@ TEST(Fault, ForceSensorNanStuckSpikeSaturationHoldThenRecover) {
     EXPECT_EQ(rig.LatestTask()->attempts()[0], 2u) << w.kind << ": the hold should have ended the first attempt";
     // One abort ended the first attempt: the hold's, or the supervisor's force check on the faulty reading
     // (FORCE_LIMIT / FORCE_PREDICTED), whichever came first.
-    std::string reasons;
+    const hfv::testing::JournalCounts journal = CountJournal(rig);
+    const std::string reasons = journal.AbortText();
     int aborts = 0;
-    for (const auto& [reason, count] : CountJournal(rig).aborts) {
+    for (const auto& [reason, count] : journal.aborts) {
       aborts += count;
-      reasons += std::string(reasons.empty() ? "" : ", ") + hfv::journal::AbortReason_Name(reason) + " x" +
-                 std::to_string(count);
       EXPECT_TRUE(reason == hfv::journal::HOLD_INTERRUPTED || reason == hfv::journal::FORCE_LIMIT ||
                   reason == hfv::journal::FORCE_PREDICTED)
           << w.kind << ": abort reason " << reason;

@@ -358,6 +358,14 @@ struct JournalCounts {
   std::map<int, int> aborts;  ///< spot_aborted records by journal::AbortReason
   int resumed = 0;
   bool done = false;
+  /// "REASON xN, ..." over `aborts`, "none" when there are none.
+  std::string AbortText() const {
+    std::string text;
+    for (const auto& [reason, count] : aborts) {
+      text += std::string(text.empty() ? "" : ", ") + journal::AbortReason_Name(reason) + " x" + std::to_string(count);
+    }
+    return text.empty() ? "none" : text;
+  }
 };
 inline JournalCounts CountJournal(const std::string& journal_dir) {
   JournalCounts c;
