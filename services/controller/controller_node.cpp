@@ -1,0 +1,570 @@
+#include "controller_node.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "dds/header.hpp"
+#include "dds/topics.hpp"
+#include "service/heartbeat_monitor.hpp"
+#include "service/ready.hpp"
+#include "service/log.hpp"
+
+namespace hfv::controller_service {
+namespace {
+
+namespace topics = hfv::dds::topics;
+using hfv::dds::QosClass;
+using SteadyClock = std::chrono::steady_clock;
+using namespace std::chrono_literals;
+
+int64_t SteadyNowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(SteadyClock::now().time_since_epoch()).count();
+}
+
+template <class A>
+bool Finite(const A& a) {
+  for (double v : a) {
+    if (!std::isfinite(v)) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+ControllerNode::ControllerNode(const hfv::service::Startup& startup)
+    : startup_(startup),
+      lockstep_(startup.clock_mode == "lockstep"),
+      scene_(startup.config),
+      hybrid_(scene_.hybrid, scene_.intrinsics),
+      home_(scene_.home),
+      camera_(scene_.intrinsics),
+      refiner_(hfv::control::NormalRefinerParams{}),
+      marker_height_(MarkerHeightParamsFor(scene_), scene_.X_RC_told.inverse(), scene_.landmarks.corners_P),
+      chain_(scene_.psm),
+      participant_(hfv::service::ParticipantOptionsFor(startup, "hfv-controller")),
+      heartbeat_(participant_, "controller"),
+      target_writer_(participant_, topics::kServoCp, participant_.Profile(QosClass::kCommand)),
+      status_writer_(participant_, topics::kControlStatus, participant_.Profile(QosClass::kStatus)),
+      features_reader_(participant_, topics::kFeatures, participant_.Profile(QosClass::kSensor), 256),
+      spots_reader_(participant_, topics::kSpotTargets, participant_.Profile(QosClass::kState), 256),
+      wrench_reader_(participant_, topics::kMeasuredCf, participant_.Profile(QosClass::kSensor), 256),
+      js_reader_(participant_, topics::kMeasuredJs, participant_.Profile(QosClass::kSensor), lockstep_ ? 256 : 4),
+      directive_reader_(participant_, topics::kDirective, participant_.Profile(QosClass::kCommand), 256),
+      features_in_(features_reader_),
+      spots_in_(spots_reader_),
+      wrench_in_(wrench_reader_),
+      js_in_(js_reader_),
+      directive_in_(directive_reader_),
+      writers_(participant_, "hfv-controller") {
+  writers_.Watch(directive_reader_, "hfv/directive");
+  const auto& task = startup.config.task();
+  servo_threshold_px_ = task.servo_error_threshold_px();
+  position_tolerance_m_ = task.position_tolerance_m();
+  retract_height_m_ = task.retract_height_m();
+  home_tol_m_ = startup.config.home().position_tolerance_m();
+  home_tol_rad_ = startup.config.home().orientation_tolerance_rad();
+  f_d_ = task.f_d_n();
+  X_hold_ = scene_.X_RT_home;
+  estimate_wait_ticks_ = static_cast<uint64_t>(std::ceil(1.0 / scene_.tick_s));  // 1 s
+  for (size_t i = 0; i < 4; ++i) {
+    pattern_.corners_m[i] = Eigen::Vector2d(scene_.landmarks.corners_P[i].x(), scene_.landmarks.corners_P[i].y());
+  }
+  pattern_.sphere_radius_m = scene_.landmarks.sphere_radius_m;
+  pattern_.told_marker_height_m = scene_.landmarks.told_marker_height_m;
+  roll_params_.shaft_radius_m = 0.5 * startup.config.psm().shaft_diameter_m();
+  // The plate's roll is chosen so that the image processing sees every plate sphere; projected (oracle)
+  // features, the parity profile's, see them all anyway, and s_d stays the spot quartet's own image there.
+  choose_roll_ = startup.config.features().source() != hfv::config::ORACLE;
+  marker_accept_sigma_m_ = choose_roll_ ? startup.config.controller().marker_height_accept_sigma_m() : 0.0;
+}
+
+int ControllerNode::Run() {
+  const std::vector<hfv::service::ReadyCheck> checks = {
+      {"a hfv/features writer", [&] { return features_reader_.counters().matched >= 1; }},
+      {"a hfv/spot_targets writer", [&] { return spots_reader_.counters().matched >= 1; }},
+      {"a PSM1/body/measured_cf writer", [&] { return wrench_reader_.counters().matched >= 1; }},
+      {"a PSM1/measured_js writer", [&] { return js_reader_.counters().matched >= 1; }},
+      {"a hfv/directive writer", [&] { return directive_reader_.counters().matched >= 1; }},
+      {"a PSM1/servo_cp reader", [&] { return target_writer_.counters().matched >= 1; }},
+  };
+  if (lockstep_ && !hfv::service::AwaitEndpoints("hfv-controller", heartbeat_, checks, 120s)) {
+    return hfv::service::StopRequested() ? 0 : 1;
+  }
+  if (lockstep_) {
+    RunLockstep();
+  } else {
+    RunRealtime();
+  }
+  hfv::service::Logf(hfv::service::LogLevel::kInfo, "hfv-controller: stopped after %llu ticks (%llu holds, %llu abandoned ticks)\n",
+               static_cast<unsigned long long>(ticks_), static_cast<unsigned long long>(holds_),
+               static_cast<unsigned long long>(abandoned_));
+  return 0;
+}
+
+template <class In, class Msg>
+TickWait ControllerNode::Await(In& in, uint64_t n, std::chrono::milliseconds timeout, Msg& out, const char* what) {
+  const TickWait w = in.WaitFor(n, timeout, out);
+  if (w == TickWait::kAhead || w == TickWait::kTimeout) abandoned_++;
+  if (w == TickWait::kTimeout) {
+    hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-controller: tick %llu abandoned: no %s of that tick within the wall timeout\n",
+                 static_cast<unsigned long long>(n), what);
+  }
+  return w;
+}
+
+void ControllerNode::RunLockstep() {
+  const auto timeout = std::chrono::milliseconds(
+      static_cast<int64_t>(1000.0 * startup_.config.sim().lockstep_wall_timeout_s()));
+  while (!hfv::service::StopRequested()) {
+    uint64_t n = 0;
+    if (!js_in_.PeekTick(100ms, &n)) {
+      Heartbeat(last_tick_);
+      continue;
+    }
+    Inputs in;
+    if (js_in_.WaitFor(n, 0ms, in.js) != TickWait::kReady) continue;
+    if (Await(features_in_, n, timeout, in.features, "hfv/features") != TickWait::kReady) continue;
+    if (Await(spots_in_, n, timeout, in.spots, "hfv/spot_targets") != TickWait::kReady) continue;
+    if (Await(wrench_in_, n, timeout, in.wrench, "PSM1/body/measured_cf") != TickWait::kReady) continue;
+    if (Await(directive_in_, n, timeout, in.directive, "hfv/directive") != TickWait::kReady) continue;
+    in.have_features = in.have_spots = in.have_wrench = in.have_directive = true;
+    Process(n, static_cast<int64_t>(in.js.header().stamp_ns()), in);
+  }
+}
+
+void ControllerNode::RunRealtime() {
+  const int64_t stale_ns = static_cast<int64_t>(3.0 * scene_.tick_s * 1e9);
+  while (!hfv::service::StopRequested()) {
+    Inputs in;
+    hfv::dds::ReceiveInfo features_info, js_info, wrench_info;
+    if (!features_reader_.PopWait(in.features, 100ms, &features_info)) {
+      Heartbeat(last_tick_);
+      continue;
+    }
+    in.have_features = true;
+    const int64_t now = SteadyNowNs();
+    // Fresh by arrival (the reader's reception time), never by the sender's stamp: hosts' clocks differ.
+    const auto now_steady = std::chrono::steady_clock::now();
+    auto fresh = [&](const hfv::dds::ReceiveInfo& info) { return hfv::dds::ArrivalAgeNs(info, now_steady) <= stale_ns; };
+    const bool js_ok = js_reader_.Latest(in.js, &js_info) && fresh(js_info);
+    in.have_spots = spots_reader_.Latest(in.spots);
+    in.have_wrench = wrench_reader_.Latest(in.wrench, &wrench_info) && fresh(wrench_info);
+    in.have_directive = directive_reader_.Latest(in.directive);
+    if (!js_ok || !in.have_wrench || !fresh(features_info)) in.stale_reason = msg::HOLD_STALE_INPUT;
+    if (!js_ok) {
+      Publish(in.features.header().tick(), now, Hold(msg::HOLD_STALE_INPUT), in);
+      continue;
+    }
+    Process(in.features.header().tick(), now, in);
+  }
+}
+
+ControllerNode::Outcome ControllerNode::Hold(uint32_t reason) {
+  Outcome o;
+  o.holding = true;
+  o.hold_reason = reason;
+  o.X_RT_target = X_hold_;
+  o.mode = msg::MODE_HOLD;
+  return o;
+}
+
+void ControllerNode::Process(uint64_t n, int64_t stamp, const Inputs& in) {
+  if (lockstep_) hfv::service::SetLogSimTime(stamp);  // the tick's sim time in lockstep
+  const bool foreign_writer = writers_.Holding(n);
+  ticks_++;
+  last_tick_ = n;
+  // Current tool pose from the measured joints.
+  const int nj = scene_.psm.NumJoints();
+  hfv::kinematics::JointVector q(nj);
+  for (int i = 0; i < nj; ++i) q[i] = in.js.position()[i];
+  if (hfv::kinematics::ForwardKinematics(scene_.psm, q, chain_) != hfv::kinematics::KinematicsStatus::kOk) {
+    Publish(n, stamp, HoldFrom(msg::HOLD_INVALID_INPUT, std::nullopt), in);
+    return;
+  }
+  const Pose X_RT = chain_.X_BT;
+  LearnMarkerHeight(X_RT, in);
+  struct RememberTip {  // the tip's motion between ticks tells the normal refiner when the tool slides
+    ControllerNode* node;
+    Vec3 tip;
+    ~RememberTip() {
+      node->last_tip_R_ = tip;
+      node->have_last_tip_ = true;
+    }
+  } remember_tip{this, X_RT.translation()};
+  if (!in.have_directive) {
+    Publish(n, stamp, HoldFrom(msg::HOLD_STARTUP, X_RT), in);
+    return;
+  }
+  const uint32_t mode = in.directive.mode();
+  const long spot = in.directive.target_spot();
+  if (mode != mode_ || spot != spot_) {  // a new directive: reset what belongs to the old one
+    if (mode == msg::MODE_SERVO) {
+      state_.Reset();
+      have_touch_ = false;  // each attempt finds the skin anew
+    }
+    if (spot != spot_) {  // a retry of the same spot keeps its refined normal and its accepted estimate
+      refiner_.Reset();
+      have_normal_used_ = false;
+      estimate_accepted_ = false;
+      have_roll_ = false;
+      spot_since_tick_ = n;
+      X_spot_start_ = X_RT;
+    }
+    if (mode == msg::MODE_RETRACT) X_retract_goal_ = X_RT * Pose(Eigen::Translation3d(0.0, 0.0, -retract_height_m_));
+    mode_ = mode;
+    spot_ = spot;
+  }
+  Outcome o;
+  if (mode == msg::MODE_HOME || mode == msg::MODE_RETRACT) {
+    // When the plate height is to be learned, the first home move ends with the tool tilted about its tip to
+    // each of kCalibrationTilts in turn, so that the tool axis turns in the camera's view.
+    const bool calibrating = mode == msg::MODE_HOME && CalibrationPending();
+    if (calibrating) UpdateMarkerHeight(-1);
+    Pose goal = mode == msg::MODE_HOME ? scene_.X_RT_home : X_retract_goal_;
+    if (calibrating) {
+      goal = scene_.X_RT_home * Eigen::AngleAxisd(kCalibrationTiltRad, kCalibrationTilts[calibration_step_]);
+    }
+    hfv::control::HomeOutput h;
+    if (home_.Step(X_RT, goal, &h) != hfv::control::LawStatus::kOk) {
+      o = HoldFrom(msg::HOLD_INVALID_INPUT, X_RT);
+    } else {
+      o.X_RT_target = h.X_RT_next;
+      o.position_error = h.position_error_m;
+      o.rotation_error = h.rotation_error_rad;
+      o.saturated = h.saturated;
+      const double tol = mode == msg::MODE_HOME ? home_tol_m_ : 5.0 * home_tol_m_;
+      o.converged = h.position_error_m <= tol && h.rotation_error_rad <= home_tol_rad_;
+      if (calibrating) {
+        if (o.converged) calibration_step_++;
+        o.converged = false;
+      }
+    }
+  } else if (mode == msg::MODE_SERVO) {
+    o = Servo(X_RT, spot, in);
+  } else {
+    o = HoldFrom(msg::HOLD_DIRECTIVE, X_RT);
+  }
+  if (in.stale_reason != msg::HOLD_NONE && !o.holding) o = HoldFrom(in.stale_reason, X_RT);
+  if (foreign_writer && !o.holding) o = HoldFrom(msg::HOLD_FOREIGN_WRITER, X_RT);
+  o.mode = o.holding ? msg::MODE_HOLD : mode;
+  o.spot = spot;
+  if (in.have_wrench) o.force = in.wrench.force_n()[2];
+  if (!o.holding && holding_) {
+    hfv::service::Logf(hfv::service::LogLevel::kInfo, "hfv-controller: tick %llu: hold ends\n", static_cast<unsigned long long>(n));
+    holding_ = false;
+    hold_reason_ = msg::HOLD_NONE;
+  }
+  Publish(n, stamp, o, in);
+}
+
+hfv::control::MarkerHeightParams ControllerNode::MarkerHeightParamsFor(const hfv::model::Scene& scene) {
+  hfv::control::MarkerHeightParams p;
+  p.told_height_m = scene.landmarks.told_marker_height_m;
+  return p;
+}
+
+// The plate's sphere centres as hfv/features measures them (image points at their PnP depths), with the tool
+// pose of the same tick, stored when the tool has moved or turned since the last sample.
+void ControllerNode::LearnMarkerHeight(const Pose& X_RT, const Inputs& in) {
+  if (!(marker_accept_sigma_m_ > 0.0) || !in.have_features || !in.features.valid() || in.features.from_oracle() ||
+      !Finite(in.features.s_px()) || !Finite(in.features.depth_m())) {
+    return;
+  }
+  if (have_marker_sample_ &&
+      (X_RT.translation() - last_marker_sample_.translation()).norm() < kMarkerSampleMoveM &&
+      X_RT.linear().col(2).dot(last_marker_sample_.linear().col(2)) > std::cos(kMarkerSampleTurnRad)) {
+    return;
+  }
+  std::array<Vec3, 4> centres_C;
+  for (size_t j = 0; j < 4; ++j) {
+    const double Z = in.features.depth_m()[j];
+    centres_C[j] = Vec3(Z * in.features.s_px()[2 * j] / scene_.intrinsics.fx_px,
+                        Z * in.features.s_px()[2 * j + 1] / scene_.intrinsics.fy_px, Z);
+  }
+  if (marker_height_.Add(X_RT, centres_C)) {
+    last_marker_sample_ = X_RT;
+    have_marker_sample_ = true;
+    marker_samples_since_solve_++;
+  }
+}
+
+bool ControllerNode::CalibrationPending() const {
+  return marker_accept_sigma_m_ > 0.0 && calibration_step_ < kCalibrationTilts.size();
+}
+
+// Before contact: the plate height s_d is made with becomes the learned one once it is known to
+// controller.marker_height_accept_sigma_m (and within kMarkerMaxChangeM of the told one).
+void ControllerNode::UpdateMarkerHeight(long spot) {
+  if (!(marker_accept_sigma_m_ > 0.0) || marker_samples_since_solve_ < kMarkerSolveEverySamples) return;
+  marker_samples_since_solve_ = 0;
+  hfv::control::MarkerHeightEstimate e;
+  if (!marker_height_.Solve(&e)) return;
+  const double told = scene_.landmarks.told_marker_height_m;
+  const bool use = e.sigma_m <= marker_accept_sigma_m_ && std::abs(e.height_m - told) <= kMarkerMaxChangeM;
+  if (use && !marker_height_learned_) {
+    hfv::service::Logf(hfv::service::LogLevel::kInfo,
+                       "hfv-controller: %s: plate height learned: %.3f mm +- %.3f (told %.3f), from %zu "
+                       "samples, tool axis spread %.2f deg, camera rotation error %.2f deg\n",
+                       spot < 0 ? "home" : ("spot " + std::to_string(spot)).c_str(), 1e3 * e.height_m, 1e3 * e.sigma_m, 1e3 * told, e.samples,
+                       e.axis_spread_rad * 180.0 / M_PI, e.rotation_C.norm() * 180.0 / M_PI);
+  }
+  if (use) {
+    marker_height_learned_ = true;
+    pattern_.told_marker_height_m = e.height_m;
+  }
+}
+
+ControllerNode::Outcome ControllerNode::HoldFrom(uint32_t reason, std::optional<Pose> X_RT) {
+  if (!holding_ || reason != hold_reason_) {
+    hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-controller: tick %llu: hold (%s)\n", static_cast<unsigned long long>(last_tick_),
+                 hfv::service::HoldReasonName(reason));
+  }
+  if (!holding_ || ticks_ == 1) {  // latch once, when the hold begins (holding_ starts true: also tick 1)
+    if (X_RT) X_hold_ = *X_RT;
+    holding_ = true;
+    holds_++;
+  }
+  hold_reason_ = reason;
+  return Hold(reason);
+}
+
+ControllerNode::Outcome ControllerNode::Servo(const Pose& X_RT, long spot, const Inputs& in) {
+  if (!in.have_features || !in.features.valid() || !Finite(in.features.s_px()) || !Finite(in.features.depth_m())) {
+    // The plate lost with the roll this spot had: its retry takes another (ChooseRoll).
+    if (have_roll_ && spot >= 0 && spot < static_cast<long>(msg::kMaxSpots)) plate_lost_[spot] = true;
+    return HoldFrom(msg::HOLD_FEATURES_INVALID, X_RT);
+  }
+  // The spot's frame estimate: the oracle's entry of that spot, else the target-coloured quartet, once an image
+  // taken after this spot's directive shows it (the image of tick n shows the colours of directive n - 1).
+  const msg::SpotTarget* target = nullptr;
+  if (in.have_spots) {
+    for (uint32_t i = 0; i < std::min<uint32_t>(in.spots.count(), msg::kMaxSpots); ++i) {
+      const msg::SpotTarget& e = in.spots.spots()[i];
+      if (static_cast<long>(e.spot_id()) == spot) target = &e;
+      if (e.spot_id() == msg::TARGET_QUARTET && target == nullptr) target = &e;
+    }
+  }
+  if (target != nullptr && target->valid() &&
+      (target->spot_id() != msg::TARGET_QUARTET || target->latched_tick() > spot_since_tick_)) {
+    estimate_accepted_ = true;
+  }
+  if (!estimate_accepted_ && spot >= 0 && last_tick_ - spot_since_tick_ <= 3 * estimate_wait_ticks_) {
+    // The new target's colours are not in an image yet: stay where the spot began. If the camera still sees
+    // no target quartet after the wait, the instrument may stand between them: step aside, across the view
+    // (control/plate_roll.hpp), first to one side, then to the other.
+    Outcome o;
+    o.X_RT_target = X_spot_start_;
+    const uint64_t waited = last_tick_ - spot_since_tick_;
+    if (waited > estimate_wait_ticks_) {
+      const Pose aside = hfv::control::LookAsidePose(camera_, scene_.X_RC_told, X_spot_start_, kLookAsideM,
+                                                     waited > 2 * estimate_wait_ticks_);
+      hfv::control::HomeOutput h;
+      if (home_.Step(X_RT, aside, &h) == hfv::control::LawStatus::kOk) o.X_RT_target = h.X_RT_next;
+      if (waited == estimate_wait_ticks_ + 1 || waited == 2 * estimate_wait_ticks_ + 1) {
+        hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-controller: spot %ld: no target quartet in view; stepping the tool aside\n", spot);
+      }
+    }
+    return o;
+  }
+  if (!estimate_accepted_ || target == nullptr || !target->valid() || !Finite(target->normal_C()) ||
+      !Finite(target->position_C_m()) || !Finite(target->x_axis_C()) || spot < 0) {
+    if (!holding_) {
+      hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-controller: spot %ld: %s\n", spot,
+                   target == nullptr ? "no estimate of its frame" : "its frame estimate is not valid");
+    }
+    return HoldFrom(msg::HOLD_FEATURES_INVALID, X_RT);
+  }
+  if (!in.have_wrench || !in.wrench.healthy() || !Finite(in.wrench.force_n()) || !Finite(in.wrench.torque_nm())) {
+    return HoldFrom(msg::HOLD_FORCE_UNHEALTHY, X_RT);
+  }
+  // The spot frame as the camera estimates it (z into the skin), its normal refined by the contact force.
+  const Vec3 z_C = -Vec3(target->normal_C()[0], target->normal_C()[1], target->normal_C()[2]).normalized();
+  Vec3 x_C(target->x_axis_C()[0], target->x_axis_C()[1], target->x_axis_C()[2]);
+  x_C = (x_C - x_C.dot(z_C) * z_C).normalized();
+  Pose X_CS = Pose::Identity();
+  X_CS.linear() << x_C, z_C.cross(x_C), z_C;
+  X_CS.translation() = Vec3(target->position_C_m()[0], target->position_C_m()[1], target->position_C_m()[2]);
+  const Eigen::Matrix3d& R_RC = scene_.X_RC_told.linear();
+  const Vec3 f_on_skin_R = X_RT.linear() * Vec3(in.wrench.force_n()[0], in.wrench.force_n()[1], in.wrench.force_n()[2]);
+  normal_camera_R_ = R_RC * z_C;
+  const Vec3 tip_step_R = have_last_tip_ ? Vec3(X_RT.translation() - last_tip_R_) : Vec3(Vec3::Constant(NAN));
+  const Vec3 n_refined_R = refiner_.Update(normal_camera_R_, f_on_skin_R, state_.contact, tip_step_R);
+  // The normal the tool turns to and s_d is made with: the refined one, but in contact turned toward it by at most
+  // kMaxTurnInContactRad a tick (a fast turn of a tool pressed into the skin makes force peaks).
+  if (!state_.contact || !have_normal_used_) {
+    normal_used_R_ = n_refined_R;
+  } else {
+    normal_used_R_ = hfv::control::TurnToward(normal_used_R_, n_refined_R, kMaxTurnInContactRad);
+  }
+  have_normal_used_ = true;
+  const Vec3& n_R = normal_used_R_;
+  normal_sigma_rad_ = target->normal_sigma_rad();
+  hfv::control::HybridInput h;
+  hfv::camera::Features s_d;
+  hfv::camera::Depths Z_d;
+  Pose X_CS_refined = hfv::control::TiltOnto(X_CS, R_RC.transpose() * n_R);
+  // After the touch, when the force says that the camera's normal was far off, the centre slides along the
+  // camera's line of sight onto the skin where the tip found it: the camera's depth error follows its tilt
+  // error (a quartet's tilt barely shows in its image, least on a curved patch whose spheres are not
+  // coplanar), and a depth error d places the tool d sin(view angle) off the spot. The touch's own error is
+  // the hand-eye calibration's (the tip is known in R, the line of sight in C), so it weighs in only from
+  // kTouchTrustRad of disagreement between the two normals (fully from kTouchTrustRad + kTouchRampRad; never
+  // lowered within an attempt, so that the target does not follow the refined normal's jitter), blended in
+  // over kTouchBlendTicks (the tool then moves in contact, so not in one step).
+  if (state_.contact && !have_touch_) {
+    have_touch_ = true;
+    touch_R_ = X_RT.translation();
+    touch_ticks_ = 0;
+    trust_touch_ = 0.0;
+  }
+  if (!state_.contact) {
+    line_of_sight_w_ = hfv::control::LineOfSightWeight(hybrid_.params(), target->fit_residual_px());
+    UpdateMarkerHeight(spot);
+  }
+  if (have_touch_ && line_of_sight_w_ < 1.0) {
+    const double disagree = std::acos(std::clamp(n_R.dot(normal_camera_R_), -1.0, 1.0));
+    trust_touch_ = std::max(trust_touch_, std::clamp((disagree - kTouchTrustRad) / kTouchRampRad, 0.0, 1.0));
+    if (trust_touch_ > 0.0) touch_ticks_ = std::min(touch_ticks_ + 1, kTouchBlendTicks);
+    const Pose& X_RC = scene_.X_RC_told;
+    const Vec3 spot_R = X_RC * X_CS.translation();
+    const Vec3 moved_R = hfv::control::SpotOnTouchPlane(X_RC.translation(), spot_R, n_R, touch_R_, kTouchMaxMoveM);
+    // What the line of sight already took of the camera's depth error is not corrected twice.
+    const double w = (1.0 - line_of_sight_w_) * trust_touch_ * static_cast<double>(touch_ticks_) / kTouchBlendTicks;
+    X_CS_refined.translation() = X_RC.inverse() * Vec3(spot_R + w * (moved_R - spot_R));
+  }
+  if (!have_roll_ && choose_roll_) ChooseRoll(spot, X_CS_refined, in.js);
+  if (!have_roll_ && !choose_roll_) {
+    have_roll_ = true;
+    roll_rad_ = 0.0;
+  }
+  if (!hfv::control::PlateOnSpot(camera_, hfv::control::RollAboutZ(X_CS_refined, roll_rad_), pattern_, &s_d, &Z_d) ||
+      !s_d.allFinite() || !Z_d.allFinite()) {
+    return HoldFrom(msg::HOLD_FEATURES_INVALID, X_RT);
+  }
+  for (int i = 0; i < 8; ++i) {
+    h.s_px[i] = in.features.s_px()[i];
+    h.s_d_px[i] = s_d[i];
+  }
+  for (int i = 0; i < 4; ++i) {
+    h.Z_m[i] = in.features.depth_m()[i];
+    h.Z_d_m[i] = Z_d[i];
+  }
+  for (int i = 0; i < 3; ++i) {
+    h.f_S[i] = in.wrench.force_n()[i];
+    h.f_S[3 + i] = in.wrench.torque_nm()[i];
+  }
+  h.X_RT = X_RT;
+  h.X_RC = scene_.X_RC_told;
+  // Always the orientation-target solve: the tilt step is controller.orientation_gain times the tilt toward n_R
+  // and the image law solves vx, vy, vz, wz. With orientation_gain 0 (the parity profile) the tilt is left out
+  // of the image law altogether: the six-axis law at the report's K, through one IK step per tick with q6
+  // frozen, is unstable and aims at spot poses that need q6 (configs/parity.pbtxt says why).
+  h.use_axis_target = true;
+  h.axis_target_R = n_R;
+  h.line_of_sight_C = X_CS.translation();  // the camera's own spot centre: the touch plane moves it along this line
+  h.line_of_sight_weight = line_of_sight_w_;
+  hfv::control::HybridOutput out;
+  if (hybrid_.Step(h, &state_, &out) != hfv::control::LawStatus::kOk) {
+    return HoldFrom(msg::HOLD_INVALID_INPUT, X_RT);
+  }
+  Outcome o;
+  o.X_RT_target = out.X_RT_next;
+  o.servo_error = out.servo_error_rms_px;
+  o.image_error = out.image_error_rms_px;
+  o.force_error = out.force_error_n;
+  o.contact = out.contact;
+  o.saturated = out.saturated;
+  o.rotation_error = out.axis_error_rad;
+  o.converged = out.contact && out.servo_error_rms_px <= servo_threshold_px_;
+  if (position_tolerance_m_ > 0.0) {  // and on position (task.position_tolerance_m)
+    const Vec3 d = X_RT.translation() - scene_.X_RC_told * X_CS_refined.translation();
+    o.position_error = (d - d.dot(n_R) * n_R).norm();
+    o.converged = o.converged && o.position_error <= position_tolerance_m_;
+  }
+  return o;
+}
+
+// The plate's roll about the spot's normal for this spot: the spot frame's own unless the shaft or the wrist
+// would cover a plate sphere on the last centimetre of the approach; for a retry of a spot whose plate was lost
+// with the roll it had, another roll.
+void ControllerNode::ChooseRoll(long spot, const Pose& X_CS, const msg::JointState& js) {
+  const int nj = scene_.psm.NumJoints();
+  Eigen::VectorXd q(nj);
+  for (int i = 0; i < nj; ++i) q[i] = js.position()[i];
+  const bool indexed = spot >= 0 && spot < static_cast<long>(msg::kMaxSpots);
+  const bool retry = indexed && plate_lost_[spot] && std::isfinite(roll_tried_[spot]);
+  hfv::control::PlateRollParams params = roll_params_;
+  if (retry) params.avoid_rad = roll_tried_[spot];
+  const hfv::control::PlateRollChoice c =
+      hfv::control::ChoosePlateRoll(camera_, scene_.X_RC_told, X_CS, pattern_, scene_.psm, q, params);
+  have_roll_ = true;
+  roll_rad_ = c.ok ? c.roll_rad : 0.0;
+  if (indexed) {
+    plate_lost_[spot] = false;
+    if (c.ok) roll_tried_[spot] = roll_rad_;
+  }
+  if (retry) {
+    hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-controller: spot %ld: retried with the plate rolled %.0f deg (not %.0f)\n",
+                       spot, roll_rad_ * 180.0 / M_PI, params.avoid_rad * 180.0 / M_PI);
+    return;
+  }
+  if (c.ok && roll_rad_ != 0.0) {
+    hfv::service::Logf(hfv::service::LogLevel::kWarn,
+                 "hfv-controller: spot %ld: plate rolled %.0f deg about the normal (gap %.1f px; %.1f px unrolled)\n",
+                 spot, roll_rad_ * 180.0 / M_PI, c.gap_px, c.gap_at_zero_px);
+  }
+}
+
+void ControllerNode::Publish(uint64_t n, int64_t stamp, const Outcome& o, const Inputs& in) {
+  msg::CartesianPose target;
+  hfv::dds::Stamp(target, n, stamp, "R");
+  hfv::frames::ToPositionQuaternion(o.X_RT_target, target.position_m().data(), target.orientation_xyzw().data());
+  target.valid(!o.holding);
+  target_writer_.Write(target);
+
+  msg::ControlStatus s;
+  hfv::dds::Stamp(s, n, stamp, "");
+  s.mode(o.mode);
+  s.target_spot(static_cast<int32_t>(o.spot));
+  s.servo_error_px_rms(o.servo_error);
+  s.image_error_px_rms(o.image_error);
+  s.force_error_n(o.force_error);
+  s.force_n(in.have_wrench ? in.wrench.force_n()[2] : 0.0);
+  s.position_error_m(o.position_error);
+  s.rotation_error_rad(o.rotation_error);
+  s.in_contact(o.contact);
+  s.saturated(o.saturated);
+  s.converged(o.converged);
+  s.holding(o.holding);
+  s.hold_reason(o.hold_reason);
+  for (int k = 0; k < 3; ++k) {
+    s.normal_target_R()[k] = refiner_.normal_R()[k];
+    s.normal_camera_R()[k] = normal_camera_R_[k];
+  }
+  s.normal_sigma_rad(normal_sigma_rad_);
+  s.normal_samples(static_cast<uint32_t>(refiner_.samples()));
+  status_writer_.Write(s);
+  Heartbeat(n);
+}
+
+void ControllerNode::Heartbeat(uint64_t tick) {
+  heartbeat_.Publish(tick, lockstep_ ? 0 : SteadyNowNs(), holding_ ? msg::SERVICE_HOLD : msg::SERVICE_ACTIVE,
+                     msg::HOLD_NONE, ticks_,
+                     features_reader_.BadSamples() + spots_reader_.BadSamples() + wrench_reader_.BadSamples() +
+                         js_reader_.BadSamples() + directive_reader_.BadSamples(),
+                     features_reader_.counters().deadline_misses.load() +
+                         wrench_reader_.counters().deadline_misses.load(),
+                     0);
+}
+
+std::array<double, msg::kMaxSpots> ControllerNode::MakeNanArray() {
+  std::array<double, msg::kMaxSpots> a;
+  a.fill(std::numeric_limits<double>::quiet_NaN());
+  return a;
+}
+
+}  // namespace hfv::controller_service
