@@ -1,5 +1,5 @@
 # hfv-camera: features and desired features from the endoscope image.
-add_executable(hfv-camera main.cpp)
+add_executable(hfv-camera main.cpp camera_node.cpp)
 target_link_libraries(hfv-camera PRIVATE hfv_vision hfv_model hfv_service hfv_dds hfv_msgs)
 hfv_target_defaults(hfv-camera)
 
