@@ -37,4 +37,8 @@ struct ReplayOptions {
 
 int RunReplay(const ReplayOptions& options);
 
+/// The command line of hfv-replay (the flags above; --help or -h prints the usage): the options, then the stop
+/// handlers and RunReplay. Returns the exit code.
+int Main(int argc, char** argv);
+
 }  // namespace hfv::replay
