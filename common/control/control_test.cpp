@@ -91,6 +91,10 @@ struct RunResult {
   double late_amplitude_n = 0;
   int first_contact_tick = -1;
   int bad_status = 0;
+  // From the first contact until the tick mean of the true force stays within 10 % of f_d to the end [s]
+  // (-1: never settled).
+  double settle_s = -1;
+  double last_stiffness_n_per_m = 0;  // HybridOutput::stiffness_n_per_m of the last tick
 };
 
 struct RunConfig {
@@ -142,6 +146,7 @@ RunResult RunClosedLoop(const HybridLaw& law, const RunConfig& rc) {
   std::normal_distribution<double> noise(0.0, 1.0);
   double tail_sum = 0.0;
   int tail_n = 0;
+  int last_unsettled_tick = -1;
   for (int n = 0; n < rc.ticks; ++n) {
     HybridInput in;
     sc.Features(cam, X_WT, sc.height_m, &in.s_px, &in.Z_m);
@@ -183,6 +188,7 @@ RunResult RunClosedLoop(const HybridLaw& law, const RunConfig& rc) {
       }
     }
     last_tick_mean = sum / substeps;
+    if (r.first_contact_tick >= 0 && std::abs(last_tick_mean - f_d) > 0.1 * f_d) last_unsettled_tick = n;
     if (n >= rc.ticks - 100) {
       tail_sum += last_tick_mean;
       ++tail_n;
@@ -198,6 +204,10 @@ RunResult RunClosedLoop(const HybridLaw& law, const RunConfig& rc) {
     }
     X_WT = X_WT_next;
   }
+  if (r.first_contact_tick >= 0 && last_unsettled_tick < rc.ticks - 1) {
+    r.settle_s = (last_unsettled_tick + 1 - r.first_contact_tick) * tick_s;
+  }
+  r.last_stiffness_n_per_m = out.stiffness_n_per_m;
   r.final_servo_px = out.servo_error_rms_px;
   r.final_image_px = out.image_error_rms_px;
   r.final_force_n = last_tick_mean;
@@ -435,6 +445,41 @@ TEST(HybridLaw, ClosedLoopDefaultGainsConvergeOverStiffnessRange) {
       EXPECT_EQ(r.contact_losses, 0) << k;
       EXPECT_LT(r.final_place_mm, 0.5) << k;
       EXPECT_LT(r.final_axis_deg, 5.0) << k;
+    }
+  }
+}
+
+// A soft skin settles faster with the gain that follows the measured stiffness; a stiff one is left alone (its
+// loop gain is above the floor already).
+TEST(HybridLaw, SoftSkinSettlesFasterWithTheMeasuredStiffness) {
+  HybridParams fixed = DefaultHybridParams();
+  fixed.integral_min_loop_gain = 0.0;
+  const HybridLaw fixed_law(fixed, camera::DefaultIntrinsics());
+  const HybridLaw adaptive_law(DefaultHybridParams(), camera::DefaultIntrinsics());
+  ASSERT_GT(adaptive_law.params().integral_min_loop_gain, 0.0);
+  for (double k : {200.0, 300.0, 2000.0}) {
+    RunConfig rc;
+    rc.k_n_per_m = k;
+    rc.ticks = 600;
+    rc.name = "hybrid, fixed k_i";
+    const RunResult f = RunClosedLoop(fixed_law, rc);
+    rc.name = "hybrid, k_i from the stiffness";
+    const RunResult a = RunClosedLoop(adaptive_law, rc);
+    std::printf("[soft skin] k = %4.0f N/m: settle %.3f s with k_i fixed, %.3f s from the stiffness (measured %.0f "
+                "N/m); peak %.3f / %.3f N\n",
+                k, f.settle_s, a.settle_s, a.last_stiffness_n_per_m, f.peak_force_n, a.peak_force_n);
+    ASSERT_GE(f.settle_s, 0.0) << k;
+    ASSERT_GE(a.settle_s, 0.0) << k;
+    EXPECT_LE(a.peak_force_n, 1.2 * 0.5) << k;
+    EXPECT_EQ(a.contact_losses, 0) << k;
+    EXPECT_NEAR(a.final_force_n, 0.5, 0.02 * 0.5) << k;
+    if (k < 500.0) {
+      EXPECT_LT(a.settle_s, 0.6 * f.settle_s) << k;
+      EXPECT_LT(a.settle_s, 1.0) << k;
+      EXPECT_NEAR(a.last_stiffness_n_per_m, k, 0.3 * k) << k;
+    } else {
+      EXPECT_DOUBLE_EQ(a.settle_s, f.settle_s) << k;
+      EXPECT_DOUBLE_EQ(a.peak_force_n, f.peak_force_n) << k;
     }
   }
 }

@@ -58,6 +58,10 @@ HybridParams DefaultHybridParams() {
   // k_i = 2e-4 m/N per tick: integrator loop gain k_i k = 0.04-0.4 over 200-2000 N/m, settling in 1-5 s without
   // overshoot even with a 10-20 Hz force filter (docs/METHOD.md §Gain).
   p.integral_gain_m_per_n = 2e-4;
+  // A loop gain of at least 0.15 (a time constant of about 7 ticks, 0.2 s): below about 750 N/m k_i = 2e-4 gives
+  // less (0.04 at 200 N/m, 0.8 s), and a soft skin then settles in about 2 s. The stiff end (0.4 at 2000 N/m)
+  // shows the loop has room above it.
+  p.integral_min_loop_gain = 0.15;
   // 4.8 mm, between two bounds:
   // - below marker height - sphere radius = 6 - 0.8 = 5.2 mm: if contact is never detected the creep stops here,
   //   and with the visual target on the surface the landmark spheres stay 0.4 mm above the skin instead of
@@ -108,6 +112,7 @@ void ValidateHybridParams(const HybridParams& p) {
   CheckRange("contact_threshold_ratio", p.contact_threshold_ratio, 0.0, 1.0);
   CheckRange("contact_threshold_min_n", p.contact_threshold_min_n, 0.0, 100.0);
   CheckRange("integral_gain_m_per_n", p.integral_gain_m_per_n, 0.0, 1e-2);
+  CheckRange("integral_min_loop_gain", p.integral_min_loop_gain, 0.0, 0.5);
   CheckPositive("max_force_offset_m", p.max_force_offset_m);
   if (p.max_force_offset_m < p.approach_distance_m)
     Fail("max_force_offset_m", p.max_force_offset_m, ">= approach_distance_m");
@@ -291,13 +296,26 @@ LawStatus HybridLaw::Step(const HybridInput& in, HybridState* state, HybridOutpu
       next.phase = ForcePhase::kContact;
       next.contact = true;
       next.touch_offset_m = touch;
+      next.touch_force_n = f_z;
     } else if (state->phase == ForcePhase::kFree &&
                Rms4(s_star_at(offset_track, touch, false) - in.s_px) < p_.approach_start_servo_px) {
       next.phase = ForcePhase::kApproach;
     }
     const bool in_contact = next.phase == ForcePhase::kContact;
     if (in_contact) {
-      dz = p_.integral_gain_m_per_n * (f_d_z - f_z);
+      double k_i = p_.integral_gain_m_per_n;
+      const double travel = offset_track - touch;  // the force target's travel into the skin since the touch
+      if (was_contact && travel >= kStiffnessTravelM) {
+        const double k = (f_z - state->touch_force_n) / travel;
+        if (k > 0.0) {
+          o.stiffness_n_per_m = k;
+          if (p_.integral_min_loop_gain > 0.0) {
+            k_i = std::clamp(p_.integral_min_loop_gain / k, k_i, kMaxIntegralGainRaise * k_i);
+          }
+        }
+      }
+      o.integral_gain_m_per_n = k_i;
+      dz = k_i * (f_d_z - f_z);
     } else if (next.phase == ForcePhase::kApproach) {
       dz = dz_creep;
     }

@@ -31,7 +31,9 @@
 //              re-anchored to the tool's current offset (no jump), then dz_i = integral_gain_m_per_n (f_d - f_S)_z
 //              per tick, |z_i| <= max_force_offset_m; the image law's own step along S z is then at most
 //              contact_axis_track_m a tick, so that a moving s* (the tool turning toward a refined normal, a
-//              corrected spot centre) does not press the tool in faster than the force loop answers. Latched
+//              corrected spot centre) does not press the tool in faster than the force loop answers. From
+//              kStiffnessTravelM past the touch, k_i is raised (at most kMaxIntegralGainRaise times) so that k_i k
+//              >= integral_min_loop_gain, k = (f_S,z - f_touch) / (z_i - z_t) measured since the touch. Latched
 //              until HybridState::Reset().
 // Feeding dz_i forward makes the tool follow z_i exactly (a converged IK), while K_z only removes the tracking
 // error (slowly, in contact); the force loop is then a pure
@@ -96,6 +98,10 @@ struct HybridParams {
   double contact_threshold_ratio = 0.0;      // contact when f_S,z > max(ratio f_d,z, min threshold)
   double contact_threshold_min_n = 0.0;      // [N]
   double integral_gain_m_per_n = 0.0;        // k_i: z_i += k_i (f_d - f_S)_z per tick [m/N]
+  // In contact, once the tool has gone kStiffnessTravelM into the skin: the integrator's loop gain k_i k is at
+  // least this, with k the stiffness measured since the touch, (f_S,z - f_touch) / (z_i - z_t), and k_i raised at
+  // most kMaxIntegralGainRaise times. 0: k_i fixed.
+  double integral_min_loop_gain = 0.0;
   double max_force_offset_m = 0.0;           // bound on |z_i| [m]
   double contact_axis_track_m = 5e-6;        // in contact, the image law's step along S z is at most this [m/tick]
   double tilt_gain = 0.0;                    // K_tilt of the orientation target [per tick]
@@ -110,6 +116,11 @@ struct HybridParams {
   StepLimits limits;
 };
 
+/// Travel into the skin after the touch [m] from which the integral mode measures the skin's stiffness.
+inline constexpr double kStiffnessTravelM = 3e-4;
+/// Largest factor by which integral_min_loop_gain raises integral_gain_m_per_n.
+inline constexpr double kMaxIntegralGainRaise = 4.0;
+
 /// The weight of the line of sight in the force target's travel before contact, 0..1: 0 when unused, outside
 /// the integral mode, without W, or when the residual is not finite. (Step also falls back to the tool axis when
 /// the line runs more than 60 deg from it.)
@@ -118,7 +129,8 @@ double LineOfSightWeight(const HybridParams& p, double fit_residual_px);
 /// Defaults (values and reasons in hybrid_law.cpp):
 ///   K_T = 0.3 on every axis; C_S = diag(0, 0, 3e-4 m/N, 0, 0, 0); f_d = (0, 0, 0.5 N, 0, 0, 0);
 ///   integral force mode, mean depth choice, plain pseudo-inverse; tick 0.033 s; approach 3 mm at 2 mm/s,
-///   starting below 1 px servo error; contact above 0.2 f_d (at least 0.05 N); k_i = 2e-4 m/N per tick;
+///   starting below 1 px servo error; contact above 0.2 f_d (at least 0.05 N); k_i = 2e-4 m/N per tick, loop
+///   gain at least 0.15;
 ///   |z_i| <= 4.8 mm (below the 6 mm marker height minus the 0.8 mm sphere radius); K_tilt = 0.3; W applied;
 ///   limits 1 mm, 0.02 rad per tick.
 HybridParams DefaultHybridParams();
@@ -131,11 +143,13 @@ struct HybridState {
   ForcePhase phase = ForcePhase::kFree;
   double offset_m = 0.0;  // z_i: force-target displacement beyond the visual target along S z [m]
   double touch_offset_m = 0.0;  // z_i when contact began (the part of z_i taken along the line of sight) [m]
+  double touch_force_n = 0.0;   // f_S,z when contact began [N]
   bool contact = false;   // contact detected (latched)
   void Reset() {
     phase = ForcePhase::kFree;
     offset_m = 0.0;
     touch_offset_m = 0.0;
+    touch_force_n = 0.0;
     contact = false;
   }
 };
@@ -167,6 +181,8 @@ struct HybridOutput {
   bool contact = false;             // integral mode: phase == kContact; proportional: f_S,z above the threshold
   ForcePhase phase = ForcePhase::kFree;
   double offset_m = 0.0;            // z_i after the tick (integral mode) or (C_S (f_d - f_S))_z (proportional)
+  double stiffness_n_per_m = 0.0;   // integral mode in contact: the stiffness measured since the touch (0: none)
+  double integral_gain_m_per_n = 0.0;  // integral mode in contact: the k_i of this tick
   double axis_error_rad = 0.0;      // angle between the tool z axis and the axis target (0 if none)
   bool saturated = false;           // the step was scaled by the limits
   double step_scale = 1.0;          // the scale applied (1 = none)

@@ -269,6 +269,7 @@ control::HybridParams MakeHybridParams(const System& s) {
   p.contact_threshold_ratio = c.contact_threshold_fraction();
   p.contact_threshold_min_n = c.contact_threshold_min_n();
   p.integral_gain_m_per_n = c.integral_gain_m_per_n();
+  p.integral_min_loop_gain = c.integral_min_loop_gain();
   p.max_force_offset_m = c.max_force_offset_m();
   p.tilt_gain = c.orientation_gain();
   p.use_sensor_to_camera_transform = c.use_sensor_to_camera_transform();  // false: the parity profile's "no W"
@@ -296,6 +297,7 @@ control::HybridParams MakeHybridParams(const System& s) {
                {"contact_threshold_ratio", "controller.contact_threshold_fraction", false},
                {"contact_threshold_min_n", "controller.contact_threshold_min_n", false},
                {"integral_gain_m_per_n", "controller.integral_gain_m_per_n", false},
+               {"integral_min_loop_gain", "controller.integral_min_loop_gain", false},
                {"max_force_offset_m", "controller.max_force_offset_m", false},
                {"tilt_gain", "controller.orientation_gain", false},
                {"line_of_sight_from_px", "controller.line_of_sight_residual_px[0]", false},
