@@ -7,7 +7,8 @@
 //          camera estimates it (hfv/spot_targets), its normal refined in contact from the measured force
 //          direction (control/spot_frame.hpp); the orientation target is that normal, and s_d, Z_d are the
 //          plate's image with the tip on that frame, so that both follow one estimate. X_RC: the camera <-> RCM
-//          transform as told (X_RC_told, with ecm.told_camera_error). The controller is told no surface, no
+//          transform as told (X_RC_told, with ecm.told_camera_error), corrected once the plate height is
+//          learned (control/marker_height.hpp fits both). The controller is told no surface, no
 //          spot pose and no normal. For the camera's view: the plate's roll about the normal is chosen per spot
 //          so that the instrument hides no plate sphere (control/plate_roll.hpp); a target quartet not seen
 //          within 1 s makes the tool step aside across the view; in contact the tool turns toward the refined
@@ -91,6 +92,7 @@ class ControllerNode {
         camera_(scene_.intrinsics),
         refiner_(hfv::control::NormalRefinerParams{}),
         marker_height_(MarkerHeightParamsFor(scene_), scene_.X_RC_told.inverse(), scene_.landmarks.corners_P),
+        X_RC_(scene_.X_RC_told),
         chain_(scene_.psm),
         participant_(hfv::service::ParticipantOptionsFor(startup, "hfv-controller")),
         heartbeat_(participant_, "controller"),
@@ -384,6 +386,13 @@ class ControllerNode {
     if (use) {
       marker_height_learned_ = true;
       pattern_.told_marker_height_m = e.height_m;
+      // The same fit corrects the told camera pose (X_CR = (Exp(r) R_told, t_told + t)): with it the axis target,
+      // mapped from the camera's normal into R, and the tool's tilt seen in the image agree, and the image law
+      // can bring the servo error to 0 instead of leaving the told rotation error's image in it.
+      Pose X_CR = scene_.X_RC_told.inverse();
+      X_CR.linear() = hfv::frames::ExpSO3(e.rotation_C) * X_CR.linear();
+      X_CR.translation() += e.translation_C;
+      X_RC_ = X_CR.inverse();
     }
   }
 
@@ -429,7 +438,7 @@ class ControllerNode {
       o.X_RT_target = X_spot_start_;
       const uint64_t waited = last_tick_ - spot_since_tick_;
       if (waited > estimate_wait_ticks_) {
-        const Pose aside = hfv::control::LookAsidePose(camera_, scene_.X_RC_told, X_spot_start_, kLookAsideM,
+        const Pose aside = hfv::control::LookAsidePose(camera_, X_RC_, X_spot_start_, kLookAsideM,
                                                        waited > 2 * estimate_wait_ticks_);
         hfv::control::HomeOutput h;
         if (home_.Step(X_RT, aside, &h) == hfv::control::LawStatus::kOk) o.X_RT_target = h.X_RT_next;
@@ -457,7 +466,7 @@ class ControllerNode {
     Pose X_CS = Pose::Identity();
     X_CS.linear() << x_C, z_C.cross(x_C), z_C;
     X_CS.translation() = Vec3(target->position_C_m()[0], target->position_C_m()[1], target->position_C_m()[2]);
-    const Eigen::Matrix3d& R_RC = scene_.X_RC_told.linear();
+    const Eigen::Matrix3d& R_RC = X_RC_.linear();
     const Vec3 f_on_skin_R = X_RT.linear() * Vec3(in.wrench.force_n()[0], in.wrench.force_n()[1], in.wrench.force_n()[2]);
     normal_camera_R_ = R_RC * z_C;
     const Vec3 tip_step_R = have_last_tip_ ? Vec3(X_RT.translation() - last_tip_R_) : Vec3(Vec3::Constant(NAN));
@@ -498,7 +507,7 @@ class ControllerNode {
       const double disagree = std::acos(std::clamp(n_R.dot(normal_camera_R_), -1.0, 1.0));
       trust_touch_ = std::max(trust_touch_, std::clamp((disagree - kTouchTrustRad) / kTouchRampRad, 0.0, 1.0));
       if (trust_touch_ > 0.0) touch_ticks_ = std::min(touch_ticks_ + 1, kTouchBlendTicks);
-      const Pose& X_RC = scene_.X_RC_told;
+      const Pose& X_RC = X_RC_;
       const Vec3 spot_R = X_RC * X_CS.translation();
       const Vec3 moved_R = hfv::control::SpotOnTouchPlane(X_RC.translation(), spot_R, n_R, touch_R_, kTouchMaxMoveM);
       // What the line of sight already took of the camera's depth error is not corrected twice.
@@ -527,7 +536,7 @@ class ControllerNode {
       h.f_S[3 + i] = in.wrench.torque_nm()[i];
     }
     h.X_RT = X_RT;
-    h.X_RC = scene_.X_RC_told;
+    h.X_RC = X_RC_;
     // Always the orientation-target solve: the tilt step is controller.orientation_gain times the tilt toward n_R
     // and the image law solves vx, vy, vz, wz. With orientation_gain 0 (the parity profile) the tilt is left out
     // of the image law altogether: the six-axis law at the report's K, through one IK step per tick with q6
@@ -550,7 +559,7 @@ class ControllerNode {
     o.rotation_error = out.axis_error_rad;
     o.converged = out.contact && out.servo_error_rms_px <= servo_threshold_px_;
     if (position_tolerance_m_ > 0.0) {  // and on position (task.position_tolerance_m)
-      const Vec3 d = X_RT.translation() - scene_.X_RC_told * X_CS_refined.translation();
+      const Vec3 d = X_RT.translation() - X_RC_ * X_CS_refined.translation();
       o.position_error = (d - d.dot(n_R) * n_R).norm();
       o.converged = o.converged && o.position_error <= position_tolerance_m_;
     }
@@ -569,7 +578,7 @@ class ControllerNode {
     hfv::control::PlateRollParams params = roll_params_;
     if (retry) params.avoid_rad = roll_tried_[spot];
     const hfv::control::PlateRollChoice c =
-        hfv::control::ChoosePlateRoll(camera_, scene_.X_RC_told, X_CS, pattern_, scene_.psm, q, params);
+        hfv::control::ChoosePlateRoll(camera_, X_RC_, X_CS, pattern_, scene_.psm, q, params);
     have_roll_ = true;
     roll_rad_ = c.ok ? c.roll_rad : 0.0;
     if (indexed) {
@@ -638,6 +647,7 @@ class ControllerNode {
   hfv::camera::PinholeCamera camera_;
   hfv::control::NormalRefiner refiner_;
   hfv::control::MarkerHeightEstimator marker_height_;
+  Pose X_RC_;  // the camera pose in R the law uses: the told one, corrected with the learned plate height
   hfv::control::SpotPattern pattern_;  // its plate height: the told one, or the learned one (UpdateMarkerHeight)
   double marker_accept_sigma_m_ = 0.0;  // controller.marker_height_accept_sigma_m; 0: keep the told height
   Pose last_marker_sample_ = Pose::Identity();
