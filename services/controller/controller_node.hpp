@@ -7,7 +7,8 @@
 //          camera estimates it (hfv/spot_targets), its normal refined in contact from the measured force
 //          direction (control/spot_frame.hpp); the orientation target is that normal, and s_d, Z_d are the
 //          plate's image with the tip on that frame, so that both follow one estimate. X_RC: the camera <-> RCM
-//          transform as told (X_RC_told, with ecm.told_camera_error). The controller is told no surface, no
+//          transform as told (X_RC_told, with ecm.told_camera_error), corrected once the plate height is
+//          learned (control/marker_height.hpp fits both). The controller is told no surface, no
 //          spot pose and no normal. For the camera's view: the plate's roll about the normal is chosen per spot
 //          so that the instrument hides no plate sphere (control/plate_roll.hpp); a target quartet not seen
 //          within 1 s makes the tool step aside across the view; in contact the tool turns toward the refined
@@ -111,6 +112,7 @@ class ControllerNode {
   hfv::camera::PinholeCamera camera_;
   hfv::control::NormalRefiner refiner_;
   hfv::control::MarkerHeightEstimator marker_height_;
+  Pose X_RC_;  // the camera pose in R the law uses: the told one, corrected with the learned plate height
   hfv::control::SpotPattern pattern_;  // its plate height: the told one, or the learned one (UpdateMarkerHeight)
   double marker_accept_sigma_m_ = 0.0;  // controller.marker_height_accept_sigma_m; 0: keep the told height
   Pose last_marker_sample_ = Pose::Identity();
