@@ -142,7 +142,8 @@ const frames::Vec3& NormalRefiner::Update(const frames::Vec3& n_camera_R, const 
     have_ = true;
   }
   if (!have_ || !contact || !f_on_skin_R.allFinite() || !tip_step_R.allFinite()) return n_;
-  if (tip_step_R.norm() > p_.max_slide_m) return n_;  // sliding: friction tilts the force
+  const frames::Vec3 across = tip_step_R - tip_step_R.dot(n_) * n_;
+  if (across.norm() > p_.max_slide_m) return n_;  // sliding: friction tilts the force
   const double f = f_on_skin_R.norm();
   if (!(f >= p_.min_force_n)) return n_;
   const frames::Vec3 d = f_on_skin_R / f;

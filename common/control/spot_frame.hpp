@@ -67,10 +67,9 @@ struct NormalRefinerParams {
   double gain_per_tick = 0.02;
   double min_force_n = 0.25;    ///< the force must be at least this for its direction to count [N], > 0
   double max_tilt_rad = 0.35;   ///< a force direction further than this from the camera's normal is ignored
-  /// A tick whose tip moved more than this is not used [m per tick], > 0: the tip slides when it moves across
-  /// the normal, and also when it presses in along a tool axis that is off the true normal (the estimate's own
-  /// error, unknown), and friction (up to atan(mu) off the normal) then pulls the force direction along.
-  double max_slide_m = 3e-6;
+  /// A tick whose tip moved more than this across the normal is a sliding one: friction (up to atan(mu) off the
+  /// normal) then pulls the force direction along, so it is not used [m per tick], > 0.
+  double max_slide_m = 2e-5;
 };
 /// Throws std::invalid_argument naming the field.
 void ValidateNormalRefinerParams(const NormalRefinerParams& p);

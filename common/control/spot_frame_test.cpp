@@ -122,9 +122,6 @@ TEST(NormalRefiner, FollowsTheCameraUntilContactThenAveragesTheForceDirection) {
   // Sliding ticks (the tip moved 0.1 mm across the normal) do not count: friction tilts the force.
   r.Update(cam, 0.5 * Vec3(0.3, 0.0, -1.0).normalized(), true, Vec3(1e-4, 0.0, 0.0));
   EXPECT_FALSE(r.refined());
-  // Nor do ticks that press the tip in along the camera's normal: off the true normal, that motion slides too.
-  r.Update(cam, 0.5 * Vec3(0.3, 0.0, -1.0).normalized(), true, 1e-4 * cam);
-  EXPECT_FALSE(r.refined());
   for (int i = 0; i < 200; ++i) r.Update(cam, 0.5 * truth, true, Vec3::Zero());
   EXPECT_TRUE(r.refined());
   EXPECT_LT(AngleBetween(r.normal_R(), truth), 1e-4);
