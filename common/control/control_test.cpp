@@ -473,9 +473,9 @@ TEST(HybridLaw, SoftSkinSettlesFasterWithTheMeasuredStiffness) {
     EXPECT_LE(a.peak_force_n, 1.2 * 0.5) << k;
     EXPECT_EQ(a.contact_losses, 0) << k;
     EXPECT_NEAR(a.final_force_n, 0.5, 0.02 * 0.5) << k;
-    if (k < 500.0) {
-      EXPECT_LT(a.settle_s, 0.6 * f.settle_s) << k;
-      EXPECT_LT(a.settle_s, 1.0) << k;
+    if (k < 400.0) {  // below 0.08 / 2e-4 = 400 N/m the gain is raised
+      EXPECT_LT(a.settle_s, 0.85 * f.settle_s) << k;
+      EXPECT_LT(a.settle_s, 1.2) << k;
       EXPECT_NEAR(a.last_stiffness_n_per_m, k, 0.3 * k) << k;
     } else {
       EXPECT_DOUBLE_EQ(a.settle_s, f.settle_s) << k;

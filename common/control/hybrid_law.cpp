@@ -58,10 +58,12 @@ HybridParams DefaultHybridParams() {
   // k_i = 2e-4 m/N per tick: integrator loop gain k_i k = 0.04-0.4 over 200-2000 N/m, settling in 1-5 s without
   // overshoot even with a 10-20 Hz force filter (docs/METHOD.md §Gain).
   p.integral_gain_m_per_n = 2e-4;
-  // A loop gain of at least 0.15 (a time constant of about 7 ticks, 0.2 s): below about 750 N/m k_i = 2e-4 gives
-  // less (0.04 at 200 N/m, 0.8 s), and a soft skin then settles in about 2 s. The stiff end (0.4 at 2000 N/m)
-  // shows the loop has room above it.
-  p.integral_min_loop_gain = 0.15;
+  // A loop gain of at least 0.08 (a time constant of about 12 ticks, 0.4 s): below 400 N/m k_i = 2e-4 gives less
+  // (0.04 at 200 N/m, 0.8 s), and a soft skin then settles in about 2 s. Not more: the tool must have turned to
+  // the force-refined normal before the force settles (the axis is judged over the settled contact), and the
+  // refinement takes a still tip; with 0.15 a 500 N/m skin settled before a 10 deg camera normal error was
+  // turned out.
+  p.integral_min_loop_gain = 0.08;
   // 4.8 mm, between two bounds:
   // - below marker height - sphere radius = 6 - 0.8 = 5.2 mm: if contact is never detected the creep stops here,
   //   and with the visual target on the surface the landmark spheres stay 0.4 mm above the skin instead of

@@ -130,7 +130,7 @@ double LineOfSightWeight(const HybridParams& p, double fit_residual_px);
 ///   K_T = 0.3 on every axis; C_S = diag(0, 0, 3e-4 m/N, 0, 0, 0); f_d = (0, 0, 0.5 N, 0, 0, 0);
 ///   integral force mode, mean depth choice, plain pseudo-inverse; tick 0.033 s; approach 3 mm at 2 mm/s,
 ///   starting below 1 px servo error; contact above 0.2 f_d (at least 0.05 N); k_i = 2e-4 m/N per tick, loop
-///   gain at least 0.15;
+///   gain at least 0.08;
 ///   |z_i| <= 4.8 mm (below the 6 mm marker height minus the 0.8 mm sphere radius); K_tilt = 0.3; W applied;
 ///   limits 1 mm, 0.02 rad per tick.
 HybridParams DefaultHybridParams();
