@@ -61,8 +61,8 @@ HybridParams DefaultHybridParams() {
   // A loop gain of at least 0.08 (a time constant of about 12 ticks, 0.4 s): below 400 N/m k_i = 2e-4 gives less
   // (0.04 at 200 N/m, 0.8 s), and a soft skin then settles in about 2 s. Not more: the tool must have turned to
   // the force-refined normal before the force settles (the axis is judged over the settled contact), and the
-  // refinement takes a still tip; with 0.15 a 500 N/m skin settled before a 10 deg camera normal error was
-  // turned out.
+  // refinement needs a tip that does not slide; with 0.15 a 500 N/m skin settled before a 10 deg camera normal
+  // error was turned out.
   p.integral_min_loop_gain = 0.08;
   // 4.8 mm, between two bounds:
   // - below marker height - sphere radius = 6 - 0.8 = 5.2 mm: if contact is never detected the creep stops here,
