@@ -16,6 +16,19 @@ namespace hfv::reporting::internal {
 
 namespace topics = hfv::dds::topics;
 
+namespace {
+/// One gnuplot `plot` command of these parts, one per line; kEmptyPlot when there are none.
+void WritePlotCommand(std::ostream& o, const std::vector<std::string>& parts) {
+  if (parts.empty()) {
+    o << kEmptyPlot;
+    return;
+  }
+  o << "plot ";
+  for (size_t i = 0; i < parts.size(); ++i) o << (i ? ", \\\n     " : "") << parts[i];
+  o << "\n";
+}
+}  // namespace
+
 void Builder::BuildPhaseSpans() {
   for (size_t i = 0; i < rec_.task.size(); ++i) {
     const TaskRow& r = rec_.task[i];
@@ -149,13 +162,7 @@ void Builder::FeaturePlot(int spot, const SpotSegments& seg) {
                     "with points pt 7 ps 0.15 lc k+1 notitle");
   }
   if (have_sd) parts.push_back("$final using 1:2:3 with points pt 2 ps 2.5 lw 2 lc variable title 's_d (last)'");
-  if (parts.empty()) {
-    o << kEmptyPlot;
-  } else {
-    o << "plot ";
-    for (size_t i = 0; i < parts.size(); ++i) o << (i ? ", \\\n     " : "") << parts[i];
-    o << "\n";
-  }
+  WritePlotCommand(o, parts);
   RunGnuplot(p, o.str());
 }
 
@@ -192,15 +199,8 @@ void Builder::ForcePlot() {
   if (have_config_) {
     parts.push_back(std::to_string(config_.task().f_d_n()) + " with lines dt 2 lc rgb 'black' title 'f_d'");
   }
-  if (nt == 0 && nw == 0) {
-    o << kEmptyPlot;
-    parts.clear();
-  }
-  if (!parts.empty()) {
-    o << "plot ";
-    for (size_t i = 0; i < parts.size(); ++i) o << (i ? ", \\\n     " : "") << parts[i];
-    o << "\n";
-  }
+  if (nt == 0 && nw == 0) parts.clear();  // f_d alone is no figure
+  WritePlotCommand(o, parts);
   RunGnuplot(p, o.str());
 }
 
