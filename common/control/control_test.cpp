@@ -574,6 +574,23 @@ TEST(HybridLaw, LineOfSightTradesTheCameraDepthErrorForTheMarkerHeightError) {
   EXPECT_LT(along_sight, 1.3 * t35);
 }
 
+// Along the line of sight, the tool creeps into the skin by f_c / k before the filtered force passes the contact
+// threshold f_c; the law takes that travel off the line of sight at the touch, so that on a soft skin, seen 35 deg
+// off the normal, the tip still lands on the spot (without it, 0.1 N / 200 N/m tan 35 deg = 0.35 mm beside it).
+TEST(HybridLaw, TheTouchEndsTheLineOfSightWhereTheSkinWasMet) {
+  const HybridLaw law(DefaultHybridParams(), camera::DefaultIntrinsics());
+  for (double k : {200.0, 500.0, 2000.0}) {
+    RunConfig rc;
+    rc.k_n_per_m = k;
+    rc.line_of_sight_weight = 1.0;
+    rc.name = "line of sight, exact depth";
+    const RunResult r = RunClosedLoop(law, rc);
+    EXPECT_EQ(r.bad_status, 0) << k;
+    EXPECT_NEAR(r.tail_mean_force_n, 0.5, 0.025) << k;
+    EXPECT_LT(r.final_place_mm, 0.08) << k << " N/m";
+  }
+}
+
 TEST(HybridLaw, LineOfSightWeightFromTheQuartetResidual) {
   HybridParams p = DefaultHybridParams();
   EXPECT_EQ(LineOfSightWeight(p, 1.0), 0.0);  // off by default

@@ -271,37 +271,65 @@ LawStatus HybridLaw::Step(const HybridInput& in, HybridState* state, HybridOutpu
       const Vec3 r = X_CS.linear().transpose() * in.line_of_sight_C.normalized();
       if (r.z() > 0.5) r_S = Vec3::UnitZ() + w * (r / r.z() - Vec3::UnitZ());
     }
-    // The force target's displacement for offset z_i, with z_t (the offset at contact) taken along r_S = u_S.
-    auto displacement = [&](double offset, double touch, bool contact) -> Vec6 {
-      const double on_ray = contact ? touch : offset;
+    // The force target's displacement for offset z_i: in contact, z_r (where the skin was met) along r_S = u_S
+    // and the rest along the tool axis.
+    auto displacement = [&](double offset, double ray, bool contact) -> Vec6 {
+      const double on_ray = contact ? ray : offset;
       Vec6 d = Vec6::Zero();
       d.head<3>() = on_ray * r_S + (offset - on_ray) * Vec3::UnitZ();
       return d;
     };
-    auto s_star_at = [&](double offset, double touch, bool contact) -> camera::Features {
-      return in.s_d_px - LW * displacement(offset, touch, contact);
+    auto s_star_at = [&](double offset, double ray, bool contact) -> camera::Features {
+      return in.s_d_px - LW * displacement(offset, ray, contact);
     };
     // The offset the image law tracks this tick (before this tick's increment).
     const bool was_contact = state->phase == ForcePhase::kContact;
     double offset_track = state->phase == ForcePhase::kFree ? -p_.approach_distance_m : state->offset_m;
     double touch = state->touch_offset_m;
-    Vec6 xi_track = solve(s_star_at(offset_track, touch, was_contact) - in.s_px);
+    double ray = state->ray_offset_m;
+    Vec6 xi_track = solve(s_star_at(offset_track, ray, was_contact) - in.s_px);
     double dz = 0.0;
     const bool touching = f_z > threshold;
+    // The offset at which f_S,z crossed `level` since the previous tick (linear between the two ticks).
+    auto crossing = [&](double level) {
+      if (!state->have_previous || !(state->previous_force_n < level) || !(f_z > state->previous_force_n)) {
+        return offset_track;
+      }
+      const double a = (level - state->previous_force_n) / (f_z - state->previous_force_n);
+      return state->previous_offset_m + std::clamp(a, 0.0, 1.0) * (offset_track - state->previous_offset_m);
+    };
     if (touching && !was_contact) {
       // Contact: re-anchor the offset at the tool's current position (offset minus the remaining displacement
       // along S z), so that the integrator starts from where the tool is.
-      const double remaining = (Ad_ST * solve(s_star_at(offset_track, touch, false) - in.s_px, true))(2);
+      const double remaining = (Ad_ST * solve(s_star_at(offset_track, ray, false) - in.s_px, true))(2);
+      // The travel into the skin since it was met: past the threshold's crossing, and f_c / k before it.
+      double travel_in = 0.0;
+      const double z_2 = crossing(threshold);
+      const double z_1 = state->half_threshold_offset_m;
+      if (std::isfinite(z_1) && z_2 >= z_1) travel_in = (offset_track - z_2) + 2.0 * (z_2 - z_1);
+      travel_in = std::clamp(travel_in, 0.0, kMaxTouchTravelM);
       offset_track = std::clamp(offset_track - remaining, -p_.max_force_offset_m, p_.max_force_offset_m);
       touch = offset_track;
-      xi_track = solve(s_star_at(offset_track, touch, true) - in.s_px);
+      ray = touch - travel_in;
+      xi_track = solve(s_star_at(offset_track, ray, true) - in.s_px);
       next.phase = ForcePhase::kContact;
       next.contact = true;
       next.touch_offset_m = touch;
+      next.ray_offset_m = ray;
       next.touch_force_n = f_z;
+      o.touch_travel_m = travel_in;
     } else if (state->phase == ForcePhase::kFree &&
-               Rms4(s_star_at(offset_track, touch, false) - in.s_px) < p_.approach_start_servo_px) {
+               Rms4(s_star_at(offset_track, ray, false) - in.s_px) < p_.approach_start_servo_px) {
       next.phase = ForcePhase::kApproach;
+    }
+    if (!next.contact) {  // the force's rise before contact, for the travel into the skin at the touch
+      if (f_z < 0.25 * threshold) next.half_threshold_offset_m = std::numeric_limits<double>::quiet_NaN();
+      if (f_z >= 0.5 * threshold && state->have_previous && state->previous_force_n < 0.5 * threshold) {
+        next.half_threshold_offset_m = crossing(0.5 * threshold);
+      }
+      next.have_previous = true;
+      next.previous_offset_m = offset_track;
+      next.previous_force_n = f_z;
     }
     const bool in_contact = next.phase == ForcePhase::kContact;
     if (in_contact) {
@@ -346,7 +374,7 @@ LawStatus HybridLaw::Step(const HybridInput& in, HybridState* state, HybridOutpu
         step -= Ad_TS * excess;
       }
     }
-    s_star = s_star_at(offset_new, touch, in_contact);
+    s_star = s_star_at(offset_new, ray, in_contact);
   }
 
   o.step_scale = LimitStep(p_.limits, &step);

@@ -47,9 +47,15 @@
 // plate is matched, not the tip) moves the touch by dh tan(view angle). So until contact z_i displaces the
 // target along u_S = e_z + w (r_S - e_z), r_S the line of sight to the spot in S scaled to r_S,z = 1 (d_S =
 // z_i u_S; u_S,z = 1 keeps z_i the travel along the tool axis): the touch is off by (1 - w) d sin - w dh tan.
-// From contact on, what z_i adds beyond its value at contact (HybridState::touch_offset_m) is along the tool
-// axis, as the penetration is: d_S = z_t u_S + (z_i - z_t) e_z. Ignored when the line runs more than 60 deg
-// from the tool axis, or without W.
+// From contact on, what z_i adds beyond the offset z_r at which the tool met the skin is along the tool axis, as
+// the penetration is: d_S = z_r u_S + (z_i - z_r) e_z. The contact is detected only once the filtered force has
+// passed the threshold f_c, after the tool has already crept into the skin by f_c / k (0.3 mm on 300 N/m), so z_r
+// is the offset at detection less that travel, measured from the force's rise during the creep: with z_1, z_2
+// the offsets at which f_S,z rose through f_c / 2 and f_c (interpolated between ticks), f_c / k = 2 (z_2 - z_1).
+// The difference is free of the force filter's delay (the delay itself, about 0.05 mm of creep, is left). Taken
+// along u_S, that travel would put the touch f_c / k tan(view angle) beside the spot; at the detection it moves
+// to the tool axis, and the image law brings the tool back while the force is still low. Ignored when the line
+// runs more than 60 deg from the tool axis, or without W.
 //
 // Orientation target (optional, per tick). The tool's tilt (rotation about tool x and y) is barely observable in
 // the image: at 0.1 m a 5 deg tilt of the 12 mm quartet moves its image by 0.1-0.3 px (docs/METHOD.md §Law), and in L
@@ -66,6 +72,8 @@
 // types, allocates nothing, never throws, and returns a status. On failure it outputs hold (zero step,
 // X_RT_next = X_RT) and leaves the state unchanged.
 #pragma once
+
+#include <limits>
 
 #include "camera/pinhole.hpp"
 #include "control/step_limits.hpp"
@@ -120,6 +128,8 @@ struct HybridParams {
 inline constexpr double kStiffnessTravelM = 3e-4;
 /// Largest factor by which integral_min_loop_gain raises integral_gain_m_per_n.
 inline constexpr double kMaxIntegralGainRaise = 4.0;
+// The largest travel into the skin before the contact's detection that is taken off the line of sight [m].
+inline constexpr double kMaxTouchTravelM = 1e-3;
 
 /// The weight of the line of sight in the force target's travel before contact, 0..1: 0 when unused, outside
 /// the integral mode, without W, or when the residual is not finite. (Step also falls back to the tool axis when
@@ -142,16 +152,19 @@ void ValidateHybridParams(const HybridParams& p);
 struct HybridState {
   ForcePhase phase = ForcePhase::kFree;
   double offset_m = 0.0;  // z_i: force-target displacement beyond the visual target along S z [m]
-  double touch_offset_m = 0.0;  // z_i when contact began (the part of z_i taken along the line of sight) [m]
+  double touch_offset_m = 0.0;  // z_i when contact was detected [m]
   double touch_force_n = 0.0;   // f_S,z when contact began [N]
+  // The part of z_i taken along the line of sight in contact: touch_offset_m less the tool's travel into the
+  // skin before the contact was detected (see HybridLaw) [m].
+  double ray_offset_m = 0.0;
+  // Before contact: the previous tick's tracked offset and f_S,z, and the offset at which f_S,z last rose
+  // through half the contact threshold (NaN: not since it was last below a quarter of it) [m, N].
+  bool have_previous = false;
+  double previous_offset_m = 0.0;
+  double previous_force_n = 0.0;
+  double half_threshold_offset_m = std::numeric_limits<double>::quiet_NaN();
   bool contact = false;   // contact detected (latched)
-  void Reset() {
-    phase = ForcePhase::kFree;
-    offset_m = 0.0;
-    touch_offset_m = 0.0;
-    touch_force_n = 0.0;
-    contact = false;
-  }
+  void Reset() { *this = HybridState(); }
 };
 
 /// One tick's inputs. All features in centred px (camera::PinholeCamera::ProjectCentred), 4 points in the same
@@ -183,6 +196,7 @@ struct HybridOutput {
   double offset_m = 0.0;            // z_i after the tick (integral mode) or (C_S (f_d - f_S))_z (proportional)
   double stiffness_n_per_m = 0.0;   // integral mode in contact: the stiffness measured since the touch (0: none)
   double integral_gain_m_per_n = 0.0;  // integral mode in contact: the k_i of this tick
+  double touch_travel_m = 0.0;  // integral mode, the tick contact is detected: the travel into the skin before it
   double axis_error_rad = 0.0;      // angle between the tool z axis and the axis target (0 if none)
   bool saturated = false;           // the step was scaled by the limits
   double step_scale = 1.0;          // the scale applied (1 = none)
