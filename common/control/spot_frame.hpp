@@ -69,7 +69,7 @@ struct NormalRefinerParams {
   double max_tilt_rad = 0.35;   ///< a force direction further than this from the camera's normal is ignored
   /// A tick whose tip moved more than this across the normal is a sliding one: friction (up to atan(mu) off the
   /// normal) then pulls the force direction along, so it is not used [m per tick], > 0.
-  double max_slide_m = 2e-5;
+  double max_slide_m = 5e-6;
 };
 /// Throws std::invalid_argument naming the field.
 void ValidateNormalRefinerParams(const NormalRefinerParams& p);
