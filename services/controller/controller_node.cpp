@@ -10,7 +10,6 @@
 #include "dds/header.hpp"
 #include "dds/topics.hpp"
 #include "service/heartbeat_monitor.hpp"
-#include "service/ready.hpp"
 #include "service/log.hpp"
 
 namespace hfv::controller_service {
@@ -55,12 +54,13 @@ ControllerNode::ControllerNode(const hfv::service::Startup& startup)
       wrench_reader_(participant_, topics::kMeasuredCf, participant_.Profile(QosClass::kSensor), 256),
       js_reader_(participant_, topics::kMeasuredJs, participant_.Profile(QosClass::kSensor), lockstep_ ? 256 : 4),
       directive_reader_(participant_, topics::kDirective, participant_.Profile(QosClass::kCommand), 256),
-      features_in_(features_reader_),
-      spots_in_(spots_reader_),
-      wrench_in_(wrench_reader_),
-      js_in_(js_reader_),
-      directive_in_(directive_reader_),
-      writers_(participant_, "hfv-controller") {
+      js_in_(js_reader_, topics::kMeasuredJs),
+      features_in_(features_reader_, topics::kFeatures),
+      spots_in_(spots_reader_, topics::kSpotTargets),
+      wrench_in_(wrench_reader_, topics::kMeasuredCf),
+      directive_in_(directive_reader_, topics::kDirective),
+      writers_(participant_, "hfv-controller"),
+      hold_(scene_.X_RT_home) {
   writers_.Watch(directive_reader_, "hfv/directive");
   const auto& task = startup.config.task();
   servo_threshold_px_ = task.servo_error_threshold_px();
@@ -69,7 +69,6 @@ ControllerNode::ControllerNode(const hfv::service::Startup& startup)
   home_tol_m_ = startup.config.home().position_tolerance_m();
   home_tol_rad_ = startup.config.home().orientation_tolerance_rad();
   f_d_ = task.f_d_n();
-  X_hold_ = scene_.X_RT_home;
   estimate_wait_ticks_ = static_cast<uint64_t>(std::ceil(1.0 / scene_.tick_s));  // 1 s
   for (size_t i = 0; i < 4; ++i) {
     pattern_.corners_m[i] = Eigen::Vector2d(scene_.landmarks.corners_P[i].x(), scene_.landmarks.corners_P[i].y());
@@ -84,96 +83,81 @@ ControllerNode::ControllerNode(const hfv::service::Startup& startup)
 }
 
 int ControllerNode::Run() {
-  const std::vector<hfv::service::ReadyCheck> checks = {
-      {"a hfv/features writer", [&] { return features_reader_.counters().matched >= 1; }},
-      {"a hfv/spot_targets writer", [&] { return spots_reader_.counters().matched >= 1; }},
-      {"a PSM1/body/measured_cf writer", [&] { return wrench_reader_.counters().matched >= 1; }},
-      {"a PSM1/measured_js writer", [&] { return js_reader_.counters().matched >= 1; }},
-      {"a hfv/directive writer", [&] { return directive_reader_.counters().matched >= 1; }},
-      {"a PSM1/servo_cp reader", [&] { return target_writer_.counters().matched >= 1; }},
-  };
-  if (lockstep_ && !hfv::service::AwaitEndpoints("hfv-controller", heartbeat_, checks, 120s)) {
-    return hfv::service::StopRequested() ? 0 : 1;
-  }
-  if (lockstep_) {
-    RunLockstep();
-  } else {
-    RunRealtime();
-  }
+  return hfv::service::RunComponent(
+      *this, lockstep_, hfv::service::TickDriverOptions("hfv-controller", heartbeat_, startup_, scene_.tick_s));
+}
+
+std::vector<hfv::service::InputPort*> ControllerNode::Inputs() {
+  if (lockstep_) return {&js_in_, &features_in_, &spots_in_, &wrench_in_, &directive_in_};
+  return {&features_in_, &js_in_, &spots_in_, &wrench_in_, &directive_in_};
+}
+
+std::vector<hfv::service::ReadyCheck> ControllerNode::OutputChecks() {
+  return {hfv::service::ReaderOf(target_writer_, topics::kServoCp)};
+}
+
+void ControllerNode::Deactivate(const hfv::service::DriverStats& stats) {
   hfv::service::Logf(hfv::service::LogLevel::kInfo, "hfv-controller: stopped after %llu ticks (%llu holds, %llu abandoned ticks)\n",
-               static_cast<unsigned long long>(ticks_), static_cast<unsigned long long>(holds_),
-               static_cast<unsigned long long>(abandoned_));
-  return 0;
+               static_cast<unsigned long long>(ticks_), static_cast<unsigned long long>(hold_.holds()),
+               static_cast<unsigned long long>(stats.abandoned));
 }
 
-template <class In, class Msg>
-TickWait ControllerNode::Await(In& in, uint64_t n, std::chrono::milliseconds timeout, Msg& out, const char* what) {
-  const TickWait w = in.WaitFor(n, timeout, out);
-  if (w == TickWait::kAhead || w == TickWait::kTimeout) abandoned_++;
-  if (w == TickWait::kTimeout) {
-    hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-controller: tick %llu abandoned: no %s of that tick within the wall timeout\n",
-                 static_cast<unsigned long long>(n), what);
+void ControllerNode::Step(const hfv::service::StepTick& t) {
+  // Fresh by arrival (the reader's reception time), never by the sender's stamp: hosts' clocks differ. In lockstep
+  // every input is in and fresh.
+  const bool js_ok = js_in_.have() && js_in_.fresh();
+  const bool wrench_ok = wrench_in_.have() && wrench_in_.fresh();
+  const TickInputs in{js_in_.sample(),
+                      features_in_.sample(),
+                      spots_in_.sample(),
+                      wrench_in_.sample(),
+                      directive_in_.sample(),
+                      /*have_features=*/true,
+                      spots_in_.have(),
+                      wrench_ok,
+                      directive_in_.have(),
+                      !js_ok || !wrench_ok || !features_in_.fresh() ? msg::HOLD_STALE_INPUT : msg::HOLD_NONE};
+  if (!js_ok) {  // realtime: no joints to serve from; the latched pose, unchanged
+    Publish(t.tick, t.stamp_ns, Hold(msg::HOLD_STALE_INPUT), in);
+    return;
   }
-  return w;
-}
-
-void ControllerNode::RunLockstep() {
-  const auto timeout = std::chrono::milliseconds(
-      static_cast<int64_t>(1000.0 * startup_.config.sim().lockstep_wall_timeout_s()));
-  while (!hfv::service::StopRequested()) {
-    uint64_t n = 0;
-    if (!js_in_.PeekTick(100ms, &n)) {
-      Heartbeat(last_tick_);
-      continue;
-    }
-    Inputs in;
-    if (js_in_.WaitFor(n, 0ms, in.js) != TickWait::kReady) continue;
-    if (Await(features_in_, n, timeout, in.features, "hfv/features") != TickWait::kReady) continue;
-    if (Await(spots_in_, n, timeout, in.spots, "hfv/spot_targets") != TickWait::kReady) continue;
-    if (Await(wrench_in_, n, timeout, in.wrench, "PSM1/body/measured_cf") != TickWait::kReady) continue;
-    if (Await(directive_in_, n, timeout, in.directive, "hfv/directive") != TickWait::kReady) continue;
-    in.have_features = in.have_spots = in.have_wrench = in.have_directive = true;
-    Process(n, static_cast<int64_t>(in.js.header().stamp_ns()), in);
-  }
-}
-
-void ControllerNode::RunRealtime() {
-  const int64_t stale_ns = static_cast<int64_t>(3.0 * scene_.tick_s * 1e9);
-  while (!hfv::service::StopRequested()) {
-    Inputs in;
-    hfv::dds::ReceiveInfo features_info, js_info, wrench_info;
-    if (!features_reader_.PopWait(in.features, 100ms, &features_info)) {
-      Heartbeat(last_tick_);
-      continue;
-    }
-    in.have_features = true;
-    const int64_t now = SteadyNowNs();
-    // Fresh by arrival (the reader's reception time), never by the sender's stamp: hosts' clocks differ.
-    const auto now_steady = std::chrono::steady_clock::now();
-    auto fresh = [&](const hfv::dds::ReceiveInfo& info) { return hfv::dds::ArrivalAgeNs(info, now_steady) <= stale_ns; };
-    const bool js_ok = js_reader_.Latest(in.js, &js_info) && fresh(js_info);
-    in.have_spots = spots_reader_.Latest(in.spots);
-    in.have_wrench = wrench_reader_.Latest(in.wrench, &wrench_info) && fresh(wrench_info);
-    in.have_directive = directive_reader_.Latest(in.directive);
-    if (!js_ok || !in.have_wrench || !fresh(features_info)) in.stale_reason = msg::HOLD_STALE_INPUT;
-    if (!js_ok) {
-      Publish(in.features.header().tick(), now, Hold(msg::HOLD_STALE_INPUT), in);
-      continue;
-    }
-    Process(in.features.header().tick(), now, in);
-  }
+  Process(t.tick, t.stamp_ns, in);
 }
 
 ControllerNode::Outcome ControllerNode::Hold(uint32_t reason) {
   Outcome o;
   o.holding = true;
   o.hold_reason = reason;
-  o.X_RT_target = X_hold_;
+  o.X_RT_target = hold_.X_hold();
   o.mode = msg::MODE_HOLD;
   return o;
 }
 
-void ControllerNode::Process(uint64_t n, int64_t stamp, const Inputs& in) {
+ControllerNode::Outcome ControllerNode::Decide(Outcome o, const std::optional<Pose>& X_RT, uint32_t stale_reason,
+                                               bool foreign_writer, uint32_t mode) {
+  hfv::control::ControllerHoldInput h;
+  h.law_holds = o.holding;
+  h.law_reason = o.hold_reason;
+  h.stale_reason = stale_reason;
+  h.foreign_writer = foreign_writer;
+  h.first_tick = ticks_ == 1;
+  h.pose_known = X_RT.has_value();
+  if (X_RT) h.X_RT = *X_RT;
+  h.directive_mode = mode;
+  const hfv::control::ControllerHoldOutcome d = hold_.Step(h);
+  if (d.hold_began) {
+    hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-controller: tick %llu: hold (%s)\n", static_cast<unsigned long long>(last_tick_),
+                 hfv::service::HoldReasonName(d.reason));
+  }
+  if (d.hold_ended) {
+    hfv::service::Logf(hfv::service::LogLevel::kInfo, "hfv-controller: tick %llu: hold ends\n", static_cast<unsigned long long>(last_tick_));
+  }
+  if (d.holding) o = Hold(d.reason);
+  o.mode = d.mode;
+  return o;
+}
+
+void ControllerNode::Process(uint64_t n, int64_t stamp, const TickInputs& in) {
   if (lockstep_) hfv::service::SetLogSimTime(stamp);  // the tick's sim time in lockstep
   const bool foreign_writer = writers_.Holding(n);
   ticks_++;
@@ -183,7 +167,7 @@ void ControllerNode::Process(uint64_t n, int64_t stamp, const Inputs& in) {
   hfv::kinematics::JointVector q(nj);
   for (int i = 0; i < nj; ++i) q[i] = in.js.position()[i];
   if (hfv::kinematics::ForwardKinematics(scene_.psm, q, chain_) != hfv::kinematics::KinematicsStatus::kOk) {
-    Publish(n, stamp, HoldFrom(msg::HOLD_INVALID_INPUT, std::nullopt), in);
+    Publish(n, stamp, Decide(Hold(msg::HOLD_INVALID_INPUT), std::nullopt, msg::HOLD_NONE, false, 0), in);
     return;
   }
   const Pose X_RT = chain_.X_BT;
@@ -197,69 +181,67 @@ void ControllerNode::Process(uint64_t n, int64_t stamp, const Inputs& in) {
     }
   } remember_tip{this, X_RT.translation()};
   if (!in.have_directive) {
-    Publish(n, stamp, HoldFrom(msg::HOLD_STARTUP, X_RT), in);
+    Publish(n, stamp, Decide(Hold(msg::HOLD_STARTUP), X_RT, msg::HOLD_NONE, false, 0), in);
     return;
   }
   const uint32_t mode = in.directive.mode();
   const long spot = in.directive.target_spot();
-  if (mode != mode_ || spot != spot_) {  // a new directive: reset what belongs to the old one
-    if (mode == msg::MODE_SERVO) {
-      state_.Reset();
-      have_touch_ = false;  // each attempt finds the skin anew
-    }
-    if (spot != spot_) {  // a retry of the same spot keeps its refined normal and its accepted estimate
-      refiner_.Reset();
-      have_normal_used_ = false;
-      estimate_accepted_ = false;
-      have_roll_ = false;
-      spot_since_tick_ = n;
-      X_spot_start_ = X_RT;
-    }
-    if (mode == msg::MODE_RETRACT) X_retract_goal_ = X_RT * Pose(Eigen::Translation3d(0.0, 0.0, -retract_height_m_));
-    mode_ = mode;
-    spot_ = spot;
+  // A new directive: reset what belongs to the old one.
+  const hfv::control::DirectiveChange change = hold_.Directive(mode, spot);
+  if (change.new_attempt) {
+    state_.Reset();
+    have_touch_ = false;  // each attempt finds the skin anew
   }
+  if (change.new_spot) {  // a retry of the same spot keeps its refined normal and its accepted estimate
+    refiner_.Reset();
+    have_normal_used_ = false;
+    estimate_accepted_ = false;
+    have_roll_ = false;
+    spot_since_tick_ = n;
+    X_spot_start_ = X_RT;
+  }
+  if (change.retract) X_retract_goal_ = X_RT * Pose(Eigen::Translation3d(0.0, 0.0, -retract_height_m_));
   Outcome o;
   if (mode == msg::MODE_HOME || mode == msg::MODE_RETRACT) {
-    // When the plate height is to be learned, the first home move ends with the tool tilted about its tip to
-    // each of kCalibrationTilts in turn, so that the tool axis turns in the camera's view.
-    const bool calibrating = mode == msg::MODE_HOME && CalibrationPending();
-    if (calibrating) UpdateMarkerHeight(-1);
-    Pose goal = mode == msg::MODE_HOME ? scene_.X_RT_home : X_retract_goal_;
-    if (calibrating) {
-      goal = scene_.X_RT_home * Eigen::AngleAxisd(kCalibrationTiltRad, kCalibrationTilts[calibration_step_]);
-    }
-    hfv::control::HomeOutput h;
-    if (home_.Step(X_RT, goal, &h) != hfv::control::LawStatus::kOk) {
-      o = HoldFrom(msg::HOLD_INVALID_INPUT, X_RT);
-    } else {
-      o.X_RT_target = h.X_RT_next;
-      o.position_error = h.position_error_m;
-      o.rotation_error = h.rotation_error_rad;
-      o.saturated = h.saturated;
-      const double tol = mode == msg::MODE_HOME ? home_tol_m_ : 5.0 * home_tol_m_;
-      o.converged = h.position_error_m <= tol && h.rotation_error_rad <= home_tol_rad_;
-      if (calibrating) {
-        if (o.converged) calibration_step_++;
-        o.converged = false;
-      }
-    }
+    o = ServeHome(mode, X_RT);
   } else if (mode == msg::MODE_SERVO) {
     o = Servo(X_RT, spot, in);
   } else {
-    o = HoldFrom(msg::HOLD_DIRECTIVE, X_RT);
+    o = Hold(msg::HOLD_DIRECTIVE);
   }
-  if (in.stale_reason != msg::HOLD_NONE && !o.holding) o = HoldFrom(in.stale_reason, X_RT);
-  if (foreign_writer && !o.holding) o = HoldFrom(msg::HOLD_FOREIGN_WRITER, X_RT);
-  o.mode = o.holding ? msg::MODE_HOLD : mode;
+  o = Decide(o, X_RT, in.stale_reason, foreign_writer, mode);
   o.spot = spot;
   if (in.have_wrench) o.force = in.wrench.force_n()[2];
-  if (!o.holding && holding_) {
-    hfv::service::Logf(hfv::service::LogLevel::kInfo, "hfv-controller: tick %llu: hold ends\n", static_cast<unsigned long long>(n));
-    holding_ = false;
-    hold_reason_ = msg::HOLD_NONE;
-  }
   Publish(n, stamp, o, in);
+}
+
+// HOME: the home law toward the home pose; RETRACT: toward the retract goal latched when it began.
+ControllerNode::Outcome ControllerNode::ServeHome(uint32_t mode, const Pose& X_RT) {
+  Outcome o;
+  // When the plate height is to be learned, the first home move ends with the tool tilted about its tip to
+  // each of kCalibrationTilts in turn, so that the tool axis turns in the camera's view.
+  const bool calibrating = mode == msg::MODE_HOME && CalibrationPending();
+  if (calibrating) UpdateMarkerHeight(-1);
+  Pose goal = mode == msg::MODE_HOME ? scene_.X_RT_home : X_retract_goal_;
+  if (calibrating) {
+    goal = scene_.X_RT_home * Eigen::AngleAxisd(kCalibrationTiltRad, kCalibrationTilts[calibration_step_]);
+  }
+  hfv::control::HomeOutput h;
+  if (home_.Step(X_RT, goal, &h) != hfv::control::LawStatus::kOk) {
+    o = Hold(msg::HOLD_INVALID_INPUT);
+  } else {
+    o.X_RT_target = h.X_RT_next;
+    o.position_error = h.position_error_m;
+    o.rotation_error = h.rotation_error_rad;
+    o.saturated = h.saturated;
+    const double tol = mode == msg::MODE_HOME ? home_tol_m_ : 5.0 * home_tol_m_;
+    o.converged = h.position_error_m <= tol && h.rotation_error_rad <= home_tol_rad_;
+    if (calibrating) {
+      if (o.converged) calibration_step_++;
+      o.converged = false;
+    }
+  }
+  return o;
 }
 
 hfv::control::MarkerHeightParams ControllerNode::MarkerHeightParamsFor(const hfv::model::Scene& scene) {
@@ -270,7 +252,7 @@ hfv::control::MarkerHeightParams ControllerNode::MarkerHeightParamsFor(const hfv
 
 // The plate's sphere centres as hfv/features measures them (image points at their PnP depths), with the tool
 // pose of the same tick, stored when the tool has moved or turned since the last sample.
-void ControllerNode::LearnMarkerHeight(const Pose& X_RT, const Inputs& in) {
+void ControllerNode::LearnMarkerHeight(const Pose& X_RT, const TickInputs& in) {
   if (!(marker_accept_sigma_m_ > 0.0) || !in.have_features || !in.features.valid() || in.features.from_oracle() ||
       !Finite(in.features.s_px()) || !Finite(in.features.depth_m())) {
     return;
@@ -326,68 +308,33 @@ void ControllerNode::UpdateMarkerHeight(long spot) {
   }
 }
 
-ControllerNode::Outcome ControllerNode::HoldFrom(uint32_t reason, std::optional<Pose> X_RT) {
-  if (!holding_ || reason != hold_reason_) {
-    hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-controller: tick %llu: hold (%s)\n", static_cast<unsigned long long>(last_tick_),
-                 hfv::service::HoldReasonName(reason));
-  }
-  if (!holding_ || ticks_ == 1) {  // latch once, when the hold begins (holding_ starts true: also tick 1)
-    if (X_RT) X_hold_ = *X_RT;
-    holding_ = true;
-    holds_++;
-  }
-  hold_reason_ = reason;
-  return Hold(reason);
-}
-
-ControllerNode::Outcome ControllerNode::Servo(const Pose& X_RT, long spot, const Inputs& in) {
+// SERVO: the hybrid law toward the spot as the camera estimates it, in named steps: the features, the spot's
+// estimate (or the wait for it), the force, the normal to use, the depth from the touch, the plate's image on the
+// spot, the law.
+ControllerNode::Outcome ControllerNode::Servo(const Pose& X_RT, long spot, const TickInputs& in) {
   if (!in.have_features || !in.features.valid() || !Finite(in.features.s_px()) || !Finite(in.features.depth_m())) {
     // The plate lost with the roll this spot had: its retry takes another (ChooseRoll).
     if (have_roll_ && spot >= 0 && spot < static_cast<long>(msg::kMaxSpots)) plate_lost_[spot] = true;
-    return HoldFrom(msg::HOLD_FEATURES_INVALID, X_RT);
+    return Hold(msg::HOLD_FEATURES_INVALID);
   }
-  // The spot's frame estimate: the oracle's entry of that spot, else the target-coloured quartet, once an image
-  // taken after this spot's directive shows it (the image of tick n shows the colours of directive n - 1).
-  const msg::SpotTarget* target = nullptr;
-  if (in.have_spots) {
-    for (uint32_t i = 0; i < std::min<uint32_t>(in.spots.count(), msg::kMaxSpots); ++i) {
-      const msg::SpotTarget& e = in.spots.spots()[i];
-      if (static_cast<long>(e.spot_id()) == spot) target = &e;
-      if (e.spot_id() == msg::TARGET_QUARTET && target == nullptr) target = &e;
-    }
-  }
+  const msg::SpotTarget* target = FindTarget(spot, in);
   if (target != nullptr && target->valid() &&
       (target->spot_id() != msg::TARGET_QUARTET || target->latched_tick() > spot_since_tick_)) {
     estimate_accepted_ = true;
   }
   if (!estimate_accepted_ && spot >= 0 && last_tick_ - spot_since_tick_ <= 3 * estimate_wait_ticks_) {
-    // The new target's colours are not in an image yet: stay where the spot began. If the camera still sees
-    // no target quartet after the wait, the instrument may stand between them: step aside, across the view
-    // (control/plate_roll.hpp), first to one side, then to the other.
-    Outcome o;
-    o.X_RT_target = X_spot_start_;
-    const uint64_t waited = last_tick_ - spot_since_tick_;
-    if (waited > estimate_wait_ticks_) {
-      const Pose aside = hfv::control::LookAsidePose(camera_, X_RC_, X_spot_start_, kLookAsideM,
-                                                     waited > 2 * estimate_wait_ticks_);
-      hfv::control::HomeOutput h;
-      if (home_.Step(X_RT, aside, &h) == hfv::control::LawStatus::kOk) o.X_RT_target = h.X_RT_next;
-      if (waited == estimate_wait_ticks_ + 1 || waited == 2 * estimate_wait_ticks_ + 1) {
-        hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-controller: spot %ld: no target quartet in view; stepping the tool aside\n", spot);
-      }
-    }
-    return o;
+    return AwaitEstimate(X_RT, spot);
   }
   if (!estimate_accepted_ || target == nullptr || !target->valid() || !Finite(target->normal_C()) ||
       !Finite(target->position_C_m()) || !Finite(target->x_axis_C()) || spot < 0) {
-    if (!holding_) {
+    if (!hold_.holding()) {
       hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-controller: spot %ld: %s\n", spot,
                    target == nullptr ? "no estimate of its frame" : "its frame estimate is not valid");
     }
-    return HoldFrom(msg::HOLD_FEATURES_INVALID, X_RT);
+    return Hold(msg::HOLD_FEATURES_INVALID);
   }
   if (!in.have_wrench || !in.wrench.healthy() || !Finite(in.wrench.force_n()) || !Finite(in.wrench.torque_nm())) {
-    return HoldFrom(msg::HOLD_FORCE_UNHEALTHY, X_RT);
+    return Hold(msg::HOLD_FORCE_UNHEALTHY);
   }
   // The spot frame as the camera estimates it (z into the skin), its normal refined by the contact force.
   const Vec3 z_C = -Vec3(target->normal_C()[0], target->normal_C()[1], target->normal_C()[2]).normalized();
@@ -397,41 +344,94 @@ ControllerNode::Outcome ControllerNode::Servo(const Pose& X_RT, long spot, const
   X_CS.linear() << x_C, z_C.cross(x_C), z_C;
   X_CS.translation() = Vec3(target->position_C_m()[0], target->position_C_m()[1], target->position_C_m()[2]);
   const Eigen::Matrix3d& R_RC = X_RC_.linear();
+  const Vec3 n_R = NormalToUse(X_RT, R_RC, z_C, in);
+  normal_sigma_rad_ = target->normal_sigma_rad();
+  Pose X_CS_refined = hfv::control::TiltOnto(X_CS, R_RC.transpose() * n_R);
+  if (!state_.contact) {
+    line_of_sight_w_ = hfv::control::LineOfSightWeight(hybrid_.params(), target->fit_residual_px());
+    UpdateMarkerHeight(spot);
+  }
+  X_CS_refined = DepthFromTouch(X_RT, X_CS, n_R, X_CS_refined);
+  if (!have_roll_ && choose_roll_) ChooseRoll(spot, X_CS_refined, in.js);
+  if (!have_roll_ && !choose_roll_) {
+    have_roll_ = true;
+    roll_rad_ = 0.0;
+  }
+  hfv::camera::Features s_d;
+  hfv::camera::Depths Z_d;
+  if (!hfv::control::PlateOnSpot(camera_, hfv::control::RollAboutZ(X_CS_refined, roll_rad_), pattern_, &s_d, &Z_d) ||
+      !s_d.allFinite() || !Z_d.allFinite()) {
+    return Hold(msg::HOLD_FEATURES_INVALID);
+  }
+  return StepHybrid(X_RT, X_CS, X_CS_refined, n_R, s_d, Z_d, in);
+}
+
+// The spot's frame estimate: the oracle's entry of that spot, else the target-coloured quartet (nullptr: none).
+// Servo accepts it once an image taken after this spot's directive shows it (the image of tick n shows the
+// colours of directive n - 1).
+const msg::SpotTarget* ControllerNode::FindTarget(long spot, const TickInputs& in) {
+  const msg::SpotTarget* target = nullptr;
+  if (in.have_spots) {
+    for (uint32_t i = 0; i < std::min<uint32_t>(in.spots.count(), msg::kMaxSpots); ++i) {
+      const msg::SpotTarget& e = in.spots.spots()[i];
+      if (static_cast<long>(e.spot_id()) == spot) target = &e;
+      if (e.spot_id() == msg::TARGET_QUARTET && target == nullptr) target = &e;
+    }
+  }
+  return target;
+}
+
+// The new target's colours are not in an image yet: stay where the spot began. If the camera still sees no target
+// quartet after the wait, the instrument may stand between them: step aside, across the view
+// (control/plate_roll.hpp), first to one side, then to the other.
+ControllerNode::Outcome ControllerNode::AwaitEstimate(const Pose& X_RT, long spot) {
+  Outcome o;
+  o.X_RT_target = X_spot_start_;
+  const uint64_t waited = last_tick_ - spot_since_tick_;
+  if (waited > estimate_wait_ticks_) {
+    const Pose aside = hfv::control::LookAsidePose(camera_, X_RC_, X_spot_start_, kLookAsideM,
+                                                   waited > 2 * estimate_wait_ticks_);
+    hfv::control::HomeOutput h;
+    if (home_.Step(X_RT, aside, &h) == hfv::control::LawStatus::kOk) o.X_RT_target = h.X_RT_next;
+    if (waited == estimate_wait_ticks_ + 1 || waited == 2 * estimate_wait_ticks_ + 1) {
+      hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-controller: spot %ld: no target quartet in view; stepping the tool aside\n", spot);
+    }
+  }
+  return o;
+}
+
+// The normal the tool turns to and s_d is made with, in R: the camera's (z_C, by R_RC) refined by the contact
+// force, but in contact turned toward the refined one by at most kMaxTurnInContactRad a tick (a fast turn of a
+// tool pressed into the skin makes force peaks). Sets normal_camera_R_.
+Vec3 ControllerNode::NormalToUse(const Pose& X_RT, const Eigen::Matrix3d& R_RC, const Vec3& z_C,
+                                 const TickInputs& in) {
   const Vec3 f_on_skin_R = X_RT.linear() * Vec3(in.wrench.force_n()[0], in.wrench.force_n()[1], in.wrench.force_n()[2]);
   normal_camera_R_ = R_RC * z_C;
   const Vec3 tip_step_R = have_last_tip_ ? Vec3(X_RT.translation() - last_tip_R_) : Vec3(Vec3::Constant(NAN));
   const Vec3 n_refined_R = refiner_.Update(normal_camera_R_, f_on_skin_R, state_.contact, tip_step_R);
-  // The normal the tool turns to and s_d is made with: the refined one, but in contact turned toward it by at most
-  // kMaxTurnInContactRad a tick (a fast turn of a tool pressed into the skin makes force peaks).
   if (!state_.contact || !have_normal_used_) {
     normal_used_R_ = n_refined_R;
   } else {
     normal_used_R_ = hfv::control::TurnToward(normal_used_R_, n_refined_R, kMaxTurnInContactRad);
   }
   have_normal_used_ = true;
-  const Vec3& n_R = normal_used_R_;
-  normal_sigma_rad_ = target->normal_sigma_rad();
-  hfv::control::HybridInput h;
-  hfv::camera::Features s_d;
-  hfv::camera::Depths Z_d;
-  Pose X_CS_refined = hfv::control::TiltOnto(X_CS, R_RC.transpose() * n_R);
-  // After the touch, when the force says that the camera's normal was far off, the centre slides along the
-  // camera's line of sight onto the skin where the tip found it: the camera's depth error follows its tilt
-  // error (a quartet's tilt barely shows in its image, least on a curved patch whose spheres are not
-  // coplanar), and a depth error d places the tool d sin(view angle) off the spot. The touch's own error is
-  // the hand-eye calibration's (the tip is known in R, the line of sight in C), so it weighs in only from
-  // kTouchTrustRad of disagreement between the two normals (fully from kTouchTrustRad + kTouchRampRad; never
-  // lowered within an attempt, so that the target does not follow the refined normal's jitter), blended in
-  // over kTouchBlendTicks (the tool then moves in contact, so not in one step).
+  return normal_used_R_;
+}
+
+// After the touch, when the force says that the camera's normal was far off, the centre slides along the camera's
+// line of sight onto the skin where the tip found it: the camera's depth error follows its tilt error (a quartet's
+// tilt barely shows in its image, least on a curved patch whose spheres are not coplanar), and a depth error d
+// places the tool d sin(view angle) off the spot. The touch's own error is the hand-eye calibration's (the tip is
+// known in R, the line of sight in C), so it weighs in only from kTouchTrustRad of disagreement between the two
+// normals (fully from kTouchTrustRad + kTouchRampRad; never lowered within an attempt, so that the target does not
+// follow the refined normal's jitter), blended in over kTouchBlendTicks (the tool then moves in contact, so not in
+// one step). Returns X_CS_refined, moved.
+Pose ControllerNode::DepthFromTouch(const Pose& X_RT, const Pose& X_CS, const Vec3& n_R, Pose X_CS_refined) {
   if (state_.contact && !have_touch_) {
     have_touch_ = true;
     touch_R_ = X_RT.translation();
     touch_ticks_ = 0;
     trust_touch_ = 0.0;
-  }
-  if (!state_.contact) {
-    line_of_sight_w_ = hfv::control::LineOfSightWeight(hybrid_.params(), target->fit_residual_px());
-    UpdateMarkerHeight(spot);
   }
   if (have_touch_ && line_of_sight_w_ < 1.0) {
     const double disagree = std::acos(std::clamp(n_R.dot(normal_camera_R_), -1.0, 1.0));
@@ -444,15 +444,15 @@ ControllerNode::Outcome ControllerNode::Servo(const Pose& X_RT, long spot, const
     const double w = (1.0 - line_of_sight_w_) * trust_touch_ * static_cast<double>(touch_ticks_) / kTouchBlendTicks;
     X_CS_refined.translation() = X_RC.inverse() * Vec3(spot_R + w * (moved_R - spot_R));
   }
-  if (!have_roll_ && choose_roll_) ChooseRoll(spot, X_CS_refined, in.js);
-  if (!have_roll_ && !choose_roll_) {
-    have_roll_ = true;
-    roll_rad_ = 0.0;
-  }
-  if (!hfv::control::PlateOnSpot(camera_, hfv::control::RollAboutZ(X_CS_refined, roll_rad_), pattern_, &s_d, &Z_d) ||
-      !s_d.allFinite() || !Z_d.allFinite()) {
-    return HoldFrom(msg::HOLD_FEATURES_INVALID, X_RT);
-  }
+  return X_CS_refined;
+}
+
+// One step of the hybrid law from the features to the plate's image s_d, Z_d on the refined spot frame, with the
+// axis target n_R; the outcome's convergence by the servo error (and the position, task.position_tolerance_m).
+ControllerNode::Outcome ControllerNode::StepHybrid(const Pose& X_RT, const Pose& X_CS, const Pose& X_CS_refined,
+                                                   const Vec3& n_R, const hfv::camera::Features& s_d,
+                                                   const hfv::camera::Depths& Z_d, const TickInputs& in) {
+  hfv::control::HybridInput h;
   for (int i = 0; i < 8; ++i) {
     h.s_px[i] = in.features.s_px()[i];
     h.s_d_px[i] = s_d[i];
@@ -477,7 +477,7 @@ ControllerNode::Outcome ControllerNode::Servo(const Pose& X_RT, long spot, const
   h.line_of_sight_weight = line_of_sight_w_;
   hfv::control::HybridOutput out;
   if (hybrid_.Step(h, &state_, &out) != hfv::control::LawStatus::kOk) {
-    return HoldFrom(msg::HOLD_INVALID_INPUT, X_RT);
+    return Hold(msg::HOLD_INVALID_INPUT);
   }
   Outcome o;
   o.X_RT_target = out.X_RT_next;
@@ -527,7 +527,7 @@ void ControllerNode::ChooseRoll(long spot, const Pose& X_CS, const msg::JointSta
   }
 }
 
-void ControllerNode::Publish(uint64_t n, int64_t stamp, const Outcome& o, const Inputs& in) {
+void ControllerNode::Publish(uint64_t n, int64_t stamp, const Outcome& o, const TickInputs& in) {
   msg::CartesianPose target;
   hfv::dds::Stamp(target, n, stamp, "R");
   hfv::frames::ToPositionQuaternion(o.X_RT_target, target.position_m().data(), target.orientation_xyzw().data());
@@ -560,7 +560,7 @@ void ControllerNode::Publish(uint64_t n, int64_t stamp, const Outcome& o, const 
 }
 
 void ControllerNode::Heartbeat(uint64_t tick) {
-  heartbeat_.Publish(tick, lockstep_ ? 0 : SteadyNowNs(), holding_ ? msg::SERVICE_HOLD : msg::SERVICE_ACTIVE,
+  heartbeat_.Publish(tick, lockstep_ ? 0 : SteadyNowNs(), hold_.holding() ? msg::SERVICE_HOLD : msg::SERVICE_ACTIVE,
                      msg::HOLD_NONE, ticks_,
                      features_reader_.BadSamples() + spots_reader_.BadSamples() + wrench_reader_.BadSamples() +
                          js_reader_.BadSamples() + directive_reader_.BadSamples(),

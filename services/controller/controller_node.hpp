@@ -38,7 +38,9 @@
 #include <cstddef>
 #include <cstdint>
 #include <optional>
+#include <vector>
 
+#include "control/controller_hold.hpp"
 #include "control/home_law.hpp"
 #include "control/hybrid_law.hpp"
 #include "control/marker_height.hpp"
@@ -48,38 +50,41 @@
 #include "dds/participant.hpp"
 #include "kinematics/dh_chain.hpp"
 #include "model/model.hpp"
+#include "service/component.hpp"
 #include "service/heartbeat.hpp"
 #include "service/one_writer.hpp"
 #include "service/service.hpp"
-#include "service/tick_input.hpp"
 
 namespace hfv::controller_service {
 
 namespace msg = hfv::msg;
 using hfv::frames::Pose;
 using hfv::frames::Vec3;
-using hfv::service::TickWait;
 
-class ControllerNode {
+/// hfv-controller as a component (service/component.hpp): configure in the constructor, run by
+/// service::RunComponent.
+class ControllerNode final : public hfv::service::Component {
  public:
   explicit ControllerNode(const hfv::service::Startup& startup);
   int Run();
 
- private:
-  struct Inputs {
-    msg::JointState js;
-    msg::Features features;
-    msg::SpotTargets spots;
-    msg::FilteredWrench wrench;
-    msg::Directive directive;
-    bool have_features = false, have_spots = false, have_wrench = false, have_directive = false;
-    uint32_t stale_reason = msg::HOLD_NONE;
-  };
+  std::vector<hfv::service::InputPort*> Inputs() override;
+  std::vector<hfv::service::ReadyCheck> OutputChecks() override;
+  void Step(const hfv::service::StepTick& t) override;
+  void Idle() override { Heartbeat(last_tick_); }
+  void Deactivate(const hfv::service::DriverStats& stats) override;
 
-  template <class In, class Msg>
-  TickWait Await(In& in, uint64_t n, std::chrono::milliseconds timeout, Msg& out, const char* what);
-  void RunLockstep();
-  void RunRealtime();
+ private:
+  // One tick's inputs, as the ports hold them for the step.
+  struct TickInputs {
+    const msg::JointState& js;
+    const msg::Features& features;
+    const msg::SpotTargets& spots;
+    const msg::FilteredWrench& wrench;
+    const msg::Directive& directive;
+    bool have_features, have_spots, have_wrench, have_directive;
+    uint32_t stale_reason;
+  };
 
   struct Outcome {
     Pose X_RT_target = Pose::Identity();
@@ -92,16 +97,26 @@ class ControllerNode {
     bool contact = false, saturated = false, converged = false;
   };
 
+  // The outcome of a hold with `reason` at the latched pose. A law that returns it asks to hold; Decide latches.
   Outcome Hold(uint32_t reason);
-  void Process(uint64_t n, int64_t stamp, const Inputs& in);
+  // The tick's hold decision (control/controller_hold.hpp) on the law's outcome; X_RT: the measured tool pose.
+  Outcome Decide(Outcome o, const std::optional<Pose>& X_RT, uint32_t stale_reason, bool foreign_writer,
+                 uint32_t mode);
+  void Process(uint64_t n, int64_t stamp, const TickInputs& in);
+  Outcome ServeHome(uint32_t mode, const Pose& X_RT);
   static hfv::control::MarkerHeightParams MarkerHeightParamsFor(const hfv::model::Scene& scene);
-  void LearnMarkerHeight(const Pose& X_RT, const Inputs& in);
+  void LearnMarkerHeight(const Pose& X_RT, const TickInputs& in);
   bool CalibrationPending() const;
   void UpdateMarkerHeight(long spot);
-  Outcome HoldFrom(uint32_t reason, std::optional<Pose> X_RT);
-  Outcome Servo(const Pose& X_RT, long spot, const Inputs& in);
+  Outcome Servo(const Pose& X_RT, long spot, const TickInputs& in);
+  const msg::SpotTarget* FindTarget(long spot, const TickInputs& in);
+  Outcome AwaitEstimate(const Pose& X_RT, long spot);
+  Vec3 NormalToUse(const Pose& X_RT, const Eigen::Matrix3d& R_RC, const Vec3& z_C, const TickInputs& in);
+  Pose DepthFromTouch(const Pose& X_RT, const Pose& X_CS, const Vec3& n_R, Pose X_CS_refined);
+  Outcome StepHybrid(const Pose& X_RT, const Pose& X_CS, const Pose& X_CS_refined, const Vec3& n_R,
+                     const hfv::camera::Features& s_d, const hfv::camera::Depths& Z_d, const TickInputs& in);
   void ChooseRoll(long spot, const Pose& X_CS, const msg::JointState& js);
-  void Publish(uint64_t n, int64_t stamp, const Outcome& o, const Inputs& in);
+  void Publish(uint64_t n, int64_t stamp, const Outcome& o, const TickInputs& in);
   void Heartbeat(uint64_t tick);
 
   const hfv::service::Startup& startup_;
@@ -169,21 +184,19 @@ class ControllerNode {
   hfv::dds::Reader<msg::FilteredWrenchPubSubType> wrench_reader_;
   hfv::dds::Reader<msg::JointStatePubSubType> js_reader_;
   hfv::dds::Reader<msg::DirectivePubSubType> directive_reader_;
-  hfv::service::TickInput<msg::FeaturesPubSubType> features_in_;
-  hfv::service::TickInput<msg::SpotTargetsPubSubType> spots_in_;
-  hfv::service::TickInput<msg::FilteredWrenchPubSubType> wrench_in_;
-  hfv::service::TickInput<msg::JointStatePubSubType> js_in_;
-  hfv::service::TickInput<msg::DirectivePubSubType> directive_in_;
+  // Inputs(): lockstep steps each tick of the measured joints with the other inputs of that tick; realtime each
+  // new feature set with the newest other inputs (the joints and the wrench stale after 3 ticks).
+  hfv::service::Input<msg::JointStatePubSubType> js_in_;
+  hfv::service::Input<msg::FeaturesPubSubType> features_in_;
+  hfv::service::Input<msg::SpotTargetsPubSubType> spots_in_;
+  hfv::service::Input<msg::FilteredWrenchPubSubType> wrench_in_;
+  hfv::service::Input<msg::DirectivePubSubType> directive_in_;
   hfv::service::OneWriterGuard writers_;  // one supervisor
   double servo_threshold_px_ = 0.3, retract_height_m_ = 0.02, home_tol_m_ = 1e-4, home_tol_rad_ = 1e-3, f_d_ = 0.5;
   double position_tolerance_m_ = 0.0;  // task.position_tolerance_m: 0 off
-  uint32_t mode_ = 0xffffffffu;
-  long spot_ = -2;
-  Pose X_hold_ = Pose::Identity();
+  hfv::control::ControllerHold hold_;  // the hold latch and the directive of the tick before
   Pose X_retract_goal_ = Pose::Identity();
-  bool holding_ = true;  // a (re)started controller holds until its first consistent inputs
-  uint32_t hold_reason_ = msg::HOLD_STARTUP;
-  uint64_t ticks_ = 0, holds_ = 0, abandoned_ = 0, last_tick_ = 0;
+  uint64_t ticks_ = 0, last_tick_ = 0;
 };
 
 }  // namespace hfv::controller_service

@@ -20,31 +20,36 @@
 #include <hfv/msg/hfvPubSubTypes.h>
 
 #include <cstdint>
+#include <vector>
 
 #include "dds/endpoint.hpp"
 #include "dds/participant.hpp"
 #include "ik/ik.hpp"
+#include "ik/ik_hold.hpp"
 #include "kinematics/dh_chain.hpp"
 #include "model/model.hpp"
+#include "service/component.hpp"
 #include "service/heartbeat.hpp"
 #include "service/one_writer.hpp"
 #include "service/service.hpp"
-#include "service/tick_input.hpp"
 
 namespace hfv::ik_service {
 
 namespace msg = hfv::msg;
 
-class IkNode {
+/// hfv-ik as a component (service/component.hpp): configure in the constructor, run by service::RunComponent.
+class IkNode final : public hfv::service::Component {
  public:
   explicit IkNode(const hfv::service::Startup& startup);
   int Run();
 
+  std::vector<hfv::service::InputPort*> Inputs() override;
+  std::vector<hfv::service::ReadyCheck> OutputChecks() override;
+  void Step(const hfv::service::StepTick& t) override;
+  void Idle() override { Heartbeat(last_tick_); }
+  void Deactivate(const hfv::service::DriverStats& stats) override;
+
  private:
-  void RunLockstep();
-  void RunRealtime();
-  void Process(uint64_t tick, int64_t stamp, const msg::JointState& js, const msg::CartesianPose& target,
-               const msg::Directive* directive, uint32_t reason);
   void Heartbeat(uint64_t tick);
 
   const hfv::service::Startup& startup_;
@@ -58,16 +63,17 @@ class IkNode {
   hfv::dds::Reader<msg::CartesianPosePubSubType> target_reader_;
   hfv::dds::Reader<msg::JointStatePubSubType> js_reader_;
   hfv::dds::Reader<msg::DirectivePubSubType> directive_reader_;
-  hfv::service::TickInput<msg::CartesianPosePubSubType> target_in_;
-  hfv::service::TickInput<msg::JointStatePubSubType> js_in_;
-  hfv::service::TickInput<msg::DirectivePubSubType> directive_in_;
+  // Inputs(): lockstep steps each tick of the measured joints with the target and the directive of that tick;
+  // realtime each new target with the newest joints (stale after 3 ticks) and directive.
+  hfv::service::Input<msg::JointStatePubSubType> js_in_;
+  hfv::service::Input<msg::CartesianPosePubSubType> target_in_;
+  hfv::service::Input<msg::DirectivePubSubType> directive_in_;
   hfv::service::OneWriterGuard writers_;  // one controller, one supervisor
-  hfv::kinematics::JointVector q_hold_, q_out_;
-  double jaw_ = 0.0;
   static constexpr double kRejoinHoldS = 0.5;  // sim time a restarted ik holds before its first solve
-  bool holding_ = true;  // a (re)started ik holds until its first solve
-  uint64_t startup_hold_ticks_ = 0;
-  uint64_t ticks_ = 0, holds_ = 0, abandoned_ = 0, last_tick_ = 0;
+  hfv::ik::IkHold hold_;
+  hfv::kinematics::JointVector q_seed_, q_out_;
+  double jaw_ = 0.0;
+  uint64_t ticks_ = 0, last_tick_ = 0;
 };
 
 }  // namespace hfv::ik_service
