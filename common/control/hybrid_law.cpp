@@ -317,7 +317,6 @@ LawStatus HybridLaw::Step(const HybridInput& in, HybridState* state, HybridOutpu
       next.touch_offset_m = touch;
       next.ray_offset_m = ray;
       next.touch_force_n = f_z;
-      o.touch_travel_m = travel_in;
     } else if (state->phase == ForcePhase::kFree &&
                Rms4(s_star_at(offset_track, ray, false) - in.s_px) < p_.approach_start_servo_px) {
       next.phase = ForcePhase::kApproach;

@@ -196,7 +196,6 @@ struct HybridOutput {
   double offset_m = 0.0;            // z_i after the tick (integral mode) or (C_S (f_d - f_S))_z (proportional)
   double stiffness_n_per_m = 0.0;   // integral mode in contact: the stiffness measured since the touch (0: none)
   double integral_gain_m_per_n = 0.0;  // integral mode in contact: the k_i of this tick
-  double touch_travel_m = 0.0;  // integral mode, the tick contact is detected: the travel into the skin before it
   double axis_error_rad = 0.0;      // angle between the tool z axis and the axis target (0 if none)
   bool saturated = false;           // the step was scaled by the limits
   double step_scale = 1.0;          // the scale applied (1 = none)
