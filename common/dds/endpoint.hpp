@@ -65,14 +65,20 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
   /// Throws DdsError if the topic or writer cannot be created (e.g. unknown profile).
   Writer(Participant& participant, const std::string& topic, const std::string& qos_profile)
       : participant_(participant), topic_name_(topic) {
+    participant.RegisterEndpoint(topic, /*write=*/true, &counters_.matched);
     auto* t = participant.GetGuardedTopic<PST>(topic);
     writer_ = participant.publisher()->create_datawriter_with_profile(t, qos_profile, this);
     if (writer_ == nullptr) {
+      participant.UnregisterEndpoint(&counters_.matched);
       throw DdsError("cannot create writer on '" + topic + "' with QoS profile '" + qos_profile + "'");
     }
   }
+  /// On a topic of the table (topics.hpp), with its QoS class in the participant's clock mode.
+  Writer(Participant& participant, const Topic<PST>& topic)
+      : Writer(participant, topic.name, participant.Profile(topic.qos)) {}
   ~Writer() override {
     if (writer_ != nullptr) participant_.publisher()->delete_datawriter(writer_);
+    participant_.UnregisterEndpoint(&counters_.matched);
   }
   Writer(const Writer&) = delete;
   Writer& operator=(const Writer&) = delete;
@@ -208,6 +214,9 @@ namespace detail {
 class ReaderEvents : public eprosima::fastdds::dds::DataReaderListener {
  public:
   explicit ReaderEvents(std::string topic) : topic_name_(std::move(topic)) {}
+  ~ReaderEvents() override {
+    if (registered_ != nullptr) registered_->UnregisterEndpoint(&counters_.matched);
+  }
   bool WaitForMatched(int count, std::chrono::milliseconds timeout) {
     return WaitMatched(match_mutex_, match_cv_, counters_.matched, count, timeout);
   }
@@ -280,6 +289,15 @@ class ReaderEvents : public eprosima::fastdds::dds::DataReaderListener {
   mutable std::mutex match_mutex_;
   std::condition_variable match_cv_;
   std::vector<uint64_t> matched_writers_;  // HashHandle of each matched writer, under match_mutex_
+
+  /// The subclass's constructor, first: the reader is on `participant`'s list (Participant::RegisterEndpoint).
+  void RegisterWith(Participant& participant) {
+    participant.RegisterEndpoint(topic_name_, /*write=*/false, &counters_.matched);
+    registered_ = &participant;
+  }
+
+ private:
+  Participant* registered_ = nullptr;
 };
 }  // namespace detail
 
@@ -294,6 +312,7 @@ class Reader : public detail::ReaderEvents {
   Reader(Participant& participant, const std::string& topic, const std::string& qos_profile,
          size_t fifo_capacity = 64, Validator validator = nullptr)
       : ReaderEvents(topic), participant_(participant), capacity_(fifo_capacity), validator_(std::move(validator)) {
+    RegisterWith(participant);
     auto* t = participant.GetGuardedTopic<PST>(topic);
     type_failures_ = &participant.DeserializeFailures(PST().getName());
     reader_ = participant.subscriber()->create_datareader_with_profile(t, qos_profile, this);
@@ -301,6 +320,9 @@ class Reader : public detail::ReaderEvents {
       throw DdsError("cannot create reader on '" + topic + "' with QoS profile '" + qos_profile + "'");
     }
   }
+  /// On a topic of the table (topics.hpp), with its QoS class in the participant's clock mode.
+  Reader(Participant& participant, const Topic<PST>& topic, size_t fifo_capacity = 64, Validator validator = nullptr)
+      : Reader(participant, topic.name, participant.Profile(topic.qos), fifo_capacity, std::move(validator)) {}
   ~Reader() override {
     if (reader_ != nullptr) {
       reader_->set_listener(nullptr);
@@ -479,7 +501,9 @@ class HandlerReader : public ReaderEvents {
         qos_profile_(qos_profile),
         handler_(std::move(handler)),
         validator_(std::move(validator)),
-        type_failures_(&participant.DeserializeFailures(PST().getName())) {}
+        type_failures_(&participant.DeserializeFailures(PST().getName())) {
+    RegisterWith(participant);
+  }
   ~HandlerReader() override { Close(); }
   HandlerReader(const HandlerReader&) = delete;
   HandlerReader& operator=(const HandlerReader&) = delete;
@@ -543,6 +567,10 @@ class LoanReader : public detail::HandlerReader<PST> {
       : Base(participant, topic, qos_profile, std::move(handler), std::move(validator)) {
     this->Open();
   }
+  /// On a topic of the table (topics.hpp), with its QoS class in the participant's clock mode.
+  LoanReader(Participant& participant, const Topic<PST>& topic, Handler handler, Validator validator = nullptr)
+      : LoanReader(participant, topic.name, participant.Profile(topic.qos), std::move(handler),
+                   std::move(validator)) {}
   ~LoanReader() override { this->Close(); }
 
  private:
@@ -578,6 +606,10 @@ class TakeReader : public detail::HandlerReader<PST> {
         buffer_(std::make_unique<Msg>()) {
     this->Open();
   }
+  /// On a topic of the table (topics.hpp), with its QoS class in the participant's clock mode.
+  TakeReader(Participant& participant, const Topic<PST>& topic, Handler handler, Validator validator = nullptr)
+      : TakeReader(participant, topic.name, participant.Profile(topic.qos), std::move(handler),
+                   std::move(validator)) {}
   ~TakeReader() override { this->Close(); }
 
  private:

@@ -1,5 +1,7 @@
 #include "dds/participant.hpp"
 
+#include <algorithm>
+
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -333,6 +335,35 @@ std::atomic<uint64_t>& Participant::DeserializeFailures(const std::string& type_
   auto& slot = failures_[type_name];
   if (!slot) slot = std::make_unique<std::atomic<uint64_t>>(0);
   return *slot;
+}
+
+void Participant::RegisterEndpoint(const std::string& topic, bool write, const std::atomic<int>* matched) {
+  const DeclaredTopics& d = options_.declared;
+  if (d.checked && !(d.read_any && !write)) {
+    const auto& list = write ? d.writes : d.reads;
+    if (std::find(list.begin(), list.end(), topic) == list.end()) {
+      throw DdsError(options_.name + " creates a " + (write ? "writer" : "reader") + " on '" + topic +
+                     "', which its declared ports do not list");
+    }
+  }
+  std::lock_guard<std::mutex> lock(endpoints_mutex_);
+  endpoints_.push_back({topic, write, matched});
+}
+
+void Participant::UnregisterEndpoint(const std::atomic<int>* matched) {
+  std::lock_guard<std::mutex> lock(endpoints_mutex_);
+  endpoints_.erase(std::remove_if(endpoints_.begin(), endpoints_.end(),
+                                  [matched](const EndpointRecord& e) { return e.matched == matched; }),
+                   endpoints_.end());
+}
+
+int Participant::MatchedOn(const std::string& topic, bool write) const {
+  std::lock_guard<std::mutex> lock(endpoints_mutex_);
+  int best = -1;
+  for (const EndpointRecord& e : endpoints_) {
+    if (e.topic == topic && e.write == write) best = std::max(best, e.matched->load());
+  }
+  return best;
 }
 
 fdds::Topic* Participant::GetTopic(const std::string& name, fdds::TypeSupport type) {

@@ -52,6 +52,15 @@ class GuardedType : public PST {
 };
 }  // namespace detail
 
+/// The topics a participant may create endpoints on (a service's declared ports, service/ports.hpp). Unchecked
+/// (the default: tests, tools) allows every topic.
+struct DeclaredTopics {
+  bool checked = false;
+  bool read_any = false;  ///< every topic may be read (recorders, monitors)
+  std::vector<std::string> reads;
+  std::vector<std::string> writes;
+};
+
 /// Participant properties every hfv participant sends with discovery: its host name and process id.
 inline constexpr const char* kHostProperty = "hfv.host";
 inline constexpr const char* kPidProperty = "hfv.pid";
@@ -89,6 +98,9 @@ struct ParticipantOptions {
   /// 127.0.0.1 (same buffers, builtin transports still off) that drops this share [%] of the outgoing user DATA
   /// submessages' datagrams, evenly spread; discovery traffic, heartbeats and acknacks pass.
   double inject_loss_percent = 0.0;
+  /// Where the participant may read and write: an endpoint on another topic is refused (DdsError) as it is
+  /// created, so a service's declared ports are the endpoints it has.
+  DeclaredTopics declared;
 };
 
 /// Outgoing user DATA submessages of a participant with loss injection: how many were dropped / sent on.
@@ -159,6 +171,14 @@ class Participant {
     return GetTopic(name, eprosima::fastdds::dds::TypeSupport(new detail::GuardedType<PST>(&failures)));
   }
 
+  /// Every Reader and Writer of this participant registers itself here as it is created, and leaves as it is
+  /// deleted. Throws DdsError when options().declared is checked and does not list `topic` for that direction.
+  /// `matched`: the endpoint's count of matched peers (read from any thread).
+  void RegisterEndpoint(const std::string& topic, bool write, const std::atomic<int>* matched);
+  void UnregisterEndpoint(const std::atomic<int>* matched);
+  /// The most peers any registered endpoint on `topic` in that direction has matched; -1 when there is none.
+  int MatchedOn(const std::string& topic, bool write) const;
+
   /// Malformed payloads of the named type that this participant failed to deserialise.
   std::atomic<uint64_t>& DeserializeFailures(const std::string& type_name);
 
@@ -183,6 +203,13 @@ class Participant {
   eprosima::fastdds::dds::Subscriber* subscriber_ = nullptr;
   std::mutex mutex_;
   std::map<std::string, eprosima::fastdds::dds::Topic*> topics_;
+  struct EndpointRecord {
+    std::string topic;
+    bool write;
+    const std::atomic<int>* matched;
+  };
+  mutable std::mutex endpoints_mutex_;
+  std::vector<EndpointRecord> endpoints_;
   std::mutex failures_mutex_;
   std::map<std::string, std::unique_ptr<std::atomic<uint64_t>>> failures_;
 };

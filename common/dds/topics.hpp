@@ -1,9 +1,16 @@
-// Every topic of hfv in one place: name, wire type and QoS class . docs/ARCHITECTURE.md §Topics lists the same.
+// Every topic of hfv in one place: name, wire type and QoS class. Readers, writers, the recorders' topic list,
+// each service's declared ports (service::Ports) and the DDS Security permissions (deploy/pki, through
+// `hfv-config --topics`) all take them from here; docs/ARCHITECTURE.md §Topics lists the same.
 // Names follow the dVRK's CRTK convention where one fits (PSM1/..., ECM/...); the project's own topics live
 // under "hfv/".
 #pragma once
 
+#include <hfv/msg/hfvPubSubTypes.h>
+
+#include <ostream>
 #include <string>
+#include <string_view>
+#include <vector>
 
 namespace hfv::dds {
 
@@ -16,36 +23,85 @@ const char* QosClassName(QosClass c);
 /// "lockstep.sensor", "realtime.command", ... `clock_mode` is "lockstep" or "realtime".
 std::string QosProfileName(const std::string& clock_mode, QosClass c);
 
+/// A topic without its C++ type: what a table, a recorder or a permissions file needs.
+struct TopicInfo {
+  const char* name;  ///< "PSM1/measured_js"
+  const char* type;  ///< the IDL type name, "hfv::msg::JointState" (PST().getName())
+  QosClass qos;
+};
+
+/// A topic with its fastddsgen PubSubType: Reader<PST> and Writer<PST> take only a Topic<PST>, so an endpoint
+/// cannot be created on a topic with another type. Converts to its name (std::string) where a name is wanted.
+template <class PST>
+struct Topic {
+  using PubSubType = PST;
+  const char* name;
+  const char* type;
+  QosClass qos;
+  operator std::string() const { return name; }  // NOLINT(google-explicit-constructor): a topic is its name
+  constexpr TopicInfo info() const { return {name, type, qos}; }
+  friend bool operator==(const std::string& a, const Topic& t) { return a == t.name; }
+  friend bool operator==(const Topic& t, const std::string& a) { return a == t.name; }
+  friend bool operator!=(const std::string& a, const Topic& t) { return a != t.name; }
+  friend bool operator!=(const Topic& t, const std::string& a) { return a != t.name; }
+  friend std::string operator+(const std::string& a, const Topic& t) { return a + t.name; }
+  friend std::ostream& operator<<(std::ostream& o, const Topic& t) { return o << t.name; }
+};
+
 namespace topics {
+namespace m = hfv::msg;
 // sim ->
-inline constexpr const char* kClock = "hfv/clock";                       // Clock, status
-inline constexpr const char* kMeasuredJs = "PSM1/measured_js";           // JointState, sensor
-inline constexpr const char* kMeasuredCp = "PSM1/measured_cp";           // CartesianPose (X_RT), sensor
-inline constexpr const char* kRawWrench = "PSM1/raw_cf";                 // RawWrench, sensor
-inline constexpr const char* kImage = "ECM/image_raw";                   // CameraImage, image
-inline constexpr const char* kGroundTruth = "hfv/ground_truth";          // GroundTruth, status
-inline constexpr const char* kSimStatus = "hfv/sim_status";              // SimStatus, status
+inline constexpr Topic<m::ClockPubSubType> kClock{"hfv/clock", "hfv::msg::Clock", QosClass::kStatus};
+inline constexpr Topic<m::JointStatePubSubType> kMeasuredJs{"PSM1/measured_js", "hfv::msg::JointState",
+                                                            QosClass::kSensor};
+/// X_RT, the tool tip in the RCM frame
+inline constexpr Topic<m::CartesianPosePubSubType> kMeasuredCp{"PSM1/measured_cp", "hfv::msg::CartesianPose",
+                                                               QosClass::kSensor};
+/// one tick's 1 kHz samples of the true contact wrench
+inline constexpr Topic<m::RawWrenchPubSubType> kRawWrench{"PSM1/raw_cf", "hfv::msg::RawWrench", QosClass::kSensor};
+inline constexpr Topic<m::CameraImagePubSubType> kImage{"ECM/image_raw", "hfv::msg::CameraImage", QosClass::kImage};
+inline constexpr Topic<m::GroundTruthPubSubType> kGroundTruth{"hfv/ground_truth", "hfv::msg::GroundTruth",
+                                                              QosClass::kStatus};
+inline constexpr Topic<m::SimStatusPubSubType> kSimStatus{"hfv/sim_status", "hfv::msg::SimStatus",
+                                                          QosClass::kStatus};
 // camera ->
-inline constexpr const char* kFeatures = "hfv/features";                 // Features, sensor
-inline constexpr const char* kSpotTargets = "hfv/spot_targets";          // SpotTargets, state
+inline constexpr Topic<m::FeaturesPubSubType> kFeatures{"hfv/features", "hfv::msg::Features", QosClass::kSensor};
+inline constexpr Topic<m::SpotTargetsPubSubType> kSpotTargets{"hfv/spot_targets", "hfv::msg::SpotTargets",
+                                                              QosClass::kState};
 // force ->
-inline constexpr const char* kMeasuredCf = "PSM1/body/measured_cf";      // FilteredWrench, sensor
-inline constexpr const char* kForceTare = "hfv/force_tare";              // ForceTare (-> force), state
+inline constexpr Topic<m::FilteredWrenchPubSubType> kMeasuredCf{"PSM1/body/measured_cf", "hfv::msg::FilteredWrench",
+                                                                QosClass::kSensor};
+// supervisor and operator tools -> force
+inline constexpr Topic<m::ForceTarePubSubType> kForceTare{"hfv/force_tare", "hfv::msg::ForceTare", QosClass::kState};
 // controller ->
-inline constexpr const char* kServoCp = "PSM1/servo_cp";                 // CartesianPose (target X_RT), command
-inline constexpr const char* kControlStatus = "hfv/control_status";      // ControlStatus, status
+/// the target X_RT
+inline constexpr Topic<m::CartesianPosePubSubType> kServoCp{"PSM1/servo_cp", "hfv::msg::CartesianPose",
+                                                            QosClass::kCommand};
+inline constexpr Topic<m::ControlStatusPubSubType> kControlStatus{"hfv/control_status", "hfv::msg::ControlStatus",
+                                                                  QosClass::kStatus};
 // ik ->
-inline constexpr const char* kServoJp = "PSM1/servo_jp";                 // JointCommand, command
-inline constexpr const char* kIkStatus = "PSM1/ik_status";               // IkStatus, status
+inline constexpr Topic<m::JointCommandPubSubType> kServoJp{"PSM1/servo_jp", "hfv::msg::JointCommand",
+                                                           QosClass::kCommand};
+inline constexpr Topic<m::IkStatusPubSubType> kIkStatus{"PSM1/ik_status", "hfv::msg::IkStatus", QosClass::kStatus};
 // supervisor ->
-inline constexpr const char* kDirective = "hfv/directive";               // Directive, command
-inline constexpr const char* kTaskState = "hfv/task_state";              // TaskState, state
-inline constexpr const char* kOperatingState = "PSM1/operating_state";   // TaskState (CRTK alias), state
-inline constexpr const char* kLandmarkColours = "hfv/landmark_colours";  // LandmarkColours, state
-// operator (hfv-monitor pub, user tools) ->
-inline constexpr const char* kOperator = "hfv/operator";                 // OperatorCommand (-> supervisor), state
+inline constexpr Topic<m::DirectivePubSubType> kDirective{"hfv/directive", "hfv::msg::Directive",
+                                                          QosClass::kCommand};
+inline constexpr Topic<m::TaskStatePubSubType> kTaskState{"hfv/task_state", "hfv::msg::TaskState", QosClass::kState};
+/// the CRTK alias of hfv/task_state
+inline constexpr Topic<m::TaskStatePubSubType> kOperatingState{"PSM1/operating_state", "hfv::msg::TaskState",
+                                                               QosClass::kState};
+inline constexpr Topic<m::LandmarkColoursPubSubType> kLandmarkColours{"hfv/landmark_colours",
+                                                                      "hfv::msg::LandmarkColours", QosClass::kState};
+// operator (hfv-monitor, user tools) -> supervisor, sim
+inline constexpr Topic<m::OperatorCommandPubSubType> kOperator{"hfv/operator", "hfv::msg::OperatorCommand",
+                                                               QosClass::kState};
 // every service ->
-inline constexpr const char* kHeartbeat = "hfv/heartbeat";               // Heartbeat, status
+inline constexpr Topic<m::HeartbeatPubSubType> kHeartbeat{"hfv/heartbeat", "hfv::msg::Heartbeat", QosClass::kStatus};
 }  // namespace topics
+
+/// Every topic above, in that order.
+const std::vector<TopicInfo>& AllTopics();
+/// The topic named `name`, or nullptr.
+const TopicInfo* FindTopic(std::string_view name);
 
 }  // namespace hfv::dds

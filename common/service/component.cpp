@@ -57,10 +57,11 @@ void RunRealtime(Component& component, const std::vector<InputPort*>& inputs, co
 }
 
 DriverOptions TickDriverOptions(const std::string& name, HeartbeatPublisher& heartbeat, const Startup& startup,
-                                double tick_s) {
+                                double tick_s, const dds::Participant& participant) {
   DriverOptions o;
   o.name = name;
   o.heartbeat = &heartbeat;
+  o.ready_checks = ReadyChecks(startup.ports, participant);
   o.tick_timeout =
       std::chrono::milliseconds(static_cast<int64_t>(1000.0 * startup.config.sim().lockstep_wall_timeout_s()));
   o.stale_ns = static_cast<int64_t>(3.0 * tick_s * 1e9);
@@ -74,9 +75,10 @@ int RunComponent(Component& component, bool lockstep, const DriverOptions& optio
     return 1;
   }
   if (lockstep) {
-    std::vector<ReadyCheck> checks;
-    for (InputPort* in : inputs) checks.push_back({"a " + in->topic() + " writer", [in] { return in->Matched(); }});
-    for (ReadyCheck& c : component.OutputChecks()) checks.push_back(std::move(c));
+    std::vector<ReadyCheck> checks = options.ready_checks;
+    if (checks.empty()) {
+      for (InputPort* in : inputs) checks.push_back({"a " + in->topic() + " writer", [in] { return in->Matched(); }});
+    }
     if (!AwaitEndpoints(options.name, *options.heartbeat, checks, options.ready_timeout)) {
       return StopRequested() ? 0 : 1;
     }

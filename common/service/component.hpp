@@ -3,8 +3,9 @@
 // A component is written in four parts:
 //   configure   its constructor, from the parsed and validated config (service::Startup): parameters, the
 //               participant and every endpoint; throws on a bad config (service::Main prints it, exit 1);
-//   activate    Inputs() and OutputChecks(): the endpoints that must have matched a peer before lockstep tick 0
-//               (the ready checks, service/ready.hpp), and the inputs the drivers fill for each step;
+//   activate    Inputs(): the inputs the drivers fill for each step; the endpoints that must have matched a peer
+//               before lockstep tick 0 (the ready checks) come from the service's declared ports
+//               (service/ports.hpp, TickDriverOptions);
 //   step        Step(): one tick's inputs (in the ports) to its outputs (written by the component);
 //   deactivate  Deactivate(): after the loop, on SIGINT / SIGTERM (the last log line).
 // RunComponent() runs it in the startup's clock mode:
@@ -116,12 +117,6 @@ class Input final : public InputPort {
   Msg sample_;
 };
 
-/// The ready check of an output: `writer` has matched a reader ("a TOPIC reader").
-template <class PST>
-ReadyCheck ReaderOf(const dds::Writer<PST>& writer, const std::string& topic) {
-  return {"a " + topic + " reader", [&writer] { return writer.counters().matched >= 1; }};
-}
-
 /// One step as the driver serves it.
 struct StepTick {
   uint64_t tick = 0;     ///< lockstep: the tick served; realtime: the first input's header tick
@@ -141,9 +136,6 @@ class Component {
   /// its next sample's tick is served; realtime: each new sample of it is a step). Called once; the pointers
   /// stay valid while the component lives.
   virtual std::vector<InputPort*> Inputs() = 0;
-  /// Activate: the outputs that must have a matched reader before lockstep tick 0 (ReaderOf); every input's
-  /// writer must have matched too.
-  virtual std::vector<ReadyCheck> OutputChecks() = 0;
   /// Step: every input's sample is in its port (realtime: see have() and fresh()).
   virtual void Step(const StepTick& t) = 0;
   /// Called when no sample of the first input came for 100 ms (the keep-alive heartbeat).
@@ -158,12 +150,16 @@ struct DriverOptions {
   std::chrono::seconds ready_timeout{120};
   std::chrono::milliseconds tick_timeout{5000};  ///< lockstep: each input of a tick, sim.lockstep_wall_timeout_s
   int64_t stale_ns = 0;  ///< realtime: an input older than this by arrival is stale
+  /// Lockstep: what must have matched before tick 0 (ReadyChecks of the declared ports); empty: every input's
+  /// writer.
+  std::vector<ReadyCheck> ready_checks;
 };
 
 /// The options of a service on the tick: `name`, `heartbeat`, each lockstep input waited for up to the config's
-/// sim.lockstep_wall_timeout_s, and realtime inputs stale after 3 ticks of `tick_s` [s].
+/// sim.lockstep_wall_timeout_s, realtime inputs stale after 3 ticks of `tick_s` [s], and the ready checks of
+/// startup.ports on `participant` (throws std::logic_error for a declared port without an endpoint).
 DriverOptions TickDriverOptions(const std::string& name, HeartbeatPublisher& heartbeat, const Startup& startup,
-                                double tick_s);
+                                double tick_s, const dds::Participant& participant);
 
 /// Runs `component` until a stop request: lockstep (`lockstep`) or realtime, as the header says. Returns the exit
 /// code: 0 after a stop request, 1 when the lockstep ready checks time out.

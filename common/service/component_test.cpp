@@ -65,7 +65,6 @@ class Recorder final : public Component {
   explicit Recorder(std::vector<InputPort*> inputs) : inputs_(std::move(inputs)) {}
   std::vector<Served> served;
   std::vector<InputPort*> Inputs() override { return inputs_; }
-  std::vector<ReadyCheck> OutputChecks() override { return {}; }
   void Step(const StepTick& t) override {
     served.push_back({t.tick, t.stamp_ns, inputs_[1]->have(), inputs_[1]->fresh()});
   }

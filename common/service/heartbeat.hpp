@@ -46,7 +46,7 @@ class HeartbeatPublisher {
   static constexpr std::chrono::milliseconds kMinPeriod{100};
 
   HeartbeatPublisher(hfv::dds::Participant& participant, const std::string& service)
-      : writer_(participant, hfv::dds::topics::kHeartbeat, participant.Profile(hfv::dds::QosClass::kStatus)) {
+      : writer_(participant, hfv::dds::topics::kHeartbeat) {
     hfv::dds::SetFixedString(msg_.service(), service);
     msg_.pid(static_cast<int32_t>(getpid()));
     msg_.config_digest(ProcessConfigDigest().load());

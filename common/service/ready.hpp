@@ -14,12 +14,18 @@
 #include <vector>
 
 #include "service/heartbeat.hpp"
+#include "service/ports.hpp"
 #include "service/service.hpp"
 
 namespace hfv::service {
 
 /// One endpoint to wait for: a name for the log and a check (e.g. reader.counters().matched >= 1).
 using ReadyCheck = std::pair<std::string, std::function<bool()>>;
+
+/// The lockstep ready checks of `ports` on `participant`: reads first, then writes, in their declared order,
+/// "a TOPIC writer" / "a TOPIC reader". Throws std::logic_error when a ready port has no endpoint on the
+/// participant (a declared port the service never created).
+std::vector<ReadyCheck> ReadyChecks(const Ports& ports, const dds::Participant& participant);
 
 /// Publishes STARTING heartbeats every 100 ms until every check passes (true), a stop is requested or
 /// `timeout` passes (false, after printing what was still missing). Prints what it waits for every 5 s.

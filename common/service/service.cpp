@@ -98,8 +98,10 @@ std::string Usage(const ServiceInfo& info, const std::vector<std::string>& extra
     << "  --security DIR    DDS Security (docs/DEPLOYMENT.md): the folder made by deploy/pki (default:\n"
     << "                    $HFV_SECURITY, else runs/live/pki); `off`: unauthenticated, unencrypted DDS\n"
     << "  --identity NAME   whose certificate and permissions in that folder (default: " << info.name << ")\n"
-    << "  --help            this text\n";
-  if (!info.description.empty()) s << "\n" << info.description << "\n";
+    << "  --help            this text\n"
+    << "  --ports           the topics it reads and writes, one per line, and exit\n";
+  if (info.ports.declared) s << "\n" << PortsHelp(info.ports);
+  if (!info.description.empty()) s << (info.ports.declared ? "" : "\n") << info.description << "\n";
   s << "\nExit codes: 0 clean shutdown (SIGINT/SIGTERM), 1 bad config or failure, 2 bad command line.\n";
   return s.str();
 }
@@ -117,6 +119,11 @@ ParseResult ParseCommandLine(int argc, const char* const* argv, const ServiceInf
     if (a == "--help" || a == "-h") {
       r.outcome = ParseOutcome::kHelp;
       r.message = Usage(info, extra_flags);
+      return r;
+    }
+    if (a == "--ports") {
+      r.outcome = ParseOutcome::kPorts;
+      r.message = PortsListing(info.ports);
       return r;
     }
     const bool known = a == "--config" || a == "--domain" || a == "--clock" || a == "--profiles" || a == "--name" ||
@@ -246,6 +253,7 @@ dds::ParticipantOptions ParticipantOptionsFor(const Startup& startup, const std:
   o.discovery_server = startup.options.discovery_server;
   o.security_dir = startup.security_dir;
   o.identity = startup.options.identity.empty() ? default_name : startup.options.identity;
+  o.declared = DeclaredTopicsOf(startup.ports);
   return o;
 }
 
@@ -301,7 +309,7 @@ std::string EnterRealtimePriority(const Startup& startup, const ServiceInfo& inf
 int Main(int argc, const char* const* argv, const ServiceInfo& info, const std::vector<std::string>& extra_flags,
          const std::function<int(const Startup&)>& body) {
   const ParseResult parsed = ParseCommandLine(argc, argv, info, extra_flags);
-  if (parsed.outcome == ParseOutcome::kHelp) {
+  if (parsed.outcome == ParseOutcome::kHelp || parsed.outcome == ParseOutcome::kPorts) {
     std::cout << parsed.message;
     return 0;
   }
@@ -311,7 +319,8 @@ int Main(int argc, const char* const* argv, const ServiceInfo& info, const std::
   }
   InstallCrashReporter(info.name.c_str());
   try {
-    const Startup startup = Resolve(parsed.options);
+    Startup startup = Resolve(parsed.options);
+    startup.ports = info.ports;
     ProcessConfigDigest() = startup.config_digest;
     const std::string priority = EnterRealtimePriority(startup, info);
     if (!priority.empty()) std::cerr << info.name << ": " << priority << "\n";

@@ -3,9 +3,10 @@
 //
 //   hfv-<name> --config FILE [--domain N] [--clock lockstep|realtime] [--profiles FILE] [--name NAME] [--rig ID]
 //            [--host-address IP (--peers IP,... | --discovery-server IP:PORT)] [--security DIR|off]
-//            [--identity NAME] [--help]
+//            [--identity NAME] [--help] [--ports]
 //
-// Exit codes: 0 clean shutdown (or --help), 1 bad config or failure at start, 2 bad command line.
+// --ports prints the service's declared topics, one per line (service/ports.hpp), for deploy/pki.
+// Exit codes: 0 clean shutdown (or --help, --ports), 1 bad config or failure at start, 2 bad command line.
 #pragma once
 
 #include <atomic>
@@ -15,6 +16,7 @@
 #include <vector>
 
 #include "dds/participant.hpp"
+#include "service/ports.hpp"
 #include "hfv/config/system.pb.h"
 
 namespace hfv::service {
@@ -27,6 +29,9 @@ struct ServiceInfo {
   /// On the realtime loop's path (sim, camera, force, controller, ik): in realtime clock mode it runs at
   /// SCHED_FIFO priority --rt-priority (default kDefaultRtPriority) when the system allows it.
   bool realtime_loop = false;
+  /// The topics it reads and writes (DeclarePorts); printed by --help and --ports, and the only ones its
+  /// participant may create endpoints on. Empty (undeclared): not checked, nothing printed.
+  Ports ports = {};
 };
 
 /// SCHED_FIFO priority of the realtime loop's services (ServiceInfo::realtime_loop) unless --rt-priority says.
@@ -50,12 +55,12 @@ struct CommonOptions {
   std::vector<std::string> extra;  ///< service-specific "--key value" pairs, in order (validated by the service)
 };
 
-enum class ParseOutcome { kRun, kHelp, kError };
+enum class ParseOutcome { kRun, kHelp, kPorts, kError };
 
 struct ParseResult {
   ParseOutcome outcome = ParseOutcome::kError;
   CommonOptions options;
-  std::string message;  ///< usage text (help) or the error
+  std::string message;  ///< usage text (help), the ports listing (--ports) or the error
 };
 
 /// Parses argv. `extra_flags` are service-specific flags that take a value (e.g. "--seed"); they land in
@@ -76,6 +81,7 @@ struct Startup {
   std::string rig_id;         ///< "" (no rig) or the rig id given by --rig
   std::string security_dir;   ///< the deploy/pki folder; "": DDS Security off
   uint64_t config_digest = 0; ///< ConfigDigest(config): what this process runs, in its heartbeats
+  Ports ports;                ///< ServiceInfo::ports (service::Main sets it)
 };
 
 /// A 64-bit FNV-1a digest of the config's deterministic binary serialisation: equal for equal configs, whatever

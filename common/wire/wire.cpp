@@ -37,29 +37,11 @@ int64_t WallNowNs() {
 }
 
 const std::vector<TopicSpec>& AllTopics() {
-  static const std::vector<TopicSpec> all = {
-      {topics::kClock, "hfv::msg::Clock", QosClass::kStatus},
-      {topics::kMeasuredJs, "hfv::msg::JointState", QosClass::kSensor},
-      {topics::kMeasuredCp, "hfv::msg::CartesianPose", QosClass::kSensor},
-      {topics::kRawWrench, "hfv::msg::RawWrench", QosClass::kSensor},
-      {topics::kImage, "hfv::msg::CameraImage", QosClass::kImage},
-      {topics::kGroundTruth, "hfv::msg::GroundTruth", QosClass::kStatus},
-      {topics::kSimStatus, "hfv::msg::SimStatus", QosClass::kStatus},
-      {topics::kFeatures, "hfv::msg::Features", QosClass::kSensor},
-      {topics::kSpotTargets, "hfv::msg::SpotTargets", QosClass::kState},
-      {topics::kMeasuredCf, "hfv::msg::FilteredWrench", QosClass::kSensor},
-      {topics::kForceTare, "hfv::msg::ForceTare", QosClass::kState},
-      {topics::kServoCp, "hfv::msg::CartesianPose", QosClass::kCommand},
-      {topics::kControlStatus, "hfv::msg::ControlStatus", QosClass::kStatus},
-      {topics::kServoJp, "hfv::msg::JointCommand", QosClass::kCommand},
-      {topics::kIkStatus, "hfv::msg::IkStatus", QosClass::kStatus},
-      {topics::kDirective, "hfv::msg::Directive", QosClass::kCommand},
-      {topics::kTaskState, "hfv::msg::TaskState", QosClass::kState},
-      {topics::kOperatingState, "hfv::msg::TaskState", QosClass::kState},
-      {topics::kLandmarkColours, "hfv::msg::LandmarkColours", QosClass::kState},
-      {topics::kHeartbeat, "hfv::msg::Heartbeat", QosClass::kStatus},
-      {topics::kOperator, "hfv::msg::OperatorCommand", QosClass::kState},
-  };
+  static const std::vector<TopicSpec> all = [] {
+    std::vector<TopicSpec> specs;
+    for (const dds::TopicInfo& t : dds::AllTopics()) specs.push_back({t.name, t.type, t.qos});
+    return specs;
+  }();
   return all;
 }
 

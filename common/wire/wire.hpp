@@ -34,7 +34,7 @@ struct TopicSpec {
   dds::QosClass qos;
 };
 
-/// Every topic of common/dds/topics.hpp, in that order.
+/// Every topic of common/dds/topics.hpp (dds::AllTopics), in that order.
 const std::vector<TopicSpec>& AllTopics();
 /// The spec of `topic`, or nullptr.
 const TopicSpec* FindTopic(const std::string& topic);

@@ -43,23 +43,19 @@ CameraNode::CameraNode(const hfv::service::Startup& startup)
       wall_timeout_(static_cast<int64_t>(1000.0 * startup.config.sim().lockstep_wall_timeout_s())),
       participant_(hfv::service::ParticipantOptionsFor(startup, "hfv-camera")),
       heartbeat_(participant_, "camera"),
-      features_writer_(participant_, topics::kFeatures, participant_.Profile(QosClass::kSensor)),
-      spots_writer_(participant_, topics::kSpotTargets, participant_.Profile(QosClass::kState)),
+      features_writer_(participant_, topics::kFeatures),
+      spots_writer_(participant_, topics::kSpotTargets),
       // Ground truth only when it is used (truth depth, oracle): otherwise its per-tick sample is not even sent.
       truth_reader_(needs_truth_ ? std::make_unique<hfv::dds::Reader<msg::GroundTruthPubSubType>>(
-                                       participant_, topics::kGroundTruth, participant_.Profile(QosClass::kStatus), 256)
+                                       participant_, topics::kGroundTruth, 256)
                                  : nullptr),
-      image_reader_(participant_, topics::kImage, participant_.Profile(QosClass::kImage),
+      image_reader_(participant_, topics::kImage,
                     [this](const msg::CameraImage& m, const hfv::dds::ReceiveInfo&) { OnImage(m); }) {
   if (needs_truth_) truth_thread_ = std::thread([this] { TruthLoop(); });
 }
 
 int CameraNode::Run() {
-  std::vector<hfv::service::ReadyCheck> checks = {
-      {"an ECM/image_raw writer", [&] { return image_reader_.counters().matched >= 1; }},
-      {"a hfv/features reader", [&] { return features_writer_.counters().matched >= 1; }},
-      {"a hfv/spot_targets reader", [&] { return spots_writer_.counters().matched >= 1; }},
-  };
+  std::vector<hfv::service::ReadyCheck> checks = hfv::service::ReadyChecks(startup_.ports, participant_);
   if (needs_truth_) checks.push_back({"a hfv/ground_truth writer", [&] { return truth_reader_->counters().matched >= 1; }});
   if (startup_.clock_mode == "lockstep" && !hfv::service::AwaitEndpoints("hfv-camera", heartbeat_, checks, 120s)) {
     return hfv::service::StopRequested() ? 0 : 1;

@@ -47,13 +47,13 @@ ControllerNode::ControllerNode(const hfv::service::Startup& startup)
       chain_(scene_.psm),
       participant_(hfv::service::ParticipantOptionsFor(startup, "hfv-controller")),
       heartbeat_(participant_, "controller"),
-      target_writer_(participant_, topics::kServoCp, participant_.Profile(QosClass::kCommand)),
-      status_writer_(participant_, topics::kControlStatus, participant_.Profile(QosClass::kStatus)),
-      features_reader_(participant_, topics::kFeatures, participant_.Profile(QosClass::kSensor), 256),
-      spots_reader_(participant_, topics::kSpotTargets, participant_.Profile(QosClass::kState), 256),
-      wrench_reader_(participant_, topics::kMeasuredCf, participant_.Profile(QosClass::kSensor), 256),
-      js_reader_(participant_, topics::kMeasuredJs, participant_.Profile(QosClass::kSensor), lockstep_ ? 256 : 4),
-      directive_reader_(participant_, topics::kDirective, participant_.Profile(QosClass::kCommand), 256),
+      target_writer_(participant_, topics::kServoCp),
+      status_writer_(participant_, topics::kControlStatus),
+      features_reader_(participant_, topics::kFeatures, 256),
+      spots_reader_(participant_, topics::kSpotTargets, 256),
+      wrench_reader_(participant_, topics::kMeasuredCf, 256),
+      js_reader_(participant_, topics::kMeasuredJs, lockstep_ ? 256 : 4),
+      directive_reader_(participant_, topics::kDirective, 256),
       js_in_(js_reader_, topics::kMeasuredJs),
       features_in_(features_reader_, topics::kFeatures),
       spots_in_(spots_reader_, topics::kSpotTargets),
@@ -84,16 +84,12 @@ ControllerNode::ControllerNode(const hfv::service::Startup& startup)
 
 int ControllerNode::Run() {
   return hfv::service::RunComponent(
-      *this, lockstep_, hfv::service::TickDriverOptions("hfv-controller", heartbeat_, startup_, scene_.tick_s));
+      *this, lockstep_, hfv::service::TickDriverOptions("hfv-controller", heartbeat_, startup_, scene_.tick_s, participant_));
 }
 
 std::vector<hfv::service::InputPort*> ControllerNode::Inputs() {
   if (lockstep_) return {&js_in_, &features_in_, &spots_in_, &wrench_in_, &directive_in_};
   return {&features_in_, &js_in_, &spots_in_, &wrench_in_, &directive_in_};
-}
-
-std::vector<hfv::service::ReadyCheck> ControllerNode::OutputChecks() {
-  return {hfv::service::ReaderOf(target_writer_, topics::kServoCp)};
 }
 
 void ControllerNode::Deactivate(const hfv::service::DriverStats& stats) {

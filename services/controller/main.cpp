@@ -4,18 +4,29 @@
 
 namespace {
 
+namespace topics = hfv::dds::topics;
+using hfv::service::Reads;
+using hfv::service::ReadsOptional;
+using hfv::service::Writes;
+using hfv::service::WritesOptional;
+
 const hfv::service::ServiceInfo kInfo{
     "hfv-controller",
     "hybrid force-vision law (servo), home law, retract and hold: tool target pose in the RCM frame",
-    "Reads:  hfv/features (Features), hfv/spot_targets (SpotTargets), PSM1/body/measured_cf (FilteredWrench),\n"
-    "        PSM1/measured_js (JointState), hfv/directive (Directive: mode HOME/SERVO/RETRACT/HOLD, spot)\n"
-    "Writes: PSM1/servo_cp (CartesianPose X_RT target, command QoS; valid=false while holding),\n"
-    "        hfv/control_status (ControlStatus: servo/image error px RMS, force error, contact, saturation,\n"
-    "        converged, hold reason), hfv/heartbeat.\n"
     "Law: docs/METHOD.md §Law (s* = s_d - L Ad(X_CS) d_S, xi_T = Ad(X_TC)(-L^+ e), step = K_T xi_T, limited), gains,\n"
     "compliance, force mode and depth choice from the config's controller section.\n"
     "Safe output: invalid features or spot target, unhealthy force, stale or non-finite input -> hold.\n",
-    /*realtime_loop=*/true};
+    /*realtime_loop=*/true,
+    hfv::service::DeclarePorts({
+        Reads(topics::kMeasuredJs, "the joints, for the RCM-frame pose and the Jacobian"),
+        Reads(topics::kFeatures, "the 4 image points (px), their depths and validity"),
+        Reads(topics::kSpotTargets, "the target spot's quartet and frame estimate"),
+        Reads(topics::kMeasuredCf, "the filtered wrench and its health"),
+        Reads(topics::kDirective, "mode HOME/SERVO/RETRACT/HOLD and spot; one writer"),
+        ReadsOptional(topics::kOperator, "clear-commander only"),
+        Writes(topics::kServoCp, "X_RT target; valid=false while holding"),
+        WritesOptional(topics::kControlStatus, "servo error px RMS, force error, contact, converged, hold"),
+    })};
 
 }  // namespace
 

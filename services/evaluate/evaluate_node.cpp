@@ -48,24 +48,18 @@ Evaluator::Evaluator(const hfv::service::Startup& startup, std::string out_dir, 
       lockstep_(startup.clock_mode == "lockstep"),
       participant_(hfv::service::ParticipantOptionsFor(startup, "hfv-evaluate")),
       heartbeat_(participant_, "evaluate"),
-      truth_reader_(participant_, topics::kGroundTruth, participant_.Profile(QosClass::kStatus),
+      truth_reader_(participant_, topics::kGroundTruth,
                     RunCapacity(max_sim_time_s, scene_.tick_s)),
-      clock_reader_(participant_, topics::kClock, participant_.Profile(QosClass::kStatus),
+      clock_reader_(participant_, topics::kClock,
                     RunCapacity(max_sim_time_s, scene_.tick_s)),
-      task_reader_(participant_, topics::kTaskState, participant_.Profile(QosClass::kState), 1 << 16),
-      control_reader_(participant_, topics::kControlStatus, participant_.Profile(QosClass::kStatus),
+      task_reader_(participant_, topics::kTaskState, 1 << 16),
+      control_reader_(participant_, topics::kControlStatus,
                       RunCapacity(max_sim_time_s, scene_.tick_s)),
-      ik_reader_(participant_, topics::kIkStatus, participant_.Profile(QosClass::kStatus),
+      ik_reader_(participant_, topics::kIkStatus,
                  RunCapacity(max_sim_time_s, scene_.tick_s)) {}
 
 int Evaluator::Run() {
-  const std::vector<hfv::service::ReadyCheck> checks = {
-      {"a hfv/ground_truth writer", [&] { return truth_reader_.counters().matched >= 1; }},
-      {"a hfv/clock writer", [&] { return clock_reader_.counters().matched >= 1; }},
-      {"a hfv/task_state writer", [&] { return task_reader_.counters().matched >= 1; }},
-      {"a hfv/control_status writer", [&] { return control_reader_.counters().matched >= 1; }},
-      {"a PSM1/ik_status writer", [&] { return ik_reader_.counters().matched >= 1; }},
-  };
+  const std::vector<hfv::service::ReadyCheck> checks = hfv::service::ReadyChecks(startup_.ports, participant_);
   if (!hfv::service::AwaitEndpoints("hfv-evaluate", heartbeat_, checks, 180s)) {
     return hfv::service::StopRequested() ? 3 : 1;
   }

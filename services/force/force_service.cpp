@@ -286,8 +286,8 @@ void ForceService::RunRealtime() {
 int ForceService::Run() {
   Beat();
   hfv::service::Logf(hfv::service::LogLevel::kInfo, "%s: %s, domain %d, %s -> %s; sensor %.0f Hz, filter %.1f Hz zeta %.3f, tare %.3f s\n", kName,
-              startup_.clock_mode.c_str(), startup_.domain_id, hfv::dds::topics::kRawWrench,
-              hfv::dds::topics::kMeasuredCf, params_.sensor.rate_hz, params_.conditioner.filter_cutoff_hz,
+              startup_.clock_mode.c_str(), startup_.domain_id, hfv::dds::topics::kRawWrench.name,
+              hfv::dds::topics::kMeasuredCf.name, params_.sensor.rate_hz, params_.conditioner.filter_cutoff_hz,
               params_.conditioner.filter_damping_ratio, params_.conditioner.tare_window_s);
   std::fflush(stdout);
   if (lockstep_ && !AwaitPeers()) {

@@ -36,11 +36,11 @@ IkNode::IkNode(const hfv::service::Startup& startup)
       workspace_(scene_.psm),
       participant_(hfv::service::ParticipantOptionsFor(startup, "hfv-ik")),
       heartbeat_(participant_, "ik"),
-      command_writer_(participant_, topics::kServoJp, participant_.Profile(QosClass::kCommand)),
-      status_writer_(participant_, topics::kIkStatus, participant_.Profile(QosClass::kStatus)),
-      target_reader_(participant_, topics::kServoCp, participant_.Profile(QosClass::kCommand), 256),
-      js_reader_(participant_, topics::kMeasuredJs, participant_.Profile(QosClass::kSensor), lockstep_ ? 256 : 4),
-      directive_reader_(participant_, topics::kDirective, participant_.Profile(QosClass::kCommand), 256),
+      command_writer_(participant_, topics::kServoJp),
+      status_writer_(participant_, topics::kIkStatus),
+      target_reader_(participant_, topics::kServoCp, 256),
+      js_reader_(participant_, topics::kMeasuredJs, lockstep_ ? 256 : 4),
+      directive_reader_(participant_, topics::kDirective, 256),
       js_in_(js_reader_, topics::kMeasuredJs),
       target_in_(target_reader_, topics::kServoCp),
       directive_in_(directive_reader_, topics::kDirective),
@@ -55,16 +55,12 @@ IkNode::IkNode(const hfv::service::Startup& startup)
 
 int IkNode::Run() {
   return hfv::service::RunComponent(
-      *this, lockstep_, hfv::service::TickDriverOptions("hfv-ik", heartbeat_, startup_, scene_.tick_s));
+      *this, lockstep_, hfv::service::TickDriverOptions("hfv-ik", heartbeat_, startup_, scene_.tick_s, participant_));
 }
 
 std::vector<hfv::service::InputPort*> IkNode::Inputs() {
   if (lockstep_) return {&js_in_, &target_in_, &directive_in_};
   return {&target_in_, &js_in_, &directive_in_};
-}
-
-std::vector<hfv::service::ReadyCheck> IkNode::OutputChecks() {
-  return {hfv::service::ReaderOf(command_writer_, topics::kServoJp)};
 }
 
 void IkNode::Deactivate(const hfv::service::DriverStats& stats) {

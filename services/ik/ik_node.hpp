@@ -44,7 +44,6 @@ class IkNode final : public hfv::service::Component {
   int Run();
 
   std::vector<hfv::service::InputPort*> Inputs() override;
-  std::vector<hfv::service::ReadyCheck> OutputChecks() override;
   void Step(const hfv::service::StepTick& t) override;
   void Idle() override { Heartbeat(last_tick_); }
   void Deactivate(const hfv::service::DriverStats& stats) override;

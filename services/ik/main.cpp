@@ -4,15 +4,25 @@
 
 namespace {
 
+namespace topics = hfv::dds::topics;
+using hfv::service::Reads;
+using hfv::service::ReadsOptional;
+using hfv::service::Writes;
+using hfv::service::WritesOptional;
+
 const hfv::service::ServiceInfo kInfo{
     "hfv-ik", "inverse kinematics of the PSM: tool target pose -> joint command, limits and velocity caps",
-    "Reads:  PSM1/servo_cp (CartesianPose, command QoS): target X_RT in R, valid=false asks for a hold\n"
-    "        PSM1/measured_js (JointState, sensor QoS): the initial guess of each solve\n"
-    "        hfv/directive (Directive, command QoS): the jaw opening to command\n"
-    "Writes: PSM1/servo_jp (JointCommand, command QoS), PSM1/ik_status (IkStatus, status QoS), hfv/heartbeat.\n"
     "Solver: ik.mode CONVERGE (scaled Newton + damped least squares to tolerance) or SINGLE_STEP (seed parity).\n"
     "Safe output: invalid/unreachable/not converged/stale -> the joints latched when the hold began.\n",
-    /*realtime_loop=*/true};
+    /*realtime_loop=*/true,
+    hfv::service::DeclarePorts({
+        Reads(topics::kServoCp, "target X_RT in R; valid=false asks for a hold; one writer"),
+        Reads(topics::kMeasuredJs, "the initial guess of each solve"),
+        Reads(topics::kDirective, "the jaw opening to command; one writer"),
+        ReadsOptional(topics::kOperator, "clear-commander only"),
+        Writes(topics::kServoJp, "the joint targets, header tick of the pose solved"),
+        WritesOptional(topics::kIkStatus, "converged, iterations, residual, hold reason"),
+    })};
 
 }  // namespace
 

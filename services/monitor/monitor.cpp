@@ -495,13 +495,14 @@ bool Confirm(const Args& args, const std::string& what) {
 }
 
 template <class PST>
-int Send(const Args& args, const char* topic, typename PST::type& sample, const std::string& what) {
+int Send(const Args& args, const dds::Topic<PST>& table_topic, typename PST::type& sample, const std::string& what) {
   dds::Participant participant(Options(args));
-  dds::Writer<PST> writer(participant, topic, participant.Profile(wire::FindTopic(topic)->qos));
+  dds::Writer<PST> writer(participant, table_topic);
+  const char* topic = table_topic.name;
   const auto timeout = std::chrono::milliseconds(static_cast<int64_t>(args.timeout_s * 1000));
   if (!writer.WaitForMatched(1, timeout)) {
     std::fprintf(stderr, "hfv-monitor: no reader of %s on domain %d within %.1f s (is %s running?)\n", topic,
-                 args.domain, args.timeout_s, std::string(topic) == dds::topics::kForceTare ? "hfv-force" : "hfv-supervisor");
+                 args.domain, args.timeout_s, std::string(topic) == dds::topics::kForceTare.name ? "hfv-force" : "hfv-supervisor");
     return 1;
   }
   if (!writer.Write(sample)) {

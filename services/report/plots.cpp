@@ -134,7 +134,7 @@ void Builder::FeaturePlot(int spot, const SpotSegments& seg) {
   };
   const uint64_t nt = WriteCsv("targets_spot" + std::to_string(spot) + ".csv",
                                "tick,t_s,u1,v1,u2,v2,u3,v3,u4,v4,valid: s_d of this spot", rec_.targets, target_row);
-  p.series = {{fcsv, topics::kFeatures, nf, -1}, {tcsv, topics::kSpotTargets, nt, -1}};
+  p.series = {{fcsv, topics::kFeatures.name, nf, -1}, {tcsv, topics::kSpotTargets.name, nt, -1}};
   std::ostringstream o;
   o << Preamble(p, "set terminal svg size 560,470 enhanced font 'sans,11' background rgb 'white'");
   o << "set title 'Spot " << spot << ": features s (lines) onto s_d (crosses)'\n"
@@ -183,8 +183,8 @@ void Builder::ForcePlot() {
                                    << (r.in_contact ? 1 : 0);
                                  return true;
                                });
-  p.series = {{"data/force_truth.csv", topics::kGroundTruth, nt, -1},
-              {"data/force_filtered.csv", topics::kMeasuredCf, nw, -1}};
+  p.series = {{"data/force_truth.csv", topics::kGroundTruth.name, nt, -1},
+              {"data/force_filtered.csv", topics::kMeasuredCf.name, nw, -1}};
   std::ostringstream o;
   o << Preamble(p, "set terminal pngcairo size 1200,420 enhanced font 'sans,10' background rgb 'white'");
   o << "set title 'Contact force (red: approaching and pushing, SERVO; green: on target, dwell and stitch)'\n"
@@ -215,7 +215,7 @@ void Builder::ServoPlot() {
                                   << r.image_error_px << ',' << r.mode << ',' << r.target_spot;
                                 return true;
                               });
-  p.series = {{"data/servo_error.csv", topics::kControlStatus, n, -1}};
+  p.series = {{"data/servo_error.csv", topics::kControlStatus.name, n, -1}};
   std::ostringstream o;
   o << Preamble(p, "set terminal pngcairo size 1200,380 enhanced font 'sans,10' background rgb 'white'");
   o << "set title 'Servo error |s* - s| and image error |s_d - s| (RMS per coordinate, hfv/control\\_status)'\n"
@@ -242,7 +242,7 @@ void Builder::JointPlot() {
                                 for (double q : r.q) o << ',' << q;
                                 return true;
                               });
-  p.series = {{"data/joints.csv", topics::kMeasuredJs, n, -1}};
+  p.series = {{"data/joints.csv", topics::kMeasuredJs.name, n, -1}};
   std::ostringstream o;
   o << Preamble(p, "set terminal pngcairo size 1200,900 enhanced font 'sans,9' background rgb 'white'");
   o << "set multiplot layout 4,2 title 'Joint positions (PSM1/measured\\_js) and their limits (dashed, config)'\n"

@@ -9,6 +9,12 @@
 
 namespace {
 
+namespace topics = hfv::dds::topics;
+using hfv::service::Reads;
+using hfv::service::ReadsOptional;
+using hfv::service::Writes;
+using hfv::service::WritesOptional;
+
 const hfv::service::ServiceInfo kInfo{
     "hfv-supervisor",
     "sequences the suturing task (home, servo, contact dwell, stitch, retract per spot), journals its progress "
@@ -32,14 +38,22 @@ const hfv::service::ServiceInfo kInfo{
     "  A restart holds, then resumes at the next unfinished spot; a spot whose stitch was started but not\n"
     "  confirmed is re-checked (contact, force, servo error) and confirmed without a second jaw cycle, or retried.\n"
     "\n"
-    "Reads:  hfv/clock (status QoS), hfv/control_status (status), PSM1/body/measured_cf (sensor, realtime only),\n"
-    "        hfv/heartbeat (status)\n"
-    "Writes: hfv/directive (command, every tick), hfv/landmark_colours (state, every tick),\n"
-    "        hfv/task_state and PSM1/operating_state (state, on change, latched), hfv/heartbeat (status)\n"
     "Lockstep: directive(n) and colours(n) for clock tick n from control status(n-1); tick 0 and the first tick\n"
     "  after a start use the initial state. Heartbeat SERVICE_STARTING until clock, control status and directive\n"
     "  have matched, SERVICE_ACTIVE after. Realtime: at the control rate on the latest fresh inputs.\n"
-    "Safe output: directive MODE_HOLD."};
+    "Safe output: directive MODE_HOLD.",
+    /*realtime_loop=*/false,
+    hfv::service::DeclarePorts({
+        Reads(topics::kClock, "the tick"),
+        Reads(topics::kControlStatus, "the controller's outcome of the tick before"),
+        ReadsOptional(topics::kMeasuredCf, "realtime only: the force abort"),
+        ReadsOptional(topics::kHeartbeat, "which services are alive, their configs"),
+        ReadsOptional(topics::kOperator, "pause, resume, skip spot, abort"),
+        Writes(topics::kDirective, "every tick"),
+        WritesOptional(topics::kLandmarkColours, "every tick"),
+        WritesOptional(topics::kTaskState, "on change, latched"),
+        WritesOptional(topics::kOperatingState, "on change, latched"),
+    })};
 
 }  // namespace
 

@@ -75,24 +75,16 @@ Supervisor::Supervisor(const hfv::service::Startup& startup, Options options)
   participant_ = std::make_unique<hfv::dds::Participant>(hfv::service::ParticipantOptionsFor(startup, "hfv-supervisor"));
   auto& p = *participant_;
   namespace t = hfv::dds::topics;
-  clock_ = std::make_unique<hfv::dds::Reader<msg::ClockPubSubType>>(p, t::kClock, p.Profile(QosClass::kStatus), 256);
-  status_ = std::make_unique<hfv::dds::Reader<msg::ControlStatusPubSubType>>(
-      p, t::kControlStatus, p.Profile(QosClass::kStatus), 256, FiniteStatus);
-  wrench_ = std::make_unique<hfv::dds::Reader<msg::FilteredWrenchPubSubType>>(p, t::kMeasuredCf,
-                                                                              p.Profile(QosClass::kSensor), 0);
-  heartbeats_ = std::make_unique<hfv::dds::Reader<msg::HeartbeatPubSubType>>(p, t::kHeartbeat,
-                                                                             p.Profile(QosClass::kStatus), 4096);
-  operator_ = std::make_unique<hfv::dds::Reader<msg::OperatorCommandPubSubType>>(p, t::kOperator,
-                                                                                  p.Profile(QosClass::kState), 16);
+  clock_ = std::make_unique<hfv::dds::Reader<msg::ClockPubSubType>>(p, t::kClock, 256);
+  status_ = std::make_unique<hfv::dds::Reader<msg::ControlStatusPubSubType>>(p, t::kControlStatus, 256, FiniteStatus);
+  wrench_ = std::make_unique<hfv::dds::Reader<msg::FilteredWrenchPubSubType>>(p, t::kMeasuredCf, 0);
+  heartbeats_ = std::make_unique<hfv::dds::Reader<msg::HeartbeatPubSubType>>(p, t::kHeartbeat, 4096);
+  operator_ = std::make_unique<hfv::dds::Reader<msg::OperatorCommandPubSubType>>(p, t::kOperator, 16);
   last_operator_request_ = sequencer_->machine().progress().last_operator_request;
-  directive_ = std::make_unique<hfv::dds::Writer<msg::DirectivePubSubType>>(p, t::kDirective,
-                                                                             p.Profile(QosClass::kCommand));
-  colours_ = std::make_unique<hfv::dds::Writer<msg::LandmarkColoursPubSubType>>(p, t::kLandmarkColours,
-                                                                                 p.Profile(QosClass::kState));
-  task_state_ = std::make_unique<hfv::dds::Writer<msg::TaskStatePubSubType>>(p, t::kTaskState,
-                                                                              p.Profile(QosClass::kState));
-  operating_state_ = std::make_unique<hfv::dds::Writer<msg::TaskStatePubSubType>>(p, t::kOperatingState,
-                                                                                   p.Profile(QosClass::kState));
+  directive_ = std::make_unique<hfv::dds::Writer<msg::DirectivePubSubType>>(p, t::kDirective);
+  colours_ = std::make_unique<hfv::dds::Writer<msg::LandmarkColoursPubSubType>>(p, t::kLandmarkColours);
+  task_state_ = std::make_unique<hfv::dds::Writer<msg::TaskStatePubSubType>>(p, t::kTaskState);
+  operating_state_ = std::make_unique<hfv::dds::Writer<msg::TaskStatePubSubType>>(p, t::kOperatingState);
   heartbeat_ = std::make_unique<hfv::service::HeartbeatPublisher>(p, "supervisor");
 }
 

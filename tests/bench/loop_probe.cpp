@@ -66,7 +66,7 @@ struct Arrivals {
 template <class PST>
 class StageStamps {
  public:
-  StageStamps(hfv::dds::Participant& p, const char* topic, const std::string& profile)
+  StageStamps(hfv::dds::Participant& p, const std::string& topic, const std::string& profile)
       : reader_(p, topic, profile, 1 << 16) {}
   void Drain() {
     typename PST::type m;
@@ -213,7 +213,7 @@ int main(int argc, char** argv) {
     return true;
   });
   hfv::dds::Reader<msg::HeartbeatPubSubType> hb_r(
-      p, topics::kHeartbeat, p.Profile(QosClass::kStatus), 0, [&](const msg::Heartbeat& h) {
+      p, topics::kHeartbeat, 0, [&](const msg::Heartbeat& h) {
         const std::string name = hfv::service::ServiceName(h);
         std::lock_guard<std::mutex> lock(hb_mutex);
         hb_misses[name] = std::max(hb_misses[name], static_cast<uint64_t>(h.deadline_misses()));

@@ -509,8 +509,8 @@ struct RowSpec {
 };
 
 template <class PST>
-RowSpec Row(const char* topic, QosClass qos, bool raw_loaned = false) {
-  return RowSpec{topic, qos, raw_loaned,
+RowSpec Row(const hfv::dds::Topic<PST>& topic, QosClass qos, bool raw_loaned = false) {
+  return RowSpec{topic.name, qos, raw_loaned,
                  [](hfv::dds::Participant& p, const std::string& t, const std::string& prof, bool ds) {
                    return std::unique_ptr<EchoRow>(new BothEcho<PST>(p, t, prof, ds));
                  },
@@ -521,26 +521,26 @@ RowSpec Row(const char* topic, QosClass qos, bool raw_loaned = false) {
 // hfv/task_state and is left out), then the image over UDP (the sensor class, raw path only).
 std::vector<RowSpec> Rows() {
   return {
-      Row<msg::ClockPubSubType>(topics::kClock, QosClass::kStatus),
-      Row<msg::JointStatePubSubType>(topics::kMeasuredJs, QosClass::kSensor),
-      Row<msg::CartesianPosePubSubType>(topics::kMeasuredCp, QosClass::kSensor),
-      Row<msg::RawWrenchPubSubType>(topics::kRawWrench, QosClass::kSensor),
-      Row<msg::CameraImagePubSubType>(topics::kImage, QosClass::kImage),
-      Row<msg::GroundTruthPubSubType>(topics::kGroundTruth, QosClass::kStatus),
-      Row<msg::SimStatusPubSubType>(topics::kSimStatus, QosClass::kStatus),
-      Row<msg::FeaturesPubSubType>(topics::kFeatures, QosClass::kSensor),
-      Row<msg::SpotTargetsPubSubType>(topics::kSpotTargets, QosClass::kState),
-      Row<msg::FilteredWrenchPubSubType>(topics::kMeasuredCf, QosClass::kSensor),
-      Row<msg::ForceTarePubSubType>(topics::kForceTare, QosClass::kState),
-      Row<msg::CartesianPosePubSubType>(topics::kServoCp, QosClass::kCommand),
-      Row<msg::ControlStatusPubSubType>(topics::kControlStatus, QosClass::kStatus),
-      Row<msg::JointCommandPubSubType>(topics::kServoJp, QosClass::kCommand),
-      Row<msg::IkStatusPubSubType>(topics::kIkStatus, QosClass::kStatus),
-      Row<msg::DirectivePubSubType>(topics::kDirective, QosClass::kCommand),
-      Row<msg::TaskStatePubSubType>(topics::kTaskState, QosClass::kState),
-      Row<msg::LandmarkColoursPubSubType>(topics::kLandmarkColours, QosClass::kState),
-      Row<msg::HeartbeatPubSubType>(topics::kHeartbeat, QosClass::kStatus),
-      Row<msg::CameraImagePubSubType>(topics::kImage, QosClass::kSensor, true),
+      Row(topics::kClock, topics::kClock.qos),
+      Row(topics::kMeasuredJs, topics::kMeasuredJs.qos),
+      Row(topics::kMeasuredCp, topics::kMeasuredCp.qos),
+      Row(topics::kRawWrench, topics::kRawWrench.qos),
+      Row(topics::kImage, topics::kImage.qos),
+      Row(topics::kGroundTruth, topics::kGroundTruth.qos),
+      Row(topics::kSimStatus, topics::kSimStatus.qos),
+      Row(topics::kFeatures, topics::kFeatures.qos),
+      Row(topics::kSpotTargets, topics::kSpotTargets.qos),
+      Row(topics::kMeasuredCf, topics::kMeasuredCf.qos),
+      Row(topics::kForceTare, topics::kForceTare.qos),
+      Row(topics::kServoCp, topics::kServoCp.qos),
+      Row(topics::kControlStatus, topics::kControlStatus.qos),
+      Row(topics::kServoJp, topics::kServoJp.qos),
+      Row(topics::kIkStatus, topics::kIkStatus.qos),
+      Row(topics::kDirective, topics::kDirective.qos),
+      Row(topics::kTaskState, topics::kTaskState.qos),
+      Row(topics::kLandmarkColours, topics::kLandmarkColours.qos),
+      Row(topics::kHeartbeat, topics::kHeartbeat.qos),
+      Row(topics::kImage, QosClass::kSensor, true),
   };
 }
 

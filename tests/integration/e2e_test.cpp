@@ -94,13 +94,13 @@ Recording RunScenario(const std::string& name, const std::string& overlay, doubl
   }
   hfv::dds::Participant p(o);
   hfv::service::HeartbeatPublisher heartbeat(p, "e2e");
-  hfv::dds::Reader<msg::GroundTruthPubSubType> truth(p, topics::kGroundTruth, p.Profile(QosClass::kStatus), 1 << 16);
-  hfv::dds::Reader<msg::ControlStatusPubSubType> control(p, topics::kControlStatus, p.Profile(QosClass::kStatus),
+  hfv::dds::Reader<msg::GroundTruthPubSubType> truth(p, topics::kGroundTruth, 1 << 16);
+  hfv::dds::Reader<msg::ControlStatusPubSubType> control(p, topics::kControlStatus,
                                                          1 << 16);
-  hfv::dds::Reader<msg::IkStatusPubSubType> ik(p, topics::kIkStatus, p.Profile(QosClass::kStatus), 1 << 16);
-  hfv::dds::Reader<msg::TaskStatePubSubType> task(p, topics::kTaskState, p.Profile(QosClass::kState), 1 << 12);
-  hfv::dds::Reader<msg::FeaturesPubSubType> features(p, topics::kFeatures, p.Profile(QosClass::kSensor), 1 << 16);
-  hfv::dds::Reader<msg::SimStatusPubSubType> sim_status(p, topics::kSimStatus, p.Profile(QosClass::kStatus), 1 << 16);
+  hfv::dds::Reader<msg::IkStatusPubSubType> ik(p, topics::kIkStatus, 1 << 16);
+  hfv::dds::Reader<msg::TaskStatePubSubType> task(p, topics::kTaskState, 1 << 12);
+  hfv::dds::Reader<msg::FeaturesPubSubType> features(p, topics::kFeatures, 1 << 16);
+  hfv::dds::Reader<msg::SimStatusPubSubType> sim_status(p, topics::kSimStatus, 1 << 16);
 
   auto args = [&](const std::string& service) {
     return std::vector<std::string>{g_bin + "/" + service + "/hfv-" + service, "--config", config, "--domain",

@@ -901,9 +901,9 @@ struct GarbageWriter {
   eprosima::fastdds::dds::DataWriter* writer = nullptr;
 };
 template <class PST>
-GarbageWriter MakeGarbageWriter(hfv::dds::Participant& p, const char* topic, QosClass qos) {
-  auto* t = p.GetTopic(topic, eprosima::fastdds::dds::TypeSupport(new hfv::testing::TruncatedSampleType<PST>()));
-  return {topic, p.publisher()->create_datawriter_with_profile(t, p.Profile(qos))};
+GarbageWriter MakeGarbageWriter(hfv::dds::Participant& p, const hfv::dds::Topic<PST>& topic) {
+  auto* t = p.GetTopic(topic.name, eprosima::fastdds::dds::TypeSupport(new hfv::testing::TruncatedSampleType<PST>()));
+  return {topic.name, p.publisher()->create_datawriter_with_profile(t, p.Profile(topic.qos))};
 }
 
 // Malformed samples on every topic the services subscribe to, during spot 0's SERVO: a second participant of the
@@ -919,20 +919,20 @@ TEST(Fault, MalformedSamplesOnEverySubscribedTopicAreCountedAndDropped) {
   o.name = "fault_test_garbage";
   hfv::dds::Participant p(o);
   std::vector<GarbageWriter> writers = {
-      MakeGarbageWriter<msg::ClockPubSubType>(p, topics::kClock, QosClass::kStatus),
-      MakeGarbageWriter<msg::JointStatePubSubType>(p, topics::kMeasuredJs, QosClass::kSensor),
-      MakeGarbageWriter<msg::RawWrenchPubSubType>(p, topics::kRawWrench, QosClass::kSensor),
-      MakeGarbageWriter<msg::CameraImagePubSubType>(p, topics::kImage, QosClass::kImage),
-      MakeGarbageWriter<msg::FeaturesPubSubType>(p, topics::kFeatures, QosClass::kSensor),
-      MakeGarbageWriter<msg::SpotTargetsPubSubType>(p, topics::kSpotTargets, QosClass::kState),
-      MakeGarbageWriter<msg::FilteredWrenchPubSubType>(p, topics::kMeasuredCf, QosClass::kSensor),
-      MakeGarbageWriter<msg::ForceTarePubSubType>(p, topics::kForceTare, QosClass::kState),
-      MakeGarbageWriter<msg::CartesianPosePubSubType>(p, topics::kServoCp, QosClass::kCommand),
-      MakeGarbageWriter<msg::JointCommandPubSubType>(p, topics::kServoJp, QosClass::kCommand),
-      MakeGarbageWriter<msg::DirectivePubSubType>(p, topics::kDirective, QosClass::kCommand),
-      MakeGarbageWriter<msg::LandmarkColoursPubSubType>(p, topics::kLandmarkColours, QosClass::kState),
-      MakeGarbageWriter<msg::ControlStatusPubSubType>(p, topics::kControlStatus, QosClass::kStatus),
-      MakeGarbageWriter<msg::HeartbeatPubSubType>(p, topics::kHeartbeat, QosClass::kStatus),
+      MakeGarbageWriter(p, topics::kClock),
+      MakeGarbageWriter(p, topics::kMeasuredJs),
+      MakeGarbageWriter(p, topics::kRawWrench),
+      MakeGarbageWriter(p, topics::kImage),
+      MakeGarbageWriter(p, topics::kFeatures),
+      MakeGarbageWriter(p, topics::kSpotTargets),
+      MakeGarbageWriter(p, topics::kMeasuredCf),
+      MakeGarbageWriter(p, topics::kForceTare),
+      MakeGarbageWriter(p, topics::kServoCp),
+      MakeGarbageWriter(p, topics::kServoJp),
+      MakeGarbageWriter(p, topics::kDirective),
+      MakeGarbageWriter(p, topics::kLandmarkColours),
+      MakeGarbageWriter(p, topics::kControlStatus),
+      MakeGarbageWriter(p, topics::kHeartbeat),
   };
   for (auto& w : writers) ASSERT_NE(w.writer, nullptr) << w.topic;
   // Each topic has at least one reader among the services.

@@ -140,26 +140,17 @@ class Loop {
     using dds::QosClass;
     namespace topics = dds::topics;
     heartbeat_ = std::make_unique<service::HeartbeatPublisher>(p, o_.heartbeat_name);
-    truth_ = std::make_unique<dds::Reader<msg::GroundTruthPubSubType>>(p, topics::kGroundTruth,
-                                                                      p.Profile(QosClass::kStatus), 1 << 16);
-    sim_status_ = std::make_unique<dds::Reader<msg::SimStatusPubSubType>>(p, topics::kSimStatus,
-                                                                         p.Profile(QosClass::kStatus), 1 << 16);
-    task_ = std::make_unique<dds::Reader<msg::TaskStatePubSubType>>(p, topics::kTaskState,
-                                                                   p.Profile(QosClass::kState), 1 << 12);
-    control_ = std::make_unique<dds::Reader<msg::ControlStatusPubSubType>>(p, topics::kControlStatus,
-                                                                          p.Profile(QosClass::kStatus), 1 << 16);
-    ik_ = std::make_unique<dds::Reader<msg::IkStatusPubSubType>>(p, topics::kIkStatus, p.Profile(QosClass::kStatus),
+    truth_ = std::make_unique<dds::Reader<msg::GroundTruthPubSubType>>(p, topics::kGroundTruth, 1 << 16);
+    sim_status_ = std::make_unique<dds::Reader<msg::SimStatusPubSubType>>(p, topics::kSimStatus, 1 << 16);
+    task_ = std::make_unique<dds::Reader<msg::TaskStatePubSubType>>(p, topics::kTaskState, 1 << 12);
+    control_ = std::make_unique<dds::Reader<msg::ControlStatusPubSubType>>(p, topics::kControlStatus, 1 << 16);
+    ik_ = std::make_unique<dds::Reader<msg::IkStatusPubSubType>>(p, topics::kIkStatus,
                                                                 1 << 16);
-    command_ = std::make_unique<dds::Reader<msg::JointCommandPubSubType>>(p, topics::kServoJp,
-                                                                         p.Profile(QosClass::kCommand), 1 << 16);
-    js_ = std::make_unique<dds::Reader<msg::JointStatePubSubType>>(p, topics::kMeasuredJs,
-                                                                  p.Profile(QosClass::kSensor), 1 << 16);
-    beats_ = std::make_unique<dds::Reader<msg::HeartbeatPubSubType>>(p, topics::kHeartbeat,
-                                                                    p.Profile(QosClass::kStatus), 1 << 16);
-    wrench_ = std::make_unique<dds::Reader<msg::FilteredWrenchPubSubType>>(p, topics::kMeasuredCf,
-                                                                          p.Profile(QosClass::kSensor), 1 << 16);
-    features_ = std::make_unique<dds::Reader<msg::FeaturesPubSubType>>(p, topics::kFeatures,
-                                                                      p.Profile(QosClass::kSensor), 1 << 16);
+    command_ = std::make_unique<dds::Reader<msg::JointCommandPubSubType>>(p, topics::kServoJp, 1 << 16);
+    js_ = std::make_unique<dds::Reader<msg::JointStatePubSubType>>(p, topics::kMeasuredJs, 1 << 16);
+    beats_ = std::make_unique<dds::Reader<msg::HeartbeatPubSubType>>(p, topics::kHeartbeat, 1 << 16);
+    wrench_ = std::make_unique<dds::Reader<msg::FilteredWrenchPubSubType>>(p, topics::kMeasuredCf, 1 << 16);
+    features_ = std::make_unique<dds::Reader<msg::FeaturesPubSubType>>(p, topics::kFeatures, 1 << 16);
   }
 
   ~Loop() {

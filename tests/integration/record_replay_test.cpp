@@ -85,11 +85,11 @@ hfv::dds::ParticipantOptions Options(const std::string& clock, int domain) {
 struct Rig {
   Rig(const std::string& clock, int domain)
       : participant(Options(clock, domain)),
-        clock_r(participant, topics::kClock, participant.Profile(QosClass::kStatus), 1 << 14),
-        wrench(participant, topics::kRawWrench, participant.Profile(QosClass::kSensor), 1 << 14),
-        truth(participant, topics::kGroundTruth, participant.Profile(QosClass::kStatus), 1 << 14),
-        js(participant, topics::kMeasuredJs, participant.Profile(QosClass::kSensor), 1 << 16),
-        heartbeat(participant, topics::kHeartbeat, participant.Profile(QosClass::kStatus), 1 << 12) {}
+        clock_r(participant, topics::kClock, 1 << 14),
+        wrench(participant, topics::kRawWrench, 1 << 14),
+        truth(participant, topics::kGroundTruth, 1 << 14),
+        js(participant, topics::kMeasuredJs, 1 << 16),
+        heartbeat(participant, topics::kHeartbeat, 1 << 12) {}
   hfv::dds::Participant participant;
   hfv::dds::Reader<msg::ClockPubSubType> clock_r;
   hfv::dds::Reader<msg::RawWrenchPubSubType> wrench;

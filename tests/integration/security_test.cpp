@@ -100,9 +100,8 @@ TEST(Security, AnUnauthenticatedParticipantSeesNoTopicAndItsCommandsNeverArrive)
   hfv::dds::ParticipantOptions secure = Options("security-observer", "hfv-test");
   secure.listener = &observer_discovered;
   hfv::dds::Participant observer(secure);
-  hfv::dds::Reader<msg::SimStatusPubSubType> status(observer, topics::kSimStatus,
-                                                     observer.Profile(QosClass::kStatus), 1024);
-  hfv::dds::Reader<msg::JointStatePubSubType> js(observer, topics::kMeasuredJs, observer.Profile(QosClass::kSensor));
+  hfv::dds::Reader<msg::SimStatusPubSubType> status(observer, topics::kSimStatus, 1024);
+  hfv::dds::Reader<msg::JointStatePubSubType> js(observer, topics::kMeasuredJs);
   msg::JointState home;
   ASSERT_TRUE(js.PopWait(home, 30000ms)) << "the authenticated observer got no joint state; sim log:\n"
                                          << ReadFile(log);
@@ -112,12 +111,9 @@ TEST(Security, AnUnauthenticatedParticipantSeesNoTopicAndItsCommandsNeverArrive)
   hfv::dds::ParticipantOptions plain = Options("security-intruder", "");
   plain.listener = &discovered;
   hfv::dds::Participant intruder(plain);
-  hfv::dds::Reader<msg::SimStatusPubSubType> intruder_status(intruder, topics::kSimStatus,
-                                                              intruder.Profile(QosClass::kStatus));
-  hfv::dds::Reader<msg::JointStatePubSubType> intruder_js(intruder, topics::kMeasuredJs,
-                                                           intruder.Profile(QosClass::kSensor));
-  hfv::dds::Writer<msg::JointCommandPubSubType> intruder_command(intruder, topics::kServoJp,
-                                                                  intruder.Profile(QosClass::kCommand));
+  hfv::dds::Reader<msg::SimStatusPubSubType> intruder_status(intruder, topics::kSimStatus);
+  hfv::dds::Reader<msg::JointStatePubSubType> intruder_js(intruder, topics::kMeasuredJs);
+  hfv::dds::Writer<msg::JointCommandPubSubType> intruder_command(intruder, topics::kServoJp);
   // 4 s of commands: a few participant lease periods (3 s) and many discovery announcements (1 s).
   const int sent = SendCommands(intruder_command, home, 4000ms);
 
@@ -143,7 +139,7 @@ TEST(Security, AnUnauthenticatedParticipantSeesNoTopicAndItsCommandsNeverArrive)
 
   // The control: the commanding identity's commands do arrive, so a zero above is not a deaf sim.
   hfv::dds::Participant ik(Options("security-ik", "hfv-ik"));
-  hfv::dds::Writer<msg::JointCommandPubSubType> command(ik, topics::kServoJp, ik.Profile(QosClass::kCommand));
+  hfv::dds::Writer<msg::JointCommandPubSubType> command(ik, topics::kServoJp);
   ASSERT_TRUE(command.WaitForMatched(1, 20000ms)) << "the hfv-ik identity's writer never matched the sim";
   bool arrived = false;
   for (int i = 0; i < 50 && !arrived; ++i) {
@@ -160,31 +156,31 @@ TEST(Security, AnUnauthenticatedParticipantSeesNoTopicAndItsCommandsNeverArrive)
 TEST(Security, AnAuthenticatedReadOnlyIdentityCannotPublishServoJp) {
   for (const std::string identity : {"hfv-test", "hfv-monitor", "hfv-operator"}) {
     hfv::dds::Participant p(Options("security-" + identity, identity));
-    EXPECT_THROW((hfv::dds::Writer<msg::JointCommandPubSubType>(p, topics::kServoJp, p.Profile(QosClass::kCommand))),
+    EXPECT_THROW((hfv::dds::Writer<msg::JointCommandPubSubType>(p, topics::kServoJp)),
                  hfv::dds::DdsError)
         << identity << " created a writer on " << topics::kServoJp;
-    EXPECT_THROW((hfv::dds::Writer<msg::CartesianPosePubSubType>(p, topics::kServoCp, p.Profile(QosClass::kCommand))),
+    EXPECT_THROW((hfv::dds::Writer<msg::CartesianPosePubSubType>(p, topics::kServoCp)),
                  hfv::dds::DdsError)
         << identity;
-    EXPECT_THROW((hfv::dds::Writer<msg::DirectivePubSubType>(p, topics::kDirective, p.Profile(QosClass::kCommand))),
+    EXPECT_THROW((hfv::dds::Writer<msg::DirectivePubSubType>(p, topics::kDirective)),
                  hfv::dds::DdsError)
         << identity;
     // What the identity may do: read the command topic.
-    EXPECT_NO_THROW((hfv::dds::Reader<msg::JointCommandPubSubType>(p, topics::kServoJp, p.Profile(QosClass::kCommand))))
+    EXPECT_NO_THROW((hfv::dds::Reader<msg::JointCommandPubSubType>(p, topics::kServoJp)))
         << identity;
   }
   // The operator may send the operator's requests, a read-only tool may not.
   hfv::dds::Participant op(Options("security-operator", "hfv-operator"));
   EXPECT_NO_THROW(
-      (hfv::dds::Writer<msg::OperatorCommandPubSubType>(op, topics::kOperator, op.Profile(QosClass::kState))));
+      (hfv::dds::Writer<msg::OperatorCommandPubSubType>(op, topics::kOperator)));
   hfv::dds::Participant test(Options("security-tool", "hfv-test"));
   EXPECT_THROW(
-      (hfv::dds::Writer<msg::OperatorCommandPubSubType>(test, topics::kOperator, test.Profile(QosClass::kState))),
+      (hfv::dds::Writer<msg::OperatorCommandPubSubType>(test, topics::kOperator)),
       hfv::dds::DdsError);
   // And the owner may publish its own topic.
   hfv::dds::Participant ik(Options("security-ik-owner", "hfv-ik"));
   EXPECT_NO_THROW(
-      (hfv::dds::Writer<msg::JointCommandPubSubType>(ik, topics::kServoJp, ik.Profile(QosClass::kCommand))));
+      (hfv::dds::Writer<msg::JointCommandPubSubType>(ik, topics::kServoJp)));
 }
 
 /// A copy of the test PKI in a fresh folder, for breaking one file.

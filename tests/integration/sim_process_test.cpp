@@ -65,12 +65,12 @@ struct Rig {
   explicit Rig(const std::string& clock_mode)
       : participant(Options(clock_mode)),
         heartbeat(participant, "test-ik"),
-        command(participant, topics::kServoJp, participant.Profile(QosClass::kCommand)),
-        js(participant, topics::kMeasuredJs, participant.Profile(QosClass::kSensor), 1 << 16),
-        wrench(participant, topics::kRawWrench, participant.Profile(QosClass::kSensor), 4096),
-        truth(participant, topics::kGroundTruth, participant.Profile(QosClass::kStatus), 4096),
-        status(participant, topics::kSimStatus, participant.Profile(QosClass::kStatus), 4096),
-        image(participant, topics::kImage, participant.Profile(QosClass::kImage),
+        command(participant, topics::kServoJp),
+        js(participant, topics::kMeasuredJs, 1 << 16),
+        wrench(participant, topics::kRawWrench, 4096),
+        truth(participant, topics::kGroundTruth, 4096),
+        status(participant, topics::kSimStatus, 4096),
+        image(participant, topics::kImage,
               [this](const msg::CameraImage& m, const hfv::dds::ReceiveInfo&) {
                 std::lock_guard<std::mutex> lock(image_mutex);
                 image_ticks.push_back(m.header().tick());
