@@ -1,0 +1,193 @@
+// The endoscope's (ECM's) view law: per tick, from the image points of interest (the tool's landmarks, the target
+// quartet) and the ECM's joint values, a joint command that keeps those points in a central region of the image
+// and the target at a working distance along the optical axis (docs/METHOD.md §The endoscope's view law).
+//
+// Frames and units: E the ECM's base (its RCM, the chain's base), C the camera (OpenCV axes: z forward along the
+// optical axis, x right, y down), the chain's tool frame is C (X_4C is the camera mount). Joints (yaw, pitch,
+// insertion, roll) in rad, rad, m, rad; velocities per second. Image points are absolute pixels (u right, v down,
+// the top-left pixel's centre at (0, 0)), as camera::PinholeCamera::Project gives them. Depth: z in C [m].
+//
+// The law, in short: the error is how far the bounding box of the valid points sticks out of a target rectangle
+// (per image axis; a box wider than the rectangle is centred on it) and, when the target's depth is known, depth
+// minus working distance. The wanted rates of the box centre's image point (u, v) and of the target's depth Z
+// are -gain * error; they are mapped to joint rates by a damped least-squares inverse of
+//   A = [L_uv / f ; [0 0 -1 -y x 0] / Z_work] * J_C,
+// where L_uv is the box centre's 2x6 interaction matrix (camera::PinholeCamera::PointInteraction) at the target
+// depth (or at the working distance when it is unknown) and J_C the chain's 6x4 camera Jacobian in camera axes.
+// A camera on an RCM can only pivot about E and slide along its axis; going through J_C asks only for such
+// motion (the translation a pivot brings with it is counted, not resisted), so nothing is fought. Columns used:
+// yaw and pitch; insertion only when the depth term is active; roll never (held: it only turns the image about
+// the optical axis, which the central-region task does not need, and holding it keeps the surgeon's horizon).
+// The joint rate is then scaled uniformly to the law's caps (direction kept), its change per tick limited to
+// acceleration_max * dt (scaled uniformly), braked before a limit (the discrete form of |qdot| <= sqrt(2 a d),
+// d the distance to the limit, so that it lands on the limit without exceeding the acceleration limit) and frozen
+// on a limit it would push past (the step is re-solved without that joint, so the law stops there instead of
+// oscillating). q_cmd = q + qdot dt.
+//
+// Modes, first that applies:
+//   kInvalidInput     q not finite, or dt not in (0, max_dt_s]: no motion (see EcmViewOutcome::command_valid).
+//   kHold             no valid point: q_cmd = q.
+//   in contact:  kRecentre when a valid point is within border_margin_px of the image edge (or a recentre
+//                started and is not done): only the image term, towards the image shrunk by border_margin_px +
+//                recentre_clearance_px, ends once the box is within recentre_clearance_px / 2 of that; depth and
+//                insertion untouched. Otherwise kFrozenInContact: q_cmd = q exactly.
+//   not in contact: kTrack when the box sticks out of the region by more than deadband_px (target: the region
+//                shrunk by deadband_px) or |depth error| > depth_deadband_m; tracking ends once the box is within
+//                deadband_px / 2 of its target (inside the region) and |depth error| <= depth_deadband_m / 2.
+//                Otherwise kHold: q_cmd = q. kBlocked (q_cmd = q) instead of kTrack when a joint is frozen on a
+//                limit and the others achieve less than blocked_fraction of the wanted error rate.
+// A hold stops at once (q_cmd = q, the filter state is cleared): the jump is bounded by the caps, and stopping is
+// the safe reaction to contact or lost points. Motion starts and changes under the acceleration limit.
+//
+// Preconditions: q within the chain's joint limits (a q outside them is clamped first and the step is taken
+// from there); EcmViewInputs::points points to num_points entries (may be null when num_points is 0).
+//
+// Real-time safety: construction validates (throws std::invalid_argument naming the field) and allocates; Step
+// and Reset allocate nothing and never throw.
+#pragma once
+
+#include <Eigen/Core>
+
+#include "camera/pinhole.hpp"
+#include "frames/frames.hpp"
+#include "kinematics/dh_chain.hpp"
+
+namespace hfv::ecm {
+
+/// The ECM classic's joints: yaw, pitch, insertion, roll.
+inline constexpr int kEcmJoints = 4;
+inline constexpr int kYaw = 0;
+inline constexpr int kPitch = 1;
+inline constexpr int kInsertion = 2;
+inline constexpr int kRoll = 3;
+
+using Vec4 = Eigen::Vector4d;
+
+struct EcmViewLawParams {
+  /// Central region in which the points must stay: fractions of the image width (u) and height (v), 0 the left /
+  /// top image edge, 1 the right / bottom one. Must lie inside the image shrunk by border_margin_px.
+  double region_u_min = 0.25;
+  double region_u_max = 0.75;
+  double region_v_min = 0.25;
+  double region_v_max = 0.75;
+  /// Wanted depth of the target along the optical axis [m], > 0.
+  double working_distance_m = 0.10;
+  /// Image hysteresis [px], >= 0: tracking starts when the box sticks out of the region by more than this.
+  double deadband_px = 8.0;
+  /// Depth hysteresis [m], > 0: tracking starts when |depth - working distance| exceeds this.
+  double depth_deadband_m = 0.005;
+  /// "About to leave the image" [px], > 0: a valid point closer than this to the image edge.
+  double border_margin_px = 32.0;
+  /// How far inside the margin a recentre in contact brings the points [px], > 0.
+  double recentre_clearance_px = 24.0;
+  /// First-order rates of the image and depth errors [1/s], > 0 and < 1 / max_dt_s.
+  double image_gain_per_s = 1.5;
+  double depth_gain_per_s = 1.5;
+  /// Per-joint velocity caps [rad/s, rad/s, m/s, rad/s], each > 0 and strictly below the chain's own cap.
+  Vec4 velocity_max = Vec4(0.4, 0.4, 0.05, 0.4);
+  /// Per-joint acceleration limits [rad/s^2, rad/s^2, m/s^2, rad/s^2], > 0.
+  Vec4 acceleration_max = Vec4(2.0, 2.0, 0.25, 2.0);
+  /// Damped least squares: damping starts when the smallest used singular value of A (dimensionless per rad or
+  /// per m of joint motion) falls below singular_value_threshold, and reaches damping_max at 0. Both > 0.
+  double singular_value_threshold = 0.05;
+  double damping_max = 0.05;
+  /// With a joint frozen on a limit, the law holds (kBlocked) when the other joints achieve less than this fraction
+  /// of the wanted rate of the errors (in [0, 1)); 0 never blocks.
+  double blocked_fraction = 0.25;
+  /// Longest accepted tick [s], > 0.
+  double max_dt_s = 0.2;
+};
+
+/// Throws std::invalid_argument naming the field ("EcmViewLawParams.<field>"), its value and what was expected;
+/// also when the chain is not a 4-joint R, R, P, R chain or the intrinsics are invalid.
+void ValidateEcmViewLawParams(const EcmViewLawParams& params, const kinematics::ChainModel& model,
+                              const camera::Intrinsics& intrinsics);
+
+/// One point of interest: absolute pixels, and whether the detector saw it this tick.
+struct ImagePoint {
+  double u_px = 0.0;
+  double v_px = 0.0;
+  bool valid = false;
+};
+
+struct EcmViewInputs {
+  Vec4 q = Vec4::Zero();                  ///< measured ECM joints
+  const ImagePoint* points = nullptr;     ///< num_points entries (tool landmarks and target quartet)
+  int num_points = 0;                     ///< >= 0
+  bool target_depth_known = false;        ///< target_depth_m holds the target's depth (z in C) [m]
+  double target_depth_m = 0.0;            ///< used when known, finite and > 0; otherwise the depth term is off
+  bool tool_in_contact = false;
+  double dt_s = 0.033;                    ///< time to the next tick [s]
+};
+
+enum class EcmViewMode {
+  kHold,             ///< nothing to do: no valid point, or the box in the region and the depth within tolerance
+  kTrack,            ///< moving the box into the region and the depth to the working distance
+  kFrozenInContact,  ///< the tool touches tissue and no point nears the border: q_cmd = q
+  kRecentre,         ///< in contact, a point neared the border: the least pivot that clears it
+  kBlocked,          ///< tracking needs a joint past its limit and the others cannot do enough: q_cmd = q
+  kInvalidInput,     ///< q not finite, or dt out of range
+};
+const char* ToString(EcmViewMode mode);
+
+struct EcmViewOutcome {
+  EcmViewMode mode = EcmViewMode::kInvalidInput;
+  /// False only when there is no finite command to give (kInvalidInput before any good tick): send nothing.
+  /// On kInvalidInput with a command, q_cmd is the last command given.
+  bool command_valid = false;
+  Vec4 q_cmd = Vec4::Zero();     ///< within the joint limits; |q_cmd - q| <= velocity_max dt per joint
+  Vec4 qdot_cmd = Vec4::Zero();  ///< (q_cmd - q) / dt
+  int num_valid_points = 0;
+  /// The error acted on (or that decided the hold): bounding box minus target rectangle per axis [px] (positive:
+  /// the box is right of / below it); zero when inside.
+  Eigen::Vector2d image_error_px = Eigen::Vector2d::Zero();
+  bool depth_used = false;       ///< the depth term was evaluated (target depth known and valid)
+  double depth_error_m = 0.0;    ///< target depth - working distance (0 when not used)
+  double min_border_distance_px = 0.0;  ///< of the valid points to the image edge (0 when none)
+  bool near_border = false;      ///< some valid point within border_margin_px
+  bool limit_active = false;     ///< a joint was braked or frozen at a joint limit this tick
+  bool damped = false;           ///< the least squares used damping (near a singularity)
+  /// With a joint frozen on a limit: the fraction of the wanted error rate the other joints achieve (else 1).
+  double achieved_fraction = 1.0;
+};
+
+class EcmViewLaw {
+ public:
+  /// Validates (ValidateEcmViewLawParams) and copies the model; throws std::invalid_argument.
+  EcmViewLaw(const kinematics::ChainModel& model, const camera::Intrinsics& intrinsics,
+             const EcmViewLawParams& params);
+
+  /// One tick. Real-time safe.
+  EcmViewOutcome Step(const EcmViewInputs& in);
+
+  /// Forgets the mode latches, the filter state and the last command. Real-time safe.
+  void Reset();
+
+  const EcmViewLawParams& params() const { return params_; }
+  const kinematics::ChainModel& model() const { return model_; }
+
+ private:
+  struct Rect {
+    double u0, u1, v0, v1;  // absolute px
+  };
+  EcmViewOutcome Hold(EcmViewOutcome out, const Vec4& q, EcmViewMode mode);
+  // Joint rate for the wanted normalised rates r (rows u, v, depth) with the given rows / columns in use.
+  Vec4 SolveRates(const Eigen::Matrix<double, 3, kEcmJoints>& A, const Eigen::Vector3d& r, bool use_depth,
+                  const bool active[kEcmJoints], bool* damped) const;
+
+  kinematics::ChainModel model_;
+  camera::PinholeCamera camera_;
+  EcmViewLawParams params_;
+  kinematics::ChainData chain_;
+  Rect region_{};        // the central region
+  Rect track_target_{};  // the region shrunk by deadband_px
+  Rect recentre_target_{};  // the image shrunk by border_margin_px + recentre_clearance_px
+  // State between ticks.
+  bool tracking_ = false;
+  bool recentring_ = false;
+  Vec4 qdot_prev_ = Vec4::Zero();
+  bool have_command_ = false;
+  Vec4 last_q_cmd_ = Vec4::Zero();
+};
+
+}  // namespace hfv::ecm
