@@ -170,6 +170,264 @@ Vec3 TiltToward(const Vec3& a_T, double* angle_rad) {
   return angle * c / s;
 }
 
+// The image-law solver of one tick: the tip twist, tool axes, that removes an image error e. Built from the tick's
+// interaction matrix; with the orientation target, the 4 free components around the applied tilt.
+class ImageSolver {
+ public:
+  ImageSolver(const HybridParams& p, const Mat6& Ad_TC) : p_(p), Ad_TC_(Ad_TC) {}
+
+  // The Jacobians of this tick (kIllConditioned when a pseudo-inverse fails).
+  LawStatus Prepare(const HybridInput& in, const camera::Mat86& L, const Pose& X_CT) {
+    use_axis_ = in.use_axis_target;
+    if (use_axis_) {
+      const Vec3 a_T = in.X_RT.linear().transpose() * in.axis_target_R;
+      w_tilt_ = TiltToward(a_T, &axis_error_);
+      const camera::Mat86 J = L * frames::Adjoint(X_CT);  // delta s = -J xi_T
+      Eigen::Matrix<double, 8, 4> J_free;
+      J_free << J.col(0), J.col(1), J.col(2), J.col(5);
+      J_tilt_ << J.col(3), J.col(4);
+      if (camera::PseudoInverseT<8, 4>(J_free, p_.pinv_damping, &Jf_pinv_) != camera::PinvStatus::kOk) {
+        return LawStatus::kIllConditioned;
+      }
+    } else if (camera::PseudoInverse(L, p_.pinv_damping, &L_pinv_) != camera::PinvStatus::kOk) {
+      return LawStatus::kIllConditioned;
+    }
+    return LawStatus::kOk;
+  }
+
+  // The gained step K xi_T for the error e (before the force feed-forward and the limits); unit: the unit-gain
+  // twist (K = 1, full tilt), i.e. the whole remaining motion.
+  // With the orientation target the tilt step actually applied is K_tilt w_tilt; the free components remove the
+  // image error at their own gains and compensate, in least squares, the feature change of that applied tilt:
+  //   step_free = K_free (-J_free^+ e) - J_free^+ J_tilt (K_tilt w_tilt),
+  // so that the predicted feature change of the step, projected on the range of J_free, is K_free's image-law
+  // target whatever K_tilt (equal to the former K (-J_free^+ (e + J_tilt w_tilt)) when K_tilt = K).
+  Vec6 operator()(const camera::Features& e, bool unit = false) const {
+    const Vec6 gain = unit ? Vec6(Vec6::Ones()) : p_.gain_T;
+    Vec6 step_T;
+    if (use_axis_) {
+      const Eigen::Vector2d tilt_applied = (unit ? 1.0 : p_.tilt_gain) * w_tilt_.head<2>();
+      Eigen::Vector4d gain_free;
+      gain_free << gain(0), gain(1), gain(2), gain(5);
+      const Eigen::Vector4d step_free = gain_free.cwiseProduct(-Jf_pinv_ * e) - Jf_pinv_ * (J_tilt_ * tilt_applied);
+      step_T << step_free(0), step_free(1), step_free(2), tilt_applied(0), tilt_applied(1), step_free(3);
+    } else {
+      step_T = gain.cwiseProduct(Ad_TC_ * (-L_pinv_ * e));  // xi_C = -L^+ e at the camera origin; xi_T = Ad(X_TC) xi_C
+    }
+    return step_T;
+  }
+
+  double axis_error_rad() const { return axis_error_; }
+
+ private:
+  const HybridParams& p_;
+  const Mat6& Ad_TC_;
+  bool use_axis_ = false;
+  Vec3 w_tilt_ = Vec3::Zero();
+  double axis_error_ = 0.0;
+  camera::Mat68 L_pinv_;
+  Eigen::Matrix<double, 4, 8> Jf_pinv_;
+  Eigen::Matrix<double, 8, 2> J_tilt_;
+};
+
+// What one force mode makes of a tick: the step (before the limits), s* and the next state.
+struct ForceStep {
+  Vec6 step;
+  camera::Features s_star;
+  HybridState next;
+};
+
+// The tick's frames and the force threshold, shared by both force modes.
+struct TickContext {
+  const HybridParams& p;
+  const HybridInput& in;
+  const camera::Mat86& LW;  // feature change of a sensor-frame displacement (with or without W)
+  const Pose& X_CS;
+  const Mat6& Ad_TS;
+  const Mat6& Ad_ST;
+  const ImageSolver& solve;
+  double f_z, f_d_z, threshold;
+};
+
+// Proportional mode (the report's form): d_S = C_S (f_d - f_S), s* = s_d - LW d_S.
+ForceStep ProportionalStep(const TickContext& c, const HybridState& state) {
+  ForceStep r{Vec6::Zero(), camera::Features::Zero(), state};
+  const Vec6 d_S = c.p.compliance_S.cwiseProduct(c.p.f_d_S - c.in.f_S);
+  r.s_star = c.in.s_d_px - c.LW * d_S;
+  r.step = c.solve(r.s_star - c.in.s_px);
+  r.next.contact = c.f_z > c.threshold;
+  r.next.phase = r.next.contact ? ForcePhase::kContact : ForcePhase::kFree;
+  r.next.offset_m = d_S(2);
+  return r;
+}
+
+// The direction of z_i before contact: the tool axis turned toward the line of sight, with a unit z component.
+Vec3 OffsetDirection(const TickContext& c) {
+  Vec3 r_S = Vec3::UnitZ();
+  const double w = std::clamp(c.in.line_of_sight_weight, 0.0, 1.0);
+  if (c.p.use_sensor_to_camera_transform && w > 0.0 && c.in.line_of_sight_C.norm() > 0.0) {
+    const Vec3 r = c.X_CS.linear().transpose() * c.in.line_of_sight_C.normalized();
+    if (r.z() > 0.5) r_S = Vec3::UnitZ() + w * (r / r.z() - Vec3::UnitZ());
+  }
+  return r_S;
+}
+
+// The integral mode's force target: s* for an offset z_i; in contact, z_r (the offset at which the skin was met)
+// is taken along r_S = u_S and the rest along the tool axis.
+struct ForceTarget {
+  const TickContext& c;
+  Vec3 r_S;
+  camera::Features SStarAt(double offset, double ray, bool contact) const {
+    const double on_ray = contact ? ray : offset;
+    Vec6 d = Vec6::Zero();
+    d.head<3>() = on_ray * r_S + (offset - on_ray) * Vec3::UnitZ();
+    return c.in.s_d_px - c.LW * d;
+  }
+};
+
+// The offset at which f_S,z crossed `level` since the previous tick (linear between the two ticks); the tracked
+// offset when it did not rise through it.
+double CrossingOffset(const TickContext& c, const HybridState& state, double offset_track, double level) {
+  if (!state.have_previous || !(state.previous_force_n < level) || !(c.f_z > state.previous_force_n)) {
+    return offset_track;
+  }
+  const double a = (level - state.previous_force_n) / (c.f_z - state.previous_force_n);
+  return state.previous_offset_m + std::clamp(a, 0.0, 1.0) * (offset_track - state.previous_offset_m);
+}
+
+// At the contact's detection: the travel into the skin since it was met, past the threshold's crossing and
+// f_c / k before it (2 (z_2 - z_1)), within [0, kMaxTouchTravelM].
+double TravelBeforeDetection(const TickContext& c, const HybridState& state, double offset_track) {
+  double travel_in = 0.0;
+  const double z_2 = CrossingOffset(c, state, offset_track, c.threshold);
+  const double z_1 = state.half_threshold_offset_m;
+  if (std::isfinite(z_1) && z_2 >= z_1) travel_in = (offset_track - z_2) + 2.0 * (z_2 - z_1);
+  return std::clamp(travel_in, 0.0, kMaxTouchTravelM);
+}
+
+// Before contact: records the force's rise (the previous tick, the half-threshold crossing) in `next`, for the
+// travel into the skin at the touch.
+void RecordForceRise(const TickContext& c, const HybridState& state, double offset_track, HybridState* next) {
+  if (c.f_z < 0.25 * c.threshold) next->half_threshold_offset_m = std::numeric_limits<double>::quiet_NaN();
+  if (c.f_z >= 0.5 * c.threshold && state.have_previous && state.previous_force_n < 0.5 * c.threshold) {
+    next->half_threshold_offset_m = CrossingOffset(c, state, offset_track, 0.5 * c.threshold);
+  }
+  next->have_previous = true;
+  next->previous_offset_m = offset_track;
+  next->previous_force_n = c.f_z;
+}
+
+// In contact: this tick's k_i, raised so that k_i k reaches integral_min_loop_gain once the stiffness k is measured
+// (from kStiffnessTravelM past the touch); writes the figures to `o`.
+double IntegralGain(const TickContext& c, const HybridState& state, bool was_contact, double offset_track,
+                    double touch, HybridOutput* o) {
+  double k_i = c.p.integral_gain_m_per_n;
+  const double travel = offset_track - touch;  // the force target's travel into the skin since the touch
+  if (was_contact && travel >= kStiffnessTravelM) {
+    const double k = (c.f_z - state.touch_force_n) / travel;
+    if (k > 0.0) {
+      o->stiffness_n_per_m = k;
+      if (c.p.integral_min_loop_gain > 0.0) {
+        k_i = std::clamp(c.p.integral_min_loop_gain / k, k_i, kMaxIntegralGainRaise * k_i);
+      }
+    }
+  }
+  o->integral_gain_m_per_n = k_i;
+  return k_i;
+}
+
+// The step from the tracked twist xi_track and this tick's increment dz of z_i (fed forward along dir_S): in
+// contact the image law's share of the tool axis is slow, in the approach the creep caps the motion into the skin.
+Vec6 IntegralFeedForward(const TickContext& c, Vec6 xi_track, double dz, const Vec3& dir_S, bool in_contact,
+                         bool was_contact, bool approach) {
+  const double dz_creep = c.p.approach_speed_mps * c.p.tick_s;
+  Vec6 d_ff = Vec6::Zero();
+  d_ff.head<3>() = dz * dir_S;
+  if (in_contact && was_contact) {
+    // In contact the image law's share of the tool axis is slow (contact_axis_track_m a tick at most): it
+    // would press the tool in or draw it out as fast as s* moves (the tool turning toward the refined normal,
+    // the touch-plane correction), and a stiff skin turns tens of micrometres into force peaks. The force
+    // loop's own increment is not limited by it.
+    Vec6 xi_S = c.Ad_ST * xi_track;
+    xi_S(2) = std::clamp(xi_S(2), -c.p.contact_axis_track_m, c.p.contact_axis_track_m);
+    xi_track = c.Ad_TS * xi_S;
+  }
+  Vec6 step = xi_track + c.Ad_TS * d_ff;
+  if (approach) {
+    // Creep: at most approach_speed along the tool axis, into the skin.
+    const double along = (c.Ad_ST * step)(2);
+    if (along > dz_creep) {
+      Vec6 excess = Vec6::Zero();
+      excess.head<3>() = (along - dz_creep) * dir_S;
+      step -= c.Ad_TS * excess;
+    }
+  }
+  return step;
+}
+
+// Integral mode (the default, see the header): the phase (free, approach, contact), the offset z_i and its
+// increment, fed forward.
+ForceStep IntegralStep(const TickContext& c, const HybridState& state, HybridOutput* o) {
+  ForceStep r{Vec6::Zero(), camera::Features::Zero(), state};
+  HybridState& next = r.next;
+  const double dz_creep = c.p.approach_speed_mps * c.p.tick_s;
+  const ForceTarget target{c, OffsetDirection(c)};
+  // The offset the image law tracks this tick (before this tick's increment).
+  const bool was_contact = state.phase == ForcePhase::kContact;
+  double offset_track = state.phase == ForcePhase::kFree ? -c.p.approach_distance_m : state.offset_m;
+  double touch = state.touch_offset_m;
+  double ray = state.ray_offset_m;
+  Vec6 xi_track = c.solve(target.SStarAt(offset_track, ray, was_contact) - c.in.s_px);
+  const bool touching = c.f_z > c.threshold;
+  if (touching && !was_contact) {
+    // Contact: re-anchor the offset at the tool's current position (offset minus the remaining displacement
+    // along S z), so that the integrator starts from where the tool is.
+    const double remaining = (c.Ad_ST * c.solve(target.SStarAt(offset_track, ray, false) - c.in.s_px, true))(2);
+    const double travel_in = TravelBeforeDetection(c, state, offset_track);
+    offset_track = std::clamp(offset_track - remaining, -c.p.max_force_offset_m, c.p.max_force_offset_m);
+    touch = offset_track;
+    ray = touch - travel_in;
+    xi_track = c.solve(target.SStarAt(offset_track, ray, true) - c.in.s_px);
+    next.phase = ForcePhase::kContact;
+    next.contact = true;
+    next.touch_offset_m = touch;
+    next.ray_offset_m = ray;
+    next.touch_force_n = c.f_z;
+  } else if (state.phase == ForcePhase::kFree &&
+             Rms4(target.SStarAt(offset_track, ray, false) - c.in.s_px) < c.p.approach_start_servo_px) {
+    next.phase = ForcePhase::kApproach;
+  }
+  if (!next.contact) RecordForceRise(c, state, offset_track, &next);
+  const bool in_contact = next.phase == ForcePhase::kContact;
+  double dz = 0.0;
+  if (in_contact) {
+    dz = IntegralGain(c, state, was_contact, offset_track, touch, o) * (c.f_d_z - c.f_z);
+  } else if (next.phase == ForcePhase::kApproach) {
+    dz = dz_creep;
+  }
+  const double offset_new = std::clamp(offset_track + dz, -c.p.max_force_offset_m, c.p.max_force_offset_m);
+  dz = offset_new - offset_track;
+  next.offset_m = offset_new;
+  const Vec3 dir_S = in_contact ? Vec3(Vec3::UnitZ()) : target.r_S;  // where this tick's increment goes
+  r.step = IntegralFeedForward(c, xi_track, dz, dir_S, in_contact, was_contact, next.phase == ForcePhase::kApproach);
+  r.s_star = target.SStarAt(offset_new, ray, in_contact);
+  return r;
+}
+
+// The step limited (in place), the next pose and the tick's figures into `o`.
+void WriteStep(const HybridParams& p, const HybridInput& in, const ImageSolver& solve, ForceStep* r, HybridOutput* o) {
+  o->step_scale = LimitStep(p.limits, &r->step);
+  o->saturated = o->step_scale < 1.0;
+  o->step_T = r->step;
+  o->X_RT_next = in.X_RT * frames::ExpSE3(r->step);
+  o->s_star_px = r->s_star;
+  o->servo_error_rms_px = Rms4(r->s_star - in.s_px);
+  o->axis_error_rad = solve.axis_error_rad();
+  o->phase = r->next.phase;
+  o->contact = r->next.contact;
+  o->offset_m = r->next.offset_m;
+}
+
 }  // namespace
 
 LawStatus HybridLaw::Step(const HybridInput& in, HybridState* state, HybridOutput* out) const {
@@ -202,49 +460,12 @@ LawStatus HybridLaw::Step(const HybridInput& in, HybridState* state, HybridOutpu
   // directly as the camera twist, as the report's code did: -L d_S.
   const camera::Mat86 LW = p_.use_sensor_to_camera_transform ? camera::Mat86(L * frames::Adjoint(X_CS)) : L;
 
-  // Image-law solver (tip twist, tool axes, that removes the image error e): its Jacobians.
-  const bool use_axis = in.use_axis_target;
-  Vec3 w_tilt = Vec3::Zero();
-  double axis_error = 0.0;
-  camera::Mat68 L_pinv;
-  Eigen::Matrix<double, 4, 8> Jf_pinv;
-  Eigen::Matrix<double, 8, 2> J_tilt;
-  if (use_axis) {
-    const Vec3 a_T = in.X_RT.linear().transpose() * in.axis_target_R;
-    w_tilt = TiltToward(a_T, &axis_error);
-    const camera::Mat86 J = L * frames::Adjoint(X_CT);  // delta s = -J xi_T
-    Eigen::Matrix<double, 8, 4> J_free;
-    J_free << J.col(0), J.col(1), J.col(2), J.col(5);
-    J_tilt << J.col(3), J.col(4);
-    if (camera::PseudoInverseT<8, 4>(J_free, p_.pinv_damping, &Jf_pinv) != camera::PinvStatus::kOk) {
-      *out = o;
-      return LawStatus::kIllConditioned;
-    }
-  } else if (camera::PseudoInverse(L, p_.pinv_damping, &L_pinv) != camera::PinvStatus::kOk) {
+  ImageSolver solve(p_, Ad_TC);
+  const LawStatus prepared = solve.Prepare(in, L, X_CT);
+  if (prepared != LawStatus::kOk) {
     *out = o;
-    return LawStatus::kIllConditioned;
+    return prepared;
   }
-  // solve(e) returns the gained step K xi_T (before the force feed-forward and the limits); solve(e, true) the
-  // unit-gain twist (K = 1, full tilt), i.e. the whole remaining motion.
-  // With the orientation target the tilt step actually applied is K_tilt w_tilt; the free components remove the
-  // image error at their own gains and compensate, in least squares, the feature change of that applied tilt:
-  //   step_free = K_free (-J_free^+ e) - J_free^+ J_tilt (K_tilt w_tilt),
-  // so that the predicted feature change of the step, projected on the range of J_free, is K_free's image-law
-  // target whatever K_tilt (equal to the former K (-J_free^+ (e + J_tilt w_tilt)) when K_tilt = K).
-  auto solve = [&](const camera::Features& e, bool unit = false) -> Vec6 {
-    const Vec6 gain = unit ? Vec6(Vec6::Ones()) : p_.gain_T;
-    Vec6 step_T;
-    if (use_axis) {
-      const Eigen::Vector2d tilt_applied = (unit ? 1.0 : p_.tilt_gain) * w_tilt.head<2>();
-      Eigen::Vector4d gain_free;
-      gain_free << gain(0), gain(1), gain(2), gain(5);
-      const Eigen::Vector4d step_free = gain_free.cwiseProduct(-Jf_pinv * e) - Jf_pinv * (J_tilt * tilt_applied);
-      step_T << step_free(0), step_free(1), step_free(2), tilt_applied(0), tilt_applied(1), step_free(3);
-    } else {
-      step_T = gain.cwiseProduct(Ad_TC * (-L_pinv * e));  // xi_C = -L^+ e at the camera origin; xi_T = Ad(X_TC) xi_C
-    }
-    return step_T;
-  };
 
   const double f_z = in.f_S(2);
   const double f_d_z = p_.f_d_S(2);
@@ -252,147 +473,17 @@ LawStatus HybridLaw::Step(const HybridInput& in, HybridState* state, HybridOutpu
   o.force_error_n = f_d_z - f_z;
   o.image_error_rms_px = Rms4(in.s_d_px - in.s_px);
 
-  Vec6 step;
-  camera::Features s_star;
-  HybridState next = *state;
-  if (p_.force_mode == ForceMode::kProportional) {
-    const Vec6 d_S = p_.compliance_S.cwiseProduct(p_.f_d_S - in.f_S);
-    s_star = in.s_d_px - LW * d_S;
-    step = solve(s_star - in.s_px);
-    next.contact = f_z > threshold;
-    next.phase = next.contact ? ForcePhase::kContact : ForcePhase::kFree;
-    next.offset_m = d_S(2);
-  } else {
-    const double dz_creep = p_.approach_speed_mps * p_.tick_s;
-    // The direction of z_i before contact: the tool axis turned toward the line of sight, with a unit z component.
-    Vec3 r_S = Vec3::UnitZ();
-    const double w = std::clamp(in.line_of_sight_weight, 0.0, 1.0);
-    if (p_.use_sensor_to_camera_transform && w > 0.0 && in.line_of_sight_C.norm() > 0.0) {
-      const Vec3 r = X_CS.linear().transpose() * in.line_of_sight_C.normalized();
-      if (r.z() > 0.5) r_S = Vec3::UnitZ() + w * (r / r.z() - Vec3::UnitZ());
-    }
-    // The force target's displacement for offset z_i: in contact, z_r (where the skin was met) along r_S = u_S
-    // and the rest along the tool axis.
-    auto displacement = [&](double offset, double ray, bool contact) -> Vec6 {
-      const double on_ray = contact ? ray : offset;
-      Vec6 d = Vec6::Zero();
-      d.head<3>() = on_ray * r_S + (offset - on_ray) * Vec3::UnitZ();
-      return d;
-    };
-    auto s_star_at = [&](double offset, double ray, bool contact) -> camera::Features {
-      return in.s_d_px - LW * displacement(offset, ray, contact);
-    };
-    // The offset the image law tracks this tick (before this tick's increment).
-    const bool was_contact = state->phase == ForcePhase::kContact;
-    double offset_track = state->phase == ForcePhase::kFree ? -p_.approach_distance_m : state->offset_m;
-    double touch = state->touch_offset_m;
-    double ray = state->ray_offset_m;
-    Vec6 xi_track = solve(s_star_at(offset_track, ray, was_contact) - in.s_px);
-    double dz = 0.0;
-    const bool touching = f_z > threshold;
-    // The offset at which f_S,z crossed `level` since the previous tick (linear between the two ticks).
-    auto crossing = [&](double level) {
-      if (!state->have_previous || !(state->previous_force_n < level) || !(f_z > state->previous_force_n)) {
-        return offset_track;
-      }
-      const double a = (level - state->previous_force_n) / (f_z - state->previous_force_n);
-      return state->previous_offset_m + std::clamp(a, 0.0, 1.0) * (offset_track - state->previous_offset_m);
-    };
-    if (touching && !was_contact) {
-      // Contact: re-anchor the offset at the tool's current position (offset minus the remaining displacement
-      // along S z), so that the integrator starts from where the tool is.
-      const double remaining = (Ad_ST * solve(s_star_at(offset_track, ray, false) - in.s_px, true))(2);
-      // The travel into the skin since it was met: past the threshold's crossing, and f_c / k before it.
-      double travel_in = 0.0;
-      const double z_2 = crossing(threshold);
-      const double z_1 = state->half_threshold_offset_m;
-      if (std::isfinite(z_1) && z_2 >= z_1) travel_in = (offset_track - z_2) + 2.0 * (z_2 - z_1);
-      travel_in = std::clamp(travel_in, 0.0, kMaxTouchTravelM);
-      offset_track = std::clamp(offset_track - remaining, -p_.max_force_offset_m, p_.max_force_offset_m);
-      touch = offset_track;
-      ray = touch - travel_in;
-      xi_track = solve(s_star_at(offset_track, ray, true) - in.s_px);
-      next.phase = ForcePhase::kContact;
-      next.contact = true;
-      next.touch_offset_m = touch;
-      next.ray_offset_m = ray;
-      next.touch_force_n = f_z;
-    } else if (state->phase == ForcePhase::kFree &&
-               Rms4(s_star_at(offset_track, ray, false) - in.s_px) < p_.approach_start_servo_px) {
-      next.phase = ForcePhase::kApproach;
-    }
-    if (!next.contact) {  // the force's rise before contact, for the travel into the skin at the touch
-      if (f_z < 0.25 * threshold) next.half_threshold_offset_m = std::numeric_limits<double>::quiet_NaN();
-      if (f_z >= 0.5 * threshold && state->have_previous && state->previous_force_n < 0.5 * threshold) {
-        next.half_threshold_offset_m = crossing(0.5 * threshold);
-      }
-      next.have_previous = true;
-      next.previous_offset_m = offset_track;
-      next.previous_force_n = f_z;
-    }
-    const bool in_contact = next.phase == ForcePhase::kContact;
-    if (in_contact) {
-      double k_i = p_.integral_gain_m_per_n;
-      const double travel = offset_track - touch;  // the force target's travel into the skin since the touch
-      if (was_contact && travel >= kStiffnessTravelM) {
-        const double k = (f_z - state->touch_force_n) / travel;
-        if (k > 0.0) {
-          o.stiffness_n_per_m = k;
-          if (p_.integral_min_loop_gain > 0.0) {
-            k_i = std::clamp(p_.integral_min_loop_gain / k, k_i, kMaxIntegralGainRaise * k_i);
-          }
-        }
-      }
-      o.integral_gain_m_per_n = k_i;
-      dz = k_i * (f_d_z - f_z);
-    } else if (next.phase == ForcePhase::kApproach) {
-      dz = dz_creep;
-    }
-    const double offset_new = std::clamp(offset_track + dz, -p_.max_force_offset_m, p_.max_force_offset_m);
-    dz = offset_new - offset_track;
-    next.offset_m = offset_new;
-    const Vec3 dir_S = in_contact ? Vec3(Vec3::UnitZ()) : r_S;  // where this tick's increment goes
-    Vec6 d_ff = Vec6::Zero();
-    d_ff.head<3>() = dz * dir_S;
-    if (in_contact && was_contact) {
-      // In contact the image law's share of the tool axis is slow (contact_axis_track_m a tick at most): it
-      // would press the tool in or draw it out as fast as s* moves (the tool turning toward the refined normal,
-      // the touch-plane correction), and a stiff skin turns tens of micrometres into force peaks. The force
-      // loop's own increment is not limited by it.
-      Vec6 xi_S = Ad_ST * xi_track;
-      xi_S(2) = std::clamp(xi_S(2), -p_.contact_axis_track_m, p_.contact_axis_track_m);
-      xi_track = Ad_TS * xi_S;
-    }
-    step = xi_track + Ad_TS * d_ff;
-    if (next.phase == ForcePhase::kApproach) {
-      // Creep: at most approach_speed along the tool axis, into the skin.
-      const double along = (Ad_ST * step)(2);
-      if (along > dz_creep) {
-        Vec6 excess = Vec6::Zero();
-        excess.head<3>() = (along - dz_creep) * dir_S;
-        step -= Ad_TS * excess;
-      }
-    }
-    s_star = s_star_at(offset_new, ray, in_contact);
-  }
+  const TickContext c{p_, in, LW, X_CS, Ad_TS, Ad_ST, solve, f_z, f_d_z, threshold};
+  ForceStep r = p_.force_mode == ForceMode::kProportional ? ProportionalStep(c, *state) : IntegralStep(c, *state, &o);
 
-  o.step_scale = LimitStep(p_.limits, &step);
-  o.saturated = o.step_scale < 1.0;
-  o.step_T = step;
-  o.X_RT_next = in.X_RT * frames::ExpSE3(step);
-  o.s_star_px = s_star;
-  o.servo_error_rms_px = Rms4(s_star - in.s_px);
-  o.axis_error_rad = axis_error;
-  o.phase = next.phase;
-  o.contact = next.contact;
-  o.offset_m = next.offset_m;
+  WriteStep(p_, in, solve, &r, &o);
   if (!o.X_RT_next.matrix().allFinite()) {
     o.X_RT_next = in.X_RT;
     o.step_T.setZero();
     *out = o;
     return LawStatus::kBadInput;
   }
-  *state = next;
+  *state = r.next;
   *out = o;
   return LawStatus::kOk;
 }
