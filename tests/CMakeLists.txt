@@ -52,7 +52,7 @@ set_property(TEST security_test APPEND PROPERTY LABELS security)
 set_tests_properties(security_test PROPERTIES FIXTURES_REQUIRED hfv_pki)
 add_dependencies(security_test hfv-sim)
 # hfv-force as a process: lockstep ticks vs the library, realtime staleness, bad config, SIGTERM (domains 40..44).
-hfv_add_netns_test(force_service_test 40 SOURCES integration/force_service_test.cpp DEPS hfv_force hfv_dds
+hfv_add_netns_test(force_service_test 40 SOURCES integration/force_service_test.cpp DEPS hfv_force hfv_model hfv_dds
                    ARGS --force-bin $<TARGET_FILE:hfv-force>)
 add_dependencies(force_service_test hfv-force)
 hfv_add_netns_test(supervisor_process_test 60 SOURCES integration/supervisor_process_test.cpp
@@ -68,7 +68,7 @@ add_dependencies(e2e_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv
 # The report-parity profile through deploy/demo (--no-build: this build's services under supervisord, hfv-record,
 # hfv-evaluate, hfv-report), all 4 of its spots, judged from the run's recording (label parity; domain 130).
 hfv_add_netns_test(parity_test 130 SOURCES integration/parity_test.cpp
-                   DEPS hfv_mcap hfv_dds_decode hfv_config hfv_model hfv_journal hfv_camera
+                   DEPS hfv_mcap hfv_dds_decode hfv_config hfv_report_proto hfv_model hfv_journal hfv_camera
                    ARGS --build ${PROJECT_BINARY_DIR} TIMEOUT 1800)
 set_property(TEST parity_test APPEND PROPERTY LABELS parity)
 add_dependencies(parity_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-record

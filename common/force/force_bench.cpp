@@ -6,11 +6,12 @@
 
 #include "config/system_config.hpp"
 #include "force/force_chain.hpp"
+#include "model/force_params.hpp"
 
 namespace {
 
 hfv::force::ForceChainParams DefaultParams() {
-  return hfv::force::MakeForceChainParams(hfv::config::LoadSystemConfig("configs/default.pbtxt"));
+  return hfv::model::MakeForceChainParams(hfv::config::LoadSystemConfig("configs/default.pbtxt"));
 }
 
 void BM_ForceChainPerSample(benchmark::State& state) {

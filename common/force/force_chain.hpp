@@ -1,11 +1,11 @@
-// The whole force chain of hfv-force, sensor model then conditioner, and its parameters from the system config.
+// The whole force chain of hfv-force, sensor model then conditioner. Its parameters from the system config:
+// model::MakeForceChainParams (common/model/force_params.hpp).
 //
 //   true wrench (PSM1/raw_cf, physics rate) -> SensorModel (bias, noise, quantisation, saturation, rate)
 //     -> SensorFaultInjector (force_sensor.inject_fault; nothing in a normal run)
 //     -> Conditioner (tare, low-pass, health, contact) -> PSM1/body/measured_cf
 //
-// MakeForceChainParams is configure-time only (allocates, throws); ForceChain's per-sample functions are
-// real-time safe.
+// The constructor is configure-time only (allocates, throws); ForceChain's per-sample functions are real-time safe.
 #pragma once
 
 #include <cstdint>
@@ -15,7 +15,6 @@
 #include "force/conditioner.hpp"
 #include "force/sensor_fault.hpp"
 #include "force/sensor_model.hpp"
-#include "hfv/config/system.pb.h"
 
 namespace hfv::force {
 
@@ -28,19 +27,6 @@ struct ForceChainParams {
 /// The seed of the sensor noise: sim.random_seed mixed (SplitMix64) with a stream constant of the force sensor,
 /// so that other generators seeded from the same sim.random_seed do not draw the same numbers.
 uint64_t ForceNoiseSeed(uint64_t random_seed);
-
-/// From a validated System (hfv::config::LoadSystemConfig or ValidateSystemOrThrow):
-///   sensor: force_sensor.{rate_hz, bias, noise_*, saturation_*, quantisation_*}, sim.physics_step_s as the
-///           input period, ForceNoiseSeed(sim.random_seed);
-///   conditioner: sample period 1 / force_sensor.rate_hz, force_sensor.{filter_*, tare_window_s,
-///           stale_timeout_s, saturation_*, stuck_window_s, spike_rate_n_per_s}; the stuck check is off (0)
-///           unless noise_sigma_force_n > quantisation_force_n (only then must a healthy sensor's readings
-///           vary); spike_margin_n = 6 sqrt(2) noise_sigma_force_n + 2 quantisation_force_n (the difference of
-///           two noisy readings stays within it); contact_threshold_n =
-///           max(controller.contact_threshold_fraction * task.f_d_n, controller.contact_threshold_min_n);
-///   faults: force_sensor.inject_fault (saturation at force_sensor.saturation_force_n).
-/// Throws hfv::config::ConfigError naming the config field when a library rejects a value.
-ForceChainParams MakeForceChainParams(const hfv::config::System& system);
 
 class ForceChain {
  public:

@@ -16,6 +16,7 @@
 #include "config/system_config.hpp"
 #include "force/conditioner.hpp"
 #include "force/force_chain.hpp"
+#include "model/force_params.hpp"
 #include "force/sensor_model.hpp"
 
 // Heap allocations of this test binary (alloc_counter.cpp replaces operator new), so that the hot path can be
@@ -572,7 +573,7 @@ TEST(Conditioner, BadParametersNameTheField) {
 
 TEST(ForceChain, ParametersFromTheDefaultConfig) {
   const auto s = hfv::config::LoadSystemConfig("configs/default.pbtxt");
-  const auto p = hfv::force::MakeForceChainParams(s);
+  const auto p = hfv::model::MakeForceChainParams(s);
   EXPECT_EQ(p.sensor.rate_hz, s.force_sensor().rate_hz());
   EXPECT_EQ(p.sensor.bias[2], s.force_sensor().bias(2));
   EXPECT_EQ(p.sensor.seed, hfv::force::ForceNoiseSeed(s.sim().random_seed()));
@@ -585,7 +586,7 @@ TEST(ForceChain, ParametersFromTheDefaultConfig) {
   hfv::config::System bad = s;
   bad.mutable_force_sensor()->set_filter_cutoff_hz(600);
   try {
-    (void)hfv::force::MakeForceChainParams(bad);
+    (void)hfv::model::MakeForceChainParams(bad);
     FAIL();
   } catch (const hfv::config::ConfigError& e) {
     ASSERT_EQ(e.Issues().size(), 1u);
@@ -596,7 +597,7 @@ TEST(ForceChain, ParametersFromTheDefaultConfig) {
 // The report-parity profile (f_d = 0) builds too: the contact threshold falls back to contact_threshold_min_n.
 TEST(ForceChain, ParametersFromTheParityConfig) {
   const auto s = hfv::config::LoadSystemConfig("configs/parity.pbtxt");
-  const auto p = hfv::force::MakeForceChainParams(s);
+  const auto p = hfv::model::MakeForceChainParams(s);
   EXPECT_DOUBLE_EQ(p.conditioner.contact_threshold_n,
                    std::max(s.controller().contact_threshold_fraction() * s.task().f_d_n(),
                             s.controller().contact_threshold_min_n()));
@@ -608,7 +609,7 @@ TEST(ForceChain, ParametersFromTheParityConfig) {
 // The per-sample path allocates nothing (operator new is counted above).
 TEST(ForceChain, HotPathDoesNotAllocate) {
   const auto s = hfv::config::LoadSystemConfig("configs/default.pbtxt");
-  ForceChain chain(hfv::force::MakeForceChainParams(s));
+  ForceChain chain(hfv::model::MakeForceChainParams(s));
   const long before = g_allocations.load();
   uint32_t flags = 0;
   for (int tick = 0; tick < 100; ++tick) {
@@ -638,7 +639,7 @@ TEST(SensorFaultInjector, EachKindChangesOnlyItsWindowAndIsFlagged) {
                {SensorFaultKind::kSaturate, health::kSaturated}};
   const auto s = hfv::config::LoadSystemConfig("configs/default.pbtxt");
   for (const auto& c : cases) {
-    auto p = hfv::force::MakeForceChainParams(s);
+    auto p = hfv::model::MakeForceChainParams(s);
     SensorFaultWindow w;
     w.kind = c.kind;
     w.start_ns = 500 * kMs;

@@ -43,7 +43,6 @@
 #include <vector>
 
 #include "enums/wire_enums.hpp"
-#include "hfv/config/system.pb.h"
 #include "hfv/journal/journal.pb.h"
 #include "supervisor/progress.hpp"
 
@@ -93,11 +92,6 @@ struct Params {
   double resume_check_timeout_s = 4.0;       ///< resume check after the hold (default dwell_s + 2 s)
   std::string config_name;
 };
-
-/// Params from a validated config: task section, spot count (task.spots_to_visit, 0 = every spot of the
-/// layout), jaw from psm.jaw (rest = position_rad, closed = lower_rad, open = min(upper_rad, rest + 0.5)).
-/// Throws std::invalid_argument naming the field if the values cannot drive the machine.
-Params ParamsFromConfig(const hfv::config::System& system);
 
 /// The controller's status of the previous tick (ControlStatus), as the machine needs it.
 struct StatusSample {

@@ -12,6 +12,7 @@
 
 #include "config/system_config.hpp"
 #include "journal/journal.hpp"
+#include "model/supervisor_params.hpp"
 #include "supervisor/sequencer.hpp"
 
 namespace hfv::supervisor {
@@ -206,7 +207,7 @@ bool Contains(const std::vector<Phase>& seq, const std::vector<Phase>& sub) {
 
 TEST(TaskMachine, ParamsFromTheDefaultConfig) {
   const auto system = hfv::config::LoadSystemConfig("configs/default.pbtxt");
-  const Params p = ParamsFromConfig(system);
+  const Params p = hfv::model::MakeSupervisorParams(system);
   EXPECT_EQ(p.spot_count, 5);
   EXPECT_DOUBLE_EQ(p.f_d_n, system.task().f_d_n());
   EXPECT_DOUBLE_EQ(p.f_max_n, system.task().f_max_n());
@@ -218,7 +219,7 @@ TEST(TaskMachine, ParamsFromTheDefaultConfig) {
   EXPECT_LE(p.jaw_open_rad, system.psm().jaw().upper_rad());
   auto two = system;
   two.mutable_task()->set_spots_to_visit(2);
-  EXPECT_EQ(ParamsFromConfig(two).spot_count, 2);
+  EXPECT_EQ(hfv::model::MakeSupervisorParams(two).spot_count, 2);
 }
 
 TEST(TaskMachine, HappyPathOverFiveSpots) {

@@ -1,8 +1,9 @@
 # Feature extraction of hfv-camera: landmark blobs, quartet ordering and PnP, features and desired features.
-# OpenCV (core, imgproc, calib3d) and the camera/model libraries; no DDS.
+# OpenCV (core, imgproc, calib3d) and the camera/frames libraries; no DDS, no config schema (its parameters from the
+# config: common/model/extractor_params.hpp).
 find_package(OpenCV REQUIRED COMPONENTS core imgproc calib3d)
-hfv_add_library(hfv_vision SOURCES blobs.cpp quartet.cpp extractor.cpp config.cpp
-                DEPS hfv_camera hfv_frames hfv_model ${OpenCV_LIBS})
+hfv_add_library(hfv_vision SOURCES blobs.cpp quartet.cpp extractor.cpp
+                DEPS hfv_camera hfv_frames ${OpenCV_LIBS})
 target_include_directories(hfv_vision SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 # The screening loop (every 4th pixel of every 4th row) relies on auto-vectorisation (see render/CMakeLists.txt and
 # BlobDetector::Detect; check with -fopt-info-vec).

@@ -8,9 +8,9 @@
 #include <vector>
 
 #include "config/system_config.hpp"
+#include "model/extractor_params.hpp"
 #include "model/model.hpp"
 #include "vision/blobs.hpp"
-#include "vision/config.hpp"
 #include "vision/extractor.hpp"
 #include "vision/testing/scene_render.hpp"
 
@@ -21,7 +21,7 @@ using namespace hfv;
 struct Setup {
   config::System system = config::LoadSystemConfig("configs/default.pbtxt");
   model::Scene scene{system};
-  vision::ExtractorParams params = vision::MakeExtractorParams(system, scene);
+  vision::ExtractorParams params = model::MakeExtractorParams(system, scene);
   cv::Mat image;
   Setup() {
     vision::testing::SceneRenderer sr(system, scene, 2.5, 0.7, 3);

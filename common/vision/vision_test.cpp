@@ -12,9 +12,9 @@
 #include <vector>
 
 #include "config/system_config.hpp"
+#include "model/extractor_params.hpp"
 #include "model/model.hpp"
 #include "vision/blobs.hpp"
-#include "vision/config.hpp"
 #include "vision/extractor.hpp"
 #include "vision/quartet.hpp"
 #include "vision/testing/scene_render.hpp"
@@ -32,7 +32,7 @@ constexpr const char* kDefault = "configs/default.pbtxt";
 struct Fixture {
   config::System system = config::LoadSystemConfig(kDefault);
   model::Scene scene{system};
-  ExtractorParams params = MakeExtractorParams(system, scene);
+  ExtractorParams params = model::MakeExtractorParams(system, scene);
 };
 
 const Fixture& F() {

@@ -37,7 +37,7 @@ uint32_t WireDepth(hfv::vision::DepthMode m) {
 CameraNode::CameraNode(const hfv::service::Startup& startup)
     : startup_(startup),
       scene_(startup.config),
-      params_(hfv::vision::MakeExtractorParams(startup.config, scene_)),
+      params_(hfv::model::MakeExtractorParams(startup.config, scene_)),
       extractor_(params_),
       needs_truth_(params_.oracle || params_.depth == hfv::vision::DepthMode::kTruth),
       wall_timeout_(static_cast<int64_t>(1000.0 * startup.config.sim().lockstep_wall_timeout_s())),

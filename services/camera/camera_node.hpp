@@ -32,10 +32,10 @@
 
 #include "dds/endpoint.hpp"
 #include "dds/participant.hpp"
+#include "model/extractor_params.hpp"
 #include "model/model.hpp"
 #include "service/heartbeat.hpp"
 #include "service/service.hpp"
-#include "vision/config.hpp"
 #include "vision/extractor.hpp"
 
 namespace hfv::camera_service {

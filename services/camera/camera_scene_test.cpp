@@ -12,10 +12,10 @@
 
 #include "ik/ik.hpp"
 #include "kinematics/dh_chain.hpp"
+#include "model/extractor_params.hpp"
 #include "model/model.hpp"
 #include "render/render.hpp"
 #include "sim/scene_view.hpp"
-#include "vision/config.hpp"
 #include "vision/extractor.hpp"
 
 namespace {
@@ -28,13 +28,13 @@ struct Fixture {
         scene(system),
         view(hfv::sim::MakeSceneViewParameters(system, scene)),
         renderer(RendererParams()),
-        extractor(hfv::vision::MakeExtractorParams(system, scene)),
+        extractor(hfv::model::MakeExtractorParams(system, scene)),
         single(SingleFrameParams()),
         chain(scene.psm) {}
 
   // The same extractor without the running mean of s_d: each frame's own fit.
   hfv::vision::ExtractorParams SingleFrameParams() const {
-    hfv::vision::ExtractorParams p = hfv::vision::MakeExtractorParams(system, scene);
+    hfv::vision::ExtractorParams p = hfv::model::MakeExtractorParams(system, scene);
     p.sd_average_frames = 1;
     return p;
   }

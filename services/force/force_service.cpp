@@ -11,6 +11,7 @@
 #include "config/config.hpp"
 #include "dds/header.hpp"
 #include "dds/topics.hpp"
+#include "model/force_params.hpp"
 #include "service/log.hpp"
 
 namespace hfv::force_service {
@@ -30,7 +31,7 @@ constexpr const char* kName = "hfv-force";
 
 hfv::force::ForceChainParams MakeParams(const hfv::service::Startup& s) {
   try {
-    return hfv::force::MakeForceChainParams(s.config);
+    return hfv::model::MakeForceChainParams(s.config);
   } catch (const hfv::config::ConfigError& e) {
     throw hfv::config::ConfigError(s.options.config_path, e.Issues());
   }

@@ -11,6 +11,7 @@
 
 #include "dds/header.hpp"
 #include "dds/topics.hpp"
+#include "model/supervisor_params.hpp"
 #include "service/log.hpp"
 
 namespace hfv::supervisor_service {
@@ -46,7 +47,7 @@ void Log(const std::string& line, hfv::service::LogLevel level = hfv::service::L
 Supervisor::Supervisor(const hfv::service::Startup& startup, Options options)
     : startup_(startup), options_(std::move(options)), service_state_(msg::SERVICE_STARTING) {
   try {
-    params_ = sup::ParamsFromConfig(startup.config);
+    params_ = hfv::model::MakeSupervisorParams(startup.config);
   } catch (const std::invalid_argument& e) {
     throw std::runtime_error("bad config '" + startup.options.config_path + "': " + e.what());
   }

@@ -24,10 +24,10 @@
 #include "config/system_config.hpp"
 #include "control/spot_frame.hpp"
 #include "kinematics/dh_chain.hpp"
+#include "model/extractor_params.hpp"
 #include "model/model.hpp"
 #include "render/render.hpp"
 #include "sim/scene_view.hpp"
-#include "vision/config.hpp"
 #include "vision/extractor.hpp"
 
 namespace {
@@ -76,7 +76,7 @@ int main(int argc, char** argv) {
       size_t visit = scene.X_WS.size();
       if (system.task().spots_to_visit() > 0) visit = std::min<size_t>(visit, system.task().spots_to_visit());
       for (size_t k = 0; k < visit; ++k) {
-        hfv::vision::FeatureExtractor extractor(hfv::vision::MakeExtractorParams(system, scene));
+        hfv::vision::FeatureExtractor extractor(hfv::model::MakeExtractorParams(system, scene));
         std::array<std::uint32_t, 8> status{};
         for (int i = 0; i < 8; ++i) status[i] = i < static_cast<int>(k) ? 2u : i == static_cast<int>(k) ? 1u : 0u;
         cv::Mat image;

@@ -35,6 +35,7 @@
 #include "dds/participant.hpp"
 #include "dds/topics.hpp"
 #include "force/force_chain.hpp"
+#include "model/force_params.hpp"
 
 namespace {
 
@@ -192,7 +193,7 @@ TEST(ForceService, LockstepTicksComeBackFilteredAsTheLibraryPredicts) {
   ASSERT_TRUE(WaitHeartbeat(hb_reader, msg::SERVICE_ACTIVE, 30s)) << force.Log();
 
   const auto system = hfv::config::LoadSystemConfig(kConfig);
-  hfv::force::ForceChain predicted(hfv::force::MakeForceChainParams(system));
+  hfv::force::ForceChain predicted(hfv::model::MakeForceChainParams(system));
   const double sigma_filtered = 0.0055 * 5;  // 5 x the filtered noise (0.03 N x 0.183, force_test)
   const int tare_tick = 200 / 33;            // the 200th sample (index 199) is in tick 6
 

@@ -1,4 +1,4 @@
-// ExtractorParams of hfv-camera from the validated system config and its Scene (common/model): intrinsics,
+// vision::ExtractorParams of hfv-camera (common/vision) from the validated system config and its Scene: intrinsics,
 // landmark geometry and colours, told marker height, spot frames seen from the camera, depth mode and source.
 // Not real-time safe; throws hfv::config::ConfigError naming the config field when a value is rejected.
 #pragma once
@@ -7,10 +7,10 @@
 #include "model/model.hpp"
 #include "vision/extractor.hpp"
 
-namespace hfv::vision {
+namespace hfv::model {
 
 /// features.source ORACLE -> oracle; features.depth_source PNP / TRUTH / DESIRED -> DepthMode; camera.blur_sigma_px
 /// sizes the blob windows; X_CS_i = X_WC^-1 X_WS_i.
-ExtractorParams MakeExtractorParams(const config::System& system, const model::Scene& scene);
+vision::ExtractorParams MakeExtractorParams(const config::System& system, const Scene& scene);
 
-}  // namespace hfv::vision
+}  // namespace hfv::model

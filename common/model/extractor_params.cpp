@@ -1,15 +1,15 @@
-#include "vision/config.hpp"
+#include "model/extractor_params.hpp"
 
 #include <stdexcept>
 #include <string>
 
-namespace hfv::vision {
+namespace hfv::model {
 
-ExtractorParams MakeExtractorParams(const config::System& system, const model::Scene& scene) {
-  ExtractorParams p;
+vision::ExtractorParams MakeExtractorParams(const config::System& system, const Scene& scene) {
+  vision::ExtractorParams p;
   p.intrinsics = scene.intrinsics;
   const auto& colours = system.landmarks().colours();
-  auto rgb = [](const config::Rgb& c) { return Rgb{int(c.r()), int(c.g()), int(c.b())}; };
+  auto rgb = [](const config::Rgb& c) { return vision::Rgb{int(c.r()), int(c.g()), int(c.b())}; };
   p.blobs.colours = {rgb(colours.end_effector()), rgb(colours.idle()), rgb(colours.target()), rgb(colours.done())};
   p.blobs.blur_sigma_px = system.camera().blur_sigma_px();
   for (int i = 0; i < 4; ++i) {
@@ -28,13 +28,13 @@ ExtractorParams MakeExtractorParams(const config::System& system, const model::S
     for (const frames::Pose& X_WS : scene.truth.X_WS) p.oracle_X_CS.push_back(X_CW * X_WS);
   }
   switch (system.features().depth_source()) {
-    case config::DEPTH_TRUTH: p.depth = DepthMode::kTruth; break;
-    case config::DEPTH_DESIRED: p.depth = DepthMode::kDesired; break;
-    default: p.depth = DepthMode::kPnp; break;
+    case config::DEPTH_TRUTH: p.depth = vision::DepthMode::kTruth; break;
+    case config::DEPTH_DESIRED: p.depth = vision::DepthMode::kDesired; break;
+    default: p.depth = vision::DepthMode::kPnp; break;
   }
   p.track_max_frames = static_cast<int>(system.features().track_max_frames());
   try {
-    ValidateExtractorParams(p);
+    vision::ValidateExtractorParams(p);
   } catch (const std::invalid_argument& e) {
     config::Issue issue;
     issue.field_path = "landmarks";
@@ -44,4 +44,4 @@ ExtractorParams MakeExtractorParams(const config::System& system, const model::S
   return p;
 }
 
-}  // namespace hfv::vision
+}  // namespace hfv::model
