@@ -1,11 +1,12 @@
-# hfv-sim's physics core: the Bullet (float64) world with the PSM multibody, servos, command guard and skin.
+# hfv-sim's physics core: the Bullet (float64) world with the PSM multibody, servos and skin; the command guard
+# is common/guard.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(BULLET64 REQUIRED IMPORTED_TARGET bullet-float64)
 find_package(benchmark REQUIRED)
 
-add_library(hfv_sim_world STATIC command_guard.cpp skin.cpp world.cpp)
+add_library(hfv_sim_world STATIC skin.cpp world.cpp)
 target_include_directories(hfv_sim_world PUBLIC ${PROJECT_SOURCE_DIR}/services)
-target_link_libraries(hfv_sim_world PUBLIC hfv_kinematics hfv_frames hfv_surface Eigen3::Eigen PRIVATE PkgConfig::BULLET64)
+target_link_libraries(hfv_sim_world PUBLIC hfv_guard hfv_kinematics hfv_frames hfv_surface Eigen3::Eigen PRIVATE PkgConfig::BULLET64)
 hfv_target_defaults(hfv_sim_world)
 
 # The endoscope view (scene composition and landmark truth) and the process (DDS, clocks) around the world.
@@ -18,7 +19,6 @@ add_executable(hfv-sim main.cpp)
 target_link_libraries(hfv-sim PRIVATE hfv_sim_node)
 hfv_target_defaults(hfv-sim)
 
-hfv_add_test(sim_command_guard_test SOURCES command_guard_test.cpp DEPS hfv_sim_world)
 hfv_add_test(sim_world_test SOURCES world_test.cpp DEPS hfv_sim_world hfv_kinematics TIMEOUT 120)
 
 add_executable(sim_world_bench sim_world_bench.cpp)

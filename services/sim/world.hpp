@@ -47,10 +47,21 @@
 
 #include "frames/frames.hpp"
 #include "kinematics/dh_chain.hpp"
-#include "sim/command_guard.hpp"
+#include "guard/command_guard.hpp"
 #include "sim/skin.hpp"
 
 namespace hfv::sim {
+
+// The command path's types, as World's interface uses them (guard/command_guard.hpp).
+using guard::CommandGuard;
+using guard::CommandGuardParameters;
+using guard::CommandGuardStatus;
+using guard::CommandVerdict;
+using guard::ForceGuard;
+using guard::ForceGuardParameters;
+using guard::ForceGuardStatus;
+using guard::IsUsable;
+using guard::LimitPolicy;
 
 /// (f_x, f_y, f_z [N], tau_x, tau_y, tau_z [N m]).
 using Wrench = frames::Vec6;

@@ -1,4 +1,5 @@
-// The safety layer of the sim's joint-command path (docs/METHOD.md §Safety), as a pure class with no Bullet in it:
+// The safety layer of a joint-command path (hfv-sim's World, docs/METHOD.md §Safety), as a pure class with no
+// Bullet in it:
 // - every command is checked: wrong size or any non-finite value -> rejected; a value outside the joint
 //   limits -> rejected or clamped (LimitPolicy); a step from the measured joints larger than the per-command
 //   cap (max_step: the velocity caps over one command period, plus a margin) -> rejected; each outcome is
@@ -22,7 +23,7 @@
 
 #include "kinematics/dh_chain.hpp"
 
-namespace hfv::sim {
+namespace hfv::guard {
 
 enum class LimitPolicy {
   kReject,  ///< a command with any value outside [lower, upper] is refused as a whole
@@ -180,4 +181,4 @@ class ForceGuard {
   ForceGuardStatus status_;
 };
 
-}  // namespace hfv::sim
+}  // namespace hfv::guard

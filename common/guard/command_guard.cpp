@@ -1,4 +1,4 @@
-#include "sim/command_guard.hpp"
+#include "guard/command_guard.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -7,7 +7,7 @@
 #include <string>
 #include <utility>
 
-namespace hfv::sim {
+namespace hfv::guard {
 
 const char* ToString(CommandVerdict verdict) {
   switch (verdict) {
@@ -187,4 +187,4 @@ void ForceGuard::Count(bool limited, double excess_m, double now_s) {
   status_.max_excess_m = std::max(status_.max_excess_m, excess_m);
 }
 
-}  // namespace hfv::sim
+}  // namespace hfv::guard

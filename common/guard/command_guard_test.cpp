@@ -1,5 +1,5 @@
 // The command guard alone (no Bullet): validation, counting, clamping, the watchdog's latch-once hold.
-#include "sim/command_guard.hpp"
+#include "guard/command_guard.hpp"
 
 #include <gtest/gtest.h>
 
@@ -7,7 +7,7 @@
 #include <limits>
 #include <stdexcept>
 
-namespace hfv::sim {
+namespace hfv::guard {
 namespace {
 
 using kinematics::JointVector;
@@ -202,4 +202,4 @@ TEST(CommandGuard, StepCapRefusesALargerStepFromTheMeasuredJoints) {
 }
 
 }  // namespace
-}  // namespace hfv::sim
+}  // namespace hfv::guard
