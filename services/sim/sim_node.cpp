@@ -80,6 +80,11 @@ WorldParameters MakeWorldParameters(const service::Startup& startup, const model
   p.skin.thickness_m = s.skin().thickness_m();
   p.skin.surface = scene.truth.surface;
   p.q_initial = scene.q_home;
+  const auto& jaw = s.psm().jaw();
+  p.jaw.lower_rad = jaw.lower_rad();
+  p.jaw.upper_rad = jaw.upper_rad();
+  p.jaw.q_initial_rad = jaw.position_rad();
+  p.jaw.velocity_limit_rad_per_s = jaw.velocity_limit_rad_per_s();
   return p;
 }
 
@@ -190,12 +195,6 @@ class SimNode {
     steps_per_tick_ = world_.Parameters().steps_per_tick;
     step_s_ = world_.Parameters().step_s;
     tick_s_ = step_s_ * steps_per_tick_;
-    const auto& jaw = startup.config.psm().jaw();
-    jaw_q_ = jaw.position_rad();
-    jaw_target_ = jaw_q_;
-    jaw_lower_ = jaw.lower_rad();
-    jaw_upper_ = jaw.upper_rad();
-    jaw_speed_ = jaw.velocity_limit_rad_per_s();
     spot_status_.fill(msg::SPOT_PENDING);
     spot_count_ = static_cast<int>(scene_.truth.X_WS.size());
     fallback_image_ = std::make_unique<msg::CameraImage>();
@@ -338,7 +337,6 @@ class SimNode {
         lockstep_timeouts_++;
         requested_hold_ = false;
         world_.TickWithoutCommand();
-        AdvanceJaw(tick_s_);
       }
       ++tick_;
     }
@@ -353,11 +351,9 @@ class SimNode {
     } else {
       kinematics::JointVector q(6);
       for (int i = 0; i < 6; ++i) q[i] = cmd.position()[i];
+      world_.SetJawTarget(cmd.position()[6]);  // moved by the tick, with the arm
       world_.Tick(q);
-      const double jaw = cmd.position()[6];
-      if (std::isfinite(jaw)) jaw_target_ = std::clamp(jaw, jaw_lower_, jaw_upper_);
     }
-    AdvanceJaw(tick_s_);
   }
 
   // ----- one commander -----
@@ -432,11 +428,6 @@ class SimNode {
                          static_cast<unsigned long long>(tick_), static_cast<unsigned long long>(c.request_id()),
                          origin.c_str(), status_.foreign_commander().data());
     }
-  }
-
-  void AdvanceJaw(double dt) {
-    const double max_move = jaw_speed_ * dt;
-    jaw_q_ += std::clamp(jaw_target_ - jaw_q_, -max_move, max_move);
   }
 
   void ApplyColours(const msg::LandmarkColours& c) {
@@ -525,12 +516,11 @@ class SimNode {
           kinematics::JointVector q(6);
           for (int i = 0; i < 6; ++i) q[i] = cmd.position()[i];
           world_.SetJointTarget(q, steps_per_tick_);
-          if (std::isfinite(cmd.position()[6])) jaw_target_ = std::clamp(cmd.position()[6], jaw_lower_, jaw_upper_);
+          world_.SetJawTarget(cmd.position()[6]);
         }
       }
-      world_.Step();
+      world_.Step();  // the arm and the jaw
       rt_steps_++;
-      AdvanceJaw(step_s_);
       const StepRecord& s = world_.LastStep();
       if (rt_samples_ < static_cast<int>(msg::kMaxWrenchSamples)) {
         rt_wrench_[rt_samples_] = s.wrench_S;
@@ -578,7 +568,7 @@ class SimNode {
       js_.velocity()[i] = j.velocity[i];
       js_.effort()[i] = j.effort[i];
     }
-    js_.position()[6] = jaw_q_;
+    js_.position()[6] = world_.Jaw_rad();
     js_.velocity()[6] = 0.0;
     js_.effort()[6] = 0.0;
     js_writer_.Write(js_);
@@ -878,7 +868,6 @@ class SimNode {
   std::vector<OcclusionWindow> occlusions_;  // sim.inject_occlusion
   uint32_t occluded_mask_ = 0;               // the landmarks hidden in the last image
   Clock::time_point wall_start_ = Clock::now();
-  double jaw_q_ = 0.0, jaw_target_ = 0.0, jaw_lower_ = 0.0, jaw_upper_ = 0.0, jaw_speed_ = 1.0;
   std::array<uint32_t, msg::kMaxSpots> spot_status_{};
   int spot_count_ = 0;
   render::Scene render_scene_;

@@ -85,6 +85,16 @@ void Validate(const kinematics::ChainModel& model, const WorldParameters& p) {
   if (!std::isfinite(p.force_guard_horizon_s) || p.force_guard_horizon_s <= 0.0) {
     Fail("force_guard_horizon_s", Str(p.force_guard_horizon_s), "finite and > 0");
   }
+  const JawParameters& jaw = p.jaw;
+  if (!std::isfinite(jaw.lower_rad) || !std::isfinite(jaw.upper_rad) || !(jaw.lower_rad < jaw.upper_rad)) {
+    Fail("jaw.upper_rad", Str(jaw.upper_rad), "finite and above jaw.lower_rad = " + Str(jaw.lower_rad));
+  }
+  if (!(jaw.q_initial_rad >= jaw.lower_rad && jaw.q_initial_rad <= jaw.upper_rad)) {
+    Fail("jaw.q_initial_rad", Str(jaw.q_initial_rad), "within [jaw.lower_rad, jaw.upper_rad]");
+  }
+  if (!std::isfinite(jaw.velocity_limit_rad_per_s) || jaw.velocity_limit_rad_per_s <= 0.0) {
+    Fail("jaw.velocity_limit_rad_per_s", Str(jaw.velocity_limit_rad_per_s), "finite and > 0");
+  }
   if (!std::isfinite(p.command_step_cap_factor)) {
     Fail("command_step_cap_factor", Str(p.command_step_cap_factor), "finite (<= 0: off)");
   }
@@ -185,6 +195,8 @@ World::World(const kinematics::ChainModel& model, WorldParameters parameters)
       kin_(model_),
       guard_kin_(model_) {
   const auto& p = parameters_;
+  jaw_q_ = p.jaw.q_initial_rad;
+  jaw_target_ = jaw_q_;
   Bullet& b = *bullet_;
   b.world.setGravity(ToBt(p.gravity_W_m_s2));
   // Islands stay split (the default): Bullet 3.24's unsplit path passes the rigid-constraint count as the
@@ -467,6 +479,20 @@ void World::ApplyServo() {
 }
 
 void World::Step() {
+  StepPhysics();
+  AdvanceJaw(parameters_.step_s);
+}
+
+void World::SetJawTarget(double q_rad) {
+  if (std::isfinite(q_rad)) jaw_target_ = std::clamp(q_rad, parameters_.jaw.lower_rad, parameters_.jaw.upper_rad);
+}
+
+void World::AdvanceJaw(double dt_s) {
+  const double max_move = parameters_.jaw.velocity_limit_rad_per_s * dt_s;
+  jaw_q_ += std::clamp(jaw_target_ - jaw_q_, -max_move, max_move);
+}
+
+void World::StepPhysics() {
   Bullet& b = *bullet_;
   btMultiBody& mb = *b.body;
   ApplyServo();
@@ -517,7 +543,7 @@ const TickRecord& World::TickWithoutCommand() {
   const int n = parameters_.steps_per_tick;
   double f_min = 0.0, f_max = 0.0, pen_max = 0.0, ft_max = 0.0;
   for (int s = 0; s < n; ++s) {
-    Step();
+    StepPhysics();
     const double f = last_.contact.normal_force_n;
     tick_.wrench_S[static_cast<size_t>(s)] = last_.wrench_S;
     tick_.normal_force_n[static_cast<size_t>(s)] = f;
@@ -543,6 +569,7 @@ const TickRecord& World::TickWithoutCommand() {
   tick_.command_given = false;
   tick_.guard = guard_.Status();
   tick_.force_guard = force_guard_.Status();
+  AdvanceJaw(parameters_.step_s * n);
   return tick_;
 }
 

@@ -11,7 +11,8 @@
 //
 // The multibody is built from the kinematics::ChainModel's DH table (one link per joint, no second copy of
 // the geometry): Bullet places a link's frame at its centre of mass, so link i's Bullet frame is L_i moved
-// by the link's COM offset, with L_i's axes. The jaw is not simulated (it is not in the chain).
+// by the link's COM offset, with L_i's axes. The jaw is not in the multibody (it is not in the chain): it is
+// kinematic, moved toward its target at its velocity cap (JawParameters).
 //
 // Contact: only the tool tip (the origin of T) touches the skin; the shaft and wrist are out of reach of the
 // skin in the scenes we use. No Bullet collision shape ever collides: each link carries a 0.1 mm marker
@@ -34,8 +35,8 @@
 // the servos' acceleration limits from its velocity at that moment (the measured pose if it is still).
 //
 // Real-time safety: the constructor allocates, validates and throws std::invalid_argument naming the field.
-// Step, Tick, TickWithoutCommand, SetJointTarget and the accessors allocate nothing in our code and never
-// throw; Bullet's internal arrays reach their size in the first step and are reused after that.
+// Step, Tick, TickWithoutCommand, SetJointTarget, SetJawTarget and the accessors allocate nothing in our code and
+// never throw; Bullet's internal arrays reach their size in the first step and are reused after that.
 // Determinism: the same parameters and the same sequence of calls give bit-identical results (single
 // thread, no wall clock, no random numbers).
 #pragma once
@@ -85,6 +86,15 @@ struct JointServo {
   double accel_limit = 50.0;
 };
 
+/// The jaw, kinematic: it moves toward its target by at most velocity_limit x the time advanced (Step: one
+/// step; Tick, TickWithoutCommand: one tick, in one move). Angles in rad.
+struct JawParameters {
+  double lower_rad = -0.349;  ///< finite, lower < upper
+  double upper_rad = 1.396;
+  double q_initial_rad = 0.0;  ///< within [lower, upper]; also the initial target
+  double velocity_limit_rad_per_s = 5.0;  ///< finite and > 0
+};
+
 struct WorldParameters {
   frames::Pose X_WR = frames::Pose::Identity();  ///< the RCM (PSM base) in the world; a valid pose
   double step_s = 0.001;                         ///< physics step, > 0
@@ -107,6 +117,7 @@ struct WorldParameters {
   /// default of this library; hfv-sim uses 1 + sim.command_step_margin).
   double command_step_cap_factor = 0.0;
   kinematics::JointVector q_initial;  ///< initial configuration, size N, within the limits
+  JawParameters jaw;
   int solver_iterations = 50;         ///< Bullet constraint-solver iterations per step, >= 1
 };
 
@@ -187,16 +198,21 @@ class World {
   /// command changes nothing. Real-time safe.
   CommandVerdict SetJointTarget(const kinematics::JointRef& q_target, int steps);
 
+  /// The jaw's target, clamped into its limits; a non-finite value is ignored. Not judged by the command guard:
+  /// the jaw follows it from the next Step or Tick on, whatever the arm's command. Real-time safe.
+  void SetJawTarget(double q_rad);
+
   /// Holds the arm from the next step on, as the watchdog does (the pose it can stop at, latched once), until
   /// the next usable command. For the owner's reasons (a refused commander). Real-time safe.
   void HoldNow() { hold_now_ = true; }
 
-  /// One physics step of step_s. Real-time safe.
+  /// One physics step of step_s, and the jaw's move over it. Real-time safe.
   void Step();
 
-  /// SetJointTarget(q_cmd, steps_per_tick), then steps_per_tick steps. Real-time safe.
+  /// SetJointTarget(q_cmd, steps_per_tick), then TickWithoutCommand. Real-time safe.
   const TickRecord& Tick(const kinematics::JointRef& q_cmd);
-  /// steps_per_tick steps with no new command (the watchdog keeps counting). Real-time safe.
+  /// steps_per_tick physics steps with no new command (the watchdog keeps counting), then the jaw's move over the
+  /// tick (steps_per_tick x step_s). Real-time safe.
   const TickRecord& TickWithoutCommand();
 
   // --- Setup and test hooks (not for the command path) ---
@@ -218,6 +234,8 @@ class World {
   const CommandGuardStatus& GuardStatus() const { return guard_.Status(); }
   const ForceGuardStatus& ForceGuardState() const { return force_guard_.Status(); }
   double Time_s() const { return last_.time_s; }
+  /// The jaw's angle [rad] after the last Step or Tick.
+  double Jaw_rad() const { return jaw_q_; }
   /// Link frame L_i (0-based joint index i) in W, read from Bullet's multibody (localFrameToWorld /
   /// localPosToWorld of the link, minus its COM offset), after the last step.
   frames::Pose BulletLinkFrame_W(int i) const;
@@ -229,6 +247,8 @@ class World {
 
  private:
   struct Bullet;
+  void StepPhysics();      // one step of the arm and the skin (Step without the jaw)
+  void AdvanceJaw(double dt_s);
   void ReadState();        // fills last_ from Bullet and computes the contact
   void ApplyServo();       // interpolation, watchdog, motor targets
   // Whether the surface point lies inside the skin's footprint widened by margin_m on every side.
@@ -263,6 +283,7 @@ class World {
   kinematics::JointVector path_scratch_, guard_end_, guard_try_;  // the force guard's path checks
   kinematics::JointVector brake_q_;
   frames::Vec3 external_tip_force_W_ = frames::Vec3::Zero();
+  double jaw_q_ = 0.0, jaw_target_ = 0.0;  // rad
   StepRecord last_;
   TickRecord tick_;
 };

@@ -63,6 +63,35 @@ TEST(SimWorld, RejectsBadParametersNamingTheField) {
   EXPECT_THROW(World(Psm(), p), std::invalid_argument);
 }
 
+// The jaw is kinematic: toward its (clamped) target at its velocity cap, per step and once per tick.
+TEST(SimWorld, JawMovesAtItsVelocityCapPerStepAndPerTick) {
+  WorldParameters p = DefaultPsmWorldParameters(Psm());
+  p.jaw.lower_rad = -0.3;
+  p.jaw.upper_rad = 1.2;
+  p.jaw.q_initial_rad = 0.1;
+  p.jaw.velocity_limit_rad_per_s = 2.0;
+  World world(Psm(), p);
+  EXPECT_EQ(world.Jaw_rad(), 0.1);
+  world.SetJawTarget(5.0);  // clamped to 1.2
+  world.Step();
+  EXPECT_DOUBLE_EQ(world.Jaw_rad(), 0.1 + 2.0 * p.step_s);
+  world.TickWithoutCommand();  // one move of the cap over the tick
+  EXPECT_DOUBLE_EQ(world.Jaw_rad(), 0.1 + 2.0 * p.step_s + 2.0 * (p.step_s * p.steps_per_tick));
+  for (int i = 0; i < 20; ++i) world.Tick(world.LastStep().joints.position);
+  EXPECT_EQ(world.Jaw_rad(), 1.2);  // at the clamped target, no overshoot
+  world.SetJawTarget(std::nan(""));  // ignored
+  world.TickWithoutCommand();
+  EXPECT_EQ(world.Jaw_rad(), 1.2);
+  world.SetJawTarget(-1.0);  // clamped to -0.3
+  for (int i = 0; i < 30; ++i) world.TickWithoutCommand();
+  EXPECT_EQ(world.Jaw_rad(), -0.3);
+  p.jaw.q_initial_rad = 1.5;  // outside the limits
+  EXPECT_THROW(World(Psm(), p), std::invalid_argument);
+  p.jaw.q_initial_rad = 0.0;
+  p.jaw.velocity_limit_rad_per_s = 0.0;
+  EXPECT_THROW(World(Psm(), p), std::invalid_argument);
+}
+
 // (1) Bullet's link frames are the DH chain's: X_WL_i == X_WR * FK_i at 200 random configurations.
 TEST(SimWorld, BulletLinkFramesEqualChainKinematics) {
   Pose X_WR = frames::FromPositionRpy(Vec3(0.05, -0.02, 0.13), Vec3(0.3, -0.5, 1.2));
