@@ -1,5 +1,5 @@
-# hfv-sim's physics core: the Bullet (float64) world with the PSM multibody, servos and skin; the command guard
-# is common/guard.
+# hfv-sim's physics core: the Bullet (float64) world with the PSM multibody, servos, jaw and skin; the command
+# guard is common/guard.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(BULLET64 REQUIRED IMPORTED_TARGET bullet-float64)
 find_package(benchmark REQUIRED)
@@ -9,10 +9,11 @@ target_include_directories(hfv_sim_world PUBLIC ${PROJECT_SOURCE_DIR}/services)
 target_link_libraries(hfv_sim_world PUBLIC hfv_guard hfv_kinematics hfv_frames hfv_surface Eigen3::Eigen PRIVATE PkgConfig::BULLET64)
 hfv_target_defaults(hfv_sim_world)
 
-# The endoscope view (scene composition and landmark truth) and the process (DDS, clocks) around the world.
-add_library(hfv_sim_node STATIC scene_view.cpp sim_node.cpp)
+# The endoscope view (scene composition and landmark truth), the frame pipeline (rendering, the render thread) and
+# the process (DDS, clocks) around the world.
+add_library(hfv_sim_node STATIC scene_view.cpp frame_pipeline.cpp sim_node.cpp)
 target_include_directories(hfv_sim_node PUBLIC ${PROJECT_SOURCE_DIR}/services)
-target_link_libraries(hfv_sim_node PUBLIC hfv_sim_world hfv_render hfv_model hfv_camera hfv_service hfv_dds hfv_msgs)
+target_link_libraries(hfv_sim_node PUBLIC hfv_sim_world hfv_render hfv_model hfv_camera hfv_service hfv_dds hfv_msgs hfv_latency_histogram)
 hfv_target_defaults(hfv_sim_node)
 
 add_executable(hfv-sim main.cpp)
