@@ -64,15 +64,16 @@ hfv::service::ServiceInfo Info() {
   info.realtime_loop = true;
   info.name = kName;
   info.summary = "F/T sensor model and conditioning: true contact wrench in, filtered wrench with health out";
+  namespace topics = hfv::dds::topics;
+  info.ports = hfv::service::DeclarePorts({
+      hfv::service::Reads(topics::kRawWrench, "the true contact wrench of a tick in S (hfv-sim)"),
+      hfv::service::ReadsOptional(topics::kForceTare, "tare requests (a new request_id starts a tare)"),
+      hfv::service::Writes(topics::kMeasuredCf, "frame S, one per raw message, same tick: the sensor\n"
+                                                "        model, then tare, 2nd-order low-pass, health, contact"),
+      hfv::service::WritesOptional(topics::kHeartbeat, "service \"force\""),
+  });
   info.description =
-      "Topics (QoS class of configs/dds/hfv_profiles.xml, profile <clock>.<class>):\n"
-      "  reads  PSM1/raw_cf            RawWrench       sensor  true contact wrench of a tick in S (hfv-sim)\n"
-      "  reads  hfv/force_tare         ForceTare       state   tare requests (a new request_id starts a tare)\n"
-      "  writes PSM1/body/measured_cf  FilteredWrench  sensor  frame S, one per raw message, same tick:\n"
-      "                                                        bias + noise + quantisation + saturation + rate,\n"
-      "                                                        then tare, 2nd-order low-pass, health, contact\n"
-      "  writes hfv/heartbeat          Heartbeat       status  service \"force\"\n"
-      "The config's force_sensor section sets the sensor and the filter, sim.random_seed the noise,\n"
+      "\nThe config's force_sensor section sets the sensor and the filter, sim.random_seed the noise,\n"
       "task.f_d_n and controller.contact_threshold_* the contact flag.\n"
       "lockstep: waits (--startup-timeout SECONDS, default 120) for a writer of PSM1/raw_cf and a reader of\n"
       "  PSM1/body/measured_cf before its heartbeat turns ACTIVE; staleness is judged in sim time.\n"
@@ -97,11 +98,11 @@ ForceService::ForceService(const hfv::service::Startup& startup)
   participant_ = std::make_unique<hfv::dds::Participant>(hfv::service::ParticipantOptionsFor(startup, "hfv-force"));
   auto& p = *participant_;
   raw_reader_ = std::make_unique<hfv::dds::Reader<msg::RawWrenchPubSubType>>(
-      p, hfv::dds::topics::kRawWrench, p.Profile(hfv::dds::QosClass::kSensor), 64, ValidRaw);
+      p, hfv::dds::topics::kRawWrench, 64, ValidRaw);
   tare_reader_ = std::make_unique<hfv::dds::Reader<msg::ForceTarePubSubType>>(
-      p, hfv::dds::topics::kForceTare, p.Profile(hfv::dds::QosClass::kState), 16);
+      p, hfv::dds::topics::kForceTare, 16);
   writer_ = std::make_unique<hfv::dds::Writer<msg::FilteredWrenchPubSubType>>(
-      p, hfv::dds::topics::kMeasuredCf, p.Profile(hfv::dds::QosClass::kSensor));
+      p, hfv::dds::topics::kMeasuredCf);
   heartbeat_ = std::make_unique<hfv::service::HeartbeatPublisher>(p, "force");
 }
 

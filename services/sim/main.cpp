@@ -8,14 +8,15 @@
 
 namespace {
 
+namespace topics = hfv::dds::topics;
+using hfv::service::ReadsOptional;
+using hfv::service::WritesOptional;
+
+// The sim's start gate waits for the peers of the services named by --await (sim_node.cpp), so no port is a
+// ready check of its own.
 const hfv::service::ServiceInfo kInfo{
     "hfv-sim",
     "the simulated world: Bullet PSM multibody, compliant skin, endoscope camera, contact wrench; owns the clock",
-    "Reads:  PSM1/servo_jp (JointCommand, command QoS): joint targets for the end of the tick\n"
-    "        hfv/landmark_colours (LandmarkColours, state QoS): colour of each skin quartet\n"
-    "Writes: hfv/clock (Clock), PSM1/measured_js (JointState), PSM1/measured_cp (CartesianPose X_RT),\n"
-    "        PSM1/raw_cf (RawWrench: the tick's true 1 kHz contact wrench in S), ECM/image_raw (CameraImage,\n"
-    "        RGB8, zero-copy loans), hfv/ground_truth (GroundTruth), hfv/sim_status (SimStatus), hfv/heartbeat.\n"
     "lockstep: publishes state(n) (its image with the landmark colours of tick n-1, waited for when a supervisor\n"
     "        is matched), waits for the joint command of tick n, applies it over the tick's physics steps; no\n"
     "        colours and command within sim.lockstep_wall_timeout_s: advances without one (watchdog hold).\n"
@@ -26,7 +27,20 @@ const hfv::service::ServiceInfo kInfo{
     "  --await LIST      lockstep: comma-separated service names whose heartbeat must be up before tick 0\n"
     "  --max-ticks N     stop after N ticks (default: run until SIGINT/SIGTERM)\n"
     "  --images on|off   publish camera images (default on)\n",
-    /*realtime_loop=*/true};
+    /*realtime_loop=*/true,
+    hfv::service::DeclarePorts({
+        ReadsOptional(topics::kServoJp, "joint targets for the end of the tick; one commander"),
+        ReadsOptional(topics::kLandmarkColours, "colour of each skin quartet"),
+        ReadsOptional(topics::kOperator, "clear-commander only"),
+        ReadsOptional(topics::kHeartbeat, "lockstep start gate only (--await)"),
+        WritesOptional(topics::kClock),
+        WritesOptional(topics::kMeasuredJs),
+        WritesOptional(topics::kMeasuredCp, "X_RT"),
+        WritesOptional(topics::kRawWrench, "the tick's true 1 kHz contact wrench in S"),
+        WritesOptional(topics::kImage, "RGB8, zero-copy loans"),
+        WritesOptional(topics::kGroundTruth),
+        WritesOptional(topics::kSimStatus),
+    })};
 
 }  // namespace
 

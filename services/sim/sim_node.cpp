@@ -21,7 +21,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 namespace msg = hfv::msg;
 namespace topics = hfv::dds::topics;
-using hfv::dds::QosClass;
 
 int64_t SteadyNowNs() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
@@ -93,18 +92,18 @@ SimNode::SimNode(const service::Startup& startup, const SimRunOptions& options)
       view_(MakeSceneViewParameters(startup.config, scene_)),
       participant_(service::ParticipantOptionsFor(startup, "hfv-sim")),
       heartbeat_(participant_, "sim"),
-      clock_writer_(participant_, topics::kClock, participant_.Profile(QosClass::kStatus)),
-      js_writer_(participant_, topics::kMeasuredJs, participant_.Profile(QosClass::kSensor)),
-      cp_writer_(participant_, topics::kMeasuredCp, participant_.Profile(QosClass::kSensor)),
-      wrench_writer_(participant_, topics::kRawWrench, participant_.Profile(QosClass::kSensor)),
-      image_writer_(participant_, topics::kImage, participant_.Profile(QosClass::kImage)),
-      truth_writer_(participant_, topics::kGroundTruth, participant_.Profile(QosClass::kStatus)),
-      status_writer_(participant_, topics::kSimStatus, participant_.Profile(QosClass::kStatus)),
-      command_reader_(participant_, topics::kServoJp, participant_.Profile(QosClass::kCommand), 256),
-      colours_reader_(participant_, topics::kLandmarkColours, participant_.Profile(QosClass::kState), 64),
-      operator_reader_(participant_, topics::kOperator, participant_.Profile(QosClass::kState), 16),
+      clock_writer_(participant_, topics::kClock),
+      js_writer_(participant_, topics::kMeasuredJs),
+      cp_writer_(participant_, topics::kMeasuredCp),
+      wrench_writer_(participant_, topics::kRawWrench),
+      image_writer_(participant_, topics::kImage),
+      truth_writer_(participant_, topics::kGroundTruth),
+      status_writer_(participant_, topics::kSimStatus),
+      command_reader_(participant_, topics::kServoJp, 256),
+      colours_reader_(participant_, topics::kLandmarkColours, 64),
+      operator_reader_(participant_, topics::kOperator, 16),
       heartbeat_reader_(std::make_unique<dds::Reader<msg::HeartbeatPubSubType>>(
-          participant_, topics::kHeartbeat, participant_.Profile(QosClass::kStatus), 1024)),
+          participant_, topics::kHeartbeat, 1024)),
       frames_(startup.config, scene_, view_, image_writer_) {
   const auto& cam = startup.config.camera();
   if (cam.width_px() > msg::kImageMaxWidth || cam.height_px() > msg::kImageMaxHeight) {
