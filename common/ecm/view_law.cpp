@@ -223,119 +223,105 @@ Vec4 EcmViewLaw::SolveRates(const Eigen::Matrix<double, 3, kEcmJoints>& A_full, 
   return qdot;
 }
 
-EcmViewOutcome EcmViewLaw::Step(const EcmViewInputs& in) {
-  EcmViewOutcome out;
-  const EcmViewLawParams& p = params_;
-  const double dt = in.dt_s;
-  if (!in.q.allFinite() || !std::isfinite(dt) || dt <= 0.0 || dt > p.max_dt_s || in.num_points < 0 ||
-      (in.num_points > 0 && in.points == nullptr)) {
-    tracking_ = false;
-    recentring_ = false;
-    qdot_prev_.setZero();
-    out.mode = EcmViewMode::kInvalidInput;
-    out.command_valid = have_command_;
-    out.q_cmd = last_q_cmd_;
-    return out;
-  }
-  const Vec4 lower = model_.LowerLimits().head<kEcmJoints>();
-  const Vec4 upper = model_.UpperLimits().head<kEcmJoints>();
-  const Vec4 q = in.q.cwiseMax(lower).cwiseMin(upper);
-
-  // The valid points: bounding box and distance to the image edge.
+EcmViewLaw::PointBox EcmViewLaw::BoxOf(const EcmViewInputs& in) const {
   const camera::Intrinsics& k = camera_.intrinsics();
   const double W = k.width_px;
   const double H = k.height_px;
-  double bu0 = std::numeric_limits<double>::infinity();
-  double bu1 = -bu0;
-  double bv0 = bu0;
-  double bv1 = -bu0;
-  double border = std::numeric_limits<double>::infinity();
-  int n_valid = 0;
+  PointBox b;
+  b.u0 = std::numeric_limits<double>::infinity();
+  b.u1 = -b.u0;
+  b.v0 = b.u0;
+  b.v1 = -b.u0;
+  b.border = std::numeric_limits<double>::infinity();
   for (int i = 0; i < in.num_points; ++i) {
     const ImagePoint& pt = in.points[i];
     if (!pt.valid || !std::isfinite(pt.u_px) || !std::isfinite(pt.v_px)) continue;
-    ++n_valid;
-    bu0 = std::min(bu0, pt.u_px);
-    bu1 = std::max(bu1, pt.u_px);
-    bv0 = std::min(bv0, pt.v_px);
-    bv1 = std::max(bv1, pt.v_px);
+    ++b.n_valid;
+    b.u0 = std::min(b.u0, pt.u_px);
+    b.u1 = std::max(b.u1, pt.u_px);
+    b.v0 = std::min(b.v0, pt.v_px);
+    b.v1 = std::max(b.v1, pt.v_px);
     const double du = std::min(pt.u_px + 0.5, W - 0.5 - pt.u_px);
     const double dv = std::min(pt.v_px + 0.5, H - 0.5 - pt.v_px);
-    border = std::min(border, std::min(du, dv));
+    b.border = std::min(b.border, std::min(du, dv));
   }
-  out.num_valid_points = n_valid;
-  if (n_valid == 0) {
-    tracking_ = false;
-    recentring_ = false;
-    return Hold(out, q, EcmViewMode::kHold);
-  }
-  out.min_border_distance_px = border;
-  out.near_border = border < p.border_margin_px;
+  return b;
+}
 
-  const bool depth_ok = in.target_depth_known && std::isfinite(in.target_depth_m) &&
-                        in.target_depth_m > camera::kMinDepth_m;
-  out.depth_used = depth_ok;
-  out.depth_error_m = depth_ok ? in.target_depth_m - p.working_distance_m : 0.0;
-
-  // Mode and the error to act on.
+bool EcmViewLaw::ChooseMode(const EcmViewInputs& in, const PointBox& b, bool depth_ok, EcmViewOutcome* out,
+                            bool* use_depth) {
+  const EcmViewLawParams& p = params_;
   Eigen::Vector2d e_img;
-  bool use_depth = false;
+  *use_depth = false;
   if (in.tool_in_contact) {
     tracking_ = false;
     const Rect& t = recentre_target_;
-    e_img << AxisError(bu0, bu1, t.u0, t.u1), AxisError(bv0, bv1, t.v0, t.v1);
-    out.image_error_px = e_img;
+    e_img << AxisError(b.u0, b.u1, t.u0, t.u1), AxisError(b.v0, b.v1, t.v0, t.v1);
+    out->image_error_px = e_img;
     const bool cleared = e_img.cwiseAbs().maxCoeff() <= 0.5 * p.recentre_clearance_px;
-    if (!(out.near_border || recentring_) || cleared) {
+    if (!(out->near_border || recentring_) || cleared) {
       recentring_ = false;
-      return Hold(out, q, EcmViewMode::kFrozenInContact);
+      out->mode = EcmViewMode::kFrozenInContact;
+      return false;
     }
     recentring_ = true;
-    out.mode = EcmViewMode::kRecentre;
-  } else {
-    recentring_ = false;
-    const Rect& t = track_target_;
-    e_img << AxisError(bu0, bu1, t.u0, t.u1), AxisError(bv0, bv1, t.v0, t.v1);
-    out.image_error_px = e_img;
-    const double e_max = e_img.cwiseAbs().maxCoeff();
-    const double e_z = std::abs(out.depth_error_m);
-    if (!tracking_) {
-      tracking_ = e_max > 2.0 * p.deadband_px || (depth_ok && e_z > p.depth_deadband_m);
-    } else {
-      tracking_ = !(e_max <= 0.5 * p.deadband_px && (!depth_ok || e_z <= 0.5 * p.depth_deadband_m));
-    }
-    if (!tracking_) return Hold(out, q, EcmViewMode::kHold);
-    use_depth = depth_ok;
-    out.mode = EcmViewMode::kTrack;
+    out->mode = EcmViewMode::kRecentre;
+    return true;
   }
+  recentring_ = false;
+  const Rect& t = track_target_;
+  e_img << AxisError(b.u0, b.u1, t.u0, t.u1), AxisError(b.v0, b.v1, t.v0, t.v1);
+  out->image_error_px = e_img;
+  const double e_max = e_img.cwiseAbs().maxCoeff();
+  const double e_z = std::abs(out->depth_error_m);
+  if (!tracking_) {
+    tracking_ = e_max > 2.0 * p.deadband_px || (depth_ok && e_z > p.depth_deadband_m);
+  } else {
+    tracking_ = !(e_max <= 0.5 * p.deadband_px && (!depth_ok || e_z <= 0.5 * p.depth_deadband_m));
+  }
+  if (!tracking_) {
+    out->mode = EcmViewMode::kHold;
+    return false;
+  }
+  *use_depth = depth_ok;
+  out->mode = EcmViewMode::kTrack;
+  return true;
+}
 
-  // Task Jacobian A (rows: u / fx, v / fy, Z / Z_work; columns: joints) at the box centre.
+void EcmViewLaw::TaskJacobian(const Vec4& q, const PointBox& b, bool depth_ok, double target_depth_m,
+                              const EcmViewOutcome& out, Eigen::Matrix<double, 3, kEcmJoints>* A,
+                              Eigen::Vector3d* r) {
+  const EcmViewLawParams& p = params_;
+  const camera::Intrinsics& k = camera_.intrinsics();
   kinematics::ComputeJacobian(model_, q, chain_);  // q is finite and of size 4
   const frames::Mat3 Rt = chain_.X_BT.linear().transpose();
   Eigen::Matrix<double, 6, kEcmJoints> J_C;
   J_C.topRows<3>().noalias() = Rt * chain_.J_T.topRows<3>();
   J_C.bottomRows<3>().noalias() = Rt * chain_.J_T.bottomRows<3>();
-  const double Z = depth_ok ? in.target_depth_m : p.working_distance_m;
-  const camera::Vec2 centre(0.5 * (bu0 + bu1) - k.cx_px, 0.5 * (bv0 + bv1) - k.cy_px);
+  const double Z = depth_ok ? target_depth_m : p.working_distance_m;
+  const camera::Vec2 centre(0.5 * (b.u0 + b.u1) - k.cx_px, 0.5 * (b.v0 + b.v1) - k.cy_px);
   camera::Mat26 L;
   camera_.PointInteraction(centre, Z, &L);  // finite centre, Z > kMinDepth_m: kOk
   const double x = centre.x() * Z / k.fx_px;
   const double y = centre.y() * Z / k.fy_px;
   Eigen::Matrix<double, 1, 6> depth_row;
   depth_row << 0.0, 0.0, -1.0, -y, x, 0.0;  // dZ/dt of a static point at (x, y, Z): -v_z - (w x p)_z
-  Eigen::Matrix<double, 3, kEcmJoints> A;
-  A.row(0).noalias() = L.row(0) * J_C / k.fx_px;
-  A.row(1).noalias() = L.row(1) * J_C / k.fy_px;
-  A.row(2).noalias() = depth_row * J_C / p.working_distance_m;
-  const Eigen::Vector3d r(-p.image_gain_per_s * e_img.x() / k.fx_px, -p.image_gain_per_s * e_img.y() / k.fy_px,
-                          -p.depth_gain_per_s * out.depth_error_m / p.working_distance_m);
+  A->row(0).noalias() = L.row(0) * J_C / k.fx_px;
+  A->row(1).noalias() = L.row(1) * J_C / k.fy_px;
+  A->row(2).noalias() = depth_row * J_C / p.working_distance_m;
+  *r = Eigen::Vector3d(-p.image_gain_per_s * out.image_error_px.x() / k.fx_px,
+                       -p.image_gain_per_s * out.image_error_px.y() / k.fy_px,
+                       -p.depth_gain_per_s * out.depth_error_m / p.working_distance_m);
+}
 
-  // Active set: yaw and pitch, insertion with the depth term, never roll; a joint on a limit that the solution
-  // pushes past is frozen and the rates re-solved without it.
-  bool active[kEcmJoints] = {true, true, use_depth, false};
+Vec4 EcmViewLaw::RatesWithinLimits(const Vec4& q, const Eigen::Matrix<double, 3, kEcmJoints>& A,
+                                   const Eigen::Vector3d& r, bool use_depth, bool active[kEcmJoints],
+                                   EcmViewOutcome* out) const {
+  const Vec4 lower = model_.LowerLimits().head<kEcmJoints>();
+  const Vec4 upper = model_.UpperLimits().head<kEcmJoints>();
   Vec4 qdot_d = Vec4::Zero();
   for (int pass = 0; pass < kEcmJoints; ++pass) {
-    qdot_d = SolveRates(A, r, use_depth, active, &out.damped);
+    qdot_d = SolveRates(A, r, use_depth, active, &out->damped);
     bool changed = false;
     for (int j = 0; j < kEcmJoints; ++j) {
       if (!active[j]) continue;
@@ -343,7 +329,7 @@ EcmViewOutcome EcmViewLaw::Step(const EcmViewInputs& in) {
       const bool out_high = q(j) >= upper(j) - kOnLimit && qdot_d(j) > 0.0;
       if (out_low || out_high) {
         active[j] = false;
-        out.limit_active = true;
+        out->limit_active = true;
         changed = true;
       }
     }
@@ -352,15 +338,14 @@ EcmViewOutcome EcmViewLaw::Step(const EcmViewInputs& in) {
   for (int j = 0; j < kEcmJoints; ++j) {
     if (!active[j]) qdot_d(j) = 0.0;
   }
-  // Blocked: with a joint frozen on its limit, the others achieve too little of the wanted rate (the view needs
-  // that joint past its limit): hold rather than creep. Achieved fraction: r . (A qdot) / |r|^2 over the used rows.
-  if (out.limit_active) {
-    const int rows = use_depth ? 3 : 2;
-    const Eigen::Vector3d achieved = A * qdot_d;
-    const double r2 = r.head(rows).squaredNorm();
-    out.achieved_fraction = r2 > 0.0 ? r.head(rows).dot(achieved.head(rows)) / r2 : 1.0;
-    if (out.achieved_fraction < p.blocked_fraction) return Hold(out, q, EcmViewMode::kBlocked);
-  }
+  return qdot_d;
+}
+
+Vec4 EcmViewLaw::ShapeRates(const Vec4& q, Vec4 qdot_d, const bool active[kEcmJoints], double dt,
+                            EcmViewOutcome* out) const {
+  const EcmViewLawParams& p = params_;
+  const Vec4 lower = model_.LowerLimits().head<kEcmJoints>();
+  const Vec4 upper = model_.UpperLimits().head<kEcmJoints>();
   // Velocity caps: uniform scaling keeps the direction (the achievable image motion).
   double scale = 1.0;
   for (int j = 0; j < kEcmJoints; ++j) scale = std::max(scale, std::abs(qdot_d(j)) / p.velocity_max(j));
@@ -381,9 +366,68 @@ EcmViewOutcome EcmViewLaw::Step(const EcmViewInputs& in) {
     const double v_max = BrakingRate(dist, p.acceleration_max(j) * dt, dt);
     if (std::abs(qdot(j)) > v_max) {
       qdot(j) = std::copysign(v_max, qdot(j));
-      out.limit_active = true;
+      out->limit_active = true;
     }
   }
+  return qdot;
+}
+
+EcmViewOutcome EcmViewLaw::Step(const EcmViewInputs& in) {
+  EcmViewOutcome out;
+  const EcmViewLawParams& p = params_;
+  const double dt = in.dt_s;
+  if (!in.q.allFinite() || !std::isfinite(dt) || dt <= 0.0 || dt > p.max_dt_s || in.num_points < 0 ||
+      (in.num_points > 0 && in.points == nullptr)) {
+    tracking_ = false;
+    recentring_ = false;
+    qdot_prev_.setZero();
+    out.mode = EcmViewMode::kInvalidInput;
+    out.command_valid = have_command_;
+    out.q_cmd = last_q_cmd_;
+    return out;
+  }
+  const Vec4 lower = model_.LowerLimits().head<kEcmJoints>();
+  const Vec4 upper = model_.UpperLimits().head<kEcmJoints>();
+  const Vec4 q = in.q.cwiseMax(lower).cwiseMin(upper);
+
+  // The valid points: bounding box and distance to the image edge.
+  const PointBox box = BoxOf(in);
+  out.num_valid_points = box.n_valid;
+  if (box.n_valid == 0) {
+    tracking_ = false;
+    recentring_ = false;
+    return Hold(out, q, EcmViewMode::kHold);
+  }
+  out.min_border_distance_px = box.border;
+  out.near_border = box.border < p.border_margin_px;
+  const bool depth_ok = in.target_depth_known && std::isfinite(in.target_depth_m) &&
+                        in.target_depth_m > camera::kMinDepth_m;
+  out.depth_used = depth_ok;
+  out.depth_error_m = depth_ok ? in.target_depth_m - p.working_distance_m : 0.0;
+
+  // Mode and the error to act on.
+  bool use_depth = false;
+  if (!ChooseMode(in, box, depth_ok, &out, &use_depth)) return Hold(out, q, out.mode);
+
+  // Task Jacobian A (rows: u / fx, v / fy, Z / Z_work; columns: joints) at the box centre.
+  Eigen::Matrix<double, 3, kEcmJoints> A;
+  Eigen::Vector3d r;
+  TaskJacobian(q, box, depth_ok, in.target_depth_m, out, &A, &r);
+
+  // Active set: yaw and pitch, insertion with the depth term, never roll; a joint on a limit that the solution
+  // pushes past is frozen and the rates re-solved without it.
+  bool active[kEcmJoints] = {true, true, use_depth, false};
+  const Vec4 qdot_d = RatesWithinLimits(q, A, r, use_depth, active, &out);
+  // Blocked: with a joint frozen on its limit, the others achieve too little of the wanted rate (the view needs
+  // that joint past its limit): hold rather than creep. Achieved fraction: r . (A qdot) / |r|^2 over the used rows.
+  if (out.limit_active) {
+    const int rows = use_depth ? 3 : 2;
+    const Eigen::Vector3d achieved = A * qdot_d;
+    const double r2 = r.head(rows).squaredNorm();
+    out.achieved_fraction = r2 > 0.0 ? r.head(rows).dot(achieved.head(rows)) / r2 : 1.0;
+    if (out.achieved_fraction < p.blocked_fraction) return Hold(out, q, EcmViewMode::kBlocked);
+  }
+  const Vec4 qdot = ShapeRates(q, qdot_d, active, dt, &out);
   out.q_cmd = (q + qdot * dt).cwiseMax(lower).cwiseMin(upper);
   for (int j = 0; j < kEcmJoints; ++j) {  // a step that lands on a limit lands on it exactly
     if (out.q_cmd(j) != q(j) && std::abs(out.q_cmd(j) - lower(j)) <= kOnLimit) out.q_cmd(j) = lower(j);

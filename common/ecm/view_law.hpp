@@ -170,7 +170,24 @@ class EcmViewLaw {
   struct Rect {
     double u0, u1, v0, v1;  // absolute px
   };
+  struct PointBox {  // the valid points' bounding box [px] and their least distance to the image edge
+    double u0 = 0.0, u1 = 0.0, v0 = 0.0, v1 = 0.0;
+    double border = 0.0;
+    int n_valid = 0;
+  };
   EcmViewOutcome Hold(EcmViewOutcome out, const Vec4& q, EcmViewMode mode);
+  PointBox BoxOf(const EcmViewInputs& in) const;
+  // The mode latches (tracking, recentring) and the image error; false: hold (out->mode says which).
+  bool ChooseMode(const EcmViewInputs& in, const PointBox& box, bool depth_ok, EcmViewOutcome* out,
+                  bool* use_depth);
+  // A (rows u / fx, v / fy, Z / Z_work; columns joints) at the box centre, and the wanted rates r.
+  void TaskJacobian(const Vec4& q, const PointBox& box, bool depth_ok, double target_depth_m,
+                    const EcmViewOutcome& out, Eigen::Matrix<double, 3, kEcmJoints>* A, Eigen::Vector3d* r);
+  // The rates of the active joints, freezing (in `active`) each joint the solution pushes past its limit.
+  Vec4 RatesWithinLimits(const Vec4& q, const Eigen::Matrix<double, 3, kEcmJoints>& A, const Eigen::Vector3d& r,
+                         bool use_depth, bool active[kEcmJoints], EcmViewOutcome* out) const;
+  // Caps, the acceleration limit from the last tick's rate, and braking before a limit.
+  Vec4 ShapeRates(const Vec4& q, Vec4 qdot_d, const bool active[kEcmJoints], double dt, EcmViewOutcome* out) const;
   // Joint rate for the wanted normalised rates r (rows u, v, depth) with the given rows / columns in use.
   Vec4 SolveRates(const Eigen::Matrix<double, 3, kEcmJoints>& A, const Eigen::Vector3d& r, bool use_depth,
                   const bool active[kEcmJoints], bool* damped) const;
