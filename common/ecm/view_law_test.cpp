@@ -6,7 +6,6 @@
 
 #include <gtest/gtest.h>
 
-#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -17,17 +16,7 @@
 #include <vector>
 
 #include "kinematics/dvrk_models.hpp"
-
-// Heap-allocation counter for the real-time test (as in ik_test): malloc is interposed for the whole process.
-extern "C" void* __libc_malloc(std::size_t size);
-namespace {
-std::atomic<bool> g_count_allocations{false};
-std::atomic<long> g_allocations{0};
-}  // namespace
-extern "C" void* malloc(std::size_t size) {
-  if (g_count_allocations.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
-  return __libc_malloc(size);
-}
+#include "testing/alloc_count.hpp"
 
 namespace hfv::ecm {
 namespace {
@@ -504,15 +493,13 @@ TEST(EcmViewLaw, StepAllocatesNothing) {
     q = law.Step(InputsFor(q, views.back(), false)).q_cmd;
   }
   law.Reset();
-  g_allocations = 0;
-  g_count_allocations = true;
+  hfv::testing::StartCountingAllocations();
   for (int i = 0; i < 60; ++i) {
     const EcmViewOutcome out = law.Step(InputsFor(qs[i], views[i], i % 7 == 3));
     (void)out;
   }
   law.Reset();
-  g_count_allocations = false;
-  EXPECT_EQ(g_allocations.load(), 0);
+  EXPECT_EQ(hfv::testing::StopCountingAllocations(), 0);
 }
 
 // ---------------------------------------------------------------------------------------------------------------

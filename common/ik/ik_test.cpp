@@ -3,7 +3,6 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -14,18 +13,7 @@
 
 #include "kinematics/dvrk_models.hpp"
 #include "kinematics/sampling.hpp"
-
-// Heap-allocation counter for the real-time test: glibc's malloc is interposed by this definition for the
-// whole test process (operator new and Eigen's aligned_malloc both end in malloc).
-extern "C" void* __libc_malloc(std::size_t size);
-namespace {
-std::atomic<bool> g_count_allocations{false};
-std::atomic<long> g_allocations{0};
-}  // namespace
-extern "C" void* malloc(std::size_t size) {
-  if (g_count_allocations.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
-  return __libc_malloc(size);
-}
+#include "testing/alloc_count.hpp"
 
 namespace hfv::ik {
 namespace {
@@ -343,20 +331,16 @@ TEST_F(PsmIk, HotPathDoesNotAllocate) {
   capped.displacement_cap_tick_s = kinematics::kDefaultTick_s;
   // Positive control: the counter sees a heap allocation.
   void* (*volatile allocate)(std::size_t) = std::malloc;
-  g_allocations = 0;
-  g_count_allocations = true;
+  hfv::testing::StartCountingAllocations();
   std::free(allocate(64));
-  g_count_allocations = false;
-  ASSERT_EQ(g_allocations.load(), 1);
+  ASSERT_EQ(hfv::testing::StopCountingAllocations(), 1);
 
-  g_allocations = 0;
-  g_count_allocations = true;
+  hfv::testing::StartCountingAllocations();
   kinematics::ComputeJacobian(model, q_seed, data);
   const IkStatus a = Solve(model, options, target, q_seed, ws, q_out);
   const IkStatus b = Solve(model, capped, far, q_seed, ws, q_out);
   const IkStatus c = StepOnce(model, options, target, q_seed, alpha, ws, q_out);
-  g_count_allocations = false;
-  EXPECT_EQ(g_allocations.load(), 0);
+  EXPECT_EQ(hfv::testing::StopCountingAllocations(), 0);
   EXPECT_TRUE(a.converged);
   EXPECT_FALSE(b.converged);
   EXPECT_EQ(c.iterations, 1);

@@ -5,7 +5,7 @@ pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 hfv_add_library(hfv_mcap SOURCES crc32.cpp mcap.cpp omgidl.cpp DEPS ZLIB::ZLIB PkgConfig::ZSTD)
 hfv_add_test(mcap_test SOURCES mcap_test.cpp DEPS hfv_mcap)
 # Both CRC-32 entry points (this one and common/journal's): values, chaining, no allocation.
-hfv_add_test(crc32_test SOURCES crc32_test.cpp DEPS hfv_mcap hfv_journal)
+hfv_add_test(crc32_test SOURCES crc32_test.cpp DEPS hfv_mcap hfv_journal hfv_alloc_count)
 
 if(NOT HFV_FUZZ)
   # zlib's CRC-32 against the table implementations it replaced (label bench: numbers only).

@@ -2,13 +2,11 @@
 // check value, agreement with an independent table implementation over random lengths, alignments and split
 // points, and no heap allocation on any call, the first one included.
 //
-// Allocation is counted by interposing malloc and its relatives in this executable (glibc resolves every
-// library's calls to them here first) and forwarding to glibc's own __libc_* functions. A positive control
-// checks that the counter sees an allocation, so a zero is not the counter's blind spot.
+// Allocation is counted by testing/alloc_count.hpp (malloc and its relatives interposed in this executable). A
+// positive control checks that the counter sees an allocation, so a zero is not the counter's blind spot.
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <atomic>
 #include <cstdlib>
 #include <cstring>
 #include <random>
@@ -18,51 +16,7 @@
 #include "journal/crc32.hpp"
 #include "mcap/crc32.hpp"
 #include "mcap/crc32_reference.hpp"
-
-extern "C" {
-void* __libc_malloc(size_t size);
-void* __libc_calloc(size_t n, size_t size);
-void* __libc_realloc(void* p, size_t size);
-void* __libc_memalign(size_t alignment, size_t size);
-}
-
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_allocations{0};
-void Count() {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
-}
-}  // namespace
-
-extern "C" {
-void* malloc(size_t size) {
-  Count();
-  return __libc_malloc(size);
-}
-void* calloc(size_t n, size_t size) {
-  Count();
-  return __libc_calloc(n, size);
-}
-void* realloc(void* p, size_t size) {
-  Count();
-  return __libc_realloc(p, size);
-}
-void* memalign(size_t alignment, size_t size) {
-  Count();
-  return __libc_memalign(alignment, size);
-}
-void* aligned_alloc(size_t alignment, size_t size) {
-  Count();
-  return __libc_memalign(alignment, size);
-}
-int posix_memalign(void** out, size_t alignment, size_t size) {
-  Count();
-  void* p = __libc_memalign(alignment, size);
-  if (p == nullptr) return ENOMEM;
-  *out = p;
-  return 0;
-}
-}
+#include "testing/alloc_count.hpp"
 
 namespace {
 
@@ -71,11 +25,9 @@ using hfv::mcap::reference::Bytewise;
 // Allocations made by `f` (called once).
 template <typename F>
 long AllocationsOf(F&& f) {
-  const long before = g_allocations.load();
-  g_counting.store(true);
+  hfv::testing::StartCountingAllocations();
   f();
-  g_counting.store(false);
-  return g_allocations.load() - before;
+  return hfv::testing::StopCountingAllocations();
 }
 
 // Declared first so that it is the first test to run: the first CRC of the process, where a library that

@@ -1,5 +1,5 @@
-// hfv-force: see force_service.hpp.
-#include "force_service.hpp"
+// hfv-force: see force_node.hpp.
+#include "force_node.hpp"
 
 int main(int argc, char** argv) {
   return hfv::service::Main(argc, argv, hfv::force_service::Info(), hfv::force_service::ExtraFlags(),

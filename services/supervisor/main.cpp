@@ -1,11 +1,6 @@
 // hfv-supervisor: parses the command line, loads the config, opens the journal, runs until SIGINT/SIGTERM.
-#include <cerrno>
-#include <cstdlib>
-#include <string>
-#include <iostream>
-
 #include "service/service.hpp"
-#include "supervisor.hpp"
+#include "supervisor_node.hpp"
 
 namespace {
 
@@ -60,34 +55,8 @@ const hfv::service::ServiceInfo kInfo{
 int main(int argc, char** argv) {
   return hfv::service::Main(argc, argv, kInfo, {"--journal", "--startup-timeout-s", "--inject-journal-error"},
                             [](const hfv::service::Startup& startup) {
-                              hfv::supervisor_service::Options options;
-                              const auto& extra = startup.options.extra;
-                              for (size_t i = 0; i + 1 < extra.size(); i += 2) {
-                                if (extra[i] == "--journal") options.journal_dir = extra[i + 1];
-                                if (extra[i] == "--inject-journal-error") {
-                                  const std::string& v = extra[i + 1];
-                                  const size_t colon = v.find(':');
-                                  const std::string name = v.substr(0, colon);
-                                  char* end = nullptr;
-                                  const char* n = colon == std::string::npos ? "" : v.c_str() + colon + 1;
-                                  const long long after = std::strtoll(n, &end, 10);
-                                  options.inject_journal_errno = name == "ENOSPC" ? ENOSPC : name == "EIO" ? EIO : 0;
-                                  if (options.inject_journal_errno == 0 || end == n || *end != '\0' || after < 0) {
-                                    throw std::invalid_argument("--inject-journal-error '" + v +
-                                                                "': expected ENOSPC:N or EIO:N, N >= 0");
-                                  }
-                                  options.inject_journal_after = static_cast<uint64_t>(after);
-                                }
-                                if (extra[i] == "--startup-timeout-s") {
-                                  char* end = nullptr;
-                                  options.startup_timeout_s = std::strtod(extra[i + 1].c_str(), &end);
-                                  if (end == extra[i + 1].c_str() || *end != '\0' || !(options.startup_timeout_s > 0)) {
-                                    throw std::invalid_argument("--startup-timeout-s '" + extra[i + 1] +
-                                                                "': expected a positive number of seconds");
-                                  }
-                                }
-                              }
-                              hfv::supervisor_service::Supervisor supervisor(startup, options);
+                              hfv::supervisor_service::Supervisor supervisor(
+                                  startup, hfv::supervisor_service::ParseOptions(startup.options.extra));
                               return supervisor.Run();
                             });
 }

@@ -1,6 +1,9 @@
-#include "supervisor.hpp"
+#include "supervisor_node.hpp"
 
 #include <algorithm>
+#include <cerrno>
+#include <cstdlib>
+#include <stdexcept>
 #include <cstdio>
 #include <cstring>
 #include <cmath>
@@ -43,6 +46,34 @@ void Log(const std::string& line, hfv::service::LogLevel level = hfv::service::L
 }
 
 }  // namespace
+
+Options ParseOptions(const std::vector<std::string>& extra) {
+  Options options;
+  for (size_t i = 0; i + 1 < extra.size(); i += 2) {
+    if (extra[i] == "--journal") options.journal_dir = extra[i + 1];
+    if (extra[i] == "--inject-journal-error") {
+      const std::string& v = extra[i + 1];
+      const size_t colon = v.find(':');
+      const std::string name = v.substr(0, colon);
+      char* end = nullptr;
+      const char* n = colon == std::string::npos ? "" : v.c_str() + colon + 1;
+      const long long after = std::strtoll(n, &end, 10);
+      options.inject_journal_errno = name == "ENOSPC" ? ENOSPC : name == "EIO" ? EIO : 0;
+      if (options.inject_journal_errno == 0 || end == n || *end != '\0' || after < 0) {
+        throw std::invalid_argument("--inject-journal-error '" + v + "': expected ENOSPC:N or EIO:N, N >= 0");
+      }
+      options.inject_journal_after = static_cast<uint64_t>(after);
+    }
+    if (extra[i] == "--startup-timeout-s") {
+      char* end = nullptr;
+      options.startup_timeout_s = std::strtod(extra[i + 1].c_str(), &end);
+      if (end == extra[i + 1].c_str() || *end != '\0' || !(options.startup_timeout_s > 0)) {
+        throw std::invalid_argument("--startup-timeout-s '" + extra[i + 1] + "': expected a positive number of seconds");
+      }
+    }
+  }
+  return options;
+}
 
 Supervisor::Supervisor(const hfv::service::Startup& startup, Options options)
     : startup_(startup), options_(std::move(options)), service_state_(msg::SERVICE_STARTING) {

@@ -31,6 +31,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "dds/endpoint.hpp"
 #include "dds/participant.hpp"
@@ -47,6 +48,10 @@ struct Options {
   int inject_journal_errno = 0;     ///< test hook: != 0 makes a journal append fail (JournalWriter::InjectFailure)
   uint64_t inject_journal_after = 0;
 };
+
+/// The service's own flags from Startup's options.extra ("--journal DIR", "--startup-timeout-s S",
+/// "--inject-journal-error ENOSPC|EIO:N" pairs). Throws std::invalid_argument on a bad value.
+Options ParseOptions(const std::vector<std::string>& extra);
 
 class Supervisor {
  public:

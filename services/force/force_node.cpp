@@ -1,4 +1,4 @@
-#include "force_service.hpp"
+#include "force_node.hpp"
 
 #include <cmath>
 #include <cstdio>
