@@ -16,8 +16,10 @@ set(HFV_TEST_PKI ${PROJECT_BINARY_DIR}/test-pki)
 add_test(NAME security_pki COMMAND ${PROJECT_SOURCE_DIR}/deploy/pki --out ${HFV_TEST_PKI} --force)
 # A second deployment with a CA of its own: its documents must be refused by the first one's participants.
 add_test(NAME security_pki_other COMMAND ${PROJECT_SOURCE_DIR}/deploy/pki --out ${HFV_TEST_PKI}-other --force)
+# deploy/pki asks the six services of this build for their ports.
 set_tests_properties(security_pki security_pki_other PROPERTIES LABELS "integration;security" TIMEOUT 60
-                                                               FIXTURES_SETUP hfv_pki)
+                                                               FIXTURES_SETUP hfv_pki
+                                                               ENVIRONMENT HFV_BUILD_DIR=${PROJECT_BINARY_DIR})
 
 # hfv_add_netns_test(<name> <domain id> SOURCES ... DEPS ... [ARGS ...] [TIMEOUT s]): a test binary run as
 # `netns_run.sh <binary> --domain <id> ARGS...` from the repository root, label integration, serialised with

@@ -30,7 +30,7 @@ SERVICES="sim camera force controller ik supervisor"
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 if [ "$SECURITY" != off ]; then
   [ -n "$SECURITY" ] || SECURITY="$OUT/pki"
-  "$ROOT/deploy/pki" --out "$SECURITY" >/dev/null
+  HFV_BUILD_DIR="$BIN" "$ROOT/deploy/pki" --out "$SECURITY" >/dev/null
 fi
 common=(--config "$CONFIG" --domain "$DOMAIN" --clock "$CLOCK" --security "$SECURITY")
 declare -A PID
