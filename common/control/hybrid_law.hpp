@@ -6,67 +6,16 @@
 //
 // Per tick, with s, s_d the current and desired features (4 points, centred px), Z, Z_d their depths [m]:
 //   L      = interaction matrix (depth choice current / desired / mean; "desired" is (s_d, Z_d))
-//   d_S    = C_S (f_d - f_S)                     proportional force mode (the report's form)
-//          = (0, 0, z_i, 0, 0, 0)                integral force mode (z_i: HybridState::offset_m, see below)
-//   s*     = s_d - L Ad(X_CS) d_S                force coupling in sensor space (the same L as below);
-//                                                s_d - L d_S without W (use_sensor_to_camera_transform = false)
-//   e      = s* - s
-//   xi_C   = -L^+ e                              tool twist at the camera origin, camera axes (eye-to-hand)
-//   xi_T   = Ad(X_TC) xi_C                       the same motion at the tip, tool axes
-//   step   = K_T xi_T (per tool axis, after the transform so that a rotation does not leak into translation)
+//   d_S    = C_S (f_d - f_S)                     proportional force mode
+//          = z_i u_S before contact, z_r u_S + (z_i - z_r) e_z in contact   integral mode (ForcePhase, HybridState)
+//   s*     = s_d - L Ad(X_CS) d_S                (s_d - L d_S when use_sensor_to_camera_transform = false)
+//   e      = s* - s,   xi_C = -L^+ e (camera origin, camera axes),   xi_T = Ad(X_TC) xi_C (tip, tool axes)
+//   step   = K_T xi_T (gains per tool axis, after the transform)
 //          + Ad(X_TS) (0, 0, dz_i, 0, 0, 0)      integral mode only: this tick's increment of z_i, fed forward
-//   step   limited (StepLimits; the whole step is scaled), X_RT <- X_RT * exp(step); then IK.
-//
-// Why an integral force mode (the default). Along the tool axis, with penetration z, f = k z and a converged
-// IK, the proportional law gives z(n+1) = z(n) + K_z (C_z f_d - (1 + C_z k) z(n)): loop gain g = K_z (1 + C_z k),
-// stable for g < 2, no overshoot for g <= 1, and with a 33 ms tick and a filtered force a peak <= 1.2 f_d needs
-// g <= ~0.5. Its steady force (C_z k f_d + k delta) / (1 + C_z k) (delta: marker height error) reaches f_d +-5 %
-// only for C_z k of 20-40, i.e. a tiny K_z, over 200-2000 N/m. So in integral mode the force term is a state
-// z_i, the displacement of the force target beyond the visual target along the sensor z axis:
-//   kFree:     z_i = -approach_distance_m: the image law brings the tool to 3 mm short of the visual target.
-//   kApproach: entered when the servo error is below approach_start_servo_px; z_i grows by
-//              approach_speed_mps * tick_s per tick and the tool-axis step is capped at that, so the tool creeps
-//              at <= 2 mm/s through the visual target until it touches, whatever the height error.
-//   kContact:  entered when the filtered f_S,z exceeds contact_threshold (from kFree or kApproach); z_i is first
-//              re-anchored to the tool's current offset (no jump), then dz_i = integral_gain_m_per_n (f_d - f_S)_z
-//              per tick, |z_i| <= max_force_offset_m; the image law's own step along S z is then at most
-//              contact_axis_track_m a tick, so that a moving s* (the tool turning toward a refined normal, a
-//              corrected spot centre) does not press the tool in faster than the force loop answers. From
-//              kStiffnessTravelM past the touch, k_i is raised (at most kMaxIntegralGainRaise times) so that k_i k
-//              >= integral_min_loop_gain, k = (f_S,z - f_touch) / (z_i - z_t) measured since the touch. Latched
-//              until HybridState::Reset().
-// Feeding dz_i forward makes the tool follow z_i exactly (a converged IK), while K_z only removes the tracking
-// error (slowly, in contact); the force loop is then a pure
-// integrator of loop gain k_i k (0.04-0.4 over 200-2000 N/m): no overshoot from the law itself, steady error
-// zero whatever the height error.
-// Line of sight (HybridInput::line_of_sight_C and its weight w, integral mode). The camera sees the direction of
-// a spot well and its depth poorly: a quartet's depth error follows its tilt error, and a curved patch's
-// non-planar quartet errs by up to 1.7 mm. Displaced along the tool axis, a force target whose visual target is d
-// too deep or too shallow along the line of sight meets the skin d sin(view angle) beside the spot; displaced
-// along the line of sight it meets the skin on the spot whatever d, but then a marker height error dh (the
-// plate is matched, not the tip) moves the touch by dh tan(view angle). So until contact z_i displaces the
-// target along u_S = e_z + w (r_S - e_z), r_S the line of sight to the spot in S scaled to r_S,z = 1 (d_S =
-// z_i u_S; u_S,z = 1 keeps z_i the travel along the tool axis): the touch is off by (1 - w) d sin - w dh tan.
-// From contact on, what z_i adds beyond the offset z_r at which the tool met the skin is along the tool axis, as
-// the penetration is: d_S = z_r u_S + (z_i - z_r) e_z. The contact is detected only once the filtered force has
-// passed the threshold f_c, after the tool has already crept into the skin by f_c / k (0.3 mm on 300 N/m), so z_r
-// is the offset at detection less that travel, measured from the force's rise during the creep: with z_1, z_2
-// the offsets at which f_S,z rose through f_c / 2 and f_c (interpolated between ticks), f_c / k = 2 (z_2 - z_1).
-// The difference is free of the force filter's delay (the delay itself, about 0.05 mm of creep, is left). Taken
-// along u_S, that travel would put the touch f_c / k tan(view angle) beside the spot; at the detection it moves
-// to the tool axis, and the image law brings the tool back while the force is still low. Ignored when the line
-// runs more than 60 deg from the tool axis, or without W.
-//
-// Orientation target (optional, per tick). The tool's tilt (rotation about tool x and y) is barely observable in
-// the image: at 0.1 m a 5 deg tilt of the 12 mm quartet moves its image by 0.1-0.3 px (docs/METHOD.md §Law), and in L
-// it is nearly collinear with lateral translation. When a desired tool-axis direction is given (e.g. the inward
-// skin normal), the tilt step is K_tilt times the rotation (about tool x, y) that aligns the tool z axis with it,
-// and the image law is solved in least squares for the remaining 4 tip-twist components (v_x, v_y, v_z, w_z)
-// given the tilt step actually applied: step_free = K_free (-J_free^+ e) - J_free^+ J_tilt (K_tilt w_tilt),
-// J = L Ad(X_CT) (so delta s = -J xi_T); the step's feature change projected on the range of J_free is then
-// K_free's image-law target for any K_tilt. This keeps the translation consistent with the tilt actually commanded (overriding the tilt of a 6-component
-// solution would leave its tilt-compensating lateral motion in place) and keeps image noise out of the tilt. If
-// the target axis disagrees with the tilt implied by s_d, the residual stays visible in the servo error.
+//   step   limited (StepLimits; the whole step is scaled), X_RT_next = X_RT * exp(step); then IK.
+// u_S is the line-of-sight direction (HybridInput::line_of_sight_C), z_r the offset at which the tool met the
+// skin (HybridState::ray_offset_m). With an axis target the tilt is solved apart (HybridInput::use_axis_target).
+// Why each term: docs/METHOD.md §Law, §Gain, §Normals ("Depth").
 //
 // Real-time safety: the constructor validates and may throw std::invalid_argument; Step() uses fixed-size Eigen
 // types, allocates nothing, never throws, and returns a status. On failure it outputs hold (zero step,
@@ -82,11 +31,19 @@
 namespace hfv::control {
 
 enum class ForceMode {
-  kProportional,  // seed form: s* = s_d - L Ad(X_CS) C_S (f_d - f_S); C_S = 0 gives vision only
+  kProportional,  // the report's form: s* = s_d - L Ad(X_CS) C_S (f_d - f_S); C_S = 0 gives vision only
   kIntegral,      // approach, contact detection, integral force action along the tool axis (default)
 };
 
-enum class ForcePhase { kFree, kApproach, kContact };
+/// Integral mode's phase; z_i (HybridState::offset_m) is the force target's displacement beyond the visual target.
+enum class ForcePhase {
+  kFree,      ///< z_i = -approach_distance_m: the image law brings the tool that far short of the visual target
+  kApproach,  ///< servo error below approach_start_servo_px: z_i grows by approach_speed_mps * tick_s a tick and
+              ///< the tool-axis step is capped at that, until contact
+  kContact    ///< filtered f_S,z above the contact threshold (from kFree or kApproach), latched until
+              ///< HybridState::Reset(): z_i re-anchored to the tool's offset, then dz_i = k_i (f_d - f_S)_z per
+              ///< tick, |z_i| <= max_force_offset_m; the image law's step along S z <= contact_axis_track_m
+};
 
 const char* ToString(ForcePhase phase);
 
@@ -113,8 +70,8 @@ struct HybridParams {
   double max_force_offset_m = 0.0;           // bound on |z_i| [m]
   double contact_axis_track_m = 5e-6;        // in contact, the image law's step along S z is at most this [m/tick]
   double tilt_gain = 0.0;                    // K_tilt of the orientation target [per tick]
-  // W = Ad(X_CS) applied to the force displacement (s* = s_d - L Ad(X_CS) d_S). false only for seed parity
-  // ("no W"): the sensor-frame displacement is then used directly as the camera twist, s* = s_d - L d_S.
+  // W = Ad(X_CS) applied to the force displacement (s* = s_d - L Ad(X_CS) d_S). false only for the parity
+  // profile ("no W"): the sensor-frame displacement is then used directly as the camera twist, s* = s_d - L d_S.
   bool use_sensor_to_camera_transform = true;
   // Integral mode: the weight of the line of sight before contact (LineOfSightWeight) from the planar fit
   // residual of the spot's quartet: 0 up to line_of_sight_from_px, 1 from line_of_sight_full_px, linear between.
@@ -154,8 +111,9 @@ struct HybridState {
   double offset_m = 0.0;  // z_i: force-target displacement beyond the visual target along S z [m]
   double touch_offset_m = 0.0;  // z_i when contact was detected [m]
   double touch_force_n = 0.0;   // f_S,z when contact began [N]
-  // The part of z_i taken along the line of sight in contact: touch_offset_m less the tool's travel into the
-  // skin before the contact was detected (see HybridLaw) [m].
+  // z_r, the part of z_i taken along the line of sight in contact: touch_offset_m less the tool's travel into
+  // the skin before the contact was detected, 2 (z_2 - z_1) with z_1, z_2 the offsets at which f_S,z rose
+  // through half the threshold and the threshold (at most kMaxTouchTravelM; docs/METHOD.md §Normals) [m].
   double ray_offset_m = 0.0;
   // Before contact: the previous tick's tracked offset and f_S,z, and the offset at which f_S,z last rose
   // through half the contact threshold (NaN: not since it was last below a quarter of it) [m, N].
@@ -177,10 +135,15 @@ struct HybridInput {
   frames::Vec6 f_S = frames::Vec6::Zero();  // filtered wrench of the tool on the skin, in S [N, N m] (f_z > 0 = push)
   frames::Pose X_RT = frames::Pose::Identity();  // current tool pose in R
   frames::Pose X_RC = frames::Pose::Identity();  // camera pose in R
-  bool use_axis_target = false;                  // apply the orientation target
+  // Orientation target: the tilt step (about tool x, y) is K_tilt times the rotation that turns the tool z axis
+  // onto axis_target_R, and the image law is solved in least squares for v_x, v_y, v_z, w_z given that tilt
+  // (docs/METHOD.md §Law, "Orientation").
+  bool use_axis_target = false;
   frames::Vec3 axis_target_R = frames::Vec3::UnitZ();  // desired direction of the tool z axis in R (any length > 0)
-  // Integral mode: the camera's line of sight to the spot (camera frame, any length; zero: none) and its weight
-  // 0..1. Until contact the force target moves along (1 - w) e_z + w r_S, and along the tool axis from then on.
+  // Integral mode: the camera's line of sight to the spot (camera frame, any length; zero: none) and its weight w
+  // 0..1. With r_S the line in S scaled to r_S,z = 1, the force target moves along u_S = e_z + w (r_S - e_z) until
+  // contact and along the tool axis from then on; the tool axis alone when the line runs more than 60 deg from it
+  // or without W.
   frames::Vec3 line_of_sight_C = frames::Vec3::Zero();
   double line_of_sight_weight = 0.0;
 };

@@ -3,12 +3,7 @@
 // from the measured force, and the desired features s_d of the plate with the tip on that frame.
 //
 // Frames: S the spot frame (origin on the skin, z into the skin), C the camera, R the RCM frame. Units SI.
-// Why the force: a 12 mm quartet seen from 0.1 m tilts its image by a fraction of a pixel per degree, so the
-// camera's normal is uncertain by a degree or more; a spring contact with Coulomb friction pushes back within
-// atan(mu) of the normal, and exactly along it while the tool does not slide.
-// Why s_d follows the refined normal: the plate sits told_marker_height_m above the tip along the tool axis, so
-// an s_d made with one normal and a tool axis along another places the tip off the spot by the height times the
-// angle between them (6 mm x 3 degrees = 0.3 mm).
+// Why the force refines the normal and why s_d follows it: docs/METHOD.md §Normals ("Desired features").
 //
 // Real-time safety: no allocation; nothing throws except the constructors' validation (std::invalid_argument).
 #pragma once
@@ -36,9 +31,7 @@ bool PlateOnSpot(const camera::PinholeCamera& camera, const frames::Pose& X_CS, 
 frames::Pose TiltOnto(const frames::Pose& X_AS, const frames::Vec3& z_new_A);
 
 /// The spot centre moved along the camera's line of sight onto the skin as the tool found it: the plane through
-/// touch_A (the tip where it first touched the skin) with normal n_A. The camera sees the centre's direction well
-/// but its depth poorly (a quartet's tilt and depth trade off in the image, more so on a curved patch), and a
-/// depth error d places the tool d sin(view angle) off the spot. Returns spot_A unchanged when the line of sight
+/// touch_A (the tip where it first touched the skin) with normal n_A (docs/METHOD.md §Normals, "Depth"). Returns spot_A unchanged when the line of sight
 /// runs within ~10 degrees of the plane or the move would exceed max_move_m. All in one frame A.
 frames::Vec3 SpotOnTouchPlane(const frames::Vec3& camera_A, const frames::Vec3& spot_A, const frames::Vec3& n_A,
                               const frames::Vec3& touch_A, double max_move_m);
@@ -46,9 +39,7 @@ frames::Vec3 SpotOnTouchPlane(const frames::Vec3& camera_A, const frames::Vec3& 
 /// The spot frame refitted to its own quartet's image with its normal given: the four sphere centres of X_CS
 /// (pattern corners, lifted lift_m out of the skin) are projected, and the frame with z along z_new_C whose
 /// centres project nearest those images (least squares over its position and its roll about z_new_C, Gauss-Newton)
-/// is returned. Why: the image fixes a small quartet's direction well but trades its tilt against its depth (about
-/// 0.6 mm of depth a degree of tilt at 0.1 m); on a curved patch the fit's tilt errs by degrees, and a depth error
-/// d places the tool d sin(view angle) off the spot. With a better normal the same image gives a better depth.
+/// is returned: with a better normal the same image gives a better depth (docs/METHOD.md §Normals, "Depth").
 /// False (out unchanged) if a centre does not project or the solve does not converge.
 bool RefitToNormal(const camera::PinholeCamera& camera, const frames::Pose& X_CS, const frames::Vec3& z_new_C,
                    const SpotPattern& pattern, double lift_m, frames::Pose* out);

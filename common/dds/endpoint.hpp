@@ -483,9 +483,8 @@ namespace detail {
 ///
 /// The DDS reader, whose listener is this object, exists only while the subclass does: the subclass calls
 /// Open() as the last step of its constructor and Close() as the first of its destructor. A reader made in
-/// this constructor could call on_data_available() before the subclass's members exist (a restarted
-/// hfv-camera took an image into its not yet allocated buffer: the data-sharing writer had one ready at once),
-/// or after they are gone. Close() returns once no callback runs: deleting the reader waits for its listener.
+/// this constructor could call on_data_available() before the subclass's members exist (a data-sharing writer
+/// can have a sample ready at once), or after they are gone. Close() returns once no callback runs: deleting the reader waits for its listener.
 template <class PST>
 class HandlerReader : public ReaderEvents {
  public:

@@ -7,37 +7,17 @@
 // insertion, roll) in rad, rad, m, rad; velocities per second. Image points are absolute pixels (u right, v down,
 // the top-left pixel's centre at (0, 0)), as camera::PinholeCamera::Project gives them. Depth: z in C [m].
 //
-// The law, in short: the error is how far the bounding box of the valid points sticks out of a target rectangle
-// (per image axis; a box wider than the rectangle is centred on it) and, when the target's depth is known, depth
-// minus working distance. The wanted rates of the box centre's image point (u, v) and of the target's depth Z
-// are -gain * error; they are mapped to joint rates by a damped least-squares inverse of
-//   A = [L_uv / f ; [0 0 -1 -y x 0] / Z_work] * J_C,
-// where L_uv is the box centre's 2x6 interaction matrix (camera::PinholeCamera::PointInteraction) at the target
-// depth (or at the working distance when it is unknown) and J_C the chain's 6x4 camera Jacobian in camera axes.
-// A camera on an RCM can only pivot about E and slide along its axis; going through J_C asks only for such
-// motion (the translation a pivot brings with it is counted, not resisted), so nothing is fought. Columns used:
-// yaw and pitch; insertion only when the depth term is active; roll never (held: it only turns the image about
-// the optical axis, which the central-region task does not need, and holding it keeps the surgeon's horizon).
-// The joint rate is then scaled uniformly to the law's caps (direction kept), its change per tick limited to
-// acceleration_max * dt (scaled uniformly), braked before a limit (the discrete form of |qdot| <= sqrt(2 a d),
-// d the distance to the limit, so that it lands on the limit without exceeding the acceleration limit) and frozen
-// on a limit it would push past (the step is re-solved without that joint, so the law stops there instead of
-// oscillating). q_cmd = q + qdot dt.
+// The law (derivation: docs/METHOD.md §The endoscope's view law): the error is how far the bounding box of the
+// valid points sticks out of a target rectangle per image axis (a box wider than the rectangle is centred on it)
+// and, when the target's depth is known, depth minus working distance; the wanted rates -gain * error go through
+// a damped least-squares inverse of A = [L_uv / f ; [0 0 -1 -y x 0] / Z_work] * J_C (L_uv at the target depth,
+// or Z_work when unknown; J_C the chain's camera Jacobian in camera axes). Yaw and pitch always, insertion only
+// with the depth term, roll never (held). The rate is scaled uniformly to the caps, its change per tick limited
+// to acceleration_max * dt, braked so that a joint lands on a limit, and a joint it would push past a limit is
+// frozen and the rest re-solved. q_cmd = q + qdot dt.
 //
-// Modes, first that applies:
-//   kInvalidInput     q not finite, or dt not in (0, max_dt_s]: no motion (see EcmViewOutcome::command_valid).
-//   kHold             no valid point: q_cmd = q.
-//   in contact:  kRecentre when a valid point is within border_margin_px of the image edge (or a recentre
-//                started and is not done): only the image term, towards the image shrunk by border_margin_px +
-//                recentre_clearance_px, ends once the box is within recentre_clearance_px / 2 of that; depth and
-//                insertion untouched. Otherwise kFrozenInContact: q_cmd = q exactly.
-//   not in contact: kTrack when the box sticks out of the region by more than deadband_px (target: the region
-//                shrunk by deadband_px) or |depth error| > depth_deadband_m; tracking ends once the box is within
-//                deadband_px / 2 of its target (inside the region) and |depth error| <= depth_deadband_m / 2.
-//                Otherwise kHold: q_cmd = q. kBlocked (q_cmd = q) instead of kTrack when a joint is frozen on a
-//                limit and the others achieve less than blocked_fraction of the wanted error rate.
-// A hold stops at once (q_cmd = q, the filter state is cleared): the jump is bounded by the caps, and stopping is
-// the safe reaction to contact or lost points. Motion starts and changes under the acceleration limit.
+// Modes: EcmViewMode, the first that applies. A hold stops at once (q_cmd = q, the filter state is cleared): the
+// jump is bounded by the caps. Motion starts and changes under the acceleration limit.
 //
 // Preconditions: q within the chain's joint limits (a q outside them is clamped first and the step is taken
 // from there); EcmViewInputs::points points to num_points entries (may be null when num_points is 0).
@@ -120,13 +100,25 @@ struct EcmViewInputs {
   double dt_s = 0.033;                    ///< time to the next tick [s]
 };
 
+/// Step's mode, tested in this order: kInvalidInput; kHold without a valid point; in contact kRecentre or
+/// kFrozenInContact; out of contact kTrack (or kBlocked) or kHold.
 enum class EcmViewMode {
-  kHold,             ///< nothing to do: no valid point, or the box in the region and the depth within tolerance
-  kTrack,            ///< moving the box into the region and the depth to the working distance
-  kFrozenInContact,  ///< the tool touches tissue and no point nears the border: q_cmd = q
-  kRecentre,         ///< in contact, a point neared the border: the least pivot that clears it
-  kBlocked,          ///< tracking needs a joint past its limit and the others cannot do enough: q_cmd = q
-  kInvalidInput,     ///< q not finite, or dt out of range
+  /// No motion to do: no valid point, or (out of contact, not tracking) the box within deadband_px of the region
+  /// and |depth error| <= depth_deadband_m. q_cmd = q.
+  kHold,
+  /// Out of contact: starts when the box sticks out of the region by more than deadband_px or |depth error| >
+  /// depth_deadband_m, aims at the region shrunk by deadband_px, and ends once the box is within deadband_px / 2
+  /// of that target and |depth error| <= depth_deadband_m / 2.
+  kTrack,
+  kFrozenInContact,  ///< in contact and no point within border_margin_px of the image edge: q_cmd = q exactly
+  /// In contact, a valid point within border_margin_px of the image edge (or a recentre not done): only the image
+  /// term, towards the image shrunk by border_margin_px + recentre_clearance_px, until the box is within
+  /// recentre_clearance_px / 2 of that; depth and insertion untouched.
+  kRecentre,
+  /// Instead of kTrack: a joint is frozen on a limit and the others achieve less than blocked_fraction of the
+  /// wanted error rate. q_cmd = q.
+  kBlocked,
+  kInvalidInput,     ///< q not finite, or dt not in (0, max_dt_s]: no motion (EcmViewOutcome::command_valid)
 };
 const char* ToString(EcmViewMode mode);
 

@@ -3,11 +3,9 @@
 // Input: sensor readings (SensorModel, or a real sensor) in S, (fx, fy, fz [N], tx, ty, tz [N m]), each with its
 // time [ns]. Output (Report): the filtered wrench minus the tare bias, the bias, health flags, the contact flag.
 //
-// Low-pass: per axis H(s) = wn^2 / (s^2 + 2 zeta wn s + wn^2), wn = 2 pi filter_cutoff_hz, discretised with the
-// bilinear transform prewarped at wn (so the digital response at the cut-off equals the analogue one: -3 dB for
-// zeta = 1/sqrt(2), Butterworth). Transposed direct form II; started at the first reading (no start-up ramp).
-// The filter assumes the nominal sample_period_s. The tare bias is subtracted after the filter (linear, unit DC
-// gain), so a new tare takes effect at once instead of passing a step through the filter.
+// Low-pass: per axis wn^2 / (s^2 + 2 zeta wn s + wn^2), wn = 2 pi filter_cutoff_hz, bilinear transform prewarped at
+// wn (DesignLowPass2), transposed direct form II, started at the first reading (no start-up ramp), at the nominal
+// sample_period_s. The tare bias is subtracted after the filter, so a new tare takes effect at once.
 //
 // Tare: the bias is the mean of tare_window_s worth of accepted readings. A tare window runs at start and after
 // RequestTare(). At start the tool is assumed free (nothing can tell an untared contact from a bias); a later
@@ -15,21 +13,8 @@
 // it completes once the tool has been free for a whole window. Until the first tare completes, kNotTared is
 // set and in_contact is false; a re-tare keeps the previous bias until its window completes.
 //
-// Health, per Report (the bits of idl/hfv.idl's kForceHealth*):
-//   kNaN        a reading with a non-finite component since the last Report. It never enters the filter or the
-//               tare: the filter is fed the last accepted reading instead (hold), so its time base is kept.
-//   kStuck      the three force axes have not changed at all over stuck_window_s (0: check off), now.
-//   kSpike      a force axis jumped from the last accepted reading by more than
-//               spike_rate_n_per_s * dt + spike_margin_n (dt since that reading) since the last Report. Up to
-//               kMaxSpikeRun consecutive such readings are treated as outliers (held, like NaN); the next one
-//               is accepted as a real change of level.
-//   kSaturated  a reading with |f_i| >= saturation_force_n or |t_i| >= saturation_torque_nm since the last Report.
-//   kStale      no reading for more than stale_timeout_s: at Report time (now - last reading), or a gap that
-//               long between two readings since the last Report. Before the first reading: stale.
-//   kNotTared   no tare has completed yet.
-// healthy == (health_flags == 0).
-//
-// Contact: the filtered, tared f_z above contact_threshold_n (the caller passes max(fraction * f_d, min)).
+// Health: the health:: bits, per Report; healthy == (health_flags == 0). Contact: the filtered, tared f_z above
+// contact_threshold_n (the caller passes max(fraction * f_d, min)).
 //
 // Real-time safety: the constructor validates (std::invalid_argument naming the field); Push(), Report() and
 // RequestTare() allocate nothing and never throw.
@@ -45,11 +30,21 @@ namespace hfv::force {
 
 /// Health bits, equal to idl/hfv.idl's kForceHealth* (hfv-force checks this at compile time).
 namespace health {
+/// A reading with a non-finite component since the last Report. It never enters the filter or the tare: the
+/// filter is fed the last accepted reading instead (hold), so its time base is kept.
 inline constexpr uint32_t kNaN = 1;
+/// The three force axes have not changed at all over stuck_window_s (0: check off), now.
 inline constexpr uint32_t kStuck = 2;
+/// Since the last Report, a force axis jumped from the last accepted reading by more than spike_rate_n_per_s * dt
+/// + spike_margin_n (dt since that reading). Up to Conditioner::kMaxSpikeRun consecutive such readings are held
+/// as outliers (like NaN); the next one is accepted as a real change of level.
 inline constexpr uint32_t kSpike = 4;
+/// A reading with |f_i| >= saturation_force_n or |t_i| >= saturation_torque_nm since the last Report.
 inline constexpr uint32_t kSaturated = 8;
+/// No reading for more than stale_timeout_s: at Report time (now - last reading), or a gap that long between two
+/// readings since the last Report. Before the first reading: stale.
 inline constexpr uint32_t kStale = 16;
+/// No tare has completed yet.
 inline constexpr uint32_t kNotTared = 32;
 }  // namespace health
 
@@ -58,7 +53,8 @@ struct LowPassCoefficients {
   double b0 = 1.0, b1 = 0.0, b2 = 0.0, a1 = 0.0, a2 = 0.0;
 };
 
-/// Bilinear (Tustin) discretisation, prewarped at the cut-off, of wn^2 / (s^2 + 2 zeta wn s + wn^2).
+/// Bilinear (Tustin) discretisation, prewarped at the cut-off, of wn^2 / (s^2 + 2 zeta wn s + wn^2): the digital
+/// response at the cut-off equals the analogue one (-3 dB for zeta = 1/sqrt(2)).
 /// Throws std::invalid_argument unless 0 < cutoff_hz < 0.5 / sample_period_s and 0 < damping_ratio.
 LowPassCoefficients DesignLowPass2(double cutoff_hz, double damping_ratio, double sample_period_s);
 

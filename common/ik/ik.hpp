@@ -1,26 +1,22 @@
-// Inverse kinematics of a kinematics::ChainModel: the scaled Newton iteration of the report hfv re-implements
-// (docs/METHOD.md §Origins) q += alpha J^+ e, solved to convergence each tick (Solve) or as one scaled step per tick
-// for the report-parity profile
-// (StepOnce).
+// Inverse kinematics of a kinematics::ChainModel: the scaled Newton iteration q += alpha J^+ e of the report hfv
+// re-implements (docs/METHOD.md §Origins), solved to convergence each tick (Solve) or as one scaled step per tick
+// for the parity profile (StepOnce).
 //
 // e = frames::PoseErrorInBase(X_BT(q), X_BT_target): position error [m] and axis-angle rotation error [rad],
 // both in base axes; J is the geometric Jacobian at the tool frame (kinematics::ComputeJacobian).
 //
-// Method, per iteration of Solve:
-// - weighted damped least squares: with W = diag(1, 1, 1, L, L, L), L = rotation_weight_m, the step solves
-//   min |W (J dq - e)|^2 + lambda^2 |dq|^2 over the joints that are free this iteration. lambda is 0 while the
-//   smallest singular value sigma_min of W J is above singular_value_threshold and rises smoothly to
-//   damping_max as sigma_min falls to 0: lambda^2 = damping_max^2 (1 - (sigma_min / threshold)^2). Away from
-//   singularities this is the plain pseudo-inverse (for the 6-joint PSM: J^-1, independent of W).
-// - bounds: every joint stays in [lower, upper] and, with a displacement cap, within velocity_max * tick_s of
-//   the initial guess. A joint sitting on a bound whose step would push it further out is frozen for the iteration
-//   (the step is re-solved without it); a step that would cross a bound is clamped onto it. A joint that
-//   the solution needs back inside is released on the next iteration.
-// - the step is scaled by gain, then uniformly shrunk so that no joint moves more than the per-iteration
-//   caps (direction kept).
-// - it stops when both residuals are within tolerance (converged), when the weighted error has stopped
-//   improving (unreachable: outside the workspace, or blocked by the limits / the displacement cap), or at
-//   max_iterations. Non-converged solves return the best iterate seen.
+// Per iteration of Solve:
+// - weighted damped least squares over the joints free this iteration: min |W (J dq - e)|^2 + lambda^2 |dq|^2,
+//   W = diag(1, 1, 1, L, L, L), L = rotation_weight_m; lambda^2 = damping_max^2 (1 - (sigma_min / threshold)^2)
+//   while sigma_min of W J is below singular_value_threshold, else 0 (then, for the 6-joint PSM, J^-1 whatever W);
+// - bounds: every joint stays in [lower, upper] and, with a displacement cap, within velocity_max * tick_s of the
+//   initial guess. A joint on a bound whose step would push it further out is frozen for the iteration (the step
+//   re-solved without it), a step that would cross a bound is clamped onto it, and a frozen joint the solution
+//   needs back inside is released on the next iteration;
+// - the step is scaled by gain, then shrunk uniformly to the per-iteration caps (direction kept);
+// - stop when both residuals are within tolerance (converged), when the weighted error stopped improving
+//   (unreachable: outside the workspace, or blocked by the limits / the cap), or at max_iterations.
+//   A solve that does not converge returns the best iterate seen.
 //
 // Real-time safety: IkWorkspace construction allocates; Solve and StepOnce allocate nothing and never
 // throw (bad input gives reason kInvalidInput). IkOptions::Validate throws; call it at configure time.

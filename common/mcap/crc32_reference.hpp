@@ -1,5 +1,5 @@
-// The two table-driven CRC-32s hfv carried before it used zlib's, kept for crc32_test (an independent second
-// implementation to compare with) and crc32_bench (the baseline measured in the same run). Not for product code.
+// Two table-driven CRC-32s: an independent second implementation for crc32_test to compare with, and the baseline
+// of crc32_bench (docs/PERFORMANCE.md, "CRC-32"). Not for product code.
 #pragma once
 
 #include <array>
@@ -25,7 +25,7 @@ inline const std::array<std::array<uint32_t, 256>, 4>& Tables() {
   return tables;
 }
 
-/// One table lookup per byte (what common/journal used); `crc` is a finished CRC to continue from, 0 to start.
+/// One table lookup per byte; `crc` is a finished CRC to continue from, 0 to start.
 inline uint32_t Bytewise(const void* data, size_t n, uint32_t crc = 0) {
   const auto& t = Tables()[0];
   const auto* p = static_cast<const uint8_t*>(data);
@@ -34,7 +34,7 @@ inline uint32_t Bytewise(const void* data, size_t n, uint32_t crc = 0) {
   return c ^ 0xFFFFFFFFu;
 }
 
-/// Four bytes per step with four tables (what common/mcap used); same convention as Bytewise.
+/// Four bytes per step with four tables; same convention as Bytewise.
 inline uint32_t SlicingBy4(const void* data, size_t n, uint32_t crc = 0) {
   const auto& t = Tables();
   const auto* p = static_cast<const uint8_t*>(data);

@@ -1,10 +1,8 @@
-// The per-spot figures of the bar (what "good" means for a suturing run, defined below; the summary
-// table of deploy/demo shows them; docs/METHOD.md §Bar), computed from a run's per-tick record of ground truth on the
-// true surface and the task's phases. Used by hfv-evaluate (live, for summary.json); the end-to-end test recomputes
-// them with its own small implementation and compares. Pure computation: no DDS, no files. No figure of the bar comes
-// from what a service says about itself: the task's phases only say which spot is current and where an attempt and
-// its retract begin; the controller's servo error is carried through as `servo_error_px_reported`, labelled
-// self-reported, and bounds nothing.
+// The per-spot figures of the bar (docs/METHOD.md §Bar), computed from a run's per-tick record of ground truth on
+// the true surface and the task's phases; hfv-evaluate uses it for summary.json, and deploy/demo's table shows it.
+// Pure computation: no DDS, no files. No figure of the bar comes from what a service says about itself: the task's
+// phases only say which spot is current and where an attempt and its retract begin, and the controller's servo
+// error is carried through as `servo_error_px_reported`, labelled self-reported, and bounds nothing.
 //
 // Definitions. f: the sim's true normal force along the true local surface normal at the contact, one sample per
 // physics step (1 kHz); a tick's samples are the steps that led to its state and belong to its phase; sample j

@@ -1,42 +1,29 @@
 // The endoscope image renderer of hfv-sim: draws the simulated scene (skin, instrument shaft and wrist, landmark
 // spheres) from geometry handed to it, with image blur and sensor noise. It does not depend on Bullet.
 //
-// Frames and units:
-// - Every position and direction is in the camera frame C (OpenCV optical convention: z forward, x right, y down)
-//   in metres. Pixels follow camera/pinhole.hpp: absolute (u, v), the top-left pixel's centre is (0, 0).
-// - Colours are 8-bit linear RGB. The output image is CV_8UC3 in R, G, B channel order (not OpenCV's usual BGR).
+// Frames and units: every position and direction is in the camera frame C (OpenCV optical: z forward, x right,
+// y down) in metres; pixels are absolute (u, v), the top-left pixel's centre at (0, 0) (camera/pinhole.hpp).
+// Colours are 8-bit linear RGB; the output image is CV_8UC3 in R, G, B order (not OpenCV's usual BGR).
 //
-// What is drawn, in this order:
-// 1. The skin: a finite rectangle of a plane, or a curved surface given as a ray caster (SkinShape), with Lambert
-//    shading; elsewhere a flat background colour. Its image and its depth per pixel only depend on the skin (in
-//    C), the intrinsics and the light, so they are computed once and reused until the skin in C changes (i.e.
-//    when the camera or the skin moves), then recomputed (a few ms for a plane, see render_bench).
-// 2. Capped cylinders (shaft, wrist): ray-cast at each pixel centre (hard, aliased edges) inside the cylinder's
-//    projected outline only (a convex hull, row by row), nearest cylinder wins, and a cylinder pixel is hidden
-//    where the skin is nearer at that pixel: the part of the tool below the skin is not seen.
-//    A cylinder that reaches the camera's plane is drawn only where it is more than ~(radius + 1 mm) in front.
-// 3. Spheres (landmarks), far to near (painter's order by distance from the camera centre): each is the exact
-//    perspective image of the sphere, an ellipse (camera::ProjectSphere), filled with a coverage-based
-//    anti-aliased edge (a 1 px linear ramp of the signed distance to the ellipse, so that the coverage-weighted
-//    centroid is the ellipse centre and the summed coverage its area), Lambert shaded at the ray's hit point.
-//    A sphere pixel is hidden where a cylinder's surface is nearer than the sphere's, so a sphere behind the
-//    shaft disappears and one in front of it does not. Spheres are never clipped by the skin plane: the caller
-//    places a skin landmark on the surface (centre = surface point + radius * normal).
-// 4. Optical blur (separable Gaussian, radius ceil(2.5 sigma), edge pixels replicated) and additive Gaussian
-//    sensor noise, then saturation to [0, 255]. The blur is computed only around what was drawn this frame;
-//    elsewhere the pre-blurred background is used, which gives the same pixels as blurring the whole frame.
-// Ray casting, coverage and shading run in single precision (vectorised; depth resolution ~1e-8 m at 0.1 m); a
-// sphere's ellipse comes from camera::ProjectSphere in double precision and its pixels are evaluated relative to
-// the ellipse centre.
+// Drawn in this order:
+// 1. The skin (SkinPlane, Lambert shaded; elsewhere the background colour). Its image and per-pixel depth are
+//    cached and recomputed only when the skin in C changes (the camera or the skin moved; the cost:
+//    docs/PERFORMANCE.md, "Curved skin").
+// 2. Capped cylinders (shaft, wrist), ray-cast at each pixel centre (hard edges); the nearest wins, and a pixel
+//    is hidden where the skin is nearer. A cylinder that reaches the camera's plane is drawn only where it is more
+//    than about (radius + 1 mm) in front.
+// 3. Spheres, far to near: each the exact perspective ellipse (camera::ProjectSphere) with a 1 px linear
+//    coverage ramp on its edge, so that the coverage-weighted centroid is the ellipse centre and the summed
+//    coverage its area; Lambert shaded; hidden where a cylinder is nearer; never clipped by the skin (the caller
+//    places a skin landmark at surface point + radius * normal).
+// 4. Separable Gaussian blur (radius ceil(2.5 sigma), edges replicated), additive Gaussian noise, saturation.
+// Ray casting, coverage and shading run in single precision (depth resolution about 1e-8 m at 0.1 m); a sphere's
+// ellipse is computed in double precision and its pixels are evaluated relative to its centre.
 //
-// Noise model, stated honestly: the noise is not drawn afresh for every pixel of every frame (0.9 million Gaussian
-// draws per frame). At construction two tables of 2 x (width * height * 3) rounded Gaussian values are drawn from
-// the random seed (int8, 1.8 MB each at 640x480); frame n adds table A from offset a_n plus table B from offset b_n,
-// with (a_n, b_n) a hash of (seed, n). Within a frame the noise is i.i.d. across pixels and channels with the
-// requested standard deviation (each table's variance after rounding is exactly half the requested one); two frames
-// share a component only when an offset repeats (probability 1 / (w h 3) per frame pair), but every frame's field is
-// a sum of two shifted copies of fixed fields, not fresh noise.
-// The same (seed, frame index, scene) always gives the same image, independently of the frames rendered before.
+// Noise: within a frame i.i.d. across pixels and channels with the requested sigma, but not fresh: frame n adds
+// two fixed tables of rounded Gaussian values drawn at construction, at offsets hashed from (seed, n), so two
+// frames share a component only when an offset repeats. The same (seed, frame index, scene) always gives the same
+// image, whatever was rendered before.
 //
 // Real-time safety: the constructor validates the parameters and throws std::invalid_argument naming the field,
 // its value and what was expected; it allocates every buffer. Render() never throws and allocates nothing, except

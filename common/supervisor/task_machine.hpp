@@ -9,8 +9,8 @@
 // decided in Events(); the caller must make them durable before it publishes the output (Sequencer does):
 // the "stitching i" record reaches the disk before the jaw-close directive leaves the process.
 //
-// With f_d = 0 (the parity profile: the report had no desired force) SERVO ends once the image converged and the dwell
-// judges only the servo error, the report's mode-1 exit.
+// With f_d = 0 (the parity profile) SERVO ends once the image converged and the dwell judges only the servo
+// error, the report's mode-1 exit.
 // Spot attempt: SERVO until the status says in contact (time to contact), then CONTACT_DWELL: samples with
 // force within f_d (1 +- sample_band) and servo error under its threshold accumulate a window; a sample outside
 // restarts it; a window of dwell_s whose mean |f - f_d| is within force_band f_d passes. STITCH: jaw closed
@@ -27,12 +27,6 @@
 // and continues at the lowest pending spot: never a spot stitched twice, never one skipped. A hold inside
 // STITCH ends in the same re-check. A hold inside SERVO or CONTACT_DWELL ends the attempt (HOLD_INTERRUPTED,
 // counted as an abort): retract, home, and a new approach, never a continued one.
-//
-// Operator (hfv/operator, one request per Step, journalled first as an OperatorCommand record, applied or refused):
-// PAUSE holds the task as an input loss does (same resume rules; an approach interrupted by a pause is aborted
-// with OPERATOR_PAUSE, which does not count against max_retries), with no hold_fault_s timeout while paused;
-// RESUME ends the pause; SKIP_SPOT fails the current spot (or, between attempts, the next pending one) with
-// OPERATOR_SKIP and retracts, refused while a stitch is in progress or unconfirmed; ABORT ends the run in FAULT.
 //
 // Real-time safety: Step allocates only when it emits records (a few per spot), never in a steady phase.
 #pragma once
@@ -59,7 +53,12 @@ inline constexpr uint32_t kHoldInvalidInput = enums::Value(enums::HoldReason::kI
 inline constexpr uint32_t kHoldStartup = enums::Value(enums::HoldReason::kStartup);
 inline constexpr uint32_t kHoldOperator = enums::Value(enums::HoldReason::kOperator);  ///< paused by the operator
 
-/// An operator's request (hfv/operator): its OperatorAction (journal.proto; 0 = none), its id and sender.
+/// An operator's request (hfv/operator): its OperatorAction (journal.proto; 0 = none), its id and sender. One per
+/// Step, journalled first as an OperatorCommand record, then applied or refused. PAUSE holds the task as an input
+/// loss does (same resume rules; an approach interrupted by a pause is aborted with OPERATOR_PAUSE, which does not
+/// count against max_retries), with no hold_fault_s timeout while paused; RESUME ends the pause; SKIP_SPOT fails
+/// the current spot (or, between attempts, the next pending one) with OPERATOR_SKIP and retracts, refused while a
+/// stitch is in progress or unconfirmed; ABORT ends the run in FAULT.
 struct OperatorRequest {
   uint32_t action = 0;
   uint64_t request_id = 0;
@@ -73,9 +72,8 @@ struct Params {
   /// The dwell passes when the mean |f - f_d| of the filtered force over the window is within this fraction of
   /// f_d: docs/METHOD.md §Bar's figure on the sensor's view, with margin (the bar, 5 %, is judged on the true force).
   double force_band_fraction = 0.04;
-  /// Every dwell sample within f_d (1 +- this): 10 % = 5 sigma of the filtered force noise (~0.01 N at 15 Hz),
-  /// so a window starts only once the force has settled (0.25 let windows start on the rise, whose mean
-  /// absolute error then exceeded the bar).
+  /// Every dwell sample within f_d (1 +- this): about 5 sigma of the filtered force noise, so that a window starts
+  /// only once the force has settled, not on its rise.
   double sample_band_fraction = 0.10;
   double dwell_s = 2.0;
   double servo_timeout_s = 60.0;             ///< SERVO + CONTACT_DWELL per attempt, hold time excluded

@@ -1,50 +1,22 @@
 // Landmark blob detection in the endoscope image: colour segmentation against the configured landmark colours,
 // connected components on a subsampled screen, sub-pixel centroids from coverage-weighted moments at full
 // resolution, and a shape check that rejects blobs that are not a whole sphere image (cut by an occluder or the
-// image border, or merged with a neighbour).
+// image border, or merged with a neighbour). Why the rules are what they are: docs/METHOD.md §Features, "Blobs".
 //
 // Image: CV_8UC3 in R, G, B channel order (what hfv-sim renders and sends on ECM/image_raw). Pixels are absolute
 // (the top-left pixel's centre is (0, 0)), as in camera/pinhole.hpp.
 //
-// Colour rule (shading- and noise-robust, no hue wrap-around). A landmark of colour C = (Cr, Cg, Cb), M = max(C),
-// is shaded by s in [min_shade, 1] (Lambert with ambient light; s = min_shade on the silhouette, where the light
-// at the camera grazes the sphere).
-// - Classification: its "high" channels are those with C_ch >= M / 2, the others "low". For a pixel p the shade
-//   estimate is s = min over high channels of p_ch / C_ch and the class response is
-//       f(p) = M s - k max over low channels (p_ch - s C_ch),   (k per class, BlobParams::skin_level)
-//   positively homogeneous (a darker pixel of the same chromaticity scales f, never changes its sign): the class
-//   colour gives M s, the skin, the grey shaft, the dark background and the other classes give f <= 0 (checked
-//   for the configured colours at construction, against the distractor colours passed in). The screen and the
-//   gate against other classes use this.
-// - Coverage weight, WeightRule::kResponse (default): w = clamp((f - t0) / (t1 - t0), 0, 1) with t0 = low_level M
-//   and t1 = high_level min_shade M: 1 inside the sphere whatever its shading, 0 on the background (t0 is many
-//   noise sigmas above its response), fractional on the rim. Because the skin's response is strongly negative,
-//   w rises from 0 to 1 over a narrow band of coverage (~0.75-0.8): robust to noise, but the rim is close to a
-//   binary mask and the centroid has a pixelisation error (measured in vision_test).
-// - Coverage weight, WeightRule::kMixture (experimental): a pixel near a blob is a mixture p = x C + y D of the landmark's colour and one partner D
-//   (a distractor: skin, shaft or background; or another class's colour where spheres overlap), each at its own
-//   unknown shade. (x, y) is solved by least squares for every
-//   partner and the best fitting one kept; the weight is w = clamp(x / min_shade, 0, 1). On the rim, where
-//   the landmark's shade is min_shade, w is the pixel's coverage, linear in it whatever lies behind (so the
-//   anti-aliased, blurred rim gives the exact area moments, and the weighted centroid is the ellipse centre of
-//   camera::ProjectSphere, not the projection of the sphere's centre); inside, w saturates at 1 (shading, which is
-//   symmetric about the projected centre, does not bias the centroid). Pixels that classify as
-//   another landmark class (f of that class above its t0) get w = 0. Below a dead zone w is 0 and above it
-//   rescaled linearly (8-bit rounding of the shaded skin leaves coherent offsets of ~0.01 that would otherwise bias it), and a
-//   pixel that another class's colour mixed with a distractor explains clearly better gets w = 0 (the rim of a
-//   touching sphere of another colour).
+// Colour rule, for a class colour C with M = max(C), "high" channels C_ch >= M / 2, the others "low":
+//   shade  s = min over high channels of p_ch / C_ch
+//   f(p)   = M s - k max over low channels (p_ch - s C_ch)      (k: ClassOpponentGain)
+//   weight w = clamp((f - t0) / (t1 - t0), 0, 1), t0 = low_level M, t1 = high_level min_shade M   (kResponse)
+// f is checked at construction to be <= 0 for the distractors and the other classes. kMixture: see WeightRule.
 //
-// Pipeline per frame:
-// 1. Screen: every `subsample`-th pixel of every `subsample`-th row is classified (argmax f above t1 + the
-//    screen margin): only blob cores are found here.
-// 2. 8-connected components of equal class on the screen (a preallocated stack; no OpenCV allocation).
-// 3. Per component: a full-resolution window (its box plus a margin for blur and the rim), weights w, moments up
-//    to order 3. Rejected (Blob::complete = false) when the weight reaches the image border or the window's edge
-//    (cut by the border, or larger than its core suggests), when its second moments, whitened by the shape a whole
-//    sphere has at that centroid (stretched by 1 / cos(theta) radially), are anisotropic enough to imply a centroid
-//    shift above max_shape_error_px (a sphere cut by the shaft or by a nearer sphere), or when its area is
-//    implausible. Measured on vision_test's 1000 random poses: whole blobs <= 0.22 px, cut blobs more than
-//    0.5 px off >= 0.34 px.
+// Pipeline per frame: (1) screen every `subsample`-th pixel of every `subsample`-th row (argmax f above t1 plus
+// the screen margin); (2) 8-connected components of one class on the screen; (3) per component, weights and
+// moments up to order 3 in a full-resolution window (its box plus a margin for blur and the rim). A blob is
+// incomplete (Blob::complete = false) when its weight reaches the image border or the window's edge, when its
+// shape error exceeds max_shape_error_px, or when its area is implausible.
 //
 // Real-time: Detect() allocates nothing once constructed (fixed-capacity buffers sized from the intrinsics) and
 // never throws; the constructor validates and throws std::invalid_argument naming the field.
@@ -74,10 +46,13 @@ struct Rgb {
 
 /// How a pixel's coverage weight is computed (see the colour rule above).
 enum class WeightRule {
-  kResponse,  ///< clamp((f - t0) / (t1 - t0), 0, 1): robust to noise; a steep function of the coverage, so the
-              ///< rim is nearly binary and the centroid carries a pixelisation error of ~0.05-0.1 px
-  kMixture,   ///< the least-squares mixture coverage: linear in the coverage (~0.03 px without noise) but, as
-              ///< implemented, not robust to noise and shaded shaft pixels (experimental, not the default)
+  kResponse,  ///< clamp((f - t0) / (t1 - t0), 0, 1) (default): robust to noise, but a steep function of the
+              ///< coverage, so the rim is nearly binary and the centroid carries a pixelisation error
+  /// Experimental, not robust to noise or shaded shaft pixels: a pixel near a blob is fitted, by least squares, as
+  /// p = x C + y D for each partner D (a distractor, or another class's colour) and the best fit kept;
+  /// w = clamp(x / min_shade, 0, 1), shrunk by dead_zone and rescaled; w = 0 where another class's response is
+  /// above its t0 or where a rival mixture fits better by rival_margin. Linear in the coverage on the rim.
+  kMixture,
 };
 
 struct BlobParams {
@@ -89,11 +64,10 @@ struct BlobParams {
   std::vector<Rgb> distractors{Rgb{205, 150, 135}, Rgb{150, 150, 155}, Rgb{25, 20, 20}};
   double min_shade = 0.4;      ///< darkest shade of a lit landmark (the sim's ambient term), (0, 1]
   double opponent_gain = 2.0;  ///< largest k of the class response, >= 1 (see skin_level)
-  /// Per skin class (idle, target, done; the end-effector class keeps opponent_gain), k is lowered (not below 1) until the skin's response (distractors[0], full shade) is no more
-  /// negative than -skin_level M min_shade, the response of the landmark's own darkest rim. The rim's weight
-  /// band then sits at a similar coverage for every colour: with k = 2 the green spots' skin response was -260
-  /// (yellow, red: about -90), so their rim weight only rose over coverage 0.82-0.94, a nearly binary and
-  /// biased mask (s_d of a green quartet erred by 0.9 px, of a yellow one 0.3 px). 0: k = opponent_gain.
+  /// Per skin class (idle, target, done; the end-effector class keeps opponent_gain), k is lowered (not below 1)
+  /// until the skin's response (distractors[0], full shade) is no more negative than -skin_level M min_shade,
+  /// the response of the landmark's own darkest rim, so that every colour's rim weight band sits at a similar
+  /// coverage (docs/METHOD.md §Features, "Blobs"). 0: k = opponent_gain.
   double skin_level = 1.0;
   double low_level = 0.1;      ///< t0 / M: weight 0 below, in (0, high_level * min_shade)
   double high_level = 0.75;    ///< t1 / (min_shade M): weight 1 above, in (0, 1]
@@ -124,6 +98,7 @@ struct Blob {
   Eigen::Matrix2d cov_px2 = Eigen::Matrix2d::Zero();    ///< weighted second central moments
   double asymmetry = 0.0;  ///< |third central moments| / (area sigma^3): 0 for a centrally symmetric blob
   double anisotropy = 0.0;  ///< (l1 - l2) / (l1 + l2) of the second moments whitened by a whole sphere's shape
+                            ///< at that centroid (stretched radially by 1 / cos(theta))
   double shape_error_px = 0.0;  ///< anisotropy * radius / 2: the centroid shift a chord cut would cause [px]
   bool touches_border = false;  ///< weight on the image border
   bool overflows = false;       ///< weight on the window's edge (merged or larger than its core)

@@ -1,52 +1,25 @@
 // hfv-camera's feature extraction, without DDS: from one RGB frame (and, for the truth depth or the oracle, the
-// same tick's ground truth) to the end-effector features s, their depths and validity, and every spot's desired
-// features s_d with their latch state.
+// same tick's ground truth) to the end-effector features s, their depths and validity, and the target spot's
+// desired features s_d with their latch state (docs/ARCHITECTURE.md, "The camera").
 //
 // Frames and units: camera C (OpenCV optical), metres. Features are centred pixels (relative to the principal
 // point), point i being landmark corner i of the config (landmarks.corners), as in idl/hfv.idl.
 //
-// End effector: the blobs of the end-effector colour. Valid only when exactly four complete blobs are found (a
-// partly hidden or cut one is rejected by the blob detector, see vision/blobs.hpp), the quartet's assignment is
-// confident and its PnP residual is at most quartet.max_residual_px (vision/quartet.hpp). A partial or ambiguous
-// set is published with valid = false, never as valid.
-// Tracking through one lost sphere: when exactly three complete end-effector blobs are found (and at most one
-// rejected) and the features of a frame at most 3 ticks back were valid, the three are matched to that pose's
-// sphere images (each within track_gate_px, the next nearest sphere at least twice as far, one to one), the pose
-// is continued from the previous one with those three (TrackQuartet), and the fourth feature is that pose's image
-// of the lost sphere. Three points leave no spare equation, so the fit's residual cannot expose a wrong match; a
-// rejected blob of the lost sphere, if there is one, must lie within track_gate_px of its fitted image. Valid only
-// if the pose moved at most track_max_step_m / track_max_step_rad since the previous frame, for at most
-// track_max_frames frames in a row (0: no tracking); then points_found = 3, tracked = true and the quality is
-// halved. A sphere cut by the shaft's silhouette, or one the blob detector rejects as cut though
-// it is whole (it lies over the shaft's rim), then no longer stops the approach.
-// Depth per point (DepthMode): kPnp, the z of each landmark at the IPPE pose of the plate (default); kTruth, the
-// z of the ground truth's landmark centres of the same tick; kDesired, the depths Z* of the target spot's s_d
-// (the spot whose quartet was last seen in the target colour). When the chosen depth is not available (no truth
-// of that tick, no target yet) the PnP depth is used and Features::depth_mode says so.
+// End effector: valid only with exactly four complete blobs of the end-effector colour (vision/blobs.hpp), a
+// confident assignment and a PnP residual of at most quartet.max_residual_px (vision/quartet.hpp), or when
+// tracked through one lost sphere (ExtractorParams::track_max_frames). A partial or ambiguous set is published
+// with valid = false, never as valid.
 //
-// Skin quartets: the extractor is told no spot pose, no normal and no surface. The spot being servoed to is the
-// one the supervisor has coloured as the target, so its quartet is the four complete blobs of the target colour
-// (at most one such quartet is ever drawn); it is published as the one entry kTargetQuartet, and the controller
-// pairs it with its directive's spot by time (docs/ARCHITECTURE.md). Its centres are put in corner order by a
-// single-frame fit (FitQuartet, no prior), averaged over the frames they are seen in (a running mean of at most
-// sd_average_frames frames, then an exponential mean with that horizon: the skin does not move), and the
-// quartet's pose is fitted to the mean centres by IPPE with the lower-residual pose of the planar two-pose
-// ambiguity (on a curved skin the four sphere centres are not coplanar: the planar fit's residual says how
-// far). A frame whose centres differ from the mean by more than sd_reset_px at any point (the skin or the
-// quartet was bumped, or the target moved to another spot) restarts the mean (SpotResult::restarts counts it).
-// From the pose: the spot frame estimate (origin on the skin under the quartet's origin, z into the skin; the
-// spheres rest skin_landmark_height_m above the skin), its uncertainty (QuartetUncertainty with the
-// single-frame residual over the square root of the frames averaged, plus a 0.1 px centroid bias that averaging
-// does not remove) and s_d (the plate with the tip on the spot: the quartet lifted along its normal by
-// told_marker_height_m, projected as analytic ellipse centres). While the target quartet is seen and fits, the
-// value is recomputed each frame (visible, latched = false, latched_tick = this tick); when it is covered or
-// fails, the last good value is kept (visible = false, latched = true, latched_tick = the frame it came from);
-// before any target quartet was seen the entry is valid = false. SpotResult::frames_averaged says how many
-// frames the mean holds.
-// Oracle (the report's procedure, parity and tests): s and depths are the ground truth's (ellipse centres and
-// landmark centres of the same tick), from_oracle = true, and every s_d is computed from the true spot frames
-// (oracle_X_CS: the tip on the spot, the plate at the told height) instead of the image. Only the oracle is
-// given spot frames.
+// Skin quartet: the extractor is told no spot pose, no normal and no surface. The spot being servoed to is the
+// one the supervisor coloured as the target, so its quartet is the four complete blobs of the target colour (at
+// most one such quartet is drawn). They are put in corner order by a single-frame fit (FitQuartet, no prior),
+// their centres averaged over frames (sd_average_frames, sd_reset_px), and the pose fitted to the mean centres
+// by IPPE (the planar ambiguity resolved by skin_quartet's rule, vision/quartet.hpp). It is published as the
+// one entry kTargetQuartet (SpotResult); the controller pairs it with its directive's spot by time.
+//
+// Oracle (the report's procedure: parity and tests): s and depths are the ground truth's (ellipse centres and
+// landmark centres of the same tick), from_oracle = true, and every s_d comes from the true spot frames
+// (oracle_X_CS; the plate at the told height) instead of the image. Only the oracle is given spot frames.
 //
 // Real-time: Process() does not throw; it allocates only inside OpenCV's solvePnP (small matrices). Not
 // thread-safe.
@@ -65,17 +38,21 @@
 
 namespace hfv::vision {
 
-enum class DepthMode { kPnp, kTruth, kDesired };
+/// Depth per point. When the chosen depth is not available (no truth of that tick, no target yet) the PnP depth is
+/// used, and FeatureResult::depth_mode says so.
+enum class DepthMode {
+  kPnp,      ///< the z of each landmark at the IPPE pose of the plate (default)
+  kTruth,    ///< the z of the ground truth's landmark centres of the same tick
+  kDesired   ///< the depths Z* of the target spot's s_d
+};
 const char* DepthModeName(DepthMode m);
 
 struct ExtractorParams {
   camera::Intrinsics intrinsics;
   BlobParams blobs;
   QuartetParams quartet;
-  /// The target skin quartet's fit: on a curved skin its four sphere centres are not coplanar (a cylinder of
-  /// 60 mm radius lifts the corners of a 12 mm quartet ~0.3 mm off its plane), so the planar fit leaves a larger
-  /// residual than the rigid plate's; the corner order stays unambiguous (every other assignment of the
-  /// asymmetric quadrilateral is millimetres off).
+  /// The target skin quartet's fit: looser than the rigid plate's, since on a curved skin the four sphere centres
+  /// are not coplanar and the planar fit leaves a larger residual.
   QuartetParams skin_quartet{2.5, 2.5, 3.0, 3, 0.6};
   std::array<Eigen::Vector2d, 4> corners_m{};  ///< landmark corners (x, y) in P and in each S_i [m]
   double sphere_radius_m = 0.0008;
@@ -84,14 +61,23 @@ struct ExtractorParams {
   std::vector<frames::Pose> oracle_X_CS;  ///< oracle only: the true spot frames in C (z into the skin); at most 8
   DepthMode depth = DepthMode::kPnp;
   bool oracle = false;
-  int sd_average_frames = 30;  ///< horizon of the running mean of each spot's s_d [frames], 1: single frame
-  double sd_reset_px = 2.0;    ///< a fit this far [px] from the mean (any point) restarts it
-  int track_max_frames = 150;        ///< frames in a row tracked with one end-effector sphere lost (0: off)
+  /// The target quartet's sphere centres: a running mean of at most this many frames, then an exponential mean
+  /// with that horizon [frames]; 1: single frame.
+  int sd_average_frames = 30;
+  double sd_reset_px = 2.0;    ///< a frame this far [px] from the mean at any point restarts it (SpotResult::restarts)
+  /// Tracking through one lost sphere: with exactly three complete end-effector blobs (at most one rejected) and
+  /// valid features at most 3 ticks back, the three are matched one to one to that pose's sphere images (each
+  /// within track_gate_px, the next nearest sphere at least twice as far), the pose is continued from the previous
+  /// one with them (TrackQuartet), and the fourth feature is that pose's image of the lost sphere; a rejected blob
+  /// of the lost sphere, if any, must lie within track_gate_px of its fitted image. Valid only if the pose moved at
+  /// most track_max_step_m / track_max_step_rad since the previous frame, for at most track_max_frames frames in a
+  /// row (0: off); then points_found = 3, tracked = true and the quality is halved.
+  int track_max_frames = 150;
   double track_gate_px = 6.0;        ///< a blob's distance from the previous pose's sphere image [px]
   double track_max_step_m = 0.002;   ///< plate translation between two frames [m]
   double track_max_step_rad = 0.05;  ///< plate rotation between two frames [rad]
   /// Pull of the previous frame's pose on a three-blob fit: 1 px per this much motion (three points leave one
-  /// direction of the plate's pose nearly free; a weak pull lets noise walk along it frame by frame).
+  /// direction of the plate's pose nearly free).
   double track_prior_scale_m = 0.001;
   double track_prior_scale_rad = 0.02;
 };
@@ -116,21 +102,31 @@ struct FeatureResult {
   double residual_px = 0.0;
   double quality = 0.0;  ///< 0..1: 1 - residual / max_residual when valid, else 0
   bool from_oracle = false;
-  bool tracked = false;    ///< valid from three blobs and the previous pose (see the header)
+  bool tracked = false;    ///< valid from three blobs and the previous pose (ExtractorParams::track_max_frames)
   int tracked_frames = 0;  ///< frames in a row tracked, this one included
   bool pose_ok = false;
   frames::Pose X_CP = frames::Pose::Identity();  ///< plate pose from PnP (pose_ok)
 };
 
+/// One spot's estimate from its quartet's mean pose. While the quartet is seen and fits, it is recomputed each frame
+/// (visible, latched = false, latched_tick = this tick); when it is covered or fails, the last good value is kept
+/// (visible = false, latched = true, latched_tick = the frame it came from); before any was seen, valid = false.
 struct SpotResult {
   int spot_id = 0;
+  /// The plate with the tip on the spot: the quartet lifted along its normal by told_marker_height_m, projected as
+  /// analytic ellipse centres.
   camera::Features s_d_px = camera::Features::Zero();
   camera::Depths depth_m = camera::Depths::Zero();
   frames::Vec3 normal_C = frames::Vec3::Zero();      ///< skin normal, out of the skin (towards the camera side)
   frames::Vec3 position_C_m = frames::Vec3::Zero();  ///< spot centre on the skin surface
-  frames::Pose X_CS = frames::Pose::Identity();      ///< the spot frame estimate (z = -normal_C, origin = position)
-  double normal_sigma_rad = 0.0;   ///< standard deviation of the normal's direction (worst direction) [rad]
-  double position_sigma_m = 0.0;   ///< standard deviation of the position [m]
+  /// The spot frame estimate: origin on the skin under the quartet's origin (the spheres rest
+  /// skin_landmark_height_m above the skin), z = -normal_C.
+  frames::Pose X_CS = frames::Pose::Identity();
+  /// Standard deviations of the normal's direction (worst direction) [rad] and of the position [m]:
+  /// QuartetUncertainty with the single-frame residual over the square root of the frames averaged, plus a 0.1 px
+  /// centroid bias that averaging does not remove.
+  double normal_sigma_rad = 0.0;
+  double position_sigma_m = 0.0;
   bool valid = false;
   bool visible = false;
   bool latched = false;

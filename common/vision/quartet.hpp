@@ -7,22 +7,16 @@
 //   the skin, away from the camera.
 // In both cases the quartet is seen from the side its +z points away from: (R_CQ e_z) . t_CQ > 0 ("facing").
 //
-// Rule (stable under in-plane rotation and perspective, since it uses only projective geometry and the known
-// shape):
-// 1. For each of the 24 assignments of image points to model corners, the exact homography of the 4
-//    correspondences (normalised image coordinates) is scored by how far its first two columns are from a scaled
-//    rotation (h1 . h2 = 0, |h1| = |h2|): a wrong assignment needs a non-rigid plane.
-// 2. The best `candidates` assignments are solved with IPPE (IppePoses below), which gives the two poses of
-//    the planar ambiguity. A pose must face the camera; with an expected normal (skin quartets: from the
-//    scene) the pose nearest it is taken (within max_normal_error_rad); with a side point (QuartetParams::use_side)
-//    the pose whose outward normal leans toward it, unless the other fits clearly better; otherwise the facing
-//    pose with the lower reprojection error. Why the side: the two poses' normals are mirror images about the
-//    line of sight, and on a curved patch (four sphere centres not coplanar) the mirror pose can fit the image
-//    better than the true one (a 45 degree error seen on cylinders of 50-80 mm radius). The measured points are then corrected by the offset between each sphere's ellipse
-//    centre and its projected centre (camera::ProjectSphere) and the pose re-solved once, so that the pose
-//    describes sphere centres, not ellipse centres.
-// 3. Residual: RMS distance [px] between the measured centres and the analytic ellipse centres of the spheres at
-//    the fitted pose. Confident only when the best residual is at most max_residual_px and the second-best
+// Rule (only projective geometry and the known shape; docs/METHOD.md §Features, "Quartets"):
+// 1. Each of the 24 assignments of image points to model corners is scored by how far the first two columns of
+//    its exact homography (normalised image coordinates) are from a scaled rotation (h1 . h2 = 0, |h1| = |h2|).
+// 2. The best `candidates` assignments are solved with IPPE (IppePoses). A pose must face the camera; with an
+//    expected normal the pose nearest it is taken (within max_normal_error_rad); else with QuartetParams::use_side
+//    the side rule; else the facing pose with the lower reprojection error. The measured points are then
+//    corrected by each sphere's offset between ellipse centre and projected centre (camera::ProjectSphere) and
+//    the pose re-solved once, so that it describes sphere centres.
+// 3. Residual: RMS distance [px] between the measured centres and the spheres' analytic ellipse centres at the
+//    fitted pose. Confident only when the best residual is at most max_residual_px and the second-best
 //    assignment's residual is at least max(min_ambiguity_ratio * best, min_second_residual_px).
 //
 // Allocates nothing (fixed-size Eigen only). Never throws for finite input; returns ok = false on failure.

@@ -4,16 +4,11 @@
 // Per tick n (lockstep: every input of tick n; realtime: each new feature set with the newest other inputs):
 //   X_RT   = FK(measured joints)                             current tool pose in R
 //   SERVO  HybridLaw: s, Z from hfv/features; f_S from PSM1/body/measured_cf; the directive's spot frame as the
-//          camera estimates it (hfv/spot_targets), its normal refined in contact from the measured force
-//          direction (control/spot_frame.hpp); the orientation target is that normal, and s_d, Z_d are the
-//          plate's image with the tip on that frame, so that both follow one estimate. X_RC: the camera <-> RCM
-//          transform as told (X_RC_told, with ecm.told_camera_error), corrected once the plate height is
-//          learned (control/marker_height.hpp fits both). The controller is told no surface, no
-//          spot pose and no normal. For the camera's view: the plate's roll about the normal is chosen per spot
-//          so that the instrument hides no plate sphere (control/plate_roll.hpp); a target quartet not seen
-//          within 1 s makes the tool step aside across the view; in contact the tool turns toward the refined
-//          normal at most 0.6 degrees a tick, and when that normal is far from the camera's, the spot's depth
-//          comes from where the tip touched the skin.
+//          camera estimates it (hfv/spot_targets), its normal refined in contact from the force
+//          (control/spot_frame.hpp): the orientation target and s_d, Z_d both follow that one estimate. X_RC: as told (ecm.told_camera_error),
+//          corrected once the plate height is learned (control/marker_height.hpp). Told no surface, spot pose or
+//          normal. What it does for the camera's view (plate roll, stepping aside, turn rate, touch depth):
+//          docs/ARCHITECTURE.md, "The controller and the IK".
 //   HOME   HomeLaw toward the home pose.     RETRACT  HomeLaw toward the pose latched at its start lifted by
 //          task.retract_height_m along -z_T (out of the skin).   HOLD  the pose latched when the hold began.
 // Writes PSM1/servo_cp (CartesianPose X_RT target; valid = false while holding) and hfv/control_status.

@@ -1,22 +1,19 @@
 // hfv-evaluate: the judge. Watches a run and grades it against the bar from ground truth on the true surface
-// (definitions: common/metrics/run_metrics.hpp). It records, per tick, the sim's hfv/ground_truth (the true
-// 1 kHz normal force along the true local normal, the friction force, the tip pose, the true contact normal and
-// penetration, the true camera's image of the end-effector landmarks), the supervisor's phase and spot statuses
-// (hfv/task_state: which spot is current, where an attempt and its retract begin), the controller's servo error
-// (carried through as self-reported only), holds and its estimates of the spot's normal (hfv/control_status: the
-// camera's and the force-refined one, graded against the true spot normal, no bound), and the IK's failures
-// (PSM1/ik_status); prints each spot's progress as it happens; and when the task ends (DONE or FAULT), the
-// sim-time limit passes, or it is stopped, computes the figures (common/metrics) against the true scene
-// (model::TrueScene: spot frames on the surface; the true camera and marker height), prints the per-spot table,
-// and writes summary.json (hfv.report.RunSummary as JSON, proto field names) into --out.
+// (definitions: common/metrics/run_metrics.hpp). Per tick it records hfv/ground_truth (true 1 kHz normal and
+// friction force, tip pose, contact normal and penetration, the true camera's image of the end-effector
+// landmarks), hfv/task_state (current spot, attempts, retracts), hfv/control_status (servo error as
+// self-reported only, holds, the camera's and the force-refined spot normal, graded without a bound) and
+// PSM1/ik_status (IK failures); prints each spot's progress; and when the task ends (DONE or FAULT), the sim-time
+// limit passes, or it is stopped, computes the figures against the true scene (model::TrueScene), prints the
+// per-spot table, and writes summary.json (hfv.report.RunSummary as JSON, proto field names) into --out.
 //
 // Every tick judged. ticks_total counts the sim's clock ticks of the run (hfv/clock: from tick 0 in lockstep, or
 // the first tick heard in realtime, to the tick the task ended), ticks_judged the ground-truth samples of those
 // ticks that were used; a run in which they differ fails the bar, whatever its spots did, and so does one in
 // which a task-state change was missed (a gap in the supervisor's sequence numbers). The heartbeat's tick (service
 // "evaluate") is the last tick up to which every ground-truth sample has arrived. In realtime the ground truth is
-// best effort (KEEP_LAST 4) and the sim does not wait: a lost sample fails the run there too. How none goes
-// missing in lockstep, and the one gap left: evaluate_node.cpp.
+// best effort (KEEP_LAST 4) and the sim does not wait: a lost sample fails the run there too (lockstep delivery:
+// evaluate_node.cpp).
 // The control status has its own reader and FIFO and is never waited for: a tick whose status is missing only
 // leaves that tick's controller-reported figures absent (the normal errors -1), and is still judged.
 // Exit: 0 if every spot was sutured and met the bar and every tick was judged, 3 if not, 1 on a start-up error.

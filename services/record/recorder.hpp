@@ -20,7 +20,7 @@
 // Lockstep: readers are reliable, but the sim waits for its consumers, not for the recorder: if the recorder
 //         fell more than a writer's history behind (8 samples for sensor streams, 64 for status), the writer
 //         would overwrite samples it had not delivered. Such losses show as sequence gaps (printed and stored),
-//         never as a stalled sim. The listener only copies, so in practice it keeps up.
+//         never as a stalled sim. The listener only copies.
 // Stops on SIGINT/SIGTERM or after --duration seconds, then writes the summary and prints what it recorded.
 #pragma once
 
