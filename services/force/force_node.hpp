@@ -20,9 +20,9 @@
 //   tick's raw wrench, which the supervisor -> controller -> ik -> sim chain makes the normal case).
 // realtime: no handshake. When the next raw message is late by more than stale_timeout_s (beyond the time the
 //   previous message covered), it publishes the last filtered value flagged stale (unhealthy) every
-//   stale_timeout_s until input resumes, rather than going silent. Tare requests apply at once. The loop waits for
-//   the next message only until that deadline (1 to 100 ms): its own loop, not service::RunComponent, whose realtime
-//   driver idles in 100 ms steps.
+//   stale_timeout_s until input resumes, rather than going silent. Tare requests apply at once. Its own loop waits
+//   for the next message only until that deadline (1 to 100 ms), hence not service::RunComponent
+//   (docs/ARCHITECTURE.md, "The force service").
 //
 // Safe output: the published wrench is always finite (a NaN reading never enters the filter); a consumer must
 // not use it unless healthy is true.
