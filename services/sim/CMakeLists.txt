@@ -4,7 +4,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(BULLET64 REQUIRED IMPORTED_TARGET bullet-float64)
 find_package(benchmark REQUIRED)
 
-add_library(hfv_sim_world STATIC skin.cpp world.cpp)
+add_library(hfv_sim_world STATIC skin.cpp world.cpp ecm_servo.cpp)
 target_include_directories(hfv_sim_world PUBLIC ${PROJECT_SOURCE_DIR}/services)
 target_link_libraries(hfv_sim_world PUBLIC hfv_guard hfv_kinematics hfv_frames hfv_surface Eigen3::Eigen PRIVATE PkgConfig::BULLET64)
 hfv_target_defaults(hfv_sim_world)
@@ -21,6 +21,7 @@ target_link_libraries(hfv-sim PRIVATE hfv_sim_node)
 hfv_target_defaults(hfv-sim)
 
 hfv_add_test(sim_world_test SOURCES world_test.cpp DEPS hfv_sim_world hfv_kinematics TIMEOUT 120)
+hfv_add_test(sim_ecm_servo_test SOURCES ecm_servo_test.cpp DEPS hfv_sim_world hfv_kinematics)
 
 add_executable(sim_world_bench sim_world_bench.cpp)
 target_link_libraries(sim_world_bench PRIVATE hfv_sim_world hfv_kinematics benchmark::benchmark)
