@@ -97,6 +97,17 @@ inline constexpr Topic<m::OperatorCommandPubSubType> kOperator{"hfv/operator", "
                                                                QosClass::kState};
 // every service ->
 inline constexpr Topic<m::HeartbeatPubSubType> kHeartbeat{"hfv/heartbeat", "hfv::msg::Heartbeat", QosClass::kStatus};
+// sim -> (the endoscope)
+/// the ECM's joints: yaw, pitch [rad], insertion [m], roll [rad] in entries 0..3 (4..6 zero)
+inline constexpr Topic<m::JointStatePubSubType> kEcmMeasuredJs{"ECM/measured_js", "hfv::msg::JointState",
+                                                               QosClass::kSensor};
+/// X_EC, the camera in the ECM base frame E (frame_id "E"): FK of the ECM chain with the camera mount
+inline constexpr Topic<m::CartesianPosePubSubType> kEcmMeasuredCp{"ECM/measured_cp", "hfv::msg::CartesianPose",
+                                                                  QosClass::kSensor};
+// an ECM commander (an operator's tool, a test) -> sim
+/// the ECM's joint targets for the end of the tick, entries 0..3 as ECM/measured_js (4..6 ignored)
+inline constexpr Topic<m::JointCommandPubSubType> kEcmServoJp{"ECM/servo_jp", "hfv::msg::JointCommand",
+                                                              QosClass::kCommand};
 }  // namespace topics
 
 /// Every topic above, in that order (a new topic is added here too).
@@ -109,6 +120,7 @@ inline const std::vector<TopicInfo>& AllTopics() {
       topics::kControlStatus.info(),  topics::kServoJp.info(),     topics::kIkStatus.info(),
       topics::kDirective.info(),      topics::kTaskState.info(),   topics::kOperatingState.info(),
       topics::kLandmarkColours.info(), topics::kOperator.info(),   topics::kHeartbeat.info(),
+      topics::kEcmMeasuredJs.info(),  topics::kEcmMeasuredCp.info(), topics::kEcmServoJp.info(),
   };
   return all;
 }

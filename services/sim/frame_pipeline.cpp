@@ -27,14 +27,15 @@ std::array<frames::Pose, kinematics::kMaxJoints> BulletLinkFrames(const World& w
   return X_WL;
 }
 
-ImageJob MakeImageJob(const World& world, std::uint64_t tick, std::int64_t stamp, bool from_tick_record,
-                      const SpotStatus& spot_status) {
+ImageJob MakeImageJob(const World& world, const frames::Pose& X_WC, std::uint64_t tick, std::int64_t stamp,
+                      bool from_tick_record, const SpotStatus& spot_status) {
   ImageJob job;
   job.tick = tick;
   job.stamp = stamp;
   job.t_s = world.Time_s();
   job.X_WL = from_tick_record ? world.LastTick().X_WL : BulletLinkFrames(world);
   job.X_WT = world.LastStep().X_WT;
+  job.X_WC = X_WC;
   job.spot_status = spot_status;
   return job;
 }
@@ -60,7 +61,7 @@ FramePipeline::FramePipeline(const config::System& system, const model::Scene& s
 FramePipeline::~FramePipeline() { StopThread(); }
 
 void FramePipeline::WarmUp(const ImageJob& job) {
-  view_.Compose(job.X_WL, job.X_WT, job.spot_status.data(), spot_count_, &render_scene_);
+  view_.Compose(job.X_WC, job.X_WL, job.X_WT, job.spot_status.data(), spot_count_, &render_scene_);
   cv::Mat scratch(height_, width_, CV_8UC3, fallback_image_->data().data(), static_cast<size_t>(3 * width_));
   renderer_.Render(render_scene_, 0, &scratch);
 }
@@ -129,7 +130,7 @@ void FramePipeline::RenderAndPublish(const ImageJob& job) {
                        static_cast<unsigned long long>(job.tick), job.t_s, hidden, occluded_mask_);
     occluded_mask_ = hidden;
   }
-  view_.Compose(job.X_WL, job.X_WT, job.spot_status.data(), spot_count_, &render_scene_, hidden);
+  view_.Compose(job.X_WC, job.X_WL, job.X_WT, job.spot_status.data(), spot_count_, &render_scene_, hidden);
   const int w = width_, h = height_;
   const uint64_t frame_index = job.tick;
   images_++;

@@ -42,6 +42,7 @@ struct ImageJob {
   double t_s = 0.0;
   std::array<frames::Pose, kinematics::kMaxJoints> X_WL{};  ///< link frames L_i in W (entries >= N unused)
   frames::Pose X_WT = frames::Pose::Identity();
+  frames::Pose X_WC = frames::Pose::Identity();  ///< the camera at t_s (the ECM's joints then)
   SpotStatus spot_status{};
 };
 
@@ -49,9 +50,10 @@ struct ImageJob {
 std::array<frames::Pose, kinematics::kMaxJoints> BulletLinkFrames(const World& world);
 
 /// The image of tick `tick` from the world's state: the link frames of the last tick's record when
-/// `from_tick_record` (lockstep after tick 0: the state the tick's samples describe), else Bullet's now.
-ImageJob MakeImageJob(const World& world, std::uint64_t tick, std::int64_t stamp, bool from_tick_record,
-                      const SpotStatus& spot_status);
+/// `from_tick_record` (lockstep after tick 0: the state the tick's samples describe), else Bullet's now; the
+/// camera at X_WC (the ECM's pose at the same sim time).
+ImageJob MakeImageJob(const World& world, const frames::Pose& X_WC, std::uint64_t tick, std::int64_t stamp,
+                      bool from_tick_record, const SpotStatus& spot_status);
 
 class FramePipeline {
  public:

@@ -20,9 +20,12 @@ const hfv::service::ServiceInfo kInfo{
     "lockstep: publishes state(n) (its image with the landmark colours of tick n-1, waited for when a supervisor\n"
     "        is matched), waits for the joint command of tick n, applies it over the tick's physics steps; no\n"
     "        colours and command within sim.lockstep_wall_timeout_s: advances without one (watchdog hold).\n"
+    "        The ECM: while an ECM/servo_jp writer is matched, its command of tick n is waited for the same way and\n"
+    "        moves the ECM (kinematic, at its velocity caps); with none the ECM holds ecm.joint_positions.\n"
     "realtime: physics and joint state at 1 kHz, image at camera.rate_hz, the newest command wins.\n"
     "Safe output: no usable command for sim.watchdog_s -> holds the pose latched when the hold began;\n"
-    "non-finite or out-of-limit commands are rejected (or clamped, by config) and counted in hfv/sim_status.\n"
+    "non-finite or out-of-limit commands are rejected (or clamped, by config) and counted in hfv/sim_status;\n"
+    "the ECM's through a guard of its own (its counts in the log at exit), its watchdog armed by its first command.\n"
     "Extra flags:\n"
     "  --await LIST      lockstep: comma-separated service names whose heartbeat must be up before tick 0\n"
     "  --max-ticks N     stop after N ticks (default: run until SIGINT/SIGTERM)\n"
@@ -33,6 +36,7 @@ const hfv::service::ServiceInfo kInfo{
         ReadsOptional(topics::kLandmarkColours, "colour of each skin quartet"),
         ReadsOptional(topics::kOperator, "clear-commander only"),
         ReadsOptional(topics::kHeartbeat, "lockstep start gate only (--await)"),
+        ReadsOptional(topics::kEcmServoJp, "the ECM's joint targets for the end of the tick; one commander"),
         WritesOptional(topics::kClock),
         WritesOptional(topics::kMeasuredJs),
         WritesOptional(topics::kMeasuredCp, "X_RT"),
@@ -40,6 +44,8 @@ const hfv::service::ServiceInfo kInfo{
         WritesOptional(topics::kImage, "RGB8, zero-copy loans"),
         WritesOptional(topics::kGroundTruth),
         WritesOptional(topics::kSimStatus),
+        WritesOptional(topics::kEcmMeasuredJs),
+        WritesOptional(topics::kEcmMeasuredCp, "X_EC, the camera in the ECM base"),
     })};
 
 }  // namespace

@@ -18,28 +18,26 @@ render::Rgb8 ToRgb8(const config::Rgb& c) {
                       static_cast<std::uint8_t>(c.b())};
 }
 
-// The skin's surface seen from the camera: hfv::surface's ray cast, inside the footprint.
-class SurfaceSkin : public render::SkinShape {
- public:
-  SurfaceSkin(const SceneViewParameters& p) : p_(p), X_WC_(p.X_WC) {}
-  bool Hit(const frames::Vec3& dir_C, double* t, frames::Vec3* normal_C) const override {
-    frames::Vec3 n_W;
-    if (!p_.skin_surface.Raycast(X_WC_.translation(), X_WC_.linear() * dir_C, 1e-4, 10.0, t, &n_W)) return false;
-    const frames::Vec3 hit = X_WC_.translation() + *t * (X_WC_.linear() * dir_C);
-    if (std::abs(hit.x() - p_.skin_centre_x_m) > 0.5 * p_.skin_size_x_m ||
-        std::abs(hit.y() - p_.skin_centre_y_m) > 0.5 * p_.skin_size_y_m) {
-      return false;
-    }
-    *normal_C = X_WC_.linear().transpose() * n_W;
-    return true;
-  }
-
- private:
-  SceneViewParameters p_;
-  frames::Pose X_WC_;
-};
-
 }  // namespace
+
+SurfaceSkin::SurfaceSkin(const SceneViewParameters& p, const frames::Pose& X_WC_)
+    : X_WC(X_WC_),
+      surface_(p.skin_surface),
+      centre_x_m_(p.skin_centre_x_m),
+      centre_y_m_(p.skin_centre_y_m),
+      size_x_m_(p.skin_size_x_m),
+      size_y_m_(p.skin_size_y_m) {}
+
+bool SurfaceSkin::Hit(const frames::Vec3& dir_C, double* t, frames::Vec3* normal_C) const {
+  frames::Vec3 n_W;
+  if (!surface_.Raycast(X_WC.translation(), X_WC.linear() * dir_C, 1e-4, 10.0, t, &n_W)) return false;
+  const frames::Vec3 hit = X_WC.translation() + *t * (X_WC.linear() * dir_C);
+  if (std::abs(hit.x() - centre_x_m_) > 0.5 * size_x_m_ || std::abs(hit.y() - centre_y_m_) > 0.5 * size_y_m_) {
+    return false;
+  }
+  *normal_C = X_WC.linear().transpose() * n_W;
+  return true;
+}
 
 SceneViewParameters MakeSceneViewParameters(const config::System& system, const model::Scene& scene) {
   SceneViewParameters p;
@@ -77,29 +75,54 @@ SceneView::SceneView(SceneViewParameters parameters) : p_(std::move(parameters))
                                 " skin quartets, expected at most " + std::to_string(render::kMaxSpheres / 4 - 1));
   }
   X_CW_ = p_.X_WC.inverse();
-  const frames::Vec3 centre_W(p_.skin_centre_x_m, p_.skin_centre_y_m, 0.0);
-  skin_C_.centre_C_m = X_CW_ * centre_W;
-  skin_C_.normal_C = X_CW_.linear() * frames::Vec3::UnitZ();
-  skin_C_.axis_u_C = X_CW_.linear() * frames::Vec3::UnitX();
-  skin_C_.half_size_u_m = 0.5 * p_.skin_size_x_m;
-  skin_C_.half_size_v_m = 0.5 * p_.skin_size_y_m;
   const surface::SurfaceParameters& sp = p_.skin_surface.Parameters();
-  const bool flat_level = sp.shape == surface::Shape::kPlane && sp.tilt_rad == 0.0 && sp.ref_z_m == 0.0;
-  if (!flat_level) {
-    shape_ = std::make_shared<SurfaceSkin>(p_);
-    skin_C_.shape = shape_.get();
+  flat_level_ = sp.shape == surface::Shape::kPlane && sp.tilt_rad == 0.0 && sp.ref_z_m == 0.0;
+  if (!flat_level_) {
+    shape_ = std::make_shared<SurfaceSkin>(p_, p_.X_WC);
+    moved_shape_ = SurfaceSkin(p_, p_.X_WC);
   }
+  skin_C_ = SkinSeenFrom(X_CW_, shape_.get());
+}
+
+render::SkinPlane SceneView::SkinSeenFrom(const frames::Pose& X_CW, const render::SkinShape* shape) const {
+  render::SkinPlane skin;
+  const frames::Vec3 centre_W(p_.skin_centre_x_m, p_.skin_centre_y_m, 0.0);
+  skin.centre_C_m = X_CW * centre_W;
+  skin.normal_C = X_CW.linear() * frames::Vec3::UnitZ();
+  skin.axis_u_C = X_CW.linear() * frames::Vec3::UnitX();
+  skin.half_size_u_m = 0.5 * p_.skin_size_x_m;
+  skin.half_size_v_m = 0.5 * p_.skin_size_y_m;
+  if (!flat_level_) skin.shape = shape;
+  return skin;
 }
 
 void SceneView::Compose(const std::array<frames::Pose, kinematics::kMaxJoints>& X_WL, const frames::Pose& X_WT,
                         const std::uint32_t* spot_status, int spot_status_n, render::Scene* out,
                         std::uint32_t ee_hidden_mask) const {
-  out->skin = skin_C_;
+  Compose(p_.X_WC, X_WL, X_WT, spot_status, spot_status_n, out, ee_hidden_mask);
+}
+
+void SceneView::Compose(const frames::Pose& X_WC, const std::array<frames::Pose, kinematics::kMaxJoints>& X_WL,
+                        const frames::Pose& X_WT, const std::uint32_t* spot_status, int spot_status_n,
+                        render::Scene* out, std::uint32_t ee_hidden_mask) const {
+  // The held endoscope's pose gives the skin computed once; another pose the render path's moved view, which
+  // is recomputed when the pose changes (the renderer then recomputes its background: the skin in C changed).
+  const bool held = X_WC.matrix() == p_.X_WC.matrix();
+  if (!held && !(moved_valid_ && X_WC.matrix() == moved_X_WC_.matrix())) {
+    moved_X_WC_ = X_WC;
+    moved_X_CW_ = X_WC.inverse();
+    moved_shape_.X_WC = X_WC;
+    moved_skin_C_ = SkinSeenFrom(moved_X_CW_, &moved_shape_);
+    moved_valid_ = true;
+  }
+  if (!flat_level_) moved_skin_C_.shape = &moved_shape_;  // this object's own (a copy's cache points elsewhere)
+  const frames::Pose& X_CW = held ? X_CW_ : moved_X_CW_;
+  out->skin = held ? skin_C_ : moved_skin_C_;
   // Instrument: RCM -> wrist pitch axis (L5) -> wrist yaw axis (L6) -> tip.
-  const frames::Vec3 rcm_C = X_CW_ * p_.X_WR.translation();
-  const frames::Vec3 wrist_C = X_CW_ * X_WL[4].translation();
-  const frames::Vec3 yaw_C = X_CW_ * X_WL[5].translation();
-  const frames::Vec3 tip_C = X_CW_ * X_WT.translation();
+  const frames::Vec3 rcm_C = X_CW * p_.X_WR.translation();
+  const frames::Vec3 wrist_C = X_CW * X_WL[4].translation();
+  const frames::Vec3 yaw_C = X_CW * X_WL[5].translation();
+  const frames::Vec3 tip_C = X_CW * X_WT.translation();
   out->num_cylinders = 0;
   out->cylinders[out->num_cylinders++] = render::Cylinder{rcm_C, wrist_C, p_.shaft_radius_m, p_.colour_instrument};
   out->cylinders[out->num_cylinders++] = render::Cylinder{wrist_C, yaw_C, p_.shaft_radius_m, p_.colour_instrument};
@@ -110,7 +133,7 @@ void SceneView::Compose(const std::array<frames::Pose, kinematics::kMaxJoints>& 
   for (size_t i = 0; i < p_.ee_corners_T.size(); ++i) {
     if ((ee_hidden_mask >> i) & 1u) continue;
     out->spheres[out->num_spheres++] =
-        render::Sphere{X_CW_ * (X_WT * p_.ee_corners_T[i]), p_.sphere_radius_m, p_.colour_end_effector};
+        render::Sphere{X_CW * (X_WT * p_.ee_corners_T[i]), p_.sphere_radius_m, p_.colour_end_effector};
   }
   for (size_t i = 0; i < p_.skin_quartets_W.size(); ++i) {
     const std::uint32_t status = static_cast<int>(i) < spot_status_n ? spot_status[i] : hfv::msg::SPOT_PENDING;
@@ -118,16 +141,17 @@ void SceneView::Compose(const std::array<frames::Pose, kinematics::kMaxJoints>& 
                                 : status == hfv::msg::SPOT_DONE ? p_.colour_done
                                                                 : p_.colour_pending;
     for (const frames::Vec3& c_W : p_.skin_quartets_W[i]) {
-      out->spheres[out->num_spheres++] = render::Sphere{X_CW_ * c_W, p_.sphere_radius_m, colour};
+      out->spheres[out->num_spheres++] = render::Sphere{X_CW * c_W, p_.sphere_radius_m, colour};
     }
   }
 }
 
-EeLandmarkTruth SceneView::EeLandmarks(const frames::Pose& X_WT) const {
+EeLandmarkTruth SceneView::EeLandmarks(const frames::Pose& X_WT, const frames::Pose& X_WC) const {
+  const frames::Pose X_CW = X_WC.matrix() == p_.X_WC.matrix() ? X_CW_ : frames::Pose(X_WC.inverse());
   EeLandmarkTruth t;
   t.all_in_front = true;
   for (size_t i = 0; i < 4; ++i) {
-    t.centres_C_m[i] = X_CW_ * (X_WT * p_.ee_corners_T[i]);
+    t.centres_C_m[i] = X_CW * (X_WT * p_.ee_corners_T[i]);
     camera::SphereImage image;
     if (camera::ProjectSphere(camera_, t.centres_C_m[i], p_.sphere_radius_m, &image) == camera::SphereStatus::kOk) {
       t.image_px[i] = image.centre_centred_px;

@@ -17,8 +17,11 @@
 //   normal above the surface point closest to X_WS_i * corners_P), coloured by the spot's status (pending,
 //   target, done; a failed spot is drawn pending: it is not stitched).
 //
+// The camera's pose: parameters().X_WC (the held endoscope) unless a call passes the moving endoscope's X_WC.
+//
 // Real-time safety: the constructor allocates and throws std::invalid_argument; Compose and the truth
-// functions allocate nothing and never throw.
+// functions allocate nothing and never throw. Threads: Compose on one thread at a time (the render path: it
+// keeps the skin as seen from the last camera pose other than the parameters'); EeLandmarks on any.
 #pragma once
 
 #include <array>
@@ -69,6 +72,19 @@ struct EeLandmarkTruth {
   bool all_in_front = false;                ///< every sphere entirely in front of the camera
 };
 
+/// A curved or tilted skin seen from the camera at X_WC: hfv::surface's ray cast inside the skin's footprint.
+class SurfaceSkin final : public render::SkinShape {
+ public:
+  SurfaceSkin() = default;
+  SurfaceSkin(const SceneViewParameters& p, const frames::Pose& X_WC);
+  bool Hit(const frames::Vec3& dir_C, double* t, frames::Vec3* normal_C) const override;
+  frames::Pose X_WC = frames::Pose::Identity();
+
+ private:
+  surface::Surface surface_;
+  double centre_x_m_ = 0.0, centre_y_m_ = 0.0, size_x_m_ = 0.0, size_y_m_ = 0.0;
+};
+
 class SceneView {
  public:
   /// Throws std::invalid_argument naming the field for a bad parameter (radius, quartet count > 64 spheres).
@@ -81,19 +97,35 @@ class SceneView {
   void Compose(const std::array<frames::Pose, kinematics::kMaxJoints>& X_WL, const frames::Pose& X_WT,
                const std::uint32_t* spot_status, int spot_status_n, render::Scene* out,
                std::uint32_t ee_hidden_mask = 0) const;
+  /// The same from the camera at X_WC (the moving endoscope). Real-time safe (a curved skin's shape is moved,
+  /// not allocated).
+  void Compose(const frames::Pose& X_WC, const std::array<frames::Pose, kinematics::kMaxJoints>& X_WL,
+               const frames::Pose& X_WT, const std::uint32_t* spot_status, int spot_status_n, render::Scene* out,
+               std::uint32_t ee_hidden_mask = 0) const;
 
-  /// The end-effector landmarks' true centres in C and their analytic image. Real-time safe.
-  EeLandmarkTruth EeLandmarks(const frames::Pose& X_WT) const;
+  /// The end-effector landmarks' true centres in C and their analytic image (camera at parameters().X_WC, or
+  /// at X_WC). Real-time safe.
+  EeLandmarkTruth EeLandmarks(const frames::Pose& X_WT) const { return EeLandmarks(X_WT, p_.X_WC); }
+  EeLandmarkTruth EeLandmarks(const frames::Pose& X_WT, const frames::Pose& X_WC) const;
 
   const SceneViewParameters& parameters() const { return p_; }
   const camera::PinholeCamera& camera() const { return camera_; }
 
  private:
+  // The skin in C for the camera at X_WC, with `shape` as its ray caster when the skin is not flat and level.
+  render::SkinPlane SkinSeenFrom(const frames::Pose& X_CW, const render::SkinShape* shape) const;
+
   SceneViewParameters p_;
   camera::PinholeCamera camera_;
   frames::Pose X_CW_;
   render::SkinPlane skin_C_;
   std::shared_ptr<const render::SkinShape> shape_;  // a curved or tilted skin (shared by copies: immutable)
+  bool flat_level_ = true;
+  // The last camera pose other than p_.X_WC that Compose drew from (the render path's own).
+  mutable bool moved_valid_ = false;
+  mutable frames::Pose moved_X_WC_, moved_X_CW_;
+  mutable render::SkinPlane moved_skin_C_;
+  mutable SurfaceSkin moved_shape_;
 };
 
 }  // namespace hfv::sim

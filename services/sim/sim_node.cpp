@@ -70,6 +70,19 @@ WorldParameters MakeWorldParameters(const service::Startup& startup, const model
   return p;
 }
 
+EcmServoParameters MakeEcmServoParameters(const service::Startup& startup, const model::Scene& scene) {
+  const config::System& s = startup.config;
+  EcmServoParameters p;
+  p.step_s = s.sim().physics_step_s();
+  p.steps_per_tick = static_cast<int>(s.sim().steps_per_tick());
+  p.watchdog_s = s.sim().watchdog_s();
+  p.limit_policy = s.sim().invalid_command_policy() == config::CLAMP ? LimitPolicy::kClamp : LimitPolicy::kReject;
+  p.command_step_cap_factor = 1.0 + s.sim().command_step_margin();
+  p.q_initial = scene.q_ecm;
+  p.X_WE = scene.X_WE;
+  return p;
+}
+
 void CopyPose(const frames::Pose& X, std::array<double, 3>& p, std::array<double, 4>& q) {
   frames::ToPositionQuaternion(X, p.data(), q.data());
 }
@@ -89,6 +102,7 @@ SimNode::SimNode(const service::Startup& startup, const SimRunOptions& options)
       lockstep_(startup.clock_mode == "lockstep"),
       scene_(startup.config),
       world_(scene_.psm, MakeWorldParameters(startup, scene_)),
+      ecm_(scene_.ecm, MakeEcmServoParameters(startup, scene_), scene_.X_WC),
       view_(MakeSceneViewParameters(startup.config, scene_)),
       participant_(service::ParticipantOptionsFor(startup, "hfv-sim")),
       heartbeat_(participant_, "sim"),
@@ -99,9 +113,12 @@ SimNode::SimNode(const service::Startup& startup, const SimRunOptions& options)
       image_writer_(participant_, topics::kImage),
       truth_writer_(participant_, topics::kGroundTruth),
       status_writer_(participant_, topics::kSimStatus),
+      ecm_js_writer_(participant_, topics::kEcmMeasuredJs),
+      ecm_cp_writer_(participant_, topics::kEcmMeasuredCp),
       command_reader_(participant_, topics::kServoJp, 256),
       colours_reader_(participant_, topics::kLandmarkColours, 64),
       operator_reader_(participant_, topics::kOperator, 16),
+      ecm_reader_(participant_, topics::kEcmServoJp, 256),
       heartbeat_reader_(std::make_unique<dds::Reader<msg::HeartbeatPubSubType>>(
           participant_, topics::kHeartbeat, 1024)),
       frames_(startup.config, scene_, view_, image_writer_) {
@@ -118,10 +135,11 @@ SimNode::SimNode(const service::Startup& startup, const SimRunOptions& options)
   step_s_ = world_.Parameters().step_s;
   tick_s_ = step_s_ * steps_per_tick_;
   spot_status_.fill(msg::SPOT_PENDING);
+  ecm_reader_.AcceptOneWriter();
 }
 
 int SimNode::Run() {
-  frames_.WarmUp(MakeImageJob(world_, 0, 0, /*from_tick_record=*/false, spot_status_));
+  frames_.WarmUp(MakeImageJob(world_, ecm_.X_WC(), 0, 0, /*from_tick_record=*/false, spot_status_));
   if (lockstep_) {
     if (!AwaitStart()) return service::StopRequested() ? 0 : 1;
     // The heartbeats are read only by the start gate: without the reader, no service sends its per-tick
@@ -145,6 +163,18 @@ int SimNode::Run() {
                static_cast<unsigned long long>(colours_late_),
                static_cast<unsigned long long>(world_.ForceGuardState().limited_n),
                static_cast<unsigned long long>(world_.ForceGuardState().checked_n));
+  const CommandGuardStatus& e = ecm_.GuardStatus();
+  hfv::service::Logf(hfv::service::LogLevel::kInfo,
+                     "hfv-sim: ECM commands: accepted %llu, clamped %llu, rejected non-finite %llu, out of limits "
+                     "%llu, step %llu, wrong size %llu, stale %llu, foreign %llu; lockstep timeouts %llu, holds %llu\n",
+                     static_cast<unsigned long long>(e.accepted_n), static_cast<unsigned long long>(e.clamped_n),
+                     static_cast<unsigned long long>(e.rejected_non_finite_n),
+                     static_cast<unsigned long long>(e.rejected_out_of_limits_n),
+                     static_cast<unsigned long long>(e.rejected_step_n),
+                     static_cast<unsigned long long>(e.rejected_wrong_size_n),
+                     static_cast<unsigned long long>(ecm_commands_stale_),
+                     static_cast<unsigned long long>(ecm_reader_.ForeignSamples()),
+                     static_cast<unsigned long long>(ecm_timeouts_), static_cast<unsigned long long>(e.holds_n));
   return 0;
 }
 
@@ -216,8 +246,85 @@ void SimNode::RunLockstep() {
       requested_hold_ = false;
       world_.TickWithoutCommand();
     }
+    TickEcm(until);
     ++tick_;
   }
+}
+
+void SimNode::TickEcm(Clock::time_point until) {
+  msg::JointCommand cmd;
+  bool got = false;
+  for (;;) {
+    const bool waiting = !ecm_timed_out_ && ecm_reader_.counters().matched.load() >= 1 && !service::StopRequested();
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(until - Clock::now());
+    const bool popped = waiting && left.count() > 0
+                            ? ecm_reader_.PopWait(cmd, std::min(left, std::chrono::milliseconds(100)))
+                            : ecm_reader_.Pop(cmd);
+    if (popped) {
+      if (cmd.header().tick() == tick_) {
+        got = true;
+        break;
+      }
+      ecm_commands_stale_++;
+      continue;
+    }
+    if (!waiting) break;
+    if (left.count() <= 0) {
+      hfv::service::Logf(hfv::service::LogLevel::kWarn,
+                         "hfv-sim: tick %llu: no ECM/servo_jp within the wall timeout although a writer is matched: "
+                         "ECM commands are taken as they come until the next one of its tick\n",
+                         static_cast<unsigned long long>(tick_));
+      ecm_timed_out_ = true;
+      ecm_timeouts_++;
+      break;
+    }
+  }
+  if (got) ecm_timed_out_ = false;
+  CheckEcmCommander();
+  if (got && !ecm_foreign_hold_) ApplyEcmCommand(cmd);
+  ecm_.Advance(steps_per_tick_);
+}
+
+void SimNode::ApplyEcmCommand(const msg::JointCommand& cmd) {
+  if (cmd.hold()) return;  // no new target; the ECM's watchdog holds it once its time has passed
+  const int n = ecm_.Model().NumJoints();
+  kinematics::JointVector q(n);
+  for (int i = 0; i < n; ++i) q[i] = cmd.position()[i];
+  const CommandVerdict v = ecm_.SetTarget(q, steps_per_tick_);
+  if (!IsUsable(v)) {
+    hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-sim: tick %llu: ECM/servo_jp refused: %s\n",
+                       static_cast<unsigned long long>(tick_), guard::ToString(v));
+  }
+}
+
+void SimNode::CheckEcmCommander() {
+  const uint64_t n = ecm_reader_.ForeignSamples();
+  if (n == ecm_foreign_seen_) return;
+  ecm_foreign_seen_ = n;
+  if (ecm_foreign_hold_) return;
+  ecm_foreign_hold_ = true;
+  ecm_id_at_hold_ = operator_last_id_;
+  ecm_.HoldNow();
+  const std::array<uint8_t, 16> guid = ecm_reader_.ForeignWriter();
+  hfv::service::Logf(hfv::service::LogLevel::kError,
+                     "hfv-sim: tick %llu: refused ECM/servo_jp from a second writer (pid16 %ld, writer %s): the ECM "
+                     "holds until the operator clears it (hfv-monitor pub clear-commander)\n",
+                     static_cast<unsigned long long>(tick_), dds::GuidPid(guid), dds::GuidText(guid).c_str());
+}
+
+void SimNode::PublishEcm(int64_t stamp) {
+  dds::Stamp(ecm_js_, tick_, stamp, "");
+  const int n = ecm_.Model().NumJoints();
+  for (int i = 0; i < 7; ++i) {
+    ecm_js_.position()[i] = i < n ? ecm_.Position()[i] : 0.0;
+    ecm_js_.velocity()[i] = i < n ? ecm_.Velocity()[i] : 0.0;
+    ecm_js_.effort()[i] = 0.0;
+  }
+  ecm_js_writer_.Write(ecm_js_);
+  dds::Stamp(ecm_cp_, tick_, stamp, "E");
+  CopyPose(ecm_.X_EC(), ecm_cp_.position_m(), ecm_cp_.orientation_xyzw());
+  ecm_cp_.valid(true);
+  ecm_cp_writer_.Write(ecm_cp_);
 }
 
 void SimNode::ApplyCommand(const msg::JointCommand& cmd) {
@@ -282,7 +389,19 @@ void SimNode::TakeOperatorRequests() {
     if (c.action() != msg::OPERATOR_CLEAR_COMMANDER) continue;
     const auto& o = c.origin();
     const std::string origin(o.data(), strnlen(o.data(), o.size()));
+    const bool ecm_cleared = ecm_foreign_hold_ && c.request_id() > ecm_id_at_hold_;
+    if (ecm_cleared) {
+      ecm_foreign_hold_ = false;
+      ecm_reader_.ReleaseWriter();
+      ecm_foreign_seen_ = ecm_reader_.ForeignSamples();
+      hfv::service::Logf(hfv::service::LogLevel::kWarn,
+                         "hfv-sim: tick %llu: clear-commander request %llu from %s: the ECM's hold ends with the next "
+                         "ECM command, whose writer is latched\n",
+                         static_cast<unsigned long long>(tick_), static_cast<unsigned long long>(c.request_id()),
+                         origin.c_str());
+    }
     if (!foreign_hold_ || c.request_id() <= operator_id_at_hold_) {
+      if (ecm_cleared) continue;
       hfv::service::Logf(hfv::service::LogLevel::kInfo,
                          "hfv-sim: tick %llu: clear-commander request %llu from %s: nothing to clear\n",
                          static_cast<unsigned long long>(tick_), static_cast<unsigned long long>(c.request_id()),
@@ -383,7 +502,18 @@ void SimNode::RunRealtime() {
         world_.SetJawTarget(cmd.position()[6]);
       }
     }
+    {
+      msg::JointCommand ecm_cmd, ecm_next;
+      bool ecm_have = false;
+      while (ecm_reader_.Pop(ecm_next)) {  // the newest wins
+        ecm_cmd = ecm_next;
+        ecm_have = true;
+      }
+      CheckEcmCommander();
+      if (ecm_have && !ecm_foreign_hold_) ApplyEcmCommand(ecm_cmd);
+    }
     world_.Step();  // the arm and the jaw
+    ecm_.Step();
     rt_steps_++;
     const StepRecord& s = world_.LastStep();
     if (rt_samples_ < static_cast<int>(msg::kMaxWrenchSamples)) {
@@ -443,7 +573,7 @@ void SimNode::PublishTick(bool image) {
   // The image first: rendering it, sending it and extracting its features is the longest branch of the loop
   // (camera -> controller -> ik), so the camera starts while the small samples below are still being written
   // (force and supervisor, which they feed, finish well within the camera's time). docs/PERFORMANCE.md.
-  if (image) frames_.Publish(MakeImageJob(world_, tick_, stamp, lockstep_ && tick_ != 0, spot_status_));
+  if (image) frames_.Publish(MakeImageJob(world_, ecm_.X_WC(), tick_, stamp, lockstep_ && tick_ != 0, spot_status_));
 
   clock_.mode(lockstep_ ? msg::CLOCK_MODE_LOCKSTEP : msg::CLOCK_MODE_REALTIME);
   clock_.sim_time_ns(static_cast<int64_t>(std::llround(world_.Time_s() * 1e9)));
@@ -459,6 +589,7 @@ void SimNode::PublishTick(bool image) {
   CopyPose(last.X_RT, cp_.position_m(), cp_.orientation_xyzw());
   cp_.valid(true);
   cp_writer_.Write(cp_);
+  PublishEcm(stamp);
 
   // Raw wrench: the samples of the steps since the previous tick (none before the first step).
   dds::Stamp(wrench_, tick_, stamp, "S");
@@ -489,7 +620,7 @@ void SimNode::PublishTruth(int64_t stamp, uint32_t count, const double* normals)
   const StepRecord& last = world_.LastStep();
   dds::Stamp(truth_, tick_, stamp, "W");
   CopyPose(last.X_WT, truth_.X_WT_position_m(), truth_.X_WT_orientation_xyzw());
-  const EeLandmarkTruth ee = view_.EeLandmarks(last.X_WT);
+  const EeLandmarkTruth ee = view_.EeLandmarks(last.X_WT, ecm_.X_WC());
   for (int i = 0; i < 4; ++i) {
     for (int k = 0; k < 3; ++k) truth_.ee_landmarks_C_m()[3 * i + k] = ee.centres_C_m[i][k];
     truth_.ee_landmarks_image_px()[2 * i] = ee.image_px[i].x();

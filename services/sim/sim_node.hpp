@@ -3,10 +3,15 @@
 //
 // lockstep (deterministic): the sim owns the clock. For tick n = 0, 1, ...:
 //   1. publish state(n), all with header tick n: hfv/clock, PSM1/measured_js, PSM1/measured_cp, PSM1/raw_cf
-//      (the true contact wrench samples of the steps that led to state n, one batched message), ECM/image_raw,
-//      hfv/ground_truth, hfv/sim_status, hfv/heartbeat;
+//      (the true contact wrench samples of the steps that led to state n, one batched message), ECM/image_raw
+//      (from the camera pose of state n), ECM/measured_js, ECM/measured_cp, hfv/ground_truth, hfv/sim_status,
+//      hfv/heartbeat;
 //   2. wait for PSM1/servo_jp with header tick n (commands of an earlier tick are dropped and counted);
-//   3. apply it (the setpoint is interpolated across the tick's physics steps) and run steps_per_tick steps.
+//   3. apply it (the setpoint is interpolated across the tick's physics steps) and run steps_per_tick steps;
+//   the ECM (ecm_servo.hpp) likewise: while an ECM/servo_jp writer is matched, the sim waits (within the same
+//   wall budget) for its command of tick n and moves the ECM toward it over the same steps; with none matched
+//   it waits for nothing and the ECM stays where it is (a commander that stops deletes its writer, or the sim
+//   waits the wall timeout once and then takes ECM commands only as they come).
 //   If the command does not come within sim.lockstep_wall_timeout_s of wall time, the tick runs without one
 //   (the command watchdog then holds the latched pose once sim.watchdog_s of sim time has passed), and the
 //   sim keeps advancing sim time at wall pace (one tick per tick period) until a command of the current tick
@@ -14,7 +19,8 @@
 //   named by --await (state other than STARTING) and for its matching endpoints, so nobody misses tick 0
 //   (service/start_gate.hpp).
 // realtime: free-running on CLOCK_MONOTONIC: physics and PSM1/measured_js at 1 / physics_step_s, the raw
-//   wrench batched per tick, the camera at camera.rate_hz; the newest command is applied when it arrives.
+//   wrench and the ECM's state per tick, the camera at camera.rate_hz; the newest command (PSM's, ECM's) is
+//   applied when it arrives.
 //   After a stall (e.g. SIGSTOP) the schedule restarts from now (the clock slips, counted) instead of
 //   bursting to catch up.
 //
@@ -36,6 +42,7 @@
 #include "model/model.hpp"
 #include "service/heartbeat.hpp"
 #include "service/service.hpp"
+#include "sim/ecm_servo.hpp"
 #include "sim/frame_pipeline.hpp"
 #include "sim/scene_view.hpp"
 #include "sim/world.hpp"
@@ -85,6 +92,17 @@ class SimNode {
   // latch (the next usable command's writer is latched). Other actions are the supervisor's.
   void TakeOperatorRequests();
 
+  // ----- the endoscope -----
+  // Lockstep: the ECM's command of tick n (waited for while an ECM/servo_jp writer is matched, until `until`),
+  // then the ECM's steps of the tick.
+  void TickEcm(Clock::time_point until);
+  // Through the ECM's guard; a rejected one is logged. hold = true: no new target.
+  void ApplyEcmCommand(const hfv::msg::JointCommand& cmd);
+  // ECM/servo_jp has one commander (dds::Reader::AcceptOneWriter): a second writer's sample holds the ECM until
+  // the operator clears it (OPERATOR_CLEAR_COMMANDER, as for PSM1/servo_jp).
+  void CheckEcmCommander();
+  void PublishEcm(std::int64_t stamp);
+
   // ----- landmark colours -----
   void ApplyColours(const hfv::msg::LandmarkColours& c);
   // Realtime: the newest colours.
@@ -110,6 +128,7 @@ class SimNode {
   bool lockstep_;
   model::Scene scene_;
   World world_;
+  EcmServo ecm_;
   SceneView view_;
   hfv::dds::Participant participant_;
   service::HeartbeatPublisher heartbeat_;
@@ -120,9 +139,12 @@ class SimNode {
   hfv::dds::Writer<hfv::msg::CameraImagePubSubType> image_writer_;
   hfv::dds::Writer<hfv::msg::GroundTruthPubSubType> truth_writer_;
   hfv::dds::Writer<hfv::msg::SimStatusPubSubType> status_writer_;
+  hfv::dds::Writer<hfv::msg::JointStatePubSubType> ecm_js_writer_;
+  hfv::dds::Writer<hfv::msg::CartesianPosePubSubType> ecm_cp_writer_;
   hfv::dds::Reader<hfv::msg::JointCommandPubSubType> command_reader_;
   hfv::dds::Reader<hfv::msg::LandmarkColoursPubSubType> colours_reader_;
   hfv::dds::Reader<hfv::msg::OperatorCommandPubSubType> operator_reader_;
+  hfv::dds::Reader<hfv::msg::JointCommandPubSubType> ecm_reader_;
   std::unique_ptr<hfv::dds::Reader<hfv::msg::HeartbeatPubSubType>> heartbeat_reader_;  // lockstep start gate only
   FramePipeline frames_;
   // One commander (FromCommander): the latched writer of PSM1/servo_jp, and the hold for a refused one.
@@ -133,6 +155,10 @@ class SimNode {
   std::uint64_t commands_foreign_ = 0;
   std::uint64_t operator_last_id_ = 0, operator_id_at_hold_ = 0;
   int operator_poll_ = 0;
+  // The ECM's commands: lockstep timed out (no waiting until the next one), stale, the foreign-writer hold.
+  bool ecm_timed_out_ = false;
+  std::uint64_t ecm_commands_stale_ = 0, ecm_timeouts_ = 0, ecm_foreign_seen_ = 0, ecm_id_at_hold_ = 0;
+  bool ecm_foreign_hold_ = false;
   std::int64_t colours_tick_ = -1;  // tick of the colours applied last
   std::uint64_t colours_late_ = 0;  // lockstep: colours of tick n-1 not there within the wall timeout
 
@@ -153,6 +179,8 @@ class SimNode {
   hfv::msg::Clock clock_;
   hfv::msg::JointState js_;
   hfv::msg::CartesianPose cp_;
+  hfv::msg::JointState ecm_js_;
+  hfv::msg::CartesianPose ecm_cp_;
   hfv::msg::RawWrench wrench_;
   hfv::msg::GroundTruth truth_;
   hfv::msg::SimStatus status_;

@@ -62,9 +62,12 @@ TEST(TopicTable, TypeNamesAreTheGeneratedTypesAndNamesAreUnique) {
   ExpectIdlName(topics::kLandmarkColours);
   ExpectIdlName(topics::kOperator);
   ExpectIdlName(topics::kHeartbeat);
+  ExpectIdlName(topics::kEcmMeasuredJs);
+  ExpectIdlName(topics::kEcmMeasuredCp);
+  ExpectIdlName(topics::kEcmServoJp);
   std::set<std::string> names;
   for (const auto& t : hfv::dds::AllTopics()) EXPECT_TRUE(names.insert(t.name).second) << t.name;
-  EXPECT_EQ(names.size(), 21u);
+  EXPECT_EQ(names.size(), 24u);
   EXPECT_EQ(hfv::dds::FindTopic("hfv/no_such_topic"), nullptr);
 }
 
