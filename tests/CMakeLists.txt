@@ -41,7 +41,7 @@ endfunction()
 hfv_add_netns_test(dds_roundtrip_test 11 SOURCES integration/dds_roundtrip_test.cpp DEPS hfv_dds)
 hfv_add_netns_test(dds_malformed_test 20 SOURCES integration/dds_malformed_test.cpp DEPS hfv_dds)
 hfv_add_netns_test(ports_test 25 SOURCES integration/ports_test.cpp DEPS hfv_dds hfv_service)
-hfv_add_netns_test(sim_process_test 50 SOURCES integration/sim_process_test.cpp DEPS hfv_dds hfv_service
+hfv_add_netns_test(sim_process_test 50 SOURCES integration/sim_process_test.cpp DEPS hfv_dds hfv_service hfv_model
                    ARGS --sim $<TARGET_FILE:hfv-sim>)
 add_dependencies(sim_process_test hfv-sim)
 # DDS Security against the real hfv-sim (label security; domains 185..189): an unauthenticated participant sees

@@ -262,6 +262,20 @@ TEST_F(RecordReplay, RecordingHoldsWhatTheTestReaderSaw) {
   ExpectSameTicks<msg::GroundTruthPubSubType>(rec, printed, topics::kGroundTruth, seen_truth_);
   ExpectSameTicks<msg::CartesianPosePubSubType>(rec, printed, topics::kMeasuredCp, {});
   ExpectSameTicks<msg::SimStatusPubSubType>(rec, printed, topics::kSimStatus, {});
+  // The ECM's state, per tick: recorded with the IDL schema of its type.
+  ExpectSameTicks<msg::JointStatePubSubType>(rec, printed, topics::kEcmMeasuredJs, {});
+  ExpectSameTicks<msg::CartesianPosePubSubType>(rec, printed, topics::kEcmMeasuredCp, {});
+  int ecm_channels = 0;
+  for (const auto& [id, channel] : rec.summary.channels) {
+    if (channel.topic != topics::kEcmMeasuredJs && channel.topic != topics::kEcmMeasuredCp) continue;
+    ++ecm_channels;
+    const auto& schema = rec.summary.schemas.at(channel.schema_id);
+    const bool js = channel.topic == topics::kEcmMeasuredJs;
+    EXPECT_EQ(schema.name, js ? "hfv::msg::JointState" : "hfv::msg::CartesianPose");
+    EXPECT_EQ(schema.encoding, "omgidl");
+    EXPECT_NE(schema.data.find(js ? "struct JointState" : "struct CartesianPose"), std::string::npos);
+  }
+  EXPECT_EQ(ecm_channels, 2);
   // 1 kHz best-effort joint states (realtime sensor QoS): losses are possible on a loaded machine and are not
   // asserted away; what is asserted is that most arrived, in order, and that hfv-record counted every gap.
   const auto& js = rec.by_topic.at(topics::kMeasuredJs);
@@ -333,7 +347,7 @@ TEST_F(RecordReplay, RecordingHoldsWhatTheTestReaderSaw) {
   EXPECT_GE(beats["sim"], 25u);
   EXPECT_EQ(beats.count("record"), 0u);
   // hfv-record's printed table and its end metadata agree with the file.
-  EXPECT_EQ(printed.size(), 21u) << ReadText(record_out_);
+  EXPECT_EQ(printed.size(), 24u) << ReadText(record_out_);
   std::map<std::string, std::string> end;
   for (const auto& m : rec.summary.metadata) {
     if (m.name == "hfv.recording.end") end = m.entries;

@@ -7,12 +7,17 @@
 // - a NaN command is rejected, counted in hfv/sim_status, and never moves the arm;
 // - the lockstep wall timeout: when commands stop, the sim advances without them, the watchdog hold begins at
 //   the configured bound of sim time, the arm comes to rest and stays; a new command ends the hold;
+// - the endoscope, commanded on ECM/servo_jp in lockstep: its yaw follows at its velocity cap, exactly one cap x
+//   tick a tick; non-finite and out-of-limit commands are refused and move nothing; ECM/measured_cp is FK of
+//   ECM/measured_js; the ground truth's landmark centres in C follow the camera's pose, and so do the rendered
+//   end-effector blobs; once its writer is gone the ECM's watchdog holds it where it is;
 // - realtime mode runs and stops cleanly (its rates are printed, not asserted);
 // - a bad config exits 1 naming the field; SIGTERM exits 0.
 // Usage: sim_process_test --domain N --sim PATH (ctest passes both).
 #include <gtest/gtest.h>
 #include <hfv/msg/hfvPubSubTypes.h>
 
+#include <array>
 #include <atomic>
 #include <cmath>
 #include <cstring>
@@ -27,6 +32,7 @@
 #include "dds/header.hpp"
 #include "dds/participant.hpp"
 #include "dds/topics.hpp"
+#include "model/model.hpp"
 #include "service/heartbeat.hpp"
 
 namespace {
@@ -60,6 +66,23 @@ uint64_t Fnv1a(const uint8_t* data, size_t n) {
   return h;
 }
 
+/// The centroid (u, v) [px] and count of the pixels of the end-effector landmarks' blue (30, 80, 255), shaded.
+std::array<double, 3> BlueCentroid(const msg::CameraImage& m) {
+  double su = 0.0, sv = 0.0, n = 0.0;
+  for (uint32_t v = 0; v < m.height(); ++v) {
+    const uint8_t* row = m.data().data() + static_cast<size_t>(v) * m.step();
+    for (uint32_t u = 0; u < m.width(); ++u) {
+      const int r = row[3 * u], g = row[3 * u + 1], b = row[3 * u + 2];
+      if (b > 120 && b > r + 80 && b > g + 60) {
+        su += u;
+        sv += v;
+        n += 1.0;
+      }
+    }
+  }
+  return {n > 0 ? su / n : 0.0, n > 0 ? sv / n : 0.0, n};
+}
+
 /// The test's side of the wire: plays "ik" (joint commands, heartbeat) and records what the sim publishes.
 struct Rig {
   explicit Rig(const std::string& clock_mode)
@@ -75,6 +98,7 @@ struct Rig {
                 std::lock_guard<std::mutex> lock(image_mutex);
                 image_ticks.push_back(m.header().tick());
                 image_hashes.push_back(Fnv1a(m.data().data(), static_cast<size_t>(m.height()) * m.step()));
+                image_blue.push_back(BlueCentroid(m));
                 image_ok = image_ok && m.width() == 640 && m.height() == 480 && m.step() == 1920 &&
                            m.encoding() == msg::ENCODING_RGB8;
               }) {}
@@ -128,6 +152,7 @@ struct Rig {
   std::mutex image_mutex;
   std::vector<uint64_t> image_ticks;
   std::vector<uint64_t> image_hashes;
+  std::vector<std::array<double, 3>> image_blue;  // per image: BlueCentroid
   bool image_ok = true;
   hfv::dds::LoanReader<msg::CameraImagePubSubType> image;
 };
@@ -309,6 +334,176 @@ TEST(SimProcess, LockstepTimeoutHoldsAtTheWatchdogBoundAndANewCommandEndsIt) {
       s, [&](const msg::SimStatus& m) { return m.header().tick() > js.header().tick() && !m.holding(); }, 5000ms));
   sim.Signal(SIGTERM);
   EXPECT_EQ(sim.Wait(10000ms), 0);
+}
+
+/// The pose of a CartesianPose sample.
+hfv::frames::Pose PoseOf(const msg::CartesianPose& m) {
+  hfv::frames::Pose X = hfv::frames::Pose::Identity();
+  const auto& p = m.position_m();
+  const auto& q = m.orientation_xyzw();
+  X.linear() = Eigen::Quaterniond(q[3], q[0], q[1], q[2]).normalized().toRotationMatrix();
+  X.translation() = hfv::frames::Vec3(p[0], p[1], p[2]);
+  return X;
+}
+
+TEST(SimProcess, LockstepEcmFollowsItsCapMovesTheCameraRefusesBadCommandsAndHoldsWhenTheyStop) {
+  const hfv::model::Scene scene = hfv::model::LoadScene("configs/default.pbtxt");
+  const double kTick = 0.033, kYawCap = scene.ecm.VelocityLimits()[0];
+  ASSERT_EQ(kYawCap, 1.0);
+  const std::string log = "/tmp/hfv_sim_test_" + std::to_string(getpid()) + "_ecm.log";
+  std::remove(log.c_str());
+  Rig rig("lockstep");
+  auto ecm_command =
+      std::make_unique<hfv::dds::Writer<msg::JointCommandPubSubType>>(rig.participant, topics::kEcmServoJp);
+  hfv::dds::Reader<msg::JointStatePubSubType> ecm_js(rig.participant, topics::kEcmMeasuredJs, 4096);
+  hfv::dds::Reader<msg::CartesianPosePubSubType> ecm_cp(rig.participant, topics::kEcmMeasuredCp, 4096);
+  const int kTicks = 45;
+  ChildProcess sim(SimArgs("configs/default.pbtxt", "lockstep", kTicks), log);
+  for (int i = 0; i < 400 && (ecm_command->counters().matched < 1 || ecm_js.counters().matched < 1 ||
+                              ecm_cp.counters().matched < 1);
+       ++i) {
+    std::this_thread::sleep_for(25ms);
+  }
+  ASSERT_GE(ecm_command->counters().matched.load(), 1u);
+  rig.AnnounceReady();
+  // The script, per tick n (the PSM holds its home pose throughout):
+  //   0..4 the ECM's own held joints; 5 a NaN yaw; 6 an insertion beyond its limit (0.3 > 0.255 m);
+  //   7..9 the yaw 1.4 cap x tick ahead of the measured yaw (reachable only at the cap; the step cap is 1.5);
+  //   10..11 the last target again; 12 on: no ECM writer (deleted before tick 12's PSM command).
+  const int kNan = 5, kOutOfLimits = 6, kMoveFirst = 7, kMoveLast = 9, kLastCommand = 11, kWriterGone = 12;
+  std::vector<msg::JointState> ejs;
+  std::vector<msg::CartesianPose> ecp;
+  std::vector<msg::GroundTruth> truth;
+  double target[7] = {0, 0, 0, 0, 0, 0, 0};
+  for (int n = 0; n <= kTicks; ++n) {
+    msg::JointState js, e;
+    msg::CartesianPose c;
+    msg::GroundTruth t;
+    auto at = [&](const auto& m) { return m.header().tick() >= static_cast<uint64_t>(n); };
+    ASSERT_TRUE(rig.js.PopUntil(js, at, 20000ms)) << n;
+    ASSERT_TRUE(ecm_js.PopUntil(e, at, 20000ms)) << n;
+    ASSERT_TRUE(ecm_cp.PopUntil(c, at, 20000ms)) << n;
+    ASSERT_TRUE(rig.truth.PopUntil(t, at, 20000ms)) << n;
+    ASSERT_EQ(e.header().tick(), static_cast<uint64_t>(n));
+    ASSERT_EQ(c.header().tick(), static_cast<uint64_t>(n));
+    ASSERT_EQ(t.header().tick(), static_cast<uint64_t>(n));
+    ejs.push_back(e);
+    ecp.push_back(c);
+    truth.push_back(t);
+    for (int i = 0; i < 2000 && rig.ImageCount() <= static_cast<size_t>(n); ++i) std::this_thread::sleep_for(1ms);
+    if (n == kTicks) break;
+    if (n < kWriterGone) {
+      msg::JointCommand ec;
+      hfv::dds::Stamp(ec, static_cast<uint64_t>(n), 0, "");
+      if (n == 0) std::copy(e.position().begin(), e.position().end(), target);
+      if (n >= kMoveFirst && n <= kMoveLast) target[0] = e.position()[0] + 1.4 * kYawCap * kTick;
+      for (int i = 0; i < 7; ++i) ec.position()[i] = target[i];
+      if (n == kNan) ec.position()[0] = std::nan("");
+      if (n == kOutOfLimits) ec.position()[2] = 0.3;
+      ec.hold(false);
+      ecm_command->Write(ec);
+    } else if (n == kWriterGone) {
+      ecm_command.reset();
+    }
+    double q[7] = {0, 0, 0.1163, 0, 0, 0, 0};
+    rig.SendCommand(static_cast<uint64_t>(n), q);
+    rig.heartbeat.Publish(static_cast<uint64_t>(n), 0, msg::SERVICE_ACTIVE, 0, 0, 0, 0, 0);
+  }
+  ASSERT_EQ(sim.Wait(10000ms), 0);
+  const std::string err = ReadFile(log);
+
+  // Held joints until the first move: exactly ecm.joint_positions, the refused commands included.
+  for (int n = 0; n <= kMoveFirst; ++n) {
+    for (int i = 0; i < 4; ++i) EXPECT_EQ(ejs[n].position()[i], scene.q_ecm[i]) << "tick " << n << " joint " << i;
+  }
+  // At the cap: one cap x tick of yaw a tick, in sim time (33 steps of 1 rad/s x 1 ms).
+  double worst_step_error = 0.0;
+  for (int n = kMoveFirst + 1; n <= kMoveLast + 1; ++n) {
+    const double step = ejs[n].position()[0] - ejs[n - 1].position()[0];
+    worst_step_error = std::max(worst_step_error, std::abs(step - kYawCap * kTick));
+    EXPECT_NEAR(step, kYawCap * kTick, 1e-12) << "tick " << n;
+    EXPECT_NEAR(ejs[n].velocity()[0], kYawCap, 1e-9) << "tick " << n;
+    for (int i = 1; i < 4; ++i) EXPECT_EQ(ejs[n].position()[i], scene.q_ecm[i]);
+  }
+  // Then it lands on the last target (0.4 cap x tick further) and stays: the watchdog holds it there.
+  const double last_target = ejs[kMoveLast].position()[0] + 1.4 * kYawCap * kTick;
+  for (int n = kLastCommand + 1; n <= kTicks; ++n) {
+    EXPECT_EQ(ejs[n].position()[0], last_target) << "tick " << n;
+    EXPECT_EQ(ejs[n].velocity()[0], 0.0) << "tick " << n;
+  }
+  const double yaw_moved = ejs[kTicks].position()[0] - scene.q_ecm[0];
+  std::printf("[ecm] yaw per tick at the cap: %.15f rad (cap x tick %.15f, worst error %.3g), moved %.4f rad in "
+              "total\n",
+              ejs[kMoveFirst + 1].position()[0] - ejs[kMoveFirst].position()[0], kYawCap * kTick, worst_step_error,
+              yaw_moved);
+
+  // ECM/measured_cp is X_EC = FK of ECM/measured_js; the truth's landmark centres in C follow it (the PSM holds,
+  // so the landmarks are fixed in W and p_C(n) = X_EC(n)^-1 X_EC(0) p_C(0)).
+  hfv::kinematics::ChainData data(scene.ecm);
+  double worst_fk = 0.0, worst_truth = 0.0;
+  for (int n = 0; n <= kTicks; ++n) {
+    Eigen::VectorXd q(4);
+    for (int i = 0; i < 4; ++i) q[i] = ejs[n].position()[i];
+    ASSERT_EQ(hfv::kinematics::ForwardKinematics(scene.ecm, q, data), hfv::kinematics::KinematicsStatus::kOk);
+    const hfv::frames::Pose X_EC = PoseOf(ecp[n]);
+    EXPECT_STREQ(ecp[n].header().frame_id().data(), "E");
+    worst_fk = std::max(worst_fk, (X_EC.matrix() - data.X_BT.matrix()).cwiseAbs().maxCoeff());
+    const hfv::frames::Pose X_CnC0 = X_EC.inverse() * PoseOf(ecp[0]);
+    for (int k = 0; k < 4; ++k) {
+      const hfv::frames::Vec3 p0(truth[0].ee_landmarks_C_m()[3 * k], truth[0].ee_landmarks_C_m()[3 * k + 1],
+                                 truth[0].ee_landmarks_C_m()[3 * k + 2]);
+      const hfv::frames::Vec3 pn(truth[n].ee_landmarks_C_m()[3 * k], truth[n].ee_landmarks_C_m()[3 * k + 1],
+                                 truth[n].ee_landmarks_C_m()[3 * k + 2]);
+      worst_truth = std::max(worst_truth, (X_CnC0 * p0 - pn).norm());
+    }
+  }
+  std::printf("[ecm] |measured_cp - FK(measured_js)| <= %.3g, truth's landmarks in C vs the measured camera motion "
+              "<= %.3g m\n",
+              worst_fk, worst_truth);
+  EXPECT_LT(worst_fk, 1e-6);     // the wire's quaternion: about 1e-16 rad, plus its normalisation
+  EXPECT_LT(worst_truth, 1e-9);  // m
+
+  // The rendered end-effector blobs shift as the truth's analytic image of them does.
+  std::vector<std::array<double, 3>> blue;
+  {
+    std::lock_guard<std::mutex> lock(rig.image_mutex);
+    ASSERT_EQ(rig.image_ticks.size(), static_cast<size_t>(kTicks + 1));
+    blue = rig.image_blue;
+  }
+  auto truth_mean = [&](int n, int axis) {
+    double s = 0.0;
+    for (int k = 0; k < 4; ++k) s += truth[n].ee_landmarks_image_px()[2 * k + axis];
+    return s / 4.0;
+  };
+  const int a = kMoveFirst, b = kTicks;
+  const double du = blue[b][0] - blue[a][0], dv = blue[b][1] - blue[a][1];
+  const double tdu = truth_mean(b, 0) - truth_mean(a, 0), tdv = truth_mean(b, 1) - truth_mean(a, 1);
+  std::printf("[ecm] end-effector blobs (%.0f / %.0f px) moved (%.2f, %.2f) px in the image for %.4f rad of yaw; "
+              "the truth's analytic centres (%.2f, %.2f) px\n",
+              blue[a][2], blue[b][2], du, dv, yaw_moved, tdu, tdv);
+  EXPECT_GT(blue[a][2], 20.0);
+  EXPECT_GT(blue[b][2], 20.0);
+  EXPECT_GT(std::hypot(tdu, tdv), 10.0);
+  // The blue pixels' centroid weighs each blob by its thresholded area, the truth's mean does not: within 2 %
+  // of the shift (+ 0.5 px), in the same direction.
+  const double tolerance = 0.02 * std::hypot(tdu, tdv) + 0.5;
+  EXPECT_NEAR(du, tdu, tolerance);
+  EXPECT_NEAR(dv, tdv, tolerance);
+  EXPECT_GT(du * tdu + dv * tdv, 0.0);
+
+  // The refused commands, the watchdog's one hold, the stale and timeout counts: in the sim's exit line.
+  EXPECT_NE(err.find("ECM/servo_jp refused: rejected: not finite"), std::string::npos) << err;
+  EXPECT_NE(err.find("ECM/servo_jp refused: rejected: out of limits"), std::string::npos) << err;
+  const size_t line = err.find("hfv-sim: ECM commands:");
+  ASSERT_NE(line, std::string::npos) << err;
+  const std::string counts = err.substr(line, err.find('\n', line) - line);
+  std::printf("[ecm] %s\n", counts.c_str());
+  // 10 usable commands (ticks 0-4, 7-11); tick 0's may come after the sim's reader matched it (then stale).
+  EXPECT_TRUE(counts.find("accepted 10, ") != std::string::npos ||
+              (counts.find("accepted 9, ") != std::string::npos && counts.find("stale 1,") != std::string::npos))
+      << counts;
+  EXPECT_NE(counts.find("rejected non-finite 1, out of limits 1, step 0, wrong size 0,"), std::string::npos) << counts;
+  EXPECT_NE(counts.find("foreign 0; lockstep timeouts 0, holds 1"), std::string::npos) << counts;
 }
 
 TEST(SimProcess, RealtimeRunsPublishesAndStops) {
