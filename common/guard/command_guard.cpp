@@ -9,6 +9,18 @@
 
 namespace hfv::guard {
 
+CommandGuardParameters ChainGuardParameters(const kinematics::ChainModel& model, double watchdog_s,
+                                            LimitPolicy limit_policy, double step_cap_factor, double step_s,
+                                            int steps_per_tick) {
+  CommandGuardParameters g;
+  g.lower = model.LowerLimits();
+  g.upper = model.UpperLimits();
+  g.watchdog_s = watchdog_s;
+  g.limit_policy = limit_policy;
+  if (step_cap_factor > 0.0) g.max_step = model.VelocityLimits() * (step_cap_factor * step_s * steps_per_tick);
+  return g;
+}
+
 const char* ToString(CommandVerdict verdict) {
   switch (verdict) {
     case CommandVerdict::kAccepted: return "accepted";

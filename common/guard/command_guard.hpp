@@ -44,6 +44,13 @@ struct CommandGuardParameters {
   kinematics::JointVector max_step;
 };
 
+/// The guard of `model`'s joint commands: its joint limits, the watchdog and limit policy, and, when
+/// step_cap_factor > 0, a step cap of the joints' velocity caps times step_cap_factor * step_s * steps_per_tick
+/// (one command period of `steps_per_tick` physics steps of `step_s` [s]); else no step cap.
+CommandGuardParameters ChainGuardParameters(const kinematics::ChainModel& model, double watchdog_s,
+                                            LimitPolicy limit_policy, double step_cap_factor, double step_s,
+                                            int steps_per_tick);
+
 enum class CommandVerdict {
   kAccepted,              ///< used as it is
   kClamped,               ///< out of limits, clamped and used (LimitPolicy::kClamp)

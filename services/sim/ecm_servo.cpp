@@ -8,18 +8,6 @@
 namespace hfv::sim {
 namespace {
 
-guard::CommandGuardParameters GuardParameters(const kinematics::ChainModel& model, const EcmServoParameters& p) {
-  guard::CommandGuardParameters g;
-  g.lower = model.LowerLimits();
-  g.upper = model.UpperLimits();
-  g.watchdog_s = p.watchdog_s;
-  g.limit_policy = p.limit_policy;
-  if (p.command_step_cap_factor > 0.0) {
-    g.max_step = model.VelocityLimits() * (p.command_step_cap_factor * p.step_s * p.steps_per_tick);
-  }
-  return g;
-}
-
 const EcmServoParameters& Checked(const kinematics::ChainModel& model, const EcmServoParameters& p) {
   auto fail = [](const std::string& what) { throw std::invalid_argument("EcmServoParameters." + what); };
   if (!(p.step_s > 0.0) || !std::isfinite(p.step_s)) fail("step_s = " + std::to_string(p.step_s) + ", expected > 0");
@@ -43,7 +31,10 @@ const EcmServoParameters& Checked(const kinematics::ChainModel& model, const Ecm
 EcmServo::EcmServo(const kinematics::ChainModel& model, EcmServoParameters parameters, const frames::Pose& X_WC_initial)
     : model_(model),
       parameters_(Checked(model, parameters)),
-      guard_(GuardParameters(model_, parameters_), 0.0),
+      guard_(guard::ChainGuardParameters(model_, parameters_.watchdog_s, parameters_.limit_policy,
+                                         parameters_.command_step_cap_factor, parameters_.step_s,
+                                         parameters_.steps_per_tick),
+             0.0),
       kin_(model_),
       n_(model_.NumJoints()),
       q_(parameters_.q_initial),

@@ -105,18 +105,6 @@ void Validate(const kinematics::ChainModel& model, const WorldParameters& p) {
   }
 }
 
-CommandGuardParameters GuardParameters(const kinematics::ChainModel& model, const WorldParameters& p) {
-  CommandGuardParameters g;
-  g.lower = model.LowerLimits();
-  g.upper = model.UpperLimits();
-  g.watchdog_s = p.watchdog_s;
-  g.limit_policy = p.limit_policy;
-  if (p.command_step_cap_factor > 0.0) {
-    g.max_step = model.VelocityLimits() * (p.command_step_cap_factor * p.step_s * p.steps_per_tick);
-  }
-  return g;
-}
-
 ForceGuardParameters MakeForceGuardParameters(const WorldParameters& p) {
   ForceGuardParameters f;
   f.guard_n = p.force_guard_n;
@@ -190,7 +178,10 @@ World::World(const kinematics::ChainModel& model, WorldParameters parameters)
       parameters_((Validate(model, parameters), std::move(parameters))),
       n_(model.NumJoints()),
       bullet_(std::make_unique<Bullet>()),
-      guard_(GuardParameters(model_, parameters_), 0.0),
+      guard_(guard::ChainGuardParameters(model_, parameters_.watchdog_s, parameters_.limit_policy,
+                                         parameters_.command_step_cap_factor, parameters_.step_s,
+                                         parameters_.steps_per_tick),
+             0.0),
       force_guard_(MakeForceGuardParameters(parameters_)),
       kin_(model_),
       guard_kin_(model_) {
