@@ -48,8 +48,8 @@ function finish() {
   process.exit(failed === 0 ? 0 : 1);
 }
 
-// Every topic of the wire table (common/wire/wire.cpp, AllTopics), hfv/operator included.
-const HFV_TOPIC_COUNT = 21;
+// Every topic of the table (common/dds/topics.hpp, dds::AllTopics), hfv/operator and the ECM topics included.
+const HFV_TOPIC_COUNT = 24;
 const FOX_TOPICS = ["foxglove/image", "foxglove/scene", "foxglove/tf"];
 const KEEP_IMAGES = 6;  // frames kept per image channel (each is about 1 MB)
 
