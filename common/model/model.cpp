@@ -518,6 +518,7 @@ Scene::Scene(const System& s)
       X_WC(CameraPose(s, ecm)),
       X_RC(X_WR.inverse() * X_WC),
       X_RC_told(X_RC * config::ToIsometry(s.ecm().told_camera_error())),
+      X_EC0(Fk(ecm, q_ecm)),
       intrinsics(MakeIntrinsics(s)),
       tick_s(MakeTick_s(s)),
       hybrid(MakeHybridParams(s)),
@@ -528,10 +529,16 @@ Scene::Scene(const System& s)
       X_WS(MakeSpotFrames(s)),
       landmarks(MakeLandmarkGeometry(s)),
       truth(MakeTrueScene(s, landmarks)) {
+  ecm_moves = s.has_ecm_view() && s.ecm_view().enabled();
   if (!kinematics::WithinLimits(psm, q_home)) {
     Fail(s, s.home().has_joint_positions() ? "home.joint_positions.q" : "home.x_rt", "outside the PSM's joint limits");
   }
   CheckSpotsInView(s, truth, X_WC, intrinsics, landmarks);
+}
+
+frames::Pose Scene::ToldCameraInR(const frames::Pose& X_EC) const {
+  if (X_EC.matrix() == X_EC0.matrix()) return X_RC_told;
+  return X_RC_told * (X_EC0.inverse() * X_EC);
 }
 
 frames::Pose Scene::X_RT_touchdown(size_t i) const { return X_WR.inverse() * X_WS.at(i); }

@@ -134,12 +134,14 @@ struct Scene {
   std::string name;  ///< the profile name (system.name)
   kinematics::ChainModel psm;
   kinematics::ChainModel ecm;
-  kinematics::JointVector q_ecm;  ///< held ECM joint values
+  kinematics::JointVector q_ecm;  ///< held ECM joint values (the start pose when the ECM moves)
+  bool ecm_moves = false;         ///< ecm_view.enabled: hfv-ecm commands the ECM, the camera pose is per image
   frames::Pose X_WR;              ///< RCM (PSM base) in the world
   frames::Pose X_WE;              ///< ECM base in the world
   frames::Pose X_WC;              ///< camera in the world
   frames::Pose X_RC;              ///< camera in the RCM frame (true: what the sim renders from)
   frames::Pose X_RC_told;         ///< the camera pose in R hfv-controller is told: X_RC * ecm.told_camera_error
+  frames::Pose X_EC0;             ///< the camera in the ECM base at q_ecm (FK of the ECM chain with ecm.x_kc)
   camera::Intrinsics intrinsics;
   double tick_s = 0.0;
   control::HybridParams hybrid;
@@ -150,6 +152,11 @@ struct Scene {
   std::vector<frames::Pose> X_WS;  ///< spot frames in visiting order (= truth.X_WS)
   LandmarkGeometry landmarks;
   TrueScene truth;
+
+  /// The camera pose in R as the services are told it, with the ECM's camera measured at X_EC (ECM/measured_cp):
+  /// X_RC_told X_EC0^-1 X_EC (the told calibration carried by the encoders). X_RC_told itself, bit for bit, when
+  /// X_EC equals X_EC0.
+  frames::Pose ToldCameraInR(const frames::Pose& X_EC) const;
 
   /// Tool pose in R at touchdown on spot i: X_WR^-1 X_WS_i. Precondition: i < X_WS.size().
   frames::Pose X_RT_touchdown(size_t i) const;
