@@ -46,9 +46,19 @@ bool MarkerHeightEstimator::Add(const frames::Pose& X_RT, const std::array<frame
   for (const auto& c : centres_C) {
     if (!c.allFinite() || !(c.z() > 0.0)) return false;
   }
-  samples_[next_] = Sample{X_RT, centres_C};
+  samples_[next_] = Sample{X_RT, centres_C, false, frames::Pose::Identity()};
   next_ = (next_ + 1) % kCapacity;
   count_ = std::min(count_ + 1, kCapacity);
+  return true;
+}
+
+bool MarkerHeightEstimator::Add(const frames::Pose& X_RT, const std::array<frames::Vec3, 4>& centres_C,
+                                const frames::Pose& X_CC0) {
+  if (!X_CC0.matrix().allFinite()) return false;
+  const size_t at = next_;
+  if (!Add(X_RT, centres_C)) return false;
+  samples_[at].moved = true;
+  samples_[at].X_CC0 = X_CC0;
   return true;
 }
 
@@ -83,12 +93,16 @@ bool MarkerHeightEstimator::Solve(MarkerHeightEstimate* out) const {
       for (size_t j = 0; j < 4; ++j) {
         const Vec3 y_R = sm.X_RT * Vec3(corners_P_[j].x(), corners_P_[j].y(), -x(6));
         const Vec3 Ry = R * y_R;
-        const Vec3 q = Ry + t;
-        const Vec3 r = sm.centres_C[j] - q;
+        Vec3 q = Ry + t;
         Eigen::Matrix<double, 3, 7> J;
-        J.block<3, 3>(0, 0) = -frames::Skew(Ry);  // d q / d (a rotation applied in C)
+        J.block<3, 3>(0, 0) = -frames::Skew(Ry);  // d q / d (a rotation applied in C0)
         J.block<3, 3>(0, 3) = Mat3::Identity();
         J.col(6) = -axis_C;
+        if (sm.moved) {  // the prediction in C0, carried into this sample's camera
+          q = sm.X_CC0 * q;
+          J = sm.X_CC0.linear() * J;
+        }
+        const Vec3 r = sm.centres_C[j] - q;
         const Vec3 los = q.normalized();
         const Mat3 across = Mat3::Identity() - los * los.transpose();
         const Mat3 W = w_across * across + w_along * (los * los.transpose());

@@ -57,6 +57,10 @@ class MarkerHeightEstimator {
   /// One sample: the tool pose from the joints and the four measured sphere centres in C, in the corners'
   /// order. Non-finite input is ignored (false).
   bool Add(const frames::Pose& X_RT, const std::array<frames::Vec3, 4>& centres_C);
+  /// The same from a camera that has moved (an endoscope on its arm): X_CC0 is the told reference camera C0 (the
+  /// one X_CR_told and the fitted correction belong to) in this sample's camera C, from the arm's encoders. The
+  /// residual and its line-of-sight weights are taken in C.
+  bool Add(const frames::Pose& X_RT, const std::array<frames::Vec3, 4>& centres_C, const frames::Pose& X_CC0);
   /// Fits the stored samples; false (and `out` untouched) without samples or when the normal equations fail.
   bool Solve(MarkerHeightEstimate* out) const;
   void Clear() { count_ = next_ = 0; }
@@ -67,6 +71,8 @@ class MarkerHeightEstimator {
   struct Sample {
     frames::Pose X_RT;
     std::array<frames::Vec3, 4> centres_C;
+    bool moved = false;                          // the camera is not C0: X_CC0 applies
+    frames::Pose X_CC0 = frames::Pose::Identity();
   };
   MarkerHeightParams p_;
   frames::Pose X_CR_told_;

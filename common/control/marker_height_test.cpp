@@ -77,6 +77,37 @@ TEST(MarkerHeight, LearnsTheHeightAndTheCameraErrorWhenTheAxisTurns) {
   EXPECT_LT(e.rms_across_m, 3e-5);
 }
 
+// An endoscope that moves between samples: each sample's camera C_i is the reference camera C0 turned and moved by
+// the arm (X_CiC0, known from its encoders). The fit carries its prediction into C_i, and finds what it finds from
+// a fixed camera; the same samples taken as if from C0 do not.
+TEST(MarkerHeight, LearnsTheHeightFromAMovingCamera) {
+  const Rig rig;
+  MarkerHeightEstimator moving(Params(), rig.X_CR_told, kCorners);
+  MarkerHeightEstimator as_if_fixed(Params(), rig.X_CR_told, kCorners);
+  std::mt19937 rng(11);
+  for (int i = 0; i < 200; ++i) {
+    const double s = i / 200.0;
+    const Vec3 p(0.01 * std::sin(6.0 * s), 0.008 * s, 0.11 + 0.01 * s);
+    const Pose X_RT = rig.ToolInR(p, 0.12 * s, -0.08 * s, 2.0 * s);
+    Pose X_CiC0 = Pose::Identity();
+    X_CiC0.linear() = frames::ExpSO3(Vec3(0.0, 0.15 * s, -0.1 * s));
+    X_CiC0.translation() = Vec3(0.0, 0.0, -0.01 * s);
+    std::array<Vec3, 4> c0 = rig.Centres(X_RT, &rng, 1e-5);
+    std::array<Vec3, 4> ci;
+    for (size_t j = 0; j < 4; ++j) ci[j] = X_CiC0 * c0[j];
+    ASSERT_TRUE(moving.Add(X_RT, ci, X_CiC0));
+    ASSERT_TRUE(as_if_fixed.Add(X_RT, ci));
+  }
+  MarkerHeightEstimate e, wrong;
+  ASSERT_TRUE(moving.Solve(&e));
+  ASSERT_TRUE(as_if_fixed.Solve(&wrong));
+  EXPECT_NEAR(e.height_m, kTrueHeight, 5e-5);
+  EXPECT_LT(e.rms_across_m, 3e-5);
+  const Pose err = rig.X_CR_told * rig.X_CR_true.inverse();
+  EXPECT_NEAR((frames::LogSO3(err.linear()) + e.rotation_C).norm(), 0.0, 2e-3);
+  EXPECT_GT(wrong.rms_across_m, 1e-3);  // the camera's motion left in the residual
+}
+
 TEST(MarkerHeight, PureTranslationLeavesTheHeightAtItsPrior) {
   const Rig rig;
   MarkerHeightEstimator est(Params(), rig.X_CR_told, kCorners);

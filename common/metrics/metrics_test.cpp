@@ -21,7 +21,7 @@ frames::Pose FlatSpot() {
 struct Builder {
   std::vector<TickSample> samples;
   std::uint64_t tick = 0;
-  std::array<std::uint32_t, 8> status{};
+  std::array<std::uint32_t, 16> status{};
   // Adds a tick of 33 samples given by f(j) (j = 0..32 within the tick).
   template <class F>
   TickSample& Add(std::uint32_t phase, int spot, F f) {

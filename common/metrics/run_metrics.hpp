@@ -65,7 +65,7 @@ struct TickSample {
   double sim_time_s = 0.0;
   std::uint32_t phase = 0;
   int current_spot = -1;
-  std::array<std::uint32_t, 8> spot_status{};
+  std::array<std::uint32_t, 16> spot_status{};  // idl kMaxSpots
   std::vector<double> normal_force_n;  ///< the true normal force at each physics step of the tick (1 kHz)
   double step_s = 0.001;
   double peak_tangential_force_n = 0.0;  ///< max of the tick's true friction force

@@ -431,14 +431,70 @@ namespace {
 // between the home quartet and these, inside the image). Fails naming `spots` with the nearest landmark.
 constexpr double kViewMarginPx = 3.0;  // between a landmark's image ellipse and the border
 
-void CheckSpotsInView(const System& s, const TrueScene& truth, const frames::Pose& X_WC,
-                      const camera::Intrinsics& k, const LandmarkGeometry& lm) {
+frames::Pose Fk(const kinematics::ChainModel& model, const kinematics::JointVector& q) {
+  kinematics::ChainData data(model);
+  kinematics::ForwardKinematics(model, q, data);
+  return data.X_BT;
+}
+
+}  // namespace
+
+bool AimEcmAt(const kinematics::ChainModel& ecm, const frames::Pose& X_WE, kinematics::JointVector q,
+              const frames::Vec3& p_W, kinematics::JointVector* out) {
+  kinematics::ChainData data(ecm);
+  const frames::Vec3 p_E = X_WE.inverse() * p_W;
+  auto error = [&](const kinematics::JointVector& qq, Eigen::Vector2d* e) {
+    if (kinematics::ForwardKinematics(ecm, qq, data) != kinematics::KinematicsStatus::kOk) return false;
+    const frames::Vec3 p_C = data.X_BT.inverse() * p_E;
+    if (!(p_C.z() > 0.0)) return false;
+    *e = Eigen::Vector2d(p_C.x() / p_C.z(), p_C.y() / p_C.z());
+    return true;
+  };
+  for (int it = 0; it < 50; ++it) {
+    Eigen::Vector2d e;
+    if (!error(q, &e)) return false;
+    if (e.norm() < 1e-6) {
+      *out = q;
+      return true;
+    }
+    Eigen::Matrix2d J;
+    for (int j = 0; j < 2; ++j) {  // yaw, pitch
+      kinematics::JointVector qh = q;
+      qh[j] += 1e-7;
+      Eigen::Vector2d eh;
+      if (!error(qh, &eh)) return false;
+      J.col(j) = (eh - e) / 1e-7;
+    }
+    const Eigen::Vector2d dq = J.colPivHouseholderQr().solve(-e);
+    if (!dq.allFinite()) return false;
+    q[0] += dq[0];
+    q[1] += dq[1];
+    kinematics::ClampToLimits(ecm, q);
+  }
+  return false;
+}
+
+namespace {
+
+// Every visited spot's skin quartet, and the end-effector quartet at its touchdown, images inside the border:
+// from the fixed camera, or with a moving endoscope from the ECM aimed at the spot.
+void CheckSpotsInView(const System& s, const TrueScene& truth, const frames::Pose& X_WC_fixed,
+                      const camera::Intrinsics& k, const LandmarkGeometry& lm, const kinematics::ChainModel& ecm,
+                      const kinematics::JointVector& q_ecm, bool ecm_moves) {
   const std::vector<frames::Pose>& X_WS = truth.X_WS;
   const camera::PinholeCamera cam(k);
-  const frames::Pose X_CW = X_WC.inverse();
+  const frames::Pose X_WE = MakeX_WE(s);
   const size_t visited = s.task().spots_to_visit() == 0 ? X_WS.size()
                                                          : std::min<size_t>(s.task().spots_to_visit(), X_WS.size());
   for (size_t i = 0; i < visited; ++i) {
+    frames::Pose X_CW = X_WC_fixed.inverse();
+    if (ecm_moves) {
+      kinematics::JointVector q;
+      if (!AimEcmAt(ecm, X_WE, q_ecm, X_WS[i].translation(), &q)) {
+        Fail(s, "spots", "spot " + std::to_string(i) + ": the endoscope cannot be aimed at it within its joint limits");
+      }
+      X_CW = (X_WE * Fk(ecm, q)).inverse();
+    }
     std::vector<std::pair<frames::Vec3, const char*>> points;
     for (const frames::Vec3& p : truth.spheres_W[i]) points.emplace_back(p, "skin");
     for (double height : {lm.marker_height_m, lm.told_marker_height_m}) {
@@ -461,14 +517,15 @@ void CheckSpotsInView(const System& s, const TrueScene& truth, const frames::Pos
       if (!(margin >= kViewMarginPx)) {
         char buffer[400];
         std::snprintf(buffer, sizeof buffer,
-                      "spot %zu: a landmark of the %s quartet at touchdown %s (image centre (%.1f, %.1f) px); the "
-                      "camera cannot follow the tool there: move the spots (spots) or the camera (ecm.joint_positions)",
+                      "spot %zu: a landmark of the %s quartet at touchdown %s (image centre (%.1f, %.1f) px)%s; the "
+                      "camera cannot follow the tool there: move the spots (spots) or the camera (ecm.joint_positions)%s",
                       i, what,
                       !projected    ? "does not project into the camera"
                       : margin < 0.0 ? ("reaches " + Short(-margin) + " px beyond the image border").c_str()
                                      : ("comes within " + Short(margin) + " px of the image border, under " +
                                         Short(kViewMarginPx) + " px").c_str(),
-                      img.centre_px.x(), img.centre_px.y());
+                      img.centre_px.x(), img.centre_px.y(), ecm_moves ? " with the endoscope aimed at the spot" : "",
+                      ecm_moves ? "" : ", or let hfv-ecm move it (ecm_view.enabled)");
         Fail(s, "spots", buffer);
       }
     }
@@ -500,12 +557,6 @@ kinematics::JointVector HomeJoints(const System& s, const kinematics::ChainModel
   return q;
 }
 
-frames::Pose Fk(const kinematics::ChainModel& model, const kinematics::JointVector& q) {
-  kinematics::ChainData data(model);
-  kinematics::ForwardKinematics(model, q, data);
-  return data.X_BT;
-}
-
 }  // namespace
 
 Scene::Scene(const System& s)
@@ -530,10 +581,13 @@ Scene::Scene(const System& s)
       landmarks(MakeLandmarkGeometry(s)),
       truth(MakeTrueScene(s, landmarks)) {
   ecm_moves = s.has_ecm_view() && s.ecm_view().enabled();
+  if (ecm_moves && s.features().source() == config::ORACLE) {
+    Fail(s, "ecm_view.enabled", "a moving endoscope needs features.source IMAGE (the oracle's spot frames are fixed in the camera)");
+  }
   if (!kinematics::WithinLimits(psm, q_home)) {
     Fail(s, s.home().has_joint_positions() ? "home.joint_positions.q" : "home.x_rt", "outside the PSM's joint limits");
   }
-  CheckSpotsInView(s, truth, X_WC, intrinsics, landmarks);
+  CheckSpotsInView(s, truth, X_WC, intrinsics, landmarks, ecm, q_ecm, ecm_moves);
 }
 
 frames::Pose Scene::ToldCameraInR(const frames::Pose& X_EC) const {

@@ -162,6 +162,12 @@ struct Scene {
   frames::Pose X_RT_touchdown(size_t i) const;
 };
 
+/// A moving endoscope: the ECM joints from q (yaw and pitch only; insertion and roll held) that put p_W on the
+/// optical axis (Gauss-Newton with a numerical Jacobian, within the joint limits); X_WE the ECM base in W, ecm
+/// its chain with the camera mount. False when none is found.
+bool AimEcmAt(const kinematics::ChainModel& ecm, const frames::Pose& X_WE, kinematics::JointVector q,
+              const frames::Vec3& p_W, kinematics::JointVector* out);
+
 /// LoadSystemConfig(path), then Scene; any error is a config::ConfigError naming the file.
 Scene LoadScene(const std::string& path);
 

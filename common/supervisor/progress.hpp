@@ -13,7 +13,7 @@
 
 namespace hfv::supervisor {
 
-inline constexpr int kMaxSpots = 8;  // = hfv::msg::kMaxSpots
+inline constexpr int kMaxSpots = 16;  // = hfv::msg::kMaxSpots
 
 /// A journal whose records contradict each other (a spot stitched twice, "stitched" without "stitching",
 /// a spot index out of range, a different spot count than the config): the supervisor refuses to resume.

@@ -16,7 +16,7 @@ namespace {
   throw std::invalid_argument(s.str());
 }
 
-constexpr size_t kMaxSpots = 8;  // idl kMaxSpots
+constexpr size_t kMaxSpots = 16;  // idl kMaxSpots
 
 }  // namespace
 
@@ -46,7 +46,7 @@ void ValidateExtractorParams(const ExtractorParams& p) {
   if (!(p.skin_landmark_height_m >= 0.0 && p.skin_landmark_height_m < 0.01)) {
     Reject("skin_landmark_height_m", p.skin_landmark_height_m, "in [0, 0.01) m");
   }
-  if (p.oracle_X_CS.size() > kMaxSpots) Reject("oracle_X_CS.size()", double(p.oracle_X_CS.size()), "<= 8 spots");
+  if (p.oracle_X_CS.size() > kMaxSpots) Reject("oracle_X_CS.size()", double(p.oracle_X_CS.size()), "<= 16 spots");
   if (!p.oracle && !p.oracle_X_CS.empty()) Reject("oracle_X_CS.size()", double(p.oracle_X_CS.size()), "0 without the oracle");
   for (size_t i = 0; i < p.oracle_X_CS.size(); ++i) {
     if (!frames::IsValidPose(p.oracle_X_CS[i])) Reject("oracle_X_CS[" + std::to_string(i) + "]", 0, "a valid pose");
@@ -91,6 +91,33 @@ void FeatureExtractor::Reset() {
   result_.target_spot = -1;
   have_prior_ = false;
   tracked_frames_ = 0;
+}
+
+void FeatureExtractor::SetCameraPose(const frames::Pose& X_RC) {
+  if (!have_camera_pose_) {
+    have_camera_pose_ = true;
+    X_RC_ = X_RC;
+    params_.skin_quartet.side_point_C = X_RC.inverse().translation();
+    return;
+  }
+  if (X_RC.matrix() == X_RC_.matrix()) return;
+  const frames::Pose X_NO = X_RC.inverse() * X_RC_;  // the previous camera O in the new one N
+  X_RC_ = X_RC;
+  params_.skin_quartet.side_point_C = X_RC.inverse().translation();
+  mean_.n = 0;
+  if (have_prior_) X_CP_prior_ = X_NO * X_CP_prior_;
+  SpotResult& out = result_.spots[0];
+  if (params_.oracle || !out.valid) return;
+  // The quartet's pose from the spot frame (the spheres rest skin_landmark_height_m above the skin, along -z).
+  frames::Pose X_CQ = out.X_CS;
+  X_CQ.translation() -= params_.skin_landmark_height_m * out.X_CS.linear().col(2);
+  SpotResult moved = out;
+  if (!SpotFromPose(X_NO * X_CQ, &moved)) {
+    out.valid = false;
+    return;
+  }
+  moved.other_normal_C = X_NO.linear() * out.other_normal_C;
+  out = moved;
 }
 
 bool FeatureExtractor::SpotFromPose(const frames::Pose& X_CQ, SpotResult* out) const {

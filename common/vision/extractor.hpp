@@ -162,6 +162,14 @@ class FeatureExtractor {
   /// Forgets every latched s_d.
   void Reset();
 
+  /// The told camera pose in R of the frames from now on, for an endoscope that moves (its arm's encoders composed
+  /// with the told calibration); without a call, the pose the params were made with. When it differs from the
+  /// previous one: the target quartet's estimate (the latched value while the tool covers it) and the end-effector
+  /// tracking prior are carried into the new camera frame by the relative motion, the running mean of the quartet's
+  /// centres restarts (pixels of two views do not average), and the side rule's point (the RCM, in C) follows.
+  /// Not for the oracle (its spot frames are fixed in C). Real-time safe.
+  void SetCameraPose(const frames::Pose& X_RC);
+
   const FrameResult& last() const { return result_; }
   const ExtractorParams& params() const { return params_; }
   const camera::PinholeCamera& camera() const { return camera_; }
@@ -194,6 +202,8 @@ class FeatureExtractor {
   std::uint64_t prior_tick_ = 0;
   frames::Pose X_CP_prior_ = frames::Pose::Identity();
   int tracked_frames_ = 0;
+  bool have_camera_pose_ = false;
+  frames::Pose X_RC_ = frames::Pose::Identity();  // the camera pose of the last SetCameraPose
   FrameResult result_;
 };
 

@@ -40,6 +40,8 @@ CameraNode::CameraNode(const hfv::service::Startup& startup)
       params_(hfv::model::MakeExtractorParams(startup.config, scene_)),
       extractor_(params_),
       needs_truth_(params_.oracle || params_.depth == hfv::vision::DepthMode::kTruth),
+      needs_pose_(scene_.ecm_moves),
+      needs_wait_(needs_truth_ || needs_pose_),
       wall_timeout_(static_cast<int64_t>(1000.0 * startup.config.sim().lockstep_wall_timeout_s())),
       participant_(hfv::service::ParticipantOptionsFor(startup, "hfv-camera")),
       heartbeat_(participant_, "camera"),
@@ -49,20 +51,24 @@ CameraNode::CameraNode(const hfv::service::Startup& startup)
       truth_reader_(needs_truth_ ? std::make_unique<hfv::dds::Reader<msg::GroundTruthPubSubType>>(
                                        participant_, topics::kGroundTruth, 256)
                                  : nullptr),
+      ecm_cp_reader_(needs_pose_ ? std::make_unique<hfv::dds::Reader<msg::CartesianPosePubSubType>>(
+                                       participant_, topics::kEcmMeasuredCp, 256)
+                                 : nullptr),
       image_reader_(participant_, topics::kImage,
                     [this](const msg::CameraImage& m, const hfv::dds::ReceiveInfo&) { OnImage(m); }) {
-  if (needs_truth_) truth_thread_ = std::thread([this] { TruthLoop(); });
+  if (needs_wait_) wait_thread_ = std::thread([this] { WaitLoop(); });
 }
 
 int CameraNode::Run() {
   std::vector<hfv::service::ReadyCheck> checks = hfv::service::ReadyChecks(startup_.ports, participant_);
   if (needs_truth_) checks.push_back({"a hfv/ground_truth writer", [&] { return truth_reader_->counters().matched >= 1; }});
+  if (needs_pose_) checks.push_back({"an ECM/measured_cp writer", [&] { return ecm_cp_reader_->counters().matched >= 1; }});
   if (startup_.clock_mode == "lockstep" && !hfv::service::AwaitEndpoints("hfv-camera", heartbeat_, checks, 120s)) {
     return hfv::service::StopRequested() ? 0 : 1;
   }
   ready_ = true;
   while (!hfv::service::SleepUnlessStopped(100ms)) PublishHeartbeat();
-  StopTruthThread();
+  StopWaitThread();
   hfv::service::Logf(hfv::service::LogLevel::kInfo, "hfv-camera: stopped after %llu frames (%llu valid, %llu of them tracked through a lost sphere)\n",
                static_cast<unsigned long long>(frames_.load()), static_cast<unsigned long long>(valid_.load()),
                static_cast<unsigned long long>(tracked_.load()));
@@ -71,13 +77,17 @@ int CameraNode::Run() {
                  static_cast<unsigned long long>(without_truth_.load()),
                  static_cast<unsigned long long>(replaced_.load()));
   }
+  if (needs_pose_) {
+    hfv::service::Logf(hfv::service::LogLevel::kInfo, "hfv-camera: %llu frames without their tick's camera pose (features invalid)\n",
+                       static_cast<unsigned long long>(without_pose_.load()));
+  }
   return 0;
 }
 
 void CameraNode::PublishHeartbeat() {
   heartbeat_.Publish(last_tick_.load(), 0, ready_ ? msg::SERVICE_ACTIVE : msg::SERVICE_STARTING, msg::HOLD_NONE,
                      frames_.load(), image_reader_.BadSamples() + (truth_reader_ ? truth_reader_->BadSamples() : 0) +
-                         bad_images_.load(),
+                         (ecm_cp_reader_ ? ecm_cp_reader_->BadSamples() : 0) + bad_images_.load(),
                      image_reader_.counters().deadline_misses.load(), 0);
 }
 
@@ -89,11 +99,11 @@ void CameraNode::OnImage(const msg::CameraImage& m) {
     bad_images_++;
     return;
   }
-  if (!needs_truth_) {
+  if (!needs_wait_) {
     Process(m, nullptr);
     return;
   }
-  // Truth depth / oracle: hand the image to TruthLoop (one slot; in lockstep the sim sends the next image only
+  // Truth depth / oracle / a moving endoscope: hand the image to WaitLoop (one slot; in lockstep the sim sends the next image only
   // after this one's features, so a frame is replaced only once its tick was given up, or in realtime).
   {
     std::lock_guard<std::mutex> lock(slot_mutex_);
@@ -104,8 +114,8 @@ void CameraNode::OnImage(const msg::CameraImage& m) {
   slot_cv_.notify_one();
 }
 
-// Truth depth / oracle: the camera's own thread, which may wait for ground truth without holding a DDS thread.
-void CameraNode::TruthLoop() {
+// The camera's own thread, which may wait for other topics without holding a DDS thread.
+void CameraNode::WaitLoop() {
   auto image = std::make_unique<msg::CameraImage>();
   for (;;) {
     {
@@ -116,42 +126,71 @@ void CameraNode::TruthLoop() {
       slot_full_ = false;
     }
     const uint64_t tick = image->header().tick();
-    msg::GroundTruth gt;
-    if (truth_reader_->PopUntil(gt, [&](const msg::GroundTruth& g) { return g.header().tick() >= tick; },
-                               wall_timeout_) &&
-        gt.header().tick() == tick) {
-      hfv::vision::TruthInput truth;
-      for (int i = 0; i < 4; ++i) {
-        truth.ee_C_m[i] = hfv::frames::Vec3(gt.ee_landmarks_C_m()[3 * i], gt.ee_landmarks_C_m()[3 * i + 1],
-                                            gt.ee_landmarks_C_m()[3 * i + 2]);
-        truth.ee_image_centred_px[i] =
-            Eigen::Vector2d(gt.ee_landmarks_image_px()[2 * i], gt.ee_landmarks_image_px()[2 * i + 1]);
-      }
-      Process(*image, &truth);
-    } else {
-      if (truth_stop_) return;
-      if (without_truth_++ == 0) {
-        hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-camera: tick %llu: no hfv/ground_truth of that tick within %lld ms\n",
-                     static_cast<unsigned long long>(tick), static_cast<long long>(wall_timeout_.count()));
-      }
-      Process(*image, nullptr);
-    }
+    const bool pose_ok = !needs_pose_ || CameraPoseOf(tick);
+    hfv::vision::TruthInput truth;
+    const bool truth_ok = needs_truth_ && TruthOf(tick, &truth);
+    if (truth_stop_) return;
+    Process(*image, truth_ok ? &truth : nullptr, pose_ok);
   }
 }
 
-void CameraNode::StopTruthThread() {
-  if (!truth_thread_.joinable()) return;
+// The tick's ground truth (truth depth, oracle); false, logged once, when it does not come in time.
+bool CameraNode::TruthOf(uint64_t tick, hfv::vision::TruthInput* truth) {
+  msg::GroundTruth gt;
+  if (truth_reader_->PopUntil(gt, [&](const msg::GroundTruth& g) { return g.header().tick() >= tick; },
+                              wall_timeout_) &&
+      gt.header().tick() == tick) {
+    for (int i = 0; i < 4; ++i) {
+      truth->ee_C_m[i] = hfv::frames::Vec3(gt.ee_landmarks_C_m()[3 * i], gt.ee_landmarks_C_m()[3 * i + 1],
+                                           gt.ee_landmarks_C_m()[3 * i + 2]);
+      truth->ee_image_centred_px[i] =
+          Eigen::Vector2d(gt.ee_landmarks_image_px()[2 * i], gt.ee_landmarks_image_px()[2 * i + 1]);
+    }
+    return true;
+  }
+  if (!truth_stop_ && without_truth_++ == 0) {
+    hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-camera: tick %llu: no hfv/ground_truth of that tick within %lld ms\n",
+                       static_cast<unsigned long long>(tick), static_cast<long long>(wall_timeout_.count()));
+  }
+  return false;
+}
+
+// A moving endoscope: the camera pose of the tick's image, from ECM/measured_cp of that tick (lockstep: up to the
+// wall timeout; realtime: up to two ticks), handed to the extractor. False, logged once, when it does not come.
+bool CameraNode::CameraPoseOf(uint64_t tick) {
+  msg::CartesianPose cp;
+  const auto timeout = startup_.clock_mode == "lockstep"
+                           ? wall_timeout_
+                           : std::chrono::milliseconds(static_cast<int64_t>(std::ceil(2000.0 * scene_.tick_s)));
+  if (ecm_cp_reader_->PopUntil(cp, [&](const msg::CartesianPose& c) { return c.header().tick() >= tick; }, timeout) &&
+      cp.header().tick() == tick && cp.valid()) {
+    const hfv::frames::Pose X_EC = hfv::frames::FromPositionQuaternion(cp.position_m().data(), cp.orientation_xyzw().data());
+    if (hfv::frames::IsValidPose(X_EC)) {
+      extractor_.SetCameraPose(scene_.ToldCameraInR(X_EC));
+      return true;
+    }
+  }
+  if (!truth_stop_ && without_pose_++ == 0) {
+    hfv::service::Logf(hfv::service::LogLevel::kWarn, "hfv-camera: tick %llu: no valid ECM/measured_cp of that tick within %lld ms: its features are invalid\n",
+                       static_cast<unsigned long long>(tick), static_cast<long long>(timeout.count()));
+  }
+  return false;
+}
+
+void CameraNode::StopWaitThread() {
+  if (!wait_thread_.joinable()) return;
   {
     std::lock_guard<std::mutex> lock(slot_mutex_);
     truth_stop_ = true;
   }
   slot_cv_.notify_one();
-  truth_reader_->Interrupt();
-  truth_thread_.join();
+  if (truth_reader_) truth_reader_->Interrupt();
+  if (ecm_cp_reader_) ecm_cp_reader_->Interrupt();
+  wait_thread_.join();
 }
 
 // One valid image (and its tick's truth, or nullptr) -> features(n) and spot targets(n).
-void CameraNode::Process(const msg::CameraImage& m, const hfv::vision::TruthInput* truth_ptr) {
+void CameraNode::Process(const msg::CameraImage& m, const hfv::vision::TruthInput* truth_ptr, bool pose_ok) {
   const uint64_t tick = m.header().tick();
   if (startup_.clock_mode == "lockstep") hfv::service::SetLogSimTime(m.header().stamp_ns());  // sim time
   const int w = static_cast<int>(m.width()), h = static_cast<int>(m.height());
@@ -164,7 +203,7 @@ void CameraNode::Process(const msg::CameraImage& m, const hfv::vision::TruthInpu
   for (int i = 0; i < 8; ++i) f.s_px()[i] = r.features.s_px[i];
   for (int i = 0; i < 4; ++i) f.depth_m()[i] = r.features.depth_m[i];
   f.depth_source(WireDepth(r.features.depth_mode));
-  f.valid(r.features.valid);
+  f.valid(r.features.valid && pose_ok);
   f.ordering_confident(r.features.ordering_confident);
   f.points_found(static_cast<uint32_t>(r.features.points_found));
   f.residual_px(r.features.residual_px);

@@ -20,6 +20,7 @@ const hfv::service::ServiceInfo kInfo{
     hfv::service::DeclarePorts({
         Reads(topics::kImage, "RGB8, taken into one buffer; malformed images counted"),
         ReadsOptional(topics::kGroundTruth, "only for features.depth_source DEPTH_TRUTH or ORACLE"),
+        ReadsOptional(topics::kEcmMeasuredCp, "a moving endoscope only (ecm_view): each image's camera pose"),
         Writes(topics::kFeatures, "s (4 points, px from the principal point), depths, validity"),
         Writes(topics::kSpotTargets, "the target quartet's s_d, depths and spot frame estimate"),
     })};

@@ -44,6 +44,7 @@ ControllerNode::ControllerNode(const hfv::service::Startup& startup)
       refiner_(hfv::control::NormalRefinerParams{}),
       marker_height_(MarkerHeightParamsFor(scene_), scene_.X_RC_told.inverse(), scene_.landmarks.corners_P),
       X_RC_(scene_.X_RC_told),
+      X_RC_tick_(scene_.X_RC_told),
       chain_(scene_.psm),
       participant_(hfv::service::ParticipantOptionsFor(startup, "hfv-controller")),
       heartbeat_(participant_, "controller"),
@@ -54,11 +55,17 @@ ControllerNode::ControllerNode(const hfv::service::Startup& startup)
       wrench_reader_(participant_, topics::kMeasuredCf, 256),
       js_reader_(participant_, topics::kMeasuredJs, lockstep_ ? 256 : 4),
       directive_reader_(participant_, topics::kDirective, 256),
+      ecm_cp_reader_(scene_.ecm_moves ? std::make_unique<hfv::dds::Reader<msg::CartesianPosePubSubType>>(
+                                            participant_, topics::kEcmMeasuredCp, lockstep_ ? 256 : 4)
+                                      : nullptr),
       js_in_(js_reader_, topics::kMeasuredJs),
       features_in_(features_reader_, topics::kFeatures),
       spots_in_(spots_reader_, topics::kSpotTargets),
       wrench_in_(wrench_reader_, topics::kMeasuredCf),
       directive_in_(directive_reader_, topics::kDirective),
+      ecm_cp_in_(ecm_cp_reader_ ? std::make_unique<hfv::service::Input<msg::CartesianPosePubSubType>>(
+                                      *ecm_cp_reader_, topics::kEcmMeasuredCp)
+                                : nullptr),
       writers_(participant_, "hfv-controller"),
       hold_(scene_.X_RT_home) {
   writers_.Watch(directive_reader_, "hfv/directive");
@@ -88,8 +95,26 @@ int ControllerNode::Run() {
 }
 
 std::vector<hfv::service::InputPort*> ControllerNode::Inputs() {
-  if (lockstep_) return {&js_in_, &features_in_, &spots_in_, &wrench_in_, &directive_in_};
-  return {&features_in_, &js_in_, &spots_in_, &wrench_in_, &directive_in_};
+  std::vector<hfv::service::InputPort*> inputs = {&js_in_, &features_in_, &spots_in_, &wrench_in_, &directive_in_};
+  if (!lockstep_) std::swap(inputs[0], inputs[1]);
+  if (ecm_cp_in_) inputs.push_back(ecm_cp_in_.get());
+  return inputs;
+}
+
+// A moving endoscope: the camera pose of this tick's image, X_RC_ carried by the ECM's motion since its start
+// joints (X_C0C_ = X_EC0^-1 X_EC, the encoders'). False without a valid ECM/measured_cp: the tick then holds.
+bool ControllerNode::CameraPoseOfTick() {
+  if (!ecm_cp_in_) {
+    X_RC_tick_ = X_RC_;
+    return true;
+  }
+  const msg::CartesianPose& cp = ecm_cp_in_->sample();
+  if (!ecm_cp_in_->have() || !ecm_cp_in_->fresh() || !cp.valid()) return false;
+  const Pose X_EC = hfv::frames::FromPositionQuaternion(cp.position_m().data(), cp.orientation_xyzw().data());
+  if (!hfv::frames::IsValidPose(X_EC)) return false;
+  X_C0C_ = scene_.X_EC0.inverse() * X_EC;
+  X_RC_tick_ = X_RC_ * X_C0C_;
+  return true;
 }
 
 void ControllerNode::Deactivate(const hfv::service::DriverStats& stats) {
@@ -114,6 +139,10 @@ void ControllerNode::Step(const hfv::service::StepTick& t) {
                       directive_in_.have(),
                       !js_ok || !wrench_ok || !features_in_.fresh() ? msg::HOLD_STALE_INPUT : msg::HOLD_NONE};
   if (!js_ok) {  // realtime: no joints to serve from; the latched pose, unchanged
+    Publish(t.tick, t.stamp_ns, Hold(msg::HOLD_STALE_INPUT), in);
+    return;
+  }
+  if (!CameraPoseOfTick()) {  // features in a camera frame not known: the latched pose
     Publish(t.tick, t.stamp_ns, Hold(msg::HOLD_STALE_INPUT), in);
     return;
   }
@@ -264,7 +293,7 @@ void ControllerNode::LearnMarkerHeight(const Pose& X_RT, const TickInputs& in) {
     centres_C[j] = Vec3(Z * in.features.s_px()[2 * j] / scene_.intrinsics.fx_px,
                         Z * in.features.s_px()[2 * j + 1] / scene_.intrinsics.fy_px, Z);
   }
-  if (marker_height_.Add(X_RT, centres_C)) {
+  if (ecm_cp_in_ ? marker_height_.Add(X_RT, centres_C, X_C0C_.inverse()) : marker_height_.Add(X_RT, centres_C)) {
     last_marker_sample_ = X_RT;
     have_marker_sample_ = true;
     marker_samples_since_solve_++;
@@ -301,6 +330,7 @@ void ControllerNode::UpdateMarkerHeight(long spot) {
     X_CR.linear() = hfv::frames::ExpSO3(e.rotation_C) * X_CR.linear();
     X_CR.translation() += e.translation_C;
     X_RC_ = X_CR.inverse();
+    X_RC_tick_ = ecm_cp_in_ ? X_RC_ * X_C0C_ : X_RC_;
   }
 }
 
@@ -339,7 +369,7 @@ ControllerNode::Outcome ControllerNode::Servo(const Pose& X_RT, long spot, const
   Pose X_CS = Pose::Identity();
   X_CS.linear() << x_C, z_C.cross(x_C), z_C;
   X_CS.translation() = Vec3(target->position_C_m()[0], target->position_C_m()[1], target->position_C_m()[2]);
-  const Eigen::Matrix3d& R_RC = X_RC_.linear();
+  const Eigen::Matrix3d& R_RC = X_RC_tick_.linear();
   const Vec3 n_R = NormalToUse(X_RT, R_RC, z_C, in);
   normal_sigma_rad_ = target->normal_sigma_rad();
   Pose X_CS_refined = hfv::control::TiltOnto(X_CS, R_RC.transpose() * n_R);
@@ -385,7 +415,7 @@ ControllerNode::Outcome ControllerNode::AwaitEstimate(const Pose& X_RT, long spo
   o.X_RT_target = X_spot_start_;
   const uint64_t waited = last_tick_ - spot_since_tick_;
   if (waited > estimate_wait_ticks_) {
-    const Pose aside = hfv::control::LookAsidePose(camera_, X_RC_, X_spot_start_, kLookAsideM,
+    const Pose aside = hfv::control::LookAsidePose(camera_, X_RC_tick_, X_spot_start_, kLookAsideM,
                                                    waited > 2 * estimate_wait_ticks_);
     hfv::control::HomeOutput h;
     if (home_.Step(X_RT, aside, &h) == hfv::control::LawStatus::kOk) o.X_RT_target = h.X_RT_next;
@@ -433,7 +463,7 @@ Pose ControllerNode::DepthFromTouch(const Pose& X_RT, const Pose& X_CS, const Ve
     const double disagree = std::acos(std::clamp(n_R.dot(normal_camera_R_), -1.0, 1.0));
     trust_touch_ = std::max(trust_touch_, std::clamp((disagree - kTouchTrustRad) / kTouchRampRad, 0.0, 1.0));
     if (trust_touch_ > 0.0) touch_ticks_ = std::min(touch_ticks_ + 1, kTouchBlendTicks);
-    const Pose& X_RC = X_RC_;
+    const Pose& X_RC = X_RC_tick_;
     const Vec3 spot_R = X_RC * X_CS.translation();
     const Vec3 moved_R = hfv::control::SpotOnTouchPlane(X_RC.translation(), spot_R, n_R, touch_R_, kTouchMaxMoveM);
     // What the line of sight already took of the camera's depth error is not corrected twice.
@@ -462,7 +492,7 @@ ControllerNode::Outcome ControllerNode::StepHybrid(const Pose& X_RT, const Pose&
     h.f_S[3 + i] = in.wrench.torque_nm()[i];
   }
   h.X_RT = X_RT;
-  h.X_RC = X_RC_;
+  h.X_RC = X_RC_tick_;
   // Always the orientation-target solve: the tilt step is controller.orientation_gain times the tilt toward n_R
   // and the image law solves vx, vy, vz, wz. With orientation_gain 0 (the parity profile) the tilt is left out
   // of the image law altogether: the six-axis law at the report's K, through one IK step per tick with q6
@@ -485,7 +515,7 @@ ControllerNode::Outcome ControllerNode::StepHybrid(const Pose& X_RT, const Pose&
   o.rotation_error = out.axis_error_rad;
   o.converged = out.contact && out.servo_error_rms_px <= servo_threshold_px_;
   if (position_tolerance_m_ > 0.0) {  // and on position (task.position_tolerance_m)
-    const Vec3 d = X_RT.translation() - X_RC_ * X_CS_refined.translation();
+    const Vec3 d = X_RT.translation() - X_RC_tick_ * X_CS_refined.translation();
     o.position_error = (d - d.dot(n_R) * n_R).norm();
     o.converged = o.converged && o.position_error <= position_tolerance_m_;
   }
@@ -504,7 +534,7 @@ void ControllerNode::ChooseRoll(long spot, const Pose& X_CS, const msg::JointSta
   hfv::control::PlateRollParams params = roll_params_;
   if (retry) params.avoid_rad = roll_tried_[spot];
   const hfv::control::PlateRollChoice c =
-      hfv::control::ChoosePlateRoll(camera_, X_RC_, X_CS, pattern_, scene_.psm, q, params);
+      hfv::control::ChoosePlateRoll(camera_, X_RC_tick_, X_CS, pattern_, scene_.psm, q, params);
   have_roll_ = true;
   roll_rad_ = c.ok ? c.roll_rad : 0.0;
   if (indexed) {

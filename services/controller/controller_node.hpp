@@ -6,7 +6,8 @@
 //   SERVO  HybridLaw: s, Z from hfv/features; f_S from PSM1/body/measured_cf; the directive's spot frame as the
 //          camera estimates it (hfv/spot_targets), its normal refined in contact from the force
 //          (control/spot_frame.hpp): the orientation target and s_d, Z_d both follow that one estimate. X_RC: as told (ecm.told_camera_error),
-//          corrected once the plate height is learned (control/marker_height.hpp). Told no surface, spot pose or
+//          corrected once the plate height is learned (control/marker_height.hpp); with a moving endoscope
+//          (ecm_view.enabled) carried to each tick's image by ECM/measured_cp of that tick. Told no surface, spot pose or
 //          normal. What it does for the camera's view (plate roll, stepping aside, turn rate, touch depth):
 //          docs/ARCHITECTURE.md, "The controller and the IK".
 //   HOME   HomeLaw toward the home pose.     RETRACT  HomeLaw toward the pose latched at its start lifted by
@@ -17,7 +18,8 @@
 //
 // Reads (QoS class of configs/dds/hfv_profiles.xml): hfv/features (sensor: s in px, depths in m, in C),
 //   hfv/spot_targets (state), PSM1/body/measured_cf (sensor: N and N m in S, with healthy), PSM1/measured_js
-//   (sensor: rad, the insertion in m), hfv/directive (command). Writes PSM1/servo_cp (command QoS; m and a unit
+//   (sensor: rad, the insertion in m), hfv/directive (command), with a moving endoscope ECM/measured_cp (sensor:
+//   X_EC; lockstep: of the tick; realtime: the newest). Writes PSM1/servo_cp (command QoS; m and a unit
 //   quaternion), hfv/control_status (status) and hfv/heartbeat (service "controller"; HOLD while holding).
 // lockstep: after its endpoints have matched (120 s wall, else exit 1) it serves each tick n of PSM1/measured_js
 //   once every other input of tick n is in, waiting up to sim.lockstep_wall_timeout_s for each; an input that
@@ -32,6 +34,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <vector>
 
@@ -121,7 +124,12 @@ class ControllerNode final : public hfv::service::Component {
   hfv::camera::PinholeCamera camera_;
   hfv::control::NormalRefiner refiner_;
   hfv::control::MarkerHeightEstimator marker_height_;
-  Pose X_RC_;  // the camera pose in R the law uses: the told one, corrected with the learned plate height
+  Pose X_RC_;  // the camera pose in R at the ECM's start joints: the told one, corrected with the learned plate height
+  // The camera pose in R of this tick's image, which the law uses: X_RC_ itself with a fixed endoscope, else X_RC_
+  // carried by the ECM's encoders (X_C0C_: this tick's camera in the start one, from ECM/measured_cp).
+  Pose X_RC_tick_;
+  Pose X_C0C_ = Pose::Identity();
+  bool CameraPoseOfTick();
   hfv::control::SpotPattern pattern_;  // its plate height: the told one, or the learned one (UpdateMarkerHeight)
   double marker_accept_sigma_m_ = 0.0;  // controller.marker_height_accept_sigma_m; 0: keep the told height
   Pose last_marker_sample_ = Pose::Identity();
@@ -178,6 +186,7 @@ class ControllerNode final : public hfv::service::Component {
   hfv::dds::Reader<msg::FilteredWrenchPubSubType> wrench_reader_;
   hfv::dds::Reader<msg::JointStatePubSubType> js_reader_;
   hfv::dds::Reader<msg::DirectivePubSubType> directive_reader_;
+  std::unique_ptr<hfv::dds::Reader<msg::CartesianPosePubSubType>> ecm_cp_reader_;  // a moving endoscope only
   // Inputs(): lockstep steps each tick of the measured joints with the other inputs of that tick; realtime each
   // new feature set with the newest other inputs (the joints and the wrench stale after 3 ticks).
   hfv::service::Input<msg::JointStatePubSubType> js_in_;
@@ -185,6 +194,7 @@ class ControllerNode final : public hfv::service::Component {
   hfv::service::Input<msg::SpotTargetsPubSubType> spots_in_;
   hfv::service::Input<msg::FilteredWrenchPubSubType> wrench_in_;
   hfv::service::Input<msg::DirectivePubSubType> directive_in_;
+  std::unique_ptr<hfv::service::Input<msg::CartesianPosePubSubType>> ecm_cp_in_;  // a moving endoscope only
   hfv::service::OneWriterGuard writers_;  // one supervisor
   double servo_threshold_px_ = 0.3, retract_height_m_ = 0.02, home_tol_m_ = 1e-4, home_tol_rad_ = 1e-3, f_d_ = 0.5;
   double position_tolerance_m_ = 0.0;  // task.position_tolerance_m: 0 off

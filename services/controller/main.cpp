@@ -24,6 +24,7 @@ const hfv::service::ServiceInfo kInfo{
         Reads(topics::kMeasuredCf, "the filtered wrench and its health"),
         Reads(topics::kDirective, "mode HOME/SERVO/RETRACT/HOLD and spot; one writer"),
         ReadsOptional(topics::kOperator, "clear-commander only"),
+        ReadsOptional(topics::kEcmMeasuredCp, "a moving endoscope only (ecm_view): the camera pose of each tick"),
         Writes(topics::kServoCp, "X_RT target; valid=false while holding"),
         WritesOptional(topics::kControlStatus, "servo error px RMS, force error, contact, converged, hold"),
     })};

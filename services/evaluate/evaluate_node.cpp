@@ -218,7 +218,7 @@ hfv::report::RunSummary Evaluator::Summarise(uint64_t end_tick) {
     if (task != nullptr) {
       s.phase = task->phase();
       s.current_spot = task->current_spot();
-      for (int i = 0; i < 8; ++i) s.spot_status[i] = task->spots()[i];
+      for (size_t i = 0; i < s.spot_status.size(); ++i) s.spot_status[i] = task->spots()[i];
     }
     s.normal_force_n.assign(gt.normal_force_samples_n().begin(),
                             gt.normal_force_samples_n().begin() + std::min<uint32_t>(gt.sample_count(), 64));

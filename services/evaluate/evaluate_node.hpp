@@ -79,7 +79,7 @@ class Evaluator {
   uint64_t first_clock_tick_ = kNoTick;
   uint64_t last_clock_tick_ = kNoTick;
   uint64_t contiguous_ = kNoTick;
-  std::array<uint32_t, 8> last_status_{};
+  std::array<uint32_t, hfv::msg::kMaxSpots> last_status_{};
   uint32_t last_phase_ = 0;
   bool ended_ = false;
   uint64_t end_task_tick_ = 0;

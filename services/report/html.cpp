@@ -138,7 +138,7 @@ void Builder::WriteHtml(const SpotSegments& segments) {
       << Fmt("%.2f", T(s.stamp_ns)) << " s";
     if (t != nullptr) {
       o << ", " << PhaseName(t->phase) << ", current spot " << t->current_spot << "; spots:";
-      for (uint32_t k = 0; k < std::min<uint32_t>(t->spot_count, 8); ++k) o << " " << k << " " << SpotStatusName(t->spots[k]);
+      for (uint32_t k = 0; k < std::min<uint32_t>(t->spot_count, hfv::msg::kMaxSpots); ++k) o << " " << k << " " << SpotStatusName(t->spots[k]);
     }
     o << "</figcaption></figure>\n";
   }

@@ -122,7 +122,7 @@ void Builder::FeaturePlot(int spot, const SpotSegments& seg) {
   bool have_sd = false;
   const auto target_row = [&](std::ostream& o, const TargetsRow& r) {
     if (seg.SpotOf(r.tick) != spot) return false;
-    const bool valid = spot < 8 && r.valid[spot];
+    const bool valid = spot < static_cast<int>(hfv::msg::kMaxSpots) && r.valid[spot];
     o << r.tick << ',' << T(r.stamp_ns);
     for (int k = 0; k < 8; ++k) o << ',' << (valid ? r.s_d_px[spot][k] : 0.0);
     o << ',' << (valid ? 1 : 0);

@@ -54,7 +54,7 @@ bool AddTargets(const mcap::Message& m, Recording* rec) {
   Stamp(s, &r.tick, &r.stamp_ns);
   for (uint32_t j = 0; j < std::min<uint32_t>(s.count(), msg::kMaxSpots); ++j) {
     const msg::SpotTarget& st = s.spots()[j];
-    if (st.spot_id() >= 8) continue;
+    if (st.spot_id() >= hfv::msg::kMaxSpots) continue;
     std::copy(st.s_d_px().begin(), st.s_d_px().end(), r.s_d_px[st.spot_id()].begin());
     r.valid[st.spot_id()] = st.valid();
   }

@@ -29,6 +29,7 @@
 #include <string>
 #include <vector>
 
+#include <hfv/msg/hfv.h>
 #include <opencv2/core.hpp>
 
 namespace hfv::reporting {
@@ -49,8 +50,8 @@ struct FeatureRow {
 struct TargetsRow {
   uint64_t tick = 0;
   int64_t stamp_ns = 0;
-  std::array<std::array<double, 8>, 8> s_d_px{};
-  std::array<bool, 8> valid{};  ///< the message holds the spot and its s_d is valid
+  std::array<std::array<double, 8>, hfv::msg::kMaxSpots> s_d_px{};
+  std::array<bool, hfv::msg::kMaxSpots> valid{};  ///< the message holds the spot and its s_d is valid
 };
 
 struct TruthRow {
@@ -86,7 +87,7 @@ struct TaskRow {
   uint32_t phase = 0;
   int32_t current_spot = -1;
   uint32_t spot_count = 0;
-  std::array<uint32_t, 8> spots{};
+  std::array<uint32_t, hfv::msg::kMaxSpots> spots{};
 };
 
 struct Snapshot {
