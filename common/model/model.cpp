@@ -11,6 +11,8 @@
 #include <string>
 #include <utility>
 
+#include "model/ecm_params.hpp"
+
 namespace hfv::model {
 namespace {
 
@@ -530,6 +532,7 @@ Scene::Scene(const System& s)
       landmarks(MakeLandmarkGeometry(s)),
       truth(MakeTrueScene(s, landmarks)) {
   ecm_moves = s.has_ecm_view() && s.ecm_view().enabled();
+  if (s.has_ecm_view()) ecm_view = MakeEcmViewLawParams(s, ecm, intrinsics, tick_s);
   if (!kinematics::WithinLimits(psm, q_home)) {
     Fail(s, s.home().has_joint_positions() ? "home.joint_positions.q" : "home.x_rt", "outside the PSM's joint limits");
   }

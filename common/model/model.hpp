@@ -28,6 +28,7 @@
 #include "config/system_config.hpp"
 #include "control/home_law.hpp"
 #include "control/hybrid_law.hpp"
+#include "ecm/view_law.hpp"
 #include "frames/frames.hpp"
 #include "ik/ik.hpp"
 #include "kinematics/dh_chain.hpp"
@@ -136,6 +137,9 @@ struct Scene {
   kinematics::ChainModel ecm;
   kinematics::JointVector q_ecm;  ///< held ECM joint values (the start pose when the ECM moves)
   bool ecm_moves = false;         ///< ecm_view.enabled: hfv-ecm commands the ECM, the camera pose is per image
+  /// hfv-ecm's view law (MakeEcmViewLawParams), validated whenever the config has an ecm_view block, enabled or
+  /// not, so that a bad value fails every service at start; the law's defaults when there is no block.
+  ecm::EcmViewLawParams ecm_view;
   frames::Pose X_WR;              ///< RCM (PSM base) in the world
   frames::Pose X_WE;              ///< ECM base in the world
   frames::Pose X_WC;              ///< camera in the world

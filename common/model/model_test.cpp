@@ -561,6 +561,55 @@ TEST(Model, RejectedValuesNameTheConfigField) {
   }
 }
 
+TEST(Model, EcmViewShipsTheLawsDefaultsOffAndNamesRejectedFields) {
+  const config::System base = config::LoadSystemConfig(kDefault);
+  ASSERT_TRUE(base.has_ecm_view());
+  EXPECT_FALSE(base.ecm_view().enabled());  // every existing scene keeps a fixed endoscope
+  const Scene scene(base);
+  EXPECT_FALSE(scene.ecm_moves);
+  // The shipped values are the law's tested defaults, but the working distance, which is the default camera's
+  // 0.117 m to the middle spot within the depth deadband; max_dt_s is the tick.
+  const ecm::EcmViewLawParams d;
+  const ecm::EcmViewLawParams& p = scene.ecm_view;
+  EXPECT_EQ(p.region_u_min, d.region_u_min);
+  EXPECT_EQ(p.region_v_max, d.region_v_max);
+  EXPECT_EQ(p.deadband_px, d.deadband_px);
+  EXPECT_EQ(p.border_margin_px, d.border_margin_px);
+  EXPECT_EQ(p.image_gain_per_s, d.image_gain_per_s);
+  EXPECT_EQ(p.velocity_max, d.velocity_max);
+  EXPECT_EQ(p.acceleration_max, d.acceleration_max);
+  EXPECT_EQ(p.blocked_fraction, d.blocked_fraction);
+  EXPECT_EQ(p.max_dt_s, scene.tick_s);
+  EXPECT_NEAR(p.working_distance_m, 0.115, 1e-12);
+  for (int i = 0; i < ecm::kEcmJoints; ++i) EXPECT_LT(p.velocity_max[i], scene.ecm.VelocityLimits()[i]) << i;
+  {  // a cap at the ECM joint's own cap (0.2 m/s for the insertion)
+    config::System s = base;
+    s.mutable_ecm_view()->set_velocity_max(2, 0.2);
+    const auto [path, what] = ErrorOf([&] { Scene{s}; });
+    EXPECT_EQ(path, "ecm_view.velocity_max[2]") << what;
+    EXPECT_NE(what.find("rejected by hfv::ecm"), std::string::npos) << what;
+  }
+  {  // a region inside out, with the view off: checked all the same
+    config::System s = base;
+    s.mutable_ecm_view()->set_region_v_min(0.8);
+    const auto [path, what] = ErrorOf([&] { Scene{s}; });
+    EXPECT_EQ(path, "ecm_view.region_v_max") << what;
+  }
+  {  // a gain the tick cannot carry (gain x tick >= 1; outside the schema too, the bridge names it all the same)
+    config::System s = base;
+    s.mutable_ecm_view()->set_image_gain_per_s(31.0);
+    const auto [path, what] = ErrorOf([&] { Scene{s}; });
+    EXPECT_EQ(path, "ecm_view.image_gain_per_s") << what;
+  }
+  {  // no block: the law's defaults, nothing checked, nothing moves
+    config::System s = base;
+    s.clear_ecm_view();
+    const Scene none(s);
+    EXPECT_FALSE(none.ecm_moves);
+    EXPECT_EQ(none.ecm_view.working_distance_m, d.working_distance_m);
+  }
+}
+
 TEST(Model, ToldCameraErrorMovesOnlyTheControllersCameraPose) {
   config::System s = config::LoadSystemConfig(kDefault);
   const Scene exact(s);
