@@ -90,8 +90,59 @@ bool ReadFile(const std::string& path, std::string* out) {
 
 int Usage() {
   std::cerr << "usage: hfv-config check FILE\n"
+               "       hfv-config get FILE FIELD\n"
                "       hfv-config merge --base FILE [--overlay FILE]... --out FILE\n";
   return 2;
+}
+
+// One singular scalar field's value as text ("true" / "false", numbers, enum names, strings).
+std::string ScalarText(const Message& m, const FieldDescriptor* f) {
+  const Reflection* r = m.GetReflection();
+  switch (f->cpp_type()) {
+    case FieldDescriptor::CPPTYPE_DOUBLE: {
+      std::ostringstream os;
+      os.precision(17);
+      os << r->GetDouble(m, f);
+      return os.str();
+    }
+    case FieldDescriptor::CPPTYPE_FLOAT: return std::to_string(r->GetFloat(m, f));
+    case FieldDescriptor::CPPTYPE_INT32: return std::to_string(r->GetInt32(m, f));
+    case FieldDescriptor::CPPTYPE_INT64: return std::to_string(r->GetInt64(m, f));
+    case FieldDescriptor::CPPTYPE_UINT32: return std::to_string(r->GetUInt32(m, f));
+    case FieldDescriptor::CPPTYPE_UINT64: return std::to_string(r->GetUInt64(m, f));
+    case FieldDescriptor::CPPTYPE_BOOL: return r->GetBool(m, f) ? "true" : "false";
+    case FieldDescriptor::CPPTYPE_ENUM: return r->GetEnum(m, f)->name();
+    case FieldDescriptor::CPPTYPE_STRING: return r->GetString(m, f);
+    case FieldDescriptor::CPPTYPE_MESSAGE: break;
+  }
+  return "";
+}
+
+// `path` ("ecm_view.enabled"): singular fields joined by dots, the last a scalar. An unset field reads as its
+// default (an absent message's fields too), as the services read it. Returns false with `error` set otherwise.
+bool GetField(const Message& root, const std::string& path, std::string* value, std::string* error) {
+  const Message* m = &root;
+  size_t begin = 0;
+  for (;;) {
+    const size_t dot = path.find('.', begin);
+    const std::string name = path.substr(begin, dot == std::string::npos ? std::string::npos : dot - begin);
+    const FieldDescriptor* f = m->GetDescriptor()->FindFieldByName(name);
+    if (f == nullptr || f->is_repeated()) {
+      *error = "'" + path + "': " + m->GetDescriptor()->full_name() + " has no singular field '" + name + "'";
+      return false;
+    }
+    const bool last = dot == std::string::npos;
+    if (last != (f->cpp_type() != FieldDescriptor::CPPTYPE_MESSAGE)) {
+      *error = "'" + path + "': '" + name + (last ? "' is a message, expected a scalar" : "' is not a message");
+      return false;
+    }
+    if (last) {
+      *value = ScalarText(*m, f);
+      return true;
+    }
+    m = &m->GetReflection()->GetMessage(*m, f);
+    begin = dot + 1;
+  }
 }
 
 }  // namespace
@@ -101,6 +152,7 @@ int Main(int argc, char** argv) {
   if (args.empty() || args[0] == "--help" || args[0] == "-h") {
     std::cout << "hfv-config: builds and checks hfv system configs (hfv.config.System, text format)\n\n"
                  "  hfv-config check FILE\n"
+                 "  hfv-config get FILE FIELD   (e.g. ecm_view.enabled: prints its value; unset reads as the default)\n"
                  "  hfv-config merge --base FILE [--overlay FILE]... --out FILE\n\n"
                  "An overlay (scenario) is a partial config: its fields replace the base's; sub-messages merge\n"
                  "field by field, a repeated field replaces the whole list. The result is validated.\n";
@@ -114,6 +166,17 @@ int Main(int argc, char** argv) {
         std::cerr << args[1] << ": warning: " << w << "\n";
       }
       std::cout << args[1] << ": ok\n";
+      return 0;
+    }
+    if (args[0] == "get") {
+      if (args.size() != 3) return Usage();
+      const hfv::config::System system = hfv::config::LoadSystemConfig(args[1]);
+      std::string value, error;
+      if (!GetField(system, args[2], &value, &error)) {
+        std::cerr << "hfv-config: " << error << "\n";
+        return 2;
+      }
+      std::cout << value << "\n";
       return 0;
     }
     if (args[0] != "merge") return Usage();
