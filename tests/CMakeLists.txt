@@ -46,6 +46,11 @@ hfv_add_netns_test(ports_test 25 SOURCES integration/ports_test.cpp DEPS hfv_dds
 hfv_add_netns_test(sim_process_test 50 SOURCES integration/sim_process_test.cpp DEPS hfv_dds hfv_service hfv_model
                    ARGS --sim $<TARGET_FILE:hfv-sim>)
 add_dependencies(sim_process_test hfv-sim)
+# hfv-ecm in lockstep with hfv-sim, hfv-camera and hfv-force: the endoscope brings the tool into view within its
+# caps and holds in contact; --help and bad configs (domains 210..214).
+hfv_add_netns_test(ecm_process_test 210 SOURCES integration/ecm_process_test.cpp DEPS hfv_dds hfv_service hfv_model
+                   ARGS --bin ${PROJECT_BINARY_DIR}/services TIMEOUT 300)
+add_dependencies(ecm_process_test hfv-sim hfv-camera hfv-force hfv-ecm hfv-config)
 # DDS Security against the real hfv-sim (label security; domains 185..189): an unauthenticated participant sees
 # nothing and its commands never arrive; read-only identities cannot write commands; bad security files stop a
 # service with a clear error.
