@@ -1,5 +1,6 @@
 #include "ecm_node.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <stdexcept>
