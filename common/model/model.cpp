@@ -11,6 +11,8 @@
 #include <string>
 #include <utility>
 
+#include "model/ecm_params.hpp"
+
 namespace hfv::model {
 namespace {
 
@@ -584,6 +586,7 @@ Scene::Scene(const System& s)
   if (ecm_moves && s.features().source() == config::ORACLE) {
     Fail(s, "ecm_view.enabled", "a moving endoscope needs features.source IMAGE (the oracle's spot frames are fixed in the camera)");
   }
+  if (s.has_ecm_view()) ecm_view = MakeEcmViewLawParams(s, ecm, intrinsics, tick_s);
   if (!kinematics::WithinLimits(psm, q_home)) {
     Fail(s, s.home().has_joint_positions() ? "home.joint_positions.q" : "home.x_rt", "outside the PSM's joint limits");
   }
