@@ -144,8 +144,8 @@ void CheckSpots(const System& s, IssueList& issues) {
   const std::string list_path =
       s.spots().has_line() ? "spots.line" : s.spots().has_arc() ? "spots.arc" : "spots.list.centres";
   const surface::Surface surf(SkinSurface(s.skin()));
-  if (frames.size() > 8) {
-    issues.Add(list_path, "has " + std::to_string(frames.size()) + " spots, expected at most 8");
+  if (frames.size() > 16) {  // idl kMaxSpots
+    issues.Add(list_path, "has " + std::to_string(frames.size()) + " spots, expected at most 16");
   }
   const auto corners = CornerPoints(s.landmarks());
   const double r = s.landmarks().sphere_radius_m();

@@ -269,7 +269,7 @@ bool EcmViewLaw::ChooseMode(const EcmViewInputs& in, const PointBox& b, bool dep
     return true;
   }
   recentring_ = false;
-  const Rect& t = track_target_;
+  const Rect& t = in.centre_points ? track_target_ : recentre_target_;
   e_img << AxisError(b.u0, b.u1, t.u0, t.u1), AxisError(b.v0, b.v1, t.v0, t.v1);
   out->image_error_px = e_img;
   const double e_max = e_img.cwiseAbs().maxCoeff();

@@ -97,6 +97,10 @@ struct EcmViewInputs {
   bool target_depth_known = false;        ///< target_depth_m holds the target's depth (z in C) [m]
   double target_depth_m = 0.0;            ///< used when known, finite and > 0; otherwise the depth term is off
   bool tool_in_contact = false;
+  /// Out of contact: true, the points' box is kept in the central region; false (nothing to centre on yet, e.g.
+  /// no target quartet seen: centring the tool alone could turn the view away from the target), only inside the
+  /// image shrunk by border_margin_px + recentre_clearance_px.
+  bool centre_points = true;
   double dt_s = 0.033;                    ///< time to the next tick [s]
 };
 

@@ -318,6 +318,43 @@ TEST(EcmViewLaw, FrozenInContactCommandsQ) {
   }
 }
 
+// With nothing to centre on (centre_points false: the tool alone, no target seen yet) the points are only kept
+// inside the image shrunk by border_margin_px + recentre_clearance_px: a quartet 3 cm off the axis, which the central
+// region would pull in, is left where it is; one at the image's edge is brought in, to that inner border only.
+TEST(EcmViewLaw, WithNothingToCentreOnKeepsThePointsInViewOnly) {
+  const ChainModel model = EcmModel();
+  const camera::PinholeCamera cam(camera::DefaultIntrinsics());
+  const EcmViewLawParams p;
+  const View off = Observe(model, cam, kQ0, Quartet(model, kQ0, Vec3(0.03, 0.0, 0.1)));
+  EcmViewInputs in = InputsFor(kQ0, off, false);
+  in.centre_points = false;
+  EcmViewLaw law(model, cam.intrinsics(), p);
+  EXPECT_EQ(law.Step(in).mode, EcmViewMode::kHold);
+  in.centre_points = true;
+  EcmViewLaw centring(model, cam.intrinsics(), p);
+  EXPECT_EQ(centring.Step(in).mode, EcmViewMode::kTrack);
+  // Near the edge: tracked until inside the inner border, not to the central region.
+  EcmViewLaw edge_law(model, cam.intrinsics(), p);
+  Vec4 q = kQ0;
+  const std::vector<Vec3> pts = Quartet(model, kQ0, Vec3(0.037, 0.0, 0.1));
+  const double inner = p.border_margin_px + p.recentre_clearance_px;
+  const double W = cam.intrinsics().width_px;
+  EXPECT_GT(BoxOf(Observe(model, cam, q, pts)).u1, W - 0.5 - inner + p.deadband_px);
+  bool moved = false;
+  for (int i = 0; i < 120; ++i) {
+    const View v = Observe(model, cam, q, pts);
+    EcmViewInputs e = InputsFor(q, v, false);
+    e.centre_points = false;
+    const EcmViewOutcome out = edge_law.Step(e);
+    moved = moved || out.mode == EcmViewMode::kTrack;
+    q = out.q_cmd;
+  }
+  EXPECT_TRUE(moved);
+  const Box b = BoxOf(Observe(model, cam, q, pts));
+  EXPECT_LE(b.u1, W - 0.5 - inner + p.deadband_px);
+  EXPECT_GT(OutsideRegion(b, p, cam.intrinsics()), 40.0) << "kept in view, not centred";
+}
+
 // In contact with a point inside the border margin, the law pivots just enough to clear it: the points end
 // between border_margin_px + recentre_clearance_px / 2 and a little past border_margin_px + recentre_clearance_px
 // from the edge (not centred), insertion untouched, then it freezes again.

@@ -58,7 +58,7 @@ double NormalErrorDeg(const frames::Pose& X_WR, const frames::Vec3& n_R, const f
 /// RMS over the 4 landmarks of the distance between the true image and the image with the tool at X_WT_ideal.
 double ImageError(const ImageModel& m, const TickSample& t, const frames::Pose& X_WT_ideal) {
   const camera::PinholeCamera cam(m.intrinsics);
-  const frames::Pose X_CW = m.X_WC.inverse();
+  const frames::Pose X_CW = (t.camera_moves ? t.X_WC : m.X_WC).inverse();
   double sum = 0.0;
   for (size_t i = 0; i < 4; ++i) {
     camera::SphereImage img;

@@ -75,6 +75,9 @@ struct TickSample {
   frames::Vec3 contact_normal_W = frames::Vec3::UnitZ();   ///< true OUTWARD normal at the tip's closest surface point
   double penetration_m = 0.0;                               ///< true penetration along that normal (0 out of contact)
   std::array<camera::Vec2, 4> ee_image_px{};  ///< true end-effector landmark image (centred px)
+  /// A moving endoscope: the true camera pose of the tick's image (else ImageModel::X_WC, the fixed one).
+  bool camera_moves = false;
+  frames::Pose X_WC = frames::Pose::Identity();
   double servo_error_px_reported = 0.0;       ///< the controller's own status of the tick (self-reported)
   bool controller_holding = false;
   /// The controller's status of this tick arrived (hfv/control_status); the fields below are its normals.

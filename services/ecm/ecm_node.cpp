@@ -149,6 +149,7 @@ void EcmNode::Step(const hfv::service::StepTick& t) {
     in.q = q;
     in.points = points_.data();
     in.num_points = GatherPoints(&in.target_depth_known, &in.target_depth_m);
+    in.centre_points = points_[4].valid;  // the tool alone is only kept in view: the target may be beside it
     in.tool_in_contact = InContact();
     in.dt_s = scene_.tick_s;
     const ecm::EcmViewOutcome out = law_.Step(in);

@@ -233,6 +233,10 @@ hfv::report::RunSummary Evaluator::Summarise(uint64_t end_tick) {
     for (size_t i = 0; i < 4; ++i) {
       s.ee_image_px[i] = hfv::camera::Vec2(gt.ee_landmarks_image_px()[2 * i], gt.ee_landmarks_image_px()[2 * i + 1]);
     }
+    if (scene_.ecm_moves) {
+      s.camera_moves = true;
+      s.X_WC = hfv::frames::FromPositionQuaternion(gt.X_WC_position_m().data(), gt.X_WC_orientation_xyzw().data());
+    }
     auto c = control_.find(tick);
     if (c != control_.end()) {
       s.servo_error_px_reported = c->second.servo_error_px_rms();

@@ -642,6 +642,7 @@ void SimNode::PublishTruth(int64_t stamp, uint32_t count, const double* normals)
     truth_.contact_normal_W()[k] = last.contact.normal_W[k];
   }
   truth_.tangential_force_n(last.contact.tangential_force_n);
+  CopyPose(ecm_.X_WC(), truth_.X_WC_position_m(), truth_.X_WC_orientation_xyzw());
   // Lockstep: the max over the tick's steps; realtime: the value at the tick's end.
   truth_.peak_tangential_force_n(lockstep_ && tick_ > 0 ? std::max(world_.LastTick().tangential_force_max_n,
                                                                    last.contact.tangential_force_n)
