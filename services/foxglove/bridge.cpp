@@ -154,8 +154,8 @@ class Bridge {
     for (size_t i = 0; i < specs.size(); ++i) {
       const std::string& topic = specs[i].topic;
       const bool image = topic == topics::kImage;
-      const bool scene_input =
-          topic == topics::kMeasuredJs || topic == topics::kLandmarkColours || topic == topics::kMeasuredCf;
+      const bool scene_input = topic == topics::kMeasuredJs || topic == topics::kLandmarkColours ||
+                               topic == topics::kMeasuredCf || topic == topics::kEcmMeasuredCp;
       const bool clock = topic == topics::kClock;
       wire::TickFilter filter;
       if (image) {
@@ -167,7 +167,7 @@ class Bridge {
         };
       } else {
         // Nothing is copied or queued for a topic that no client needs: the bridge costs the run little while
-        // nobody watches (the clock feeds every client's time frames, three topics feed the scene).
+        // nobody watches (the clock feeds every client's time frames, four topics feed the scene).
         Channel* channel = channels_[i].get();
         filter = [this, channel, scene_input, clock](uint64_t) {
           return channel->subscribers.load() > 0 || (clock && open_clients_.load() > 0) ||
@@ -415,12 +415,7 @@ class Bridge {
 
   void SendScene(const Hdl* only, bool with_static) {
     if (with_static) PublishJson(scene_channel_, last_stamp_ns_, scene_.StaticUpdate(last_stamp_ns_), only);
-    SceneInputs in;
-    in.q = q_;
-    in.spot_status = spot_status_;
-    in.have_force = have_force_;
-    in.force_S = force_S_;
-    PublishJson(scene_channel_, last_stamp_ns_, scene_.LiveUpdate(last_stamp_ns_, in), only);
+    PublishJson(scene_channel_, last_stamp_ns_, scene_.LiveUpdate(last_stamp_ns_, scene_inputs_), only);
   }
 
   void OnSample(const wire::RawSample& s) {
@@ -440,19 +435,25 @@ class Bridge {
     } else if (topic == topics::kMeasuredJs) {
       msg::JointState js;
       if (dds::DeserializeBytes<msg::JointStatePubSubType>(s.cdr.data(), s.cdr.size(), js)) {
-        q_.assign(js.position().begin(), js.position().end());
+        scene_inputs_.q.assign(js.position().begin(), js.position().end());
       }
     } else if (topic == topics::kLandmarkColours) {
       msg::LandmarkColours lc;
       if (dds::DeserializeBytes<msg::LandmarkColoursPubSubType>(s.cdr.data(), s.cdr.size(), lc)) {
         const uint32_t n = std::min<uint32_t>(lc.spot_count(), static_cast<uint32_t>(lc.spots().size()));
-        spot_status_.assign(lc.spots().begin(), lc.spots().begin() + n);
+        scene_inputs_.spot_status.assign(lc.spots().begin(), lc.spots().begin() + n);
       }
     } else if (topic == topics::kMeasuredCf) {
       msg::FilteredWrench w;
       if (dds::DeserializeBytes<msg::FilteredWrenchPubSubType>(s.cdr.data(), s.cdr.size(), w)) {
-        force_S_ = frames::Vec3(w.force_n()[0], w.force_n()[1], w.force_n()[2]);
-        have_force_ = true;
+        scene_inputs_.force_S = frames::Vec3(w.force_n()[0], w.force_n()[1], w.force_n()[2]);
+        scene_inputs_.have_force = true;
+      }
+    } else if (topic == topics::kEcmMeasuredCp) {
+      msg::CartesianPose cp;
+      if (dds::DeserializeBytes<msg::CartesianPosePubSubType>(s.cdr.data(), s.cdr.size(), cp) && cp.valid()) {
+        scene_inputs_.X_EC = frames::FromPositionQuaternion(cp.position_m().data(), cp.orientation_xyzw().data());
+        scene_inputs_.have_camera = true;
       }
     }
     Publish(channel, s.stamp_ns, s.cdr.data(), s.cdr.size());
@@ -469,7 +470,7 @@ class Bridge {
         scene_gate_.Pass()) {
       last_stamp_ns_ = std::max(last_stamp_ns_, s.stamp_ns);
       SendScene(nullptr, false);
-      PublishJson(tf_channel_, s.stamp_ns, scene_.Transforms(s.stamp_ns, q_));
+      PublishJson(tf_channel_, s.stamp_ns, scene_.Transforms(s.stamp_ns, scene_inputs_));
     }
   }
 
@@ -492,10 +493,7 @@ class Bridge {
   int64_t session_id_ = wire::WallNowNs();
   // The scene's live state.
   int64_t last_stamp_ns_ = 0;
-  std::vector<double> q_;
-  std::vector<uint32_t> spot_status_;
-  bool have_force_ = false;
-  frames::Vec3 force_S_ = frames::Vec3::Zero();
+  SceneInputs scene_inputs_;  // joints, landmark colours, force, camera: the last sample of each
   std::unique_ptr<msg::CameraImage> image_;
 };
 

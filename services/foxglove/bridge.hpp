@@ -20,7 +20,7 @@
 // client. A client that does not keep up (more than 32 MiB waiting in its socket) loses messages rather than
 // slowing anything: they are counted and printed at exit. The sim never waits for the bridge. A sample is
 // copied and queued only for a topic some client needs (the clock while any client is connected; joint state,
-// landmark colours and force while the scene or the transforms are watched).
+// landmark colours, force and the ECM's camera pose while the scene or the transforms are watched).
 // Stops on SIGINT/SIGTERM: closes every connection (going away) and prints what it sent.
 #pragma once
 

@@ -1,6 +1,7 @@
 // Foxglove encodings: base64 against RFC 4648's vectors, a RawImage frame pixel for pixel, the schema texts as
 // JSON, and the scene of the default config: the arm ends at the FK tip, the spheres take their status colours,
-// the force arrow points along the force in W, every frame transform is there; the layout file names only
+// the force arrow points along the force in W, every frame transform is there, the endoscope and W -> E -> C
+// follow the measured ECM pose; the layout file names only
 // channels that hfv-foxglove serves.
 #include <gtest/gtest.h>
 
@@ -180,11 +181,95 @@ TEST_F(Scene, StaticSkinLiesOnTheSurfaceAndTransformsNameEveryFrame) {
     ASSERT_TRUE(sp.ok);
     EXPECT_NEAR(p.at("z").get<double>(), sp.point_W.z(), 1e-12);
   }
-  const json tf = builder_.Transforms(0, {0, 0, 0.1163, 0, 0, 0, 0});
+  fox::SceneInputs in;
+  in.q = {0, 0, 0.1163, 0, 0, 0, 0};
+  const json tf = builder_.Transforms(0, in);
   std::set<std::string> children;
   for (const auto& t : tf.at("transforms")) children.insert(t.at("child_frame_id").get<std::string>());
-  EXPECT_TRUE(children.count("R") && children.count("C") && children.count("T") && children.count("S1"));
-  EXPECT_EQ(children.size(), 3 + builder_.SpotCount());
+  EXPECT_TRUE(children.count("R") && children.count("E") && children.count("C") && children.count("T") &&
+              children.count("S1"));
+  EXPECT_EQ(children.size(), 4 + builder_.SpotCount());
+}
+
+hfv::frames::Pose TransformOf(const json& tf, const std::string& child, std::string* parent) {
+  for (const auto& t : tf.at("transforms")) {
+    if (t.at("child_frame_id") != child) continue;
+    *parent = t.at("parent_frame_id").get<std::string>();
+    const json& r = t.at("rotation");
+    hfv::frames::Pose X = hfv::frames::Pose::Identity();
+    X.linear() = Eigen::Quaterniond(r.at("w").get<double>(), r.at("x").get<double>(), r.at("y").get<double>(),
+                                    r.at("z").get<double>())
+                     .toRotationMatrix();
+    X.translation() = Vec(t.at("translation"));
+    return X;
+  }
+  ADD_FAILURE() << "no transform to " << child;
+  return hfv::frames::Pose::Identity();
+}
+
+// The endoscope and W -> E -> C follow ECM/measured_cp: an ECM moved away from its held joints puts the shaft's
+// end, the frustum's apex and the E -> C transform at FK of the new joints; before any sample, the config's pose.
+TEST_F(Scene, EndoscopeAndCameraFrameFollowTheMeasuredEcmPose) {
+  fox::SceneInputs in;
+  in.q = {0, 0, 0.1163, 0, 0, 0, 0};
+  std::string parent;
+  // No sample yet: the config's held camera, X_WE X_EC0 = the scene's X_WC.
+  {
+    const json tf = builder_.Transforms(0, in);
+    const hfv::frames::Pose X_WE = TransformOf(tf, "E", &parent);
+    EXPECT_EQ(parent, "W");
+    const hfv::frames::Pose X_EC = TransformOf(tf, "C", &parent);
+    EXPECT_EQ(parent, "E");
+    EXPECT_LT(((X_WE * X_EC).matrix() - model_.X_WC.matrix()).cwiseAbs().maxCoeff(), 1e-12);
+  }
+  // The ECM moved: yaw +0.2 rad, pitch -0.1 rad, insertion +1 cm from its held joints.
+  hfv::kinematics::JointVector q = model_.q_ecm;
+  q[0] += 0.2;
+  q[1] -= 0.1;
+  q[2] += 0.01;
+  hfv::kinematics::ChainData data(model_.ecm);
+  ASSERT_EQ(hfv::kinematics::ForwardKinematics(model_.ecm, q, data), hfv::kinematics::KinematicsStatus::kOk);
+  in.have_camera = true;
+  in.X_EC = data.X_BT;
+  const hfv::frames::Pose X_WC = model_.X_WE * in.X_EC;
+  ASSERT_GT((X_WC.translation() - model_.X_WC.translation()).norm(), 0.01) << "the test moves the camera";
+  const json tf = builder_.Transforms(0, in);
+  const hfv::frames::Pose X_EC = TransformOf(tf, "C", &parent);
+  EXPECT_LT((X_EC.matrix() - in.X_EC.matrix()).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_LT(((TransformOf(tf, "E", &parent) * X_EC).matrix() - X_WC.matrix()).cwiseAbs().maxCoeff(), 1e-12);
+
+  const json update = builder_.LiveUpdate(0, in);
+  const json& scope = EntityById(update, "endoscope");
+  ASSERT_EQ(scope.at("cylinders").size(), 1u);
+  // The shaft: on the line through the ECM's RCM (E's origin) and the camera, ending at the camera.
+  const json& shaft = scope.at("cylinders").at(0);
+  const json& o = shaft.at("pose").at("orientation");
+  const hfv::frames::Vec3 axis = Eigen::Quaterniond(o.at("w").get<double>(), o.at("x").get<double>(),
+                                                    o.at("y").get<double>(), o.at("z").get<double>()) *
+                                 hfv::frames::Vec3::UnitZ();
+  const hfv::frames::Vec3 centre = Vec(shaft.at("pose").at("position"));
+  const double length = shaft.at("size").at("z").get<double>();
+  const hfv::frames::Vec3 ends[2] = {centre - 0.5 * length * axis, centre + 0.5 * length * axis};
+  EXPECT_LT(std::min((ends[0] - X_WC.translation()).norm(), (ends[1] - X_WC.translation()).norm()), 1e-12);
+  const hfv::frames::Vec3 rcm = model_.X_WE.translation();
+  EXPECT_LT((rcm - centre).cross(axis).norm(), 1e-12) << "the shaft passes through the ECM's RCM";
+  // The frustum: 4 rays from the camera and the 4 edges of the image rectangle at kFrustumDepth_m along z_C,
+  // whose corners project onto the image corners.
+  const json& pts = scope.at("lines").at(0).at("points");
+  ASSERT_EQ(pts.size(), 16u);
+  const auto& k = model_.intrinsics;
+  const double corner_u[4] = {0, double(k.width_px), double(k.width_px), 0};
+  const double corner_v[4] = {0, 0, double(k.height_px), double(k.height_px)};
+  for (size_t i = 0; i < 4; ++i) {
+    EXPECT_LT((Vec(pts.at(4 * i)) - X_WC.translation()).norm(), 1e-12);
+    const hfv::frames::Vec3 c_C = X_WC.inverse() * Vec(pts.at(4 * i + 1));
+    EXPECT_NEAR(c_C.z(), fox::SceneBuilder::kFrustumDepth_m, 1e-12);
+    EXPECT_NEAR(k.fx_px * c_C.x() / c_C.z() + k.cx_px, corner_u[i], 1e-9) << i;
+    EXPECT_NEAR(k.fy_px * c_C.y() / c_C.z() + k.cy_px, corner_v[i], 1e-9) << i;
+  }
+  // A non-finite measured pose falls back to the config's.
+  in.X_EC.translation().x() = std::nan("");
+  EXPECT_LT((builder_.CameraInWorld(in).matrix() - model_.X_WC.matrix()).cwiseAbs().maxCoeff(), 1e-12);
 }
 
 TEST(FoxgloveLayout, EveryTopicItNamesIsServed) {

@@ -217,19 +217,62 @@ json SceneBuilder::LiveUpdate(int64_t stamp_ns, const SceneInputs& in) const {
     }
   }
   entities.push_back(force);  // an empty entity replaces the last arrow
+  entities.push_back(Endoscope(stamp_ns, in));
   return {{"deletions", json::array()}, {"entities", entities}};
 }
 
-json SceneBuilder::Transforms(int64_t stamp_ns, const std::vector<double>& q) const {
+Pose SceneBuilder::CameraInBase(const SceneInputs& in) const {
+  return in.have_camera && in.X_EC.matrix().allFinite() ? in.X_EC : scene_.X_EC0;
+}
+
+Pose SceneBuilder::CameraInWorld(const SceneInputs& in) const { return scene_.X_WE * CameraInBase(in); }
+
+json SceneBuilder::Endoscope(int64_t stamp_ns, const SceneInputs& in) const {
+  json e = Entity("endoscope", stamp_ns);
+  const Pose X_WC = CameraInWorld(in);
+  const Vec3 base = scene_.X_WE.translation(), camera = X_WC.translation();
+  // The shaft runs through the ECM's RCM (E's origin) to the camera; 0.1 m of it outside, as the arm's.
+  const Vec3 axis = camera - base;
+  const Vec3 out = axis.norm() > 1e-9 ? Vec3(-axis.normalized()) : Vec3(-X_WC.linear().col(2));
+  e["cylinders"].push_back(Cylinder(base + 0.1 * out, camera, kEndoscopeDiameter_m, {0.25, 0.25, 0.3}));
+  // The frustum: rays from C through the image corners, and the rectangle they reach at kFrustumDepth_m.
+  const camera::Intrinsics& k = scene_.intrinsics;
+  const double d = kFrustumDepth_m;
+  std::array<Vec3, 4> corners;
+  const double us[4] = {0.0, static_cast<double>(k.width_px), static_cast<double>(k.width_px), 0.0};
+  const double vs[4] = {0.0, 0.0, static_cast<double>(k.height_px), static_cast<double>(k.height_px)};
+  for (size_t i = 0; i < 4; ++i) {
+    corners[i] = X_WC * Vec3((us[i] - k.cx_px) / k.fx_px * d, (vs[i] - k.cy_px) / k.fy_px * d, d);
+  }
+  json points = json::array();
+  for (size_t i = 0; i < 4; ++i) {
+    points.push_back(V(camera));
+    points.push_back(V(corners[i]));
+    points.push_back(V(corners[i]));
+    points.push_back(V(corners[(i + 1) % 4]));
+  }
+  e["lines"].push_back({{"type", 2},  // LINE_LIST
+                        {"pose", P(Vec3::Zero(), Eigen::Quaterniond::Identity())},
+                        {"thickness", 1.5},
+                        {"scale_invariant", true},
+                        {"points", points},
+                        {"color", C({0.3, 0.8, 1.0})},
+                        {"colors", json::array()},
+                        {"indices", json::array()}});
+  return e;
+}
+
+json SceneBuilder::Transforms(int64_t stamp_ns, const SceneInputs& in) const {
   json list = json::array();
   list.push_back(Transform(stamp_ns, "W", "R", scene_.X_WR));
-  list.push_back(Transform(stamp_ns, "W", "C", scene_.X_WC));
+  list.push_back(Transform(stamp_ns, "W", "E", scene_.X_WE));
+  list.push_back(Transform(stamp_ns, "E", "C", CameraInBase(in)));
   for (size_t i = 0; i < scene_.X_WS.size(); ++i) {
     list.push_back(Transform(stamp_ns, "W", "S" + std::to_string(i + 1), scene_.X_WS[i]));
   }
   Pose X_WT;
   std::vector<Vec3> points;
-  if (ArmPoints(q, &X_WT, &points)) list.push_back(Transform(stamp_ns, "R", "T", scene_.X_WR.inverse() * X_WT));
+  if (ArmPoints(in.q, &X_WT, &points)) list.push_back(Transform(stamp_ns, "R", "T", scene_.X_WR.inverse() * X_WT));
   return {{"transforms", list}};
 }
 

@@ -9,9 +9,12 @@
 //     "landmarks"   the skin quartets' spheres in their status colours (idle, target, done: landmarks.colours)
 //                   and the end-effector quartet on its plate in its own colour;
 //     "force"       the filtered contact force (PSM1/body/measured_cf, the wrench the tool exerts on the skin,
-//                   sensor frame S = T) as an arrow from the tip, 20 mm per N (none below 0.02 N).
-//   foxglove.FrameTransforms: W -> R (psm.x_wr), W -> C (the camera), R -> T (FK of the measured joints),
-//     W -> S1..Sn (the spot frames).
+//                   sensor frame S = T) as an arrow from the tip, 20 mm per N (none below 0.02 N);
+//     "endoscope"   the ECM at its measured pose (ECM/measured_cp, X_EC): its shaft as a cylinder from 0.1 m
+//                   outside its base E (the ECM's RCM) to the camera C, and the camera's view frustum (the image
+//                   corners through the intrinsics, out to kFrustumDepth_m along z_C).
+//   foxglove.FrameTransforms: W -> R (psm.x_wr), W -> E (ecm.x_we), E -> C (ECM/measured_cp; the config's held
+//     pose until the first sample), R -> T (FK of the measured joints), W -> S1..Sn (the spot frames).
 // Not real-time safe (allocates); the bridge calls it at the rate the client asked for.
 #pragma once
 
@@ -34,6 +37,8 @@ struct SceneInputs {
   std::vector<uint32_t> spot_status;  ///< hfv::msg::SPOT_* per spot (missing entries: idle)
   bool have_force = false;
   frames::Vec3 force_S = frames::Vec3::Zero();  ///< [N], sensor frame S (= T)
+  bool have_camera = false;                     ///< X_EC holds an ECM/measured_cp sample
+  frames::Pose X_EC = frames::Pose::Identity();  ///< the camera in the ECM base
 };
 
 class SceneBuilder {
@@ -43,10 +48,18 @@ class SceneBuilder {
 
   /// The static entities (skin, spot frames).
   nlohmann::json StaticUpdate(int64_t stamp_ns) const;
-  /// The live entities (arm, landmarks, force); an empty entity list when q is not finite or too short.
+  /// The live entities (arm, landmarks, force, endoscope); no arm when q is not finite or too short.
   nlohmann::json LiveUpdate(int64_t stamp_ns, const SceneInputs& in) const;
-  /// Every frame transform (R -> T only when q is usable).
-  nlohmann::json Transforms(int64_t stamp_ns, const std::vector<double>& q) const;
+  /// Every frame transform (R -> T only when in.q is usable; E -> C from in.X_EC when in.have_camera).
+  nlohmann::json Transforms(int64_t stamp_ns, const SceneInputs& in) const;
+
+  /// The camera in W that the scene draws: X_WE X_EC (the measured X_EC, else the config's held pose X_EC0;
+  /// also X_EC0 when the measured one is not finite).
+  frames::Pose CameraInWorld(const SceneInputs& in) const;
+  /// How far out along z_C the frustum is drawn [m] (inside the working distance, 0.05-0.15 m).
+  static constexpr double kFrustumDepth_m = 0.05;
+  /// The drawn endoscope shaft's diameter [m] (the dVRK Classic's 8.5 mm scope; no config field).
+  static constexpr double kEndoscopeDiameter_m = 0.0085;
 
   /// Tool pose and link frame origins in W for q (false when q is not usable): what "arm" draws.
   bool ArmPoints(const std::vector<double>& q, frames::Pose* X_WT, std::vector<frames::Vec3>* points_W) const;
@@ -55,6 +68,10 @@ class SceneBuilder {
   size_t SpotCount() const { return scene_.X_WS.size(); }
 
  private:
+  /// X_EC as drawn: the measured one when present and finite, else X_EC0.
+  frames::Pose CameraInBase(const SceneInputs& in) const;
+  nlohmann::json Endoscope(int64_t stamp_ns, const SceneInputs& in) const;
+
   model::Scene scene_;
   double skin_centre_x_ = 0, skin_centre_y_ = 0, skin_size_x_ = 0, skin_size_y_ = 0;
   double shaft_radius_ = 0.004;

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "config/system_config.hpp"
+#include "frames/frames.hpp"
 #include "hfv/report/summary.pb.h"
 #include "report/report.hpp"
 
@@ -78,6 +79,7 @@ struct Plot {
   std::string name;           ///< file stem: <name>.gp, <name>.svg|png, data/<name>*.csv
   std::string figure;         ///< file name of the figure (under report/)
   std::string title;
+  std::string caption;        ///< plain text under the figure ("" for none)
   struct Series {
     std::string csv;          ///< data/<...>.csv
     std::string topic;
@@ -143,6 +145,13 @@ class Builder {
   void ServoPlot();
   /// The joint positions over time against the config's limits.
   void JointPlot();
+  /// The ECM's joints against the config's limits, and the camera's pose in W (position; view axis and
+  /// rotation from the first sample) over time; caption: EcmMotion().
+  void EcmPlot();
+  /// One sentence: the ECM never moved (its held joints and the camera pose), or how far it moved.
+  std::string EcmMotion() const;
+  /// X_WC of a camera pose sample: X_WE X_EC (X_WE identity without a config).
+  frames::Pose CameraInWorld(const CameraPoseRow& r) const;
   /// Writes the recorded camera frames as report/snapshot_tick<N>.png.
   void Snapshots();
 
@@ -164,6 +173,7 @@ class Builder {
   bool have_summary_ = false;
   config::System config_;
   bool have_config_ = false;
+  frames::Pose X_WE_ = frames::Pose::Identity();  ///< ecm.x_we of the run's config
   int64_t t0_ns_ = 0;
   double t_end_s_ = 0.0;
   std::vector<PhaseSpan> spans_;

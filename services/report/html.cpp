@@ -107,7 +107,7 @@ void Builder::WriteHtml(const SpotSegments& segments) {
     << " ticks of ground truth, " << Fmt("%.2f", t_end_s_) << " s. Time axes: seconds from the first tick.</p>\n";
   for (const auto& w : result_->warnings) o << "<p class='warn'>" << Html(w) << "</p>\n";
   o << "<p>Contents: <a href='#summary'>summary</a> · <a href='#features'>features per spot</a> · "
-       "<a href='#force'>force</a> · <a href='#servo_error'>servo error</a> · <a href='#joints'>joints</a> · "
+       "<a href='#force'>force</a> · <a href='#servo_error'>servo error</a> · <a href='#joints'>joints</a> · <a href='#ecm'>endoscope</a> · "
        "<a href='#snapshots'>snapshots</a> · <a href='#data'>data</a></p>\n";
   o << "<h2 id='summary'>Summary: the bar, from ground truth on the true surface</h2>\n";
   o << (have_summary_ ? SummaryTable() : "<p class='warn'>no summary.json</p>\n");
@@ -125,8 +125,10 @@ void Builder::WriteHtml(const SpotSegments& segments) {
   o << "</div>\n";
   for (const auto& p : plots_) {
     if (p.name.rfind("features_spot", 0) == 0) continue;
-    o << "<h2 id='" << p.name << "'>" << Html(p.title) << "</h2>\n<figure class='wide'><img src='report/" << p.figure << "' alt='" << Html(p.title)
-      << "'></figure>\n";
+    o << "<h2 id='" << p.name << "'>" << Html(p.title) << "</h2>\n<figure class='wide'><img src='report/" << p.figure
+      << "' alt='" << Html(p.title) << "'>";
+    if (!p.caption.empty()) o << "<figcaption id='" << p.name << "_caption'>" << Html(p.caption) << "</figcaption>";
+    o << "</figure>\n";
   }
   o << "<h2 id='snapshots'>Camera snapshots</h2>\n<p>The frames hfv-record kept (ECM/image_raw at its snapshot ticks and events): "
        "red landmarks mark the target spot, green the spots done.</p>\n<div class='figs'>\n";

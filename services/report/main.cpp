@@ -14,7 +14,8 @@ constexpr const char* kUsage =
     "  Builds RUN_DIR/report.html (figures and their CSV data under RUN_DIR/report/) from RUN_DIR/run.mcap,\n"
     "  RUN_DIR/summary.json and RUN_DIR/config.pbtxt, as deploy/demo writes them. Needs gnuplot (deploy/setup).\n"
     "  Plots: per spot the features converging onto the target quartet, the force over time with the contact\n"
-    "  phases, the servo error, the joints against their limits; the camera snapshots; the summary table.\n"
+    "  phases, the servo error, the joints against their limits, the endoscope's joints and camera pose; the\n"
+    "  camera snapshots; the summary table.\n"
     "Exit: 0 written, 1 failed (reason on stderr), 2 bad usage.\n";
 
 }  // namespace

@@ -27,6 +27,19 @@ void WritePlotCommand(std::ostream& o, const std::vector<std::string>& parts) {
   for (size_t i = 0; i < parts.size(); ++i) o << (i ? ", \\\n     " : "") << parts[i];
   o << "\n";
 }
+
+/// One panel of a joint multiplot: column `column` of `csv` over time (column 2), with the limits lo, hi dashed
+/// when finite; kEmptyPlot when `empty`.
+std::string JointPanel(const std::string& csv, int column, const std::string& title, const std::string& unit,
+                       double lo, double hi, bool empty) {
+  std::ostringstream o;
+  o << "set title '" << title << "' noenhanced\nset ylabel '" << unit << "'\n";
+  if (empty) return o.str() + kEmptyPlot;
+  o << "plot '" << csv << "' using 2:" << column << " with lines lw 1.2 lc rgb '#1f3fa0'";
+  if (std::isfinite(lo)) o << ", " << lo << " with lines dt 2 lc rgb '#c00000', " << hi << " with lines dt 2 lc rgb '#c00000'";
+  o << "\n";
+  return o.str();
+}
 }  // namespace
 
 void Builder::BuildPhaseSpans() {
@@ -261,15 +274,156 @@ void Builder::JointPlot() {
         hi = config_.psm().jaw().upper_rad();
       }
     }
-    o << "set title '" << name << "' noenhanced\nset ylabel '" << unit << "'\n";
     if (j >= 5) o << "set xlabel 'time [s]'\n";
-    if (n == 0) {
-      o << kEmptyPlot;
-      continue;
+    o << JointPanel("data/joints.csv", 3 + j, name, unit, lo, hi, n == 0);
+  }
+  o << "unset multiplot\n";
+  RunGnuplot(p, o.str());
+}
+
+frames::Pose Builder::CameraInWorld(const CameraPoseRow& r) const {
+  return X_WE_ * frames::FromPositionQuaternion(r.p_EC_m.data(), r.q_EC_xyzw.data());
+}
+
+namespace {
+/// Fmt without a "-" on a value that rounds to zero.
+std::string FmtZ(const char* f, double v) {
+  std::string t = Fmt(f, v);
+  if (t[0] == '-' && t.find_first_not_of("-0.") == std::string::npos) t.erase(0, 1);
+  return t;
+}
+constexpr const char* kEcmJointNames[4] = {"yaw", "pitch", "insertion", "roll"};
+/// Angle [deg] between two unit vectors, and of the rotation R_a^T R_b.
+double AngleDeg(const frames::Vec3& a, const frames::Vec3& b) {
+  return std::atan2(a.cross(b).norm(), a.dot(b)) * 180.0 / M_PI;
+}
+double RotationDeg(const frames::Pose& a, const frames::Pose& b) {
+  return Eigen::AngleAxisd(a.linear().transpose() * b.linear()).angle() * 180.0 / M_PI;
+}
+}  // namespace
+
+std::string Builder::EcmMotion() const {
+  const auto& js = rec_.ecm_joints;
+  const auto& cp = rec_.camera_poses;
+  if (js.empty() && cp.empty()) {
+    return "The recording holds no ECM/measured_js or ECM/measured_cp sample: the endoscope's path is not known.";
+  }
+  // Excursions from the first sample: bit-identical samples are a held ECM (the sim's FK of held joints).
+  std::array<double, 4> lo{}, hi{};
+  double joint_excursion = 0.0;
+  if (!js.empty()) {
+    lo = hi = js.front().q;
+    for (const auto& r : js) {
+      for (size_t i = 0; i < 4; ++i) {
+        lo[i] = std::min(lo[i], r.q[i]);
+        hi[i] = std::max(hi[i], r.q[i]);
+        joint_excursion = std::max(joint_excursion, hi[i] - lo[i]);
+      }
     }
-    o << "plot 'data/joints.csv' using 2:" << (3 + j) << " with lines lw 1.2 lc rgb '#1f3fa0'";
-    if (std::isfinite(lo)) o << ", " << lo << " with lines dt 2 lc rgb '#c00000', " << hi << " with lines dt 2 lc rgb '#c00000'";
-    o << "\n";
+  }
+  double travel_mm = 0.0, turn_deg = 0.0, rotation_deg = 0.0;
+  frames::Pose X_WC0 = frames::Pose::Identity();
+  if (!cp.empty()) {
+    X_WC0 = CameraInWorld(cp.front());
+    for (const auto& r : cp) {
+      const frames::Pose X_WC = CameraInWorld(r);
+      travel_mm = std::max(travel_mm, 1e3 * (X_WC.translation() - X_WC0.translation()).norm());
+      turn_deg = std::max(turn_deg, AngleDeg(X_WC0.linear().col(2), X_WC.linear().col(2)));
+      rotation_deg = std::max(rotation_deg, RotationDeg(X_WC0, X_WC));
+    }
+  }
+  const char* frame = have_config_ ? "W" : "E (no config: X_WE unknown)";
+  std::ostringstream o;
+  if (joint_excursion == 0.0 && travel_mm < 1e-9 && rotation_deg < 1e-9) {
+    o << "The ECM never moved: over its " << js.size() << " joint samples";
+    if (!js.empty()) o << " (ticks " << js.front().tick << " to " << js.back().tick << ")";
+    o << " it held";
+    if (!js.empty()) {
+      o << " yaw " << FmtZ("%.4f", lo[0]) << " rad, pitch " << FmtZ("%.4f", lo[1]) << " rad, insertion "
+        << FmtZ("%.4f", lo[2]) << " m, roll " << FmtZ("%.4f", lo[3]) << " rad";
+    }
+    if (!cp.empty()) {
+      const frames::Vec3 p = 1e3 * X_WC0.translation(), d = X_WC0.linear().col(2);
+      o << (js.empty() ? "" : ",") << " the camera at (" << FmtZ("%.1f", p.x()) << ", " << FmtZ("%.1f", p.y()) << ", "
+        << FmtZ("%.1f", p.z()) << ") mm in " << frame << " looking along (" << FmtZ("%.3f", d.x()) << ", "
+        << FmtZ("%.3f", d.y()) << ", " << FmtZ("%.3f", d.z()) << ")";
+    }
+    o << ".";
+    return o.str();
+  }
+  o << "The ECM moved:";
+  if (!js.empty()) {
+    for (size_t i = 0; i < 4; ++i) {
+      o << (i ? "," : "") << " " << kEcmJointNames[i] << " " << FmtZ("%.4f", lo[i]) << " to " << FmtZ("%.4f", hi[i])
+        << (i == 2 ? " m" : " rad");
+    }
+  }
+  if (!cp.empty()) {
+    o << (js.empty() ? "" : ";") << " the camera went up to " << FmtZ("%.1f", travel_mm)
+      << " mm from its first position (in " << frame << "), its view axis turned up to " << FmtZ("%.2f", turn_deg)
+      << " deg and its orientation up to " << FmtZ("%.2f", rotation_deg) << " deg";
+  }
+  o << ".";
+  return o.str();
+}
+
+void Builder::EcmPlot() {
+  Plot p;
+  p.name = "ecm";
+  p.figure = "ecm.png";
+  p.title = "Endoscope (ECM): joints and camera pose over time";
+  const uint64_t nj = WriteCsv("ecm_joints.csv", "tick,t_s,yaw_rad,pitch_rad,insertion_m,roll_rad (ECM/measured_js)",
+                               rec_.ecm_joints, [&](std::ostream& o, const EcmJointRow& r) {
+                                 o << r.tick << ',' << T(r.stamp_ns);
+                                 for (double q : r.q) o << ',' << q;
+                                 return true;
+                               });
+  const frames::Pose X_WC0 =
+      rec_.camera_poses.empty() ? frames::Pose::Identity() : CameraInWorld(rec_.camera_poses.front());
+  const uint64_t nc = WriteCsv(
+      "camera_pose.csv",
+      std::string("tick,t_s,x_mm,y_mm,z_mm (camera C in ") + (have_config_ ? "W" : "E") +
+          "),dx,dy,dz (view axis z_C),view_turn_deg,rotation_deg (from the first sample),valid,azimuth_deg,"
+          "elevation_deg (of z_C; ECM/measured_cp)",
+      rec_.camera_poses, [&](std::ostream& o, const CameraPoseRow& r) {
+        const frames::Pose X_WC = CameraInWorld(r);
+        const frames::Vec3 p_mm = 1e3 * X_WC.translation(), d = X_WC.linear().col(2);
+        o << r.tick << ',' << T(r.stamp_ns) << ',' << p_mm.x() << ',' << p_mm.y() << ',' << p_mm.z() << ',' << d.x()
+          << ',' << d.y() << ',' << d.z() << ',' << AngleDeg(X_WC0.linear().col(2), d) << ','
+          << RotationDeg(X_WC0, X_WC) << ',' << (r.valid ? 1 : 0) << ',' << std::atan2(d.y(), d.x()) * 180.0 / M_PI
+          << ',' << std::asin(std::clamp(d.z(), -1.0, 1.0)) * 180.0 / M_PI;
+        return true;
+      });
+  p.series = {{"data/ecm_joints.csv", topics::kEcmMeasuredJs.name, nj, -1},
+              {"data/camera_pose.csv", topics::kEcmMeasuredCp.name, nc, -1}};
+  p.caption = EcmMotion() +
+              " Joints from ECM/measured_js against their limits (dashed, config); the camera pose is "
+              "ECM/measured_cp (X_EC) put in the world by the config's ecm.x_we (X_WC = X_WE X_EC).";
+  std::ostringstream o;
+  o << Preamble(p, "set terminal pngcairo size 1200,820 enhanced font 'sans,9' background rgb 'white'");
+  o << "set multiplot layout 3,2 title 'Endoscope: ECM/measured\\_js and the camera pose (ECM/measured\\_cp) over "
+       "time'\nset key off\n";
+  for (int j = 0; j < 4; ++j) {
+    std::string name = kEcmJointNames[j];
+    double lo = NAN, hi = NAN;
+    if (have_config_ && j < config_.ecm().joints_size()) {
+      lo = config_.ecm().joints(j).lower();
+      hi = config_.ecm().joints(j).upper();
+    }
+    o << JointPanel("data/ecm_joints.csv", 3 + j, "ECM " + name, j == 2 ? "m" : "rad", lo, hi, nj == 0);
+  }
+  o << "set xlabel 'time [s]'\nset key outside below horizontal font ',8'\n";
+  o << "set title 'camera position in " << (have_config_ ? "W" : "E (no config)") << "'\nset ylabel 'mm'\n";
+  if (nc == 0) {
+    o << kEmptyPlot << kEmptyPlot;
+  } else {
+    o << "plot for [k=0:2] 'data/camera_pose.csv' using 2:(column(3+k)) with lines lw 1.2 lc k+1 "
+         "title word('x y z', k+1)\n";
+    o << "set title 'camera view axis z_C: azimuth, elevation; turn from the first sample'\nset ylabel 'deg'\n"
+      << "plot 'data/camera_pose.csv' using 2:12 with lines lw 1.2 lc rgb '#1f3fa0' title 'azimuth atan2(d_y, d_x)', \\\n"
+      << "     'data/camera_pose.csv' using 2:13 with lines lw 1.2 lc rgb '#2a9d2a' title 'elevation asin(d_z)', \\\n"
+      << "     'data/camera_pose.csv' using 2:9 with lines lw 1 lc rgb '#c00000' title 'view axis turned', \\\n"
+      << "     'data/camera_pose.csv' using 2:10 with lines lw 1 dt 2 lc rgb '#e07000' title 'rotation turned'\n";
   }
   o << "unset multiplot\n";
   RunGnuplot(p, o.str());

@@ -110,6 +110,28 @@ bool AddJoints(const mcap::Message& m, Recording* rec) {
   return true;
 }
 
+bool AddEcmJoints(const mcap::Message& m, Recording* rec) {
+  msg::JointState js;
+  if (!Decode<msg::JointStatePubSubType>(m, &js)) return false;
+  EcmJointRow r;
+  Stamp(js, &r.tick, &r.stamp_ns);
+  std::copy(js.position().begin(), js.position().begin() + r.q.size(), r.q.begin());
+  rec->ecm_joints.push_back(r);
+  return true;
+}
+
+bool AddCameraPose(const mcap::Message& m, Recording* rec) {
+  msg::CartesianPose cp;
+  if (!Decode<msg::CartesianPosePubSubType>(m, &cp)) return false;
+  CameraPoseRow r;
+  Stamp(cp, &r.tick, &r.stamp_ns);
+  std::copy(cp.position_m().begin(), cp.position_m().end(), r.p_EC_m.begin());
+  std::copy(cp.orientation_xyzw().begin(), cp.orientation_xyzw().end(), r.q_EC_xyzw.begin());
+  r.valid = cp.valid();
+  rec->camera_poses.push_back(r);
+  return true;
+}
+
 bool AddTask(const mcap::Message& m, Recording* rec) {
   msg::TaskState s;
   if (!Decode<msg::TaskStatePubSubType>(m, &s)) return false;
@@ -158,6 +180,8 @@ bool AddMessage(const mcap::Message& m, const std::string& t, msg::CameraImage* 
   if (t == topics::kControlStatus) return AddControl(m, rec);
   if (t == topics::kMeasuredJs) return AddJoints(m, rec);
   if (t == topics::kTaskState) return AddTask(m, rec);
+  if (t == topics::kEcmMeasuredJs) return AddEcmJoints(m, rec);
+  if (t == topics::kEcmMeasuredCp) return AddCameraPose(m, rec);
   if (t == topics::kImage) return AddSnapshot(m, image, rec);
   return true;
 }

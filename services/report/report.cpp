@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "enums/wire_enums.hpp"
+#include "model/model.hpp"
 #include "report/builder.hpp"
 
 namespace hfv::reporting {
@@ -92,6 +93,7 @@ void Builder::Build() {
   ForcePlot();
   ServoPlot();
   JointPlot();
+  EcmPlot();
   Snapshots();
   WriteHtml(segments);
 }
@@ -111,12 +113,13 @@ void Builder::LoadSummaryAndConfig() {
   if (Exists(config_path)) {
     try {
       config_ = config::LoadSystemConfig(config_path);
+      X_WE_ = model::MakeX_WE(config_);
       have_config_ = true;
     } catch (const config::ConfigError& e) {
       throw ReportError(std::string("the run's config does not load: ") + e.what());
     }
   } else {
-    Warn("no config.pbtxt in the run folder: joint limits and f_d are not drawn");
+    Warn("no config.pbtxt in the run folder: joint limits and f_d are not drawn, the camera pose is in the ECM base");
   }
 }
 

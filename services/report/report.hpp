@@ -13,7 +13,9 @@
 // tick with the tick's 1 kHz min..max) and the filtered force norm (PSM1/body/measured_cf) over time with the
 // task phases shaded (red: SERVO, approaching and pushing; green: CONTACT_DWELL and STITCH, on target); the
 // servo and image errors (hfv/control_status); the joint positions (PSM1/measured_js) against the config's
-// limits; the camera snapshots (ECM/image_raw); the summary table.
+// limits; the endoscope (ECM/measured_js: yaw, pitch, insertion, roll against the config's limits) and the
+// camera pose in the world (ECM/measured_cp X_EC, put in W by the config's ecm.x_we: X_WC = X_WE X_EC), with a
+// line saying whether the ECM moved at all; the camera snapshots (ECM/image_raw); the summary table.
 //
 // A tick belongs to a spot's plots from the tick the task state (hfv/task_state) first names that spot as
 // current until it names another one; ticks before the first named spot belong to the first spot, ticks after
@@ -80,6 +82,22 @@ struct JointRow {
   std::array<double, 7> q{};
 };
 
+/// One ECM/measured_js message: the ECM's yaw, pitch [rad], insertion [m], roll [rad].
+struct EcmJointRow {
+  uint64_t tick = 0;
+  int64_t stamp_ns = 0;
+  std::array<double, 4> q{};
+};
+
+/// One ECM/measured_cp message: X_EC, the camera C in the ECM base E.
+struct CameraPoseRow {
+  uint64_t tick = 0;
+  int64_t stamp_ns = 0;
+  std::array<double, 3> p_EC_m{};
+  std::array<double, 4> q_EC_xyzw{};
+  bool valid = false;
+};
+
 struct TaskRow {
   uint64_t tick = 0;
   int64_t stamp_ns = 0;
@@ -104,6 +122,8 @@ struct Recording {
   std::vector<WrenchRow> wrench;
   std::vector<ControlRow> control;
   std::vector<JointRow> joints;
+  std::vector<EcmJointRow> ecm_joints;
+  std::vector<CameraPoseRow> camera_poses;
   std::vector<TaskRow> task;
   std::vector<Snapshot> snapshots;
   uint64_t undecodable = 0;  ///< messages of the drawn topics that did not deserialise (counted, skipped)

@@ -13,7 +13,8 @@
 //       schema; message timestamps are header.stamp_ns; time frames are the clock's stamps; the RawImage
 //       frames equal the CDR frames of the same stamp pixel for pixel; the scene's arm tip and the R -> T
 //       transform agree with the true tool pose of that tick (hfv/ground_truth) within 0.1 mm; the landmark
-//       spheres take the colours that the recorded landmark colours give at that time.
+//       spheres take the colours that the recorded landmark colours give at that time; the E -> C transform and
+//       the endoscope's camera end are the recorded ECM/measured_cp.
 // Prints "ok"/"FAIL" per check and ends with "N passed, N failed"; exit 1 on any failure.
 import { readFileSync, writeFileSync } from "node:fs";
 import { createRequire } from "node:module";
@@ -35,6 +36,13 @@ const opt = (name, dflt) => {
   const i = args.indexOf(name);
   return i >= 0 ? args[i + 1] : dflt;
 };
+
+/// The vector v rotated by the unit quaternion q (both {x, y, z[, w]}), as [x, y, z].
+function rotate(q, v) {
+  const uv = [q.y * v.z - q.z * v.y, q.z * v.x - q.x * v.z, q.x * v.y - q.y * v.x];
+  const uuv = [q.y * uv[2] - q.z * uv[1], q.z * uv[0] - q.x * uv[2], q.x * uv[1] - q.y * uv[0]];
+  return [v.x + 2 * (q.w * uv[0] + uuv[0]), v.y + 2 * (q.w * uv[1] + uuv[1]), v.z + 2 * (q.w * uv[2] + uuv[2])];
+}
 
 let passed = 0;
 let failed = 0;
@@ -341,7 +349,14 @@ function compare() {
   const colours = (rec.byTopic.get("hfv/landmark_colours") ?? []).map((r) => [r.publishTime, coloursReader.readMessage(r.data)]);
   const tickNs = 33_000_000n;
   let scenes = 0, tipsChecked = 0, tipWorst = 0, colourChecked = 0, colourOk = 0, statics = 0;
-  let tfChecked = 0, tfWorst = 0;
+  let tfChecked = 0, tfWorst = 0, camChecked = 0, camWorst = 0, scopeChecked = 0, scopeWorst = 0;
+  // ECM/measured_cp (X_EC) per stamp: E -> C and the endoscope's camera end follow it (that tick's or the one before,
+  // whichever the bridge had when the joint state came).
+  const cps = new Map();
+  const cpReader = recReaders.get("ECM/measured_cp");
+  for (const r of rec.byTopic.get("ECM/measured_cp") ?? []) cps.set(r.publishTime, cpReader.readMessage(r.data));
+  const cpNear = (stamp) => [cps.get(stamp), cps.get(stamp - tickNs)].filter((c) => c);
+  let X_WE = null;  // from the W -> E transforms
   const rgbOf = (c) => [c.r, c.g, c.b].map((x) => Math.round(255 * x)).join(",");
   for (const m of got.messages) {
     if (m.topic === "foxglove/scene" && m.data) {
@@ -350,6 +365,22 @@ function compare() {
       if (ids.includes("skin")) statics++;
       if (!ids.includes("arm")) continue;
       scenes++;
+      const scope = update.entities.find((e) => e.id === "endoscope");
+      if (scope && X_WE) {
+        // The shaft's camera end (the cylinder's centre + half its length along its z) is X_WE * p_EC.
+        const c = scope.cylinders[0];
+        const z = rotate(c.pose.orientation, { x: 0, y: 0, z: 0.5 * c.size.z });
+        const end = [c.pose.position.x + z[0], c.pose.position.y + z[1], c.pose.position.z + z[2]];
+        const d = Math.min(...cpNear(m.timestamp).map((cp) => {
+          const p = rotate(X_WE.rotation, { x: cp.position_m[0], y: cp.position_m[1], z: cp.position_m[2] });
+          return Math.hypot(end[0] - p[0] - X_WE.translation.x, end[1] - p[1] - X_WE.translation.y,
+                            end[2] - p[2] - X_WE.translation.z);
+        }));
+        if (Number.isFinite(d)) {
+          scopeWorst = Math.max(scopeWorst, d);
+          scopeChecked++;
+        }
+      }
       const arm = update.entities.find((e) => e.id === "arm");
       const tip = arm.lines[0].points.at(-1);
       const t = truth.get(m.timestamp);
@@ -377,13 +408,26 @@ function compare() {
       const tf = JSON.parse(new TextDecoder().decode(m.data)).transforms;
       const wr = tf.find((x) => x.child_frame_id === "R");
       const rt = tf.find((x) => x.child_frame_id === "T");
+      const we = tf.find((x) => x.child_frame_id === "E");
+      const ec = tf.find((x) => x.child_frame_id === "C");
+      if (we && we.parent_frame_id === "W") X_WE = we;
+      if (ec && ec.parent_frame_id === "E") {
+        // Position apart, plus 1 - |q . q'| (q and -q are one rotation).
+        const d = Math.min(...cpNear(m.timestamp).map((cp) => {
+          const o = cp.orientation_xyzw, r = ec.rotation;
+          return Math.hypot(ec.translation.x - cp.position_m[0], ec.translation.y - cp.position_m[1],
+                            ec.translation.z - cp.position_m[2]) +
+                 (1 - Math.abs(r.x * o[0] + r.y * o[1] + r.z * o[2] + r.w * o[3]));
+        }));
+        if (Number.isFinite(d)) {
+          camWorst = Math.max(camWorst, d);
+          camChecked++;
+        }
+      }
       const t = truth.get(m.timestamp);
       if (!wr || !rt || !t) continue;
       // p_W = X_WR * p_R: rotate the R -> T translation by W -> R's quaternion, then add its translation.
-      const q = wr.rotation, v = rt.translation;
-      const uv = [q.y * v.z - q.z * v.y, q.z * v.x - q.x * v.z, q.x * v.y - q.y * v.x];
-      const uuv = [q.y * uv[2] - q.z * uv[1], q.z * uv[0] - q.x * uv[2], q.x * uv[1] - q.y * uv[0]];
-      const r = [v.x + 2 * (q.w * uv[0] + uuv[0]), v.y + 2 * (q.w * uv[1] + uuv[1]), v.z + 2 * (q.w * uv[2] + uuv[2])];
+      const r = rotate(wr.rotation, rt.translation);
       const p = t.X_WT_position_m;
       tfWorst = Math.max(tfWorst, Math.hypot(r[0] + wr.translation.x - p[0], r[1] + wr.translation.y - p[1],
                                              r[2] + wr.translation.z - p[2]));
@@ -397,6 +441,10 @@ function compare() {
         colourChecked >= 5 && colourOk === colourChecked, `${colourOk}/${colourChecked} (${scenes} updates)`);
   check("foxglove/tf: W -> R -> T is the true tool position of its tick within 0.1 mm",
         tfChecked >= 5 && tfWorst <= 1e-4, `${tfChecked} transforms, worst ${(tfWorst * 1e3).toFixed(4)} mm`);
+  check("foxglove/tf: E -> C is the recorded ECM/measured_cp (X_EC)",
+        camChecked >= 5 && camWorst <= 1e-9, `${camChecked} transforms, worst ${camWorst.toExponential(2)}`);
+  check("foxglove/scene: the endoscope ends at the recorded camera position in W (W -> E times ECM/measured_cp)",
+        scopeChecked >= 5 && scopeWorst <= 1e-9, `${scopeChecked} updates, worst ${(scopeWorst * 1e3).toExponential(2)} mm`);
   finish();
 }
 

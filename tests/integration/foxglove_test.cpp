@@ -150,7 +150,7 @@ TEST_F(Foxglove, FoxgloveClientGetsEveryChannelAsRecorded) {
   EXPECT_EQ(g_result.compare, 0) << g_result.compare_out;
   EXPECT_NE(g_result.compare_out.find(" 0 failed"), std::string::npos);
   // Every check of client.mjs ran (a check that was skipped would not count as passed).
-  EXPECT_NE(g_result.compare_out.find("22 passed"), std::string::npos) << g_result.compare_out;
+  EXPECT_NE(g_result.compare_out.find("24 passed"), std::string::npos) << g_result.compare_out;
 }
 
 TEST_F(Foxglove, HeadlessChromiumDrawsALiveFrameWithTheLandmarkColours) {

@@ -5,7 +5,9 @@
 //   with the generated types): the CSV rows and the records gnuplot itself read (its `stats`) both match; the
 //   per-spot feature plots split the feature stream without losing or duplicating a sample; the true force
 //   values in the CSV are the recorded ones; one PNG per recorded camera frame, decodable, of the frame's size;
-//   hfv-record's snapshot events kept a frame of each spot's touchdown and one with it done.
+//   hfv-record's snapshot events kept a frame of each spot's touchdown and one with it done; the endoscope's
+//   camera pose is the recorded X_EC put in W by the config's ecm.x_we, and the page says whether the ECM moved
+//   as the recording does.
 // - Headless Chromium (Debian's) renders report.html: exit 0, no console message but the page's own check,
 //   which reports every figure loaded; the screenshot lands in --out-dir and is not blank.
 // Usage: report_test --domain N --bin BUILD/services --out-dir DIR [--chromium PATH] (ctest passes them).
@@ -27,8 +29,10 @@
 #include <vector>
 
 #include "child_process.hpp"
+#include "frames/frames.hpp"
 #include "mcap/mcap.hpp"
 #include "mcap/omgidl.hpp"
+#include "model/model.hpp"
 
 namespace {
 
@@ -206,6 +210,7 @@ TEST_F(Report, PlotsHoldEveryRecordedSample) {
       {"force", {{"force_truth", "hfv/ground_truth"}, {"force_filtered", "PSM1/body/measured_cf"}}},
       {"servo_error", {{"servo_error", "hfv/control_status"}}},
       {"joints", {{"joints", "PSM1/measured_js"}}},
+      {"ecm", {{"ecm_joints", "ECM/measured_js"}, {"camera_pose", "ECM/measured_cp"}}},
   };
   for (const auto& p : plots) {
     std::vector<int64_t> expected;
@@ -230,9 +235,56 @@ TEST_F(Report, PlotsHoldEveryRecordedSample) {
   }
   EXPECT_GT(peak, 0.1) << "the run touched the skin";
 
-  // Figures exist, are referenced by the page, and one PNG per recorded camera frame.
+  // The endoscope: the joints are the recorded ones; the camera pose is the recorded X_EC put in W by the run's
+  // ecm.x_we (X_WC = X_WE X_EC), its view axis z_C; the page says the ECM never moved exactly when the recorded
+  // joints and poses never changed.
   const std::string html = Slurp(g_run + "/report.html");
-  std::vector<std::string> figures = {"force.png", "servo_error.png", "joints.png"};
+  {
+    const hfv::model::Scene scene = hfv::model::LoadScene(g_run + "/config.pbtxt");
+    const auto& js = rec.at("ECM/measured_js");
+    const auto js_rows = CsvRows(data + "ecm_joints.csv");
+    ASSERT_EQ(js_rows.size(), js.size());
+    bool moved = false;
+    for (size_t n = 0; n < js.size(); ++n) {
+      for (int i = 0; i < 4; ++i) {
+        const std::string f = "position[" + std::to_string(i) + "]";
+        ASSERT_NEAR(js_rows[n][2 + i], js[n].Get(f), 1e-9 * (1 + std::fabs(js[n].Get(f)))) << "row " << n;
+        moved = moved || js[n].Get(f) != js[0].Get(f);
+      }
+    }
+    const auto& cp = rec.at("ECM/measured_cp");
+    const auto cp_rows = CsvRows(data + "camera_pose.csv");
+    ASSERT_EQ(cp_rows.size(), cp.size());
+    double worst_p = 0.0, worst_d = 0.0;
+    for (size_t n = 0; n < cp.size(); ++n) {
+      double p[3], q[4];
+      for (int i = 0; i < 3; ++i) p[i] = cp[n].Get("position_m[" + std::to_string(i) + "]");
+      for (int i = 0; i < 4; ++i) q[i] = cp[n].Get("orientation_xyzw[" + std::to_string(i) + "]");
+      const hfv::frames::Pose X_WC = scene.X_WE * hfv::frames::FromPositionQuaternion(p, q);
+      for (int i = 0; i < 3; ++i) {
+        worst_p = std::max(worst_p, std::fabs(cp_rows[n][2 + i] - 1e3 * X_WC.translation()[i]));
+        worst_d = std::max(worst_d, std::fabs(cp_rows[n][5 + i] - X_WC.linear()(i, 2)));
+      }
+      // elevation of the view axis [deg]
+      worst_d = std::max(worst_d, std::fabs(cp_rows[n][12] - std::asin(X_WC.linear()(2, 2)) * 180.0 / M_PI) / 1e3);
+      for (int i = 0; i < 3; ++i) moved = moved || p[i] != cp[0].Get("position_m[" + std::to_string(i) + "]");
+    }
+    EXPECT_LT(worst_p, 1e-6) << "camera position [mm] in W";
+    EXPECT_LT(worst_d, 1e-9) << "view axis in W, its elevation";
+    if (!moved) {
+      // Held: the recorded camera is the config's, X_WE X_EC0.
+      EXPECT_LT(std::fabs(cp_rows[0][2] - 1e3 * scene.X_WC.translation().x()) +
+                    std::fabs(cp_rows[0][3] - 1e3 * scene.X_WC.translation().y()) +
+                    std::fabs(cp_rows[0][4] - 1e3 * scene.X_WC.translation().z()),
+                1e-6);
+    }
+    EXPECT_EQ(html.find("The ECM never moved") != std::string::npos, !moved) << "moved " << moved;
+    EXPECT_EQ(html.find("The ECM moved") != std::string::npos, moved) << "moved " << moved;
+    std::printf("ecm: %zu joint samples, %zu poses, %s\n", js.size(), cp.size(), moved ? "moved" : "never moved");
+  }
+
+  // Figures exist, are referenced by the page, and one PNG per recorded camera frame.
+  std::vector<std::string> figures = {"force.png", "servo_error.png", "joints.png", "ecm.png"};
   for (int spot : spots) figures.push_back("features_spot" + std::to_string(spot) + ".svg");
   const auto& images = rec.at("ECM/image_raw");
   EXPECT_GE(images.size(), 2u + 2 * spots.size()) << "frames at ticks 0 and 300, at touchdown and done per spot";
