@@ -10,6 +10,8 @@
 #   --stages  also run loop_probe --stages: the median time of each stage of a tick (stages.json)
 # HFV_BENCH_PERF=1 runs each service under `perf record -g` (OUT/perf.<service>.data) for profiling; procs.json
 # then describes the perf processes, not the services.
+# HFV_BENCH_CALLGRIND=<service> runs that one service under `valgrind --tool=callgrind` (OUT/callgrind.<service>.out;
+# tests/bench/callgrind_loop.sh); the lockstep loop waits for it.
 set -euo pipefail
 BIN="" CONFIG="" CLOCK="lockstep" DOMAIN="" OUT="" MAX_SIM="600" STAGES="" SECURITY=""
 while [ $# -gt 0 ]; do
@@ -59,6 +61,7 @@ for s in $SERVICES; do
   esac
   wrap=()
   [ -n "${HFV_BENCH_PERF:-}" ] && wrap=(perf record -F 1999 -g -o "$OUT/perf.$s.data" --)
+  [ "${HFV_BENCH_CALLGRIND:-}" = "$s" ] && wrap=(valgrind --tool=callgrind --callgrind-out-file="$OUT/callgrind.$s.out" --)
   "${wrap[@]}" "$BIN/services/$s/hfv-$s" "${args[@]}" > "$OUT/logs/$s.log" 2>&1 &
   PID[$s]=$!
   started+=("$!")
