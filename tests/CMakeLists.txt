@@ -157,9 +157,10 @@ find_program(HFV_CHROMIUM chromium)
 if(NOT HFV_CHROMIUM)
   set(HFV_CHROMIUM /usr/bin/chromium)  # the test then fails saying deploy/setup installs it
 endif()
-# (hfv_report for its OpenCV: the test decodes the recording itself, with common/mcap; hfv_model for X_WE.)
+# (hfv_report for its OpenCV: the test decodes the recording itself, with common/mcap; hfv_model for X_WE and the
+# ECM chain; hfv_dds to command the ECM in its second run.)
 hfv_add_netns_test(report_test 100 SOURCES integration/report_test.cpp
-  DEPS hfv_mcap hfv_model hfv_report
+  DEPS hfv_mcap hfv_model hfv_report hfv_dds
   ARGS --bin ${PROJECT_BINARY_DIR}/services --out-dir ${CMAKE_CURRENT_BINARY_DIR}/report_test_output
        --chromium ${HFV_CHROMIUM} TIMEOUT 600)
 add_dependencies(report_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-record

@@ -8,6 +8,8 @@
 //   hfv-record's snapshot events kept a frame of each spot's touchdown and one with it done; the endoscope's
 //   camera pose is the recorded X_EC put in W by the config's ecm.x_we, and the page says whether the ECM moved
 //   as the recording does.
+// - A second, short run on domain N+1 with the test commanding ECM/servo_jp each tick (as hfv-ecm would): the page
+//   says the ECM moved, and the plotted camera position is X_WE FK(the plotted joints).
 // - Headless Chromium (Debian's) renders report.html: exit 0, no console message but the page's own check,
 //   which reports every figure loaded; the screenshot lands in --out-dir and is not blank.
 // Usage: report_test --domain N --bin BUILD/services --out-dir DIR [--chromium PATH] (ctest passes them).
@@ -19,6 +21,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <memory>
 #include <opencv2/core.hpp>
@@ -28,7 +31,13 @@
 #include <string>
 #include <vector>
 
+#include <hfv/msg/hfvPubSubTypes.h>
+
 #include "child_process.hpp"
+#include "dds/endpoint.hpp"
+#include "dds/header.hpp"
+#include "dds/participant.hpp"
+#include "dds/topics.hpp"
 #include "frames/frames.hpp"
 #include "mcap/mcap.hpp"
 #include "mcap/omgidl.hpp"
@@ -105,6 +114,51 @@ std::map<std::string, std::vector<Decoded>> LoadRecording(const std::string& pat
   return out;
 }
 
+/// What RunLoop saw.
+struct LoopRun {
+  int evaluate = -1, record = -1;
+};
+
+/// A lockstep run of the six services, hfv-record (with `record_extra`) and hfv-evaluate (with `evaluate_extra`)
+/// on `domain` into `run`, which holds config.pbtxt, as deploy/demo does; `while_running`, when given, is called
+/// until hfv-evaluate ends (it must return within a second). Every process is stopped before it returns.
+LoopRun RunLoop(const std::string& run, int domain, const std::vector<std::string>& record_extra,
+                const std::vector<std::string>& evaluate_extra, const std::function<void()>& while_running) {
+  const std::string config = run + "/config.pbtxt", logs = run + "/logs/";
+  auto args = [&](const std::string& service) {
+    return std::vector<std::string>{g_bin + "/" + service + "/hfv-" + service, "--config", config, "--domain",
+                                    std::to_string(domain), "--clock", "lockstep"};
+  };
+  std::vector<std::unique_ptr<ChildProcess>> procs;
+  auto sim = args("sim");
+  sim.insert(sim.end(), {"--await", "camera,force,controller,ik,supervisor,record,evaluate"});
+  procs.push_back(std::make_unique<ChildProcess>(sim, logs + "sim.log"));
+  for (const char* s : {"camera", "force", "controller", "ik"}) {
+    procs.push_back(std::make_unique<ChildProcess>(args(s), logs + s + ".log"));
+  }
+  auto sup = args("supervisor");
+  sup.insert(sup.end(), {"--journal", run + "/journal"});
+  procs.push_back(std::make_unique<ChildProcess>(sup, logs + "supervisor.log"));
+  auto rec = args("record");
+  rec.insert(rec.end(), {"--out", run + "/run.mcap"});
+  rec.insert(rec.end(), record_extra.begin(), record_extra.end());
+  ChildProcess record(rec, logs + "record.log");
+  auto eval = args("evaluate");
+  eval.insert(eval.end(), {"--out", run});
+  eval.insert(eval.end(), evaluate_extra.begin(), evaluate_extra.end());
+  ChildProcess evaluate(eval, logs + "evaluate.log");
+  LoopRun r;
+  const auto until = std::chrono::steady_clock::now() + 400s;
+  while ((r.evaluate = evaluate.Wait(while_running ? 1ms : 1000ms)) == -1 && std::chrono::steady_clock::now() < until) {
+    if (while_running) while_running();
+  }
+  evaluate.Kill();
+  // hfv-record closes the file (summary, footer) on SIGTERM.
+  r.record = record.Kill();
+  for (auto& p : procs) p->Kill();
+  return r;
+}
+
 class Report : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -117,33 +171,12 @@ class Report : public ::testing::Test {
                          logs + "merge.log");
       ASSERT_EQ(merge.Wait(20000ms), 0) << Slurp(logs + "merge.log");
     }
-    auto args = [&](const std::string& service) {
-      return std::vector<std::string>{g_bin + "/" + service + "/hfv-" + service, "--config", config, "--domain",
-                                      std::to_string(g_domain), "--clock", "lockstep"};
-    };
     const auto start = std::chrono::steady_clock::now();
-    std::vector<std::unique_ptr<ChildProcess>> procs;
-    auto sim = args("sim");
-    sim.insert(sim.end(), {"--await", "camera,force,controller,ik,supervisor,record,evaluate"});
-    procs.push_back(std::make_unique<ChildProcess>(sim, logs + "sim.log"));
-    for (const char* s : {"camera", "force", "controller", "ik"}) {
-      procs.push_back(std::make_unique<ChildProcess>(args(s), logs + s + ".log"));
-    }
-    auto sup = args("supervisor");
-    sup.insert(sup.end(), {"--journal", g_run + "/journal"});
-    procs.push_back(std::make_unique<ChildProcess>(sup, logs + "supervisor.log"));
-    auto rec = args("record");
-    rec.insert(rec.end(), {"--out", g_run + "/run.mcap", "--snapshot-ticks", "0,300,900,1500", "--snapshot-events",
-                           "touchdown,done"});
-    ChildProcess record(rec, logs + "record.log");
-    auto eval = args("evaluate");
-    eval.insert(eval.end(), {"--out", g_run, "--scenario", "two_spots", "--max-sim-time", "120"});
-    ChildProcess evaluate(eval, logs + "evaluate.log");
-    const int eval_rc = evaluate.Wait(400000ms);
-    ASSERT_TRUE(eval_rc == 0 || eval_rc == 3) << "hfv-evaluate: " << eval_rc << "\n" << Slurp(logs + "evaluate.log");
-    // hfv-record closes the file (summary, footer) on SIGTERM.
-    EXPECT_EQ(record.Kill(), 0) << Slurp(logs + "record.log");
-    for (auto& p : procs) p->Kill();
+    const LoopRun run = RunLoop(g_run, g_domain, {"--snapshot-ticks", "0,300,900,1500", "--snapshot-events", "touchdown,done"},
+                                {"--scenario", "two_spots", "--max-sim-time", "120"}, nullptr);
+    ASSERT_TRUE(run.evaluate == 0 || run.evaluate == 3) << "hfv-evaluate: " << run.evaluate << "\n"
+                                                        << Slurp(logs + "evaluate.log");
+    EXPECT_EQ(run.record, 0) << Slurp(logs + "record.log");
     const auto ran = std::chrono::steady_clock::now();
     ChildProcess report({g_bin + "/report/hfv-report", g_run}, logs + "report.log");
     ASSERT_EQ(report.Wait(180000ms), 0) << Slurp(logs + "report.log");
@@ -379,6 +412,78 @@ TEST_F(Report, RendersInHeadlessChromium) {
   EXPECT_GT(non_white, 0.03) << "blank screenshot";
 }
 
+
+// A moving endoscope: the test commands ECM/servo_jp each tick as hfv-ecm would (yaw +2 mrad and pitch -1 mrad a
+// tick for 60 ticks, then held; well under the caps), in a short run of the same loop (domain + 1). The page says
+// the ECM moved; the plotted joints are the recorded ones and follow the commands; the plotted camera position
+// is X_WE FK(joints), computed here from the recorded joints through the ECM chain (not from ECM/measured_cp).
+TEST(ReportEcm, AMovingEndoscopeIsDrawnAndSaidToMove) {
+  const std::string run = hfv::testing::FreshDir("/tmp/hfv_report_test_ecm_" + std::to_string(getpid()));
+  mkdir((run + "/logs").c_str(), 0755);
+  {
+    ChildProcess merge({g_bin + "/config_tool/hfv-config", "merge", "--base", "configs/default.pbtxt", "--overlay",
+                        "configs/scenarios/two_spots.pbtxt", "--out", run + "/config.pbtxt"},
+                       run + "/logs/merge.log");
+    ASSERT_EQ(merge.Wait(20000ms), 0) << Slurp(run + "/logs/merge.log");
+  }
+  const hfv::model::Scene scene = hfv::model::LoadScene(run + "/config.pbtxt");
+  const int domain = g_domain + 1;
+  hfv::dds::ParticipantOptions o;
+  o.domain_id = domain;
+  o.clock_mode = "lockstep";
+  o.name = "report_test_ecm";
+  hfv::dds::Participant participant(o);
+  hfv::dds::Writer<hfv::msg::JointCommandPubSubType> command(participant, hfv::dds::topics::kEcmServoJp);
+  hfv::dds::Reader<hfv::msg::JointStatePubSubType> ecm_js(participant, hfv::dds::topics::kEcmMeasuredJs, 4096);
+  constexpr int kMoveTicks = 60;
+  constexpr double kYawStep = 0.002, kPitchStep = -0.001;
+  uint64_t commanded = 0;
+  const LoopRun r = RunLoop(run, domain, {}, {"--max-sim-time", "4"}, [&] {
+    hfv::msg::JointState js;
+    if (!ecm_js.PopWait(js, 100ms)) return;
+    const uint64_t n = js.header().tick();
+    hfv::msg::JointCommand c;
+    hfv::dds::Stamp(c, n, 0, "");
+    const double k = static_cast<double>(std::min<uint64_t>(n + 1, kMoveTicks));
+    for (int i = 0; i < 4; ++i) c.position()[i] = scene.q_ecm[i];
+    c.position()[0] += kYawStep * k;
+    c.position()[1] += kPitchStep * k;
+    c.hold(false);
+    if (command.Write(c)) ++commanded;
+  });
+  ASSERT_TRUE(r.evaluate == 0 || r.evaluate == 3) << r.evaluate << "\n" << Slurp(run + "/logs/evaluate.log");
+  ASSERT_EQ(r.record, 0) << Slurp(run + "/logs/record.log");
+  ChildProcess report({g_bin + "/report/hfv-report", run}, run + "/logs/report.log");
+  ASSERT_EQ(report.Wait(180000ms), 0) << Slurp(run + "/logs/report.log");
+  EXPECT_GT(commanded, static_cast<uint64_t>(kMoveTicks));
+
+  const std::string html = Slurp(run + "/report.html");
+  EXPECT_NE(html.find("The ECM moved"), std::string::npos);
+  EXPECT_EQ(html.find("The ECM never moved"), std::string::npos);
+  const auto js = CsvRows(run + "/report/data/ecm_joints.csv");
+  const auto cp = CsvRows(run + "/report/data/camera_pose.csv");
+  ASSERT_GT(js.size(), static_cast<size_t>(kMoveTicks) + 10);
+  ASSERT_EQ(cp.size(), js.size());
+  hfv::kinematics::ChainData data(scene.ecm);
+  double worst_p = 0.0, yaw_moved = 0.0, pitch_moved = 0.0, turned = 0.0;
+  for (size_t n = 0; n < js.size(); ++n) {
+    ASSERT_EQ(cp[n][0], js[n][0]) << "row " << n << ": the same tick";
+    Eigen::VectorXd q(4);
+    for (int i = 0; i < 4; ++i) q[i] = js[n][2 + i];
+    ASSERT_EQ(hfv::kinematics::ForwardKinematics(scene.ecm, q, data), hfv::kinematics::KinematicsStatus::kOk);
+    const hfv::frames::Vec3 p_mm = 1e3 * (scene.X_WE * data.X_BT).translation();
+    for (int i = 0; i < 3; ++i) worst_p = std::max(worst_p, std::fabs(cp[n][2 + i] - p_mm[i]));
+    yaw_moved = std::max(yaw_moved, js[n][2] - scene.q_ecm[0]);
+    pitch_moved = std::min(pitch_moved, js[n][3] - scene.q_ecm[1]);
+    turned = std::max(turned, cp[n][8]);
+  }
+  EXPECT_LT(worst_p, 1e-6) << "camera position [mm] against X_WE FK(recorded joints)";
+  EXPECT_NEAR(yaw_moved, kYawStep * kMoveTicks, 1e-9);
+  EXPECT_NEAR(pitch_moved, kPitchStep * kMoveTicks, 1e-9);
+  EXPECT_GT(turned, 3.0) << "the view axis turned [deg]";
+  std::printf("ecm sweep: %zu samples, %lu commands, yaw +%.4f rad, pitch %.4f rad, view axis turned %.2f deg; %s\n",
+              js.size(), static_cast<unsigned long>(commanded), yaw_moved, pitch_moved, turned, run.c_str());
+}
 }  // namespace
 
 int main(int argc, char** argv) {
