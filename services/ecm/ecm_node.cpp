@@ -55,10 +55,13 @@ EcmNode::EcmNode(const hfv::service::Startup& startup)
       features_reader_(participant_, topics::kFeatures, 256),
       spots_reader_(participant_, topics::kSpotTargets, 256),
       wrench_reader_(participant_, topics::kMeasuredCf, 256),
+      tool_reader_(participant_, topics::kMeasuredCp, lockstep_ ? 256 : 4),
       js_in_(js_reader_, topics::kEcmMeasuredJs),
       features_in_(features_reader_, topics::kFeatures),
       spots_in_(spots_reader_, topics::kSpotTargets),
       wrench_in_(wrench_reader_, topics::kMeasuredCf),
+      tool_in_(tool_reader_, topics::kMeasuredCp),
+      ecm_chain_(scene_.ecm),
       rejoin_hold_ticks_(static_cast<uint64_t>(std::ceil(kRejoinHoldS / scene_.tick_s))) {}
 
 int EcmNode::Run() {
@@ -66,7 +69,31 @@ int EcmNode::Run() {
       *this, lockstep_, hfv::service::TickDriverOptions("hfv-ecm", heartbeat_, startup_, scene_.tick_s, participant_));
 }
 
-std::vector<hfv::service::InputPort*> EcmNode::Inputs() { return {&js_in_, &features_in_, &spots_in_, &wrench_in_}; }
+std::vector<hfv::service::InputPort*> EcmNode::Inputs() {
+  return {&js_in_, &features_in_, &spots_in_, &wrench_in_, &tool_in_};
+}
+
+// Where the image has lost the tool (a sphere hidden or cut, the tool moving out of view), its landmarks are
+// projected from the PSM's measured pose and the told camera pose at the ECM's joints (the hand-eye calibration):
+// a few pixels off, but always there, so the view can follow the tool back.
+bool EcmNode::ToolFromKinematics(const ecm::Vec4& q) {
+  const msg::CartesianPose& cp = tool_in_.sample();
+  if (!tool_in_.have() || !tool_in_.fresh() || !cp.valid()) return false;
+  const hfv::frames::Pose X_RT = hfv::frames::FromPositionQuaternion(cp.position_m().data(), cp.orientation_xyzw().data());
+  if (!hfv::frames::IsValidPose(X_RT) ||
+      hfv::kinematics::ForwardKinematics(scene_.ecm, q, ecm_chain_) != hfv::kinematics::KinematicsStatus::kOk) {
+    return false;
+  }
+  const hfv::frames::Pose X_CT = scene_.ToldCameraInR(ecm_chain_.X_BT).inverse() * X_RT;
+  const auto corners_T = scene_.landmarks.CornersInTool(scene_.landmarks.told_marker_height_m);
+  for (int i = 0; i < 4; ++i) {
+    hfv::camera::Vec2 uv;
+    const hfv::frames::Vec3 p_C = X_CT * corners_T[static_cast<size_t>(i)];
+    const bool ok = p_C.z() > 0.0 && camera_.Project(p_C, &uv) == hfv::camera::ProjectStatus::kOk;
+    points_[i] = ecm::ImagePoint{ok ? uv.x() : 0.0, ok ? uv.y() : 0.0, ok};
+  }
+  return true;
+}
 
 void EcmNode::Deactivate(const hfv::service::DriverStats& stats) {
   Logf(LogLevel::kInfo, "hfv-ecm: stopped after %llu ticks (%llu moving, %llu holds, %llu abandoned ticks)\n",
@@ -149,6 +176,7 @@ void EcmNode::Step(const hfv::service::StepTick& t) {
     in.q = q;
     in.points = points_.data();
     in.num_points = GatherPoints(&in.target_depth_known, &in.target_depth_m);
+    if (!points_[0].valid) ToolFromKinematics(q);
     in.centre_points = points_[4].valid;  // the tool alone is only kept in view: the target may be beside it
     in.tool_in_contact = InContact();
     in.dt_s = scene_.tick_s;

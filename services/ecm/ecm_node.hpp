@@ -82,10 +82,15 @@ class EcmNode final : public hfv::service::Component {
   hfv::dds::Reader<msg::FeaturesPubSubType> features_reader_;
   hfv::dds::Reader<msg::SpotTargetsPubSubType> spots_reader_;
   hfv::dds::Reader<msg::FilteredWrenchPubSubType> wrench_reader_;
+  hfv::dds::Reader<msg::CartesianPosePubSubType> tool_reader_;
   hfv::service::Input<msg::JointStatePubSubType> js_in_;
   hfv::service::Input<msg::FeaturesPubSubType> features_in_;
   hfv::service::Input<msg::SpotTargetsPubSubType> spots_in_;
   hfv::service::Input<msg::FilteredWrenchPubSubType> wrench_in_;
+  hfv::service::Input<msg::CartesianPosePubSubType> tool_in_;  // PSM1/measured_cp: the tool where the image lost it
+  hfv::kinematics::ChainData ecm_chain_;
+  // The tool's four landmarks projected from the PSM's pose and the told camera pose (features lost); false: none.
+  bool ToolFromKinematics(const ecm::Vec4& q);
   std::array<ecm::ImagePoint, kMaxPoints> points_{};
   uint64_t rejoin_hold_ticks_;
   uint64_t rejoin_until_ = 0;  // ticks before this one hold (a restart); 0: none

@@ -20,6 +20,7 @@ const hfv::service::ServiceInfo kInfo{
         Reads(topics::kFeatures, "the tool's 4 landmark pixels (from the principal point) when valid"),
         Reads(topics::kSpotTargets, "the TARGET_QUARTET entry: its spot position in C, image point and depth"),
         Reads(topics::kMeasuredCf, "in_contact (unhealthy or missing: taken as in contact)"),
+        Reads(topics::kMeasuredCp, "the tool pose in R: its landmarks projected where the image lost them"),
         Writes(topics::kEcmServoJp, "ECM joint targets [rad, rad, m, rad] at the end of the tick, header tick n"),
     })};
 
