@@ -188,11 +188,34 @@ void EcmNode::Step(const hfv::service::StepTick& t) {
       holding_ = false;
       hold_reason_ = msg::HOLD_NONE;
       q_cmd = out.q_cmd;
-      if (out.mode == ecm::EcmViewMode::kTrack || out.mode == ecm::EcmViewMode::kRecentre) moving_ticks_++;
+      const bool searched = Search(q, points_[4].valid, in.tool_in_contact, out, &q_cmd);
+      if (searched || out.mode == ecm::EcmViewMode::kTrack || out.mode == ecm::EcmViewMode::kRecentre) moving_ticks_++;
     }
   }
   Publish(tick, t.stamp_ns, q_cmd, !command);
   Heartbeat(tick);
+}
+
+bool EcmNode::Search(const ecm::Vec4& q, bool target_seen, bool in_contact, const ecm::EcmViewOutcome& out,
+                     ecm::Vec4* q_cmd) {
+  const double dt = scene_.tick_s;
+  ticks_without_target_ = target_seen || in_contact ? 0 : ticks_without_target_ + 1;
+  const double lower = scene_.ecm.Joint(ecm::kInsertion).lower;
+  const bool want = static_cast<double>(ticks_without_target_) * dt >= kSearchAfterS &&
+                    out.mode == ecm::EcmViewMode::kHold && q[ecm::kInsertion] > lower;
+  if (want != searching_) {
+    Logf(LogLevel::kInfo, "hfv-ecm: %s (insertion %.4f m)\n",
+         want ? "no target quartet in view: widening the view" : "search ends", q[ecm::kInsertion]);
+    searching_ = want;
+  }
+  if (!want) {
+    search_speed_ = 0.0;
+    return false;
+  }
+  const double cap = kSearchSpeedFraction * scene_.ecm_view.velocity_max[ecm::kInsertion];
+  search_speed_ = std::min(cap, search_speed_ + scene_.ecm_view.acceleration_max[ecm::kInsertion] * dt);
+  (*q_cmd)[ecm::kInsertion] = std::max(lower, q[ecm::kInsertion] - search_speed_ * dt);
+  return true;
 }
 
 void EcmNode::Publish(uint64_t tick, int64_t stamp, const ecm::Vec4& q_cmd, bool hold_flag) {

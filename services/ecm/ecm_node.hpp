@@ -60,6 +60,17 @@ class EcmNode final : public hfv::service::Component {
  private:
   static constexpr int kMaxPoints = 5;         // four tool landmarks and the target's spot
   static constexpr double kRejoinHoldS = 0.5;  // sim time a restarted hfv-ecm holds before it moves
+  // Search: out of contact with no target quartet for kSearchAfterS, the view widens: the insertion backs out at
+  // kSearchSpeedFraction of its cap (under the acceleration limit) while the law has nothing else to do, until a
+  // target is seen or the insertion reaches its lower limit; then the depth term brings the working distance back.
+  static constexpr double kSearchAfterS = 1.0;
+  static constexpr double kSearchSpeedFraction = 0.5;
+  // The search's command from the law's (q_cmd = q on a hold): the insertion moved out; true while it searches.
+  bool Search(const ecm::Vec4& q, bool target_seen, bool in_contact, const ecm::EcmViewOutcome& out,
+              ecm::Vec4* q_cmd);
+  uint64_t ticks_without_target_ = 0;
+  double search_speed_ = 0.0;  // the insertion's outward speed now [m/s]
+  bool searching_ = false;
 
   // The law's points from the features and the spot targets; returns their count (valid or not).
   int GatherPoints(bool* target_depth_known, double* target_depth_m);
