@@ -610,6 +610,39 @@ TEST(Model, EcmViewShipsTheLawsDefaultsOffAndNamesRejectedFields) {
   }
 }
 
+// Nine spots over 120 mm: no single view holds them, so the fixed endoscope is refused naming the spots; with the
+// view law on, each spot is checked from the endoscope aimed at it, and the scene loads. The oracle's spot frames are
+// fixed in the camera, so it cannot go with a moving endoscope.
+TEST(Model, AWideLineNeedsTheMovingEndoscope) {
+  config::System s = config::LoadSystemConfig(kDefault);
+  s.mutable_spots()->mutable_line()->set_count(9);
+  s.mutable_skin()->set_size_x_m(0.16);
+  const std::vector<double> q = {-0.1974, -0.3159, 0.04, 0.0};
+  for (int i = 0; i < 4; ++i) s.mutable_ecm()->set_joint_positions(i, q[static_cast<size_t>(i)]);
+  s.mutable_ecm_view()->set_enabled(false);
+  const auto [path, what] = ErrorOf([&] { Scene{s}; });
+  EXPECT_EQ(path, "spots") << what;
+  EXPECT_NE(what.find("ecm_view.enabled"), std::string::npos) << what;
+  s.mutable_ecm_view()->set_enabled(true);
+  const Scene moving(s);
+  EXPECT_TRUE(moving.ecm_moves);
+  EXPECT_EQ(moving.X_WS.size(), 9u);
+  // Told pose at the start joints: the told calibration itself; elsewhere the encoders' motion on top of it.
+  EXPECT_TRUE(moving.ToldCameraInR(moving.X_EC0).isApprox(moving.X_RC_told, 0.0));
+  kinematics::JointVector q_aim;
+  ASSERT_TRUE(AimEcmAt(moving.ecm, moving.X_WE, moving.q_ecm, moving.X_WS[8].translation(), &q_aim));
+  kinematics::ChainData d(moving.ecm);
+  kinematics::ForwardKinematics(moving.ecm, q_aim, d);
+  const frames::Vec3 p_C = (moving.X_WE * d.X_BT).inverse() * moving.X_WS[8].translation();
+  EXPECT_LT(std::hypot(p_C.x(), p_C.y()) / p_C.z(), 1e-6) << "spot 8 on the optical axis";
+  const frames::Pose X_RC_aim = moving.ToldCameraInR(d.X_BT);
+  EXPECT_LT((X_RC_aim.translation() - moving.X_WR.inverse() * (moving.X_WE * d.X_BT).translation()).norm(), 1e-12)
+      << "no told error here: the told pose is the true one";
+  s.mutable_features()->set_source(config::ORACLE);
+  const auto [opath, owhat] = ErrorOf([&] { Scene{s}; });
+  EXPECT_EQ(opath, "ecm_view.enabled") << owhat;
+}
+
 TEST(Model, ToldCameraErrorMovesOnlyTheControllersCameraPose) {
   config::System s = config::LoadSystemConfig(kDefault);
   const Scene exact(s);

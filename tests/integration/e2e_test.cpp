@@ -108,10 +108,15 @@ Recording RunScenario(const std::string& name, const std::string& overlay, doubl
                                     secure ? g_pki : "off"};
   };
   std::vector<std::unique_ptr<ChildProcess>> procs;
+  // A scene with the view law on runs hfv-ecm too.
+  const bool ecm = system.has_ecm_view() && system.ecm_view().enabled();
   auto sim_args = args("sim");
-  sim_args.insert(sim_args.end(), {"--await", "camera,force,controller,ik,supervisor,evaluate,e2e"});
+  sim_args.insert(sim_args.end(), {"--await", std::string("camera,force,controller,ik,supervisor,evaluate,e2e") +
+                                                  (ecm ? ",ecm" : "")});
   procs.push_back(std::make_unique<ChildProcess>(sim_args, dir + "/sim.log"));
-  for (const char* s : {"camera", "force", "controller", "ik"}) {
+  std::vector<std::string> services = {"camera", "force", "controller", "ik"};
+  if (ecm) services.push_back("ecm");
+  for (const std::string& s : services) {
     procs.push_back(std::make_unique<ChildProcess>(args(s), dir + "/" + s + ".log"));
   }
   auto sup = args("supervisor");
@@ -455,6 +460,38 @@ TEST(EndToEnd, DefaultSceneMeetsTheBarAndTwoRunsRecordTheSame) {
               static_cast<unsigned long long>(a.done_tick + 1), differing);
   std::printf("[security] start to first tick: %.2f s on, %.2f s off; run after it: %.2f s on, %.2f s off\n",
               a.start_s, b.start_s, a.wall_s, b.wall_s);
+}
+
+// The moving endoscope's scenes (configs/scenarios): spots that no single view holds, and a camera that starts
+// pointed off the work. hfv-ecm moves the camera; every spot meets the bar, judged from ground truth with the true
+// camera of each tick; two lockstep runs of the wide line record the same ground truth, byte for byte.
+TEST(EndToEnd, MovingEndoscopeScenesMeetTheBarAndRepeat) {
+  const std::string wide = ReadFile("configs/scenarios/wide_line_9.pbtxt");
+  const Recording a = RunScenario("wide_line_9_a", wide, 300.0);
+  ASSERT_TRUE(a.done) << "logs in " << a.log_dir;
+  const hfv::report::RunSummary ja = Judge("wide_line_9", a);
+  EXPECT_EQ(ja.spots_total(), 9u);
+  ExpectBar("wide_line_9", ja);
+  const Recording b = RunScenario("wide_line_9_b", wide, 300.0);
+  ASSERT_TRUE(b.done) << "logs in " << b.log_dir;
+  EXPECT_EQ(a.done_tick, b.done_tick);
+  size_t differing = 0, camera_moved = 0;
+  for (const auto& [tick, ga] : a.truth) {
+    if (tick > a.done_tick) break;
+    auto gb = b.truth.find(tick);
+    if (gb == b.truth.end() || Cdr(ga) != Cdr(gb->second)) differing++;
+    if (std::abs(ga.X_WC_position_m()[0] - a.truth.begin()->second.X_WC_position_m()[0]) > 0.005) camera_moved++;
+  }
+  EXPECT_EQ(differing, 0u) << "two lockstep runs of wide_line_9 differ at " << differing << " ticks";
+  EXPECT_GT(camera_moved, 100u) << "the camera never moved 5 mm";
+  std::printf("[moving endoscope] wide_line_9: 9 spots, %llu ticks compared byte for byte, %zu differ; the camera "
+              "was more than 5 mm (in x_W) from its start on %zu ticks\n",
+              static_cast<unsigned long long>(a.done_tick + 1), differing, camera_moved);
+  const Recording c = RunScenario("curved_8_off_centre", ReadFile("configs/scenarios/curved_8_off_centre.pbtxt"), 300.0);
+  ASSERT_TRUE(c.done) << "logs in " << c.log_dir;
+  const hfv::report::RunSummary jc = Judge("curved_8_off_centre", c);
+  EXPECT_EQ(jc.spots_total(), 8u);
+  ExpectBar("curved_8_off_centre", jc);
 }
 
 TEST(EndToEnd, SoftAndStiffSkinMeetTheBar) {
