@@ -85,7 +85,8 @@ struct Rig {
         ecm_js(participant, topics::kEcmMeasuredJs, 1 << 12),
         ecm_cmd(participant, topics::kEcmServoJp, 1 << 12),
         truth(participant, topics::kGroundTruth, 1 << 12),
-        wrench(participant, topics::kMeasuredCf, 1 << 12) {}
+        wrench(participant, topics::kMeasuredCf, 1 << 12),
+        colours(participant, topics::kLandmarkColours) {}
 
   static hfv::dds::ParticipantOptions Options() {
     hfv::dds::ParticipantOptions o;
@@ -116,6 +117,13 @@ struct Rig {
     c.position()[2] = insertion_m;
     c.hold(false);
     command.Write(c);
+    // The supervisor's part: the one spot is the target, so the camera reports its quartet and the view law centres
+    // the tool together with it (with no target it only keeps the tool in view).
+    msg::LandmarkColours lc;
+    hfv::dds::Stamp(lc, tick, 0, "");
+    lc.spot_count(1);
+    lc.spots()[0] = msg::SPOT_TARGET;
+    colours.Write(lc);
     heartbeat.Publish(tick, 0, msg::SERVICE_ACTIVE, 0, 0, 0, 0, 0);
   }
 
@@ -127,6 +135,7 @@ struct Rig {
   hfv::dds::Reader<msg::JointCommandPubSubType> ecm_cmd;
   hfv::dds::Reader<msg::GroundTruthPubSubType> truth;
   hfv::dds::Reader<msg::FilteredWrenchPubSubType> wrench;
+  hfv::dds::Writer<msg::LandmarkColoursPubSubType> colours;
 };
 
 /// The PSM's insertion at tick n: home (0.1163 m) until kPressFrom, then 0.5 mm a tick down to 2 mm below the

@@ -128,6 +128,9 @@ TEST(DeclaredPorts, ReadyChecksFollowMatchingAndNeedEveryReadyEndpoint) {
   hfv::dds::Participant peer(Options("ports-peer", hfv::service::Ports{}));
   hfv::dds::Writer<msg::JointStatePubSubType> js_writer(peer, topics::kMeasuredJs);
   ASSERT_TRUE(js_writer.WaitForMatched(1, 10s));
+  // The reader's side of the match may come a moment after the writer's.
+  const auto deadline = std::chrono::steady_clock::now() + 10s;
+  while (!checks[0].second() && std::chrono::steady_clock::now() < deadline) std::this_thread::sleep_for(10ms);
   EXPECT_TRUE(checks[0].second());
   EXPECT_FALSE(checks[1].second());
   hfv::dds::Reader<msg::CartesianPosePubSubType> target_reader(peer, topics::kServoCp);

@@ -36,6 +36,7 @@
 #include "child_process.hpp"
 #include "dds/endpoint.hpp"
 #include "dds/header.hpp"
+#include "service/heartbeat.hpp"
 #include "dds/participant.hpp"
 #include "dds/topics.hpp"
 #include "frames/frames.hpp"
@@ -123,7 +124,8 @@ struct LoopRun {
 /// on `domain` into `run`, which holds config.pbtxt, as deploy/demo does; `while_running`, when given, is called
 /// until hfv-evaluate ends (it must return within a second). Every process is stopped before it returns.
 LoopRun RunLoop(const std::string& run, int domain, const std::vector<std::string>& record_extra,
-                const std::vector<std::string>& evaluate_extra, const std::function<void()>& while_running) {
+                const std::vector<std::string>& evaluate_extra, const std::function<void()>& while_running,
+                const std::string& await_extra = "") {
   const std::string config = run + "/config.pbtxt", logs = run + "/logs/";
   auto args = [&](const std::string& service) {
     return std::vector<std::string>{g_bin + "/" + service + "/hfv-" + service, "--config", config, "--domain",
@@ -131,7 +133,7 @@ LoopRun RunLoop(const std::string& run, int domain, const std::vector<std::strin
   };
   std::vector<std::unique_ptr<ChildProcess>> procs;
   auto sim = args("sim");
-  sim.insert(sim.end(), {"--await", "camera,force,controller,ik,supervisor,record,evaluate"});
+  sim.insert(sim.end(), {"--await", "camera,force,controller,ik,supervisor,record,evaluate" + await_extra});
   procs.push_back(std::make_unique<ChildProcess>(sim, logs + "sim.log"));
   for (const char* s : {"camera", "force", "controller", "ik"}) {
     procs.push_back(std::make_unique<ChildProcess>(args(s), logs + s + ".log"));
@@ -438,7 +440,12 @@ TEST(ReportEcm, AMovingEndoscopeIsDrawnAndSaidToMove) {
   constexpr int kMoveTicks = 60;
   constexpr double kYawStep = 0.002, kPitchStep = -0.001;
   uint64_t commanded = 0;
+  // The sim's start gate waits for this commander (its heartbeat ACTIVE once its endpoints matched), so a slow
+  // discovery on a loaded machine cannot leave the short run without it.
+  hfv::service::HeartbeatPublisher heartbeat(participant, "ecmtest");
   const LoopRun r = RunLoop(run, domain, {}, {"--max-sim-time", "4"}, [&] {
+    const bool ready = command.counters().matched >= 1 && ecm_js.counters().matched >= 1;
+    heartbeat.Publish(0, 0, ready ? hfv::msg::SERVICE_ACTIVE : hfv::msg::SERVICE_STARTING, 0, 0, 0, 0, 0);
     hfv::msg::JointState js;
     if (!ecm_js.PopWait(js, 100ms)) return;
     const uint64_t n = js.header().tick();
@@ -450,7 +457,7 @@ TEST(ReportEcm, AMovingEndoscopeIsDrawnAndSaidToMove) {
     c.position()[1] += kPitchStep * k;
     c.hold(false);
     if (command.Write(c)) ++commanded;
-  });
+  }, ",ecmtest");
   ASSERT_TRUE(r.evaluate == 0 || r.evaluate == 3) << r.evaluate << "\n" << Slurp(run + "/logs/evaluate.log");
   ASSERT_EQ(r.record, 0) << Slurp(run + "/logs/record.log");
   ChildProcess report({g_bin + "/report/hfv-report", run}, run + "/logs/report.log");
