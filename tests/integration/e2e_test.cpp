@@ -320,10 +320,15 @@ Recomputed Recompute(const Recording& rec, const hfv::config::System& system, co
         const double roll = std::atan2(X_WS.linear().col(0).cross(tool_x).dot(z_S), X_WS.linear().col(0).dot(tool_x));
         const Eigen::Isometry3d X_WT_on =
             X_WS * Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitZ()) * Eigen::Translation3d(0.0, 0.0, g.penetration_m());
+        // The camera of that tick: the fixed one, or with a moving endoscope the true pose its image was taken from.
+        const Eigen::Isometry3d X_CW_end =
+            scene.ecm_moves
+                ? hfv::frames::FromPositionQuaternion(g.X_WC_position_m().data(), g.X_WC_orientation_xyzw().data()).inverse()
+                : X_CW;
         double sq = 0.0;
         for (size_t p = 0; p < 4; ++p) {
           const Eigen::Vector3d c_C =
-              X_CW * (X_WT_on * scene.landmarks.CornersInTool(scene.landmarks.marker_height_m)[p]);
+              X_CW_end * (X_WT_on * scene.landmarks.CornersInTool(scene.landmarks.marker_height_m)[p]);
           const Eigen::Vector2d want = SphereCentrePx(scene.intrinsics, c_C, scene.landmarks.sphere_radius_m);
           sq += (want - Eigen::Vector2d(g.ee_landmarks_image_px()[2 * p], g.ee_landmarks_image_px()[2 * p + 1])).squaredNorm();
         }
