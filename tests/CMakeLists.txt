@@ -81,12 +81,14 @@ hfv_add_netns_test(parity_test 130 SOURCES integration/parity_test.cpp
 set_property(TEST parity_test APPEND PROPERTY LABELS parity)
 add_dependencies(parity_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-record
                  hfv-evaluate hfv-config hfv-report)
-# Fault injection on the closed loop (label fault): kill -9 / SIGSTOP of services during SERVO, a saturating force
-# sensor, bad and missing configs; invariants from the test's own recording (domains 110..114).
+# Fault injection on the closed loop (label fault): kill -9 / SIGSTOP of services during SERVO (hfv-ecm's too, judged
+# by hfv-evaluate), a saturating force sensor, bad and missing configs; invariants from the test's own recording
+# (domains 110..114).
 hfv_add_netns_test(fault_test 110 SOURCES integration/fault_test.cpp DEPS hfv_dds hfv_service hfv_config hfv_journal
-                   ARGS --bin ${PROJECT_BINARY_DIR}/services TIMEOUT 900)
+                   hfv_report_proto ARGS --bin ${PROJECT_BINARY_DIR}/services TIMEOUT 900)
 set_property(TEST fault_test APPEND PROPERTY LABELS fault)
-add_dependencies(fault_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config)
+add_dependencies(fault_test hfv-sim hfv-camera hfv-force hfv-controller hfv-ik hfv-supervisor hfv-config hfv-ecm
+                 hfv-evaluate)
 # Command integrity on the closed loop (label fault): a second hfv-ik during SERVO makes the sim hold naming it until
 # the operator clears it (domains 200..204).
 hfv_add_netns_test(commander_test 200 SOURCES integration/commander_test.cpp DEPS hfv_dds hfv_service hfv_config

@@ -39,6 +39,16 @@ inline std::string ReadFile(const std::string& path) {
   return ss.str();
 }
 
+/// The count after "`key` " on the first line of `log` that contains `line` (-1 if either is absent), e.g. the
+/// sim's exit line "hfv-sim: ECM commands: ... lockstep timeouts N, holds N".
+inline long CountInLine(const std::string& log, const std::string& line, const std::string& key) {
+  const size_t from = log.find(line);
+  if (from == std::string::npos) return -1;
+  const size_t end = log.find('\n', from);
+  const size_t at = log.find(key + " ", from);
+  return at == std::string::npos || at > end ? -1 : std::atol(log.c_str() + at + key.size() + 1);
+}
+
 class ChildProcess {
  public:
   ChildProcess() = default;

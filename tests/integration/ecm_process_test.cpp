@@ -267,10 +267,7 @@ TEST(EcmProcess, LockstepBringsTheToolIntoTheRegionWithinItsCapsAndHoldsInContac
 
 /// The count after `key` in the sim's exit line "hfv-sim: ECM commands: ..." (-1 if absent).
 long SimEcmCount(const std::string& log, const std::string& key) {
-  const size_t line = log.find("hfv-sim: ECM commands:");
-  if (line == std::string::npos) return -1;
-  const size_t at = log.find(key + " ", line);
-  return at == std::string::npos ? -1 : std::atol(log.c_str() + at + key.size() + 1);
+  return hfv::testing::CountInLine(log, "hfv-sim: ECM commands:", key);
 }
 
 // kill -9 of hfv-ecm while it tracks: the sim stops waiting for it, its ECM watchdog holds the ECM (no joint moves

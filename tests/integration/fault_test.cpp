@@ -13,6 +13,7 @@
 // Bad and missing config files make every service exit 1 naming the file / field (no DDS involved).
 // Measured times (hold in sim and wall time, recovery) are printed.
 // Usage: fault_test --domain N --bin DIR (the build's services/ directory).
+#include <google/protobuf/util/json_util.h>
 #include <gtest/gtest.h>
 #include <hfv/msg/hfvPubSubTypes.h>
 #include <signal.h>
@@ -39,6 +40,7 @@
 #include "dds/endpoint.hpp"
 #include "dds/participant.hpp"
 #include "dds/topics.hpp"
+#include "hfv/report/summary.pb.h"
 #include "journal/journal.hpp"
 #include "service/heartbeat.hpp"
 #include "truncated_type.hpp"
@@ -73,15 +75,16 @@ using hfv::testing::JsRow;
 using hfv::testing::SimStatusRow;
 using hfv::testing::StatusRow;
 
-/// The six services of one scenario plus the test's own recording of the run (tests/integration/loop_harness.hpp).
+/// The six services of one scenario (and hfv-ecm when it enables the view law) plus the test's own recording of the
+/// run (tests/integration/loop_harness.hpp); `judge`: hfv-evaluate judges the run too.
 class Rig : public hfv::testing::Loop {
  public:
-  Rig(const std::string& name, const std::string& overlay, const std::string& clock = "lockstep")
-      : Loop(Options(name, overlay, clock)) {}
+  Rig(const std::string& name, const std::string& overlay, const std::string& clock = "lockstep", bool judge = false)
+      : Loop(Options(name, overlay, clock, judge)) {}
 
  private:
   static hfv::testing::LoopOptions Options(const std::string& name, const std::string& overlay,
-                                           const std::string& clock) {
+                                           const std::string& clock, bool judge) {
     hfv::testing::LoopOptions o;
     o.test = "fault";
     o.name = name;
@@ -89,6 +92,7 @@ class Rig : public hfv::testing::Loop {
     o.bin = g_bin;
     o.domain = g_domain;
     o.clock = clock;
+    o.judge = judge;
     return o;
   }
 };
@@ -828,6 +832,250 @@ TEST(Fault, CameraOcclusionOfOneAndOfAllLandmarksHoldsThenRecovers) {
               "force-limited; phases (phase@tick):%s\n",
               rig.LatestTask()->header().stamp_ns() * 1e-9, rig.LatestTask()->attempts()[0], peak,
               static_cast<unsigned long long>(rig.ForceLimited()), timeline.c_str());
+}
+
+// The moving endoscope's faults (docs/FAULTS.md): a short scene with the view law on (wide_line_9, its first two
+// spots: the camera starts aimed between home and them, so hfv-ecm must move it to finish), the loop plus hfv-ecm
+// and the judge (hfv-evaluate, from ground truth). The fault falls into spot 0's SERVO, 1 s in. (The Rig adds hfv-ecm
+// to the services because the scene enables the view law, as deploy/up does.)
+const std::string kEcmScene = "configs/scenarios/wide_line_9.pbtxt";
+std::string EcmOverlay() {
+  return hfv::testing::ReadFile(kEcmScene) + "\ntask { spots_to_visit: 2 }\nsim { lockstep_wall_timeout_s: 5 }\n";
+}
+
+
+/// The judge's verdict on a finished run: hfv-evaluate ended by itself (0: every spot met the bar), its
+/// summary.json says every visited spot was sutured and met the bar, and every tick was judged.
+void ExpectJudgedAtTheBar(const std::string& name, const hfv::testing::Loop& rig) {
+  EXPECT_EQ(rig.JudgeExit(), 0) << name << ": hfv-evaluate (log " << rig.dir() << "/evaluate.log)";
+  hfv::report::RunSummary summary;
+  const std::string json = hfv::testing::ReadFile(rig.dir() + "/summary.json");
+  ASSERT_TRUE(!json.empty() && google::protobuf::util::JsonStringToMessage(json, &summary).ok())
+      << name << ": no readable summary.json in " << rig.dir();
+  const uint32_t visit = rig.system().task().spots_to_visit();
+  EXPECT_EQ(summary.spots_sutured(), visit) << name;
+  EXPECT_EQ(summary.spots_meeting_bar(), visit) << name;
+  EXPECT_TRUE(summary.all_met_bar()) << name;
+  EXPECT_EQ(summary.ticks_judged(), summary.ticks_total()) << name;
+  for (const auto& spot : summary.spots()) {
+    std::string failed;
+    for (const auto& f : spot.failed_bounds()) failed += " " + f;
+    EXPECT_TRUE(spot.meets_bar()) << name << ": a spot misses the bar:" << failed;
+  }
+  std::printf("[%s] judged from ground truth: %u of %u spots sutured, %u meet the bar; %llu of %llu ticks judged\n",
+              name.c_str(), summary.spots_sutured(), summary.spots_total(), summary.spots_meeting_bar(),
+              static_cast<unsigned long long>(summary.ticks_judged()),
+              static_cast<unsigned long long>(summary.ticks_total()));
+}
+
+/// The PSM side of a window of ticks [from, to]: invalid feature frames, controller holds for invalid features,
+/// task HOLD ticks, and the arm's largest joint speed.
+struct PsmWindow {
+  size_t frames = 0, invalid = 0, feature_holds = 0, task_holds = 0;
+  double max_speed = 0.0;
+};
+PsmWindow PsmDuring(const hfv::testing::Loop& rig, uint64_t from, uint64_t to) {
+  PsmWindow w;
+  for (auto it = rig.features.lower_bound(from); it != rig.features.end() && it->first <= to; ++it) {
+    w.frames++;
+    w.invalid += it->second.valid ? 0 : 1;
+  }
+  for (auto it = rig.control.lower_bound(from); it != rig.control.end() && it->first <= to; ++it) {
+    w.feature_holds += it->second.holding && it->second.reason == msg::HOLD_FEATURES_INVALID ? 1 : 0;
+  }
+  for (auto it = rig.task.lower_bound(from); it != rig.task.end() && it->first <= to; ++it) {
+    w.task_holds += it->second.phase() == msg::PHASE_HOLD ? 1 : 0;
+  }
+  for (auto it = rig.joints.lower_bound(from); it != rig.joints.end() && it->first <= to; ++it) {
+    w.max_speed = std::max(w.max_speed, it->second.max_speed);
+  }
+  return w;
+}
+
+bool SameEcmPose(const JsRow& a, const JsRow& b) {
+  for (int i = 0; i < 4; ++i) {
+    if (a.q[i] != b.q[i]) return false;
+  }
+  return true;
+}
+
+// kill -9 of hfv-ecm during spot 0's SERVO, restarted once the loop has gone on without it for 0.5 s of sim time.
+// From the recording:
+// - the ECM stands exactly still from sim.watchdog_s of sim time after the last command the first hfv-ecm sent
+//   (the sim's ECM watchdog, counted from the command's tick's end) until the restarted hfv-ecm moves it, which it
+//   does only after its rejoin hold (0.5 s of sim time of hold commands from its first command on); the sim's exit
+//   line counts an ECM watchdog hold;
+// - the PSM task meanwhile: if the camera lost the tool's features, the controller and the task held; if not, the
+//   task went on (the arm moved, no feature hold): which one happened is printed;
+// - after the restart the ECM moves on, the task completes (every spot stitched once) and the judge finds every
+//   spot at the bar from ground truth.
+TEST(Fault, Kill9EcmDuringServoHoldsTheEcmThenARestartMovesItAndTheTaskCompletes) {
+  const std::string name = "kill_ecm";
+  Rig rig(name, EcmOverlay(), "lockstep", true);
+  ASSERT_TRUE(rig.system().ecm_view().enabled());
+  ASSERT_EQ(rig.Services().back(), "ecm") << "the loop does not run hfv-ecm for a scene with the view law on";
+  const double watchdog_s = rig.system().sim().watchdog_s();
+  const double tick_s = rig.tick_s();
+  rig.StartAll();
+  ASSERT_TRUE(WaitIntoServo(rig, 1.0));
+  ASSERT_FALSE(rig.ecm_commands.empty()) << "no ECM/servo_jp recorded: is hfv-ecm running?";
+  const uint64_t kill_tick = rig.last_tick;
+  rig.Kill9("ecm");
+  // What the killed process sent is in the recording once its last samples have arrived: every command received
+  // before the restart is the first hfv-ecm's.
+  std::this_thread::sleep_for(100ms);
+  rig.Poll();
+  // The sim goes on without ECM commands (once its ECM wait has timed out, or the dead writer's lease has ended)
+  // for 0.5 s of sim time, well over the ECM's watchdog, before the restart (its discovery adds more).
+  const uint64_t unwatched_ticks = static_cast<uint64_t>(std::ceil(0.5 / tick_s));
+  ASSERT_TRUE(rig.WaitUntil([&] { return rig.last_tick >= kill_tick + unwatched_ticks; }, 30s,
+                            "the loop to go on without hfv-ecm"));
+  const uint64_t restart_tick = rig.last_tick;
+  const auto restart_wall = SteadyClock::now();
+  rig.Start("ecm");
+
+  // The restarted hfv-ecm's first command, then its first move (an ECM/measured_js that differs from the last).
+  uint64_t first_after = 0;
+  ASSERT_TRUE(rig.WaitUntil(
+      [&] {
+        for (const auto& [tick, c] : rig.ecm_commands) {
+          if (c.wall >= restart_wall) {
+            first_after = tick;
+            return true;
+          }
+        }
+        return false;
+      },
+      60s, "a command of the restarted hfv-ecm"));
+  const auto first_after_wall = rig.ecm_commands.at(first_after).wall;
+  ASSERT_TRUE(rig.WaitUntil([&] { return rig.TaskEnded(); }, 240s, "the task to end"));
+  rig.StopAll();
+
+  // The last command of the first hfv-ecm: the newest tick received before the restart.
+  uint64_t last_before = 0;
+  for (const auto& [tick, c] : rig.ecm_commands) {
+    if (c.wall < restart_wall) last_before = std::max(last_before, tick);
+  }
+  ASSERT_GT(last_before, 0u) << "no ECM command before the kill";
+  // Command n moves the ECM over the steps after state n; the watchdog holds sim.watchdog_s after its last step.
+  const uint64_t held_from = last_before + 1 + static_cast<uint64_t>(std::ceil(watchdog_s / tick_s - 1e-9));
+  ASSERT_TRUE(rig.ecm_joints.count(held_from)) << "ECM/measured_js of tick " << held_from << " not recorded";
+  const JsRow& held = rig.ecm_joints.at(held_from);
+  uint64_t moved_at = 0;  // the first tick after held_from whose ECM pose differs from the held one
+  size_t held_ticks = 0;
+  for (auto it = rig.ecm_joints.upper_bound(held_from); it != rig.ecm_joints.end(); ++it) {
+    if (!SameEcmPose(it->second, held)) {
+      moved_at = it->first;
+      break;
+    }
+    held_ticks++;
+  }
+  ASSERT_GT(moved_at, 0u) << "the ECM never moved after the restart";
+  // The move is the restarted hfv-ecm's, after its rejoin hold: its log names the tick it joined at and the hold's
+  // length (its first commands can precede the test reader's match with the new writer); command n is ECM/measured_js
+  // n + 1.
+  const std::string ecm_log = hfv::testing::ReadFile(rig.dir() + "/ecm.log");
+  const size_t joined = ecm_log.find("joined a running loop");
+  ASSERT_NE(joined, std::string::npos) << "the restarted hfv-ecm did not rejoin:\n" << ecm_log;
+  const size_t line = ecm_log.rfind('\n', joined) + 1;  // npos + 1 = 0: the first line
+  unsigned long long join_tick = 0, rejoin_ticks = 0;
+  ASSERT_EQ(std::sscanf(ecm_log.c_str() + ecm_log.find("tick ", line),
+                        "tick %llu: joined a running loop, holding the ECM for %llu ticks", &join_tick, &rejoin_ticks),
+            2)
+      << ecm_log.substr(line, 200);
+  EXPECT_GT(join_tick, last_before) << "the restarted hfv-ecm joined at a tick the first one had commanded";
+  EXPECT_GE(moved_at, join_tick + rejoin_ticks + 1) << "the ECM moved before the restarted hfv-ecm's rejoin hold ended";
+  EXPECT_GE(held_ticks, static_cast<size_t>((moved_at - held_from - 1) * 9 / 10))
+      << "ECM/measured_js of the hold missing from the recording";
+  // It goes on moving: the endoscope travels on after the restart (the scene needs it to).
+  double travel = 0.0;
+  const JsRow& last = rig.ecm_joints.rbegin()->second;
+  for (int i = 0; i < 2; ++i) travel = std::max(travel, std::abs(last.q[i] - held.q[i]));
+  EXPECT_GT(travel, 0.01) << "the restarted hfv-ecm hardly moved the ECM (yaw/pitch, rad)";
+
+  // The PSM task over the ECM's hold.
+  const PsmWindow psm = PsmDuring(rig, held_from, moved_at);
+  if (psm.invalid > 0) {
+    EXPECT_GT(psm.feature_holds, 0u) << "features lost during the ECM's hold, yet the controller did not hold";
+    EXPECT_GT(psm.task_holds, 0u) << "features lost during the ECM's hold, yet the task did not hold";
+  } else {
+    EXPECT_EQ(psm.feature_holds, 0u);
+    EXPECT_GT(psm.max_speed, kStillSpeed) << "features kept, yet the arm did not move during the ECM's hold";
+  }
+
+  const std::string sim_log = hfv::testing::ReadFile(rig.dir() + "/sim.log");
+  const long ecm_holds = hfv::testing::CountInLine(sim_log, "hfv-sim: ECM commands:", "holds");
+  const long ecm_timeouts = hfv::testing::CountInLine(sim_log, "hfv-sim: ECM commands:", "lockstep timeouts");
+  EXPECT_GE(ecm_holds, 1) << "the sim's exit line counts no ECM watchdog hold";
+  EXPECT_LE(rig.PeakForce(), rig.system().task().f_max_n());
+  ExpectCompletedOnce(name, rig);
+  ExpectJudgedAtTheBar(name, rig);
+  std::printf(
+      "[%s] killed at tick %llu, restarted at tick %llu; last command of the first hfv-ecm: tick %llu; ECM still from "
+      "tick %llu (watchdog %.3f s) to %llu (%.2f s sim, %zu ticks recorded); first command of the restarted one: "
+      "tick %llu, %.2f s wall after the restart; yaw/pitch travel after the hold %.4f rad; PSM over the hold: %zu of "
+      "%zu frames invalid, %zu controller feature holds, %zu task HOLD ticks, arm max joint speed %.2e (%s); sim: "
+      "ECM lockstep timeouts %ld, ECM watchdog holds %ld; task DONE at %.3f s sim\n",
+      name.c_str(), static_cast<unsigned long long>(kill_tick), static_cast<unsigned long long>(restart_tick),
+      static_cast<unsigned long long>(last_before),
+      static_cast<unsigned long long>(held_from), watchdog_s, static_cast<unsigned long long>(moved_at),
+      (moved_at - held_from) * tick_s, held_ticks, static_cast<unsigned long long>(first_after),
+      Seconds(first_after_wall - restart_wall), travel, psm.invalid, psm.frames, psm.feature_holds, psm.task_holds,
+      psm.max_speed, psm.invalid > 0 ? "features lost: the task held" : "features kept: the task went on",
+      ecm_timeouts, ecm_holds, rig.LatestTask()->header().stamp_ns() * 1e-9);
+}
+
+// SIGSTOP of hfv-ecm for 2 s of wall time during spot 0's SERVO, then SIGCONT. 2 s is shorter than the wall timeout
+// (5 s) and the participant lease (3 s): the sim's ECM writer stays matched, so in lockstep the sim waits for the
+// ECM command of the tick and the whole loop with it; no sim time passes, so neither the ECM's watchdog nor any
+// PSM timeout acts: no lockstep timeout (PSM or ECM), no sim hold, no task hold, and after SIGCONT the loop goes on
+// from the tick it was in. The task completes and every spot meets the bar.
+TEST(Fault, StopEcmTwoSecondsDuringServoIsRiddenOut) {
+  const std::string name = "stop_ecm";
+  Rig rig(name, EcmOverlay(), "lockstep", true);
+  rig.StartAll();
+  ASSERT_TRUE(WaitIntoServo(rig, 1.0));
+  ASSERT_FALSE(rig.ecm_commands.empty()) << "no ECM/servo_jp recorded: is hfv-ecm running?";
+  const uint64_t stop_tick = rig.last_tick;
+  rig.Proc("ecm").Signal(SIGSTOP);
+  const auto stopped = SteadyClock::now();
+  rig.WaitUntil([&] { return SteadyClock::now() - stopped >= 2000ms; }, 10s, "the stop's duration");
+  const uint64_t cont_tick = rig.last_tick;
+  rig.Proc("ecm").Signal(SIGCONT);
+  const auto continued = SteadyClock::now();
+  ASSERT_TRUE(rig.WaitUntil([&] { return rig.last_tick >= cont_tick + 30 || rig.TaskEnded(); }, 30s,
+                            "the loop to go on after SIGCONT"));
+  const double resume_wall_s = Seconds(SteadyClock::now() - continued);
+  ASSERT_TRUE(rig.WaitUntil([&] { return rig.TaskEnded(); }, 240s, "the task to end"));
+  rig.StopAll();
+
+  // The sim waited: at most the tick in flight passed while hfv-ecm was stopped.
+  EXPECT_LE(cont_tick, stop_tick + 2) << "ticks went on while hfv-ecm was stopped";
+  uint64_t timeouts = 0, sim_holds = 0;
+  for (const auto& [tick, st] : rig.sim_status) {
+    timeouts = std::max(timeouts, st.lockstep_timeouts);
+    sim_holds += st.holding ? 1 : 0;
+  }
+  EXPECT_EQ(timeouts, 0u) << "the PSM's lockstep wall timeout acted";
+  EXPECT_EQ(sim_holds, 0u) << "the sim held the arm";
+  for (const auto& [tick, t] : rig.task) EXPECT_NE(t.phase(), msg::PHASE_HOLD) << "task HOLD at tick " << tick;
+  const std::string sim_log = hfv::testing::ReadFile(rig.dir() + "/sim.log");
+  const long ecm_timeouts = hfv::testing::CountInLine(sim_log, "hfv-sim: ECM commands:", "lockstep timeouts");
+  const long ecm_holds = hfv::testing::CountInLine(sim_log, "hfv-sim: ECM commands:", "holds");
+  EXPECT_EQ(ecm_timeouts, 0) << "the sim's ECM wait timed out";
+  // The ECM's commands of every tick from before the stop to well after it were applied: none missing.
+  size_t missing = 0;
+  for (uint64_t t = stop_tick; t <= cont_tick + 30; ++t) missing += rig.ecm_commands.count(t) ? 0 : 1;
+  EXPECT_EQ(missing, 0u) << "ECM commands missing around the stop";
+  EXPECT_LE(rig.PeakForce(), rig.system().task().f_max_n());
+  ExpectCompletedOnce(name, rig);
+  ExpectJudgedAtTheBar(name, rig);
+  std::printf("[%s] stopped at tick %llu for 2 s wall, continued at tick %llu; the loop went on 30 ticks %.2f s wall "
+              "after SIGCONT; PSM lockstep timeouts %llu, sim hold ticks %llu; sim's ECM line: lockstep timeouts %ld, "
+              "watchdog holds %ld (over the whole run); task DONE at %.3f s sim\n",
+              name.c_str(), static_cast<unsigned long long>(stop_tick), static_cast<unsigned long long>(cont_tick),
+              resume_wall_s, static_cast<unsigned long long>(timeouts), static_cast<unsigned long long>(sim_holds),
+              ecm_timeouts, ecm_holds, rig.LatestTask()->header().stamp_ns() * 1e-9);
 }
 
 // Message loss on the command path (docs/METHOD.md §Network, §Tests): hfv-controller (hfv/target_pose, hfv/control_status) and

@@ -4,8 +4,9 @@
 //
 // The recording keeps per tick: ground truth (sim time, peak true force, tip), the sim's status (hold and its
 // cause), the task state, control and ik statuses, the joint command and joint state, force health; and the
-// supervisor's heartbeats in arrival order. The test's participant publishes a heartbeat (service name
-// `LoopOptions::heartbeat_name`) that the sim's start gate awaits, so tick 0 comes only once it is matched.
+// supervisor's heartbeats in arrival order; with a moving endoscope (ecm_view.enabled) also ECM/measured_js and
+// ECM/servo_jp. The test's participant publishes a heartbeat (service name `LoopOptions::heartbeat_name`) that the
+// sim's start gate awaits, so tick 0 comes only once it is matched.
 #pragma once
 
 #include <gtest/gtest.h>
@@ -41,7 +42,8 @@ using SteadyClock = std::chrono::steady_clock;
 
 inline double Seconds(SteadyClock::duration d) { return std::chrono::duration<double>(d).count(); }
 
-/// The six services of the closed loop, in start order.
+/// The six services of the closed loop, in start order (hfv-ecm joins them when the config enables the view law:
+/// Loop::Services()).
 inline const std::vector<std::string>& LoopServices() {
   static const std::vector<std::string> s{"sim", "camera", "force", "controller", "ik", "supervisor"};
   return s;
@@ -66,6 +68,9 @@ struct LoopOptions {
   /// hfv-test); "": off for all.
   std::string security_dir;
   std::string clock = "lockstep";  ///< the clock mode of every service and of the test's participant
+  /// Runs the judge too: hfv-evaluate, started first and awaited by the sim, writes summary.json into dir() when
+  /// the task ends (StopAll waits for it; JudgeExit() is its exit code).
+  bool judge = false;
 };
 
 struct TruthRow {
@@ -119,6 +124,8 @@ class Loop {
                        dir_ + "/merge.log");
     EXPECT_EQ(merge.Wait(std::chrono::seconds(20)), 0) << ReadFile(dir_ + "/merge.log");
     system_ = config::LoadSystemConfig(config_);
+    services_ = LoopServices();
+    if (system_.ecm_view().enabled()) services_.push_back("ecm");
     tick_s_ = system_.sim().steps_per_tick() * system_.sim().physics_step_s();
     if (!o_.connect_later) Connect();
   }
@@ -151,10 +158,15 @@ class Loop {
     beats_ = std::make_unique<dds::Reader<msg::HeartbeatPubSubType>>(p, topics::kHeartbeat, 1 << 16);
     wrench_ = std::make_unique<dds::Reader<msg::FilteredWrenchPubSubType>>(p, topics::kMeasuredCf, 1 << 16);
     features_ = std::make_unique<dds::Reader<msg::FeaturesPubSubType>>(p, topics::kFeatures, 1 << 16);
+    if (system_.ecm_view().enabled()) {
+      ecm_js_ = std::make_unique<dds::Reader<msg::JointStatePubSubType>>(p, topics::kEcmMeasuredJs, 1 << 16);
+      ecm_command_ = std::make_unique<dds::Reader<msg::JointCommandPubSubType>>(p, topics::kEcmServoJp, 1 << 16);
+    }
   }
 
   ~Loop() {
     for (auto& [name, proc] : procs_) proc->Kill();
+    if (judge_) judge_->Kill();
   }
 
   const config::System& system() const { return system_; }
@@ -162,6 +174,10 @@ class Loop {
   const std::string& config_path() const { return config_; }
   const LoopOptions& options() const { return o_; }
   double tick_s() const { return tick_s_; }
+  /// The services of this loop in start order: the six, plus "ecm" when the config enables the view law.
+  const std::vector<std::string>& Services() const { return services_; }
+  /// hfv-evaluate's exit code once StopAll has waited for it (LoopOptions::judge); -1 before or without it.
+  int JudgeExit() const { return judge_exit_; }
 
   /// A service's command line: the clock mode, the test's domain and rig; the sim awaits the five others and the
   /// test (lockstep).
@@ -170,7 +186,12 @@ class Loop {
                                std::to_string(o_.domain), "--clock", o_.clock, "--security",
                                o_.security_dir.empty() ? "off" : o_.security_dir};
     if (!o_.rig.empty()) a.insert(a.end(), {"--rig", o_.rig});
-    if (service == "sim") a.insert(a.end(), {"--await", "camera,force,controller,ik,supervisor," + o_.heartbeat_name});
+    if (service == "sim") {
+      std::string await;
+      for (const auto& s : services_) await += s == "sim" ? "" : s + ",";
+      if (o_.judge) await += "evaluate,";
+      a.insert(a.end(), {"--await", await + o_.heartbeat_name});
+    }
     if (service == "supervisor") a.insert(a.end(), {"--journal", dir_ + "/journal"});
     auto extra = extra_args.find(service);
     if (extra != extra_args.end()) a.insert(a.end(), extra->second.begin(), extra->second.end());
@@ -178,7 +199,12 @@ class Loop {
   }
 
   void StartAll() {
-    for (const auto& s : LoopServices()) Start(s);
+    if (o_.judge && !judge_) {
+      std::vector<std::string> a = Args("evaluate");
+      a.insert(a.end(), {"--out", dir_, "--scenario", o_.name, "--max-sim-time", "600"});
+      judge_ = std::make_unique<ChildProcess>(a, dir_ + "/evaluate.log");
+    }
+    for (const auto& s : services_) Start(s);
   }
   void Start(const std::string& service) {
     procs_[service] = std::make_unique<ChildProcess>(Args(service), dir_ + "/" + service + ".log");
@@ -246,16 +272,18 @@ class Loop {
       if (service == "supervisor") supervisor.push_back({now, hb.state(), hb.hold_reason()});
       bad_samples[service] = std::max(bad_samples[service], hb.bad_samples());
     }
-    msg::JointState js;
-    while (js_->Pop(js)) {
-      JsRow& r = joints[js.header().tick()];
-      r.wall = now;
-      r.max_speed = 0.0;
-      for (int i = 0; i < 6; ++i) {
-        r.max_speed = std::max(r.max_speed, std::abs(js.velocity()[i]));
-        r.q[i] = js.position()[i];
+    if (ecm_js_) {
+      msg::JointState e;
+      while (ecm_js_->Pop(e)) Fill(e, 4, now, &ecm_joints[e.header().tick()]);
+      msg::JointCommand ec;
+      while (ecm_command_->Pop(ec)) {
+        CommandRow& r = ecm_commands[ec.header().tick()];
+        r.wall = now;
+        for (int i = 0; i < 4; ++i) r.q[i] = ec.position()[i];
       }
     }
+    msg::JointState js;
+    while (js_->Pop(js)) Fill(js, 6, now, &joints[js.header().tick()]);
   }
 
   /// Polls every 20 ms until `done()` or `timeout`; fails (false) if a service that should run has exited.
@@ -286,10 +314,15 @@ class Loop {
     return false;
   }
 
-  /// SIGTERM to every service this object started and that still runs; each must exit 0.
+  /// SIGTERM to every service this object started and that still runs; each must exit 0. The judge, if any, is
+  /// first given 60 s to end by itself (it does once it has judged every tick up to the task's end).
   void StopAll() {
     Poll();
-    for (const auto& s : LoopServices()) {
+    if (judge_ && judge_exit_ < 0) {
+      judge_exit_ = TaskEnded() ? judge_->Wait(std::chrono::seconds(60)) : -1;
+      if (judge_exit_ < 0) judge_exit_ = judge_->Kill();
+    }
+    for (const auto& s : services_) {
       auto it = procs_.find(s);
       if (it == procs_.end() || !it->second->running()) continue;
       EXPECT_EQ(it->second->Kill(), 0) << o_.name << ": hfv-" << s << " did not stop cleanly; logs in " << dir_;
@@ -318,15 +351,30 @@ class Loop {
   std::vector<SupervisorBeat> supervisor;        // hfv-supervisor's heartbeats, in arrival order
   std::map<uint64_t, uint32_t> force_health;     // PSM1/body/measured_cf health flags per tick
   std::map<uint64_t, FeaturesRow> features;      // hfv/features per tick
+  std::map<uint64_t, JsRow> ecm_joints;          // ECM/measured_js per tick (q[0..3]; ecm_view enabled only)
+  std::map<uint64_t, CommandRow> ecm_commands;   // ECM/servo_jp per tick, as received (ecm_view enabled only)
   std::map<std::string, std::vector<std::string>> extra_args;  // per service, appended to its command line
   std::map<std::string, uint64_t> bad_samples;   // per service: the largest bad-sample count its heartbeat reported
   uint64_t last_tick = 0;
 
  private:
+  /// A joint state's first `n` joints into a row.
+  static void Fill(const msg::JointState& js, int n, SteadyClock::time_point wall, JsRow* r) {
+    r->wall = wall;
+    r->max_speed = 0.0;
+    for (int i = 0; i < n; ++i) {
+      r->max_speed = std::max(r->max_speed, std::abs(js.velocity()[i]));
+      r->q[i] = js.position()[i];
+    }
+  }
+
   LoopOptions o_;
   std::string dir_, config_;
   config::System system_;
   double tick_s_ = 0.033;
+  std::vector<std::string> services_;
+  std::unique_ptr<ChildProcess> judge_;
+  int judge_exit_ = -1;
   std::unique_ptr<dds::Participant> p_;
   std::unique_ptr<service::HeartbeatPublisher> heartbeat_;
   std::unique_ptr<dds::Reader<msg::GroundTruthPubSubType>> truth_;
@@ -339,6 +387,8 @@ class Loop {
   std::unique_ptr<dds::Reader<msg::HeartbeatPubSubType>> beats_;
   std::unique_ptr<dds::Reader<msg::FilteredWrenchPubSubType>> wrench_;
   std::unique_ptr<dds::Reader<msg::FeaturesPubSubType>> features_;
+  std::unique_ptr<dds::Reader<msg::JointStatePubSubType>> ecm_js_;
+  std::unique_ptr<dds::Reader<msg::JointCommandPubSubType>> ecm_command_;
   std::map<std::string, std::unique_ptr<ChildProcess>> procs_;
   std::set<std::string> expected_down_;
 };
