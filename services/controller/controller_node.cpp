@@ -56,14 +56,14 @@ ControllerNode::ControllerNode(const hfv::service::Startup& startup)
       js_reader_(participant_, topics::kMeasuredJs, lockstep_ ? 256 : 4),
       directive_reader_(participant_, topics::kDirective, 256),
       ecm_cp_reader_(scene_.ecm_moves ? std::make_unique<hfv::dds::Reader<msg::CartesianPosePubSubType>>(
-                                            participant_, topics::kEcmMeasuredCp, lockstep_ ? 256 : 4)
+                                            participant_, topics::kEcmMeasuredCp, lockstep_ ? 256 : 64)
                                       : nullptr),
       js_in_(js_reader_, topics::kMeasuredJs),
       features_in_(features_reader_, topics::kFeatures),
       spots_in_(spots_reader_, topics::kSpotTargets),
       wrench_in_(wrench_reader_, topics::kMeasuredCf),
       directive_in_(directive_reader_, topics::kDirective),
-      ecm_cp_in_(ecm_cp_reader_ ? std::make_unique<hfv::service::Input<msg::CartesianPosePubSubType>>(
+      ecm_cp_in_(ecm_cp_reader_ && lockstep_ ? std::make_unique<hfv::service::Input<msg::CartesianPosePubSubType>>(
                                       *ecm_cp_reader_, topics::kEcmMeasuredCp)
                                 : nullptr),
       writers_(participant_, "hfv-controller"),
@@ -101,19 +101,47 @@ std::vector<hfv::service::InputPort*> ControllerNode::Inputs() {
   return inputs;
 }
 
-// A moving endoscope: the camera pose of this tick's image, X_RC_ carried by the ECM's motion since its start
-// joints (X_C0C_ = X_EC0^-1 X_EC, the encoders'). False without a valid ECM/measured_cp: the tick then holds.
-bool ControllerNode::CameraPoseOfTick() {
-  if (!ecm_cp_in_) {
+// A moving endoscope: the camera pose of the tick's image, X_RC_ carried by the ECM's motion since its start joints
+// (X_C0C_ = X_EC0^-1 X_EC, the encoders'). Lockstep: ECM/measured_cp of the tick is an input; realtime: the pose of
+// the features' tick from the ring. False without a valid one: the tick then holds.
+bool ControllerNode::CameraPoseOfTick(uint64_t tick) {
+  if (!ecm_cp_reader_) {
     X_RC_tick_ = X_RC_;
     return true;
   }
-  const msg::CartesianPose& cp = ecm_cp_in_->sample();
-  if (!ecm_cp_in_->have() || !ecm_cp_in_->fresh() || !cp.valid()) return false;
-  const Pose X_EC = hfv::frames::FromPositionQuaternion(cp.position_m().data(), cp.orientation_xyzw().data());
+  Pose X_EC = Pose::Identity();
+  if (ecm_cp_in_) {
+    const msg::CartesianPose& cp = ecm_cp_in_->sample();
+    if (!ecm_cp_in_->have() || !ecm_cp_in_->fresh() || !cp.valid()) return false;
+    X_EC = hfv::frames::FromPositionQuaternion(cp.position_m().data(), cp.orientation_xyzw().data());
+  } else if (!FindPose(tick, &X_EC)) {
+    return false;
+  }
   if (!hfv::frames::IsValidPose(X_EC)) return false;
   X_C0C_ = scene_.X_EC0.inverse() * X_EC;
   X_RC_tick_ = X_RC_ * X_C0C_;
+  return true;
+}
+
+// Realtime: takes the queued ECM/measured_cp samples into the ring, then the pose of `tick` (the image's), or of
+// a tick next to it when that one has not arrived; false when the ring holds none of them.
+bool ControllerNode::FindPose(uint64_t tick, Pose* X_EC) {
+  msg::CartesianPose cp;
+  while (ecm_cp_reader_->Pop(cp)) {
+    if (!cp.valid()) continue;
+    TickPose& slot = pose_ring_[poses_++ % kPoseRing];
+    slot.tick = cp.header().tick();
+    slot.X_EC = hfv::frames::FromPositionQuaternion(cp.position_m().data(), cp.orientation_xyzw().data());
+  }
+  // That tick's pose; else a neighbour's (a tick's motion is at most the view law's caps x one tick).
+  const TickPose* best = nullptr;
+  for (size_t k = 0; k < std::min(poses_, kPoseRing); ++k) {
+    const TickPose& p = pose_ring_[k];
+    const uint64_t d = p.tick > tick ? p.tick - tick : tick - p.tick;
+    if (d <= 1 && (best == nullptr || d < (best->tick > tick ? best->tick - tick : tick - best->tick))) best = &p;
+  }
+  if (best == nullptr) return false;
+  *X_EC = best->X_EC;
   return true;
 }
 
@@ -142,7 +170,7 @@ void ControllerNode::Step(const hfv::service::StepTick& t) {
     Publish(t.tick, t.stamp_ns, Hold(msg::HOLD_STALE_INPUT), in);
     return;
   }
-  if (!CameraPoseOfTick()) {  // features in a camera frame not known: the latched pose
+  if (!CameraPoseOfTick(features_in_.sample().header().tick())) {  // features in a camera frame not known: the latched pose
     Publish(t.tick, t.stamp_ns, Hold(msg::HOLD_STALE_INPUT), in);
     return;
   }
@@ -293,7 +321,7 @@ void ControllerNode::LearnMarkerHeight(const Pose& X_RT, const TickInputs& in) {
     centres_C[j] = Vec3(Z * in.features.s_px()[2 * j] / scene_.intrinsics.fx_px,
                         Z * in.features.s_px()[2 * j + 1] / scene_.intrinsics.fy_px, Z);
   }
-  if (ecm_cp_in_ ? marker_height_.Add(X_RT, centres_C, X_C0C_.inverse()) : marker_height_.Add(X_RT, centres_C)) {
+  if (ecm_cp_reader_ ? marker_height_.Add(X_RT, centres_C, X_C0C_.inverse()) : marker_height_.Add(X_RT, centres_C)) {
     last_marker_sample_ = X_RT;
     have_marker_sample_ = true;
     marker_samples_since_solve_++;
@@ -330,7 +358,7 @@ void ControllerNode::UpdateMarkerHeight(long spot) {
     X_CR.linear() = hfv::frames::ExpSO3(e.rotation_C) * X_CR.linear();
     X_CR.translation() += e.translation_C;
     X_RC_ = X_CR.inverse();
-    X_RC_tick_ = ecm_cp_in_ ? X_RC_ * X_C0C_ : X_RC_;
+    X_RC_tick_ = ecm_cp_reader_ ? X_RC_ * X_C0C_ : X_RC_;
   }
 }
 

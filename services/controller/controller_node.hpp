@@ -19,7 +19,7 @@
 // Reads (QoS class of configs/dds/hfv_profiles.xml): hfv/features (sensor: s in px, depths in m, in C),
 //   hfv/spot_targets (state), PSM1/body/measured_cf (sensor: N and N m in S, with healthy), PSM1/measured_js
 //   (sensor: rad, the insertion in m), hfv/directive (command), with a moving endoscope ECM/measured_cp (sensor:
-//   X_EC; lockstep: of the tick; realtime: the newest). Writes PSM1/servo_cp (command QoS; m and a unit
+//   X_EC; lockstep: of the tick; realtime: of the features' tick, or a tick next to it). Writes PSM1/servo_cp (command QoS; m and a unit
 //   quaternion), hfv/control_status (status) and hfv/heartbeat (service "controller"; HOLD while holding).
 // lockstep: after its endpoints have matched (120 s wall, else exit 1) it serves each tick n of PSM1/measured_js
 //   once every other input of tick n is in, waiting up to sim.lockstep_wall_timeout_s for each; an input that
@@ -129,7 +129,18 @@ class ControllerNode final : public hfv::service::Component {
   // carried by the ECM's encoders (X_C0C_: this tick's camera in the start one, from ECM/measured_cp).
   Pose X_RC_tick_;
   Pose X_C0C_ = Pose::Identity();
-  bool CameraPoseOfTick();
+  // X_RC_tick_ for the features of tick `tick`; false without a valid pose of that tick (the tick holds).
+  bool CameraPoseOfTick(uint64_t tick);
+  // Realtime: the recent camera poses by tick (ECM/measured_cp drained each step), so that features are turned
+  // with the pose of their own image's tick, not the newest.
+  struct TickPose {
+    uint64_t tick = 0;
+    Pose X_EC = Pose::Identity();
+  };
+  static constexpr size_t kPoseRing = 32;
+  std::array<TickPose, kPoseRing> pose_ring_{};
+  size_t poses_ = 0;
+  bool FindPose(uint64_t tick, Pose* X_EC);
   hfv::control::SpotPattern pattern_;  // its plate height: the told one, or the learned one (UpdateMarkerHeight)
   double marker_accept_sigma_m_ = 0.0;  // controller.marker_height_accept_sigma_m; 0: keep the told height
   Pose last_marker_sample_ = Pose::Identity();
@@ -194,7 +205,8 @@ class ControllerNode final : public hfv::service::Component {
   hfv::service::Input<msg::SpotTargetsPubSubType> spots_in_;
   hfv::service::Input<msg::FilteredWrenchPubSubType> wrench_in_;
   hfv::service::Input<msg::DirectivePubSubType> directive_in_;
-  std::unique_ptr<hfv::service::Input<msg::CartesianPosePubSubType>> ecm_cp_in_;  // a moving endoscope only
+  // A moving endoscope in lockstep only: the pose is an input of the tick (realtime: pose_ring_).
+  std::unique_ptr<hfv::service::Input<msg::CartesianPosePubSubType>> ecm_cp_in_;
   hfv::service::OneWriterGuard writers_;  // one supervisor
   double servo_threshold_px_ = 0.3, retract_height_m_ = 0.02, home_tol_m_ = 1e-4, home_tol_rad_ = 1e-3, f_d_ = 0.5;
   double position_tolerance_m_ = 0.0;  // task.position_tolerance_m: 0 off
