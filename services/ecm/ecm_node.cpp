@@ -109,19 +109,32 @@ int EcmNode::GatherPoints(bool* target_depth_known, double* target_depth_m) {
     points_[i].v_px = features_ok ? f.s_px()[2 * i + 1] + scene_.intrinsics.cy_px : 0.0;
     points_[i].valid = features_ok;
   }
-  ecm::ImagePoint& target = points_[4];
-  target = ecm::ImagePoint{};
+  for (int i = 4; i < kMaxPoints; ++i) points_[i] = ecm::ImagePoint{};
   *target_depth_known = false;
   *target_depth_m = 0.0;
   if (!spots_in_.have() || !spots_in_.fresh()) return kMaxPoints;
   const msg::SpotTargets& st = spots_in_.sample();
   for (uint32_t i = 0; i < std::min<uint32_t>(st.count(), msg::kMaxSpots); ++i) {
     const msg::SpotTarget& e = st.spots()[i];
-    if (e.spot_id() != msg::TARGET_QUARTET || !e.valid() || !Finite(e.position_C_m(), 3)) continue;
+    if (e.spot_id() != msg::TARGET_QUARTET || !e.valid() || !Finite(e.position_C_m(), 3) ||
+        !Finite(e.normal_C(), 3) || !Finite(e.x_axis_C(), 3)) {
+      continue;
+    }
+    // The quartet's four spheres from the spot frame estimate (z into the skin, x the corner axis): the box the
+    // view keeps is the whole quartet's, so that none of its spheres is cut by the border.
     const hfv::frames::Vec3 p_C(e.position_C_m()[0], e.position_C_m()[1], e.position_C_m()[2]);
-    hfv::camera::Vec2 uv;
-    if (!(p_C.z() > 0.0) || camera_.Project(p_C, &uv) != hfv::camera::ProjectStatus::kOk) continue;
-    target = ecm::ImagePoint{uv.x(), uv.y(), true};
+    const hfv::frames::Vec3 z = -hfv::frames::Vec3(e.normal_C()[0], e.normal_C()[1], e.normal_C()[2]).normalized();
+    hfv::frames::Vec3 x(e.x_axis_C()[0], e.x_axis_C()[1], e.x_axis_C()[2]);
+    x = (x - x.dot(z) * z).normalized();
+    const hfv::frames::Vec3 y = z.cross(x);
+    if (!(p_C.z() > 0.0) || !x.allFinite()) continue;
+    for (int k = 0; k < 4; ++k) {
+      const hfv::frames::Vec3& c = scene_.landmarks.corners_P[static_cast<size_t>(k)];
+      const hfv::frames::Vec3 q_C = p_C + c.x() * x + c.y() * y;
+      hfv::camera::Vec2 uv;
+      const bool ok = q_C.z() > 0.0 && camera_.Project(q_C, &uv) == hfv::camera::ProjectStatus::kOk;
+      points_[4 + k] = ecm::ImagePoint{ok ? uv.x() : 0.0, ok ? uv.y() : 0.0, ok};
+    }
     *target_depth_known = true;
     *target_depth_m = p_C.z();
     break;
@@ -177,7 +190,8 @@ void EcmNode::Step(const hfv::service::StepTick& t) {
     in.points = points_.data();
     in.num_points = GatherPoints(&in.target_depth_known, &in.target_depth_m);
     if (!points_[0].valid) ToolFromKinematics(q);
-    in.centre_points = points_[4].valid;  // the tool alone is only kept in view: the target may be beside it
+    const bool target_seen = points_[4].valid || points_[5].valid || points_[6].valid || points_[7].valid;
+    in.centre_points = target_seen;  // the tool alone is only kept in view: the target may be beside it
     in.tool_in_contact = InContact();
     in.dt_s = scene_.tick_s;
     const ecm::EcmViewOutcome out = law_.Step(in);
@@ -188,7 +202,7 @@ void EcmNode::Step(const hfv::service::StepTick& t) {
       holding_ = false;
       hold_reason_ = msg::HOLD_NONE;
       q_cmd = out.q_cmd;
-      const bool searched = Search(q, points_[4].valid, in.tool_in_contact, out, &q_cmd);
+      const bool searched = Search(q, target_seen, in.tool_in_contact, out, &q_cmd);
       if (searched || out.mode == ecm::EcmViewMode::kTrack || out.mode == ecm::EcmViewMode::kRecentre) moving_ticks_++;
     }
   }

@@ -1,6 +1,7 @@
 // hfv-ecm: moves the endoscope (ECM) to keep the work in view. Per tick, common/ecm's EcmViewLaw turns the tool's
-// four landmark pixels (hfv/features), the target quartet's spot (hfv/spot_targets, entry TARGET_QUARTET: its
-// position in C gives an image point and the target's depth), the contact flag (PSM1/body/measured_cf) and the
+// four landmark pixels (hfv/features, or projected from PSM1/measured_cp where the image lost them), the target
+// quartet's four spheres (hfv/spot_targets, entry TARGET_QUARTET: its spot frame in C and the plate corners give
+// their image points, its position's z the target's depth), the contact flag (PSM1/body/measured_cf) and the
 // measured ECM joints (ECM/measured_js) into ECM/servo_jp: joint targets for the end of the tick, within the law's
 // caps (ecm_view.velocity_max x tick) and acceleration limits. Parameters: the config's ecm_view block
 // (model::MakeEcmViewLawParams). Frames and units: C the camera (OpenCV optical), joints [rad, rad, m, rad]
@@ -58,7 +59,7 @@ class EcmNode final : public hfv::service::Component {
   void Deactivate(const hfv::service::DriverStats& stats) override;
 
  private:
-  static constexpr int kMaxPoints = 5;         // four tool landmarks and the target's spot
+  static constexpr int kMaxPoints = 8;  // the tool's four landmarks, then the target quartet's four spheres
   static constexpr double kRejoinHoldS = 0.5;  // sim time a restarted hfv-ecm holds before it moves
   // Search: out of contact with no target quartet for kSearchAfterS, the view widens: the insertion backs out at
   // kSearchSpeedFraction of its cap (under the acceleration limit) while the law has nothing else to do, until a
