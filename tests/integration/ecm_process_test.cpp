@@ -289,7 +289,7 @@ TEST(EcmProcess, KillNineHoldsTheEcmAtTheSimsWatchdogAndARestartMovesItAgain) {
                                          {"lockstep_wall_timeout_s: 10", "lockstep_wall_timeout_s: 5"}},
                                         "fault");
   const hfv::model::Scene scene = hfv::model::LoadScene(config);
-  const int kTicks = 220, kKill = 20, kRestart = 60;
+  const int kTicks = 320, kKill = 20, kRestart = 60;
   Rig rig;
   const std::string logs[] = {TmpPath("f_force.log"), TmpPath("f_camera.log"), TmpPath("f_ecm.log"),
                               TmpPath("f_sim.log"), TmpPath("f_ecm2.log")};
@@ -311,6 +311,9 @@ TEST(EcmProcess, KillNineHoldsTheEcmAtTheSimsWatchdogAndARestartMovesItAgain) {
     ejs.push_back(e);
     if (n == kKill) ecm.Signal(SIGKILL);
     if (n == kRestart) ecm.Start(ServiceArgs("ecm", config), logs[4]);
+    // After the restart the loop goes at most 20 ticks a second of wall time (the sim waits for this commander),
+    // so that the new process's discovery (5-6 s here) happens within the run, however fast the machine.
+    if (n >= kRestart) std::this_thread::sleep_for(50ms);
     if (n < kTicks) rig.SendCommand(static_cast<uint64_t>(n), Insertion(0));
   }
   EXPECT_EQ(sim.Wait(20000ms), 0);
