@@ -21,6 +21,15 @@ bool PlateOnSpot(const camera::PinholeCamera& camera, const frames::Pose& X_CS, 
   return true;
 }
 
+frames::Pose SpotFrameOf(const frames::Vec3& position_A, const frames::Vec3& normal_A, const frames::Vec3& x_axis_A) {
+  const frames::Vec3 z = -normal_A.normalized();
+  const frames::Vec3 x = (x_axis_A - x_axis_A.dot(z) * z).normalized();
+  frames::Pose X_AS = frames::Pose::Identity();
+  X_AS.linear() << x, z.cross(x), z;
+  X_AS.translation() = position_A;
+  return X_AS;
+}
+
 frames::Pose TiltOnto(const frames::Pose& X_AS, const frames::Vec3& z_new_A) {
   const frames::Vec3 z = X_AS.linear().col(2);
   const frames::Vec3 n = z_new_A.normalized();

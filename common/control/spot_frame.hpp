@@ -27,6 +27,11 @@ struct SpotPattern {
 bool PlateOnSpot(const camera::PinholeCamera& camera, const frames::Pose& X_CS, const SpotPattern& pattern,
                  camera::Features* s_d_px, camera::Depths* Z_d_m);
 
+/// The spot frame of a camera estimate (hfv/spot_targets: position, outward normal and corner x axis, all in one
+/// frame A): origin at position_A, z = -normal (into the skin), x the x axis made orthogonal to z. Not finite when
+/// the x axis is parallel to the normal or either is zero.
+frames::Pose SpotFrameOf(const frames::Vec3& position_A, const frames::Vec3& normal_A, const frames::Vec3& x_axis_A);
+
 /// X_AS turned about its origin by the smallest rotation that takes its z axis onto z_new_A (unit or not).
 frames::Pose TiltOnto(const frames::Pose& X_AS, const frames::Vec3& z_new_A);
 

@@ -391,12 +391,11 @@ ControllerNode::Outcome ControllerNode::Servo(const Pose& X_RT, long spot, const
     return Hold(msg::HOLD_FORCE_UNHEALTHY);
   }
   // The spot frame as the camera estimates it (z into the skin), its normal refined by the contact force.
-  const Vec3 z_C = -Vec3(target->normal_C()[0], target->normal_C()[1], target->normal_C()[2]).normalized();
-  Vec3 x_C(target->x_axis_C()[0], target->x_axis_C()[1], target->x_axis_C()[2]);
-  x_C = (x_C - x_C.dot(z_C) * z_C).normalized();
-  Pose X_CS = Pose::Identity();
-  X_CS.linear() << x_C, z_C.cross(x_C), z_C;
-  X_CS.translation() = Vec3(target->position_C_m()[0], target->position_C_m()[1], target->position_C_m()[2]);
+  const Pose X_CS = hfv::control::SpotFrameOf(
+      Vec3(target->position_C_m()[0], target->position_C_m()[1], target->position_C_m()[2]),
+      Vec3(target->normal_C()[0], target->normal_C()[1], target->normal_C()[2]),
+      Vec3(target->x_axis_C()[0], target->x_axis_C()[1], target->x_axis_C()[2]));
+  const Vec3 z_C = X_CS.linear().col(2);
   const Eigen::Matrix3d& R_RC = X_RC_tick_.linear();
   const Vec3 n_R = NormalToUse(X_RT, R_RC, z_C, in);
   normal_sigma_rad_ = target->normal_sigma_rad();

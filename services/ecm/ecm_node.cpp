@@ -6,6 +6,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "control/spot_frame.hpp"
 #include "dds/header.hpp"
 #include "dds/topics.hpp"
 #include "service/log.hpp"
@@ -122,11 +123,12 @@ int EcmNode::GatherPoints(bool* target_depth_known, double* target_depth_m) {
     }
     // The quartet's four spheres from the spot frame estimate (z into the skin, x the corner axis): the box the
     // view keeps is the whole quartet's, so that none of its spheres is cut by the border.
-    const hfv::frames::Vec3 p_C(e.position_C_m()[0], e.position_C_m()[1], e.position_C_m()[2]);
-    const hfv::frames::Vec3 z = -hfv::frames::Vec3(e.normal_C()[0], e.normal_C()[1], e.normal_C()[2]).normalized();
-    hfv::frames::Vec3 x(e.x_axis_C()[0], e.x_axis_C()[1], e.x_axis_C()[2]);
-    x = (x - x.dot(z) * z).normalized();
-    const hfv::frames::Vec3 y = z.cross(x);
+    const hfv::frames::Pose X_CS = hfv::control::SpotFrameOf(
+        hfv::frames::Vec3(e.position_C_m()[0], e.position_C_m()[1], e.position_C_m()[2]),
+        hfv::frames::Vec3(e.normal_C()[0], e.normal_C()[1], e.normal_C()[2]),
+        hfv::frames::Vec3(e.x_axis_C()[0], e.x_axis_C()[1], e.x_axis_C()[2]));
+    const hfv::frames::Vec3 p_C = X_CS.translation();
+    const hfv::frames::Vec3 x = X_CS.linear().col(0), y = X_CS.linear().col(1);
     if (!(p_C.z() > 0.0) || !x.allFinite()) continue;
     for (int k = 0; k < 4; ++k) {
       const hfv::frames::Vec3& c = scene_.landmarks.corners_P[static_cast<size_t>(k)];
