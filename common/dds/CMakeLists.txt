@@ -5,6 +5,6 @@ add_library(hfv_dds_decode INTERFACE)
 target_include_directories(hfv_dds_decode INTERFACE ${PROJECT_SOURCE_DIR}/common)
 target_link_libraries(hfv_dds_decode INTERFACE hfv_msgs fastcdr)
 
-hfv_add_library(hfv_dds SOURCES participant.cpp endpoint.cpp DEPS hfv_dds_decode hfv_msgs fastrtps fastcdr
+hfv_add_library(hfv_dds SOURCES participant.cpp endpoint.cpp local_bus.cpp DEPS hfv_dds_decode hfv_msgs fastrtps fastcdr
                 Threads::Threads)
 target_compile_definitions(hfv_dds PRIVATE HFV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -35,6 +35,7 @@
 #include <string>
 #include <vector>
 
+#include "dds/local_bus.hpp"
 #include "dds/participant.hpp"
 
 namespace hfv::dds {
@@ -66,6 +67,10 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
   Writer(Participant& participant, const std::string& topic, const std::string& qos_profile)
       : participant_(participant), topic_name_(topic) {
     participant.RegisterEndpoint(topic, /*write=*/true, &counters_.matched);
+    if (participant.in_process()) {
+      JoinLocal(qos_profile);
+      return;
+    }
     auto* t = participant.GetGuardedTopic<PST>(topic);
     writer_ = participant.publisher()->create_datawriter_with_profile(t, qos_profile, this);
     if (writer_ == nullptr) {
@@ -77,6 +82,7 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
   Writer(Participant& participant, const Topic<PST>& topic)
       : Writer(participant, topic.name, participant.Profile(topic.qos)) {}
   ~Writer() override {
+    if (local_topic_ != nullptr) local_topic_->RemoveWriter(&hook_);
     if (writer_ != nullptr) participant_.publisher()->delete_datawriter(writer_);
     participant_.UnregisterEndpoint(&counters_.matched);
   }
@@ -102,7 +108,7 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
   template <class Fill>
   bool WriteLoaned(Fill&& fill, Msg& fallback) {
     void* sample = nullptr;
-    if (writer_->loan_sample(sample) == eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK && sample != nullptr) {
+    if (writer_ != nullptr && writer_->loan_sample(sample) == eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK && sample != nullptr) {
       Msg& msg = *static_cast<Msg*>(sample);
       fill(msg);
       msg.header().seq(seq_++);
@@ -126,7 +132,9 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
     return detail::WaitMatched(mutex_, cv_, counters_.matched, count, timeout);
   }
 
-  void AssertLiveliness() { writer_->assert_liveliness(); }
+  void AssertLiveliness() {
+    if (writer_ != nullptr) writer_->assert_liveliness();
+  }
   const EndpointCounters& counters() const { return counters_; }
   eprosima::fastdds::dds::DataWriter* get() const { return writer_; }
   const std::string& topic() const { return topic_name_; }
@@ -162,6 +170,18 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
   // a timed interprocess mutex and throws boost::interprocess::interprocess_exception when the lock times out
   // (a reader process SIGSTOPped or killed while holding it, docs/FAULTS.md). Such a write fails.
   bool Guarded(void* sample) {
+    if (local_topic_ != nullptr) {
+      const Msg& msg = *static_cast<const Msg*>(sample);
+      if (!hook_.durable) {
+        local_topic_->Publish(hook_, sample, nullptr);
+      } else {
+        local_topic_->Publish(hook_, sample, [&] {
+          if (kept_ == nullptr) kept_ = std::make_unique<Msg>();
+          *kept_ = msg;
+        });
+      }
+      return true;
+    }
     try {
       return writer_->write(sample);
     } catch (const std::exception& e) {
@@ -169,6 +189,28 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
       return false;
     }
   }
+
+  // In process (Participant::in_process): the bus's topic, this writer on it, and a durable writer's last sample
+  // (read and written under the topic's lock only).
+  void JoinLocal(const std::string& qos_profile) {
+    hook_.id = local::MakeEndpointId(participant_.local_number());
+    hook_.durable = participant_.DurableWriterProfile(qos_profile);
+    hook_.matched = [this](int count) {
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        counters_.matched = count;
+      }
+      cv_.notify_all();
+    };
+    hook_.replay = [this](local::ReaderHook& reader) {
+      if (kept_ != nullptr) reader.deliver(kept_.get(), local::Received(hook_.id));
+    };
+    local_topic_ = &local::GetTopic(topic_name_);
+    local_topic_->AddWriter(&hook_);
+  }
+  local::Topic* local_topic_ = nullptr;
+  local::WriterHook hook_;
+  std::unique_ptr<Msg> kept_;
 
   uint64_t seq_ = 0;
   uint64_t loaned_writes_ = 0;
@@ -215,6 +257,7 @@ class ReaderEvents : public eprosima::fastdds::dds::DataReaderListener {
  public:
   explicit ReaderEvents(std::string topic) : topic_name_(std::move(topic)) {}
   ~ReaderEvents() override {
+    LeaveLocal();
     if (registered_ != nullptr) registered_->UnregisterEndpoint(&counters_.matched);
   }
   bool WaitForMatched(int count, std::chrono::milliseconds timeout) {
@@ -249,17 +292,46 @@ class ReaderEvents : public eprosima::fastdds::dds::DataReaderListener {
     return ri;
   }
 
+  /// The bus's form of Accept (no DDS sample info): false for a sample the validator rejects (counted as bad).
+  template <class Msg, class Validator>
+  bool AcceptLocal(const Msg& msg, const Validator& validator) {
+    if (validator && !validator(msg)) {
+      counters_.bad_samples++;
+      return false;
+    }
+    counters_.samples++;
+    return true;
+  }
+
   void on_subscription_matched(eprosima::fastdds::dds::DataReader*,
                                const eprosima::fastdds::dds::SubscriptionMatchedStatus& status) override {
+    Matched(status.current_count, HashHandle(status.last_publication_handle), status.current_count_change);
+  }
+  void Matched(int count, uint64_t writer, int change) {
     {
       std::lock_guard<std::mutex> lock(match_mutex_);
-      counters_.matched = status.current_count;
-      const uint64_t writer = HashHandle(status.last_publication_handle);
+      counters_.matched = count;
       auto it = std::find(matched_writers_.begin(), matched_writers_.end(), writer);
-      if (status.current_count_change > 0 && it == matched_writers_.end()) matched_writers_.push_back(writer);
-      if (status.current_count_change < 0 && it != matched_writers_.end()) matched_writers_.erase(it);
+      if (change > 0 && it == matched_writers_.end()) matched_writers_.push_back(writer);
+      if (change < 0 && it != matched_writers_.end()) matched_writers_.erase(it);
     }
     match_cv_.notify_all();
+  }
+
+  /// In process: joins the bus's topic of this reader; `deliver` gets each written message. The subclass's
+  /// constructor calls it last and LeaveLocal() first in its destructor (as Open and Close for DDS).
+  void JoinLocal(Participant& participant, std::function<void(const void*, const ReceiveInfo&)> deliver) {
+    hook_.id = local::MakeEndpointId(participant.local_number());
+    hook_.deliver = std::move(deliver);
+    hook_.matched = [this](int count, uint64_t writer, int change) { Matched(count, writer, change); };
+    local_topic_ = &local::GetTopic(topic_name_);
+    local_topic_->AddReader(&hook_);
+  }
+  /// Leaves the bus (returns once no delivery to this reader runs); a no-op when not on it.
+  void LeaveLocal() {
+    if (local_topic_ == nullptr) return;
+    local_topic_->RemoveReader(&hook_);
+    local_topic_ = nullptr;
   }
   void on_requested_deadline_missed(eprosima::fastdds::dds::DataReader*,
                                     const eprosima::fastdds::dds::RequestedDeadlineMissedStatus&) override {
@@ -289,6 +361,8 @@ class ReaderEvents : public eprosima::fastdds::dds::DataReaderListener {
   mutable std::mutex match_mutex_;
   std::condition_variable match_cv_;
   std::vector<uint64_t> matched_writers_;  // HashHandle of each matched writer, under match_mutex_
+  local::Topic* local_topic_ = nullptr;    // in process: the bus's topic
+  local::ReaderHook hook_;
 
   /// The subclass's constructor, first: the reader is on `participant`'s list (Participant::RegisterEndpoint).
   void RegisterWith(Participant& participant) {
@@ -313,8 +387,15 @@ class Reader : public detail::ReaderEvents {
          size_t fifo_capacity = 64, Validator validator = nullptr)
       : ReaderEvents(topic), participant_(participant), capacity_(fifo_capacity), validator_(std::move(validator)) {
     RegisterWith(participant);
-    auto* t = participant.GetGuardedTopic<PST>(topic);
     type_failures_ = &participant.DeserializeFailures(PST().getName());
+    if (participant.in_process()) {
+      JoinLocal(participant, [this](const void* msg, const ReceiveInfo& ri) {
+        const Msg& m = *static_cast<const Msg*>(msg);
+        if (AcceptLocal(m, validator_)) Keep(m, ri);
+      });
+      return;
+    }
+    auto* t = participant.GetGuardedTopic<PST>(topic);
     reader_ = participant.subscriber()->create_datareader_with_profile(t, qos_profile, this);
     if (reader_ == nullptr) {
       throw DdsError("cannot create reader on '" + topic + "' with QoS profile '" + qos_profile + "'");
@@ -324,6 +405,7 @@ class Reader : public detail::ReaderEvents {
   Reader(Participant& participant, const Topic<PST>& topic, size_t fifo_capacity = 64, Validator validator = nullptr)
       : Reader(participant, topic.name, participant.Profile(topic.qos), fifo_capacity, std::move(validator)) {}
   ~Reader() override {
+    LeaveLocal();
     if (reader_ != nullptr) {
       reader_->set_listener(nullptr);
       participant_.subscriber()->delete_datareader(reader_);
@@ -430,32 +512,36 @@ class Reader : public detail::ReaderEvents {
       // Never throws: the type is a detail::GuardedType, whose failed deserialisations Fast DDS drops.
       if (reader->take_next_sample(&scratch_, &info) != eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK) break;
       const std::optional<ReceiveInfo> ri = Accept(scratch_, info, validator_);
-      if (!ri) continue;
-      {
-        std::lock_guard<std::mutex> lock(mutex_);
-        if (one_writer_) {
-          if (latched_ && ri->writer != writer_ && !WriterMatched(writer_)) latched_ = false;  // it left
-          if (!latched_) {
-            latched_ = true;
-            writer_ = ri->writer;
-          } else if (ri->writer != writer_) {
-            foreign_guid_ = ri->writer_guid;
-            foreign_samples_++;
-            continue;
-          }
-        }
-        latest_ = scratch_;
-        latest_info_ = *ri;
-        if (capacity_ > 0) {
-          if (fifo_.size() >= capacity_) {
-            fifo_.pop_front();
-            counters_.dropped_samples++;
-          }
-          fifo_.emplace_back(scratch_, *ri);
+      if (ri) Keep(scratch_, *ri);
+    }
+  }
+
+  // One accepted sample: the one-writer latch, then the latest slot and the FIFO.
+  void Keep(const Msg& msg, const ReceiveInfo& ri) {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (one_writer_) {
+        if (latched_ && ri.writer != writer_ && !WriterMatched(writer_)) latched_ = false;  // it left
+        if (!latched_) {
+          latched_ = true;
+          writer_ = ri.writer;
+        } else if (ri.writer != writer_) {
+          foreign_guid_ = ri.writer_guid;
+          foreign_samples_++;
+          return;
         }
       }
-      cv_.notify_all();
+      latest_ = msg;
+      latest_info_ = ri;
+      if (capacity_ > 0) {
+        if (fifo_.size() >= capacity_) {
+          fifo_.pop_front();
+          counters_.dropped_samples++;
+        }
+        fifo_.emplace_back(msg, ri);
+      }
     }
+    cv_.notify_all();
   }
 
   Participant& participant_;
@@ -496,7 +582,7 @@ class HandlerReader : public ReaderEvents {
                 Validator validator)
       : ReaderEvents(topic),
         participant_(participant),
-        topic_(participant.GetGuardedTopic<PST>(topic)),
+        topic_(participant.in_process() ? nullptr : participant.GetGuardedTopic<PST>(topic)),
         qos_profile_(qos_profile),
         handler_(std::move(handler)),
         validator_(std::move(validator)),
@@ -513,6 +599,13 @@ class HandlerReader : public ReaderEvents {
  protected:
   /// Creates the DDS reader, listened to by this object (the subclass's constructor, last).
   void Open() {
+    if (participant_.in_process()) {
+      this->JoinLocal(participant_, [this](const void* msg, const ReceiveInfo& ri) {
+        const Msg& m = *static_cast<const Msg*>(msg);
+        if (this->AcceptLocal(m, validator_)) handler_(m, ri);
+      });
+      return;
+    }
     reader_ = participant_.subscriber()->create_datareader_with_profile(topic_, qos_profile_, this);
     if (reader_ == nullptr) {
       throw DdsError("cannot create reader on '" + topic_->get_name() + "' with QoS profile '" + qos_profile_ + "'");
@@ -520,6 +613,7 @@ class HandlerReader : public ReaderEvents {
   }
   /// Deletes the DDS reader (the subclass's destructor, first; again here, a no-op).
   void Close() {
+    this->LeaveLocal();
     if (reader_ == nullptr) return;
     reader_->set_listener(nullptr);
     participant_.subscriber()->delete_datareader(reader_);

@@ -9,7 +9,9 @@
 #include <fastdds/rtps/attributes/ServerAttributes.h>
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastdds/rtps/transport/test_UDPv4TransportDescriptor.h>
+#include <fastrtps/attributes/PublisherAttributes.h>
 #include <fastrtps/utils/IPLocator.h>
+#include <fastrtps/xmlparser/XMLProfileManager.h>
 
 #include <cstdio>
 #include <cstdlib>
@@ -19,6 +21,7 @@
 #include <fstream>
 #include <set>
 
+#include "dds/local_bus.hpp"
 #include "dds/topics.hpp"
 
 namespace hfv::dds {
@@ -177,6 +180,10 @@ Participant::Participant(const ParticipantOptions& options) : options_(options) 
   }
   if (options_.profiles_file.empty()) options_.profiles_file = DefaultProfilesFile();
   LoadProfiles(options_.profiles_file);
+  if (options_.in_process) {
+    local_number_ = local::NextParticipant();
+    return;
+  }
 
   auto* factory = fdds::DomainParticipantFactory::get_instance();
   fdds::DomainParticipantQos qos;
@@ -312,6 +319,7 @@ void Participant::InjectLoss(fdds::DomainParticipantQos& qos) {
 }
 
 bool Participant::Flush(std::chrono::milliseconds max_wait) {
+  if (options_.in_process) return true;  // a write is delivered before it returns
   const int64_t ns = max_wait.count() * 1000000;
   const eprosima::fastrtps::Duration_t d(static_cast<int32_t>(ns / 1000000000),
                                          static_cast<uint32_t>(ns % 1000000000));
@@ -366,7 +374,17 @@ int Participant::MatchedOn(const std::string& topic, bool write) const {
   return best;
 }
 
+bool Participant::DurableWriterProfile(const std::string& profile) const {
+  eprosima::fastrtps::PublisherAttributes atts;
+  if (eprosima::fastrtps::xmlparser::XMLProfileManager::fillPublisherAttributes(profile, atts, false) !=
+      eprosima::fastrtps::xmlparser::XMLP_ret::XML_OK) {
+    throw DdsError("QoS profile '" + profile + "' not found in '" + options_.profiles_file + "'");
+  }
+  return atts.qos.m_durability.kind != fdds::VOLATILE_DURABILITY_QOS;
+}
+
 fdds::Topic* Participant::GetTopic(const std::string& name, fdds::TypeSupport type) {
+  if (options_.in_process) throw DdsError("topic '" + name + "': an in-process participant has no DDS topics");
   std::lock_guard<std::mutex> lock(mutex_);
   auto it = topics_.find(name);
   if (it != topics_.end()) {

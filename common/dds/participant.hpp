@@ -101,6 +101,10 @@ struct ParticipantOptions {
   /// Where the participant may read and write: an endpoint on another topic is refused (DdsError) as it is
   /// created, so a service's declared ports are the endpoints it has.
   DeclaredTopics declared;
+  /// No DDS: the participant's endpoints meet the other in-process participants' on the process's bus
+  /// (local_bus.hpp; hfv-inproc). Domain, rig, hosts, security and loss injection then play no part; the
+  /// profiles file is still read, for the QoS classes' durability.
+  bool in_process = false;
 };
 
 /// Outgoing user DATA submessages of a participant with loss injection: how many were dropped / sent on.
@@ -160,6 +164,12 @@ class Participant {
   eprosima::fastdds::dds::Publisher* publisher() const { return publisher_; }
   eprosima::fastdds::dds::Subscriber* subscriber() const { return subscriber_; }
   const ParticipantOptions& options() const { return options_; }
+  /// Made with ParticipantOptions::in_process: no DDS entity exists (get(), publisher() and subscriber() are null).
+  bool in_process() const { return options_.in_process; }
+  /// In process: this participant's number on the bus (local::MakeEndpointId).
+  uint32_t local_number() const { return local_number_; }
+  /// Whether writers of the named QoS profile keep samples for late readers (TRANSIENT_LOCAL or stronger).
+  bool DurableWriterProfile(const std::string& profile) const;
 
   /// The topic `name` of the given type, created on first use (registers the type). Throws DdsError.
   eprosima::fastdds::dds::Topic* GetTopic(const std::string& name, eprosima::fastdds::dds::TypeSupport type);
@@ -197,6 +207,7 @@ class Participant {
   void PlaceOnHost(eprosima::fastdds::dds::DomainParticipantQos& qos) const;
 
   ParticipantOptions options_;
+  uint32_t local_number_ = 0;
   std::shared_ptr<InjectedLoss> loss_ = std::make_shared<InjectedLoss>();
   eprosima::fastdds::dds::DomainParticipant* participant_ = nullptr;
   eprosima::fastdds::dds::Publisher* publisher_ = nullptr;

@@ -15,6 +15,7 @@ namespace hfv::service {
 namespace {
 std::atomic<int64_t> g_sim_time_ns{-1};
 std::mutex g_write_mutex;
+std::atomic<int> g_log_fd{STDOUT_FILENO};
 }  // namespace
 
 const char* LogLevelName(LogLevel level) {
@@ -50,6 +51,8 @@ std::string FormatLogLine(LogLevel level, int64_t wall_unix_ns, int64_t sim_time
          (newline == std::string::npos ? message : message.substr(0, newline));
 }
 
+void SetLogFd(int fd) { g_log_fd = fd; }
+
 void Log(LogLevel level, const std::string& program, const std::string& message) {
   timespec ts{};
   clock_gettime(CLOCK_REALTIME, &ts);
@@ -57,10 +60,11 @@ void Log(LogLevel level, const std::string& program, const std::string& message)
   const std::string line =
       FormatLogLine(level, wall, g_sim_time_ns.load(std::memory_order_relaxed), program, message) + "\n";
   std::lock_guard<std::mutex> lock(g_write_mutex);
-  std::fflush(stdout);  // what the process printed before, first
+  const int fd = g_log_fd.load();
+  if (fd == STDOUT_FILENO) std::fflush(stdout);  // what the process printed before, first
   size_t done = 0;
   while (done < line.size()) {
-    const ssize_t n = ::write(STDOUT_FILENO, line.data() + done, line.size() - done);
+    const ssize_t n = ::write(fd, line.data() + done, line.size() - done);
     if (n <= 0) break;
     done += static_cast<size_t>(n);
   }

@@ -23,8 +23,11 @@ void SetLogSimTime(int64_t sim_time_ns);
 std::string FormatLogLine(LogLevel level, int64_t wall_unix_ns, int64_t sim_time_ns, const std::string& program,
                           const std::string& message);
 
-/// Writes one line with the current wall time and the process's sim time to stdout.
+/// Writes one line with the current wall time and the process's sim time to stdout (or SetLogFd's file).
 void Log(LogLevel level, const std::string& program, const std::string& message);
+
+/// The log lines go to `fd` from now on instead of stdout (hfv-inproc: its services' log file).
+void SetLogFd(int fd);
 
 /// printf-style: formats "program: message[\n]" (the services' older form: the program is what precedes the
 /// first ": "), then logs it as Log(level, program, message). One line per trailing-newline-separated part.

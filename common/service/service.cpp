@@ -7,6 +7,7 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cerrno>
 #include <cstdio>
 #include <cstdlib>
@@ -240,8 +241,16 @@ Startup Resolve(const CommonOptions& options) {
   return s;
 }
 
+namespace {
+std::atomic<bool> g_in_process{false};
+}  // namespace
+
+void SetInProcess(bool on) { g_in_process = on; }
+bool InProcess() { return g_in_process.load(); }
+
 dds::ParticipantOptions ParticipantOptionsFor(const Startup& startup, const std::string& default_name) {
   dds::ParticipantOptions o;
+  o.in_process = InProcess();
   o.domain_id = startup.domain_id;
   o.profiles_file = startup.profiles_file;
   o.clock_mode = startup.clock_mode;

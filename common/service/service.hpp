@@ -104,6 +104,11 @@ dds::ParticipantOptions ParticipantOptionsFor(const Startup& startup, const std:
 /// runs at normal priority.
 std::string EnterRealtimePriority(const Startup& startup, const ServiceInfo& info);
 
+/// hfv-inproc: every participant made by ParticipantOptionsFor from now on is an in-process one
+/// (dds::ParticipantOptions::in_process): the services of this process meet on its bus, without DDS.
+void SetInProcess(bool on);
+bool InProcess();
+
 /// SIGINT / SIGTERM set a process-wide stop flag (installed once; async-signal-safe).
 void InstallStopHandlers();
 /// On a fatal signal (SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT) writes "<name>: fatal signal N (NAME)" and the

@@ -9,6 +9,7 @@
 #include <fastdds/rtps/common/SerializedPayload.h>
 #include <hfv/msg/hfvPubSubTypes.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cstring>
 #include <ctime>
@@ -114,18 +115,30 @@ class TapImpl final : public Tap, private fdds::DataReaderListener {
         handler_(std::move(handler)),
         filter_(std::move(filter)),
         scratch_(std::make_unique<Msg>()) {
-    auto* topic = participant.GetGuardedTopic<PST>(spec.topic);
     const std::string profile = participant.Profile(spec.qos);
+    if (participant.in_process()) {
+      // The bus hands every sample over as it is written: no history to widen.
+      const auto own = dds::local::MakeEndpointId(participant.local_number()).guid;
+      std::copy(own.begin(), own.begin() + 12, own_prefix_.begin());
+      local_reader_ = std::make_unique<dds::TakeReader<PST>>(
+          participant, spec.topic, profile,
+          [this](const Msg& m, const dds::ReceiveInfo& ri) { Take(m, ri.writer_guid, ri.source_timestamp_ns); });
+      return;
+    }
+    auto* topic = participant.GetGuardedTopic<PST>(spec.topic);
     fdds::DataReaderQos qos;
     if (participant.subscriber()->get_datareader_qos_from_profile(profile, qos) != ReturnCode_t::RETCODE_OK) {
       throw dds::DdsError("QoS profile '" + profile + "' not found");
     }
     KeepAtLeast(depth, &qos);
-    own_prefix_ = participant.get()->guid().guidPrefix;
+    const auto& prefix = participant.get()->guid().guidPrefix;
+    std::copy(prefix.value, prefix.value + 12, own_prefix_.begin());
     reader_ = participant.subscriber()->create_datareader(topic, qos, this);
     if (reader_ == nullptr) throw dds::DdsError("cannot create a reader on '" + spec.topic + "'");
   }
   ~TapImpl() override {
+    local_reader_.reset();
+    if (reader_ == nullptr) return;
     reader_->set_listener(nullptr);
     participant_.subscriber()->delete_datareader(reader_);
   }
@@ -133,7 +146,9 @@ class TapImpl final : public Tap, private fdds::DataReaderListener {
   uint64_t Received() const override { return received_.load(); }
   uint64_t Lost() const override { return lost_.load(); }
   uint64_t DeadlineMisses() const override { return deadline_misses_.load(); }
-  int MatchedWriters() const override { return matched_.load(); }
+  int MatchedWriters() const override {
+    return local_reader_ != nullptr ? local_reader_->counters().matched.load() : matched_.load();
+  }
   const TopicSpec& spec() const override { return spec_; }
 
  private:
@@ -142,31 +157,42 @@ class TapImpl final : public Tap, private fdds::DataReaderListener {
     for (int n = 0; n < 4096; ++n) {
       if (reader->take_next_sample(scratch_.get(), &info) != ReturnCode_t::RETCODE_OK) break;
       if (!info.valid_data) continue;
-      // The tool's own samples (e.g. hfv-record's heartbeat, stamped on its own clock) are not part of the run.
-      // The publication handle holds the writer's GUID: its first 12 bytes are the writer's participant.
-      bool own = true;
-      for (size_t i = 0; i < 12 && own; ++i) own = info.publication_handle.value[i] == own_prefix_.value[i];
-      if (own) continue;
-      const int64_t steady = SteadyNowNs();
-      const int64_t wall = WallNowNs();
-      received_++;
-      const auto& h = scratch_->header();
-      if (filter_ && !filter_(h.tick())) continue;
-      RawSample s;
-      s.tap_id = tap_id_;
-      s.stamp_ns = h.stamp_ns();
-      s.tick = h.tick();
-      s.seq = h.seq();
-      s.received_steady_ns = steady;
-      s.received_wall_ns = wall;
-      s.source_timestamp_ns = info.source_timestamp.to_ns();
-      s.writer = dds::HashHandle(info.publication_handle);
-      for (size_t i = 0; i < 12; ++i) s.writer_participant[i] = info.publication_handle.value[i];
-      eprosima::fastrtps::rtps::SerializedPayload_t payload(type_.getSerializedSizeProvider(scratch_.get())());
-      if (!type_.serialize(scratch_.get(), &payload)) continue;
-      s.cdr.assign(payload.data, payload.data + payload.length);
-      handler_(std::move(s));
+      std::array<uint8_t, 16> guid{};
+      for (size_t i = 0; i < guid.size(); ++i) guid[i] = info.publication_handle.value[i];
+      Take(*scratch_, guid, info.source_timestamp.to_ns());
     }
+  }
+  // One sample of the writer `guid` (its publication handle's bytes).
+  void Take(const Msg& msg, const std::array<uint8_t, 16>& guid, int64_t source_timestamp_ns) {
+    // The tool's own samples (e.g. hfv-record's heartbeat, stamped on its own clock) are not part of the run.
+    // The writer's GUID: its first 12 bytes are the writer's participant.
+    if (std::equal(own_prefix_.begin(), own_prefix_.end(), guid.begin())) return;
+    const int64_t steady = SteadyNowNs();
+    const int64_t wall = WallNowNs();
+    received_++;
+    const auto& h = msg.header();
+    if (filter_ && !filter_(h.tick())) return;
+    RawSample s;
+    s.tap_id = tap_id_;
+    s.stamp_ns = h.stamp_ns();
+    s.tick = h.tick();
+    s.seq = h.seq();
+    s.received_steady_ns = steady;
+    s.received_wall_ns = wall;
+    s.source_timestamp_ns = source_timestamp_ns;
+    s.writer = HashGuid(guid);
+    std::copy(guid.begin(), guid.begin() + 12, s.writer_participant.begin());
+    // serialize() takes a non-const pointer but only reads the sample.
+    void* data = const_cast<Msg*>(&msg);
+    eprosima::fastrtps::rtps::SerializedPayload_t payload(type_.getSerializedSizeProvider(data)());
+    if (!type_.serialize(data, &payload)) return;
+    s.cdr.assign(payload.data, payload.data + payload.length);
+    handler_(std::move(s));
+  }
+  static uint64_t HashGuid(const std::array<uint8_t, 16>& guid) {
+    eprosima::fastrtps::rtps::InstanceHandle_t h;
+    for (size_t i = 0; i < guid.size(); ++i) h.value[i] = guid[i];
+    return dds::HashHandle(h);
   }
   void on_subscription_matched(fdds::DataReader*, const fdds::SubscriptionMatchedStatus& st) override {
     matched_ = st.current_count;
@@ -183,8 +209,9 @@ class TapImpl final : public Tap, private fdds::DataReaderListener {
   TickFilter filter_;
   PST type_;
   std::unique_ptr<Msg> scratch_;  // listener thread only (0.9 MB for an image)
-  eprosima::fastrtps::rtps::GuidPrefix_t own_prefix_;
+  std::array<uint8_t, 12> own_prefix_{};
   fdds::DataReader* reader_ = nullptr;
+  std::unique_ptr<dds::TakeReader<PST>> local_reader_;  // in process: the bus instead of reader_
   std::atomic<uint64_t> received_{0}, lost_{0}, deadline_misses_{0};
   std::atomic<int> matched_{0};
 };
@@ -195,8 +222,12 @@ class RawWriterImpl final : public RawWriter {
   using Msg = typename PST::type;
   RawWriterImpl(dds::Participant& participant, const TopicSpec& spec, int depth)
       : participant_(participant), spec_(spec), msg_(std::make_unique<Msg>()) {
-    auto* topic = participant.GetGuardedTopic<PST>(spec.topic);
     const std::string profile = participant.Profile(spec.qos);
+    if (participant.in_process()) {
+      local_writer_ = std::make_unique<dds::Writer<PST>>(participant, spec.topic, profile);
+      return;
+    }
+    auto* topic = participant.GetGuardedTopic<PST>(spec.topic);
     fdds::DataWriterQos qos;
     if (participant.publisher()->get_datawriter_qos_from_profile(profile, qos) != ReturnCode_t::RETCODE_OK) {
       throw dds::DdsError("QoS profile '" + profile + "' not found");
@@ -205,12 +236,16 @@ class RawWriterImpl final : public RawWriter {
     writer_ = participant.publisher()->create_datawriter(topic, qos, nullptr);
     if (writer_ == nullptr) throw dds::DdsError("cannot create a writer on '" + spec.topic + "'");
   }
-  ~RawWriterImpl() override { participant_.publisher()->delete_datawriter(writer_); }
+  ~RawWriterImpl() override {
+    if (writer_ != nullptr) participant_.publisher()->delete_datawriter(writer_);
+  }
 
   bool Write(const uint8_t* cdr, size_t size) override {
-    return dds::DeserializeBytes(type_, cdr, size, *msg_) && writer_->write(msg_.get());
+    if (!dds::DeserializeBytes(type_, cdr, size, *msg_)) return false;
+    return local_writer_ != nullptr ? local_writer_->WriteRaw(*msg_) : writer_->write(msg_.get());
   }
   int MatchedReaders() const override {
+    if (local_writer_ != nullptr) return local_writer_->counters().matched.load();
     fdds::PublicationMatchedStatus st;
     writer_->get_publication_matched_status(st);
     return st.current_count;
@@ -222,6 +257,7 @@ class RawWriterImpl final : public RawWriter {
   TopicSpec spec_;
   PST type_;
   fdds::DataWriter* writer_ = nullptr;
+  std::unique_ptr<dds::Writer<PST>> local_writer_;  // in process: the bus instead of writer_
   std::unique_ptr<Msg> msg_;
 };
 

@@ -1,4 +1,5 @@
 // hfv-camera: see camera_node.hpp.
+#include "entry.hpp"
 #include "camera_node.hpp"
 #include "service/service.hpp"
 
@@ -27,7 +28,7 @@ const hfv::service::ServiceInfo kInfo{
 
 }  // namespace
 
-int main(int argc, char** argv) {
+int hfv::services::CameraMain(int argc, char** argv) {
   return hfv::service::Main(argc, argv, kInfo, {}, [](const hfv::service::Startup& startup) {
     hfv::camera_service::CameraNode node(startup);
     return node.Run();

@@ -1,4 +1,5 @@
 // hfv-controller: see controller_node.hpp.
+#include "entry.hpp"
 #include "controller_node.hpp"
 #include "service/service.hpp"
 
@@ -31,7 +32,7 @@ const hfv::service::ServiceInfo kInfo{
 
 }  // namespace
 
-int main(int argc, char** argv) {
+int hfv::services::ControllerMain(int argc, char** argv) {
   return hfv::service::Main(argc, argv, kInfo, {}, [](const hfv::service::Startup& startup) {
     hfv::controller_service::ControllerNode node(startup);
     return node.Run();

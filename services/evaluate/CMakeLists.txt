@@ -1,4 +1,3 @@
 # hfv-evaluate: judges a run against docs/METHOD.md §Bar from ground truth, writes summary.json.
-add_executable(hfv-evaluate main.cpp evaluate_node.cpp)
-target_link_libraries(hfv-evaluate PRIVATE hfv_enums hfv_metrics hfv_model hfv_service hfv_dds hfv_msgs)
-hfv_target_defaults(hfv-evaluate)
+hfv_add_service(NAME evaluate ENTRY EvaluateMain SOURCES main.cpp evaluate_node.cpp
+                DEPS hfv_enums hfv_metrics hfv_model hfv_service hfv_dds hfv_msgs)

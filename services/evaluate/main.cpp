@@ -1,4 +1,5 @@
 // hfv-evaluate: see evaluate_node.hpp.
+#include "entry.hpp"
 #include <string>
 
 #include "evaluate_node.hpp"
@@ -35,7 +36,7 @@ const hfv::service::ServiceInfo kInfo{
 
 }  // namespace
 
-int main(int argc, char** argv) {
+int hfv::services::EvaluateMain(int argc, char** argv) {
   return hfv::service::Main(argc, argv, kInfo, {"--out", "--max-sim-time", "--scenario"},
                             [](const hfv::service::Startup& startup) {
                               std::string out = ".", scenario = "default";

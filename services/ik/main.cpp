@@ -1,4 +1,5 @@
 // hfv-ik: see ik_node.hpp.
+#include "entry.hpp"
 #include "ik_node.hpp"
 #include "service/service.hpp"
 
@@ -26,7 +27,7 @@ const hfv::service::ServiceInfo kInfo{
 
 }  // namespace
 
-int main(int argc, char** argv) {
+int hfv::services::IkMain(int argc, char** argv) {
   return hfv::service::Main(argc, argv, kInfo, {}, [](const hfv::service::Startup& startup) {
     hfv::ik_service::IkNode node(startup);
     return node.Run();

@@ -4,6 +4,4 @@ target_include_directories(hfv_record PUBLIC ${PROJECT_SOURCE_DIR}/services)
 target_link_libraries(hfv_record PUBLIC hfv_wire hfv_service hfv_foxglove_json)
 hfv_target_defaults(hfv_record)
 
-add_executable(hfv-record main.cpp)
-target_link_libraries(hfv-record PRIVATE hfv_record)
-hfv_target_defaults(hfv-record)
+hfv_add_service(NAME record ENTRY RecordMain SOURCES main.cpp DEPS hfv_record)

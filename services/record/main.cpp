@@ -1,4 +1,5 @@
 // hfv-record: records hfv topics into an MCAP file (see recorder.hpp).
+#include "entry.hpp"
 #include "record/recorder.hpp"
 #include "service/service.hpp"
 
@@ -28,7 +29,7 @@ const hfv::service::ServiceInfo kInfo{
 
 }  // namespace
 
-int main(int argc, char** argv) {
+int hfv::services::RecordMain(int argc, char** argv) {
   return hfv::service::Main(argc, argv, kInfo,
                             {"--out", "--topics", "--images", "--snapshot-ticks", "--snapshot-events", "--duration", "--chunk-kb",
                              "--chunk-ms", "--compression", "--image-schema"},

@@ -16,9 +16,7 @@ target_include_directories(hfv_sim_node PUBLIC ${PROJECT_SOURCE_DIR}/services)
 target_link_libraries(hfv_sim_node PUBLIC hfv_sim_world hfv_render hfv_model hfv_camera hfv_service hfv_dds hfv_msgs hfv_latency_histogram)
 hfv_target_defaults(hfv_sim_node)
 
-add_executable(hfv-sim main.cpp)
-target_link_libraries(hfv-sim PRIVATE hfv_sim_node)
-hfv_target_defaults(hfv-sim)
+hfv_add_service(NAME sim ENTRY SimMain SOURCES main.cpp DEPS hfv_sim_node)
 
 hfv_add_test(sim_world_test SOURCES world_test.cpp DEPS hfv_sim_world hfv_kinematics TIMEOUT 120)
 hfv_add_test(sim_ecm_servo_test SOURCES ecm_servo_test.cpp DEPS hfv_sim_world hfv_kinematics)

@@ -1,4 +1,5 @@
 // hfv-sim: the Bullet dVRK world (PSM, skin, endoscope camera, contact wrench) and the clock.
+#include "entry.hpp"
 #include <cstdlib>
 #include <sstream>
 #include <string>
@@ -50,7 +51,7 @@ const hfv::service::ServiceInfo kInfo{
 
 }  // namespace
 
-int main(int argc, char** argv) {
+int hfv::services::SimMain(int argc, char** argv) {
   return hfv::service::Main(
       argc, argv, kInfo, {"--await", "--max-ticks", "--images"}, [](const hfv::service::Startup& startup) {
         hfv::sim::SimRunOptions options;

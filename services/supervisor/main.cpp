@@ -1,4 +1,5 @@
 // hfv-supervisor: parses the command line, loads the config, opens the journal, runs until SIGINT/SIGTERM.
+#include "entry.hpp"
 #include "service/service.hpp"
 #include "supervisor_node.hpp"
 
@@ -52,7 +53,7 @@ const hfv::service::ServiceInfo kInfo{
 
 }  // namespace
 
-int main(int argc, char** argv) {
+int hfv::services::SupervisorMain(int argc, char** argv) {
   return hfv::service::Main(argc, argv, kInfo, {"--journal", "--startup-timeout-s", "--inject-journal-error"},
                             [](const hfv::service::Startup& startup) {
                               hfv::supervisor_service::Supervisor supervisor(
