@@ -25,6 +25,8 @@
 #include "mcap/mcap.hpp"
 #include "mcap/omgidl.hpp"
 #include "service/heartbeat.hpp"
+#include "service/log.hpp"
+#include "service/service.hpp"
 #include "wire/wire.hpp"
 
 namespace hfv::record {
@@ -233,8 +235,13 @@ int Recorder::Run() {
   StartTaps();
   heartbeat_ = std::make_unique<service::HeartbeatPublisher>(*participant_, "record");
 
-  std::fprintf(stderr, "hfv-record: recording %zu topics (%s clock, domain %d) into %s\n", specs_.size(),
-               startup_.clock_mode.c_str(), startup_.domain_id, options_.out_path.c_str());
+  const std::string what = "recording " + std::to_string(specs_.size()) + " topics (" + startup_.clock_mode +
+                           " clock, domain " + std::to_string(startup_.domain_id) + ") into " + options_.out_path;
+  if (service::InProcess()) {
+    service::Log(service::LogLevel::kInfo, "hfv-record", what);
+  } else {
+    std::fprintf(stderr, "hfv-record: %s\n", what.c_str());
+  }
   start_ = std::chrono::steady_clock::now();
   last_heartbeat_ = start_ - std::chrono::seconds(2);
   if (startup_.clock_mode == "lockstep") AwaitLockstepWriters();
@@ -472,24 +479,37 @@ void Recorder::WriteEndMetadata() {
 
 void Recorder::PrintSummary(double secs) const {
   const mcap::Writer& w = *writer_;
-  std::printf("hfv-record: wrote %s: %" PRIu64 " messages in %u chunks, %" PRIu64 " bytes, %.2f s\n",
-              options_.out_path.c_str(), w.statistics().message_count, w.statistics().chunk_count, w.BytesWritten(),
-              secs);
-  std::printf("hfv-record: chunk records %" PRIu64 " bytes, stored %" PRIu64 " bytes (%s, ratio %.2f)\n",
-              w.ChunkBytesUncompressed(), w.ChunkBytesStored(),
-              options_.compression.empty() ? "none" : options_.compression.c_str(),
-              w.ChunkBytesStored() > 0
-                  ? static_cast<double>(w.ChunkBytesUncompressed()) / static_cast<double>(w.ChunkBytesStored())
-                  : 1.0);
-  std::printf("%-24s %-28s %10s %9s\n", "topic", "type", "messages", "seq_gaps");
+  std::vector<std::string> lines;
+  auto line = [&lines](const char* format, auto... args) {
+    char buf[512];
+    std::snprintf(buf, sizeof buf, format, args...);
+    lines.emplace_back(buf);
+  };
+  line("hfv-record: wrote %s: %" PRIu64 " messages in %u chunks, %" PRIu64 " bytes, %.2f s",
+       options_.out_path.c_str(), w.statistics().message_count, w.statistics().chunk_count, w.BytesWritten(), secs);
+  line("hfv-record: chunk records %" PRIu64 " bytes, stored %" PRIu64 " bytes (%s, ratio %.2f)",
+       w.ChunkBytesUncompressed(), w.ChunkBytesStored(),
+       options_.compression.empty() ? "none" : options_.compression.c_str(),
+       w.ChunkBytesStored() > 0
+           ? static_cast<double>(w.ChunkBytesUncompressed()) / static_cast<double>(w.ChunkBytesStored())
+           : 1.0);
+  line("%-24s %-28s %10s %9s", "topic", "type", "messages", "seq_gaps");
   for (const auto& c : channels_) {
     if (c.write_cdr) {
-      std::printf("%-24s %-28s %10" PRIu64 " %9s\n", c.spec->topic.c_str(), c.spec->type_name.c_str(), c.written,
-                  c.filtered ? "-" : std::to_string(c.seq_gaps).c_str());
+      line("%-24s %-28s %10" PRIu64 " %9s", c.spec->topic.c_str(), c.spec->type_name.c_str(), c.written,
+           c.filtered ? "-" : std::to_string(c.seq_gaps).c_str());
     }
     if (c.foxglove_channel >= 0) {
-      std::printf("%-24s %-28s %10" PRIu64 " %9s\n", foxglove::kImageTopic, foxglove::kRawImageSchemaName,
-                  c.foxglove_written, "-");
+      line("%-24s %-28s %10" PRIu64 " %9s", foxglove::kImageTopic, foxglove::kRawImageSchemaName, c.foxglove_written,
+           "-");
+    }
+  }
+  // In one process with the other services (hfv-inproc) the table is a log line each, not the run's output.
+  for (const auto& l : lines) {
+    if (service::InProcess()) {
+      service::Log(service::LogLevel::kInfo, "hfv-record", l);
+    } else {
+      std::printf("%s\n", l.c_str());
     }
   }
   std::fflush(stdout);

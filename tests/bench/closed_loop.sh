@@ -69,7 +69,9 @@ done
 udp_in() { awk '/^Udp:/ {if (h) {print $2; exit} h=1}' /proc/net/snmp; }
 udp_before=$(udp_in)
 set +e
-"$BIN/services/evaluate/hfv-evaluate" "${common[@]}" --out "$OUT" --max-sim-time "$MAX_SIM" > "$OUT/evaluate.txt" 2>&1
+# The judge's own CPU (evaluate_rusage.json), to set the whole distributed loop beside hfv-inproc's.
+python3 "$ROOT/tests/bench/rusage.py" "$OUT/evaluate_rusage.json" \
+  "$BIN/services/evaluate/hfv-evaluate" "${common[@]}" --out "$OUT" --max-sim-time "$MAX_SIM" > "$OUT/evaluate.txt" 2>&1
 rc=$?
 set -e
 

@@ -107,6 +107,11 @@ def loop(run, clock, suffix=""):
         if ticks and "udp_in_datagrams" in procs:
             out["udp_datagrams_per_tick"] = round(procs["udp_in_datagrams"] / float(ticks), 1)
         out["total_cpu_s"] = round(sum(v["cpu_s"] for v in per.values()), 2)
+        # With the judge (closed_loop.sh measures it too): what hfv-inproc's one process is compared with.
+        judge = load(os.path.join(d, "evaluate_rusage.json"))
+        if judge and ticks:
+            out["judge_cpu_s"] = round(judge["user_s"] + judge["sys_s"], 2)
+            out["cpu_us_per_tick_all"] = round(1e6 * (out["total_cpu_s"] + out["judge_cpu_s"]) / float(ticks), 0)
     if clock == "realtime":
         probe = load(os.path.join(d, "probe.json"))
         if probe:
@@ -135,6 +140,25 @@ def loop(run, clock, suffix=""):
 
 def fmt(x, spec="{:.3g}"):
     return "-" if x is None else spec.format(x)
+
+
+def inproc(run):
+    """The same lockstep loop in one process (hfv-inproc): the floor the distributed loop is measured against."""
+    d = os.path.join(run, "loop_inproc")
+    summary = load(os.path.join(d, "summary.json"))
+    ru = load(os.path.join(d, "rusage.json"))
+    if summary is None or ru is None:
+        return None
+    ticks = summary.get("ticks_total")
+    wall = summary.get("wall_time_s")
+    cpu = ru["user_s"] + ru["sys_s"]
+    out = {"real_time_factor": summary.get("real_time_factor"), "wall_time_s": wall, "ticks": ticks,
+           "spots": summary.get("spots_total"), "spots_met_bar": summary.get("spots_meeting_bar", 0),
+           "cpu_s": round(cpu, 2), "process_wall_s": ru["wall_s"], "peak_rss_mib": round(ru["max_rss_kb"] / MIB, 1)}
+    if ticks:
+        out["wall_us_per_tick"] = round(1e6 * wall / ticks, 0) if wall else None
+        out["cpu_us_per_tick"] = round(1e6 * cpu / ticks, 0)
+    return out
 
 
 def table(run, res):
@@ -168,7 +192,7 @@ def table(run, res):
         rtf = ls.get("real_time_factor")
         rows.append(("lockstep real-time factor ({} / {} spots met the bar)".format(ls.get("spots_met_bar"),
                                                                                      ls.get("spots")),
-                     fmt(rtf, "x{:.2f}"), ">= x10", fmt(rtf / 10.0 if rtf else None, "{:.2f}") + " of target"))
+                     fmt(rtf, "x{:.2f}"), ">= x20", fmt(rtf / 20.0 if rtf else None, "{:.2f}") + " of target"))
         if ls.get("udp_datagrams_per_tick") is not None:
             rows.append(("lockstep UDP datagrams per tick (all processes)", str(ls["udp_datagrams_per_tick"]), "-",
                          "-"))
@@ -198,7 +222,7 @@ def table(run, res):
                          ("" if "max_after_first" not in lat else
                           " (max at image tick {}; after the first command max {:.0f} us; {} over 10 ms)".format(
                               lat["max_at_tick"], lat["max_after_first"], lat["over_10ms"])),
-                         "p99 <= 5000 us", "{:.2f} of target".format(lat["p99"] / 5000.0)))
+                         "p99 <= 2000 us", "{:.2f} of target".format(lat["p99"] / 2000.0)))
         misses = rt.get("probe", {}).get("service_deadline_misses", {})
         probe_misses = rt.get("probe", {}).get("probe_deadline_misses", {})
         total = sum(misses.values()) + sum(probe_misses.values())
@@ -212,6 +236,21 @@ def table(run, res):
                          "{:.2f} s ({}% of wall), {:.1f} MiB".format(p["cpu_s"], p["cpu_pct_of_wall"],
                                                                     p["peak_rss_mib"]),
                          "RSS <= 64 MiB", "{:.2f} of target".format(p["peak_rss_mib"] / 64.0)))
+    # The floor: hfv-inproc, and the distributed loop (security on) as multiples of it, from this run.
+    ip = res.get("inproc")
+    if ip:
+        rows.append(("lockstep in one process (hfv-inproc; {} / {} spots met the bar)".format(
+            ip.get("spots_met_bar"), ip.get("spots")), "x{}: {} us wall, {} us CPU a tick, {:.1f} MiB".format(
+                fmt(ip.get("real_time_factor"), "{:.2f}"), fmt(ip.get("wall_us_per_tick"), "{:.0f}"),
+                fmt(ip.get("cpu_us_per_tick"), "{:.0f}"), ip["peak_rss_mib"]), "-", "the floor"))
+        if ls and ls.get("ticks") and ls.get("wall_time_s") and ip.get("wall_us_per_tick"):
+            wall_us = 1e6 * ls["wall_time_s"] / ls["ticks"]
+            rows.append(("lockstep distributed / in one process: wall per tick", "{:.0f} / {:.0f} us".format(
+                wall_us, ip["wall_us_per_tick"]), "<= 1.2x", "x{:.2f}".format(wall_us / ip["wall_us_per_tick"])))
+            if ls.get("cpu_us_per_tick_all") and ip.get("cpu_us_per_tick"):
+                rows.append(("lockstep distributed / in one process: CPU per tick (services and judge)",
+                             "{:.0f} / {:.0f} us".format(ls["cpu_us_per_tick_all"], ip["cpu_us_per_tick"]),
+                             "<= 1.3x", "x{:.2f}".format(ls["cpu_us_per_tick_all"] / ip["cpu_us_per_tick"])))
     # DDS Security's cost: the same loop with it on (the runs above) and off, in this run.
     for clock in ("lockstep", "realtime"):
         on, off = res.get(clock), res.get(clock + "_nosec")
@@ -247,6 +286,9 @@ def main():
             if lp:
                 lp["security"] = "off" if suffix else "on"
                 res[clock + suffix] = lp
+    ip = inproc(run)
+    if ip:
+        res["inproc"] = ip
     with open(os.path.join(run, "results.json"), "w") as f:
         json.dump(res, f, indent=1)
     rows = table(run, res)
