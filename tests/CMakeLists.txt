@@ -113,6 +113,14 @@ add_test(NAME campaign_smoke COMMAND ${HFV_NETNS} ${CMAKE_CURRENT_SOURCE_DIR}/in
          ${PROJECT_BINARY_DIR} 178 WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(campaign_smoke PROPERTIES LABELS "integration;campaign" TIMEOUT 600 RESOURCE_LOCK hfv_processes
                                                 SKIP_RETURN_CODE ${HFV_SKIP_CODE})
+# hfv-inproc against the distributed loop: the default scene and every scenario, once in one process and once
+# distributed (each in its own network namespace, two at once), their recordings compared message by message,
+# each run to 240 s of sim time at most (every scene but the vision-only baseline ends DONE before; label inproc;
+# domain 220).
+add_test(NAME inproc_test COMMAND ${HFV_NETNS} ${CMAKE_CURRENT_SOURCE_DIR}/integration/inproc_same.sh
+         ${PROJECT_BINARY_DIR} 220 --max-sim-time 240 --all WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(inproc_test PROPERTIES LABELS "integration;inproc" TIMEOUT 900 RESOURCE_LOCK hfv_processes
+                                             SKIP_RETURN_CODE ${HFV_SKIP_CODE})
 # deploy/campaign --engine slurm on a single-node Slurm cluster the test starts and stops itself, against the local
 # engine (label slurm; domains 200..206). It makes its own network namespace (it is not run by netns_run.sh).
 add_test(NAME slurm_campaign COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/integration/slurm_campaign.sh ${PROJECT_BINARY_DIR} 200

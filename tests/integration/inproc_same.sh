@@ -2,21 +2,24 @@
 # hfv-inproc against the distributed loop: each scene once with `deploy/demo --engine inproc` (one process, no DDS)
 # and once distributed (one process per service over DDS, security off), then the two recordings compared message
 # by message (tests/mcap_js/same_run.mjs: ground truth, joint state, features, spot targets, target pose, joint
-# command, directive) and the two judges' verdict lines. Any difference fails. Run in a network namespace.
-# Usage: inproc_same.sh BUILD_DIR DOMAIN [--jobs N] [--all | SCENE ...]
+# command, directive; every tick both judges judged) and the two judges' verdict lines. Any difference fails. Run in a network namespace.
+# Usage: inproc_same.sh BUILD_DIR DOMAIN [--jobs N] [--max-sim-time S] [--all | SCENE ...]
 #   --all: the default scene and every file in configs/scenarios; --jobs: distributed runs at once (default 2),
 #   each in a network namespace of its own (so they cannot see each other on DOMAIN; lockstep runs do not depend
-#   on timing, so running them side by side changes none).
+#   on timing, so running them side by side changes none); --max-sim-time: both runs of a scene end there if not
+#   before (deploy/demo's default otherwise), e.g. for the vision-only baseline, which never ends DONE.
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 BIN="$1"
 DOMAIN="$2"
 shift 2
 JOBS=2
+MAX_SIM=()
 SCENES=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --jobs) JOBS="$2"; shift 2 ;;
+    --max-sim-time) MAX_SIM=(--max-sim-time "$2"); shift 2 ;;
     --all) SCENES+=(default); for f in "$ROOT"/configs/scenarios/*.pbtxt; do SCENES+=("$(basename "$f" .pbtxt)"); done; shift ;;
     *) SCENES+=("$1"); shift ;;
   esac
@@ -39,18 +42,18 @@ run() {  # run SCENE inproc|dds
   local s="$1" engine="$2" scenario=()
   [ "$s" = default ] || scenario=(--scenario "$ROOT/configs/scenarios/$s.pbtxt")
   if [ "$engine" = inproc ]; then
-    "$ROOT/deploy/demo" --no-build --report off --engine inproc "${scenario[@]}" --out "$out/$s-inproc" \
+    "$ROOT/deploy/demo" --no-build --report off --engine inproc "${scenario[@]}" "${MAX_SIM[@]}" --out "$out/$s-inproc" \
       > "$out/$s-inproc.log" 2>&1
   else
     "$ROOT/tests/integration/netns_run.sh" "$ROOT/deploy/demo" --no-build --report off --security off --domain "$DOMAIN" \
-      "${scenario[@]}" --out "$out/$s-dds" > "$out/$s-dds.log" 2>&1
+      "${scenario[@]}" "${MAX_SIM[@]}" --out "$out/$s-dds" > "$out/$s-dds.log" 2>&1
   fi
   echo $? > "$out/$s-$engine.rc"
 }
 # The distributed runs, JOBS at a time (each in its own process group, so a failure ends its services too).
 for s in "${SCENES[@]}"; do
   while [ "$(jobs -rp | wc -l)" -ge "$JOBS" ]; do wait -n; done
-  setsid bash -c "$(declare -f run); out='$out' ROOT='$ROOT' DOMAIN='$DOMAIN' run '$s' dds" &
+  setsid bash -c "$(declare -f run); out='$out' ROOT='$ROOT' DOMAIN='$DOMAIN' MAX_SIM=(${MAX_SIM[*]}); run '$s' dds" &
   pids+=($!)
 done
 wait
@@ -74,8 +77,13 @@ for s in "${SCENES[@]}"; do
     status=1
     continue
   fi
+  # The ticks the two judges both judged: what follows is the teardown, in an order of its own in each engine.
+  until="$(python3 -c 'import json, sys
+ends = [(lambda j: int(j.get("first_tick", 0)) + int(j.get("ticks_total", 0)))(json.load(open(f))) for f in sys.argv[1:]]
+print(min(ends))' \
+    "$out/$s-inproc/summary.json" "$out/$s-dds/summary.json")"
   if ! "$ROOT/tests/npm_check.sh" "$ROOT/tests/mcap_js" @mcap/core same_run.mjs "$out/$s-inproc/run.mcap" \
-       "$out/$s-dds/run.mcap" | sed 's/^/   /'; then
+       "$out/$s-dds/run.mcap" --until "$until" | sed 's/^/   /'; then
     echo "   FAIL: the recordings differ ($out)"
     status=1
   fi

@@ -7,7 +7,10 @@
 // in a closed loop carries on into every later tick, so a few lost ones cannot hide it; more than 10 % of the
 // compared count on a topic fails it, as a recording too holed to judge.
 //
-//   node same_run.mjs A.mcap B.mcap
+//   node same_run.mjs A.mcap B.mcap [--until TICK]
+//
+// --until: only the ticks before TICK are compared, e.g. the judge's end: what the services do as they are stopped
+// (a supervisor that sees a service stop holds) depends on the order they were stopped in, not on the run.
 //
 // Prints one line per topic ("N compared, identical" or the first tick that differs, and the ticks only one of
 // them has); exit 1 if any differs, is too holed, or a topic is missing from either, 2 on bad usage. Reads with @mcap/core (nothing shared with common/mcap).
@@ -43,9 +46,20 @@ async function payloads(file) {
   return byTopic;
 }
 
-const [a, b] = process.argv.slice(2);
-if (!a || !b) {
-  console.error("usage: node same_run.mjs A.mcap B.mcap");
+const args = process.argv.slice(2);
+let until = null;
+const at = args.indexOf("--until");
+if (at >= 0) {
+  if (!/^[0-9]+$/.test(args[at + 1] ?? "")) {
+    console.error("same_run.mjs: --until takes a tick number");
+    process.exit(2);
+  }
+  until = BigInt(args[at + 1]);
+  args.splice(at, 2);
+}
+const [a, b] = args;
+if (!a || !b || args.length !== 2) {
+  console.error("usage: node same_run.mjs A.mcap B.mcap [--until TICK]");
   process.exit(2);
 }
 const [pa, pb] = [await payloads(a), await payloads(b)];
@@ -60,7 +74,8 @@ for (const topic of TOPICS) {
   }
   // The ticks both recordings span; beyond the shorter one's last tick nothing is judged.
   const last = (m) => [...m.values()].reduce((t, v) => (v.tick > t ? v.tick : t), 0n);
-  const end = last(x) < last(y) ? last(x) : last(y);
+  let end = last(x) < last(y) ? last(x) : last(y);
+  if (until !== null && until - 1n < end) end = until - 1n;
   let compared = 0, first = null;
   const onlyA = [], onlyB = [];
   for (const [key, v] of x) {
