@@ -149,7 +149,7 @@ def inproc(run):
     ru = load(os.path.join(d, "rusage.json"))
     if summary is None or ru is None:
         return None
-    ticks = summary.get("ticks_total")
+    ticks = int(summary.get("ticks_total", 0))  # a uint64: a string in protobuf's JSON
     wall = summary.get("wall_time_s")
     cpu = ru["user_s"] + ru["sys_s"]
     out = {"real_time_factor": summary.get("real_time_factor"), "wall_time_s": wall, "ticks": ticks,
@@ -244,7 +244,7 @@ def table(run, res):
                 fmt(ip.get("real_time_factor"), "{:.2f}"), fmt(ip.get("wall_us_per_tick"), "{:.0f}"),
                 fmt(ip.get("cpu_us_per_tick"), "{:.0f}"), ip["peak_rss_mib"]), "-", "the floor"))
         if ls and ls.get("ticks") and ls.get("wall_time_s") and ip.get("wall_us_per_tick"):
-            wall_us = 1e6 * ls["wall_time_s"] / ls["ticks"]
+            wall_us = 1e6 * ls["wall_time_s"] / float(ls["ticks"])
             rows.append(("lockstep distributed / in one process: wall per tick", "{:.0f} / {:.0f} us".format(
                 wall_us, ip["wall_us_per_tick"]), "<= 1.2x", "x{:.2f}".format(wall_us / ip["wall_us_per_tick"])))
             if ls.get("cpu_us_per_tick_all") and ip.get("cpu_us_per_tick"):
@@ -260,12 +260,12 @@ def table(run, res):
             a, b = on.get("real_time_factor"), off.get("real_time_factor")
             rows.append(("lockstep real-time factor, security on / off", "x{} / x{}".format(fmt(a, "{:.2f}"),
                                                                                           fmt(b, "{:.2f}")),
-                         "on >= x10", fmt(a / b if a and b else None, "{:.3f}") + " (on / off)"))
+                         "on >= x20", fmt(a / b if a and b else None, "{:.3f}") + " (on / off)"))
         else:
             a = (on.get("image_to_command_us") or {}).get("p99")
             b = (off.get("image_to_command_us") or {}).get("p99")
             rows.append(("realtime image -> command p99, security on / off", "{} / {} us".format(
-                fmt(a, "{:.0f}"), fmt(b, "{:.0f}")), "on <= 5000 us", fmt(a / b if a and b else None, "{:.3f}") +
+                fmt(a, "{:.0f}"), fmt(b, "{:.0f}")), "on <= 2000 us", fmt(a / b if a and b else None, "{:.3f}") +
                 " (on / off)"))
     return rows
 
