@@ -8,3 +8,4 @@ target_link_libraries(hfv_dds_decode INTERFACE hfv_msgs fastcdr)
 hfv_add_library(hfv_dds SOURCES participant.cpp endpoint.cpp local_bus.cpp DEPS hfv_dds_decode hfv_msgs fastrtps fastcdr
                 Threads::Threads)
 target_compile_definitions(hfv_dds PRIVATE HFV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+hfv_add_test(local_bus_test SOURCES local_bus_test.cpp DEPS hfv_dds hfv_wire)
