@@ -108,7 +108,8 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
   template <class Fill>
   bool WriteLoaned(Fill&& fill, Msg& fallback) {
     void* sample = nullptr;
-    if (writer_ != nullptr && writer_->loan_sample(sample) == eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK && sample != nullptr) {
+    if (writer_ != nullptr &&
+        writer_->loan_sample(sample) == eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK && sample != nullptr) {
       Msg& msg = *static_cast<Msg*>(sample);
       fill(msg);
       msg.header().seq(seq_++);
