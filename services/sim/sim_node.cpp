@@ -255,7 +255,18 @@ void SimNode::TickEcm(Clock::time_point until) {
   msg::JointCommand cmd;
   bool got = false;
   for (;;) {
-    const bool waiting = !ecm_timed_out_ && ecm_reader_.counters().matched.load() >= 1 && !service::StopRequested();
+    const int matched = ecm_reader_.counters().matched.load();
+    if (matched > ecm_matched_seen_ && tick_ > 0 && !ecm_timed_out_) {
+      // A commander joining the running loop has its first ticks to catch up on: one of its inputs of this tick may
+      // have been written before its reader matched, and it would wait for that input while the sim waits for it.
+      hfv::service::Logf(hfv::service::LogLevel::kWarn,
+                         "hfv-sim: tick %llu: an ECM/servo_jp writer matched during the run: its commands are taken as "
+                         "they come until one of its tick arrives\n",
+                         static_cast<unsigned long long>(tick_));
+      ecm_timed_out_ = true;
+    }
+    ecm_matched_seen_ = matched;
+    const bool waiting = !ecm_timed_out_ && matched >= 1 && !service::StopRequested();
     const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(until - Clock::now());
     const bool popped = waiting && left.count() > 0
                             ? ecm_reader_.PopWait(cmd, std::min(left, std::chrono::milliseconds(100)))

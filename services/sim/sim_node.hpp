@@ -155,8 +155,10 @@ class SimNode {
   std::uint64_t commands_foreign_ = 0;
   std::uint64_t operator_last_id_ = 0, operator_id_at_hold_ = 0;
   int operator_poll_ = 0;
-  // The ECM's commands: lockstep timed out (no waiting until the next one), stale, the foreign-writer hold.
+  // The ECM's commands: lockstep timed out (no waiting until the next one), stale, the foreign-writer hold, and
+  // the number of matched writers seen last (a rise after tick 0 is a commander joining the running loop).
   bool ecm_timed_out_ = false;
+  int ecm_matched_seen_ = 0;
   std::uint64_t ecm_commands_stale_ = 0, ecm_timeouts_ = 0, ecm_foreign_seen_ = 0, ecm_id_at_hold_ = 0;
   bool ecm_foreign_hold_ = false;
   std::int64_t colours_tick_ = -1;  // tick of the colours applied last

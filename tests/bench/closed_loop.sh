@@ -12,6 +12,8 @@
 # then describes the perf processes, not the services.
 # HFV_BENCH_CALLGRIND=<service> runs that one service under `valgrind --tool=callgrind` (OUT/callgrind.<service>.out;
 # tests/bench/callgrind_loop.sh); the lockstep loop waits for it.
+# HFV_BENCH_SMAPS=1 copies each service's /proc/PID/smaps at the end of the run (OUT/smaps.<service>): where its
+# memory is, mapping by mapping.
 set -euo pipefail
 BIN="" CONFIG="" CLOCK="lockstep" DOMAIN="" OUT="" MAX_SIM="600" STAGES="" SECURITY=""
 while [ $# -gt 0 ]; do
@@ -95,6 +97,7 @@ hz=$(getconf CLK_TCK)
         vcs=$((vcs + v)) ncs=$((ncs + n))
       done
       alive=true
+      [ -z "${HFV_BENCH_SMAPS:-}" ] || cp "/proc/$p/smaps" "$OUT/smaps.$s" 2>/dev/null || true
     else
       hwm=0 rss=0 ut=0 st=0 th=0 vcs=0 ncs=0 alive=false
     fi

@@ -935,18 +935,35 @@ TEST(Fault, Kill9EcmDuringServoHoldsTheEcmThenARestartMovesItAndTheTaskCompletes
   rig.Start("ecm");
 
   // The restarted hfv-ecm's first command, then its first move (an ECM/measured_js that differs from the last).
+  // Until that command the loop is slowed to a few ticks a second of wall time: hfv-ik is stopped for 0.5 s at a
+  // time (less than the sim's wall timeout and the participant lease, so the sim just waits for the PSM's command),
+  // so that the spots are not run through with a still endoscope while the new process is being discovered (that
+  // takes a wall time the test does not control).
   uint64_t first_after = 0;
-  ASSERT_TRUE(rig.WaitUntil(
-      [&] {
-        for (const auto& [tick, c] : rig.ecm_commands) {
-          if (c.wall >= restart_wall) {
-            first_after = tick;
-            return true;
-          }
-        }
-        return false;
-      },
-      60s, "a command of the restarted hfv-ecm"));
+  const auto restarted_commands = [&] {
+    for (const auto& [tick, c] : rig.ecm_commands) {
+      if (c.wall >= restart_wall) {
+        first_after = tick;
+        return true;
+      }
+    }
+    return false;
+  };
+  {
+    struct Continue {  // hfv-ik runs again however this block is left
+      Rig& rig;
+      ~Continue() { rig.Proc("ik").Signal(SIGCONT); }
+    } guard{rig};
+    const auto give_up = SteadyClock::now() + 60s;
+    while (!restarted_commands() && SteadyClock::now() < give_up) {
+      rig.Proc("ik").Signal(SIGSTOP);
+      std::this_thread::sleep_for(500ms);
+      rig.Proc("ik").Signal(SIGCONT);
+      std::this_thread::sleep_for(10ms);
+      rig.Poll();
+    }
+  }
+  ASSERT_TRUE(rig.WaitUntil(restarted_commands, 10s, "a command of the restarted hfv-ecm"));
   const auto first_after_wall = rig.ecm_commands.at(first_after).wall;
   ASSERT_TRUE(rig.WaitUntil([&] { return rig.TaskEnded(); }, 240s, "the task to end"));
   rig.StopAll();
