@@ -148,8 +148,20 @@ WorldParameters DefaultPsmWorldParameters(const kinematics::ChainModel& model, c
   return p;
 }
 
+// Nothing in the world collides (see `marker_shape`), so Bullet's pools of contact manifolds and collision
+// algorithms are kept small: the defaults (4096 of each) are 7 MB of memory written once at construction, a
+// tenth of hfv-sim's resident set. A pool that runs out falls back to the heap.
+namespace {
+btDefaultCollisionConstructionInfo SmallCollisionPools() {
+  btDefaultCollisionConstructionInfo info;
+  info.m_defaultMaxPersistentManifoldPoolSize = 16;
+  info.m_defaultMaxCollisionAlgorithmPoolSize = 16;
+  return info;
+}
+}  // namespace
+
 struct World::Bullet {
-  btDefaultCollisionConfiguration collision_config;
+  btDefaultCollisionConfiguration collision_config{SmallCollisionPools()};
   btCollisionDispatcher dispatcher{&collision_config};
   btDbvtBroadphase broadphase;
   btMultiBodyConstraintSolver solver;
