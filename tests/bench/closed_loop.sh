@@ -12,8 +12,6 @@
 # then describes the perf processes, not the services.
 # HFV_BENCH_CALLGRIND=<service> runs that one service under `valgrind --tool=callgrind` (OUT/callgrind.<service>.out;
 # tests/bench/callgrind_loop.sh); the lockstep loop waits for it.
-# HFV_BENCH_HEAPTRACK=<service> runs that one service under heaptrack (OUT/heaptrack.<service>.zst; heaptrack_print
-# names the allocations behind its peak heap).
 # HFV_BENCH_SMAPS=1 copies each service's /proc/PID/smaps at the end of the run (OUT/smaps.<service>): where its
 # memory is, mapping by mapping.
 set -euo pipefail
@@ -66,7 +64,6 @@ for s in $SERVICES; do
   wrap=()
   [ -n "${HFV_BENCH_PERF:-}" ] && wrap=(perf record -F 1999 -g -o "$OUT/perf.$s.data" --)
   [ "${HFV_BENCH_CALLGRIND:-}" = "$s" ] && wrap=(valgrind --tool=callgrind --callgrind-out-file="$OUT/callgrind.$s.out" --)
-  [ "${HFV_BENCH_HEAPTRACK:-}" = "$s" ] && wrap=(heaptrack -o "$OUT/heaptrack.$s")
   "${wrap[@]}" "$BIN/services/$s/hfv-$s" "${args[@]}" > "$OUT/logs/$s.log" 2>&1 &
   PID[$s]=$!
   started+=("$!")
