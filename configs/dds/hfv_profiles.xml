@@ -17,7 +17,12 @@
     <mode>.status   per-tick status (control status, ik status, heartbeat, clock, ground truth)
   lockstep: every consumer must see every tick, in order: RELIABLE, KEEP_LAST 64 (sensor: 8), no deadlines (a
             stalled producer is caught by the sim's wall-clock tick timeout, docs/METHOD.md §Tick); the image alone is
-            BEST_EFFORT over data-sharing (lockstep.image says why).
+            BEST_EFFORT over data-sharing (lockstep.image says why). The state writers send no heartbeat with
+            their writes (disable_heartbeat_piggyback): Fast DDS adds one whenever the writer's history is full,
+            which at KEEP_LAST 1 is every write, and every reader answers each; the periodic heartbeat (50 ms)
+            still acknowledges and repairs. The other classes keep it: their history fills only when acknowledgements
+            lag, and then that heartbeat is what repairs a loss quickly (at 50 % loss on the command path, the run
+            took over 240 s without it; docs/PERFORMANCE.md).
   realtime: sensor BEST_EFFORT KEEP_LAST 1 with a deadline; commands RELIABLE KEEP_LAST 1 with a deadline and
             MANUAL_BY_TOPIC liveliness (docs/METHOD.md §Safety: AUTOMATIC liveliness waits for the participant lease).
 -->
@@ -148,6 +153,8 @@
     <data_writer profile_name="lockstep.state">
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
+        <!-- no heartbeat with each write (see the header) -->
+        <disable_heartbeat_piggyback>true</disable_heartbeat_piggyback>
         <durability><kind>TRANSIENT_LOCAL</kind></durability>
         <data_sharing><kind>OFF</kind></data_sharing>
       </qos>

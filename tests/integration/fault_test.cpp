@@ -1098,7 +1098,7 @@ TEST(Fault, StopEcmTwoSecondsDuringServoIsRiddenOut) {
 // Message loss on the command path (docs/METHOD.md §Network, §Tests): hfv-controller (hfv/target_pose, hfv/control_status) and
 // hfv-ik (PSM1/servo_jp, PSM1/ik_status) drop 20 % and then 50 % of their outgoing user DATA datagrams
 // (--inject-loss: Fast DDS's test_UDPv4TransportDescriptor, UDP only, evenly spread). The path's QoS in lockstep
-// is RELIABLE, VOLATILE, KEEP_LAST 64 (command and status classes, heartbeat period 20 ms): every lost sample is
+// is RELIABLE, VOLATILE, KEEP_LAST 64 (command and status classes, heartbeat period 50 ms): every lost sample is
 // repaired by retransmission, so the run must be the same, tick for tick and bit for bit, as the one without
 // loss, only slower in wall time. The drop counts each process prints at exit must show the loss took place.
 TEST(Fault, CommandPathLoss20And50PercentIsRepairedAndChangesNothing) {
