@@ -7,11 +7,15 @@
 #             mean and range of the real-time factor of each side and their ratio.
 # Usage: tests/bench/ab.sh --before BUILD_DIR --after BUILD_DIR [--clock realtime|lockstep] [--runs N]
 #                          [--sim-time S] [--load K] [--out DIR] [--domain-base D]
+#                          [--before-config FILE] [--after-config FILE]
+#   --before-config, --after-config  each side's config (default configs/default.pbtxt): with the same build on
+#                 both sides, an A/B of a config or of DDS profiles (dds.profiles_file)
 #   --sim-time S  realtime runs stop after S s of sim time (default 40); lockstep runs the whole scenario
 #   --load K      K busy loops run beside it (a loaded machine, as with a build running); default 0
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 BEFORE="" AFTER="" CLOCK=realtime RUNS=2 SIM=40 LOAD=0 OUT="" DOM=150
+BEFORE_CONFIG=configs/default.pbtxt AFTER_CONFIG=configs/default.pbtxt
 while [ $# -gt 0 ]; do
   case "$1" in
     --before) BEFORE="$2"; shift 2 ;;
@@ -22,7 +26,9 @@ while [ $# -gt 0 ]; do
     --load) LOAD="$2"; shift 2 ;;
     --out) OUT="$2"; shift 2 ;;
     --domain-base) DOM="$2"; shift 2 ;;
-    -h|--help) sed -n '2,11p' "$0"; exit 0 ;;
+    --before-config) BEFORE_CONFIG="$(realpath "$2")"; shift 2 ;;
+    --after-config) AFTER_CONFIG="$(realpath "$2")"; shift 2 ;;
+    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
     *) echo "ab.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -38,9 +44,10 @@ trap stop_loads EXIT
 for ((k = 0; k < LOAD; k++)); do (while :; do :; done) & loads+=($!); done
 for ((run = 1; run <= RUNS; run++)); do
   for side in before after; do
-    bin="$BEFORE"; [ "$side" = after ] && bin="$AFTER"
+    bin="$BEFORE" config="$BEFORE_CONFIG"
+    [ "$side" = after ] && bin="$AFTER" config="$AFTER_CONFIG"
     d="$OUT/$side-$run"
-    (cd "$ROOT" && tests/integration/netns_run.sh tests/bench/closed_loop.sh --bin "$bin" --config configs/default.pbtxt \
+    (cd "$ROOT" && tests/integration/netns_run.sh tests/bench/closed_loop.sh --bin "$bin" --config "$config" \
       --clock "$CLOCK" --domain "$DOM" --out "$d" "${limit[@]}") > "$d.log" 2>&1 || true
     DOM=$((DOM + 1))
     echo "== $side, run $run (load average $(cut -d' ' -f1 /proc/loadavg))"
