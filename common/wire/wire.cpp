@@ -46,6 +46,14 @@ const std::vector<TopicSpec>& AllTopics() {
   return all;
 }
 
+const std::vector<std::string>& LoopStreams() {
+  static const std::vector<std::string> streams = {dds::topics::kClock,        dds::topics::kGroundTruth,
+                                                   dds::topics::kMeasuredJs,   dds::topics::kFeatures,
+                                                   dds::topics::kMeasuredCf,   dds::topics::kServoJp,
+                                                   dds::topics::kControlStatus, dds::topics::kTaskState};
+  return streams;
+}
+
 const TopicSpec* FindTopic(const std::string& topic) {
   for (const auto& s : AllTopics()) {
     if (s.topic == topic) return &s;

@@ -36,6 +36,10 @@ struct TopicSpec {
 
 /// Every topic of common/dds/topics.hpp (dds::AllTopics), in that order.
 const std::vector<TopicSpec>& AllTopics();
+
+/// The loop's streams an observer started before a lockstep run waits to have matched a writer of, before it says
+/// ACTIVE (the sim's start gate can await it): then nothing of them from tick 0 on is lost to it.
+const std::vector<std::string>& LoopStreams();
 /// The spec of `topic`, or nullptr.
 const TopicSpec* FindTopic(const std::string& topic);
 /// True if `type_name` is one of the wire types (e.g. "hfv::msg::Heartbeat").

@@ -18,6 +18,7 @@
 #include "foxglove/foxglove_json.hpp"
 #include "foxglove/scene.hpp"
 #include "mcap/omgidl.hpp"
+#include "service/heartbeat.hpp"
 #include "wire/wire.hpp"
 
 namespace hfv::foxglove {
@@ -185,11 +186,22 @@ class Bridge {
                  options_.address.c_str(), options_.port, kSubprotocol, channels_.size(),
                  startup_.clock_mode.c_str(), startup_.domain_id);
 
+    // The heartbeat "foxglove": in lockstep STARTING until the loop's streams have matched writers here, then ACTIVE,
+    // so that a sim told to await "foxglove" starts once nothing of tick 0 would be lost to the clients.
+    service::HeartbeatPublisher heartbeat(participant, "foxglove");
+    bool active = startup_.clock_mode != "lockstep";
+    heartbeat.Publish(0, 0, active ? msg::SERVICE_ACTIVE : msg::SERVICE_STARTING, active ? 0 : msg::HOLD_STARTUP, 0,
+                      0, 0, 0);
     asio::steady_timer timer(ioc_);
     std::function<void(const asio::error_code&)> tick = [&](const asio::error_code&) {
       if (service::StopRequested()) {
         Shutdown();
         return;
+      }
+      if (!active && LoopStreamsMatched()) {
+        active = true;
+        std::fprintf(stderr, "hfv-foxglove: every stream of the loop has a writer: ACTIVE\n");
+        heartbeat.Publish(0, 0, msg::SERVICE_ACTIVE, 0, 0, 0, 0, 0);
       }
       timer.expires_after(std::chrono::milliseconds(50));
       timer.async_wait(tick);
@@ -486,6 +498,17 @@ class Bridge {
   size_t image_tap_ = 0;
   std::map<Hdl, Client, std::owner_less<Hdl>> clients_;
   std::vector<std::unique_ptr<wire::Tap>> taps_;
+
+  bool LoopStreamsMatched() const {
+    const auto& specs = wire::AllTopics();
+    for (size_t i = 0; i < taps_.size(); ++i) {
+      const auto& needed = wire::LoopStreams();
+      if (std::find(needed.begin(), needed.end(), specs[i].topic) != needed.end() && taps_[i]->MatchedWriters() < 1) {
+        return false;
+      }
+    }
+    return true;
+  }
   RateGate image_gate_, scene_gate_;
   bool stopping_ = false;
   uint64_t connections_ = 0, time_sent_ = 0;

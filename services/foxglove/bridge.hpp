@@ -1,5 +1,5 @@
 // hfv-foxglove: a live bridge from the hfv topics to Foxglove over its WebSocket protocol
-// (subprotocol foxglove.websocket.v1), in one process that writes nothing on DDS.
+// (subprotocol foxglove.websocket.v1), in one process that writes nothing on DDS but its heartbeat.
 //
 // Listens on --address (default 127.0.0.1: nothing leaves the host unless asked) and --port (default 8765).
 // On a client's connection it sends serverInfo (capabilities "time" and "parameters") and one advertise with

@@ -9,7 +9,9 @@ const hfv::service::ServiceInfo kInfo{
     "live bridge from the hfv topics to Foxglove (WebSocket, subprotocol foxglove.websocket.v1)",
     "Reads:  every hfv topic, QoS class of each in the run's clock mode; a sample is copied only for a topic\n"
     "        some client needs (the camera at the image rate).\n"
-    "Writes: nothing on DDS. Serves ws://ADDRESS:PORT (default 127.0.0.1:8765): every hfv topic as cdr with\n"
+    "Writes: hfv/heartbeat (service \"foxglove\"; lockstep: STARTING until the loop's streams have writers\n"
+    "        here, then ACTIVE, so that `hfv-sim --await ...,foxglove` loses no tick to the clients).\n"
+    "        Serves ws://ADDRESS:PORT (default 127.0.0.1:8765): every hfv topic as cdr with\n"
     "        its omgidl schema, foxglove/image (foxglove.RawImage), foxglove/scene (foxglove.SceneUpdate: arm\n"
     "        from FK of the measured joints, skin, landmarks in their colours, spot frames, force arrow) and\n"
     "        foxglove/tf (foxglove.FrameTransforms), all json; time frames from hfv/clock (sim time in\n"

@@ -425,10 +425,7 @@ void Recorder::WriteSample(const RawSample& s) {
 std::string Recorder::MissingWriters() const {
   // The sim waits for the services it is told to await (deploy/up adds "record") before tick 0: once these
   // streams have matched writers here, nothing of tick 0 is lost.
-  static const std::vector<std::string> kNeeded = {dds::topics::kClock,        dds::topics::kGroundTruth,
-                                                   dds::topics::kMeasuredJs,   dds::topics::kFeatures,
-                                                   dds::topics::kMeasuredCf,   dds::topics::kServoJp,
-                                                   dds::topics::kControlStatus, dds::topics::kTaskState};
+  const std::vector<std::string>& kNeeded = wire::LoopStreams();
   std::string m;
   for (size_t i = 0; i < specs_.size(); ++i) {
     if (std::find(kNeeded.begin(), kNeeded.end(), specs_[i]->topic) == kNeeded.end()) continue;

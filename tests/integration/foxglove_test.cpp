@@ -105,7 +105,7 @@ class Foxglove : public ::testing::Test {
         << ReadFile(logs + "foxglove.log") << ReadFile(logs + "collect.log") << ReadFile(logs + "screenshot.log");
     std::vector<std::unique_ptr<ChildProcess>> procs;
     auto sim = args("sim");
-    sim.insert(sim.end(), {"--await", "camera,force,controller,ik,supervisor,record", "--max-ticks", "760"});
+    sim.insert(sim.end(), {"--await", "camera,force,controller,ik,supervisor,record,foxglove", "--max-ticks", "760"});
     for (const char* s : {"camera", "force", "controller", "ik"}) {
       procs.push_back(std::make_unique<ChildProcess>(args(s), logs + s + ".log"));
     }
