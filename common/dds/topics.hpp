@@ -54,6 +54,14 @@ namespace m = hfv::msg;
 inline constexpr Topic<m::ClockPubSubType> kClock{"hfv/clock", "hfv::msg::Clock", QosClass::kStatus};
 inline constexpr Topic<m::JointStatePubSubType> kMeasuredJs{"PSM1/measured_js", "hfv::msg::JointState",
                                                             QosClass::kSensor};
+/// realtime: PSM1/measured_js once a tick (the joints at the tick's end, with the tick's header), for the services
+/// that step once a tick; lockstep has no writer of it (PSM1/measured_js itself is once a tick there)
+inline constexpr Topic<m::JointStatePubSubType> kJointStateTick{"hfv/joint_state_tick", "hfv::msg::JointState",
+                                                                QosClass::kSensor};
+/// The joints a service that steps once a tick reads: PSM1/measured_js in lockstep, hfv/joint_state_tick in realtime.
+inline const Topic<m::JointStatePubSubType>& TickJointState(bool lockstep) {
+  return lockstep ? kMeasuredJs : kJointStateTick;
+}
 /// X_RT, the tool tip in the RCM frame
 inline constexpr Topic<m::CartesianPosePubSubType> kMeasuredCp{"PSM1/measured_cp", "hfv::msg::CartesianPose",
                                                                QosClass::kSensor};
@@ -113,7 +121,8 @@ inline constexpr Topic<m::JointCommandPubSubType> kEcmServoJp{"ECM/servo_jp", "h
 /// Every topic above, in that order (a new topic is added here too).
 inline const std::vector<TopicInfo>& AllTopics() {
   static const std::vector<TopicInfo> all = {
-      topics::kClock.info(),          topics::kMeasuredJs.info(),  topics::kMeasuredCp.info(),
+      topics::kClock.info(),          topics::kMeasuredJs.info(),  topics::kJointStateTick.info(),
+      topics::kMeasuredCp.info(),
       topics::kRawWrench.info(),      topics::kImage.info(),       topics::kGroundTruth.info(),
       topics::kSimStatus.info(),      topics::kFeatures.info(),    topics::kSpotTargets.info(),
       topics::kMeasuredCf.info(),     topics::kForceTare.info(),   topics::kServoCp.info(),

@@ -61,7 +61,8 @@ DriverOptions TickDriverOptions(const std::string& name, HeartbeatPublisher& hea
   DriverOptions o;
   o.name = name;
   o.heartbeat = &heartbeat;
-  o.ready_checks = ReadyChecks(startup.ports, participant);
+  // The ready checks are lockstep's (a realtime service reads some of its declared topics in one mode only).
+  if (startup.clock_mode == "lockstep") o.ready_checks = ReadyChecks(startup.ports, participant);
   o.tick_timeout =
       std::chrono::milliseconds(static_cast<int64_t>(1000.0 * startup.config.sim().lockstep_wall_timeout_s()));
   o.stale_ns = static_cast<int64_t>(3.0 * tick_s * 1e9);

@@ -112,7 +112,7 @@ TEST(Wire, FieldValuesOfArraysNestedArraysBooleansAndStrings) {
 
 TEST(Wire, TheTopicTableCoversTopicsHppWithWireTypes) {
   const auto& all = hfv::wire::AllTopics();
-  EXPECT_EQ(all.size(), 24u);
+  EXPECT_EQ(all.size(), 25u);
   for (const auto& t : all) EXPECT_TRUE(hfv::wire::IsWireType(t.type_name)) << t.topic;
   ASSERT_NE(hfv::wire::FindTopic("PSM1/measured_js"), nullptr);
   EXPECT_EQ(hfv::wire::FindTopic("PSM1/measured_js")->type_name, "hfv::msg::JointState");

@@ -53,12 +53,12 @@ ControllerNode::ControllerNode(const hfv::service::Startup& startup)
       features_reader_(participant_, topics::kFeatures, 256),
       spots_reader_(participant_, topics::kSpotTargets, 256),
       wrench_reader_(participant_, topics::kMeasuredCf, 256),
-      js_reader_(participant_, topics::kMeasuredJs, lockstep_ ? 256 : 4),
+      js_reader_(participant_, topics::TickJointState(lockstep_), lockstep_ ? 256 : 4),
       directive_reader_(participant_, topics::kDirective, 256),
       ecm_cp_reader_(scene_.ecm_moves ? std::make_unique<hfv::dds::Reader<msg::CartesianPosePubSubType>>(
                                             participant_, topics::kEcmMeasuredCp, lockstep_ ? 256 : 64)
                                       : nullptr),
-      js_in_(js_reader_, topics::kMeasuredJs),
+      js_in_(js_reader_, topics::TickJointState(lockstep_).name),
       features_in_(features_reader_, topics::kFeatures),
       spots_in_(spots_reader_, topics::kSpotTargets),
       wrench_in_(wrench_reader_, topics::kMeasuredCf),

@@ -19,7 +19,8 @@ const hfv::service::ServiceInfo kInfo{
     "Safe output: invalid features or spot target, unhealthy force, stale or non-finite input -> hold.\n",
     /*realtime_loop=*/true,
     hfv::service::DeclarePorts({
-        Reads(topics::kMeasuredJs, "the joints, for the RCM-frame pose and the Jacobian"),
+        Reads(topics::kMeasuredJs, "lockstep: the joints, for the RCM-frame pose and the Jacobian"),
+        ReadsOptional(topics::kJointStateTick, "realtime: the same, once a tick"),
         Reads(topics::kFeatures, "the 4 image points (px), their depths and validity"),
         Reads(topics::kSpotTargets, "the target spot's quartet and frame estimate"),
         Reads(topics::kMeasuredCf, "the filtered wrench and its health"),

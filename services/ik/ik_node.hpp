@@ -10,7 +10,8 @@
 //
 // lockstep: for each tick n of PSM1/measured_js, waits for the target and the directive (for the jaw) of tick
 //   n; if another input has already moved past n, the tick is abandoned (counted).
-// realtime: solves each new target with the newest joint state; joint state or directive older than
+// realtime: solves each new target with the newest joint state (hfv/joint_state_tick: PSM1/measured_js once a
+//   tick, not its 1 kHz stream); joint state or directive older than
 //   3 ticks of wall time -> hold (HOLD_STALE_INPUT).
 // QoS classes: PSM1/servo_cp and hfv/directive command, PSM1/measured_js sensor; PSM1/servo_jp command (rad, the
 // insertion in m, the jaw in rad), PSM1/ik_status status (residuals in m and rad), hfv/heartbeat (service "ik").

@@ -18,7 +18,8 @@ const hfv::service::ServiceInfo kInfo{
     /*realtime_loop=*/true,
     hfv::service::DeclarePorts({
         Reads(topics::kServoCp, "target X_RT in R; valid=false asks for a hold; one writer"),
-        Reads(topics::kMeasuredJs, "the initial guess of each solve"),
+        Reads(topics::kMeasuredJs, "lockstep: the initial guess of each solve"),
+        ReadsOptional(topics::kJointStateTick, "realtime: the same, once a tick"),
         Reads(topics::kDirective, "the jaw opening to command; one writer"),
         ReadsOptional(topics::kOperator, "clear-commander only"),
         Writes(topics::kServoJp, "the joint targets, header tick of the pose solved"),

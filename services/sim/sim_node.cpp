@@ -108,6 +108,9 @@ SimNode::SimNode(const service::Startup& startup, const SimRunOptions& options)
       heartbeat_(participant_, "sim"),
       clock_writer_(participant_, topics::kClock),
       js_writer_(participant_, topics::kMeasuredJs),
+      js_tick_writer_(lockstep_ ? nullptr
+                                : std::make_unique<dds::Writer<msg::JointStatePubSubType>>(participant_,
+                                                                                           topics::kJointStateTick)),
       cp_writer_(participant_, topics::kMeasuredCp),
       wrench_writer_(participant_, topics::kRawWrench),
       image_writer_(participant_, topics::kImage),
@@ -564,16 +567,20 @@ void SimNode::PrintRealtimeRates() const {
                static_cast<unsigned long long>(image_to_command_.CountSlow()), image_to_command_.SlowAt().c_str());
 }
 
-void SimNode::PublishJointState(const JointState& j) {
-  dds::Stamp(js_, tick_, StampNs(), "");
+void SimNode::FillJointState(const JointState& j, int64_t stamp, msg::JointState* out) const {
+  dds::Stamp(*out, tick_, stamp, "");
   for (int i = 0; i < 6; ++i) {
-    js_.position()[i] = j.position[i];
-    js_.velocity()[i] = j.velocity[i];
-    js_.effort()[i] = j.effort[i];
+    out->position()[i] = j.position[i];
+    out->velocity()[i] = j.velocity[i];
+    out->effort()[i] = j.effort[i];
   }
-  js_.position()[6] = world_.Jaw_rad();
-  js_.velocity()[6] = 0.0;
-  js_.effort()[6] = 0.0;
+  out->position()[6] = world_.Jaw_rad();
+  out->velocity()[6] = 0.0;
+  out->effort()[6] = 0.0;
+}
+
+void SimNode::PublishJointState(const JointState& j) {
+  FillJointState(j, StampNs(), &js_);
   js_writer_.Write(js_);
 }
 
@@ -594,7 +601,13 @@ void SimNode::PublishTick(bool image) {
   dds::Stamp(clock_, tick_, stamp, "");
   clock_writer_.Write(clock_);
 
-  if (lockstep_) PublishJointState(last.joints);
+  if (lockstep_) {
+    PublishJointState(last.joints);
+  } else {
+    // The services on the tick take the joints once a tick, not the 1 kHz stream (docs/PERFORMANCE.md).
+    FillJointState(last.joints, stamp, &js_tick_);
+    js_tick_writer_->Write(js_tick_);
+  }
 
   dds::Stamp(cp_, tick_, stamp, "R");
   CopyPose(last.X_RT, cp_.position_m(), cp_.orientation_xyzw());

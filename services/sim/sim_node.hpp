@@ -19,7 +19,7 @@
 //   named by --await (state other than STARTING) and for its matching endpoints, so nobody misses tick 0
 //   (service/start_gate.hpp).
 // realtime: free-running on CLOCK_MONOTONIC: physics and PSM1/measured_js at 1 / physics_step_s, the raw
-//   wrench and the ECM's state per tick, the camera at camera.rate_hz; the newest command (PSM's, ECM's) is
+//   wrench, hfv/joint_state_tick (the joints once a tick, for the controller and ik) and the ECM's state per tick, the camera at camera.rate_hz; the newest command (PSM's, ECM's) is
 //   applied when it arrives.
 //   After a stall (e.g. SIGSTOP) the schedule restarts from now (the clock slips, counted) instead of
 //   bursting to catch up.
@@ -118,6 +118,7 @@ class SimNode {
   void PrintRealtimeRates() const;
 
   // ----- publication -----
+  void FillJointState(const JointState& j, std::int64_t stamp, hfv::msg::JointState* out) const;
   void PublishJointState(const JointState& j);
   void PublishTick(bool image);
   void PublishTruth(std::int64_t stamp, std::uint32_t count, const double* normals);
@@ -134,6 +135,7 @@ class SimNode {
   service::HeartbeatPublisher heartbeat_;
   hfv::dds::Writer<hfv::msg::ClockPubSubType> clock_writer_;
   hfv::dds::Writer<hfv::msg::JointStatePubSubType> js_writer_;
+  std::unique_ptr<hfv::dds::Writer<hfv::msg::JointStatePubSubType>> js_tick_writer_;  // realtime only
   hfv::dds::Writer<hfv::msg::CartesianPosePubSubType> cp_writer_;
   hfv::dds::Writer<hfv::msg::RawWrenchPubSubType> wrench_writer_;
   hfv::dds::Writer<hfv::msg::CameraImagePubSubType> image_writer_;
@@ -179,7 +181,7 @@ class SimNode {
   std::uint64_t rt_steps_ = 0, rt_commands_ = 0, rt_commands_without_image_ = 0;
   metrics::LatencyHistogram image_to_command_;  // realtime: image stamp -> the step applying its command
   hfv::msg::Clock clock_;
-  hfv::msg::JointState js_;
+  hfv::msg::JointState js_, js_tick_;
   hfv::msg::CartesianPose cp_;
   hfv::msg::JointState ecm_js_;
   hfv::msg::CartesianPose ecm_cp_;

@@ -57,7 +57,7 @@ function finish() {
 }
 
 // Every topic of the table (common/dds/topics.hpp, dds::AllTopics), hfv/operator and the ECM topics included.
-const HFV_TOPIC_COUNT = 24;
+const HFV_TOPIC_COUNT = 25;
 const FOX_TOPICS = ["foxglove/image", "foxglove/scene", "foxglove/tf"];
 const KEEP_IMAGES = 6;  // frames kept per image channel (each is about 1 MB)
 

@@ -43,6 +43,7 @@ void ExpectIdlName(const hfv::dds::Topic<PST>& t) {
 TEST(TopicTable, TypeNamesAreTheGeneratedTypesAndNamesAreUnique) {
   ExpectIdlName(topics::kClock);
   ExpectIdlName(topics::kMeasuredJs);
+  ExpectIdlName(topics::kJointStateTick);
   ExpectIdlName(topics::kMeasuredCp);
   ExpectIdlName(topics::kRawWrench);
   ExpectIdlName(topics::kImage);
@@ -67,7 +68,7 @@ TEST(TopicTable, TypeNamesAreTheGeneratedTypesAndNamesAreUnique) {
   ExpectIdlName(topics::kEcmServoJp);
   std::set<std::string> names;
   for (const auto& t : hfv::dds::AllTopics()) EXPECT_TRUE(names.insert(t.name).second) << t.name;
-  EXPECT_EQ(names.size(), 24u);
+  EXPECT_EQ(names.size(), 25u);
   EXPECT_EQ(hfv::dds::FindTopic("hfv/no_such_topic"), nullptr);
 }
 

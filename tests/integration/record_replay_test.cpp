@@ -347,7 +347,7 @@ TEST_F(RecordReplay, RecordingHoldsWhatTheTestReaderSaw) {
   EXPECT_GE(beats["sim"], 25u);
   EXPECT_EQ(beats.count("record"), 0u);
   // hfv-record's printed table and its end metadata agree with the file.
-  EXPECT_EQ(printed.size(), 24u) << ReadText(record_out_);
+  EXPECT_EQ(printed.size(), 25u) << ReadText(record_out_);
   std::map<std::string, std::string> end;
   for (const auto& m : rec.summary.metadata) {
     if (m.name == "hfv.recording.end") end = m.entries;
