@@ -18,7 +18,8 @@
 //
 // Reads (QoS class of configs/dds/hfv_profiles.xml): hfv/features (sensor: s in px, depths in m, in C),
 //   hfv/spot_targets (state), PSM1/body/measured_cf (sensor: N and N m in S, with healthy), PSM1/measured_js
-//   (sensor: rad, the insertion in m; realtime: hfv/joint_state_tick, the same once a tick), hfv/directive (command), with a moving endoscope ECM/measured_cp (sensor:
+//   (sensor: rad, the insertion in m; realtime: hfv/joint_state_tick, the same once a tick), hfv/directive
+//   (command), with a moving endoscope ECM/measured_cp (sensor:
 //   X_EC; lockstep: of the tick; realtime: of the features' tick, or a tick next to it). Writes PSM1/servo_cp (command QoS; m and a unit
 //   quaternion), hfv/control_status (status) and hfv/heartbeat (service "controller"; HOLD while holding).
 // lockstep: after its endpoints have matched (120 s wall, else exit 1) it serves each tick n of PSM1/measured_js

@@ -501,8 +501,8 @@ class Bridge {
 
   bool LoopStreamsMatched() const {
     const auto& specs = wire::AllTopics();
+    const auto& needed = wire::LoopStreams();
     for (size_t i = 0; i < taps_.size(); ++i) {
-      const auto& needed = wire::LoopStreams();
       if (std::find(needed.begin(), needed.end(), specs[i].topic) != needed.end() && taps_[i]->MatchedWriters() < 1) {
         return false;
       }

@@ -425,10 +425,10 @@ void Recorder::WriteSample(const RawSample& s) {
 std::string Recorder::MissingWriters() const {
   // The sim waits for the services it is told to await (deploy/up adds "record") before tick 0: once these
   // streams have matched writers here, nothing of tick 0 is lost.
-  const std::vector<std::string>& kNeeded = wire::LoopStreams();
+  const std::vector<std::string>& needed = wire::LoopStreams();
   std::string m;
   for (size_t i = 0; i < specs_.size(); ++i) {
-    if (std::find(kNeeded.begin(), kNeeded.end(), specs_[i]->topic) == kNeeded.end()) continue;
+    if (std::find(needed.begin(), needed.end(), specs_[i]->topic) == needed.end()) continue;
     if (taps_[i]->MatchedWriters() < 1) m += (m.empty() ? "" : ", ") + specs_[i]->topic;
   }
   return m;

@@ -19,7 +19,8 @@
 //   named by --await (state other than STARTING) and for its matching endpoints, so nobody misses tick 0
 //   (service/start_gate.hpp).
 // realtime: free-running on CLOCK_MONOTONIC: physics and PSM1/measured_js at 1 / physics_step_s, the raw
-//   wrench, hfv/joint_state_tick (the joints once a tick, for the controller and ik) and the ECM's state per tick, the camera at camera.rate_hz; the newest command (PSM's, ECM's) is
+//   wrench, hfv/joint_state_tick (the joints once a tick, for the controller and ik) and the ECM's state per
+//   tick, the camera at camera.rate_hz; the newest command (PSM's, ECM's) is
 //   applied when it arrives.
 //   After a stall (e.g. SIGSTOP) the schedule restarts from now (the clock slips, counted) instead of
 //   bursting to catch up.
