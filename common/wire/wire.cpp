@@ -46,12 +46,18 @@ const std::vector<TopicSpec>& AllTopics() {
   return all;
 }
 
-const std::vector<std::string>& LoopStreams() {
+std::string MissingLoopWriters(const std::vector<std::unique_ptr<Tap>>& taps) {
   static const std::vector<std::string> streams = {dds::topics::kClock,        dds::topics::kGroundTruth,
                                                    dds::topics::kMeasuredJs,   dds::topics::kFeatures,
                                                    dds::topics::kMeasuredCf,   dds::topics::kServoJp,
                                                    dds::topics::kControlStatus, dds::topics::kTaskState};
-  return streams;
+  std::string missing;
+  for (const auto& tap : taps) {
+    const std::string& topic = tap->spec().topic;
+    if (std::find(streams.begin(), streams.end(), topic) == streams.end() || tap->MatchedWriters() >= 1) continue;
+    missing += (missing.empty() ? "" : ", ") + topic;
+  }
+  return missing;
 }
 
 const TopicSpec* FindTopic(const std::string& topic) {

@@ -37,9 +37,6 @@ struct TopicSpec {
 /// Every topic of common/dds/topics.hpp (dds::AllTopics), in that order.
 const std::vector<TopicSpec>& AllTopics();
 
-/// The loop's streams an observer started before a lockstep run waits to have matched a writer of, before it says
-/// ACTIVE (the sim's start gate can await it): then nothing of them from tick 0 on is lost to it.
-const std::vector<std::string>& LoopStreams();
 /// The spec of `topic`, or nullptr.
 const TopicSpec* FindTopic(const std::string& topic);
 /// True if `type_name` is one of the wire types (e.g. "hfv::msg::Heartbeat").
@@ -72,6 +69,12 @@ class Tap {
   virtual int MatchedWriters() const = 0;
   virtual const TopicSpec& spec() const = 0;
 };
+
+/// Of `taps`, those on the loop's streams (clock, ground truth, joints, features, filtered wrench, joint command,
+/// control status, task state) without a matched writer yet, comma-separated; empty when all have one. An
+/// observer started before a lockstep run (hfv-record, hfv-foxglove) says ACTIVE only then, so that a sim told
+/// to await it loses none of those streams' ticks to it.
+std::string MissingLoopWriters(const std::vector<std::unique_ptr<Tap>>& taps);
 
 /// Throws dds::DdsError if the topic's type is not a wire type or the reader cannot be created.
 std::unique_ptr<Tap> MakeTap(dds::Participant& participant, const TopicSpec& spec, size_t tap_id, int depth,

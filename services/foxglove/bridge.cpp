@@ -198,7 +198,7 @@ class Bridge {
         Shutdown();
         return;
       }
-      if (!active && LoopStreamsMatched()) {
+      if (!active && wire::MissingLoopWriters(taps_).empty()) {
         active = true;
         std::fprintf(stderr, "hfv-foxglove: every stream of the loop has a writer: ACTIVE\n");
         heartbeat.Publish(0, 0, msg::SERVICE_ACTIVE, 0, 0, 0, 0, 0);
@@ -498,17 +498,6 @@ class Bridge {
   size_t image_tap_ = 0;
   std::map<Hdl, Client, std::owner_less<Hdl>> clients_;
   std::vector<std::unique_ptr<wire::Tap>> taps_;
-
-  bool LoopStreamsMatched() const {
-    const auto& specs = wire::AllTopics();
-    const auto& needed = wire::LoopStreams();
-    for (size_t i = 0; i < taps_.size(); ++i) {
-      if (std::find(needed.begin(), needed.end(), specs[i].topic) != needed.end() && taps_[i]->MatchedWriters() < 1) {
-        return false;
-      }
-    }
-    return true;
-  }
   RateGate image_gate_, scene_gate_;
   bool stopping_ = false;
   uint64_t connections_ = 0, time_sent_ = 0;

@@ -182,8 +182,6 @@ class Recorder {
   void StartTaps();
   /// Lockstep: reports STARTING until the streams the sim's tick 0 depends on have writers here.
   void AwaitLockstepWriters();
-  /// The topics of AwaitLockstepWriters() that have no writer yet, comma-separated.
-  std::string MissingWriters() const;
   void RecordUntilStopped();
   /// Writes every queued sample (this thread).
   void Drain();
@@ -422,27 +420,17 @@ void Recorder::WriteSample(const RawSample& s) {
   ++written_;
 }
 
-std::string Recorder::MissingWriters() const {
-  // The sim waits for the services it is told to await (deploy/up adds "record") before tick 0: once these
-  // streams have matched writers here, nothing of tick 0 is lost.
-  const std::vector<std::string>& needed = wire::LoopStreams();
-  std::string m;
-  for (size_t i = 0; i < specs_.size(); ++i) {
-    if (std::find(needed.begin(), needed.end(), specs_[i]->topic) == needed.end()) continue;
-    if (taps_[i]->MatchedWriters() < 1) m += (m.empty() ? "" : ", ") + specs_[i]->topic;
-  }
-  return m;
-}
-
 void Recorder::AwaitLockstepWriters() {
+  // The sim waits for the services it is told to await (deploy/up adds "record") before tick 0: once the loop's
+  // streams have matched writers here, nothing of tick 0 is lost.
   const auto wait_start = std::chrono::steady_clock::now();
-  std::string m = MissingWriters();
+  std::string m = wire::MissingLoopWriters(taps_);
   while (!m.empty() && !service::StopRequested() &&
          std::chrono::steady_clock::now() - wait_start < std::chrono::seconds(120)) {
     heartbeat_->Publish(0, SteadyNowNs(), msg::SERVICE_STARTING, msg::HOLD_STARTUP, 0, 0, 0, 0);
     service::SleepUnlessStopped(std::chrono::milliseconds(100));
     Drain();
-    m = MissingWriters();
+    m = wire::MissingLoopWriters(taps_);
   }
   if (!m.empty()) std::fprintf(stderr, "hfv-record: starting without writers on: %s\n", m.c_str());
 }
