@@ -282,15 +282,36 @@ void Participant::PlaceOnHost(fdds::DomainParticipantQos& qos) const {
 void Participant::InjectLoss(fdds::DomainParticipantQos& qos) {
   if (!(options_.inject_loss_percent <= 90.0)) throw DdsError("inject_loss_percent: expected 0..90");
   auto loss = std::make_shared<eprosima::fastdds::rtps::test_UDPv4TransportDescriptor>();
+  uint32_t peers_range = loss->maxInitialPeersRange;
   for (const auto& t : qos.transport().user_transports) {
     if (auto udp = std::dynamic_pointer_cast<eprosima::fastdds::rtps::UDPv4TransportDescriptor>(t)) {
       loss->interfaceWhiteList = udp->interfaceWhiteList;
       loss->sendBufferSize = udp->sendBufferSize;
       loss->receiveBufferSize = udp->receiveBufferSize;
-      loss->maxInitialPeersRange = udp->maxInitialPeersRange;
+      peers_range = udp->maxInitialPeersRange;
     }
   }
   if (loss->interfaceWhiteList.empty()) loss->interfaceWhiteList.push_back("127.0.0.1");
+  // Fast DDS 2.9.1's lossy transport builds its UDP base from a default descriptor, so an initial peer without a
+  // port is tried for participant ids 0..3 only, whatever the descriptor says: two lossy participants that both
+  // got a higher id never heard of each other (the controller and ik of fault_test's loss case, never matched
+  // on PSM1/servo_cp, when they started after four others). So every such peer is given here as the metatraffic
+  // ports of ids 0..range-1 of the participant's own profile.
+  auto& builtin = qos.wire_protocol().builtin;
+  const auto& port = qos.wire_protocol().port;
+  eprosima::fastrtps::rtps::LocatorList_t peers;
+  for (const auto& peer : builtin.initialPeersList) {
+    if (peer.port != 0) {
+      peers.push_back(peer);
+      continue;
+    }
+    for (uint32_t id = 0; id < peers_range; ++id) {
+      auto l = peer;
+      l.port = port.getUnicastPort(static_cast<uint32_t>(options_.domain_id), id);
+      peers.push_back(l);
+    }
+  }
+  builtin.initialPeersList = peers;
   // A seeded pseudo-random draw per DATA submessage (the same sequence every run of this participant name). Not
   // an evenly spaced pattern: a deterministic drop-every-other-message starved periodic resends of a
   // participant pair at 50 %, so that their endpoints never matched.

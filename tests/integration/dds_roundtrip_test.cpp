@@ -511,6 +511,24 @@ TEST(DdsReaders, LoanReadersMadeAndDeletedWhileImagesArrive) {
   MakeAndDeleteReadersWhileImagesArrive<hfv::dds::LoanReader>("test/churn/loan");
 }
 
+// Two participants with loss injection find each other when neither has one of the first four participant ids:
+// they learn of each other only from their own initial peers, which must span the profile's range (32), not the
+// lossy transport's default (4). Within this process the ids are handed out in order, so the five plain
+// participants take 0..4 and the lossy pair 5 and 6.
+TEST(DdsParticipant, LossyParticipantsWithHighIdsDiscoverEachOther) {
+  std::vector<std::unique_ptr<Participant>> plain;
+  for (int i = 0; i < 5; ++i) plain.push_back(std::make_unique<Participant>(TwoParticipants::Options(g_domain + 5, "hfv-plain-" + std::to_string(i))));
+  ParticipantOptions lossy_options = TwoParticipants::Options(g_domain + 5, "hfv-lossy-writer");
+  lossy_options.inject_loss_percent = 10.0;
+  Participant lossy_writer(lossy_options);
+  lossy_options.name = "hfv-lossy-reader";
+  Participant lossy_reader(lossy_options);
+  hfv::dds::Writer<msg::JointCommandPubSubType> w(lossy_writer, "test/lossy", "lockstep.command");
+  hfv::dds::Reader<msg::JointCommandPubSubType> r(lossy_reader, "test/lossy", "lockstep.command", 4);
+  EXPECT_TRUE(w.WaitForMatched(1, 15s)) << "the lossy writer never matched the lossy reader";
+  EXPECT_TRUE(r.WaitForMatched(1, 15s)) << "the lossy reader never matched the lossy writer";
+}
+
 TEST(DdsParticipant, MissingProfilesFileIsAClearError) {
   ParticipantOptions o;
   o.domain_id = g_domain + 4;
