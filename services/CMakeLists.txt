@@ -2,14 +2,15 @@
 
 # hfv_add_service(NAME <name> ENTRY <Function> SOURCES ... DEPS ...): a service of the loop as the library
 # hfv_<name>_service (its main.cpp, whose entry point hfv::services::<Function> is declared in entry.hpp, and its
-# node), which hfv-inproc links as well, and the executable hfv-<name>, whose main() calls the entry point.
+# node), which hfv-inproc links as well, and the executable hfv-<name>, whose main() calls the entry point and which
+# answers getpid() and syscall(SYS_gettid) from memory (syscall_cache.cpp).
 function(hfv_add_service)
   cmake_parse_arguments(S "" "NAME;ENTRY" "SOURCES;DEPS" ${ARGN})
   add_library(hfv_${S_NAME}_service STATIC ${S_SOURCES})
   target_include_directories(hfv_${S_NAME}_service PUBLIC ${PROJECT_SOURCE_DIR}/services)
   target_link_libraries(hfv_${S_NAME}_service PUBLIC ${S_DEPS})
   hfv_target_defaults(hfv_${S_NAME}_service)
-  add_executable(hfv-${S_NAME} ${PROJECT_SOURCE_DIR}/services/entry_main.cpp)
+  add_executable(hfv-${S_NAME} ${PROJECT_SOURCE_DIR}/services/entry_main.cpp ${PROJECT_SOURCE_DIR}/services/syscall_cache.cpp)
   target_compile_definitions(hfv-${S_NAME} PRIVATE HFV_SERVICE_ENTRY=${S_ENTRY})
   target_link_libraries(hfv-${S_NAME} PRIVATE hfv_${S_NAME}_service)
   hfv_target_defaults(hfv-${S_NAME})

@@ -10,6 +10,9 @@
 #   --stages  also run loop_probe --stages: the median time of each stage of a tick (stages.json)
 # HFV_BENCH_PERF=1 runs each service under `perf record -g` (OUT/perf.<service>.data) for profiling; procs.json
 # then describes the perf processes, not the services.
+# HFV_BENCH_SYSCALLS=1 attaches `perf stat -p` to each service (OUT/syscalls.<service>): its system calls (all, and
+# gettid, getpid, futex, setsockopt, sendto, recvfrom), context switches and CPU, all threads, from its start until
+# the judge ends the run (start-up and discovery included).
 # HFV_BENCH_CALLGRIND=<service> runs that one service under `valgrind --tool=callgrind` (OUT/callgrind.<service>.out;
 # tests/bench/callgrind_loop.sh); the lockstep loop waits for it.
 # HFV_BENCH_SMAPS=1 copies each service's /proc/PID/smaps at the end of the run (OUT/smaps.<service>): where its
@@ -68,6 +71,16 @@ for s in $SERVICES; do
   PID[$s]=$!
   started+=("$!")
 done
+perf_stats=()
+if [ -n "${HFV_BENCH_SYSCALLS:-}" ]; then
+  for s in $SERVICES; do
+    perf stat -e raw_syscalls:sys_enter,syscalls:sys_enter_gettid,syscalls:sys_enter_getpid,syscalls:sys_enter_futex \
+      -e syscalls:sys_enter_setsockopt,syscalls:sys_enter_sendto,syscalls:sys_enter_recvfrom \
+      -e context-switches,task-clock -p "${PID[$s]}" -o "$OUT/syscalls.$s" &
+    perf_stats+=("$!")
+    started+=("$!")
+  done
+fi
 udp_in() { awk '/^Udp:/ {if (h) {print $2; exit} h=1}' /proc/net/snmp; }
 udp_before=$(udp_in)
 set +e
@@ -76,6 +89,9 @@ python3 "$ROOT/tests/bench/rusage.py" "$OUT/evaluate_rusage.json" \
   "$BIN/services/evaluate/hfv-evaluate" "${common[@]}" --out "$OUT" --max-sim-time "$MAX_SIM" > "$OUT/evaluate.txt" 2>&1
 rc=$?
 set -e
+# perf stat -p prints its counts on SIGINT
+for p in "${perf_stats[@]}"; do kill -INT "$p" 2>/dev/null || true; done
+for p in "${perf_stats[@]}"; do wait "$p" 2>/dev/null || true; done
 
 # /proc while the services are alive: peak and current RSS (kB), CPU seconds (utime + stime, clock ticks).
 hz=$(getconf CLK_TCK)
