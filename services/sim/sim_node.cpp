@@ -559,12 +559,13 @@ void SimNode::PrintRealtimeRates() const {
                static_cast<unsigned long long>(realtime_slips_), static_cast<unsigned long long>(frames_.FramesReplaced()));
   hfv::service::Logf(hfv::service::LogLevel::kInfo,
                "hfv-sim: realtime image->command latency: n %llu p50_us %.0f p99_us %.0f max_us %.0f (image tick %llu "
-               "of %llu images), max_after_first_us %.0f, over 10 ms: %llu (image ticks %s)\n",
+               "of %llu images), max_after_first_us %.0f, over 10 ms: %llu (image ticks %s); p90_us %.0f p95_us %.0f\n",
                static_cast<unsigned long long>(image_to_command_.Count()), image_to_command_.QuantileUs(0.5),
                image_to_command_.QuantileUs(0.99), image_to_command_.MaxUs(),
                static_cast<unsigned long long>(image_to_command_.MaxAt()),
                static_cast<unsigned long long>(frames_.Images()), image_to_command_.MaxAfterFirstUs(),
-               static_cast<unsigned long long>(image_to_command_.CountSlow()), image_to_command_.SlowAt().c_str());
+               static_cast<unsigned long long>(image_to_command_.CountSlow()), image_to_command_.SlowAt().c_str(),
+               image_to_command_.QuantileUs(0.90), image_to_command_.QuantileUs(0.95));
 }
 
 void SimNode::FillJointState(const JointState& j, int64_t stamp, msg::JointState* out) const {
