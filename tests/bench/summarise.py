@@ -135,6 +135,9 @@ def loop(run, clock, suffix=""):
                 out["image_to_command_us"].update({"max_at_tick": int(m.group(1)),
                                                    "max_after_first": float(m.group(2)),
                                                    "over_10ms": int(m.group(3))})
+            m = re.search(r"; p90_us (\d+) p95_us (\d+)", log)
+            if m:
+                out["image_to_command_us"].update({"p90": float(m.group(1)), "p95": float(m.group(2))})
     return out
 
 
@@ -218,7 +221,9 @@ def table(run, res):
         lat = rt.get("image_to_command_us")
         if lat:
             rows.append(("realtime image -> command applied (n {})".format(lat["n"]),
-                         "p50 {:.0f} / p99 {:.0f} / max {:.0f} us".format(lat["p50"], lat["p99"], lat["max"]) +
+                         ("p50 {:.0f} / p90 {:.0f} / p95 {:.0f}".format(lat["p50"], lat["p90"], lat["p95"]) if "p95" in lat
+                          else "p50 {:.0f}".format(lat["p50"])) +
+                         " / p99 {:.0f} / max {:.0f} us".format(lat["p99"], lat["max"]) +
                          ("" if "max_after_first" not in lat else
                           " (max at image tick {}; after the first command max {:.0f} us; {} over 10 ms)".format(
                               lat["max_at_tick"], lat["max_after_first"], lat["over_10ms"])),
