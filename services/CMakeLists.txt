@@ -16,6 +16,8 @@ function(hfv_add_service)
   hfv_target_defaults(hfv-${S_NAME})
 endfunction()
 
+hfv_add_test(syscall_cache_test SOURCES syscall_cache_test.cpp syscall_cache.cpp)
+
 add_subdirectory(sim)
 add_subdirectory(ik)
 add_subdirectory(ecm)

@@ -35,23 +35,18 @@ std::atomic<GetpidFn> real_getpid{nullptr};
 std::atomic<pid_t> pid_cache{0};
 thread_local long tid_cache = 0;
 
-// The C library's functions, looked up once (idempotent: two threads that race store the same pointer).
-SyscallFn RealSyscall() {
-  SyscallFn f = real_syscall.load(std::memory_order_acquire);
+// The C library's function `name`, looked up once (idempotent: two threads that race store the same pointer).
+template <class Fn>
+Fn Real(std::atomic<Fn>& slot, const char* name) {
+  Fn f = slot.load(std::memory_order_acquire);
   if (f == nullptr) {
-    f = reinterpret_cast<SyscallFn>(dlsym(RTLD_NEXT, "syscall"));
-    real_syscall.store(f, std::memory_order_release);
+    f = reinterpret_cast<Fn>(dlsym(RTLD_NEXT, name));
+    slot.store(f, std::memory_order_release);
   }
   return f;
 }
-GetpidFn RealGetpid() {
-  GetpidFn f = real_getpid.load(std::memory_order_acquire);
-  if (f == nullptr) {
-    f = reinterpret_cast<GetpidFn>(dlsym(RTLD_NEXT, "getpid"));
-    real_getpid.store(f, std::memory_order_release);
-  }
-  return f;
-}
+SyscallFn RealSyscall() { return Real(real_syscall, "syscall"); }
+GetpidFn RealGetpid() { return Real(real_getpid, "getpid"); }
 
 // The child of a fork is a new process whose one thread is a new thread.
 void ForgetIds() {
