@@ -517,7 +517,9 @@ TEST(DdsReaders, LoanReadersMadeAndDeletedWhileImagesArrive) {
 // participants take 0..4 and the lossy pair 5 and 6.
 TEST(DdsParticipant, LossyParticipantsWithHighIdsDiscoverEachOther) {
   std::vector<std::unique_ptr<Participant>> plain;
-  for (int i = 0; i < 5; ++i) plain.push_back(std::make_unique<Participant>(TwoParticipants::Options(g_domain + 5, "hfv-plain-" + std::to_string(i))));
+  for (int i = 0; i < 5; ++i) {
+    plain.push_back(std::make_unique<Participant>(TwoParticipants::Options(g_domain + 5, "hfv-plain-" + std::to_string(i))));
+  }
   ParticipantOptions lossy_options = TwoParticipants::Options(g_domain + 5, "hfv-lossy-writer");
   lossy_options.inject_loss_percent = 10.0;
   Participant lossy_writer(lossy_options);
