@@ -7,8 +7,8 @@
 //   deadline misses: the probe's own readers (realtime QoS) and each service's heartbeat total (last value).
 //   --stages (lockstep): the DDS source timestamps (each writer's clock at write) of every tick's joint state
 //   (sim), features (camera), target pose (controller), joint command (ik), filtered wrench (force) and directive
-//   (supervisor), matched by tick: the median time of each stage of the loop. The probe's own readers add to
-//   the load, so deploy/bench runs it as a separate pass. In realtime a tick is one camera frame, and one more
+//   (supervisor), matched by tick: the median time of each stage of the loop (realtime: also its 95th and 99th
+//   percentiles). The probe's own readers add to the load, so deploy/bench runs it as a separate pass. In realtime a tick is one camera frame, and one more
 //   stage comes first: from the frame's stamp (hfv-sim's CLOCK_MONOTONIC when it took the frame's snapshot, carried
 //   by the features) to the camera's write of its features (render, the image's transport, extraction).
 // Usage: loop_probe --domain N --clock lockstep|realtime [--stages]
@@ -93,21 +93,25 @@ int64_t RealtimeMinusMonotonicNs() {
   return (int64_t{r.tv_sec} - m.tv_sec) * 1000000000 + (r.tv_nsec - m.tv_nsec);
 }
 
-double MedianUs(std::vector<int64_t> v) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2] * 1e-3;
+// The median, 95th and 99th percentiles of a stage over ticks [us], and the number of ticks.
+struct StageTimes {
+  double p50 = 0.0, p95 = 0.0, p99 = 0.0;
+  size_t n = 0;
+};
+
+double QuantileUs(const std::vector<int64_t>& sorted, double q) {
+  return sorted.empty() ? 0.0 : sorted[std::min(sorted.size() - 1, static_cast<size_t>(q * sorted.size()))] * 1e-3;
 }
 
-// Median over ticks n of to(n + shift) - from(n) [us], and the number of ticks it was taken over.
-std::pair<double, size_t> Stage(const std::map<uint64_t, int64_t>& from, const std::map<uint64_t, int64_t>& to,
-                                uint64_t shift = 0) {
+// Over ticks n: to(n + shift) - from(n).
+StageTimes Stage(const std::map<uint64_t, int64_t>& from, const std::map<uint64_t, int64_t>& to, uint64_t shift = 0) {
   std::vector<int64_t> d;
   for (const auto& [tick, t0] : from) {
     auto it = to.find(tick + shift);
     if (it != to.end()) d.push_back(it->second - t0);
   }
-  return {MedianUs(d), d.size()};
+  std::sort(d.begin(), d.end());
+  return {QuantileUs(d, 0.5), QuantileUs(d, 0.95), QuantileUs(d, 0.99), d.size()};
 }
 
 int RunStages(hfv::dds::Participant& p) {
@@ -140,10 +144,15 @@ int RunStages(hfv::dds::Participant& p) {
     const auto controller = Stage(features.stamps(), target.stamps());
     const auto ik = Stage(target.stamps(), cmd.stamps());
     const auto total = Stage(frame, cmd.stamps());
-    std::printf("{\"clock\": \"realtime\", \"frames\": %zu, \"stage_median_us\": {"
-                "\"frame_stamp_to_camera_features\": %.1f, \"camera_features_to_controller_target\": %.1f, "
-                "\"controller_target_to_ik_command\": %.1f, \"frame_stamp_to_ik_command\": %.1f}}\n",
-                total.second, camera.first, controller.first, ik.first, total.first);
+    std::printf("{\"clock\": \"realtime\", \"frames\": %zu", total.n);
+    for (const auto& [key, pick] : {std::pair<const char*, double StageTimes::*>{"stage_median_us", &StageTimes::p50},
+                                    {"stage_p95_us", &StageTimes::p95},
+                                    {"stage_p99_us", &StageTimes::p99}}) {
+      std::printf(", \"%s\": {\"frame_stamp_to_camera_features\": %.1f, \"camera_features_to_controller_target\": %.1f, "
+                  "\"controller_target_to_ik_command\": %.1f, \"frame_stamp_to_ik_command\": %.1f}",
+                  key, camera.*pick, controller.*pick, ik.*pick, total.*pick);
+    }
+    std::printf("}\n");
     return 0;
   }
   const auto tick = Stage(js.stamps(), js.stamps(), 1);
@@ -157,8 +166,7 @@ int RunStages(hfv::dds::Participant& p) {
               "\"sim_js_to_camera_features\": %.1f, \"camera_features_to_controller_target\": %.1f, "
               "\"controller_target_to_ik_command\": %.1f, \"ik_command_to_sim_next_js\": %.1f, "
               "\"sim_js_to_force_wrench\": %.1f, \"sim_js_to_supervisor_directive\": %.1f}}\n",
-              tick.second, tick.first, camera.first, controller.first, ik.first, sim.first, force.first,
-              supervisor.first);
+              tick.n, tick.p50, camera.p50, controller.p50, ik.p50, sim.p50, force.p50, supervisor.p50);
   return 0;
 }
 
