@@ -27,6 +27,7 @@
 #include "dds/endpoint.hpp"
 #include "dds/header.hpp"
 #include "dds/participant.hpp"
+#include "sorted_quantile.hpp"
 
 namespace {
 
@@ -60,8 +61,8 @@ Stats Summarise(std::vector<int64_t> v) {
   s.n = v.size();
   if (v.empty()) return s;
   std::sort(v.begin(), v.end());
-  s.p50_us = v[v.size() / 2] * 1e-3;
-  s.p99_us = v[std::min(v.size() - 1, static_cast<size_t>(0.99 * v.size()))] * 1e-3;
+  s.p50_us = SortedQuantileUs(v, 0.5);
+  s.p99_us = SortedQuantileUs(v, 0.99);
   s.max_us = v.back() * 1e-3;
   return s;
 }

@@ -8,9 +8,10 @@
 //   --stages (lockstep): the DDS source timestamps (each writer's clock at write) of every tick's joint state
 //   (sim), features (camera), target pose (controller), joint command (ik), filtered wrench (force) and directive
 //   (supervisor), matched by tick: the median time of each stage of the loop (realtime: also its 95th and 99th
-//   percentiles). The probe's own readers add to the load, so deploy/bench runs it as a separate pass. In realtime a tick is one camera frame, and one more
-//   stage comes first: from the frame's stamp (hfv-sim's CLOCK_MONOTONIC when it took the frame's snapshot, carried
-//   by the features) to the camera's write of its features (render, the image's transport, extraction).
+//   percentiles). The probe's own readers add to the load, so deploy/bench runs it as a separate pass. In
+//   realtime a tick is one camera frame, and one more stage comes first: from the frame's stamp (hfv-sim's
+//   CLOCK_MONOTONIC when it took the frame's snapshot, carried by the features) to the camera's write of its
+//   features (render, the image's transport, extraction).
 // Usage: loop_probe --domain N --clock lockstep|realtime [--stages]
 #include <hfv/msg/hfvPubSubTypes.h>
 
@@ -31,6 +32,7 @@
 #include "dds/topics.hpp"
 #include "service/heartbeat.hpp"
 #include "service/service.hpp"
+#include "sorted_quantile.hpp"
 
 namespace {
 
@@ -99,10 +101,6 @@ struct StageTimes {
   size_t n = 0;
 };
 
-double QuantileUs(const std::vector<int64_t>& sorted, double q) {
-  return sorted.empty() ? 0.0 : sorted[std::min(sorted.size() - 1, static_cast<size_t>(q * sorted.size()))] * 1e-3;
-}
-
 // Over ticks n: to(n + shift) - from(n).
 StageTimes Stage(const std::map<uint64_t, int64_t>& from, const std::map<uint64_t, int64_t>& to, uint64_t shift = 0) {
   std::vector<int64_t> d;
@@ -111,7 +109,7 @@ StageTimes Stage(const std::map<uint64_t, int64_t>& from, const std::map<uint64_
     if (it != to.end()) d.push_back(it->second - t0);
   }
   std::sort(d.begin(), d.end());
-  return {QuantileUs(d, 0.5), QuantileUs(d, 0.95), QuantileUs(d, 0.99), d.size()};
+  return {SortedQuantileUs(d, 0.5), SortedQuantileUs(d, 0.95), SortedQuantileUs(d, 0.99), d.size()};
 }
 
 int RunStages(hfv::dds::Participant& p) {

@@ -49,6 +49,7 @@
 #include "dds/header.hpp"
 #include "dds/participant.hpp"
 #include "dds/topics.hpp"
+#include "sorted_quantile.hpp"
 
 namespace {
 
@@ -292,8 +293,8 @@ Stats Summarise(std::vector<int64_t> v, size_t lost) {
   s.lost = lost;
   if (v.empty()) return s;
   std::sort(v.begin(), v.end());
-  s.p50_us = v[v.size() / 2] * 1e-3;
-  s.p99_us = v[std::min(v.size() - 1, static_cast<size_t>(0.99 * static_cast<double>(v.size())))] * 1e-3;
+  s.p50_us = SortedQuantileUs(v, 0.5);
+  s.p99_us = SortedQuantileUs(v, 0.99);
   s.max_us = v.back() * 1e-3;
   return s;
 }
