@@ -151,7 +151,14 @@ void ControllerNode::Deactivate(const hfv::service::DriverStats& stats) {
                static_cast<unsigned long long>(stats.abandoned));
 }
 
+// The plate height's fit (some 0.4 ms with a full sample ring) comes after the target is sent: it is not on the
+// path from the image to the command, and what it learns applies from the next tick.
 void ControllerNode::Step(const hfv::service::StepTick& t) {
+  Serve(t);
+  if (marker_solve_due_) SolveMarkerHeight();
+}
+
+void ControllerNode::Serve(const hfv::service::StepTick& t) {
   // Fresh by arrival (the reader's reception time), never by the sender's stamp: hosts' clocks differ. In lockstep
   // every input is in and fresh.
   const bool js_ok = js_in_.have() && js_in_.fresh();
@@ -274,7 +281,7 @@ ControllerNode::Outcome ControllerNode::ServeHome(uint32_t mode, const Pose& X_R
   // When the plate height is to be learned, the first home move ends with the tool tilted about its tip to
   // each of kCalibrationTilts in turn, so that the tool axis turns in the camera's view.
   const bool calibrating = mode == msg::MODE_HOME && CalibrationPending();
-  if (calibrating) UpdateMarkerHeight(-1);
+  if (calibrating) RequestMarkerSolve(-1);
   Pose goal = mode == msg::MODE_HOME ? scene_.X_RT_home : X_retract_goal_;
   if (calibrating) {
     goal = scene_.X_RT_home * Eigen::AngleAxisd(kCalibrationTiltRad, kCalibrationTilts[calibration_step_]);
@@ -332,11 +339,19 @@ bool ControllerNode::CalibrationPending() const {
   return marker_accept_sigma_m_ > 0.0 && calibration_step_ < kCalibrationTilts.size();
 }
 
-// Before contact: the plate height s_d is made with becomes the learned one once it is known to
-// controller.marker_height_accept_sigma_m (and within kMarkerMaxChangeM of the told one).
-void ControllerNode::UpdateMarkerHeight(long spot) {
+// Before contact and in the first home move's tilts: a fit is due after every kMarkerSolveEverySamples new samples.
+void ControllerNode::RequestMarkerSolve(long spot) {
   if (!(marker_accept_sigma_m_ > 0.0) || marker_samples_since_solve_ < kMarkerSolveEverySamples) return;
   marker_samples_since_solve_ = 0;
+  marker_solve_due_ = true;
+  marker_solve_spot_ = spot;
+}
+
+// The plate height s_d is made with becomes the learned one once it is known to
+// controller.marker_height_accept_sigma_m (and within kMarkerMaxChangeM of the told one).
+void ControllerNode::SolveMarkerHeight() {
+  marker_solve_due_ = false;
+  const long spot = marker_solve_spot_;
   hfv::control::MarkerHeightEstimate e;
   if (!marker_height_.Solve(&e)) return;
   const double told = scene_.landmarks.told_marker_height_m;
@@ -402,7 +417,7 @@ ControllerNode::Outcome ControllerNode::Servo(const Pose& X_RT, long spot, const
   Pose X_CS_refined = hfv::control::TiltOnto(X_CS, R_RC.transpose() * n_R);
   if (!state_.contact) {
     line_of_sight_w_ = hfv::control::LineOfSightWeight(hybrid_.params(), target->fit_residual_px());
-    UpdateMarkerHeight(spot);
+    RequestMarkerSolve(spot);
   }
   X_CS_refined = DepthFromTouch(X_RT, X_CS, n_R, X_CS_refined);
   if (!have_roll_ && choose_roll_) ChooseRoll(spot, X_CS_refined, in.js);

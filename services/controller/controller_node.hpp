@@ -105,7 +105,12 @@ class ControllerNode final : public hfv::service::Component {
   static hfv::control::MarkerHeightParams MarkerHeightParamsFor(const hfv::model::Scene& scene);
   void LearnMarkerHeight(const Pose& X_RT, const TickInputs& in);
   bool CalibrationPending() const;
-  void UpdateMarkerHeight(long spot);
+  // Asks for the plate height's fit (every kMarkerSolveEverySamples new samples); SolveMarkerHeight runs it
+  // after the tick's target is sent, so that its result applies from the next tick.
+  void RequestMarkerSolve(long spot);
+  void SolveMarkerHeight();
+  // The tick: everything up to the target and the status sent.
+  void Serve(const hfv::service::StepTick& t);
   Outcome Servo(const Pose& X_RT, long spot, const TickInputs& in);
   const msg::SpotTarget* FindTarget(long spot, const TickInputs& in);
   Outcome AwaitEstimate(const Pose& X_RT, long spot);
@@ -142,12 +147,14 @@ class ControllerNode final : public hfv::service::Component {
   std::array<TickPose, kPoseRing> pose_ring_{};
   size_t poses_ = 0;
   bool FindPose(uint64_t tick, Pose* X_EC);
-  hfv::control::SpotPattern pattern_;  // its plate height: the told one, or the learned one (UpdateMarkerHeight)
+  hfv::control::SpotPattern pattern_;  // its plate height: the told one, or the learned one (SolveMarkerHeight)
   double marker_accept_sigma_m_ = 0.0;  // controller.marker_height_accept_sigma_m; 0: keep the told height
   Pose last_marker_sample_ = Pose::Identity();
   bool have_marker_sample_ = false;
   bool marker_height_learned_ = false;
   int marker_samples_since_solve_ = 0;
+  bool marker_solve_due_ = false;  // RequestMarkerSolve: a fit after this tick's target, for `marker_solve_spot_`
+  long marker_solve_spot_ = -1;
   static constexpr double kMarkerSampleMoveM = 0.0005;                 // a new sample after 0.5 mm
   static constexpr double kMarkerSampleTurnRad = 0.3 * M_PI / 180.0;  // or 0.3 degrees of the tool axis
   static constexpr int kMarkerSolveEverySamples = 4;
