@@ -11,6 +11,7 @@ find_package(Protobuf REQUIRED)
 find_package(Threads REQUIRED)
 find_package(ZLIB REQUIRED)  # CRC-32 of the journal and MCAP files
 find_package(nlohmann_json 3 REQUIRED)  # hfv-foxglove's JSON, and the tests that read it
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)  # the services' session key cache (services/session_key_cache.cpp)
 
 if(HFV_FUZZ)
   # Only the fuzz targets and the libraries under them (common/CMakeLists.txt picks those).

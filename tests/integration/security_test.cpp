@@ -5,7 +5,9 @@
 //   hfv-ik identity do arrive;
 // - an authenticated read-only identity (the tests', and the operator's) cannot create a writer on
 //   PSM1/servo_jp, while it can read it and publish what its permissions name;
-// - bad security files stop a service at start with exit 1 and a message naming the file.
+// - bad security files stop a service at start with exit 1 and a message naming the file;
+// - the session key cache the services link (services/session_key_cache.cpp, linked into this test too) is what
+//   Fast DDS calls to derive the keys of the secured samples it decodes, and they still decode.
 // Usage: security_test --domain N --sim PATH --pki DIR --other-pki DIR (ctest passes them; both folders are made
 // by deploy/pki in the test fixture, the second with a CA of its own).
 #include <gtest/gtest.h>
@@ -16,6 +18,7 @@
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "child_process.hpp"
@@ -24,6 +27,7 @@
 #include "dds/participant.hpp"
 #include "dds/topics.hpp"
 #include "service/heartbeat.hpp"
+#include "session_key_cache.hpp"
 
 namespace {
 
@@ -149,6 +153,32 @@ TEST(Security, AnUnauthenticatedParticipantSeesNoTopicAndItsCommandsNeverArrive)
     while (status.Pop(last)) arrived = arrived || CommandsSeen(last) > 0;
   }
   EXPECT_TRUE(arrived) << "commands of the hfv-ik identity never reached the sim; sim log:\n" << ReadFile(log);
+  sim.Signal(SIGTERM);
+  EXPECT_EQ(sim.Wait(10000ms), 0) << ReadFile(log);
+}
+
+TEST(Security, SessionKeysAreDerivedOncePerSession) {
+  const std::string log = "/tmp/hfv_security_test_" + std::to_string(getpid()) + "_keys_sim.log";
+  std::remove(log.c_str());
+  ChildProcess sim(SimArgs(g_pki), log);
+  hfv::dds::Participant observer(Options("security-keys", "hfv-test"));
+  hfv::dds::Reader<msg::JointStatePubSubType> js(observer, topics::kMeasuredJs, 4096);
+  msg::JointState s;
+  ASSERT_TRUE(js.PopWait(s, 30000ms)) << "no joint state from the secured sim; sim log:\n" << ReadFile(log);
+  const auto before = hfv::services::SessionKeyCacheCountsNow();
+  const uint64_t received_before = js.counters().samples.load();
+  std::this_thread::sleep_for(1000ms);  // the sim's 1 kHz joint states, each payload encrypted
+  const auto after = hfv::services::SessionKeyCacheCountsNow();
+  const uint64_t received = js.counters().samples.load() - received_before;
+  const uint64_t derived = after.derivations - before.derivations, computed = after.misses - before.misses;
+  std::printf("[security] 1 s of PSM1/measured_js: %llu samples decoded, %llu session keys asked for, %llu computed\n",
+              static_cast<unsigned long long>(received), static_cast<unsigned long long>(derived),
+              static_cast<unsigned long long>(computed));
+  EXPECT_GT(received, 200u) << "the secured samples did not decode";
+  EXPECT_GE(derived, received) << "Fast DDS did not ask the cache for the keys of the samples it decoded";
+  EXPECT_LE(computed * 8, derived) << "the keys were computed again and again, not taken from the table";
+  EXPECT_EQ(after.passed_on, before.passed_on);
+  EXPECT_EQ(js.BadSamples(), 0u);
   sim.Signal(SIGTERM);
   EXPECT_EQ(sim.Wait(10000ms), 0) << ReadFile(log);
 }
