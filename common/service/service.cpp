@@ -7,6 +7,7 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <cstdio>
@@ -94,7 +95,8 @@ std::string Usage(const ServiceInfo& info, const std::vector<std::string>& extra
     << "                    (Fast DDS test_UDPv4TransportDescriptor on 127.0.0.1; discovery untouched; the\n"
     << "                    count dropped is printed at exit)\n"
     << "  --rt-priority N   realtime clock mode, services on the loop (sim, camera, force, controller, ik): run at\n"
-    << "                    SCHED_FIFO priority N (1..99; default " << kDefaultRtPriority << "; 0 = normal priority).\n"
+    << "                    SCHED_FIFO priority N (1..99; default " << kDefaultRtPriority << "; 0 = normal priority);\n"
+    << "                    the image's path (camera, controller, ik, the sim's render threads) at N + " << kImagePathRaise << ".\n"
     << "                    Needs root or CAP_SYS_NICE; without it the service says so and runs normally\n"
     << "  --security DIR    DDS Security (docs/DEPLOYMENT.md): the folder made by deploy/pki (default:\n"
     << "                    $HFV_SECURITY, else runs/live/pki); `off`: unauthenticated, unencrypted DDS\n"
@@ -307,12 +309,21 @@ bool SleepUnlessStopped(std::chrono::milliseconds d) {
 std::string EnterRealtimePriority(const Startup& startup, const ServiceInfo& info) {
   if (!info.realtime_loop || startup.clock_mode != "realtime" || startup.options.rt_priority <= 0) return "";
   sched_param param{};
-  param.sched_priority = startup.options.rt_priority;
+  param.sched_priority = std::min(startup.options.rt_priority + std::max(0, info.rt_priority_raise),
+                                  sched_get_priority_max(SCHED_FIFO));
   if (sched_setscheduler(0, SCHED_FIFO, &param) != 0) {
     return "realtime priority SCHED_FIFO " + std::to_string(param.sched_priority) + " not permitted (" +
            std::strerror(errno) + "): running at normal priority (--rt-priority 0 turns the attempt off)";
   }
   return "running at realtime priority SCHED_FIFO " + std::to_string(param.sched_priority);
+}
+
+bool RaiseFifoPriority(pthread_t thread, int raise) {
+  int policy = 0;
+  sched_param param{};
+  if (pthread_getschedparam(thread, &policy, &param) != 0 || policy != SCHED_FIFO) return false;
+  param.sched_priority = std::min(param.sched_priority + std::max(0, raise), sched_get_priority_max(SCHED_FIFO));
+  return pthread_setschedparam(thread, SCHED_FIFO, &param) == 0;
 }
 
 int Main(int argc, const char* const* argv, const ServiceInfo& info, const std::vector<std::string>& extra_flags,

@@ -9,6 +9,8 @@
 // Exit codes: 0 clean shutdown (or --help, --ports), 1 bad config or failure at start, 2 bad command line.
 #pragma once
 
+#include <pthread.h>
+
 #include <atomic>
 #include <chrono>
 #include <functional>
@@ -27,12 +29,20 @@ struct ServiceInfo {
   std::string summary;      ///< one line: what it does
   std::string description;  ///< what it reads and writes (topics, rates, QoS classes), safe output, statuses
   /// On the realtime loop's path (sim, camera, force, controller, ik): in realtime clock mode it runs at
-  /// SCHED_FIFO priority --rt-priority (default kDefaultRtPriority) when the system allows it.
+  /// SCHED_FIFO priority --rt-priority (default kDefaultRtPriority) plus rt_priority_raise when the system
+  /// allows it.
   bool realtime_loop = false;
   /// The topics it reads and writes (DeclarePorts); printed by --help and --ports, and the only ones its
   /// participant may create endpoints on. Empty (undeclared): not checked, nothing printed.
   Ports ports = {};
+  /// A stage of the image's path (camera, controller, ik): its SCHED_FIFO priority is this much above
+  /// --rt-priority, so that a frame's path is not queued behind the tick's other samples (hfv-sim's tick writes
+  /// and physics, hfv-force). hfv-sim raises its render threads by kImagePathRaise itself.
+  int rt_priority_raise = 0;
 };
+
+/// What the image path's stages add to --rt-priority (ServiceInfo::rt_priority_raise).
+inline constexpr int kImagePathRaise = 1;
 
 /// SCHED_FIFO priority of the realtime loop's services (ServiceInfo::realtime_loop) unless --rt-priority says.
 inline constexpr int kDefaultRtPriority = 10;
@@ -103,6 +113,10 @@ dds::ParticipantOptions ParticipantOptionsFor(const Startup& startup, const std:
 /// log ("" when nothing was asked); without the permission (root or CAP_SYS_NICE) it says so and the service
 /// runs at normal priority.
 std::string EnterRealtimePriority(const Startup& startup, const ServiceInfo& info);
+
+/// Puts `thread`, when it runs at a SCHED_FIFO priority, `raise` priorities higher (at most the highest); false
+/// when it is not in SCHED_FIFO (normal priority: nothing to raise) or the system refused.
+bool RaiseFifoPriority(pthread_t thread, int raise);
 
 /// hfv-inproc: every participant made by ParticipantOptionsFor from now on is an in-process one
 /// (dds::ParticipantOptions::in_process): the services of this process meet on its bus, without DDS.

@@ -131,6 +131,48 @@ TEST(ServiceStartup, RealtimePriorityOnlyForTheRealtimeLoop) {
   }
 }
 
+// A stage of the image's path runs rt_priority_raise above --rt-priority, and RaiseFifoPriority raises a
+// SCHED_FIFO thread (hfv-sim's render threads) and leaves a normal one alone.
+TEST(ServiceStartup, TheImagePathRunsAboveTheRestOfTheLoop) {
+  CommonOptions o;
+  o.config_path = "configs/default.pbtxt";
+  Startup s = Resolve(o);
+  s.clock_mode = "realtime";
+  s.options.rt_priority = 3;
+  ServiceInfo stage = kInfo;
+  stage.realtime_loop = true;
+  stage.rt_priority_raise = kImagePathRaise;
+  std::string said;
+  int entered = -1, raised = -1;
+  bool raised_ok = false, normal_raised = true;
+  std::thread normal([&] { normal_raised = RaiseFifoPriority(pthread_self(), 1); });
+  normal.join();
+  EXPECT_FALSE(normal_raised) << "a thread at normal priority was put in SCHED_FIFO";
+  std::thread t([&] {
+    said = EnterRealtimePriority(s, stage);
+    sched_param p{};
+    int policy = -1;
+    if (pthread_getschedparam(pthread_self(), &policy, &p) == 0 && policy == SCHED_FIFO) entered = p.sched_priority;
+    std::thread child([&] {  // inherits the stage's priority; then raised once more
+      raised_ok = RaiseFifoPriority(pthread_self(), 1);
+      sched_param q{};
+      int child_policy = -1;
+      if (pthread_getschedparam(pthread_self(), &child_policy, &q) == 0 && child_policy == SCHED_FIFO) {
+        raised = q.sched_priority;
+      }
+    });
+    child.join();
+  });
+  t.join();
+  if (said.find("not permitted") != std::string::npos) {
+    GTEST_SKIP() << "SCHED_FIFO not permitted here: " << said;
+  }
+  EXPECT_EQ(said, "running at realtime priority SCHED_FIFO " + std::to_string(3 + kImagePathRaise));
+  EXPECT_EQ(entered, 3 + kImagePathRaise);
+  EXPECT_TRUE(raised_ok);
+  EXPECT_EQ(raised, 4 + kImagePathRaise);
+}
+
 TEST(ServiceStartup, ResolvesTheShippedConfigAndFlagsOverride) {
   CommonOptions o;
   o.config_path = "configs/default.pbtxt";

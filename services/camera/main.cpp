@@ -24,7 +24,8 @@ const hfv::service::ServiceInfo kInfo{
         ReadsOptional(topics::kEcmMeasuredCp, "a moving endoscope only (ecm_view): each image's camera pose"),
         Writes(topics::kFeatures, "s (4 points, px from the principal point), depths, validity"),
         Writes(topics::kSpotTargets, "the target quartet's s_d, depths and spot frame estimate"),
-    })};
+    }),
+    /*rt_priority_raise=*/hfv::service::kImagePathRaise};
 
 }  // namespace
 

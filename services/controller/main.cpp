@@ -29,7 +29,8 @@ const hfv::service::ServiceInfo kInfo{
         ReadsOptional(topics::kEcmMeasuredCp, "a moving endoscope only (ecm_view): the camera pose of each tick"),
         Writes(topics::kServoCp, "X_RT target; valid=false while holding"),
         WritesOptional(topics::kControlStatus, "servo error px RMS, force error, contact, converged, hold"),
-    })};
+    }),
+    /*rt_priority_raise=*/hfv::service::kImagePathRaise};
 
 }  // namespace
 

@@ -24,7 +24,8 @@ const hfv::service::ServiceInfo kInfo{
         ReadsOptional(topics::kOperator, "clear-commander only"),
         Writes(topics::kServoJp, "the joint targets, header tick of the pose solved"),
         WritesOptional(topics::kIkStatus, "converged, iterations, residual, hold reason"),
-    })};
+    }),
+    /*rt_priority_raise=*/hfv::service::kImagePathRaise};
 
 }  // namespace
 

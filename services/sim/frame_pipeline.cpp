@@ -4,6 +4,7 @@
 
 #include "dds/header.hpp"
 #include "service/log.hpp"
+#include "service/service.hpp"
 
 namespace hfv::sim {
 namespace {
@@ -87,6 +88,10 @@ void FramePipeline::StartThread() {
     stop_ = false;
   }
   thread_ = std::thread([this] { RenderLoop(); });
+  // The frame's path comes before the tick's other samples (service::ServiceInfo::rt_priority_raise): both render
+  // threads one priority above the physics thread (in SCHED_FIFO only; at normal priority nothing changes).
+  hfv::service::RaiseFifoPriority(thread_.native_handle(), hfv::service::kImagePathRaise);
+  hfv::service::RaiseFifoPriority(renderer_.worker_handle(), hfv::service::kImagePathRaise);
 }
 
 void FramePipeline::StopThread() {
