@@ -61,8 +61,8 @@ DeriveFn LibraryDerive() {
   return f;
 }
 
-bool Same(const Entry& e, bool receiver_specific, const Key& master_key, const Key& master_salt, std::uint32_t session_id,
-          int key_len) {
+bool Same(const Entry& e, bool receiver_specific, const Key& master_key, const Key& master_salt,
+          std::uint32_t session_id, int key_len) {
   return e.used && e.receiver_specific == receiver_specific && e.key_len == key_len && e.session_id == session_id &&
          std::memcmp(e.master_key.data(), master_key.data(), static_cast<size_t>(key_len)) == 0 &&
          std::memcmp(e.master_salt.data(), master_salt.data(), static_cast<size_t>(key_len)) == 0;
@@ -71,8 +71,8 @@ bool Same(const Entry& e, bool receiver_specific, const Key& master_key, const K
 // The library's derivation, computed directly: false if OpenSSL fails.
 bool Compute(Key* session_key, bool receiver_specific, const Key& master_key, const Key& master_salt,
              std::uint32_t session_id, int key_len) {
-  static constexpr char kSession[] = "SessionKey";               // 10 bytes, no terminator
-  static constexpr char kReceiver[] = "SessionReceiverKey";      // 18
+  static constexpr char kSession[] = "SessionKey";           // 10 bytes, no terminator
+  static constexpr char kReceiver[] = "SessionReceiverKey";  // 18
   std::uint8_t source[18 + 32 + 4];
   size_t n = 0;
   const char* label = receiver_specific ? kReceiver : kSession;
@@ -98,9 +98,12 @@ extern "C" void HfvDeriveSessionKey(void* transform, Key* session_key, bool rece
 extern "C" void HfvDeriveSessionKey(void* transform, Key* session_key, bool receiver_specific, const Key* master_key,
                                     const Key* master_salt, std::uint32_t session_id, int key_len) {
   derivations.fetch_add(1, std::memory_order_relaxed);
-  if (key_len < 1 || key_len > 32) {
+  auto pass_on = [&] {
     passed_on.fetch_add(1, std::memory_order_relaxed);
     if (DeriveFn f = LibraryDerive()) f(transform, session_key, receiver_specific, master_key, master_salt, session_id, key_len);
+  };
+  if (key_len < 1 || key_len > 32) {
+    pass_on();
     return;
   }
   Table& t = table;
@@ -112,8 +115,7 @@ extern "C" void HfvDeriveSessionKey(void* transform, Key* session_key, bool rece
   }
   misses.fetch_add(1, std::memory_order_relaxed);
   if (!Compute(session_key, receiver_specific, *master_key, *master_salt, session_id, key_len)) {
-    passed_on.fetch_add(1, std::memory_order_relaxed);
-    if (DeriveFn f = LibraryDerive()) f(transform, session_key, receiver_specific, master_key, master_salt, session_id, key_len);
+    pass_on();
     return;
   }
   Entry& e = t.entries[t.next];

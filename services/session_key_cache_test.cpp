@@ -121,7 +121,8 @@ TEST_F(SessionKeyCache, AKeyLengthItWasNotWrittenForGoesToTheLibrary) {
   std::mt19937_64 rng(3);
   const Key master_key = RandomKey(rng), master_salt = RandomKey(rng);
   const auto before = hfv::services::SessionKeyCacheCountsNow();
-  EXPECT_EQ(Derive(First(), false, master_key, master_salt, 5, 0), Derive(Library(), false, master_key, master_salt, 5, 0));
+  EXPECT_EQ(Derive(First(), false, master_key, master_salt, 5, 0),
+            Derive(Library(), false, master_key, master_salt, 5, 0));
   EXPECT_EQ(hfv::services::SessionKeyCacheCountsNow().passed_on - before.passed_on, 1u);
 }
 

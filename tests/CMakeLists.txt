@@ -54,7 +54,8 @@ add_dependencies(ecm_process_test hfv-sim hfv-camera hfv-force hfv-ecm hfv-confi
 # DDS Security against the real hfv-sim (label security; domains 185..189): an unauthenticated participant sees
 # nothing and its commands never arrive; read-only identities cannot write commands; bad security files stop a
 # service with a clear error.
-hfv_add_netns_test(security_test 185 SOURCES integration/security_test.cpp ${PROJECT_SOURCE_DIR}/services/session_key_cache.cpp
+hfv_add_netns_test(security_test 185
+                   SOURCES integration/security_test.cpp ${PROJECT_SOURCE_DIR}/services/session_key_cache.cpp
                    DEPS hfv_dds hfv_service OpenSSL::Crypto ${CMAKE_DL_LIBS}
                    ARGS --sim $<TARGET_FILE:hfv-sim> --pki ${HFV_TEST_PKI} --other-pki ${HFV_TEST_PKI}-other)
 set_property(TEST security_test APPEND PROPERTY LABELS security)

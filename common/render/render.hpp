@@ -270,7 +270,8 @@ class Renderer {
 /// while the caller renders the rest (Renderer::RenderRows), then Render returns; the bytes are those of
 /// Renderer::Render. The cut between the two starts at the middle row and moves, frame by frame, to where both
 /// take the same time. The worker lives as long as the object and inherits the creating thread's
-/// scheduling (worker_handle() to change it). Stats: invalid and culled counts as Renderer's; drawn counts the larger of the two halves'.
+/// scheduling (worker_handle() to change it). Stats: invalid and culled counts as Renderer's; drawn counts the
+/// larger of the two halves'.
 /// One caller at a time.
 class ParallelRenderer {
  public:

@@ -279,6 +279,16 @@ long SimEcmCount(const std::string& log, const std::string& key) {
   return hfv::testing::CountInLine(log, "hfv-sim: ECM commands:", key);
 }
 
+/// The tick of hfv-ecm's line "hfv-ecm: tick N: joined a running loop" (-1 if absent).
+long JoinedTick(const std::string& log) {
+  const std::string tail = ": joined a running loop";
+  const size_t at = log.find(tail);
+  const std::string head = "hfv-ecm: tick ";
+  const size_t from = at == std::string::npos ? std::string::npos : log.rfind(head, at);
+  if (from == std::string::npos) return -1;
+  return std::stol(log.substr(from + head.size(), at - from - head.size()));
+}
+
 // kill -9 of hfv-ecm while it tracks: the sim stops waiting for it, its ECM watchdog holds the ECM (no joint moves
 // from the watchdog's bound of sim time on), and a restarted hfv-ecm re-enters through its hold and moves again.
 TEST(EcmProcess, KillNineHoldsTheEcmAtTheSimsWatchdogAndARestartMovesItAgain) {
@@ -332,11 +342,15 @@ TEST(EcmProcess, KillNineHoldsTheEcmAtTheSimsWatchdogAndARestartMovesItAgain) {
   ASSERT_GE(last_before, static_cast<uint64_t>(kKill - 1));
   ASSERT_GT(first_after, 0u) << "the restarted hfv-ecm sent nothing:\n" << ecm2_log;
   // Held from the watchdog's bound of sim time after the last command on, until the restarted hfv-ecm's hold ends
-  // (it joins a running loop: 0.5 s of held joints first).
+  // (it joins a running loop: 0.5 s of held joints first). Its first command is the tick it says it joined at: the
+  // sim may match its writer some ticks before this test's reader does, so first_after can be later.
   const double watchdog_s = hfv::config::LoadSystemConfig(config).sim().watchdog_s();
   const int held_from = static_cast<int>(last_before) + 1 + static_cast<int>(std::ceil(watchdog_s / scene.tick_s));
   const int rejoin_ticks = static_cast<int>(std::ceil(0.5 / scene.tick_s));
-  const int held_to = static_cast<int>(first_after) + rejoin_ticks;  // ECM/measured_js after its last held command
+  const long joined = JoinedTick(ecm2_log);
+  ASSERT_GE(joined, kRestart) << "the restarted hfv-ecm did not say when it joined:\n" << ecm2_log;
+  ASSERT_LE(joined, static_cast<long>(first_after));
+  const int held_to = static_cast<int>(joined) + rejoin_ticks;  // ECM/measured_js after its last held command
   ASSERT_LT(held_to, kTicks);
   for (int n = held_from; n <= held_to; ++n) {
     for (int i = 0; i < 4; ++i) {
@@ -344,14 +358,14 @@ TEST(EcmProcess, KillNineHoldsTheEcmAtTheSimsWatchdogAndARestartMovesItAgain) {
     }
   }
   EXPECT_GE(SimEcmCount(sim_log, "holds"), 1) << sim_log;
-  EXPECT_NE(ecm2_log.find("joined a running loop"), std::string::npos) << ecm2_log;
   // It moves again (toward the region: the yaw keeps decreasing from where it was held).
   const double held_yaw = ejs[held_from].position()[0], end_yaw = ejs[kTicks].position()[0];
   EXPECT_LT(end_yaw, held_yaw - 0.01) << "the restarted hfv-ecm did not move the ECM:\n" << ecm2_log;
   EXPECT_LT(held_yaw, ejs[0].position()[0]) << "the first hfv-ecm had not moved before the kill";
   std::printf("[ecm fault] last command of the first hfv-ecm: tick %llu; held from tick %d (watchdog %.3f s) to %d; "
-              "first command of the second: tick %llu; yaw %.4f -> held %.4f -> %.4f rad; sim ECM holds %ld\n",
-              static_cast<unsigned long long>(last_before), held_from, watchdog_s, held_to,
+              "the second joined at tick %ld (its first command seen here: tick %llu); yaw %.4f -> held %.4f -> "
+              "%.4f rad; sim ECM holds %ld\n",
+              static_cast<unsigned long long>(last_before), held_from, watchdog_s, held_to, joined,
               static_cast<unsigned long long>(first_after), ejs[0].position()[0], held_yaw, end_yaw,
               SimEcmCount(sim_log, "holds"));
   for (auto* p : {&force, &camera}) EXPECT_EQ(p->Kill(), 0);
