@@ -327,6 +327,25 @@ bool RaiseFifoPriority(pthread_t thread, int raise) {
   return pthread_setschedparam(thread, SCHED_FIFO, &param) == 0;
 }
 
+int LeaveThePath(int rt_priority) {
+  int policy = 0;
+  sched_param param{};
+  // glibc keeps a thread's policy and priority once read or set: after the first call, no system call here.
+  if (pthread_getschedparam(pthread_self(), &policy, &param) != 0 || policy != SCHED_FIFO) return 0;
+  const int below = std::max(rt_priority - 1, sched_get_priority_min(SCHED_FIFO));
+  if (param.sched_priority <= below) return 0;
+  const int path = param.sched_priority;
+  param.sched_priority = below;
+  return pthread_setschedparam(pthread_self(), SCHED_FIFO, &param) == 0 ? path : 0;
+}
+
+void BackOnThePath(int priority) {
+  if (priority <= 0) return;
+  sched_param param{};
+  param.sched_priority = priority;
+  pthread_setschedparam(pthread_self(), SCHED_FIFO, &param);
+}
+
 int Main(int argc, const char* const* argv, const ServiceInfo& info, const std::vector<std::string>& extra_flags,
          const std::function<int(const Startup&)>& body) {
   const ParseResult parsed = ParseCommandLine(argc, argv, info, extra_flags);

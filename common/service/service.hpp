@@ -118,6 +118,16 @@ std::string EnterRealtimePriority(const Startup& startup, const ServiceInfo& inf
 /// when it is not in SCHED_FIFO (normal priority: nothing to raise) or the system refused.
 bool RaiseFifoPriority(pthread_t thread, int raise);
 
+/// A stage of the realtime image path (camera, controller, ik) writes the path's output at its raised SCHED_FIFO
+/// priority, and does the rest of its step (the status and spot target writes, the heartbeat, the plate height's
+/// fit) below the loop, at `rt_priority` - 1 (at least 1): so that this work never holds a core that hfv-sim's
+/// physics thread, at `rt_priority`, needs when it wakes for the step that applies the command.
+/// LeaveThePath() lowers the calling thread and returns the priority to come back to; 0 when it changed nothing
+/// (the thread is not in SCHED_FIFO, e.g. in lockstep, or already that low). BackOnThePath(p) restores p (0: a
+/// no-op).
+int LeaveThePath(int rt_priority);
+void BackOnThePath(int priority);
+
 /// hfv-inproc: every participant made by ParticipantOptionsFor from now on is an in-process one
 /// (dds::ParticipantOptions::in_process): the services of this process meet on its bus, without DDS.
 void SetInProcess(bool on);

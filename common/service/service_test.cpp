@@ -173,6 +173,45 @@ TEST(ServiceStartup, TheImagePathRunsAboveTheRestOfTheLoop) {
   EXPECT_EQ(raised, 4 + kImagePathRaise);
 }
 
+TEST(ServiceStartup, AStageLeavesThePathBelowTheLoopAndComesBack) {
+  // A thread at normal priority: nothing to leave, nothing changed.
+  int normal_left = -1, normal_policy = -1;
+  std::thread normal([&] {
+    normal_left = LeaveThePath(10);
+    sched_param p{};
+    pthread_getschedparam(pthread_self(), &normal_policy, &p);
+  });
+  normal.join();
+  EXPECT_EQ(normal_left, 0);
+  EXPECT_NE(normal_policy, SCHED_FIFO);
+
+  int left = -1, below = -1, back = -1, again = -1, low_left = -1;
+  bool permitted = true;
+  std::thread t([&] {
+    sched_param p{};
+    p.sched_priority = 10 + kImagePathRaise;  // a stage of the path at --rt-priority 10
+    if (pthread_setschedparam(pthread_self(), SCHED_FIFO, &p) != 0) {
+      permitted = false;
+      return;
+    }
+    int policy = -1;
+    left = LeaveThePath(10);
+    if (pthread_getschedparam(pthread_self(), &policy, &p) == 0 && policy == SCHED_FIFO) below = p.sched_priority;
+    low_left = LeaveThePath(10);  // already below: nothing to do
+    BackOnThePath(left);
+    if (pthread_getschedparam(pthread_self(), &policy, &p) == 0 && policy == SCHED_FIFO) back = p.sched_priority;
+    BackOnThePath(0);  // a no-op
+    if (pthread_getschedparam(pthread_self(), &policy, &p) == 0 && policy == SCHED_FIFO) again = p.sched_priority;
+  });
+  t.join();
+  if (!permitted) GTEST_SKIP() << "SCHED_FIFO not permitted here";
+  EXPECT_EQ(left, 10 + kImagePathRaise);
+  EXPECT_EQ(below, 9) << "the rest of the step runs below the loop (hfv-sim's physics at 10)";
+  EXPECT_EQ(low_left, 0);
+  EXPECT_EQ(back, 10 + kImagePathRaise);
+  EXPECT_EQ(again, 10 + kImagePathRaise);
+}
+
 TEST(ServiceStartup, ResolvesTheShippedConfigAndFlagsOverride) {
   CommonOptions o;
   o.config_path = "configs/default.pbtxt";

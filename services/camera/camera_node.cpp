@@ -210,6 +210,8 @@ void CameraNode::Process(const msg::CameraImage& m, const hfv::vision::TruthInpu
   f.quality(r.features.quality);
   f.from_oracle(r.features.from_oracle);
   features_writer_.Write(f);
+  // The spot targets and the bookkeeping below the loop's priority: the features are out (service::LeaveThePath).
+  const int path_priority = hfv::service::LeaveThePath(startup_.options.rt_priority);
 
   msg::SpotTargets st;
   hfv::dds::Stamp(st, tick, stamp, "C");
@@ -251,6 +253,7 @@ void CameraNode::Process(const msg::CameraImage& m, const hfv::vision::TruthInpu
   if (r.features.valid && r.features.tracked) tracked_++;
   last_tick_ = tick;
   if (startup_.clock_mode == "lockstep") PublishHeartbeat();
+  hfv::service::BackOnThePath(path_priority);
 }
 
 }  // namespace hfv::camera_service

@@ -152,10 +152,13 @@ void ControllerNode::Deactivate(const hfv::service::DriverStats& stats) {
 }
 
 // The plate height's fit (some 0.4 ms with a full sample ring) comes after the target is sent: it is not on the
-// path from the image to the command, and what it learns applies from the next tick.
+// path from the image to the command, and what it learns applies from the next tick. In realtime everything after
+// the target runs below the loop's priority (service::LeaveThePath).
 void ControllerNode::Step(const hfv::service::StepTick& t) {
   Serve(t);
   if (marker_solve_due_) SolveMarkerHeight();
+  hfv::service::BackOnThePath(path_priority_);
+  path_priority_ = 0;
 }
 
 void ControllerNode::Serve(const hfv::service::StepTick& t) {
@@ -601,6 +604,7 @@ void ControllerNode::Publish(uint64_t n, int64_t stamp, const Outcome& o, const 
   hfv::frames::ToPositionQuaternion(o.X_RT_target, target.position_m().data(), target.orientation_xyzw().data());
   target.valid(!o.holding);
   target_writer_.Write(target);
+  path_priority_ = hfv::service::LeaveThePath(startup_.options.rt_priority);
 
   msg::ControlStatus s;
   hfv::dds::Stamp(s, n, stamp, "");

@@ -123,6 +123,7 @@ class ControllerNode final : public hfv::service::Component {
   void Heartbeat(uint64_t tick);
 
   const hfv::service::Startup& startup_;
+  int path_priority_ = 0;  // once the target is sent: the priority the step ends back at (service::LeaveThePath)
   bool lockstep_;
   hfv::model::Scene scene_;
   hfv::control::HybridLaw hybrid_;

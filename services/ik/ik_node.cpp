@@ -111,6 +111,8 @@ void IkNode::Step(const hfv::service::StepTick& t) {
   cmd.position()[6] = jaw_;
   cmd.hold(false);  // the held joints are commanded explicitly, so the sim's servo keeps them
   command_writer_.Write(cmd);
+  // The status and the heartbeat below the loop's priority: the command is out (service::LeaveThePath).
+  const int path_priority = hfv::service::LeaveThePath(startup_.options.rt_priority);
 
   msg::IkStatus s;
   hfv::dds::Stamp(s, tick, stamp, "");
@@ -123,6 +125,7 @@ void IkNode::Step(const hfv::service::StepTick& t) {
   s.hold_reason(h.reason);
   status_writer_.Write(s);
   Heartbeat(tick);
+  hfv::service::BackOnThePath(path_priority);
 }
 
 void IkNode::Heartbeat(uint64_t tick) {
