@@ -202,6 +202,11 @@ hfv_target_defaults(transport_bench)
 add_test(NAME transport_bench COMMAND ${HFV_NETNS} $<TARGET_FILE:transport_bench> --domain 120
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(transport_bench PROPERTIES LABELS bench TIMEOUT 300 RESOURCE_LOCK hfv_processes)
+# The same two figures below DDS: a UDP socket and a futex in shared memory (docs/PERFORMANCE.md).
+add_executable(socket_floor_bench bench/socket_floor_bench.cpp)
+hfv_target_defaults(socket_floor_bench)
+add_test(NAME socket_floor_bench COMMAND ${HFV_NETNS} $<TARGET_FILE:socket_floor_bench> --samples 2000)
+set_tests_properties(socket_floor_bench PROPERTIES LABELS bench TIMEOUT 60 RESOURCE_LOCK hfv_processes)
 # What deploy/bench runs beside the closed loop: stream rates and deadline misses (not a test by itself).
 add_executable(loop_probe bench/loop_probe.cpp)
 target_link_libraries(loop_probe PRIVATE hfv_dds hfv_service)

@@ -175,6 +175,12 @@ def table(run, res):
         rows.append((c["label"], "{:.2f} us".format(c["real_us"]),
                      "<= {:.0f} us".format(c["target_us"]) if c["target_us"] else "-",
                      (fmt(ratio, "{:.2f}") + " of target" if ratio is not None else "-") + note))
+    sf = res.get("socket_floor")
+    if sf:
+        for key, label in (("udp", "UDP on 127.0.0.1"), ("shm_futex", "shared memory + futex")):
+            rows.append(("below DDS, {}: one sample in flight, {} B".format(label, sf["bytes"]),
+                         "one-way {:.1f} us; CPU {:.1f} us a delivered sample".format(
+                             sf[key]["one_way_us"], sf[key]["cpu_per_delivery_us"]), "-", "-"))
     for t in res.get("transport", []):
         if t.get("raw_loaned"):
             rows.append(("transport {} {} {} raw".format(t["clock"], t["topic"], t["qos"]),
@@ -183,9 +189,11 @@ def table(run, res):
             continue
         h, r = t["hfv"], t["raw"]
         rows.append(("transport {} {} ({}, {} B)".format(t["clock"], t["topic"], t["qos"], t["payload_bytes"]),
-                     "p50 {:.0f} / p99 {:.0f} / max {:.0f} us; burst {:.0f} msg/s ({}/{} received)".format(
+                     "p50 {:.0f} / p99 {:.0f} / max {:.0f} us; burst {:.0f} msg/s ({}/{} received); CPU {} us a "
+                     "delivered sample (raw {})".format(
                          h["p50_us"], h["p99_us"], h["max_us"], t["msgs_per_s"], t["burst_received"],
-                         t["burst_sent"]),
+                         t["burst_sent"], fmt(t.get("cpu_per_sample_us"), "{:.1f}"),
+                         fmt(t.get("raw_cpu_per_sample_us"), "{:.1f}")),
                      "-", "p50 x{} p99 x{} of raw".format(fmt(h["p50_us"] / r["p50_us"] if r["p50_us"] else None,
                                                                 "{:.2f}"),
                                                             fmt(h["p99_us"] / r["p99_us"] if r["p99_us"] else None,
@@ -285,6 +293,9 @@ def main():
     transport = load(os.path.join(run, "transport.json"))
     if transport is not None:
         res["transport"] = transport
+    socket_floor = load(os.path.join(run, "socket_floor.json"))
+    if socket_floor is not None:
+        res["socket_floor"] = socket_floor
     for clock in ("lockstep", "realtime"):
         for suffix in ("", "_nosec"):
             lp = loop(run, clock, suffix)

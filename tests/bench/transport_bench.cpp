@@ -14,7 +14,10 @@
 //              once more without data-sharing (raw path only, on the sensor class: the image over UDP), the ping
 //              built in a loaned sample, taken as a loan, the echoer's pong a fresh loan with the ping's header (no
 //              pixel copy), so the two image rows compare data-sharing with UDP.
-// Latency = round trip / 2 of one sample in flight (p50, p99, max over --samples). Throughput: the pinger writes
+// Latency = round trip / 2 of one sample in flight (p50, p99, max over --samples). CPU per delivered sample (hfv
+// path): --samples more exchanges, one sample in flight (each delivery wakes a waiting reader, as a service's step
+// waits in the loop), the CPU of both processes (every thread, CLOCK_PROCESS_CPUTIME_ID) over them less that of the
+// same wall time idle (the endpoints' periodic events), / (2 x exchanges). Throughput: the pinger writes
 // --burst samples back to back on the hfv path, the echoer counts what its listener takes; rate = received /
 // (last - first reception time), with the count received (a KEEP_LAST history or best effort may lose samples in
 // a burst).
@@ -36,6 +39,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstring>
+#include <ctime>
 #include <fstream>
 #include <functional>
 #include <memory>
@@ -61,15 +65,23 @@ using ReturnCode = eprosima::fastrtps::types::ReturnCode_t;
 using namespace std::chrono_literals;
 
 constexpr uint64_t kWarmupTick = 1000000000ULL;  // warm-up pings use ticks from here (never a measured tick)
+constexpr uint64_t kCpuTick = 2000000000ULL;     // and the CPU block's from here
 
 int64_t NowNs() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())
       .count();
 }
 
+/// CPU time of this process, every thread [ns].
+int64_t ProcessCpuNs() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return static_cast<int64_t>(t.tv_sec) * 1000000000LL + t.tv_nsec;
+}
+
 // ----------------------------------------------------------------------------------------------- coordination
-// One line per command over a pipe: "R <row>", "T" (count, do not echo), "E" (report the count), "D" (row done),
-// "Q" (quit). Replies: "K", or "C <received> <span_ns>".
+// One line per command over a pipe: "R <row>", "T" (count, do not echo), "E" (report the count), "U" (report the
+// process's CPU time), "D" (row done), "Q" (quit). Replies: "K", "C <received> <span_ns>", or "U <cpu_ns>".
 struct Pipe {
   int rd = -1, wr = -1;
   void Send(const std::string& line) const {
@@ -305,6 +317,8 @@ struct RowResult {
   bool raw_loaned = false;
   bool matched = false;
   Stats hfv, raw;
+  double cpu_per_sample_us = 0;      // hfv path: both processes' CPU per delivered sample, idle cost subtracted
+  double raw_cpu_per_sample_us = 0;  // the same on the raw path
   uint64_t burst_sent = 0, burst_received = 0;
   double msgs_per_s = 0, mbyte_per_s = 0;
 };
@@ -333,6 +347,30 @@ Stats Measure(const std::function<bool(uint64_t, std::chrono::milliseconds)>& ex
     }
   }
   return Summarise(std::move(half_rtt), lost);
+}
+
+/// The CPU both processes spend per delivered sample: `samples` exchanges (two deliveries each), against the same
+/// wall time without any (Fast DDS's periodic events and the pipe's own round trips count on both sides alike).
+double CpuPerDelivery(const std::function<bool(uint64_t, std::chrono::milliseconds)>& exchange, const Pipe& pipe,
+                      int samples) {
+  auto echoer_cpu = [&] {
+    pipe.Send("U");
+    std::istringstream in(pipe.Receive());
+    std::string c;
+    int64_t ns = 0;
+    in >> c >> ns;
+    return ns;
+  };
+  const int64_t e0 = echoer_cpu(), p0 = ProcessCpuNs(), t0 = NowNs();
+  int done = 0;
+  for (int i = 0; i < samples; ++i) done += exchange(kCpuTick + static_cast<uint64_t>(i), 500ms) ? 1 : 0;
+  const int64_t t1 = NowNs(), p1 = ProcessCpuNs(), e1 = echoer_cpu();
+  const int64_t e2 = echoer_cpu(), p2 = ProcessCpuNs();
+  std::this_thread::sleep_for(std::chrono::nanoseconds(t1 - t0));
+  const int64_t p3 = ProcessCpuNs(), e3 = echoer_cpu();
+  if (done == 0) return 0.0;
+  const double busy = static_cast<double>((p1 - p0) + (e1 - e0)), idle = static_cast<double>((p3 - p2) + (e3 - e2));
+  return (busy - idle) / (2.0 * done) * 1e-3;
 }
 
 // The blocks are equal-sized: the merged p50 / p99 are the medians of the block values, the max the max.
@@ -479,6 +517,8 @@ RowResult PingRow(hfv::dds::Participant& p, const Pipe& pipe, const std::string&
     }
     r.hfv = Merge(hs);
     r.raw = Merge(ws);
+    r.cpu_per_sample_us = CpuPerDelivery(hfv_x, pipe, o.samples);
+    r.raw_cpu_per_sample_us = CpuPerDelivery(raw_x, pipe, o.samples);
     pipe.Send("T");
     pipe.Receive();
     r.burst_sent = hfv->Burst(o.burst);
@@ -598,6 +638,8 @@ int Echoer(const Options& o, const Pipe& pipe) {
       int64_t span = 0;
       if (row) row->Counted(&n, &span);
       pipe.Send("C " + std::to_string(n) + " " + std::to_string(span));
+    } else if (c == "U") {
+      pipe.Send("U " + std::to_string(ProcessCpuNs()));
     } else if (c == "D") {
       row.reset();
       pipe.Send("K");
@@ -625,7 +667,8 @@ void WriteJson(const std::string& file, const std::vector<RowResult>& results) {
     if (!r.raw_loaned) {
       f << ",\n   \"hfv\": " << stats(r.hfv) << ", \"burst_sent\": " << r.burst_sent
         << ", \"burst_received\": " << r.burst_received << ", \"msgs_per_s\": " << r.msgs_per_s
-        << ", \"mbyte_per_s\": " << r.mbyte_per_s;
+        << ", \"mbyte_per_s\": " << r.mbyte_per_s << ", \"cpu_per_sample_us\": " << r.cpu_per_sample_us
+        << ", \"raw_cpu_per_sample_us\": " << r.raw_cpu_per_sample_us;
     }
     f << "}" << (i + 1 < results.size() ? "," : "") << "\n";
   }
@@ -640,9 +683,9 @@ int Pinger(const Options& o, const Pipe& pipe, pid_t child) {
   std::printf("transport_bench: round trip / 2 over %d samples per path; hfv = dds::Writer/Reader, raw = plain Fast "
               "DDS, same QoS and payload; burst of %d on the hfv path\n",
               o.samples, o.burst);
-  std::printf("%-9s %-22s %-8s %8s | %9s %9s %9s | %9s %9s %9s | %6s %6s | %9s %8s %5s\n", "clock", "topic", "qos",
-              "bytes", "hfv_p50", "hfv_p99", "hfv_max", "raw_p50", "raw_p99", "raw_max", "p50x", "p99x", "msg/s",
-              "MB/s", "lost");
+  std::printf("%-9s %-22s %-8s %8s | %9s %9s %9s | %9s %9s %9s | %6s %6s | %9s %8s %5s | %7s %7s\n", "clock", "topic",
+              "qos", "bytes", "hfv_p50", "hfv_p99", "hfv_max", "raw_p50", "raw_p99", "raw_max", "p50x", "p99x", "msg/s",
+              "MB/s", "lost", "cpu_us", "raw_cpu");
   for (size_t j = 0; j < jobs.size(); ++j) {
     const RowSpec& spec = rows[jobs[j].row];
     const std::string profile = hfv::dds::QosProfileName(jobs[j].clock, spec.qos);
@@ -660,11 +703,12 @@ int Pinger(const Options& o, const Pipe& pipe, pid_t child) {
                   r.clock.c_str(), "ECM/image_raw UDP", r.qos.c_str(), r.payload_bytes, "-", "-", "-", r.raw.p50_us,
                   r.raw.p99_us, r.raw.max_us, "-", "-", "-", "-", r.raw.lost, r.matched ? "" : "  (no match)");
     } else {
-      std::printf("%-9s %-22s %-8s %8zu | %9.1f %9.1f %9.1f | %9.1f %9.1f %9.1f | %6.2f %6.2f | %9.0f %8.1f %5zu%s\n",
-                  r.clock.c_str(), spec.topic, r.qos.c_str(), r.payload_bytes, r.hfv.p50_us, r.hfv.p99_us,
-                  r.hfv.max_us, r.raw.p50_us, r.raw.p99_us, r.raw.max_us, ratio(r.hfv.p50_us, r.raw.p50_us),
-                  ratio(r.hfv.p99_us, r.raw.p99_us), r.msgs_per_s, r.mbyte_per_s, r.hfv.lost + r.raw.lost,
-                  r.matched ? "" : "  (no match)");
+      std::printf(
+          "%-9s %-22s %-8s %8zu | %9.1f %9.1f %9.1f | %9.1f %9.1f %9.1f | %6.2f %6.2f | %9.0f %8.1f %5zu | %7.1f %7.1f%s\n",
+          r.clock.c_str(), spec.topic, r.qos.c_str(), r.payload_bytes, r.hfv.p50_us, r.hfv.p99_us, r.hfv.max_us,
+          r.raw.p50_us, r.raw.p99_us, r.raw.max_us, ratio(r.hfv.p50_us, r.raw.p50_us), ratio(r.hfv.p99_us, r.raw.p99_us),
+          r.msgs_per_s, r.mbyte_per_s, r.hfv.lost + r.raw.lost, r.cpu_per_sample_us, r.raw_cpu_per_sample_us,
+          r.matched ? "" : "  (no match)");
     }
     std::fflush(stdout);
     results.push_back(r);
