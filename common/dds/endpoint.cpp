@@ -34,6 +34,14 @@ std::string GuidText(const std::array<uint8_t, 16>& guid) {
   return out;
 }
 
+std::string WriterName(const std::array<uint8_t, 16>& guid) {
+  const long announced = AnnouncedPid(guid);
+  if (announced > 0) return "pid " + std::to_string(announced) + ", writer " + GuidText(guid);
+  const long pid16 = GuidPid(guid);
+  if (pid16 >= 0) return "pid16 " + std::to_string(pid16) + ", writer " + GuidText(guid);
+  return "pid unknown, writer " + GuidText(guid);
+}
+
 long GuidPid(const std::array<uint8_t, 16>& guid) {
   if (guid[0] != 0x01 || guid[1] != 0x0f) return -1;  // not eProsima's vendor id: the layout is not known
   return static_cast<long>(static_cast<uint32_t>(guid[4]) | (static_cast<uint32_t>(guid[5]) << 8));

@@ -243,6 +243,9 @@ std::string GuidText(const std::array<uint8_t, 16>& guid);
 /// For a Fast DDS 2.x participant (vendor 01.0f): the writer's process id modulo 65536, which its GUID prefix
 /// carries in bytes 4-5 (little-endian; bytes 2-3 are its host's, 6-7 random); -1 for another vendor.
 long GuidPid(const std::array<uint8_t, 16>& guid);
+/// A writer as a log line or a status names it: "pid N, writer GUID" with the process id its participant announced
+/// (AnnouncedPid), else "pid16 N, writer GUID" from the GUID's layout (GuidPid), else "pid unknown, writer GUID".
+std::string WriterName(const std::array<uint8_t, 16>& guid);
 
 /// A 64-bit FNV-1a hash of a DDS instance handle (for an endpoint: its GUID).
 inline uint64_t HashHandle(const eprosima::fastrtps::rtps::InstanceHandle_t& h) {

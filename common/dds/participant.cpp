@@ -168,6 +168,56 @@ void AddSecurityProperties(const SecurityFiles& f, fdds::DomainParticipantQos& q
   add("dds.sec.crypto.plugin", "builtin.AES-GCM-GMAC");
 }
 
+namespace {
+
+using GuidPrefixBytes = std::array<uint8_t, 12>;
+
+// What this process's participants discovered of their peers: the announced process id by GUID prefix.
+struct PeerDirectory {
+  std::mutex mutex;
+  std::map<GuidPrefixBytes, long> pids;
+};
+PeerDirectory& Peers() {
+  static PeerDirectory directory;
+  return directory;
+}
+
+// A participant's listener that keeps every peer's announced process id while it is known (StatusMask::none: no
+// entity status comes here, so every reader's and writer's own listener still gets its data and events).
+class PeerListener final : public fdds::DomainParticipantListener {
+ public:
+  void on_participant_discovery(fdds::DomainParticipant*,
+                                eprosima::fastrtps::rtps::ParticipantDiscoveryInfo&& info) override {
+    using Info = eprosima::fastrtps::rtps::ParticipantDiscoveryInfo;
+    GuidPrefixBytes prefix{};
+    for (size_t i = 0; i < prefix.size(); ++i) prefix[i] = info.info.m_guid.guidPrefix.value[i];
+    PeerDirectory& peers = Peers();
+    std::lock_guard<std::mutex> lock(peers.mutex);
+    if (info.status == Info::DISCOVERED_PARTICIPANT || info.status == Info::CHANGED_QOS_PARTICIPANT) {
+      for (auto it = info.info.m_properties.begin(); it != info.info.m_properties.end(); ++it) {
+        if (it->first() != kPidProperty) continue;
+        char* end = nullptr;
+        const std::string value = it->second();
+        const long pid = std::strtol(value.c_str(), &end, 10);
+        if (end != value.c_str() && *end == '\0' && pid > 0) peers.pids[prefix] = pid;
+      }
+    } else if (info.status == Info::REMOVED_PARTICIPANT || info.status == Info::DROPPED_PARTICIPANT) {
+      peers.pids.erase(prefix);
+    }
+  }
+};
+
+}  // namespace
+
+long AnnouncedPid(const std::array<uint8_t, 16>& guid) {
+  GuidPrefixBytes prefix{};
+  std::copy(guid.begin(), guid.begin() + prefix.size(), prefix.begin());
+  PeerDirectory& peers = Peers();
+  std::lock_guard<std::mutex> lock(peers.mutex);
+  const auto it = peers.pids.find(prefix);
+  return it == peers.pids.end() ? -1 : it->second;
+}
+
 Participant::Participant(const ParticipantOptions& options) : options_(options) {
   if (options_.clock_mode != "lockstep" && options_.clock_mode != "realtime") {
     throw DdsError("clock mode '" + options_.clock_mode + "': expected lockstep or realtime");
@@ -210,7 +260,13 @@ Participant::Participant(const ParticipantOptions& options) : options_(options) 
   if (!options_.security_dir.empty()) {
     AddSecurityProperties(CheckSecurityFiles(options_.security_dir, options_.identity), qos);
   }
-  participant_ = factory->create_participant(options_.domain_id, qos, options_.listener);
+  if (options_.listener != nullptr) {
+    participant_ = factory->create_participant(options_.domain_id, qos, options_.listener);
+  } else {
+    peer_listener_ = std::make_unique<PeerListener>();
+    participant_ =
+        factory->create_participant(options_.domain_id, qos, peer_listener_.get(), fdds::StatusMask::none());
+  }
   if (participant_ == nullptr) {
     if (!options_.security_dir.empty()) {
       // Fast DDS says only "initialization error": name what it checked.

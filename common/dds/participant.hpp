@@ -12,6 +12,7 @@
 #include <fastdds/dds/topic/Topic.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
 
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cstdint>
@@ -64,6 +65,13 @@ struct DeclaredTopics {
 /// Participant properties every hfv participant sends with discovery: its host name and process id.
 inline constexpr const char* kHostProperty = "hfv.host";
 inline constexpr const char* kPidProperty = "hfv.pid";
+
+/// The process id another participant announced (kPidProperty) when a participant of this process discovered it:
+/// the one made without a listener of its own (every service's) keeps what it discovers, by GUID prefix, until
+/// that participant leaves. `guid` is any GUID of the peer (a writer's, ReceiveInfo::writer_guid); -1 when it was
+/// not discovered or announced nothing. Unlike the GUID's layout (GuidPid), this holds with DDS Security too, whose
+/// GUIDs say nothing of the process.
+long AnnouncedPid(const std::array<uint8_t, 16>& guid);
 
 struct ParticipantOptions {
   int domain_id = 0;
@@ -207,6 +215,8 @@ class Participant {
   void PlaceOnHost(eprosima::fastdds::dds::DomainParticipantQos& qos) const;
 
   ParticipantOptions options_;
+  // Without options.listener: keeps the peers' announced process ids (AnnouncedPid); destroyed after participant_.
+  std::unique_ptr<eprosima::fastdds::dds::DomainParticipantListener> peer_listener_;
   uint32_t local_number_ = 0;
   std::shared_ptr<InjectedLoss> loss_ = std::make_shared<InjectedLoss>();
   eprosima::fastdds::dds::DomainParticipant* participant_ = nullptr;

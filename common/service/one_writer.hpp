@@ -51,10 +51,9 @@ class OneWriterGuard {
         operator_id_at_hold_ = operator_last_id_;
         const std::array<uint8_t, 16> guid = in.writer();
         Logf(LogLevel::kError,
-             "%s: tick %llu: refused %s from a second writer (pid16 %ld, writer %s): holding until the operator clears "
-             "it (hfv-monitor pub clear-commander)\n",
-             service_.c_str(), static_cast<unsigned long long>(tick), in.topic, dds::GuidPid(guid),
-             dds::GuidText(guid).c_str());
+             "%s: tick %llu: refused %s from a second writer (%s): holding until the operator clears it "
+             "(hfv-monitor pub clear-commander)\n",
+             service_.c_str(), static_cast<unsigned long long>(tick), in.topic, dds::WriterName(guid).c_str());
       }
     }
     msg::OperatorCommand c;

@@ -321,9 +321,9 @@ void SimNode::CheckEcmCommander() {
   ecm_.HoldNow();
   const std::array<uint8_t, 16> guid = ecm_reader_.ForeignWriter();
   hfv::service::Logf(hfv::service::LogLevel::kError,
-                     "hfv-sim: tick %llu: refused ECM/servo_jp from a second writer (pid16 %ld, writer %s): the ECM "
-                     "holds until the operator clears it (hfv-monitor pub clear-commander)\n",
-                     static_cast<unsigned long long>(tick_), dds::GuidPid(guid), dds::GuidText(guid).c_str());
+                     "hfv-sim: tick %llu: refused ECM/servo_jp from a second writer (%s): the ECM holds until the "
+                     "operator clears it (hfv-monitor pub clear-commander)\n",
+                     static_cast<unsigned long long>(tick_), dds::WriterName(guid).c_str());
 }
 
 void SimNode::PublishEcm(int64_t stamp) {
@@ -361,9 +361,8 @@ bool SimNode::FromCommander(const dds::ReceiveInfo& info, bool usable) {
     const bool silent = g.holding && !requested_hold_ && world_.Time_s() - g.last_command_s >= world_.Parameters().watchdog_s;
     if (!command_reader_.WriterMatched(commander_) || silent) {
       hfv::service::Logf(hfv::service::LogLevel::kWarn,
-                         "hfv-sim: tick %llu: the commander (pid16 %ld, writer %s) %s: its latch is released\n",
-                         static_cast<unsigned long long>(tick_), dds::GuidPid(commander_guid_),
-                         dds::GuidText(commander_guid_).c_str(),
+                         "hfv-sim: tick %llu: the commander (%s) %s: its latch is released\n",
+                         static_cast<unsigned long long>(tick_), dds::WriterName(commander_guid_).c_str(),
                          silent ? "has been silent for the watchdog's time (the arm holds)" : "left");
       commander_latched_ = false;
     }
@@ -373,25 +372,22 @@ bool SimNode::FromCommander(const dds::ReceiveInfo& info, bool usable) {
     commander_latched_ = true;
     commander_ = info.writer;
     commander_guid_ = info.writer_guid;
-    hfv::service::Logf(hfv::service::LogLevel::kInfo, "hfv-sim: tick %llu: commander latched: pid16 %ld, writer %s\n",
-                       static_cast<unsigned long long>(tick_), dds::GuidPid(info.writer_guid),
-                       dds::GuidText(info.writer_guid).c_str());
+    hfv::service::Logf(hfv::service::LogLevel::kInfo, "hfv-sim: tick %llu: commander latched: %s\n",
+                       static_cast<unsigned long long>(tick_), dds::WriterName(info.writer_guid).c_str());
     return true;
   }
   if (commander_latched_ && info.writer == commander_) return true;
   commands_foreign_++;
-  const std::string name = "pid16 " + std::to_string(dds::GuidPid(info.writer_guid)) + ", writer " +
-                           dds::GuidText(info.writer_guid);
+  const std::string name = dds::WriterName(info.writer_guid);
   std::snprintf(status_.foreign_commander().data(), status_.foreign_commander().size(), "%s", name.c_str());
   if (!foreign_hold_) {
     foreign_hold_ = true;
     operator_id_at_hold_ = operator_last_id_;
     world_.HoldNow();
     hfv::service::Logf(hfv::service::LogLevel::kError,
-                       "hfv-sim: tick %llu: refused PSM1/servo_jp from a second writer (%s; the commander is pid %ld, "
-                       "writer %s): the arm holds until the operator clears it (hfv-monitor pub clear-commander)\n",
-                       static_cast<unsigned long long>(tick_), name.c_str(), dds::GuidPid(commander_guid_),
-                       dds::GuidText(commander_guid_).c_str());
+                       "hfv-sim: tick %llu: refused PSM1/servo_jp from a second writer (%s; the commander is %s): the "
+                       "arm holds until the operator clears it (hfv-monitor pub clear-commander)\n",
+                       static_cast<unsigned long long>(tick_), name.c_str(), dds::WriterName(commander_guid_).c_str());
   }
   return false;
 }

@@ -94,12 +94,12 @@ TEST(Commander, SecondIkDuringServoMakesTheSimHoldNamingItUntilCleared) {
       },
       60s, "the sim's hold for a foreign commander"));
   const hfv::testing::SimStatusRow hold = loop.sim_status.at(hold_tick);
-  // The GUID prefix of a Fast DDS participant carries its process id modulo 65536.
-  const std::string pid16 = "pid16 " + std::to_string(intruder_pid & 0xffff);
-  EXPECT_NE(hold.foreign_commander.find(pid16 + ","), std::string::npos)
+  // Every hfv participant announces its process id with discovery, and the sim names a writer by it.
+  const std::string pid = "pid " + std::to_string(intruder_pid) + ",";
+  EXPECT_NE(hold.foreign_commander.find(pid), std::string::npos)
       << "the hold does not name the second hfv-ik (pid " << intruder_pid << "): '" << hold.foreign_commander << "'";
   EXPECT_GE(hold.rejected_foreign, 1u);
-  EXPECT_NE(hfv::testing::ReadFile(loop.dir() + "/sim.log").find("refused PSM1/servo_jp from a second writer (" + pid16),
+  EXPECT_NE(hfv::testing::ReadFile(loop.dir() + "/sim.log").find("refused PSM1/servo_jp from a second writer (" + pid),
             std::string::npos)
       << "the sim's log does not name the intruder";
 

@@ -6,6 +6,7 @@
 // - an authenticated read-only identity (the tests', and the operator's) cannot create a writer on
 //   PSM1/servo_jp, while it can read it and publish what its permissions name;
 // - bad security files stop a service at start with exit 1 and a message naming the file;
+// - a secured writer is named by the process id its participant announced (its GUID no longer carries it);
 // - the session key cache the services link (services/session_key_cache.cpp, linked into this test too) is what
 //   Fast DDS calls to derive the keys of the secured samples it decodes, and they still decode.
 // Usage: security_test --domain N --sim PATH --pki DIR --other-pki DIR (ctest passes them; both folders are made
@@ -181,6 +182,32 @@ TEST(Security, SessionKeysAreDerivedOncePerSession) {
   EXPECT_EQ(js.BadSamples(), 0u);
   sim.Signal(SIGTERM);
   EXPECT_EQ(sim.Wait(10000ms), 0) << ReadFile(log);
+}
+
+TEST(Security, ASecuredWriterIsNamedByTheProcessItsParticipantAnnounced) {
+  // With DDS Security a participant's GUID prefix is derived from its identity and says nothing of its process;
+  // the process id it announced with discovery (dds::kPidProperty) names it instead (dds::WriterName), and is
+  // forgotten once it leaves.
+  const std::string log = "/tmp/hfv_security_test_" + std::to_string(getpid()) + "_names_sim.log";
+  std::remove(log.c_str());
+  ChildProcess sim(SimArgs(g_pki), log);
+  hfv::dds::Participant observer(Options("security-names", "hfv-test"));
+  hfv::dds::Reader<msg::JointStatePubSubType> js(observer, topics::kMeasuredJs, 16);
+  msg::JointState s;
+  hfv::dds::ReceiveInfo info;
+  ASSERT_TRUE(js.PopWait(s, 30000ms, &info)) << "no joint state from the secured sim; sim log:\n" << ReadFile(log);
+  const std::string name = hfv::dds::WriterName(info.writer_guid);
+  std::printf("[security] the secured sim (pid %d) writes PSM1/measured_js as: %s\n", static_cast<int>(sim.pid()),
+              name.c_str());
+  EXPECT_EQ(hfv::dds::AnnouncedPid(info.writer_guid), static_cast<long>(sim.pid()));
+  EXPECT_EQ(name.rfind("pid " + std::to_string(sim.pid()) + ", writer ", 0), 0u) << name;
+  sim.Signal(SIGTERM);
+  EXPECT_EQ(sim.Wait(10000ms), 0) << ReadFile(log);
+  const auto until = std::chrono::steady_clock::now() + 10s;  // the sim's participant leaves (or its lease ends)
+  while (hfv::dds::AnnouncedPid(info.writer_guid) != -1 && std::chrono::steady_clock::now() < until) {
+    std::this_thread::sleep_for(50ms);
+  }
+  EXPECT_EQ(hfv::dds::AnnouncedPid(info.writer_guid), -1) << "the sim's participant was not forgotten";
 }
 
 TEST(Security, AnAuthenticatedReadOnlyIdentityCannotPublishServoJp) {
