@@ -362,7 +362,7 @@ bool SimNode::FromCommander(const dds::ReceiveInfo& info, bool usable) {
     if (!command_reader_.WriterMatched(commander_) || silent) {
       hfv::service::Logf(hfv::service::LogLevel::kWarn,
                          "hfv-sim: tick %llu: the commander (%s) %s: its latch is released\n",
-                         static_cast<unsigned long long>(tick_), dds::WriterName(commander_guid_).c_str(),
+                         static_cast<unsigned long long>(tick_), commander_name_.c_str(),
                          silent ? "has been silent for the watchdog's time (the arm holds)" : "left");
       commander_latched_ = false;
     }
@@ -371,9 +371,10 @@ bool SimNode::FromCommander(const dds::ReceiveInfo& info, bool usable) {
     if (!usable) return true;  // judged (as stale) by the caller; not latched on it
     commander_latched_ = true;
     commander_ = info.writer;
-    commander_guid_ = info.writer_guid;
+    // Named now: the pid its participant announced is forgotten as soon as the participant leaves.
+    commander_name_ = dds::WriterName(info.writer_guid);
     hfv::service::Logf(hfv::service::LogLevel::kInfo, "hfv-sim: tick %llu: commander latched: %s\n",
-                       static_cast<unsigned long long>(tick_), dds::WriterName(info.writer_guid).c_str());
+                       static_cast<unsigned long long>(tick_), commander_name_.c_str());
     return true;
   }
   if (commander_latched_ && info.writer == commander_) return true;
@@ -387,7 +388,7 @@ bool SimNode::FromCommander(const dds::ReceiveInfo& info, bool usable) {
     hfv::service::Logf(hfv::service::LogLevel::kError,
                        "hfv-sim: tick %llu: refused PSM1/servo_jp from a second writer (%s; the commander is %s): the "
                        "arm holds until the operator clears it (hfv-monitor pub clear-commander)\n",
-                       static_cast<unsigned long long>(tick_), name.c_str(), dds::WriterName(commander_guid_).c_str());
+                       static_cast<unsigned long long>(tick_), name.c_str(), commander_name_.c_str());
   }
   return false;
 }

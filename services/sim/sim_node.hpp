@@ -153,7 +153,7 @@ class SimNode {
   // One commander (FromCommander): the latched writer of PSM1/servo_jp, and the hold for a refused one.
   bool commander_latched_ = false;
   std::uint64_t commander_ = 0;
-  std::array<std::uint8_t, 16> commander_guid_{};
+  std::string commander_name_;  // dds::WriterName of the latched commander, taken when it was latched
   bool foreign_hold_ = false;
   std::uint64_t commands_foreign_ = 0;
   std::uint64_t operator_last_id_ = 0, operator_id_at_hold_ = 0;

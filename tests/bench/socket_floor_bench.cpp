@@ -5,7 +5,8 @@
 //   shm  a slot in shared memory per direction, the reader asleep on a futex (FUTEX_WAIT, woken by FUTEX_WAKE):
 //        the least a shared-memory transport could do per sample.
 // For each: the one-way time (round trip / 2, the mean over --samples) and the CPU of both processes (every thread,
-// CLOCK_PROCESS_CPUTIME_ID) per delivery. transport_bench gives the same two figures through Fast DDS.
+// CLOCK_PROCESS_CPUTIME_ID) per delivery; a round trip that does not come back within 2 s fails the run.
+// transport_bench gives the same two figures through Fast DDS.
 // Usage: socket_floor_bench [--samples N] [--port P] [--json FILE] (run inside tests/integration/netns_run.sh:
 //        it binds two UDP ports on 127.0.0.1).
 #include <arpa/inet.h>
@@ -14,6 +15,7 @@
 #include <sys/mman.h>
 #include <sys/socket.h>
 #include <sys/syscall.h>
+#include <sys/time.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -49,8 +51,11 @@ struct Shared {
   std::atomic<int64_t> echo_cpu_ns{0};
 };
 
-long Futex(std::atomic<uint32_t>* word, int op, uint32_t value) {
-  return syscall(SYS_futex, reinterpret_cast<uint32_t*>(word), op, value, nullptr, nullptr, 0);
+// A message lost or a side gone: each wait gives up after this, and the run fails.
+constexpr int kPatienceS = 2;
+
+long Futex(std::atomic<uint32_t>* word, int op, uint32_t value, const timespec* timeout = nullptr) {
+  return syscall(SYS_futex, reinterpret_cast<uint32_t*>(word), op, value, timeout, nullptr, 0);
 }
 
 void Put(Slot& s, const char* msg) {
@@ -59,18 +64,23 @@ void Put(Slot& s, const char* msg) {
   if (s.sleeping.load() != 0) Futex(&s.seq, FUTEX_WAKE, 1);
 }
 
-void Take(Slot& s, uint32_t* seen, char* msg) {
+// False when nothing came within kPatienceS.
+bool Take(Slot& s, uint32_t* seen, char* msg) {
+  const int64_t give_up = ClockNs(CLOCK_MONOTONIC) + kPatienceS * 1000000000LL;
   for (;;) {
     const uint32_t now = s.seq.load();
     if (now != *seen) {
       *seen = now;
       break;
     }
+    if (ClockNs(CLOCK_MONOTONIC) > give_up) return false;
+    const timespec timeout{kPatienceS, 0};
     s.sleeping.store(1);
-    if (s.seq.load() == now) Futex(&s.seq, FUTEX_WAIT, now);  // returns at once if it moved meanwhile
+    if (s.seq.load() == now) Futex(&s.seq, FUTEX_WAIT, now, &timeout);  // returns at once if it moved meanwhile
     s.sleeping.store(0);
   }
   std::memcpy(msg, s.data, kMessageBytes);
+  return true;
 }
 
 struct Result {
@@ -93,9 +103,15 @@ bool Run(bool udp, int samples, int port, Result* r) {
     }
     ping_addr.sin_port = htons(static_cast<uint16_t>(port));
     echo_addr.sin_port = htons(static_cast<uint16_t>(port + 1));
+    const timeval patience{kPatienceS, 0};
     if (ping < 0 || echo < 0 || bind(ping, reinterpret_cast<sockaddr*>(&ping_addr), sizeof ping_addr) != 0 ||
-        bind(echo, reinterpret_cast<sockaddr*>(&echo_addr), sizeof echo_addr) != 0) {
+        bind(echo, reinterpret_cast<sockaddr*>(&echo_addr), sizeof echo_addr) != 0 ||
+        setsockopt(ping, SOL_SOCKET, SO_RCVTIMEO, &patience, sizeof patience) != 0 ||
+        setsockopt(echo, SOL_SOCKET, SO_RCVTIMEO, &patience, sizeof patience) != 0) {
       std::perror("socket_floor_bench: udp");
+      if (ping >= 0) close(ping);
+      if (echo >= 0) close(echo);
+      munmap(mem, sizeof(Shared));
       return false;
     }
   }
@@ -104,28 +120,30 @@ bool Run(bool udp, int samples, int port, Result* r) {
   if (child == 0) {
     uint32_t seen = 0;
     const int64_t c0 = ClockNs(CLOCK_PROCESS_CPUTIME_ID);
-    for (int i = 0; i < samples; ++i) {
+    int echoed = 0;
+    for (; echoed < samples; ++echoed) {
       if (udp) {
         if (recv(echo, msg, sizeof msg, 0) < 0) break;
         sendto(echo, msg, sizeof msg, 0, reinterpret_cast<sockaddr*>(&ping_addr), sizeof ping_addr);
       } else {
-        Take(shm->to_echo, &seen, msg);
+        if (!Take(shm->to_echo, &seen, msg)) break;
         Put(shm->to_ping, msg);
       }
     }
     shm->echo_cpu_ns = ClockNs(CLOCK_PROCESS_CPUTIME_ID) - c0;
-    _exit(0);
+    _exit(echoed == samples ? 0 : 1);
   }
   uint32_t seen = 0;
   const int64_t c0 = ClockNs(CLOCK_PROCESS_CPUTIME_ID), t0 = ClockNs(CLOCK_MONOTONIC);
-  for (int i = 0; i < samples; ++i) {
-    std::memcpy(msg, &i, sizeof i);
+  int done = 0;
+  for (; done < samples; ++done) {
+    std::memcpy(msg, &done, sizeof done);
     if (udp) {
       sendto(ping, msg, sizeof msg, 0, reinterpret_cast<sockaddr*>(&echo_addr), sizeof echo_addr);
       if (recv(ping, msg, sizeof msg, 0) < 0) break;
     } else {
       Put(shm->to_echo, msg);
-      Take(shm->to_ping, &seen, msg);
+      if (!Take(shm->to_ping, &seen, msg)) break;
     }
   }
   const int64_t t1 = ClockNs(CLOCK_MONOTONIC), c1 = ClockNs(CLOCK_PROCESS_CPUTIME_ID);
@@ -138,6 +156,11 @@ bool Run(bool udp, int samples, int port, Result* r) {
     close(echo);
   }
   munmap(mem, sizeof(Shared));
+  if (done < samples) {
+    std::fprintf(stderr, "socket_floor_bench: %s: round trip %d of %d did not come back within %d s\n",
+                 udp ? "udp" : "shm", done + 1, samples, kPatienceS);
+    return false;
+  }
   return WIFEXITED(status) && WEXITSTATUS(status) == 0;
 }
 
