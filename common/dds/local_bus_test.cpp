@@ -5,6 +5,7 @@
 #include <unistd.h>
 #include <hfv/msg/hfvPubSubTypes.h>
 
+#include <array>
 #include <chrono>
 #include <memory>
 #include <string>
@@ -72,6 +73,10 @@ TEST(LocalBus, EndpointsMatchByTopicNameAndEverySampleArrivesInOrder) {
     EXPECT_EQ(got.sim_time_ns(), static_cast<int64_t>(n) * 33000000);
     EXPECT_TRUE(r.WriterMatched(info.writer));
     EXPECT_EQ(GuidPid(info.writer_guid), static_cast<long>(getpid() & 0xffff));
+    // No DDS participant discovered this writer's: it is named from the GUID's layout.
+    EXPECT_EQ(AnnouncedPid(info.writer_guid), -1);
+    EXPECT_EQ(WriterName(info.writer_guid),
+              "pid16 " + std::to_string(getpid() & 0xffff) + ", writer " + GuidText(info.writer_guid));
   }
   msg::Clock none;
   EXPECT_FALSE(r.Pop(none));
@@ -82,6 +87,14 @@ TEST(LocalBus, EndpointsMatchByTopicNameAndEverySampleArrivesInOrder) {
   w.reset();
   EXPECT_EQ(r.counters().matched.load(), 0);
   EXPECT_FALSE(r.WriterMatched(last.writer));
+}
+
+TEST(LocalBus, AWriterOfAnotherVendorAndUndiscoveredIsNamedWithoutAPid) {
+  std::array<uint8_t, 16> guid{};
+  for (size_t i = 0; i < guid.size(); ++i) guid[i] = static_cast<uint8_t>(0xa0 + i);  // not eProsima's 01.0f
+  EXPECT_EQ(GuidPid(guid), -1);
+  EXPECT_EQ(AnnouncedPid(guid), -1);
+  EXPECT_EQ(WriterName(guid), "pid unknown, writer " + GuidText(guid));
 }
 
 TEST(LocalBus, ADurableWritersLastSampleReachesALateReaderAndAVolatileOneDoesNot) {
