@@ -194,13 +194,10 @@ class PeerListener final : public fdds::DomainParticipantListener {
     PeerDirectory& peers = Peers();
     std::lock_guard<std::mutex> lock(peers.mutex);
     if (info.status == Info::DISCOVERED_PARTICIPANT || info.status == Info::CHANGED_QOS_PARTICIPANT) {
-      for (auto it = info.info.m_properties.begin(); it != info.info.m_properties.end(); ++it) {
-        if (it->first() != kPidProperty) continue;
-        char* end = nullptr;
-        const std::string value = it->second();
-        const long pid = std::strtol(value.c_str(), &end, 10);
-        if (end != value.c_str() && *end == '\0' && pid > 0) peers.pids[prefix] = pid;
-      }
+      const std::string value = AnnouncedProperty(info.info, kPidProperty);
+      char* end = nullptr;
+      const long pid = std::strtol(value.c_str(), &end, 10);
+      if (end != value.c_str() && *end == '\0' && pid > 0) peers.pids[prefix] = pid;
     } else if (info.status == Info::REMOVED_PARTICIPANT || info.status == Info::DROPPED_PARTICIPANT) {
       peers.pids.erase(prefix);
     }
@@ -208,6 +205,13 @@ class PeerListener final : public fdds::DomainParticipantListener {
 };
 
 }  // namespace
+
+std::string AnnouncedProperty(const eprosima::fastrtps::rtps::ParticipantProxyData& data, const char* name) {
+  for (auto it = data.m_properties.begin(); it != data.m_properties.end(); ++it) {
+    if (it->first() == name) return it->second();
+  }
+  return "";
+}
 
 long AnnouncedPid(const std::array<uint8_t, 16>& guid) {
   GuidPrefixBytes prefix{};

@@ -65,6 +65,8 @@ struct DeclaredTopics {
 /// Participant properties every hfv participant sends with discovery: its host name and process id.
 inline constexpr const char* kHostProperty = "hfv.host";
 inline constexpr const char* kPidProperty = "hfv.pid";
+/// The value of the property `name` (kHostProperty, kPidProperty) that a discovered participant sent; "" if none.
+std::string AnnouncedProperty(const eprosima::fastrtps::rtps::ParticipantProxyData& data, const char* name);
 
 /// The process id another participant announced (kPidProperty) when a participant of this process discovered it:
 /// the one made without a listener of its own (every service's) keeps what it discovers, by GUID prefix, until

@@ -270,10 +270,8 @@ class Discovery : public fdds::DomainParticipantListener {
       participants_[p] = info.info.m_participantName.to_string();
       Peer peer;
       peer.name = participants_[p];
-      for (auto it = info.info.m_properties.begin(); it != info.info.m_properties.end(); ++it) {
-        if (it->first() == dds::kHostProperty) peer.host = it->second();
-        if (it->first() == dds::kPidProperty) peer.pid = it->second();
-      }
+      peer.host = dds::AnnouncedProperty(info.info, dds::kHostProperty);
+      peer.pid = dds::AnnouncedProperty(info.info, dds::kPidProperty);
       std::set<std::string> addresses;
       for (const auto& l : info.info.metatraffic_locators.unicast) addresses.insert(rtps::IPLocator::toIPv4string(l));
       for (const auto& a : addresses) peer.addresses += (peer.addresses.empty() ? "" : ",") + a;
